@@ -1,0 +1,44 @@
+"""rangedock: dock a UAV onto a single landmark from distance and odometry alone.
+
+An implementation of the integrated localization-navigation scheme of Nguyen, Qiu, Cao,
+Nguyen and Xie (IROS 2018) and of its journal version (IEEE TCST 2020).
+"""
+
+from . import excitation
+from .controller import control, excitation_scale, saturate
+from .errors import MeasurementError, ParameterError, ParameterWarning, ScenarioError
+from .estimator import Estimator, EstimatorUpdate, PaperEstimator, estimator_update, lyapunov
+from .navigator import DockingNavigator, NavigatorStatus
+from .params import ConditionReport, DockingParams, check_conditions
+from .planar import planar_displacement, planar_distance
+from .sim import Scenario, Trajectory, list_scenarios, load_scenario, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ConditionReport",
+    "DockingNavigator",
+    "DockingParams",
+    "Estimator",
+    "EstimatorUpdate",
+    "MeasurementError",
+    "NavigatorStatus",
+    "PaperEstimator",
+    "ParameterError",
+    "ParameterWarning",
+    "Scenario",
+    "ScenarioError",
+    "Trajectory",
+    "check_conditions",
+    "control",
+    "estimator_update",
+    "excitation",
+    "excitation_scale",
+    "list_scenarios",
+    "load_scenario",
+    "lyapunov",
+    "planar_displacement",
+    "planar_distance",
+    "saturate",
+    "simulate",
+]

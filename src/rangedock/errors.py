@@ -1,0 +1,33 @@
+"""Exceptions and warnings of rangedock.
+
+Both errors subclass :class:`ValueError` (as python-control's ``ControlDimension`` does), so
+code that already catches ``ValueError`` keeps working.
+"""
+
+from __future__ import annotations
+
+__all__ = ["ParameterError", "MeasurementError", "ParameterWarning", "ScenarioError"]
+
+
+class ParameterError(ValueError):
+    """A parameter breaks a rule: a type, a range, or a condition of the paper.
+
+    The message names the value, the rule (by its equation or assumption number where it is
+    one of the paper's) and the value that would satisfy it.
+    """
+
+
+class MeasurementError(ValueError):
+    """A measurement of the wrong shape or type: a programming error, raised at once.
+
+    A reading of the right shape but a bad value (NaN, inf, a negative range) is *not* an
+    error: the navigator rejects it in flight and counts it (see ``DockingNavigator``).
+    """
+
+
+class ScenarioError(ValueError):
+    """A scenario file or table that cannot be turned into a scenario."""
+
+
+class ParameterWarning(UserWarning):
+    """Parameters outside the region where the paper's proof holds (``enforce_conditions=False``)."""

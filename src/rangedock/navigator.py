@@ -1,0 +1,278 @@
+"""Algorithm 1 as a step-by-step navigator: feed a range and a displacement, get a command."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .controller import control, saturate
+from .errors import MeasurementError, ParameterError
+from .estimator import Estimator, PaperEstimator
+from .params import DockingParams
+
+__all__ = ["DockingNavigator", "NavigatorStatus", "StepRecord"]
+
+#: Consecutive rejected readings after which the navigator enters FAULT (default).
+DEFAULT_MAX_REJECTIONS = 50
+
+
+class NavigatorStatus(enum.Enum):
+    """State of a :class:`DockingNavigator`. Values are readable sentences (as rotorpy does)."""
+
+    WAITING = "Waiting: no valid range received yet; commanding zero velocity"
+    RUNNING = "Running: localizing and approaching the landmark"
+    DOCKED = "Docked: distance below the terminal distance; hovering (zero command)"
+    FAULT = "Fault: too many consecutive rejected readings; commanding zero velocity"
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """What the navigator did in its last call (for logs and tests)."""
+
+    accepted: bool
+    reason: str
+    innovation: float
+
+
+class DockingNavigator:
+    """Algorithm 1 of Nguyen et al., one control period per call.
+
+    ``start(distance)`` returns the first command; after flying it for one period,
+    ``step(distance, displacement)`` updates the estimate with (d_k, phi_{k-1}) by (6) and
+    returns the next command (7), saturated by (3).
+
+    Parameters
+    ----------
+    params : DockingParams
+    initial_estimate : array_like, shape (m,), optional
+        q_hat_0 [m]; zero by default (as in the paper's simulations).
+    estimator : Estimator, optional
+        Defaults to :class:`~rangedock.estimator.PaperEstimator`, the faithful (6).
+    max_rejections : int
+        Consecutive rejected readings after which the status becomes FAULT (latched until
+        :meth:`recover`). Default 50 (5 s at T = 0.1 s).
+
+    Notes
+    -----
+    *Bad readings.* A distance that is NaN, infinite or negative, or a displacement that is not
+    finite, is rejected and counted in :attr:`rejections`; the command stays finite and within
+    U. The UAV moved all the same, so a rejected distance keeps its displacement: the estimate
+    is propagated by it, and the next accepted distance is paired with the displacement
+    accumulated since the last accepted one (zeta = Phi' q_j holds for any such pair). A
+    non-finite displacement cannot be accumulated: the estimate is then propagated by the
+    commanded displacement T u_bar instead and the next accepted distance starts a new pair
+    (no update with an unknown regressor).
+
+    *Wrong shapes and types* are programming errors and raise :class:`MeasurementError`.
+    """
+
+    def __init__(
+        self,
+        params: DockingParams,
+        initial_estimate: ArrayLike | None = None,
+        *,
+        estimator: Estimator | None = None,
+        max_rejections: int = DEFAULT_MAX_REJECTIONS,
+    ) -> None:
+        if not isinstance(params, DockingParams):
+            raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
+        if isinstance(max_rejections, bool) or not isinstance(max_rejections, (int, np.integer)) or max_rejections < 1:
+            raise ParameterError(f"max_rejections must be an integer >= 1, got {max_rejections!r}")
+        self.params = params
+        self.max_rejections = int(max_rejections)
+        m = params.dimension
+        if initial_estimate is None:
+            q0 = np.zeros(m)
+        else:
+            q0 = self._vector(initial_estimate, "initial_estimate")
+            if not np.all(np.isfinite(q0)):
+                raise ParameterError(f"initial_estimate must be finite, got {q0}")
+        self._initial_estimate = q0
+        self.estimator: Estimator = estimator if estimator is not None else PaperEstimator(params)
+        self.reset()
+
+    # -- state ----------------------------------------------------------------------------
+    def reset(self) -> None:
+        """Back to the state before :meth:`start` (initial estimate, no readings)."""
+        self.estimator.reset(self._initial_estimate.copy())
+        m = self.params.dimension
+        self._k = 0
+        self._last_distance: float | None = None
+        self._paired = False  # True while the last accepted range can be paired with the next
+        self._accumulated = np.zeros(m)
+        self._steps_since = 0
+        self._command = np.zeros(m)
+        self._status = NavigatorStatus.WAITING
+        self._consecutive = 0
+        self.rejections = 0
+        self.last = StepRecord(True, "", 0.0)
+        self._started = False
+
+    @property
+    def estimate(self) -> NDArray[np.float64]:
+        """q_hat_k: UAV position minus landmark position, as currently estimated [m]."""
+        return self.estimator.estimate + self._accumulated
+
+    @property
+    def status(self) -> NavigatorStatus:
+        return self._status
+
+    @property
+    def docked(self) -> bool:
+        """True once the distance fell below the terminal distance (Algorithm 1, line 3)."""
+        return self._status is NavigatorStatus.DOCKED
+
+    @property
+    def command(self) -> NDArray[np.float64]:
+        """The last command returned, u_bar [m/s]."""
+        return self._command.copy()
+
+    @property
+    def step_index(self) -> int:
+        """k, the number of steps since :meth:`start` (the index of sigma_k in use)."""
+        return self._k
+
+    @property
+    def consecutive_rejections(self) -> int:
+        return self._consecutive
+
+    def recover(self) -> None:
+        """Leave FAULT and resume navigating with the current estimate (an operator's decision)."""
+        if self._status is NavigatorStatus.FAULT:
+            self._consecutive = 0
+            self._status = NavigatorStatus.RUNNING if self._last_distance is not None else NavigatorStatus.WAITING
+
+    # -- the loop of Algorithm 1 ------------------------------------------------------------
+    def start(self, distance: float) -> NDArray[np.float64]:
+        """Initialization of Algorithm 1 with the first distance d_0; returns u_bar_0 [m/s]."""
+        if self._started:
+            raise MeasurementError("start() was already called; call reset() first to start again")
+        self._started = True
+        d = self._scalar(distance)
+        if self._valid_distance(d):
+            self._accept_first(d)
+        else:
+            self._reject("invalid distance %r" % d)
+        return self._next_command()
+
+    def step(self, distance: float, displacement: ArrayLike) -> NDArray[np.float64]:
+        """One pass of the while-loop of Algorithm 1.
+
+        Parameters
+        ----------
+        distance : float
+            d_k, measured after the move [m].
+        displacement : array_like, shape (m,)
+            phi_{k-1}, the odometry of the move just made [m].
+
+        Returns
+        -------
+        u_bar : ndarray, shape (m,)
+            The next velocity command [m/s], ||u_bar|| <= U, never NaN.
+        """
+        if not self._started:
+            raise MeasurementError("call start(distance) before step()")
+        d = self._scalar(distance)
+        phi = self._vector(displacement, "displacement")
+        self._k += 1
+        if self._status is NavigatorStatus.DOCKED:
+            # Algorithm 1 has left its loop: hover, whatever arrives.
+            return self._next_command()
+        if not np.all(np.isfinite(phi)):
+            # The move is unknown: dead-reckon with what was commanded and break the pair.
+            self._accumulated = self._accumulated + self.params.period * self._command
+            self._paired = False
+            self._reject("non-finite displacement")
+            return self._next_command()
+        self._accumulated = self._accumulated + phi
+        self._steps_since += 1
+        if not self._valid_distance(d):
+            self._reject("invalid distance %r" % d)
+            return self._next_command()
+        if not self._paired or self._last_distance is None:
+            self._accept_first(d)
+            return self._next_command()
+        result = self.estimator.update(d, self._last_distance, self._accumulated, self._steps_since)
+        if not result.accepted:
+            self._reject(result.reason or "rejected by the estimator")
+            return self._next_command()
+        self._accept(d, result.innovation)
+        return self._next_command()
+
+    # -- helpers --------------------------------------------------------------------------
+    def _accept_first(self, d: float) -> None:
+        # Fold the dead-reckoned displacement into the estimator's state: a new pair starts here.
+        self.estimator.reset(self.estimator.estimate + self._accumulated)
+        self.estimator.initialize(d)
+        self._accept(d, 0.0)
+
+    def _accept(self, d: float, innovation: float) -> None:
+        self._last_distance = d
+        self._paired = True
+        self._accumulated = np.zeros(self.params.dimension)
+        self._steps_since = 0
+        self._consecutive = 0
+        self.last = StepRecord(True, "", innovation)
+        if self._status is NavigatorStatus.WAITING:
+            self._status = NavigatorStatus.RUNNING
+        if self._status is NavigatorStatus.RUNNING and d < self.params.terminal_distance:
+            self._status = NavigatorStatus.DOCKED
+
+    def _reject(self, reason: str) -> None:
+        self.rejections += 1
+        self._consecutive += 1
+        self.last = StepRecord(False, reason, math.nan)
+        if self._consecutive >= self.max_rejections and self._status is not NavigatorStatus.DOCKED:
+            self._status = NavigatorStatus.FAULT
+
+    def _next_command(self) -> NDArray[np.float64]:
+        p = self.params
+        if self._status is not NavigatorStatus.RUNNING or self._last_distance is None:
+            self._command = np.zeros(p.dimension)
+            return self._command.copy()
+        u = control(
+            self.estimate,
+            self._last_distance,
+            p.excitation.signal(self._k),
+            p.control_gain,
+            p.excitation_gain,
+            excitation_limit=p.excitation_limit,
+            docking_offset=p.docking_offset,
+        )
+        u_bar, _ = saturate(u, p.max_speed)
+        if not np.all(np.isfinite(u_bar)):
+            # Cannot happen with finite state; kept as the last line of defence on a vehicle.
+            self._status = NavigatorStatus.FAULT
+            u_bar = np.zeros(p.dimension)
+        self._command = u_bar
+        return u_bar.copy()
+
+    @staticmethod
+    def _valid_distance(d: float) -> bool:
+        return math.isfinite(d) and d >= 0.0
+
+    @staticmethod
+    def _scalar(value: object) -> float:
+        if isinstance(value, (bool, np.bool_)):
+            raise MeasurementError(f"distance must be a real number, got {value!r}")
+        if isinstance(value, (int, float, np.integer, np.floating)):
+            return float(value)
+        if isinstance(value, np.ndarray) and value.shape == () and np.issubdtype(value.dtype, np.number):
+            return float(value)
+        raise MeasurementError(f"distance must be a real scalar [m], got {type(value).__name__} {value!r}")
+
+    def _vector(self, value: ArrayLike, name: str) -> NDArray[np.float64]:
+        m = self.params.dimension
+        try:
+            arr = np.asarray(value)
+        except (TypeError, ValueError):
+            raise MeasurementError(f"{name} must be an array of shape ({m},), got {value!r}") from None
+        if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number)) or np.issubdtype(arr.dtype, np.complexfloating):
+            raise MeasurementError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+        if arr.shape != (m,):
+            raise MeasurementError(f"{name} must have shape ({m},) [m], got shape {arr.shape}")
+        return arr.astype(float)

@@ -1,0 +1,339 @@
+"""Parameters of Algorithm 1, validated against conditions (9) and (10) of the paper."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import excitation as _excitation
+from .errors import ParameterError, ParameterWarning
+
+__all__ = ["DockingParams", "ConditionReport", "check_conditions"]
+
+
+@dataclass(frozen=True)
+class ConditionReport:
+    """How a set of gains stands against conditions (9) and (10).
+
+    Attributes
+    ----------
+    condition_9 : float
+        lambda_max(Gamma) (T U)^2; (9) needs it < 2.
+    estimator_gain_limit : float
+        2 / (T U)^2: the largest lambda_max(Gamma) that (9) allows (exclusive).
+    control_gain_limit : float
+        1 / T: (10) needs C < beta < 1/T.
+    holds_9, holds_10 : bool
+    margin_9 : float
+        2 - lambda_max(Gamma) (T U)^2 (positive when (9) holds).
+    margin_10 : float
+        min(beta - C, 1/T - beta) (positive when (10) holds).
+    messages : tuple of str
+        One sentence per broken condition, with the value that would satisfy it.
+    """
+
+    condition_9: float
+    estimator_gain_limit: float
+    control_gain_limit: float
+    holds_9: bool
+    holds_10: bool
+    margin_9: float
+    margin_10: float
+    messages: tuple[str, ...]
+
+    @property
+    def holds(self) -> bool:
+        """True when both (9) and (10) hold: the region where Theorem IV.1 applies."""
+        return self.holds_9 and self.holds_10
+
+
+def check_conditions(
+    period: float, max_speed: float, estimator_gain: float | NDArray[np.float64], control_gain: float,
+    excitation_gain: float,
+) -> ConditionReport:
+    """Evaluate conditions (9) lambda_max(Gamma) (T U)^2 < 2 and (10) C < beta < 1/T.
+
+    Parameters
+    ----------
+    period : float
+        T [s].
+    max_speed : float
+        U [m/s].
+    estimator_gain : float or ndarray, shape (m, m)
+        Gamma (the paper's alpha when Gamma = alpha I) [1/m^2].
+    control_gain : float
+        beta [1/s].
+    excitation_gain : float
+        C [1/s].
+    """
+    T, U, beta, C = float(period), float(max_speed), float(control_gain), float(excitation_gain)
+    lam = _lambda_max(estimator_gain)
+    tu2 = (T * U) ** 2
+    c9 = lam * tu2
+    gain_limit = 2.0 / tu2
+    beta_limit = 1.0 / T
+    msgs: list[str] = []
+    holds_9 = c9 < 2.0
+    if not holds_9:
+        msgs.append(
+            f"condition (9) lambda_max(Gamma) (T U)^2 < 2 fails: {lam:.6g} * ({T:.6g} * {U:.6g})^2 = "
+            f"{c9:.6g}; estimator_gain must be < {gain_limit:.2f}"
+        )
+    holds_10 = C < beta < beta_limit
+    if not C < beta:
+        msgs.append(
+            f"condition (10) C < beta < 1/T fails: excitation_gain C = {C:.6g} is not below "
+            f"control_gain beta = {beta:.6g}; excitation_gain must be < {beta:.6g} "
+            f"(or control_gain > {C:.6g})"
+        )
+    if not beta < beta_limit:
+        msgs.append(
+            f"condition (10) C < beta < 1/T fails: control_gain beta = {beta:.6g} is not below "
+            f"1/T = {beta_limit:.6g}; control_gain must be < {beta_limit:.6g}"
+        )
+    if C <= 0.0:
+        holds_10 = False
+        msgs.append(
+            f"excitation_gain C = {C:.6g}: without excitation (8) the estimator is not persistently "
+            "excited and Theorem IV.1 does not apply; excitation_gain must be > 0"
+        )
+    return ConditionReport(
+        condition_9=c9,
+        estimator_gain_limit=gain_limit,
+        control_gain_limit=beta_limit,
+        holds_9=holds_9,
+        holds_10=holds_10,
+        margin_9=2.0 - c9,
+        margin_10=min(beta - C, beta_limit - beta),
+        messages=tuple(msgs),
+    )
+
+
+def _lambda_max(gain: float | NDArray[np.float64]) -> float:
+    g = np.asarray(gain, dtype=float)
+    if g.ndim == 0:
+        return float(g)
+    return float(np.max(np.linalg.eigvalsh(g)))
+
+
+@dataclass(frozen=True)
+class DockingParams:
+    """Parameters of the integrated localization-navigation scheme (Algorithm 1).
+
+    Validated on construction; conditions (9) and (10) raise :class:`ParameterError` unless
+    ``enforce_conditions=False``, which turns the same finding into a
+    :class:`ParameterWarning` so that the region outside the proof can be explored.
+
+    Parameters
+    ----------
+    period : float
+        T, the sampling period of (2) [s]. > 0.
+    max_speed : float
+        U, the speed limit of (2) and the radius of the projection (3) [m/s]. > 0.
+    estimator_gain : float or array_like, shape (m, m)
+        Gamma of the estimator (6): a positive scalar g (Gamma = g I, the paper's alpha) or a
+        symmetric positive definite matrix [1/m^2]. Condition (9):
+        lambda_max(Gamma) (T U)^2 < 2.
+    control_gain : float
+        beta of the controller (7) [1/s]. Condition (10): C < beta < 1/T.
+    excitation_gain : float
+        C of the controller (7), the weight of the excitation sigma_k [1/s]. >= 0.
+    excitation : Excitation
+        The signal sigma_k of (8); its dimension m sets the dimension of the problem.
+        Default ``excitation.planar(36)`` (Remark III.2, Section V).
+    terminal_distance : float
+        d_eps of Algorithm 1: the navigator hovers once the distance drops below it [m].
+        Default 0 (dock asymptotically, as in Section V). Section VI uses 1.5.
+    project_estimate : bool
+        The journal's projection of the estimate onto the ball ||q_hat_k|| <= d_k. Default
+        False (the conference paper).
+    excitation_limit : float or None
+        lambda of the journal's bounded f(d) = min(d, lambda) [m]. None (default) gives the
+        paper's f(d) = d.
+    docking_offset : array_like, shape (m,) or None
+        q_star of the journal's relative docking, u = -beta (q_hat - q_star) + C sigma [m]:
+        the UAV converges to an orbit around landmark + q_star instead of the landmark.
+        None (default) docks at the landmark. Requires ``terminal_distance = 0``.
+    enforce_conditions : bool
+        True (default): breaking (9) or (10) raises. False: it warns.
+    """
+
+    period: float
+    max_speed: float
+    estimator_gain: float | NDArray[np.float64]
+    control_gain: float
+    excitation_gain: float
+    excitation: _excitation.Excitation = field(default_factory=_excitation.planar)
+    terminal_distance: float = 0.0
+    project_estimate: bool = False
+    excitation_limit: float | None = None
+    docking_offset: NDArray[np.float64] | None = None
+    enforce_conditions: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("period", "max_speed", "control_gain"):
+            _set(self, name, _positive(getattr(self, name), name))
+        _set(self, "excitation_gain", _nonnegative(self.excitation_gain, "excitation_gain"))
+        _set(self, "terminal_distance", _nonnegative(self.terminal_distance, "terminal_distance"))
+        if not isinstance(self.excitation, _excitation.Excitation):
+            raise ParameterError(
+                f"excitation must be an Excitation (rangedock.excitation.planar(), spatial() or "
+                f"general()), got {type(self.excitation).__name__}"
+            )
+        m = self.excitation.dimension
+        _set(self, "estimator_gain", _gain(self.estimator_gain, m))
+        for name in ("project_estimate", "enforce_conditions"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ParameterError(f"{name} must be True or False, got {getattr(self, name)!r}")
+            _set(self, name, bool(getattr(self, name)))
+        if self.excitation_limit is not None:
+            _set(self, "excitation_limit", _positive(self.excitation_limit, "excitation_limit"))
+        if self.docking_offset is not None:
+            off = _vector(self.docking_offset, m, "docking_offset")
+            _set(self, "docking_offset", off)
+            if self.terminal_distance > 0.0:
+                raise ParameterError(
+                    "terminal_distance must be 0 with a docking_offset: relative docking never "
+                    "stops, the UAV keeps orbiting q_star so that the estimator stays excited"
+                )
+        report = self.conditions()
+        if not report.holds:
+            text = "; ".join(report.messages)
+            if self.enforce_conditions:
+                raise ParameterError(text + " (pass enforce_conditions=False to explore outside the proven region)")
+            warnings.warn(
+                "outside the region where Theorem IV.1 is proven: " + text, ParameterWarning, stacklevel=3
+            )
+
+    # -- derived values -------------------------------------------------------------------
+    @property
+    def dimension(self) -> int:
+        """m, the dimension of positions, estimates and commands (from the excitation)."""
+        return self.excitation.dimension
+
+    @property
+    def gain_matrix(self) -> NDArray[np.float64]:
+        """Gamma as an (m, m) matrix."""
+        g = np.asarray(self.estimator_gain, dtype=float)
+        return g * np.eye(self.dimension) if g.ndim == 0 else g
+
+    @property
+    def step_length(self) -> float:
+        """T U, the longest displacement one step can command [m]."""
+        return self.period * self.max_speed
+
+    def conditions(self) -> ConditionReport:
+        """Conditions (9) and (10) evaluated for these parameters."""
+        return check_conditions(
+            self.period, self.max_speed, self.estimator_gain, self.control_gain, self.excitation_gain
+        )
+
+    @property
+    def in_proven_region(self) -> bool:
+        """True when (9) and (10) hold, so Theorem IV.1 guarantees docking with ideal sensors."""
+        return self.conditions().holds
+
+    def to_dict(self) -> dict[str, Any]:
+        """The table a scenario file holds for these parameters (TOML-ready: no None)."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value is None:
+                continue
+            if f.name == "excitation":
+                value = value.to_dict()
+            elif isinstance(value, np.ndarray):
+                value = value.tolist()
+            out[f.name] = value
+        return out
+
+    @classmethod
+    def from_dict(cls, table: dict[str, Any]) -> DockingParams:
+        """Inverse of :meth:`to_dict`: the keys are exactly the field names."""
+        table = dict(table)
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(table) - known)
+        if unknown:
+            raise ParameterError(f"unknown parameter(s) {unknown}; expected some of {sorted(known)}")
+        if "excitation" in table:
+            table["excitation"] = _excitation.from_dict(table["excitation"])
+        try:
+            return cls(**table)
+        except TypeError as exc:
+            raise ParameterError(str(exc)) from None
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, DockingParams):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
+
+    def __hash__(self) -> int:
+        return hash(repr(self.to_dict()))
+
+
+def _set(obj: object, name: str, value: Any) -> None:
+    object.__setattr__(obj, name, value)
+
+
+def _number(value: Any, name: str) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ParameterError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ParameterError(f"{name} must be finite, got {v}")
+    return v
+
+
+def _positive(value: Any, name: str) -> float:
+    v = _number(value, name)
+    if v <= 0.0:
+        raise ParameterError(f"{name} must be > 0, got {v}")
+    return v
+
+
+def _nonnegative(value: Any, name: str) -> float:
+    v = _number(value, name)
+    if v < 0.0:
+        raise ParameterError(f"{name} must be >= 0, got {v}")
+    return v
+
+
+def _vector(value: Any, m: int, name: str) -> NDArray[np.float64]:
+    try:
+        v = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a vector of {m} numbers, got {value!r}") from None
+    if v.shape != (m,):
+        raise ParameterError(f"{name} must have shape ({m},) to match the excitation, got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ParameterError(f"{name} must be finite, got {v}")
+    v.setflags(write=False)
+    return v
+
+
+def _gain(value: Any, m: int) -> float | NDArray[np.float64]:
+    if np.ndim(value) == 0:
+        return _positive(value, "estimator_gain")
+    try:
+        g = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"estimator_gain must be a number or an (m, m) matrix, got {value!r}") from None
+    if g.shape != (m, m):
+        raise ParameterError(f"estimator_gain matrix must have shape ({m}, {m}) to match the excitation, got {g.shape}")
+    if not np.all(np.isfinite(g)):
+        raise ParameterError("estimator_gain must be finite")
+    if not np.allclose(g, g.T, rtol=1e-12, atol=1e-12):
+        raise ParameterError("estimator_gain matrix Gamma must be symmetric (Gamma = Gamma' > 0 in (6))")
+    lam_min = float(np.min(np.linalg.eigvalsh(g)))
+    if lam_min <= 0.0:
+        raise ParameterError(
+            f"estimator_gain matrix Gamma must be positive definite (0 < Gamma in (6)); its smallest "
+            f"eigenvalue is {lam_min:.6g}"
+        )
+    g.setflags(write=False)
+    return g

@@ -1,0 +1,217 @@
+"""Scenarios: everything one simulated world needs, and the TOML files that describe them."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ParameterError, ScenarioError
+from ..params import DockingParams
+from .landmark import Landmark, StaticLandmark, landmark_from_dict
+from .sensors import SensorChain, chain_from_list
+
+__all__ = ["Scenario", "load_scenario", "list_scenarios", "scenario_from_dict"]
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """One simulated world: parameters, start, landmark motion, sensors, duration.
+
+    Parameters
+    ----------
+    params : DockingParams
+    uav_start : array_like, shape (n,)
+        p_0 [m]. n = m normally; n = 3 with m = 2 when ``planar`` is set.
+    landmark : Landmark
+        p*_k. Default: a static landmark at the origin.
+    duration : float
+        Simulated time [s]; the run has round(duration / T) steps.
+    initial_estimate : array_like, shape (m,), optional
+        q_hat_0 [m]; zero by default.
+    range_sensor, odometry_sensor : SensorChain
+        Default ideal (empty chains).
+    seed : int
+        Seed of the run's ``np.random.Generator`` (used only by noisy sensors).
+    planar : bool
+        Section VI: the vehicle flies in 3D at a constant height, the 2D navigator gets the
+        planar distance sqrt(r^2 - dz^2) and the horizontal odometry, from the known relative
+        height dz = p_z - p*_z.
+    max_rejections : int
+        The navigator's FAULT threshold (consecutive rejected readings).
+    docking_radius : float or None
+        Radius used by :meth:`Trajectory.metrics` for the docking time; None: the terminal
+        distance, or 0.5 m when that is 0.
+    localization_threshold : float
+        ||q_tilde|| below which the estimate counts as converged in the metrics [m].
+    name, description, reference : str
+        For reports: the scenario's name, a sentence, and the figure or section it reproduces.
+    """
+
+    params: DockingParams
+    uav_start: NDArray[np.float64]
+    landmark: Landmark = field(default_factory=lambda: StaticLandmark(np.zeros(2)))
+    duration: float = 100.0
+    initial_estimate: NDArray[np.float64] | None = None
+    range_sensor: SensorChain = field(default_factory=SensorChain)
+    odometry_sensor: SensorChain = field(default_factory=SensorChain)
+    seed: int = 0
+    planar: bool = False
+    max_rejections: int = 50
+    docking_radius: float | None = None
+    localization_threshold: float = 0.5
+    name: str = "custom"
+    description: str = ""
+    reference: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.params, DockingParams):
+            raise ScenarioError("params must be a DockingParams")
+        m = self.params.dimension
+        world = 3 if self.planar else m
+        if self.planar and m != 2:
+            raise ScenarioError(f"planar reduction needs a 2D navigator (planar excitation), got m = {m}")
+        start = np.array(self.uav_start, dtype=float).reshape(-1)
+        if start.shape != (world,) or not np.all(np.isfinite(start)):
+            raise ScenarioError(
+                f"uav_start must be {world} finite numbers{' (planar: x, y, z)' if self.planar else ''}, got {start}"
+            )
+        object.__setattr__(self, "uav_start", start)
+        if self.landmark.dimension != world:
+            raise ScenarioError(f"landmark is {self.landmark.dimension}D but the world is {world}D")
+        if self.initial_estimate is not None:
+            q0 = np.array(self.initial_estimate, dtype=float).reshape(-1)
+            if q0.shape != (m,) or not np.all(np.isfinite(q0)):
+                raise ScenarioError(f"initial_estimate must be {m} finite numbers, got {q0}")
+            object.__setattr__(self, "initial_estimate", q0)
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise ScenarioError(f"duration must be > 0 s, got {self.duration}")
+        if self.docking_radius is not None and not self.docking_radius > 0:
+            raise ScenarioError(f"docking_radius must be > 0 m, got {self.docking_radius}")
+
+    @property
+    def n_steps(self) -> int:
+        """Number of control periods simulated."""
+        return max(1, int(round(self.duration / self.params.period)))
+
+    @property
+    def world_dimension(self) -> int:
+        return 3 if self.planar else self.params.dimension
+
+    @property
+    def metrics_radius(self) -> float:
+        """The docking radius the metrics use."""
+        if self.docking_radius is not None:
+            return float(self.docking_radius)
+        d_eps = self.params.terminal_distance
+        return d_eps if d_eps > 0 else 0.5
+
+    def replace(self, **changes: Any) -> Scenario:
+        """A copy with some fields changed (``dataclasses.replace``); ``params`` may be a dict of
+        parameter changes."""
+        if isinstance(changes.get("params"), dict):
+            changes["params"] = dataclasses.replace(self.params, **changes["params"])
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario as the table a TOML file holds (inverse of :func:`scenario_from_dict`)."""
+        out: dict[str, Any] = {
+            "name": self.name,
+            "description": self.description,
+            "reference": self.reference,
+            "duration": self.duration,
+            "seed": self.seed,
+            "planar": self.planar,
+            "max_rejections": self.max_rejections,
+            "localization_threshold": self.localization_threshold,
+            "uav_start": self.uav_start.tolist(),
+            "params": self.params.to_dict(),
+            "landmark": self.landmark.to_dict(),
+            "sensors": {"range": self.range_sensor.to_list(), "odometry": self.odometry_sensor.to_list()},
+        }
+        if self.docking_radius is not None:
+            out["docking_radius"] = self.docking_radius
+        if self.initial_estimate is not None:
+            out["initial_estimate"] = self.initial_estimate.tolist()
+        return out
+
+
+_TOP_KEYS = {
+    "name", "description", "reference", "duration", "seed", "planar", "max_rejections", "docking_radius",
+    "localization_threshold", "uav_start", "initial_estimate", "params", "landmark", "sensors",
+}
+
+
+def scenario_from_dict(table: dict[str, Any], *, name: str = "custom") -> Scenario:
+    """Build a :class:`Scenario` from a table with the keys of a scenario file."""
+    table = dict(table)
+    unknown = sorted(set(table) - _TOP_KEYS)
+    if unknown:
+        raise ScenarioError(f"unknown scenario key(s) {unknown}; expected some of {sorted(_TOP_KEYS)}")
+    if "params" not in table or "uav_start" not in table:
+        raise ScenarioError("a scenario needs at least [params] and uav_start")
+    try:
+        params = DockingParams.from_dict(table.pop("params"))
+    except ParameterError as exc:
+        raise ParameterError(f"scenario {table.get('name', name)!r}: {exc}") from None
+    sensors = dict(table.pop("sensors", {}))
+    unknown_s = sorted(set(sensors) - {"range", "odometry"})
+    if unknown_s:
+        raise ScenarioError(f"unknown [sensors] key(s) {unknown_s}; expected 'range' and/or 'odometry'")
+    kwargs: dict[str, Any] = {
+        "params": params,
+        "range_sensor": chain_from_list(sensors.get("range", []), odometry=False),
+        "odometry_sensor": chain_from_list(sensors.get("odometry", []), odometry=True),
+    }
+    if "landmark" in table:
+        kwargs["landmark"] = landmark_from_dict(table.pop("landmark"))
+    else:
+        dim = 3 if table.get("planar") else params.dimension
+        kwargs["landmark"] = StaticLandmark(np.zeros(dim))
+    kwargs.setdefault("name", name)
+    kwargs.update(table)
+    return Scenario(**kwargs)
+
+
+def list_scenarios() -> list[str]:
+    """Names of the scenarios shipped with rangedock (the paper's and the journal's cases)."""
+    files = resources.files("rangedock.scenarios")
+    return sorted(p.name[:-5] for p in files.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load a shipped scenario by name (``"fig2d"``) or a user's TOML file by path.
+
+    Raises
+    ------
+    ScenarioError
+        If neither a shipped name nor a readable file, or if the TOML is malformed.
+    ParameterError
+        If its parameters break a rule (with ``enforce_conditions = false`` a broken (9)/(10)
+        only warns).
+    """
+    text: str
+    path = Path(name_or_path)
+    shipped = str(name_or_path) in list_scenarios()
+    if shipped and not path.exists():
+        text = resources.files("rangedock.scenarios").joinpath(f"{name_or_path}.toml").read_text("utf-8")
+        default_name = str(name_or_path)
+    elif path.is_file():
+        text = path.read_text("utf-8")
+        default_name = path.stem
+    else:
+        raise ScenarioError(
+            f"no scenario {str(name_or_path)!r}: not a file, and not one of the shipped scenarios "
+            f"{list_scenarios()}"
+        )
+    try:
+        table = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{name_or_path}: not valid TOML: {exc}") from None
+    return scenario_from_dict(table, name=default_name)

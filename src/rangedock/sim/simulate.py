@@ -1,0 +1,125 @@
+"""simulate(scenario) -> Trajectory: the integrator plant (2) closed around a DockingNavigator."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..estimator import Estimator, lyapunov
+from ..navigator import DockingNavigator, NavigatorStatus
+from ..planar import planar_distance
+from .scenario import Scenario
+from .trajectory import STATUS_CODES, Trajectory
+
+__all__ = ["simulate"]
+
+
+def simulate(
+    scenario: Scenario,
+    *,
+    rng: np.random.Generator | None = None,
+    estimator: Estimator | None = None,
+    stop_when_docked: bool = False,
+) -> Trajectory:
+    """Fly one world: plant (2), landmark motion, sensors, and Algorithm 1 in the loop.
+
+    Each period: the navigator's command u_bar_k moves the UAV by T u_bar_k (2); the sensors
+    turn the true distance d_{k+1} and displacement phi_k into readings; the navigator gets
+    them through ``step`` and returns u_bar_{k+1}.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    rng : numpy.random.Generator, optional
+        Noise source for the sensors; default ``np.random.default_rng(scenario.seed)``.
+    estimator : Estimator, optional
+        Replaces the paper's estimator (6) inside the navigator.
+    stop_when_docked : bool
+        End the run at the step the navigator docks (default: fly the whole duration,
+        hovering once docked).
+
+    Returns
+    -------
+    Trajectory
+    """
+    p = scenario.params
+    T = p.period
+    m = p.dimension
+    n = scenario.n_steps
+    rng = np.random.default_rng(scenario.seed) if rng is None else rng
+    scenario.range_sensor.reset()
+    scenario.odometry_sensor.reset()
+    nav = DockingNavigator(p, scenario.initial_estimate, estimator=estimator, max_rejections=scenario.max_rejections)
+    gain = p.estimator_gain
+    planar = scenario.planar
+    w = scenario.world_dimension
+
+    uav = np.empty((n + 1, w))
+    landmark = scenario.landmark.positions(n, T)
+    q = np.empty((n + 1, m))
+    q_hat = np.empty((n + 1, m))
+    cmd = np.empty((n + 1, m))
+    d_true = np.empty(n + 1)
+    d_meas = np.empty(n + 1)
+    phi_meas = np.zeros((n + 1, m))
+    status = np.empty(n + 1, dtype=np.int64)
+    accepted = np.empty(n + 1, dtype=bool)
+
+    def read_range(k: int) -> float:
+        rel = uav[k] - landmark[k]
+        true_range = float(np.sqrt(rel @ rel))
+        r = scenario.range_sensor.measure_range(true_range, k, k * T, rng)
+        if planar:
+            d_true[k] = float(np.hypot(rel[0], rel[1]))
+            q[k] = rel[:2]
+            return planar_distance(r, rel[2])
+        d_true[k] = true_range
+        q[k] = rel
+        return r
+
+    uav[0] = scenario.uav_start
+    d_meas[0] = read_range(0)
+    cmd[0] = nav.start(d_meas[0])
+    q_hat[0] = nav.estimate
+    status[0] = STATUS_CODES[nav.status]
+    accepted[0] = nav.last.accepted
+    last = n
+    for k in range(1, n + 1):
+        move = T * cmd[k - 1]
+        if planar:
+            uav[k] = uav[k - 1]
+            uav[k, :2] += move
+        else:
+            uav[k] = uav[k - 1] + move
+        d_meas[k] = read_range(k)
+        phi_meas[k] = scenario.odometry_sensor.measure_odometry(move, k, k * T, rng)
+        cmd[k] = nav.step(d_meas[k], phi_meas[k])
+        q_hat[k] = nav.estimate
+        status[k] = STATUS_CODES[nav.status]
+        accepted[k] = nav.last.accepted
+        if stop_when_docked and nav.status is NavigatorStatus.DOCKED:
+            last = k
+            break
+
+    sl = slice(0, last + 1)
+    err = q_hat[sl] - q[sl]
+    V = np.array([lyapunov(e, gain) for e in err])
+    return Trajectory(
+        t=np.arange(last + 1) * T,
+        uav_position=uav[sl],
+        landmark_position=landmark[sl],
+        relative_position=q[sl],
+        estimate=q_hat[sl],
+        error=err,
+        command=cmd[sl],
+        distance=d_true[sl],
+        measured_distance=d_meas[sl],
+        measured_displacement=phi_meas[sl],
+        lyapunov=V,
+        status=status[sl],
+        accepted=accepted[sl],
+        max_speed=p.max_speed,
+        terminal_distance=p.terminal_distance,
+        docking_radius=scenario.metrics_radius,
+        localization_threshold=scenario.localization_threshold,
+        name=scenario.name,
+    )
