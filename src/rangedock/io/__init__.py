@@ -1,0 +1,1 @@
+"""Adapters between outside formats (logs, rosbags, MAVLink) and the core types."""
