@@ -30,8 +30,17 @@ def saturate(command: ArrayLike, max_speed: float) -> tuple[NDArray[np.float64],
         The factor s_k in (0, 1] of (3) and (13).
     """
     u = np.asarray(command, dtype=float)
-    norm = math.sqrt(float(u @ u))
-    s = max_speed / max(max_speed, norm)
+    sq = float(u @ u)
+    if sq <= max_speed * max_speed:
+        return 1.0 * u, 1.0  # a new array: never alias the caller's
+    if not math.isfinite(sq):  # the square overflowed: scale first (or u itself is not finite)
+        top = float(np.max(np.abs(u)))
+        if not math.isfinite(top):
+            return np.full_like(u, math.nan), math.nan
+        norm = top * math.sqrt(float((u / top) @ (u / top)))
+    else:
+        norm = math.sqrt(sq)
+    s = max_speed / norm
     return s * u, s
 
 

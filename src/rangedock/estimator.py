@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -21,6 +21,7 @@ __all__ = [
     "estimator_update",
     "project_onto_ball",
     "lyapunov",
+    "lyapunov_series",
     "Estimator",
     "EstimatorUpdate",
     "PaperEstimator",
@@ -77,7 +78,7 @@ def estimator_update(
         The innovation eps_k [m^2].
     """
     eps = regression_target(distance, previous_distance, displacement) - float(displacement @ estimate)
-    if np.ndim(gain) == 0:
+    if isinstance(gain, float) or np.ndim(gain) == 0:
         correction = (float(gain) * eps) * displacement
     else:
         correction = (np.asarray(gain) @ displacement) * eps
@@ -95,8 +96,15 @@ def lyapunov(error: ArrayLike, gain: float | NDArray[np.float64]) -> float:
     return float(e @ np.linalg.solve(np.asarray(gain, dtype=float), e))
 
 
-@dataclass(frozen=True)
-class EstimatorUpdate:
+def lyapunov_series(errors: ArrayLike, gain: float | NDArray[np.float64]) -> NDArray[np.float64]:
+    """V_k of (12) for every row of ``errors`` (shape (n, m)), shape (n,)."""
+    e = np.asarray(errors, dtype=float)
+    if np.ndim(gain) == 0:
+        return np.einsum("ij,ij->i", e, e) / float(gain)
+    return np.einsum("ij,ij->i", e, np.linalg.solve(np.asarray(gain, dtype=float), e.T).T)
+
+
+class EstimatorUpdate(NamedTuple):
     """What an estimator did with one range.
 
     Attributes

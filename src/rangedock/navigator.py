@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -18,6 +18,8 @@ __all__ = ["DockingNavigator", "NavigatorStatus", "StepRecord"]
 
 #: Consecutive rejected readings after which the navigator enters FAULT (default).
 DEFAULT_MAX_REJECTIONS = 50
+#: Ranges beyond this are physically impossible for a UWB link and rejected (default) [m].
+DEFAULT_MAX_DISTANCE = 10_000.0
 
 
 class NavigatorStatus(enum.Enum):
@@ -29,13 +31,19 @@ class NavigatorStatus(enum.Enum):
     FAULT = "Fault: too many consecutive rejected readings; commanding zero velocity"
 
 
-@dataclass(frozen=True)
-class StepRecord:
+class StepRecord(NamedTuple):
     """What the navigator did in its last call (for logs and tests)."""
 
     accepted: bool
     reason: str
     innovation: float
+
+
+def _finite(x: NDArray[np.float64]) -> bool:
+    """All entries finite; one dot product in the common case (nan and inf propagate into it)."""
+    if float(x @ x) < math.inf:
+        return True
+    return bool(np.isfinite(x).all())  # the square overflowed, or something is not finite
 
 
 class DockingNavigator:
@@ -55,11 +63,13 @@ class DockingNavigator:
     max_rejections : int
         Consecutive rejected readings after which the status becomes FAULT (latched until
         :meth:`recover`). Default 50 (5 s at T = 0.1 s).
+    max_distance : float
+        Ranges above this are physically impossible and rejected [m]. Default 10 km.
 
     Notes
     -----
-    *Bad readings.* A distance that is NaN, infinite or negative, or a displacement that is not
-    finite, is rejected and counted in :attr:`rejections`; the command stays finite and within
+    *Bad readings.* A distance that is NaN, infinite, negative or above ``max_distance``, or a
+    displacement that is not finite, is rejected and counted in :attr:`rejections`; the command stays finite and within
     U. The UAV moved all the same, so a rejected distance keeps its displacement: the estimate
     is propagated by it, and the next accepted distance is paired with the displacement
     accumulated since the last accepted one (zeta = Phi' q_j holds for any such pair). A
@@ -77,6 +87,7 @@ class DockingNavigator:
         *,
         estimator: Estimator | None = None,
         max_rejections: int = DEFAULT_MAX_REJECTIONS,
+        max_distance: float = DEFAULT_MAX_DISTANCE,
     ) -> None:
         if not isinstance(params, DockingParams):
             raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
@@ -84,6 +95,15 @@ class DockingNavigator:
             raise ParameterError(f"max_rejections must be an integer >= 1, got {max_rejections!r}")
         self.params = params
         self.max_rejections = int(max_rejections)
+        if not (isinstance(max_distance, (int, float, np.integer, np.floating)) and max_distance > 0):
+            raise ParameterError(f"max_distance must be a number > 0 [m], got {max_distance!r}")
+        self.max_distance = float(max_distance)
+        self._shape = (params.dimension,)
+        self._zeros = np.zeros(params.dimension)
+        self._zeros.setflags(write=False)
+        self._samples = params.excitation.samples
+        self._n_samples = params.excitation.period
+        self._terminal_distance = params.terminal_distance
         m = params.dimension
         if initial_estimate is None:
             q0 = np.zeros(m)
@@ -99,13 +119,12 @@ class DockingNavigator:
     def reset(self) -> None:
         """Back to the state before :meth:`start` (initial estimate, no readings)."""
         self.estimator.reset(self._initial_estimate.copy())
-        m = self.params.dimension
         self._k = 0
         self._last_distance: float | None = None
         self._paired = False  # True while the last accepted range can be paired with the next
-        self._accumulated = np.zeros(m)
+        self._accumulated = self._zeros
         self._steps_since = 0
-        self._command = np.zeros(m)
+        self._command = self._zeros
         self._status = NavigatorStatus.WAITING
         self._consecutive = 0
         self.rejections = 0
@@ -114,7 +133,7 @@ class DockingNavigator:
 
     @property
     def estimate(self) -> NDArray[np.float64]:
-        """q_hat_k: UAV position minus landmark position, as currently estimated [m]."""
+        """q_hat_k: UAV position minus landmark position, as currently estimated [m] (a copy)."""
         return self.estimator.estimate + self._accumulated
 
     @property
@@ -153,10 +172,10 @@ class DockingNavigator:
             raise MeasurementError("start() was already called; call reset() first to start again")
         self._started = True
         d = self._scalar(distance)
-        if self._valid_distance(d):
+        if 0.0 <= d <= self.max_distance:
             self._accept_first(d)
         else:
-            self._reject("invalid distance %r" % d)
+            self._reject(f"invalid distance {d!r}")
         return self._next_command()
 
     def step(self, distance: float, displacement: ArrayLike) -> NDArray[np.float64]:
@@ -182,7 +201,7 @@ class DockingNavigator:
         if self._status is NavigatorStatus.DOCKED:
             # Algorithm 1 has left its loop: hover, whatever arrives.
             return self._next_command()
-        if not np.all(np.isfinite(phi)):
+        if not _finite(phi):
             # The move is unknown: dead-reckon with what was commanded and break the pair.
             self._accumulated = self._accumulated + self.params.period * self._command
             self._paired = False
@@ -190,15 +209,22 @@ class DockingNavigator:
             return self._next_command()
         self._accumulated = self._accumulated + phi
         self._steps_since += 1
-        if not self._valid_distance(d):
-            self._reject("invalid distance %r" % d)
+        if not 0.0 <= d <= self.max_distance:  # False for nan and inf too
+            self._reject(f"invalid distance {d!r}")
             return self._next_command()
-        if not self._paired or self._last_distance is None:
+        if not self._paired:
             self._accept_first(d)
             return self._next_command()
-        result = self.estimator.update(d, self._last_distance, self._accumulated, self._steps_since)
+        estimator = self.estimator
+        before = estimator.estimate.copy()
+        result = estimator.update(d, self._last_distance, self._accumulated, self._steps_since)  # type: ignore[arg-type]
         if not result.accepted:
             self._reject(result.reason or "rejected by the estimator")
+            return self._next_command()
+        if not _finite(estimator.estimate):
+            # Overflow from an absurd but finite pair of readings: undo it, as a rejection.
+            estimator.reset(before)
+            self._reject("update overflowed")
             return self._next_command()
         self._accept(d, result.innovation)
         return self._next_command()
@@ -213,13 +239,13 @@ class DockingNavigator:
     def _accept(self, d: float, innovation: float) -> None:
         self._last_distance = d
         self._paired = True
-        self._accumulated = np.zeros(self.params.dimension)
+        self._accumulated = self._zeros
         self._steps_since = 0
         self._consecutive = 0
         self.last = StepRecord(True, "", innovation)
         if self._status is NavigatorStatus.WAITING:
             self._status = NavigatorStatus.RUNNING
-        if self._status is NavigatorStatus.RUNNING and d < self.params.terminal_distance:
+        if self._status is NavigatorStatus.RUNNING and d < self._terminal_distance:
             self._status = NavigatorStatus.DOCKED
 
     def _reject(self, reason: str) -> None:
@@ -232,46 +258,49 @@ class DockingNavigator:
     def _next_command(self) -> NDArray[np.float64]:
         p = self.params
         if self._status is not NavigatorStatus.RUNNING or self._last_distance is None:
-            self._command = np.zeros(p.dimension)
-            return self._command.copy()
+            self._command = self._zeros
+            return self._zeros.copy()
+        estimate = self.estimator.estimate
+        if self._accumulated is not self._zeros:
+            estimate = estimate + self._accumulated
         u = control(
-            self.estimate,
+            estimate,
             self._last_distance,
-            p.excitation.signal(self._k),
+            self._samples[self._k % self._n_samples],
             p.control_gain,
             p.excitation_gain,
             excitation_limit=p.excitation_limit,
             docking_offset=p.docking_offset,
         )
         u_bar, _ = saturate(u, p.max_speed)
-        if not np.all(np.isfinite(u_bar)):
+        if not _finite(u_bar):
             # Cannot happen with finite state; kept as the last line of defence on a vehicle.
             self._status = NavigatorStatus.FAULT
-            u_bar = np.zeros(p.dimension)
+            u_bar = self._zeros
         self._command = u_bar
         return u_bar.copy()
 
     @staticmethod
-    def _valid_distance(d: float) -> bool:
-        return math.isfinite(d) and d >= 0.0
-
-    @staticmethod
     def _scalar(value: object) -> float:
+        if type(value) is float:
+            return value  # type: ignore[return-value]
         if isinstance(value, (bool, np.bool_)):
             raise MeasurementError(f"distance must be a real number, got {value!r}")
         if isinstance(value, (int, float, np.integer, np.floating)):
             return float(value)
-        if isinstance(value, np.ndarray) and value.shape == () and np.issubdtype(value.dtype, np.number):
+        if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "iuf":
             return float(value)
         raise MeasurementError(f"distance must be a real scalar [m], got {type(value).__name__} {value!r}")
 
     def _vector(self, value: ArrayLike, name: str) -> NDArray[np.float64]:
         m = self.params.dimension
+        if type(value) is np.ndarray and value.dtype.char == "d" and value.shape == self._shape:
+            return value  # the fast path: never modified in place, only read
         try:
             arr = np.asarray(value)
         except (TypeError, ValueError):
             raise MeasurementError(f"{name} must be an array of shape ({m},), got {value!r}") from None
-        if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number)) or np.issubdtype(arr.dtype, np.complexfloating):
+        if arr.dtype.kind not in "iuf":
             raise MeasurementError(f"{name} must hold real numbers, got dtype {arr.dtype}")
         if arr.shape != (m,):
             raise MeasurementError(f"{name} must have shape ({m},) [m], got shape {arr.shape}")

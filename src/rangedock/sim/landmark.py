@@ -158,7 +158,10 @@ def landmark_from_dict(table: dict[str, Any]) -> Landmark:
     """Build a landmark from a scenario table (``kind`` = "static" or "orbiting")."""
     table = dict(table)
     kind = table.pop("kind", "static")
-    expected = {"static": ({"position"}, set()), "orbiting": ({"initial", "amplitude", "angular_rate"}, {"phase", "velocity"})}
+    expected = {
+        "static": ({"position"}, set()),
+        "orbiting": ({"initial", "amplitude", "angular_rate"}, {"phase", "velocity"}),
+    }
     if kind not in expected:
         raise ScenarioError(f"unknown landmark kind {kind!r}; expected 'static' or 'orbiting'")
     required, optional = expected[kind]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..estimator import Estimator, lyapunov
+from ..estimator import Estimator, lyapunov_series
 from ..navigator import DockingNavigator, NavigatorStatus
 from ..planar import planar_distance
 from .scenario import Scenario
@@ -102,9 +102,9 @@ def simulate(
 
     sl = slice(0, last + 1)
     err = q_hat[sl] - q[sl]
-    V = np.array([lyapunov(e, gain) for e in err])
+    V = lyapunov_series(err, gain)
     return Trajectory(
-        t=np.arange(last + 1) * T,
+        t=np.arange(last + 1, dtype=np.float64) * T,
         uav_position=uav[sl],
         landmark_position=landmark[sl],
         relative_position=q[sl],
