@@ -9,6 +9,7 @@ from .controller import control, excitation_scale, saturate
 from .errors import MeasurementError, ParameterError, ParameterWarning, ScenarioError
 from .estimator import Estimator, EstimatorUpdate, PaperEstimator, estimator_update, lyapunov
 from .navigator import DockingNavigator, NavigatorStatus
+from .onboard import PlanarDockingLoop
 from .params import ConditionReport, DockingParams, check_conditions
 from .planar import planar_displacement, planar_distance
 from .sim import Scenario, Trajectory, list_scenarios, load_scenario, simulate
@@ -24,6 +25,7 @@ __all__ = [
     "MeasurementError",
     "NavigatorStatus",
     "PaperEstimator",
+    "PlanarDockingLoop",
     "ParameterError",
     "ParameterWarning",
     "Scenario",
