@@ -67,6 +67,10 @@ class DockingNavigator:
     commanded displacement T u_bar instead and the next accepted distance starts a new pair
     (no update with an unknown regressor).
 
+    *No new range.* ``distance=None`` means the range sensor has not produced a reading this
+    period (it is slower than the control loop): the displacement is accumulated as for a
+    rejected distance, but nothing is counted as a rejection and the FAULT counter is left alone.
+
     *Wrong shapes and types* are programming errors and raise :class:`MeasurementError`.
     """
 
@@ -147,11 +151,17 @@ class DockingNavigator:
             self._status = NavigatorStatus.RUNNING if self._last_distance is not None else NavigatorStatus.WAITING
 
     # -- the loop of Algorithm 1 ------------------------------------------------------------
-    def start(self, distance: float) -> NDArray[np.float64]:
-        """Initialization of Algorithm 1 with the first distance d_0; returns u_bar_0 [m/s]."""
+    def start(self, distance: float | None) -> NDArray[np.float64]:
+        """Initialization of Algorithm 1 with the first distance d_0; returns u_bar_0 [m/s].
+
+        ``None`` (no reading yet) leaves the navigator WAITING without counting a rejection.
+        """
         if self._started:
             raise MeasurementError("start() was already called; call reset() first to start again")
         self._started = True
+        if distance is None:
+            self.last = StepRecord(True, "no new range", math.nan)
+            return self._next_command()
         d = self._scalar(distance)
         if self._valid_distance(d):
             self._accept_first(d)
@@ -159,13 +169,13 @@ class DockingNavigator:
             self._reject("invalid distance %r" % d)
         return self._next_command()
 
-    def step(self, distance: float, displacement: ArrayLike) -> NDArray[np.float64]:
+    def step(self, distance: float | None, displacement: ArrayLike) -> NDArray[np.float64]:
         """One pass of the while-loop of Algorithm 1.
 
         Parameters
         ----------
-        distance : float
-            d_k, measured after the move [m].
+        distance : float or None
+            d_k, measured after the move [m]; None when no new range arrived this period.
         displacement : array_like, shape (m,)
             phi_{k-1}, the odometry of the move just made [m].
 
@@ -176,7 +186,7 @@ class DockingNavigator:
         """
         if not self._started:
             raise MeasurementError("call start(distance) before step()")
-        d = self._scalar(distance)
+        d = None if distance is None else self._scalar(distance)
         phi = self._vector(displacement, "displacement")
         self._k += 1
         if self._status is NavigatorStatus.DOCKED:
@@ -190,6 +200,9 @@ class DockingNavigator:
             return self._next_command()
         self._accumulated = self._accumulated + phi
         self._steps_since += 1
+        if d is None:
+            self.last = StepRecord(True, "no new range", math.nan)
+            return self._next_command()
         if not self._valid_distance(d):
             self._reject("invalid distance %r" % d)
             return self._next_command()

@@ -2,14 +2,42 @@
 
 from .landmark import CallableLandmark, Landmark, OrbitingLandmark, StaticLandmark
 from .scenario import Scenario, list_scenarios, load_scenario, scenario_from_dict
-from .sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
+from .sensors import (
+    BurstDropout,
+    GaussianOdometryNoise,
+    GaussianRangeNoise,
+    GrossOutliers,
+    NLOSOutliers,
+    OdometryBiasDrift,
+    OdometryDropout,
+    OdometryScale,
+    RangeBias,
+    RangeDropout,
+    RangeQuantisation,
+    RangeRate,
+    RangeScale,
+    SensorChain,
+    drifting_odometry,
+    realistic_uwb,
+)
 from .simulate import simulate
 from .trajectory import Metrics, Trajectory
 
 __all__ = [
+    "BurstDropout",
     "CallableLandmark",
     "GaussianOdometryNoise",
     "GaussianRangeNoise",
+    "GrossOutliers",
+    "NLOSOutliers",
+    "OdometryBiasDrift",
+    "OdometryDropout",
+    "OdometryScale",
+    "RangeBias",
+    "RangeDropout",
+    "RangeQuantisation",
+    "RangeRate",
+    "RangeScale",
     "Landmark",
     "Metrics",
     "OrbitingLandmark",
@@ -17,8 +45,10 @@ __all__ = [
     "SensorChain",
     "StaticLandmark",
     "Trajectory",
+    "drifting_odometry",
     "list_scenarios",
     "load_scenario",
+    "realistic_uwb",
     "scenario_from_dict",
     "simulate",
 ]

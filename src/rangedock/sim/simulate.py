@@ -64,21 +64,23 @@ def simulate(
     status = np.empty(n + 1, dtype=np.int64)
     accepted = np.empty(n + 1, dtype=bool)
 
-    def read_range(k: int) -> float:
+    def read_range(k: int) -> float | None:
+        # None: the range sensor has no new reading this period (stored as nan in d_meas).
         rel = uav[k] - landmark[k]
         true_range = float(np.sqrt(rel @ rel))
         r = scenario.range_sensor.measure_range(true_range, k, k * T, rng)
         if planar:
             d_true[k] = float(np.hypot(rel[0], rel[1]))
             q[k] = rel[:2]
-            return planar_distance(r, rel[2])
+            return None if r is None else planar_distance(r, rel[2])
         d_true[k] = true_range
         q[k] = rel
         return r
 
     uav[0] = scenario.uav_start
-    d_meas[0] = read_range(0)
-    cmd[0] = nav.start(d_meas[0])
+    r0 = read_range(0)
+    d_meas[0] = np.nan if r0 is None else r0
+    cmd[0] = nav.start(r0)
     q_hat[0] = nav.estimate
     status[0] = STATUS_CODES[nav.status]
     accepted[0] = nav.last.accepted
@@ -90,9 +92,10 @@ def simulate(
             uav[k, :2] += move
         else:
             uav[k] = uav[k - 1] + move
-        d_meas[k] = read_range(k)
+        r = read_range(k)
+        d_meas[k] = np.nan if r is None else r
         phi_meas[k] = scenario.odometry_sensor.measure_odometry(move, k, k * T, rng)
-        cmd[k] = nav.step(d_meas[k], phi_meas[k])
+        cmd[k] = nav.step(r, phi_meas[k])
         q_hat[k] = nav.estimate
         status[k] = STATUS_CODES[nav.status]
         accepted[k] = nav.last.accepted
