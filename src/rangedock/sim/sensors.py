@@ -72,16 +72,16 @@ UWB_DEFAULTS: dict[str, float] = {
     # RCV and LIAS ranges are all multiples of 1 cm (LIAS meta: "1 cm resolution")
     "step": 0.01,
     # RCV 1-6 pooled: fraction of ranges <= 0 or more than 10 m off (0.02-0.8 % per sequence)
-    "gross_probability": 0.005,
+    "gross_probability": 0.004,
     # RCV 1-6 pooled: share of those gross outliers that read short (mostly negative values)
-    "gross_negative_fraction": 0.9,
+    "gross_negative_fraction": 0.86,
     "gross_min_error": 10.0,
     # largest |range - truth| in RCV 1-6: 267 m (sequence 2)
     "gross_max_error": 270.0,
-    # RCV 1-6 per anchor: fraction of sample intervals longer than twice the median (3.2-4.9 %)
+    # RCV 1-6 per anchor: fraction of sample intervals longer than twice the median (3.2-4.9 %, median 3.7 %)
     "dropout_probability": 0.04,
-    # RCV 1-6 per anchor: gaps longer than 1 s per second of recording (0.002-0.024 /s)
-    "burst_rate": 0.01,
+    # RCV 1-6 per anchor: gaps longer than 1 s per second of recording (median; 0.002-0.025 /s)
+    "burst_rate": 0.007,
     # the issue's stress case (2 s dropouts); RCV's longest gaps are 2-27 s
     "burst_duration": 2.0,
     # RCV per-anchor median sample interval 0.165 s
@@ -304,9 +304,9 @@ class GrossOutliers(RangeModel):
     [``min_error``, ``max_error``] [m], short (often negative) with probability
     ``negative_fraction``, long otherwise.
 
-    Defaults from RCV 1-6 (``benchmarks/uwb_sensor_stats.py``): 0.5 % of ranges are <= 0 or more
-    than 10 m off (0.02-0.8 % per sequence; 35 of 3365 flagged on sequence 1's meta), about 90 %
-    of them short (values such as -14 m, -147 m), the largest 267 m off.
+    Defaults from RCV 1-6 (``benchmarks/uwb_sensor_stats.py``): 0.40 % of ranges (86 of 21397)
+    are <= 0 or more than 10 m off (0.02-0.8 % per sequence), 86 % of them short (values such as
+    -14 m, -147 m), the largest 267 m off.
     """
 
     probability: float = UWB_DEFAULTS["gross_probability"]
@@ -336,8 +336,8 @@ class GrossOutliers(RangeModel):
 class RangeDropout(RangeModel):
     """Independent dropouts: each reading is lost (nan) with probability ``probability``.
 
-    Default 0.04: on RCV 1-6, 3.2-4.9 % of each anchor's sample intervals are longer than twice
-    the median interval, i.e. about one expected reading in 25 is missing.
+    Default 0.04: on RCV 1-6, 3.2-4.9 % (median 3.7 %) of each anchor's sample intervals are
+    longer than twice the median interval, i.e. about one expected reading in 25 is missing.
     """
 
     probability: float = UWB_DEFAULTS["dropout_probability"]
@@ -357,7 +357,8 @@ class BurstDropout(RangeModel):
 
     The start probability at a reading is 1 - exp(-rate dt), dt the time since the previous
     reading this model saw (so the burst statistics do not depend on the control period).
-    Defaults: 0.01 bursts/s (RCV 1-6: 0.002-0.024 gaps longer than 1 s per anchor per second)
+    Defaults: 0.007 bursts/s (RCV 1-6: 0.002-0.025 gaps longer than 1 s per anchor per second,
+    median 0.007)
     and 2 s (the issue's stress case; RCV's longest gaps are 2-27 s).
     """
 
