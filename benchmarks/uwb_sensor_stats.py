@@ -69,7 +69,9 @@ def main() -> int:
     if not root.is_dir():
         print(json.dumps({"skipped": f"no data at {root}"}))
         return 0
-    cases = [(f"rcv_{i}", root / "rcv" / f"rcv_{i}_ranges.csv", root / "rcv" / f"rcv_{i}_meta.json") for i in range(1, 7)]
+    cases = [
+        (f"rcv_{i}", root / "rcv" / f"rcv_{i}_ranges.csv", root / "rcv" / f"rcv_{i}_meta.json") for i in range(1, 7)
+    ]
     cases += [
         ("lias_fast_tag0", root / "lias" / "lias_fast_tag0_ranges.csv", root / "lias" / "lias_fast_meta.json"),
         ("librsf", root / "librsf" / "librsf_ranges.csv", root / "librsf" / "librsf_meta.json"),
@@ -94,7 +96,9 @@ def main() -> int:
             rcv_median_fraction_intervals_over_2x_median=float(
                 np.median([s["fraction_intervals_over_2x_median"] for s in rcv])
             ),
-            rcv_median_gaps_over_1s_per_anchor_per_s=float(np.median([s["gaps_over_1s_per_anchor_per_s"] for s in rcv])),
+            rcv_median_gaps_over_1s_per_anchor_per_s=float(
+                np.median([s["gaps_over_1s_per_anchor_per_s"] for s in rcv])
+            ),
             rcv_median_interval_s=float(np.median([s["median_interval_s"] for s in rcv])),
         )
     out["pooled"] = pooled

@@ -1,0 +1,558 @@
+"""Monte Carlo: many seeded runs of one scenario, any one of which can be replayed alone.
+
+Run i of ``monte_carlo(scenario, runs, seed)`` draws everything random - its start (when
+``start_radius`` is given) and then its sensor noise - from one generator built on the i-th
+child of ``np.random.SeedSequence(seed)``. :func:`run_one` ``(scenario, seed, i)`` builds the
+same child without spawning the others, so it reproduces row i exactly, alone, in any order
+and in any process. :func:`monte_carlo` is a thin loop over :func:`run_one` (a batch engine
+can replace the loop and keep the rows).
+
+A run never raises: an exception inside it, a FAULT of the navigator, a run that does not
+dock, are recorded in its row as a :class:`RunStatus` with a message.
+"""
+
+from __future__ import annotations
+
+import csv
+import enum
+import json
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import ParameterError
+from ..sim.scenario import Scenario
+from ..sim.simulate import simulate
+
+__all__ = [
+    "RunStatus",
+    "RunResult",
+    "MonteCarloSummary",
+    "MonteCarloResult",
+    "monte_carlo",
+    "run_one",
+    "run_generator",
+    "random_start",
+    "wilson_interval",
+]
+
+#: Quantiles reported in the summary, in percent.
+QUANTILES: tuple[int, ...] = (5, 25, 50, 75, 95)
+
+
+class RunStatus(enum.Enum):
+    """How one run ended (values are readable sentences)."""
+
+    DOCKED = "Docked: the distance stayed below the docking radius until the end"
+    NOT_DOCKED = "Not docked: the distance did not settle below the docking radius within the duration"
+    FAULT = "Fault: the navigator ended in FAULT (too many consecutive rejected readings)"
+    ERROR = "Error: the run raised an exception (see its message)"
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One row of the per-run table.
+
+    Attributes
+    ----------
+    index : int
+        i, the run's position in the batch (and its SeedSequence child).
+    start : tuple of float, length w
+        p_0 of this run [m].
+    docked : bool
+    docking_time : float
+        First time after which the true distance stays below the docking radius [s]; nan if never.
+    time_ratio : float
+        docking_time / ((d_0 - r) / U), >= 1 [-]; nan if not docked.
+    final_distance : float
+        True distance at the end [m].
+    rms_error : float
+        RMS ||q_hat - q|| over the last ``window`` seconds [m].
+    rejections : int
+        Readings the navigator rejected.
+    status : str
+        The :class:`RunStatus` name.
+    message : str
+        Details (the exception for ERROR; empty otherwise).
+    max_command : float
+        Largest ||u_bar_k|| of the run [m/s] (<= U by (3)).
+    any_nan : bool
+        Whether a command or an estimate was ever NaN.
+    """
+
+    index: int
+    start: tuple[float, ...]
+    docked: bool
+    docking_time: float
+    time_ratio: float
+    final_distance: float
+    rms_error: float
+    rejections: int
+    status: str
+    message: str
+    max_command: float
+    any_nan: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def same_as(self, other: RunResult) -> bool:
+        """Equality of every field, with nan equal to nan (dataclass ``==`` says nan != nan)."""
+        a, b = self.to_dict(), other.to_dict()
+        return all(_same(a[k], b[k]) for k in a)
+
+
+def _same(x: Any, y: Any) -> bool:
+    if isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
+        return True
+    return bool(x == y)
+
+
+# -- one run --------------------------------------------------------------------------------
+def run_generator(seed: int, index: int) -> np.random.Generator:
+    """The generator of run ``index``: ``np.random.SeedSequence(seed).spawn(n)[index]`` for any
+    n > index, built without spawning the others."""
+    if isinstance(index, bool) or int(index) != index or index < 0:
+        raise ParameterError(f"run index must be an integer >= 0, got {index!r}")
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(int(index),)))
+
+
+def random_start(scenario: Scenario, radius: float, rng: np.random.Generator) -> NDArray[np.float64]:
+    """A start uniform in the disc (2D) or ball (3D) of ``radius`` [m] around the landmark's
+    initial position p*_0. In the planar case (a 3D world flown at constant height) the disc
+    is horizontal and the height is the scenario's.
+
+    Returns
+    -------
+    ndarray, shape (w,)  [m]
+    """
+    if not (math.isfinite(radius) and radius > 0):
+        raise ParameterError(f"start_radius must be a finite number > 0 m, got {radius!r}")
+    centre = scenario.landmark.positions(0, scenario.params.period)[0]
+    dim = 2 if scenario.planar else scenario.world_dimension
+    direction = rng.standard_normal(dim)
+    direction /= np.linalg.norm(direction)
+    offset = radius * rng.random() ** (1.0 / dim) * direction  # uniform in the ball: r ~ R u^(1/dim)
+    start = np.array(scenario.uav_start, dtype=float)
+    if scenario.planar:
+        start[:2] = centre[:2] + offset
+    else:
+        start = centre + offset
+    return start
+
+
+def _make_estimator(name: str | None, scenario: Scenario) -> Any:
+    if name is None:
+        return None
+    try:
+        from .. import estimators  # type: ignore[attr-defined]
+    except ImportError:
+        if name == "paper":
+            return None
+        raise ParameterError(
+            f"estimator {name!r} needs rangedock.estimators, which this installation lacks; "
+            "only the default (paper) estimator is available"
+        ) from None
+    return estimators.by_name(name, scenario.params)  # type: ignore[attr-defined]
+
+
+def _check_estimator(name: str | None, scenario: Scenario) -> None:
+    # A wrong name is a usage error: raise before the batch starts, not once per run.
+    _make_estimator(name, scenario)
+
+
+def run_one(
+    scenario: Scenario,
+    seed: int,
+    index: int,
+    *,
+    start_radius: float | None = None,
+    estimator: str | None = None,
+    window: float = 100.0,
+) -> RunResult:
+    """Run ``index`` of the Monte Carlo batch ``(scenario, seed)``, alone.
+
+    Draws the start (if ``start_radius``) and then all sensor noise from
+    :func:`run_generator` ``(seed, index)``; never raises for what happens inside the run.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    seed : int
+        The batch seed S.
+    index : int
+        i >= 0.
+    start_radius : float, optional
+        Random start uniform within this radius of the landmark [m]; None: the scenario's start.
+    estimator : str, optional
+        A name for ``rangedock.estimators.by_name``; None: the paper's estimator (6).
+    window : float
+        Length of the final window of the RMS estimation error [s].
+
+    Returns
+    -------
+    RunResult
+    """
+    rng = run_generator(seed, index)
+    start = np.array(scenario.uav_start, dtype=float)
+    try:
+        if start_radius is not None:
+            start = random_start(scenario, float(start_radius), rng)
+        world = scenario.replace(uav_start=start)
+        tr = simulate(world, rng=rng, estimator=_make_estimator(estimator, world))
+        m = tr.metrics(window=window)
+    except Exception as exc:  # noqa: BLE001 - recorded, never raised: a batch always finishes
+        return RunResult(
+            index=int(index),
+            start=tuple(float(v) for v in start),
+            docked=False,
+            docking_time=math.nan,
+            time_ratio=math.nan,
+            final_distance=math.nan,
+            rms_error=math.nan,
+            rejections=0,
+            status=RunStatus.ERROR.name,
+            message=f"{type(exc).__name__}: {exc}",
+            max_command=math.nan,
+            any_nan=False,
+        )
+    speed = np.linalg.norm(tr.command, axis=1)
+    any_nan = bool(np.isnan(tr.command).any() or np.isnan(tr.estimate).any())
+    if m.status == "FAULT":
+        status, message = RunStatus.FAULT, f"FAULT after {m.rejections} rejected readings"
+    elif m.docked:
+        status, message = RunStatus.DOCKED, ""
+    else:
+        status, message = RunStatus.NOT_DOCKED, f"final distance {m.final_distance:.3g} m"
+    return RunResult(
+        index=int(index),
+        start=tuple(float(v) for v in start),
+        docked=m.docked,
+        docking_time=m.docking_time,
+        time_ratio=m.time_ratio,
+        final_distance=m.final_distance,
+        rms_error=m.rms_error_window,
+        rejections=m.rejections,
+        status=status.name,
+        message=message,
+        max_command=float(np.nanmax(speed)) if not np.isnan(speed).all() else math.nan,
+        any_nan=any_nan,
+    )
+
+
+# -- statistics -----------------------------------------------------------------------------
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (Wilson 1927), two-sided.
+
+    Returns ``(nan, nan)`` for n = 0.
+    """
+    if n <= 0:
+        return (math.nan, math.nan)
+    from statistics import NormalDist
+
+    z = NormalDist().inv_cdf(0.5 + confidence / 2)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z / denom * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _quantiles(values: NDArray[np.float64]) -> dict[str, float]:
+    v = values[np.isfinite(values)]
+    if v.size == 0:
+        return {f"p{q}": math.nan for q in QUANTILES}
+    return {f"p{q}": float(np.percentile(v, q)) for q in QUANTILES}
+
+
+def _mean(values: NDArray[np.float64]) -> float:
+    v = values[np.isfinite(values)]
+    return float(np.mean(v)) if v.size else math.nan
+
+
+@dataclass(frozen=True)
+class MonteCarloSummary:
+    """Summary statistics of a batch. Quantiles are over the runs where the value is finite
+    (docking time and time ratio: the docked runs); keys ``p5`` ... ``p95``.
+
+    Attributes
+    ----------
+    runs, docked : int
+    success_rate : float
+        docked / runs [-].
+    success_interval : tuple of float
+        95 % Wilson interval of the success rate.
+    docking_time, time_ratio, final_distance, rms_error : dict of str to float
+        Quantiles [s], [-], [m], [m].
+    mean_docking_time, mean_time_ratio, mean_final_distance, mean_rms_error : float
+    statuses : dict of str to int
+        Runs per :class:`RunStatus` name.
+    runs_with_nan : int
+    max_command : float
+        Largest command norm over all runs [m/s].
+    """
+
+    runs: int
+    docked: int
+    success_rate: float
+    success_interval: tuple[float, float]
+    docking_time: dict[str, float]
+    time_ratio: dict[str, float]
+    final_distance: dict[str, float]
+    rms_error: dict[str, float]
+    mean_docking_time: float
+    mean_time_ratio: float
+    mean_final_distance: float
+    mean_rms_error: float
+    statuses: dict[str, int]
+    runs_with_nan: int
+    max_command: float
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["success_interval"] = list(self.success_interval)
+        return d
+
+
+# -- the batch ------------------------------------------------------------------------------
+_COLUMNS = (
+    "index",
+    "docked",
+    "docking_time",
+    "time_ratio",
+    "final_distance",
+    "rms_error",
+    "rejections",
+    "status",
+    "max_command",
+    "any_nan",
+    "message",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class MonteCarloResult:
+    """A batch of runs: the per-run table (batch axis first) and its summary.
+
+    Attributes
+    ----------
+    rows : tuple of RunResult
+        Row i is run i.
+    scenario, seed, start_radius, estimator, window
+        What produced it (``scenario`` is the scenario's name).
+    """
+
+    rows: tuple[RunResult, ...]
+    scenario: str
+    seed: int
+    start_radius: float | None = None
+    estimator: str | None = None
+    window: float = 100.0
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    def row(self, index: int) -> RunResult:
+        return self.rows[index]
+
+    def column(self, name: str) -> NDArray[Any]:
+        """One column of the table, shape (runs,) (``start``: (runs, w))."""
+        return np.array([getattr(r, name) for r in self.rows])
+
+    @property
+    def summary(self) -> MonteCarloSummary:
+        n = len(self.rows)
+        docked = int(np.count_nonzero(self.column("docked"))) if n else 0
+        dock_t = self.column("docking_time").astype(float)
+        ratio = self.column("time_ratio").astype(float)
+        final = self.column("final_distance").astype(float)
+        rms = self.column("rms_error").astype(float)
+        cmd = self.column("max_command").astype(float)
+        statuses = {s.name: 0 for s in RunStatus}
+        for r in self.rows:
+            statuses[r.status] += 1
+        return MonteCarloSummary(
+            runs=n,
+            docked=docked,
+            success_rate=docked / n if n else math.nan,
+            success_interval=wilson_interval(docked, n),
+            docking_time=_quantiles(dock_t),
+            time_ratio=_quantiles(ratio),
+            final_distance=_quantiles(final),
+            rms_error=_quantiles(rms),
+            mean_docking_time=_mean(dock_t),
+            mean_time_ratio=_mean(ratio),
+            mean_final_distance=_mean(final),
+            mean_rms_error=_mean(rms),
+            statuses=statuses,
+            runs_with_nan=int(sum(r.any_nan for r in self.rows)),
+            max_command=float(np.nanmax(cmd)) if n and not np.isnan(cmd).all() else math.nan,
+        )
+
+    def to_dict(self, *, include_runs: bool = True) -> dict[str, Any]:
+        """Summary, provenance and (optionally) every row; nan becomes None (valid JSON)."""
+        out: dict[str, Any] = {
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "runs": len(self.rows),
+            "start_radius": self.start_radius,
+            "estimator": self.estimator,
+            "window": self.window,
+            "meta": self.meta,
+            "summary": self.summary.to_dict(),
+        }
+        if include_runs:
+            out["rows"] = [r.to_dict() for r in self.rows]
+        return _jsonable(out)
+
+    def write_json(self, path: str | Path, *, include_runs: bool = False) -> Path:
+        """Write :meth:`to_dict` as JSON (the summary only unless ``include_runs``)."""
+        path = Path(path)
+        path.write_text(json.dumps(self.to_dict(include_runs=include_runs), indent=2) + "\n", "utf-8")
+        return path
+
+    def table(self) -> dict[str, list[Any]]:
+        """The per-run table as named columns (start split into start_x, start_y[, start_z])."""
+        cols: dict[str, list[Any]] = {"index": [r.index for r in self.rows]}
+        w = len(self.rows[0].start) if self.rows else 0
+        for i in range(w):
+            cols[f"start_{'xyz'[i]}"] = [r.start[i] for r in self.rows]
+        for name in _COLUMNS[1:]:
+            cols[name] = [getattr(r, name) for r in self.rows]
+        return cols
+
+    def write_csv(self, path: str | Path) -> Path:
+        """Write the per-run table as CSV with a header; nan is written as ``nan``."""
+        path = Path(path)
+        cols = self.table()
+        names = list(cols)
+        with path.open("w", newline="", encoding="utf-8") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(names)
+            for i in range(len(self.rows)):
+                writer.writerow([_csv_cell(cols[n][i]) for n in names])
+        return path
+
+    def to_dataframe(self) -> Any:
+        """The per-run table as a pandas DataFrame (needs the ``data`` extra)."""
+        try:
+            import pandas as pd
+        except ImportError:  # pragma: no cover - depends on the environment
+            raise ImportError("MonteCarloResult.to_dataframe needs pandas: pip install 'rangedock[data]'") from None
+        return pd.DataFrame(self.table())
+
+    def save(self, directory: str | Path) -> dict[str, Path]:
+        """Write ``summary.json`` and ``runs.csv`` into ``directory`` (created if needed)."""
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        return {"summary": self.write_json(out / "summary.json"), "runs": self.write_csv(out / "runs.csv")}
+
+
+def _csv_cell(v: Any) -> Any:
+    if isinstance(v, bool):
+        return int(v)
+    if isinstance(v, float):
+        return repr(v)  # round-trips exactly; nan as 'nan'
+    return v
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def monte_carlo(
+    scenario: Scenario,
+    runs: int,
+    seed: int = 0,
+    *,
+    start_radius: float | None = None,
+    estimator: str | None = None,
+    window: float = 100.0,
+    progress: Callable[[int], Any] | None = None,
+    jobs: int = 1,
+    indices: Sequence[int] | None = None,
+) -> MonteCarloResult:
+    """Run ``runs`` seeded copies of ``scenario``; row i is :func:`run_one` ``(scenario, seed, i)``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    runs : int
+        Number of runs (>= 1).
+    seed : int
+        Batch seed S; run i uses the i-th child of ``np.random.SeedSequence(S)``.
+    start_radius : float, optional
+        Random starts uniform in the disc/ball of this radius around the landmark [m].
+    estimator : str, optional
+        Name for ``rangedock.estimators.by_name``; None: the paper's (6).
+    window : float
+        Final window of the RMS estimation error [s].
+    progress : callable, optional
+        Called with 1 after each finished run (e.g. ``Progress.update``).
+    jobs : int
+        Worker processes; the rows do not depend on it.
+    indices : sequence of int, optional
+        Run only these indices (default ``range(runs)``).
+
+    Returns
+    -------
+    MonteCarloResult
+    """
+    if isinstance(runs, bool) or int(runs) != runs or runs < 1:
+        raise ParameterError(f"runs must be an integer >= 1, got {runs!r}")
+    if isinstance(jobs, bool) or int(jobs) != jobs or jobs < 1:
+        raise ParameterError(f"jobs must be an integer >= 1, got {jobs!r}")
+    if not (math.isfinite(window) and window > 0):
+        raise ParameterError(f"window must be > 0 s, got {window!r}")
+    if start_radius is not None and not (math.isfinite(start_radius) and start_radius > 0):
+        raise ParameterError(f"start_radius must be a finite number > 0 m, got {start_radius!r}")
+    _check_estimator(estimator, scenario)
+    order = list(range(int(runs))) if indices is None else [int(i) for i in indices]
+    one = partial(run_one, scenario, seed, start_radius=start_radius, estimator=estimator, window=window)
+    rows: list[RunResult] = []
+    if jobs == 1 or len(order) == 1:
+        for i in order:
+            rows.append(one(i))
+            if progress is not None:
+                progress(1)
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+
+        chunk = max(1, len(order) // (4 * int(jobs)))
+        with ProcessPoolExecutor(max_workers=int(jobs)) as pool:
+            for row in pool.map(one, order, chunksize=chunk):
+                rows.append(row)
+                if progress is not None:
+                    progress(1)
+    return MonteCarloResult(
+        rows=tuple(rows),
+        scenario=scenario.name,
+        seed=int(seed),
+        start_radius=None if start_radius is None else float(start_radius),
+        estimator=estimator,
+        window=float(window),
+        meta={
+            "duration": scenario.duration,
+            "period": scenario.params.period,
+            "max_speed": scenario.params.max_speed,
+            "docking_radius": scenario.metrics_radius,
+        },
+    )

@@ -1,0 +1,187 @@
+"""Monte Carlo: replay of a single run, independence of the worker count, statuses, statistics."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+import rangedock as rd
+from rangedock.analysis.montecarlo import (
+    MonteCarloResult,
+    RunStatus,
+    monte_carlo,
+    random_start,
+    run_generator,
+    run_one,
+    wilson_interval,
+)
+from rangedock.sim.sensors import RangeDropout, RangeModel, SensorChain
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return rd.load_scenario("fig2d_realistic").replace(duration=40.0)
+
+
+@pytest.fixture(scope="module")
+def batch(scenario):
+    return monte_carlo(scenario, 8, 11, start_radius=40.0, window=10.0)
+
+
+def test_a_run_replayed_alone_equals_its_row(scenario, batch):
+    for i in reversed(range(len(batch))):  # alone, and in another order than the batch
+        alone = run_one(scenario, 11, i, start_radius=40.0, window=10.0)
+        assert alone.same_as(batch.row(i)), i
+        for name, value in alone.to_dict().items():  # every metric, nan equal to nan
+            np.testing.assert_array_equal(value, getattr(batch.row(i), name))
+    assert len({r.start for r in batch.rows}) == 8  # each run its own start...
+    assert len({r.rms_error for r in batch.rows}) == 8  # ...and its own noise
+    sub = monte_carlo(scenario, 8, 11, start_radius=40.0, window=10.0, indices=[5, 2])
+    assert sub.row(0).same_as(batch.row(5)) and sub.row(1).same_as(batch.row(2))
+
+
+def test_run_generator_is_the_spawned_child():
+    for i in (0, 3, 17):
+        child = np.random.SeedSequence(42).spawn(20)[i]
+        np.testing.assert_array_equal(np.random.default_rng(child).random(4), run_generator(42, i).random(4))
+    with pytest.raises(rd.ParameterError, match="run index must be an integer >= 0"):
+        run_generator(1, -1)
+
+
+def test_another_seed_gives_other_runs(scenario, batch):
+    other = monte_carlo(scenario, 3, 12, start_radius=40.0, window=10.0)
+    assert all(a.start != b.start for a, b in zip(other.rows, batch.rows, strict=False))
+
+
+def test_results_do_not_depend_on_the_number_of_jobs(scenario, batch):
+    parallel = monte_carlo(scenario, 8, 11, start_radius=40.0, window=10.0, jobs=2)
+    assert [r.index for r in parallel.rows] == list(range(8))
+    assert all(a.same_as(b) for a, b in zip(parallel.rows, batch.rows, strict=True))
+
+
+def test_random_start_is_uniform_in_the_disc_and_the_ball():
+    s2 = rd.load_scenario("fig2d")
+    rng = np.random.default_rng(0)
+    p = np.array([random_start(s2, 40.0, rng) for _ in range(4000)])
+    r = np.linalg.norm(p, axis=1)
+    assert r.max() <= 40.0
+    u = (r / 40.0) ** 2  # uniform on [0, 1] for a uniform disc
+    assert abs(u.mean() - 0.5) < 4 * math.sqrt(1 / 12 / 4000)
+    assert abs(np.mean(np.arctan2(p[:, 1], p[:, 0]) > 0) - 0.5) < 0.04
+    s3 = rd.load_scenario("journal_3d_noisy")
+    centre = s3.landmark.positions(0, 0.1)[0]
+    q = np.array([random_start(s3, 10.0, rng) for _ in range(4000)]) - centre
+    u3 = (np.linalg.norm(q, axis=1) / 10.0) ** 3  # uniform for a uniform ball
+    assert np.linalg.norm(q, axis=1).max() <= 10.0 and abs(u3.mean() - 0.5) < 4 * math.sqrt(1 / 12 / 4000)
+    sp = rd.load_scenario("section6_experiment")
+    if sp.planar:
+        ps = random_start(sp, 5.0, rng)
+        assert ps[2] == sp.uav_start[2]
+
+
+@dataclass
+class _ExplodingRange(RangeModel):
+    """Raises in about half of the runs (drawn from the run's own generator)."""
+
+    def reset(self) -> None:
+        self._armed = None
+
+    def apply(self, value, true_distance, k, t, rng):
+        if k == 3 and rng.random() < 0.5:
+            raise RuntimeError("sensor driver crashed")
+        return value
+
+
+def test_exceptions_and_faults_are_recorded_never_raised(scenario):
+    crashing = scenario.replace(range_sensor=SensorChain([_ExplodingRange()]), duration=5.0)
+    res = monte_carlo(crashing, 10, 0)
+    statuses = {r.status for r in res.rows}
+    errors = [r for r in res.rows if r.status == RunStatus.ERROR.name]
+    assert RunStatus.ERROR.name in statuses and len(errors) < 10
+    assert all(r.message == "RuntimeError: sensor driver crashed" and math.isnan(r.final_distance) for r in errors)
+    assert res.summary.statuses["ERROR"] == len(errors)
+    blind = scenario.replace(range_sensor=SensorChain([RangeDropout(1.0)]), duration=10.0)
+    res = monte_carlo(blind, 2, 0)
+    assert [r.status for r in res.rows] == ["FAULT", "FAULT"]
+    assert res.rows[0].rejections == 101 and "FAULT after 101" in res.rows[0].message
+    assert res.summary.success_rate == 0.0
+
+
+def test_wilson_interval_known_values():
+    lo, hi = wilson_interval(8, 10)
+    assert (round(lo, 4), round(hi, 4)) == (0.4902, 0.9433)
+    assert wilson_interval(0, 20)[0] == 0.0 and wilson_interval(20, 20)[1] == 1.0
+    lo, hi = wilson_interval(990, 1000)
+    assert 0.981 < lo < 0.982 and 0.994 < hi < 0.995
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+def test_summary_agrees_with_the_table():
+    res = monte_carlo(rd.load_scenario("fig2d_realistic"), 6, 3, start_radius=40.0)
+    s = res.summary
+    docked = res.column("docked")
+    assert s.runs == 6 and s.docked == docked.sum() and s.success_rate == docked.mean()
+    t = res.column("docking_time")[docked]
+    assert s.docking_time["p50"] == pytest.approx(np.median(t)) and s.mean_docking_time == pytest.approx(t.mean())
+    assert s.final_distance["p95"] == pytest.approx(np.percentile(res.column("final_distance"), 95))
+    assert sum(s.statuses.values()) == 6 and s.runs_with_nan == 0
+    assert s.max_command <= 0.75 * (1 + 1e-12)
+    assert s.success_interval[0] <= s.success_rate <= s.success_interval[1]
+
+
+def test_json_csv_and_dataframe(batch, tmp_path):
+    paths = batch.save(tmp_path / "out")
+    summary = json.loads(paths["summary"].read_text())  # strict JSON: nan written as null
+    assert summary["runs"] == 8 and summary["seed"] == 11 and "rows" not in summary
+    assert summary["summary"]["success_rate"] == batch.summary.success_rate
+    full = json.dumps(batch.to_dict(), allow_nan=False)
+    assert len(json.loads(full)["rows"]) == 8
+    import pandas as pd
+
+    df = pd.read_csv(paths["runs"])
+    assert list(df["index"]) == list(range(8)) and df.shape == (8, 13)
+    np.testing.assert_array_equal(df["rms_error"].to_numpy(), batch.column("rms_error"))
+    np.testing.assert_array_equal(df["start_x"].to_numpy(), batch.column("start")[:, 0])
+    assert batch.to_dataframe().shape == (8, 13)
+
+
+def test_plots_draw_every_run(batch):
+    from rangedock.plotting.montecarlo import cdfs, ecdf, histogram, histograms
+
+    fig = histograms(batch)
+    assert len(fig.axes) == 3
+    fig = ecdf(batch, "final_distance")
+    assert fig.axes[0].lines[0].get_ydata()[-1] == pytest.approx(1.0)
+    fig = histogram(batch, "final_distance")
+    assert sum(p.get_height() for p in fig.axes[0].patches) == 8
+    assert len(cdfs(batch).axes) == 3
+    with pytest.raises(ValueError, match="unknown quantity 'speed'"):
+        histogram(batch, "speed")
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"runs": 0}, r"runs must be an integer >= 1, got 0"),
+        ({"runs": 2, "jobs": 0}, r"jobs must be an integer >= 1"),
+        ({"runs": 2, "start_radius": -1.0}, r"start_radius must be a finite number > 0 m"),
+        ({"runs": 2, "window": 0.0}, r"window must be > 0 s"),
+    ],
+)
+def test_bad_arguments_raise(scenario, kwargs, match):
+    with pytest.raises(rd.ParameterError, match=match):
+        monte_carlo(scenario, **kwargs)
+
+
+def test_unknown_estimator_raises_before_the_batch(scenario):
+    with pytest.raises(ValueError, match="no-such"):
+        monte_carlo(scenario, 2, estimator="no-such")
+
+
+def test_result_is_a_typed_table(batch):
+    assert isinstance(batch, MonteCarloResult) and len(batch) == 8
+    assert batch.column("start").shape == (8, 2)

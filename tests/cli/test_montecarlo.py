@@ -1,0 +1,89 @@
+"""``rangedock montecarlo`` in-process: files written, summary printed, jobs-independent output."""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+
+import pandas as pd
+import pytest
+
+from rangedock.cli import main
+
+
+@pytest.fixture
+def short_scenario(tmp_path):
+    text = resources.files("rangedock.scenarios").joinpath("fig2d_realistic.toml").read_text("utf-8")
+    path = tmp_path / "short.toml"
+    path.write_text(text.replace("duration = 150.0", "duration = 30.0"), "utf-8")
+    return path
+
+
+def test_montecarlo_writes_summary_runs_and_plots(short_scenario, tmp_path, capsys):
+    out = tmp_path / "mc"
+    code = main(
+        [
+            "montecarlo",
+            str(short_scenario),
+            "--runs",
+            "4",
+            "--seed",
+            "5",
+            "--start-radius",
+            "20",
+            "--window",
+            "10",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
+    printed = capsys.readouterr()
+    assert code == 0
+    assert "docked" in printed.out and "runs 4" in printed.out and "95% Wilson" in printed.out
+    assert printed.err == ""  # no progress bar when asked not to
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["runs"] == 4 and summary["seed"] == 5 and summary["start_radius"] == 20.0
+    runs = pd.read_csv(out / "runs.csv")
+    assert len(runs) == 4 and set(runs["status"]) <= {"DOCKED", "NOT_DOCKED", "FAULT", "ERROR"}
+    assert (out / "histograms.png").stat().st_size > 1000 and (out / "cdf.png").stat().st_size > 1000
+
+
+def test_results_do_not_depend_on_jobs(short_scenario, tmp_path):
+    for j in (1, 2):
+        assert (
+            main(
+                [
+                    "montecarlo",
+                    str(short_scenario),
+                    "-n",
+                    "4",
+                    "-s",
+                    "9",
+                    "--start-radius",
+                    "30",
+                    "--jobs",
+                    str(j),
+                    "--out",
+                    str(tmp_path / f"j{j}"),
+                    "--no-plots",
+                    "--no-progress",
+                ]
+            )
+            == 0
+        )
+    assert (tmp_path / "j1" / "runs.csv").read_text() == (tmp_path / "j2" / "runs.csv").read_text()
+    assert not (tmp_path / "j1" / "histograms.png").exists()
+
+
+def test_progress_bar_goes_to_stderr(short_scenario, capsys):
+    assert main(["montecarlo", str(short_scenario), "-n", "2", "--progress"]) == 0
+    err = capsys.readouterr().err
+    assert "2/2 runs" in err
+
+
+def test_bad_input_exits_2(capsys):
+    assert main(["montecarlo", "no_such_scenario", "-n", "2"]) == 2
+    assert "no scenario 'no_such_scenario'" in capsys.readouterr().err
+    assert main(["montecarlo", "fig2d", "-n", "0"]) == 2
+    assert "runs must be an integer >= 1" in capsys.readouterr().err
