@@ -11,13 +11,14 @@ from rangedock import control, excitation_scale, saturate
 def test_saturate_is_projection_3(u, U):
     u_bar, s = saturate(u, U)
     norm = np.linalg.norm(u)
-    assert np.linalg.norm(u_bar) <= U * (1 + 1e-12)
+    assert np.linalg.norm(u_bar) <= U  # exactly, not within a tolerance
+    assert np.sqrt(u_bar @ u_bar) <= U
     assert 0 < s <= 1
     if norm <= U:
         np.testing.assert_array_equal(u_bar, u)
         assert s == 1.0
     else:
-        assert s == pytest.approx(U / norm)
+        assert s == pytest.approx(U / norm, rel=1e-14)
         np.testing.assert_allclose(u_bar, u * U / norm)
 
 

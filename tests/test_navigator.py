@@ -43,7 +43,7 @@ def test_closed_loop_invariants_2d_and_3d(data):
     q_hat0 = data.draw(vectors(m, 50.0))
     nav, q, q_hat, u, phi = fly(params, q0, 300, q_hat0)
     U, G = params.max_speed, params.gain_matrix
-    assert np.all(np.linalg.norm(u, axis=1) <= U * (1 + 1e-12))
+    assert np.all(np.linalg.norm(u, axis=1) <= U)
     err = q_hat - q
     V = np.array([lyapunov(e, params.estimator_gain) for e in err])
     assert np.all(np.diff(V) <= 1e-9 * max(1.0, V[0]))
@@ -105,7 +105,7 @@ def test_bad_distances_are_rejected_and_counted(bad):
 
     nav, q, q_hat, u, phi = fly(FIG2D, [-25.0, -32.0], 1500, reading=reading)
     assert nav.rejections == len(rejected)
-    assert np.all(np.isfinite(u)) and np.all(np.linalg.norm(u, axis=1) <= 0.75 * (1 + 1e-12))
+    assert np.all(np.isfinite(u)) and np.all(np.linalg.norm(u, axis=1) <= 0.75)
     assert np.linalg.norm(q[-1]) < 0.5  # still docks: the displacement was not lost
     # while rejected, the estimate moves by the displacement (dead reckoning)
     for k in range(41, 60):
@@ -214,7 +214,7 @@ def test_commands_stay_bounded_under_random_garbage():
         return d, phi
 
     nav, q, q_hat, u, _ = fly(FIG2D, [30.0, -10.0], 3000, reading=reading)
-    assert np.all(np.isfinite(u)) and np.all(np.linalg.norm(u, axis=1) <= 0.75 * (1 + 1e-12))
+    assert np.all(np.isfinite(u)) and np.all(np.linalg.norm(u, axis=1) <= 0.75)
     assert nav.rejections > 0 and not np.isnan(nav.estimate).any()
 
 

@@ -9,6 +9,8 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = ["saturate", "excitation_scale", "control"]
 
+_INSIDE = 1.0 - 1e-15
+
 
 def saturate(command: ArrayLike, max_speed: float) -> tuple[NDArray[np.float64], float]:
     """Projection (3) onto the closed Euclidean ball of radius U.
@@ -40,7 +42,9 @@ def saturate(command: ArrayLike, max_speed: float) -> tuple[NDArray[np.float64],
         norm = top * math.sqrt(float((u / top) @ (u / top)))
     else:
         norm = math.sqrt(sq)
-    s = max_speed / norm
+    # A hair inside the ball (1e-15 relative, a few ulp) so that no rounding in computing the
+    # norm of the result, here or in a user's check, ever reports a speed above U.
+    s = max_speed / norm * _INSIDE
     return s * u, s
 
 

@@ -129,7 +129,7 @@ def test_summary_agrees_with_the_table():
     assert s.docking_time["p50"] == pytest.approx(np.median(t)) and s.mean_docking_time == pytest.approx(t.mean())
     assert s.final_distance["p95"] == pytest.approx(np.percentile(res.column("final_distance"), 95))
     assert sum(s.statuses.values()) == 6 and s.runs_with_nan == 0
-    assert s.max_command <= 0.75 * (1 + 1e-12)
+    assert s.max_command <= 0.75
     assert s.success_interval[0] <= s.success_rate <= s.success_interval[1]
 
 

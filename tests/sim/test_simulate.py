@@ -43,7 +43,7 @@ def test_the_four_static_cases_dock(name):
     tr = rd.simulate(load(name))
     m = tr.metrics()
     assert m.docked and tr.distance[-1] < 1.0
-    assert np.all(np.linalg.norm(tr.command, axis=1) <= 0.75 * (1 + 1e-12))
+    assert np.all(np.linalg.norm(tr.command, axis=1) <= 0.75)
     assert np.all(np.diff(tr.lyapunov) <= 1e-9 * tr.lyapunov[0])  # (12), ideal sensors
 
 
