@@ -7,4 +7,26 @@ package are split by the result they draw.
 
 from __future__ import annotations
 
-__all__: list[str] = []
+from .trajectory import (
+    STATE_COLORS,
+    plot_distance,
+    plot_lyapunov,
+    plot_offset_error,
+    plot_overview,
+    plot_path,
+    plot_path_3d,
+    plot_states,
+    plot_states_comparison,
+)
+
+__all__: list[str] = [
+    "STATE_COLORS",
+    "plot_distance",
+    "plot_lyapunov",
+    "plot_offset_error",
+    "plot_overview",
+    "plot_path",
+    "plot_path_3d",
+    "plot_states",
+    "plot_states_comparison",
+]
