@@ -1,0 +1,42 @@
+"""``rangedock demo``: the paper's best case (Fig. 2d) in one command."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..sim.simulate import simulate
+from ._common import load_with_note, metrics_rows, print_table
+
+DEMO_SCENARIO = "fig2d"
+DEMO_FILE = "rangedock-demo-fig2d.png"
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser(
+        "demo",
+        help="simulate the paper's Fig. 2d, print a summary and save a figure",
+        description="Simulate the paper's best case (IROS 2018 Fig. 2d: alpha = 10, beta = 5, C = 4, "
+        "start 40.6 m from a landmark at an unknown position), print a summary table, and save a "
+        f"PNG of the relative position, estimate and error per axis, the path and the distance ({DEMO_FILE}). "
+        "Needs matplotlib (pip install 'rangedock[plot]').",
+    )
+    p.add_argument("--out", metavar="DIR", default=".", help="folder for the PNG (created if missing; default: .)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..plotting import plot_overview
+    from ..plotting._mpl import pyplot
+
+    scenario = load_with_note(DEMO_SCENARIO)
+    traj = simulate(scenario)
+    print_table(metrics_rows(traj.metrics()), f"{scenario.name} ({scenario.reference}): {scenario.description}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / DEMO_FILE
+    fig = plot_overview(traj)
+    fig.savefig(path, dpi=90)
+    pyplot().close(fig)
+    print(f"figure written to {path.resolve()}")
+    return 0
