@@ -330,6 +330,7 @@ def run_scenario(name: str) -> tuple[ScenarioRun, Trajectory, Scenario]:
     tail = traj.t >= traj.t[-1] - TAIL
     extra["max_distance_tail_m"] = float(np.max(traj.distance[tail]))
     extra["time_below_3m_s"] = settle_time(traj.t, traj.distance, 3.0)
+    extra["negative_distance_readings"] = int(np.count_nonzero(traj.measured_distance < 0.0))
     if p.docking_offset is not None:
         bound = relative_docking_bound(p.period, p.control_gain, p.excitation_gain)
         off_err = np.linalg.norm(traj.relative_position - p.docking_offset, axis=1)
@@ -439,7 +440,7 @@ def evaluate_claims(runs: Mapping[str, ScenarioRun]) -> tuple[Claim, ...]:
 
     add(FIG2, "static_cases_dock", "IROS 2018 Sec. V-1, Fig. 2a-d",
         "The docking problem is solved in all 4 static cases",
-        "each run's distance falls below 1 m and stays there to the end (150 s)", static_dock)
+        "each run's distance falls below 1 m and stays there to the end of the run", static_dock)
 
     add(("fig2a", "fig2b"), "alpha_localizes_faster", "IROS 2018 Sec. V-1, Fig. 2a vs 2b",
         "A larger estimator gain alpha leads to faster localization",
@@ -567,13 +568,14 @@ def evaluate_claims(runs: Mapping[str, ScenarioRun]) -> tuple[Claim, ...]:
               "rejected readings": r.metrics.rejections}
         note = ""
         if r.metrics.rejections:
-            note = (f"{r.metrics.rejections} readings were rejected by the navigator (negative noisy "
-                    "distances near the landmark).")
+            neg = int(r.extra["negative_distance_readings"])
+            note = (f"{r.metrics.rejections} readings were rejected by the navigator, {neg} of them "
+                    "negative distances (distance noise on a true distance close to 0).")
         return ev, math.isfinite(t3), note
 
     add(("journal_3d_noisy",), "journal_noisy_within_3m", "TCST 2020, 3D noisy moving-landmark case",
         "With noisy sensors and a moving landmark, d_k stays below 3 m after some time",
-        "the time after which d stays below 3 m to the end of the run (550 s) exists", noisy3d)
+        "the time after which d stays below 3 m to the end of the run exists", noisy3d)
 
     for name in ("journal_relative", "journal_relative_c10"):
         def rel(name: str = name) -> tuple[dict[str, Any], bool, str]:
