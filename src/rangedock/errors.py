@@ -6,7 +6,7 @@ code that already catches ``ValueError`` keeps working.
 
 from __future__ import annotations
 
-__all__ = ["ParameterError", "MeasurementError", "ParameterWarning", "ScenarioError"]
+__all__ = ["ParameterError", "MeasurementError", "ParameterWarning", "ScenarioError", "LogError"]
 
 
 class ParameterError(ValueError):
@@ -27,6 +27,12 @@ class MeasurementError(ValueError):
 
 class ScenarioError(ValueError):
     """A scenario file or table that cannot be turned into a scenario."""
+
+
+class LogError(ValueError):
+    """A recorded log that cannot be read or replayed: a missing column, time running backwards,
+    an empty file, an anchor the log does not hold. The message names the file, the row or
+    column, and what the log should contain (see docs/log-format.md)."""
 
 
 class ParameterWarning(UserWarning):
