@@ -155,50 +155,118 @@ def fit_landmark(
             f"a batch fit of {unknowns} unknowns needs at least {unknowns + 1} valid ranges, got {int(valid.sum())}"
         )
     pv, rv = p[valid], r[valid]
-    x = _linear_start(pv, rv) if initial_landmark is None else np.asarray(initial_landmark, dtype=float).copy()
-    b = 0.0
-    if estimate_bias:
-        b = float(np.median(rv - np.linalg.norm(pv - x, axis=1)))
-    w = np.ones(pv.shape[0])
+    if initial_landmark is not None:
+        starts = [np.asarray(initial_landmark, dtype=float).reshape(m)]
+    else:
+        starts = _starts(pv, rv)
+    best: _Solution | None = None
+    for x0 in starts:
+        sol = _gauss_newton(pv, rv, x0, estimate_bias, huber, outlier_threshold, scale_floor, max_iterations, tolerance)
+        if best is None or sol.median_abs < best.median_abs:
+            best = sol
+    assert best is not None
+    weights = np.zeros(n)
+    weights[valid] = best.weights
+    residuals = np.full(n, math.nan)
+    residuals[valid] = best.residuals
+    return BatchFit(
+        landmark=best.landmark, bias=best.bias, scale=best.scale, weights=weights, residuals=residuals,
+        iterations=best.iterations, converged=best.converged,
+    )
+
+
+@dataclass(frozen=True)
+class _Solution:
+    landmark: NDArray[np.float64]
+    bias: float
+    scale: float
+    weights: NDArray[np.float64]
+    residuals: NDArray[np.float64]
+    iterations: int
+    converged: bool
+    median_abs: float
+
+
+def _starts(p: NDArray[np.float64], r: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+    """The robust linear start and, for a nearly flat trajectory, its mirror image.
+
+    Ranges from a trajectory confined to a plane cannot tell a landmark from its reflection in
+    that plane, and the linear start's out-of-plane coordinate is then ill-determined; both
+    sides of the plane (and the plane itself) are tried and the best fit kept.
+    """
+    x = _linear_start(p, r)
+    out = [x]
+    if p.shape[1] >= 3:
+        centre = p.mean(axis=0)
+        _, sv, vt = np.linalg.svd(p - centre, full_matrices=False)
+        normal = vt[-1]
+        offset = float((x - centre) @ normal)
+        if not np.all(np.isfinite(x)) or sv[-1] < 0.25 * sv[0]:
+            out.append(x - 2.0 * offset * normal)
+            out.append(x - offset * normal)
+    return [v for v in out if np.all(np.isfinite(v))] or [p.mean(axis=0)]
+
+
+def _irls_weights(res: NDArray[np.float64], huber: float, threshold: float, floor: float) -> tuple[
+    NDArray[np.float64], float
+]:
+    s = _robust_scale(res, floor)
+    a = np.abs(res) / s
+    w = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
+    w[a > threshold] = 0.0
+    return w, s
+
+
+def _gauss_newton(
+    p: NDArray[np.float64],
+    r: NDArray[np.float64],
+    x0: NDArray[np.float64],
+    estimate_bias: bool,
+    huber: float,
+    threshold: float,
+    floor: float,
+    max_iterations: int,
+    tolerance: float,
+) -> _Solution:
+    m = p.shape[1]
+    x = x0.astype(float).copy()
+    b = float(np.median(r - np.linalg.norm(p - x, axis=1))) if estimate_bias else 0.0
+
+    def residual(xx: NDArray[np.float64], bb: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        diff = p - xx
+        dist = np.maximum(np.linalg.norm(diff, axis=1), 1e-9)
+        return r - dist - bb, diff / dist[:, None]
+
     converged = False
     it = 0
+    res, J = residual(x, b)
     for it in range(1, max_iterations + 1):  # noqa: B007 - the count is reported
-        diff = pv - x
-        dist = np.maximum(np.linalg.norm(diff, axis=1), 1e-9)
-        res = rv - dist - b
-        s = _robust_scale(res[w > 0] if np.any(w > 0) else res, scale_floor)
-        a = np.abs(res) / s
-        w = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
-        w[a > outlier_threshold] = 0.0
+        # The scale comes from all residuals (the MAD ignores a minority of outliers by itself).
+        w, _ = _irls_weights(res, huber, threshold, floor)
         # d res / d p* = (p - p*) / ||p - p*||, d res / d b = -1
-        J = diff / dist[:, None]
-        if estimate_bias:
-            J = np.column_stack([J, -np.ones(pv.shape[0])])
-        sw = np.sqrt(w)
-        H = (J * w[:, None]).T @ J
-        g = (J * w[:, None]).T @ res
+        Jf = np.column_stack([J, -np.ones(p.shape[0])]) if estimate_bias else J
+        H = (Jf * w[:, None]).T @ Jf
+        g = (Jf * w[:, None]).T @ res
         damping = 1e-9 * max(float(np.trace(H)), 1e-12)
         step = -np.linalg.solve(H + damping * np.eye(H.shape[0]), g)
-        del sw
-        x = x + step[:m]
-        if estimate_bias:
-            b += float(step[m])
+        cost = float(w @ res**2)
+        # Halve the step until the weighted cost (weights held) decreases: Gauss-Newton on a
+        # range model can overshoot when the start is far.
+        for _ in range(20):
+            xn = x + step[:m]
+            bn = b + float(step[m]) if estimate_bias else b
+            res_n, J_n = residual(xn, bn)
+            if float(w @ res_n**2) <= cost:
+                break
+            step = 0.5 * step
+        x, b, res, J = xn, bn, res_n, J_n
         if float(np.linalg.norm(step)) < tolerance:
             converged = True
             break
-    dist = np.linalg.norm(pv - x, axis=1)
-    res_v = rv - dist - b
-    s = _robust_scale(res_v[w > 0] if np.any(w > 0) else res_v, scale_floor)
-    a = np.abs(res_v) / s
-    w = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
-    w[a > outlier_threshold] = 0.0
-    weights = np.zeros(n)
-    weights[valid] = w
-    residuals = np.full(n, math.nan)
-    residuals[valid] = res_v
-    return BatchFit(
-        landmark=x, bias=float(b), scale=float(s), weights=weights, residuals=residuals,
-        iterations=it, converged=converged,
+    w, s = _irls_weights(res, huber, threshold, floor)
+    return _Solution(
+        landmark=x, bias=float(b), scale=float(s), weights=w, residuals=res, iterations=it, converged=converged,
+        median_abs=float(np.median(np.abs(res))),
     )
 
 

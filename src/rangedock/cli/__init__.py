@@ -12,12 +12,12 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from ..errors import MeasurementError, ParameterError, ScenarioError
+from ..errors import LogError, MeasurementError, ParameterError, ScenarioError
 
 __all__ = ["main", "build_parser"]
 
 #: Sub-command modules, in the order ``--help`` lists them.
-_COMMANDS: tuple[str, ...] = ()
+_COMMANDS: tuple[str, ...] = ("replay",)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,7 +44,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args))
-    except (ParameterError, ScenarioError, MeasurementError, FileNotFoundError) as exc:
+    except (ParameterError, ScenarioError, MeasurementError, LogError, FileNotFoundError) as exc:
         print(f"rangedock {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except ImportError as exc:

@@ -324,7 +324,9 @@ def _require(cols: dict[str, NDArray[np.float64]], names: Sequence[str], where: 
         )
 
 
-def _axes_present(cols: dict[str, NDArray[np.float64]], pattern: str, where: str = "log", layout: str = "") -> list[str]:
+def _axes_present(
+    cols: dict[str, NDArray[np.float64]], pattern: str, where: str = "log", layout: str = ""
+) -> list[str]:
     """Column names pattern.format(axis): [] when the x column is absent, else x, y and z if present.
 
     An x without a y is a malformed log (LogError naming the y column).
@@ -366,7 +368,6 @@ def _from_native(cols: dict[str, NDArray[np.float64]], header: list[str], where:
     if not disp and not pos:
         _require(cols, ["dx_m", "dy_m"], where, "rangedock", _NATIVE_HINT)
     odo_names = disp or pos
-    m = len(odo_names)
     true_names = _axes_present(cols, "true_{}_m", where, "rangedock")
     lm_names = _axes_present(cols, "landmark_{}_m", where, "rangedock")
     return RangeLog(
