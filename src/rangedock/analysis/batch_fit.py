@@ -159,12 +159,13 @@ def fit_landmark(
         starts = [np.asarray(initial_landmark, dtype=float).reshape(m)]
     else:
         starts = _starts(pv, rv)
-    best: _Solution | None = None
-    for x0 in starts:
-        sol = _gauss_newton(pv, rv, x0, estimate_bias, huber, outlier_threshold, scale_floor, max_iterations, tolerance)
-        if best is None or sol.median_abs < best.median_abs:
-            best = sol
-    assert best is not None
+    solutions = [
+        _gauss_newton(pv, rv, x0, estimate_bias, huber, outlier_threshold, scale_floor, max_iterations, tolerance)
+        for x0 in starts
+    ]
+    # Compare the candidates on one loss with one scale (the smallest any of them reached).
+    s_ref = min(sol.scale for sol in solutions)
+    best = min(solutions, key=lambda sol: _truncated_huber(sol.residuals / s_ref, huber, outlier_threshold))
     weights = np.zeros(n)
     weights[valid] = best.weights
     residuals = np.full(n, math.nan)
@@ -184,7 +185,6 @@ class _Solution:
     residuals: NDArray[np.float64]
     iterations: int
     converged: bool
-    median_abs: float
 
 
 def _starts(p: NDArray[np.float64], r: NDArray[np.float64]) -> list[NDArray[np.float64]]:
@@ -202,9 +202,20 @@ def _starts(p: NDArray[np.float64], r: NDArray[np.float64]) -> list[NDArray[np.f
         normal = vt[-1]
         offset = float((x - centre) @ normal)
         if not np.all(np.isfinite(x)) or sv[-1] < 0.25 * sv[0]:
+            # A start exactly in the plane is a stationary point of the cost (by symmetry),
+            # so the in-plane candidates start a little off it, on either side.
+            lift = 0.05 * float(np.sqrt(np.mean(np.sum((p - centre) ** 2, axis=1))))
             out.append(x - 2.0 * offset * normal)
-            out.append(x - offset * normal)
+            out.append(x - offset * normal + lift * normal)
+            out.append(x - offset * normal - lift * normal)
     return [v for v in out if np.all(np.isfinite(v))] or [p.mean(axis=0)]
+
+
+def _truncated_huber(a: NDArray[np.float64], huber: float, threshold: float) -> float:
+    """sum rho(a): a^2 / 2 inside huber, linear beyond, constant beyond threshold (outliers)."""
+    a = np.minimum(np.abs(a), threshold)
+    rho = np.where(a <= huber, 0.5 * a * a, huber * (a - 0.5 * huber))
+    return float(np.sum(rho))
 
 
 def _irls_weights(res: NDArray[np.float64], huber: float, threshold: float, floor: float) -> tuple[
@@ -266,7 +277,6 @@ def _gauss_newton(
     w, s = _irls_weights(res, huber, threshold, floor)
     return _Solution(
         landmark=x, bias=float(b), scale=float(s), weights=w, residuals=res, iterations=it, converged=converged,
-        median_abs=float(np.median(np.abs(res))),
     )
 
 
