@@ -68,7 +68,7 @@ def plot_replay_landmark(result: Any, ax: Any = None) -> Any:
         ax.text(0.02, 0.02, f"{n_out} estimates outside the view", transform=ax.transAxes, fontsize="small")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal", adjustable="box")
     ax.legend(loc="best", fontsize="small")
     return fig
 
