@@ -150,8 +150,13 @@ def main(argv: list[str] | None = None) -> int:
     base = uwb_data_dir()
     missing = [s for s in SEQUENCES if rcv_log_path(s) is None]
     if base is None or missing:
-        reason = (f"shared UWB data not found (looked in ../shared/data/uwb next to the repository root; "
-                  f"set {ENV_VAR} to the shared folder)" if base is None else f"RCV sequences {missing} missing in {base}")
+        if base is None:
+            reason = (
+                "shared UWB data not found (looked in ../shared/data/uwb next to the repository root; "
+                f"set {ENV_VAR} to the shared folder)"
+            )
+        else:
+            reason = f"RCV sequences {missing} missing in {base}"
         print(json.dumps({"benchmark": "realdata", "skipped": reason}))
         return 0
     avail = list(available_estimators())
