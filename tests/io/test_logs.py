@@ -196,3 +196,13 @@ def test_unknown_anchor_lists_the_known_ones(tmp_path: Path) -> None:
 def test_non_integer_anchor_id(tmp_path: Path) -> None:
     with pytest.raises(LogError, match=r"row 1: anchor_id = 1.5 is not an integer id"):
         read_log(_write(tmp_path, "t_s,range_m,dx_m,dy_m,anchor_id\n0,5,0,0,1.5\n"))
+
+
+def test_the_documented_example_reads(tmp_path: Path) -> None:
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "log-format.md").read_text()
+    example = doc.split("```csv\n", 1)[1].split("```", 1)[0]
+    log = read_log(_write(tmp_path, example))
+    assert log.layout == "rangedock" and log.anchors == (1, 2) and log.dimension == 3
+    assert np.isnan(log.range[3]) and log.has_ground_truth
+    one = log.select(anchor=1)
+    np.testing.assert_allclose(one.displacements()[1], [0.081, 0.025, 0.001])
