@@ -231,6 +231,32 @@ class SweepResult:
             p["period"], p["max_speed"], p["estimator_gain"], p["control_gain"], p["excitation_gain"]
         )
 
+    def summary(self) -> dict[str, Any]:
+        """A few numbers that say what the map shows.
+
+        Returns
+        -------
+        dict
+            ``cells``, ``worlds``; ``cells_in_region`` (cells where (9)-(10) hold);
+            ``success_inside`` / ``success_outside``: mean success rate of the cells inside /
+            outside that region (nan when there is none); ``best``: the cell with the highest
+            success rate, ties broken by the lowest median time ratio (its parameter values and
+            metrics).
+        """
+        sr = self.success_rate.reshape(-1)
+        inside = self.holds_conditions.reshape(-1)
+        ratio = np.where(np.isnan(self.time_ratio), np.inf, self.time_ratio).reshape(-1)
+        best = int(np.lexsort((ratio, -sr))[0])
+        rows = list(self.cells())
+        return {
+            "cells": self.n_cells,
+            "worlds": self.n_worlds,
+            "cells_in_region": int(inside.sum()),
+            "success_inside": float(sr[inside].mean()) if inside.any() else math.nan,
+            "success_outside": float(sr[~inside].mean()) if (~inside).any() else math.nan,
+            "best": rows[best],
+        }
+
     def cells(self) -> Iterator[dict[str, Any]]:
         """One dict per cell, C order: parameter values, metrics, holds_conditions."""
         for idx in itertools.product(*(range(n) for n in self.shape)):

@@ -17,7 +17,7 @@ from ..errors import MeasurementError, ParameterError, ScenarioError
 __all__ = ["main", "build_parser"]
 
 #: Sub-command modules, in the order ``--help`` lists them.
-_COMMANDS: tuple[str, ...] = ()
+_COMMANDS: tuple[str, ...] = ("sweep",)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,112 @@
+"""``rangedock sweep``: heat maps of success, docking time and final error over a parameter grid."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import warnings
+from pathlib import Path
+from typing import Any
+
+from .._progress import Progress
+from ..errors import ParameterWarning
+
+__all__ = ["register"]
+
+_MAPS = ("success_rate", "time_ratio", "final_error")
+
+_EPILOG = """\
+grid syntax (repeat --grid once per parameter; the first is x, the second y, more are facets):
+  NAME=START:STOP:COUNT   COUNT values from START to STOP, both included (linspace)
+  NAME=V1,V2,V3           the listed values
+parameters: estimator_gain (alpha), control_gain (beta), excitation_gain (C), max_speed (U),
+            period (T), terminal_distance (d_eps), excitation_limit (lambda)
+
+example:
+  rangedock sweep fig2d --grid estimator_gain=1:600:20 --grid excitation_gain=0:8:20 \\
+      --runs-per-cell 50 --start-radius 20 --out sweep-fig2d
+writes sweep.json, sweep.csv and success_rate.png, time_ratio.png, final_error.png into --out.
+"""
+
+
+def register(subparsers: Any) -> None:
+    p = subparsers.add_parser(
+        "sweep",
+        help="sweep gains over a grid: success rate, docking-time ratio, final error per cell",
+        description="Run --runs-per-cell worlds of SCENARIO in every cell of a parameter grid with the "
+        "batch engine, and draw heat maps with the region where conditions (9)-(10) hold outlined. "
+        "Cells outside that region are run too (enforce_conditions is turned off for the sweep).",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="a shipped scenario name (e.g. fig2d) or a TOML file")
+    p.add_argument("--grid", action="append", required=True, metavar="SPEC",
+                   help="NAME=START:STOP:COUNT or NAME=V1,V2,...; repeat for each parameter")
+    p.add_argument("--runs-per-cell", type=int, default=10, metavar="R", help="worlds per cell (default 10)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of starts and sensor noise (default 0)")
+    p.add_argument("--start-radius", type=float, default=None, metavar="M",
+                   help="draw starts uniformly within M metres of the landmark (default: the scenario's start)")
+    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
+                   help="run on a Dask LocalCluster ('local') or an existing scheduler (default: in this process)")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of --scheduler local (default: one per core)")
+    p.add_argument("--chunk-size", type=int, default=None, metavar="N",
+                   help="worlds per engine call (default 2000; does not change the numbers)")
+    p.add_argument("--out", type=Path, default=Path("sweep-out"), metavar="DIR",
+                   help="output directory (default ./sweep-out)")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar on stderr (default: when stderr is a terminal)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..analysis.sweep import parse_grid, sweep
+    from ..plotting._mpl import pyplot
+    from ..plotting.sweep import plot_sweep
+    from ..sim.scenario import load_scenario
+
+    grid = parse_grid(args.grid)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ParameterWarning)
+        scenario = load_scenario(args.scenario)
+    if caught:
+        print(f"note: scenario {scenario.name!r} is outside the proven region (9)-(10)", file=sys.stderr)
+    n_cells = math.prod(v.size for v in grid.values())
+    total = n_cells * max(args.runs_per_cell, 0)
+    with Progress(total, "runs", enabled=args.progress) as bar:
+        result = sweep(
+            scenario, grid, runs_per_cell=args.runs_per_cell, seed=args.seed, start_radius=args.start_radius,
+            scheduler=args.scheduler, workers=args.workers, chunk_size=args.chunk_size, progress=bar.update,
+        )
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    written = [result.to_json(out / "sweep.json"), result.to_csv(out / "sweep.csv")]
+    plt = pyplot()
+    for metric in _MAPS:
+        fig = plot_sweep(result, metric)
+        path = out / f"{metric}.png"
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        written.append(path)
+    s = result.summary()
+    print(
+        f"sweep {result.scenario}: {s['cells']} cells x {result.runs_per_cell} runs = {s['worlds']} worlds "
+        f"in {result.meta['wall_time_s']:.1f} s ({result.meta['backend']})"
+    )
+    print(
+        f"(9)-(10) hold in {s['cells_in_region']} of {s['cells']} cells; mean success rate "
+        f"{_fmt(s['success_inside'])} inside, {_fmt(s['success_outside'])} outside"
+    )
+    best = s["best"]
+    where = ", ".join(f"{p} = {best[p]:.4g}" for p in result.parameters)
+    print(
+        f"best cell: {where}: success {best['success_rate']:.2f}, median time ratio {_fmt(best['time_ratio'])}, "
+        f"median final error {best['final_error']:.3g} m"
+    )
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def _fmt(x: float) -> str:
+    return "n/a" if math.isnan(x) else f"{x:.2f}"

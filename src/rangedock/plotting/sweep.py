@@ -1,0 +1,298 @@
+"""Heat maps of a parameter sweep, with the region where conditions (9)-(10) hold drawn on them."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..analysis.sweep import METRICS, SweepResult
+from ..errors import ParameterError
+from ._mpl import pyplot
+
+__all__ = ["plot_sweep", "parameter_label", "METRIC_LABELS"]
+
+#: Axis labels with the paper's symbols and units.
+PARAMETER_LABELS: dict[str, str] = {
+    "estimator_gain": r"estimator gain $\alpha$ ($\Gamma = \alpha I$) [1/m$^2$]",
+    "control_gain": r"control gain $\beta$ [1/s]",
+    "excitation_gain": r"excitation gain $C$ [1/s]",
+    "max_speed": r"speed limit $U$ [m/s]",
+    "period": r"period $T$ [s]",
+    "terminal_distance": r"terminal distance $d_\epsilon$ [m]",
+    "excitation_limit": r"excitation limit $\lambda$ [m]",
+}
+_SYMBOLS = {
+    "estimator_gain": r"\alpha", "control_gain": r"\beta", "excitation_gain": "C", "max_speed": "U",
+    "period": "T", "terminal_distance": r"d_\epsilon", "excitation_limit": r"\lambda",
+}
+
+#: Colour-bar labels of the metrics.
+METRIC_LABELS: dict[str, str] = {
+    "success_rate": "success rate (fraction of runs docked)",
+    "time_ratio": r"median docking-time ratio $t_{dock} / ((d_0 - r)/U)$",
+    "docking_time": r"median docking time $t_{dock}$ [s]",
+    "final_error": r"median final error $\|\tilde q\|$ [m]",
+    "final_distance": r"median final distance $d$ [m]",
+}
+_CMAPS = {
+    "success_rate": "viridis",
+    "time_ratio": "magma_r",
+    "docking_time": "magma_r",
+    "final_error": "cividis_r",
+    "final_distance": "cividis_r",
+}
+_LOG_METRICS = ("final_error", "final_distance")
+#: Values above this are drawn in the "over" colour of the log maps (diverged runs reach 1e19 m).
+_LOG_CEILING = 1e3
+_MESH = 240
+
+
+def parameter_label(name: str) -> str:
+    """Axis label of a sweep parameter (paper symbol and unit)."""
+    return PARAMETER_LABELS.get(name, name)
+
+
+def plot_sweep(
+    result: SweepResult,
+    metric: str = "success_rate",
+    *,
+    fig: Any = None,
+    ax: Any = None,
+    show_region: bool = True,
+) -> Any:
+    """Heat map of one per-cell metric over the first two swept parameters.
+
+    The first parameter runs along x, the second along y; each combination of the others
+    (a third, a fourth...) gets its own panel, with one shared colour bar. A one-parameter sweep
+    is drawn as a line. The region where conditions (9) alpha (TU)^2 < 2 and
+    (10) 0 < C < beta < 1/T all hold (Theorem IV.1) is outlined with a solid black line and the
+    region outside it hatched, evaluated with ``rangedock.check_conditions`` at the swept values
+    and the scenario's other parameters; so the lines are alpha = 2/(TU)^2, C = beta and
+    beta = 1/T wherever they cross the axes.
+
+    Parameters
+    ----------
+    result : SweepResult
+    metric : str
+        One of ``success_rate``, ``time_ratio``, ``docking_time``, ``final_error``,
+        ``final_distance``.
+    fig : matplotlib Figure, optional
+        Draw into this figure (cleared first); default a new one.
+    ax : matplotlib Axes, optional
+        Draw into this axes (only without facets).
+    show_region : bool
+        Draw the (9)-(10) region (default True).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    if metric not in METRICS:
+        raise ParameterError(f"unknown sweep metric {metric!r}; expected one of {', '.join(METRICS)}")
+    plt = pyplot()
+    values = np.asarray(getattr(result, metric), dtype=float)
+    if len(result.parameters) == 1:
+        return _plot_line(plt, result, metric, values, fig, ax, show_region)
+
+    facet_names = result.parameters[2:]
+    facet_index = list(itertools.product(*(range(v.size) for v in result.values[2:])))
+    n_panels = len(facet_index)
+    if ax is not None and n_panels > 1:
+        raise ParameterError(f"a sweep with {n_panels} facets needs a figure, not one ax; pass fig= or neither")
+    ncols = min(n_panels, 3)
+    nrows = math.ceil(n_panels / ncols)
+    if ax is not None:
+        fig = ax.figure
+        axes = [ax]
+    else:
+        if fig is None:
+            fig = plt.figure(figsize=(5.2 * ncols + 1.0, 4.2 * nrows), layout="constrained")
+        else:
+            fig.clear()
+        grid = fig.subplots(nrows, ncols, squeeze=False, sharex=True, sharey=True)
+        axes = list(grid.ravel())
+        for extra in axes[n_panels:]:
+            extra.set_visible(False)
+        axes = axes[:n_panels]
+
+    cmap, norm, extend = _colour_scale(plt, metric, values)
+    x, y = result.values[0], result.values[1]
+    xe, ye = _edges(x), _edges(y)
+    mesh = None
+    for a, idx in zip(axes, facet_index, strict=True):
+        table = values[(slice(None), slice(None), *idx)].T  # rows along y
+        mesh = a.pcolormesh(xe, ye, np.ma.masked_invalid(table), cmap=cmap, norm=norm, shading="flat")
+        fixed = {n: float(result.values[2 + i][j]) for i, (n, j) in enumerate(zip(facet_names, idx, strict=True))}
+        if show_region:
+            _draw_region(a, result, (xe[0], xe[-1]), (ye[0], ye[-1]), fixed)
+        a.set_xlim(xe[0], xe[-1])
+        a.set_ylim(ye[0], ye[-1])
+        if fixed:
+            a.set_title(", ".join(f"${_SYMBOLS.get(n, n)}$ = {v:g}" for n, v in fixed.items()), fontsize=10)
+    for a in axes:
+        if a.get_subplotspec() is None or a.get_subplotspec().is_last_row():
+            a.set_xlabel(parameter_label(result.parameters[0]))
+        if a.get_subplotspec() is None or a.get_subplotspec().is_first_col():
+            a.set_ylabel(parameter_label(result.parameters[1]))
+    fig.colorbar(mesh, ax=axes, label=METRIC_LABELS[metric], extend=extend)
+    title = f"{result.scenario}: {result.runs_per_cell} runs per cell"
+    if show_region:
+        title += r"; hatched: outside (9)-(10)"
+    fig.suptitle(title, fontsize=11)
+    return fig
+
+
+def _plot_line(
+    plt: Any, result: SweepResult, metric: str, values: NDArray[np.float64], fig: Any, ax: Any, show_region: bool
+) -> Any:
+    if ax is None:
+        if fig is None:
+            fig = plt.figure(figsize=(6.4, 4.2), layout="constrained")
+        else:
+            fig.clear()
+        ax = fig.add_subplot()
+    else:
+        fig = ax.figure
+    x = result.values[0]
+    ax.plot(x, values, "o-", color="C0")
+    ax.set_xlabel(parameter_label(result.parameters[0]))
+    ax.set_ylabel(METRIC_LABELS[metric])
+    if metric in _LOG_METRICS and np.any(values > 0):
+        ax.set_yscale("log")
+    if show_region:
+        xs = np.linspace(x.min(), x.max(), _MESH) if x.size > 1 else x
+        holds = np.array([result.conditions_at(**{result.parameters[0]: v}).holds for v in xs])
+        ax.fill_between(
+            xs, 0, 1, where=~holds, transform=ax.get_xaxis_transform(), facecolor="none", edgecolor="0.4",
+            hatch="//", linewidth=0.0, label="outside (9)-(10)",
+        )
+        ax.legend(loc="best", fontsize=9)
+    ax.set_title(f"{result.scenario}: {result.runs_per_cell} runs per point", fontsize=11)
+    return fig
+
+
+def _colour_scale(plt: Any, metric: str, values: NDArray[np.float64]) -> tuple[Any, Any, str]:
+    from matplotlib.colors import LogNorm, Normalize
+
+    cmap = plt.get_cmap(_CMAPS[metric]).copy()
+    cmap.set_bad("0.85")  # cells with no value (no run docked): light grey
+    finite = values[np.isfinite(values)]
+    if metric == "success_rate":
+        return cmap, Normalize(0.0, 1.0), "neither"
+    if metric in _LOG_METRICS:
+        positive = finite[finite > 0]
+        lo = float(positive.min()) if positive.size else 1e-6
+        hi = float(positive.max()) if positive.size else 1.0
+        extend = "max" if hi > _LOG_CEILING else "neither"
+        hi = min(hi, _LOG_CEILING)
+        lo = min(max(lo, 1e-9), hi / 10)
+        cmap.set_over("black")
+        return cmap, LogNorm(lo, hi), extend
+    lo = float(finite.min()) if finite.size else 0.0
+    hi = float(finite.max()) if finite.size else 1.0
+    if metric == "time_ratio":
+        lo = min(lo, 1.0)
+    return cmap, Normalize(lo, hi if hi > lo else lo + 1.0), "neither"
+
+
+def _edges(centres: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Cell edges halfway between centres (any spacing); one value gets a cell of +-10 %."""
+    c = np.asarray(centres, dtype=float)
+    if c.size == 1:
+        half = 0.1 * abs(c[0]) if c[0] != 0 else 0.5
+        return np.array([c[0] - half, c[0] + half])
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
+
+
+def region_mask(
+    result: SweepResult, xs: NDArray[np.float64], ys: NDArray[np.float64], fixed: dict[str, float] | None = None
+) -> NDArray[np.bool_]:
+    """Where (9)-(10) hold on the mesh ``xs`` x ``ys`` of the first two swept parameters.
+
+    Returns
+    -------
+    ndarray of bool, shape (ys.size, xs.size)
+    """
+    px, py = result.parameters[0], result.parameters[1]
+    fixed = fixed or {}
+    return np.array(
+        [[result.conditions_at(**{px: x, py: y}, **fixed).holds for x in xs] for y in ys], dtype=bool
+    )
+
+
+def _draw_region(a: Any, result: SweepResult, xlim: tuple[float, float], ylim: tuple[float, float],
+                 fixed: dict[str, float]) -> None:
+    xs = np.linspace(xlim[0], xlim[1], _MESH)
+    ys = np.linspace(ylim[0], ylim[1], _MESH)
+    holds = region_mask(result, xs, ys, fixed).astype(float)
+    if holds.min() == holds.max():
+        # No boundary crosses this panel: say which side it is on.
+        text = "(9)-(10) hold everywhere here" if holds.min() == 1 else "(9)-(10) fail everywhere here"
+        a.text(0.02, 0.98, text, transform=a.transAxes, va="top", fontsize=8, color="black",
+               bbox={"facecolor": "white", "alpha": 0.7, "edgecolor": "none"})
+        if holds.min() == 1:
+            return
+    import matplotlib
+
+    with matplotlib.rc_context({"hatch.color": "0.55", "hatch.linewidth": 0.8}):
+        a.contourf(xs, ys, holds, levels=[-0.5, 0.5], colors="none", hatches=["//"])
+    if holds.min() != holds.max():
+        a.contour(xs, ys, holds, levels=[0.5], colors="black", linewidths=2.4)
+    for kind, value, label in boundary_lines(result, fixed):
+        _draw_line(a, kind, value, label, xlim, ylim)
+
+
+def boundary_lines(result: SweepResult, fixed: dict[str, float] | None = None) -> list[tuple[str, float, str]]:
+    """The straight boundary lines of (9)-(10) in the axes of the first two swept parameters.
+
+    Returns
+    -------
+    list of (kind, value, label)
+        kind "x" (a vertical line x = value), "y" (horizontal, y = value) or "diagonal" (y = x);
+        label the condition in the paper's symbols. Empty when T or U is an axis (the
+        boundaries are then curves; the outline of the region still shows them).
+    """
+    px, py = result.parameters[0], result.parameters[1]
+    if {"period", "max_speed"} & {px, py}:
+        return []
+    p = {**result.base_params, **(fixed or {})}
+    T, U = p["period"], p["max_speed"]
+    out: list[tuple[str, float, str]] = []
+
+    def along(name: str, value: float, label: str) -> None:
+        if px == name:
+            out.append(("x", value, label))
+        elif py == name:
+            out.append(("y", value, label))
+
+    along("estimator_gain", 2.0 / (T * U) ** 2, r"$\alpha (TU)^2 = 2$")
+    if {px, py} == {"control_gain", "excitation_gain"}:
+        out.append(("diagonal", 0.0, r"$C = \beta$"))
+    else:
+        along("excitation_gain", p["control_gain"], r"$C = \beta$")
+        along("control_gain", p["excitation_gain"], r"$\beta = C$")
+    along("control_gain", 1.0 / T, r"$\beta = 1/T$")
+    return out
+
+
+def _draw_line(a: Any, kind: str, value: float, label: str, xlim: tuple[float, float],
+               ylim: tuple[float, float]) -> None:
+    style = {"color": "white", "linestyle": (0, (4, 4)), "linewidth": 1.0}
+    box = {"facecolor": "white", "alpha": 0.8, "edgecolor": "none", "pad": 1.5}
+    if kind == "x" and xlim[0] <= value <= xlim[1]:
+        a.axvline(value, **style)
+        a.text(value, ylim[1] - 0.03 * (ylim[1] - ylim[0]), " " + label, rotation=90, va="top", ha="right",
+               fontsize=8, bbox=box)
+    elif kind == "y" and ylim[0] <= value <= ylim[1]:
+        a.axhline(value, **style)
+        a.text(xlim[1] - 0.02 * (xlim[1] - xlim[0]), value, label, va="bottom", ha="right", fontsize=8, bbox=box)
+    elif kind == "diagonal":
+        lo, hi = max(xlim[0], ylim[0]), min(xlim[1], ylim[1])
+        if lo < hi:
+            a.plot([lo, hi], [lo, hi], **style)
+            a.text(hi, hi, label, va="top", ha="right", fontsize=8, bbox=box)

@@ -1,0 +1,122 @@
+"""Back ends: a real Dask LocalCluster on 127.0.0.1 gives exactly the numbers of in-process runs."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from _batch_standin import simulate_batch as ENGINE  # noqa: N812 - replaced by None once the engine lands
+
+import rangedock as rd
+from rangedock.analysis.backends import (
+    MALLOC_TRIM_THRESHOLD,
+    dask_client,
+    local_cluster,
+    split_worlds,
+    worker_environment,
+    worker_environment_mismatches,
+)
+from rangedock.analysis.sweep import METRICS, SweepResult, sweep
+from rangedock.sim.sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
+
+distributed = pytest.importorskip("distributed")
+
+GRID = {"estimator_gain": [10.0, 400.0], "excitation_gain": [2.0, 4.0, 6.0]}
+
+
+def noisy() -> rd.Scenario:
+    return rd.load_scenario("fig2d").replace(
+        duration=12.0,
+        range_sensor=SensorChain([GaussianRangeNoise(0.05)]),
+        odometry_sensor=SensorChain([GaussianOdometryNoise(0.005)]),
+    )
+
+
+def run(**kwargs: object) -> SweepResult:
+    return sweep(noisy(), GRID, runs_per_cell=3, seed=11, start_radius=4.0, engine=ENGINE, **kwargs)  # type: ignore[arg-type]
+
+
+def assert_same(a: SweepResult, b: SweepResult) -> None:
+    for name in METRICS:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    np.testing.assert_array_equal(a.holds_conditions, b.holds_conditions)
+
+
+@pytest.fixture(scope="module")
+def in_process() -> SweepResult:
+    return run()
+
+
+@pytest.fixture(scope="module")
+def cluster() -> Iterator[object]:
+    # A value already in the environment beats Dask's config: the cluster must still give the
+    # workers ours, and give the caller back its own.
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("OMP_NUM_THREADS", "7")
+        mp.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+        with local_cluster(n_workers=2) as c:
+            assert os.environ["OMP_NUM_THREADS"] == "7"
+            assert "MALLOC_TRIM_THRESHOLD_" not in os.environ
+            yield c
+
+
+def test_worker_environment() -> None:
+    env = worker_environment(3)
+    assert env["NUMBA_NUM_THREADS"] == "3"
+    assert env["OMP_NUM_THREADS"] == env["OPENBLAS_NUM_THREADS"] == env["MKL_NUM_THREADS"] == "1"
+    assert int(env["MALLOC_TRIM_THRESHOLD_"]) == MALLOC_TRIM_THRESHOLD > 65536  # not Dask's default
+    with pytest.raises(rd.ParameterError, match="threads per worker must be >= 1"):
+        worker_environment(0)
+
+
+def test_split_worlds_covers_the_range_once() -> None:
+    parts = split_worlds(5, 28, 10)
+    assert parts == [(5, 15), (15, 25), (25, 28)]
+    with pytest.raises(rd.ParameterError, match="chunk_size"):
+        split_worlds(0, 3, 0)
+
+
+@pytest.mark.parametrize(
+    ("scheduler", "match"),
+    [("udp://127.0.0.1:1", "neither 'local' nor"), ("tcp://nohost", "neither 'local' nor"), (3, "scheduler must be")],
+)
+def test_bad_scheduler(scheduler: object, match: str) -> None:
+    with pytest.raises(rd.ParameterError, match=match), dask_client(scheduler):
+        pass
+
+
+def test_local_cluster_equals_in_process(in_process: SweepResult) -> None:
+    on_cluster = run(scheduler="local", workers=2, chunk_size=4)
+    assert on_cluster.meta["backend"] == "dask-local" and on_cluster.meta["chunks"] == 5
+    assert_same(on_cluster, in_process)
+    assert 0 < in_process.success_rate.sum() < in_process.n_cells  # the maps are not trivially equal
+
+
+def test_tcp_address_of_an_existing_cluster(cluster: object, in_process: SweepResult) -> None:
+    address = cluster.scheduler_address  # type: ignore[attr-defined]
+    assert address.startswith("tcp://127.0.0.1:")
+    with pytest.raises(rd.ParameterError, match="workers applies to scheduler='local' only"), dask_client(
+        address, workers=2
+    ):
+        pass
+    seen: list[int] = []
+    remote = run(scheduler=address, chunk_size=5, progress=seen.append)
+    assert remote.meta["backend"] == f"dask {address}"
+    assert sorted(seen) == [3, 5, 5, 5] and sum(seen) == in_process.n_worlds
+    assert_same(remote, in_process)
+
+
+def test_workers_see_the_environment_we_set(cluster: object) -> None:
+    with distributed.Client(cluster) as client:
+        assert len(client.scheduler_info()["workers"]) == 2
+        # os.getenv runs on the worker; os.environ.get would not: the bound method pickles this
+        # process's os.environ along with it, so it would report our own environment.
+        for name, value in worker_environment(1).items():
+            assert set(client.run(os.getenv, name).values()) == {value}, name
+        assert worker_environment_mismatches(client) == {}
+        assert worker_environment_mismatches(client, threads=2) != {}
+        info = client.scheduler_info()["workers"]
+        assert {w["nthreads"] for w in info.values()} == {1}
+        assert all(w["host"] == "127.0.0.1" for w in info.values())
