@@ -48,7 +48,7 @@ _CMAPS = {
 _LOG_METRICS = ("final_error", "final_distance")
 #: Values above this are drawn in the "over" colour of the log maps (diverged runs reach 1e19 m).
 _LOG_CEILING = 1e3
-_MESH = 240
+_MESH = 160  # points per axis of the mesh the (9)-(10) region is evaluated on
 
 
 def parameter_label(name: str) -> str:
@@ -178,8 +178,8 @@ def _plot_line(
 def _colour_scale(plt: Any, metric: str, values: NDArray[np.float64]) -> tuple[Any, Any, str]:
     from matplotlib.colors import LogNorm, Normalize
 
-    cmap = plt.get_cmap(_CMAPS[metric]).copy()
-    cmap.set_bad("0.85")  # cells with no value (no run docked): light grey
+    # cells with no value (no run docked) light grey; diverged cells above the log ceiling black
+    cmap = plt.get_cmap(_CMAPS[metric]).with_extremes(bad="0.85", over="black")
     finite = values[np.isfinite(values)]
     if metric == "success_rate":
         return cmap, Normalize(0.0, 1.0), "neither"
@@ -190,7 +190,6 @@ def _colour_scale(plt: Any, metric: str, values: NDArray[np.float64]) -> tuple[A
         extend = "max" if hi > _LOG_CEILING else "neither"
         hi = min(hi, _LOG_CEILING)
         lo = min(max(lo, 1e-9), hi / 10)
-        cmap.set_over("black")
         return cmap, LogNorm(lo, hi), extend
     lo = float(finite.min()) if finite.size else 0.0
     hi = float(finite.max()) if finite.size else 1.0
