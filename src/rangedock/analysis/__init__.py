@@ -2,4 +2,6 @@
 
 from __future__ import annotations
 
-__all__: list[str] = []
+from .batch import OVERRIDABLE, BatchResult, compile_kernels, concatenate, simulate_batch
+
+__all__: list[str] = ["OVERRIDABLE", "BatchResult", "compile_kernels", "concatenate", "simulate_batch"]

@@ -1,0 +1,251 @@
+"""The batch engine against the one-world simulator: equal with ideal sensors, statistically
+equal with noise, independent of how worlds are chunked."""
+
+from __future__ import annotations
+
+import tracemalloc
+import warnings
+
+import numpy as np
+import pytest
+
+import rangedock as rd
+from rangedock.analysis import BatchResult, concatenate, simulate_batch
+from rangedock.errors import ParameterError, ParameterWarning, ScenarioError
+from rangedock.sim.landmark import CallableLandmark
+from rangedock.sim.sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
+
+BACKENDS = ["numba", "numpy"]
+TOL = 1e-9
+
+
+def _load(name: str) -> rd.Scenario:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ParameterWarning)  # fig2a sits on the boundary of (10)
+        return rd.load_scenario(name)
+
+
+def _noisy(scenario: rd.Scenario, range_std: float = 0.1, odometry_std: float = 0.01) -> rd.Scenario:
+    return scenario.replace(
+        range_sensor=SensorChain([GaussianRangeNoise(range_std)]),
+        odometry_sensor=SensorChain([GaussianOdometryNoise(odometry_std)]),
+    )
+
+
+def _starts(scenario: rd.Scenario, seed: int = 1) -> np.ndarray:
+    """The scenario's start, two near starts (unsaturated from k = 0) and two far ones (saturated)."""
+    m = scenario.params.dimension
+    rng = np.random.default_rng(seed)
+    own = scenario.uav_start - scenario.landmark.position(0, 0.0)
+    return np.vstack([own, rng.uniform(-3, 3, (2, m)), rng.uniform(-40, 40, (2, m))])
+
+
+def _assert_equals_simulate(scenario: rd.Scenario, q0s: np.ndarray, result: BatchResult) -> None:
+    lm0 = scenario.landmark.position(0, 0.0)
+    for b, q0 in enumerate(q0s):
+        tr = rd.simulate(scenario.replace(uav_start=lm0 + q0))
+        assert result.relative_position is not None and result.estimate is not None
+        np.testing.assert_allclose(result.relative_position[b], tr.relative_position, rtol=0, atol=TOL)
+        np.testing.assert_allclose(result.estimate[b], tr.estimate, rtol=0, atol=TOL)
+        np.testing.assert_allclose(result.command[b], tr.command, rtol=0, atol=TOL)
+        np.testing.assert_allclose(result.distance[b], tr.distance, rtol=0, atol=TOL)
+        m = tr.metrics()
+        assert result.final_error[b] == pytest.approx(m.final_error, abs=TOL)
+        assert result.final_distance[b] == pytest.approx(m.final_distance, abs=TOL)
+        assert result.initial_distance[b] == pytest.approx(m.initial_distance, abs=TOL)
+        np.testing.assert_allclose(result.docking_time[b], m.docking_time, atol=1e-9)
+        np.testing.assert_allclose(result.time_ratio[b], m.time_ratio, atol=1e-9)
+        assert bool(result.docked[b]) == m.docked
+        assert result.status[b] == tr.status[-1]
+        assert result.max_command[b] == pytest.approx(np.max(np.linalg.norm(tr.command, axis=1)), abs=TOL)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", ["fig2d", "fig2a", "fig3", "journal_3d_ideal", "journal_relative"])
+def test_ideal_worlds_equal_simulate_over_the_whole_trajectory(name: str, backend: str) -> None:
+    sc = _load(name)
+    q0s = _starts(sc)
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, backend=backend)
+    assert r.relative_position.shape == (5, sc.n_steps + 1, sc.params.dimension)
+    _assert_equals_simulate(sc, q0s, r)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_matrix_gain_bounded_excitation_and_terminal_distance_equal_simulate(backend: str) -> None:
+    sc = _load("fig2d").replace(
+        params={
+            "estimator_gain": np.array([[10.0, 2.0], [2.0, 6.0]]),
+            "terminal_distance": 1.5,
+            "excitation_limit": 5.0,
+        },
+        duration=60.0,
+    )
+    q0s = np.array([[-25.0, -32.0], [3.0, 1.0], [0.5, 0.2], [12.0, -4.0]])
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, backend=backend)
+    # [0.5, 0.2] starts inside d_eps: DOCKED at once, zero command for the whole run
+    assert r.status[2] == 2 and np.all(r.command[2] == 0.0)
+    _assert_equals_simulate(sc, q0s, r)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_per_world_overrides_equal_simulate_with_replaced_params(backend: str) -> None:
+    sc = _load("fig2d").replace(duration=50.0)
+    over = {
+        "estimator_gain": np.array([10.0, 3.0, 50.0, 150.0]),
+        "control_gain": np.array([5.0, 2.0, 8.0, 5.0]),
+        "excitation_gain": np.array([4.0, 1.0, 6.0, 0.5]),
+        "max_speed": np.array([0.75, 1.0, 0.5, 0.3]),
+    }
+    q0s = np.array([[-10.0, 4.0], [2.0, -3.0], [-6.0, -6.0], [8.0, 1.0]])
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, overrides=over, backend=backend)
+    lm0 = sc.landmark.position(0, 0.0)
+    for b in range(4):
+        params = {k: float(v[b]) for k, v in over.items()}
+        tr = rd.simulate(sc.replace(params=params, uav_start=lm0 + q0s[b]))
+        np.testing.assert_allclose(r.estimate[b], tr.estimate, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.relative_position[b], tr.relative_position, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.command[b], tr.command, rtol=0, atol=TOL)
+        assert r.time_ratio[b] == pytest.approx(tr.metrics().time_ratio, abs=1e-9, nan_ok=True)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_early_exit_stops_each_world_at_first_passage(backend: str) -> None:
+    sc = _load("fig2d")  # d_eps = 0: the criterion is the true distance below metrics_radius = 1 m
+    q0s = np.array([[-25.0, -32.0], [3.0, 1.0], [0.3, 0.1], [-80.0, 60.0]])
+    r = simulate_batch(sc, q0s, record="trajectory", backend=backend)
+    lm0 = sc.landmark.position(0, 0.0)
+    for b in range(4):
+        tr = rd.simulate(sc.replace(uav_start=lm0 + q0s[b]))
+        below = np.flatnonzero(tr.distance < sc.metrics_radius)
+        if below.size == 0:  # the far start cannot arrive in 150 s at 0.75 m/s
+            assert not r.docked[b] and np.isnan(r.docking_time[b]) and r.steps_run[b] == sc.n_steps
+            continue
+        k = int(below[0])
+        assert r.docked[b] and r.steps_run[b] == k and r.docking_time[b] == pytest.approx(k * sc.params.period)
+        np.testing.assert_allclose(r.final_relative_position[b], tr.relative_position[k], atol=TOL)
+        np.testing.assert_allclose(r.final_estimate[b], tr.estimate[k], atol=TOL)
+        assert np.all(np.isnan(r.distance[b, k + 1 :])) and not np.any(np.isnan(r.distance[b, : k + 1]))
+    assert r.steps_run[2] == 0  # started inside the radius
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_early_exit_with_terminal_distance_matches_simulate_stop_when_docked(backend: str) -> None:
+    sc = _load("fig2d").replace(params={"terminal_distance": 1.5})
+    q0s = np.array([[-25.0, -32.0], [6.0, 2.0]])
+    r = simulate_batch(sc, q0s, backend=backend)
+    lm0 = sc.landmark.position(0, 0.0)
+    for b in range(2):
+        tr = rd.simulate(sc.replace(uav_start=lm0 + q0s[b]), stop_when_docked=True)
+        assert tr.final_status is rd.NavigatorStatus.DOCKED and r.status[b] == 2 and r.docked[b]
+        assert r.steps_run[b] == tr.n_steps
+        np.testing.assert_allclose(r.final_relative_position[b], tr.relative_position[-1], atol=TOL)
+
+
+def test_noise_does_not_depend_on_chunks_threads_or_backend() -> None:
+    sc = _noisy(_load("fig2d")).replace(duration=30.0)
+    q0 = np.random.default_rng(0).uniform(-6, 6, (90, 2))
+    kw = {"stop_when_docked": False, "record": "trajectory", "decimate": 7}
+    whole = simulate_batch(sc, q0, **kw)
+    parts = concatenate(
+        [simulate_batch(sc, q0[i:j], world_offset=i, threads=1, **kw) for i, j in [(0, 5), (5, 70), (70, 90)]]
+    )
+    for name in ("estimate", "relative_position", "command", "distance", "final_distance", "docking_time"):
+        np.testing.assert_array_equal(getattr(whole, name), getattr(parts, name))
+    np.testing.assert_array_equal(whole.rejections, parts.rejections)
+    assert whole.rejections.sum() > 0  # the test reaches the navigator's rejection of negative ranges
+    numpy = simulate_batch(sc, q0, backend="numpy", **kw)
+    np.testing.assert_allclose(numpy.estimate, whole.estimate, rtol=0, atol=1e-8)
+    np.testing.assert_array_equal(numpy.rejections, whole.rejections)
+    other_seed = simulate_batch(sc, q0, seed=sc.seed + 1, **kw)
+    assert not np.allclose(other_seed.estimate, whole.estimate)
+
+
+def _ks(a: np.ndarray, b: np.ndarray) -> float:
+    """Two-sample Kolmogorov-Smirnov statistic sup |F_a - F_b|."""
+    a, b = np.sort(a), np.sort(b)
+    x = np.concatenate([a, b])
+    fa = np.searchsorted(a, x, side="right") / a.size
+    fb = np.searchsorted(b, x, side="right") / b.size
+    return float(np.max(np.abs(fa - fb)))
+
+
+def test_noisy_batch_is_statistically_equal_to_simulate() -> None:
+    """KS two-sample test at alpha = 0.001 (critical D = 1.95 sqrt((n+m)/(n m)) = 0.197 for
+    n = 100 simulate runs and m = 4000 worlds) on the final distance, the final ||q_tilde|| and the
+    RMS ||q_tilde|| of the last 10 s, after 30 s of fig2d with range noise 0.1 m and odometry
+    noise 0.01 m. Negative controls: doubling either noise must fail the same test."""
+    sc = _noisy(_load("fig2d")).replace(uav_start=np.array([-8.0, 6.0]), duration=30.0)
+    sims = [rd.simulate(sc, rng=np.random.default_rng(s)) for s in range(100)]
+    ref = {
+        "final_distance": np.array([t.distance[-1] for t in sims]),
+        "final_error": np.array([np.linalg.norm(t.error[-1]) for t in sims]),
+        "rms": np.array([np.sqrt(np.mean(np.sum(t.error[-100:] ** 2, axis=1))) for t in sims]),
+    }
+    crit = 1.95 * np.sqrt((100 + 4000) / (100 * 4000))
+
+    def stats(**over: float) -> dict[str, float]:
+        r = simulate_batch(sc, np.tile([-8.0, 6.0], (4000, 1)), stop_when_docked=False, record="trajectory",
+                           overrides=over)
+        err = r.estimate - r.relative_position
+        got = {
+            "final_distance": r.final_distance,
+            "final_error": r.final_error,
+            "rms": np.sqrt(np.mean(np.sum(err[:, -100:] ** 2, axis=2), axis=1)),
+        }
+        return {k: _ks(ref[k], got[k]) for k in ref}
+
+    same = stats()
+    assert max(same.values()) < crit, same
+    assert max(stats(odometry_std=0.02).values()) > crit
+    assert max(stats(range_std=0.2).values()) > crit
+
+
+def test_unsupported_features_raise_naming_them() -> None:
+    with pytest.raises(ScenarioError, match="planar.*rangedock.simulate"):
+        simulate_batch(_load("section6_experiment"))
+    sc = _load("fig2d")
+    moving = sc.replace(landmark=CallableLandmark(lambda k, t: np.array([0.01 * t, 0.0]), 2))
+    with pytest.raises(ScenarioError, match="CallableLandmark.*rangedock.simulate"):
+        simulate_batch(moving)
+    two = sc.replace(range_sensor=SensorChain([GaussianRangeNoise(0.1), GaussianRangeNoise(0.1)]))
+    with pytest.raises(ScenarioError, match=r"range sensor chain \['gaussian', 'gaussian'\]"):
+        simulate_batch(two)
+    with pytest.raises(ParameterError, match="unknown override.*'period'"):
+        simulate_batch(sc, overrides={"period": np.ones(1)})
+    with pytest.raises(ParameterError, match=r"overrides\['control_gain'\] must be > 0"):
+        simulate_batch(sc, np.zeros((2, 2)), overrides={"control_gain": np.array([1.0, -1.0])})
+    with pytest.raises(ParameterError, match=r"shape \(B, 2\)"):
+        simulate_batch(sc, np.zeros((4, 3)))
+    with pytest.raises(ParameterError, match="backend"):
+        simulate_batch(sc, backend="cuda")  # type: ignore[arg-type]
+
+
+def test_summary_memory_does_not_grow_with_steps() -> None:
+    sc = _load("fig2d")
+    q0 = np.random.default_rng(2).uniform(-30, 30, (2000, 2))
+    peaks = []
+    for steps in (100, 20_000):
+        simulate_batch(sc, q0[:10], steps, stop_when_docked=False)  # compiled before measuring
+        tracemalloc.start()
+        r = simulate_batch(sc, q0, steps, stop_when_docked=False)
+        peaks.append(tracemalloc.get_traced_memory()[1])
+        tracemalloc.stop()
+        assert r.steps_run.max() == steps and r.relative_position is None
+    assert peaks[1] < 1.05 * peaks[0] + 4096, peaks
+    assert peaks[1] < 2_000 * 400  # O(B): a few hundred bytes per world, nothing per step
+
+
+def test_result_to_dict_and_concatenate() -> None:
+    sc = _load("fig2d")
+    q0 = np.array([[-5.0, 2.0], [300.0, 0.0], [1.0, 1.0]])
+    r = simulate_batch(sc, q0, 400, record="trajectory", decimate=100)
+    assert r.t is not None and r.t.tolist() == pytest.approx([0.0, 10.0, 20.0, 30.0, 40.0])
+    d = r.to_dict()
+    assert d["docked"] == [True, False, True] and d["docking_time"][1] is None
+    assert list(r.status_names) == ["RUNNING", "RUNNING", "RUNNING"]
+    assert r.success_rate == pytest.approx(2 / 3)
+    both = concatenate([r, r])
+    assert both.n_worlds == 6 and both.estimate.shape == (6, 5, 2)
+    with pytest.raises(ValueError, match="recorded in some chunks"):
+        concatenate([r, simulate_batch(sc, q0, 400)])
+    assert np.all(r.max_command <= sc.params.max_speed + 1e-12)
