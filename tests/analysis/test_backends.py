@@ -7,7 +7,6 @@ from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from _batch_standin import simulate_batch as ENGINE  # noqa: N812 - replaced by None once the engine lands
 
 import rangedock as rd
 from rangedock.analysis.backends import (
@@ -35,7 +34,7 @@ def noisy() -> rd.Scenario:
 
 
 def run(**kwargs: object) -> SweepResult:
-    return sweep(noisy(), GRID, runs_per_cell=3, seed=11, start_radius=4.0, engine=ENGINE, **kwargs)  # type: ignore[arg-type]
+    return sweep(noisy(), GRID, runs_per_cell=3, seed=11, start_radius=4.0, **kwargs)  # type: ignore[arg-type]
 
 
 def assert_same(a: SweepResult, b: SweepResult) -> None:

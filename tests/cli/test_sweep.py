@@ -5,16 +5,8 @@ from __future__ import annotations
 import json
 
 import pytest
-from _batch_standin import simulate_batch as ENGINE  # noqa: N812 - drop with the fixture once the engine lands
 
-import rangedock.analysis
 from rangedock.cli import main
-
-
-@pytest.fixture(autouse=True)
-def _engine(monkeypatch: pytest.MonkeyPatch) -> None:
-    # Until the compiled engine is merged, the CLI runs on the test-only stand-in.
-    monkeypatch.setattr(rangedock.analysis, "simulate_batch", ENGINE, raising=False)
 
 
 def test_sweep_writes_maps_json_csv_and_prints_a_summary(tmp_path, capsys) -> None:

@@ -112,6 +112,10 @@ class ChunkTask:
         Per-world values of estimator_gain, control_gain, excitation_gain, max_speed.
     threads : int or None
         Engine threads; None lets the engine use every core.
+    stop_when_docked : bool
+        Passed to the engine: stop each world at its first docking (True), or fly the whole
+        duration and call it docked only if it stays within the docking radius to the end
+        (False, the criterion of ``Trajectory.metrics``).
     engine_options : dict
         Further keyword arguments of the engine (``backend=``, ``steps=`` ...).
     """
@@ -123,6 +127,7 @@ class ChunkTask:
     initial_relative_positions: NDArray[np.float64] | None = None
     overrides: Mapping[str, NDArray[np.float64]] = field(default_factory=dict)
     threads: int | None = None
+    stop_when_docked: bool = False
     engine_options: Mapping[str, Any] = field(default_factory=dict)
 
 
@@ -149,13 +154,9 @@ class ChunkOutcome:
 
 
 def _default_engine() -> Engine:
-    try:
-        from . import simulate_batch  # type: ignore[attr-defined]
-    except ImportError:
-        raise ImportError(
-            "the batch engine rangedock.analysis.simulate_batch is not available in this installation"
-        ) from None
-    return simulate_batch  # type: ignore[no-any-return]
+    from . import simulate_batch
+
+    return simulate_batch
 
 
 def execute_chunk(task: ChunkTask, engine: Engine | None = None) -> ChunkOutcome:
@@ -172,7 +173,7 @@ def execute_chunk(task: ChunkTask, engine: Engine | None = None) -> ChunkOutcome
             task.scenario,
             task.initial_relative_positions,
             record="summary",
-            stop_when_docked=True,
+            stop_when_docked=task.stop_when_docked,
             seed=task.seed,
             world_offset=task.world_offset,
             overrides=dict(task.overrides) or None,

@@ -388,6 +388,7 @@ def sweep(
     workers: int | None = None,
     chunk_size: int | None = None,
     progress: Callable[[int], None] | None = None,
+    stop_when_docked: bool = False,
     engine: Engine | None = None,
     engine_options: Mapping[str, Any] | None = None,
 ) -> SweepResult:
@@ -420,6 +421,12 @@ def sweep(
         Worlds per engine call (default 2000). Does not change the results.
     progress : callable, optional
         Called with the number of worlds each finished chunk held.
+    stop_when_docked : bool
+        False (default): every world flies the scenario's whole duration and counts as docked
+        when it stays within the docking radius from its docking time to the end (the
+        criterion of ``Trajectory.metrics``; a diverging world that crosses the radius by
+        chance does not count), and the final error and distance are those at the end.
+        True: each world stops at its first entry into the radius (faster, more lenient).
     engine : callable, optional
         The batch engine, default ``rangedock.analysis.simulate_batch``.
     engine_options : dict, optional
@@ -486,9 +493,10 @@ def sweep(
                     world_offset=a,
                     n_worlds=b - a,
                     seed=int(seed),
-                    initial_relative_positions=None if starts is None else starts[world_run[a:b]],
+                    initial_relative_positions=starts[world_run[a:b]],
                     overrides=overrides,
                     threads=threads,
+                    stop_when_docked=bool(stop_when_docked),
                     engine_options=dict(engine_options or {}),
                 )
             )
@@ -539,6 +547,7 @@ def sweep(
             "worlds": n_cells * runs_per_cell,
             "wall_time_s": wall,
             "duration_s": scenario.duration,
+            "stop_when_docked": bool(stop_when_docked),
         },
     )
 
@@ -570,12 +579,11 @@ def _cell_params(base: DockingParams, values: Mapping[str, float]) -> DockingPar
         raise ParameterError(f"sweep cell ({cell}): {exc}") from None
 
 
-def _starts(
-    scenario: Scenario, runs: int, seed: int, radius: float | None
-) -> NDArray[np.float64] | None:
-    """q_0 of each run, UAV minus landmark at step 0, shape (runs, w) [m]; None: the scenario's."""
+def _starts(scenario: Scenario, runs: int, seed: int, radius: float | None) -> NDArray[np.float64]:
+    """q_0 of each run, UAV minus landmark at step 0, shape (runs, w) [m]."""
     if radius is None:
-        return None
+        q = scenario.uav_start - scenario.landmark.position(0, 0.0)
+        return np.tile(q, (runs, 1))
     rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(0x5EED,)))
     m = scenario.params.dimension
     direction = rng.standard_normal((runs, m))
