@@ -142,3 +142,13 @@ def test_region_mask_is_check_conditions(alpha: float, c: float, beta: float) ->
     r = synthetic({"estimator_gain": [10.0, 20.0], "excitation_gain": [1.0, 2.0]})
     got = region_mask(r, np.array([alpha]), np.array([c]), {"control_gain": beta})[0, 0]
     assert got == rd.check_conditions(0.1, 0.75, alpha, beta, c).holds
+
+
+def test_time_ratio_scale_ignores_a_few_outliers() -> None:
+    r = synthetic({"estimator_gain": list(np.linspace(1, 300, 6)), "excitation_gain": list(np.linspace(1, 4, 5))})
+    ratio = np.full(r.shape, 1.2)
+    ratio[0, 0] = 380.0  # one cell that barely docks
+    r = SweepResult(**{**r.__dict__, "time_ratio": ratio})
+    mesh = plot_sweep(r, "time_ratio").axes[0].collections[0]
+    assert mesh.norm.vmax < 2.0  # not 380: the 95th percentile
+    assert mesh.norm.vmin == 1.0

@@ -195,7 +195,14 @@ def _colour_scale(plt: Any, metric: str, values: NDArray[np.float64]) -> tuple[A
     hi = float(finite.max()) if finite.size else 1.0
     if metric == "time_ratio":
         lo = min(lo, 1.0)
-    return cmap, Normalize(lo, hi if hi > lo else lo + 1.0), "neither"
+    # A few cells that barely dock (time ratios in the hundreds) would wash out the rest: the
+    # scale ends at the 95th percentile and the cells above it get the "over" colour.
+    extend = "neither"
+    if finite.size >= 20:
+        top = float(np.percentile(finite, 95))
+        if top < hi:
+            hi, extend = top, "max"
+    return cmap, Normalize(lo, hi if hi > lo else lo + 1.0), extend
 
 
 def _edges(centres: NDArray[np.float64]) -> NDArray[np.float64]:
