@@ -359,7 +359,7 @@ class SweepResult:
 
 def _nan_to_none(a: NDArray[Any]) -> Any:
     arr = np.asarray(a, dtype=float)
-    return np.where(np.isnan(arr), None, arr).tolist()
+    return np.where(np.isnan(arr), np.array(None, dtype=object), arr.astype(object)).tolist()
 
 
 def _jsonable(obj: Any) -> Any:
@@ -573,7 +573,8 @@ def _cell_params(base: DockingParams, values: Mapping[str, float]) -> DockingPar
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ParameterWarning)
-            return dataclasses.replace(base, enforce_conditions=False, **values)
+            changes: dict[str, Any] = dict(values)
+            return dataclasses.replace(base, enforce_conditions=False, **changes)
     except ParameterError as exc:
         cell = ", ".join(f"{k} = {v:g}" for k, v in values.items())
         raise ParameterError(f"sweep cell ({cell}): {exc}") from None

@@ -124,7 +124,8 @@ def plot_sweep(
     xe, ye = _edges(x), _edges(y)
     mesh = None
     for a, idx in zip(axes, facet_index, strict=True):
-        table = values[(slice(None), slice(None), *idx)].T  # rows along y
+        where: tuple[Any, ...] = (slice(None), slice(None), *idx)
+        table = values[where].T  # rows along y
         mesh = a.pcolormesh(xe, ye, np.ma.masked_invalid(table), cmap=cmap, norm=norm, shading="flat")
         fixed = {n: float(result.values[2 + i][j]) for i, (n, j) in enumerate(zip(facet_names, idx, strict=True))}
         if show_region:
