@@ -1,0 +1,160 @@
+"""Estimators of q = p - p* for the navigator: the paper's (6), robust options, baselines.
+
+``DockingNavigator(params, estimator=by_name("recommended", params))`` plugs one in. Names
+(what the CLI takes):
+
+============== ===========================================================================
+paper          the faithful adaptive estimator (6) (IROS 2018), the default
+gradient       (6) with the robust options available (gate, bias, projection); all off = paper
+rls            recursive least squares with forgetting (ICRA 2019)
+mig            multi-innovation forgetting gradient, sliding window (Drones 2023)
+ekf            extended Kalman filter on q (options: bias, landmark drift, gate)
+recommended    what docs/estimators.md recommends for real sensors: the EKF with range bias,
+               a constant-velocity landmark-drift state and innovation gating
+============== ===========================================================================
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from ..errors import ParameterError
+from ..estimator import Estimator, EstimatorUpdate, PaperEstimator
+from ..params import DockingParams
+from ._base import RobustEstimator
+from .ekf import KalmanEstimator
+from .gradient import GradientEstimator
+from .mig import MultiInnovationEstimator
+from .rls import RLSEstimator
+from .robust import InnovationGate, NoiseModel, biased_regression, project_biased, range_step_consistent
+
+__all__ = [
+    "Estimator",
+    "EstimatorUpdate",
+    "PaperEstimator",
+    "GradientEstimator",
+    "RLSEstimator",
+    "MultiInnovationEstimator",
+    "KalmanEstimator",
+    "RobustEstimator",
+    "InnovationGate",
+    "NoiseModel",
+    "biased_regression",
+    "project_biased",
+    "range_step_consistent",
+    "recommended",
+    "by_name",
+    "available",
+    "RECOMMENDED_OPTIONS",
+]
+
+#: The configuration of ``recommended`` (see docs/estimators.md for why each choice).
+RECOMMENDED_OPTIONS: dict[str, Any] = {
+    "estimate_bias": True,
+    "drift": True,
+    "drift_std": 0.01,
+    "initial_velocity_std": 0.2,
+    "initial_bias_std": 0.3,
+    "gate_sigmas": 4.0,
+    "gate_max_consecutive": 10,
+    "range_std": 0.1,
+    "odometry_std": 0.01,
+}
+
+
+def recommended(params: DockingParams, **options: Any) -> KalmanEstimator:
+    """The estimator docs/estimators.md recommends for real sensors.
+
+    An EKF (:class:`KalmanEstimator`) with the range bias as a state, a constant-velocity
+    landmark-drift state, and innovation gating at 4 sigma. Any of
+    :data:`RECOMMENDED_OPTIONS` (or a KalmanEstimator keyword) can be overridden.
+    """
+    opts = {**RECOMMENDED_OPTIONS, **options}
+    return _kalman(params, opts)
+
+
+def _split_common(opts: dict[str, Any]) -> dict[str, Any]:
+    """Turn the flat CLI-style options (gate_sigmas, range_std, ...) into constructor keywords."""
+    opts = dict(opts)
+    gate = opts.pop("gate", None)
+    sigmas = opts.pop("gate_sigmas", None)
+    max_consecutive = opts.pop("gate_max_consecutive", None)
+    if gate is None and sigmas is not None:
+        gate = InnovationGate(sigmas, 10 if max_consecutive is None else int(max_consecutive))
+    elif gate is True:
+        gate = InnovationGate()
+    elif gate is False:
+        gate = None
+    noise = opts.pop("noise", None)
+    range_std = opts.pop("range_std", None)
+    odometry_std = opts.pop("odometry_std", None)
+    if noise is None and (range_std is not None or odometry_std is not None):
+        base = NoiseModel()
+        noise = NoiseModel(
+            base.range_std if range_std is None else float(range_std),
+            base.odometry_std if odometry_std is None else float(odometry_std),
+        )
+    if "bias" in opts:
+        opts["estimate_bias"] = opts.pop("bias")
+    opts["gate"] = gate
+    opts["noise"] = noise
+    return opts
+
+
+def _kalman(params: DockingParams, opts: dict[str, Any]) -> KalmanEstimator:
+    return KalmanEstimator(params, **_split_common(opts))
+
+
+def _paper(params: DockingParams, **options: Any) -> Estimator:
+    if not options:
+        return PaperEstimator(params)
+    if set(options) == {"initial_estimate"}:
+        return PaperEstimator(params, options["initial_estimate"])
+    raise ParameterError(
+        f"'paper' is the faithful estimator (6) and takes no options, got {sorted(options)}; "
+        "use 'gradient' for (6) with gate/bias/projection options"
+    )
+
+
+_BUILDERS: dict[str, Callable[..., Estimator]] = {
+    "paper": _paper,
+    "gradient": lambda params, **o: GradientEstimator(params, **_split_common(o)),
+    "rls": lambda params, **o: RLSEstimator(params, **_split_common(o)),
+    "mig": lambda params, **o: MultiInnovationEstimator(params, **_split_common(o)),
+    "ekf": lambda params, **o: _kalman(params, o),
+    "recommended": recommended,
+}
+
+
+def available() -> list[str]:
+    """The names :func:`by_name` (and the CLI's ``--estimator``) accept."""
+    return list(_BUILDERS)
+
+
+def by_name(name: str, params: DockingParams, **options: Any) -> Estimator:
+    """Build an estimator from its name.
+
+    Parameters
+    ----------
+    name : str
+        One of :func:`available`: "paper" (default of the CLI), "recommended", "gradient",
+        "rls", "mig", "ekf".
+    params : DockingParams
+    **options
+        Keywords of the estimator's class, plus the flat forms ``gate_sigmas``,
+        ``gate_max_consecutive``, ``range_std``, ``odometry_std``, ``bias`` (= estimate_bias),
+        ``gate=True`` (a 4-sigma gate).
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name (the message lists the known ones) or an option the estimator
+        does not take.
+    """
+    if name not in _BUILDERS:
+        raise ParameterError(f"unknown estimator {name!r}; choose one of {', '.join(available())}")
+    try:
+        return _BUILDERS[name](params, **options)
+    except TypeError as exc:
+        raise ParameterError(f"estimator {name!r}: {exc}") from None
