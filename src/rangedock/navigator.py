@@ -54,7 +54,11 @@ class DockingNavigator:
         Defaults to :class:`~rangedock.estimator.PaperEstimator`, the faithful (6).
     max_rejections : int
         Consecutive rejected readings after which the status becomes FAULT (latched until
-        :meth:`recover`). Default 50 (5 s at T = 0.1 s).
+        :meth:`recover`, or until ``recover_after`` good readings). Default 50 (5 s at T = 0.1 s).
+    recover_after : int or None
+        Accepted readings in a row after which FAULT clears by itself (hysteresis: a single good
+        reading between bad ones never clears it). None (default): FAULT stays until
+        :meth:`recover`.
 
     Notes
     -----
@@ -81,6 +85,7 @@ class DockingNavigator:
         *,
         estimator: Estimator | None = None,
         max_rejections: int = DEFAULT_MAX_REJECTIONS,
+        recover_after: int | None = None,
     ) -> None:
         if not isinstance(params, DockingParams):
             raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
@@ -88,6 +93,11 @@ class DockingNavigator:
             raise ParameterError(f"max_rejections must be an integer >= 1, got {max_rejections!r}")
         self.params = params
         self.max_rejections = int(max_rejections)
+        if recover_after is not None and (
+            isinstance(recover_after, bool) or not isinstance(recover_after, (int, np.integer)) or recover_after < 1
+        ):
+            raise ParameterError(f"recover_after must be an integer >= 1 or None, got {recover_after!r}")
+        self.recover_after = None if recover_after is None else int(recover_after)
         m = params.dimension
         if initial_estimate is None:
             q0 = np.zeros(m)
@@ -112,6 +122,7 @@ class DockingNavigator:
         self._command = np.zeros(m)
         self._status = NavigatorStatus.WAITING
         self._consecutive = 0
+        self._good_in_fault = 0
         self.rejections = 0
         self.last = StepRecord(True, "", 0.0)
         self._started = False
@@ -148,6 +159,7 @@ class DockingNavigator:
         """Leave FAULT and resume navigating with the current estimate (an operator's decision)."""
         if self._status is NavigatorStatus.FAULT:
             self._consecutive = 0
+            self._good_in_fault = 0
             self._status = NavigatorStatus.RUNNING if self._last_distance is not None else NavigatorStatus.WAITING
 
     # -- the loop of Algorithm 1 ------------------------------------------------------------
@@ -230,6 +242,13 @@ class DockingNavigator:
         self._steps_since = 0
         self._consecutive = 0
         self.last = StepRecord(True, "", innovation)
+        if self._status is NavigatorStatus.FAULT and self.recover_after is not None:
+            # Hysteresis: FAULT is entered after max_rejections bad readings in a row and left
+            # only after recover_after good ones in a row, so a marginal sensor cannot flap.
+            self._good_in_fault += 1
+            if self._good_in_fault >= self.recover_after:
+                self._good_in_fault = 0
+                self._status = NavigatorStatus.RUNNING
         if self._status is NavigatorStatus.WAITING:
             self._status = NavigatorStatus.RUNNING
         if self._status is NavigatorStatus.RUNNING and d < self.params.terminal_distance:
@@ -238,6 +257,7 @@ class DockingNavigator:
     def _reject(self, reason: str) -> None:
         self.rejections += 1
         self._consecutive += 1
+        self._good_in_fault = 0
         self.last = StepRecord(False, reason, math.nan)
         if self._consecutive >= self.max_rejections and self._status is not NavigatorStatus.DOCKED:
             self._status = NavigatorStatus.FAULT

@@ -60,6 +60,8 @@ RECOMMENDED_OPTIONS: dict[str, Any] = {
     "gate_max_consecutive": 10,
     "range_std": 0.1,
     "odometry_std": 0.01,
+    "switch_ratio": 0.0,
+    "bias_min_distance": 3.0,
 }
 
 
