@@ -72,8 +72,22 @@ def test_ekf_drift_state_tracks_a_moving_landmark(journal_moving_ideal):
         (MultiInnovationEstimator, {"step": -1.0}, "step"),
         (KalmanEstimator, {"drift_std": -1.0}, "drift_std"),
         (KalmanEstimator, {"switch_ratio": -1.0}, "switch_ratio"),
+        (KalmanEstimator, {"max_drift_speed": 0.0}, "max_drift_speed"),
     ],
 )
 def test_bad_options_raise(cls, kwargs, match, fig2d):
     with pytest.raises(ParameterError, match=match):
         cls(fig2d.params, **kwargs)
+
+
+def test_bounded_drift_speed_prevents_following_the_vehicle_away():
+    """Seed 8 of journal_3d_noisy: with an unbounded velocity state the filter explained the
+    UAV's own motion as the landmark's and the UAV left (RMS error 420 m); bounded at 0.3 m/s
+    it docks."""
+    from rangedock.estimators import by_name
+
+    sc = rd.load_scenario("journal_3d_noisy").replace(seed=8)
+    bounded = rd.simulate(sc, estimator=by_name("recommended", sc.params)).metrics(window=100.0)
+    free = rd.simulate(sc, estimator=by_name("recommended", sc.params, max_drift_speed=None)).metrics(window=100.0)
+    assert bounded.docked and bounded.rms_error_window < 0.5
+    assert free.rms_error_window > 100.0

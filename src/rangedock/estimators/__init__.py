@@ -62,6 +62,7 @@ RECOMMENDED_OPTIONS: dict[str, Any] = {
     "odometry_std": 0.01,
     "switch_ratio": 0.0,
     "bias_min_distance": 3.0,
+    "max_drift_speed": 0.3,
 }
 
 

@@ -73,6 +73,8 @@ class KalmanEstimator(RobustEstimator):
         Learn b only from pairs whose predicted ranges both exceed this [m]. Close to the
         landmark b and ||q|| are nearly indistinguishable (r = ||q|| + b with ||q|| ~ 0), and a
         bias learnt there wanders; it is then kept at its last value. Default 0.
+    max_drift_speed : float or None
+        Bound on ||v_hat|| [m/s] (the landmark is slower than the vehicle). Default None.
     gate, estimate_bias, project, noise
         See :class:`~rangedock.estimators._base.RobustEstimator`.
     """
@@ -92,6 +94,7 @@ class KalmanEstimator(RobustEstimator):
         initial_std: float | None = None,
         switch_ratio: float = 0.3,
         bias_min_distance: float = 0.0,
+        max_drift_speed: float | None = None,
         gate: InnovationGate | None = None,
         estimate_bias: bool = False,
         project: bool | None = None,
@@ -120,6 +123,9 @@ class KalmanEstimator(RobustEstimator):
         if not (math.isfinite(bias_min_distance) and bias_min_distance >= 0):
             raise ParameterError(f"bias_min_distance must be >= 0 m, got {bias_min_distance!r}")
         self.bias_min_distance = float(bias_min_distance)
+        if max_drift_speed is not None and not (math.isfinite(max_drift_speed) and max_drift_speed > 0):
+            raise ParameterError(f"max_drift_speed must be > 0 m/s or None, got {max_drift_speed!r}")
+        self.max_drift_speed = None if max_drift_speed is None else float(max_drift_speed)
         m = self.m
         self._ib = m if self.estimate_bias else -1
         self._iv = m + (1 if self.estimate_bias else 0)
@@ -270,6 +276,12 @@ class KalmanEstimator(RobustEstimator):
         self._P = 0.5 * (P + P.T)
         self._linear = e["linear"]
         self._set_x(x)
+        if self.drift and self.max_drift_speed is not None:
+            # A landmark slower than the vehicle: without this bound the filter can explain the
+            # vehicle's own motion as the landmark's (v_hat = Phi / tau) and follow it away.
+            speed = math.sqrt(float(self._v @ self._v))
+            if speed > self.max_drift_speed:
+                self._v = self._v * (self.max_drift_speed / speed)
 
     def _reanchor(self, prep: Prepared) -> None:
         e = prep.extra
@@ -285,4 +297,5 @@ class KalmanEstimator(RobustEstimator):
             "initial_velocity_std": self.initial_velocity_std, "bias_std": self.bias_std,
             "initial_bias_std": self.initial_bias_std, "initial_std": self.initial_std,
             "switch_ratio": self.switch_ratio, "bias_min_distance": self.bias_min_distance,
+            "max_drift_speed": self.max_drift_speed,
         }
