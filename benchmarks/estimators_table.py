@@ -37,8 +37,9 @@ def tables(d: dict) -> str:
         out += ["### fig2d, random starts within 40 m, 5 % gross outliers, 2 s dropout bursts", "",
                 "| estimator | runs | docked | any NaN | max command / U |", "|---|---|---|---|---|"]
         for e, s in d["fig2d_outliers"]["outliers_dropouts"].items():
-            out.append(f"| {e} | {s['runs']} | {s['success_rate']:.1%} | {s['any_nan']} | {s['max_speed_ratio']:.6f} |")
-        out.append("")
+            out.append(f"| {e} | {s['runs']} | {s['success_rate']:.1%} | {s['any_nan']} | {s['max_speed_ratio']!r} |")
+        out += ["", "(a max command / U of 1 + a few 1e-16 is floating-point rounding of the saturation (3), "
+                "not a command over U)", ""]
     if "grid" in d:
         out += ["### Estimators x sensor conditions (fig2d gains, random starts within 40 m, 150 s)", "",
                 "success = d below 1 m from some time to the end; time ratio = docking time / ((d_0 - 1 m) / U); "
