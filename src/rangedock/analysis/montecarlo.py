@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._jsonutil import jsonable
 from ..errors import ParameterError
 from ..sim.scenario import Scenario
 from ..sim.simulate import simulate
@@ -410,7 +411,7 @@ class MonteCarloResult:
         }
         if include_runs:
             out["rows"] = [r.to_dict() for r in self.rows]
-        return _jsonable(out)
+        return jsonable(out)
 
     def write_json(self, path: str | Path, *, include_runs: bool = False) -> Path:
         """Write :meth:`to_dict` as JSON (the summary only unless ``include_runs``)."""
@@ -461,21 +462,6 @@ def _csv_cell(v: Any) -> Any:
     if isinstance(v, float):
         return repr(v)  # round-trips exactly; nan as 'nan'
     return v
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return f if math.isfinite(f) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
 
 
 def monte_carlo(

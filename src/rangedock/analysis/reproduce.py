@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from .._jsonutil import jsonable
 from .._progress import Progress
 from ..errors import ParameterWarning
 from ..sim.scenario import Scenario, list_scenarios, load_scenario
@@ -230,7 +231,7 @@ class Reproduction:
     def to_dict(self) -> dict[str, Any]:
         from .. import __version__
 
-        return _clean(
+        return jsonable(
             {
                 "rangedock_version": __version__,
                 "command": REPRODUCE_COMMAND,
@@ -287,22 +288,6 @@ def _fmt_any(v: Any) -> str:
             return "nan"
         return f"{v:.4g}"
     return str(v)
-
-
-def _clean(obj: Any) -> Any:
-    """JSON-ready: nan/inf become None, numpy scalars plain numbers."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
 
 
 # -- running ----------------------------------------------------------------------------------

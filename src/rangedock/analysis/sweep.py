@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._jsonutil import jsonable
 from ..errors import ParameterError, ParameterWarning
 from ..params import ConditionReport, DockingParams, check_conditions
 from ..sim.scenario import Scenario
@@ -279,7 +280,7 @@ class SweepResult:
             "seed": self.seed,
             "start_radius": self.start_radius,
             "base_params": dict(self.base_params),
-            "meta": _jsonable(self.meta),
+            "meta": jsonable(self.meta),
             "cells": {name: _nan_to_none(getattr(self, name)) for name in METRICS}
             | {"holds_conditions": self.holds_conditions.tolist()},
         }
@@ -360,18 +361,6 @@ class SweepResult:
 def _nan_to_none(a: NDArray[Any]) -> Any:
     arr = np.asarray(a, dtype=float)
     return np.where(np.isnan(arr), np.array(None, dtype=object), arr.astype(object)).tolist()
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 # -- the sweep --------------------------------------------------------------------------------
