@@ -66,82 +66,147 @@ def normal_pair(key: np.uint64, counter: np.uint64) -> tuple[float, float]:
     return rad * math.cos(ang), rad * math.sin(ang)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, inline="always")
+def _pick(j, a, b, c):
+    """Component j of a vector held in three scalars (j is a constant once the axis loop is unrolled)."""
+    return a if j == 0 else (b if j == 1 else c)
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def run_batch(
-    q0, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, samples,
+    q0_in, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, samples_in,
     period, n_steps, d_eps, radius, max_rej,
-    gain, beta, exc, umax, range_std, odo_std,
+    gain_in, beta_in, exc_in, umax_in, range_std_in, odo_std_in,
     gain_matrix, project, exc_limit, offset, noisy,
-    seed_key, world_offset, stop_when_docked, stop_on_status, decimate,
-    rec_q, rec_qhat, rec_cmd, rec_d,
-    out_q, out_qhat, out_status, out_first, out_last_above, out_steps, out_umax, out_d0, out_rej,
+    seed_key, world_offset, stop_when_docked, stop_on_status, decimate, n_rec,
     block,
 ):  # pragma: no cover - compiled
     """Simulate all worlds; see ``batch.simulate_batch`` for the meaning of every output.
 
-    Shapes: q0 (B, m) initial relative positions, qhat0 (m,), lm_* tuples of m floats (the
-    landmark p*_k = init + amp cos(rate k + phase) + k T vel), samples (2K, m); gain, beta, exc,
-    umax, range_std, odo_std (B,) per world; rec_* (B, n_rec, m) / (B, n_rec) or None.
-    Outputs: out_q, out_qhat (B, m); out_status (B,) int64 navigator codes; out_first (B,)
-    first step at which the docking criterion held (-1: never); out_last_above (B,) last step
-    with true distance >= radius (-1: none); out_steps (B,) steps run; out_umax (B,) largest
-    command norm; out_d0 (B,) true initial distance; out_rej (B,) rejected readings.
+    Inputs: q0_in (B, m) initial relative positions; qhat0 and lm_* tuples of m floats (the
+    landmark p*_k = init + amp cos(rate k + phase) + k T vel); samples_in (2K, m); gain_in,
+    beta_in, exc_in, umax_in, range_std_in, odo_std_in (B,) per world; gain_matrix None or a
+    tuple of m*m floats (row-major); offset None or a tuple of m floats; n_rec recorded rows
+    (0: summary only).
+
+    Returns (q, q_hat, status, first, last_above, steps, max_command, d0, rejections,
+    rec_q, rec_qhat, rec_cmd, rec_d): q, q_hat (B, m) at the last step run; status (B,)
+    navigator codes; first (B,) first step at which the docking criterion held (-1: never);
+    last_above (B,) last step with true distance >= radius (-1: none); steps (B,) steps run;
+    max_command, d0, rejections (B,); rec_* (B, n_rec, m) / (B, n_rec), nan where not run.
+    (Integer results are returned as floats; the caller converts.)
+
+    Every array the parallel loop touches is allocated here (inputs are copied): numba then
+    finds no possible alias among them and marks them ``noalias`` in the parallel body, so
+    LLVM vectorises the world loop without runtime alias checks.
     """
     M = len(lm_init)
-    B = q0.shape[0]
+    B = q0_in.shape[0]
+    q0 = q0_in.copy()
+    samples = samples_in.copy()
+    gain = gain_in.copy()
+    beta = beta_in.copy()
+    exc = exc_in.copy()
+    umax = umax_in.copy()
+    range_std = range_std_in.copy()
+    odo_std = odo_std_in.copy()
+    rec_q = np.full((B, n_rec, M), np.nan)
+    rec_qhat = np.full((B, n_rec, M), np.nan)
+    rec_cmd = np.full((B, n_rec, M), np.nan)
+    rec_d = np.full((B, n_rec), np.nan)
+    out_d0 = np.empty(B)
     P = samples.shape[0]
     T = period
+    # one 1-D array per axis (x, y, z; z unused in 2D): rows of one 2-D array would make LLVM
+    # add runtime overlap checks between them
+    p0 = np.zeros(B)  # UAV position (world frame) [m]
+    p1 = np.zeros(B)
+    p2 = np.zeros(B)
+    qe0 = np.zeros(B)  # estimator state: q_hat at the last accepted range [m]
+    qe1 = np.zeros(B)
+    qe2 = np.zeros(B)
+    acc0 = np.zeros(B)  # displacement accumulated since then [m]
+    acc1 = np.zeros(B)
+    acc2 = np.zeros(B)
+    u0 = np.zeros(B)  # last command u_bar [m/s]
+    u1 = np.zeros(B)
+    u2 = np.zeros(B)
+    lastd = np.zeros(B)  # last accepted range [m]
+    status = np.zeros(B)  # navigator status code (float: keeps the loop one type)
+    consec = np.zeros(B)  # consecutive rejections
+    paired = np.zeros(B)  # 1 when the last accepted range can be paired
+    live = np.ones(B)  # 0 once stopped (stop_when_docked)
+    first = np.full(B, -1.0)
+    last_above = np.full(B, -1.0)
+    steps = np.zeros(B)
+    umx = np.zeros(B)
+    rej = np.zeros(B)
+    dtrue = np.zeros(B)
+    st2 = np.empty(B)
+    keys = np.empty(B, dtype=np.uint64)
     n_blocks = (B + block - 1) // block
     for blk in prange(n_blocks):
-        b0 = blk * block
-        nb = min(block, B - b0)
-        # -- structure of arrays for this block -------------------------------------------
-        p = np.empty((M, block))  # UAV position (world frame) [m]
-        qe = np.empty((M, block))  # estimator state: q_hat at the last accepted range [m]
-        acc = np.zeros((M, block))  # displacement accumulated since then [m]
-        u = np.zeros((M, block))  # last command u_bar [m/s]
-        lastd = np.zeros(block)  # last accepted range [m]
-        status = np.zeros(block)  # navigator status code (float: keeps the loop one type)
-        consec = np.zeros(block)  # consecutive rejections
-        paired = np.zeros(block)  # 1 when the last accepted range can be paired
-        live = np.ones(block)  # 0 once stopped (stop_when_docked)
-        first = np.full(block, -1.0)
-        last_above = np.full(block, -1.0)
-        steps = np.zeros(block)
-        umx = np.zeros(block)
-        rej = np.zeros(block)
-        dtrue = np.zeros(block)
-        g = np.empty(block)
-        bt = np.empty(block)
-        cc = np.empty(block)
-        uu = np.empty(block)
-        st2 = np.empty(block)
-        rs = np.empty(block)
-        os_ = np.empty(block)
-        keys = np.zeros(block, dtype=np.uint64)
-        for i in range(block):
-            w = b0 + min(i, nb - 1)  # a short last block is padded with copies of its last world
-            g[i] = gain[w]
-            bt[i] = beta[w]
-            cc[i] = exc[w]
-            uu[i] = umax[w]
-            st2[i] = (T * umax[w]) * (T * umax[w])
-            rs[i] = range_std[w]
-            os_[i] = odo_std[w]
-            keys[i] = world_key(seed_key, np.uint64(world_offset + w))
-            for j in range(M):
-                p[j, i] = (lm_init[j] + lm_amp[j] * math.cos(lm_phase[j])) + q0[w, j]
-                qe[j, i] = qhat0[j]
-        lmk = np.empty(M)
-        sg = np.empty(M)
+        # unsigned world indices: numba then emits no negative-index wraparound, and the
+        # addresses stay affine in i, which the vectoriser needs
+        b0 = np.uint64(blk * block)
+        b1 = np.uint64(min(blk * block + block, B))
+        for i in range(b0, b1):
+            st2[i] = (T * umax[i]) * (T * umax[i])
+            keys[i] = world_key(seed_key, np.uint64(world_offset) + i)
+            p0[i] = (lm_init[0] + lm_amp[0] * math.cos(lm_phase[0])) + q0[i, 0]
+            qe0[i] = qhat0[0]
+            if M > 1:
+                p1[i] = (lm_init[1] + lm_amp[1] * math.cos(lm_phase[1])) + q0[i, 1]
+                qe1[i] = qhat0[1]
+            if M > 2:
+                p2[i] = (lm_init[2] + lm_amp[2] * math.cos(lm_phase[2])) + q0[i, 2]
+                qe2[i] = qhat0[2]
         for k in range(n_steps + 1):
             kf = float(k)
             first_step = k == 0
-            for j in range(M):
-                lmk[j] = lm_init[j] + lm_amp[j] * math.cos(lm_rate[j] * kf + lm_phase[j]) + (kf * T) * lm_vel[j]
-                sg[j] = samples[k % P, j]
-            for i in range(block):
+            kp = k % P
+            L0 = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * kf + lm_phase[0]) + (kf * T) * lm_vel[0]
+            S0 = samples[kp, 0]
+            L1 = 0.0
+            S1 = 0.0
+            L2 = 0.0
+            S2 = 0.0
+            if M > 1:
+                L1 = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * kf + lm_phase[1]) + (kf * T) * lm_vel[1]
+                S1 = samples[kp, 1]
+            if M > 2:
+                L2 = lm_init[2] + lm_amp[2] * math.cos(lm_rate[2] * kf + lm_phase[2]) + (kf * T) * lm_vel[2]
+                S2 = samples[kp, 2]
+            for i in range(b0, b1):
+                # Load this world's state, compute, store each element once at the end: a
+                # store followed by a reload of the same element would defeat store forwarding.
                 lv = live[i] > 0.0
+                stt = status[i]
+                ld_old = lastd[i]
+                pa = paired[i] > 0.5
+                cons = consec[i]
+                px = p0[i]
+                ux = u0[i]
+                ax = acc0[i]
+                ex = qe0[i]
+                py = 0.0
+                uy = 0.0
+                ay = 0.0
+                ey = 0.0
+                pz = 0.0
+                uz = 0.0
+                az = 0.0
+                ez = 0.0
+                if M > 1:
+                    py = p1[i]
+                    uy = u1[i]
+                    ay = acc1[i]
+                    ey = qe1[i]
+                if M > 2:
+                    pz = p2[i]
+                    uz = u2[i]
+                    az = acc2[i]
+                    ez = qe2[i]
                 # -- plant (2): the UAV flew T u_bar_{k-1}; the sensors read d_k and phi_{k-1} --
                 z0 = 0.0
                 z1 = 0.0
@@ -150,149 +215,184 @@ def run_batch(
                 if noisy is not None:
                     z0, z1 = normal_pair(keys[i], np.uint64(2 * k + 1))
                     z2, z3 = normal_pair(keys[i], np.uint64(2 * k + 2))
-                d2 = 0.0
-                phi2 = 0.0
-                aq = 0.0
-                a0 = 0.0
-                a1 = 0.0
-                a2 = 0.0
-                for j in range(M):
-                    mv = T * u[j, i]
-                    pn = p[j, i] + mv
-                    pn = pn if lv else p[j, i]
-                    p[j, i] = pn
-                    rel = pn - lmk[j]
-                    d2 += rel * rel
-                    ph = mv
-                    if noisy is not None:
-                        ph = mv + os_[i] * (z1 if j == 0 else (z2 if j == 1 else z3))
-                    a = acc[j, i] if first_step else acc[j, i] + ph
-                    if j == 0:
-                        a0 = a
-                    elif j == 1:
-                        a1 = a
-                    else:
-                        a2 = a
-                    phi2 += a * a
-                    aq += a * qe[j, i]
+                mx = T * ux
+                my = T * uy
+                mz = T * uz
+                px = px + mx if lv else px
+                py = py + my if lv else py
+                pz = pz + mz if lv else pz
+                rx = px - L0
+                ry = py - L1
+                rz = pz - L2
+                d2 = rx * rx
+                if M > 1:
+                    d2 = d2 + ry * ry
+                if M > 2:
+                    d2 = d2 + rz * rz
                 d = math.sqrt(d2)
-                dtrue[i] = d
                 r = d
                 if noisy is not None:
-                    r = d + rs[i] * z0
+                    r = d + range_std[i] * z0
+                    mx = mx + odo_std[i] * z1
+                    my = my + odo_std[i] * z2
+                    mz = mz + odo_std[i] * z3
+                # accumulated displacement Phi (k = 0 is start(d_0): no displacement yet)
+                anx = ax if first_step else ax + mx
+                any_ = ay if first_step else ay + my
+                anz = az if first_step else az + mz
+                phi2 = anx * anx
+                aq = anx * ex
+                if M > 1:
+                    phi2 = phi2 + any_ * any_
+                    aq = aq + any_ * ey
+                if M > 2:
+                    phi2 = phi2 + anz * anz
+                    aq = aq + anz * ez
                 # -- navigator (Algorithm 1) -----------------------------------------------------
-                stt = status[i]
-                nd = stt != 2.0 and lv  # DOCKED (or stopped) worlds ignore readings
-                ok = r >= 0.0 and nd  # an accepted range
-                bad = (not (r >= 0.0)) and nd  # a rejected one
-                pr = paired[i] > 0.5 and not first_step  # (6) needs a previous range to pair with
+                nd = (stt != 2.0) & lv  # DOCKED (or stopped) worlds ignore readings
+                valid = r >= 0.0
+                ok = valid & nd  # an accepted range
+                bad = (not valid) & nd  # a rejected one
+                pr = pa & (not first_step)  # (6) pairs the range with the previous one
                 s2 = st2[i]
                 ratio = s2 / phi2 if phi2 > s2 else 1.0  # PaperEstimator keeps (9) for long Phi
-                eps = 0.5 * (r * r - lastd[i] * lastd[i] - phi2) - aq
-                ge = g[i] * ratio
-                nn2 = 0.0
-                b0_ = 0.0
-                b1_ = 0.0
-                b2_ = 0.0
-                for j in range(M):
-                    a = a0 if j == 0 else (a1 if j == 1 else a2)
-                    if gain_matrix is None:
-                        corr = (ge * eps) * a
-                    else:
-                        ga = 0.0
-                        for l_ in range(M):
-                            al = a0 if l_ == 0 else (a1 if l_ == 1 else a2)
-                            ga += (gain_matrix[j, l_] * ratio) * al
-                        corr = ga * eps
-                    qn = (qe[j, i] + a) + corr if pr else qe[j, i] + a
-                    if j == 0:
-                        b0_ = qn
-                    elif j == 1:
-                        b1_ = qn
-                    else:
-                        b2_ = qn
-                    nn2 += qn * qn
-                scale = 1.0
+                eps = 0.5 * (r * r - ld_old * ld_old - phi2) - aq
+                if gain_matrix is None:
+                    ge = (gain[i] * ratio) * eps
+                    cx = ge * anx
+                    cy = ge * any_
+                    cz = ge * anz
+                else:
+                    cx = (gain_matrix[0] * ratio) * anx
+                    cy = 0.0
+                    cz = 0.0
+                    if M > 1:
+                        cx = cx + (gain_matrix[1] * ratio) * any_
+                        cy = (gain_matrix[M] * ratio) * anx + (gain_matrix[M + 1] * ratio) * any_
+                    if M > 2:
+                        cx = cx + (gain_matrix[2] * ratio) * anz
+                        cy = cy + (gain_matrix[5] * ratio) * anz
+                        cz = (gain_matrix[6] * ratio) * anx + (gain_matrix[7] * ratio) * any_
+                        cz = cz + (gain_matrix[8] * ratio) * anz
+                    cx = cx * eps
+                    cy = cy * eps
+                    cz = cz * eps
+                qx = ex + anx
+                qy = ey + any_
+                qz = ez + anz
+                qx = qx + cx if pr else qx
+                qy = qy + cy if pr else qy
+                qz = qz + cz if pr else qz
                 if project is not None:
+                    nn2 = qx * qx
+                    if M > 1:
+                        nn2 = nn2 + qy * qy
+                    if M > 2:
+                        nn2 = nn2 + qz * qz
                     nn = math.sqrt(nn2)
-                    scale = r / nn if (nn > r and pr) else 1.0
-                for j in range(M):
-                    qn = b0_ if j == 0 else (b1_ if j == 1 else b2_)
-                    a = a0 if j == 0 else (a1 if j == 1 else a2)
-                    if project is not None:
-                        qn = scale * qn
-                    qe[j, i] = qn if ok else qe[j, i]
-                    acc[j, i] = 0.0 if ok else (a if bad else acc[j, i])
-                ns = 1.0 if (ok and stt == 0.0) else stt
-                ns = 2.0 if (ok and ns == 1.0 and r < d_eps) else ns
-                cn = 0.0 if ok else (consec[i] + 1.0 if bad else consec[i])
-                ns = 3.0 if (bad and cn >= max_rej) else ns
-                rej[i] = rej[i] + 1.0 if bad else rej[i]
-                lastd[i] = r if ok else lastd[i]
-                paired[i] = 1.0 if ok else paired[i]
-                consec[i] = cn
-                status[i] = ns
+                    scale = r / nn if ((nn > r) & pr) else 1.0
+                    qx = scale * qx
+                    qy = scale * qy
+                    qz = scale * qz
+                ex = qx if ok else ex
+                ey = qy if ok else ey
+                ez = qz if ok else ez
+                ax = 0.0 if ok else (anx if bad else ax)
+                ay = 0.0 if ok else (any_ if bad else ay)
+                az = 0.0 if ok else (anz if bad else az)
+                ns = 1.0 if (ok & (stt == 0.0)) else stt
+                ns = 2.0 if (ok & (ns == 1.0) & (r < d_eps)) else ns
+                cn = 0.0 if ok else (cons + 1.0 if bad else cons)
+                ns = 3.0 if (bad & (cn >= max_rej)) else ns
+                ld = r if ok else ld_old
                 # -- command (7), saturated by (3) -----------------------------------------------
                 run = ns == 1.0
-                ld = lastd[i]
+                fd = ld
                 if exc_limit is not None:
-                    ld = min(ld, exc_limit)
-                un2 = 0.0
-                for j in range(M):
-                    est = qe[j, i] + acc[j, i]
-                    if offset is None:
-                        uj = -bt[i] * est + (cc[i] * ld) * sg[j]
-                    else:
-                        uj = -bt[i] * (est - offset[j]) + cc[i] * sg[j]
-                    uj = uj if run else 0.0
-                    if j == 0:
-                        b0_ = uj
-                    elif j == 1:
-                        b1_ = uj
-                    else:
-                        b2_ = uj
-                    un2 += uj * uj
+                    fd = exc_limit if ld > exc_limit else ld
+                tx = ex + ax
+                ty = ey + ay
+                tz = ez + az
+                if offset is None:
+                    cf = exc[i] * fd
+                    vx = -beta[i] * tx + cf * S0
+                    vy = -beta[i] * ty + cf * S1
+                    vz = -beta[i] * tz + cf * S2
+                else:
+                    vx = -beta[i] * (tx - offset[0]) + exc[i] * S0
+                    vy = 0.0
+                    vz = 0.0
+                    if M > 1:
+                        vy = -beta[i] * (ty - offset[1]) + exc[i] * S1
+                    if M > 2:
+                        vz = -beta[i] * (tz - offset[2]) + exc[i] * S2
+                vx = vx if run else 0.0
+                vy = vy if run else 0.0
+                vz = vz if run else 0.0
+                un2 = vx * vx
+                if M > 1:
+                    un2 = un2 + vy * vy
+                if M > 2:
+                    un2 = un2 + vz * vz
                 un = math.sqrt(un2)
-                s = uu[i] / max(uu[i], un)
-                for j in range(M):
-                    uj = b0_ if j == 0 else (b1_ if j == 1 else b2_)
-                    u[j, i] = s * uj if lv else u[j, i]
+                um = umax[i]
+                s = um / (un if un > um else um)  # U / max(U, ||u||) of (3)
+                sun = s * un
                 # -- metrics -----------------------------------------------------------------------
                 below = d < radius
-                umx[i] = max(umx[i], s * un) if lv else umx[i]
-                last_above[i] = kf if (lv and not below) else last_above[i]
-                crit = (ns == 2.0) if stop_on_status else below
-                first[i] = kf if (lv and crit and first[i] < 0.0) else first[i]
+                # (no `x if c else y` between two bools: numba would see an alias and drop noalias)
+                crit = (stop_on_status & (ns == 2.0)) | ((not stop_on_status) & below)
+                fi = first[i]
+                # -- store ---------------------------------------------------------------------------
+                p0[i] = px
+                u0[i] = s * vx if lv else ux
+                acc0[i] = ax
+                qe0[i] = ex
+                if M > 1:
+                    p1[i] = py
+                    u1[i] = s * vy if lv else uy
+                    acc1[i] = ay
+                    qe1[i] = ey
+                if M > 2:
+                    p2[i] = pz
+                    u2[i] = s * vz if lv else uz
+                    acc2[i] = az
+                    qe2[i] = ez
+                dtrue[i] = d
+                status[i] = ns
+                lastd[i] = ld
+                paired[i] = 1.0 if (ok | pa) else 0.0
+                consec[i] = cn
+                rej[i] = rej[i] + (1.0 if bad else 0.0)
+                umx[i] = sun if (lv & (sun > umx[i])) else umx[i]
+                last_above[i] = kf if (lv & (not below)) else last_above[i]
+                first[i] = kf if (lv & crit & (fi < 0.0)) else fi
                 steps[i] = kf if lv else steps[i]
-                live[i] = 0.0 if (crit and stop_when_docked) else live[i]
+                live[i] = 0.0 if (crit & stop_when_docked) else live[i]
             if first_step:
-                for i in range(nb):
-                    out_d0[b0 + i] = dtrue[i]
-            if rec_q is not None and k % decimate == 0:
+                for i in range(b0, b1):
+                    out_d0[i] = dtrue[i]
+            if n_rec > 0 and k % decimate == 0:
                 kr = k // decimate
-                for i in range(nb):
+                for i in range(b0, b1):
                     if steps[i] == kf:  # still running at this step
-                        rec_d[b0 + i, kr] = dtrue[i]
+                        rec_d[i, kr] = dtrue[i]
                         for j in range(M):
-                            rec_q[b0 + i, kr, j] = p[j, i] - lmk[j]
-                            rec_qhat[b0 + i, kr, j] = qe[j, i] + acc[j, i]
-                            rec_cmd[b0 + i, kr, j] = u[j, i]
+                            rec_q[i, kr, j] = _pick(j, p0[i], p1[i], p2[i]) - _pick(j, L0, L1, L2)
+                            rec_qhat[i, kr, j] = _pick(j, qe0[i] + acc0[i], qe1[i] + acc1[i], qe2[i] + acc2[i])
+                            rec_cmd[i, kr, j] = _pick(j, u0[i], u1[i], u2[i])
             if stop_when_docked and (k & 7) == 7:
                 alive = 0.0
-                for i in range(nb):
+                for i in range(b0, b1):
                     alive += live[i]
                 if alive == 0.0:
                     break
-        for i in range(nb):
-            w = b0 + i
-            ks = steps[i]
-            for j in range(M):
-                lmj = lm_init[j] + lm_amp[j] * math.cos(lm_rate[j] * ks + lm_phase[j]) + (ks * T) * lm_vel[j]
-                out_q[w, j] = p[j, i] - lmj
-                out_qhat[w, j] = qe[j, i] + acc[j, i]
-            out_status[w] = np.int64(status[i])
-            out_first[w] = np.int64(first[i])
-            out_last_above[w] = np.int64(last_above[i])
-            out_steps[w] = np.int64(steps[i])
-            out_umax[w] = umx[i]
-            out_rej[w] = np.int64(rej[i])
+    out_q = np.empty((B, M))
+    out_qhat = np.empty((B, M))
+    for i in range(B):
+        ks = steps[i]
+        for j in range(M):
+            lmj = lm_init[j] + lm_amp[j] * math.cos(lm_rate[j] * ks + lm_phase[j]) + (ks * T) * lm_vel[j]
+            out_q[i, j] = _pick(j, p0[i], p1[i], p2[i]) - lmj
+            out_qhat[i, j] = _pick(j, qe0[i] + acc0[i], qe1[i] + acc1[i], qe2[i] + acc2[i])
+    return (out_q, out_qhat, status, first, last_above, steps, umx, out_d0, rej, rec_q, rec_qhat, rec_cmd, rec_d)

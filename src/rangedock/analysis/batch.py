@@ -493,30 +493,31 @@ def _run_numba(prob: _Problem, threads: int | None) -> dict[str, Any]:
     kern = _kernels()
     import numba
 
-    out = _outputs(prob)
     lm = tuple(tuple(float(x) for x in a) for a in prob.landmark)
     old = numba.get_num_threads()
     if threads is not None:
         if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
             raise ParameterError(f"threads must be an integer >= 1, got {threads!r}")
         numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
+    n_rec = prob.steps // prob.decimate + 1 if prob.record else 0
     try:
-        kern.run_batch(
-            prob.q0, prob.qhat0, *lm, prob.samples,
+        res = kern.run_batch(
+            prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.samples,
             prob.period, prob.steps, prob.d_eps, prob.radius, prob.max_rej,
             prob.gain, prob.beta, prob.exc, prob.umax, prob.range_std, prob.odo_std,
-            prob.gain_matrix, True if prob.project else None, prob.exc_limit,
+            None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
+            True if prob.project else None, prob.exc_limit,
             None if prob.offset is None else tuple(float(x) for x in prob.offset),
             True if prob.noisy else None,
             np.uint64(prob.key), prob.world_offset, prob.stop_when_docked, prob.stop_on_status,
-            prob.decimate,
-            out["rec_q"], out["rec_qhat"], out["rec_cmd"], out["rec_d"],
-            out["q"], out["qhat"], out["status"], out["first"], out["last_above"], out["steps"], out["umax"],
-            out["d0"], out["rej"],
-            BLOCK,
+            prob.decimate, n_rec, BLOCK,
         )
     finally:
         numba.set_num_threads(old)
+    names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej", "rec_q", "rec_qhat", "rec_cmd", "rec_d")
+    out = dict(zip(names, res, strict=True))
+    for name in ("status", "first", "last_above", "steps", "rej"):
+        out[name] = out[name].astype(np.int64)
     return out
 
 
