@@ -1,21 +1,32 @@
 """Compiled kernels of the batch engine (numba). Imported lazily by :mod:`.batch`.
 
 Layout: worlds are cut into blocks of ``block`` worlds; ``prange`` spreads the blocks over the
-cores. Inside a block the state is a structure of arrays (one row of ``block`` floats per
-component), the time loop is outside and the world loop innermost, and the body of the world
-loop is branch-free arithmetic (selects instead of jumps), so LLVM turns it into SIMD code.
+cores. The state is a structure of arrays (one 1-D array of B floats per component, so a
+block's slice of each stays in L1 for the whole run), the time loop is outside and the world
+loop innermost, and the body of the world loop is branch-free arithmetic (selects instead of
+jumps; each state element loaded once and stored once per step), so LLVM turns it into SIMD
+code (AVX-512 instructions on ymm registers here; see docs/performance.md).
+
+What keeps the world loop vectorised (each was measured to matter):
+* every array the parallel body touches is allocated inside the kernel (inputs are copied),
+  so numba finds no possible alias and marks them ``noalias``; arrays passed in from Python
+  would need runtime overlap checks, too many for LLVM;
+* no ``x if c else y`` between two booleans (numba's alias analysis then gives up noalias);
+* unsigned world indices (no negative-index wraparound in the addresses);
+* ``error_model="numpy"`` (no ZeroDivisionError branch), no min()/max() builtins;
+* one 1-D array per axis rather than rows of a 2-D array.
 
 The dimension m is a compile-time constant: it is the length of the tuple ``lm_init``, so the
-loops over axes are unrolled and the world loop is the one that gets vectorised. Optional
-features (matrix gain, projection, bounded f(d), docking offset, noise, records) are passed as
-``None`` when off; numba compiles one specialisation per combination with the dead branches
-removed, and ``cache=True`` keeps each on disk.
+axis code for m = 2 or 3 is resolved at compile time. Optional features (matrix gain,
+projection, bounded f(d), docking offset, noise) are passed as ``None`` when off; numba
+compiles one specialisation per combination with the dead branches removed, and
+``cache=True`` keeps each on disk.
 
-Counter-based random numbers: a normal pair for (seed, world, step, stream) is
-Box-Muller of two uniforms, each the splitmix64 finaliser of a 64-bit counter built from
-those four integers, so a world's noise does not depend on the block, thread or call that
-simulates it. ``_log`` and ``_sincos_2pi`` are branch-free polynomial versions of the libm
-functions (no SVML here), accurate to a few ulp, so that the noise loop vectorises too.
+Counter-based random numbers: the normals of (seed, world, step, stream) come from Box-Muller
+of a splitmix64 hash of a counter built from those integers, so a world's noise does not
+depend on the block, thread or call that simulates it. ``_log`` and ``_sincos_turn`` are
+branch-free polynomial versions of the libm functions (there is no SVML here), accurate to
+about 1e-15, so that the noisy loop vectorises too.
 """
 
 from __future__ import annotations
@@ -24,18 +35,16 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba.cpython.unsafe.numbers import viewer
 
 # splitmix64 constants (Steele, Lea, Flood 2014) and the counter strides.
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _STEP = np.uint64(0xD1B54A32D192ED03)
-_SECOND = np.uint64(0x8CB92BA72F3D8DD7)
 _S30 = np.uint64(30)
 _S27 = np.uint64(27)
 _S31 = np.uint64(31)
-_S11 = np.uint64(11)
-_TWO_M53 = 1.0 / 9007199254740992.0  # 2^-53
 
 
 @njit(cache=True, inline="always")
@@ -53,17 +62,96 @@ def world_key(seed_key: np.uint64, world: np.uint64) -> np.uint64:
     return splitmix64(seed_key ^ splitmix64(world * _STEP))
 
 
+_LN2_HI = 0.6931471805599453
+_SQRT2 = 1.4142135623730951
+_SQRT_HALF = 0.7071067811865476
+_MANT = np.int64(0x000FFFFFFFFFFFFF)
+_ONE_BITS = np.int64(0x3FF0000000000000)
+_S52 = np.int64(52)
+_S32 = np.uint64(32)
+_LOW30 = np.uint64((1 << 30) - 1)
+_TWO_M30 = 1.0 / 1073741824.0  # 2^-30
+_TWO_M32 = 1.0 / 4294967296.0  # 2^-32
+_QUARTER_PI = 0.7853981633974483
+
+
+@njit(cache=True, inline="always")
+def _log(x: float) -> float:
+    """ln(x) for a finite x > 0 (not subnormal), branch-free: x = 2^e m, m in [sqrt(1/2), sqrt(2)),
+    ln m = 2 atanh(s), s = (m - 1) / (m + 1), |s| < 0.1716, by its series to s^21 (error < 1e-16)."""
+    bits = viewer(x, np.int64)
+    e = float((bits >> _S52) - 1023)
+    m = viewer((bits & _MANT) | _ONE_BITS, np.float64)
+    big = m > _SQRT2
+    m = 0.5 * m if big else m
+    e = e + 1.0 if big else e
+    s = (m - 1.0) / (m + 1.0)
+    s2 = s * s
+    p = 1.0 / 21.0
+    p = p * s2 + 1.0 / 19.0
+    p = p * s2 + 1.0 / 17.0
+    p = p * s2 + 1.0 / 15.0
+    p = p * s2 + 1.0 / 13.0
+    p = p * s2 + 1.0 / 11.0
+    p = p * s2 + 1.0 / 9.0
+    p = p * s2 + 1.0 / 7.0
+    p = p * s2 + 1.0 / 5.0
+    p = p * s2 + 1.0 / 3.0
+    p = p * s2 + 1.0
+    return 2.0 * s * p + e * _LN2_HI
+
+
+@njit(cache=True, inline="always")
+def _sincos_turn(h: np.uint64) -> tuple[float, float]:
+    """(cos, sin) of 2 pi u for u = (h mod 2^32) 2^-32 in [0, 1), branch-free: bits 31-30 of h
+    give the quadrant, bits 29-0 the angle pi/2 f - pi/4 in [-pi/4, pi/4), whose sine and cosine
+    come from their Taylor series (error < 1e-15), rotated by pi/4 and by the quadrant."""
+    q = (h >> _S30) & np.uint64(3)
+    f = np.float64(h & _LOW30) * _TWO_M30
+    t = (f - 0.5) * (2.0 * _QUARTER_PI)
+    t2 = t * t
+    sn = 1.0 / 1307674368000.0  # 1/15!
+    sn = -sn * t2 + 1.0 / 6227020800.0
+    sn = -sn * t2 + 1.0 / 39916800.0
+    sn = sn * t2 - 1.0 / 362880.0
+    sn = sn * t2 + 1.0 / 5040.0
+    sn = sn * t2 - 1.0 / 120.0
+    sn = sn * t2 + 1.0 / 6.0
+    sn = t - t * t2 * sn
+    cs = 1.0 / 20922789888000.0  # 1/16!
+    cs = -cs * t2 + 1.0 / 87178291200.0
+    cs = -cs * t2 + 1.0 / 479001600.0
+    cs = cs * t2 - 1.0 / 3628800.0
+    cs = cs * t2 + 1.0 / 40320.0
+    cs = cs * t2 - 1.0 / 720.0
+    cs = cs * t2 + 1.0 / 24.0
+    cs = cs * t2 - 0.5
+    cs = 1.0 + t2 * cs
+    # angle pi/4 + t
+    c = _SQRT_HALF * (cs - sn)
+    s = _SQRT_HALF * (cs + sn)
+    # plus q pi/2: odd q turns by pi/2, q >= 2 by pi (two selects each, no switch)
+    odd = (q & np.uint64(1)) == np.uint64(1)
+    c1 = -s if odd else c
+    s1 = c if odd else s
+    half = q >= np.uint64(2)
+    return (-c1 if half else c1), (-s1 if half else s1)
+
+
 @njit(cache=True, inline="always")
 def normal_pair(key: np.uint64, counter: np.uint64) -> tuple[float, float]:
-    """Two independent N(0, 1) numbers for (world key, counter) by Box-Muller."""
-    c = key + counter * _STEP
-    h1 = splitmix64(c)
-    h2 = splitmix64(c ^ _SECOND)
-    u1 = (np.float64(h1 >> _S11) + 1.0) * _TWO_M53  # (0, 1]
-    u2 = np.float64(h2 >> _S11) * _TWO_M53  # [0, 1)
-    rad = math.sqrt(-2.0 * math.log(u1))
-    ang = 2.0 * math.pi * u2
-    return rad * math.cos(ang), rad * math.sin(ang)
+    """Two independent N(0, 1) numbers for (world key, counter) by Box-Muller.
+
+    One splitmix64 hash h of the counter gives u1 = ((h >> 32) + 1) 2^-32 in (0, 1] and
+    u2 = (h mod 2^32) 2^-32 in [0, 1); z = sqrt(-2 ln u1) (cos 2 pi u2, sin 2 pi u2). 32-bit
+    uniforms truncate the normal at 6.66 sigma (probability 3e-11), as GPU Box-Muller generators
+    do. ``_log`` and ``_sincos_turn`` are branch-free, so this vectorises across worlds.
+    """
+    h = splitmix64(key + counter * _STEP)
+    u1 = (np.float64(h >> _S32) + 1.0) * _TWO_M32
+    rad = math.sqrt(-2.0 * _log(u1))
+    cs, sn = _sincos_turn(h)
+    return rad * cs, rad * sn
 
 
 @njit(cache=True, inline="always")
@@ -144,6 +232,10 @@ def run_batch(
     dtrue = np.zeros(B)
     st2 = np.empty(B)
     keys = np.empty(B, dtype=np.uint64)
+    moving = False
+    for j in range(M):
+        if lm_amp[j] != 0.0 or lm_vel[j] != 0.0:
+            moving = True
     n_blocks = (B + block - 1) // block
     for blk in prange(n_blocks):
         # unsigned world indices: numba then emits no negative-index wraparound, and the
@@ -165,18 +257,24 @@ def run_batch(
             kf = float(k)
             first_step = k == 0
             kp = k % P
-            L0 = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * kf + lm_phase[0]) + (kf * T) * lm_vel[0]
-            S0 = samples[kp, 0]
+            L0 = lm_init[0]
             L1 = 0.0
-            S1 = 0.0
             L2 = 0.0
+            S0 = samples[kp, 0]
+            S1 = 0.0
             S2 = 0.0
             if M > 1:
-                L1 = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * kf + lm_phase[1]) + (kf * T) * lm_vel[1]
+                L1 = lm_init[1]
                 S1 = samples[kp, 1]
             if M > 2:
-                L2 = lm_init[2] + lm_amp[2] * math.cos(lm_rate[2] * kf + lm_phase[2]) + (kf * T) * lm_vel[2]
+                L2 = lm_init[2]
                 S2 = samples[kp, 2]
+            if moving:  # a static landmark costs no cos() per step
+                L0 = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * kf + lm_phase[0]) + (kf * T) * lm_vel[0]
+                if M > 1:
+                    L1 = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * kf + lm_phase[1]) + (kf * T) * lm_vel[1]
+                if M > 2:
+                    L2 = lm_init[2] + lm_amp[2] * math.cos(lm_rate[2] * kf + lm_phase[2]) + (kf * T) * lm_vel[2]
             for i in range(b0, b1):
                 # Load this world's state, compute, store each element once at the end: a
                 # store followed by a reload of the same element would defeat store forwarding.

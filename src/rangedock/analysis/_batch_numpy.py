@@ -18,7 +18,6 @@ _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _STEP = np.uint64(0xD1B54A32D192ED03)
-_SECOND = np.uint64(0x8CB92BA72F3D8DD7)
 
 
 def _splitmix64(x: NDArray[np.uint64]) -> NDArray[np.uint64]:
@@ -35,11 +34,9 @@ def world_keys(key: int, worlds: NDArray[np.uint64]) -> NDArray[np.uint64]:
 
 def normal_pairs(keys: NDArray[np.uint64], counter: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Box-Muller pair of N(0, 1) arrays for (world keys, counter) (as ``_batch_kernels.normal_pair``)."""
-    c = keys + np.full(1, counter, dtype=np.uint64) * _STEP  # array ops wrap mod 2^64 silently
-    h1 = _splitmix64(c)
-    h2 = _splitmix64(c ^ _SECOND)
-    u1 = ((h1 >> np.uint64(11)).astype(np.float64) + 1.0) * 2.0**-53
-    u2 = (h2 >> np.uint64(11)).astype(np.float64) * 2.0**-53
+    h = _splitmix64(keys + np.full(1, counter, dtype=np.uint64) * _STEP)  # array ops wrap mod 2^64
+    u1 = ((h >> np.uint64(32)).astype(np.float64) + 1.0) * 2.0**-32
+    u2 = (h & np.uint64(0xFFFFFFFF)).astype(np.float64) * 2.0**-32
     rad = np.sqrt(-2.0 * np.log(u1))
     ang = 2.0 * np.pi * u2
     return rad * np.cos(ang), rad * np.sin(ang)

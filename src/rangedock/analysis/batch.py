@@ -41,7 +41,7 @@ _STATUS_NAMES = {code: status.name for status, code in STATUS_CODES.items()}
 _MASK64 = (1 << 64) - 1
 
 #: Worlds per SIMD block: the block's state (about 20 rows of ``BLOCK`` floats) stays in L1.
-BLOCK = 64
+BLOCK = 128
 
 
 @dataclass(frozen=True, eq=False)
@@ -514,7 +514,8 @@ def _run_numba(prob: _Problem, threads: int | None) -> dict[str, Any]:
         )
     finally:
         numba.set_num_threads(old)
-    names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej", "rec_q", "rec_qhat", "rec_cmd", "rec_d")
+    names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej",
+             "rec_q", "rec_qhat", "rec_cmd", "rec_d")
     out = dict(zip(names, res, strict=True))
     for name in ("status", "first", "last_above", "steps", "rej"):
         out[name] = out[name].astype(np.int64)
