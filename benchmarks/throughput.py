@@ -1,0 +1,212 @@
+"""Throughput of the batch engine against a plain Python loop and numpy; prints JSON.
+
+    PYTHONPATH=src python benchmarks/throughput.py > benchmarks/throughput.json
+    PYTHONPATH=src python benchmarks/throughput.py --worlds 10000 --steps 500 --numpy-steps 50   # quick
+
+Measures (fig2d gains, 2D): world-steps per second of
+* a plain Python loop over ``DockingNavigator`` (a few worlds, per step),
+* ``simulate_batch(backend="numpy")`` and ``simulate_batch(backend="numba")`` at
+  ``--worlds`` x ``--steps`` (default 100,000 x 2,000), ideal sensors and with Gaussian noise
+  (range 0.1 m, odometry 0.01 m per axis), ``stop_when_docked=False`` so every world runs
+  every step;
+* the navigator's per-step latency (median, p99) over 10,000 ``step`` calls;
+* the wall time of a 10,000-run Monte Carlo of fig2d from random starts, to docking or 3,000
+  steps (compile time excluded);
+* the compile time (cold, in a subprocess with an empty numba cache) and the first-call time
+  in this process (numba's on-disk cache);
+* peak memory, and the load average (the machine may be shared: compare with ``cpu_count``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import tracemalloc
+from typing import Any
+
+import numpy as np
+
+import rangedock as rd
+from rangedock.analysis import compile_kernels, simulate_batch
+from rangedock.sim.sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
+
+
+def _scenario(noisy: bool) -> rd.Scenario:
+    sc = rd.load_scenario("fig2d")
+    if noisy:
+        sc = sc.replace(
+            range_sensor=SensorChain([GaussianRangeNoise(0.1)]),
+            odometry_sensor=SensorChain([GaussianOdometryNoise(0.01)]),
+        )
+    return sc
+
+
+def _starts(n: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).uniform(-40.0, 40.0, (n, 2))
+
+
+def python_loop(worlds: int, steps: int) -> dict[str, float]:
+    """Plant (2) + DockingNavigator in plain Python, ideal sensors."""
+    sc = _scenario(False)
+    p = sc.params
+    t0 = time.perf_counter()
+    for q0 in _starts(worlds):
+        nav = rd.DockingNavigator(p)
+        q = q0.copy()
+        u = nav.start(float(np.sqrt(q @ q)))
+        for _ in range(steps):
+            move = p.period * u
+            q = q + move
+            u = nav.step(float(np.sqrt(q @ q)), move)
+    el = time.perf_counter() - t0
+    return {"worlds": worlds, "steps": steps, "seconds": el, "world_steps_per_s": worlds * steps / el}
+
+
+def navigator_latency(n: int = 10_000) -> dict[str, float]:
+    """Per-call latency of DockingNavigator.step along a fig2d flight [microseconds]."""
+    sc = _scenario(False)
+    p = sc.params
+    nav = rd.DockingNavigator(p)
+    q = sc.uav_start.copy()
+    u = nav.start(float(np.sqrt(q @ q)))
+    lat = np.empty(n)
+    for k in range(n):
+        move = p.period * u
+        q = q + move
+        d = float(np.sqrt(q @ q))
+        t0 = time.perf_counter_ns()
+        u = nav.step(d, move)
+        lat[k] = time.perf_counter_ns() - t0
+    lat /= 1000.0
+    return {"steps": n, "median_us": float(np.median(lat)), "p99_us": float(np.percentile(lat, 99))}
+
+
+def batch(backend: str, worlds: int, steps: int, noisy: bool, threads: int | None, repeat: int) -> dict[str, Any]:
+    sc = _scenario(noisy)
+    q0 = _starts(worlds)
+    simulate_batch(sc, q0[:64], 4, stop_when_docked=False, backend=backend, threads=threads)  # compile/load
+    best = np.inf
+    tracemalloc.start()
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        r = simulate_batch(sc, q0, steps, stop_when_docked=False, backend=backend, threads=threads)
+        best = min(best, time.perf_counter() - t0)
+    traced_peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return {
+        "backend": backend,
+        "noisy": noisy,
+        "worlds": worlds,
+        "steps": steps,
+        "seconds": best,
+        "world_steps_per_s": worlds * steps / best,
+        "traced_peak_bytes": int(traced_peak),
+        "success_rate": r.success_rate,
+    }
+
+
+def monte_carlo(runs: int, steps: int, threads: int | None, repeat: int) -> dict[str, Any]:
+    """fig2d from random starts, each world to docking (d < 1 m) or ``steps``."""
+    sc = _scenario(False)
+    q0 = _starts(runs, seed=1)
+    simulate_batch(sc, q0[:64], 4, threads=threads)
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        r = simulate_batch(sc, q0, steps, threads=threads)
+        best = min(best, time.perf_counter() - t0)
+    return {
+        "runs": runs,
+        "max_steps": steps,
+        "wall_s": best,
+        "world_steps": int(r.steps_run.sum()),
+        "success_rate": r.success_rate,
+        "median_time_ratio": float(np.nanmedian(r.time_ratio)),
+    }
+
+
+def cold_compile() -> dict[str, float]:
+    """Compile time with an empty numba cache, measured in a fresh interpreter."""
+    code = (
+        "import json; from rangedock.analysis import compile_kernels; "
+        "print(json.dumps({'ideal_2d_s': compile_kernels(2, False), 'noisy_2d_s': compile_kernels(2, True)}))"
+    )
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--worlds", type=int, default=100_000, help="B for the batch measurements (default 100000)")
+    ap.add_argument("--steps", type=int, default=2_000, help="steps for the batch measurements (default 2000)")
+    ap.add_argument("--numpy-steps", type=int, default=None, help="steps for the numpy backend (default --steps)")
+    ap.add_argument("--python-worlds", type=int, default=5, help="worlds of the plain Python loop (default 5)")
+    ap.add_argument("--mc-runs", type=int, default=10_000, help="Monte Carlo runs (default 10000)")
+    ap.add_argument("--mc-steps", type=int, default=3_000, help="Monte Carlo step limit (default 3000)")
+    ap.add_argument("--threads", type=int, default=None, help="numba threads (default: all cores)")
+    ap.add_argument("--repeat", type=int, default=3, help="repetitions; the best is reported (default 3)")
+    ap.add_argument("--skip-cold-compile", action="store_true", help="do not measure the cold compile time")
+    args = ap.parse_args(argv)
+    passed = sys.argv[1:] if argv is None else argv
+
+    load_before = os.getloadavg()
+    first_call = {"ideal_2d_s": compile_kernels(2, False), "noisy_2d_s": compile_kernels(2, True)}
+    py = python_loop(args.python_worlds, args.steps)
+    lat = navigator_latency()
+    ideal = batch("numba", args.worlds, args.steps, False, args.threads, args.repeat)
+    noisy = batch("numba", args.worlds, args.steps, True, args.threads, args.repeat)
+    np_steps = args.numpy_steps or args.steps
+    np_ideal = batch("numpy", args.worlds, np_steps, False, None, 1)
+    np_noisy = batch("numpy", args.worlds, np_steps, True, None, 1)
+    mc = monte_carlo(args.mc_runs, args.mc_steps, args.threads, args.repeat)
+    cold = None if args.skip_cold_compile else cold_compile()
+    import numba
+
+    report = {
+        "benchmark": "benchmarks/throughput.py",
+        "command": " ".join(["PYTHONPATH=src python benchmarks/throughput.py", *passed]),
+        "scenario": "fig2d (alpha = 10, beta = 5, C = 4, T = 0.1 s, U = 0.75 m/s), 2D",
+        "machine": {
+            "cpu_count": os.cpu_count(),
+            "numba_threads": numba.get_num_threads() if args.threads is None else args.threads,
+            "processor": platform.processor() or platform.machine(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "numba": numba.__version__,
+            "loadavg_before": load_before,
+            "loadavg_after": os.getloadavg(),
+        },
+        "python_loop": py,
+        "navigator_latency": lat,
+        "numpy_ideal": np_ideal,
+        "numpy_noisy": np_noisy,
+        "numba_ideal": ideal,
+        "numba_noisy": noisy,
+        "monte_carlo": mc,
+        "compile": {"cold": cold, "first_call_with_cache": first_call},
+        "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
+        "speedup_numba_vs_python": ideal["world_steps_per_s"] / py["world_steps_per_s"],
+        "speedup_numba_vs_numpy": ideal["world_steps_per_s"] / np_ideal["world_steps_per_s"],
+        "targets": {
+            "numba_ideal_world_steps_per_s": {"target": 4e8, "met": ideal["world_steps_per_s"] >= 4e8},
+            "numba_noisy_world_steps_per_s": {"target": 1e8, "met": noisy["world_steps_per_s"] >= 1e8},
+            "monte_carlo_10000_wall_s": {"target": 0.5, "met": mc["wall_s"] < 0.5},
+            "navigator_median_us": {"target": 15.0, "met": lat["median_us"] <= 15.0},
+        },
+    }
+    json.dump(report, sys.stdout, indent=2)
+    print()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
