@@ -229,8 +229,8 @@ def run_batch(
     steps = np.zeros(B)
     umx = np.zeros(B)
     rej = np.zeros(B)
-    dtrue = np.zeros(B)
-    st2 = np.empty(B)
+    st2 = np.empty(B)  # (T U)^2 [m^2]
+    ist2 = np.empty(B)  # 1 / (T U)^2 [1/m^2]
     keys = np.empty(B, dtype=np.uint64)
     moving = False
     for j in range(M):
@@ -244,6 +244,7 @@ def run_batch(
         b1 = np.uint64(min(blk * block + block, B))
         for i in range(b0, b1):
             st2[i] = (T * umax[i]) * (T * umax[i])
+            ist2[i] = 1.0 / st2[i]
             keys[i] = world_key(seed_key, np.uint64(world_offset) + i)
             p0[i] = (lm_init[0] + lm_amp[0] * math.cos(lm_phase[0])) + q0[i, 0]
             qe0[i] = qhat0[0]
@@ -253,6 +254,16 @@ def run_batch(
             if M > 2:
                 p2[i] = (lm_init[2] + lm_amp[2] * math.cos(lm_phase[2])) + q0[i, 2]
                 qe2[i] = qhat0[2]
+            # d_0 exactly as step k = 0 of the time loop computes it
+            rx = p0[i] - (lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * 0.0 + lm_phase[0]) + (0.0 * T) * lm_vel[0])
+            d2 = rx * rx
+            if M > 1:
+                ry = p1[i] - (lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * 0.0 + lm_phase[1]) + (0.0 * T) * lm_vel[1])
+                d2 = d2 + ry * ry
+            if M > 2:
+                rz = p2[i] - (lm_init[2] + lm_amp[2] * math.cos(lm_rate[2] * 0.0 + lm_phase[2]) + (0.0 * T) * lm_vel[2])
+                d2 = d2 + rz * rz
+            out_d0[i] = math.sqrt(d2)
         for k in range(n_steps + 1):
             kf = float(k)
             first_step = k == 0
@@ -278,7 +289,9 @@ def run_batch(
             for i in range(b0, b1):
                 # Load this world's state, compute, store each element once at the end: a
                 # store followed by a reload of the same element would defeat store forwarding.
-                lv = live[i] > 0.0
+                lv = True  # compile-time True when not stopping: the selects on it fold away
+                if stop_when_docked is not None:
+                    lv = live[i] > 0.0
                 stt = status[i]
                 ld_old = lastd[i]
                 pa = paired[i] > 0.5
@@ -348,12 +361,21 @@ def run_batch(
                     aq = aq + anz * ez
                 # -- navigator (Algorithm 1) -----------------------------------------------------
                 nd = (stt != 2.0) & lv  # DOCKED (or stopped) worlds ignore readings
-                valid = r >= 0.0
+                valid = True  # an ideal range is a distance, never negative
+                if noisy is not None:
+                    valid = r >= 0.0
                 ok = valid & nd  # an accepted range
                 bad = (not valid) & nd  # a rejected one
                 pr = pa & (not first_step)  # (6) pairs the range with the previous one
+                # PaperEstimator keeps (9) for long Phi: Gamma (T U)^2 / ||Phi||^2 when ||Phi|| > T U
                 s2 = st2[i]
-                ratio = s2 / phi2 if phi2 > s2 else 1.0  # PaperEstimator keeps (9) for long Phi
+                if noisy is None:
+                    # Ideal sensors: Phi = T u_bar with ||u_bar|| <= U, so ||Phi||^2 / (T U)^2 = y
+                    # exceeds 1 by a rounding error at most, and 1 / y = 2 - y to (y - 1)^2 < 1e-30:
+                    # one division fewer per step.
+                    ratio = 2.0 - phi2 * ist2[i] if phi2 > s2 else 1.0
+                else:
+                    ratio = s2 / phi2 if phi2 > s2 else 1.0
                 eps = 0.5 * (r * r - ld_old * ld_old - phi2) - aq
                 if gain_matrix is None:
                     ge = (gain[i] * ratio) * eps
@@ -456,7 +478,6 @@ def run_batch(
                     u2[i] = s * vz if lv else uz
                     acc2[i] = az
                     qe2[i] = ez
-                dtrue[i] = d
                 status[i] = ns
                 lastd[i] = ld
                 paired[i] = 1.0 if (ok | pa) else 0.0
@@ -464,22 +485,28 @@ def run_batch(
                 rej[i] = rej[i] + (1.0 if bad else 0.0)
                 umx[i] = sun if (lv & (sun > umx[i])) else umx[i]
                 last_above[i] = kf if (lv & (not below)) else last_above[i]
-                first[i] = kf if (lv & crit & (fi < 0.0)) else fi
-                steps[i] = kf if lv else steps[i]
-                live[i] = 0.0 if (crit & stop_when_docked) else live[i]
-            if first_step:
-                for i in range(b0, b1):
-                    out_d0[i] = dtrue[i]
+                if stop_when_docked is not None:
+                    first[i] = kf if (lv & crit & (fi < 0.0)) else fi
+                    steps[i] = kf if lv else steps[i]
+                    live[i] = 0.0 if crit else live[i]
             if n_rec > 0 and k % decimate == 0:
                 kr = k // decimate
                 for i in range(b0, b1):
-                    if steps[i] == kf:  # still running at this step
-                        rec_d[i, kr] = dtrue[i]
+                    if stop_when_docked is None or steps[i] == kf:  # still running at this step
+                        rx = p0[i] - L0
+                        d2 = rx * rx
+                        if M > 1:
+                            ry = p1[i] - L1
+                            d2 = d2 + ry * ry
+                        if M > 2:
+                            rz = p2[i] - L2
+                            d2 = d2 + rz * rz
+                        rec_d[i, kr] = math.sqrt(d2)
                         for j in range(M):
                             rec_q[i, kr, j] = _pick(j, p0[i], p1[i], p2[i]) - _pick(j, L0, L1, L2)
                             rec_qhat[i, kr, j] = _pick(j, qe0[i] + acc0[i], qe1[i] + acc1[i], qe2[i] + acc2[i])
                             rec_cmd[i, kr, j] = _pick(j, u0[i], u1[i], u2[i])
-            if stop_when_docked and (k & 7) == 7:
+            if stop_when_docked is not None and (k & 7) == 7:
                 alive = 0.0
                 for i in range(b0, b1):
                     alive += live[i]
@@ -488,6 +515,8 @@ def run_batch(
     out_q = np.empty((B, M))
     out_qhat = np.empty((B, M))
     for i in range(B):
+        if stop_when_docked is None:
+            steps[i] = n_steps
         ks = steps[i]
         for j in range(M):
             lmj = lm_init[j] + lm_amp[j] * math.cos(lm_rate[j] * ks + lm_phase[j]) + (ks * T) * lm_vel[j]

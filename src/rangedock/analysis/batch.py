@@ -509,7 +509,7 @@ def _run_numba(prob: _Problem, threads: int | None) -> dict[str, Any]:
             True if prob.project else None, prob.exc_limit,
             None if prob.offset is None else tuple(float(x) for x in prob.offset),
             True if prob.noisy else None,
-            np.uint64(prob.key), prob.world_offset, prob.stop_when_docked, prob.stop_on_status,
+            np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None, prob.stop_on_status,
             prob.decimate, n_rec, BLOCK,
         )
     finally:
