@@ -14,6 +14,10 @@ What keeps the world loop vectorised (each was measured to matter):
 * no ``x if c else y`` between two booleans (numba's alias analysis then gives up noalias);
 * unsigned world indices (no negative-index wraparound in the addresses);
 * ``error_model="numpy"`` (no ZeroDivisionError branch), no min()/max() builtins;
+* a bool variable is assigned once (``lv = (stop is None) | ...``): two assignments make
+  numba's alias analysis give up ``noalias`` for the whole loop;
+* ``fastmath={"contract"}``: multiply-adds fuse into FMA (no reassociation; results move by
+  rounding only, far inside the 1e-9 of the equality tests);
 * one 1-D array per axis rather than rows of a 2-D array.
 
 The dimension m is a compile-time constant: it is the length of the tuple ``lm_init``, so the
@@ -160,7 +164,7 @@ def _pick(j, a, b, c):
     return a if j == 0 else (b if j == 1 else c)
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
+@njit(cache=True, parallel=True, error_model="numpy", fastmath={"contract"})
 def run_batch(
     q0_in, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, samples_in,
     period, n_steps, d_eps, radius, max_rej,
@@ -289,9 +293,9 @@ def run_batch(
             for i in range(b0, b1):
                 # Load this world's state, compute, store each element once at the end: a
                 # store followed by a reload of the same element would defeat store forwarding.
-                lv = True  # compile-time True when not stopping: the selects on it fold away
-                if stop_when_docked is not None:
-                    lv = live[i] > 0.0
+                # compile-time True when not stopping: the selects on it fold away. (One
+                # assignment: a bool assigned twice is an "alias" to numba and costs noalias.)
+                lv = (stop_when_docked is None) | (live[i] > 0.0)
                 stt = status[i]
                 ld_old = lastd[i]
                 pa = paired[i] > 0.5
@@ -361,9 +365,7 @@ def run_batch(
                     aq = aq + anz * ez
                 # -- navigator (Algorithm 1) -----------------------------------------------------
                 nd = (stt != 2.0) & lv  # DOCKED (or stopped) worlds ignore readings
-                valid = True  # an ideal range is a distance, never negative
-                if noisy is not None:
-                    valid = r >= 0.0
+                valid = (noisy is None) | (r >= 0.0)  # an ideal range is a distance: never negative
                 ok = valid & nd  # an accepted range
                 bad = (not valid) & nd  # a rejected one
                 pr = pa & (not first_step)  # (6) pairs the range with the previous one
