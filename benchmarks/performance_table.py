@@ -24,6 +24,18 @@ def _mb(x: float) -> str:
     return f"{x / 2**20:.1f} MiB"
 
 
+def _asm_line(cold: dict[str, Any]) -> str:
+    a = cold.get("asm")
+    if not a:
+        return "* SIMD check: not measured (run without --skip-cold-compile)."
+    return (
+        f"* SIMD check (`run_batch.inspect_asm()` of the ideal and noisy 2D kernels): {a['ymm_operands']} ymm and "
+        f"{a['zmm_operands']} zmm operands, {a['packed_double_instructions']} packed-double instructions "
+        f"({a['vsqrtpd']} vsqrtpd, {a['vdivpd']} vdivpd, {a['vfmadd_pd']} packed FMA), {a['vpmullq']} vpmullq "
+        "(the 64-bit multiplies of the vectorised splitmix64)."
+    )
+
+
 def render(r: dict[str, Any], source: str) -> str:
     m = r["machine"]
     py, lat, mc = r["python_loop"], r["navigator_latency"], r["monte_carlo"]
@@ -72,6 +84,7 @@ def render(r: dict[str, Any], source: str) -> str:
         f"noisy {cold.get('noisy_2d_s', float('nan')):.1f} s. First call with the on-disk cache: ideal "
         f"{first['ideal_2d_s']:.2f} s, noisy {first['noisy_2d_s']:.2f} s (numba `cache=True`; one "
         "compilation per combination of features: dimension, noise, projection, matrix gain, ...).",
+        _asm_line(cold),
         f"* Peak resident memory of the benchmark process: {_mb(r['peak_rss_bytes'])}. Summary mode keeps "
         "O(B) state (about 30 floats per world), independent of the number of steps.",
         "",

@@ -132,15 +132,27 @@ def monte_carlo(runs: int, steps: int, threads: int | None, repeat: int) -> dict
     }
 
 
-def cold_compile() -> dict[str, float]:
-    """Compile time with an empty numba cache, measured in a fresh interpreter."""
-    code = (
-        "import json; from rangedock.analysis import compile_kernels; "
-        "print(json.dumps({'ideal_2d_s': compile_kernels(2, False), 'noisy_2d_s': compile_kernels(2, True)}))"
-    )
+_ASM_PROBE = """
+import json, re
+from rangedock.analysis import compile_kernels
+from rangedock.analysis import _batch_kernels as K
+out = {"ideal_2d_s": compile_kernels(2, False), "noisy_2d_s": compile_kernels(2, True)}
+asm = "\\n".join(K.run_batch.inspect_asm().values())
+out["asm"] = {name: len(re.findall(pat, asm)) for name, pat in {
+    "zmm_operands": r"%zmm", "ymm_operands": r"%ymm",
+    "packed_double_instructions": r"\\bv[a-z0-9]+pd\\s", "scalar_double_instructions": r"\\bv[a-z0-9]+sd\\s",
+    "vsqrtpd": r"\\bvsqrtpd\\b", "vdivpd": r"\\bvdivpd\\b", "vfmadd_pd": r"\\bvfn?m(add|sub)[0-9]+pd\\b",
+    "vpmullq": r"\\bvpmullq\\b"}.items()}
+print(json.dumps(out))
+"""
+
+
+def cold_compile() -> dict[str, Any]:
+    """Compile time with an empty numba cache, in a fresh interpreter; also counts the SIMD
+    instructions in the compiled kernels (numba can only disassemble code it just compiled)."""
     with tempfile.TemporaryDirectory() as cache:
         env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        out = subprocess.run([sys.executable, "-c", _ASM_PROBE], env=env, capture_output=True, text=True, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

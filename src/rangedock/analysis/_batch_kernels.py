@@ -83,9 +83,9 @@ _QUARTER_PI = 0.7853981633974483
 def _log(x: float) -> float:
     """ln(x) for a finite x > 0 (not subnormal), branch-free: x = 2^e m, m in [sqrt(1/2), sqrt(2)),
     ln m = 2 atanh(s), s = (m - 1) / (m + 1), |s| < 0.1716, by its series to s^21 (error < 1e-16)."""
-    bits = viewer(x, np.int64)
+    bits: int = viewer(x, np.int64)  # type: ignore[call-arg]
     e = float((bits >> _S52) - 1023)
-    m = viewer((bits & _MANT) | _ONE_BITS, np.float64)
+    m = viewer((bits & _MANT) | _ONE_BITS, np.float64)  # type: ignore[call-arg]
     big = m > _SQRT2
     m = 0.5 * m if big else m
     e = e + 1.0 if big else e

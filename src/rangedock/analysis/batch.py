@@ -141,7 +141,12 @@ class BatchResult:
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, np.ndarray):
-                out[f.name] = np.where(np.isnan(v), None, v).tolist() if v.dtype.kind == "f" else v.tolist()
+                if v.dtype.kind == "f":
+                    obj = v.astype(object)
+                    obj[np.isnan(v)] = None  # JSON has no nan
+                    out[f.name] = obj.tolist()
+                else:
+                    out[f.name] = v.tolist()
             elif v is not None:
                 out[f.name] = v
         return out
@@ -498,7 +503,7 @@ def _run_numba(prob: _Problem, threads: int | None) -> dict[str, Any]:
     if threads is not None:
         if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
             raise ParameterError(f"threads must be an integer >= 1, got {threads!r}")
-        numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
     n_rec = prob.steps // prob.decimate + 1 if prob.record else 0
     try:
         res = kern.run_batch(
