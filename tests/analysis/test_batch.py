@@ -12,7 +12,7 @@ import pytest
 import rangedock as rd
 from rangedock.analysis import BatchResult, concatenate, simulate_batch
 from rangedock.errors import ParameterError, ParameterWarning, ScenarioError
-from rangedock.sim.landmark import CallableLandmark
+from rangedock.sim.landmark import CallableLandmark, OrbitingLandmark
 from rangedock.sim.sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
 
 BACKENDS = ["numba", "numpy"]
@@ -106,6 +106,28 @@ def test_per_world_overrides_equal_simulate_with_replaced_params(backend: str) -
         np.testing.assert_allclose(r.relative_position[b], tr.relative_position, rtol=0, atol=TOL)
         np.testing.assert_allclose(r.command[b], tr.command, rtol=0, atol=TOL)
         assert r.time_ratio[b] == pytest.approx(tr.metrics().time_ratio, abs=1e-9, nan_ok=True)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", ["fig2d", "fig3"])
+def test_per_world_landmark_velocity_equals_simulate_with_that_landmark(name: str, backend: str) -> None:
+    sc = _load(name).replace(duration=60.0)
+    vel = np.array([[0.0, 0.0], [0.1, -0.05], [-0.3, 0.2]])
+    q0s = np.array([[-10.0, 4.0], [2.0, -3.0], [-6.0, -6.0]])
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, overrides={"landmark_velocity": vel},
+                       backend=backend)
+    lm = sc.landmark
+    for b in range(3):
+        if isinstance(lm, OrbitingLandmark):
+            moving = OrbitingLandmark(lm.initial, lm.amplitude, lm.angular_rate, lm.phase, vel[b])
+        else:
+            moving = OrbitingLandmark(lm.location, np.zeros(2), np.zeros(2), np.zeros(2), vel[b])
+        world = sc.replace(landmark=moving, uav_start=moving.position(0, 0.0) + q0s[b])
+        tr = rd.simulate(world)
+        np.testing.assert_allclose(r.relative_position[b], tr.relative_position, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.estimate[b], tr.estimate, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.distance[b], tr.distance, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.final_relative_position[b], tr.relative_position[-1], rtol=0, atol=TOL)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -166,7 +166,7 @@ def _pick(j, a, b, c):
 
 @njit(cache=True, parallel=True, error_model="numpy", fastmath={"contract"})
 def run_batch(
-    q0_in, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, samples_in,
+    q0_in, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, drift_in, samples_in,
     period, n_steps, d_eps, radius, max_rej,
     gain_in, beta_in, exc_in, umax_in, range_std_in, odo_std_in,
     gain_matrix, project, exc_limit, offset, noisy,
@@ -176,7 +176,8 @@ def run_batch(
     """Simulate all worlds; see ``batch.simulate_batch`` for the meaning of every output.
 
     Inputs: q0_in (B, m) initial relative positions; qhat0 and lm_* tuples of m floats (the
-    landmark p*_k = init + amp cos(rate k + phase) + k T vel); samples_in (2K, m); gain_in,
+    landmark p*_k = init + amp cos(rate k + phase) + k T vel); drift_in None or (B, m): a
+    per-world landmark velocity added as + k T drift_b (lm_vel is then zero); samples_in (2K, m); gain_in,
     beta_in, exc_in, umax_in, range_std_in, odo_std_in (B,) per world; gain_matrix None or a
     tuple of m*m floats (row-major); offset None or a tuple of m floats; n_rec recorded rows
     (0: summary only).
@@ -236,7 +237,19 @@ def run_batch(
     st2 = np.empty(B)  # (T U)^2 [m^2]
     ist2 = np.empty(B)  # 1 / (T U)^2 [1/m^2]
     keys = np.empty(B, dtype=np.uint64)
-    moving = False
+    # per-world landmark drift [m/s], one array per axis (length 1 and unused without drift)
+    nd_ = B if drift_in is not None else 1
+    dv0 = np.zeros(nd_)
+    dv1 = np.zeros(nd_)
+    dv2 = np.zeros(nd_)
+    if drift_in is not None:
+        for i in range(B):
+            dv0[i] = drift_in[i, 0]
+            if M > 1:
+                dv1[i] = drift_in[i, 1]
+            if M > 2:
+                dv2[i] = drift_in[i, 2]
+    moving = drift_in is not None
     for j in range(M):
         if lm_amp[j] != 0.0 or lm_vel[j] != 0.0:
             moving = True
@@ -336,9 +349,15 @@ def run_batch(
                 px = px + mx if lv else px
                 py = py + my if lv else py
                 pz = pz + mz if lv else pz
-                rx = px - L0
-                ry = py - L1
-                rz = pz - L2
+                if drift_in is None:
+                    rx = px - L0
+                    ry = py - L1
+                    rz = pz - L2
+                else:
+                    kT = kf * T
+                    rx = px - (L0 + kT * dv0[i])
+                    ry = py - (L1 + kT * dv1[i])
+                    rz = pz - (L2 + kT * dv2[i])
                 d2 = rx * rx
                 if M > 1:
                     d2 = d2 + ry * ry
@@ -495,17 +514,21 @@ def run_batch(
                 kr = k // decimate
                 for i in range(b0, b1):
                     if stop_when_docked is None or steps[i] == kf:  # still running at this step
-                        rx = p0[i] - L0
+                        kT = kf * T
+                        lx = L0 if drift_in is None else L0 + kT * dv0[i]
+                        ly = L1 if drift_in is None else L1 + kT * dv1[i]
+                        lz = L2 if drift_in is None else L2 + kT * dv2[i]
+                        rx = p0[i] - lx
                         d2 = rx * rx
                         if M > 1:
-                            ry = p1[i] - L1
+                            ry = p1[i] - ly
                             d2 = d2 + ry * ry
                         if M > 2:
-                            rz = p2[i] - L2
+                            rz = p2[i] - lz
                             d2 = d2 + rz * rz
                         rec_d[i, kr] = math.sqrt(d2)
                         for j in range(M):
-                            rec_q[i, kr, j] = _pick(j, p0[i], p1[i], p2[i]) - _pick(j, L0, L1, L2)
+                            rec_q[i, kr, j] = _pick(j, p0[i], p1[i], p2[i]) - _pick(j, lx, ly, lz)
                             rec_qhat[i, kr, j] = _pick(j, qe0[i] + acc0[i], qe1[i] + acc1[i], qe2[i] + acc2[i])
                             rec_cmd[i, kr, j] = _pick(j, u0[i], u1[i], u2[i])
             if stop_when_docked is not None and (k & 7) == 7:
@@ -522,6 +545,8 @@ def run_batch(
         ks = steps[i]
         for j in range(M):
             lmj = lm_init[j] + lm_amp[j] * math.cos(lm_rate[j] * ks + lm_phase[j]) + (ks * T) * lm_vel[j]
+            if drift_in is not None:
+                lmj = lmj + (ks * T) * _pick(j, dv0[i], dv1[i], dv2[i])
             out_q[i, j] = _pick(j, p0[i], p1[i], p2[i]) - lmj
             out_qhat[i, j] = _pick(j, qe0[i] + acc0[i], qe1[i] + acc1[i], qe2[i] + acc2[i])
     return (out_q, out_qhat, status, first, last_above, steps, umx, out_d0, rej, rec_q, rec_qhat, rec_cmd, rec_d)

@@ -72,10 +72,11 @@ def run_numpy(prob: Any) -> dict[str, Any]:
     for k in range(prob.steps + 1):
         kf = float(k)
         lmk = init + amp * np.cos(rate * kf + phase) + (kf * T) * vel
+        lmk = lmk[:, None] if prob.drift is None else lmk[:, None] + (kf * T) * prob.drift.T
         sg = prob.samples[k % P]
         mv = T * u
         p = np.where(live, p + mv, p)
-        rel = p - lmk[:, None]
+        rel = p - lmk
         d = np.sqrt(np.sum(rel * rel, axis=0)) if m != 2 else np.sqrt(rel[0] * rel[0] + rel[1] * rel[1])
         ph = mv
         r = d
@@ -146,6 +147,8 @@ def run_numpy(prob: Any) -> dict[str, Any]:
             if not live.any():
                 break
     lm_end = init[:, None] + amp[:, None] * np.cos(rate[:, None] * steps + phase[:, None]) + (steps * T) * vel[:, None]
+    if prob.drift is not None:
+        lm_end = lm_end + (steps * T) * prob.drift.T
     out["q"][:] = (p - lm_end).T
     out["qhat"][:] = (qe + acc).T
     out["status"][:] = status.astype(np.int64)

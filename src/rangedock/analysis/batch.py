@@ -35,6 +35,8 @@ OVERRIDABLE: dict[str, str] = {
     "max_speed": "U of (2)-(3) [m/s], > 0",
     "range_std": "std of additive Gaussian range noise [m], >= 0",
     "odometry_std": "std of additive Gaussian odometry noise per axis [m], >= 0",
+    "landmark_velocity": "shape (B, m) or (m,): each world's landmark drift v [m/s], replacing the "
+    "landmark's own velocity: p*_k = p*_0 + a cos(w k + phase) + k T v",
 }
 
 _STATUS_NAMES = {code: status.name for status, code in STATUS_CODES.items()}
@@ -253,6 +255,7 @@ class _Problem:
     range_std: NDArray[np.float64]
     odo_std: NDArray[np.float64]
     gain_matrix: NDArray[np.float64] | None
+    drift: NDArray[np.float64] | None
     project: bool
     exc_limit: float | None
     offset: NDArray[np.float64] | None
@@ -333,6 +336,17 @@ def _problem(
     umax = pick("max_speed", p.max_speed, True)
     rstd = pick("range_std", range_std, False)
     ostd = pick("odometry_std", odo_std, False)
+    drift: NDArray[np.float64] | None = None
+    if "landmark_velocity" in ov:
+        drift = np.array(ov["landmark_velocity"], dtype=float)
+        if drift.shape == (m,):
+            drift = np.tile(drift, (n, 1))
+        if drift.shape != (n, m) or not np.all(np.isfinite(drift)):
+            raise ParameterError(
+                f"overrides['landmark_velocity'] must be finite with shape ({n}, {m}) or ({m},), got {drift.shape}"
+            )
+        drift = np.ascontiguousarray(drift)
+        lm = (lm[0], lm[1], lm[2], lm[3], np.zeros(m))
     qhat0 = np.zeros(m) if scenario.initial_estimate is None else np.array(scenario.initial_estimate, dtype=float)
     d_eps = float(p.terminal_distance)
     return _Problem(
@@ -352,6 +366,7 @@ def _problem(
         range_std=rstd,
         odo_std=ostd,
         gain_matrix=gain_matrix,
+        drift=drift,
         project=bool(p.project_estimate),
         exc_limit=None if p.excitation_limit is None else float(p.excitation_limit),
         offset=None if p.docking_offset is None else np.array(p.docking_offset, dtype=float),
@@ -507,7 +522,7 @@ def _run_numba(prob: _Problem, threads: int | None) -> dict[str, Any]:
     n_rec = prob.steps // prob.decimate + 1 if prob.record else 0
     try:
         res = kern.run_batch(
-            prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.samples,
+            prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.drift, prob.samples,
             prob.period, prob.steps, prob.d_eps, prob.radius, prob.max_rej,
             prob.gain, prob.beta, prob.exc, prob.umax, prob.range_std, prob.odo_std,
             None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
