@@ -46,6 +46,9 @@ def render(r: dict[str, Any], source: str) -> str:
         ("compiled batch (`backend=\"numba\"`)", r["numba_ideal"], "ideal"),
         ("compiled batch (`backend=\"numba\"`)", r["numba_noisy"], "noisy"),
     ]
+    for key, sensors in (("numba_ideal_1_thread", "ideal"), ("numba_noisy_1_thread", "noisy")):
+        if key in r:
+            rows.append(("compiled batch, 1 thread", r[key], sensors))
     t = r["targets"]
     cold = r["compile"]["cold"] or {}
     first = r["compile"]["first_call_with_cache"]
@@ -81,7 +84,8 @@ def render(r: dict[str, Any], source: str) -> str:
         f"* Navigator per-step latency (plain Python, {lat['steps']:,} steps): median "
         f"**{lat['median_us']:.1f} us**, p99 {lat['p99_us']:.1f} us.",
         f"* Compile time (cold numba cache, fresh process): ideal {cold.get('ideal_2d_s', float('nan')):.1f} s, "
-        f"noisy {cold.get('noisy_2d_s', float('nan')):.1f} s. First call with the on-disk cache: ideal "
+        f"noisy {cold.get('noisy_2d_s', float('nan')):.1f} s. First call in the benchmark process "
+        "(a cache load, or a compile if the cache was stale): ideal "
         f"{first['ideal_2d_s']:.2f} s, noisy {first['noisy_2d_s']:.2f} s (numba `cache=True`; one "
         "compilation per combination of features: dimension, noise, projection, matrix gain, ...).",
         _asm_line(cold),

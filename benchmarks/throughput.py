@@ -12,6 +12,7 @@ Measures (fig2d gains, 2D): world-steps per second of
 * the navigator's per-step latency (median, p99) over 10,000 ``step`` calls;
 * the wall time of a 10,000-run Monte Carlo of fig2d from random starts, to docking or 3,000
   steps (compile time excluded);
+* the same on one thread (per-core throughput, less sensitive to a shared machine);
 * the compile time (cold, in a subprocess with an empty numba cache) and the first-call time
   in this process (numba's on-disk cache);
 * peak memory, and the load average (the machine may be shared: compare with ``cpu_count``).
@@ -176,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     lat = navigator_latency()
     ideal = batch("numba", args.worlds, args.steps, False, args.threads, args.repeat)
     noisy = batch("numba", args.worlds, args.steps, True, args.threads, args.repeat)
+    ideal_1 = batch("numba", args.worlds, args.steps, False, 1, args.repeat)
+    noisy_1 = batch("numba", args.worlds, args.steps, True, 1, args.repeat)
     np_steps = args.numpy_steps or args.steps
     np_ideal = batch("numpy", args.worlds, np_steps, False, None, 1)
     np_noisy = batch("numpy", args.worlds, np_steps, True, None, 1)
@@ -203,6 +206,8 @@ def main(argv: list[str] | None = None) -> int:
         "numpy_noisy": np_noisy,
         "numba_ideal": ideal,
         "numba_noisy": noisy,
+        "numba_ideal_1_thread": ideal_1,
+        "numba_noisy_1_thread": noisy_1,
         "monte_carlo": mc,
         "compile": {"cold": cold, "first_call_with_cache": first_call},
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
