@@ -182,6 +182,21 @@ def test_noise_does_not_depend_on_chunks_threads_or_backend() -> None:
     assert not np.allclose(other_seed.estimate, whole.estimate)
 
 
+def test_noisy_3d_moving_landmark_with_early_exit_matches_numpy_and_chunks() -> None:
+    sc = _load("journal_3d_noisy").replace(params={"terminal_distance": 2.0, "project_estimate": False})
+    q0 = np.random.default_rng(3).uniform(-50, 50, (40, 3))  # some dock within 60 s, some do not
+    whole = simulate_batch(sc, q0, 600, record="trajectory", decimate=5)
+    assert 0 < whole.docked.sum() < 40 and np.all(whole.status[whole.docked] == 2)
+    assert np.all(whole.steps_run[whole.docked] < 600)
+    numpy = simulate_batch(sc, q0, 600, record="trajectory", decimate=5, backend="numpy")
+    np.testing.assert_array_equal(numpy.steps_run, whole.steps_run)
+    np.testing.assert_allclose(numpy.estimate, whole.estimate, rtol=0, atol=1e-8)
+    parts = concatenate([simulate_batch(sc, q0[i:i + 8], 600, record="trajectory", decimate=5, world_offset=i)
+                         for i in range(0, 40, 8)])
+    np.testing.assert_array_equal(parts.estimate, whole.estimate)
+    np.testing.assert_array_equal(parts.docking_time, whole.docking_time)
+
+
 def _ks(a: np.ndarray, b: np.ndarray) -> float:
     """Two-sample Kolmogorov-Smirnov statistic sup |F_a - F_b|."""
     a, b = np.sort(a), np.sort(b)
