@@ -12,7 +12,7 @@ import pytest
 import rangedock as rd
 from rangedock.analysis import BatchResult, concatenate, simulate_batch
 from rangedock.errors import ParameterError, ParameterWarning, ScenarioError
-from rangedock.sim.landmark import CallableLandmark
+from rangedock.sim.landmark import CallableLandmark, OrbitingLandmark
 from rangedock.sim.sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
 
 BACKENDS = ["numba", "numpy"]
@@ -109,6 +109,28 @@ def test_per_world_overrides_equal_simulate_with_replaced_params(backend: str) -
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("name", ["fig2d", "fig3"])
+def test_per_world_landmark_velocity_equals_simulate_with_that_landmark(name: str, backend: str) -> None:
+    sc = _load(name).replace(duration=60.0)
+    vel = np.array([[0.0, 0.0], [0.1, -0.05], [-0.3, 0.2]])
+    q0s = np.array([[-10.0, 4.0], [2.0, -3.0], [-6.0, -6.0]])
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, overrides={"landmark_velocity": vel},
+                       backend=backend)
+    lm = sc.landmark
+    for b in range(3):
+        if isinstance(lm, OrbitingLandmark):
+            moving = OrbitingLandmark(lm.initial, lm.amplitude, lm.angular_rate, lm.phase, vel[b])
+        else:
+            moving = OrbitingLandmark(lm.location, np.zeros(2), np.zeros(2), np.zeros(2), vel[b])
+        world = sc.replace(landmark=moving, uav_start=moving.position(0, 0.0) + q0s[b])
+        tr = rd.simulate(world)
+        np.testing.assert_allclose(r.relative_position[b], tr.relative_position, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.estimate[b], tr.estimate, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.distance[b], tr.distance, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.final_relative_position[b], tr.relative_position[-1], rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_early_exit_stops_each_world_at_first_passage(backend: str) -> None:
     sc = _load("fig2d")  # d_eps = 0: the criterion is the true distance below metrics_radius = 1 m
     q0s = np.array([[-25.0, -32.0], [3.0, 1.0], [0.3, 0.1], [-80.0, 60.0]])
@@ -158,6 +180,21 @@ def test_noise_does_not_depend_on_chunks_threads_or_backend() -> None:
     np.testing.assert_array_equal(numpy.rejections, whole.rejections)
     other_seed = simulate_batch(sc, q0, seed=sc.seed + 1, **kw)
     assert not np.allclose(other_seed.estimate, whole.estimate)
+
+
+def test_noisy_3d_moving_landmark_with_early_exit_matches_numpy_and_chunks() -> None:
+    sc = _load("journal_3d_noisy").replace(params={"terminal_distance": 2.0, "project_estimate": False})
+    q0 = np.random.default_rng(3).uniform(-50, 50, (40, 3))  # some dock within 60 s, some do not
+    whole = simulate_batch(sc, q0, 600, record="trajectory", decimate=5)
+    assert 0 < whole.docked.sum() < 40 and np.all(whole.status[whole.docked] == 2)
+    assert np.all(whole.steps_run[whole.docked] < 600)
+    numpy = simulate_batch(sc, q0, 600, record="trajectory", decimate=5, backend="numpy")
+    np.testing.assert_array_equal(numpy.steps_run, whole.steps_run)
+    np.testing.assert_allclose(numpy.estimate, whole.estimate, rtol=0, atol=1e-8)
+    parts = concatenate([simulate_batch(sc, q0[i:i + 8], 600, record="trajectory", decimate=5, world_offset=i)
+                         for i in range(0, 40, 8)])
+    np.testing.assert_array_equal(parts.estimate, whole.estimate)
+    np.testing.assert_array_equal(parts.docking_time, whole.docking_time)
 
 
 def _ks(a: np.ndarray, b: np.ndarray) -> float:

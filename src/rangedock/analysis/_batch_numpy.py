@@ -18,7 +18,6 @@ _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
 _STEP = np.uint64(0xD1B54A32D192ED03)
-_SECOND = np.uint64(0x8CB92BA72F3D8DD7)
 
 
 def _splitmix64(x: NDArray[np.uint64]) -> NDArray[np.uint64]:
@@ -35,11 +34,9 @@ def world_keys(key: int, worlds: NDArray[np.uint64]) -> NDArray[np.uint64]:
 
 def normal_pairs(keys: NDArray[np.uint64], counter: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Box-Muller pair of N(0, 1) arrays for (world keys, counter) (as ``_batch_kernels.normal_pair``)."""
-    c = keys + np.full(1, counter, dtype=np.uint64) * _STEP  # array ops wrap mod 2^64 silently
-    h1 = _splitmix64(c)
-    h2 = _splitmix64(c ^ _SECOND)
-    u1 = ((h1 >> np.uint64(11)).astype(np.float64) + 1.0) * 2.0**-53
-    u2 = (h2 >> np.uint64(11)).astype(np.float64) * 2.0**-53
+    h = _splitmix64(keys + np.full(1, counter, dtype=np.uint64) * _STEP)  # array ops wrap mod 2^64
+    u1 = ((h >> np.uint64(32)).astype(np.float64) + 1.0) * 2.0**-32
+    u2 = (h & np.uint64(0xFFFFFFFF)).astype(np.float64) * 2.0**-32
     rad = np.sqrt(-2.0 * np.log(u1))
     ang = 2.0 * np.pi * u2
     return rad * np.cos(ang), rad * np.sin(ang)
@@ -75,10 +72,11 @@ def run_numpy(prob: Any) -> dict[str, Any]:
     for k in range(prob.steps + 1):
         kf = float(k)
         lmk = init + amp * np.cos(rate * kf + phase) + (kf * T) * vel
+        lmk = lmk[:, None] if prob.drift is None else lmk[:, None] + (kf * T) * prob.drift.T
         sg = prob.samples[k % P]
         mv = T * u
         p = np.where(live, p + mv, p)
-        rel = p - lmk[:, None]
+        rel = p - lmk
         d = np.sqrt(np.sum(rel * rel, axis=0)) if m != 2 else np.sqrt(rel[0] * rel[0] + rel[1] * rel[1])
         ph = mv
         r = d
@@ -149,6 +147,8 @@ def run_numpy(prob: Any) -> dict[str, Any]:
             if not live.any():
                 break
     lm_end = init[:, None] + amp[:, None] * np.cos(rate[:, None] * steps + phase[:, None]) + (steps * T) * vel[:, None]
+    if prob.drift is not None:
+        lm_end = lm_end + (steps * T) * prob.drift.T
     out["q"][:] = (p - lm_end).T
     out["qhat"][:] = (qe + acc).T
     out["status"][:] = status.astype(np.int64)

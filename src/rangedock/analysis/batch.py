@@ -35,13 +35,15 @@ OVERRIDABLE: dict[str, str] = {
     "max_speed": "U of (2)-(3) [m/s], > 0",
     "range_std": "std of additive Gaussian range noise [m], >= 0",
     "odometry_std": "std of additive Gaussian odometry noise per axis [m], >= 0",
+    "landmark_velocity": "shape (B, m) or (m,): each world's landmark drift v [m/s], replacing the "
+    "landmark's own velocity: p*_k = p*_0 + a cos(w k + phase) + k T v",
 }
 
 _STATUS_NAMES = {code: status.name for status, code in STATUS_CODES.items()}
 _MASK64 = (1 << 64) - 1
 
 #: Worlds per SIMD block: the block's state (about 20 rows of ``BLOCK`` floats) stays in L1.
-BLOCK = 64
+BLOCK = 128
 
 
 @dataclass(frozen=True, eq=False)
@@ -141,7 +143,12 @@ class BatchResult:
         for f in fields(self):
             v = getattr(self, f.name)
             if isinstance(v, np.ndarray):
-                out[f.name] = np.where(np.isnan(v), None, v).tolist() if v.dtype.kind == "f" else v.tolist()
+                if v.dtype.kind == "f":
+                    obj = v.astype(object)
+                    obj[np.isnan(v)] = None  # JSON has no nan
+                    out[f.name] = obj.tolist()
+                else:
+                    out[f.name] = v.tolist()
             elif v is not None:
                 out[f.name] = v
         return out
@@ -248,6 +255,7 @@ class _Problem:
     range_std: NDArray[np.float64]
     odo_std: NDArray[np.float64]
     gain_matrix: NDArray[np.float64] | None
+    drift: NDArray[np.float64] | None
     project: bool
     exc_limit: float | None
     offset: NDArray[np.float64] | None
@@ -328,6 +336,17 @@ def _problem(
     umax = pick("max_speed", p.max_speed, True)
     rstd = pick("range_std", range_std, False)
     ostd = pick("odometry_std", odo_std, False)
+    drift: NDArray[np.float64] | None = None
+    if "landmark_velocity" in ov:
+        drift = np.array(ov["landmark_velocity"], dtype=float)
+        if drift.shape == (m,):
+            drift = np.tile(drift, (n, 1))
+        if drift.shape != (n, m) or not np.all(np.isfinite(drift)):
+            raise ParameterError(
+                f"overrides['landmark_velocity'] must be finite with shape ({n}, {m}) or ({m},), got {drift.shape}"
+            )
+        drift = np.ascontiguousarray(drift)
+        lm = (lm[0], lm[1], lm[2], lm[3], np.zeros(m))
     qhat0 = np.zeros(m) if scenario.initial_estimate is None else np.array(scenario.initial_estimate, dtype=float)
     d_eps = float(p.terminal_distance)
     return _Problem(
@@ -347,6 +366,7 @@ def _problem(
         range_std=rstd,
         odo_std=ostd,
         gain_matrix=gain_matrix,
+        drift=drift,
         project=bool(p.project_estimate),
         exc_limit=None if p.excitation_limit is None else float(p.excitation_limit),
         offset=None if p.docking_offset is None else np.array(p.docking_offset, dtype=float),
@@ -493,30 +513,32 @@ def _run_numba(prob: _Problem, threads: int | None) -> dict[str, Any]:
     kern = _kernels()
     import numba
 
-    out = _outputs(prob)
     lm = tuple(tuple(float(x) for x in a) for a in prob.landmark)
     old = numba.get_num_threads()
     if threads is not None:
         if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
             raise ParameterError(f"threads must be an integer >= 1, got {threads!r}")
-        numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
+    n_rec = prob.steps // prob.decimate + 1 if prob.record else 0
     try:
-        kern.run_batch(
-            prob.q0, prob.qhat0, *lm, prob.samples,
+        res = kern.run_batch(
+            prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.drift, prob.samples,
             prob.period, prob.steps, prob.d_eps, prob.radius, prob.max_rej,
             prob.gain, prob.beta, prob.exc, prob.umax, prob.range_std, prob.odo_std,
-            prob.gain_matrix, True if prob.project else None, prob.exc_limit,
+            None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
+            True if prob.project else None, prob.exc_limit,
             None if prob.offset is None else tuple(float(x) for x in prob.offset),
             True if prob.noisy else None,
-            np.uint64(prob.key), prob.world_offset, prob.stop_when_docked, prob.stop_on_status,
-            prob.decimate,
-            out["rec_q"], out["rec_qhat"], out["rec_cmd"], out["rec_d"],
-            out["q"], out["qhat"], out["status"], out["first"], out["last_above"], out["steps"], out["umax"],
-            out["d0"], out["rej"],
-            BLOCK,
+            np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None, prob.stop_on_status,
+            prob.decimate, n_rec, BLOCK,
         )
     finally:
         numba.set_num_threads(old)
+    names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej",
+             "rec_q", "rec_qhat", "rec_cmd", "rec_d")
+    out = dict(zip(names, res, strict=True))
+    for name in ("status", "first", "last_above", "steps", "rej"):
+        out[name] = out[name].astype(np.int64)
     return out
 
 
