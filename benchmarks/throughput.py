@@ -133,6 +133,24 @@ def monte_carlo(runs: int, steps: int, threads: int | None, repeat: int) -> dict
     }
 
 
+def monte_carlo_library(runs: int, steps: int, repeat: int) -> dict[str, Any]:
+    """The same batch through the library's Monte Carlo (``rangedock montecarlo``'s path): fig2d
+    from random starts within 40 m, every run flown for ``steps`` periods, per-run rows built."""
+    from rangedock.analysis.montecarlo import monte_carlo as mc_library
+
+    sc = rd.load_scenario("fig2d")
+    sc = sc.replace(duration=steps * sc.params.period)
+    mc_library(sc, 64, 0, start_radius=40.0, engine="compiled")  # load the compiled code
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = mc_library(sc, runs, 0, start_radius=40.0, engine="compiled")
+        best = min(best, time.perf_counter() - t0)
+    s = res.summary
+    return {"runs": runs, "steps": steps, "wall_s": best, "success_rate": s.success_rate,
+            "median_time_ratio": s.time_ratio["p50"], "runs_with_nan": s.runs_with_nan, "max_command": s.max_command}
+
+
 _ASM_PROBE = """
 import json, re
 from rangedock.analysis import compile_kernels
@@ -183,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     np_ideal = batch("numpy", args.worlds, np_steps, False, None, 1)
     np_noisy = batch("numpy", args.worlds, np_steps, True, None, 1)
     mc = monte_carlo(args.mc_runs, args.mc_steps, args.threads, args.repeat)
+    mc_lib = monte_carlo_library(args.mc_runs, args.mc_steps, args.repeat)
     cold = None if args.skip_cold_compile else cold_compile()
     import numba
 
@@ -209,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         "numba_ideal_1_thread": ideal_1,
         "numba_noisy_1_thread": noisy_1,
         "monte_carlo": mc,
+        "monte_carlo_library": mc_lib,
         "compile": {"cold": cold, "first_call_with_cache": first_call},
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
         "speedup_numba_vs_python": ideal["world_steps_per_s"] / py["world_steps_per_s"],
@@ -217,6 +237,7 @@ def main(argv: list[str] | None = None) -> int:
             "numba_ideal_world_steps_per_s": {"target": 4e8, "met": ideal["world_steps_per_s"] >= 4e8},
             "numba_noisy_world_steps_per_s": {"target": 1e8, "met": noisy["world_steps_per_s"] >= 1e8},
             "monte_carlo_10000_wall_s": {"target": 0.5, "met": mc["wall_s"] < 0.5},
+            "monte_carlo_library_10000_wall_s": {"target": 0.5, "met": mc_lib["wall_s"] < 0.5},
             "navigator_median_us": {"target": 15.0, "met": lat["median_us"] <= 15.0},
         },
     }

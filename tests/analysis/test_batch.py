@@ -286,3 +286,21 @@ def test_result_to_dict_and_concatenate() -> None:
     with pytest.raises(ValueError, match="recorded in some chunks"):
         concatenate([r, simulate_batch(sc, q0, 400)])
     assert np.all(r.max_command <= sc.params.max_speed + 1e-12)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_final_window_metrics_equal_trajectory_metrics(backend):
+    """rms_error_window / mean_distance_window are Trajectory.metrics' final-window values."""
+    sc = rd.load_scenario("fig2c").replace(duration=60.0)
+    starts = np.array([[-25.0, -32.0], [10.0, 3.0], [4.0, -1.0]])
+    res = simulate_batch(sc, starts, stop_when_docked=False, window=17.3, backend=backend)
+    for b, q0 in enumerate(starts):
+        tr = rd.simulate(sc.replace(uav_start=q0))
+        m = tr.metrics(window=17.3)
+        assert res.rms_error_window[b] == pytest.approx(m.rms_error_window, rel=1e-9)
+        assert res.mean_distance_window[b] == pytest.approx(m.mean_distance_window, rel=1e-9)
+    plain = simulate_batch(sc, starts, stop_when_docked=False, backend=backend)
+    assert plain.rms_error_window is None
+    np.testing.assert_array_equal(plain.final_distance, res.final_distance)
+    with pytest.raises(rd.ParameterError, match="window must be a number > 0"):
+        simulate_batch(sc, starts, window=0.0, backend=backend)

@@ -185,3 +185,56 @@ def test_unknown_estimator_raises_before_the_batch(scenario):
 def test_result_is_a_typed_table(batch):
     assert isinstance(batch, MonteCarloResult) and len(batch) == 8
     assert batch.column("start").shape == (8, 2)
+
+
+# -- the compiled engine ---------------------------------------------------------------------
+def test_auto_engine_is_compiled_where_supported_and_python_elsewhere():
+    from rangedock.analysis.montecarlo import resolve_engine
+
+    assert resolve_engine("auto", rd.load_scenario("fig2d"), None) == "compiled"
+    assert resolve_engine("auto", rd.load_scenario("fig2d"), "recommended") == "python"
+    assert resolve_engine("auto", rd.load_scenario("fig2d_realistic"), None) == "python"
+    with pytest.raises(rd.ParameterError, match="engine='compiled' cannot run this batch: .*bias"):
+        resolve_engine("compiled", rd.load_scenario("fig2d_realistic"), None)
+    with pytest.raises(rd.ParameterError, match="engine must be one of"):
+        resolve_engine("gpu", rd.load_scenario("fig2d"), None)
+
+
+def test_compiled_row_replays_alone_and_in_any_order():
+    sc = rd.load_scenario("journal_3d_noisy").replace(duration=30.0)
+    batch = monte_carlo(sc, 12, 5, start_radius=30.0, window=10.0, engine="compiled")
+    assert batch.meta["engine"] == "compiled"
+    for i in (0, 7, 11):
+        assert run_one(sc, 5, i, start_radius=30.0, window=10.0, engine="compiled").same_as(batch.row(i))
+    sub = monte_carlo(sc, 12, 5, start_radius=30.0, window=10.0, engine="compiled", indices=[9, 3, 4])
+    for got, i in zip(sub.rows, (9, 3, 4), strict=True):
+        assert got.same_as(batch.row(i))
+    starts = batch.column("start")
+    d = np.linalg.norm(starts - np.array([-5.0, 2.0, 10.0]) - np.array([5.0, 0.0, 1.25]), axis=1)
+    assert np.all(d <= 30.0) and len(set(map(tuple, starts))) == 12
+
+
+def test_compiled_and_python_rows_agree_with_ideal_sensors():
+    sc = rd.load_scenario("fig2c").replace(duration=80.0)
+    py = monte_carlo(sc, 1, 0, window=20.0, engine="python").row(0)
+    cc = monte_carlo(sc, 1, 0, window=20.0, engine="compiled").row(0)
+    for name in ("docking_time", "time_ratio", "final_distance", "rms_error", "max_command"):
+        assert getattr(cc, name) == pytest.approx(getattr(py, name), rel=1e-9, abs=1e-12), name
+    assert (cc.docked, cc.status, cc.rejections) == (py.docked, py.status, py.rejections)
+
+
+def test_compiled_and_python_batches_are_statistically_equal():
+    """Same scenario, two engines, independent streams: the docking-time distributions agree."""
+    sc = rd.load_scenario("fig2d").replace(
+        duration=120.0,
+        range_sensor=rd.sim.SensorChain([rd.sim.GaussianRangeNoise(0.1)]),
+        odometry_sensor=rd.sim.SensorChain([rd.sim.GaussianOdometryNoise(0.01)]),
+    )
+    n = 60
+    py = monte_carlo(sc, n, 1, start_radius=30.0, window=20.0, engine="python").column("docking_time")
+    cc = monte_carlo(sc, 2000, 1, start_radius=30.0, window=20.0, engine="compiled").column("docking_time")
+    py, cc = np.sort(py[np.isfinite(py)]), np.sort(cc[np.isfinite(cc)])
+    grid = np.union1d(py, cc)
+    ks = np.max(np.abs(np.searchsorted(py, grid, "right") / py.size - np.searchsorted(cc, grid, "right") / cc.size))
+    critical = 1.949 * np.sqrt((py.size + cc.size) / (py.size * cc.size))  # alpha = 0.001
+    assert ks < critical

@@ -87,3 +87,13 @@ def test_bad_input_exits_2(capsys):
     assert "no scenario 'no_such_scenario'" in capsys.readouterr().err
     assert main(["montecarlo", "fig2d", "-n", "0"]) == 2
     assert "runs must be an integer >= 1" in capsys.readouterr().err
+
+
+def test_engine_flag_selects_and_reports_the_engine(capsys):
+    from rangedock.cli import main
+
+    assert main(["montecarlo", "fig2d", "--runs", "50", "--start-radius", "40", "--engine", "compiled"]) == 0
+    out = capsys.readouterr().out
+    assert "engine compiled" in out and "docked        50/50" in out
+    assert main(["montecarlo", "fig2d_realistic", "--runs", "2", "--engine", "compiled"]) == 2
+    assert "engine='compiled' cannot run this batch" in capsys.readouterr().err

@@ -41,6 +41,8 @@ import numpy as np
 from numba import njit, prange
 from numba.cpython.unsafe.numbers import viewer
 
+from ..controller import _INSIDE  # the projection (3) lands a hair inside the U-ball
+
 # splitmix64 constants (Steele, Lea, Flood 2014) and the counter strides.
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -171,7 +173,7 @@ def run_batch(
     gain_in, beta_in, exc_in, umax_in, range_std_in, odo_std_in,
     gain_matrix, project, exc_limit, offset, noisy,
     seed_key, world_offset, stop_when_docked, stop_on_status, decimate, n_rec,
-    block,
+    window_start, block,
 ):  # pragma: no cover - compiled
     """Simulate all worlds; see ``batch.simulate_batch`` for the meaning of every output.
 
@@ -186,7 +188,9 @@ def run_batch(
     rec_q, rec_qhat, rec_cmd, rec_d): q, q_hat (B, m) at the last step run; status (B,)
     navigator codes; first (B,) first step at which the docking criterion held (-1: never);
     last_above (B,) last step with true distance >= radius (-1: none); steps (B,) steps run;
-    max_command, d0, rejections (B,); rec_* (B, n_rec, m) / (B, n_rec), nan where not run.
+    max_command, d0, rejections (B,); rec_* (B, n_rec, m) / (B, n_rec), nan where not run;
+    wse, wsd, wcn (B,): sums of ||q_tilde||^2 and of d, and the count, over the steps
+    k >= window_start (the final window of the metrics).
     (Integer results are returned as floats; the caller converts.)
 
     Every array the parallel loop touches is allocated here (inputs are copied): numba then
@@ -234,6 +238,10 @@ def run_batch(
     steps = np.zeros(B)
     umx = np.zeros(B)
     rej = np.zeros(B)
+    wse = np.zeros(B)  # sum of ||q_hat - q||^2 over the final window [m^2]
+    wsd = np.zeros(B)  # sum of d over the final window [m]
+    wcn = np.zeros(B)  # steps in the final window
+    wstart = float(window_start)
     st2 = np.empty(B)  # (T U)^2 [m^2]
     ist2 = np.empty(B)  # 1 / (T U)^2 [1/m^2]
     keys = np.empty(B, dtype=np.uint64)
@@ -477,10 +485,17 @@ def run_batch(
                     un2 = un2 + vz * vz
                 un = math.sqrt(un2)
                 um = umax[i]
-                s = um / (un if un > um else um)  # U / max(U, ||u||) of (3)
+                # U / max(U, ||u||) of (3), a few ulp inside the ball as rangedock.saturate does
+                s = (um / un) * _INSIDE if un > um else 1.0
                 sun = s * un
                 # -- metrics -----------------------------------------------------------------------
                 below = d < radius
+                inw = lv & (kf >= wstart)
+                ew = (tx - rx) * (tx - rx)
+                if M > 1:
+                    ew = ew + (ty - ry) * (ty - ry)
+                if M > 2:
+                    ew = ew + (tz - rz) * (tz - rz)
                 # (no `x if c else y` between two bools: numba would see an alias and drop noalias)
                 crit = (stop_on_status & (ns == 2.0)) | ((not stop_on_status) & below)
                 fi = first[i]
@@ -504,6 +519,9 @@ def run_batch(
                 paired[i] = 1.0 if (ok | pa) else 0.0
                 consec[i] = cn
                 rej[i] = rej[i] + (1.0 if bad else 0.0)
+                wse[i] = wse[i] + (ew if inw else 0.0)
+                wsd[i] = wsd[i] + (d if inw else 0.0)
+                wcn[i] = wcn[i] + (1.0 if inw else 0.0)
                 umx[i] = sun if (lv & (sun > umx[i])) else umx[i]
                 last_above[i] = kf if (lv & (not below)) else last_above[i]
                 if stop_when_docked is not None:
@@ -549,4 +567,7 @@ def run_batch(
                 lmj = lmj + (ks * T) * _pick(j, dv0[i], dv1[i], dv2[i])
             out_q[i, j] = _pick(j, p0[i], p1[i], p2[i]) - lmj
             out_qhat[i, j] = _pick(j, qe0[i] + acc0[i], qe1[i] + acc1[i], qe2[i] + acc2[i])
-    return (out_q, out_qhat, status, first, last_above, steps, umx, out_d0, rej, rec_q, rec_qhat, rec_cmd, rec_d)
+    return (
+        out_q, out_qhat, status, first, last_above, steps, umx, out_d0, rej, rec_q, rec_qhat, rec_cmd, rec_d,
+        wse, wsd, wcn,
+    )

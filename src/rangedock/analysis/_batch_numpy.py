@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..controller import _INSIDE  # the projection (3) lands a hair inside the U-ball
+
 __all__ = ["run_numpy", "normal_pairs"]
 
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
@@ -66,6 +68,9 @@ def run_numpy(prob: Any) -> dict[str, Any]:
     steps = np.zeros(n)
     umx = np.zeros(n)
     rej = np.zeros(n)
+    wse = np.zeros(n)
+    wsd = np.zeros(n)
+    wcn = np.zeros(n)
     st2 = (T * prob.umax) * (T * prob.umax)
     keys = world_keys(prob.key, np.arange(n, dtype=np.uint64) + np.uint64(prob.world_offset))
     G = prob.gain_matrix
@@ -125,9 +130,16 @@ def run_numpy(prob: Any) -> dict[str, Any]:
             un_ = -prob.beta * (est - prob.offset[:, None]) + prob.exc * sg[:, None]
         un_ = np.where(run, un_, 0.0)
         un = np.sqrt(_dot(un_, un_))
-        s = prob.umax / np.maximum(prob.umax, un)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(un > prob.umax, (prob.umax / un) * _INSIDE, 1.0)  # as rangedock.saturate
         u = np.where(live, s * un_, u)
         below = d < prob.radius
+        inw = live & (kf >= prob.window_start)
+        err = est - rel
+        ew = _dot(err, err)
+        wse = wse + np.where(inw, ew, 0.0)
+        wsd = wsd + np.where(inw, d, 0.0)
+        wcn = wcn + np.where(inw, 1.0, 0.0)
         umx = np.where(live, np.maximum(umx, s * un), umx)
         last_above = np.where(live & ~below, kf, last_above)
         crit = (ns == 2.0) if prob.stop_on_status else below
@@ -157,6 +169,9 @@ def run_numpy(prob: Any) -> dict[str, Any]:
     out["steps"][:] = steps.astype(np.int64)
     out["umax"][:] = umx
     out["rej"][:] = rej.astype(np.int64)
+    out["wse"][:] = wse
+    out["wsd"][:] = wsd
+    out["wcn"][:] = wcn
     return out
 
 

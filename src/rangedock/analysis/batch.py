@@ -87,6 +87,10 @@ class BatchResult:
         q_k [m], q_hat_k [m], u_bar_k [m/s] at the recorded steps; nan after a world stopped.
     distance : (B, n_rec) or None
         True distance ||q_k|| [m].
+    rms_error_window, mean_distance_window : (B,) or None
+        With ``window=W``: RMS ||q_hat - q|| and mean true distance over the steps with
+        t >= t_end - W, t_end = steps * T, exactly the final window of
+        :meth:`Trajectory.metrics` (nan for a world that stopped before the window) [m].
     docking_radius : float
         [m], the scenario's ``metrics_radius``.
     period : float
@@ -112,6 +116,8 @@ class BatchResult:
     estimate: NDArray[np.float64] | None = None
     command: NDArray[np.float64] | None = None
     distance: NDArray[np.float64] | None = None
+    rms_error_window: NDArray[np.float64] | None = None
+    mean_distance_window: NDArray[np.float64] | None = None
     docking_radius: float = 0.5
     period: float = 0.1
     meta: dict[str, Any] = field(default_factory=dict)
@@ -266,6 +272,7 @@ class _Problem:
     stop_on_status: bool
     decimate: int
     record: bool
+    window_start: int
 
 
 def _problem(
@@ -278,6 +285,7 @@ def _problem(
     seed: int | None,
     world_offset: int,
     overrides: Mapping[str, ArrayLike] | None,
+    window: float | None = None,
 ) -> _Problem:
     if not isinstance(scenario, Scenario):
         raise ScenarioError(f"simulate_batch needs a rangedock.Scenario, got {type(scenario).__name__}")
@@ -347,6 +355,13 @@ def _problem(
             )
         drift = np.ascontiguousarray(drift)
         lm = (lm[0], lm[1], lm[2], lm[3], np.zeros(m))
+    if window is None:
+        window_start = int(steps) + 1  # no step is in the window
+    else:
+        if isinstance(window, bool) or not isinstance(window, (int, float)) or not window > 0:
+            raise ParameterError(f"window must be a number > 0 [s], got {window!r}")
+        t = np.arange(int(steps) + 1, dtype=np.float64) * float(p.period)  # as Trajectory.t
+        window_start = int(np.argmax(t >= t[-1] - float(window)))  # as Trajectory.metrics' tail
     qhat0 = np.zeros(m) if scenario.initial_estimate is None else np.array(scenario.initial_estimate, dtype=float)
     d_eps = float(p.terminal_distance)
     return _Problem(
@@ -377,6 +392,7 @@ def _problem(
         stop_on_status=bool(stop_when_docked and d_eps > 0),
         decimate=int(decimate),
         record=record == "trajectory",
+        window_start=window_start,
     )
 
 
@@ -396,6 +412,7 @@ def simulate_batch(
     overrides: Mapping[str, ArrayLike] | None = None,
     backend: Literal["numba", "numpy"] = "numba",
     threads: int | None = None,
+    window: float | None = None,
 ) -> BatchResult:
     """Fly B independent worlds of ``scenario`` with Algorithm 1 in the loop.
 
@@ -433,6 +450,9 @@ def simulate_batch(
         "numpy" (vectorised across worlds, the baseline). Both give the same numbers.
     threads : int, optional
         Threads for the numba backend (default: numba's, i.e. all cores).
+    window : float, optional
+        Also accumulate, in O(B) memory, the RMS estimation error and the mean distance over
+        the final ``window`` seconds (``rms_error_window``, ``mean_distance_window``) [s].
 
     Returns
     -------
@@ -448,7 +468,8 @@ def simulate_batch(
     statistically, not bitwise, equal to ``rangedock.simulate``.
     """
     prob = _problem(
-        scenario, initial_relative_positions, steps, record, decimate, stop_when_docked, seed, world_offset, overrides
+        scenario, initial_relative_positions, steps, record, decimate, stop_when_docked, seed, world_offset, overrides,
+        window,
     )
     if backend == "numba":
         raw = _run_numba(prob, threads)
@@ -484,6 +505,9 @@ def _outputs(prob: _Problem) -> dict[str, Any]:
         "umax": np.empty(n),
         "d0": np.empty(n),
         "rej": np.empty(n, dtype=np.int64),
+        "wse": np.empty(n),
+        "wsd": np.empty(n),
+        "wcn": np.empty(n),
     }
     if prob.record:
         n_rec = prob.steps // prob.decimate + 1
@@ -530,12 +554,12 @@ def _run_numba(prob: _Problem, threads: int | None) -> dict[str, Any]:
             None if prob.offset is None else tuple(float(x) for x in prob.offset),
             True if prob.noisy else None,
             np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None, prob.stop_on_status,
-            prob.decimate, n_rec, BLOCK,
+            prob.decimate, n_rec, prob.window_start, BLOCK,
         )
     finally:
         numba.set_num_threads(old)
     names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej",
-             "rec_q", "rec_qhat", "rec_cmd", "rec_d")
+             "rec_q", "rec_qhat", "rec_cmd", "rec_d", "wse", "wsd", "wcn")
     out = dict(zip(names, res, strict=True))
     for name in ("status", "first", "last_above", "steps", "rej"):
         out[name] = out[name].astype(np.int64)
@@ -579,9 +603,14 @@ def _assemble(prob: _Problem, raw: dict[str, Any], meta: dict[str, Any]) -> Batc
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where((bound > 0) & np.isfinite(t_dock), t_dock / np.where(bound > 0, bound, 1.0), np.nan)
     kw: dict[str, Any] = {}
+    if prob.window_start <= prob.steps:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cnt = np.where(raw["wcn"] > 0, raw["wcn"], np.nan)
+            kw["rms_error_window"] = np.sqrt(raw["wse"] / cnt)
+            kw["mean_distance_window"] = raw["wsd"] / cnt
     if prob.record:
         n_rec = prob.steps // prob.decimate + 1
-        kw = {
+        kw |= {
             "t": np.arange(n_rec) * (prob.decimate * T),
             "relative_position": raw["rec_q"],
             "estimate": raw["rec_qhat"],

@@ -9,6 +9,16 @@ can replace the loop and keep the rows).
 
 A run never raises: an exception inside it, a FAULT of the navigator, a run that does not
 dock, are recorded in its row as a :class:`RunStatus` with a message.
+
+Two engines give the rows. ``engine="python"`` flies each run with :func:`rangedock.simulate`
+(any sensor model, any estimator). ``engine="compiled"`` flies all of them at once in the
+batch engine (:func:`rangedock.analysis.simulate_batch`: ideal or Gaussian sensors, the
+paper's estimator), thousands of times faster; there run i draws its start and its noise
+from the counter-based generator keyed by (seed, i), so :func:`run_one` with the same engine
+still replays it alone. ``engine="auto"`` (the default) takes the compiled engine whenever
+it supports the scenario and numba is installed. The metrics are defined identically in
+both (docking time: the distance stays below the docking radius to the end of the run); the
+random streams differ, so the two engines give statistically, not bitwise, equal batches.
 """
 
 from __future__ import annotations
@@ -41,7 +51,19 @@ __all__ = [
     "run_generator",
     "random_start",
     "wilson_interval",
+    "resolve_engine",
+    "ENGINES",
 ]
+
+#: Engines :func:`monte_carlo` and :func:`run_one` accept.
+ENGINES = ("auto", "python", "compiled")
+
+#: Worlds per call of the batch engine (bounds memory; results do not depend on it).
+_CHUNK = 50_000
+
+#: Counter of the batch engine's noise streams reserved for random starts: the noise uses
+#: counters 1 ... 2 n + 2, so the starts never share a stream with it.
+_START_COUNTER = 1 << 63
 
 #: Quantiles reported in the summary, in percent.
 QUANTILES: tuple[int, ...] = (5, 25, 50, 75, 95)
@@ -168,6 +190,125 @@ def _check_estimator(name: str | None, scenario: Scenario) -> None:
     _make_estimator(name, scenario)
 
 
+def resolve_engine(engine: str, scenario: Scenario, estimator: str | None) -> str:
+    """The engine a batch will use: "python" or "compiled" (``"auto"``: compiled if possible).
+
+    Raises
+    ------
+    ParameterError
+        For an unknown engine name, or ``"compiled"`` where it cannot run (the message says why).
+    """
+    if engine not in ENGINES:
+        raise ParameterError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "python":
+        return "python"
+    reason = _compiled_unsupported(scenario, estimator)
+    if reason is None:
+        return "compiled"
+    if engine == "compiled":
+        raise ParameterError(f"engine='compiled' cannot run this batch: {reason}; use engine='python'")
+    return "python"
+
+
+def _compiled_unsupported(scenario: Scenario, estimator: str | None) -> str | None:
+    if estimator not in (None, "paper"):
+        return f"the batch engine flies the paper's estimator (6) only, not {estimator!r}"
+    from ..errors import ScenarioError
+    from .batch import _problem
+
+    try:
+        _problem(scenario, None, None, "summary", 1, False, None, 0, None)
+    except ScenarioError as exc:
+        return str(exc)
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return "numba is not installed (pip install 'rangedock[fast]')"
+    return None
+
+
+def counter_starts(
+    scenario: Scenario, seed: int, indices: Sequence[int] | NDArray[np.int64], radius: float
+) -> NDArray[np.float64]:
+    """Random starts of the compiled engine's runs: uniform in the disc/ball of ``radius``
+    around p*_0, from the counter-based generator keyed by (seed, run index).
+
+    Returns
+    -------
+    ndarray, shape (len(indices), w)  [m]
+    """
+    from ._batch_numpy import _STEP, _splitmix64, normal_pairs, world_keys
+    from .batch import seed_key
+
+    if not (math.isfinite(radius) and radius > 0):
+        raise ParameterError(f"start_radius must be a finite number > 0 m, got {radius!r}")
+    idx = np.asarray(indices, dtype=np.uint64)
+    keys = world_keys(seed_key(int(seed)), idx)
+    dim = scenario.world_dimension
+    z0, z1 = normal_pairs(keys, _START_COUNTER)
+    z2, _ = normal_pairs(keys, _START_COUNTER + 1)
+    direction = np.stack([z0, z1, z2][:dim], axis=1)
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    h = _splitmix64(keys + np.full(1, _START_COUNTER + 2, dtype=np.uint64) * _STEP)  # arrays wrap mod 2^64
+    u = (h >> np.uint64(11)).astype(np.float64) * 2.0**-53
+    centre = scenario.landmark.positions(0, scenario.params.period)[0]
+    return centre + radius * (u ** (1.0 / dim))[:, None] * direction
+
+
+def _compiled_rows(
+    scenario: Scenario,
+    seed: int,
+    order: Sequence[int],
+    start_radius: float | None,
+    window: float,
+    progress: Callable[[int], Any] | None,
+) -> list[RunResult]:
+    """Rows of runs ``order`` flown by the batch engine, in contiguous chunks of run indices."""
+    from .batch import simulate_batch
+
+    rows: dict[int, RunResult] = {}
+    idx = np.asarray(order, dtype=np.int64)
+    p0 = scenario.landmark.positions(0, scenario.params.period)[0]
+    # contiguous runs of indices become one call each (world_offset = first index)
+    breaks = np.flatnonzero(np.diff(idx) != 1) + 1
+    for group in np.split(idx, breaks):
+        for lo in range(0, group.size, _CHUNK):
+            part = group[lo : lo + _CHUNK]
+            if start_radius is None:
+                starts = np.tile(scenario.uav_start, (part.size, 1))
+            else:
+                starts = counter_starts(scenario, seed, part, float(start_radius))
+            res = simulate_batch(
+                scenario, starts - p0, stop_when_docked=False, seed=int(seed), world_offset=int(part[0]),
+                window=window,
+            )
+            finite = np.isfinite(res.final_estimate).all(axis=1) & np.isfinite(res.max_command)
+            for b, i in enumerate(part.tolist()):
+                if res.status[b] == 3:
+                    status, message = RunStatus.FAULT, f"FAULT after {int(res.rejections[b])} rejected readings"
+                elif res.docked[b]:
+                    status, message = RunStatus.DOCKED, ""
+                else:
+                    status, message = RunStatus.NOT_DOCKED, f"final distance {res.final_distance[b]:.3g} m"
+                rows[i] = RunResult(
+                    index=i,
+                    start=tuple(float(v) for v in starts[b]),
+                    docked=bool(res.docked[b]),
+                    docking_time=float(res.docking_time[b]),
+                    time_ratio=float(res.time_ratio[b]),
+                    final_distance=float(res.final_distance[b]),
+                    rms_error=float(res.rms_error_window[b]),  # type: ignore[index]
+                    rejections=int(res.rejections[b]),
+                    status=status.name,
+                    message=message,
+                    max_command=float(res.max_command[b]),
+                    any_nan=not bool(finite[b]),
+                )
+            if progress is not None:
+                progress(int(part.size))
+    return [rows[i] for i in order]
+
+
 def run_one(
     scenario: Scenario,
     seed: int,
@@ -176,6 +317,7 @@ def run_one(
     start_radius: float | None = None,
     estimator: str | None = None,
     window: float = 100.0,
+    engine: str = "auto",
 ) -> RunResult:
     """Run ``index`` of the Monte Carlo batch ``(scenario, seed)``, alone.
 
@@ -195,11 +337,16 @@ def run_one(
         A name for ``rangedock.estimators.by_name``; None: the paper's estimator (6).
     window : float
         Length of the final window of the RMS estimation error [s].
+    engine : {"auto", "python", "compiled"}
+        As in :func:`monte_carlo`; use the engine of the batch being replayed.
 
     Returns
     -------
     RunResult
     """
+    if resolve_engine(engine, scenario, estimator) == "compiled":
+        run_generator(seed, index)  # validates the index
+        return _compiled_rows(scenario, seed, [int(index)], start_radius, window, None)[0]
     rng = run_generator(seed, index)
     start = np.array(scenario.uav_start, dtype=float)
     try:
@@ -475,6 +622,7 @@ def monte_carlo(
     progress: Callable[[int], Any] | None = None,
     jobs: int = 1,
     indices: Sequence[int] | None = None,
+    engine: str = "auto",
 ) -> MonteCarloResult:
     """Run ``runs`` seeded copies of ``scenario``; row i is :func:`run_one` ``(scenario, seed, i)``.
 
@@ -497,6 +645,11 @@ def monte_carlo(
         Worker processes; the rows do not depend on it.
     indices : sequence of int, optional
         Run only these indices (default ``range(runs)``).
+    engine : {"auto", "python", "compiled"}
+        "python": one :func:`rangedock.simulate` per run (any sensors and estimator);
+        "compiled": the batch engine (ideal or Gaussian sensors, the paper's estimator; much
+        faster; ``jobs`` is then ignored: it uses every core); "auto" (default): compiled
+        where it can run. The result's ``meta["engine"]`` says which ran.
 
     Returns
     -------
@@ -511,10 +664,15 @@ def monte_carlo(
     if start_radius is not None and not (math.isfinite(start_radius) and start_radius > 0):
         raise ParameterError(f"start_radius must be a finite number > 0 m, got {start_radius!r}")
     _check_estimator(estimator, scenario)
+    used = resolve_engine(engine, scenario, estimator)
     order = list(range(int(runs))) if indices is None else [int(i) for i in indices]
+    if any(i < 0 for i in order):
+        raise ParameterError("run indices must be >= 0")
     one = partial(run_one, scenario, seed, start_radius=start_radius, estimator=estimator, window=window)
     rows: list[RunResult] = []
-    if jobs == 1 or len(order) == 1:
+    if used == "compiled":
+        rows = _compiled_rows(scenario, seed, order, start_radius, window, progress)
+    elif jobs == 1 or len(order) == 1:
         for i in order:
             rows.append(one(i))
             if progress is not None:
@@ -540,5 +698,6 @@ def monte_carlo(
             "period": scenario.params.period,
             "max_speed": scenario.params.max_speed,
             "docking_radius": scenario.metrics_radius,
+            "engine": used,
         },
     )

@@ -46,6 +46,13 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--jobs", "-j", type=int, default=1, metavar="J", help="worker processes (results do not depend on J)"
     )
+    p.add_argument(
+        "--engine",
+        choices=("auto", "python", "compiled"),
+        default="auto",
+        help="auto (default): the compiled batch engine where it supports the scenario and estimator "
+        "(ideal or Gaussian sensors, the paper's estimator), else one rangedock.simulate per run",
+    )
     p.add_argument("--no-plots", action="store_true", help="with --out, skip the PNG plots")
     p.add_argument(
         "--progress",
@@ -66,7 +73,8 @@ def format_summary(result: Any) -> str:
     lo, hi = s.success_interval
     lines = [
         f"scenario {result.scenario}  runs {s.runs}  seed {result.seed}"
-        f"  start radius {_f(result.start_radius)} m  estimator {result.estimator or 'paper'}",
+        f"  start radius {_f(result.start_radius)} m  estimator {result.estimator or 'paper'}"
+        f"  engine {result.meta.get('engine', 'python')}",
         f"docked        {s.docked}/{s.runs} = {_f(s.success_rate, '.1%')}"
         f"  (95% Wilson {_f(lo, '.1%')} - {_f(hi, '.1%')})",
         "statuses      " + ", ".join(f"{k} {v}" for k, v in s.statuses.items() if v),
@@ -98,6 +106,7 @@ def run(args: argparse.Namespace) -> int:
             window=args.window,
             progress=bar.update,
             jobs=args.jobs,
+            engine=args.engine,
         )
     print(format_summary(result))
     if args.out is not None:
