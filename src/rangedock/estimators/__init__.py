@@ -9,8 +9,9 @@ gradient       (6) with the robust options available (gate, bias, projection); a
 rls            recursive least squares with forgetting (ICRA 2019)
 mig            multi-innovation forgetting gradient, sliding window (Drones 2023)
 ekf            extended Kalman filter on q (options: bias, landmark drift, gate)
-recommended    what docs/estimators.md recommends for real sensors: the EKF with range bias,
-               a constant-velocity landmark-drift state and innovation gating
+recommended    what docs/estimators.md recommends for real sensors: a causal sliding-window
+               robust fit of landmark and range bias (static landmark, good geometry), else
+               the EKF with range bias, landmark-drift state and innovation gating
 ============== ===========================================================================
 """
 
@@ -28,6 +29,7 @@ from .gradient import GradientEstimator
 from .mig import MultiInnovationEstimator
 from .rls import RLSEstimator
 from .robust import InnovationGate, NoiseModel, biased_regression, project_biased, range_step_consistent
+from .window import WindowedEstimator
 
 __all__ = [
     "Estimator",
@@ -37,6 +39,7 @@ __all__ = [
     "RLSEstimator",
     "MultiInnovationEstimator",
     "KalmanEstimator",
+    "WindowedEstimator",
     "RobustEstimator",
     "InnovationGate",
     "NoiseModel",
@@ -47,6 +50,7 @@ __all__ = [
     "by_name",
     "available",
     "RECOMMENDED_OPTIONS",
+    "RECOMMENDED_WINDOW_OPTIONS",
 ]
 
 #: The configuration of ``recommended`` (see docs/estimators.md for why each choice).
@@ -66,15 +70,37 @@ RECOMMENDED_OPTIONS: dict[str, Any] = {
 }
 
 
-def recommended(params: DockingParams, **options: Any) -> KalmanEstimator:
+#: The window-fit options of ``recommended`` (see :class:`WindowedEstimator`).
+RECOMMENDED_WINDOW_OPTIONS: dict[str, Any] = {
+    "window": 1500,
+    "min_readings": 30,
+    "min_sigma": 0.01,
+    "max_std": 0.25,
+    "iterations": 2,
+    "restart_every": 100,
+    "test_every": 20,
+    "test_window": 1000,
+    "drift_ratio": 1.5,
+    "static_ratio": 1.2,
+    "estimate_bias": True,
+}
+
+
+def recommended(params: DockingParams, **options: Any) -> WindowedEstimator:
     """The estimator docs/estimators.md recommends for real sensors.
 
-    An EKF (:class:`KalmanEstimator`) with the range bias as a state, a constant-velocity
-    landmark-drift state, and innovation gating at 4 sigma. Any of
-    :data:`RECOMMENDED_OPTIONS` (or a KalmanEstimator keyword) can be overridden.
+    A causal sliding-window robust least-squares fit of the landmark and the range bias
+    (:class:`WindowedEstimator`), used while the landmark looks static and the window's
+    geometry is observable; otherwise the EKF (:class:`KalmanEstimator`) with the range bias
+    as a state, a constant-velocity landmark-drift state and innovation gating at 4 sigma,
+    which also decides the readings the navigator counts as accepted. Keywords of
+    :data:`RECOMMENDED_WINDOW_OPTIONS` go to the window fit, any other (those of
+    :data:`RECOMMENDED_OPTIONS` or a KalmanEstimator keyword) to the EKF.
     """
-    opts = {**RECOMMENDED_OPTIONS, **options}
-    return _kalman(params, opts)
+    window = {k: options.pop(k) for k in list(options) if k in RECOMMENDED_WINDOW_OPTIONS}
+    initial = options.pop("initial_estimate", None)
+    fallback = _kalman(params, {**RECOMMENDED_OPTIONS, **options})
+    return WindowedEstimator(params, initial, fallback=fallback, **{**RECOMMENDED_WINDOW_OPTIONS, **window})
 
 
 def _split_common(opts: dict[str, Any]) -> dict[str, Any]:

@@ -1,0 +1,322 @@
+"""Causal sliding-window robust least squares ("windowed batch fit") with a drift test."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ParameterError
+from ..estimator import Estimator, EstimatorUpdate
+from ..params import DockingParams
+from ._lsq import Fit, gauss_newton, starts
+
+__all__ = ["WindowedEstimator"]
+
+
+class WindowedEstimator(Estimator):
+    """Online robust fit of the landmark (and range bias) over a window of past readings.
+
+    The vehicle's own positions x_k in its odometry frame are the running sum of the
+    displacements the navigator passes (x_j = x_i + Phi, i the last accepted range), so every
+    reading - accepted or not - is a pair (x_k, r_k) at time t_k (steps x T). After each
+    reading a few warm-started IRLS Gauss-Newton iterations (Huber weights, residuals beyond
+    ``outlier_threshold`` robust scales dropped: :func:`~rangedock.estimators._lsq.gauss_newton`)
+    re-solve
+
+        min_{p*, b}  sum_k rho( (r_k - ||x_k - p*|| - b) / s )                  (static model)
+
+    over the last ``window`` readings; q_hat = x_last - p*. This is the offline robust batch
+    fit (``rangedock.analysis.batch_fit``, the real-data yardstick), made causal. Every
+    ``restart_every`` readings the fit is restarted from the robust linear start (and its
+    mirror images for a flat 3D trajectory) and from the fallback's estimate, keeping the
+    lowest truncated-Huber loss, so it cannot stay in a wrong local minimum.
+
+    *Drift test.* Every ``test_every`` readings a constant-velocity model
+    p*(t) = p0 + v (t - t_last) is fitted over the last ``test_window`` readings as well; the
+    landmark is declared moving when the static model's robust residual scale exceeds the
+    constant-velocity one's by ``drift_ratio`` (and static again below ``static_ratio``:
+    hysteresis). A static landmark leaves both scales at the noise level (ratio ~1); a landmark
+    drifting 0.1 m/s gives metres of static residual over 100 s.
+
+    *Fallback.* While the window is too short (``min_readings``), its geometry unobservable
+    (smallest singular value of the normalised weighted Jacobian below ``min_sigma``: a
+    straight-line approach cannot locate the landmark) or the landmark is moving, the
+    estimate is the ``fallback`` estimator's (the EKF with bias, drift state and gate, whose
+    drift model tracks a moving landmark). The fallback sees every reading and decides which
+    ones the navigator counts as accepted; the window fit does its own outlier rejection.
+
+    Parameters
+    ----------
+    params : DockingParams
+        T (time per step).
+    initial_estimate : array_like, shape (m,), optional
+    fallback : Estimator
+        The estimator used outside the static, observable regime (required).
+    window : int
+        Readings kept (default 1500: 150 s at 10 Hz; all of a 160 s RCV sequence).
+    min_readings : int
+        Readings before the fit is used (default 30).
+    min_sigma : float
+        Smallest normalised singular value of the Jacobian for the fit to be used (default 0.01).
+    max_std : float
+        Largest predicted std of the worst-determined unknown, s / sqrt(lambda_min(J'WJ)), for
+        the fit to be used [m] (default 0.25).
+    iterations : int
+        Gauss-Newton iterations per reading (warm start; default 2).
+    restart_every : int
+        Readings between restarts from the robust linear start (default 100).
+    test_every, test_window : int
+        Readings between drift tests (default 20) and the readings a test uses (default 1000).
+    drift_ratio, static_ratio : float
+        Hysteresis of the drift test on s_static / s_cv (defaults 1.5 and 1.2).
+    estimate_bias : bool
+        Fit the range bias b (default True).
+    huber, outlier_threshold, scale_floor
+        Huber threshold and outlier threshold [robust scales], smallest robust scale [m].
+    """
+
+    name = "window"
+
+    def __init__(
+        self,
+        params: DockingParams,
+        initial_estimate: ArrayLike | None = None,
+        *,
+        fallback: Estimator,
+        window: int = 1500,
+        min_readings: int = 30,
+        min_sigma: float = 0.01,
+        max_std: float = 0.25,
+        iterations: int = 2,
+        restart_every: int = 100,
+        test_every: int = 20,
+        test_window: int = 1000,
+        drift_ratio: float = 1.5,
+        static_ratio: float = 1.2,
+        estimate_bias: bool = True,
+        huber: float = 1.345,
+        outlier_threshold: float = 4.0,
+        scale_floor: float = 0.01,
+    ) -> None:
+        if not isinstance(params, DockingParams):
+            raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
+        if not isinstance(fallback, Estimator):
+            raise ParameterError(f"fallback must be an Estimator, got {type(fallback).__name__}")
+        m = params.dimension
+        for name, value, low in (
+            ("window", window, 2 * m + 3), ("min_readings", min_readings, m + 2), ("iterations", iterations, 1),
+            ("restart_every", restart_every, 1), ("test_every", test_every, 1), ("test_window", test_window, 2 * m + 3),
+        ):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ParameterError(f"{name} must be an integer >= {low}, got {value!r}")
+        if not (math.isfinite(min_sigma) and min_sigma >= 0):
+            raise ParameterError(f"min_sigma must be a number >= 0, got {min_sigma!r}; 0.1 is the default")
+        if not (1.0 <= static_ratio <= drift_ratio):
+            raise ParameterError(
+                f"need 1 <= static_ratio <= drift_ratio, got {static_ratio!r} and {drift_ratio!r} (defaults 1.2, 1.5)"
+            )
+        if not (scale_floor > 0 and huber > 0 and outlier_threshold > huber):
+            raise ParameterError(
+                f"need scale_floor > 0 and 0 < huber < outlier_threshold, got {scale_floor!r}, {huber!r}, "
+                f"{outlier_threshold!r}"
+            )
+        self.params = params
+        self.m = m
+        self.fallback = fallback
+        self.window = int(window)
+        self.min_readings = int(min_readings)
+        self.min_sigma = float(min_sigma)
+        if not max_std > 0:
+            raise ParameterError(f"max_std must be > 0 m, got {max_std!r}; 0.25 is the default")
+        self.max_std = float(max_std)
+        self.iterations = int(iterations)
+        self.restart_every = int(restart_every)
+        self.test_every = int(test_every)
+        self.test_window = int(test_window)
+        self.drift_ratio = float(drift_ratio)
+        self.static_ratio = float(static_ratio)
+        self.estimate_bias = bool(estimate_bias)
+        self.huber = float(huber)
+        self.outlier_threshold = float(outlier_threshold)
+        self.scale_floor = float(scale_floor)
+        q0 = np.zeros(m) if initial_estimate is None else np.array(initial_estimate, dtype=float)
+        self.reset(q0)
+
+    # -- state ----------------------------------------------------------------------------
+    @property
+    def estimate(self) -> NDArray[np.float64]:
+        if self._use_fit:
+            return self._x_last - self._p
+        return self.fallback.estimate
+
+    @property
+    def using_fit(self) -> bool:
+        """True while the estimate comes from the window fit (static, observable)."""
+        return self._use_fit
+
+    @property
+    def moving(self) -> bool:
+        """The drift test's verdict: True when the landmark looks like it moves."""
+        return self._moving
+
+    @property
+    def bias(self) -> float:
+        """b_hat [m] of the window fit (the fallback's while it is in use)."""
+        return self._b if self._use_fit else float(getattr(self.fallback, "bias", 0.0))
+
+    @property
+    def last_fit(self) -> Fit | None:
+        """The last static fit (None before ``min_readings``)."""
+        return self._fit
+
+    @property
+    def drift_ratio_last(self) -> float:
+        """s_static / s_cv of the last drift test (nan before the first)."""
+        return self._ratio
+
+    def reset(self, initial_estimate: NDArray[np.float64]) -> None:
+        q0 = np.array(initial_estimate, dtype=float)
+        self.fallback.reset(q0.copy())
+        m = self.m
+        self._X = np.zeros((self.window, m))
+        self._R = np.zeros(self.window)
+        self._T = np.zeros(self.window)
+        self._n = 0
+        self._head = 0
+        self._x_last = np.zeros(m)
+        self._t_last = 0.0
+        self._p = -q0
+        self._b = 0.0
+        self._fit: Fit | None = None
+        self._cv: Fit | None = None
+        self._cv_time = 0.0
+        self._use_fit = False
+        self._moving = False
+        self._ratio = math.nan
+        self._since_restart = 0
+        self._since_test = 0
+
+    def initialize(self, distance: float) -> None:
+        self.fallback.initialize(distance)
+        self._store(self._x_last, float(distance), self._t_last)
+
+    def update(
+        self, distance: float, previous_distance: float, displacement: NDArray[np.float64], steps: int
+    ) -> EstimatorUpdate:
+        result = self.fallback.update(distance, previous_distance, displacement, steps)
+        x = self._x_last + np.asarray(displacement, dtype=float)
+        t = self._t_last + max(int(steps), 1) * self.params.period
+        d = float(distance)
+        if math.isfinite(d) and np.all(np.isfinite(x)):
+            self._store(x, d, t)
+        if result.accepted:
+            self._x_last = x
+            self._t_last = t
+        self._refit()
+        return result
+
+    # -- the fit --------------------------------------------------------------------------
+    def _store(self, x: NDArray[np.float64], r: float, t: float) -> None:
+        i = self._head
+        self._X[i] = x
+        self._R[i] = r
+        self._T[i] = t
+        self._head = (i + 1) % self.window
+        self._n = min(self._n + 1, self.window)
+
+    def _data(self, last: int | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        n = self._n
+        if last is None or last >= n:
+            if n < self.window:
+                return self._X[:n], self._R[:n], self._T[:n]
+            return self._X, self._R, self._T
+        idx = (self._head - 1 - np.arange(last)) % self.window
+        return self._X[idx], self._R[idx], self._T[idx]
+
+    def _gn(self, X: NDArray[np.float64], R: NDArray[np.float64], p: NDArray[np.float64], b: float,
+            iterations: int, **kw: Any) -> Fit:
+        fit = gauss_newton(
+            X, R, p, b if self.estimate_bias else 0.0, with_bias=self.estimate_bias, iterations=iterations,
+            huber=self.huber, threshold=self.outlier_threshold, floor=self.scale_floor, **kw,
+        )
+        return fit
+
+    def _refit(self) -> None:
+        if self._n < self.min_readings:
+            self._use_fit = False
+            return
+        X, R, _ = self._data()
+        self._since_restart += 1
+        if self._fit is None or self._since_restart >= self.restart_every:
+            self._since_restart = 0
+            candidates = starts(X, R)
+            fb = self._x_last - self.fallback.estimate
+            if np.all(np.isfinite(fb)):
+                candidates.append(fb)
+            if self._fit is not None:
+                candidates.append(self._p)
+            fits = []
+            for c in candidates:
+                b0 = float(np.median(R - np.linalg.norm(X - c, axis=1))) if self.estimate_bias else 0.0
+                fits.append(self._gn(X, R, c, b0, 8))
+            fits = [f for f in fits if np.all(np.isfinite(f.landmark)) and math.isfinite(f.bias)]
+            if not fits:
+                self._use_fit = False
+                return
+            s_ref = min(f.scale for f in fits)
+            fit = min(fits, key=lambda f: f.loss(s_ref, self.huber, self.outlier_threshold))
+        else:
+            fit = self._gn(X, R, self._p, self._b, self.iterations)
+        if not (np.all(np.isfinite(fit.landmark)) and math.isfinite(fit.bias)):
+            self._fit = None
+            self._use_fit = False
+            return
+        self._fit = fit
+        self._p = fit.landmark
+        self._b = fit.bias
+        self._since_test += 1
+        if self._since_test >= self.test_every:
+            self._since_test = 0
+            self._drift_test()
+        self._use_fit = fit.sigma_min >= self.min_sigma and fit.std <= self.max_std and not self._moving
+
+    def _drift_test(self) -> None:
+        X, R, T = self._data(self.test_window)
+        tc = T - self._t_last
+        if self._cv is not None:
+            p0 = self._cv.landmark + self._cv.velocity * (self._t_last - self._cv_time)
+            v0, b0 = self._cv.velocity, self._cv.bias
+            iters = 3
+        else:
+            p0, v0, b0, iters = self._p, np.zeros(self.m), self._b, 6
+        cv = self._gn(X, R, p0, b0, iters, t=tc, velocity=v0)
+        if not (np.all(np.isfinite(cv.landmark)) and np.all(np.isfinite(cv.velocity))):
+            self._cv = None
+            return
+        self._cv, self._cv_time = cv, self._t_last
+        static = self._fit if len(R) >= self._n else self._gn(X, R, self._p, self._b, 1)
+        assert static is not None
+        self._ratio = static.scale / cv.scale
+        if self._moving:
+            self._moving = self._ratio > self.static_ratio
+        else:
+            self._moving = self._ratio > self.drift_ratio
+
+    def options(self) -> dict[str, Any]:
+        """The options this estimator was built with (for reports)."""
+        opts: dict[str, Any] = {
+            k: getattr(self, k) for k in (
+                "window", "min_readings", "min_sigma", "max_std", "iterations", "restart_every", "test_every", "test_window",
+                "drift_ratio", "static_ratio", "estimate_bias", "huber", "outlier_threshold", "scale_floor",
+            )
+        }
+        fb = getattr(self.fallback, "options", None)
+        opts["fallback"] = {"name": getattr(self.fallback, "name", type(self.fallback).__name__),
+                            **(fb() if callable(fb) else {})}
+        return opts
+
+    def __repr__(self) -> str:
+        return f"WindowedEstimator({self.options()})"
