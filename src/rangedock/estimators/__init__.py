@@ -82,6 +82,8 @@ RECOMMENDED_WINDOW_OPTIONS: dict[str, Any] = {
     "test_window": 1000,
     "drift_ratio": 1.5,
     "static_ratio": 1.2,
+    "drift_speed": 0.03,
+    "static_speed": 0.015,
     "estimate_bias": True,
 }
 

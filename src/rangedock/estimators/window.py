@@ -37,9 +37,13 @@ class WindowedEstimator(Estimator):
     *Drift test.* Every ``test_every`` readings a constant-velocity model
     p*(t) = p0 + v (t - t_last) is fitted over the last ``test_window`` readings as well; the
     landmark is declared moving when the static model's robust residual scale exceeds the
-    constant-velocity one's by ``drift_ratio`` (and static again below ``static_ratio``:
-    hysteresis). A static landmark leaves both scales at the noise level (ratio ~1); a landmark
-    drifting 0.1 m/s gives metres of static residual over 100 s.
+    constant-velocity one's by ``drift_ratio`` or the fitted speed ||v|| exceeds
+    ``drift_speed`` (and static again below ``static_ratio`` and ``static_speed``:
+    hysteresis). A static landmark leaves both scales at the noise level (ratio ~1) and
+    ||v|| ~ 0.001 m/s on the RCV recordings; the journal's landmark (0.05-0.15 m/s) gives
+    metres of static residual over 100 s. (A static fit with a free bias can also absorb a
+    moving landmark as one far away with a large negative bias - a plane wave - which is why
+    the speed test is needed besides the scale ratio.)
 
     *Fallback.* While the window is too short (``min_readings``), its geometry unobservable
     (smallest singular value of the normalised weighted Jacobian below ``min_sigma``: a
@@ -72,6 +76,9 @@ class WindowedEstimator(Estimator):
         Readings between drift tests (default 20) and the readings a test uses (default 1000).
     drift_ratio, static_ratio : float
         Hysteresis of the drift test on s_static / s_cv (defaults 1.5 and 1.2).
+    drift_speed, static_speed : float
+        Hysteresis of the drift test on ||v_cv|| [m/s] (defaults 0.03 and 0.015): the landmark
+        is moving when either test says so, static again when both say static.
     estimate_bias : bool
         Fit the range bias b (default True).
     huber, outlier_threshold, scale_floor
@@ -96,6 +103,8 @@ class WindowedEstimator(Estimator):
         test_window: int = 1000,
         drift_ratio: float = 1.5,
         static_ratio: float = 1.2,
+        drift_speed: float = 0.03,
+        static_speed: float = 0.015,
         estimate_bias: bool = True,
         huber: float = 1.345,
         outlier_threshold: float = 4.0,
@@ -138,6 +147,13 @@ class WindowedEstimator(Estimator):
         self.test_window = int(test_window)
         self.drift_ratio = float(drift_ratio)
         self.static_ratio = float(static_ratio)
+        if not (0 < static_speed <= drift_speed):
+            raise ParameterError(
+                f"need 0 < static_speed <= drift_speed [m/s], got {static_speed!r} and {drift_speed!r} "
+                "(defaults 0.015, 0.03)"
+            )
+        self.drift_speed = float(drift_speed)
+        self.static_speed = float(static_speed)
         self.estimate_bias = bool(estimate_bias)
         self.huber = float(huber)
         self.outlier_threshold = float(outlier_threshold)
@@ -300,17 +316,18 @@ class WindowedEstimator(Estimator):
         static = self._fit if len(R) >= self._n else self._gn(X, R, self._p, self._b, 1)
         assert static is not None
         self._ratio = static.scale / cv.scale
+        speed = float(np.linalg.norm(cv.velocity))
         if self._moving:
-            self._moving = self._ratio > self.static_ratio
+            self._moving = self._ratio > self.static_ratio or speed > self.static_speed
         else:
-            self._moving = self._ratio > self.drift_ratio
+            self._moving = self._ratio > self.drift_ratio or speed > self.drift_speed
 
     def options(self) -> dict[str, Any]:
         """The options this estimator was built with (for reports)."""
         opts: dict[str, Any] = {
             k: getattr(self, k) for k in (
                 "window", "min_readings", "min_sigma", "max_std", "iterations", "restart_every", "test_every", "test_window",
-                "drift_ratio", "static_ratio", "estimate_bias", "huber", "outlier_threshold", "scale_floor",
+                "drift_ratio", "static_ratio", "drift_speed", "static_speed", "estimate_bias", "huber", "outlier_threshold", "scale_floor",
             )
         }
         fb = getattr(self.fallback, "options", None)
