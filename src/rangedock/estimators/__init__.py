@@ -76,7 +76,7 @@ RECOMMENDED_WINDOW_OPTIONS: dict[str, Any] = {
     "min_readings": 30,
     "min_sigma": 0.01,
     "max_std": 0.25,
-    "iterations": 2,
+    "iterations": 1,
     "restart_every": 100,
     "test_every": 20,
     "test_window": 1000,
@@ -84,6 +84,9 @@ RECOMMENDED_WINDOW_OPTIONS: dict[str, Any] = {
     "static_ratio": 1.2,
     "drift_speed": 0.03,
     "static_speed": 0.015,
+    "compare": True,
+    "compare_readings": 100,
+    "compare_clip": 1.0,
     "estimate_bias": True,
 }
 

@@ -62,10 +62,16 @@ class Fit:
         return truncated_huber(self.residuals / scale, huber, threshold)
 
 
+def _median(a: NDArray[np.float64]) -> float:
+    """The (upper) median by one partition: cheaper than np.median, and enough for a scale."""
+    k = a.shape[0] // 2
+    return float(np.partition(a, k)[k])
+
+
 def robust_scale(res: NDArray[np.float64], floor: float) -> float:
     """1.4826 x the median absolute deviation, at least ``floor``."""
-    med = float(np.median(res))
-    return max(_MAD_TO_SIGMA * float(np.median(np.abs(res - med))), floor)
+    med = _median(res)
+    return max(_MAD_TO_SIGMA * _median(np.abs(res - med)), floor)
 
 
 def linear_start(x: NDArray[np.float64], r: NDArray[np.float64], iterations: int = 20) -> NDArray[np.float64]:

@@ -45,7 +45,7 @@ class WindowedEstimator(Estimator):
     moving landmark as one far away with a large negative bias - a plane wave - which is why
     the speed test is needed besides the scale ratio.)
 
-    *Fallback.* While the window is too short (``min_readings``), its geometry unobservable
+    *Fallback.* While the fallback predicts the ranges better (``compare``), the window is too short (``min_readings``), its geometry unobservable
     (smallest singular value of the normalised weighted Jacobian below ``min_sigma``: a
     straight-line approach cannot locate the landmark) or the landmark is moving, the
     estimate is the ``fallback`` estimator's (the EKF with bias, drift state and gate, whose
@@ -79,6 +79,13 @@ class WindowedEstimator(Estimator):
     drift_speed, static_speed : float
         Hysteresis of the drift test on ||v_cv|| [m/s] (defaults 0.03 and 0.015): the landmark
         is moving when either test says so, static again when both say static.
+    compare, compare_readings, compare_clip
+        Also require the fit to predict the ranges at least as well as the fallback: the mean
+        one-step-ahead prediction error |r_k - r_hat_k| of each (clipped at ``compare_clip``
+        [m], exponentially averaged over about ``compare_readings`` readings), computed before
+        either sees the reading. Odometry that drifts as a random walk moves the landmark in
+        the odometry frame, and a long window then lags where a filter follows. Default on,
+        100 readings, 1 m.
     estimate_bias : bool
         Fit the range bias b (default True).
     huber, outlier_threshold, scale_floor
@@ -105,6 +112,9 @@ class WindowedEstimator(Estimator):
         static_ratio: float = 1.2,
         drift_speed: float = 0.03,
         static_speed: float = 0.015,
+        compare: bool = True,
+        compare_readings: int = 100,
+        compare_clip: float = 1.0,
         estimate_bias: bool = True,
         huber: float = 1.345,
         outlier_threshold: float = 4.0,
@@ -154,6 +164,16 @@ class WindowedEstimator(Estimator):
             )
         self.drift_speed = float(drift_speed)
         self.static_speed = float(static_speed)
+        self.compare = bool(compare)
+        if isinstance(compare_readings, bool) or not isinstance(compare_readings, (int, np.integer)) or (
+            compare_readings < 1
+        ):
+            raise ParameterError(f"compare_readings must be an integer >= 1, got {compare_readings!r}")
+        self.compare_readings = int(compare_readings)
+        self._compare_rate = 1.0 / self.compare_readings
+        if not compare_clip > 0:
+            raise ParameterError(f"compare_clip must be > 0 m, got {compare_clip!r}")
+        self.compare_clip = float(compare_clip)
         self.estimate_bias = bool(estimate_bias)
         self.huber = float(huber)
         self.outlier_threshold = float(outlier_threshold)
@@ -214,6 +234,8 @@ class WindowedEstimator(Estimator):
         self._ratio = math.nan
         self._since_restart = 0
         self._since_test = 0
+        self._err_fit = 0.0
+        self._err_fb = 0.0
 
     def initialize(self, distance: float) -> None:
         self.fallback.initialize(distance)
@@ -222,10 +244,20 @@ class WindowedEstimator(Estimator):
     def update(
         self, distance: float, previous_distance: float, displacement: NDArray[np.float64], steps: int
     ) -> EstimatorUpdate:
-        result = self.fallback.update(distance, previous_distance, displacement, steps)
         x = self._x_last + np.asarray(displacement, dtype=float)
         t = self._t_last + max(int(steps), 1) * self.params.period
         d = float(distance)
+        if self.compare and self._fit is not None and math.isfinite(d):
+            # One-step-ahead range prediction of both, before either sees the reading.
+            q_fb = self.fallback.estimate + np.asarray(displacement, dtype=float)
+            e_fb = abs(d - math.sqrt(float(q_fb @ q_fb)) - float(getattr(self.fallback, "bias", 0.0)))
+            diff = x - self._p
+            e_fit = abs(d - math.sqrt(float(diff @ diff)) - self._b)
+            if math.isfinite(e_fb) and math.isfinite(e_fit):
+                a = self._compare_rate
+                self._err_fb += a * (min(e_fb, self.compare_clip) - self._err_fb)
+                self._err_fit += a * (min(e_fit, self.compare_clip) - self._err_fit)
+        result = self.fallback.update(distance, previous_distance, displacement, steps)
         if math.isfinite(d) and np.all(np.isfinite(x)):
             self._store(x, d, t)
         if result.accepted:
@@ -297,26 +329,30 @@ class WindowedEstimator(Estimator):
         if self._since_test >= self.test_every:
             self._since_test = 0
             self._drift_test()
-        self._use_fit = fit.sigma_min >= self.min_sigma and fit.std <= self.max_std and not self._moving
+        better = not self.compare or self._err_fit <= self._err_fb
+        self._use_fit = fit.sigma_min >= self.min_sigma and fit.std <= self.max_std and not self._moving and better
 
     def _drift_test(self) -> None:
         X, R, T = self._data(self.test_window)
         tc = T - self._t_last
+        # Two starts: the last constant-velocity fit carried forward, and the static fit (v = 0);
+        # the better one on a common scale is kept, so a wrong early solution cannot persist.
+        fits = [self._gn(X, R, self._p, self._b, 4, t=tc, velocity=np.zeros(self.m))]
         if self._cv is not None:
             p0 = self._cv.landmark + self._cv.velocity * (self._t_last - self._cv_time)
-            v0, b0 = self._cv.velocity, self._cv.bias
-            iters = 3
-        else:
-            p0, v0, b0, iters = self._p, np.zeros(self.m), self._b, 6
-        cv = self._gn(X, R, p0, b0, iters, t=tc, velocity=v0)
-        if not (np.all(np.isfinite(cv.landmark)) and np.all(np.isfinite(cv.velocity))):
+            fits.append(self._gn(X, R, p0, self._cv.bias, 3, t=tc, velocity=self._cv.velocity))
+        fits = [f for f in fits if np.all(np.isfinite(f.landmark)) and np.all(np.isfinite(f.velocity))]
+        if not fits:
             self._cv = None
             return
+        s_ref = min(f.scale for f in fits)
+        cv = min(fits, key=lambda f: f.loss(s_ref, self.huber, self.outlier_threshold))
         self._cv, self._cv_time = cv, self._t_last
         static = self._fit if len(R) >= self._n else self._gn(X, R, self._p, self._b, 1)
         assert static is not None
         self._ratio = static.scale / cv.scale
-        speed = float(np.linalg.norm(cv.velocity))
+        # The speed counts only when the moving model actually fits better than the static one.
+        speed = float(np.linalg.norm(cv.velocity)) if self._ratio > 1.0 else 0.0
         if self._moving:
             self._moving = self._ratio > self.static_ratio or speed > self.static_speed
         else:
@@ -327,7 +363,7 @@ class WindowedEstimator(Estimator):
         opts: dict[str, Any] = {
             k: getattr(self, k) for k in (
                 "window", "min_readings", "min_sigma", "max_std", "iterations", "restart_every", "test_every", "test_window",
-                "drift_ratio", "static_ratio", "drift_speed", "static_speed", "estimate_bias", "huber", "outlier_threshold", "scale_floor",
+                "drift_ratio", "static_ratio", "drift_speed", "static_speed", "compare", "compare_readings", "compare_clip", "estimate_bias", "huber", "outlier_threshold", "scale_floor",
             )
         }
         fb = getattr(self.fallback, "options", None)
