@@ -76,6 +76,7 @@ RECOMMENDED_WINDOW_OPTIONS: dict[str, Any] = {
     "min_readings": 30,
     "min_sigma": 0.01,
     "max_std": 0.25,
+    "max_bias": 1.0,
     "iterations": 1,
     "restart_every": 100,
     "test_every": 20,

@@ -68,6 +68,11 @@ class WindowedEstimator(Estimator):
     max_std : float
         Largest predicted std of the worst-determined unknown, s / sqrt(lambda_min(J'WJ)), for
         the fit to be used [m] (default 0.25).
+    max_bias : float
+        Largest |b| for the fit to be used [m] (default 1; UWB reads 0.1-0.3 m long). A free
+        bias admits a degenerate fit - the landmark far away along the right bearing and a
+        large negative bias, a plane wave - that predicts ranges well over a short arc and
+        puts the landmark metres off; this rules it out.
     iterations : int
         Gauss-Newton iterations per reading (warm start; default 2).
     restart_every : int
@@ -104,6 +109,7 @@ class WindowedEstimator(Estimator):
         min_readings: int = 30,
         min_sigma: float = 0.01,
         max_std: float = 0.25,
+        max_bias: float = 1.0,
         iterations: int = 2,
         restart_every: int = 100,
         test_every: int = 20,
@@ -151,6 +157,9 @@ class WindowedEstimator(Estimator):
         if not max_std > 0:
             raise ParameterError(f"max_std must be > 0 m, got {max_std!r}; 0.25 is the default")
         self.max_std = float(max_std)
+        if not max_bias > 0:
+            raise ParameterError(f"max_bias must be > 0 m, got {max_bias!r}; 1.0 is the default")
+        self.max_bias = float(max_bias)
         self.iterations = int(iterations)
         self.restart_every = int(restart_every)
         self.test_every = int(test_every)
@@ -330,7 +339,10 @@ class WindowedEstimator(Estimator):
             self._since_test = 0
             self._drift_test()
         better = not self.compare or self._err_fit <= self._err_fb
-        self._use_fit = fit.sigma_min >= self.min_sigma and fit.std <= self.max_std and not self._moving and better
+        self._use_fit = (
+            fit.sigma_min >= self.min_sigma and fit.std <= self.max_std and abs(fit.bias) <= self.max_bias
+            and not self._moving and better
+        )
 
     def _drift_test(self) -> None:
         X, R, T = self._data(self.test_window)
@@ -362,7 +374,7 @@ class WindowedEstimator(Estimator):
         """The options this estimator was built with (for reports)."""
         opts: dict[str, Any] = {
             k: getattr(self, k) for k in (
-                "window", "min_readings", "min_sigma", "max_std", "iterations", "restart_every", "test_every", "test_window",
+                "window", "min_readings", "min_sigma", "max_std", "max_bias", "iterations", "restart_every", "test_every", "test_window",
                 "drift_ratio", "static_ratio", "drift_speed", "static_speed", "compare", "compare_readings", "compare_clip", "estimate_bias", "huber", "outlier_threshold", "scale_floor",
             )
         }
