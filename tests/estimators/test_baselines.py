@@ -84,10 +84,12 @@ def test_bounded_drift_speed_prevents_following_the_vehicle_away():
     """Seed 8 of journal_3d_noisy: with an unbounded velocity state the filter explained the
     UAV's own motion as the landmark's and the UAV left (RMS error 420 m); bounded at 0.3 m/s
     it docks."""
-    from rangedock.estimators import by_name
+    from rangedock.estimators import RECOMMENDED_OPTIONS, by_name
 
     sc = rd.load_scenario("journal_3d_noisy").replace(seed=8)
-    bounded = rd.simulate(sc, estimator=by_name("recommended", sc.params)).metrics(window=100.0)
-    free = rd.simulate(sc, estimator=by_name("recommended", sc.params, max_drift_speed=None)).metrics(window=100.0)
+    opts = dict(RECOMMENDED_OPTIONS)  # the EKF that ``recommended`` falls back on
+    bounded = rd.simulate(sc, estimator=by_name("ekf", sc.params, **opts)).metrics(window=100.0)
+    opts["max_drift_speed"] = None
+    free = rd.simulate(sc, estimator=by_name("ekf", sc.params, **opts)).metrics(window=100.0)
     assert bounded.docked and bounded.rms_error_window < 0.5
     assert free.rms_error_window > 100.0

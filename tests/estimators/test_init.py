@@ -3,7 +3,7 @@ import pytest
 
 import rangedock as rd
 from rangedock.errors import ParameterError
-from rangedock.estimators import KalmanEstimator, PaperEstimator, available, by_name
+from rangedock.estimators import KalmanEstimator, PaperEstimator, WindowedEstimator, available, by_name
 
 
 def test_available_names():
@@ -25,9 +25,11 @@ def test_paper_is_the_faithful_estimator(fig2d):
 
 def test_recommended_configuration(fig2d):
     est = by_name("recommended", fig2d.params)
-    assert isinstance(est, KalmanEstimator)
-    assert est.estimate_bias and est.drift and est.gate is not None and est.gate.sigmas == 4.0
-    assert by_name("recommended", fig2d.params, drift=False).drift is False
+    assert isinstance(est, WindowedEstimator) and est.estimate_bias
+    fb = est.fallback
+    assert isinstance(fb, KalmanEstimator)
+    assert fb.estimate_bias and fb.drift and fb.gate is not None and fb.gate.sigmas == 4.0
+    assert by_name("recommended", fig2d.params, drift=False).fallback.drift is False
 
 
 def test_flat_options(fig2d):

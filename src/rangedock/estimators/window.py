@@ -45,12 +45,14 @@ class WindowedEstimator(Estimator):
     moving landmark as one far away with a large negative bias - a plane wave - which is why
     the speed test is needed besides the scale ratio.)
 
-    *Fallback.* While the fallback predicts the ranges better (``compare``), the window is too short (``min_readings``), its geometry unobservable
-    (smallest singular value of the normalised weighted Jacobian below ``min_sigma``: a
-    straight-line approach cannot locate the landmark) or the landmark is moving, the
-    estimate is the ``fallback`` estimator's (the EKF with bias, drift state and gate, whose
-    drift model tracks a moving landmark). The fallback sees every reading and decides which
-    ones the navigator counts as accepted; the window fit does its own outlier rejection.
+    *Fallback.* While the fallback predicts the ranges better (``compare``), the window is
+    too short (``min_readings``), its geometry unobservable (smallest singular value of the
+    normalised weighted Jacobian below ``min_sigma``, or the predicted std of the worst
+    unknown above ``max_std``: a straight-line approach cannot locate the landmark), |b| is
+    implausible (``max_bias``) or the landmark is moving, the estimate is the ``fallback``
+    estimator's (the EKF with bias, drift state and gate, whose drift model tracks a moving
+    landmark). The fallback sees every reading and decides which ones the navigator counts as
+    accepted; the window fit does its own outlier rejection.
 
     Parameters
     ----------
@@ -372,12 +374,12 @@ class WindowedEstimator(Estimator):
 
     def options(self) -> dict[str, Any]:
         """The options this estimator was built with (for reports)."""
-        opts: dict[str, Any] = {
-            k: getattr(self, k) for k in (
-                "window", "min_readings", "min_sigma", "max_std", "max_bias", "iterations", "restart_every", "test_every", "test_window",
-                "drift_ratio", "static_ratio", "drift_speed", "static_speed", "compare", "compare_readings", "compare_clip", "estimate_bias", "huber", "outlier_threshold", "scale_floor",
-            )
-        }
+        names = (
+            "window", "min_readings", "min_sigma", "max_std", "max_bias", "iterations", "restart_every",
+            "test_every", "test_window", "drift_ratio", "static_ratio", "drift_speed", "static_speed", "compare",
+            "compare_readings", "compare_clip", "estimate_bias", "huber", "outlier_threshold", "scale_floor",
+        )
+        opts: dict[str, Any] = {k: getattr(self, k) for k in names}
         fb = getattr(self.fallback, "options", None)
         opts["fallback"] = {"name": getattr(self.fallback, "name", type(self.fallback).__name__),
                             **(fb() if callable(fb) else {})}
