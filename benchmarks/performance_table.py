@@ -24,6 +24,27 @@ def _mb(x: float) -> str:
     return f"{x / 2**20:.1f} MiB"
 
 
+def _library_mc_line(r: dict[str, Any]) -> list[str]:
+    lib = r.get("monte_carlo_library")
+    if not lib:
+        return []
+    return [
+        f"* The same through `rangedock.analysis.montecarlo.monte_carlo(..., engine=\"compiled\")` (the path of "
+        f"`rangedock montecarlo`): {lib['runs']:,} runs, every run flown {lib['steps']:,} steps with its per-run row "
+        f"(final-window RMS error included): **{lib['wall_s'] * 1000:.0f} ms** wall; success rate "
+        f"{lib['success_rate']:.3f}, runs with NaN {lib['runs_with_nan']}, largest command {lib['max_command']:.16g} m/s."
+    ]
+
+
+def _library_mc_target(r: dict[str, Any], t: dict[str, Any]) -> list[str]:
+    lib = r.get("monte_carlo_library")
+    if not lib:
+        return []
+    met = t.get("monte_carlo_library_10000_wall_s", {}).get("met")
+    label = "10,000-run Monte Carlo < 0.5 s, library path (`rangedock montecarlo`)"
+    return [f"| {label} | {lib['wall_s']:.3f} s | {'yes' if met else 'no'} |"]
+
+
 def _asm_line(cold: dict[str, Any]) -> str:
     a = cold.get("asm")
     if not a:
@@ -81,6 +102,7 @@ def render(r: dict[str, Any], source: str) -> str:
         f"{mc['max_steps']:,} steps: **{mc['wall_s'] * 1000:.0f} ms** wall "
         f"({mc['world_steps']:,} world-steps; success rate {mc['success_rate']:.3f}; median time ratio "
         f"{mc['median_time_ratio']:.2f}); compile time excluded.",
+        *_library_mc_line(r),
         f"* Navigator per-step latency (plain Python, {lat['steps']:,} steps): median "
         f"**{lat['median_us']:.1f} us**, p99 {lat['p99_us']:.1f} us.",
         f"* Compile time (cold numba cache, fresh process): ideal {cold.get('ideal_2d_s', float('nan')):.1f} s, "
@@ -102,6 +124,7 @@ def render(r: dict[str, Any], source: str) -> str:
         f"{'yes' if t['numba_noisy_world_steps_per_s']['met'] else 'no'} |",
         f"| 10,000-run Monte Carlo < 0.5 s | {mc['wall_s']:.3f} s | "
         f"{'yes' if t['monte_carlo_10000_wall_s']['met'] else 'no'} |",
+        *_library_mc_target(r, t),
         f"| navigator median <= 15 us | {lat['median_us']:.1f} us | "
         f"{'yes' if t['navigator_median_us']['met'] else 'no'} |",
         "",
