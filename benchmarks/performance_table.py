@@ -32,7 +32,8 @@ def _library_mc_line(r: dict[str, Any]) -> list[str]:
         f"* The same through `rangedock.analysis.montecarlo.monte_carlo(..., engine=\"compiled\")` (the path of "
         f"`rangedock montecarlo`): {lib['runs']:,} runs, every run flown {lib['steps']:,} steps with its per-run row "
         f"(final-window RMS error included): **{lib['wall_s'] * 1000:.0f} ms** wall; success rate "
-        f"{lib['success_rate']:.3f}, runs with NaN {lib['runs_with_nan']}, largest command {lib['max_command']:.16g} m/s."
+        f"{lib['success_rate']:.3f}, runs with NaN {lib['runs_with_nan']}, largest command "
+        f"{lib['max_command']:.16g} m/s."
     ]
 
 
