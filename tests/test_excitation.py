@@ -24,7 +24,7 @@ def test_planar_phase_sets_rho0():
 
 
 @pytest.mark.parametrize(
-    ("n", "pattern"), [(35, r"odd number of steps.*n_steps such as 36"), (2, r"n_steps must be >= 4")]
+    ("n", "pattern"), [(35, r"odd number of steps.*n_steps such as 36"), (2, r"n_steps must be an even integer >= 4"), (-3, r"n_steps must be an even integer >= 4")]
 )
 def test_planar_rejects_bad_n(n, pattern):
     with pytest.raises(ParameterError, match=r"Assumption III\.2 \(2\)"):
@@ -96,6 +96,10 @@ def test_samples_table_round_trip():
         excitation.from_dict({"kind": "circle"})
     with pytest.raises(ParameterError, match="excitation kind 'planar'"):
         excitation.from_dict({"kind": "planar", "steps": 8})
+    with pytest.raises(ParameterError, match=r"needs the key\(s\) \['half_period', 'samples'\]"):
+        excitation.from_dict({"kind": "samples"})
+    with pytest.raises(ParameterError, match="excitation must be a table"):
+        excitation.from_dict("planar")  # type: ignore[arg-type]
 
 
 def test_samples_are_read_only():

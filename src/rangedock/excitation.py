@@ -272,6 +272,10 @@ def general(
 
 def from_dict(table: dict[str, Any]) -> Excitation:
     """Build an excitation from a scenario table: ``{"kind": "planar", "n_steps": 36, ...}``."""
+    if not isinstance(table, dict):
+        raise ParameterError(
+            f"excitation must be a table such as {{ kind = \"planar\", n_steps = 36 }}, got {table!r}"
+        )
     table = dict(table)
     kind = table.pop("kind", None)
     makers: dict[str, Callable[..., Excitation]] = {"planar": planar, "spatial": spatial}
@@ -281,25 +285,36 @@ def from_dict(table: dict[str, Any]) -> Excitation:
         except TypeError as exc:
             raise ParameterError(f"excitation kind {kind!r}: {exc}") from None
     if kind == "samples":
-        return Excitation(np.asarray(table["samples"], dtype=float), int(table["half_period"]))
+        missing = sorted({"samples", "half_period"} - set(table))
+        if missing:
+            raise ParameterError(f"excitation kind 'samples' needs the key(s) {missing}")
+        try:
+            samples = np.asarray(table["samples"], dtype=float)
+        except (TypeError, ValueError):
+            raise ParameterError("excitation samples must be a list of rows of numbers") from None
+        return Excitation(samples, _check_steps(table["half_period"], minimum=1, parity=False))
     raise ParameterError(
         f"unknown excitation kind {kind!r}; expected 'planar', 'spatial' or 'samples'"
     )
 
 
-def _check_steps(n_steps: int, minimum: int) -> int:
+def _check_steps(n_steps: int, minimum: int, parity: bool = True) -> int:
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)):
         raise ParameterError(f"n_steps must be an integer, got {n_steps!r}")
     n = int(n_steps)
+    if not parity:
+        if n < minimum:
+            raise ParameterError(f"half_period must be an integer >= {minimum}, got {n}")
+        return n
+    if n < minimum:
+        raise ParameterError(
+            f"Assumption III.2 (2) fails for n_steps = {n}: sigma_0 ... sigma_(K-1) cannot span "
+            f"the space; n_steps must be an even integer >= {minimum} (Remark III.2)"
+        )
     if n % 2:
         raise ParameterError(
             f"Assumption III.2 (2) fails for n_steps = {n}: with an odd number of steps per "
             f"revolution no K gives sigma_(k+K) = -sigma_k; use an even n_steps such as {n + 1}"
-        )
-    if n < minimum:
-        raise ParameterError(
-            f"Assumption III.2 (2) fails for n_steps = {n}: sigma_0 ... sigma_(K-1) cannot span "
-            f"the space with K = {n // 2}; n_steps must be >= {minimum} (Remark III.2)"
         )
     return n
 

@@ -168,8 +168,12 @@ def test_plots_draw_every_run(batch):
     [
         ({"runs": 0}, r"runs must be an integer >= 1, got 0"),
         ({"runs": 2, "jobs": 0}, r"jobs must be an integer >= 1"),
-        ({"runs": 2, "start_radius": -1.0}, r"start_radius must be a finite number > 0 m"),
-        ({"runs": 2, "window": 0.0}, r"window must be > 0 s"),
+        ({"runs": 2, "start_radius": -1.0}, r"start_radius \[m\] must be > 0"),
+        ({"runs": 2, "start_radius": "x"}, r"start_radius \[m\] must be a real number"),
+        ({"runs": 2, "window": 0.0}, r"window \[s\] must be > 0"),
+        ({"runs": 2, "window": "x"}, r"window \[s\] must be a real number"),
+        ({"runs": 2, "seed": -1}, r"seed must be an integer >= 0"),
+        ({"runs": 1.5}, r"runs must be an integer >= 1"),
     ],
 )
 def test_bad_arguments_raise(scenario, kwargs, match):

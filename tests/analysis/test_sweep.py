@@ -166,11 +166,11 @@ def test_outside_the_region_raises_no_warning() -> None:
 def test_bad_values_name_the_cell() -> None:
     with pytest.raises(rd.ParameterError, match=r"sweep cell \(control_gain = -1\).*control_gain must be > 0"):
         sweep(short(5.0), {"control_gain": [5.0, -1.0]})
-    with pytest.raises(rd.ParameterError, match="runs_per_cell must be >= 1"):
+    with pytest.raises(rd.ParameterError, match="runs_per_cell must be an integer >= 1"):
         sweep(short(5.0), {"control_gain": [5.0]}, runs_per_cell=0)
     with pytest.raises(rd.ParameterError, match="unknown sweep parameter"):
         sweep(short(5.0), {"gain": [5.0]})
-    with pytest.raises(rd.ParameterError, match="start_radius must be > 0"):
+    with pytest.raises(rd.ParameterError, match=r"start_radius \[m\] must be > 0"):
         sweep(short(5.0), {"control_gain": [5.0]}, start_radius=-2.0)
 
 
@@ -223,3 +223,13 @@ def test_summary(noisy_sweep: SweepResult) -> None:
     assert s["success_inside"] == pytest.approx(float(inside.mean()))
     assert s["best"]["success_rate"] == float(noisy_sweep.success_rate.max())
     assert not math.isnan(s["best"]["time_ratio"])
+
+
+def test_seed_runs_and_workers_are_checked():
+    sc = rd.load_scenario("fig2d")
+    with pytest.raises(rd.ParameterError, match="seed must be an integer >= 0"):
+        sweep(sc, {"estimator_gain": [10.0]}, seed=-1)
+    with pytest.raises(rd.ParameterError, match="runs_per_cell must be an integer >= 1"):
+        sweep(sc, {"estimator_gain": [10.0]}, runs_per_cell=1.5)
+    with pytest.raises(rd.ParameterError, match="workers applies to a Dask scheduler"):
+        sweep(sc, {"estimator_gain": [10.0]}, workers=0)

@@ -97,3 +97,14 @@ def test_engine_flag_selects_and_reports_the_engine(capsys):
     assert "engine compiled" in out and "docked        50/50" in out
     assert main(["montecarlo", "fig2d_realistic", "--runs", "2", "--engine", "compiled"]) == 2
     assert "engine='compiled' cannot run this batch" in capsys.readouterr().err
+
+
+def test_bad_seed_and_directory_arguments_exit_2_with_a_message(capsys, tmp_path):
+    from rangedock.cli import main
+
+    assert main(["simulate", "fig2d", "--seed", "-1"]) == 2
+    assert "seed must be an integer >= 0" in capsys.readouterr().err
+    assert main(["montecarlo", "fig2d_realistic", "--runs", "2", "--seed", "-1"]) == 2
+    assert "seed must be an integer >= 0" in capsys.readouterr().err
+    assert main(["replay", str(tmp_path)]) == 2  # a directory, not a log
+    assert "error" in capsys.readouterr().err

@@ -97,7 +97,7 @@ excitation_gain = 4.0
         ({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0], "sensors": {"range": [{"kind": "gaussian", "sigma": 1}]}},
          r"has no option\(s\) \['sigma'\]"),
         ({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0], "sensors": {"gps": []}}, r"unknown \[sensors\] key"),
-        ({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0], "duration": -1.0}, "duration must be > 0"),
+        ({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0], "duration": -1.0}, r"duration \[s\] must be > 0"),
         ({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0], "planar": True}, "uav_start must be 3 finite numbers"),
         ({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0],
           "landmark": {"kind": "orbiting", "initial": [0, 0], "amplitude": [1, 1], "angular_rate": ["import os"]}},
@@ -107,6 +107,26 @@ excitation_gain = 4.0
 def test_bad_scenarios_raise_with_the_rule(table, pattern):
     with pytest.raises(ScenarioError, match=pattern):
         scenario_from_dict(table)
+
+
+@pytest.mark.parametrize(
+    ("change", "pattern"),
+    [
+        ({"seed": -1}, "seed must be an integer >= 0"),
+        ({"seed": 1.5}, "seed must be an integer >= 0"),
+        ({"duration": "x"}, r"duration \[s\] must be a real number"),
+        ({"docking_radius": "x"}, r"docking_radius \[m\] must be a real number"),
+        ({"localization_threshold": -1.0}, r"localization_threshold \[m\] must be > 0"),
+        ({"initial_estimate": "x"}, "initial_estimate must be 2 finite numbers"),
+        ({"uav_start": ["a", "b"]}, "uav_start must be 2 finite numbers"),
+        ({"planar": "yes"}, "planar must be true or false"),
+        ({"max_rejections": 0}, "max_rejections must be an integer >= 1"),
+        ({"name": 3}, "name must be a string"),
+    ],
+)
+def test_wrong_types_in_a_scenario_file_raise_scenario_errors(change, pattern):
+    with pytest.raises(ScenarioError, match=pattern):
+        scenario_from_dict({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0], **change})
 
 
 def test_bad_parameters_in_a_scenario_name_it():

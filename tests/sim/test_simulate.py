@@ -157,3 +157,8 @@ def test_metrics_definitions():
     assert m.initial_distance == pytest.approx(np.linalg.norm([25, 32]))
     assert tr.metrics(docking_radius=1e-9).docked is False
     assert np.isnan(tr.metrics(docking_radius=1e-9).docking_time)
+
+
+def test_simulate_needs_a_scenario_object():
+    with pytest.raises(rd.ScenarioError, match="load one with rangedock.load_scenario"):
+        rd.simulate("fig2d")  # type: ignore[arg-type]

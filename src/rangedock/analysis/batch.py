@@ -19,6 +19,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import _validate as check
 from ..errors import ParameterError, ScenarioError
 from ..sim.landmark import OrbitingLandmark, StaticLandmark
 from ..sim.scenario import Scenario
@@ -318,9 +319,7 @@ def _problem(
         raise ParameterError(f"decimate must be an integer >= 1, got {decimate!r}")
     if isinstance(world_offset, bool) or not isinstance(world_offset, (int, np.integer)) or world_offset < 0:
         raise ParameterError(f"world_offset must be an integer >= 0, got {world_offset!r}")
-    seed = scenario.seed if seed is None else seed
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
-        raise ParameterError(f"seed must be an integer, got {seed!r}")
+    seed = check.seed(scenario.seed if seed is None else seed)
     ov = dict(overrides or {})
     unknown = sorted(set(ov) - set(OVERRIDABLE))
     if unknown:

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _validate as check
 from .._jsonutil import jsonable
 from ..errors import ParameterError
 from ..sim.scenario import Scenario
@@ -344,6 +345,8 @@ def run_one(
     -------
     RunResult
     """
+    seed = check.seed(seed)
+    window = check.real(window, "window [s]", minimum=0, strict=True)
     if resolve_engine(engine, scenario, estimator) == "compiled":
         run_generator(seed, index)  # validates the index
         return _compiled_rows(scenario, seed, [int(index)], start_radius, window, None)[0]
@@ -655,14 +658,12 @@ def monte_carlo(
     -------
     MonteCarloResult
     """
-    if isinstance(runs, bool) or int(runs) != runs or runs < 1:
-        raise ParameterError(f"runs must be an integer >= 1, got {runs!r}")
-    if isinstance(jobs, bool) or int(jobs) != jobs or jobs < 1:
-        raise ParameterError(f"jobs must be an integer >= 1, got {jobs!r}")
-    if not (math.isfinite(window) and window > 0):
-        raise ParameterError(f"window must be > 0 s, got {window!r}")
-    if start_radius is not None and not (math.isfinite(start_radius) and start_radius > 0):
-        raise ParameterError(f"start_radius must be a finite number > 0 m, got {start_radius!r}")
+    runs = check.count(runs, "runs")
+    jobs = check.count(jobs, "jobs")
+    seed = check.seed(seed)
+    window = check.real(window, "window [s]", minimum=0, strict=True)
+    if start_radius is not None:
+        start_radius = check.real(start_radius, "start_radius [m]", minimum=0, strict=True)
     _check_estimator(estimator, scenario)
     used = resolve_engine(engine, scenario, estimator)
     order = list(range(int(runs))) if indices is None else [int(i) for i in indices]

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _validate as check
 from .. import excitation as _excitation
 from ..errors import LogError, ParameterError
 from ..estimator import Estimator, PaperEstimator
@@ -137,7 +138,9 @@ def prepare_replay(
     m = sel.dimension
     disp = sel.displacements()
     if sigma > 0.0 and sel.n_rows > 1:
-        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(
+            None if seed is None else check.seed(seed)
+        )
         disp = disp.copy()
         disp[1:] += rng.normal(0.0, sigma, size=(sel.n_rows - 1, m))
     chosen = anchor if anchor is not None else (sel.anchors[0] if len(sel.anchors) == 1 else None)

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import _validate as check
 from .._jsonutil import jsonable
 from ..errors import ParameterError, ParameterWarning
 from ..params import ConditionReport, DockingParams, check_conditions
@@ -432,11 +433,12 @@ def sweep(
         cannot take (e.g. a negative gain; the message names the cell), ``runs_per_cell < 1``.
     """
     names, axes = _validate_grid(grid)
-    runs_per_cell = int(runs_per_cell)
-    if runs_per_cell < 1:
-        raise ParameterError(f"runs_per_cell must be >= 1, got {runs_per_cell}")
-    if start_radius is not None and not (math.isfinite(start_radius) and start_radius > 0):
-        raise ParameterError(f"start_radius must be > 0 m, got {start_radius}")
+    runs_per_cell = check.count(runs_per_cell, "runs_per_cell")
+    seed = check.seed(seed)
+    if start_radius is not None:
+        start_radius = check.real(start_radius, "start_radius [m]", minimum=0, strict=True)
+    if workers is not None and scheduler is None:
+        raise ParameterError("workers applies to a Dask scheduler ('local'); in-process runs use every core")
     chunk = DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size)
     if chunk < 1:
         raise ParameterError(f"chunk_size must be >= 1 world, got {chunk_size}")

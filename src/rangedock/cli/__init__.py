@@ -44,7 +44,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         return int(args.func(args))
-    except (ParameterError, ScenarioError, MeasurementError, LogError, FileNotFoundError) as exc:
+    except (ParameterError, ScenarioError, MeasurementError, LogError, OSError) as exc:
         print(f"rangedock {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except ImportError as exc:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _validate as check
 from ..errors import ParameterError, ScenarioError
 from ..params import DockingParams
 from .landmark import Landmark, StaticLandmark, landmark_from_dict
@@ -71,29 +72,37 @@ class Scenario:
     reference: str = ""
 
     def __post_init__(self) -> None:
+        E = ScenarioError
         if not isinstance(self.params, DockingParams):
-            raise ScenarioError("params must be a DockingParams")
+            raise E("params must be a DockingParams")
+        if not isinstance(self.landmark, Landmark):
+            raise E(f"landmark must be a rangedock.sim Landmark, got {type(self.landmark).__name__}")
+        for name in ("range_sensor", "odometry_sensor"):
+            if not isinstance(getattr(self, name), SensorChain):
+                raise E(f"{name} must be a SensorChain, got {type(getattr(self, name)).__name__}")
+        object.__setattr__(self, "planar", check.flag(self.planar, "planar", error=E))
         m = self.params.dimension
         world = 3 if self.planar else m
         if self.planar and m != 2:
-            raise ScenarioError(f"planar reduction needs a 2D navigator (planar excitation), got m = {m}")
-        start = np.array(self.uav_start, dtype=float).reshape(-1)
-        if start.shape != (world,) or not np.all(np.isfinite(start)):
-            raise ScenarioError(
-                f"uav_start must be {world} finite numbers{' (planar: x, y, z)' if self.planar else ''}, got {start}"
-            )
-        object.__setattr__(self, "uav_start", start)
+            raise E(f"planar reduction needs a 2D navigator (planar excitation), got m = {m}")
+        hint = " (planar: x, y, z)" if self.planar else ""
+        object.__setattr__(self, "uav_start", check.vector(self.uav_start, world, "uav_start", error=E, hint=hint))
         if self.landmark.dimension != world:
-            raise ScenarioError(f"landmark is {self.landmark.dimension}D but the world is {world}D")
+            raise E(f"landmark is {self.landmark.dimension}D but the world is {world}D")
         if self.initial_estimate is not None:
-            q0 = np.array(self.initial_estimate, dtype=float).reshape(-1)
-            if q0.shape != (m,) or not np.all(np.isfinite(q0)):
-                raise ScenarioError(f"initial_estimate must be {m} finite numbers, got {q0}")
+            q0 = check.vector(self.initial_estimate, m, "initial_estimate", error=E)
             object.__setattr__(self, "initial_estimate", q0)
-        if not (np.isfinite(self.duration) and self.duration > 0):
-            raise ScenarioError(f"duration must be > 0 s, got {self.duration}")
-        if self.docking_radius is not None and not self.docking_radius > 0:
-            raise ScenarioError(f"docking_radius must be > 0 m, got {self.docking_radius}")
+        object.__setattr__(self, "duration", check.real(self.duration, "duration [s]", minimum=0, strict=True, error=E))
+        if self.docking_radius is not None:
+            r = check.real(self.docking_radius, "docking_radius [m]", minimum=0, strict=True, error=E)
+            object.__setattr__(self, "docking_radius", r)
+        thr = check.real(self.localization_threshold, "localization_threshold [m]", minimum=0, strict=True, error=E)
+        object.__setattr__(self, "localization_threshold", thr)
+        object.__setattr__(self, "seed", check.seed(self.seed, error=E))
+        object.__setattr__(self, "max_rejections", check.count(self.max_rejections, "max_rejections", error=E))
+        for name in ("name", "description", "reference"):
+            if not isinstance(getattr(self, name), str):
+                raise E(f"{name} must be a string, got {getattr(self, name)!r}")
 
     @property
     def n_steps(self) -> int:

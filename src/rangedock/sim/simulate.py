@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ScenarioError
 from ..estimator import Estimator, lyapunov_series
 from ..navigator import DockingNavigator, NavigatorStatus
 from ..planar import planar_distance
@@ -41,6 +42,11 @@ def simulate(
     -------
     Trajectory
     """
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(
+            f"simulate needs a Scenario, got {type(scenario).__name__} {scenario!r}; "
+            "load one with rangedock.load_scenario(name_or_path)"
+        )
     p = scenario.params
     T = p.period
     m = p.dimension
