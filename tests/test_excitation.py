@@ -24,7 +24,12 @@ def test_planar_phase_sets_rho0():
 
 
 @pytest.mark.parametrize(
-    ("n", "pattern"), [(35, r"odd number of steps.*n_steps such as 36"), (2, r"n_steps must be an even integer >= 4"), (-3, r"n_steps must be an even integer >= 4")]
+    ("n", "pattern"),
+    [
+        (35, r"odd number of steps.*n_steps such as 36"),
+        (2, r"n_steps must be an even integer >= 4"),
+        (-3, r"n_steps must be an even integer >= 4"),
+    ],
 )
 def test_planar_rejects_bad_n(n, pattern):
     with pytest.raises(ParameterError, match=r"Assumption III\.2 \(2\)"):

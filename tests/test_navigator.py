@@ -1,4 +1,4 @@
-
+import math
 import numpy as np
 import pytest
 from hypothesis import given
@@ -225,3 +225,21 @@ def test_relative_docking_offset_changes_the_target():
     rel = np.linalg.norm(q[-600:] - [3.0, 4.0], axis=1)
     alpha_bar = (1.0 / 5.0) * (1 + abs(1 - 0.5)) / (2 - 0.5)
     assert rel.max() <= alpha_bar
+
+
+def test_an_impossible_displacement_is_rejected_and_dead_reckoned():
+    nav = DockingNavigator(FIG2D)
+    u = nav.start(40.0)
+    before = nav.estimate.copy()
+    nav.step(40.0, [1e5, 0.0])  # 100 km in one period of 0.1 s
+    assert nav.rejections == 1 and nav.last.reason == "impossible displacement"
+    np.testing.assert_allclose(nav.estimate, before + 0.1 * u)
+    assert np.linalg.norm(nav.estimate) < 41.0
+    nav.step(40.0, [7.4, 0.0])  # just under 100 T U = 7.5 m: accepted (gain reduced by (9))
+    assert nav.rejections == 1
+    with pytest.raises(ParameterError, match="max_displacement must be a number > 0"):
+        DockingNavigator(FIG2D, max_displacement=0.0)
+    wide = DockingNavigator(FIG2D, max_displacement=math.inf)
+    wide.start(40.0)
+    wide.step(40.0, [1e5, 0.0])
+    assert wide.rejections == 0

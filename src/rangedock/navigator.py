@@ -20,6 +20,9 @@ __all__ = ["DockingNavigator", "NavigatorStatus", "StepRecord"]
 DEFAULT_MAX_REJECTIONS = 50
 #: Ranges beyond this are physically impossible for a UWB link and rejected (default) [m].
 DEFAULT_MAX_DISTANCE = 10_000.0
+#: One step's displacement above this many times T U is impossible for a vehicle that flies
+#: the commands (default); it is rejected like a non-finite one.
+DEFAULT_MAX_STEP_FACTOR = 100.0
 
 
 class NavigatorStatus(enum.Enum):
@@ -72,6 +75,10 @@ class DockingNavigator:
         :meth:`recover`.
     max_distance : float
         Ranges above this are physically impossible and rejected [m]. Default 10 km.
+    max_displacement : float or None
+        A displacement longer than this is impossible and rejected like a non-finite one
+        (dead reckoning with the command instead) [m]. Default 100 T U; ``math.inf`` turns the
+        check off (log replay, where one step may span a long gap).
 
     Notes
     -----
@@ -100,6 +107,7 @@ class DockingNavigator:
         max_rejections: int = DEFAULT_MAX_REJECTIONS,
         max_distance: float = DEFAULT_MAX_DISTANCE,
         recover_after: int | None = None,
+        max_displacement: float | None = None,
     ) -> None:
         if not isinstance(params, DockingParams):
             raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
@@ -115,6 +123,11 @@ class DockingNavigator:
         if not (isinstance(max_distance, (int, float, np.integer, np.floating)) and max_distance > 0):
             raise ParameterError(f"max_distance must be a number > 0 [m], got {max_distance!r}")
         self.max_distance = float(max_distance)
+        if max_displacement is None:
+            max_displacement = DEFAULT_MAX_STEP_FACTOR * params.step_length
+        if not (isinstance(max_displacement, (int, float, np.integer, np.floating)) and max_displacement > 0):
+            raise ParameterError(f"max_displacement must be a number > 0 [m], got {max_displacement!r}")
+        self._max_step2 = float(max_displacement) ** 2
         self._shape = (params.dimension,)
         self._zeros = np.zeros(params.dimension)
         self._zeros.setflags(write=False)
@@ -226,11 +239,12 @@ class DockingNavigator:
         if self._status is NavigatorStatus.DOCKED:
             # Algorithm 1 has left its loop: hover, whatever arrives.
             return self._next_command()
-        if not _finite(phi):
+        phi2 = float(phi @ phi)
+        if not phi2 <= self._max_step2:  # also catches nan and inf
             # The move is unknown: dead-reckon with what was commanded and break the pair.
             self._accumulated = self._accumulated + self.params.period * self._command
             self._paired = False
-            self._reject("non-finite displacement")
+            self._reject("non-finite displacement" if not _finite(phi) else "impossible displacement")
             return self._next_command()
         self._accumulated = self._accumulated + phi
         self._steps_since += 1

@@ -505,7 +505,8 @@ def replay(
             f"{inputs.dimension}D; use an excitation of dimension {inputs.dimension}"
         )
     est = make_estimator(estimator, params)
-    nav = DockingNavigator(params, estimator=est, max_rejections=max(inputs.t.shape[0], 1))
+    # one replayed step spans the time between two ranges, however long: no step-length limit
+    nav = DockingNavigator(params, estimator=est, max_rejections=max(inputs.t.shape[0], 1), max_displacement=math.inf)
     n = inputs.t.shape[0]
     m = inputs.dimension
     q_hat = np.empty((n, m))
