@@ -231,6 +231,13 @@ class DockingNavigator:
         u_bar : ndarray, shape (m,)
             The next velocity command [m/s], ||u_bar|| <= U, never NaN.
         """
+        # Absurd but finite readings can overflow on the way to a rejection; the guards below
+        # handle the result, so numpy's overflow warnings would only be noise (or, with
+        # warnings as errors, an exception in flight).
+        with np.errstate(over="ignore", invalid="ignore"):
+            return self._step(distance, displacement)
+
+    def _step(self, distance: float | None, displacement: ArrayLike) -> NDArray[np.float64]:
         if not self._started:
             raise MeasurementError("call start(distance) before step()")
         d = None if distance is None else self._scalar(distance)

@@ -304,3 +304,19 @@ def test_final_window_metrics_equal_trajectory_metrics(backend):
     np.testing.assert_array_equal(plain.final_distance, res.final_distance)
     with pytest.raises(rd.ParameterError, match="window must be a number > 0"):
         simulate_batch(sc, starts, window=0.0, backend=backend)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_a_diverging_gain_fails_cleanly_as_in_simulate(backend):
+    """Far outside (9) the estimate grows without bound. Both engines report a world that does not
+    dock, with finite numbers and no warning; where float64 overflows they part ways (the
+    navigator undoes the overflowed update and FAULTs, the batch engine's command saturates to
+    zero), as docs/batch-engine.md says."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ParameterWarning)
+        sc = rd.load_scenario("fig2d").replace(params={"estimator_gain": 1e6, "enforce_conditions": False})
+    tr = rd.simulate(sc)
+    assert tr.final_status.name == "FAULT" and not tr.metrics().docked
+    res = simulate_batch(sc, stop_when_docked=False, backend=backend)
+    assert not res.docked[0] and res.final_error[0] > 1e100
+    assert np.all(np.isfinite(res.final_estimate)) and np.isfinite(res.final_distance[0])

@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _validate as check
+from .._numeric import row_norms
 from ..errors import ParameterError, ScenarioError
 from ..sim.landmark import OrbitingLandmark, StaticLandmark
 from ..sim.scenario import Scenario
@@ -475,7 +476,8 @@ def simulate_batch(
     elif backend == "numpy":
         from ._batch_numpy import run_numpy
 
-        raw = run_numpy(prob)
+        with np.errstate(over="ignore", invalid="ignore"):  # diverged worlds overflow; guards handle it
+            raw = run_numpy(prob)
     else:
         raise ParameterError(f"backend must be 'numba' or 'numpy', got {backend!r}")
     meta = {
@@ -621,8 +623,8 @@ def _assemble(prob: _Problem, raw: dict[str, Any], meta: dict[str, Any]) -> Batc
         final_estimate=qhat,
         docked=docked,
         docking_time=t_dock,
-        final_distance=np.sqrt(np.sum(q * q, axis=1)),
-        final_error=np.sqrt(np.sum((qhat - q) ** 2, axis=1)),
+        final_distance=row_norms(q),
+        final_error=row_norms(qhat - q),
         initial_distance=d0,
         time_ratio=ratio,
         steps_run=steps,

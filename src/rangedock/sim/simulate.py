@@ -111,7 +111,8 @@ def simulate(
 
     sl = slice(0, last + 1)
     err = q_hat[sl] - q[sl]
-    V = lyapunov_series(err, gain)
+    with np.errstate(over="ignore"):  # a diverged run's V overflows to inf, which is what it is
+        V = lyapunov_series(err, gain)
     return Trajectory(
         t=np.arange(last + 1, dtype=np.float64) * T,
         uav_position=uav[sl],

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .._numeric import row_norms
 from ..navigator import NavigatorStatus
 
 __all__ = ["Trajectory", "Metrics", "settle_time", "STATUS_CODES"]
@@ -169,7 +170,7 @@ class Trajectory:
         """
         r = self.docking_radius if docking_radius is None else float(docking_radius)
         thr = self.localization_threshold if localization_threshold is None else float(localization_threshold)
-        err = np.linalg.norm(self.error, axis=1)
+        err = row_norms(self.error)
         t_dock = settle_time(self.t, self.distance, r)
         t_loc = settle_time(self.t, err, thr)
         d0 = float(self.distance[0])
@@ -187,7 +188,7 @@ class Trajectory:
             time_bound=bound,
             time_ratio=ratio,
             mean_distance_window=float(np.mean(self.distance[tail])),
-            rms_error_window=float(np.sqrt(np.mean(err[tail] ** 2))),
+            rms_error_window=_rms(err[tail]),
             rejections=self.rejections,
             status=self.final_status.name,
             docking_radius=r,
@@ -257,6 +258,11 @@ class Trajectory:
             meta = json.loads(str(data["__meta__"]))
             arrays = {k: data[k] for k in data.files if k != "__meta__"}
         return cls(**arrays, **meta)
+
+
+def _rms(x: NDArray[np.float64]) -> float:
+    with np.errstate(over="ignore"):  # a diverged run's error squares to inf: that is its RMS
+        return float(np.sqrt(np.mean(x**2)))
 
 
 def _json_default(obj: Any) -> Any:
