@@ -257,9 +257,7 @@ def make_estimator(spec: str | Estimator, params: DockingParams) -> Estimator:
         try:
             est = mod.by_name(spec, params)
         except (KeyError, ValueError) as exc:
-            raise ParameterError(
-                f"unknown estimator {spec!r} ({exc}); known: {', '.join(available_estimators())}, {BATCH_FIT_NAME}"
-            ) from None
+            raise ParameterError(f"{exc}; or {BATCH_FIT_NAME!r} (the offline batch fit)") from None
         return est  # type: ignore[no-any-return]
     if spec == "paper":
         return PaperEstimator(params)
