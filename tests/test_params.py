@@ -105,3 +105,18 @@ def test_check_conditions_is_public():
     report = rd.check_conditions(0.1, 0.75, 400.0, 5.0, 4.0)
     assert not report.holds_9 and report.holds_10
     assert report.margin_9 == pytest.approx(2 - 400 * 0.075**2)
+
+
+@pytest.mark.parametrize(
+    "gains",
+    [(400.0, 5.0, 4.0), (10.0, 1.0, 1.0), (10.0, 12.0, 4.0), (10.0, 5.0, 0.0), (10.0, 5.0, 11.0), (500.0, 20.0, 30.0)],
+)
+def test_suggested_gains_satisfy_both_conditions_and_keep_what_holds(gains):
+    alpha, beta, C = gains
+    s = rd.suggest_gains(0.1, alpha, beta, C, max_speed=0.75)
+    assert rd.check_conditions(0.1, 0.75, s["estimator_gain"], s["control_gain"], s["excitation_gain"]).holds
+    report = rd.check_conditions(0.1, 0.75, alpha, beta, C)
+    if report.holds_9:
+        assert s["estimator_gain"] == alpha
+    if report.holds_10:
+        assert (s["control_gain"], s["excitation_gain"]) == (beta, C)

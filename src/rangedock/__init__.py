@@ -10,7 +10,7 @@ from .errors import MeasurementError, ParameterError, ParameterWarning, Scenario
 from .estimator import Estimator, EstimatorUpdate, PaperEstimator, estimator_update, lyapunov
 from .navigator import DockingNavigator, NavigatorStatus
 from .onboard import PlanarDockingLoop
-from .params import ConditionReport, DockingParams, check_conditions
+from .params import ConditionReport, DockingParams, check_conditions, suggest_gains
 from .planar import planar_displacement, planar_distance
 from .sim import Scenario, Trajectory, list_scenarios, load_scenario, simulate
 
@@ -43,4 +43,5 @@ __all__ = [
     "planar_distance",
     "saturate",
     "simulate",
+    "suggest_gains",
 ]

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from . import excitation as _excitation
 from .errors import ParameterError, ParameterWarning
 
-__all__ = ["DockingParams", "ConditionReport", "check_conditions"]
+__all__ = ["DockingParams", "ConditionReport", "check_conditions", "suggest_gains"]
 
 
 @dataclass(frozen=True)
@@ -112,6 +112,47 @@ def check_conditions(
         margin_10=min(beta - C, beta_limit - beta),
         messages=tuple(msgs),
     )
+
+
+def suggest_gains(
+    period: float, estimator_gain: float, control_gain: float, excitation_gain: float,
+    report: ConditionReport | None = None, *, max_speed: float | None = None,
+) -> dict[str, float]:
+    """Gains near the given ones that satisfy (9) and (10); only the broken ones change.
+
+    A broken (9) halves the estimator gain limit 2 / (T U)^2; a broken (10) puts beta halfway
+    below 1/T and C halfway below beta, keeping whichever of the two already fits.
+
+    Parameters
+    ----------
+    period, estimator_gain, control_gain, excitation_gain : float
+        T [s], lambda_max(Gamma) [1/m^2], beta and C [1/s].
+    report : ConditionReport, optional
+        :func:`check_conditions` of these values; computed when ``max_speed`` is given instead.
+
+    Returns
+    -------
+    dict with keys ``estimator_gain``, ``control_gain``, ``excitation_gain``.
+    """
+    if report is None:
+        if max_speed is None:
+            raise ParameterError("suggest_gains needs the ConditionReport or max_speed")
+        report = check_conditions(period, max_speed, estimator_gain, control_gain, excitation_gain)
+    T = float(period)
+    alpha, beta, C = float(estimator_gain), float(control_gain), float(excitation_gain)
+    if not report.holds_9:
+        alpha = 0.5 * report.estimator_gain_limit
+    if not (C < beta < 1.0 / T) or C <= 0:
+        if not beta < 1.0 / T:
+            beta = 0.5 / T
+        if C <= 0:
+            C = 0.5 * beta
+        if not C < beta:
+            if C < 1.0 / T:
+                beta = 0.5 * (C + 1.0 / T)
+            else:
+                C = 0.5 * beta
+    return {"estimator_gain": alpha, "control_gain": beta, "excitation_gain": C}
 
 
 def _lambda_max(gain: float | NDArray[np.float64]) -> float:

@@ -6,7 +6,7 @@ import argparse
 import warnings
 
 from ..errors import ParameterWarning
-from ..params import ConditionReport, DockingParams, check_conditions
+from ..params import DockingParams, check_conditions, suggest_gains
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -34,25 +34,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                    help="m: 2 (planar excitation, Remark III.2) or 3 (the journal's spatial signal), used to "
                    "validate the parameters as DockingParams would; (9)-(10) do not depend on it. Default 2")
     p.set_defaults(func=run)
-
-
-def _suggest(args: argparse.Namespace, rep: ConditionReport) -> dict[str, float]:
-    """Gains near the given ones that satisfy (9)-(10): only the broken ones change."""
-    T = args.period
-    alpha, beta, C = args.estimator_gain, args.control_gain, args.excitation_gain
-    if not rep.holds_9:
-        alpha = 0.5 * rep.estimator_gain_limit
-    if not (C < beta < 1.0 / T) or C <= 0:
-        if not beta < 1.0 / T:
-            beta = 0.5 / T
-        if C <= 0:
-            C = 0.5 * beta
-        if not C < beta:
-            if C < 1.0 / T:
-                beta = 0.5 * (C + 1.0 / T)
-            else:
-                C = 0.5 * beta
-    return {"estimator_gain": alpha, "control_gain": beta, "excitation_gain": C}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -87,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     for msg in rep.messages:
         print(f"  {msg}")
-    s = _suggest(args, rep)
+    s = suggest_gains(args.period, args.estimator_gain, args.control_gain, args.excitation_gain, rep)
     fixed = check_conditions(T, U, s["estimator_gain"], s["control_gain"], s["excitation_gain"])
     if fixed.holds:
         print(
