@@ -51,6 +51,8 @@ __all__ = [
     "run_one",
     "run_generator",
     "random_start",
+    "ball_offsets",
+    "counter_starts",
     "wilson_interval",
     "resolve_engine",
     "ENGINES",
@@ -147,6 +149,25 @@ def run_generator(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(int(index),)))
 
 
+def ball_offsets(normals: NDArray[np.float64], uniforms: NDArray[np.float64], radius: float) -> NDArray[np.float64]:
+    """Points uniform in the disc/ball of ``radius`` from standard normals (the direction) and
+    uniforms in [0, 1) (the radius: r = R u^(1/dim)), whatever generator drew them.
+
+    Parameters
+    ----------
+    normals : ndarray, shape (n, dim)
+    uniforms : ndarray, shape (n,)
+    radius : float  [m]
+
+    Returns
+    -------
+    ndarray, shape (n, dim)  [m]
+    """
+    dim = normals.shape[1]
+    direction = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    return (radius * np.asarray(uniforms, dtype=float) ** (1.0 / dim))[:, None] * direction
+
+
 def random_start(scenario: Scenario, radius: float, rng: np.random.Generator) -> NDArray[np.float64]:
     """A start uniform in the disc (2D) or ball (3D) of ``radius`` [m] around the landmark's
     initial position p*_0. In the planar case (a 3D world flown at constant height) the disc
@@ -160,9 +181,8 @@ def random_start(scenario: Scenario, radius: float, rng: np.random.Generator) ->
         raise ParameterError(f"start_radius must be a finite number > 0 m, got {radius!r}")
     centre = scenario.landmark.positions(0, scenario.params.period)[0]
     dim = 2 if scenario.planar else scenario.world_dimension
-    direction = rng.standard_normal(dim)
-    direction /= np.linalg.norm(direction)
-    offset = radius * rng.random() ** (1.0 / dim) * direction  # uniform in the ball: r ~ R u^(1/dim)
+    normals = rng.standard_normal((1, dim))
+    offset = ball_offsets(normals, np.array([rng.random()]), radius)[0]
     start = np.array(scenario.uav_start, dtype=float)
     if scenario.planar:
         start[:2] = centre[:2] + offset
@@ -248,12 +268,10 @@ def counter_starts(
     dim = scenario.world_dimension
     z0, z1 = normal_pairs(keys, _START_COUNTER)
     z2, _ = normal_pairs(keys, _START_COUNTER + 1)
-    direction = np.stack([z0, z1, z2][:dim], axis=1)
-    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
     h = _splitmix64(keys + np.full(1, _START_COUNTER + 2, dtype=np.uint64) * _STEP)  # arrays wrap mod 2^64
     u = (h >> np.uint64(11)).astype(np.float64) * 2.0**-53
     centre = scenario.landmark.positions(0, scenario.params.period)[0]
-    return centre + radius * (u ** (1.0 / dim))[:, None] * direction
+    return centre + ball_offsets(np.stack([z0, z1, z2][:dim], axis=1), u, radius)
 
 
 def _compiled_rows(

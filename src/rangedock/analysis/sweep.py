@@ -573,15 +573,15 @@ def _cell_params(base: DockingParams, values: Mapping[str, float]) -> DockingPar
 
 def _starts(scenario: Scenario, runs: int, seed: int, radius: float | None) -> NDArray[np.float64]:
     """q_0 of each run, UAV minus landmark at step 0, shape (runs, w) [m]."""
+    from .montecarlo import ball_offsets
+
     if radius is None:
         q = scenario.uav_start - scenario.landmark.position(0, 0.0)
         return np.tile(q, (runs, 1))
     rng = np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(0x5EED,)))
     m = scenario.params.dimension
-    direction = rng.standard_normal((runs, m))
-    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    rho = radius * rng.random(runs) ** (1.0 / m)  # uniform in the disk/ball
-    q0 = direction * rho[:, None]
+    normals = rng.standard_normal((runs, m))
+    q0 = ball_offsets(normals, rng.random(runs), radius)  # uniform in the disc/ball
     if scenario.planar:
         dz = scenario.uav_start[2] - scenario.landmark.position(0, 0.0)[2]
         q0 = np.column_stack([q0, np.full(runs, dz)])
