@@ -11,9 +11,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
-from ..estimator import Estimator, EstimatorUpdate
+from ..estimator import Estimator, EstimatorUpdate, regression_target
 from ..params import DockingParams
-from .robust import InnovationGate, NoiseModel, project_biased
+from .robust import InnovationGate, NoiseModel, biased_regression, project_biased
 
 __all__ = ["RobustEstimator", "Prepared"]
 
@@ -135,6 +135,22 @@ class RobustEstimator(Estimator):
     @abstractmethod
     def _commit(self, prep: Prepared) -> None:
         """Apply the update and propagate to the time of ``prep.distance``."""
+
+    def _regression(
+        self, distance: float, previous_distance: float, displacement: NDArray[np.float64]
+    ) -> tuple[float, NDArray[np.float64], NDArray[np.float64], float]:
+        """The linear model of a reading: (zeta, regressor h, parameters theta, innovation).
+
+        zeta = h' theta with theta = q (model (5)), or theta = [q, b] with the range bias
+        (``robust.biased_regression``); the innovation is zeta - h' theta_hat.
+        """
+        if self.estimate_bias:
+            zeta, h = biased_regression(distance, previous_distance, displacement)
+            theta = np.append(self._q, self._b)
+        else:
+            zeta, h = regression_target(distance, previous_distance, displacement), displacement
+            theta = self._q
+        return zeta, h, theta, zeta - float(h @ theta)
 
     def _reanchor(self, prep: Prepared) -> None:
         """Propagate by the displacement without using the reading (a forced gate pass)."""

@@ -12,10 +12,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
-from ..estimator import PaperEstimator, regression_target
+from ..estimator import PaperEstimator
 from ..params import DockingParams
 from ._base import Prepared, RobustEstimator
-from .robust import InnovationGate, NoiseModel, biased_regression
+from .robust import InnovationGate, NoiseModel
 
 __all__ = ["PaperEstimator", "GradientEstimator"]
 
@@ -80,13 +80,7 @@ class GradientEstimator(RobustEstimator):
     def _prepare(
         self, distance: float, previous_distance: float, displacement: NDArray[np.float64], steps: int
     ) -> Prepared:
-        if self.estimate_bias:
-            zeta, h = biased_regression(distance, previous_distance, displacement)
-            theta = np.append(self._q, self._b)
-        else:
-            zeta, h = regression_target(distance, previous_distance, displacement), displacement
-            theta = self._q
-        eps = zeta - float(h @ theta)
+        zeta, h, theta, eps = self._regression(distance, previous_distance, displacement)
         scale = math.sqrt(float(self._q @ self._q)) + previous_distance
         slack = math.sqrt(float(displacement @ displacement)) * scale
         if self.estimate_bias:

@@ -8,10 +8,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import ParameterError
-from ..estimator import regression_target
 from ..params import DockingParams
 from ._base import Prepared, RobustEstimator
-from .robust import InnovationGate, NoiseModel, biased_regression
+from .robust import InnovationGate, NoiseModel
 
 __all__ = ["RLSEstimator"]
 
@@ -99,13 +98,7 @@ class RLSEstimator(RobustEstimator):
     def _prepare(
         self, distance: float, previous_distance: float, displacement: NDArray[np.float64], steps: int
     ) -> Prepared:
-        if self.estimate_bias:
-            zeta, h = biased_regression(distance, previous_distance, displacement)
-            theta = np.append(self._q, self._b)
-        else:
-            zeta, h = regression_target(distance, previous_distance, displacement), displacement
-            theta = self._q
-        e = zeta - float(h @ theta)
+        zeta, h, theta, e = self._regression(distance, previous_distance, displacement)
         w = self.noise.zeta_std(distance, previous_distance, distance, steps) ** 2
         Ph = self._P @ h
         hph = float(h @ Ph)
