@@ -366,8 +366,8 @@ def run_one(
     seed = check.seed(seed)
     window = check.real(window, "window [s]", minimum=0, strict=True)
     if resolve_engine(engine, scenario, estimator) == "compiled":
-        run_generator(seed, index)  # validates the index
-        return _compiled_rows(scenario, seed, [int(index)], start_radius, window, None)[0]
+        index = check.count(index, "run index", minimum=0)
+        return _compiled_rows(scenario, seed, [index], start_radius, window, None)[0]
     rng = run_generator(seed, index)
     start = np.array(scenario.uav_start, dtype=float)
     try:
