@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
                   for i in range(args.outlier_runs)]
     if "grid" in parts:
         tasks += [("grid", e, c, args.seed, i) for c in CONDITIONS for e in GRID_ESTIMATORS for i in range(args.runs)]
-    from rangedock._progress import Progress
+    from rangedock.cli.progress import Progress
 
     t0 = time.perf_counter()
     rows: list[dict[str, Any]] = []

@@ -29,7 +29,7 @@ def _library_mc_line(r: dict[str, Any]) -> list[str]:
     if not lib:
         return []
     return [
-        f"* The same through `rangedock.analysis.montecarlo.monte_carlo(..., engine=\"compiled\")` (the path of "
+        f"* The same through `rangedock.analysis.montecarlo.monte_carlo(..., engine=\"batch\")` (the path of "
         f"`rangedock montecarlo`): {lib['runs']:,} runs, every run flown {lib['steps']:,} steps with its per-run row "
         f"(final-window RMS error included): **{lib['wall_s'] * 1000:.0f} ms** wall; success rate "
         f"{lib['success_rate']:.3f}, runs with NaN {lib['runs_with_nan']}, largest command "
@@ -63,10 +63,10 @@ def render(r: dict[str, Any], source: str) -> str:
     py, lat, mc = r["python_loop"], r["navigator_latency"], r["monte_carlo"]
     rows = [
         ("Python loop over DockingNavigator", py, "ideal"),
-        ("numpy batch (`backend=\"numpy\"`)", r["numpy_ideal"], "ideal"),
-        ("numpy batch (`backend=\"numpy\"`)", r["numpy_noisy"], "noisy"),
-        ("compiled batch (`backend=\"numba\"`)", r["numba_ideal"], "ideal"),
-        ("compiled batch (`backend=\"numba\"`)", r["numba_noisy"], "noisy"),
+        ("numpy batch (`kernel=\"numpy\"`)", r["numpy_ideal"], "ideal"),
+        ("numpy batch (`kernel=\"numpy\"`)", r["numpy_noisy"], "noisy"),
+        ("compiled batch (`kernel=\"numba\"`)", r["numba_ideal"], "ideal"),
+        ("compiled batch (`kernel=\"numba\"`)", r["numba_noisy"], "noisy"),
     ]
     for key, sensors in (("numba_ideal_1_thread", "ideal"), ("numba_noisy_1_thread", "noisy")):
         if key in r:
@@ -131,12 +131,12 @@ def render(r: dict[str, Any], source: str) -> str:
         "",
         "## How the compiled engine gets there",
         "",
-        "Worlds are processed in blocks of 128 (`rangedock.analysis.batch.BLOCK`); `prange` spreads the "
+        "Worlds are processed in blocks of 128 (`rangedock.sim.batch.BLOCK`); `prange` spreads the "
         "blocks over the cores. Within a block the time loop is outside and the world loop innermost; "
         "the state is a structure of arrays (one 1-D array per component) and the loop body is "
         "branch-free (selects), so LLVM vectorises it (AVX-512 instructions on 256-bit registers on this "
         "CPU, 4 worlds per instruction). The details that were needed for LLVM to vectorise are listed in "
-        "the docstring of `rangedock/analysis/_batch_kernels.py`; the counter-based noise (splitmix64 + "
+        "the docstring of `rangedock/sim/batch/_numba.py`; the counter-based noise (splitmix64 + "
         "Box-Muller) uses branch-free polynomial `log` and `sincos` so that it vectorises too. "
         "float64 throughout: the equality tests with `rangedock.simulate` need 1e-9.",
         "",

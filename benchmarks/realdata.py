@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from rangedock._progress import Progress
+
 from rangedock.analysis.replay import BATCH_FIT_NAME, available_estimators, replay
 from rangedock.io.logs import read_log
 from rangedock.io.shared import ENV_VAR, rcv_log_path, uwb_data_dir

@@ -18,8 +18,8 @@ import time
 import numpy as np
 
 import rangedock as rd
-from rangedock.analysis import compile_kernels
 from rangedock.analysis.sweep import METRICS, sweep
+from rangedock.sim.batch import compile_kernels
 
 GRID = {"estimator_gain": np.linspace(1, 600, 20), "excitation_gain": np.linspace(0, 8, 20)}
 
@@ -73,7 +73,7 @@ def main() -> None:
     }
     if args.dask:
         t0 = time.perf_counter()
-        d = sweep(scenario, GRID, runs_per_cell=50, seed=0, start_radius=20.0, scheduler="local", workers=2)
+        d = sweep(scenario, GRID, runs_per_cell=50, seed=0, start_radius=20.0, executor="local", workers=2)
         out["wall_dask_local_2_workers_s"] = time.perf_counter() - t0
         out["dask_identical"] = all(
             np.array_equal(getattr(d, k), getattr(r, k), equal_nan=True) for k in METRICS

@@ -5,7 +5,7 @@
 
 Measures (fig2d gains, 2D): world-steps per second of
 * a plain Python loop over ``DockingNavigator`` (a few worlds, per step),
-* ``simulate_batch(backend="numpy")`` and ``simulate_batch(backend="numba")`` at
+* ``simulate_batch(kernel="numpy")`` and ``simulate_batch(kernel="numba")`` at
   ``--worlds`` x ``--steps`` (default 100,000 x 2,000), ideal sensors and with Gaussian noise
   (range 0.1 m, odometry 0.01 m per axis), ``stop_when_docked=False`` so every world runs
   every step;
@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 import rangedock as rd
-from rangedock.analysis import compile_kernels, simulate_batch
+from rangedock.sim.batch import compile_kernels, simulate_batch
 from rangedock.sim.sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
 
 
@@ -89,20 +89,20 @@ def navigator_latency(n: int = 10_000) -> dict[str, float]:
     return {"steps": n, "median_us": float(np.median(lat)), "p99_us": float(np.percentile(lat, 99))}
 
 
-def batch(backend: str, worlds: int, steps: int, noisy: bool, threads: int | None, repeat: int) -> dict[str, Any]:
+def batch(kernel: str, worlds: int, steps: int, noisy: bool, threads: int | None, repeat: int) -> dict[str, Any]:
     sc = _scenario(noisy)
     q0 = _starts(worlds)
-    simulate_batch(sc, q0[:64], 4, stop_when_docked=False, backend=backend, threads=threads)  # compile/load
+    simulate_batch(sc, q0[:64], 4, stop_when_docked=False, kernel=kernel, threads=threads)  # compile/load
     best = np.inf
     tracemalloc.start()
     for _ in range(repeat):
         t0 = time.perf_counter()
-        r = simulate_batch(sc, q0, steps, stop_when_docked=False, backend=backend, threads=threads)
+        r = simulate_batch(sc, q0, steps, stop_when_docked=False, kernel=kernel, threads=threads)
         best = min(best, time.perf_counter() - t0)
     traced_peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     return {
-        "backend": backend,
+        "kernel": kernel,
         "noisy": noisy,
         "worlds": worlds,
         "steps": steps,
@@ -140,11 +140,11 @@ def monte_carlo_library(runs: int, steps: int, repeat: int) -> dict[str, Any]:
 
     sc = rd.load_scenario("fig2d")
     sc = sc.replace(duration=steps * sc.params.period)
-    mc_library(sc, 64, 0, start_radius=40.0, engine="compiled")  # load the compiled code
+    mc_library(sc, 64, 0, start_radius=40.0, engine="batch")  # load the compiled code
     best = np.inf
     for _ in range(repeat):
         t0 = time.perf_counter()
-        res = mc_library(sc, runs, 0, start_radius=40.0, engine="compiled")
+        res = mc_library(sc, runs, 0, start_radius=40.0, engine="batch")
         best = min(best, time.perf_counter() - t0)
     s = res.summary
     return {"runs": runs, "steps": steps, "wall_s": best, "success_rate": s.success_rate,
@@ -153,8 +153,8 @@ def monte_carlo_library(runs: int, steps: int, repeat: int) -> dict[str, Any]:
 
 _ASM_PROBE = """
 import json, re
-from rangedock.analysis import compile_kernels
-from rangedock.analysis import _batch_kernels as K
+from rangedock.sim.batch import _numba as K
+from rangedock.sim.batch import compile_kernels
 out = {"ideal_2d_s": compile_kernels(2, False), "noisy_2d_s": compile_kernels(2, True)}
 asm = "\\n".join(K.run_batch.inspect_asm().values())
 out["asm"] = {name: len(re.findall(pat, asm)) for name, pat in {
@@ -179,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--worlds", type=int, default=100_000, help="B for the batch measurements (default 100000)")
     ap.add_argument("--steps", type=int, default=2_000, help="steps for the batch measurements (default 2000)")
-    ap.add_argument("--numpy-steps", type=int, default=None, help="steps for the numpy backend (default --steps)")
+    ap.add_argument("--numpy-steps", type=int, default=None, help="steps for the numpy kernel (default --steps)")
     ap.add_argument("--python-worlds", type=int, default=5, help="worlds of the plain Python loop (default 5)")
     ap.add_argument("--mc-runs", type=int, default=10_000, help="Monte Carlo runs (default 10000)")
     ap.add_argument("--mc-steps", type=int, default=3_000, help="Monte Carlo step limit (default 3000)")

@@ -5,6 +5,7 @@ Nguyen and Xie (IROS 2018) and of its journal version (IEEE TCST 2020).
 """
 
 from . import excitation
+from ._version import __version__
 from .controller import control, excitation_scale, saturate
 from .errors import MeasurementError, ParameterError, ParameterWarning, ScenarioError
 from .estimator import Estimator, EstimatorUpdate, PaperEstimator, estimator_update, lyapunov
@@ -14,9 +15,8 @@ from .params import ConditionReport, DockingParams, check_conditions, suggest_ga
 from .planar import planar_displacement, planar_distance
 from .sim import Scenario, Trajectory, list_scenarios, load_scenario, simulate
 
-__version__ = "0.1.0"
-
 __all__ = [
+    "__version__",
     "ConditionReport",
     "DockingNavigator",
     "DockingParams",

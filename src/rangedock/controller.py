@@ -7,9 +7,12 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["saturate", "excitation_scale", "control"]
+__all__ = ["saturate", "excitation_scale", "control", "INSIDE"]
 
-_INSIDE = 1.0 - 1e-15
+#: Factor of the projection (3) onto the U-ball: U / ||u|| is multiplied by it so that the
+#: projected command lands a few ulp inside the ball, ||u_bar|| <= U exactly in floating point
+#: (the batch kernels use the same factor, so they equal :func:`saturate` bit for bit).
+INSIDE = 1.0 - 1e-15
 
 
 def saturate(command: ArrayLike, max_speed: float) -> tuple[NDArray[np.float64], float]:
@@ -44,7 +47,7 @@ def saturate(command: ArrayLike, max_speed: float) -> tuple[NDArray[np.float64],
         norm = math.sqrt(sq)
     # A hair inside the ball (1e-15 relative, a few ulp) so that no rounding in computing the
     # norm of the result, here or in a user's check, ever reports a speed above U.
-    s = max_speed / norm * _INSIDE
+    s = max_speed / norm * INSIDE
     return s * u, s
 
 

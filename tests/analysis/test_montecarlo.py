@@ -58,7 +58,7 @@ def test_another_seed_gives_other_runs(scenario, batch):
 
 
 def test_results_do_not_depend_on_the_number_of_jobs(scenario, batch):
-    parallel = monte_carlo(scenario, 8, 11, start_radius=40.0, window=10.0, jobs=2)
+    parallel = monte_carlo(scenario, 8, 11, start_radius=40.0, window=10.0, executor="processes", workers=2)
     assert [r.index for r in parallel.rows] == list(range(8))
     assert all(a.same_as(b) for a, b in zip(parallel.rows, batch.rows, strict=True))
 
@@ -191,26 +191,32 @@ def test_result_is_a_typed_table(batch):
     assert batch.column("start").shape == (8, 2)
 
 
-# -- the compiled engine ---------------------------------------------------------------------
-def test_auto_engine_is_compiled_where_supported_and_python_elsewhere():
+# -- the batch engine ---------------------------------------------------------------------
+def test_auto_engine_is_batch_where_supported_and_loop_elsewhere():
     from rangedock.analysis.montecarlo import resolve_engine
 
-    assert resolve_engine("auto", rd.load_scenario("fig2d"), None) == "compiled"
-    assert resolve_engine("auto", rd.load_scenario("fig2d"), "recommended") == "python"
-    assert resolve_engine("auto", rd.load_scenario("fig2d_realistic"), None) == "python"
-    with pytest.raises(rd.ParameterError, match="engine='compiled' cannot run this batch: .*bias"):
-        resolve_engine("compiled", rd.load_scenario("fig2d_realistic"), None)
+    assert resolve_engine("auto", rd.load_scenario("fig2d"), None) == "batch"
+    assert resolve_engine("auto", rd.load_scenario("fig2d"), "recommended") == "loop"
+    assert resolve_engine("auto", rd.load_scenario("fig2d_realistic"), None) == "loop"
+    with pytest.raises(rd.ParameterError, match="the batch engine cannot run this Monte Carlo: .*bias"):
+        resolve_engine("batch", rd.load_scenario("fig2d_realistic"), None)
+    with pytest.raises(rd.ParameterError, match="kernel must be one of"):
+        resolve_engine("batch", rd.load_scenario("fig2d"), None, kernel="cuda")
+    with pytest.warns(DeprecationWarning, match="engine='compiled' is now engine='batch'"):
+        assert resolve_engine("compiled", rd.load_scenario("fig2d"), None) == "batch"
+    with pytest.warns(DeprecationWarning, match="engine='python' is now engine='loop'"):
+        assert resolve_engine("python", rd.load_scenario("fig2d"), None) == "loop"
     with pytest.raises(rd.ParameterError, match="engine must be one of"):
         resolve_engine("gpu", rd.load_scenario("fig2d"), None)
 
 
 def test_compiled_row_replays_alone_and_in_any_order():
     sc = rd.load_scenario("journal_3d_noisy").replace(duration=30.0)
-    batch = monte_carlo(sc, 12, 5, start_radius=30.0, window=10.0, engine="compiled")
-    assert batch.meta["engine"] == "compiled"
+    batch = monte_carlo(sc, 12, 5, start_radius=30.0, window=10.0, engine="batch")
+    assert batch.meta["engine"] == "batch"
     for i in (0, 7, 11):
-        assert run_one(sc, 5, i, start_radius=30.0, window=10.0, engine="compiled").same_as(batch.row(i))
-    sub = monte_carlo(sc, 12, 5, start_radius=30.0, window=10.0, engine="compiled", indices=[9, 3, 4])
+        assert run_one(sc, 5, i, start_radius=30.0, window=10.0, engine="batch").same_as(batch.row(i))
+    sub = monte_carlo(sc, 12, 5, start_radius=30.0, window=10.0, engine="batch", indices=[9, 3, 4])
     for got, i in zip(sub.rows, (9, 3, 4), strict=True):
         assert got.same_as(batch.row(i))
     starts = batch.column("start")
@@ -220,8 +226,8 @@ def test_compiled_row_replays_alone_and_in_any_order():
 
 def test_compiled_and_python_rows_agree_with_ideal_sensors():
     sc = rd.load_scenario("fig2c").replace(duration=80.0)
-    py = monte_carlo(sc, 1, 0, window=20.0, engine="python").row(0)
-    cc = monte_carlo(sc, 1, 0, window=20.0, engine="compiled").row(0)
+    py = monte_carlo(sc, 1, 0, window=20.0, engine="loop").row(0)
+    cc = monte_carlo(sc, 1, 0, window=20.0, engine="batch").row(0)
     for name in ("docking_time", "time_ratio", "final_distance", "rms_error", "max_command"):
         assert getattr(cc, name) == pytest.approx(getattr(py, name), rel=1e-9, abs=1e-12), name
     assert (cc.docked, cc.status, cc.rejections) == (py.docked, py.status, py.rejections)
@@ -235,8 +241,8 @@ def test_compiled_and_python_batches_are_statistically_equal():
         odometry_sensor=rd.sim.SensorChain([rd.sim.GaussianOdometryNoise(0.01)]),
     )
     n = 60
-    py = monte_carlo(sc, n, 1, start_radius=30.0, window=20.0, engine="python").column("docking_time")
-    cc = monte_carlo(sc, 2000, 1, start_radius=30.0, window=20.0, engine="compiled").column("docking_time")
+    py = monte_carlo(sc, n, 1, start_radius=30.0, window=20.0, engine="loop").column("docking_time")
+    cc = monte_carlo(sc, 2000, 1, start_radius=30.0, window=20.0, engine="batch").column("docking_time")
     py, cc = np.sort(py[np.isfinite(py)]), np.sort(cc[np.isfinite(cc)])
     grid = np.union1d(py, cc)
     ks = np.max(np.abs(np.searchsorted(py, grid, "right") / py.size - np.searchsorted(cc, grid, "right") / cc.size))

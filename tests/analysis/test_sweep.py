@@ -231,5 +231,5 @@ def test_seed_runs_and_workers_are_checked():
         sweep(sc, {"estimator_gain": [10.0]}, seed=-1)
     with pytest.raises(rd.ParameterError, match="runs_per_cell must be an integer >= 1"):
         sweep(sc, {"estimator_gain": [10.0]}, runs_per_cell=1.5)
-    with pytest.raises(rd.ParameterError, match="workers applies to a Dask scheduler"):
+    with pytest.raises(rd.ParameterError, match="workers applies to executor='processes' or 'local'"):
         sweep(sc, {"estimator_gain": [10.0]}, workers=0)

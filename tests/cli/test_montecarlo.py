@@ -92,11 +92,11 @@ def test_bad_input_exits_2(capsys):
 def test_engine_flag_selects_and_reports_the_engine(capsys):
     from rangedock.cli import main
 
-    assert main(["montecarlo", "fig2d", "--runs", "50", "--start-radius", "40", "--engine", "compiled"]) == 0
+    assert main(["montecarlo", "fig2d", "--runs", "50", "--start-radius", "40", "--engine", "batch"]) == 0
     out = capsys.readouterr().out
-    assert "engine compiled" in out and "docked        50/50" in out
-    assert main(["montecarlo", "fig2d_realistic", "--runs", "2", "--engine", "compiled"]) == 2
-    assert "engine='compiled' cannot run this batch" in capsys.readouterr().err
+    assert "engine batch" in out and "docked        50/50" in out
+    assert main(["montecarlo", "fig2d_realistic", "--runs", "2", "--engine", "batch"]) == 2
+    assert "the batch engine cannot run this Monte Carlo" in capsys.readouterr().err
 
 
 def test_bad_seed_and_directory_arguments_exit_2_with_a_message(capsys, tmp_path):

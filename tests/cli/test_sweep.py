@@ -42,7 +42,7 @@ def test_unknown_parameter_is_a_usage_error(tmp_path, capsys) -> None:
 def test_malformed_spec_and_bad_scheduler(tmp_path, capsys) -> None:
     assert main(["sweep", "fig2d", "--grid", "estimator_gain=1:300", "--out", str(tmp_path)]) == 2
     assert "START:STOP:COUNT" in capsys.readouterr().err
-    assert main(["sweep", "fig2d", "--grid", "estimator_gain=10", "--scheduler", "http://x", "--out",
+    assert main(["sweep", "fig2d", "--grid", "estimator_gain=10", "--executor", "http://x", "--out",
                  str(tmp_path)]) == 2
     assert "tcp://HOST:PORT" in capsys.readouterr().err
 
@@ -51,4 +51,4 @@ def test_help_explains_the_grid_syntax(capsys) -> None:
     with pytest.raises(SystemExit):
         main(["sweep", "--help"])
     text = capsys.readouterr().out
-    assert "NAME=START:STOP:COUNT" in text and "--scheduler" in text and "--runs-per-cell" in text
+    assert "NAME=START:STOP:COUNT" in text and "--executor" in text and "--runs-per-cell" in text

@@ -10,15 +10,17 @@ can replace the loop and keep the rows).
 A run never raises: an exception inside it, a FAULT of the navigator, a run that does not
 dock, are recorded in its row as a :class:`RunStatus` with a message.
 
-Two engines give the rows. ``engine="python"`` flies each run with :func:`rangedock.simulate`
-(any sensor model, any estimator). ``engine="compiled"`` flies all of them at once in the
-batch engine (:func:`rangedock.analysis.simulate_batch`: ideal or Gaussian sensors, the
-paper's estimator), thousands of times faster; there run i draws its start and its noise
-from the counter-based generator keyed by (seed, i), so :func:`run_one` with the same engine
-still replays it alone. ``engine="auto"`` (the default) takes the compiled engine whenever
-it supports the scenario and numba is installed. The metrics are defined identically in
-both (docking time: the distance stays below the docking radius to the end of the run); the
-random streams differ, so the two engines give statistically, not bitwise, equal batches.
+Two engines give the rows (the vocabulary of docs/execution.md). ``engine="loop"`` flies
+each run with :func:`rangedock.simulate` (any sensor model, any estimator). ``engine="batch"``
+flies all of them at once in the batch engine (:func:`rangedock.sim.simulate_batch`: ideal or
+Gaussian sensors, the paper's estimator), thousands of times faster; there run i draws its
+start and its noise from the counter-based generator keyed by (seed, i), so :func:`run_one`
+with the same engine still replays it alone. ``engine="auto"`` (the default) takes the batch
+engine whenever it supports the scenario and its kernel is installed. Either runs on any
+executor of :mod:`rangedock.analysis.executor` (in this process, a process pool, Dask). The
+metrics are defined identically in both (docking time: the distance stays below the docking
+radius to the end of the run); the random streams differ, so the two engines give
+statistically, not bitwise, equal batches.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import csv
 import enum
 import json
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from functools import partial
@@ -39,8 +42,14 @@ from numpy.typing import NDArray
 from .. import _validate as check
 from .._jsonutil import jsonable
 from ..errors import ParameterError
+from ..navigator import NavigatorStatus
+from ..sim.batch import rng as batch_rng
+from ..sim.batch import simulate_batch, unsupported_reason
 from ..sim.scenario import Scenario
 from ..sim.simulate import simulate
+from ..sim.trajectory import STATUS_CODES
+from .executor import cores, map_ordered, threads_for
+from .executor import describe as describe_executor
 
 __all__ = [
     "RunStatus",
@@ -59,14 +68,21 @@ __all__ = [
 ]
 
 #: Engines :func:`monte_carlo` and :func:`run_one` accept.
-ENGINES = ("auto", "python", "compiled")
+ENGINES = ("auto", "loop", "batch")
+
+#: Deprecated engine names (one release): old -> new.
+_ENGINE_ALIASES = {"python": "loop", "compiled": "batch"}
+
+#: Kernels of the batch engine.
+KERNELS = ("numba", "numpy")
+
+#: Runs per task of an executor other than None with the loop engine.
+_LOOP_TASK = 16
+
+_FAULT_CODE = STATUS_CODES[NavigatorStatus.FAULT]
 
 #: Worlds per call of the batch engine (bounds memory; results do not depend on it).
 _CHUNK = 50_000
-
-#: Counter of the batch engine's noise streams reserved for random starts: the noise uses
-#: counters 1 ... 2 n + 2, so the starts never share a stream with it.
-_START_COUNTER = 1 << 63
 
 #: Quantiles reported in the summary, in percent.
 QUANTILES: tuple[int, ...] = (5, 25, 50, 75, 95)
@@ -211,121 +227,132 @@ def _check_estimator(name: str | None, scenario: Scenario) -> None:
     _make_estimator(name, scenario)
 
 
-def resolve_engine(engine: str, scenario: Scenario, estimator: str | None) -> str:
-    """The engine a batch will use: "python" or "compiled" (``"auto"``: compiled if possible).
+def _engine_name(engine: str) -> str:
+    if engine in _ENGINE_ALIASES:
+        new = _ENGINE_ALIASES[engine]
+        warnings.warn(
+            f"engine={engine!r} is now engine={new!r}; the old name goes in the next release",
+            DeprecationWarning, stacklevel=3,
+        )
+        return new
+    return engine
+
+
+def resolve_engine(engine: str, scenario: Scenario, estimator: str | None, kernel: str = "numba") -> str:
+    """The engine a batch will use: "loop" or "batch" (``"auto"``: batch if it can run).
 
     Raises
     ------
     ParameterError
-        For an unknown engine name, or ``"compiled"`` where it cannot run (the message says why).
+        For an unknown engine or kernel name, or ``"batch"`` where it cannot run (the
+        message says why).
     """
+    engine = _engine_name(engine)
     if engine not in ENGINES:
-        raise ParameterError(f"engine must be one of {ENGINES}, got {engine!r}")
-    if engine == "python":
-        return "python"
-    reason = _compiled_unsupported(scenario, estimator)
+        raise ParameterError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if kernel not in KERNELS:
+        raise ParameterError(f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
+    if engine == "loop":
+        return "loop"
+    reason = _batch_unsupported(scenario, estimator, kernel)
     if reason is None:
-        return "compiled"
-    if engine == "compiled":
-        raise ParameterError(f"engine='compiled' cannot run this batch: {reason}; use engine='python'")
-    return "python"
+        return "batch"
+    if engine == "batch":
+        raise ParameterError(f"the batch engine cannot run this Monte Carlo: {reason}; use the loop engine")
+    return "loop"
 
 
-def _compiled_unsupported(scenario: Scenario, estimator: str | None) -> str | None:
+def _batch_unsupported(scenario: Scenario, estimator: str | None, kernel: str) -> str | None:
     if estimator not in (None, "paper"):
         return f"the batch engine flies the paper's estimator (6) only, not {estimator!r}"
-    from ..errors import ScenarioError
-    from .batch import _problem
-
-    try:
-        _problem(scenario, None, None, "summary", 1, False, None, 0, None)
-    except ScenarioError as exc:
-        return str(exc)
-    try:
-        import numba  # noqa: F401
-    except ImportError:
-        return "numba is not installed (pip install 'rangedock[fast]')"
+    reason = unsupported_reason(scenario)
+    if reason is not None:
+        return reason
+    if kernel == "numba":
+        try:
+            import numba  # noqa: F401
+        except ImportError:
+            return "numba is not installed (pip install 'rangedock[fast]', or use the numpy kernel)"
     return None
 
 
 def counter_starts(
     scenario: Scenario, seed: int, indices: Sequence[int] | NDArray[np.int64], radius: float
 ) -> NDArray[np.float64]:
-    """Random starts of the compiled engine's runs: uniform in the disc/ball of ``radius``
+    """Random starts of the batch engine's runs: uniform in the disc/ball of ``radius``
     around p*_0, from the counter-based generator keyed by (seed, run index).
 
     Returns
     -------
     ndarray, shape (len(indices), w)  [m]
     """
-    from ._batch_numpy import _STEP, _splitmix64, normal_pairs, world_keys
-    from .batch import seed_key
-
     if not (math.isfinite(radius) and radius > 0):
         raise ParameterError(f"start_radius must be a finite number > 0 m, got {radius!r}")
-    idx = np.asarray(indices, dtype=np.uint64)
-    keys = world_keys(seed_key(int(seed)), idx)
+    keys = batch_rng.world_keys(batch_rng.seed_key(int(seed)), np.asarray(indices, dtype=np.uint64))
     dim = scenario.world_dimension
-    z0, z1 = normal_pairs(keys, _START_COUNTER)
-    z2, _ = normal_pairs(keys, _START_COUNTER + 1)
-    h = _splitmix64(keys + np.full(1, _START_COUNTER + 2, dtype=np.uint64) * _STEP)  # arrays wrap mod 2^64
-    u = (h >> np.uint64(11)).astype(np.float64) * 2.0**-53
+    c = batch_rng.START_COUNTER
+    z0, z1 = batch_rng.normal_pairs(keys, c)
+    z2, _ = batch_rng.normal_pairs(keys, c + 1)
+    u = batch_rng.uniforms(keys, c + 2)
     centre = scenario.landmark.positions(0, scenario.params.period)[0]
     return centre + ball_offsets(np.stack([z0, z1, z2][:dim], axis=1), u, radius)
 
 
-def _compiled_rows(
+def _batch_rows(
     scenario: Scenario,
     seed: int,
-    order: Sequence[int],
     start_radius: float | None,
     window: float,
-    progress: Callable[[int], Any] | None,
+    kernel: str,
+    threads: int | None,
+    part: Sequence[int],
 ) -> list[RunResult]:
-    """Rows of runs ``order`` flown by the batch engine, in contiguous chunks of run indices."""
-    from .batch import simulate_batch
-
-    rows: dict[int, RunResult] = {}
-    idx = np.asarray(order, dtype=np.int64)
+    """Rows of runs ``part`` (consecutive indices) flown by one call of the batch engine."""
+    part = np.asarray(part, dtype=np.int64)
     p0 = scenario.landmark.positions(0, scenario.params.period)[0]
-    # contiguous runs of indices become one call each (world_offset = first index)
+    if start_radius is None:
+        starts = np.tile(scenario.uav_start, (part.size, 1))
+    else:
+        starts = counter_starts(scenario, seed, part, float(start_radius))
+    res = simulate_batch(
+        scenario, starts - p0, stop_when_docked=False, seed=int(seed), world_offset=int(part[0]),
+        window=window, kernel=kernel, threads=threads,  # type: ignore[arg-type]
+    )
+    finite = np.isfinite(res.final_estimate).all(axis=1) & np.isfinite(res.max_command)
+    rows = []
+    for b, i in enumerate(part.tolist()):
+        if res.status[b] == _FAULT_CODE:
+            status, message = RunStatus.FAULT, f"FAULT after {int(res.rejections[b])} rejected readings"
+        elif res.docked[b]:
+            status, message = RunStatus.DOCKED, ""
+        else:
+            status, message = RunStatus.NOT_DOCKED, f"final distance {res.final_distance[b]:.3g} m"
+        rows.append(RunResult(
+            index=i,
+            start=tuple(float(v) for v in starts[b]),
+            docked=bool(res.docked[b]),
+            docking_time=float(res.docking_time[b]),
+            time_ratio=float(res.time_ratio[b]),
+            final_distance=float(res.final_distance[b]),
+            rms_error=float(res.rms_error_window[b]),  # type: ignore[index]
+            rejections=int(res.rejections[b]),
+            status=status.name,
+            message=message,
+            max_command=float(res.max_command[b]),
+            any_nan=not bool(finite[b]),
+        ))
+    return rows
+
+
+def _batch_parts(order: Sequence[int], size: int) -> list[list[int]]:
+    """``order`` cut into runs of consecutive indices of at most ``size`` (one engine call each)."""
+    idx = np.asarray(order, dtype=np.int64)
     breaks = np.flatnonzero(np.diff(idx) != 1) + 1
-    for group in np.split(idx, breaks):
-        for lo in range(0, group.size, _CHUNK):
-            part = group[lo : lo + _CHUNK]
-            if start_radius is None:
-                starts = np.tile(scenario.uav_start, (part.size, 1))
-            else:
-                starts = counter_starts(scenario, seed, part, float(start_radius))
-            res = simulate_batch(
-                scenario, starts - p0, stop_when_docked=False, seed=int(seed), world_offset=int(part[0]),
-                window=window,
-            )
-            finite = np.isfinite(res.final_estimate).all(axis=1) & np.isfinite(res.max_command)
-            for b, i in enumerate(part.tolist()):
-                if res.status[b] == 3:
-                    status, message = RunStatus.FAULT, f"FAULT after {int(res.rejections[b])} rejected readings"
-                elif res.docked[b]:
-                    status, message = RunStatus.DOCKED, ""
-                else:
-                    status, message = RunStatus.NOT_DOCKED, f"final distance {res.final_distance[b]:.3g} m"
-                rows[i] = RunResult(
-                    index=i,
-                    start=tuple(float(v) for v in starts[b]),
-                    docked=bool(res.docked[b]),
-                    docking_time=float(res.docking_time[b]),
-                    time_ratio=float(res.time_ratio[b]),
-                    final_distance=float(res.final_distance[b]),
-                    rms_error=float(res.rms_error_window[b]),  # type: ignore[index]
-                    rejections=int(res.rejections[b]),
-                    status=status.name,
-                    message=message,
-                    max_command=float(res.max_command[b]),
-                    any_nan=not bool(finite[b]),
-                )
-            if progress is not None:
-                progress(int(part.size))
-    return [rows[i] for i in order]
+    return [g[lo : lo + size].tolist() for g in np.split(idx, breaks) for lo in range(0, g.size, size)]
+
+
+def _loop_rows(one: Callable[[int], RunResult], part: Sequence[int]) -> list[RunResult]:
+    return [one(i) for i in part]
 
 
 def run_one(
@@ -337,6 +364,7 @@ def run_one(
     estimator: str | None = None,
     window: float = 100.0,
     engine: str = "auto",
+    kernel: str = "numba",
 ) -> RunResult:
     """Run ``index`` of the Monte Carlo batch ``(scenario, seed)``, alone.
 
@@ -356,8 +384,10 @@ def run_one(
         A name for ``rangedock.estimators.by_name``; None: the paper's estimator (6).
     window : float
         Length of the final window of the RMS estimation error [s].
-    engine : {"auto", "python", "compiled"}
+    engine : {"auto", "loop", "batch"}
         As in :func:`monte_carlo`; use the engine of the batch being replayed.
+    kernel : {"numba", "numpy"}
+        The batch engine's kernel (the same rows either way).
 
     Returns
     -------
@@ -365,9 +395,9 @@ def run_one(
     """
     seed = check.seed(seed)
     window = check.real(window, "window [s]", minimum=0, strict=True)
-    if resolve_engine(engine, scenario, estimator) == "compiled":
+    if resolve_engine(engine, scenario, estimator, kernel) == "batch":
         index = check.count(index, "run index", minimum=0)
-        return _compiled_rows(scenario, seed, [index], start_radius, window, None)[0]
+        return _batch_rows(scenario, seed, start_radius, window, kernel, None, [index])[0]
     rng = run_generator(seed, index)
     start = np.array(scenario.uav_start, dtype=float)
     try:
@@ -641,9 +671,12 @@ def monte_carlo(
     estimator: str | None = None,
     window: float = 100.0,
     progress: Callable[[int], Any] | None = None,
-    jobs: int = 1,
     indices: Sequence[int] | None = None,
     engine: str = "auto",
+    kernel: str = "numba",
+    executor: Any = None,
+    workers: int | None = None,
+    jobs: int | None = None,
 ) -> MonteCarloResult:
     """Run ``runs`` seeded copies of ``scenario``; row i is :func:`run_one` ``(scenario, seed, i)``.
 
@@ -661,50 +694,60 @@ def monte_carlo(
     window : float
         Final window of the RMS estimation error [s].
     progress : callable, optional
-        Called with 1 after each finished run (e.g. ``Progress.update``).
-    jobs : int
-        Worker processes; the rows do not depend on it.
+        Called with the number of runs finished, as they finish (e.g. ``Progress.update``).
     indices : sequence of int, optional
         Run only these indices (default ``range(runs)``).
-    engine : {"auto", "python", "compiled"}
-        "python": one :func:`rangedock.simulate` per run (any sensors and estimator);
-        "compiled": the batch engine (ideal or Gaussian sensors, the paper's estimator; much
-        faster; ``jobs`` is then ignored: it uses every core); "auto" (default): compiled
-        where it can run. The result's ``meta["engine"]`` says which ran.
+    engine : {"auto", "loop", "batch"}
+        "loop": one :func:`rangedock.simulate` per run (any sensors and estimator);
+        "batch": the batch engine (ideal or Gaussian sensors, the paper's estimator; much
+        faster); "auto" (default): batch where it can run. The result's ``meta["engine"]``
+        says which ran. ("python" and "compiled" are deprecated names of loop and batch.)
+    kernel : {"numba", "numpy"}
+        The batch engine's kernel.
+    executor : None, "processes", "local", "tcp://HOST:PORT" or distributed.Client
+        Where the runs execute (:mod:`rangedock.analysis.executor`); the rows do not depend on it.
+    workers : int, optional
+        Processes of the "processes" or "local" executor (default: one per core).
+    jobs : int, optional
+        Deprecated: ``jobs=N`` is ``executor="processes", workers=N`` (``jobs=1``: in process).
 
     Returns
     -------
     MonteCarloResult
     """
+    if jobs is not None:
+        warnings.warn(
+            "monte_carlo(jobs=N) is now executor='processes', workers=N; jobs goes in the next release",
+            DeprecationWarning, stacklevel=2,
+        )
+        jobs = check.count(jobs, "jobs")
+        if jobs > 1 and executor is None:
+            executor, workers = "processes", jobs
     runs = check.count(runs, "runs")
-    jobs = check.count(jobs, "jobs")
     seed = check.seed(seed)
     window = check.real(window, "window [s]", minimum=0, strict=True)
     if start_radius is not None:
         start_radius = check.real(start_radius, "start_radius [m]", minimum=0, strict=True)
     _check_estimator(estimator, scenario)
-    used = resolve_engine(engine, scenario, estimator)
+    used = resolve_engine(engine, scenario, estimator, kernel)
     order = list(range(int(runs))) if indices is None else [int(i) for i in indices]
     if any(i < 0 for i in order):
         raise ParameterError("run indices must be >= 0")
-    one = partial(run_one, scenario, seed, start_radius=start_radius, estimator=estimator, window=window)
-    rows: list[RunResult] = []
-    if used == "compiled":
-        rows = _compiled_rows(scenario, seed, order, start_radius, window, progress)
-    elif jobs == 1 or len(order) == 1:
-        for i in order:
-            rows.append(one(i))
-            if progress is not None:
-                progress(1)
+    threads = threads_for(executor)
+    if used == "batch":
+        size = _CHUNK if executor is None else max(1, min(_CHUNK, -(-len(order) // (4 * (workers or cores())))))
+        fn: Callable[[Any], list[RunResult]] = partial(
+            _batch_rows, scenario, seed, start_radius, window, kernel, threads
+        )
+        parts = _batch_parts(order, size)
     else:
-        from concurrent.futures import ProcessPoolExecutor
-
-        chunk = max(1, len(order) // (4 * int(jobs)))
-        with ProcessPoolExecutor(max_workers=int(jobs)) as pool:
-            for row in pool.map(one, order, chunksize=chunk):
-                rows.append(row)
-                if progress is not None:
-                    progress(1)
+        one = partial(run_one, scenario, seed, start_radius=start_radius, estimator=estimator, window=window,
+                      engine="loop")
+        fn = partial(_loop_rows, one)
+        size = 1 if executor is None else _LOOP_TASK
+        parts = [order[i : i + size] for i in range(0, len(order), size)]
+    chunks = map_ordered(fn, parts, executor=executor, workers=workers, progress=progress, weight=len)
+    rows = [row for chunk in chunks for row in chunk]
     return MonteCarloResult(
         rows=tuple(rows),
         scenario=scenario.name,
@@ -718,5 +761,7 @@ def monte_carlo(
             "max_speed": scenario.params.max_speed,
             "docking_radius": scenario.metrics_radius,
             "engine": used,
+            "kernel": kernel if used == "batch" else None,
+            "executor": describe_executor(executor),
         },
     )

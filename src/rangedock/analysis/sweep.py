@@ -35,7 +35,7 @@ from .._jsonutil import jsonable
 from ..errors import ParameterError, ParameterWarning
 from ..params import ConditionReport, DockingParams, check_conditions
 from ..sim.scenario import Scenario
-from .backends import ChunkTask, Engine, run_chunks, split_worlds, threads_for
+from .executor import ChunkTask, Simulator, check_executor, describe, run_chunks, split_worlds, threads_for
 
 __all__ = [
     "PER_WORLD_PARAMETERS",
@@ -282,7 +282,7 @@ class SweepResult:
             "start_radius": self.start_radius,
             "base_params": dict(self.base_params),
             "meta": jsonable(self.meta),
-            "cells": {name: _nan_to_none(getattr(self, name)) for name in METRICS}
+            "cells": {name: jsonable(np.asarray(getattr(self, name), dtype=float)) for name in METRICS}
             | {"holds_conditions": self.holds_conditions.tolist()},
         }
 
@@ -359,11 +359,6 @@ class SweepResult:
         return pd.DataFrame(self.columns())
 
 
-def _nan_to_none(a: NDArray[Any]) -> Any:
-    arr = np.asarray(a, dtype=float)
-    return np.where(np.isnan(arr), np.array(None, dtype=object), arr.astype(object)).tolist()
-
-
 # -- the sweep --------------------------------------------------------------------------------
 
 
@@ -374,12 +369,16 @@ def sweep(
     runs_per_cell: int = 1,
     seed: int = 0,
     start_radius: float | None = None,
-    scheduler: Any = None,
+    executor: Any = None,
     workers: int | None = None,
     chunk_size: int | None = None,
     progress: Callable[[int], None] | None = None,
     stop_when_docked: bool = False,
-    engine: Engine | None = None,
+    kernel: str = "numba",
+    simulator: Simulator | None = None,
+    simulator_options: Mapping[str, Any] | None = None,
+    scheduler: Any = None,
+    engine: Simulator | None = None,
     engine_options: Mapping[str, Any] | None = None,
 ) -> SweepResult:
     """Run ``runs_per_cell`` worlds in every cell of a parameter grid and summarise each cell.
@@ -403,10 +402,10 @@ def sweep(
         Draw each start uniformly in the disk (ball in 3D) of this radius around the
         landmark's initial position [m]; planar scenarios keep their height. None: every world
         starts at the scenario's ``uav_start``.
-    scheduler : None, "local", "tcp://HOST:PORT" or distributed.Client
-        Back end (see :mod:`rangedock.analysis.backends`); None runs in this process.
+    executor : None, "processes", "local", "tcp://HOST:PORT" or distributed.Client
+        Where the chunks run (see :mod:`rangedock.analysis.executor`); None: in this process.
     workers : int, optional
-        Worker processes of a ``"local"`` cluster (default: one per core).
+        Worker processes of the "processes" or "local" executor (default: one per core).
     chunk_size : int, optional
         Worlds per engine call (default 2000). Does not change the results.
     progress : callable, optional
@@ -417,10 +416,17 @@ def sweep(
         criterion of ``Trajectory.metrics``; a diverging world that crosses the radius by
         chance does not count), and the final error and distance are those at the end.
         True: each world stops at its first entry into the radius (faster, more lenient).
-    engine : callable, optional
-        The batch engine, default ``rangedock.analysis.simulate_batch``.
-    engine_options : dict, optional
-        Further keyword arguments for the engine (``backend=``, ``steps=``).
+    kernel : {"numba", "numpy"}
+        The batch engine's kernel (the same numbers; numpy needs no numba, and is slower).
+        Not passed to a ``simulator`` given by the caller.
+    simulator : callable, optional
+        The batch engine, default :func:`rangedock.sim.simulate_batch` (a replacement takes
+        the same arguments).
+    simulator_options : dict, optional
+        Further keyword arguments for the simulator (``steps=``).
+    scheduler, engine, engine_options
+        Deprecated names of ``executor``, ``simulator`` and ``simulator_options`` (warn; they
+        go in the next release).
 
     Returns
     -------
@@ -432,13 +438,24 @@ def sweep(
         For an unknown parameter name, an empty or non-finite axis, a value the parameter
         cannot take (e.g. a negative gain; the message names the cell), ``runs_per_cell < 1``.
     """
+    for old, new, value in (("scheduler", "executor", scheduler), ("engine", "simulator", engine),
+                            ("engine_options", "simulator_options", engine_options)):
+        if value is not None:
+            warnings.warn(f"sweep({old}=...) is now {new}=...; {old} goes in the next release",
+                          DeprecationWarning, stacklevel=2)
+    executor = scheduler if scheduler is not None else executor
+    simulator = engine if engine is not None else simulator
+    simulator_options = engine_options if engine_options is not None else simulator_options
     names, axes = _validate_grid(grid)
     runs_per_cell = check.count(runs_per_cell, "runs_per_cell")
     seed = check.seed(seed)
     if start_radius is not None:
         start_radius = check.real(start_radius, "start_radius [m]", minimum=0, strict=True)
-    if workers is not None and scheduler is None:
-        raise ParameterError("workers applies to a Dask scheduler ('local'); in-process runs use every core")
+    if kernel not in ("numba", "numpy"):
+        raise ParameterError(f"kernel must be 'numba' or 'numpy', got {kernel!r}")
+    check_executor(executor, workers)
+    # the kernel is an argument of the default simulator; a replacement gets only its own options
+    options = {**({"kernel": kernel} if simulator is None else {}), **dict(simulator_options or {})}
     chunk = DEFAULT_CHUNK_SIZE if chunk_size is None else int(chunk_size)
     if chunk < 1:
         raise ParameterError(f"chunk_size must be >= 1 world, got {chunk_size}")
@@ -464,7 +481,7 @@ def sweep(
     for c, values in enumerate(cell_values):
         groups.setdefault(tuple(values[n] for n in group_names), []).append(c)
     starts = _starts(scenario, runs_per_cell, seed, start_radius)
-    threads = threads_for(scheduler)
+    threads = threads_for(executor)
     per_world_values = {n: np.array([v[n] for v in cell_values], dtype=float) for n in world_names}
     tasks: list[ChunkTask] = []
     world_cell = np.empty(n_cells * runs_per_cell, dtype=np.int64)
@@ -488,13 +505,13 @@ def sweep(
                     overrides=overrides,
                     threads=threads,
                     stop_when_docked=bool(stop_when_docked),
-                    engine_options=dict(engine_options or {}),
+                    options=options,
                 )
             )
         world += n
 
     t0 = time.perf_counter()
-    outcomes = run_chunks(tasks, scheduler=scheduler, workers=workers, progress=progress, engine=engine)
+    outcomes = run_chunks(tasks, executor=executor, workers=workers, progress=progress, simulator=simulator)
     wall = time.perf_counter() - t0
 
     # Worlds back into (cell, run) tables, then one number per cell.
@@ -531,7 +548,8 @@ def sweep(
             "excitation_gain": base.excitation_gain,
         },
         meta={
-            "backend": _describe(scheduler),
+            "executor": describe(executor),
+            "kernel": kernel,
             "workers": workers,
             "chunk_size": chunk,
             "chunks": len(tasks),
@@ -595,12 +613,3 @@ def _median_where(values: NDArray[np.float64], mask: NDArray[np.bool_]) -> NDArr
         if v.size:
             out[c] = float(np.median(v))
     return out
-
-
-def _describe(scheduler: Any) -> str:
-    if scheduler is None:
-        return "in-process"
-    if isinstance(scheduler, str):
-        return "dask-local" if scheduler == "local" else f"dask {scheduler}"
-    return "dask client"
-

@@ -21,7 +21,7 @@ _COMMANDS: tuple[str, ...] = ("demo", "simulate", "reproduce", "check", "scenari
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .. import __version__
+    from .._version import __version__
 
     parser = argparse.ArgumentParser(
         prog="rangedock",

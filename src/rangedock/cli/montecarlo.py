@@ -44,15 +44,22 @@ def register(subparsers: Any) -> None:
         "--out", type=Path, default=None, metavar="DIR", help="directory for summary.json, runs.csv and plots"
     )
     p.add_argument(
-        "--jobs", "-j", type=int, default=1, metavar="J", help="worker processes (results do not depend on J)"
-    )
-    p.add_argument(
         "--engine",
-        choices=("auto", "python", "compiled"),
+        choices=("auto", "loop", "batch", "python", "compiled"),
         default="auto",
-        help="auto (default): the compiled batch engine where it supports the scenario and estimator "
-        "(ideal or Gaussian sensors, the paper's estimator), else one rangedock.simulate per run",
+        help="auto (default): the batch engine where it supports the scenario and estimator "
+        "(ideal or Gaussian sensors, the paper's estimator), else loop: one rangedock.simulate per run "
+        "(python and compiled are deprecated names of loop and batch)",
     )
+    p.add_argument("--kernel", choices=("numba", "numpy"), default="numba",
+                   help="the batch engine's kernel (default numba; numpy needs no compiler, and is slower)")
+    p.add_argument("--executor", default=None, metavar="processes|local|tcp://HOST:PORT",
+                   help="where the runs execute: a process pool, a Dask LocalCluster, an existing Dask "
+                   "scheduler (default: in this process); the rows do not depend on it")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="processes of --executor processes|local (default: one per core)")
+    p.add_argument("--jobs", "-j", type=int, default=None, metavar="J",
+                   help="deprecated: --executor processes --workers J")
     p.add_argument("--no-plots", action="store_true", help="with --out, skip the PNG plots")
     p.add_argument(
         "--progress",
@@ -74,7 +81,7 @@ def format_summary(result: Any) -> str:
     lines = [
         f"scenario {result.scenario}  runs {s.runs}  seed {result.seed}"
         f"  start radius {_f(result.start_radius)} m  estimator {result.estimator or 'paper'}"
-        f"  engine {result.meta.get('engine', 'python')}",
+        f"  engine {result.meta.get('engine', 'loop')}",
         f"docked        {s.docked}/{s.runs} = {_f(s.success_rate, '.1%')}"
         f"  (95% Wilson {_f(lo, '.1%')} - {_f(hi, '.1%')})",
         "statuses      " + ", ".join(f"{k} {v}" for k, v in s.statuses.items() if v),
@@ -91,11 +98,22 @@ def format_summary(result: Any) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from .._progress import Progress
+    import sys
+
     from ..analysis.montecarlo import monte_carlo
     from ..sim.scenario import load_scenario
+    from .progress import Progress
 
     scenario = load_scenario(args.scenario)
+    engine = {"python": "loop", "compiled": "batch"}.get(args.engine, args.engine)
+    if engine != args.engine:
+        print(f"note: --engine {args.engine} is now --engine {engine}; the old name goes in the next release",
+              file=sys.stderr)
+    executor, workers = args.executor, args.workers
+    if args.jobs is not None:
+        print("note: --jobs J is now --executor processes --workers J", file=sys.stderr)
+        if args.jobs > 1 and executor is None:
+            executor, workers = "processes", args.jobs
     with Progress(args.runs, "runs", enabled=args.progress) as bar:
         result = monte_carlo(
             scenario,
@@ -105,8 +123,10 @@ def run(args: argparse.Namespace) -> int:
             estimator=args.estimator,
             window=args.window,
             progress=bar.update,
-            jobs=args.jobs,
-            engine=args.engine,
+            engine=engine,
+            kernel=args.kernel,
+            executor=executor,
+            workers=workers,
         )
     print(format_summary(result))
     if args.out is not None:

@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..analysis.reproduce import REPRODUCE_COMMAND, reproduce, write_reproduction
+from ..paper.reproduce import REPRODUCE_COMMAND, reproduce, write_reproduction
+from .progress import Progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -25,8 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def run(args: argparse.Namespace) -> int:
-    rep = reproduce(progress=None)
-    files = write_reproduction(rep, args.out, figures=not args.no_figures, progress=None)
+    rep = reproduce(progress=Progress)
+    files = write_reproduction(rep, args.out, figures=not args.no_figures, progress=Progress)
     width = max(len(c.key) for c in rep.claims)
     print("claim" + " " * (width - 5) + "  shown  source")
     for c in rep.claims:

@@ -9,8 +9,8 @@ import warnings
 from pathlib import Path
 from typing import Any
 
-from .._progress import Progress
 from ..errors import ParameterWarning
+from .progress import Progress
 
 __all__ = ["register"]
 
@@ -47,10 +47,14 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of starts and sensor noise (default 0)")
     p.add_argument("--start-radius", type=float, default=None, metavar="M",
                    help="draw starts uniformly within M metres of the landmark (default: the scenario's start)")
-    p.add_argument("--scheduler", default=None, metavar="local|tcp://HOST:PORT",
-                   help="run on a Dask LocalCluster ('local') or an existing scheduler (default: in this process)")
+    p.add_argument("--executor", "--scheduler", dest="executor", default=None,
+                   metavar="processes|local|tcp://HOST:PORT",
+                   help="run on a process pool, a Dask LocalCluster ('local') or an existing Dask scheduler "
+                   "(default: in this process); --scheduler is its deprecated name")
     p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes of --scheduler local (default: one per core)")
+                   help="worker processes of --executor processes|local (default: one per core)")
+    p.add_argument("--kernel", choices=("numba", "numpy"), default="numba",
+                   help="the batch engine's kernel (default numba; numpy needs no compiler, and is slower)")
     p.add_argument("--chunk-size", type=int, default=None, metavar="N",
                    help="worlds per engine call (default 2000; does not change the numbers)")
     p.add_argument("--out", type=Path, default=Path("sweep-out"), metavar="DIR",
@@ -77,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
     with Progress(total, "runs", enabled=args.progress) as bar:
         result = sweep(
             scenario, grid, runs_per_cell=args.runs_per_cell, seed=args.seed, start_radius=args.start_radius,
-            scheduler=args.scheduler, workers=args.workers, chunk_size=args.chunk_size, progress=bar.update,
+            executor=args.executor, workers=args.workers, chunk_size=args.chunk_size, progress=bar.update,
+            kernel=args.kernel,
         )
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -92,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     s = result.summary()
     print(
         f"sweep {result.scenario}: {s['cells']} cells x {result.runs_per_cell} runs = {s['worlds']} worlds "
-        f"in {result.meta['wall_time_s']:.1f} s ({result.meta['backend']})"
+        f"in {result.meta['wall_time_s']:.1f} s ({result.meta['executor']}, {result.meta['kernel']} kernel)"
     )
     print(
         f"(9)-(10) hold in {s['cells_in_region']} of {s['cells']} cells; mean success rate "

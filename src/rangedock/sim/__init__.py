@@ -1,5 +1,7 @@
-"""One simulated world: plant (2), landmark motion, sensor models, ``simulate`` -> ``Trajectory``."""
+"""Simulated worlds: plant (2), landmark motion, sensor models, ``simulate`` -> ``Trajectory`` for
+one world, and its vectorised twin ``simulate_batch`` -> ``BatchResult`` for many (:mod:`.batch`)."""
 
+from .batch import BatchResult, simulate_batch  # noqa: I001 - after the modules it uses
 from .landmark import CallableLandmark, Landmark, OrbitingLandmark, StaticLandmark
 from .scenario import Scenario, list_scenarios, load_scenario, scenario_from_dict
 from .sensors import (
@@ -24,6 +26,7 @@ from .simulate import simulate
 from .trajectory import Metrics, Trajectory
 
 __all__ = [
+    "BatchResult",
     "BurstDropout",
     "CallableLandmark",
     "GaussianOdometryNoise",
@@ -51,4 +54,5 @@ __all__ = [
     "realistic_uwb",
     "scenario_from_dict",
     "simulate",
+    "simulate_batch",
 ]

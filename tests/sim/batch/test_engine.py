@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import rangedock as rd
-from rangedock.analysis import BatchResult, concatenate, simulate_batch
 from rangedock.errors import ParameterError, ParameterWarning, ScenarioError
+from rangedock.sim.batch import BatchResult, concatenate, simulate_batch
 from rangedock.sim.landmark import CallableLandmark, OrbitingLandmark
 from rangedock.sim.sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
 
-BACKENDS = ["numba", "numpy"]
+KERNELS = ["numba", "numpy"]
 TOL = 1e-9
 
 
@@ -60,18 +60,18 @@ def _assert_equals_simulate(scenario: rd.Scenario, q0s: np.ndarray, result: Batc
         assert result.max_command[b] == pytest.approx(np.max(np.linalg.norm(tr.command, axis=1)), abs=TOL)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("kernel", KERNELS)
 @pytest.mark.parametrize("name", ["fig2d", "fig2a", "fig3", "journal_3d_ideal", "journal_relative"])
-def test_ideal_worlds_equal_simulate_over_the_whole_trajectory(name: str, backend: str) -> None:
+def test_ideal_worlds_equal_simulate_over_the_whole_trajectory(name: str, kernel: str) -> None:
     sc = _load(name)
     q0s = _starts(sc)
-    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, backend=backend)
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, kernel=kernel)
     assert r.relative_position.shape == (5, sc.n_steps + 1, sc.params.dimension)
     _assert_equals_simulate(sc, q0s, r)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_matrix_gain_bounded_excitation_and_terminal_distance_equal_simulate(backend: str) -> None:
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_matrix_gain_bounded_excitation_and_terminal_distance_equal_simulate(kernel: str) -> None:
     sc = _load("fig2d").replace(
         params={
             "estimator_gain": np.array([[10.0, 2.0], [2.0, 6.0]]),
@@ -81,14 +81,14 @@ def test_matrix_gain_bounded_excitation_and_terminal_distance_equal_simulate(bac
         duration=60.0,
     )
     q0s = np.array([[-25.0, -32.0], [3.0, 1.0], [0.5, 0.2], [12.0, -4.0]])
-    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, backend=backend)
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, kernel=kernel)
     # [0.5, 0.2] starts inside d_eps: DOCKED at once, zero command for the whole run
     assert r.status[2] == 2 and np.all(r.command[2] == 0.0)
     _assert_equals_simulate(sc, q0s, r)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_per_world_overrides_equal_simulate_with_replaced_params(backend: str) -> None:
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_per_world_overrides_equal_simulate_with_replaced_params(kernel: str) -> None:
     sc = _load("fig2d").replace(duration=50.0)
     over = {
         "estimator_gain": np.array([10.0, 3.0, 50.0, 150.0]),
@@ -97,7 +97,7 @@ def test_per_world_overrides_equal_simulate_with_replaced_params(backend: str) -
         "max_speed": np.array([0.75, 1.0, 0.5, 0.3]),
     }
     q0s = np.array([[-10.0, 4.0], [2.0, -3.0], [-6.0, -6.0], [8.0, 1.0]])
-    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, overrides=over, backend=backend)
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, overrides=over, kernel=kernel)
     lm0 = sc.landmark.position(0, 0.0)
     for b in range(4):
         params = {k: float(v[b]) for k, v in over.items()}
@@ -108,14 +108,14 @@ def test_per_world_overrides_equal_simulate_with_replaced_params(backend: str) -
         assert r.time_ratio[b] == pytest.approx(tr.metrics().time_ratio, abs=1e-9, nan_ok=True)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("kernel", KERNELS)
 @pytest.mark.parametrize("name", ["fig2d", "fig3"])
-def test_per_world_landmark_velocity_equals_simulate_with_that_landmark(name: str, backend: str) -> None:
+def test_per_world_landmark_velocity_equals_simulate_with_that_landmark(name: str, kernel: str) -> None:
     sc = _load(name).replace(duration=60.0)
     vel = np.array([[0.0, 0.0], [0.1, -0.05], [-0.3, 0.2]])
     q0s = np.array([[-10.0, 4.0], [2.0, -3.0], [-6.0, -6.0]])
     r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, overrides={"landmark_velocity": vel},
-                       backend=backend)
+                       kernel=kernel)
     lm = sc.landmark
     for b in range(3):
         if isinstance(lm, OrbitingLandmark):
@@ -130,11 +130,11 @@ def test_per_world_landmark_velocity_equals_simulate_with_that_landmark(name: st
         np.testing.assert_allclose(r.final_relative_position[b], tr.relative_position[-1], rtol=0, atol=TOL)
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_early_exit_stops_each_world_at_first_passage(backend: str) -> None:
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_early_exit_stops_each_world_at_first_passage(kernel: str) -> None:
     sc = _load("fig2d")  # d_eps = 0: the criterion is the true distance below metrics_radius = 1 m
     q0s = np.array([[-25.0, -32.0], [3.0, 1.0], [0.3, 0.1], [-80.0, 60.0]])
-    r = simulate_batch(sc, q0s, record="trajectory", backend=backend)
+    r = simulate_batch(sc, q0s, record="trajectory", kernel=kernel)
     lm0 = sc.landmark.position(0, 0.0)
     for b in range(4):
         tr = rd.simulate(sc.replace(uav_start=lm0 + q0s[b]))
@@ -150,11 +150,11 @@ def test_early_exit_stops_each_world_at_first_passage(backend: str) -> None:
     assert r.steps_run[2] == 0  # started inside the radius
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_early_exit_with_terminal_distance_matches_simulate_stop_when_docked(backend: str) -> None:
+@pytest.mark.parametrize("kernel", KERNELS)
+def test_early_exit_with_terminal_distance_matches_simulate_stop_when_docked(kernel: str) -> None:
     sc = _load("fig2d").replace(params={"terminal_distance": 1.5})
     q0s = np.array([[-25.0, -32.0], [6.0, 2.0]])
-    r = simulate_batch(sc, q0s, backend=backend)
+    r = simulate_batch(sc, q0s, kernel=kernel)
     lm0 = sc.landmark.position(0, 0.0)
     for b in range(2):
         tr = rd.simulate(sc.replace(uav_start=lm0 + q0s[b]), stop_when_docked=True)
@@ -163,7 +163,7 @@ def test_early_exit_with_terminal_distance_matches_simulate_stop_when_docked(bac
         np.testing.assert_allclose(r.final_relative_position[b], tr.relative_position[-1], atol=TOL)
 
 
-def test_noise_does_not_depend_on_chunks_threads_or_backend() -> None:
+def test_noise_does_not_depend_on_chunks_threads_or_kernel() -> None:
     sc = _noisy(_load("fig2d")).replace(duration=30.0)
     q0 = np.random.default_rng(0).uniform(-6, 6, (90, 2))
     kw = {"stop_when_docked": False, "record": "trajectory", "decimate": 7}
@@ -175,7 +175,7 @@ def test_noise_does_not_depend_on_chunks_threads_or_backend() -> None:
         np.testing.assert_array_equal(getattr(whole, name), getattr(parts, name))
     np.testing.assert_array_equal(whole.rejections, parts.rejections)
     assert whole.rejections.sum() > 0  # the test reaches the navigator's rejection of negative ranges
-    numpy = simulate_batch(sc, q0, backend="numpy", **kw)
+    numpy = simulate_batch(sc, q0, kernel="numpy", **kw)
     np.testing.assert_allclose(numpy.estimate, whole.estimate, rtol=0, atol=1e-8)
     np.testing.assert_array_equal(numpy.rejections, whole.rejections)
     other_seed = simulate_batch(sc, q0, seed=sc.seed + 1, **kw)
@@ -188,7 +188,7 @@ def test_noisy_3d_moving_landmark_with_early_exit_matches_numpy_and_chunks() -> 
     whole = simulate_batch(sc, q0, 600, record="trajectory", decimate=5)
     assert 0 < whole.docked.sum() < 40 and np.all(whole.status[whole.docked] == 2)
     assert np.all(whole.steps_run[whole.docked] < 600)
-    numpy = simulate_batch(sc, q0, 600, record="trajectory", decimate=5, backend="numpy")
+    numpy = simulate_batch(sc, q0, 600, record="trajectory", decimate=5, kernel="numpy")
     np.testing.assert_array_equal(numpy.steps_run, whole.steps_run)
     np.testing.assert_allclose(numpy.estimate, whole.estimate, rtol=0, atol=1e-8)
     parts = concatenate([simulate_batch(sc, q0[i:i + 8], 600, record="trajectory", decimate=5, world_offset=i)
@@ -253,8 +253,8 @@ def test_unsupported_features_raise_naming_them() -> None:
         simulate_batch(sc, np.zeros((2, 2)), overrides={"control_gain": np.array([1.0, -1.0])})
     with pytest.raises(ParameterError, match=r"shape \(B, 2\)"):
         simulate_batch(sc, np.zeros((4, 3)))
-    with pytest.raises(ParameterError, match="backend"):
-        simulate_batch(sc, backend="cuda")  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="kernel"):
+        simulate_batch(sc, kernel="cuda")  # type: ignore[arg-type]
 
 
 def test_summary_memory_does_not_grow_with_steps() -> None:
@@ -288,26 +288,26 @@ def test_result_to_dict_and_concatenate() -> None:
     assert np.all(r.max_command <= sc.params.max_speed + 1e-12)
 
 
-@pytest.mark.parametrize("backend", ["numba", "numpy"])
-def test_final_window_metrics_equal_trajectory_metrics(backend):
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_final_window_metrics_equal_trajectory_metrics(kernel):
     """rms_error_window / mean_distance_window are Trajectory.metrics' final-window values."""
     sc = rd.load_scenario("fig2c").replace(duration=60.0)
     starts = np.array([[-25.0, -32.0], [10.0, 3.0], [4.0, -1.0]])
-    res = simulate_batch(sc, starts, stop_when_docked=False, window=17.3, backend=backend)
+    res = simulate_batch(sc, starts, stop_when_docked=False, window=17.3, kernel=kernel)
     for b, q0 in enumerate(starts):
         tr = rd.simulate(sc.replace(uav_start=q0))
         m = tr.metrics(window=17.3)
         assert res.rms_error_window[b] == pytest.approx(m.rms_error_window, rel=1e-9)
         assert res.mean_distance_window[b] == pytest.approx(m.mean_distance_window, rel=1e-9)
-    plain = simulate_batch(sc, starts, stop_when_docked=False, backend=backend)
+    plain = simulate_batch(sc, starts, stop_when_docked=False, kernel=kernel)
     assert plain.rms_error_window is None
     np.testing.assert_array_equal(plain.final_distance, res.final_distance)
     with pytest.raises(rd.ParameterError, match="window must be a number > 0"):
-        simulate_batch(sc, starts, window=0.0, backend=backend)
+        simulate_batch(sc, starts, window=0.0, kernel=kernel)
 
 
-@pytest.mark.parametrize("backend", ["numba", "numpy"])
-def test_a_diverging_gain_fails_cleanly_as_in_simulate(backend):
+@pytest.mark.parametrize("kernel", ["numba", "numpy"])
+def test_a_diverging_gain_fails_cleanly_as_in_simulate(kernel):
     """Far outside (9) the estimate grows without bound. Both engines report a world that does not
     dock, with finite numbers and no warning; where float64 overflows they part ways (the
     navigator undoes the overflowed update and FAULTs, the batch engine's command saturates to
@@ -317,6 +317,6 @@ def test_a_diverging_gain_fails_cleanly_as_in_simulate(backend):
         sc = rd.load_scenario("fig2d").replace(params={"estimator_gain": 1e6, "enforce_conditions": False})
     tr = rd.simulate(sc)
     assert tr.final_status.name == "FAULT" and not tr.metrics().docked
-    res = simulate_batch(sc, stop_when_docked=False, backend=backend)
+    res = simulate_batch(sc, stop_when_docked=False, kernel=kernel)
     assert not res.docked[0] and res.final_error[0] > 1e100
     assert np.all(np.isfinite(res.final_estimate)) and np.isfinite(res.final_distance[0])

@@ -1,7 +1,7 @@
 """The batch engine vectorised with numpy across worlds (one Python iteration per step).
 
 The baseline of ``benchmarks/throughput.py`` and a second implementation of exactly the
-kernel in :mod:`._batch_kernels` (same operations in the same order, same counter-based noise),
+kernel in :mod:`._numba` (same operations in the same order, same counter-based noise),
 so the two back ends give the same numbers.
 """
 
@@ -12,43 +12,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..controller import _INSIDE  # the projection (3) lands a hair inside the U-ball
+from ...controller import INSIDE  # the projection (3) lands a hair inside the U-ball
+from .problem import Problem, allocate_outputs
+from .rng import normal_pairs, world_keys
 
-__all__ = ["run_numpy", "normal_pairs"]
+__all__ = ["run_numpy"]
 
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_M1 = np.uint64(0xBF58476D1CE4E5B9)
-_M2 = np.uint64(0x94D049BB133111EB)
-_STEP = np.uint64(0xD1B54A32D192ED03)
-
-
-def _splitmix64(x: NDArray[np.uint64]) -> NDArray[np.uint64]:
-    z = x + _GOLDEN
-    z = (z ^ (z >> np.uint64(30))) * _M1
-    z = (z ^ (z >> np.uint64(27))) * _M2
-    return z ^ (z >> np.uint64(31))
-
-
-def world_keys(key: int, worlds: NDArray[np.uint64]) -> NDArray[np.uint64]:
-    """Noise key of each global world index (as ``_batch_kernels.world_key``)."""
-    return _splitmix64(np.uint64(key) ^ _splitmix64(worlds * _STEP))
-
-
-def normal_pairs(keys: NDArray[np.uint64], counter: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Box-Muller pair of N(0, 1) arrays for (world keys, counter) (as ``_batch_kernels.normal_pair``)."""
-    h = _splitmix64(keys + np.full(1, counter, dtype=np.uint64) * _STEP)  # array ops wrap mod 2^64
-    u1 = ((h >> np.uint64(32)).astype(np.float64) + 1.0) * 2.0**-32
-    u2 = (h & np.uint64(0xFFFFFFFF)).astype(np.float64) * 2.0**-32
-    rad = np.sqrt(-2.0 * np.log(u1))
-    ang = 2.0 * np.pi * u2
-    return rad * np.cos(ang), rad * np.sin(ang)
-
-
-def run_numpy(prob: Any) -> dict[str, Any]:
-    """Run a ``batch._Problem``; returns the same raw outputs as the compiled kernel."""
-    from .batch import _outputs
-
-    out = _outputs(prob)
+def run_numpy(prob: Problem) -> dict[str, Any]:
+    """Run a :class:`Problem`; returns the same raw outputs as the compiled kernel."""
+    out = allocate_outputs(prob)
     q0 = prob.q0
     n, m = q0.shape
     T = prob.period
@@ -131,7 +103,7 @@ def run_numpy(prob: Any) -> dict[str, Any]:
         un_ = np.where(run, un_, 0.0)
         un = np.sqrt(_dot(un_, un_))
         with np.errstate(divide="ignore", invalid="ignore"):
-            s = np.where(un > prob.umax, (prob.umax / un) * _INSIDE, 1.0)  # as rangedock.saturate
+            s = np.where(un > prob.umax, (prob.umax / un) * INSIDE, 1.0)  # as rangedock.saturate
         u = np.where(live, s * un_, u)
         below = d < prob.radius
         inw = live & (kf >= prob.window_start)

@@ -1,18 +1,20 @@
-"""Back ends: a real Dask LocalCluster on 127.0.0.1 gives exactly the numbers of in-process runs."""
+"""Executors: a real Dask LocalCluster on 127.0.0.1 gives exactly the numbers of in-process runs."""
 
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Iterator
 
 import numpy as np
 import pytest
 
 import rangedock as rd
-from rangedock.analysis.backends import (
+from rangedock.analysis.executor import (
     MALLOC_TRIM_THRESHOLD,
     dask_client,
     local_cluster,
+    map_ordered,
     split_worlds,
     worker_environment,
     worker_environment_mismatches,
@@ -78,17 +80,56 @@ def test_split_worlds_covers_the_range_once() -> None:
 
 
 @pytest.mark.parametrize(
-    ("scheduler", "match"),
-    [("udp://127.0.0.1:1", "neither 'local' nor"), ("tcp://nohost", "neither 'local' nor"), (3, "scheduler must be")],
+    ("executor", "match"),
+    [("udp://127.0.0.1:1", "neither 'local' nor"), ("tcp://nohost", "neither 'local' nor"), (3, "a Dask executor is")],
 )
-def test_bad_scheduler(scheduler: object, match: str) -> None:
-    with pytest.raises(rd.ParameterError, match=match), dask_client(scheduler):
+def test_bad_dask_executor(executor: object, match: str) -> None:
+    with pytest.raises(rd.ParameterError, match=match), dask_client(executor):
         pass
 
 
+@pytest.mark.parametrize(
+    ("executor", "workers", "match"),
+    [("udp://127.0.0.1:1", None, "is none of"), ("thread", None, "is none of"), (None, 2, "workers applies to"),
+     ("processes", 0, "workers must be an integer >= 1"), (3, None, "executor must be")],
+)
+def test_bad_executor_is_refused_before_any_work(executor: object, workers: object, match: str) -> None:
+    with pytest.raises(rd.ParameterError, match=match):
+        map_ordered(abs, [-1, 2], executor=executor, workers=workers)  # type: ignore[arg-type]
+
+
+def test_map_ordered_keeps_the_order_on_every_executor(cluster: object) -> None:
+    items = list(range(-7, 7))
+    seen: list[int] = []
+    assert map_ordered(abs, items, progress=seen.append) == [abs(i) for i in items] and sum(seen) == len(items)
+    assert map_ordered(abs, items, executor="processes", workers=2) == [abs(i) for i in items]
+    address = cluster.scheduler_address  # type: ignore[attr-defined]
+    assert map_ordered(abs, items, executor=address, weight=lambda i: 2, progress=seen.append) == [
+        abs(i) for i in items
+    ]
+    assert sum(seen) == 3 * len(items)
+
+
+def test_process_pool_sweep_equals_in_process(in_process: SweepResult) -> None:
+    pooled = run(executor="processes", workers=2, chunk_size=4)
+    assert pooled.meta["executor"] == "processes"
+    assert_same(pooled, in_process)
+
+
+def test_old_scheduler_keyword_warns_and_still_works(in_process: SweepResult) -> None:
+    # record rather than pytest.warns: a Dask socket of an earlier test may be collected here
+    # and its ResourceWarning is not this test's business
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        old = run(scheduler="local", workers=2, chunk_size=8)
+    assert any(issubclass(w.category, DeprecationWarning) and "sweep(scheduler=...) is now executor=" in str(w.message)
+               for w in caught)
+    assert_same(old, in_process)
+
+
 def test_local_cluster_equals_in_process(in_process: SweepResult) -> None:
-    on_cluster = run(scheduler="local", workers=2, chunk_size=4)
-    assert on_cluster.meta["backend"] == "dask-local" and on_cluster.meta["chunks"] == 5
+    on_cluster = run(executor="local", workers=2, chunk_size=4)
+    assert on_cluster.meta["executor"] == "dask-local" and on_cluster.meta["chunks"] == 5
     assert_same(on_cluster, in_process)
     assert 0 < in_process.success_rate.sum() < in_process.n_cells  # the maps are not trivially equal
 
@@ -96,13 +137,13 @@ def test_local_cluster_equals_in_process(in_process: SweepResult) -> None:
 def test_tcp_address_of_an_existing_cluster(cluster: object, in_process: SweepResult) -> None:
     address = cluster.scheduler_address  # type: ignore[attr-defined]
     assert address.startswith("tcp://127.0.0.1:")
-    with pytest.raises(rd.ParameterError, match="workers applies to scheduler='local' only"), dask_client(
+    with pytest.raises(rd.ParameterError, match="workers applies to 'processes' and 'local' only"), dask_client(
         address, workers=2
     ):
         pass
     seen: list[int] = []
-    remote = run(scheduler=address, chunk_size=5, progress=seen.append)
-    assert remote.meta["backend"] == f"dask {address}"
+    remote = run(executor=address, chunk_size=5, progress=seen.append)
+    assert remote.meta["executor"] == f"dask {address}"
     assert sorted(seen) == [3, 5, 5, 5] and sum(seen) == in_process.n_worlds
     assert_same(remote, in_process)
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import rangedock as rd
-from rangedock.analysis.reproduce import (
+from rangedock.paper.reproduce import (
     REPRODUCE_COMMAND,
     evaluate_claims,
     path_shape,

@@ -1,4 +1,4 @@
-"""Compiled kernels of the batch engine (numba). Imported lazily by :mod:`.batch`.
+"""Compiled kernels of the batch engine (numba). Imported lazily by :mod:`.engine`.
 
 Layout: worlds are cut into blocks of ``block`` worlds; ``prange`` spreads the blocks over the
 cores. The state is a structure of arrays (one 1-D array of B floats per component, so a
@@ -41,13 +41,12 @@ import numpy as np
 from numba import njit, prange
 from numba.cpython.unsafe.numbers import viewer
 
-from ..controller import _INSIDE  # the projection (3) lands a hair inside the U-ball
+from ...controller import INSIDE  # the projection (3) lands a hair inside the U-ball
+from .rng import GOLDEN as _GOLDEN  # splitmix64 constants and the counter stride: one definition
+from .rng import MIX1 as _M1
+from .rng import MIX2 as _M2
+from .rng import STEP as _STEP
 
-# splitmix64 constants (Steele, Lea, Flood 2014) and the counter strides.
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_M1 = np.uint64(0xBF58476D1CE4E5B9)
-_M2 = np.uint64(0x94D049BB133111EB)
-_STEP = np.uint64(0xD1B54A32D192ED03)
 _S30 = np.uint64(30)
 _S27 = np.uint64(27)
 _S31 = np.uint64(31)
@@ -175,7 +174,7 @@ def run_batch(
     seed_key, world_offset, stop_when_docked, stop_on_status, decimate, n_rec,
     window_start, block,
 ):  # pragma: no cover - compiled
-    """Simulate all worlds; see ``batch.simulate_batch`` for the meaning of every output.
+    """Simulate all worlds; see ``simulate_batch`` for the meaning of every output.
 
     Inputs: q0_in (B, m) initial relative positions; qhat0 and lm_* tuples of m floats (the
     landmark p*_k = init + amp cos(rate k + phase) + k T vel); drift_in None or (B, m): a
@@ -486,7 +485,7 @@ def run_batch(
                 un = math.sqrt(un2)
                 um = umax[i]
                 # U / max(U, ||u||) of (3), a few ulp inside the ball as rangedock.saturate does
-                s = (um / un) * _INSIDE if un > um else 1.0
+                s = (um / un) * INSIDE if un > um else 1.0
                 sun = s * un
                 # -- metrics -----------------------------------------------------------------------
                 below = d < radius

@@ -1,0 +1,208 @@
+"""The batch engine: B independent worlds of Algorithm 1, compiled (numba) or vectorised (numpy).
+
+``simulate_batch(scenario, initial_relative_positions, steps)`` flies B worlds of one
+scenario at once. Each world may have its own start q_0, its own gains (``overrides``) and its
+own sensor-noise stream. The mathematics are those of :func:`rangedock.simulate` and
+:class:`rangedock.DockingNavigator`: with ideal sensors every world equals the one-world
+simulator to 1e-9 over its whole trajectory, and with noise the two are statistically equal
+(tests/sim/batch/test_engine.py).
+
+Layout of this package: :mod:`.problem` checks the inputs and lays them out, :mod:`._numba`
+and :mod:`._numpy` are the two kernels (same operations in the same order), :mod:`.rng` the
+counter-based random numbers both use, :mod:`.result` the :class:`BatchResult`.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from collections.abc import Mapping
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ... import _validate as check
+from ...errors import ParameterError
+from ..landmark import StaticLandmark
+from ..scenario import Scenario
+from ..sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
+from .problem import Problem, make_problem
+from .result import BatchResult, assemble
+
+__all__ = ["simulate_batch", "compile_kernels", "KERNELS", "BLOCK"]
+
+#: Implementations of the batch engine ("numba": compiled, SIMD, multi-core; "numpy": vectorised).
+KERNELS = ("numba", "numpy")
+
+#: Worlds per SIMD block: the block's state (about 20 rows of ``BLOCK`` floats) stays in L1.
+BLOCK = 128
+
+
+def simulate_batch(
+    scenario: Scenario,
+    initial_relative_positions: ArrayLike | None = None,
+    steps: int | None = None,
+    *,
+    record: Literal["summary", "trajectory"] = "summary",
+    decimate: int = 1,
+    stop_when_docked: bool = True,
+    seed: int | None = None,
+    world_offset: int = 0,
+    overrides: Mapping[str, ArrayLike] | None = None,
+    kernel: Literal["numba", "numpy"] = "numba",
+    threads: int | None = None,
+    window: float | None = None,
+    backend: str | None = None,
+) -> BatchResult:
+    """Fly B independent worlds of ``scenario`` with Algorithm 1 in the loop.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Gains, excitation, landmark motion, sensors, duration. Supported: ideal sensors or one
+        additive Gaussian model per sensor, static or orbiting landmarks, scalar or matrix
+        Gamma, projection, bounded f(d), relative docking. Anything else (planar reduction,
+        other sensor models, callable landmarks) raises :class:`ScenarioError`.
+    initial_relative_positions : array_like, shape (B, m), optional
+        q_0 of each world [m]: the UAV starts at the landmark's position at k = 0 plus q_0.
+        None: one world from ``scenario.uav_start``.
+    steps : int, optional
+        Control periods to simulate; default ``scenario.n_steps``.
+    record : {"summary", "trajectory"}
+        "summary" keeps O(B) memory whatever the number of steps; "trajectory" also returns
+        q, q_hat, u_bar and the distance every ``decimate`` steps (B x (steps/decimate + 1) rows).
+    decimate : int
+        Keep every ``decimate``-th step in trajectories (steps 0, decimate, 2 decimate, ...).
+    stop_when_docked : bool
+        Stop each world when it meets the docking criterion (see :class:`BatchResult`); False
+        flies every world for ``steps`` periods (hovering once DOCKED, like ``rangedock.simulate``).
+    seed : int, optional
+        Key of the counter-based noise; default ``scenario.seed``. World b uses the streams
+        of global index ``world_offset + b``, so a world's noise does not depend on how the
+        worlds are split into calls, blocks or threads.
+    world_offset : int
+        Global index of the first world (for chunked or distributed runs).
+    overrides : mapping of str to array_like, shape (B,) or scalar, optional
+        Per-world parameters, see :data:`OVERRIDABLE`. They are not checked against (9)-(10),
+        so that sweeps can explore outside the proven region.
+    kernel : {"numba", "numpy"}
+        "numba" (compiled, SIMD, multi-core; needs ``pip install 'rangedock[fast]'``) or
+        "numpy" (vectorised across worlds, the baseline). Both give the same numbers.
+    threads : int, optional
+        Threads for the numba backend (default: numba's, i.e. all cores).
+    window : float, optional
+        Also accumulate, in O(B) memory, the RMS estimation error and the mean distance over
+        the final ``window`` seconds (``rms_error_window``, ``mean_distance_window``) [s].
+    backend : {"numba", "numpy"}, optional
+        Deprecated spelling of ``kernel`` (warns; goes in the next release).
+
+    Returns
+    -------
+    BatchResult
+
+    Notes
+    -----
+    Noise: range reading r_k = d_k + s_r z and odometry phi_k = T u_bar_k + s_o z' (per axis),
+    z from the counter-based generator keyed by (seed, world, step, stream). A negative noisy
+    range is rejected as the navigator does (the displacement is accumulated and paired with
+    the next accepted range; after ``scenario.max_rejections`` in a row the world enters FAULT).
+    The noise streams are not those of ``np.random.default_rng(seed)``: a noisy world is
+    statistically, not bitwise, equal to ``rangedock.simulate``.
+    """
+    if backend is not None:
+        warnings.warn(
+            "simulate_batch(backend=...) is now kernel=...; backend goes in the next release",
+            DeprecationWarning, stacklevel=2,
+        )
+        kernel = backend  # type: ignore[assignment]
+    if kernel not in KERNELS:
+        raise ParameterError(f"kernel must be 'numba' or 'numpy', got {kernel!r}")
+    prob = make_problem(
+        scenario, initial_relative_positions, steps, record=record, decimate=decimate,
+        stop_when_docked=stop_when_docked, seed=seed, world_offset=world_offset, overrides=overrides, window=window,
+    )
+    if kernel == "numba":
+        raw = _run_numba(prob, threads)
+    else:
+        from ._numpy import run_numpy
+
+        with np.errstate(over="ignore", invalid="ignore"):  # diverged worlds overflow; guards handle it
+            raw = run_numpy(prob)
+    meta = {
+        "scenario": scenario.name,
+        "steps": prob.steps,
+        "seed": int(scenario.seed if seed is None else seed),
+        "world_offset": prob.world_offset,
+        "stop_when_docked": prob.stop_when_docked,
+        "docking_rule": "navigator DOCKED" if prob.stop_on_status else "true distance < docking_radius",
+        "decimate": prob.decimate,
+        "kernel": kernel,
+        "noisy": prob.noisy,
+    }
+    return assemble(prob, raw, meta)
+
+
+def _kernels() -> Any:
+    try:
+        from . import _numba
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        if "numba" in str(exc):
+            raise ImportError(
+                "the compiled batch kernel needs numba: pip install 'rangedock[fast]' "
+                "(or use the numpy kernel: kernel='numpy', --kernel numpy on the command line)"
+            ) from None
+        raise
+    return _numba
+
+
+def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
+    kern = _kernels()
+    import numba
+
+    lm = tuple(tuple(float(x) for x in a) for a in prob.landmark)
+    old = numba.get_num_threads()
+    if threads is not None:
+        threads = check.count(threads, "threads")
+        numba.set_num_threads(min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
+    n_rec = prob.steps // prob.decimate + 1 if prob.record else 0
+    try:
+        res = kern.run_batch(
+            prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.drift, prob.samples,
+            prob.period, prob.steps, prob.d_eps, prob.radius, prob.max_rej,
+            prob.gain, prob.beta, prob.exc, prob.umax, prob.range_std, prob.odo_std,
+            None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
+            True if prob.project else None, prob.exc_limit,
+            None if prob.offset is None else tuple(float(x) for x in prob.offset),
+            True if prob.noisy else None,
+            np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None, prob.stop_on_status,
+            prob.decimate, n_rec, prob.window_start, BLOCK,
+        )
+    finally:
+        numba.set_num_threads(old)
+    names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej",
+             "rec_q", "rec_qhat", "rec_cmd", "rec_d", "wse", "wsd", "wcn")
+    out = dict(zip(names, res, strict=True))
+    for name in ("status", "first", "last_above", "steps", "rej"):
+        out[name] = out[name].astype(np.int64)
+    return out
+
+
+def compile_kernels(dimension: int = 2, noisy: bool = False) -> float:
+    """Compile (or load from numba's cache) the kernel for one configuration; returns seconds.
+
+    The first call in a process pays this once per configuration; later calls do not.
+    """
+    from ... import excitation as _exc
+    from ...params import DockingParams
+
+    ex = _exc.planar() if dimension == 2 else _exc.spatial()
+    params = DockingParams(0.1, 0.75, 10.0, 5.0, 4.0, excitation=ex)
+    sensors: dict[str, Any] = {}
+    if noisy:
+        sensors = {"range_sensor": SensorChain([GaussianRangeNoise(0.1)]),
+                   "odometry_sensor": SensorChain([GaussianOdometryNoise(0.01)])}
+    sc = Scenario(params, np.full(dimension, -5.0), landmark=StaticLandmark(np.zeros(dimension)), **sensors)
+    t0 = time.perf_counter()
+    simulate_batch(sc, np.full((1, dimension), -5.0), 2)
+    return time.perf_counter() - t0

@@ -1,0 +1,204 @@
+"""What the batch engine returns: :class:`BatchResult` (B worlds, batch axis first)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..._jsonutil import jsonable
+from ..._numeric import row_norms
+from ..trajectory import STATUS_CODES
+from .problem import Problem
+
+__all__ = ["BatchResult", "concatenate", "assemble"]
+
+_STATUS_NAMES = {code: status.name for status, code in STATUS_CODES.items()}
+
+
+@dataclass(frozen=True, eq=False)
+class BatchResult:
+    """B simulated worlds; every array has the batch axis first.
+
+    Attributes
+    ----------
+    final_relative_position, final_estimate : (B, m) [m]
+        q and q_hat at the last step run (the docking step when stopping early).
+    docked : (B,) bool
+        The docking criterion was met (see ``docking_time``).
+    docking_time : (B,) [s]
+        ``stop_when_docked=True``: the first time the criterion held (the world stopped there).
+        The criterion is the navigator's DOCKED (measured range < d_eps) when d_eps > 0, and
+        the true distance < ``docking_radius`` when d_eps = 0.
+        ``stop_when_docked=False``: the first time after which the true distance stays below
+        ``docking_radius`` to the end of the run, exactly as :meth:`Trajectory.metrics`
+        (0 if it never was above, nan if it is above at the last step).
+    final_distance : (B,) [m]
+        True distance ||q|| at the last step run.
+    final_error : (B,) [m]
+        ||q_hat - q|| at the last step run.
+    initial_distance : (B,) [m]
+        ||q_0||.
+    time_ratio : (B,)
+        docking_time / ((d_0 - docking_radius) / U), as in :class:`~rangedock.sim.Metrics`
+        (nan when not docked or d_0 <= docking_radius).
+    steps_run : (B,) int
+        Control periods simulated for each world.
+    status : (B,) int
+        Final navigator status (``rangedock.sim.trajectory.STATUS_CODES``: 0 WAITING,
+        1 RUNNING, 2 DOCKED, 3 FAULT); names in :attr:`status_names`.
+    max_command : (B,) [m/s]
+        Largest ||u_bar_k|| commanded (<= U).
+    rejections : (B,) int
+        Readings the navigator rejected (negative noisy ranges).
+    t : (n_rec,) [s] or None
+        Times of the recorded rows (``record="trajectory"``): every ``decimate``-th step.
+    relative_position, estimate, command : (B, n_rec, m) or None
+        q_k [m], q_hat_k [m], u_bar_k [m/s] at the recorded steps; nan after a world stopped.
+    distance : (B, n_rec) or None
+        True distance ||q_k|| [m].
+    rms_error_window, mean_distance_window : (B,) or None
+        With ``window=W``: RMS ||q_hat - q|| and mean true distance over the steps with
+        t >= t_end - W, t_end = steps * T, exactly the final window of
+        :meth:`Trajectory.metrics` (nan for a world that stopped before the window) [m].
+    docking_radius : float
+        [m], the scenario's ``metrics_radius``.
+    period : float
+        T [s].
+    meta : dict
+        How the batch was run (scenario, seed, world_offset, steps, backend, ...).
+    """
+
+    final_relative_position: NDArray[np.float64]
+    final_estimate: NDArray[np.float64]
+    docked: NDArray[np.bool_]
+    docking_time: NDArray[np.float64]
+    final_distance: NDArray[np.float64]
+    final_error: NDArray[np.float64]
+    initial_distance: NDArray[np.float64]
+    time_ratio: NDArray[np.float64]
+    steps_run: NDArray[np.int64]
+    status: NDArray[np.int64]
+    max_command: NDArray[np.float64]
+    rejections: NDArray[np.int64]
+    t: NDArray[np.float64] | None = None
+    relative_position: NDArray[np.float64] | None = None
+    estimate: NDArray[np.float64] | None = None
+    command: NDArray[np.float64] | None = None
+    distance: NDArray[np.float64] | None = None
+    rms_error_window: NDArray[np.float64] | None = None
+    mean_distance_window: NDArray[np.float64] | None = None
+    docking_radius: float = 0.5
+    period: float = 0.1
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = self.docked.shape[0]
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, np.ndarray) and f.name != "t" and v.shape[0] != n:
+                raise ValueError(f"BatchResult.{f.name} has {v.shape[0]} worlds, docked has {n}")
+
+    @property
+    def n_worlds(self) -> int:
+        return int(self.docked.shape[0])
+
+    @property
+    def status_names(self) -> NDArray[np.str_]:
+        """The final status of each world by name ("RUNNING", "DOCKED", ...)."""
+        return np.array([_STATUS_NAMES[int(c)] for c in self.status])
+
+    @property
+    def success_rate(self) -> float:
+        """Fraction of worlds docked."""
+        return float(np.mean(self.docked)) if self.n_worlds else math.nan
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain lists and numbers (JSON-ready); trajectories included when recorded."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if v is not None:
+                out[f.name] = jsonable(v)  # JSON has no nan: None
+        return out
+
+
+def concatenate(results: Sequence[BatchResult]) -> BatchResult:
+    """Join chunks of worlds (in order) into one result, e.g. calls with increasing ``world_offset``."""
+    if not results:
+        raise ValueError("concatenate needs at least one BatchResult")
+    first = results[0]
+    kw: dict[str, Any] = {}
+    for f in fields(BatchResult):
+        v = getattr(first, f.name)
+        if f.name == "t" or not isinstance(v, np.ndarray):
+            kw[f.name] = v
+            continue
+        parts = [getattr(r, f.name) for r in results]
+        if any(p is None for p in parts):
+            raise ValueError(f"cannot concatenate: {f.name} is recorded in some chunks only")
+        kw[f.name] = np.concatenate(parts, axis=0)
+    for name in ("relative_position", "estimate", "command", "distance"):
+        if (getattr(first, name) is None) != all(getattr(r, name) is None for r in results):
+            raise ValueError(f"cannot concatenate: {name} is recorded in some chunks only")
+    meta = dict(first.meta)
+    meta["chunks"] = len(results)
+    kw["meta"] = meta
+    return BatchResult(**kw)
+
+
+
+def assemble(prob: Problem, raw: dict[str, Any], meta: dict[str, Any]) -> BatchResult:
+    """The kernels' raw outputs as a :class:`BatchResult`."""
+    T = prob.period
+    steps = raw["steps"]
+    q = raw["q"]
+    qhat = raw["qhat"]
+    if prob.stop_when_docked:
+        docked = raw["first"] >= 0
+        t_dock = np.where(docked, raw["first"] * T, np.nan)
+    else:
+        la = raw["last_above"]
+        t_dock = np.where(la < 0, 0.0, np.where(la + 1 <= steps, (la + 1) * T, np.nan))
+        docked = np.isfinite(t_dock)
+    d0 = raw["d0"]
+    bound = np.maximum(d0 - prob.radius, 0.0) / prob.umax
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where((bound > 0) & np.isfinite(t_dock), t_dock / np.where(bound > 0, bound, 1.0), np.nan)
+    kw: dict[str, Any] = {}
+    if prob.window_start <= prob.steps:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cnt = np.where(raw["wcn"] > 0, raw["wcn"], np.nan)
+            kw["rms_error_window"] = np.sqrt(raw["wse"] / cnt)
+            kw["mean_distance_window"] = raw["wsd"] / cnt
+    if prob.record:
+        n_rec = prob.steps // prob.decimate + 1
+        kw |= {
+            "t": np.arange(n_rec) * (prob.decimate * T),
+            "relative_position": raw["rec_q"],
+            "estimate": raw["rec_qhat"],
+            "command": raw["rec_cmd"],
+            "distance": raw["rec_d"],
+        }
+    return BatchResult(
+        final_relative_position=q,
+        final_estimate=qhat,
+        docked=docked,
+        docking_time=t_dock,
+        final_distance=row_norms(q),
+        final_error=row_norms(qhat - q),
+        initial_distance=d0,
+        time_ratio=ratio,
+        steps_run=steps,
+        status=raw["status"],
+        max_command=raw["umax"],
+        rejections=raw["rej"],
+        docking_radius=prob.radius,
+        period=T,
+        meta=meta,
+        **kw,
+    )
