@@ -21,11 +21,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from shared_data import ENV_VAR, rcv_log_path, uwb_data_dir
 
 from rangedock._progress import Progress
-from rangedock.analysis.replay import BATCH_FIT_NAME, available_estimators, replay
 from rangedock.io.logs import read_log
-from rangedock.io.shared import ENV_VAR, rcv_log_path, uwb_data_dir
+from rangedock.replay import BATCH_FIT_NAME, available_estimators, replay
 
 SEQUENCES = (1, 3, 6)
 ANCHORS = (1, 2, 3, 4)

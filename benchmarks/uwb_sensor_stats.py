@@ -14,17 +14,15 @@ prints ``{"skipped": ...}`` when it is absent. Nothing is copied into the reposi
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
+from shared_data import shared_dir
 
 
 def data_root() -> Path:
-    shared = os.environ.get("RANGEDOCK_SHARED")
-    base = Path(shared) if shared else Path(__file__).resolve().parents[1].parent / "shared"
-    return base / "data" / "uwb"
+    return shared_dir() / "data" / "uwb"
 
 
 def dataset_stats(ranges: Path, meta: Path) -> dict[str, object]:

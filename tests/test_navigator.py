@@ -8,7 +8,7 @@ from strategies import proven_params, vectors
 
 import rangedock as rd
 from rangedock import DockingNavigator, DockingParams, MeasurementError, NavigatorStatus, ParameterError
-from rangedock.estimator import lyapunov
+from rangedock.estimators import lyapunov
 
 FIG2D = DockingParams(period=0.1, max_speed=0.75, estimator_gain=10.0, control_gain=5.0, excitation_gain=4.0)
 

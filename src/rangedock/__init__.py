@@ -7,7 +7,7 @@ Nguyen and Xie (IROS 2018) and of its journal version (IEEE TCST 2020).
 from . import excitation
 from .controller import control, excitation_scale, saturate
 from .errors import MeasurementError, ParameterError, ParameterWarning, ScenarioError
-from .estimator import Estimator, EstimatorUpdate, PaperEstimator, estimator_update, lyapunov
+from .estimators import Estimator, EstimatorUpdate, PaperEstimator, estimator_update, lyapunov
 from .navigator import DockingNavigator, NavigatorStatus
 from .onboard import PlanarDockingLoop
 from .params import ConditionReport, DockingParams, check_conditions, suggest_gains

@@ -20,16 +20,25 @@ _Err = type[ValueError]
 
 
 def real(
-    value: Any, name: str, *, minimum: float | None = None, strict: bool = False, error: _Err = ParameterError
+    value: Any,
+    name: str,
+    *,
+    minimum: float | None = None,
+    strict: bool = False,
+    error: _Err = ParameterError,
+    hint: str = "",
 ) -> float:
-    """A finite real number; with ``minimum``, >= it (> it when ``strict``)."""
+    """A finite real number; with ``minimum``, >= it (> it when ``strict``).
+
+    ``hint`` is appended to the message (e.g. "; 0.25 is the default").
+    """
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise error(f"{name} must be a real number, got {value!r}")
+        raise error(f"{name} must be a real number, got {value!r}{hint}")
     v = float(value)
     if not math.isfinite(v):
-        raise error(f"{name} must be finite, got {v}")
+        raise error(f"{name} must be finite, got {v}{hint}")
     if minimum is not None and (v <= minimum if strict else v < minimum):
-        raise error(f"{name} must be {'>' if strict else '>='} {minimum:g}, got {v}")
+        raise error(f"{name} must be {'>' if strict else '>='} {minimum:g}, got {v}{hint}")
     return v
 
 
@@ -47,10 +56,10 @@ def flag(value: Any, name: str, *, error: _Err = ParameterError) -> bool:
     return bool(value)
 
 
-def count(value: Any, name: str, *, minimum: int = 1, error: _Err = ParameterError) -> int:
-    """An integer >= ``minimum``."""
+def count(value: Any, name: str, *, minimum: int = 1, error: _Err = ParameterError, hint: str = "") -> int:
+    """An integer >= ``minimum`` (``hint`` is appended to the message)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise error(f"{name} must be an integer >= {minimum}, got {value!r}")
+        raise error(f"{name} must be an integer >= {minimum}, got {value!r}{hint}")
     return int(value)
 
 

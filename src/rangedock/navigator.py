@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .controller import control, saturate
 from .errors import MeasurementError, ParameterError
-from .estimator import Estimator, PaperEstimator
+from .estimators import Estimator, PaperEstimator
 from .params import DockingParams
 
 __all__ = ["DockingNavigator", "NavigatorStatus", "StepRecord"]

@@ -48,3 +48,35 @@ def test_navigator_takes_it(fig2d):
     nav = rd.DockingNavigator(fig2d.params, estimator=by_name("ekf", fig2d.params))
     u = nav.start(10.0)
     assert np.all(np.isfinite(u))
+
+
+@pytest.mark.parametrize("name", available())
+def test_name_is_the_registry_key(name, fig2d):
+    """What a report shows (``est.name``) is what ``by_name`` takes back."""
+    assert by_name(name, fig2d.params).name == name
+
+
+def test_window_class_with_another_fallback_is_not_called_recommended(fig2d):
+    est = WindowedEstimator(fig2d.params, fallback=PaperEstimator(fig2d.params))
+    assert est.name == "window" and by_name("recommended", fig2d.params).name == "recommended"
+    assert est.options()["fallback"] == {"name": "paper"}
+
+
+def test_the_package_imports_only_downward():
+    """estimators/ may use errors, _validate, params, excitation, controller and itself: never the
+    navigator, the simulator, replay or analysis (which all use it)."""
+    import ast
+    from pathlib import Path
+
+    import rangedock.estimators as pkg
+
+    allowed = {"errors", "_validate", "params", "excitation", "controller"}
+    for path in Path(pkg.__file__).parent.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level >= 2:
+                top = (node.module or "").split(".")[0]
+                names = {a.name for a in node.names} if not top else {top}
+                assert names <= allowed, f"{path.name} imports {names - allowed}"
+            if isinstance(node, ast.Import | ast.ImportFrom):
+                mods = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+                assert not any(m.startswith("rangedock") for m in mods), f"{path.name}: absolute import {mods}"

@@ -8,7 +8,6 @@ from hypothesis import strategies as st
 import rangedock as rd
 from rangedock.errors import ParameterError
 from rangedock.estimators import KalmanEstimator, WindowedEstimator, by_name
-from rangedock.estimators._lsq import gauss_newton, starts
 
 
 def _feed(est, x, r, t_step=1):
@@ -32,36 +31,6 @@ def _orbit_positions(n, m=2):
     if m == 3:
         x = np.column_stack([x, 3 * np.sin(2 * np.pi * k / 230)])
     return x + 5.0  # an odometry origin away from the orbit centre
-
-
-def test_lsq_known_answer_static_and_constant_velocity():
-    rng = np.random.default_rng(1)
-    x = rng.uniform(-20, 20, (300, 3))
-    p, b, v = np.array([3.0, -2.0, 1.0]), 0.2, np.array([0.05, -0.03, 0.01])
-    r = np.linalg.norm(x - p, axis=1) + b
-    fit = gauss_newton(x, r, np.zeros(3), 0.0, iterations=30)
-    np.testing.assert_allclose(fit.landmark, p, atol=1e-6)
-    assert fit.bias == pytest.approx(b, abs=1e-6) and fit.sigma_min > 0.1
-    t = np.linspace(-100, 0, 300)
-    r = np.linalg.norm(x - p - t[:, None] * v, axis=1) + b
-    cv = gauss_newton(x, r, p + 1.0, 0.0, t=t, iterations=40)
-    np.testing.assert_allclose(cv.velocity, v, atol=1e-6)
-    np.testing.assert_allclose(cv.landmark, p, atol=1e-5)
-
-
-def test_lsq_rejects_gross_outliers_and_finds_the_mirror():
-    rng = np.random.default_rng(2)
-    x = np.column_stack([rng.uniform(-20, 20, (400, 2)), 0.3 * rng.standard_normal(400)])  # nearly flat
-    p = np.array([4.0, 1.0, -6.0])
-    r = np.linalg.norm(x - p, axis=1) + 0.25 + 0.05 * rng.standard_normal(400)
-    r[::20] += 300.0
-    best = min(
-        (gauss_newton(x, r, s, 0.0, iterations=40) for s in starts(x, r)),
-        key=lambda f: f.loss(0.05, 1.345, 4.0),
-    )
-    assert np.linalg.norm(best.landmark - p) < 0.3
-    assert best.bias == pytest.approx(0.25, abs=0.05)
-    assert np.all(best.weights[::20] == 0)
 
 
 def test_static_landmark_with_bias_and_outliers_known_answer(fig2d):

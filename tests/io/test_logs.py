@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from shared_data import rcv_log_path
 
 from rangedock import load_scenario, simulate
-from rangedock.analysis.replay import replay
 from rangedock.errors import LogError
 from rangedock.io.logs import RangeLog, detect_layout, log_from_trajectory, read_log, write_log
-from rangedock.io.shared import rcv_log_path
+from rangedock.replay import replay
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 LIAS = DATA / "lias" / "lias_fast_tag0_slice_ranges.csv"

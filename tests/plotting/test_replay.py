@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rangedock.analysis.replay import replay
 from rangedock.plotting._mpl import pyplot
 from rangedock.plotting.replay import plot_replay, plot_replay_error, plot_replay_landmark
+from rangedock.replay import replay
 
 LIAS = Path(__file__).resolve().parents[1] / "data" / "lias" / "lias_fast_tag0_slice_ranges.csv"
 

@@ -44,7 +44,7 @@ def _fmt(value: float | None, unit: str = " m") -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..analysis.replay import replay
+    from ..replay import replay
 
     result = replay(
         args.log,

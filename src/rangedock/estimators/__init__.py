@@ -13,6 +13,19 @@ recommended    what docs/estimators.md recommends for real sensors: a causal sli
                robust fit of landmark and range bias (static landmark, good geometry), else
                the EKF with range bias, landmark-drift state and innovation gating
 ============== ===========================================================================
+
+``by_name(k, params).name == k`` for each of them. The modules, from the bottom up:
+
+* :mod:`.base` - the :class:`Estimator` interface and :class:`EstimatorUpdate`;
+* :mod:`.paper` - the paper's maths (5), (6), (12) and :class:`PaperEstimator`;
+* :mod:`.robust` - :class:`RobustEstimator` (gate, bias, projection) and its building blocks;
+* :mod:`.lsq` - the robust least squares: the offline batch fit :func:`fit_landmark` (the
+  real-data yardstick) and the per-reading Gauss-Newton of the windowed estimator;
+* :mod:`.gradient`, :mod:`.rls`, :mod:`.mig`, :mod:`.ekf`, :mod:`.window` - the estimators.
+
+This package imports only ``errors``, ``_validate``, ``params`` (and ``excitation``,
+``controller``) from the rest of rangedock: never the navigator, the simulator, replay or
+analysis.
 """
 
 from __future__ import annotations
@@ -21,26 +34,50 @@ from collections.abc import Callable
 from typing import Any
 
 from ..errors import ParameterError
-from ..estimator import Estimator, EstimatorUpdate, PaperEstimator
 from ..params import DockingParams
-from ._base import RobustEstimator
+from .base import Estimator, EstimatorUpdate
 from .ekf import KalmanEstimator
 from .gradient import GradientEstimator
+from .lsq import BatchFit, fit_landmark
 from .mig import MultiInnovationEstimator
+from .paper import (
+    PaperEstimator,
+    estimator_update,
+    lyapunov,
+    lyapunov_series,
+    project_onto_ball,
+    regression_target,
+)
 from .rls import RLSEstimator
-from .robust import InnovationGate, NoiseModel, biased_regression, project_biased, range_step_consistent
+from .robust import (
+    InnovationGate,
+    NoiseModel,
+    Prepared,
+    RobustEstimator,
+    biased_regression,
+    project_biased,
+    range_step_consistent,
+)
 from .window import WindowedEstimator
 
 __all__ = [
     "Estimator",
     "EstimatorUpdate",
     "PaperEstimator",
+    "regression_target",
+    "estimator_update",
+    "project_onto_ball",
+    "lyapunov",
+    "lyapunov_series",
+    "fit_landmark",
+    "BatchFit",
     "GradientEstimator",
     "RLSEstimator",
     "MultiInnovationEstimator",
     "KalmanEstimator",
     "WindowedEstimator",
     "RobustEstimator",
+    "Prepared",
     "InnovationGate",
     "NoiseModel",
     "biased_regression",
@@ -102,11 +139,16 @@ def recommended(params: DockingParams, **options: Any) -> WindowedEstimator:
     which also decides the readings the navigator counts as accepted. Keywords of
     :data:`RECOMMENDED_WINDOW_OPTIONS` go to the window fit, any other (those of
     :data:`RECOMMENDED_OPTIONS` or a KalmanEstimator keyword) to the EKF.
+
+    Its :attr:`~Estimator.name` is "recommended" (the name :func:`by_name` and reports use),
+    not the class's "window": the class with another fallback is not this configuration.
     """
     window = {k: options.pop(k) for k in list(options) if k in RECOMMENDED_WINDOW_OPTIONS}
     initial = options.pop("initial_estimate", None)
     fallback = _kalman(params, {**RECOMMENDED_OPTIONS, **options})
-    return WindowedEstimator(params, initial, fallback=fallback, **{**RECOMMENDED_WINDOW_OPTIONS, **window})
+    est = WindowedEstimator(params, initial, fallback=fallback, **{**RECOMMENDED_WINDOW_OPTIONS, **window})
+    est.name = "recommended"
+    return est
 
 
 def _split_common(opts: dict[str, Any]) -> dict[str, Any]:

@@ -7,10 +7,10 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import _validate as check
 from ..errors import ParameterError
 from ..params import DockingParams
-from ._base import Prepared, RobustEstimator
-from .robust import InnovationGate, NoiseModel
+from .robust import InnovationGate, NoiseModel, Prepared, RobustEstimator, _initial_std
 
 __all__ = ["KalmanEstimator"]
 
@@ -76,7 +76,7 @@ class KalmanEstimator(RobustEstimator):
     max_drift_speed : float or None
         Bound on ||v_hat|| [m/s] (the landmark is slower than the vehicle). Default None.
     gate, estimate_bias, project, noise
-        See :class:`~rangedock.estimators._base.RobustEstimator`.
+        See :class:`~rangedock.estimators.robust.RobustEstimator`.
     """
 
     name = "ekf"
@@ -103,29 +103,19 @@ class KalmanEstimator(RobustEstimator):
         super().__init__(
             params, initial_estimate, gate=gate, estimate_bias=estimate_bias, project=project, noise=noise
         )
-        for name, value in (
-            ("drift_std", drift_std), ("initial_velocity_std", initial_velocity_std), ("bias_std", bias_std),
-            ("initial_bias_std", initial_bias_std),
-        ):
-            if not (math.isfinite(value) and value >= 0):
-                raise ParameterError(f"{name} must be a finite number >= 0, got {value!r}")
-        if initial_std is not None and not initial_std > 0:
-            raise ParameterError(f"initial_std must be > 0 m or None, got {initial_std!r}")
-        if not (0 <= switch_ratio < 10):
-            raise ParameterError(f"switch_ratio must be in [0, 10), got {switch_ratio!r}; 0.3 is the default")
         self.drift = bool(drift)
-        self.drift_std = float(drift_std)
-        self.initial_velocity_std = float(initial_velocity_std)
-        self.bias_std = float(bias_std)
-        self.initial_bias_std = float(initial_bias_std)
-        self.initial_std = initial_std
-        self.switch_ratio = float(switch_ratio)
-        if not (math.isfinite(bias_min_distance) and bias_min_distance >= 0):
-            raise ParameterError(f"bias_min_distance must be >= 0 m, got {bias_min_distance!r}")
-        self.bias_min_distance = float(bias_min_distance)
-        if max_drift_speed is not None and not (math.isfinite(max_drift_speed) and max_drift_speed > 0):
-            raise ParameterError(f"max_drift_speed must be > 0 m/s or None, got {max_drift_speed!r}")
-        self.max_drift_speed = None if max_drift_speed is None else float(max_drift_speed)
+        self.drift_std = check.real(drift_std, "drift_std", minimum=0.0)
+        self.initial_velocity_std = check.real(initial_velocity_std, "initial_velocity_std", minimum=0.0)
+        self.bias_std = check.real(bias_std, "bias_std", minimum=0.0)
+        self.initial_bias_std = check.real(initial_bias_std, "initial_bias_std", minimum=0.0)
+        self.initial_std = _initial_std(initial_std)
+        self.switch_ratio = check.real(switch_ratio, "switch_ratio", minimum=0.0, hint="; 0.3 is the default")
+        if not self.switch_ratio < 10:
+            raise ParameterError(f"switch_ratio must be in [0, 10), got {switch_ratio!r}; 0.3 is the default")
+        self.bias_min_distance = check.real(bias_min_distance, "bias_min_distance", minimum=0.0, hint=" [m]")
+        self.max_drift_speed = None if max_drift_speed is None else check.real(
+            max_drift_speed, "max_drift_speed", minimum=0.0, strict=True, hint=" (a speed in m/s, or None)"
+        )
         m = self.m
         self._ib = m if self.estimate_bias else -1
         self._iv = m + (1 if self.estimate_bias else 0)

@@ -1,6 +1,6 @@
 """The paper's gradient estimator (6) with the robust options: gate, range bias, projection.
 
-The faithful (6) itself is :class:`rangedock.estimator.PaperEstimator` (re-exported here);
+The faithful (6) itself is :class:`rangedock.estimators.paper.PaperEstimator` (re-exported here);
 :class:`GradientEstimator` is the same update with the options of issue 3 switched on one by one.
 """
 
@@ -11,11 +11,10 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ParameterError
-from ..estimator import PaperEstimator
+from .. import _validate as check
 from ..params import DockingParams
-from ._base import Prepared, RobustEstimator
-from .robust import InnovationGate, NoiseModel
+from .paper import PaperEstimator
+from .robust import InnovationGate, NoiseModel, Prepared, RobustEstimator
 
 __all__ = ["PaperEstimator", "GradientEstimator"]
 
@@ -27,7 +26,7 @@ class GradientEstimator(RobustEstimator):
 
     with theta = q and h = Phi (exactly (6)), or with ``estimate_bias`` theta = [q; b] and
     h = [Phi; r_j - r_i] (:func:`~rangedock.estimators.robust.biased_regression`), Gamma_e =
-    diag(Gamma, bias_gain). As in :class:`~rangedock.estimator.PaperEstimator` the gain is scaled by
+    diag(Gamma, bias_gain). As in :class:`~rangedock.estimators.paper.PaperEstimator` the gain is scaled by
     (T U)^2 / ||h||^2 when ||h|| > T U so that the step condition (9) keeps holding.
 
     With all options off this equals :class:`PaperEstimator` to rounding (tested).
@@ -44,7 +43,7 @@ class GradientEstimator(RobustEstimator):
     bias_gain : float
         Gain of the bias component [1/m^2]; default the scalar estimator gain.
     gate, estimate_bias, project, noise
-        See :class:`~rangedock.estimators._base.RobustEstimator`.
+        See :class:`~rangedock.estimators.robust.RobustEstimator`.
     """
 
     name = "gradient"
@@ -64,10 +63,8 @@ class GradientEstimator(RobustEstimator):
             params, initial_estimate, gate=gate, estimate_bias=estimate_bias, project=project, noise=noise
         )
         g = params.gain_matrix
-        bg = float(np.max(np.linalg.eigvalsh(g))) if bias_gain is None else float(bias_gain)
-        if not (math.isfinite(bg) and bg > 0):
-            raise ParameterError(f"bias_gain must be > 0 [1/m^2], got {bias_gain!r}")
-        self.bias_gain = bg
+        bg = float(np.max(np.linalg.eigvalsh(g))) if bias_gain is None else bias_gain
+        self.bias_gain = check.real(bg, "bias_gain", minimum=0.0, strict=True, hint=" [1/m^2]")
         if self.estimate_bias:
             full = np.zeros((self.m + 1, self.m + 1))
             full[: self.m, : self.m] = g

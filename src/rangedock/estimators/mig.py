@@ -8,10 +8,9 @@ from collections import deque
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ParameterError
+from .. import _validate as check
 from ..params import DockingParams
-from ._base import Prepared, RobustEstimator
-from .robust import InnovationGate, NoiseModel
+from .robust import InnovationGate, NoiseModel, Prepared, RobustEstimator, _forgetting
 
 __all__ = ["MultiInnovationEstimator"]
 
@@ -44,7 +43,7 @@ class MultiInnovationEstimator(RobustEstimator):
     step : float
         mu > 0. Default 1.
     gate, estimate_bias, project, noise
-        See :class:`~rangedock.estimators._base.RobustEstimator`; only the newest innovation is gated.
+        See :class:`~rangedock.estimators.robust.RobustEstimator`; only the newest innovation is gated.
     """
 
     name = "mig"
@@ -65,15 +64,9 @@ class MultiInnovationEstimator(RobustEstimator):
         super().__init__(
             params, initial_estimate, gate=gate, estimate_bias=estimate_bias, project=project, noise=noise
         )
-        if isinstance(window, bool) or not isinstance(window, int) or window < 1:
-            raise ParameterError(f"window must be an integer >= 1, got {window!r}; try 10")
-        if not (0.0 < forgetting <= 1.0):
-            raise ParameterError(f"forgetting must be in (0, 1], got {forgetting!r}; try 0.95")
-        if not (math.isfinite(step) and step > 0):
-            raise ParameterError(f"step must be > 0, got {step!r}; try 1")
-        self.window = window
-        self.forgetting = float(forgetting)
-        self.step = float(step)
+        self.window = check.count(window, "window", minimum=1, hint="; try 10")
+        self.forgetting = _forgetting(forgetting, "; try 0.95")
+        self.step = check.real(step, "step", minimum=0.0, strict=True, hint="; try 1")
         self._reset_state()
 
     def _reset_state(self) -> None:

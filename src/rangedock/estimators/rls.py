@@ -7,10 +7,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..errors import ParameterError
 from ..params import DockingParams
-from ._base import Prepared, RobustEstimator
-from .robust import InnovationGate, NoiseModel
+from .robust import InnovationGate, NoiseModel, Prepared, RobustEstimator, _forgetting, _initial_std
 
 __all__ = ["RLSEstimator"]
 
@@ -44,7 +42,7 @@ class RLSEstimator(RobustEstimator):
     initial_bias_std : float
         sqrt of P_0's bias entry [m].
     gate, estimate_bias, project, noise
-        See :class:`~rangedock.estimators._base.RobustEstimator`; the gate uses the predicted
+        See :class:`~rangedock.estimators.robust.RobustEstimator`; the gate uses the predicted
         innovation std sqrt(h' P h + w).
     """
 
@@ -66,12 +64,8 @@ class RLSEstimator(RobustEstimator):
         super().__init__(
             params, initial_estimate, gate=gate, estimate_bias=estimate_bias, project=project, noise=noise
         )
-        if not (0.0 < forgetting <= 1.0):
-            raise ParameterError(f"forgetting must be in (0, 1], got {forgetting!r}; 0.99-0.999 is typical")
-        if initial_std is not None and not initial_std > 0:
-            raise ParameterError(f"initial_std must be > 0 m or None, got {initial_std!r}")
-        self.forgetting = float(forgetting)
-        self.initial_std = initial_std
+        self.forgetting = _forgetting(forgetting, "; 0.99-0.999 is typical")
+        self.initial_std = _initial_std(initial_std)
         self.initial_bias_std = float(initial_bias_std)
         self._n = self.m + (1 if self.estimate_bias else 0)
         self._reset_state()

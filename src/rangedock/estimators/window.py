@@ -8,10 +8,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import _validate as check
 from ..errors import ParameterError
-from ..estimator import Estimator, EstimatorUpdate
 from ..params import DockingParams
-from ._lsq import Fit, gauss_newton, starts
+from .base import Estimator, EstimatorUpdate
+from .lsq import Fit, gauss_newton, start_bias, starts
 
 __all__ = ["WindowedEstimator"]
 
@@ -23,13 +24,15 @@ class WindowedEstimator(Estimator):
     displacements the navigator passes (x_j = x_i + Phi, i the last accepted range), so every
     reading - accepted or not - is a pair (x_k, r_k) at time t_k (steps x T). After each
     reading a few warm-started IRLS Gauss-Newton iterations (Huber weights, residuals beyond
-    ``outlier_threshold`` robust scales dropped: :func:`~rangedock.estimators._lsq.gauss_newton`)
+    ``outlier_threshold`` robust scales dropped: :func:`~rangedock.estimators.lsq.gauss_newton`)
     re-solve
 
         min_{p*, b}  sum_k rho( (r_k - ||x_k - p*|| - b) / s )                  (static model)
 
     over the last ``window`` readings; q_hat = x_last - p*. This is the offline robust batch
-    fit (``rangedock.analysis.batch_fit``, the real-data yardstick), made causal. Every
+    fit (:func:`~rangedock.estimators.lsq.fit_landmark`, the real-data yardstick), made causal,
+    with the per-reading settings of :mod:`~rangedock.estimators.lsq` (O(n) median, bounded
+    step halving). Every
     ``restart_every`` readings the fit is restarted from the robust linear start (and its
     mirror images for a flat 3D trajectory) and from the fallback's estimate, keeping the
     lowest truncated-Huber loss, so it cannot stay in a wrong local minimum.
@@ -133,62 +136,43 @@ class WindowedEstimator(Estimator):
         if not isinstance(fallback, Estimator):
             raise ParameterError(f"fallback must be an Estimator, got {type(fallback).__name__}")
         m = params.dimension
-        for name, value, low in (
-            ("window", window, 2 * m + 3), ("min_readings", min_readings, m + 2), ("iterations", iterations, 1),
-            ("restart_every", restart_every, 1), ("test_every", test_every, 1), ("test_window", test_window, 2 * m + 3),
-        ):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-                raise ParameterError(f"{name} must be an integer >= {low}, got {value!r}")
-        if not (math.isfinite(min_sigma) and min_sigma >= 0):
-            raise ParameterError(f"min_sigma must be a number >= 0, got {min_sigma!r}; 0.1 is the default")
-        if not (1.0 <= static_ratio <= drift_ratio):
-            raise ParameterError(
-                f"need 1 <= static_ratio <= drift_ratio, got {static_ratio!r} and {drift_ratio!r} (defaults 1.2, 1.5)"
-            )
-        if not (scale_floor > 0 and huber > 0 and outlier_threshold > huber):
-            raise ParameterError(
-                f"need scale_floor > 0 and 0 < huber < outlier_threshold, got {scale_floor!r}, {huber!r}, "
-                f"{outlier_threshold!r}"
-            )
         self.params = params
         self.m = m
         self.fallback = fallback
-        self.window = int(window)
-        self.min_readings = int(min_readings)
-        self.min_sigma = float(min_sigma)
-        if not max_std > 0:
-            raise ParameterError(f"max_std must be > 0 m, got {max_std!r}; 0.25 is the default")
-        self.max_std = float(max_std)
-        if not max_bias > 0:
-            raise ParameterError(f"max_bias must be > 0 m, got {max_bias!r}; 1.0 is the default")
-        self.max_bias = float(max_bias)
-        self.iterations = int(iterations)
-        self.restart_every = int(restart_every)
-        self.test_every = int(test_every)
-        self.test_window = int(test_window)
-        self.drift_ratio = float(drift_ratio)
-        self.static_ratio = float(static_ratio)
-        if not (0 < static_speed <= drift_speed):
+        self.window = check.count(window, "window", minimum=2 * m + 3)
+        self.min_readings = check.count(min_readings, "min_readings", minimum=m + 2)
+        self.iterations = check.count(iterations, "iterations", minimum=1)
+        self.restart_every = check.count(restart_every, "restart_every", minimum=1)
+        self.test_every = check.count(test_every, "test_every", minimum=1)
+        self.test_window = check.count(test_window, "test_window", minimum=2 * m + 3)
+        self.min_sigma = check.real(min_sigma, "min_sigma", minimum=0.0, hint="; 0.01 is the default")
+        self.drift_ratio = check.real(drift_ratio, "drift_ratio")
+        self.static_ratio = check.real(static_ratio, "static_ratio")
+        if not (1.0 <= self.static_ratio <= self.drift_ratio):
+            raise ParameterError(
+                f"need 1 <= static_ratio <= drift_ratio, got {static_ratio!r} and {drift_ratio!r} (defaults 1.2, 1.5)"
+            )
+        self.scale_floor = check.real(scale_floor, "scale_floor", minimum=0.0, strict=True, hint=" [m]")
+        self.huber = check.real(huber, "huber", minimum=0.0, strict=True)
+        self.outlier_threshold = check.real(outlier_threshold, "outlier_threshold")
+        if not self.outlier_threshold > self.huber:
+            raise ParameterError(
+                f"need 0 < huber < outlier_threshold, got {huber!r} and {outlier_threshold!r} (defaults 1.345, 4)"
+            )
+        self.max_std = check.real(max_std, "max_std", minimum=0.0, strict=True, hint=" [m]; 0.25 is the default")
+        self.max_bias = check.real(max_bias, "max_bias", minimum=0.0, strict=True, hint=" [m]; 1.0 is the default")
+        self.drift_speed = check.real(drift_speed, "drift_speed")
+        self.static_speed = check.real(static_speed, "static_speed")
+        if not (0 < self.static_speed <= self.drift_speed):
             raise ParameterError(
                 f"need 0 < static_speed <= drift_speed [m/s], got {static_speed!r} and {drift_speed!r} "
                 "(defaults 0.015, 0.03)"
             )
-        self.drift_speed = float(drift_speed)
-        self.static_speed = float(static_speed)
         self.compare = bool(compare)
-        if isinstance(compare_readings, bool) or not isinstance(compare_readings, (int, np.integer)) or (
-            compare_readings < 1
-        ):
-            raise ParameterError(f"compare_readings must be an integer >= 1, got {compare_readings!r}")
-        self.compare_readings = int(compare_readings)
+        self.compare_readings = check.count(compare_readings, "compare_readings", minimum=1)
         self._compare_rate = 1.0 / self.compare_readings
-        if not compare_clip > 0:
-            raise ParameterError(f"compare_clip must be > 0 m, got {compare_clip!r}")
-        self.compare_clip = float(compare_clip)
+        self.compare_clip = check.real(compare_clip, "compare_clip", minimum=0.0, strict=True, hint=" [m]")
         self.estimate_bias = bool(estimate_bias)
-        self.huber = float(huber)
-        self.outlier_threshold = float(outlier_threshold)
-        self.scale_floor = float(scale_floor)
         q0 = np.zeros(m) if initial_estimate is None else np.array(initial_estimate, dtype=float)
         self.reset(q0)
 
@@ -212,7 +196,7 @@ class WindowedEstimator(Estimator):
     @property
     def bias(self) -> float:
         """b_hat [m] of the window fit (the fallback's while it is in use)."""
-        return self._b if self._use_fit else float(getattr(self.fallback, "bias", 0.0))
+        return self._b if self._use_fit else float(self.fallback.bias)
 
     @property
     def last_fit(self) -> Fit | None:
@@ -261,7 +245,7 @@ class WindowedEstimator(Estimator):
         if self.compare and self._fit is not None and math.isfinite(d):
             # One-step-ahead range prediction of both, before either sees the reading.
             q_fb = self.fallback.estimate + np.asarray(displacement, dtype=float)
-            e_fb = abs(d - math.sqrt(float(q_fb @ q_fb)) - float(getattr(self.fallback, "bias", 0.0)))
+            e_fb = abs(d - math.sqrt(float(q_fb @ q_fb)) - float(self.fallback.bias))
             diff = x - self._p
             e_fit = abs(d - math.sqrt(float(diff @ diff)) - self._b)
             if math.isfinite(e_fb) and math.isfinite(e_fit):
@@ -319,7 +303,7 @@ class WindowedEstimator(Estimator):
                 candidates.append(self._p)
             fits = []
             for c in candidates:
-                b0 = float(np.median(R - np.linalg.norm(X - c, axis=1))) if self.estimate_bias else 0.0
+                b0 = start_bias(X, R, c) if self.estimate_bias else 0.0
                 fits.append(self._gn(X, R, c, b0, 8))
             fits = [f for f in fits if np.all(np.isfinite(f.landmark)) and math.isfinite(f.bias)]
             if not fits:
@@ -380,9 +364,7 @@ class WindowedEstimator(Estimator):
             "compare_readings", "compare_clip", "estimate_bias", "huber", "outlier_threshold", "scale_floor",
         )
         opts: dict[str, Any] = {k: getattr(self, k) for k in names}
-        fb = getattr(self.fallback, "options", None)
-        opts["fallback"] = {"name": getattr(self.fallback, "name", type(self.fallback).__name__),
-                            **(fb() if callable(fb) else {})}
+        opts["fallback"] = {"name": self.fallback.name, **self.fallback.options()}
         return opts
 
     def __repr__(self) -> str:

@@ -1,1 +1,1 @@
-"""Adapters between outside formats (logs, rosbags, MAVLink) and the core types."""
+"""Range-log formats: reading and writing the logs that replay and the simulator exchange (docs/log-format.md)."""

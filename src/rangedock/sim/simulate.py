@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ScenarioError
-from ..estimator import Estimator, lyapunov_series
+from ..estimators import Estimator, lyapunov_series
 from ..navigator import DockingNavigator, NavigatorStatus
 from ..planar import planar_distance
 from .scenario import Scenario

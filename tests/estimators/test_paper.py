@@ -5,7 +5,7 @@ from hypothesis import strategies as st
 from strategies import vectors
 
 from rangedock import DockingParams, PaperEstimator, estimator_update, lyapunov
-from rangedock.estimator import project_onto_ball, regression_target
+from rangedock.estimators import project_onto_ball, regression_target
 
 
 @given(vectors(3, 50.0), vectors(3, 0.1))
@@ -61,7 +61,7 @@ def test_paper_estimator_reduces_gain_for_long_displacements():
 
 
 def test_lyapunov_series_matches_the_scalar_form():
-    from rangedock.estimator import lyapunov_series
+    from rangedock.estimators import lyapunov_series
 
     rng = np.random.default_rng(0)
     e = rng.standard_normal((20, 3))

@@ -1,8 +1,12 @@
 """Where the shared real-data recordings live (never copied into the repository).
 
-The RCV and MILUV recordings may not be redistributed, so code reads them in place from
-``../shared/data/uwb`` next to the repository root. Set ``RANGEDOCK_SHARED`` to the
-``shared`` folder to read them from elsewhere.
+The RCV and MILUV recordings may not be redistributed, so the benchmarks and tests read them
+in place from ``../shared/data/uwb`` next to the repository root. Set ``RANGEDOCK_SHARED`` to
+the ``shared`` folder to read them from elsewhere.
+
+This is a helper of the repository, not of the library (an installed rangedock has no
+repository around it): benchmarks import it from their own folder, tests as ``shared_data``
+(``benchmarks`` is on pytest's ``pythonpath``).
 """
 
 from __future__ import annotations
@@ -15,7 +19,8 @@ __all__ = ["shared_dir", "uwb_data_dir", "rcv_log_path", "ENV_VAR"]
 #: Environment variable naming the shared folder (the one holding data/uwb).
 ENV_VAR = "RANGEDOCK_SHARED"
 
-_REPO_ROOT = Path(__file__).resolve().parents[3]
+#: The repository root: this file is benchmarks/shared_data.py.
+_REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 def shared_dir() -> Path:

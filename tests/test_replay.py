@@ -7,9 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shared_data import rcv_log_path
 
 from rangedock import DockingParams, PaperEstimator, excitation, load_scenario, simulate
-from rangedock.analysis.replay import (
+from rangedock.errors import LogError, ParameterError
+from rangedock.io.logs import RangeLog, log_from_trajectory
+from rangedock.replay import (
     DIVERGENCE_THRESHOLD_M,
     available_estimators,
     make_estimator,
@@ -17,11 +20,8 @@ from rangedock.analysis.replay import (
     replay,
     replay_params,
 )
-from rangedock.errors import LogError, ParameterError
-from rangedock.io.logs import RangeLog, log_from_trajectory
-from rangedock.io.shared import rcv_log_path
 
-LIAS = Path(__file__).resolve().parents[1] / "data" / "lias" / "lias_fast_tag0_slice_ranges.csv"
+LIAS = Path(__file__).resolve().parent / "data" / "lias" / "lias_fast_tag0_slice_ranges.csv"
 
 
 @pytest.fixture(scope="module")

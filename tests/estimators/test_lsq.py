@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rangedock.analysis.batch_fit import fit_landmark
 from rangedock.errors import ParameterError
+from rangedock.estimators.lsq import OFFLINE, OFFLINE_LINEAR_ITERATIONS, fit_landmark, gauss_newton, start_bias, starts
 
 LANDMARK = np.array([2.0, -1.0, 0.5])
 BIAS = 0.25
@@ -99,3 +99,81 @@ def test_too_few_ranges_and_bad_shapes() -> None:
         fit_landmark(p[:3], np.ones(3))
     with pytest.raises(ParameterError, match="positions must have shape"):
         fit_landmark(p, np.ones(4))
+
+
+# -- the shared Gauss-Newton (the windowed estimator's per-reading settings) -------------
+
+
+def test_lsq_known_answer_static_and_constant_velocity():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-20, 20, (300, 3))
+    p, b, v = np.array([3.0, -2.0, 1.0]), 0.2, np.array([0.05, -0.03, 0.01])
+    r = np.linalg.norm(x - p, axis=1) + b
+    fit = gauss_newton(x, r, np.zeros(3), 0.0, iterations=30)
+    np.testing.assert_allclose(fit.landmark, p, atol=1e-6)
+    assert fit.bias == pytest.approx(b, abs=1e-6) and fit.sigma_min > 0.1
+    t = np.linspace(-100, 0, 300)
+    r = np.linalg.norm(x - p - t[:, None] * v, axis=1) + b
+    cv = gauss_newton(x, r, p + 1.0, 0.0, t=t, iterations=40)
+    np.testing.assert_allclose(cv.velocity, v, atol=1e-6)
+    np.testing.assert_allclose(cv.landmark, p, atol=1e-5)
+
+
+def test_lsq_rejects_gross_outliers_and_finds_the_mirror():
+    rng = np.random.default_rng(2)
+    x = np.column_stack([rng.uniform(-20, 20, (400, 2)), 0.3 * rng.standard_normal(400)])  # nearly flat
+    p = np.array([4.0, 1.0, -6.0])
+    r = np.linalg.norm(x - p, axis=1) + 0.25 + 0.05 * rng.standard_normal(400)
+    r[::20] += 300.0
+    best = min(
+        (gauss_newton(x, r, s, 0.0, iterations=40) for s in starts(x, r)),
+        key=lambda f: f.loss(0.05, 1.345, 4.0),
+    )
+    assert np.linalg.norm(best.landmark - p) < 0.3
+    assert best.bias == pytest.approx(0.25, abs=0.05)
+    assert np.all(best.weights[::20] == 0)
+
+
+# -- one least squares: the offline fit is the shared Gauss-Newton started cold -----------
+
+
+def _cold(p, r, *, estimate_bias=True, **settings):
+    """The shared least squares from its robust starts, best candidate on a common scale."""
+    linear = settings.pop("linear_iterations", 20)
+    fits = [
+        gauss_newton(p, r, c, start_bias(p, r, c) if estimate_bias else 0.0, with_bias=estimate_bias,
+                     iterations=100, tolerance=1e-7, **settings)
+        for c in starts(p, r, linear_iterations=linear)
+    ]
+    s_ref = min(f.scale for f in fits)
+    return min(fits, key=lambda f: f.loss(s_ref, 1.345, 4.0))
+
+
+@pytest.mark.parametrize("flat", [False, True])
+@pytest.mark.parametrize("estimate_bias", [True, False])
+def test_offline_fit_equals_the_shared_least_squares_started_cold(flat: bool, estimate_bias: bool) -> None:
+    rng = np.random.default_rng(11)
+    p = _trajectory(600, flat=flat)
+    r, gross, _ = _ranges(p, rng)
+    valid = r > 0
+    fit = fit_landmark(p, r, estimate_bias=estimate_bias)
+    cold = _cold(p[valid], r[valid], estimate_bias=estimate_bias, linear_iterations=OFFLINE_LINEAR_ITERATIONS,
+                 **OFFLINE)
+    np.testing.assert_allclose(fit.landmark, cold.landmark, rtol=0, atol=1e-9)
+    assert fit.bias == pytest.approx(cold.bias, abs=1e-9) and fit.scale == pytest.approx(cold.scale, abs=1e-9)
+    np.testing.assert_allclose(fit.residuals[valid], cold.residuals, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(fit.weights[valid], cold.weights)
+    assert (fit.iterations, fit.converged) == (cold.iterations, cold.converged) and fit.converged
+
+
+def test_per_reading_settings_reach_the_offline_fit() -> None:
+    """With an odd number of ranges the partition median is the exact one, so the windowed
+    estimator's settings, iterated to convergence, land on the offline fit's minimum."""
+    rng = np.random.default_rng(12)
+    p = _trajectory(701)
+    r = np.linalg.norm(p - LANDMARK, axis=1) + BIAS + rng.normal(0, 0.05, p.shape[0])
+    r[::25] += 40.0
+    fit = fit_landmark(p, r)
+    cold = _cold(p, r)
+    np.testing.assert_allclose(fit.landmark, cold.landmark, rtol=0, atol=1e-9)
+    assert fit.bias == pytest.approx(cold.bias, abs=1e-9)

@@ -1,0 +1,468 @@
+"""The robust nonlinear least squares of a range-only landmark fit (numpy only).
+
+The model, for vehicle positions x_k (odometry frame) at times t_k and ranges r_k:
+
+    r_k = || x_k - p*(t_k) || + b + n_k,    p*(t) = p0            (static)
+                                            p*(t) = p0 + v t      (constant velocity)
+
+solved by iteratively reweighted Gauss-Newton (:func:`gauss_newton`) with Huber weights on a
+robust scale s (1.4826 x the median absolute residual) and hard outlier rejection: residuals
+beyond ``threshold`` s get weight 0, so a gross UWB outlier, hundreds of metres off, has no
+influence at all. The start needs no guess: the linear model r^2 = ||x||^2 - 2 x'p* + c solved
+by iteratively reweighted L1 regression (:func:`linear_start`), plus its mirror images for a
+nearly planar trajectory (:func:`starts`).
+
+This is the one implementation of that fit. Two callers use it with different settings:
+
+* :func:`fit_landmark`, the offline batch fit of all the ranges (the real-data yardstick of
+  ``--estimator batch-fit``): the exact ``np.median``, 30 linear-start iterations, up to 20
+  step halvings (taking the last halved step when none decreased the cost), iterated to
+  convergence. It runs once per log, so it can afford to be the exact reference.
+* :class:`~rangedock.estimators.window.WindowedEstimator`, the same fit made causal over a
+  sliding window: it re-solves after every reading, so it needs the O(n) one-partition upper
+  median, 20 linear-start iterations, a bounded number of halvings (12, stopping when none
+  helps) and a few warm-started iterations.
+
+The defaults of :func:`gauss_newton`, :func:`starts` and :func:`linear_start` are the windowed
+estimator's; :data:`OFFLINE` and :data:`OFFLINE_LINEAR_ITERATIONS` hold the offline fit's. (The
+two used to be separate copies that had drifted apart in exactly these constants; they were
+merged without changing either one's numbers.)
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ..errors import ParameterError
+
+__all__ = [
+    "Fit",
+    "BatchFit",
+    "fit_landmark",
+    "robust_scale",
+    "linear_start",
+    "starts",
+    "start_bias",
+    "truncated_huber",
+    "gauss_newton",
+    "OFFLINE",
+    "OFFLINE_LINEAR_ITERATIONS",
+]
+
+#: The :func:`gauss_newton` settings of the offline fit (:func:`fit_landmark`); see the module
+#: docstring for why they differ from the per-reading defaults.
+OFFLINE: Mapping[str, Any] = MappingProxyType({"exact": True, "halvings": 20, "keep_last_halving": True})
+
+#: The :func:`linear_start` iterations of the offline fit (the per-reading default is 20).
+OFFLINE_LINEAR_ITERATIONS = 30
+
+_MAD_TO_SIGMA = 1.4826
+
+
+@dataclass(frozen=True, eq=False)
+class Fit:
+    """One robust fit over a window.
+
+    Attributes
+    ----------
+    landmark : ndarray, shape (m,)
+        p0, the landmark at t = 0 of the times given [m].
+    velocity : ndarray, shape (m,)
+        v [m/s] (zeros for the static model).
+    bias : float
+        b [m].
+    scale : float
+        Robust std of the residuals (1.4826 MAD, at least the floor) [m].
+    weights : ndarray, shape (n,)
+        IRLS weights (0 = outlier).
+    residuals : ndarray, shape (n,)
+    sigma_min : float
+        Smallest singular value of the weighted Jacobian divided by sqrt(sum of weights): 0 for
+        an unobservable window (a straight-line approach), about 0.3-0.6 for good geometry.
+    """
+
+    landmark: NDArray[np.float64]
+    velocity: NDArray[np.float64]
+    bias: float
+    scale: float
+    weights: NDArray[np.float64]
+    residuals: NDArray[np.float64]
+    sigma_min: float
+    #: scale / sqrt(lambda_min(J'WJ)): the std of the worst-determined parameter [m].
+    std: float
+    #: Gauss-Newton steps taken.
+    iterations: int = 0
+    #: The last step was shorter than the tolerance.
+    converged: bool = False
+
+    def loss(self, scale: float, huber: float, threshold: float) -> float:
+        """sum rho(residual / scale): the truncated Huber loss on a common scale."""
+        return truncated_huber(self.residuals / scale, huber, threshold)
+
+
+def _median(a: NDArray[np.float64]) -> float:
+    """The (upper) median by one partition: cheaper than np.median, and enough for a scale."""
+    k = a.shape[0] // 2
+    return float(np.partition(a, k)[k])
+
+
+def _exact_median(a: NDArray[np.float64]) -> float:
+    return float(np.median(a))
+
+
+def robust_scale(res: NDArray[np.float64], floor: float, *, exact: bool = False) -> float:
+    """1.4826 x the median absolute deviation, at least ``floor``.
+
+    ``exact`` uses ``np.median`` (the mean of the two middle values for an even count, a
+    sort); the default, the upper median by one O(n) partition, is cheaper per reading and
+    differs by half a gap between two order statistics, which is immaterial for a scale.
+    """
+    median = _exact_median if exact else _median
+    med = median(res)
+    return max(_MAD_TO_SIGMA * median(np.abs(res - med)), floor)
+
+
+def linear_start(x: NDArray[np.float64], r: NDArray[np.float64], iterations: int = 20) -> NDArray[np.float64]:
+    """p* from r^2 = ||x||^2 - 2 x'p* + c by IRLS-L1 (robust to gross range outliers).
+
+    ``iterations``: IRLS-L1 passes (20 per window restart; the offline fit uses 30).
+    """
+    A = np.column_stack([-2.0 * x, np.ones(x.shape[0])])
+    y = r * r - np.sum(x * x, axis=1)
+    w = np.ones(x.shape[0])
+    sol = np.zeros(A.shape[1])
+    for _ in range(iterations):
+        sw = np.sqrt(w)
+        sol, *_ = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)
+        res = np.abs(A @ sol - y)
+        w = 1.0 / np.maximum(res, 1e-6 * max(float(np.median(res)), 1e-12))
+    return sol[:-1]
+
+
+def starts(x: NDArray[np.float64], r: NDArray[np.float64], *, linear_iterations: int = 20) -> list[
+    NDArray[np.float64]
+]:
+    """The robust linear start and, for a nearly flat 3D trajectory, its mirror images.
+
+    Ranges from a trajectory confined to a plane cannot tell a landmark from its reflection in
+    that plane, and the linear start's out-of-plane coordinate is then ill-determined; both
+    sides of the plane (and the plane itself) are tried and the best fit kept.
+    ``linear_iterations`` goes to :func:`linear_start`.
+    """
+    p = linear_start(x, r, linear_iterations)
+    out = [p]
+    if x.shape[1] >= 3:
+        centre = x.mean(axis=0)
+        _, sv, vt = np.linalg.svd(x - centre, full_matrices=False)
+        normal = vt[-1]
+        offset = float((p - centre) @ normal) if np.all(np.isfinite(p)) else 0.0
+        if not np.all(np.isfinite(p)) or sv[-1] < 0.25 * sv[0]:
+            # A start exactly in the plane is a stationary point of the cost (by symmetry),
+            # so the in-plane candidates start a little off it, on either side.
+            lift = 0.05 * float(np.sqrt(np.mean(np.sum((x - centre) ** 2, axis=1))))
+            out.append(p - 2.0 * offset * normal)
+            out.append(p - offset * normal + lift * normal)
+            out.append(p - offset * normal - lift * normal)
+    return [v for v in out if np.all(np.isfinite(v))] or [x.mean(axis=0)]
+
+
+def start_bias(x: NDArray[np.float64], r: NDArray[np.float64], landmark: NDArray[np.float64]) -> float:
+    """The bias start for a landmark start: the median of r - ||x - p*|| [m]."""
+    return float(np.median(r - np.linalg.norm(x - landmark, axis=1)))
+
+
+def truncated_huber(a: NDArray[np.float64], huber: float, threshold: float) -> float:
+    """sum rho(a): a^2 / 2 inside ``huber``, linear beyond, constant beyond ``threshold``."""
+    a = np.minimum(np.abs(a), threshold)
+    return float(np.sum(np.where(a <= huber, 0.5 * a * a, huber * (a - 0.5 * huber))))
+
+
+def _weights(res: NDArray[np.float64], huber: float, threshold: float, floor: float, exact: bool) -> tuple[
+    NDArray[np.float64], float
+]:
+    s = robust_scale(res, floor, exact=exact)
+    a = np.abs(res) / s
+    w = np.where(a <= huber, 1.0, huber / np.maximum(a, 1e-12))
+    w[a > threshold] = 0.0
+    return w, s
+
+
+def gauss_newton(
+    x: NDArray[np.float64],
+    r: NDArray[np.float64],
+    landmark: NDArray[np.float64],
+    bias: float,
+    *,
+    t: NDArray[np.float64] | None = None,
+    velocity: NDArray[np.float64] | None = None,
+    with_bias: bool = True,
+    iterations: int = 3,
+    huber: float = 1.345,
+    threshold: float = 4.0,
+    floor: float = 0.01,
+    tolerance: float = 1e-6,
+    halvings: int = 12,
+    keep_last_halving: bool = False,
+    exact: bool = False,
+) -> Fit:
+    """IRLS Gauss-Newton iterations from (landmark, bias[, velocity]).
+
+    Each iteration takes Huber weights (zero beyond ``threshold``) on the robust scale of the
+    current residuals, solves the weighted normal equations (damped by 1e-9 trace) and halves
+    the step until the weighted cost, weights held, does not increase: Gauss-Newton on a range
+    model can overshoot when the start is far.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n, m)
+        Vehicle positions [m].
+    r : ndarray, shape (n,)
+        Ranges [m] (finite).
+    landmark, bias
+        Start [m].
+    t : ndarray, shape (n,), optional
+        Times [s]; with it the constant-velocity model is fitted (``velocity`` its start,
+        default zeros).
+    with_bias : bool
+        Fit b (default); False holds it at ``bias``.
+    iterations : int
+        At most this many steps (warm-started calls need 1-3).
+    huber, threshold, floor
+        Huber threshold and outlier threshold in robust scales; smallest scale [m].
+    tolerance : float
+        Stop when a step is shorter than this [m].
+    halvings : int
+        Step halvings tried per iteration (default 12, a bounded cost per reading; the offline
+        fit tries 20).
+    keep_last_halving : bool
+        When no halving decreased the cost: False (default) stops there and keeps the current
+        point; True takes the last (smallest) halved step anyway and carries on (the offline fit).
+    exact : bool
+        The offline fit's arithmetic: ``np.median`` for the robust scale and ``np.linalg.norm``
+        for the distances. The default, the one-partition upper median (O(n)) and an einsum
+        norm, is cheaper per reading. Kept as an option so that neither caller's numbers moved
+        when the two copies were merged (the two norms differ in the last digit in 3D).
+
+    Returns
+    -------
+    Fit
+        Stopping early when the normal equations cannot be solved or give a non-finite step.
+    """
+    n, m = x.shape
+    cv = t is not None
+    p0 = np.array(landmark, dtype=float)
+    v = np.zeros(m) if velocity is None or not cv else np.array(velocity, dtype=float)
+    b = float(bias)
+    k = (2 * m if cv else m) + (1 if with_bias else 0)
+
+    def residual(pp: NDArray[np.float64], vv: NDArray[np.float64], bb: float) -> tuple[
+        NDArray[np.float64], NDArray[np.float64]
+    ]:
+        diff = x - pp if not cv else x - pp - t[:, None] * vv  # type: ignore[index]
+        norm = np.linalg.norm(diff, axis=1) if exact else np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        dist = np.maximum(norm, 1e-9)
+        return r - dist - bb, diff / dist[:, None]
+
+    res, U = residual(p0, v, b)
+    J = np.empty((n, k))
+    taken = 0
+    converged = False
+    for _ in range(iterations):
+        # The scale comes from all residuals (the MAD ignores a minority of outliers by itself).
+        w, _s = _weights(res, huber, threshold, floor, exact)
+        # d res / d p0 = u, d res / d v = u t, d res / d b = -1 (u = (x - p) / ||x - p||)
+        J[:, :m] = U
+        if cv:
+            J[:, m : 2 * m] = U * t[:, None]  # type: ignore[index]
+        if with_bias:
+            J[:, -1] = -1.0
+        Jw = J * w[:, None]
+        H = Jw.T @ J
+        g = Jw.T @ res
+        damping = 1e-9 * max(float(np.trace(H)), 1e-12)
+        try:
+            step = -np.linalg.solve(H + damping * np.eye(k), g)
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(step)):
+            break
+        cost = float(w @ res**2)
+        for _ in range(halvings):
+            pn = p0 + step[:m]
+            vn = v + step[m : 2 * m] if cv else v
+            bn = b + float(step[-1]) if with_bias else b
+            res_n, U_n = residual(pn, vn, bn)
+            if float(w @ res_n**2) <= cost:
+                break
+            step = 0.5 * step
+        else:
+            if not keep_last_halving or halvings < 1:
+                break
+        p0, v, b, res, U = pn, vn, bn, res_n, U_n
+        taken += 1
+        # (after an exhausted halving ``step`` is half the one taken, as the offline fit always had it)
+        if float(np.linalg.norm(step)) < tolerance:
+            converged = True
+            break
+    w, s = _weights(res, huber, threshold, floor, exact)
+    J[:, :m] = U
+    if cv:
+        J[:, m : 2 * m] = U * t[:, None]  # type: ignore[index]
+    if with_bias:
+        J[:, -1] = -1.0
+    sw = float(w.sum())
+    H = (J * w[:, None]).T @ J
+    if sw > 0 and n >= k and np.all(np.isfinite(H)):
+        lam = np.linalg.eigvalsh(H)
+        lam0 = max(float(lam[0]), 0.0)
+        sigma_min = math.sqrt(lam0 / sw)
+        std = s / math.sqrt(lam0) if lam0 > 0 else math.inf
+    else:
+        sigma_min, std = 0.0, math.inf
+    return Fit(p0, v, b, s, w, res, sigma_min, std, taken, converged)
+
+
+@dataclass(frozen=True, eq=False)
+class BatchFit:
+    """Result of :func:`fit_landmark`.
+
+    Attributes
+    ----------
+    landmark : ndarray, shape (m,)
+        p*, in the frame of the positions given [m].
+    bias : float
+        b, the constant range offset r - ||p - p*|| [m] (0 when not estimated).
+    scale : float
+        Robust standard deviation of the inlier residuals [m].
+    weights : ndarray, shape (n,)
+        Final IRLS weight of each range (0 for an outlier).
+    residuals : ndarray, shape (n,)
+        r_k - ||p_k - p*|| - b [m] (nan for an invalid range).
+    iterations : int
+    converged : bool
+        The last Gauss-Newton step was below the tolerance.
+    """
+
+    landmark: NDArray[np.float64]
+    bias: float
+    scale: float
+    weights: NDArray[np.float64]
+    residuals: NDArray[np.float64]
+    iterations: int
+    converged: bool
+
+    @property
+    def inliers(self) -> NDArray[np.bool_]:
+        return self.weights > 0
+
+    @property
+    def n_outliers(self) -> int:
+        return int(np.count_nonzero(self.weights == 0))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "landmark_m": self.landmark.tolist(),
+            "bias_m": self.bias,
+            "scale_m": self.scale,
+            "outliers": self.n_outliers,
+            "iterations": self.iterations,
+            "converged": self.converged,
+        }
+
+
+def fit_landmark(
+    positions: ArrayLike,
+    ranges: ArrayLike,
+    *,
+    estimate_bias: bool = True,
+    huber: float = 1.345,
+    outlier_threshold: float = 4.0,
+    scale_floor: float = 0.01,
+    max_iterations: int = 100,
+    tolerance: float = 1e-7,
+    initial_landmark: ArrayLike | None = None,
+) -> BatchFit:
+    """Offline robust batch fit of the landmark position p* and range bias b from all ranges.
+
+    The yardstick a recursive estimator is measured against on real data: given the whole
+    odometry trajectory p_k and every range r_k of one anchor, minimise
+
+        sum_k rho( (r_k - ||p_k - p*|| - b) / s )
+
+    (rho the Huber loss truncated at ``outlier_threshold``, s the robust scale) by
+    :func:`gauss_newton` with the :data:`OFFLINE` settings from each of :func:`starts` (or
+    ``initial_landmark``), the bias started at :func:`start_bias`; the candidate with the
+    lowest truncated-Huber loss on a common scale wins. Ranges that are not finite or not
+    positive are outliers from the start.
+
+    Parameters
+    ----------
+    positions : array_like, shape (n, m)
+        Vehicle positions at the ranges [m] (from odometry: relative to any fixed origin).
+    ranges : array_like, shape (n,)
+        The ranges as measured [m]; NaN, inf and values <= 0 are treated as outliers.
+    estimate_bias : bool
+        Fit b (default) or hold it at 0.
+    huber : float
+        Huber threshold in units of the robust scale (1.345: 95 % efficiency for Gaussian noise).
+    outlier_threshold : float
+        Residuals beyond this many robust scales get weight 0.
+    scale_floor : float
+        Smallest robust scale [m] (ranges quantised at 1 cm can make the MAD 0).
+    max_iterations : int
+    tolerance : float
+        Stop when the Gauss-Newton step is shorter than this [m].
+    initial_landmark : array_like, shape (m,), optional
+        Start here instead of the linear robust start.
+
+    Returns
+    -------
+    BatchFit
+
+    Raises
+    ------
+    ParameterError
+        Fewer valid ranges than unknowns + 1, or mismatched shapes.
+    """
+    p = np.asarray(positions, dtype=float)
+    r = np.asarray(ranges, dtype=float).reshape(-1)
+    if p.ndim != 2 or p.shape[0] != r.shape[0]:
+        raise ParameterError(f"positions must have shape (n, m) with n = len(ranges) = {r.shape[0]}, got {p.shape}")
+    n, m = p.shape
+    valid = np.isfinite(r) & (r > 0) & np.all(np.isfinite(p), axis=1)
+    unknowns = m + (1 if estimate_bias else 0)
+    if int(valid.sum()) < unknowns + 1:
+        raise ParameterError(
+            f"a batch fit of {unknowns} unknowns needs at least {unknowns + 1} valid ranges, got {int(valid.sum())}"
+        )
+    pv, rv = p[valid], r[valid]
+    if initial_landmark is not None:
+        candidates = [np.asarray(initial_landmark, dtype=float).reshape(m)]
+    else:
+        candidates = starts(pv, rv, linear_iterations=OFFLINE_LINEAR_ITERATIONS)
+    fits = [
+        gauss_newton(
+            pv, rv, x0, start_bias(pv, rv, x0) if estimate_bias else 0.0, with_bias=estimate_bias,
+            iterations=max_iterations, huber=huber, threshold=outlier_threshold, floor=scale_floor,
+            tolerance=tolerance, **OFFLINE,
+        )
+        for x0 in candidates
+    ]
+    # Compare the candidates on one loss with one scale (the smallest any of them reached).
+    s_ref = min(f.scale for f in fits)
+    best = min(fits, key=lambda f: f.loss(s_ref, huber, outlier_threshold))
+    weights = np.zeros(n)
+    weights[valid] = best.weights
+    residuals = np.full(n, math.nan)
+    residuals[valid] = best.residuals
+    return BatchFit(
+        landmark=best.landmark, bias=float(best.bias), scale=float(best.scale), weights=weights,
+        residuals=residuals, iterations=best.iterations, converged=best.converged,
+    )

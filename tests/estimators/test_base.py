@@ -1,0 +1,44 @@
+"""The Estimator interface: what it declares for every estimator (name, bias, options)."""
+
+import numpy as np
+
+from rangedock.estimators import Estimator, EstimatorUpdate, PaperEstimator, by_name
+
+
+class _Minimal(Estimator):
+    """The least an estimator has to implement."""
+
+    def __init__(self) -> None:
+        self._q = np.zeros(2)
+
+    @property
+    def estimate(self):
+        return self._q
+
+    def reset(self, initial_estimate):
+        self._q = np.array(initial_estimate, dtype=float)
+
+    def update(self, distance, previous_distance, displacement, steps):
+        self._q = self._q + displacement
+        return EstimatorUpdate(True)
+
+
+def test_defaults_of_the_interface():
+    est = _Minimal()
+    assert est.name == "estimator" and est.bias == 0.0 and est.options() == {}
+    assert EstimatorUpdate(True) == (True, 0.0, "")
+
+
+def test_paper_estimator_has_no_bias_and_no_options(fig2d):
+    est = PaperEstimator(fig2d.params)
+    assert est.bias == 0.0 and est.options() == {}
+
+
+def test_a_minimal_estimator_can_be_a_fallback(fig2d):
+    """The windowed estimator reads its fallback's bias and options through the interface."""
+    est = by_name("recommended", fig2d.params)
+    assert est.bias == est.fallback.bias
+    from rangedock.estimators import WindowedEstimator
+
+    w = WindowedEstimator(fig2d.params, fallback=_Minimal())
+    assert w.bias == 0.0 and w.options()["fallback"] == {"name": "estimator"}
