@@ -16,8 +16,9 @@ The vocabulary of every many-world API (docs/execution.md):
     spawned fresh (a forked copy of a process that has run the parallel kernels would abort).
 ``executor="local"``
     A ``dask.distributed.LocalCluster`` on 127.0.0.1: one worker process per core, one thread
-    each, its HTTP endpoint on a random loopback port, workers' environments set by :func:`worker_environment` before they are
-    spawned (numpy/BLAS/numba single-threaded, a sane ``MALLOC_TRIM_THRESHOLD_``).
+    each, its HTTP endpoint on a random loopback port, workers' environments set by
+    :func:`worker_environment` before they are spawned (numpy/BLAS/numba single-threaded, a
+    sane ``MALLOC_TRIM_THRESHOLD_``).
 ``executor="tcp://HOST:PORT"``
     An existing Dask scheduler. Its workers were started by someone else, so their environment
     is theirs: start them with ``--nthreads 1`` and the variables of :func:`worker_environment`
@@ -417,8 +418,8 @@ def local_cluster(n_workers: int | None = None, threads: int = 1) -> Iterator[An
     """A ``LocalCluster`` on 127.0.0.1 whose workers get :func:`worker_environment` at spawn.
 
     One process per core (``n_workers`` default), ``threads`` threads each (1 by default), the
-    scheduler's HTTP endpoint on a random loopback port. The variables go into ``distributed.nanny.pre-spawn-environ``, the only config
-    key that reaches a worker before its interpreter starts (``MALLOC_TRIM_THRESHOLD_`` is read
+    scheduler's HTTP endpoint on a random loopback port. The variables go into
+    ``distributed.nanny.pre-spawn-environ``, the only config key that reaches a worker before its interpreter starts (``MALLOC_TRIM_THRESHOLD_`` is read
     by glibc at process start, the thread counts when numpy / numba load; the plain
     ``distributed.nanny.environ`` is applied too late for both). Two details of how Dask reads
     that key are handled here: a variable already in this process's environment beats the
