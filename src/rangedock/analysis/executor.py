@@ -419,13 +419,14 @@ def local_cluster(n_workers: int | None = None, threads: int = 1) -> Iterator[An
 
     One process per core (``n_workers`` default), ``threads`` threads each (1 by default), the
     scheduler's HTTP endpoint on a random loopback port. The variables go into
-    ``distributed.nanny.pre-spawn-environ``, the only config key that reaches a worker before its interpreter starts (``MALLOC_TRIM_THRESHOLD_`` is read
-    by glibc at process start, the thread counts when numpy / numba load; the plain
-    ``distributed.nanny.environ`` is applied too late for both). Two details of how Dask reads
-    that key are handled here: a variable already in this process's environment beats the
-    config value, so ours are put in the environment while the workers spawn; and the nanny
-    copies the variables into this process's ``os.environ``, which is restored afterwards so the
-    caller's own numpy/numba are not throttled.
+    ``distributed.nanny.pre-spawn-environ``, the only config key that reaches a worker before
+    its interpreter starts (``MALLOC_TRIM_THRESHOLD_`` is read by glibc at process start, the
+    thread counts when numpy / numba load; the plain ``distributed.nanny.environ`` is applied
+    too late for both). Two details of how Dask reads that key are handled here: a variable
+    already in this process's environment beats the config value, so ours are put in the
+    environment while the workers spawn; and the nanny copies the variables into this process's
+    ``os.environ``, which is restored afterwards so the caller's own numpy/numba are not
+    throttled.
 
     Yields
     ------
