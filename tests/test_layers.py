@@ -98,7 +98,7 @@ GRAPH = {m: _imports(m, p) for m, p in MODULES.items() if not _is_alias(p)}
 
 
 def test_every_unit_has_a_layer() -> None:
-    units = {_unit(m) for m in MODULES} - {"scenarios"}  # the scenario TOML files' package
+    units = {_unit(m) for m in GRAPH} - {"scenarios"}  # the scenario TOML files' package
     assert units <= set(LAYERS), f"give these a layer in tests/test_layers.py: {sorted(units - set(LAYERS))}"
 
 

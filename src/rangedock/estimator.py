@@ -6,6 +6,8 @@ it warns at import. Import from ``rangedock.estimators`` (or ``rangedock``) inst
 
 from __future__ import annotations
 
+__deprecated_alias__ = "rangedock.estimators"
+
 import warnings
 
 from .estimators.base import Estimator, EstimatorUpdate

@@ -8,6 +8,8 @@ Kept for one release; it warns at import. Import ``fit_landmark`` and ``BatchFit
 
 from __future__ import annotations
 
+__deprecated_alias__ = "rangedock.estimators.lsq"
+
 import warnings
 
 from ..estimators.lsq import BatchFit, fit_landmark

@@ -235,12 +235,12 @@ def split_worlds(start: int, stop: int, chunk_size: int) -> list[tuple[int, int]
 def check_executor(executor: Any, workers: int | None = None) -> None:
     """Raise ParameterError for an executor or a ``workers`` count that cannot run (before any work)."""
     if workers is not None:
-        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-            raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
         if executor is None:
             raise ParameterError(
                 "workers applies to executor='processes' or 'local'; in-process runs use every core"
             )
+        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+            raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
     if executor is None or executor in ("processes", "local"):
         return
     if isinstance(executor, str):

@@ -716,11 +716,11 @@ def monte_carlo(
     MonteCarloResult
     """
     if jobs is not None:
+        jobs = check.count(jobs, "jobs")
         warnings.warn(
             "monte_carlo(jobs=N) is now executor='processes', workers=N; jobs goes in the next release",
             DeprecationWarning, stacklevel=2,
         )
-        jobs = check.count(jobs, "jobs")
         if jobs > 1 and executor is None:
             executor, workers = "processes", jobs
     runs = check.count(runs, "runs")

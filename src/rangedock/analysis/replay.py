@@ -5,6 +5,8 @@ Kept for one release; it warns at import. Import from ``rangedock.replay`` inste
 
 from __future__ import annotations
 
+__deprecated_alias__ = "rangedock.replay"
+
 import warnings
 
 from ..replay import (
