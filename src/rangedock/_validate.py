@@ -14,15 +14,25 @@ from numpy.typing import NDArray
 
 from .errors import ParameterError
 
-__all__ = ["real", "seed", "flag", "count", "vector"]
+__all__ = ["real", "seed", "flag", "count", "vector", "real_array", "MAX_LENGTH"]
+
+#: Largest position, estimate or offset accepted anywhere [m]: 1000 km. Farther than this is a
+#: typo or a unit error, and squares of it stay far from overflow.
+MAX_LENGTH = 1e6
 
 _Err = type[ValueError]
 
 
 def real(
-    value: Any, name: str, *, minimum: float | None = None, strict: bool = False, error: _Err = ParameterError
+    value: Any,
+    name: str,
+    *,
+    minimum: float | None = None,
+    strict: bool = False,
+    maximum: float | None = None,
+    error: _Err = ParameterError,
 ) -> float:
-    """A finite real number; with ``minimum``, >= it (> it when ``strict``)."""
+    """A finite real number; with ``minimum``, >= it (> it when ``strict``); with ``maximum``, <= it."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise error(f"{name} must be a real number, got {value!r}")
     v = float(value)
@@ -30,6 +40,8 @@ def real(
         raise error(f"{name} must be finite, got {v}")
     if minimum is not None and (v <= minimum if strict else v < minimum):
         raise error(f"{name} must be {'>' if strict else '>='} {minimum:g}, got {v}")
+    if maximum is not None and v > maximum:
+        raise error(f"{name} must be <= {maximum:g}, got {v:.6g}")
     return v
 
 
@@ -54,13 +66,56 @@ def count(value: Any, name: str, *, minimum: int = 1, error: _Err = ParameterErr
     return int(value)
 
 
-def vector(value: Any, size: int, name: str, *, error: _Err = ParameterError, hint: str = "") -> NDArray[np.float64]:
-    """A finite float vector of ``size`` numbers (read-only copy)."""
+def real_array(value: Any, name: str, *, error: _Err = ParameterError) -> NDArray[np.float64] | None:
+    """``value`` as a float array if it holds real numbers only (ints or floats), else None.
+
+    Booleans, complex numbers, strings and ragged nestings are not real numbers: numpy would
+    turn True into 1, drop an imaginary part or parse "1.5", so they are refused here.
+    """
     try:
-        v = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else None
+        arr = np.asarray(value)
     except (TypeError, ValueError):
-        v = None
+        return None
+    if arr.dtype.kind not in "iuf":
+        return None
+    with np.errstate(over="ignore"):
+        return arr.astype(float)
+
+
+def vector(
+    value: Any,
+    size: int,
+    name: str,
+    *,
+    error: _Err = ParameterError,
+    hint: str = "",
+    max_norm: float | None = None,
+) -> NDArray[np.float64]:
+    """A finite float vector of ``size`` real numbers (read-only copy); with ``max_norm``, no
+    component larger than it in magnitude [m]."""
+    v = real_array(value, name, error=error) if _ndim_ok(value) and np.ndim(value) else None
+    if v is not None:
+        v = v.reshape(-1).copy()
     if v is None or v.shape != (size,) or not np.all(np.isfinite(v)):
-        raise error(f"{name} must be {size} finite numbers{hint}, got {value!r}")
+        raise error(f"{name} must be {size} finite numbers{hint}, got {_short(value)}")
+    if max_norm is not None and float(np.max(np.abs(v))) > max_norm:
+        raise error(f"{name} must lie within {max_norm:g} m of the origin on every axis, got {_short(v)}")
     v.setflags(write=False)
     return v
+
+
+def _ndim_ok(value: Any) -> bool:
+    try:
+        np.ndim(value)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def _short(value: Any) -> str:
+    """repr for messages, numbers to 6 digits, cut to 120 characters."""
+    if isinstance(value, np.ndarray) and value.dtype.kind == "f":
+        text = np.array2string(value, precision=6, separator=", ", threshold=10)
+    else:
+        text = repr(value)
+    return text if len(text) <= 120 else text[:117] + "..."

@@ -9,12 +9,13 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _validate as check
 from .controller import control, saturate
 from .errors import MeasurementError, ParameterError
 from .estimator import Estimator, PaperEstimator
 from .params import DockingParams
 
-__all__ = ["DockingNavigator", "NavigatorStatus", "StepRecord"]
+__all__ = ["DockingNavigator", "NavigatorStatus", "StepRecord", "RejectedRange"]
 
 #: Consecutive rejected readings after which the navigator enters FAULT (default).
 DEFAULT_MAX_REJECTIONS = 50
@@ -23,6 +24,10 @@ DEFAULT_MAX_DISTANCE = 10_000.0
 #: One step's displacement above this many times T U is impossible for a vehicle that flies
 #: the commands (default); it is rejected like a non-finite one.
 DEFAULT_MAX_STEP_FACTOR = 100.0
+#: Seconds without an accepted range after which a RUNNING navigator enters FAULT (default).
+#: 50 periods at the paper's T = 0.1 s, the same span as DEFAULT_MAX_REJECTIONS: see
+#: :class:`DockingNavigator` for why.
+DEFAULT_RANGE_TIMEOUT = 5.0
 
 
 class NavigatorStatus(enum.Enum):
@@ -31,7 +36,10 @@ class NavigatorStatus(enum.Enum):
     WAITING = "Waiting: no valid range received yet; commanding zero velocity"
     RUNNING = "Running: localizing and approaching the landmark"
     DOCKED = "Docked: distance below the terminal distance; hovering (zero command)"
-    FAULT = "Fault: too many consecutive rejected readings; commanding zero velocity"
+    FAULT = (
+        "Fault: too many consecutive rejected readings, or no accepted range within the range "
+        "timeout (see fault_reason); commanding zero velocity"
+    )
 
 
 class StepRecord(NamedTuple):
@@ -43,6 +51,17 @@ class StepRecord(NamedTuple):
 
 
 _NO_RANGE = StepRecord(True, "no new range", math.nan)
+
+
+class RejectedRange(NamedTuple):
+    """Pass as the distance when your own pre-processing found the reading invalid.
+
+    The navigator treats it as a rejected distance (counted in ``rejections`` and towards
+    ``max_rejections``, its displacement kept) and records ``reason`` in ``last.reason``.
+    :class:`~rangedock.onboard.PlanarDockingLoop` uses it for a range shorter than the height.
+    """
+
+    reason: str
 
 
 def _finite(x: NDArray[np.float64]) -> bool:
@@ -64,11 +83,30 @@ class DockingNavigator:
     params : DockingParams
     initial_estimate : array_like, shape (m,), optional
         q_hat_0 [m]; zero by default (as in the paper's simulations).
-    estimator : Estimator, optional
-        Defaults to :class:`~rangedock.estimator.PaperEstimator`, the faithful (6).
+    estimator : Estimator or str, optional
+        An :class:`~rangedock.estimator.Estimator`, or a name for
+        ``rangedock.estimators.by_name(name, params)`` ("paper", "recommended", "rls", ...; see
+        ``rangedock.estimators.available()``). Defaults to
+        :class:`~rangedock.estimator.PaperEstimator`, the faithful (6).
     max_rejections : int
         Consecutive rejected readings after which the status becomes FAULT (latched until
         :meth:`recover`, or until ``recover_after`` good readings). Default 50 (5 s at T = 0.1 s).
+    range_timeout : float
+        Seconds without an accepted range after which a RUNNING navigator enters FAULT and
+        commands zero (latched like ``max_rejections``; :attr:`fault_reason` says
+        "range timeout: no accepted range for X s"). Counted in control periods,
+        ceil(range_timeout / T), over every period since the last accepted range: periods with
+        no reading (``distance=None``) and periods with a rejected one alike. Default 5 s.
+        ``math.inf`` turns it off. Not counted while WAITING (no range yet: already commanding
+        zero) or DOCKED (hovering). Why 5 s: a UWB range normally arrives every period
+        (T = 0.1 s), and dead-reckoning on odometry for a second or two is harmless, but the
+        shipped ``fig2d_realistic`` sensor has 2 s dropout bursts (real RCV recordings have gaps
+        of 2 s and more at 0.007 bursts/s) and a slow sensor (``RangeRate``, about 6 Hz on RCV)
+        leaves several empty periods between readings; 5 s clears those with a margin, matches
+        ``max_rejections`` (50 periods at T = 0.1 s, so a sensor that answers garbage and one
+        that stops answering fault after the same time), and at U = 0.75 m/s bounds the
+        dead-reckoned flight to 3.75 m, over which the odometry errors of docs/sensors.md
+        (2 % scale, a few cm/s of drift) stay at decimetres.
     recover_after : int or None
         Accepted readings in a row after which FAULT clears by itself (hysteresis: a single good
         reading between bad ones never clears it). None (default): FAULT stays until
@@ -82,8 +120,9 @@ class DockingNavigator:
 
     Notes
     -----
-    *Bad readings.* A distance that is NaN, infinite, negative or above ``max_distance``, or a
-    displacement that is not finite, is rejected and counted in :attr:`rejections`; the command stays finite and within
+    *Bad readings.* A distance that is NaN, infinite, negative or above ``max_distance`` (or a
+    :class:`RejectedRange`), or a displacement that is not finite (whatever
+    ``max_displacement``) or longer than ``max_displacement``, is rejected and counted in :attr:`rejections`; the command stays finite and within
     U. The UAV moved all the same, so a rejected distance keeps its displacement: the estimate
     is propagated by it, and the next accepted distance is paired with the displacement
     accumulated since the last accepted one (zeta = Phi' q_j holds for any such pair). A
@@ -93,7 +132,14 @@ class DockingNavigator:
 
     *No new range.* ``distance=None`` means the range sensor has not produced a reading this
     period (it is slower than the control loop): the displacement is accumulated as for a
-    rejected distance, but nothing is counted as a rejection and the FAULT counter is left alone.
+    rejected distance, but nothing is counted as a rejection and the ``max_rejections`` counter
+    is left alone; the period does count towards ``range_timeout``.
+
+    *Stopping.* FAULT (after ``max_rejections`` rejections in a row, or ``range_timeout``
+    without an accepted range) commands zero velocity; readings are still processed, so the
+    estimate stays current. It clears with :meth:`recover`, with ``recover_after`` accepted
+    readings in a row, or with :meth:`reset` (back to the start). DOCKED hovers (zero command)
+    until :meth:`reset`.
 
     *Wrong shapes and types* are programming errors and raise :class:`MeasurementError`.
     """
@@ -103,31 +149,25 @@ class DockingNavigator:
         params: DockingParams,
         initial_estimate: ArrayLike | None = None,
         *,
-        estimator: Estimator | None = None,
+        estimator: Estimator | str | None = None,
         max_rejections: int = DEFAULT_MAX_REJECTIONS,
         max_distance: float = DEFAULT_MAX_DISTANCE,
         recover_after: int | None = None,
         max_displacement: float | None = None,
+        range_timeout: float = DEFAULT_RANGE_TIMEOUT,
     ) -> None:
         if not isinstance(params, DockingParams):
             raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
-        if isinstance(max_rejections, bool) or not isinstance(max_rejections, (int, np.integer)) or max_rejections < 1:
-            raise ParameterError(f"max_rejections must be an integer >= 1, got {max_rejections!r}")
         self.params = params
-        self.max_rejections = int(max_rejections)
-        if recover_after is not None and (
-            isinstance(recover_after, bool) or not isinstance(recover_after, (int, np.integer)) or recover_after < 1
-        ):
-            raise ParameterError(f"recover_after must be an integer >= 1 or None, got {recover_after!r}")
-        self.recover_after = None if recover_after is None else int(recover_after)
-        if not (isinstance(max_distance, (int, float, np.integer, np.floating)) and max_distance > 0):
-            raise ParameterError(f"max_distance must be a number > 0 [m], got {max_distance!r}")
-        self.max_distance = float(max_distance)
+        self.max_rejections = check.count(max_rejections, "max_rejections")
+        if recover_after is not None:
+            recover_after = check.count(recover_after, "recover_after (or None)")
+        self.recover_after = recover_after
+        self.max_distance = _limit(max_distance, "max_distance", "[m]")
         if max_displacement is None:
             max_displacement = DEFAULT_MAX_STEP_FACTOR * params.step_length
-        if not (isinstance(max_displacement, (int, float, np.integer, np.floating)) and max_displacement > 0):
-            raise ParameterError(f"max_displacement must be a number > 0 [m], got {max_displacement!r}")
-        self._max_step2 = float(max_displacement) ** 2
+        self._max_step2 = _limit(max_displacement, "max_displacement", "[m]") ** 2
+        self.range_timeout = range_timeout  # type: ignore[assignment]
         self._shape = (params.dimension,)
         self._zeros = np.zeros(params.dimension)
         self._zeros.setflags(write=False)
@@ -139,10 +179,9 @@ class DockingNavigator:
             q0 = np.zeros(m)
         else:
             q0 = self._vector(initial_estimate, "initial_estimate")
-            if not np.all(np.isfinite(q0)):
-                raise ParameterError(f"initial_estimate must be finite, got {q0}")
+            q0 = check.vector(q0, m, "initial_estimate [m]", max_norm=check.MAX_LENGTH).copy()
         self._initial_estimate = q0
-        self.estimator: Estimator = estimator if estimator is not None else PaperEstimator(params)
+        self.estimator: Estimator = _make_estimator(estimator, params)
         self.reset()
 
     # -- state ----------------------------------------------------------------------------
@@ -158,6 +197,8 @@ class DockingNavigator:
         self._status = NavigatorStatus.WAITING
         self._consecutive = 0
         self._good_in_fault = 0
+        self._without_range = 0  # periods since the last accepted range (for range_timeout)
+        self._fault_reason = ""
         self.rejections = 0
         self.last = StepRecord(True, "", 0.0)
         self._started = False
@@ -190,11 +231,38 @@ class DockingNavigator:
     def consecutive_rejections(self) -> int:
         return self._consecutive
 
+    @property
+    def range_timeout(self) -> float:
+        """Seconds without an accepted range before FAULT (``math.inf``: never); settable."""
+        return self._range_timeout
+
+    @range_timeout.setter
+    def range_timeout(self, seconds: float) -> None:
+        self._range_timeout = _limit(seconds, "range_timeout", "[s]")
+        # periods without an accepted range that trip the timeout (a hair under a whole number
+        # of periods counts as that number: 5 s / 0.1 s is 50, not 51)
+        self._timeout_periods = (
+            math.inf
+            if math.isinf(self._range_timeout)
+            else max(1, math.ceil(self._range_timeout / self.params.period - 1e-9))
+        )
+
+    @property
+    def fault_reason(self) -> str:
+        """Why the navigator is in FAULT ("" when it is not): "N consecutive rejected readings
+        (last: ...)" or "range timeout: no accepted range for X s"."""
+        return self._fault_reason if self._status is NavigatorStatus.FAULT else ""
+
     def recover(self) -> None:
-        """Leave FAULT and resume navigating with the current estimate (an operator's decision)."""
+        """Leave FAULT and resume navigating with the current estimate (an operator's decision).
+
+        The rejection counter and the range-timeout clock start again from zero.
+        """
         if self._status is NavigatorStatus.FAULT:
             self._consecutive = 0
             self._good_in_fault = 0
+            self._without_range = 0
+            self._fault_reason = ""
             self._status = NavigatorStatus.RUNNING if self._last_distance is not None else NavigatorStatus.WAITING
 
     # -- the loop of Algorithm 1 ------------------------------------------------------------
@@ -209,6 +277,9 @@ class DockingNavigator:
         if distance is None:
             self.last = StepRecord(True, "no new range", math.nan)
             return self._next_command()
+        if isinstance(distance, RejectedRange):
+            self._reject(str(distance.reason))
+            return self._next_command()
         d = self._scalar(distance)
         if 0.0 <= d <= self.max_distance:
             self._accept_first(d)
@@ -216,13 +287,14 @@ class DockingNavigator:
             self._reject(f"invalid distance {d!r}")
         return self._next_command()
 
-    def step(self, distance: float | None, displacement: ArrayLike) -> NDArray[np.float64]:
+    def step(self, distance: float | RejectedRange | None, displacement: ArrayLike) -> NDArray[np.float64]:
         """One pass of the while-loop of Algorithm 1.
 
         Parameters
         ----------
-        distance : float or None
-            d_k, measured after the move [m]; None when no new range arrived this period.
+        distance : float, RejectedRange or None
+            d_k, measured after the move [m]; None when no new range arrived this period;
+            a :class:`RejectedRange` when the caller already found the reading invalid.
         displacement : array_like, shape (m,)
             phi_{k-1}, the odometry of the move just made [m].
 
@@ -237,17 +309,22 @@ class DockingNavigator:
         with np.errstate(over="ignore", invalid="ignore"):
             return self._step(distance, displacement)
 
-    def _step(self, distance: float | None, displacement: ArrayLike) -> NDArray[np.float64]:
+    def _step(self, distance: float | RejectedRange | None, displacement: ArrayLike) -> NDArray[np.float64]:
         if not self._started:
             raise MeasurementError("call start(distance) before step()")
-        d = None if distance is None else self._scalar(distance)
+        invalid = distance if isinstance(distance, RejectedRange) else None
+        d = None if distance is None or invalid is not None else self._scalar(distance)
         phi = self._vector(displacement, "displacement")
         self._k += 1
         if self._status is NavigatorStatus.DOCKED:
             # Algorithm 1 has left its loop: hover, whatever arrives.
             return self._next_command()
+        if self._last_distance is not None:
+            self._without_range += 1  # reset by the next accepted range
         phi2 = float(phi @ phi)
-        if not phi2 <= self._max_step2:  # also catches nan and inf
+        # phi2 is nan or inf for a non-finite displacement (and for one whose square overflows,
+        # over 1e154 m): never a length, whatever max_displacement (inf for log replay) says.
+        if not phi2 <= self._max_step2 or phi2 == math.inf:
             # The move is unknown: dead-reckon with what was commanded and break the pair.
             self._accumulated = self._accumulated + self.params.period * self._command
             self._paired = False
@@ -255,8 +332,12 @@ class DockingNavigator:
             return self._next_command()
         self._accumulated = self._accumulated + phi
         self._steps_since += 1
+        if invalid is not None:
+            self._reject(str(invalid.reason))
+            return self._next_command()
         if d is None:
             self.last = _NO_RANGE
+            self._check_timeout()
             return self._next_command()
         if not 0.0 <= d <= self.max_distance:  # False for nan and inf too
             self._reject(f"invalid distance {d!r}")
@@ -291,6 +372,7 @@ class DockingNavigator:
         self._accumulated = self._zeros
         self._steps_since = 0
         self._consecutive = 0
+        self._without_range = 0
         self.last = StepRecord(True, "", innovation)
         if self._status is NavigatorStatus.FAULT and self.recover_after is not None:
             # Hysteresis: FAULT is entered after max_rejections bad readings in a row and left
@@ -301,6 +383,8 @@ class DockingNavigator:
                 self._status = NavigatorStatus.RUNNING
         if self._status is NavigatorStatus.WAITING:
             self._status = NavigatorStatus.RUNNING
+        if self._status is not NavigatorStatus.FAULT:
+            self._fault_reason = ""
         if self._status is NavigatorStatus.RUNNING and d < self._terminal_distance:
             self._status = NavigatorStatus.DOCKED
 
@@ -309,8 +393,22 @@ class DockingNavigator:
         self._consecutive += 1
         self._good_in_fault = 0
         self.last = StepRecord(False, reason, math.nan)
-        if self._consecutive >= self.max_rejections and self._status is not NavigatorStatus.DOCKED:
+        if self._status is NavigatorStatus.DOCKED or self._status is NavigatorStatus.FAULT:
+            return
+        if self._consecutive >= self.max_rejections:
             self._status = NavigatorStatus.FAULT
+            self._fault_reason = f"{self._consecutive} consecutive rejected readings (last: {reason})"
+        else:
+            self._check_timeout()
+
+    def _check_timeout(self) -> None:
+        if self._without_range >= self._timeout_periods and self._status is NavigatorStatus.RUNNING:
+            self._status = NavigatorStatus.FAULT
+            self._good_in_fault = 0
+            self._fault_reason = (
+                f"range timeout: no accepted range for {self._without_range * self.params.period:g} s "
+                f"({self._without_range} periods; range_timeout = {self.range_timeout:g} s)"
+            )
 
     def _next_command(self) -> NDArray[np.float64]:
         p = self.params
@@ -333,6 +431,7 @@ class DockingNavigator:
         if not _finite(u_bar):
             # Cannot happen with finite state; kept as the last line of defence on a vehicle.
             self._status = NavigatorStatus.FAULT
+            self._fault_reason = "non-finite command"
             u_bar = self._zeros
         self._command = u_bar
         return u_bar.copy()
@@ -362,3 +461,29 @@ class DockingNavigator:
         if arr.shape != (m,):
             raise MeasurementError(f"{name} must have shape ({m},) [m], got shape {arr.shape}")
         return arr.astype(float)
+
+
+def _limit(value: object, name: str, unit: str) -> float:
+    """A limit: a real number > 0, or ``math.inf`` (no limit)."""
+    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_)):
+        if float(value) == math.inf:
+            return math.inf
+    try:
+        return check.real(value, f"{name} {unit}", minimum=0.0, strict=True)
+    except ParameterError as exc:
+        raise ParameterError(f"{name} must be a number > 0 {unit} (or math.inf for no limit): {exc}") from None
+
+
+def _make_estimator(estimator: object, params: DockingParams) -> Estimator:
+    if estimator is None:
+        return PaperEstimator(params)
+    if isinstance(estimator, Estimator):
+        return estimator
+    if isinstance(estimator, str):
+        from .estimators import by_name  # lazily: the estimators package is optional weight
+
+        return by_name(estimator, params)
+    raise ParameterError(
+        f"estimator must be an Estimator or a name for rangedock.estimators.by_name (such as 'paper'), "
+        f"got {type(estimator).__name__} {estimator!r}"
+    )

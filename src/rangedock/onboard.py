@@ -14,9 +14,10 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _validate as check
 from .errors import MeasurementError, ParameterError
-from .navigator import DockingNavigator
-from .planar import planar_distance
+from .navigator import DockingNavigator, RejectedRange
+from .planar import DEFAULT_HEIGHT_TOLERANCE, planar_distance
 
 __all__ = ["PlanarDockingLoop"]
 
@@ -28,6 +29,15 @@ class PlanarDockingLoop:
     ----------
     navigator : DockingNavigator
         A navigator whose params are planar (m = 2).
+    height_tolerance : float
+        How far a range may fall short of the relative height |q_z| and still count as noise
+        (planar distance 0) [m]. Default :data:`~rangedock.planar.DEFAULT_HEIGHT_TOLERANCE`,
+        0.3 m (3 sigma of the 0.1 m UWB noise). A range shorter by more is impossible geometry:
+        it is rejected (counted like any rejection, ``last.reason`` = "impossible geometry:
+        ..."), never read as docked.
+    range_timeout : float, optional
+        Sets the navigator's ``range_timeout`` [s] (see :class:`DockingNavigator`); None
+        (default) keeps the navigator's own.
 
     Examples
     --------
@@ -36,19 +46,31 @@ class PlanarDockingLoop:
     >>> v = loop.step(range_m, displacement_xyz_m, relative_height_m)  # doctest: +SKIP
     """
 
-    def __init__(self, navigator: DockingNavigator) -> None:
+    def __init__(
+        self,
+        navigator: DockingNavigator,
+        *,
+        height_tolerance: float = DEFAULT_HEIGHT_TOLERANCE,
+        range_timeout: float | None = None,
+    ) -> None:
+        if not isinstance(navigator, DockingNavigator):
+            raise ParameterError(f"navigator must be a DockingNavigator, got {type(navigator).__name__}")
         if navigator.params.dimension != 2:
             raise ParameterError(
                 f"the planar loop needs a 2D navigator (planar excitation), got m = {navigator.params.dimension}"
             )
         self.navigator = navigator
+        self.height_tolerance = check.real(height_tolerance, "height_tolerance [m]", minimum=0.0)
+        if range_timeout is not None:
+            navigator.range_timeout = range_timeout
 
-    def start(self, range_: float, relative_height: float) -> NDArray[np.float64]:
-        """First command, shape (3,) [m/s] (vertical component 0)."""
+    def start(self, range_: float | None, relative_height: float) -> NDArray[np.float64]:
+        """First command, shape (3,) [m/s] (vertical component 0). ``range_=None``: no reading yet."""
         return self._lift(self.navigator.start(self._planar(range_, relative_height)))
 
-    def step(self, range_: float, displacement: ArrayLike, relative_height: float) -> NDArray[np.float64]:
-        """One period: 3D range [m], displacement (x, y) or (x, y, z) [m], relative height [m].
+    def step(self, range_: float | None, displacement: ArrayLike, relative_height: float) -> NDArray[np.float64]:
+        """One period: 3D range [m] (None: no new range this period), displacement (x, y) or
+        (x, y, z) [m], relative height [m].
 
         Returns the next velocity command, shape (3,) [m/s], vertical component 0.
         """
@@ -57,18 +79,30 @@ class PlanarDockingLoop:
             raise MeasurementError(f"displacement must have shape (2,) or (3,) [m], got {phi.shape}")
         return self._lift(self.navigator.step(self._planar(range_, relative_height), phi[:2]))
 
-    @staticmethod
-    def _planar(range_: float, relative_height: float) -> float:
+    def _planar(self, range_: float | None, relative_height: float) -> float | RejectedRange | None:
+        if range_ is None:
+            return None
         try:
-            r, h = float(range_), float(relative_height)
+            r, h = _real(range_), _real(relative_height)
         except (TypeError, ValueError):
             raise MeasurementError(
                 f"range and relative height must be real numbers, got {range_!r}, {relative_height!r}"
             ) from None
         if not math.isfinite(h):
             return math.nan  # the height link dropped: the navigator rejects the reading
-        return planar_distance(r, h)
+        if math.isfinite(r) and abs(h) - r > self.height_tolerance:
+            return RejectedRange(
+                f"impossible geometry: range {r:.6g} m is shorter than the relative height "
+                f"|q_z| = {abs(h):.6g} m by more than height_tolerance = {self.height_tolerance:g} m"
+            )
+        return planar_distance(r, h, tolerance=self.height_tolerance)
 
     @staticmethod
     def _lift(u: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.array([u[0], u[1], 0.0])
+
+
+def _real(value: object) -> float:
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise TypeError(value)
+    return float(value)  # type: ignore[arg-type]

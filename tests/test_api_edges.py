@@ -1,0 +1,32 @@
+"""Issue 8: subpackages reachable from ``import rangedock`` without making the import heavy."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+import rangedock as rd
+
+
+@pytest.mark.parametrize("name", ["estimators", "analysis", "plotting", "io", "sim"])
+def test_subpackages_are_reachable_lazily(name):
+    mod = getattr(rd, name)
+    assert mod.__name__ == f"rangedock.{name}"
+    assert name in dir(rd)
+
+
+def test_unknown_attribute_is_still_an_attribute_error():
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        rd.nope  # noqa: B018
+
+
+def test_importing_rangedock_stays_light():
+    code = (
+        "import sys, rangedock; "
+        "print(sorted(m for m in ('matplotlib', 'numba', 'dask', 'pandas', 'rangedock.analysis', "
+        "'rangedock.plotting', 'rangedock.estimators') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
