@@ -11,7 +11,6 @@ import pytest
 import rangedock as rd
 from rangedock import DockingNavigator, NavigatorStatus, ParameterError
 
-
 FIG2D = rd.load_scenario("fig2d").params
 
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import rangedock as rd
+import rangedock.planar as planar_mod
 from rangedock import DockingNavigator, MeasurementError, NavigatorStatus
 from rangedock.onboard import PlanarDockingLoop
-import rangedock.planar as planar_mod
 from rangedock.planar import planar_displacement, planar_distance
 
 FIG2D = rd.load_scenario("fig2d").params

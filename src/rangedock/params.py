@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -10,10 +9,26 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _validate as check
 from . import excitation as _excitation
 from .errors import ParameterError, ParameterWarning
 
-__all__ = ["DockingParams", "ConditionReport", "check_conditions", "suggest_gains"]
+__all__ = ["DockingParams", "ConditionReport", "check_conditions", "suggest_gains", "LIMITS"]
+
+#: Physically meaningful ranges of the scalar parameters (inclusive), [unit]. Beyond them a value
+#: is a typo or a unit error, and the products the conditions form ((T U)^2, lambda (T U)^2,
+#: 2 / (T U)^2) would overflow or divide by zero: 1 us to ~3 h for T, 1 um/s to 10 km/s for U,
+#: gains up to 1e9 1/s (beta < 1/T <= 1e6 in the proven region) and 1e12 1/m^2 for Gamma, lengths
+#: up to 1000 km.
+LIMITS: dict[str, tuple[float, float]] = {
+    "period": (1e-6, 1e4),
+    "max_speed": (1e-6, 1e4),
+    "estimator_gain": (0.0, 1e12),
+    "control_gain": (0.0, 1e9),
+    "excitation_gain": (0.0, 1e9),
+    "terminal_distance": (0.0, check.MAX_LENGTH),
+    "excitation_limit": (0.0, check.MAX_LENGTH),
+}
 
 
 @dataclass(frozen=True)
@@ -70,9 +85,21 @@ def check_conditions(
         beta [1/s].
     excitation_gain : float
         C [1/s].
+
+    Raises
+    ------
+    ParameterError
+        If a value is not a finite real number within :data:`LIMITS` (T, U, Gamma > 0;
+        beta and C may be negative or zero, which the report shows as breaking (10)), or Gamma
+        is not a symmetric positive definite matrix.
     """
-    T, U, beta, C = float(period), float(max_speed), float(control_gain), float(excitation_gain)
-    lam = _lambda_max(estimator_gain)
+    T = _bounded(period, "period")
+    U = _bounded(max_speed, "max_speed")
+    hi = LIMITS["control_gain"][1]
+    beta = check.real(control_gain, "control_gain", minimum=-hi, maximum=hi)
+    C = check.real(excitation_gain, "excitation_gain", minimum=-hi, maximum=hi)
+    shape = np.shape(check.real_array(estimator_gain, "estimator_gain"))  # () for a scalar or a bad value
+    lam = _lambda_max(_gain(estimator_gain, shape[0] if shape else 0))
     tu2 = (T * U) ** 2
     c9 = lam * tu2
     gain_limit = 2.0 / tu2
@@ -218,9 +245,9 @@ class DockingParams:
 
     def __post_init__(self) -> None:
         for name in ("period", "max_speed", "control_gain"):
-            _set(self, name, _positive(getattr(self, name), name))
-        _set(self, "excitation_gain", _nonnegative(self.excitation_gain, "excitation_gain"))
-        _set(self, "terminal_distance", _nonnegative(self.terminal_distance, "terminal_distance"))
+            _set(self, name, _bounded(getattr(self, name), name))
+        _set(self, "excitation_gain", _bounded(self.excitation_gain, "excitation_gain", strict=False))
+        _set(self, "terminal_distance", _bounded(self.terminal_distance, "terminal_distance", strict=False))
         if not isinstance(self.excitation, _excitation.Excitation):
             raise ParameterError(
                 f"excitation must be an Excitation (rangedock.excitation.planar(), spatial() or "
@@ -233,7 +260,7 @@ class DockingParams:
                 raise ParameterError(f"{name} must be True or False, got {getattr(self, name)!r}")
             _set(self, name, bool(getattr(self, name)))
         if self.excitation_limit is not None:
-            _set(self, "excitation_limit", _positive(self.excitation_limit, "excitation_limit"))
+            _set(self, "excitation_limit", _bounded(self.excitation_limit, "excitation_limit"))
         if self.docking_offset is not None:
             off = _vector(self.docking_offset, m, "docking_offset")
             _set(self, "docking_offset", off)
@@ -321,55 +348,56 @@ def _set(obj: object, name: str, value: Any) -> None:
     object.__setattr__(obj, name, value)
 
 
-def _number(value: Any, name: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ParameterError(f"{name} must be a real number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ParameterError(f"{name} must be finite, got {v}")
-    return v
+def _bounded(value: Any, name: str, *, strict: bool = True) -> float:
+    """A finite real number in LIMITS[name]: > (>= unless ``strict``) the lower end, <= the upper.
 
-
-def _positive(value: Any, name: str) -> float:
-    v = _number(value, name)
-    if v <= 0.0:
-        raise ParameterError(f"{name} must be > 0, got {v}")
-    return v
-
-
-def _nonnegative(value: Any, name: str) -> float:
-    v = _number(value, name)
-    if v < 0.0:
-        raise ParameterError(f"{name} must be >= 0, got {v}")
-    return v
+    A lower end of 0 keeps the messages "must be > 0" / "must be >= 0"; a positive one is
+    inclusive ("must be >= 1e-06").
+    """
+    lo, hi = LIMITS[name]
+    if lo > 0.0:
+        check.real(value, name, minimum=0.0, strict=True)
+        return check.real(value, name, minimum=lo, maximum=hi)
+    return check.real(value, name, minimum=lo, strict=strict, maximum=hi)
 
 
 def _vector(value: Any, m: int, name: str) -> NDArray[np.float64]:
-    try:
-        v = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a vector of {m} numbers, got {value!r}") from None
+    v = check.real_array(value, name)
+    if v is None:
+        raise ParameterError(f"{name} must be a vector of {m} real numbers, got {value!r}")
     if v.shape != (m,):
         raise ParameterError(f"{name} must have shape ({m},) to match the excitation, got {v.shape}")
     if not np.all(np.isfinite(v)):
         raise ParameterError(f"{name} must be finite, got {v}")
+    if float(np.max(np.abs(v))) > check.MAX_LENGTH:
+        raise ParameterError(f"{name} must lie within {check.MAX_LENGTH:g} m on every axis, got {v}")
     v.setflags(write=False)
     return v
 
 
 def _gain(value: Any, m: int) -> float | NDArray[np.float64]:
-    if np.ndim(value) == 0:
-        return _positive(value, "estimator_gain")
     try:
-        g = np.array(value, dtype=float)
+        ndim = np.ndim(value)
     except (TypeError, ValueError):
-        raise ParameterError(f"estimator_gain must be a number or an (m, m) matrix, got {value!r}") from None
+        ndim = -1
+    if ndim == 0 and not isinstance(value, np.ndarray):
+        return _bounded(value, "estimator_gain")
+    g = check.real_array(value, "estimator_gain") if ndim >= 0 else None
+    if g is None:
+        raise ParameterError(
+            f"estimator_gain must be a real number or an (m, m) matrix of real numbers (not bool, complex or "
+            f"text), got {value!r}"
+        )
+    if g.ndim == 0:
+        return _bounded(float(g), "estimator_gain")
     if g.shape != (m, m):
         raise ParameterError(f"estimator_gain matrix must have shape ({m}, {m}) to match the excitation, got {g.shape}")
     if not np.all(np.isfinite(g)):
         raise ParameterError("estimator_gain must be finite")
     if not np.allclose(g, g.T, rtol=1e-12, atol=1e-12):
         raise ParameterError("estimator_gain matrix Gamma must be symmetric (Gamma = Gamma' > 0 in (6))")
+    if float(np.max(np.abs(g))) > LIMITS["estimator_gain"][1]:
+        raise ParameterError(f"estimator_gain matrix entries must be <= {LIMITS['estimator_gain'][1]:g} in magnitude")
     lam_min = float(np.min(np.linalg.eigvalsh(g)))
     if lam_min <= 0.0:
         raise ParameterError(
