@@ -89,13 +89,16 @@ def _csv_texts(draw: st.DrawFn) -> str:
     return prefix + "\n".join([",".join(header), *rows]) + draw(st.sampled_from(["", "\n", "\r\n"]))
 
 
-@settings(deadline=1000, max_examples=200, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+_QUIET = [HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+
+
+@settings(deadline=1000, max_examples=200, suppress_health_check=_QUIET)
 @given(data=st.binary(max_size=400))
 def test_fuzz_read_log_on_random_bytes_raises_only_log_error(tmp_path: Path, data: bytes) -> None:
     _read_quietly(_write(tmp_path, data))
 
 
-@settings(deadline=1000, max_examples=300, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(deadline=1000, max_examples=300, suppress_health_check=_QUIET)
 @given(text=_csv_texts())
 def test_fuzz_read_log_on_csv_like_text_raises_only_log_error(tmp_path: Path, text: str) -> None:
     _read_quietly(_write(tmp_path, text.encode("utf-8", "surrogatepass")))
