@@ -125,8 +125,8 @@ class DockingNavigator:
     ``max_displacement``) or longer than ``max_displacement``, is rejected and counted in
     :attr:`rejections`; the command stays finite and within U. The UAV moved all the same, so a
     rejected distance keeps its displacement: the estimate is propagated by it, and the next
-    accepted distance is paired with the displacement accumulated since the last accepted one (zeta = Phi' q_j holds for any such pair). A
-    non-finite displacement cannot be accumulated: the estimate is then propagated by the
+    accepted distance is paired with the displacement accumulated since the last accepted one
+    (zeta = Phi' q_j holds for any such pair). A non-finite displacement cannot be accumulated: the estimate is then propagated by the
     commanded displacement T u_bar instead and the next accepted distance starts a new pair
     (no update with an unknown regressor).
 
