@@ -126,9 +126,9 @@ class DockingNavigator:
     :attr:`rejections`; the command stays finite and within U. The UAV moved all the same, so a
     rejected distance keeps its displacement: the estimate is propagated by it, and the next
     accepted distance is paired with the displacement accumulated since the last accepted one
-    (zeta = Phi' q_j holds for any such pair). A non-finite displacement cannot be accumulated: the estimate is then propagated by the
-    commanded displacement T u_bar instead and the next accepted distance starts a new pair
-    (no update with an unknown regressor).
+    (zeta = Phi' q_j holds for any such pair). A non-finite displacement cannot be accumulated:
+    the estimate is then propagated by the commanded displacement T u_bar instead and the next
+    accepted distance starts a new pair (no update with an unknown regressor).
 
     *No new range.* ``distance=None`` means the range sensor has not produced a reading this
     period (it is slower than the control loop): the displacement is accumulated as for a
