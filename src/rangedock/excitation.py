@@ -33,12 +33,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import _validate as check
 from .errors import ParameterError
 
 __all__ = ["Excitation", "planar", "spatial", "general", "check_assumption"]
 
 #: Tolerance used when checking sigma_{k+K} = -sigma_k and the norm bound.
 _TOL = 1e-9
+#: Largest table an excitation may hold, in samples per period (n_steps, 2K): at T = 0.1 s one
+#: revolution every 10^4 s, far slower than any docking, and a table of a few MB. A scenario
+#: asking for 10^9 would otherwise be killed for memory.
+MAX_STEPS = 100_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -176,9 +181,10 @@ def planar(n_steps: int = 36, phase: float = 0.0) -> Excitation:
         sigma_0 ... sigma_{K-1} do not span R^2).
     """
     n = _check_steps(n_steps, minimum=4)
-    theta = float(phase) + 2.0 * np.pi * np.arange(n) / n
+    phase = _angle(phase)
+    theta = phase + 2.0 * np.pi * np.arange(n) / n
     samples = np.column_stack([np.cos(theta), np.sin(theta)])
-    return Excitation(samples, n // 2, "planar", {"n_steps": n, "phase": float(phase)})
+    return Excitation(samples, n // 2, "planar", {"n_steps": n, "phase": phase})
 
 
 def spatial(
@@ -207,13 +213,12 @@ def spatial(
         span R^3 (N = 6 puts every sin 3t at 0, for example).
     """
     n = _check_steps(n_steps, minimum=4)
-    theta = float(phase) + 2.0 * np.pi * np.arange(n) / n
-    samples = np.column_stack(
-        [float(r1) * np.cos(3.0 * theta), float(r1) * np.sin(3.0 * theta), float(r2) * np.cos(theta)]
-    )
-    return Excitation(
-        samples, n // 2, "spatial", {"n_steps": n, "r1": float(r1), "r2": float(r2), "phase": float(phase)}
-    )
+    phase = _angle(phase)
+    r1 = check.real(r1, "r1", minimum=-1e6, maximum=1e6)
+    r2 = check.real(r2, "r2", minimum=-1e6, maximum=1e6)
+    theta = phase + 2.0 * np.pi * np.arange(n) / n
+    samples = np.column_stack([r1 * np.cos(3.0 * theta), r1 * np.sin(3.0 * theta), r2 * np.cos(theta)])
+    return Excitation(samples, n // 2, "spatial", {"n_steps": n, "r1": r1, "r2": r2, "phase": phase})
 
 
 def general(
@@ -244,6 +249,12 @@ def general(
         (part 1), no K up to ``max_half_period`` with sigma_{k+K} = -sigma_k, or samples that
         do not span R^m (part 2).
     """
+    max_half_period = check.count(max_half_period, "max_half_period")
+    if 2 * max_half_period > MAX_STEPS:
+        raise ParameterError(
+            f"max_half_period must be an integer <= {MAX_STEPS // 2} (a table of at most {MAX_STEPS} samples), "
+            f"got {max_half_period}"
+        )
     pi = _as_map(transition, "transition (Pi)")
     sig = _as_map(output, "output (Sigma)") if output is not None else (lambda r: r)
     rho = np.array(initial_state, dtype=float).reshape(-1)
@@ -279,6 +290,8 @@ def from_dict(table: dict[str, Any]) -> Excitation:
     table = dict(table)
     kind = table.pop("kind", None)
     makers: dict[str, Callable[..., Excitation]] = {"planar": planar, "spatial": spatial}
+    if not isinstance(kind, str):
+        kind = repr(kind)
     if kind in makers:
         try:
             return makers[kind](**table)
@@ -288,10 +301,11 @@ def from_dict(table: dict[str, Any]) -> Excitation:
         missing = sorted({"samples", "half_period"} - set(table))
         if missing:
             raise ParameterError(f"excitation kind 'samples' needs the key(s) {missing}")
-        try:
-            samples = np.asarray(table["samples"], dtype=float)
-        except (TypeError, ValueError):
-            raise ParameterError("excitation samples must be a list of rows of numbers") from None
+        samples = check.real_array(table["samples"], "excitation samples")
+        if samples is None or samples.ndim != 2 or samples.size > MAX_STEPS * 3:
+            raise ParameterError(
+                f"excitation samples must be a list of at most {MAX_STEPS} rows of real numbers (m <= 3)"
+            )
         return Excitation(samples, _check_steps(table["half_period"], minimum=1, parity=False))
     raise ParameterError(
         f"unknown excitation kind {kind!r}; expected 'planar', 'spatial' or 'samples'"
@@ -302,6 +316,10 @@ def _check_steps(n_steps: int, minimum: int, parity: bool = True) -> int:
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)):
         raise ParameterError(f"n_steps must be an integer, got {n_steps!r}")
     n = int(n_steps)
+    if n > MAX_STEPS:
+        raise ParameterError(
+            f"n_steps must be <= {MAX_STEPS} (the samples of one period are tabled), got {n}"
+        )
     if not parity:
         if n < minimum:
             raise ParameterError(f"half_period must be an integer >= {minimum}, got {n}")
@@ -317,6 +335,10 @@ def _check_steps(n_steps: int, minimum: int, parity: bool = True) -> int:
             f"revolution no K gives sigma_(k+K) = -sigma_k; use an even n_steps such as {n + 1}"
         )
     return n
+
+
+def _angle(value: Any) -> float:
+    return check.real(value, "phase", minimum=-1e6, maximum=1e6)
 
 
 def _as_map(obj: Any, name: str) -> Callable[[NDArray[np.float64]], ArrayLike]:

@@ -68,7 +68,7 @@ def test_replace_with_an_unknown_field_is_a_scenario_error():
     sc = rd.load_scenario("fig2d")
     with pytest.raises(ScenarioError, match=r"unknown scenario field\(s\) \['foo'\].*max_rejections"):
         sc.replace(foo=1)
-    with pytest.raises(ScenarioError, match=r"unknown parameter\(s\) \['bar'\]"):
+    with pytest.raises(ParameterError, match=r"unknown parameter\(s\) \['bar'\]"):
         sc.replace(params={"bar": 1})
 
 
@@ -128,6 +128,7 @@ _excitation = st.fixed_dictionaries(
               "r1": _values, "r2": _values, "samples": _values, "half_period": _values},
 )
 _params = st.one_of(
+    st.just({k: v for k, v in FIG2D_PARAMS.items() if k != "excitation"}),
     _values,
     st.fixed_dictionaries({}, optional={k: st.one_of(_values, st.floats(-1e3, 1e3)) for k in _param_keys}),
     st.fixed_dictionaries({k: st.just(v) for k, v in FIG2D_PARAMS.items() if k not in ("excitation", "estimator_gain")},
@@ -151,7 +152,9 @@ _sensors = st.one_of(
                                                  "odometry": st.lists(_sensor, max_size=3) | _values}),
 )
 _tables = st.fixed_dictionaries(
-    {"params": _params, "uav_start": st.one_of(_values, st.lists(st.floats(), min_size=2, max_size=3))},
+    {"params": _params,
+     "uav_start": st.one_of(st.lists(st.floats(-100, 100), min_size=2, max_size=3), st.lists(st.floats(), max_size=3),
+                            _values)},
     optional={**{k: _values for k in _top_keys}, "landmark": _landmark, "sensors": _sensors},
 )
 

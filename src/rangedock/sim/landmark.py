@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import ast
 import math
+import operator
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -11,6 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .. import _validate as check
 from ..errors import ScenarioError
 
 __all__ = ["Landmark", "StaticLandmark", "OrbitingLandmark", "CallableLandmark", "landmark_from_dict"]
@@ -38,14 +41,19 @@ class Landmark(ABC):
         raise ScenarioError(f"a {type(self).__name__} cannot be written to a scenario file")
 
 
-def _vec(value: ArrayLike, name: str, dim: int | None = None) -> NDArray[np.float64]:
-    v = np.array(value, dtype=float).reshape(-1) if np.ndim(value) else np.array([float(value)])  # type: ignore[arg-type]
+def _vec(value: ArrayLike, name: str, dim: int | None = None, limit: float = check.MAX_LENGTH) -> NDArray[np.float64]:
+    arr = check.real_array(value, f"landmark {name}", error=ScenarioError)
+    if arr is None:
+        raise ScenarioError(f"landmark {name} must be a number or a list of real numbers, got {value!r}")
+    v = arr.reshape(-1).copy()
     if dim is not None and v.shape == (1,) and dim > 1:
         v = np.full(dim, v[0])
     if dim is not None and v.shape != (dim,):
         raise ScenarioError(f"landmark {name} must have {dim} components, got {v.shape[0]}")
-    if not np.all(np.isfinite(v)):
-        raise ScenarioError(f"landmark {name} must be finite, got {v}")
+    if v.shape[0] == 0 or not np.all(np.isfinite(v)):
+        raise ScenarioError(f"landmark {name} must be finite numbers, got {v}")
+    if float(np.max(np.abs(v))) > limit:
+        raise ScenarioError(f"landmark {name} must be within +-{limit:g} on every axis, got {v}")
     v.setflags(write=False)
     return v
 
@@ -108,7 +116,8 @@ class OrbitingLandmark(Landmark):
         p0 = _vec(self.initial, "initial")
         object.__setattr__(self, "initial", p0)
         for name in ("amplitude", "angular_rate", "phase", "velocity"):
-            object.__setattr__(self, name, _vec(getattr(self, name), name, p0.shape[0]))
+            limit = MAX_ANGLE if name in ("angular_rate", "phase") else check.MAX_LENGTH
+            object.__setattr__(self, name, _vec(getattr(self, name), name, p0.shape[0], limit))
 
     @property
     def dimension(self) -> int:
@@ -156,13 +165,15 @@ class CallableLandmark(Landmark):
 
 def landmark_from_dict(table: dict[str, Any]) -> Landmark:
     """Build a landmark from a scenario table (``kind`` = "static" or "orbiting")."""
+    if not isinstance(table, dict):
+        raise ScenarioError(f"[landmark] must be a table with a kind, got {table!r}")
     table = dict(table)
     kind = table.pop("kind", "static")
     expected = {
         "static": ({"position"}, set()),
         "orbiting": ({"initial", "amplitude", "angular_rate"}, {"phase", "velocity"}),
     }
-    if kind not in expected:
+    if not isinstance(kind, str) or kind not in expected:
         raise ScenarioError(f"unknown landmark kind {kind!r}; expected 'static' or 'orbiting'")
     required, optional = expected[kind]
     missing = sorted(required - set(table))
@@ -176,26 +187,72 @@ def landmark_from_dict(table: dict[str, Any]) -> Landmark:
     return OrbitingLandmark(
         table["initial"],
         table["amplitude"],
-        _angles(table["angular_rate"]),
-        _angles(table.get("phase", 0.0)),
+        _angles(table["angular_rate"], "angular_rate"),
+        _angles(table.get("phase", 0.0), "phase"),
         table.get("velocity", 0.0),
     )
 
 
-def _angles(value: Any) -> Any:
+#: Largest magnitude an angle expression, or any step of it, may reach [rad or rad/step].
+MAX_ANGLE = 1e6
+#: Longest angle expression read (a scenario needs "2*pi/4096", not a program).
+MAX_EXPRESSION = 100
+
+
+def _angles(value: Any, field: str) -> Any:
     """Allow strings such as "2*pi/4096" or "-pi/2" for angles in scenario files."""
     if isinstance(value, str):
-        return _eval_angle(value)
+        return _eval_angle(value, field)
     if isinstance(value, list):
-        return [_eval_angle(v) if isinstance(v, str) else v for v in value]
+        return [_eval_angle(v, field) if isinstance(v, str) else v for v in value]
     return value
 
 
-def _eval_angle(text: str) -> float:
-    allowed = set("0123456789.+-*/() epi")
-    if not set(text) <= allowed:
-        raise ScenarioError(f"angle expression {text!r} may only use numbers, pi, + - * / and parentheses")
+_BINARY: dict[type[ast.operator], Callable[[float, float], float]] = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+}
+
+
+def _eval_angle(text: str, field: str = "angle") -> float:
+    """Evaluate the small grammar of angle expressions: numbers, ``pi``, + - * /, unary minus
+    and parentheses; every intermediate value within +-MAX_ANGLE. Anything else (``**``, names,
+    calls) is a ScenarioError naming the field; nothing is ``eval``-ed."""
+    where = f"landmark {field}: angle expression {text!r}"
+    if len(text) > MAX_EXPRESSION:
+        raise ScenarioError(f"{where[:60]}...: longer than {MAX_EXPRESSION} characters")
     try:
-        return float(eval(text, {"__builtins__": {}}, {"pi": math.pi}))  # noqa: S307 - filtered above
-    except Exception:  # noqa: BLE001
-        raise ScenarioError(f"cannot read the angle expression {text!r}") from None
+        tree = ast.parse(text.strip(), mode="eval")
+    except (SyntaxError, ValueError, RecursionError, MemoryError):
+        raise ScenarioError(
+            f"{where} is not an expression; use numbers, pi, + - * / and parentheses"
+        ) from None
+
+    def value(node: ast.AST) -> float:
+        if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+            v = float(node.value)
+        elif isinstance(node, ast.Name) and node.id == "pi":
+            v = math.pi
+        elif isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+            v = value(node.operand)
+            v = -v if isinstance(node.op, ast.USub) else v
+        elif isinstance(node, ast.BinOp) and type(node.op) in _BINARY:
+            left, right = value(node.left), value(node.right)
+            if isinstance(node.op, ast.Div) and right == 0.0:
+                raise ScenarioError(f"{where}: division by zero")
+            v = _BINARY[type(node.op)](left, right)
+        else:
+            op = ast.get_source_segment(text.strip(), node) or type(node).__name__
+            if isinstance(node, ast.BinOp):
+                op = {ast.Pow: "**", ast.FloorDiv: "//", ast.Mod: "%"}.get(type(node.op), type(node.op).__name__)
+            raise ScenarioError(f"{where}: {op!r} is not allowed; use numbers, pi, + - * / and parentheses")
+        if not math.isfinite(v) or abs(v) > MAX_ANGLE:
+            raise ScenarioError(f"{where}: a value is too large (|x| must stay <= {MAX_ANGLE:g})")
+        return v
+
+    try:
+        return value(tree.body)
+    except RecursionError:
+        raise ScenarioError(f"{where} is nested too deeply") from None

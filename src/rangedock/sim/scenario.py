@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -14,11 +15,16 @@ from numpy.typing import NDArray
 
 from .. import _validate as check
 from ..errors import ParameterError, ScenarioError
+from ..navigator import DEFAULT_RANGE_TIMEOUT
 from ..params import DockingParams
 from .landmark import Landmark, StaticLandmark, landmark_from_dict
 from .sensors import SensorChain, chain_from_list
 
-__all__ = ["Scenario", "load_scenario", "list_scenarios", "scenario_from_dict"]
+__all__ = ["Scenario", "load_scenario", "list_scenarios", "scenario_from_dict", "MAX_STEPS"]
+
+#: Most control periods one scenario may simulate (10^7: 11.6 days at T = 0.1 s); the
+#: simulator tables every step, so more would exhaust memory instead of failing clearly.
+MAX_STEPS = 10_000_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,7 +51,13 @@ class Scenario:
         planar distance sqrt(r^2 - dz^2) and the horizontal odometry, from the known relative
         height dz = p_z - p*_z.
     max_rejections : int
-        The navigator's FAULT threshold (consecutive rejected readings).
+        The navigator's FAULT threshold (consecutive rejected readings). Default 50.
+    range_timeout : float
+        The navigator's range timeout [s]: with no accepted range for this long a RUNNING
+        navigator enters FAULT and commands zero. Default 5 s
+        (:data:`rangedock.navigator.DEFAULT_RANGE_TIMEOUT`; why, in :class:`DockingNavigator`);
+        ``inf`` turns it off. Only the step-by-step simulator uses it: the batch engine models
+        gaussian sensors only, whose readings arrive every period.
     docking_radius : float or None
         Radius used by :meth:`Trajectory.metrics` for the docking time; None: the terminal
         distance, or 0.5 m when that is 0.
@@ -65,6 +77,7 @@ class Scenario:
     seed: int = 0
     planar: bool = False
     max_rejections: int = 50
+    range_timeout: float = DEFAULT_RANGE_TIMEOUT
     docking_radius: float | None = None
     localization_threshold: float = 0.5
     name: str = "custom"
@@ -86,11 +99,15 @@ class Scenario:
         if self.planar and m != 2:
             raise E(f"planar reduction needs a 2D navigator (planar excitation), got m = {m}")
         hint = " (planar: x, y, z)" if self.planar else ""
-        object.__setattr__(self, "uav_start", check.vector(self.uav_start, world, "uav_start", error=E, hint=hint))
+        object.__setattr__(
+            self,
+            "uav_start",
+            check.vector(self.uav_start, world, "uav_start", error=E, hint=hint, max_norm=check.MAX_LENGTH),
+        )
         if self.landmark.dimension != world:
             raise E(f"landmark is {self.landmark.dimension}D but the world is {world}D")
         if self.initial_estimate is not None:
-            q0 = check.vector(self.initial_estimate, m, "initial_estimate", error=E)
+            q0 = check.vector(self.initial_estimate, m, "initial_estimate", error=E, max_norm=check.MAX_LENGTH)
             object.__setattr__(self, "initial_estimate", q0)
         object.__setattr__(self, "duration", check.real(self.duration, "duration [s]", minimum=0, strict=True, error=E))
         if self.docking_radius is not None:
@@ -100,6 +117,15 @@ class Scenario:
         object.__setattr__(self, "localization_threshold", thr)
         object.__setattr__(self, "seed", check.seed(self.seed, error=E))
         object.__setattr__(self, "max_rejections", check.count(self.max_rejections, "max_rejections", error=E))
+        timeout = self.range_timeout
+        if not (isinstance(timeout, float) and timeout == math.inf):
+            timeout = check.real(timeout, "range_timeout [s]", minimum=0, strict=True, error=E)
+        object.__setattr__(self, "range_timeout", timeout)
+        if self.duration / self.params.period > MAX_STEPS:
+            raise E(
+                f"duration [s] must be at most {MAX_STEPS:g} periods ({MAX_STEPS * self.params.period:g} s at "
+                f"T = {self.params.period:g} s), got {self.duration:g} s"
+            )
         for name in ("name", "description", "reference"):
             if not isinstance(getattr(self, name), str):
                 raise E(f"{name} must be a string, got {getattr(self, name)!r}")
@@ -124,7 +150,15 @@ class Scenario:
     def replace(self, **changes: Any) -> Scenario:
         """A copy with some fields changed (``dataclasses.replace``); ``params`` may be a dict of
         parameter changes."""
+        known = [f.name for f in dataclasses.fields(self)]
+        unknown = sorted(set(changes) - set(known))
+        if unknown:
+            raise ScenarioError(f"unknown scenario field(s) {unknown}; valid fields are {known}")
         if isinstance(changes.get("params"), dict):
+            names = [f.name for f in dataclasses.fields(DockingParams)]
+            bad = sorted(set(changes["params"]) - set(names))
+            if bad:
+                raise ParameterError(f"unknown parameter(s) {bad}; expected some of {sorted(names)}")
             changes["params"] = dataclasses.replace(self.params, **changes["params"])
         return dataclasses.replace(self, **changes)
 
@@ -138,6 +172,7 @@ class Scenario:
             "seed": self.seed,
             "planar": self.planar,
             "max_rejections": self.max_rejections,
+            "range_timeout": self.range_timeout,
             "localization_threshold": self.localization_threshold,
             "uav_start": self.uav_start.tolist(),
             "params": self.params.to_dict(),
@@ -152,24 +187,32 @@ class Scenario:
 
 
 _TOP_KEYS = {
-    "name", "description", "reference", "duration", "seed", "planar", "max_rejections", "docking_radius",
+    "name", "description", "reference", "duration", "seed", "planar", "max_rejections", "range_timeout",
+    "docking_radius",
     "localization_threshold", "uav_start", "initial_estimate", "params", "landmark", "sensors",
 }
 
 
 def scenario_from_dict(table: dict[str, Any], *, name: str = "custom") -> Scenario:
     """Build a :class:`Scenario` from a table with the keys of a scenario file."""
+    if not isinstance(table, dict):
+        raise ScenarioError(f"a scenario must be a table of keys, got {type(table).__name__}")
     table = dict(table)
-    unknown = sorted(set(table) - _TOP_KEYS)
+    unknown = sorted(set(map(str, table)) - _TOP_KEYS)
     if unknown:
         raise ScenarioError(f"unknown scenario key(s) {unknown}; expected some of {sorted(_TOP_KEYS)}")
     if "params" not in table or "uav_start" not in table:
         raise ScenarioError("a scenario needs at least [params] and uav_start")
+    if not isinstance(table["params"], dict):
+        raise ScenarioError(f"[params] must be a table of parameters, got {table['params']!r}")
     try:
         params = DockingParams.from_dict(table.pop("params"))
     except ParameterError as exc:
         raise ParameterError(f"scenario {table.get('name', name)!r}: {exc}") from None
-    sensors = dict(table.pop("sensors", {}))
+    sensors = table.pop("sensors", {})
+    if not isinstance(sensors, dict):
+        raise ScenarioError(f"[sensors] must be a table with 'range' and/or 'odometry', got {sensors!r}")
+    sensors = dict(sensors)
     unknown_s = sorted(set(sensors) - {"range", "odometry"})
     if unknown_s:
         raise ScenarioError(f"unknown [sensors] key(s) {unknown_s}; expected 'range' and/or 'odometry'")
@@ -181,7 +224,7 @@ def scenario_from_dict(table: dict[str, Any], *, name: str = "custom") -> Scenar
     if "landmark" in table:
         kwargs["landmark"] = landmark_from_dict(table.pop("landmark"))
     else:
-        dim = 3 if table.get("planar") else params.dimension
+        dim = 3 if table.get("planar") is True else params.dimension
         kwargs["landmark"] = StaticLandmark(np.zeros(dim))
     kwargs.setdefault("name", name)
     kwargs.update(table)
@@ -212,7 +255,12 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         text = resources.files("rangedock.scenarios").joinpath(f"{name_or_path}.toml").read_text("utf-8")
         default_name = str(name_or_path)
     elif path.is_file():
-        text = path.read_text("utf-8")
+        try:
+            text = path.read_bytes().decode("utf-8-sig")  # a BOM (Windows editors) is harmless
+        except UnicodeDecodeError as exc:
+            raise ScenarioError(
+                f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason}); save the scenario as UTF-8"
+            ) from None
         default_name = path.stem
     else:
         raise ScenarioError(

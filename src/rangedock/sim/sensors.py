@@ -27,6 +27,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _validate as check
 from ..errors import ScenarioError
 
 __all__ = [
@@ -142,21 +143,15 @@ class OdometryModel(_Model, ABC):
 
 # -- validation -----------------------------------------------------------------------------
 def _nonneg(value: float, name: str) -> float:
-    v = float(value)
-    if not np.isfinite(v) or v < 0.0:
-        raise ScenarioError(f"{name} must be a finite number >= 0, got {value!r}")
-    return v
+    return check.real(value, name, minimum=0.0, error=ScenarioError)
 
 
 def _finite(value: float, name: str) -> float:
-    v = float(value)
-    if not np.isfinite(v):
-        raise ScenarioError(f"{name} must be a finite number, got {value!r}")
-    return v
+    return check.real(value, name, error=ScenarioError)
 
 
 def _probability(value: float, name: str) -> float:
-    v = float(value)
+    v = check.real(value, name, error=ScenarioError)
     if not (0.0 <= v <= 1.0):
         raise ScenarioError(f"{name} must be a probability in [0, 1], got {value!r}")
     return v
@@ -401,9 +396,10 @@ class RangeRate(RangeModel):
 
     def __post_init__(self) -> None:
         self.rate_hz = _nonneg(self.rate_hz, "range rate_hz")
-        if isinstance(self.every, bool) or int(self.every) != self.every or self.every < 0:
-            raise ScenarioError(f"range rate 'every' must be an integer >= 0 (control periods), got {self.every!r}")
-        self.every = int(self.every)
+        every = self.every
+        if isinstance(every, (float, np.floating)) and float(every).is_integer():
+            every = int(every)  # 2.0 is 2 periods
+        self.every = check.count(every, "range rate 'every'", minimum=0, error=ScenarioError)
         if (self.rate_hz > 0) == (self.every > 0):
             raise ScenarioError(
                 f"range rate needs exactly one of rate_hz > 0 [Hz] or every > 0 [periods], "
@@ -689,20 +685,20 @@ def drifting_odometry(
 
 
 def _from_dict(table: dict[str, Any], registry: dict[str, Any], what: str) -> Any:
+    if not isinstance(table, dict):
+        raise ScenarioError(f"a {what} model must be a table such as {{kind = \"gaussian\"}}, got {table!r}")
     table = dict(table)
     kind = table.pop("kind", None)
-    if kind not in registry:
+    if not isinstance(kind, str) or kind not in registry:
         raise ScenarioError(f"unknown {what} model kind {kind!r}; known: {sorted(registry)}")
     cls = registry[kind]
     names = {f.name for f in fields(cls)}
-    unknown = sorted(set(table) - names)
+    unknown = sorted(set(map(str, table)) - names)
     if unknown:
         raise ScenarioError(f"{what} model {kind!r} has no option(s) {unknown}; it takes {sorted(names)}")
     try:
         return cls(**table)
     except (TypeError, ValueError) as exc:
-        if isinstance(exc, ScenarioError):
-            raise
         raise ScenarioError(f"{what} model {kind!r}: bad option value: {exc}") from None
 
 
@@ -720,5 +716,10 @@ def chain_from_list(items: Sequence[dict[str, Any]] | dict[str, Any], odometry: 
     """A chain from a scenario's list of tables (a single table is a one-model chain)."""
     if isinstance(items, dict):
         items = [items]
+    if not isinstance(items, (list, tuple)):
+        raise ScenarioError(
+            f"a {'odometry' if odometry else 'range'} sensor must be a list of model tables "
+            f"([[sensors.{'odometry' if odometry else 'range'}]] in TOML), got {items!r}"
+        )
     make = odometry_model_from_dict if odometry else range_model_from_dict
     return SensorChain(make(t) for t in items)

@@ -54,7 +54,10 @@ def simulate(
     rng = np.random.default_rng(scenario.seed) if rng is None else rng
     scenario.range_sensor.reset()
     scenario.odometry_sensor.reset()
-    nav = DockingNavigator(p, scenario.initial_estimate, estimator=estimator, max_rejections=scenario.max_rejections)
+    nav = DockingNavigator(
+        p, scenario.initial_estimate, estimator=estimator, max_rejections=scenario.max_rejections,
+        range_timeout=scenario.range_timeout,
+    )
     gain = p.estimator_gain
     planar = scenario.planar
     w = scenario.world_dimension
