@@ -4,6 +4,8 @@ An implementation of the integrated localization-navigation scheme of Nguyen, Qi
 Nguyen and Xie (IROS 2018) and of its journal version (IEEE TCST 2020).
 """
 
+from typing import Any
+
 from . import excitation
 from .controller import control, excitation_scale, saturate
 from .errors import MeasurementError, ParameterError, ParameterWarning, ScenarioError
@@ -45,3 +47,21 @@ __all__ = [
     "simulate",
     "suggest_gains",
 ]
+
+#: Subpackages reachable as ``rangedock.<name>`` without importing them (and matplotlib, numba
+#: or dask behind them) when ``rangedock`` is imported: PEP 562 loads one on first access.
+_SUBPACKAGES = ("analysis", "cli", "estimators", "io", "plotting", "scenarios", "sim")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _SUBPACKAGES:
+        import importlib
+
+        module = importlib.import_module(f".{name}", __name__)
+        globals()[name] = module
+        return module
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_SUBPACKAGES})

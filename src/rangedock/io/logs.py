@@ -94,7 +94,7 @@ class RangeLog:
         if not np.all(np.isfinite(t)):
             row = int(np.flatnonzero(~np.isfinite(t))[0])
             raise LogError(f"{where}: row {row + 1}: time t = {t[row]} is not a finite number of seconds")
-        back = np.flatnonzero(np.diff(t) < 0)
+        back = np.flatnonzero(t[1:] < t[:-1])  # not np.diff: it overflows for |t| near 1e308
         if back.size:
             row = int(back[0]) + 1
             raise LogError(
@@ -231,7 +231,9 @@ def detect_layout(columns: Sequence[str]) -> str:
     cols = set(columns)
     if "measured_distance_m" in cols or "measured_dx_m" in cols:
         return "simulate"
-    if "t" in cols or {"ax", "ay"} <= cols or ({"x", "y"} <= cols and "x_m" not in cols):
+    if "t" in cols or {"ax", "ay"} <= cols or ({"x", "y"} <= cols and not cols & {"x_m", "t_s"}):
+        # bare x, y is the uwb trajectory, unless the native t_s says it is a native log with
+        # misnamed position columns (reported as such by the native reader)
         return "uwb"
     return "rangedock"
 
@@ -263,12 +265,23 @@ def read_log(path: str | Path, *, anchor: int | None = None, tag: int | None = N
     """
     path = Path(path)
     where = str(path)
-    with path.open("r", encoding="utf-8") as fh:
-        lines = [(i + 1, ln.strip()) for i, ln in enumerate(fh)]
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")  # a BOM (spreadsheets write one) is not part of the header
+    except UnicodeDecodeError as exc:
+        raise LogError(
+            f"{where}: not UTF-8 text (byte {exc.start}: {exc.reason}); save the log as UTF-8 CSV"
+        ) from None
+    lines = [(i + 1, ln.strip()) for i, ln in enumerate(text.split("\n"))]
     lines = [(i, ln) for i, ln in lines if ln and not ln.startswith("#")]
     if not lines:
         raise LogError(f"{where}: empty file; a log needs a header line and at least one row (docs/log-format.md)")
-    header = [c.strip() for c in lines[0][1].split(",")]
+    header = [_unquote(c) for c in lines[0][1].split(",")]
+    seen: set[str] = set()
+    for name in header:
+        if name in seen:
+            raise LogError(f"{where}: column {name} appears twice in the header; each column must be named once")
+        seen.add(name)
     body = lines[1:]
     if not body:
         raise LogError(f"{where}: the header ({', '.join(header)}) is followed by no data rows")
@@ -282,21 +295,21 @@ def read_log(path: str | Path, *, anchor: int | None = None, tag: int | None = N
 
 def _parse_rows(body: list[tuple[int, str]], header: list[str], where: str) -> NDArray[np.float64]:
     ncol = len(header)
-    try:  # fast path (C parser); the loop below only runs to say what is wrong
-        fast = np.loadtxt([text for _, text in body], delimiter=",", ndmin=2, dtype=float)
+    try:  # fast path (C parser); the loop below handles quotes and says what is wrong
+        fast = np.loadtxt([text for _, text in body], delimiter=",", ndmin=2, dtype=float, comments=None)
         if fast.shape == (len(body), ncol):
             return fast
     except ValueError:
         pass
     out = np.empty((len(body), ncol))
     for r, (line_no, text) in enumerate(body):
-        fields = text.split(",")
+        fields = [_unquote(f) for f in text.split(",")]
         if len(fields) != ncol:
             raise LogError(
                 f"{where}: row {r + 1} (line {line_no}) has {len(fields)} fields, the header has {ncol}"
             )
         try:
-            out[r] = [float(f) if f.strip() else math.nan for f in fields]
+            out[r] = [_number(f) for f in fields]
         except ValueError:
             bad = next(j for j, f in enumerate(fields) if not _is_number(f))
             raise LogError(
@@ -305,11 +318,26 @@ def _parse_rows(body: list[tuple[int, str]], header: list[str], where: str) -> N
     return out
 
 
+def _unquote(text: str) -> str:
+    """A field without surrounding blanks and one pair of double quotes ("1.5" is 1.5)."""
+    text = text.strip()
+    if len(text) >= 2 and text[0] == text[-1] == '"':
+        text = text[1:-1].strip()
+    return text
+
+
+def _number(text: str) -> float:
+    """A field as a number: empty is nan; plain decimal notation only (no 1_000, no 0x10)."""
+    if not text:
+        return math.nan
+    if "_" in text:
+        raise ValueError(text)
+    return float(text)
+
+
 def _is_number(text: str) -> bool:
-    if not text.strip():
-        return True
     try:
-        float(text)
+        _number(text)
     except ValueError:
         return False
     return True
@@ -318,6 +346,8 @@ def _is_number(text: str) -> bool:
 def _require(cols: dict[str, NDArray[np.float64]], names: Sequence[str], where: str, layout: str, hint: str) -> None:
     missing = [n for n in names if n not in cols]
     if missing:
+        if layout == "rangedock" and {"x", "y"} <= set(cols) and "x_m" not in cols:
+            hint += "; bare x, y columns with t_s: the rangedock layout names a position x_m, y_m[, z_m]"
         raise LogError(
             f"{where}: missing column(s) {', '.join(missing)} for the {layout} layout; {hint}; "
             f"found columns: {', '.join(cols)}"
@@ -344,8 +374,9 @@ def _stack(cols: dict[str, NDArray[np.float64]], names: list[str]) -> NDArray[np
 
 
 def _ids(values: NDArray[np.float64], name: str, where: str) -> NDArray[np.int64]:
-    if not np.all(np.isfinite(values)) or not np.all(values == np.round(values)):
-        row = int(np.flatnonzero(~np.isfinite(values) | (values != np.round(values)))[0])
+    bad = ~np.isfinite(values) | (values != np.round(values)) | (np.abs(values) > 2.0**53)
+    if bad.any():
+        row = int(np.flatnonzero(bad)[0])
         raise LogError(f"{where}: row {row + 1}: {name} = {values[row]} is not an integer id")
     return values.astype(np.int64)
 
