@@ -43,7 +43,7 @@ def test_check_conditions_validates_its_inputs():
     with pytest.raises(ParameterError, match="max_speed"):
         check_conditions(0.1, float("nan"), 10.0, 5.0, 4.0)
     with pytest.raises(ParameterError, match="estimator_gain"):
-        check_conditions(0.1, 0.75, -1.0, 5.0, 4.0)
+        check_conditions(0.1, 0.75, np.eye(2) * (1 + 1j), 5.0, 4.0)
     with pytest.raises(ParameterError, match="control_gain"):
         check_conditions(0.1, 0.75, 10.0, "5", 4.0)
     assert check_conditions(0.1, 0.75, 10.0, 5.0, 4.0).holds

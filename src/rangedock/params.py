@@ -89,17 +89,28 @@ def check_conditions(
     Raises
     ------
     ParameterError
-        If a value is not a finite real number within :data:`LIMITS` (T, U, Gamma > 0;
-        beta and C may be negative or zero, which the report shows as breaking (10)), or Gamma
-        is not a symmetric positive definite matrix.
+        If a value is not a finite real number within :data:`LIMITS` (T, U > 0; Gamma, beta
+        and C may have any sign, which the report evaluates as it stands), or Gamma is not a
+        real number or a square real matrix.
     """
     T = _bounded(period, "period")
     U = _bounded(max_speed, "max_speed")
     hi = LIMITS["control_gain"][1]
     beta = check.real(control_gain, "control_gain", minimum=-hi, maximum=hi)
     C = check.real(excitation_gain, "excitation_gain", minimum=-hi, maximum=hi)
-    shape = np.shape(check.real_array(estimator_gain, "estimator_gain"))  # () for a scalar or a bad value
-    lam = _lambda_max(_gain(estimator_gain, shape[0] if shape else 0))
+    g_hi = LIMITS["estimator_gain"][1]
+    g = check.real_array(estimator_gain, "estimator_gain")
+    if g is None or g.ndim not in (0, 2) or (g.ndim == 2 and g.shape[0] != g.shape[1]):
+        raise ParameterError(
+            f"estimator_gain must be a real number or a square matrix of real numbers, got {estimator_gain!r}"
+        )
+    if g.ndim == 0:
+        # any sign: the sweep maps evaluate the conditions on grids that reach past 0
+        lam = check.real(float(g), "estimator_gain", minimum=-g_hi, maximum=g_hi)
+    else:
+        if not np.all(np.isfinite(g)) or float(np.max(np.abs(g))) > g_hi:
+            raise ParameterError(f"estimator_gain matrix entries must be finite and <= {g_hi:g} in magnitude")
+        lam = _lambda_max(g)
     tu2 = (T * U) ** 2
     c9 = lam * tu2
     gain_limit = 2.0 / tu2
