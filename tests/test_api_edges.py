@@ -23,10 +23,12 @@ def test_unknown_attribute_is_still_an_attribute_error():
 
 
 def test_importing_rangedock_stays_light():
+    # rangedock.estimators is core (the navigator's estimator lives there); the many-run and
+    # plotting layers and the heavy optional dependencies are not loaded by ``import rangedock``
     code = (
         "import sys, rangedock; "
-        "print(sorted(m for m in ('matplotlib', 'numba', 'dask', 'pandas', 'rangedock.analysis', "
-        "'rangedock.plotting', 'rangedock.estimators') if m in sys.modules))"
+        "print(sorted(m for m in ('matplotlib', 'numba', 'dask', 'distributed', 'pandas', 'rangedock.analysis', "
+        "'rangedock.plotting', 'rangedock.paper', 'rangedock.cli', 'rangedock.replay') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
