@@ -1,7 +1,11 @@
 """A small progress bar on stderr, with no dependency (tqdm is not required).
 
-Shown only when stderr is a terminal or ``force=True``; in CI logs and pipes it stays quiet
+Shown only when stderr is a terminal or ``enabled=True``; in CI logs and pipes it stays quiet
 unless asked, so that captured output is not flooded.
+
+The first frame is drawn on entry (0 done, no estimate yet), intermediate frames at most every
+0.1 s, and the final frame exactly once, on exit: complete when the block ends normally (the
+work is done even if the last update was coarse), where it stopped when it raised.
 """
 
 from __future__ import annotations
@@ -39,29 +43,42 @@ class Progress:
         self.done = 0
         self._start = time.perf_counter()
         self._last_draw = 0.0
+        self._closed = False
 
     def __enter__(self) -> Progress:
+        self._start = time.perf_counter()
         self._draw(force=True)
         return self
 
     def __exit__(
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
-        self._draw(force=True)
+        self.close(complete=exc_type is None)
+
+    def close(self, *, complete: bool = True) -> None:
+        """Draw the final frame (once) and end the line; ``complete`` marks all the work done."""
+        if self._closed:
+            return
+        self._closed = True
+        if complete:
+            self.done = max(self.done, self.total)
+        self._draw(force=True, final=True)
         if self.enabled:
             self.stream.write("\n")
             self.stream.flush()
 
     def update(self, n: int = 1) -> None:
         self.done = min(self.done + int(n), self.total) if self.total else self.done + int(n)
+        if self.total and self.done >= self.total:
+            return  # the final frame is drawn once, by close()
         self._draw()
 
     @property
     def elapsed(self) -> float:
         return time.perf_counter() - self._start
 
-    def _draw(self, force: bool = False) -> None:
-        if not self.enabled:
+    def _draw(self, force: bool = False, final: bool = False) -> None:
+        if not self.enabled or (self._closed and not final):
             return
         now = time.perf_counter()
         if not force and now - self._last_draw < 0.1:
@@ -71,9 +88,13 @@ class Progress:
         width = 30
         filled = int(round(frac * width))
         elapsed = now - self._start
-        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
         bar = "#" * filled + "-" * (width - filled)
-        self.stream.write(
-            f"\r[{bar}] {self.done}/{self.total} {self.label} {elapsed:6.1f}s elapsed, eta {eta:5.1f}s"
-        )
+        if final:
+            tail = "done" if frac >= 1.0 else "stopped"
+        elif self.done > 0:
+            tail = f"eta {elapsed * (1 - frac) / frac:5.1f}s"
+        else:
+            tail = "eta --"
+        label = f" {self.label}" if self.label else ""
+        self.stream.write(f"\r[{bar}] {self.done}/{self.total}{label} {elapsed:6.1f}s elapsed, {tail}")
         self.stream.flush()
