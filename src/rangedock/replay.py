@@ -413,6 +413,43 @@ class ReplayResult:
             source=self.source,
         )
 
+    def columns(self) -> dict[str, NDArray[Any]]:
+        """The time series as flat named columns with units in the names (the CSV layout).
+
+        ``t_s``, ``range_m``, ``accepted`` (1 used, 0 refused), ``qhat_{x,y[,z]}_m`` (q_hat_k),
+        ``position_{x,...}_m`` (the position the landmark estimate is expressed from),
+        ``landmark_estimate_{x,...}_m``, with ground truth ``true_landmark_{x,...}_m``, and
+        ``error_m`` (nan without ground truth).
+        """
+        axes = "xyz"
+        cols: dict[str, NDArray[Any]] = {
+            "t_s": self.t, "range_m": self.range, "accepted": self.accepted.astype(np.int64),
+        }
+        blocks = [("qhat", self.estimate), ("position", self.position), ("landmark_estimate", self.landmark_estimate)]
+        if self.true_landmark is not None:
+            blocks.append(("true_landmark", self.true_landmark))
+        for name, arr in blocks:
+            for i in range(arr.shape[1]):
+                cols[f"{name}_{axes[i]}_m"] = arr[:, i]
+        cols["error_m"] = self.error
+        return cols
+
+    def to_dataframe(self) -> Any:
+        """:meth:`columns` as a pandas DataFrame (needs the ``data`` extra)."""
+        try:
+            import pandas as pd
+        except ImportError:  # pragma: no cover - depends on the environment
+            raise ImportError("ReplayResult.to_dataframe needs pandas: pip install 'rangedock[data]'") from None
+        return pd.DataFrame(self.columns())
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write :meth:`columns` as CSV with a header (nan written as ``nan``)."""
+        path = Path(path)
+        cols = self.columns()
+        table = np.column_stack([np.asarray(c, dtype=float) for c in cols.values()])
+        np.savetxt(path, table, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+        return path
+
     def to_dict(self, *, arrays: bool = False) -> dict[str, Any]:
         """The summary (and with ``arrays=True`` the time series) as a JSON-ready dict."""
         out = self.summary().to_dict()
