@@ -96,7 +96,7 @@ def test_engine_flag_selects_and_reports_the_engine(capsys):
     out = capsys.readouterr().out
     assert "engine batch" in out and "docked        50/50" in out
     assert main(["montecarlo", "fig2d_realistic", "--runs", "2", "--engine", "batch"]) == 2
-    assert "the batch engine cannot run this Monte Carlo" in capsys.readouterr().err
+    assert "--engine batch cannot run scenario" in capsys.readouterr().err
 
 
 def test_bad_seed_and_directory_arguments_exit_2_with_a_message(capsys, tmp_path):

@@ -3,30 +3,52 @@
 Each sub-command lives in its own module of this package with a ``register(subparsers)``
 function that adds its parser and sets ``func`` (called with the parsed arguments, returning
 the exit code). Add a module's name to ``_COMMANDS`` to make it part of the tool.
+
+Exit codes: 0 success, 1 a result that is "no" (``check``: a condition fails; ``reproduce``: a
+claim is not shown), 2 bad usage or input. Every failure is one line on stderr naming the
+problem; ``RANGEDOCK_DEBUG=1`` in the environment re-raises instead, with the traceback.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+import tempfile
 from collections.abc import Sequence
+from pathlib import Path
+from typing import NoReturn
 
 from ..errors import LogError, MeasurementError, ParameterError, ScenarioError
+from ._common import CLIError
 
 __all__ = ["main", "build_parser"]
 
 #: Sub-command modules, in the order ``--help`` lists them.
 _COMMANDS: tuple[str, ...] = ("demo", "simulate", "reproduce", "check", "scenarios", "montecarlo", "sweep", "replay")
 
+#: Errors that are the user's input or environment: one line, exit 2.
+_INPUT_ERRORS = (ParameterError, ScenarioError, MeasurementError, LogError, CLIError, OSError, ImportError,
+                 ValueError, ArithmeticError, UnicodeError)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors in one line (the usage is one ``--help`` away)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
 
 def build_parser() -> argparse.ArgumentParser:
     from .._version import __version__
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="rangedock",
         description="Dock a UAV onto a single landmark from distance and odometry alone "
         "(Nguyen et al., IROS 2018 / TCST 2020).",
+        epilog="Exit code 0 on success, 1 for a negative verdict (check, reproduce), 2 for bad usage or "
+        "input (one line on stderr). RANGEDOCK_DEBUG=1 shows the traceback of an error instead.",
     )
     parser.add_argument("--version", action="version", version=f"rangedock {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -35,18 +57,111 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _writable(folder: Path) -> bool:
+    """Whether numba could cache into ``folder`` (its own test: create the folder and a file in it)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError:
+        return False
+    return True
+
+
+def _ensure_numba_cache() -> None:
+    """Give numba a writable cache folder when neither of its defaults is writable.
+
+    The batch kernels are compiled with ``@njit(cache=True)``; numba caches next to the source
+    (``sim/batch/__pycache__``) or in the user's cache (``$XDG_CACHE_HOME`` or ``~/.cache``,
+    ``/numba``), and raises "cannot cache function" when it can write to neither (a read-only
+    installation run by a user without a writable HOME). Then ``NUMBA_CACHE_DIR`` is set to a
+    folder of the system's temporary directory. Must run before the kernels are imported; an
+    explicit ``NUMBA_CACHE_DIR`` is left alone.
+    """
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return
+    in_tree = Path(__file__).resolve().parents[1] / "sim" / "batch" / "__pycache__"
+    user = Path(os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")) / "numba"
+    if _writable(in_tree) or _writable(user):
+        return
+    uid = os.getuid() if hasattr(os, "getuid") else "user"
+    folder = Path(tempfile.gettempdir()) / f"rangedock-numba-cache-{uid}"
+    if not _writable(folder):
+        folder = Path(tempfile.mkdtemp(prefix="rangedock-numba-cache-"))
+    os.environ["NUMBA_CACHE_DIR"] = str(folder)
+    config = sys.modules.get("numba.core.config")
+    if config is not None:  # numba already imported: it read the environment then
+        config.CACHE_DIR = str(folder)  # type: ignore[attr-defined]
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc)
+    if isinstance(exc, MemoryError):
+        hint = "" if "--duration" in text else " (a shorter --duration or fewer runs needs less)"
+        return f"out of memory: {text or 'an array did not fit'}{hint}"
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    if isinstance(exc, UnicodeDecodeError):
+        return f"a file given is not UTF-8 text ({text})"
+    if isinstance(exc, OverflowError):
+        detail = exc.args[-1] if exc.args and isinstance(exc.args[-1], str) else text
+        text = f"a value given is too large to compute with ({detail})"
+    if not text:
+        text = type(exc).__name__
+    return "; ".join(line.strip() for line in text.splitlines() if line.strip())
+
+
+def _quiet_stdout() -> None:
+    # The reader of our stdout has gone (``rangedock scenarios | head -1``): as the Python docs
+    # recommend, point stdout at devnull so that the flush at exit does not fail again.
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):  # pragma: no cover - stdout without a descriptor
+        pass
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the tool; returns the exit code (0 success, 1 a failed run, 2 bad usage or input)."""
+    """Run the tool; returns the exit code (0 success, 1 a negative verdict, 2 bad usage or input)."""
+    _ensure_numba_cache()
+    _ignore_file_size_signal()
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2
+    args.argv = list(sys.argv[1:] if argv is None else argv)
+    debug = os.environ.get("RANGEDOCK_DEBUG", "") not in ("", "0")
+    where = f"rangedock {args.command}"
     try:
-        return int(args.func(args))
-    except (ParameterError, ScenarioError, MeasurementError, LogError, OSError) as exc:
-        print(f"rangedock {args.command}: error: {exc}", file=sys.stderr)
+        code = int(args.func(args))
+        sys.stdout.flush()
+        return code
+    except BrokenPipeError:
+        _quiet_stdout()
+        return 0
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"{where}: interrupted", file=sys.stderr)
+        return 130
+    except _INPUT_ERRORS + (MemoryError,) as exc:
+        if debug:
+            raise
+        print(f"{where}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    except ImportError as exc:
-        print(f"rangedock {args.command}: {exc}", file=sys.stderr)
+    except Exception as exc:
+        if debug:
+            raise
+        print(f"{where}: internal error: {type(exc).__name__}: {_one_line(exc)} (a bug: please report it; "
+              "RANGEDOCK_DEBUG=1 shows the traceback)", file=sys.stderr)
         return 2
+
+
+def _ignore_file_size_signal() -> None:
+    # Past a file size limit (ulimit -f) the kernel sends SIGXFSZ, which kills the process before
+    # the temporary file can be removed; ignored, the write fails with OSError EFBIG instead.
+    import signal
+    import threading
+
+    if hasattr(signal, "SIGXFSZ") and threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)

@@ -7,6 +7,7 @@ import warnings
 
 from ..errors import ParameterWarning
 from ..params import DockingParams, check_conditions, suggest_gains
+from ._common import add_gain_arguments, exit_codes
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -18,18 +19,11 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "converges, with ideal sensors), by what margin, and what values would satisfy them. "
         "Symbols: T period, U max speed, alpha = Gamma estimator gain, beta control gain, "
         "C excitation gain.",
-        epilog="Exit code 0 when (9) and (10) hold, 1 when one fails, 2 for an invalid value "
-        "(e.g. a negative period). Example: rangedock check --period 0.1 --max-speed 0.75 "
+        epilog=exit_codes("when (9) or (10) fails (or C = 0)")
+        + " Example: rangedock check --period 0.1 --max-speed 0.75 "
         "--estimator-gain 10 --control-gain 5 --excitation-gain 4",
     )
-    p.add_argument("--period", type=float, required=True, metavar="T", help="sampling period T [s]")
-    p.add_argument("--max-speed", type=float, required=True, metavar="U", help="speed limit U [m/s]")
-    p.add_argument("--estimator-gain", type=float, required=True, metavar="ALPHA",
-                   help="estimator gain alpha, Gamma = alpha I [1/m^2] (journal: gamma)")
-    p.add_argument("--control-gain", type=float, required=True, metavar="BETA",
-                   help="control gain beta [1/s] (journal: B)")
-    p.add_argument("--excitation-gain", type=float, required=True, metavar="C",
-                   help="excitation gain C [1/s] (journal: alpha)")
+    add_gain_arguments(p, required=True)
     p.add_argument("--dimension", type=int, choices=(2, 3), default=2,
                    help="m: 2 (planar excitation, Remark III.2) or 3 (the journal's spatial signal), used to "
                    "validate the parameters as DockingParams would; (9)-(10) do not depend on it. Default 2")
@@ -58,11 +52,18 @@ def run(args: argparse.Namespace) -> int:
         f"  -> {'holds' if rep.holds_9 else 'FAILS'}, margin {rep.margin_9:.6g}"
         f" (estimator gain must be < {rep.estimator_gain_limit:.2f})"
     )
+    # (10) is the chain C < beta < 1/T; Theorem IV.1 also needs C > 0 (persistent excitation),
+    # which ConditionReport folds into holds_10. Print each part with its own verdict.
+    C, beta = args.excitation_gain, args.control_gain
+    broken = [part for part, ok in (("C < beta", C < beta), ("beta < 1/T", beta < rep.control_gain_limit)) if not ok]
     print(
-        f"condition (10) C < beta < 1/T: {args.excitation_gain:g} < {args.control_gain:g} < "
-        f"{rep.control_gain_limit:.6g}  -> {'holds' if rep.holds_10 else 'FAILS'}, margin {rep.margin_10:.6g}"
-        f" (min(beta - C, 1/T - beta))"
+        f"condition (10) C < beta < 1/T: {C:g} < {beta:g} < {rep.control_gain_limit:.6g}  -> "
+        + (f"FAILS ({' and '.join(broken)} fails)" if broken else "holds")
+        + f", margin {rep.margin_10:.6g} (min(beta - C, 1/T - beta))"
     )
+    if C <= 0.0:
+        print(f"excitation C > 0: C = {C:g}  -> FAILS (without the excitation (8) the estimate is not "
+              "persistently excited)")
     if rep.holds:
         print("(9) and (10) hold: Theorem IV.1 applies (docking and localization with ideal sensors).")
         return 0

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..sim.simulate import simulate
-from ._common import load_with_note, metrics_rows, print_table
+from ._common import Outputs, exit_codes, load_with_note, metrics_rows, print_table, require_plotting, save_figure
 
 DEMO_SCENARIO = "fig2d"
 DEMO_FILE = "rangedock-demo-fig2d.png"
@@ -20,23 +20,22 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "start 40.6 m from a landmark at an unknown position), print a summary table, and save a "
         f"PNG of the relative position, estimate and error per axis, the path and the distance ({DEMO_FILE}). "
         "Needs matplotlib (pip install 'rangedock[plot]').",
+        epilog=exit_codes(),
     )
     p.add_argument("--out", metavar="DIR", default=".", help="folder for the PNG (created if missing; default: .)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    require_plotting()
     from ..plotting import plot_overview
-    from ..plotting._mpl import pyplot
 
     scenario = load_with_note(DEMO_SCENARIO)
-    traj = simulate(scenario)
+    path = Path(args.out) / DEMO_FILE
+    with Outputs() as out:
+        out.folder(args.out)  # an unwritable folder fails before the run
+        traj = simulate(scenario)
+        out.write(path, lambda tmp: save_figure(plot_overview(traj), tmp, dpi=90))
     print_table(metrics_rows(traj.metrics()), f"{scenario.name} ({scenario.reference}): {scenario.description}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / DEMO_FILE
-    fig = plot_overview(traj)
-    fig.savefig(path, dpi=90)
-    pyplot().close(fig)
     print(f"figure written to {path.resolve()}")
     return 0

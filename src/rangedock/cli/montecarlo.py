@@ -7,6 +7,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from ._common import CLIError, Outputs, exit_codes, load_with_note, require_plotting, save_figure
+
 __all__ = ["register", "run", "format_summary"]
 
 
@@ -18,12 +20,17 @@ def register(subparsers: Any) -> None:
             "Run SCENARIO N times. Run i draws its start and its sensor noise from the i-th child of "
             "numpy.random.SeedSequence(S), so any single run can be replayed alone "
             "(rangedock.analysis.montecarlo.run_one(scenario, S, i)). Failures inside a run are "
-            "recorded as statuses. With --out, writes summary.json, runs.csv, histograms.png and cdf.png."
+            "recorded as statuses. With --out DIR, writes DIR/summary.json, DIR/runs.csv, DIR/histograms.png "
+            "and DIR/cdf.png (all or none of them; the plots need matplotlib, --no-plots skips them)."
         ),
+        epilog=exit_codes(),
     )
     p.add_argument("scenario", metavar="SCENARIO", help="a shipped scenario name (e.g. fig2d_realistic) or a TOML file")
-    p.add_argument("--runs", "-n", type=int, default=100, metavar="N", help="number of runs (default 100)")
-    p.add_argument("--seed", "-s", type=int, default=0, metavar="S", help="batch seed (default 0)")
+    p.add_argument("--runs", type=int, default=100, metavar="N", help="number of runs (default 100)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="batch seed (default 0)")
+    # the old short spellings keep working, unlisted: no other command has short options
+    p.add_argument("-n", dest="runs", type=int, default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    p.add_argument("-s", dest="seed", type=int, default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     p.add_argument(
         "--start-radius",
         type=float,
@@ -58,9 +65,10 @@ def register(subparsers: Any) -> None:
                    "scheduler (default: in this process); the rows do not depend on it")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="processes of --executor processes|local (default: one per core)")
-    p.add_argument("--jobs", "-j", type=int, default=None, metavar="J",
+    p.add_argument("--jobs", type=int, default=None, metavar="J",
                    help="deprecated: --executor processes --workers J")
-    p.add_argument("--no-plots", action="store_true", help="with --out, skip the PNG plots")
+    p.add_argument("-j", dest="jobs", type=int, default=argparse.SUPPRESS, help=argparse.SUPPRESS)
+    p.add_argument("--no-plots", action="store_true", help="with --out, skip the PNG plots (no matplotlib needed)")
     p.add_argument(
         "--progress",
         action=argparse.BooleanOptionalAction,
@@ -74,13 +82,19 @@ def _f(x: float | None, fmt: str = ".3g") -> str:
     return "nan" if x is None or (isinstance(x, float) and math.isnan(x)) else format(x, fmt)
 
 
+def _start(radius: float | None) -> str:
+    if radius is None or (isinstance(radius, float) and math.isnan(radius)):
+        return "start scenario start"
+    return f"start radius {radius:g} m"
+
+
 def format_summary(result: Any) -> str:
     """The summary as a few readable lines."""
     s = result.summary
     lo, hi = s.success_interval
     lines = [
         f"scenario {result.scenario}  runs {s.runs}  seed {result.seed}"
-        f"  start radius {_f(result.start_radius)} m  estimator {result.estimator or 'paper'}"
+        f"  {_start(result.start_radius)}  estimator {result.estimator or 'paper'}"
         f"  engine {result.meta.get('engine', 'loop')}",
         f"docked        {s.docked}/{s.runs} = {_f(s.success_rate, '.1%')}"
         f"  (95% Wilson {_f(lo, '.1%')} - {_f(hi, '.1%')})",
@@ -100,11 +114,14 @@ def format_summary(result: Any) -> str:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from ..analysis.montecarlo import monte_carlo
-    from ..sim.scenario import load_scenario
+    from ..analysis.montecarlo import monte_carlo, resolve_engine
+    from ..errors import ParameterError
     from .progress import Progress
 
-    scenario = load_scenario(args.scenario)
+    plots = args.out is not None and not args.no_plots
+    if plots:
+        require_plotting("pass --no-plots to write summary.json and runs.csv only")
+    scenario = load_with_note(args.scenario)
     engine = {"python": "loop", "compiled": "batch"}.get(args.engine, args.engine)
     if engine != args.engine:
         print(f"note: --engine {args.engine} is now --engine {engine}; the old name goes in the next release",
@@ -114,30 +131,47 @@ def run(args: argparse.Namespace) -> int:
         print("note: --jobs J is now --executor processes --workers J", file=sys.stderr)
         if args.jobs > 1 and executor is None:
             executor, workers = "processes", args.jobs
-    with Progress(args.runs, "runs", enabled=args.progress) as bar:
-        result = monte_carlo(
-            scenario,
-            args.runs,
-            args.seed,
-            start_radius=args.start_radius,
-            estimator=args.estimator,
-            window=args.window,
-            progress=bar.update,
-            engine=engine,
-            kernel=args.kernel,
-            executor=executor,
-            workers=workers,
-        )
-    print(format_summary(result))
-    if args.out is not None:
-        paths = result.save(args.out)
-        if not args.no_plots:
-            from ..plotting.montecarlo import cdfs, histograms
+    if engine == "batch":
+        try:
+            resolve_engine(engine, scenario, args.estimator, args.kernel)
+        except ParameterError as exc:
+            raise CLIError(_engine_message(str(exc), scenario.name)) from None
+    with Outputs() as out:
+        if args.out is not None:
+            out.folder(args.out)  # an unwritable folder fails before the batch
+        with Progress(args.runs, "runs", enabled=args.progress) as bar:
+            result = monte_carlo(
+                scenario,
+                args.runs,
+                args.seed,
+                start_radius=args.start_radius,
+                estimator=args.estimator,
+                window=args.window,
+                progress=bar.update,
+                engine=engine,
+                kernel=args.kernel,
+                executor=executor,
+                workers=workers,
+            )
+        paths = []
+        if args.out is not None:
+            paths.append(out.write(args.out / "summary.json", result.write_json))
+            paths.append(out.write(args.out / "runs.csv", result.write_csv))
+            if plots:
+                from ..plotting.montecarlo import cdfs, histograms
 
-            for name, draw in (("histograms.png", histograms), ("cdf.png", cdfs)):
-                fig = draw(result)
-                fig.savefig(args.out / name, dpi=110)
-                paths[name] = args.out / name
-                fig.clf()
-        print("wrote " + ", ".join(str(p) for p in paths.values()))
+                for name, draw in (("histograms.png", histograms), ("cdf.png", cdfs)):
+                    paths.append(out.write(args.out / name, lambda tmp, draw=draw: save_figure(draw(result), tmp, 110)))
+    print(format_summary(result))
+    if paths:
+        print("wrote " + ", ".join(str(p) for p in paths))
     return 0
+
+
+def _engine_message(text: str, scenario: str) -> str:
+    """The library's "batch engine cannot run" message in command-line words."""
+    reason = text.split(": ", 1)[1] if ": " in text else text
+    for cut in (". Use ", "; use "):
+        reason = reason.split(cut)[0]
+    return (f"--engine batch cannot run scenario {scenario!r}: {reason.rstrip('.')}; "
+            "pass --engine loop (or --engine auto)")

@@ -3,9 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import sys
+import warnings
 from pathlib import Path
+from typing import Any
+
+from ..errors import ParameterWarning
+from ._common import Outputs, add_gain_arguments, exit_codes, gain_overrides, load_with_note, plot_target, save_figure
 
 __all__ = ["register", "run"]
 
@@ -19,8 +26,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
             "through the navigator's estimator (open loop: the logged trajectory, not our controller), "
             "and report the landmark-position error |p_k - qhat_k - p*| where the log has ground truth. "
             "LOG may be a rangedock log, a CSV written by 'rangedock simulate' (Trajectory.to_csv), or a "
-            "<name>_ranges.csv of ../shared/data/uwb (see docs/log-format.md)."
+            "<name>_ranges.csv of ../shared/data/uwb (see docs/log-format.md). The parameters default to "
+            "ones fitted to the log (rangedock.replay.replay_params); --scenario takes them from a scenario "
+            "instead, and the gain options override single values."
         ),
+        epilog="--csv FILE writes the time series, one row per range: t_s, range_m, accepted, qhat_x_m, ..., "
+        "position_x_m, ..., landmark_estimate_x_m, ..., true_landmark_x_m, ... (with ground truth), error_m "
+        "(docs/replay.md). " + exit_codes(),
     )
     p.add_argument("log", metavar="LOG", help="CSV log file")
     p.add_argument("--anchor", type=int, default=None, help="anchor id to treat as the landmark (needed when "
@@ -32,8 +44,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--odometry-noise", type=float, default=0.0, metavar="SIGMA",
                    help="std of N(0, SIGMA^2) noise added per axis to each displacement [m] (default 0)")
     p.add_argument("--seed", type=int, default=0, help="seed of the odometry noise (default 0)")
-    p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the summary as JSON here")
-    p.add_argument("--plot", type=Path, default=None, metavar="PNG", help="save the error and landmark plots here")
+    p.add_argument("--scenario", default=None, metavar="NAME|FILE",
+                   help="take the DockingParams (gains, period, speed limit, excitation) from this scenario; "
+                   "its terminal distance is set to 0, so the replay never stops estimating")
+    add_gain_arguments(p.add_argument_group("parameter overrides (as in 'rangedock check')"), required=False)
+    p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the summary as JSON here")
+    p.add_argument("--csv", type=Path, default=None, metavar="FILE", help="write the time series as CSV here")
+    p.add_argument("--plot", default=None, metavar="FILE|DIR",
+                   help="save the error and landmark plots: FILE (suffix picks the format, none adds .png) or "
+                   "DIR/<log name>_replay.png for an existing folder")
     p.set_defaults(func=run)
 
 
@@ -43,17 +62,52 @@ def _fmt(value: float | None, unit: str = " m") -> str:
     return f"{value:.3f}{unit}"
 
 
+def _params(args: argparse.Namespace, log: Any) -> Any:
+    """The DockingParams of the replay: None (the library's default) unless --scenario or a gain is given."""
+    from ..replay import BATCH_FIT_NAME, prepare_replay, replay_params
+
+    overrides = gain_overrides(args)
+    if args.scenario is None and not overrides:
+        return None
+    if args.estimator == BATCH_FIT_NAME:
+        return None  # the batch fit has no gains
+    if args.scenario is not None:
+        base = dataclasses.replace(load_with_note(args.scenario).params, terminal_distance=0.0)
+    else:
+        base = replay_params(prepare_replay(log, anchor=args.anchor, tag=args.tag))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ParameterWarning)
+        params = dataclasses.replace(base, **overrides)
+    for w in caught:
+        if issubclass(w.category, ParameterWarning):
+            print(f"note: the replay's parameters are {w.message}", file=sys.stderr)
+    return params
+
+
 def run(args: argparse.Namespace) -> int:
+    from ..io.logs import read_log
     from ..replay import replay
 
+    plot = plot_target(args.plot, f"{Path(args.log).stem}_replay") if args.plot is not None else None
+    log = read_log(args.log)
     result = replay(
-        args.log,
+        log,
         estimator=args.estimator,
+        params=_params(args, log),
         odometry_noise=args.odometry_noise,
         seed=args.seed,
         anchor=args.anchor,
         tag=args.tag,
     )
+    with Outputs() as out:
+        if args.json is not None:
+            out.write(args.json, lambda tmp: tmp.write_text(json.dumps(result.to_dict(), indent=2) + "\n", "utf-8"))
+        if args.csv is not None:
+            out.write(args.csv, result.to_csv)
+        if plot is not None:
+            from ..plotting.replay import plot_replay
+
+            out.write(plot, lambda tmp: save_figure(plot_replay(result), tmp, 120))
     s = result.summary()
     anchor = f", anchor {s.anchor}" if s.anchor is not None else ""
     print(f"replay of {args.log}{anchor}: estimator {s.estimator}, {s.n_ranges} ranges over {s.duration_s:.1f} s")
@@ -64,12 +118,9 @@ def run(args: argparse.Namespace) -> int:
     if "bias_m" in result.info:
         print(f"  fitted range bias         : {_fmt(result.info['bias_m'])}")
     if args.json is not None:
-        args.json.write_text(json.dumps(result.to_dict(), indent=2) + "\n")
         print(f"  summary written to {args.json}")
-    if args.plot is not None:
-        from ..plotting.replay import plot_replay
-
-        fig = plot_replay(result)
-        fig.savefig(args.plot, dpi=120)
-        print(f"  plot written to {args.plot}")
+    if args.csv is not None:
+        print(f"  time series written to {args.csv}")
+    if plot is not None:
+        print(f"  plot written to {plot}")
     return 0

@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import shlex
+import shutil
 import sys
+import tempfile
+from pathlib import Path
 
 from ..paper.reproduce import REPRODUCE_COMMAND, reproduce, write_reproduction
+from ._common import Outputs, exit_codes, require_plotting
 from .progress import Progress
 
 
@@ -16,18 +21,39 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description="Run every shipped scenario (the paper's Fig. 2a-d, Fig. 3, Section VI and the "
         "journal's 3D, noisy and relative-docking cases), evaluate each claim of Section V against "
         "our numbers, and write DIR/reproduction.md (report), DIR/summary.json (every number), "
-        "DIR/metrics.md (table) and DIR/figures/*.png. "
+        "DIR/metrics.md (table) and DIR/figures/*.png (all or none of them). "
         f"The committed docs/reproduction.md is made by '{REPRODUCE_COMMAND}'.",
-        epilog="Exit code 0 when every claim is shown by our runs, 1 when one is not.",
+        epilog=exit_codes("when a claim is not shown by our runs"),
     )
     p.add_argument("--out", metavar="DIR", default="reproduction", help="output folder (default: reproduction)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures (no matplotlib needed)")
     p.set_defaults(func=run)
 
 
+def _command(args: argparse.Namespace) -> str:
+    """The command as run, for the report's header (the default --out spelled out)."""
+    return "rangedock reproduce " + shlex.join(["--out", args.out] + (["--no-figures"] if args.no_figures else []))
+
+
 def run(args: argparse.Namespace) -> int:
-    rep = reproduce(progress=Progress)
-    files = write_reproduction(rep, args.out, figures=not args.no_figures, progress=Progress)
+    if not args.no_figures:
+        require_plotting("pass --no-figures to write the report and numbers only")
+    out = Path(args.out)
+    with Outputs() as outputs:
+        outputs.folder(out.parent)  # an unwritable location fails before the runs
+        rep = reproduce(progress=Progress)
+        # written into a temporary folder beside DIR, moved into DIR only once every file is there
+        staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
+        try:
+            files = write_reproduction(rep, staging, figures=not args.no_figures, progress=Progress,
+                                       command=_command(args))
+            for src in sorted(p for p in staging.rglob("*") if p.is_file()):
+                outputs.place(src, out / src.relative_to(staging))
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+    report, summary, table = (out / p.relative_to(staging) for p in (files.report, files.summary,
+                                                                        files.metrics_table))
+    figures = [out / p.relative_to(staging) for p in files.figures]
     width = max(len(c.key) for c in rep.claims)
     print("claim" + " " * (width - 5) + "  shown  source")
     for c in rep.claims:
@@ -36,10 +62,10 @@ def run(args: argparse.Namespace) -> int:
     if outside:
         print(f"outside the proven region of (9)-(10): {', '.join(outside)} (see the report)")
     print(f"{sum(c.holds for c in rep.claims)} of {len(rep.claims)} claims shown")
-    print(f"report written to {files.report}")
-    print(f"numbers written to {files.summary} and {files.metrics_table}")
-    if files.figures:
-        print(f"{len(files.figures)} figures written to {files.figures[0].parent}")
+    print(f"report written to {report}")
+    print(f"numbers written to {summary} and {table}")
+    if figures:
+        print(f"{len(figures)} figures written to {figures[0].parent}")
     if not rep.all_claims_hold:
         print("some claims are not shown by our runs; see the report", file=sys.stderr)
         return 1

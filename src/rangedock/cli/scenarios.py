@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from ..sim.scenario import list_scenarios
-from ._common import load_with_note
+from ._common import exit_codes, load_with_note
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -15,6 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         description="List the scenarios shipped with rangedock, with the figure or section of the "
         "paper (IROS 2018) or the journal version (TCST 2020) each reproduces. Run one with "
         "'rangedock simulate NAME'.",
+        epilog=exit_codes(),
     )
     p.add_argument("-v", "--verbose", action="store_true", help="also print each scenario's description")
     p.set_defaults(func=run)

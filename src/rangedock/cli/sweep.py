@@ -4,17 +4,16 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
-import warnings
 from pathlib import Path
 from typing import Any
 
-from ..errors import ParameterWarning
+from ._common import Outputs, exit_codes, load_with_note, require_plotting, save_figure
 from .progress import Progress
 
 __all__ = ["register"]
 
 _MAPS = ("success_rate", "time_ratio", "final_error")
+_MIN_CHUNK = 250
 
 _EPILOG = """\
 grid syntax (repeat --grid once per parameter; the first is x, the second y, more are facets):
@@ -26,8 +25,10 @@ parameters: estimator_gain (alpha), control_gain (beta), excitation_gain (C), ma
 example:
   rangedock sweep fig2d --grid estimator_gain=1:600:20 --grid excitation_gain=0:8:20 \\
       --runs-per-cell 50 --start-radius 20 --out sweep-fig2d
-writes sweep.json, sweep.csv and success_rate.png, time_ratio.png, final_error.png into --out.
-"""
+writes sweep.json, sweep.csv and success_rate.png, time_ratio.png, final_error.png into the
+folder --out (all or none of them; --no-plots skips the PNGs and needs no matplotlib).
+
+""" + exit_codes()
 
 
 def register(subparsers: Any) -> None:
@@ -58,42 +59,44 @@ def register(subparsers: Any) -> None:
     p.add_argument("--chunk-size", type=int, default=None, metavar="N",
                    help="worlds per engine call (default 2000; does not change the numbers)")
     p.add_argument("--out", type=Path, default=Path("sweep-out"), metavar="DIR",
-                   help="output directory (default ./sweep-out)")
+                   help="output folder (default ./sweep-out)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG maps (no matplotlib needed)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: when stderr is a terminal)")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..analysis.sweep import parse_grid, sweep
-    from ..plotting._mpl import pyplot
-    from ..plotting.sweep import plot_sweep
-    from ..sim.scenario import load_scenario
+    from ..analysis.sweep import DEFAULT_CHUNK_SIZE, parse_grid, sweep
 
+    if not args.no_plots:
+        require_plotting("pass --no-plots to write sweep.json and sweep.csv only")
     grid = parse_grid(args.grid)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", ParameterWarning)
-        scenario = load_scenario(args.scenario)
-    if caught:
-        print(f"note: scenario {scenario.name!r} is outside the proven region (9)-(10)", file=sys.stderr)
+    scenario = load_with_note(args.scenario)
     n_cells = math.prod(v.size for v in grid.values())
     total = n_cells * max(args.runs_per_cell, 0)
-    with Progress(total, "runs", enabled=args.progress) as bar:
-        result = sweep(
-            scenario, grid, runs_per_cell=args.runs_per_cell, seed=args.seed, start_radius=args.start_radius,
-            executor=args.executor, workers=args.workers, chunk_size=args.chunk_size, progress=bar.update,
-            kernel=args.kernel,
-        )
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    written = [result.to_json(out / "sweep.json"), result.to_csv(out / "sweep.csv")]
-    plt = pyplot()
-    for metric in _MAPS:
-        fig = plot_sweep(result, metric)
-        path = out / f"{metric}.png"
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-        written.append(path)
+    bar = Progress(total, "runs", enabled=args.progress)
+    chunk_size = args.chunk_size
+    if chunk_size is None and bar.enabled:
+        # the bar moves once per chunk: with it shown, about 20 chunks, none below 250 worlds
+        # (smaller engine calls cost more than they show); the numbers do not depend on it
+        chunk_size = min(DEFAULT_CHUNK_SIZE, max(_MIN_CHUNK, math.ceil(total / 20)))
+    out_dir: Path = args.out
+    with Outputs() as out:
+        out.folder(out_dir)  # an unwritable folder fails before the sweep
+        with bar:
+            result = sweep(
+                scenario, grid, runs_per_cell=args.runs_per_cell, seed=args.seed, start_radius=args.start_radius,
+                executor=args.executor, workers=args.workers, chunk_size=chunk_size, progress=bar.update,
+                kernel=args.kernel,
+            )
+        written = [out.write(out_dir / "sweep.json", result.to_json), out.write(out_dir / "sweep.csv", result.to_csv)]
+        if not args.no_plots:
+            from ..plotting.sweep import plot_sweep
+
+            for metric in _MAPS:
+                written.append(out.write(out_dir / f"{metric}.png",
+                                         lambda tmp, m=metric: save_figure(plot_sweep(result, m), tmp, 120)))
     s = result.summary()
     print(
         f"sweep {result.scenario}: {s['cells']} cells x {result.runs_per_cell} runs = {s['worlds']} worlds "
