@@ -82,8 +82,22 @@ def test_bad_input_is_one_line_and_exit_2(command, argv, files, capsys) -> None:
     assert_one_line_error(code, err)
 
 
-def test_memory_error_names_the_problem(capsys) -> None:
+def test_an_absurd_duration_names_the_problem(capsys) -> None:
+    # the scenario layer bounds the duration (10^7 periods) before anything is allocated
     code, _, err = run_cli(["simulate", "fig2d", "--duration", "1e12"], capsys)
+    assert_one_line_error(code, err)
+    assert "duration" in err and "1e+12" in err
+
+
+def test_memory_error_names_the_problem(capsys, monkeypatch) -> None:
+    # a run that still does not fit in memory (e.g. a long duration on a small machine)
+    import rangedock.cli.simulate as cli_simulate
+
+    def out_of_memory(*args: object, **kwargs: object) -> None:
+        raise MemoryError
+
+    monkeypatch.setattr(cli_simulate, "simulate", out_of_memory)
+    code, _, err = run_cli(["simulate", "fig2d", "--duration", "1e5"], capsys)
     assert_one_line_error(code, err)
     assert "memory" in err and "--duration" in err
 
