@@ -248,3 +248,35 @@ def test_compiled_and_python_batches_are_statistically_equal():
     ks = np.max(np.abs(np.searchsorted(py, grid, "right") / py.size - np.searchsorted(cc, grid, "right") / cc.size))
     critical = 1.949 * np.sqrt((py.size + cc.size) / (py.size * cc.size))  # alpha = 0.001
     assert ks < critical
+
+
+# -- one definition of "docked" (issue 8, item 4) and honest provenance (item 7) -----------------
+
+
+def test_section6_runs_that_reach_docked_count_as_docked():
+    sc = rd.load_scenario("section6_experiment")
+    mc = monte_carlo(sc, 3, 0)
+    assert mc.meta["engine"] == "loop"  # planar: the batch engine cannot fly it
+    for row in mc.rows:
+        assert row.docked and row.status == "DOCKED" and math.isfinite(row.time_ratio)
+    assert mc.summary.docked == 3
+    assert "DOCKED" in mc.meta["docking_rule"]
+
+
+@pytest.mark.parametrize("engine", ["loop", "batch"])
+def test_terminal_distance_rows_follow_the_navigator_in_both_engines(engine):
+    sc = rd.load_scenario("fig2d").replace(params={"terminal_distance": 1.5}, duration=80.0)
+    mc = monte_carlo(sc, 6, 2, start_radius=20.0, engine=engine, kernel="numpy")
+    for row in mc.rows:
+        assert row.docked == (row.status == "DOCKED")
+    assert mc.summary.docked >= 4
+    assert mc.meta["docking_rule"] == rd.sim.trajectory.docking_rule(1.5, 1.0)
+
+
+def test_the_result_names_the_estimator_and_no_start_radius():
+    sc = rd.load_scenario("fig2d").replace(duration=5.0)
+    mc = monte_carlo(sc, 2, 0)
+    assert mc.estimator == "paper"
+    assert mc.start_radius is None
+    d = mc.to_dict(include_runs=False)
+    assert d["estimator"] == "paper" and d["start_radius"] is None

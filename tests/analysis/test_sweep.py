@@ -233,3 +233,17 @@ def test_seed_runs_and_workers_are_checked():
         sweep(sc, {"estimator_gain": [10.0]}, runs_per_cell=1.5)
     with pytest.raises(rd.ParameterError, match="workers applies to executor='processes' or 'local'"):
         sweep(sc, {"estimator_gain": [10.0]}, workers=0)
+
+
+def test_terminal_distance_sweep_counts_the_navigators_docked() -> None:
+    """A world whose navigator declared DOCKED (measured range < d_eps) is a success, whatever
+    d_eps is; fig2d's 1 m radius applies to d_eps = 0 only."""
+    s = short(80.0)
+    r = sweep(s, {"terminal_distance": [0.0, 1.5, 2.5]}, runs_per_cell=4, start_radius=15.0, seed=3)
+    assert r.success_rate.tolist() == [1.0, 1.0, 1.0]
+    assert np.all(np.isfinite(r.time_ratio)) and np.all(r.time_ratio >= 1.0)
+    assert r.docking_time[2] < r.docking_time[1] < r.docking_time[0]
+    assert set(r.meta["docking_rule"]) == {
+        rd.sim.trajectory.docking_rule(0.0, 1.0), rd.sim.trajectory.docking_rule(1.5, 1.0),
+        rd.sim.trajectory.docking_rule(2.5, 1.0),
+    }

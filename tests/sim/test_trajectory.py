@@ -44,3 +44,48 @@ def test_shape_checks():
     tr = rd.simulate(rd.load_scenario("fig2d").replace(duration=1.0))
     with pytest.raises(ValueError, match="has 3 rows"):
         rd.Trajectory(**{**{f: getattr(tr, f) for f in tr.__dataclass_fields__}, "lyapunov": np.zeros(3)})
+
+
+# -- one definition of "docked" (issue 8, item 4) ------------------------------------------------
+
+
+def test_docked_with_terminal_distance_is_the_navigators_docked():
+    """d_eps > 0: the navigator's DOCKED (measured range < d_eps, then it hovers) is docked, at the
+    time it was declared, even when the noisy true distance hovers a hair above d_eps."""
+    sc = rd.load_scenario("section6_experiment")
+    tr = rd.simulate(sc, rng=np.random.default_rng(3))
+    assert tr.final_status is rd.NavigatorStatus.DOCKED
+    m = tr.metrics()
+    k = int(np.flatnonzero(tr.status == 2)[0])
+    assert m.docked and m.status == "DOCKED"
+    assert m.docking_time == pytest.approx(tr.t[k])
+    assert m.docking_radius == 1.5  # the criterion's radius: d_eps
+    assert m.time_bound == pytest.approx((tr.distance[0] - 1.5) / sc.params.max_speed)
+    assert m.time_ratio == pytest.approx(tr.t[k] / m.time_bound)
+    assert "DOCKED" in m.docking_rule
+
+
+def test_docked_with_terminal_distance_on_a_moving_landmark_counts_the_declaration():
+    # the landmark orbits away once the UAV hovers: the distance does not stay below anything, but
+    # the navigator declared DOCKED, which is what it was asked to do
+    sc = rd.load_scenario("fig3").replace(params={"terminal_distance": 2.0})
+    tr = rd.simulate(sc)
+    k = np.flatnonzero(tr.status == 2)
+    assert k.size and tr.distance[-1] > 2.0
+    m = tr.metrics()
+    assert m.docked and m.docking_time == pytest.approx(tr.t[k[0]])
+
+
+def test_not_docked_with_terminal_distance_when_the_navigator_never_declares_it():
+    sc = rd.load_scenario("fig2d").replace(params={"terminal_distance": 1.5}, duration=20.0)
+    tr = rd.simulate(sc)
+    assert not np.any(tr.status == 2)
+    m = tr.metrics()
+    assert not m.docked and np.isnan(m.docking_time) and np.isnan(m.time_ratio)
+
+
+def test_docked_without_terminal_distance_is_the_settle_rule():
+    tr = rd.simulate(rd.load_scenario("fig2d"))
+    m = tr.metrics()
+    assert m.docked and m.docking_time == settle_time(tr.t, tr.distance, 1.0)
+    assert m.docking_radius == 1.0 and "settles below" in m.docking_rule

@@ -18,9 +18,10 @@ start and its noise from the counter-based generator keyed by (seed, i), so :fun
 with the same engine still replays it alone. ``engine="auto"`` (the default) takes the batch
 engine whenever it supports the scenario and its kernel is installed. Either runs on any
 executor of :mod:`rangedock.analysis.executor` (in this process, a process pool, Dask). The
-metrics are defined identically in both (docking time: the distance stays below the docking
-radius to the end of the run); the random streams differ, so the two engines give
-statistically, not bitwise, equal batches.
+metrics are defined identically in both, by :func:`rangedock.sim.trajectory.docking_rule`
+(d_eps > 0: the navigator declared DOCKED; d_eps = 0: the true distance settles below the
+docking radius to the end of the run; the rule in words is ``meta["docking_rule"]``); the
+random streams differ, so the two engines give statistically, not bitwise, equal batches.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from ..sim.batch import rng as batch_rng
 from ..sim.batch import simulate_batch, unsupported_reason
 from ..sim.scenario import Scenario
 from ..sim.simulate import simulate
-from ..sim.trajectory import STATUS_CODES
+from ..sim.trajectory import STATUS_CODES, criterion_radius, docking_rule
 from .executor import cores, map_ordered, threads_for
 from .executor import describe as describe_executor
 
@@ -91,8 +92,14 @@ QUANTILES: tuple[int, ...] = (5, 25, 50, 75, 95)
 class RunStatus(enum.Enum):
     """How one run ended (values are readable sentences)."""
 
-    DOCKED = "Docked: the distance stayed below the docking radius until the end"
-    NOT_DOCKED = "Not docked: the distance did not settle below the docking radius within the duration"
+    DOCKED = (
+        "Docked: the navigator declared DOCKED (d_eps > 0), or the distance settled below the docking "
+        "radius until the end (d_eps = 0)"
+    )
+    NOT_DOCKED = (
+        "Not docked: the navigator never declared DOCKED (d_eps > 0), or the distance did not settle below "
+        "the docking radius within the duration (d_eps = 0)"
+    )
     FAULT = "Fault: the navigator ended in FAULT (too many consecutive rejected readings)"
     ERROR = "Error: the run raised an exception (see its message)"
 
@@ -109,9 +116,12 @@ class RunResult:
         p_0 of this run [m].
     docked : bool
     docking_time : float
-        First time after which the true distance stays below the docking radius [s]; nan if never.
+        When it docked (:func:`rangedock.sim.trajectory.docking_rule`): the time the navigator
+        declared DOCKED (d_eps > 0), or the first time after which the true distance stays
+        below the docking radius (d_eps = 0) [s]; nan if never.
     time_ratio : float
-        docking_time / ((d_0 - r) / U), >= 1 [-]; nan if not docked.
+        docking_time / ((d_0 - r) / U), r the criterion's radius (d_eps when > 0) [-]; nan if
+        not docked or d_0 <= r.
     final_distance : float
         True distance at the end [m].
     rms_error : float
@@ -544,14 +554,18 @@ class MonteCarloResult:
     rows : tuple of RunResult
         Row i is run i.
     scenario, seed, start_radius, estimator, window
-        What produced it (``scenario`` is the scenario's name).
+        What produced it (``scenario`` is the scenario's name; ``start_radius`` None: every run
+        started at the scenario's ``uav_start``; ``estimator`` the estimator's name, "paper" for
+        the paper's (6)).
+    meta : dict
+        How it ran (engine, kernel, executor) and ``docking_rule``, the definition of docked.
     """
 
     rows: tuple[RunResult, ...]
     scenario: str
     seed: int
     start_radius: float | None = None
-    estimator: str | None = None
+    estimator: str = "paper"
     window: float = 100.0
     meta: dict[str, Any] = field(default_factory=dict)
 
@@ -753,13 +767,14 @@ def monte_carlo(
         scenario=scenario.name,
         seed=int(seed),
         start_radius=None if start_radius is None else float(start_radius),
-        estimator=estimator,
+        estimator="paper" if estimator is None else str(estimator),
         window=float(window),
         meta={
             "duration": scenario.duration,
             "period": scenario.params.period,
             "max_speed": scenario.params.max_speed,
-            "docking_radius": scenario.metrics_radius,
+            "docking_radius": criterion_radius(scenario.params.terminal_distance, scenario.metrics_radius),
+            "docking_rule": docking_rule(scenario.params.terminal_distance, scenario.metrics_radius),
             "engine": used,
             "kernel": kernel if used == "batch" else None,
             "executor": describe_executor(executor),

@@ -35,6 +35,7 @@ from .._jsonutil import jsonable
 from ..errors import ParameterError, ParameterWarning
 from ..params import ConditionReport, DockingParams, check_conditions
 from ..sim.scenario import Scenario
+from ..sim.trajectory import docking_rule
 from .executor import ChunkTask, Simulator, check_executor, describe, run_chunks, split_worlds, threads_for
 
 __all__ = [
@@ -159,10 +160,12 @@ class SweepResult:
     values : tuple of ndarray
         ``values[i]`` the grid values along axis i (shape (n_i,)).
     success_rate : ndarray, shape (n_0, n_1, ...)
-        Fraction of the cell's worlds that docked (stayed within the docking radius) [0, 1].
+        Fraction of the cell's worlds that docked [0, 1], by the one definition of
+        :func:`rangedock.sim.trajectory.docking_rule` (d_eps > 0: the navigator declared
+        DOCKED; d_eps = 0: the true distance settled below the docking radius to the end).
     time_ratio : ndarray
-        Median over the docked worlds of docking time / (d_0 - r) U^-1, the speed-limit bound
-        (>= 1); nan where none docked.
+        Median over the docked worlds of docking time / (d_0 - r) U^-1, the speed-limit bound,
+        r the criterion's radius (d_eps when > 0); nan where none docked.
     docking_time : ndarray
         Median docking time of the docked worlds [s]; nan where none docked.
     final_error : ndarray
@@ -181,7 +184,9 @@ class SweepResult:
         The scenario's scalar parameters (period, max_speed, estimator_gain as lambda_max,
         control_gain, excitation_gain): the values of the parameters not swept.
     meta : dict
-        How it ran: back end, chunk size, wall time [s], worlds, world-steps bound.
+        How it ran: back end, chunk size, wall time [s], worlds, world-steps bound, and
+        ``docking_rule``: the definition of docked used, one sentence per distinct d_eps of the
+        grid (a list).
     """
 
     parameters: tuple[str, ...]
@@ -411,11 +416,13 @@ def sweep(
     progress : callable, optional
         Called with the number of worlds each finished chunk held.
     stop_when_docked : bool
-        False (default): every world flies the scenario's whole duration and counts as docked
-        when it stays within the docking radius from its docking time to the end (the
-        criterion of ``Trajectory.metrics``; a diverging world that crosses the radius by
-        chance does not count), and the final error and distance are those at the end.
-        True: each world stops at its first entry into the radius (faster, more lenient).
+        False (default): every world flies the scenario's whole duration and the final error
+        and distance are those at the end. Docked is the definition of ``Trajectory.metrics``
+        (:func:`rangedock.sim.trajectory.docking_rule`): with d_eps > 0 the navigator declared
+        DOCKED; with d_eps = 0 the world stays within the docking radius from its docking time
+        to the end (a diverging world that crosses the radius by chance does not count).
+        True: each world stops when it docks (d_eps > 0: at DOCKED, the same verdict; d_eps = 0:
+        at its first entry into the radius, faster and more lenient).
     kernel : {"numba", "numpy"}
         The batch engine's kernel (the same numbers; numpy needs no numba, and is slower).
         Not passed to a ``simulator`` given by the caller.
@@ -478,6 +485,7 @@ def sweep(
     # Group cells by the parameters the engine cannot vary per world; number worlds group by
     # group, cell by cell (C order inside a group), run by run.
     groups: dict[tuple[float, ...], list[int]] = {}
+    rules: list[str] = []
     for c, values in enumerate(cell_values):
         groups.setdefault(tuple(values[n] for n in group_names), []).append(c)
     starts = _starts(scenario, runs_per_cell, seed, start_radius)
@@ -489,6 +497,10 @@ def sweep(
     world = 0
     for key, cells in groups.items():
         group_scenario = scenario.replace(params=_cell_params(base, dict(zip(group_names, key, strict=True))))
+        rule = docking_rule(group_scenario.params.terminal_distance, group_scenario.metrics_radius,
+                            bool(stop_when_docked))
+        if rule not in rules:
+            rules.append(rule)
         n = len(cells) * runs_per_cell
         world_cell[world : world + n] = np.repeat(np.asarray(cells, dtype=np.int64), runs_per_cell)
         world_run[world : world + n] = np.tile(np.arange(runs_per_cell), len(cells))
@@ -557,6 +569,7 @@ def sweep(
             "wall_time_s": wall,
             "duration_s": scenario.duration,
             "stop_when_docked": bool(stop_when_docked),
+            "docking_rule": rules,
         },
     )
 

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from .._numeric import row_norms
 from ..navigator import NavigatorStatus
 
-__all__ = ["Trajectory", "Metrics", "settle_time", "STATUS_CODES"]
+__all__ = ["Trajectory", "Metrics", "settle_time", "docking_rule", "criterion_radius", "STATUS_CODES"]
 
 #: Integer codes of the per-step status array (stable: files store them).
 STATUS_CODES: dict[NavigatorStatus, int] = {
@@ -24,6 +24,35 @@ STATUS_CODES: dict[NavigatorStatus, int] = {
     NavigatorStatus.FAULT: 3,
 }
 _STATUS_BY_CODE = {v: k for k, v in STATUS_CODES.items()}
+
+
+def criterion_radius(terminal_distance: float, docking_radius: float) -> float:
+    """The radius of the docking criterion [m]: d_eps when d_eps > 0, else the docking radius.
+
+    It is also the radius of the speed-limit bound (d_0 - radius) / U of the time ratio.
+    """
+    return float(terminal_distance) if terminal_distance > 0 else float(docking_radius)
+
+
+def docking_rule(terminal_distance: float, docking_radius: float, stop_when_docked: bool = False) -> str:
+    """The one definition of "docked" every engine uses, as a sentence (``meta["docking_rule"]``).
+
+    * d_eps > 0: the navigator declared DOCKED (its measured range fell below d_eps; it then
+      hovers); the docking time is the time of that declaration.
+    * d_eps = 0 (the paper's asymptotic scheme; the navigator never stops): the true distance
+      settles below the docking radius and stays there to the end of the run; the docking time
+      is the first time after which it stays below.
+
+    A batch run with ``stop_when_docked=True`` and d_eps = 0 ends each world at its first
+    entry into the radius, so there the end of the run is that entry (said in the sentence).
+
+    See docs/user-guide.md, "What docked means".
+    """
+    if terminal_distance > 0:
+        return f"navigator DOCKED: measured range < d_eps = {float(terminal_distance):g} m (then hovers)"
+    if stop_when_docked:
+        return f"true distance below {float(docking_radius):g} m; the run stops at its first entry (d_eps = 0)"
+    return f"true distance settles below {float(docking_radius):g} m to the end of the run (d_eps = 0)"
 
 
 def settle_time(t: NDArray[np.float64], values: NDArray[np.float64], threshold: float) -> float:
@@ -42,10 +71,12 @@ class Metrics:
     Attributes
     ----------
     docked : bool
-        The distance is below ``docking_radius`` at the end and stays there from
-        ``docking_time`` on.
+        The one definition of :func:`docking_rule`: with d_eps > 0 the navigator declared
+        DOCKED (measured range < d_eps); with d_eps = 0 the true distance is below
+        ``docking_radius`` at the end and stays there from ``docking_time`` on.
     docking_time : float
-        First time after which the true distance stays below ``docking_radius`` [s].
+        d_eps > 0: the time the navigator declared DOCKED; d_eps = 0: the first time after
+        which the true distance stays below ``docking_radius`` [s]. nan when not docked.
     localization_time : float
         First time after which ||q_tilde|| stays below ``localization_threshold`` [s].
     path_length : float
@@ -54,8 +85,8 @@ class Metrics:
         True distance and ||q_tilde|| at the last step [m].
     initial_distance : float
     time_bound : float
-        (d_0 - docking_radius) / U, the fastest any controller within the speed limit could
-        get there [s].
+        (d_0 - docking_radius) / U (``docking_radius`` the criterion's: d_eps when > 0),
+        the fastest any controller within the speed limit could get there [s].
     time_ratio : float
         docking_time / time_bound (>= 1; 1 is a straight line at full speed).
     mean_distance_window, rms_error_window : float
@@ -64,6 +95,10 @@ class Metrics:
         Readings the navigator rejected.
     status : str
         Final navigator status (its name).
+    docking_radius : float
+        The radius of the criterion [m]: d_eps when d_eps > 0, else the docking radius.
+    docking_rule : str
+        The criterion in words (:func:`docking_rule`).
     """
 
     docked: bool
@@ -82,6 +117,7 @@ class Metrics:
     docking_radius: float
     localization_threshold: float
     window: float
+    docking_rule: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -162,7 +198,9 @@ class Trajectory:
         Parameters
         ----------
         docking_radius : float, optional
-            [m]; default the scenario's (the terminal distance, or 0.5 m).
+            [m]; default the scenario's (the terminal distance, or 0.5 m). The radius of the
+            d_eps = 0 rule; with d_eps > 0 the criterion is the navigator's DOCKED and its
+            radius d_eps (:func:`docking_rule`).
         localization_threshold : float, optional
             [m]; default the scenario's (0.5 m).
         window : float
@@ -171,10 +209,16 @@ class Trajectory:
         r = self.docking_radius if docking_radius is None else float(docking_radius)
         thr = self.localization_threshold if localization_threshold is None else float(localization_threshold)
         err = row_norms(self.error)
-        t_dock = settle_time(self.t, self.distance, r)
+        d_eps = float(self.terminal_distance)
+        if d_eps > 0:  # the navigator's own criterion: the step it declared DOCKED
+            k = np.flatnonzero(self.status == STATUS_CODES[NavigatorStatus.DOCKED])
+            t_dock = float(self.t[k[0]]) if k.size else math.nan
+        else:
+            t_dock = settle_time(self.t, self.distance, r)
         t_loc = settle_time(self.t, err, thr)
         d0 = float(self.distance[0])
-        bound = max(d0 - r, 0.0) / self.max_speed
+        radius = criterion_radius(d_eps, r)
+        bound = max(d0 - radius, 0.0) / self.max_speed
         ratio = t_dock / bound if bound > 0 and math.isfinite(t_dock) else math.nan
         tail = self.t >= self.t[-1] - window
         return Metrics(
@@ -191,9 +235,10 @@ class Trajectory:
             rms_error_window=_rms(err[tail]),
             rejections=self.rejections,
             status=self.final_status.name,
-            docking_radius=r,
+            docking_radius=radius,
             localization_threshold=thr,
             window=float(window),
+            docking_rule=docking_rule(d_eps, r),
         )
 
     # -- tables and files -------------------------------------------------------------------

@@ -320,3 +320,46 @@ def test_a_diverging_gain_fails_cleanly_as_in_simulate(kernel):
     res = simulate_batch(sc, stop_when_docked=False, kernel=kernel)
     assert not res.docked[0] and res.final_error[0] > 1e100
     assert np.all(np.isfinite(res.final_estimate)) and np.isfinite(res.final_distance[0])
+
+
+# -- one definition of "docked" (issue 8, item 4) ------------------------------------------------
+
+
+@pytest.mark.parametrize("stop", [False, True])
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("name", ["fig2d", "fig3"])
+def test_terminal_distance_docked_flags_and_times_equal_simulate(name: str, kernel: str, stop: bool) -> None:
+    """With d_eps > 0 a world is docked when its navigator declares DOCKED, at that time, in
+    both stopping modes; here d_eps = 1.5 m lies above the scenario's 1 m radius (fig2d: the
+    UAV hovers between 1 and 1.5 m) and fig3's landmark orbits away from the hovering UAV."""
+    sc = _load(name).replace(params={"terminal_distance": 1.5}, docking_radius=1.0, duration=80.0)
+    q0s = _starts(sc)
+    r = simulate_batch(sc, q0s, stop_when_docked=stop, kernel=kernel)
+    assert r.meta["docking_rule"] == rd.sim.trajectory.docking_rule(1.5, 1.0)
+    assert r.docking_radius == 1.5
+    lm0 = sc.landmark.position(0, 0.0)
+    n_docked = 0
+    for b, q0 in enumerate(q0s):
+        tr = rd.simulate(sc.replace(uav_start=lm0 + q0), stop_when_docked=stop)
+        m = tr.metrics()
+        assert bool(r.docked[b]) == m.docked == (tr.final_status is rd.NavigatorStatus.DOCKED)
+        np.testing.assert_allclose(r.docking_time[b], m.docking_time, atol=TOL)
+        np.testing.assert_allclose(r.time_ratio[b], m.time_ratio, atol=TOL)
+        assert r.status[b] == tr.status[-1]
+        n_docked += m.docked
+    assert n_docked >= 3  # the test compares docked worlds, not only failures
+
+
+def test_median_skips_undefined_rows_and_counts_them() -> None:
+    sc = _load("fig2d").replace(duration=60.0)
+    q0s = np.array([[-10.0, 4.0], [0.3, 0.1], [8.0, -6.0], [-80.0, 60.0]])  # inside; cannot arrive
+    r = simulate_batch(sc, q0s, kernel="numpy")
+    assert np.isnan(np.median(r.time_ratio))
+    m = r.median("time_ratio")
+    assert (m.used, m.skipped) == (2, 2)
+    assert m.value == pytest.approx(np.median(r.time_ratio[[0, 2]]))
+    s = r.summary()
+    assert s["worlds"] == 4 and s["docked"] == 3 and s["time_ratio"]["skipped"] == 2
+    assert s["docking_rule"] == r.meta["docking_rule"]
+    with pytest.raises(ValueError, match="time_ratio"):
+        r.median("nope")

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 from .engine import BLOCK, KERNELS, compile_kernels, simulate_batch
 from .problem import OVERRIDABLE, unsupported_reason
-from .result import BatchResult, concatenate
+from .result import BatchResult, FiniteMedian, concatenate
 
 __all__ = [
     "BLOCK",
     "KERNELS",
     "OVERRIDABLE",
     "BatchResult",
+    "FiniteMedian",
     "compile_kernels",
     "concatenate",
     "simulate_batch",

@@ -171,7 +171,7 @@ def run_batch(
     period, n_steps, d_eps, radius, max_rej,
     gain_in, beta_in, exc_in, umax_in, range_std_in, odo_std_in,
     gain_matrix, project, exc_limit, offset, noisy,
-    seed_key, world_offset, stop_when_docked, stop_on_status, decimate, n_rec,
+    seed_key, world_offset, stop_when_docked, dock_on_status, decimate, n_rec,
     window_start, block,
 ):  # pragma: no cover - compiled
     """Simulate all worlds; see ``simulate_batch`` for the meaning of every output.
@@ -185,7 +185,9 @@ def run_batch(
 
     Returns (q, q_hat, status, first, last_above, steps, max_command, d0, rejections,
     rec_q, rec_qhat, rec_cmd, rec_d): q, q_hat (B, m) at the last step run; status (B,)
-    navigator codes; first (B,) first step at which the docking criterion held (-1: never);
+    navigator codes; first (B,) first step at which the docking criterion held (-1: never;
+    the criterion is DOCKED when ``dock_on_status`` (d_eps > 0), else d < radius; tracked
+    whether or not the worlds stop there);
     last_above (B,) last step with true distance >= radius (-1: none); steps (B,) steps run;
     max_command, d0, rejections (B,); rec_* (B, n_rec, m) / (B, n_rec), nan where not run;
     wse, wsd, wcn (B,): sums of ||q_tilde||^2 and of d, and the count, over the steps
@@ -496,7 +498,7 @@ def run_batch(
                 if M > 2:
                     ew = ew + (tz - rz) * (tz - rz)
                 # (no `x if c else y` between two bools: numba would see an alias and drop noalias)
-                crit = (stop_on_status & (ns == 2.0)) | ((not stop_on_status) & below)
+                crit = (dock_on_status & (ns == 2.0)) | ((not dock_on_status) & below)
                 fi = first[i]
                 # -- store ---------------------------------------------------------------------------
                 p0[i] = px
@@ -523,8 +525,8 @@ def run_batch(
                 wcn[i] = wcn[i] + (1.0 if inw else 0.0)
                 umx[i] = sun if (lv & (sun > umx[i])) else umx[i]
                 last_above[i] = kf if (lv & (not below)) else last_above[i]
+                first[i] = kf if (lv & crit & (fi < 0.0)) else fi
                 if stop_when_docked is not None:
-                    first[i] = kf if (lv & crit & (fi < 0.0)) else fi
                     steps[i] = kf if lv else steps[i]
                     live[i] = 0.0 if crit else live[i]
             if n_rec > 0 and k % decimate == 0:

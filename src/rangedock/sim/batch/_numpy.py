@@ -114,7 +114,7 @@ def run_numpy(prob: Problem) -> dict[str, Any]:
         wcn = wcn + np.where(inw, 1.0, 0.0)
         umx = np.where(live, np.maximum(umx, s * un), umx)
         last_above = np.where(live & ~below, kf, last_above)
-        crit = (ns == 2.0) if prob.stop_on_status else below
+        crit = (ns == 2.0) if prob.dock_on_status else below
         first = np.where(live & crit & (first < 0.0), kf, first)
         steps = np.where(live, kf, steps)
         if k == 0:

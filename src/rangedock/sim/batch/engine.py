@@ -27,6 +27,7 @@ from ...errors import ParameterError
 from ..landmark import StaticLandmark
 from ..scenario import Scenario
 from ..sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
+from ..trajectory import docking_rule
 from .problem import Problem, make_problem
 from .result import BatchResult, assemble
 
@@ -135,7 +136,7 @@ def simulate_batch(
         "seed": int(scenario.seed if seed is None else seed),
         "world_offset": prob.world_offset,
         "stop_when_docked": prob.stop_when_docked,
-        "docking_rule": "navigator DOCKED" if prob.stop_on_status else "true distance < docking_radius",
+        "docking_rule": docking_rule(prob.d_eps, prob.radius, prob.stop_when_docked),
         "decimate": prob.decimate,
         "kernel": kernel,
         "noisy": prob.noisy,
@@ -175,7 +176,7 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
             True if prob.project else None, prob.exc_limit,
             None if prob.offset is None else tuple(float(x) for x in prob.offset),
             True if prob.noisy else None,
-            np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None, prob.stop_on_status,
+            np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None, prob.dock_on_status,
             prob.decimate, n_rec, prob.window_start, BLOCK,
         )
     finally:

@@ -109,7 +109,7 @@ class Problem:
     key: int
     world_offset: int
     stop_when_docked: bool
-    stop_on_status: bool
+    dock_on_status: bool  # the criterion is the navigator's DOCKED (d_eps > 0)
     decimate: int
     record: bool
     window_start: int
@@ -234,7 +234,7 @@ def make_problem(
         key=seed_key(int(seed)),
         world_offset=int(world_offset),
         stop_when_docked=bool(stop_when_docked),
-        stop_on_status=bool(stop_when_docked and d_eps > 0),
+        dock_on_status=bool(d_eps > 0),
         decimate=int(decimate),
         record=record == "trajectory",
         window_start=window_start,

@@ -5,19 +5,38 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..._jsonutil import jsonable
 from ..._numeric import row_norms
-from ..trajectory import STATUS_CODES
+from ..trajectory import STATUS_CODES, criterion_radius
 from .problem import Problem
 
-__all__ = ["BatchResult", "concatenate", "assemble"]
+__all__ = ["BatchResult", "FiniteMedian", "concatenate", "assemble"]
 
 _STATUS_NAMES = {code: status.name for status, code in STATUS_CODES.items()}
+
+
+class FiniteMedian(NamedTuple):
+    """A median over the rows where a value is defined, and how many rows were skipped."""
+
+    value: float
+    """Median over the finite rows (nan when there is none)."""
+    used: int
+    """Rows with a finite value."""
+    skipped: int
+    """Rows where the value is undefined (nan), e.g. the time ratio of a world that did not dock
+    or that started inside the docking radius."""
+
+
+#: Per-world columns :meth:`BatchResult.median` and :meth:`BatchResult.summary` accept.
+_MEDIAN_COLUMNS = (
+    "docking_time", "time_ratio", "final_distance", "final_error", "initial_distance", "max_command",
+    "rms_error_window", "mean_distance_window",
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -29,14 +48,17 @@ class BatchResult:
     final_relative_position, final_estimate : (B, m) [m]
         q and q_hat at the last step run (the docking step when stopping early).
     docked : (B,) bool
-        The docking criterion was met (see ``docking_time``).
+        The one definition of docked (:func:`rangedock.sim.trajectory.docking_rule`, the rule
+        in words in ``meta["docking_rule"]``): with d_eps > 0 the navigator declared DOCKED
+        (measured range < d_eps); with d_eps = 0 the true distance settled below
+        ``docking_radius`` and stayed there to the end of the run.
     docking_time : (B,) [s]
-        ``stop_when_docked=True``: the first time the criterion held (the world stopped there).
-        The criterion is the navigator's DOCKED (measured range < d_eps) when d_eps > 0, and
-        the true distance < ``docking_radius`` when d_eps = 0.
-        ``stop_when_docked=False``: the first time after which the true distance stays below
-        ``docking_radius`` to the end of the run, exactly as :meth:`Trajectory.metrics`
-        (0 if it never was above, nan if it is above at the last step).
+        d_eps > 0: the time the navigator declared DOCKED (with either ``stop_when_docked``;
+        the same as :meth:`Trajectory.metrics`). d_eps = 0: ``stop_when_docked=False``, the
+        first time after which the true distance stays below ``docking_radius`` to the end of
+        the run, exactly as :meth:`Trajectory.metrics` (0 if it never was above, nan if it is
+        above at the last step); ``stop_when_docked=True``, the first time it is below (the
+        world stops there, so that is the end of its run). nan when not docked.
     final_distance : (B,) [m]
         True distance ||q|| at the last step run.
     final_error : (B,) [m]
@@ -45,7 +67,7 @@ class BatchResult:
         ||q_0||.
     time_ratio : (B,)
         docking_time / ((d_0 - docking_radius) / U), as in :class:`~rangedock.sim.Metrics`
-        (nan when not docked or d_0 <= docking_radius).
+        (nan when not docked or d_0 <= docking_radius: undefined rows; :meth:`median` skips them).
     steps_run : (B,) int
         Control periods simulated for each world.
     status : (B,) int
@@ -66,7 +88,8 @@ class BatchResult:
         t >= t_end - W, t_end = steps * T, exactly the final window of
         :meth:`Trajectory.metrics` (nan for a world that stopped before the window) [m].
     docking_radius : float
-        [m], the scenario's ``metrics_radius``.
+        [m], the radius of the criterion: d_eps when d_eps > 0, else the scenario's
+        ``metrics_radius``.
     period : float
         T [s].
     meta : dict
@@ -117,6 +140,41 @@ class BatchResult:
         """Fraction of worlds docked."""
         return float(np.mean(self.docked)) if self.n_worlds else math.nan
 
+    def median(self, name: str) -> FiniteMedian:
+        """The median of a per-world column over the worlds where it is finite, and the count of
+        worlds skipped (``np.median`` would give nan as soon as one world is undefined).
+
+        Parameters
+        ----------
+        name : str
+            One of docking_time, time_ratio, final_distance, final_error, initial_distance,
+            max_command, rms_error_window, mean_distance_window.
+        """
+        if name not in _MEDIAN_COLUMNS:
+            raise ValueError(f"median of {name!r}: expected one of {', '.join(_MEDIAN_COLUMNS)}")
+        col = getattr(self, name)
+        if col is None:
+            raise ValueError(f"{name} was not computed (pass window=... to simulate_batch)")
+        values = np.asarray(col, dtype=float)
+        ok = np.isfinite(values)
+        used = int(np.count_nonzero(ok))
+        value = float(np.median(values[ok])) if used else math.nan
+        return FiniteMedian(value, used, int(values.size - used))
+
+    def summary(self) -> dict[str, Any]:
+        """Worlds, docked, success rate, the docking rule, and the medians of :meth:`median`
+        (docking_time, time_ratio, final_distance, final_error) as ``{"median", "used", "skipped"}``."""
+        out: dict[str, Any] = {
+            "worlds": self.n_worlds,
+            "docked": int(np.count_nonzero(self.docked)),
+            "success_rate": self.success_rate,
+            "docking_rule": self.meta.get("docking_rule"),
+        }
+        for name in ("docking_time", "time_ratio", "final_distance", "final_error"):
+            m = self.median(name)
+            out[name] = {"median": m.value, "used": m.used, "skipped": m.skipped}
+        return out
+
     def to_dict(self) -> dict[str, Any]:
         """Plain lists and numbers (JSON-ready); trajectories included when recorded."""
         out: dict[str, Any] = {}
@@ -158,15 +216,18 @@ def assemble(prob: Problem, raw: dict[str, Any], meta: dict[str, Any]) -> BatchR
     steps = raw["steps"]
     q = raw["q"]
     qhat = raw["qhat"]
-    if prob.stop_when_docked:
+    if prob.dock_on_status or prob.stop_when_docked:
+        # d_eps > 0: the step the navigator declared DOCKED (whether or not the world stopped
+        # there); d_eps = 0 and stopping: the first entry, where the run ends
         docked = raw["first"] >= 0
         t_dock = np.where(docked, raw["first"] * T, np.nan)
-    else:
+    else:  # d_eps = 0, whole run: the distance settles below the radius to the end
         la = raw["last_above"]
         t_dock = np.where(la < 0, 0.0, np.where(la + 1 <= steps, (la + 1) * T, np.nan))
         docked = np.isfinite(t_dock)
     d0 = raw["d0"]
-    bound = np.maximum(d0 - prob.radius, 0.0) / prob.umax
+    radius = criterion_radius(prob.d_eps, prob.radius)
+    bound = np.maximum(d0 - radius, 0.0) / prob.umax
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where((bound > 0) & np.isfinite(t_dock), t_dock / np.where(bound > 0, bound, 1.0), np.nan)
     kw: dict[str, Any] = {}
@@ -197,7 +258,7 @@ def assemble(prob: Problem, raw: dict[str, Any], meta: dict[str, Any]) -> BatchR
         status=raw["status"],
         max_command=raw["umax"],
         rejections=raw["rej"],
-        docking_radius=prob.radius,
+        docking_radius=radius,
         period=T,
         meta=meta,
         **kw,
