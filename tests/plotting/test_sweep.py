@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 import rangedock as rd
 from rangedock.analysis.sweep import METRICS, SweepResult
 from rangedock.plotting._mpl import pyplot
-from rangedock.plotting.sweep import _MESH, boundary_lines, plot_sweep, region_mask
+from rangedock.plotting.sweep import boundary_lines, plot_sweep, region_mask
 
 plt = pyplot()
 BASE = {"period": 0.1, "max_speed": 0.75, "estimator_gain": 10.0, "control_gain": 5.0, "excitation_gain": 4.0}
@@ -45,26 +45,15 @@ def _close() -> None:
     plt.close("all")
 
 
-def contour_x(fig: object) -> np.ndarray:
-    """x coordinates of the solid region outline (the level-0.5 contour) of the first panel."""
-    ax = fig.axes[0]  # type: ignore[attr-defined]
-    sets = [c for c in ax.collections if hasattr(c, "levels") and list(c.levels) == [0.5]]
-    assert sets, "no (9)-(10) outline drawn"
-    return np.concatenate([p.vertices[:, 0] for p in sets[0].get_paths()])
-
-
-def test_map_has_colour_bar_labels_and_boundary_at_condition_9() -> None:
+def test_map_has_colour_bar_labels_and_boundary_lines_at_condition_9() -> None:
     r = synthetic({"estimator_gain": list(np.linspace(1, 600, 20)), "excitation_gain": list(np.linspace(0, 8, 20))})
     fig = plot_sweep(r, "success_rate")
     assert len(fig.axes) == 2  # the map and its colour bar
     ax, cbar = fig.axes
     assert r"\alpha" in ax.get_xlabel() and "$C$" in ax.get_ylabel()
     assert "success rate" in cbar.get_ylabel()
-    # (9): alpha (T U)^2 = 2 at alpha = 355.56 for T = 0.1 s, U = 0.75 m/s; the outline's
-    # rightmost point is there, within one step of the mesh
-    xs = contour_x(fig)
-    step = (ax.get_xlim()[1] - ax.get_xlim()[0]) / (_MESH - 1)
-    assert abs(xs.max() - 2 / 0.075**2) < step
+    # the marked cells end at the last column inside (9): alpha = 347.8 < 355.56 < 379.3
+    assert max(cx for cx, _ in marked_cells(ax, r)) == pytest.approx(r.values[0][11])
     # the labelled dashed lines: alpha = 355.56 vertical, C = beta = 5 horizontal
     lines = boundary_lines(r)
     assert ("x", pytest.approx(355.5555, rel=1e-5), r"$\alpha (TU)^2 = 2$") in lines
@@ -125,7 +114,66 @@ def test_one_parameter_is_a_line_with_the_outside_hatched() -> None:
     np.testing.assert_array_equal(ax.lines[0].get_xdata(), [10.0, 200.0, 400.0, 600.0])
     (band,) = [c for c in ax.collections if c.get_label() == "outside (9)-(10)"]
     xs = np.concatenate([p.vertices[:, 0] for p in band.get_paths()])
-    assert xs.min() == pytest.approx(355.56, abs=590 / (_MESH - 1))
+    # whole cells, from holds_conditions: the band starts at the edge between 200 and 400
+    # (the points 400 and 600 fail), not at the exact alpha = 355.56 between two points
+    assert r.holds_conditions.tolist() == [True, True, False, False]
+    assert xs.min() == pytest.approx(300.0)
+
+
+def marked_boxes(ax: object) -> list[np.ndarray]:
+    """Corner points of each cell outlined as "(9)-(10) hold" in one panel."""
+    sets = [c for c in ax.collections if c.get_label() == "(9)-(10) hold"]  # type: ignore[attr-defined]
+    if not sets:
+        return []
+    (cells,) = sets
+    return [p.vertices[:4] for p in cells.get_paths()]
+
+
+def marked_cells(ax: object, r: SweepResult | None = None) -> list[tuple[float, float]]:
+    """The grid points (x_i, y_j) whose cell is outlined (each box holds exactly one point)."""
+    out = []
+    for box in marked_boxes(ax):
+        lo, hi = box.min(axis=0), box.max(axis=0)
+        if r is None:
+            out.append(tuple((lo + hi) / 2))
+            continue
+        inside = [(float(x), float(y)) for x in r.values[0] for y in r.values[1]
+                  if lo[0] < x < hi[0] and lo[1] < y < hi[1]]
+        assert len(inside) == 1, f"a marked box holds {len(inside)} grid points"
+        out.append(inside[0])
+    return out
+
+
+@pytest.mark.parametrize("grid", [
+    {"estimator_gain": [1.0, 150.0, 300.0, 450.0, 600.0], "excitation_gain": [0.0, 2.0, 4.0, 6.0]},
+    {"control_gain": [0.5, 3.0, 6.0, 9.0, 12.0], "excitation_gain": [0.0, 2.5, 5.0, 7.5]},
+])
+def test_marked_cells_are_the_cells_where_the_conditions_hold(grid: dict[str, list[float]]) -> None:
+    """The figure marks whole cells from SweepResult.holds_conditions, the array the summary
+    counts, so the map and "(9)-(10) hold in N of M cells" agree by construction; a cell whose
+    centre fails (C = 0, alpha = 450 > 355.56) is not marked even where the exact boundary
+    crosses it."""
+    r = synthetic(grid)
+    fig = plot_sweep(r, "success_rate")
+    ax = fig.axes[0]
+    centres = marked_cells(ax, r)
+    assert len(centres) == int(r.holds_conditions.sum()) == r.summary()["cells_in_region"] > 0
+    x, y = r.values
+    got = sorted((float(cx), float(cy)) for cx, cy in centres)
+    want = sorted((float(x[i]), float(y[j])) for i, j in zip(*np.nonzero(r.holds_conditions), strict=True))
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    assert all(cy != 0.0 for _, cy in centres)  # the C = 0 row fails (10) and is not marked
+    assert f"{r.summary()['cells_in_region']} of {r.n_cells} cells" in fig.get_suptitle()
+    # no continuous region drawn over the cells any more
+    assert not [c for c in ax.collections if hasattr(c, "levels")]
+
+
+def test_facet_marks_its_own_cells() -> None:
+    r = synthetic({"control_gain": [3.0, 6.0, 11.0], "excitation_gain": [0.0, 4.0, 8.0],
+                   "estimator_gain": [10.0, 400.0]})
+    fig = plot_sweep(r, "success_rate")
+    assert len(marked_cells(fig.axes[0])) == int(r.holds_conditions[:, :, 0].sum()) > 0
+    assert marked_cells(fig.axes[1]) == [] and int(r.holds_conditions[:, :, 1].sum()) == 0
 
 
 def test_draws_into_a_given_axes_and_rejects_unknown_metric() -> None:

@@ -1,4 +1,4 @@
-"""Heat maps of a parameter sweep, with the region where conditions (9)-(10) hold drawn on them."""
+"""Heat maps of a parameter sweep, with the cells where conditions (9)-(10) hold marked on them."""
 
 from __future__ import annotations
 
@@ -48,7 +48,6 @@ _CMAPS = {
 _LOG_METRICS = ("final_error", "final_distance")
 #: Values above this are drawn in the "over" colour of the log maps (diverged runs reach 1e19 m).
 _LOG_CEILING = 1e3
-_MESH = 160  # points per axis of the mesh the (9)-(10) region is evaluated on
 
 
 def parameter_label(name: str) -> str:
@@ -68,11 +67,13 @@ def plot_sweep(
 
     The first parameter runs along x, the second along y; each combination of the others
     (a third, a fourth...) gets its own panel, with one shared colour bar. A one-parameter sweep
-    is drawn as a line. The region where conditions (9) alpha (TU)^2 < 2 and
-    (10) 0 < C < beta < 1/T all hold (Theorem IV.1) is outlined with a solid black line and the
-    region outside it hatched, evaluated with ``rangedock.check_conditions`` at the swept values
-    and the scenario's other parameters; so the lines are alpha = 2/(TU)^2, C = beta and
-    beta = 1/T wherever they cross the axes.
+    is drawn as a line. Each cell where conditions (9) alpha (TU)^2 < 2 and
+    (10) 0 < C < beta < 1/T all hold (Theorem IV.1) is outlined (white in black): the cells of
+    ``result.holds_conditions``, the array :meth:`SweepResult.summary` counts, so the figure
+    and "(9)-(10) hold in N of M cells" agree by construction (a cell is judged at its centre,
+    the parameters its worlds flew). The exact boundaries alpha = 2/(TU)^2, C = beta and
+    beta = 1/T are drawn as labelled dashed lines where they cross the axes, for reference; in
+    a line plot the cells outside are hatched.
 
     Parameters
     ----------
@@ -85,7 +86,7 @@ def plot_sweep(
     ax : matplotlib Axes, optional
         Draw into this axes (only without facets).
     show_region : bool
-        Draw the (9)-(10) region (default True).
+        Mark the cells where (9)-(10) hold (default True).
 
     Returns
     -------
@@ -129,7 +130,10 @@ def plot_sweep(
         mesh = a.pcolormesh(xe, ye, np.ma.masked_invalid(table), cmap=cmap, norm=norm, shading="flat")
         fixed = {n: float(result.values[2 + i][j]) for i, (n, j) in enumerate(zip(facet_names, idx, strict=True))}
         if show_region:
-            _draw_region(a, result, (xe[0], xe[-1]), (ye[0], ye[-1]), fixed)
+            holds = np.asarray(result.holds_conditions, dtype=bool)[where].T  # rows along y, as table
+            _mark_cells(a, xe, ye, holds)
+            for kind, value, label in boundary_lines(result, fixed):
+                _draw_line(a, kind, value, label, (xe[0], xe[-1]), (ye[0], ye[-1]))
         a.set_xlim(xe[0], xe[-1])
         a.set_ylim(ye[0], ye[-1])
         if fixed:
@@ -142,7 +146,8 @@ def plot_sweep(
     fig.colorbar(mesh, ax=axes, label=METRIC_LABELS[metric], extend=extend)
     title = f"{result.scenario}: {result.runs_per_cell} runs per cell"
     if show_region:
-        title += r"; hatched: outside (9)-(10)"
+        n_in = int(np.count_nonzero(result.holds_conditions))
+        title += f"; outlined: the {n_in} of {result.n_cells} cells where (9)-(10) hold"
     fig.suptitle(title, fontsize=11)
     return fig
 
@@ -164,15 +169,20 @@ def _plot_line(
     ax.set_ylabel(METRIC_LABELS[metric])
     if metric in _LOG_METRICS and np.any(values > 0):
         ax.set_yscale("log")
+    title = f"{result.scenario}: {result.runs_per_cell} runs per point"
     if show_region:
-        xs = np.linspace(x.min(), x.max(), _MESH) if x.size > 1 else x
-        holds = np.array([result.conditions_at(**{result.parameters[0]: v}).holds for v in xs])
-        ax.fill_between(
-            xs, 0, 1, where=~holds, transform=ax.get_xaxis_transform(), facecolor="none", edgecolor="0.4",
-            hatch="//", linewidth=0.0, label="outside (9)-(10)",
-        )
-        ax.legend(loc="best", fontsize=9)
-    ax.set_title(f"{result.scenario}: {result.runs_per_cell} runs per point", fontsize=11)
+        # whole cells (halfway between points) from holds_conditions, as the summary counts them
+        holds = np.asarray(result.holds_conditions, dtype=bool).reshape(-1)
+        xe = _edges(x)
+        xs = np.repeat(xe, 2)[1:-1]  # each cell's two edges
+        if not holds.all():
+            ax.fill_between(
+                xs, 0, 1, where=np.repeat(~holds, 2), transform=ax.get_xaxis_transform(), facecolor="none",
+                edgecolor="0.4", hatch="//", linewidth=0.0, label="outside (9)-(10)",
+            )
+            ax.legend(loc="best", fontsize=9)
+        title += f"; (9)-(10) hold at {int(holds.sum())} of {holds.size}"
+    ax.set_title(title, fontsize=11)
     return fig
 
 
@@ -232,26 +242,30 @@ def region_mask(
     )
 
 
-def _draw_region(a: Any, result: SweepResult, xlim: tuple[float, float], ylim: tuple[float, float],
-                 fixed: dict[str, float]) -> None:
-    xs = np.linspace(xlim[0], xlim[1], _MESH)
-    ys = np.linspace(ylim[0], ylim[1], _MESH)
-    holds = region_mask(result, xs, ys, fixed).astype(float)
-    if holds.min() == holds.max():
-        # No boundary crosses this panel: say which side it is on.
-        text = "(9)-(10) hold everywhere here" if holds.min() == 1 else "(9)-(10) fail everywhere here"
+def _mark_cells(a: Any, xe: NDArray[np.float64], ye: NDArray[np.float64], holds: NDArray[np.bool_]) -> None:
+    """Outline each cell where ``holds`` (rows along y) is True; a note when none or all are."""
+    from matplotlib.collections import PatchCollection
+    from matplotlib.patches import Rectangle
+
+    rows, cols = np.nonzero(holds)
+    if rows.size == 0 or rows.size == holds.size:
+        text = "(9)-(10) hold everywhere here" if rows.size else "(9)-(10) fail everywhere here"
         a.text(0.02, 0.98, text, transform=a.transAxes, va="top", fontsize=8, color="black",
                bbox={"facecolor": "white", "alpha": 0.7, "edgecolor": "none"})
-        if holds.min() == 1:
-            return
-    import matplotlib
+    if rows.size == 0:
+        return
+    # inset by a few percent of a cell so that neighbouring outlines do not merge into one line
+    cells = []
+    for j, i in zip(rows.tolist(), cols.tolist(), strict=True):
+        w, h = xe[i + 1] - xe[i], ye[j + 1] - ye[j]
+        cells.append(Rectangle((xe[i] + 0.06 * w, ye[j] + 0.06 * h), 0.88 * w, 0.88 * h))
+    # a white line in a black stroke: visible on the light and on the dark end of every colour map
+    from matplotlib import patheffects
 
-    with matplotlib.rc_context({"hatch.color": "0.55", "hatch.linewidth": 0.8}):
-        a.contourf(xs, ys, holds, levels=[-0.5, 0.5], colors="none", hatches=["//"])
-    if holds.min() != holds.max():
-        a.contour(xs, ys, holds, levels=[0.5], colors="black", linewidths=2.4)
-    for kind, value, label in boundary_lines(result, fixed):
-        _draw_line(a, kind, value, label, xlim, ylim)
+    a.add_collection(PatchCollection(
+        cells, facecolor="none", edgecolor="white", linewidth=0.9, label="(9)-(10) hold", zorder=3,
+        path_effects=[patheffects.withStroke(linewidth=2.4, foreground="black")],
+    ))
 
 
 def boundary_lines(result: SweepResult, fixed: dict[str, float] | None = None) -> list[tuple[str, float, str]]:
