@@ -191,8 +191,9 @@ def replay_params(inputs: ReplayInputs, *, estimator_gain: float = _DEFAULT_GAIN
     pos = dt[dt > 0]
     if pos.size == 0:
         raise LogError(
-            f"{inputs.source or 'log'}: anchor {inputs.anchor} has fewer than two ranges at distinct times; "
-            "a replay needs at least two"
+            f"{inputs.source or 'log'}: "
+            + ("the log has" if inputs.anchor is None else f"anchor {inputs.anchor} has")
+            + " fewer than two ranges at distinct times; a replay needs at least two"
         )
     T = float(np.median(pos))
     step = np.linalg.norm(inputs.displacement[1:], axis=1)

@@ -43,3 +43,11 @@ def test_montecarlo_without_start_radius_says_scenario_start(capsys) -> None:
     code, out, _ = run_cli(["montecarlo", "fig2d", "--runs", "2", "--engine", "loop", "--start-radius", "5"],
                            capsys)
     assert "start radius 5 m" in out.splitlines()[0]
+
+
+def test_simulate_with_terminal_distance_says_the_navigator_docked(capsys) -> None:
+    # section6_experiment has d_eps = 1.5 m: "docked" is the navigator's DOCKED, by the one rule
+    code, out, _ = run_cli(["simulate", "section6_experiment"], capsys)
+    assert code == 0
+    assert "docked (navigator DOCKED: range < d_eps = 1.5 m)  yes" in out
+    assert "docking time (navigator declared DOCKED)" in out and "DOCKED" in out.splitlines()[-1]

@@ -58,3 +58,13 @@ def test_input_errors_exit_2_with_a_message(tmp_path: Path, capsys) -> None:
     assert main(["replay", str(tmp_path / "absent.csv")]) == 2
     assert main(["replay", str(LIAS), "--anchor", "1", "--estimator", "nonsense"]) == 2
     assert "unknown estimator 'nonsense'" in capsys.readouterr().err
+
+
+def test_a_log_without_anchor_column_says_the_log_not_anchor_none(tmp_path: Path, capsys) -> None:
+    from rangedock.cli import main
+
+    log = tmp_path / "one.csv"
+    log.write_text("t_s,range_m,x_m,y_m\n0.0,5.0,0,0\n0.0,5.1,0.1,0\n", encoding="utf-8")
+    assert main(["replay", str(log)]) == 2
+    err = capsys.readouterr().err
+    assert "the log has fewer than two ranges" in err and "anchor None" not in err

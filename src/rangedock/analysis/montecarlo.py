@@ -65,6 +65,7 @@ __all__ = [
     "counter_starts",
     "wilson_interval",
     "resolve_engine",
+    "batch_unsupported",
     "ENGINES",
 ]
 
@@ -264,7 +265,7 @@ def resolve_engine(engine: str, scenario: Scenario, estimator: str | None, kerne
         raise ParameterError(f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
     if engine == "loop":
         return "loop"
-    reason = _batch_unsupported(scenario, estimator, kernel)
+    reason = batch_unsupported(scenario, estimator, kernel)
     if reason is None:
         return "batch"
     if engine == "batch":
@@ -272,7 +273,9 @@ def resolve_engine(engine: str, scenario: Scenario, estimator: str | None, kerne
     return "loop"
 
 
-def _batch_unsupported(scenario: Scenario, estimator: str | None, kernel: str) -> str | None:
+def batch_unsupported(scenario: Scenario, estimator: str | None = None, kernel: str = "numba") -> str | None:
+    """Why the batch engine cannot fly this Monte Carlo (its estimator, its scenario, a missing
+    kernel), or None when it can."""
     if estimator not in (None, "paper"):
         return f"the batch engine flies the paper's estimator (6) only, not {estimator!r}"
     reason = unsupported_reason(scenario)

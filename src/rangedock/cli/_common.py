@@ -51,14 +51,21 @@ def _value(x: Any, unit: str = "", digits: int = 2) -> str:
 def metrics_rows(m: Metrics) -> list[tuple[str, str]]:
     """The metrics a person reads first, as (label, value) pairs.
 
-    ``Metrics.docked`` means "settled within the docking radius" (not the navigator's DOCKED
-    state, which needs a terminal distance d_eps > 0): the label says so, so that it cannot
-    contradict the final navigator status printed below it.
+    The labels say which rule ``Metrics.docked`` follows (docs/user-guide.md, "What docked
+    means"): with d_eps > 0 the navigator's DOCKED; with d_eps = 0 "settled within the docking
+    radius", which a navigator still RUNNING can show, so the label cannot contradict the final
+    status printed below it.
     """
     radius = f"{m.docking_radius:g}"
+    if m.terminal_distance > 0:
+        docked = (f"docked (navigator DOCKED: range < d_eps = {radius} m)", _value(m.docked))
+        when = ("docking time (navigator declared DOCKED)", _value(m.docking_time, "s", 1))
+    else:
+        docked = (f"within docking radius (d stays < {radius} m)", _value(m.docked))
+        when = (f"docking time (d stays < {radius} m)", _value(m.docking_time, "s", 1))
     return [
-        (f"within docking radius (d stays < {radius} m)", _value(m.docked)),
-        (f"docking time (d stays < {m.docking_radius:g} m)", _value(m.docking_time, "s", 1)),
+        docked,
+        when,
         (f"localization time (|q_tilde| stays < {m.localization_threshold:g} m)", _value(m.localization_time, "s", 1)),
         ("initial distance", _value(m.initial_distance, "m")),
         ("final distance", _value(m.final_distance, "m", 3)),

@@ -114,8 +114,7 @@ def format_summary(result: Any) -> str:
 def run(args: argparse.Namespace) -> int:
     import sys
 
-    from ..analysis.montecarlo import monte_carlo, resolve_engine
-    from ..errors import ParameterError
+    from ..analysis.montecarlo import batch_unsupported, monte_carlo
     from .progress import Progress
 
     plots = args.out is not None and not args.no_plots
@@ -132,10 +131,9 @@ def run(args: argparse.Namespace) -> int:
         if args.jobs > 1 and executor is None:
             executor, workers = "processes", args.jobs
     if engine == "batch":
-        try:
-            resolve_engine(engine, scenario, args.estimator, args.kernel)
-        except ParameterError as exc:
-            raise CLIError(_engine_message(str(exc), scenario.name)) from None
+        reason = batch_unsupported(scenario, args.estimator, args.kernel)
+        if reason is not None:
+            raise CLIError(_engine_message(reason, scenario.name))
     with Outputs() as out:
         if args.out is not None:
             out.folder(args.out)  # an unwritable folder fails before the batch
@@ -168,9 +166,9 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _engine_message(text: str, scenario: str) -> str:
-    """The library's "batch engine cannot run" message in command-line words."""
-    reason = text.split(": ", 1)[1] if ": " in text else text
+def _engine_message(reason: str, scenario: str) -> str:
+    """The library's reason why the batch engine cannot run, in command-line words (its advice
+    to call ``rangedock.simulate`` is the option ``--engine loop`` here)."""
     for cut in (". Use ", "; use "):
         reason = reason.split(cut)[0]
     return (f"--engine batch cannot run scenario {scenario!r}: {reason.rstrip('.')}; "

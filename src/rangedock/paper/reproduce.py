@@ -269,8 +269,10 @@ class Reproduction:
             rows.append(
                 f"| {r.name} | {r.reference} | {r.gains['alpha']:g} | {r.gains['beta']:g} | {r.gains['C']:g} "
                 f"| {'yes' if r.in_proven_region else '**no**'} | {'yes' if m.docked else 'no'} "
-                f"| {_fmt(m.docking_time, 1)} (d < {m.docking_radius:g} m) "
-                f"| {_fmt(m.localization_time, 1)} | {_fmt(m.path_length, 1)} | {_fmt(m.final_distance, 3)} "
+                f"| {_fmt(m.docking_time, 1)} "
+                + (f"(DOCKED, d_eps = {m.terminal_distance:g} m) " if m.terminal_distance > 0
+                   else f"(d < {m.docking_radius:g} m) ")
+                + f"| {_fmt(m.localization_time, 1)} | {_fmt(m.path_length, 1)} | {_fmt(m.final_distance, 3)} "
                 f"| {_fmt(m.final_error, 3)} | {_fmt(m.time_ratio, 2)} | {_fmt(r.shape.overshoot, 2)} |"
             )
         return "\n".join(rows) + "\n"
@@ -690,9 +692,11 @@ def _report_markdown(
         "the numbers (`rangedock.paper.evaluate_claims`). Raw numbers: "
         "[summary.json](summary.json); metrics alone: [metrics.md](metrics.md).",
         "",
-        "Definitions: *docking time* is the first time after which the true distance stays below "
+        "Definitions (one rule for every engine: docs/user-guide.md, \"What docked means\"): "
+        "*docking time* is the first time after which the true distance stays below "
         "the docking radius (1 m for Fig. 2, 0.5 m for Fig. 3 and the journal's ideal case, 3 m "
-        "for the noisy case, d_eps for Section VI); *localization time* the first time after which "
+        "for the noisy case), and for Section VI, whose navigator stops at a terminal distance "
+        "d_eps = 1.5 m, the time the navigator declared DOCKED; *localization time* the first time after which "
         "||q_tilde|| stays below 0.5 m; *time / bound* the docking time over (d_0 - radius) / U, "
         "the fastest any controller within the speed limit could get there; *overshoot* the "
         "largest excursion of a component of q past the landmark, on the side opposite to where "

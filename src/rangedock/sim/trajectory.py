@@ -118,6 +118,8 @@ class Metrics:
     localization_threshold: float
     window: float
     docking_rule: str = ""
+    #: d_eps of the run [m]; > 0 means "docked" is the navigator's DOCKED (see docking_rule).
+    terminal_distance: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -239,6 +241,7 @@ class Trajectory:
             localization_threshold=thr,
             window=float(window),
             docking_rule=docking_rule(d_eps, r),
+            terminal_distance=d_eps,
         )
 
     # -- tables and files -------------------------------------------------------------------
