@@ -144,9 +144,18 @@ def test_json_csv_and_dataframe(batch, tmp_path):
 
     df = pd.read_csv(paths["runs"])
     assert list(df["index"]) == list(range(8)) and df.shape == (8, 13)
-    np.testing.assert_array_equal(df["rms_error"].to_numpy(), batch.column("rms_error"))
-    np.testing.assert_array_equal(df["start_x"].to_numpy(), batch.column("start")[:, 0])
+    np.testing.assert_array_equal(df["rms_error_m"].to_numpy(), batch.column("rms_error"))
+    np.testing.assert_array_equal(df["start_x_m"].to_numpy(), batch.column("start")[:, 0])
     assert batch.to_dataframe().shape == (8, 13)
+
+
+def test_tables_name_their_units(batch):
+    # issue 8 item 15: every column with a unit says it; the CSV and the DataFrame agree
+    names = list(batch.table())
+    assert names == ["index", "start_x_m", "start_y_m", "docked", "docking_time_s", "time_ratio",
+                     "final_distance_m", "rms_error_m", "rejections", "status", "max_command_mps",
+                     "any_nan", "message"]
+    assert list(batch.to_dataframe().columns) == names
 
 
 def test_plots_draw_every_run(batch):

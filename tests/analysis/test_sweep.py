@@ -12,6 +12,8 @@ from hypothesis import strategies as st
 
 import rangedock as rd
 from rangedock.analysis.sweep import (
+    COLUMN_NAMES,
+    METRICS,
     SWEEPABLE_PARAMETERS,
     SweepResult,
     _starts,
@@ -193,12 +195,24 @@ def test_json_roundtrip_is_strict(noisy_sweep: SweepResult, tmp_path) -> None:
     path = noisy_sweep.to_json(tmp_path / "s.json")
     table = json.loads(path.read_text())  # strict JSON: no NaN tokens
     assert "NaN" not in path.read_text()
-    assert table["cells"]["time_ratio"][2][0] is None  # alpha = 400: no run docked
+    assert table["cells"]["time_ratio_median"][2][0] is None  # alpha = 400: no run docked
+    assert set(table["cells"]) == {"success_rate", "time_ratio_median", "docking_time_median_s",
+                                   "final_error_median_m", "final_distance_median_m", "holds_conditions"}
     back = SweepResult.from_json(path)
     assert back.parameters == noisy_sweep.parameters
     for name in ("success_rate", "time_ratio", "final_error", "holds_conditions"):
         np.testing.assert_array_equal(getattr(back, name), getattr(noisy_sweep, name))
     assert back.base_params["estimator_gain"] == 10.0
+
+
+def test_a_version_1_sweep_json_still_reads(noisy_sweep: SweepResult) -> None:
+    # before the units were in the names: {"version": 1, "cells": {"time_ratio": ...}}
+    table = noisy_sweep.to_dict()
+    table["version"] = 1
+    table["cells"] = {name: table["cells"][COLUMN_NAMES[name]] for name in METRICS} | {
+        "holds_conditions": table["cells"]["holds_conditions"]}
+    back = SweepResult.from_dict(table)
+    np.testing.assert_array_equal(back.final_error, noisy_sweep.final_error)
 
 
 def test_csv_and_dataframe(noisy_sweep: SweepResult, tmp_path) -> None:
@@ -210,7 +224,8 @@ def test_csv_and_dataframe(noisy_sweep: SweepResult, tmp_path) -> None:
     first = lines[1].split(",")
     assert first[0] == "10" and first[1] == "0" and first[-1] == "0"
     diverged = lines[1 + 6].split(",")  # alpha = 400, C = 0: nothing docked, so no time ratio
-    assert diverged[0] == "400" and diverged[header.index("time_ratio_median")] == ""
+    # missing values are "nan", as in runs.csv and the trajectory CSV
+    assert diverged[0] == "400" and diverged[header.index("time_ratio_median")] == "nan"
     df = noisy_sweep.to_dataframe()
     assert df.shape == (9, len(header))
     assert df["holds_conditions"].sum() == 2

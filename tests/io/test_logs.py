@@ -206,3 +206,14 @@ def test_the_documented_example_reads(tmp_path: Path) -> None:
     assert np.isnan(log.range[3]) and log.has_ground_truth
     one = log.select(anchor=1)
     np.testing.assert_allclose(one.displacements()[1], [0.081, 0.025, 0.001])
+
+
+def test_range_log_columns_and_dataframe_match_the_file(tmp_path: Path) -> None:
+    pd = pytest.importorskip("pandas")
+    log = RangeLog(t=[0.0, 0.1, 0.2], range=[5.0, 4.9, 4.8], odometry=[[0, 0], [0.1, 0], [0.1, 0.05]],
+                   anchor=[1, 1, 1])
+    df = log.to_dataframe()
+    assert list(df.columns) == ["t_s", "range_m", "dx_m", "dy_m", "anchor_id"]
+    back = pd.read_csv(log.to_csv(tmp_path / "log.csv"), comment="#")
+    assert list(back.columns) == list(df.columns)
+    np.testing.assert_allclose(back.to_numpy(float), df.to_numpy(float))

@@ -533,19 +533,21 @@ class MonteCarloSummary:
 
 
 # -- the batch ------------------------------------------------------------------------------
-_COLUMNS = (
-    "index",
-    "docked",
-    "docking_time",
-    "time_ratio",
-    "final_distance",
-    "rms_error",
-    "rejections",
-    "status",
-    "max_command",
-    "any_nan",
-    "message",
-)
+#: Columns of the per-run table (``runs.csv``, :meth:`MonteCarloResult.to_dataframe`): the
+#: :class:`RunResult` field -> its column name, with the unit in the name.
+_COLUMNS = {
+    "index": "index",
+    "docked": "docked",
+    "docking_time": "docking_time_s",
+    "time_ratio": "time_ratio",
+    "final_distance": "final_distance_m",
+    "rms_error": "rms_error_m",
+    "rejections": "rejections",
+    "status": "status",
+    "max_command": "max_command_mps",
+    "any_nan": "any_nan",
+    "message": "message",
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -635,13 +637,15 @@ class MonteCarloResult:
         return path
 
     def table(self) -> dict[str, list[Any]]:
-        """The per-run table as named columns (start split into start_x, start_y[, start_z])."""
+        """The per-run table as named columns, units in the names (``docking_time_s``,
+        ``final_distance_m``, ``rms_error_m``, ``max_command_mps``; the start split into
+        ``start_x_m``, ``start_y_m``[, ``start_z_m``]); ``status`` by name."""
         cols: dict[str, list[Any]] = {"index": [r.index for r in self.rows]}
         w = len(self.rows[0].start) if self.rows else 0
         for i in range(w):
-            cols[f"start_{'xyz'[i]}"] = [r.start[i] for r in self.rows]
-        for name in _COLUMNS[1:]:
-            cols[name] = [getattr(r, name) for r in self.rows]
+            cols[f"start_{'xyz'[i]}_m"] = [r.start[i] for r in self.rows]
+        for field_name, column in list(_COLUMNS.items())[1:]:
+            cols[column] = [getattr(r, field_name) for r in self.rows]
         return cols
 
     def write_csv(self, path: str | Path) -> Path:

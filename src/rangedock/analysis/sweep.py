@@ -64,6 +64,15 @@ METRICS: tuple[str, ...] = (
     "final_distance",
 )
 
+#: Names of the per-cell metrics in ``sweep.json`` and ``sweep.csv``, with their units.
+COLUMN_NAMES: dict[str, str] = {
+    "success_rate": "success_rate",
+    "time_ratio": "time_ratio_median",
+    "docking_time": "docking_time_median_s",
+    "final_error": "final_error_median_m",
+    "final_distance": "final_distance_median_m",
+}
+
 DEFAULT_CHUNK_SIZE = 2000
 
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
@@ -278,7 +287,7 @@ class SweepResult:
         """JSON-ready: nested lists in grid order, nan as None."""
         return {
             "kind": "rangedock.sweep",
-            "version": 1,
+            "version": 2,
             "scenario": self.scenario,
             "parameters": list(self.parameters),
             "values": [v.tolist() for v in self.values],
@@ -287,8 +296,9 @@ class SweepResult:
             "start_radius": self.start_radius,
             "base_params": dict(self.base_params),
             "meta": jsonable(self.meta),
-            "cells": {name: jsonable(np.asarray(getattr(self, name), dtype=float)) for name in METRICS}
-            | {"holds_conditions": self.holds_conditions.tolist()},
+            "cells": {
+                COLUMN_NAMES[name]: jsonable(np.asarray(getattr(self, name), dtype=float)) for name in METRICS
+            } | {"holds_conditions": self.holds_conditions.tolist()},
         }
 
     @classmethod
@@ -297,10 +307,12 @@ class SweepResult:
         if table.get("kind") != "rangedock.sweep":
             raise ParameterError("not a rangedock sweep (no kind = 'rangedock.sweep')")
         cells = table["cells"]
+        # version 1 named the cells' metrics without units (success_rate, time_ratio, ...)
+        key = (lambda name: name) if int(table.get("version", 1)) < 2 else COLUMN_NAMES.__getitem__
         return cls(
             parameters=tuple(table["parameters"]),
             values=tuple(np.asarray(v, dtype=float) for v in table["values"]),
-            **{name: np.array(cells[name], dtype=float) for name in METRICS},
+            **{name: np.array(cells[key(name)], dtype=float) for name in METRICS},
             holds_conditions=np.array(cells["holds_conditions"], dtype=bool),
             runs_per_cell=int(table["runs_per_cell"]),
             seed=int(table["seed"]),
@@ -324,20 +336,13 @@ class SweepResult:
         """One row per cell (C order): parameter columns, then the metrics with units in the names."""
         rows = list(self.cells())
         cols: dict[str, NDArray[Any]] = {p: np.array([r[p] for r in rows]) for p in self.parameters}
-        units = {
-            "success_rate": "success_rate",
-            "time_ratio": "time_ratio_median",
-            "docking_time": "docking_time_median_s",
-            "final_error": "final_error_median_m",
-            "final_distance": "final_distance_median_m",
-        }
         for name in METRICS:
-            cols[units[name]] = np.array([r[name] for r in rows])
+            cols[COLUMN_NAMES[name]] = np.array([r[name] for r in rows])
         cols["holds_conditions"] = np.array([r["holds_conditions"] for r in rows])
         return cols
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write :meth:`columns` as CSV (nan written as an empty field)."""
+        """Write :meth:`columns` as CSV (nan written as ``nan``, as in every CSV rangedock writes)."""
         path = Path(path)
         cols = self.columns()
         lines = [",".join(cols)]
@@ -348,7 +353,7 @@ class SweepResult:
                 if name == "holds_conditions":
                     cells.append(str(int(bool(v))))
                 elif math.isnan(float(v)):
-                    cells.append("")
+                    cells.append("nan")
                 else:
                     cells.append(f"{float(v):.10g}")
             lines.append(",".join(cells))

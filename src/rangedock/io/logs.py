@@ -220,6 +220,32 @@ class RangeLog:
             meta=dict(self.meta),
         )
 
+    def columns(self) -> dict[str, NDArray[Any]]:
+        """The native layout's columns, units in the names (``t_s``, ``range_m``, ``dx_m`` or
+        ``x_m`` ..., ``anchor_id``, ``tag_id``, ``true_x_m`` ..., ``landmark_x_m`` ...); ids and
+        ground truth only when the log has them."""
+        prefix = "d{}_m" if self.odometry_kind == "displacement" else "{}_m"
+        cols: dict[str, NDArray[Any]] = {"t_s": self.t, "range_m": self.range}
+        for i in range(self.dimension):
+            cols[prefix.format(_AXES[i])] = self.odometry[:, i]
+        if self.anchor is not None:
+            cols["anchor_id"] = self.anchor
+        if self.tag is not None:
+            cols["tag_id"] = self.tag
+        for pattern, value in (("true_{}_m", self.true_position), ("landmark_{}_m", self.landmark_position)):
+            if value is not None:
+                for i in range(value.shape[1]):
+                    cols[pattern.format(_AXES[i])] = value[:, i]
+        return cols
+
+    def to_dataframe(self) -> Any:
+        """:meth:`columns` as a pandas DataFrame (needs the ``data`` extra)."""
+        try:
+            import pandas as pd
+        except ImportError:  # pragma: no cover - depends on the environment
+            raise ImportError("RangeLog.to_dataframe needs pandas: pip install 'rangedock[data]'") from None
+        return pd.DataFrame(self.columns())
+
     def to_csv(self, path: str | Path) -> Path:
         """Write in the native layout (see :func:`write_log`)."""
         return write_log(self, path)
@@ -469,25 +495,9 @@ def write_log(log: RangeLog, path: str | Path) -> Path:
     same arrays back (to the 12 significant digits written).
     """
     path = Path(path)
-    m = log.dimension
-    names: list[str] = ["t_s", "range_m"]
-    arrays: list[NDArray[Any]] = [log.t, log.range]
-    prefix = "d{}_m" if log.odometry_kind == "displacement" else "{}_m"
-    for i in range(m):
-        names.append(prefix.format(_AXES[i]))
-        arrays.append(log.odometry[:, i])
-    if log.anchor is not None:
-        names.append("anchor_id")
-        arrays.append(log.anchor)
-    if log.tag is not None:
-        names.append("tag_id")
-        arrays.append(log.tag)
-    for pattern, value in (("true_{}_m", log.true_position), ("landmark_{}_m", log.landmark_position)):
-        if value is not None:
-            for i in range(value.shape[1]):
-                names.append(pattern.format(_AXES[i]))
-                arrays.append(value[:, i])
-    table = np.column_stack([np.asarray(a, dtype=float) for a in arrays])
+    cols = log.columns()
+    names = list(cols)
+    table = np.column_stack([np.asarray(a, dtype=float) for a in cols.values()])
     np.savetxt(path, table, delimiter=",", header=FORMAT_LINE + "\n" + ",".join(names), comments="", fmt="%.12g")
     return path
 

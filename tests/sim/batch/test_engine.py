@@ -363,3 +363,18 @@ def test_median_skips_undefined_rows_and_counts_them() -> None:
     assert s["docking_rule"] == r.meta["docking_rule"]
     with pytest.raises(ValueError, match="time_ratio"):
         r.median("nope")
+
+
+def test_columns_and_dataframe_name_their_units() -> None:
+    pd = pytest.importorskip("pandas")
+    sc = _load("fig2d")
+    r = simulate_batch(sc, np.array([[-12.0, 9.0], [0.2, 0.1], [30.0, -4.0]]), 400, window=10.0,
+                       world_offset=5, kernel="numpy")
+    df = r.to_dataframe()
+    assert isinstance(df, pd.DataFrame) and len(df) == 3
+    assert list(df["world"]) == [5, 6, 7]
+    for name in ("docking_time_s", "final_distance_m", "final_error_m", "max_command_mps", "q_x_m", "qhat_y_m",
+                 "rms_error_window_m", "initial_distance_m"):
+        assert name in df.columns, name
+    np.testing.assert_array_equal(df["final_distance_m"].to_numpy(), r.final_distance)
+    assert set(df["status"]) <= {"WAITING", "RUNNING", "DOCKED", "FAULT"}

@@ -175,6 +175,44 @@ class BatchResult:
             out[name] = {"median": m.value, "used": m.used, "skipped": m.skipped}
         return out
 
+    def columns(self) -> dict[str, NDArray[Any]]:
+        """One row per world, units in the names: ``world``, ``initial_distance_m``,
+        ``docked``, ``docking_time_s``, ``time_ratio``, ``final_distance_m``,
+        ``final_error_m``, ``max_command_mps``, ``rejections``, ``steps_run``, ``status`` (by
+        name), the final q and q_hat per axis (``q_x_m``, ``qhat_x_m``, ...), and the final-window
+        figures when accumulated (``rms_error_window_m``, ``mean_distance_window_m``). Missing
+        values are nan (a world that did not dock has no docking time)."""
+        offset = int(self.meta.get("world_offset", 0))
+        cols: dict[str, NDArray[Any]] = {
+            "world": np.arange(offset, offset + self.n_worlds),
+            "initial_distance_m": self.initial_distance,
+            "docked": self.docked,
+            "docking_time_s": self.docking_time,
+            "time_ratio": self.time_ratio,
+            "final_distance_m": self.final_distance,
+            "final_error_m": self.final_error,
+            "max_command_mps": self.max_command,
+            "rejections": self.rejections,
+            "steps_run": self.steps_run,
+            "status": self.status_names,
+        }
+        for name, arr in (("q", self.final_relative_position), ("qhat", self.final_estimate)):
+            for i in range(arr.shape[1]):
+                cols[f"{name}_{'xyz'[i]}_m"] = arr[:, i]
+        if self.rms_error_window is not None:
+            cols["rms_error_window_m"] = self.rms_error_window
+        if self.mean_distance_window is not None:
+            cols["mean_distance_window_m"] = self.mean_distance_window
+        return cols
+
+    def to_dataframe(self) -> Any:
+        """:meth:`columns` as a pandas DataFrame, one row per world (needs the ``data`` extra)."""
+        try:
+            import pandas as pd
+        except ImportError:  # pragma: no cover - depends on the environment
+            raise ImportError("BatchResult.to_dataframe needs pandas: pip install 'rangedock[data]'") from None
+        return pd.DataFrame(self.columns())
+
     def to_dict(self) -> dict[str, Any]:
         """Plain lists and numbers (JSON-ready); trajectories included when recorded."""
         out: dict[str, Any] = {}
