@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
-PAGES = ["batch-engine.md", "sensors.md"]
+PAGES = ["batch-engine.md", "sensors.md", "log-format.md", "execution.md", "montecarlo.md", "estimators.md"]
 
 _BLOCK = re.compile(r"```(\w*)\n(.*?)```", re.S)
 
@@ -39,7 +39,10 @@ def blocks(page: str) -> list[tuple[str, str | None]]:
 
 
 @pytest.mark.parametrize("page", PAGES)
-def test_every_python_block_runs_and_prints_what_the_page_shows(page: str) -> None:
+def test_every_python_block_runs_and_prints_what_the_page_shows(
+    page: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(tmp_path)  # blocks that write files write them here
     found = blocks(page)
     assert found, f"{page} has no python block"
     namespace: dict[str, object] = {"__name__": f"doc:{page}"}

@@ -12,10 +12,10 @@ from numpy.typing import ArrayLike, NDArray
 from . import _validate as check
 from .controller import control, saturate
 from .errors import MeasurementError, ParameterError
-from .estimators import Estimator, PaperEstimator
+from .estimators import Estimator, PaperEstimator, by_name
 from .params import DockingParams
 
-__all__ = ["DockingNavigator", "NavigatorStatus", "StepRecord", "RejectedRange"]
+__all__ = ["DockingNavigator", "NavigatorStatus", "StepRecord", "RejectedRange", "timeout_periods"]
 
 #: Consecutive rejected readings after which the navigator enters FAULT (default).
 DEFAULT_MAX_REJECTIONS = 50
@@ -241,11 +241,7 @@ class DockingNavigator:
         self._range_timeout = _limit(seconds, "range_timeout", "[s]")
         # periods without an accepted range that trip the timeout (a hair under a whole number
         # of periods counts as that number: 5 s / 0.1 s is 50, not 51)
-        self._timeout_periods = (
-            math.inf
-            if math.isinf(self._range_timeout)
-            else max(1, math.ceil(self._range_timeout / self.params.period - 1e-9))
-        )
+        self._timeout_periods = timeout_periods(self._range_timeout, self.params.period)
 
     @property
     def fault_reason(self) -> str:
@@ -474,14 +470,21 @@ def _limit(value: object, name: str, unit: str) -> float:
         raise ParameterError(f"{name} must be a number > 0 {unit} (or math.inf for no limit): {exc}") from None
 
 
+def timeout_periods(range_timeout: float, period: float) -> float:
+    """Periods without an accepted range after which a navigator faults: ceil(range_timeout / T),
+    at least 1 (a hair under a whole number of periods counts as that number: 5 s / 0.1 s is 50,
+    not 51); inf for no timeout. The batch engine uses the same count."""
+    if math.isinf(range_timeout):
+        return math.inf
+    return max(1, math.ceil(range_timeout / period - 1e-9))
+
+
 def _make_estimator(estimator: object, params: DockingParams) -> Estimator:
     if estimator is None:
         return PaperEstimator(params)
     if isinstance(estimator, Estimator):
         return estimator
     if isinstance(estimator, str):
-        from .estimators import by_name  # lazily: the estimators package is optional weight
-
         return by_name(estimator, params)
     raise ParameterError(
         f"estimator must be an Estimator or a name for rangedock.estimators.by_name (such as 'paper'), "

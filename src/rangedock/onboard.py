@@ -19,7 +19,7 @@ from .errors import MeasurementError, ParameterError
 from .navigator import DockingNavigator, RejectedRange
 from .planar import DEFAULT_HEIGHT_TOLERANCE, planar_distance
 
-__all__ = ["PlanarDockingLoop"]
+__all__ = ["PlanarDockingLoop", "planar_reading"]
 
 
 class PlanarDockingLoop:
@@ -88,18 +88,32 @@ class PlanarDockingLoop:
             raise MeasurementError(
                 f"range and relative height must be real numbers, got {range_!r}, {relative_height!r}"
             ) from None
-        if not math.isfinite(h):
-            return math.nan  # the height link dropped: the navigator rejects the reading
-        if math.isfinite(r) and abs(h) - r > self.height_tolerance:
-            return RejectedRange(
-                f"impossible geometry: range {r:.6g} m is shorter than the relative height "
-                f"|q_z| = {abs(h):.6g} m by more than height_tolerance = {self.height_tolerance:g} m"
-            )
-        return planar_distance(r, h, tolerance=self.height_tolerance)
+        return planar_reading(r, h, self.height_tolerance)
 
     @staticmethod
     def _lift(u: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.array([u[0], u[1], 0.0])
+
+
+def planar_reading(range_: float, relative_height: float, tolerance: float) -> float | RejectedRange:
+    """The planar distance the navigator is given for a 3D range and the relative height
+    (Section VI), or why the reading is refused.
+
+    A non-finite height (the height link dropped) or a non-finite or negative range gives nan,
+    which the navigator rejects as an invalid distance; a range shorter than |q_z| by more
+    than ``tolerance`` [m] is impossible geometry (a :class:`RejectedRange` saying so); a
+    smaller shortfall is noise and gives 0. Used by :class:`PlanarDockingLoop` and by the
+    simulator's planar scenarios, so both refuse the same readings for the same reason.
+    """
+    r, h = float(range_), float(relative_height)
+    if not math.isfinite(h) or not math.isfinite(r) or r < 0.0:
+        return math.nan
+    if abs(h) - r > tolerance:
+        return RejectedRange(
+            f"impossible geometry: range {r:.6g} m is shorter than the relative height "
+            f"|q_z| = {abs(h):.6g} m by more than height_tolerance = {tolerance:g} m"
+        )
+    return planar_distance(r, h, tolerance=tolerance)
 
 
 def _real(value: object) -> float:

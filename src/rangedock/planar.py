@@ -30,11 +30,6 @@ def _real(value: object, name: str) -> float:
     return float(value)  # type: ignore[arg-type]
 
 
-def planar_shortfall(range_: float, relative_height: float) -> float:
-    """|q_z| - r [m]: how much the range falls short of the height (<= 0 when possible)."""
-    return abs(_real(relative_height, "relative height")) - _real(range_, "range")
-
-
 def planar_distance(range_: float, relative_height: float, *, tolerance: float = DEFAULT_HEIGHT_TOLERANCE) -> float:
     """d_k = sqrt(r_k^2 - q_{k,z}^2) [m] (Section VI).
 

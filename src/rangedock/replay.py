@@ -29,6 +29,8 @@ from numpy.typing import NDArray
 
 from . import _validate as check
 from . import excitation as _excitation
+from ._jsonutil import jsonable
+from ._tables import dataframe, write_numeric_csv
 from .errors import LogError, ParameterError
 from .estimators import Estimator, PaperEstimator
 from .estimators.lsq import fit_landmark
@@ -320,7 +322,7 @@ class ReplaySummary:
         """JSON-ready (nan becomes None)."""
         out: dict[str, Any] = {}
         for k, v in self.__dict__.items():
-            out[k] = None if isinstance(v, float) and not math.isfinite(v) else v
+            out[k] = jsonable(v)
         return out
 
 
@@ -437,19 +439,11 @@ class ReplayResult:
 
     def to_dataframe(self) -> Any:
         """:meth:`columns` as a pandas DataFrame (needs the ``data`` extra)."""
-        try:
-            import pandas as pd
-        except ImportError:  # pragma: no cover - depends on the environment
-            raise ImportError("ReplayResult.to_dataframe needs pandas: pip install 'rangedock[data]'") from None
-        return pd.DataFrame(self.columns())
+        return dataframe(self.columns(), "ReplayResult")
 
     def to_csv(self, path: str | Path) -> Path:
         """Write :meth:`columns` as CSV with a header (nan written as ``nan``)."""
-        path = Path(path)
-        cols = self.columns()
-        table = np.column_stack([np.asarray(c, dtype=float) for c in cols.values()])
-        np.savetxt(path, table, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
-        return path
+        return write_numeric_csv(path, self.columns())
 
     def to_dict(self, *, arrays: bool = False) -> dict[str, Any]:
         """The summary (and with ``arrays=True`` the time series) as a JSON-ready dict."""
@@ -458,7 +452,7 @@ class ReplayResult:
         out["info"] = {k: v for k, v in self.info.items() if isinstance(v, (int, float, str, bool, list))}
         if arrays:
             out["t"] = self.t.tolist()
-            out["error_m"] = [None if not math.isfinite(v) else v for v in self.error.tolist()]
+            out["error_m"] = jsonable(self.error)
             out["landmark_estimate_m"] = self.landmark_estimate.tolist()
             out["accepted"] = self.accepted.tolist()
         return out

@@ -276,8 +276,21 @@ def test_section6_runs_that_reach_docked_count_as_docked():
 def test_terminal_distance_rows_follow_the_navigator_in_both_engines(engine):
     sc = rd.load_scenario("fig2d").replace(params={"terminal_distance": 1.5}, duration=80.0)
     mc = monte_carlo(sc, 6, 2, start_radius=20.0, engine=engine, kernel="numpy")
-    for row in mc.rows:
-        assert row.docked == (row.status == "DOCKED")
+    from rangedock.analysis.montecarlo import counter_starts, random_start, run_generator
+    from rangedock.sim.batch import simulate_batch
+
+    for i, row in enumerate(mc.rows):
+        # the navigator's own final state, flown again outside monte_carlo
+        if engine == "loop":
+            rng = run_generator(2, i)
+            start = random_start(sc, 20.0, rng)
+            navigator_docked = rd.simulate(sc.replace(uav_start=start), rng=rng).final_status.name == "DOCKED"
+        else:
+            start = counter_starts(sc, 2, [i], 20.0)
+            res = simulate_batch(sc, start - sc.landmark.position(0, 0.0), stop_when_docked=False, seed=2,
+                                 world_offset=i, kernel="numpy")
+            navigator_docked = res.status_names[0] == "DOCKED"
+        assert row.docked == navigator_docked, i
     assert mc.summary.docked >= 4
     assert mc.meta["docking_rule"] == rd.sim.trajectory.docking_rule(1.5, 1.0)
 
@@ -289,3 +302,30 @@ def test_the_result_names_the_estimator_and_no_start_radius():
     assert mc.start_radius is None
     d = mc.to_dict(include_runs=False)
     assert d["estimator"] == "paper" and d["start_radius"] is None
+
+
+@pytest.mark.parametrize("engine", ["loop", "batch"])
+def test_a_short_range_timeout_faults_alike_in_both_engines(engine):
+    # a noisy range that is often negative near the landmark, and a one-period timeout: the
+    # batch engine bounds its rejections in a row by the timeout as the navigator does
+    from rangedock.sim.sensors import GaussianRangeNoise, SensorChain
+
+    sc = rd.load_scenario("fig2d").replace(range_sensor=SensorChain([GaussianRangeNoise(0.5)]), range_timeout=0.1,
+                                           duration=60.0)
+    mc = monte_carlo(sc, 20, 0, start_radius=3.0, engine=engine, kernel="numpy", window=10.0)
+    faults = [r for r in mc.rows if r.status == "FAULT"]
+    assert len(faults) >= 10, mc.summary.statuses
+    assert all("rejected readings" in r.message for r in faults)
+    if engine == "loop":
+        assert all("range timeout" in r.message for r in faults)
+
+
+def test_a_start_radius_beyond_the_navigators_reach_is_refused():
+    sc = rd.load_scenario("fig2d")
+    for engine in ("loop", "batch"):
+        with pytest.raises(rd.ParameterError, match=r"start_radius \[m\] must be <= 10000"):
+            monte_carlo(sc, 2, 0, start_radius=1e300, engine=engine)
+    from rangedock.sim.batch import simulate_batch
+
+    with pytest.raises(rd.ParameterError, match="beyond the navigator's max_distance"):
+        simulate_batch(sc, [[2e4, 0.0]], 10)

@@ -51,3 +51,31 @@ def test_simulate_with_terminal_distance_says_the_navigator_docked(capsys) -> No
     assert code == 0
     assert "docked (navigator DOCKED: range < d_eps = 1.5 m)  yes" in out
     assert "docking time (navigator declared DOCKED)" in out and "DOCKED" in out.splitlines()[-1]
+
+
+def test_executor_options_are_named_as_options(tmp_path, capsys) -> None:
+    out = str(tmp_path / "sw")
+    sweep = ["sweep", "fig2d", "--grid", "excitation_gain=2:4:2", "--no-plots", "--out", out]
+    code, _, err = run_cli([*sweep, "--workers", "2"], capsys)
+    assert code == 2 and "--workers applies to --executor processes or --executor local" in err
+    assert "executor='" not in err
+    code, _, err = run_cli([*sweep, "--chunk-size", "0"], capsys)
+    assert code == 2 and "--chunk-size must be >= 1" in err
+    code, _, err = run_cli(["montecarlo", "fig2d", "--runs", "2", "--workers", "2"], capsys)
+    assert code == 2 and "--workers applies to --executor" in err
+    code, _, err = run_cli(["montecarlo", "fig2d", "--runs", "2", "--start-radius", "1e300"], capsys)
+    assert code == 2 and "max_distance" in err
+
+
+def test_the_old_scheduler_option_prints_a_note(tmp_path, capsys) -> None:
+    code, out, err = run_cli(["sweep", "fig2d", "--grid", "excitation_gain=2:4:2", "--runs-per-cell", "2",
+                              "--scheduler", "processes", "--workers", "2", "--no-plots", "--out",
+                              str(tmp_path / "sw")], capsys)
+    assert code == 0 and "--scheduler is now --executor" in err and "(processes," in out
+
+
+def test_montecarlo_says_what_docked_means(capsys) -> None:
+    code, out, _ = run_cli(["montecarlo", "fig2d", "--runs", "3", "--start-radius", "10"], capsys)
+    assert code == 0 and "docked means  true distance settles below 1 m" in out
+    code, out, _ = run_cli(["montecarlo", "section6_experiment", "--runs", "2"], capsys)
+    assert code == 0 and "docked means  navigator DOCKED: measured range < d_eps = 1.5 m" in out

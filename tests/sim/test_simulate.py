@@ -162,3 +162,20 @@ def test_metrics_definitions():
 def test_simulate_needs_a_scenario_object():
     with pytest.raises(rd.ScenarioError, match="load one with rangedock.load_scenario"):
         rd.simulate("fig2d")  # type: ignore[arg-type]
+
+
+def test_planar_simulation_refuses_impossible_geometry_like_the_onboard_loop() -> None:
+    # a range far shorter than the height: the simulator's planar reduction uses the same rule
+    # (and reason) as PlanarDockingLoop, not a bare nan
+    from rangedock.onboard import planar_reading
+
+    rejected = planar_reading(20.0, 50.0, 0.3)
+    assert isinstance(rejected, rd.navigator.RejectedRange) and "impossible geometry" in rejected.reason
+    assert planar_reading(2.9, 3.0, 0.3) == 0.0
+    assert np.isnan(planar_reading(-5.0, 0.0, 0.3))  # a negative range is an invalid distance, not geometry
+    # a UWB that reads 3 m short, 10 m above the landmark and 1 m off it horizontally: r < |q_z|
+    sc = rd.load_scenario("section6_experiment").replace(
+        uav_start=[1.0, 0.0, 13.0], duration=2.0, range_sensor=rd.sim.SensorChain([rd.sim.RangeBias(-3.0)])
+    )
+    tr = rd.simulate(sc)
+    assert not tr.accepted.any() and np.isnan(tr.measured_distance).all()

@@ -326,18 +326,10 @@ def _map_on_processes(
 
     n = min(workers, len(items))
     env = worker_environment(1)
-    saved = {k: os.environ.get(k) for k in env}
     results: list[Any] = []
     with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as pool:
-        try:
-            os.environ.update(env)  # spawned workers inherit it; they all start at the first submit
+        with _environment(env):  # spawned workers inherit it; they all start at the first submit
             futures = [pool.submit(fn, item) for item in items]
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
         for item, future in zip(items, futures, strict=True):
             results.append(future.result())
             tick(item)
@@ -414,6 +406,22 @@ def cores() -> int:
 
 
 @contextlib.contextmanager
+def _environment(env: Mapping[str, str], restore: Sequence[str] = ()) -> Iterator[None]:
+    """Set ``env`` in this process's environment for the block (so that processes started in
+    it inherit it), then put back what was there before, for ``env`` and ``restore`` alike."""
+    saved = {k: os.environ.get(k) for k in (*env, *restore)}
+    try:
+        os.environ.update(env)
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+@contextlib.contextmanager
 def local_cluster(n_workers: int | None = None, threads: int = 1) -> Iterator[Any]:
     """A ``LocalCluster`` on 127.0.0.1 whose workers get :func:`worker_environment` at spawn.
 
@@ -439,25 +447,19 @@ def local_cluster(n_workers: int | None = None, threads: int = 1) -> Iterator[An
     n = cores() if n_workers is None else int(n_workers)
     if n < 1:
         raise ParameterError(f"a local cluster needs >= 1 worker, got {n}")
-    saved = {k: os.environ.get(k) for k in (*env, "PYTHONHASHSEED")}
-    try:
-        os.environ.update(env)
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": dict(env)}):
-            cluster = distributed.LocalCluster(
-                host="127.0.0.1",
-                n_workers=n,
-                threads_per_worker=int(threads),
-                processes=True,
-                # None would still start the scheduler's HTTP server on port 8787 (and warn when
-                # that is taken): a random port on loopback instead
-                dashboard_address="127.0.0.1:0",
-            )
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+    # the nanny also copies PYTHONHASHSEED into this process's environment: restore it too
+    with _environment(env, restore=("PYTHONHASHSEED",)), dask.config.set(
+        {"distributed.nanny.pre-spawn-environ": dict(env)}
+    ):
+        cluster = distributed.LocalCluster(
+            host="127.0.0.1",
+            n_workers=n,
+            threads_per_worker=int(threads),
+            processes=True,
+            # None would still start the scheduler's HTTP server on port 8787 (and warn when
+            # that is taken): a random port on loopback instead
+            dashboard_address="127.0.0.1:0",
+        )
     try:
         yield cluster
     finally:

@@ -42,8 +42,9 @@ from numpy.typing import NDArray
 
 from .. import _validate as check
 from .._jsonutil import jsonable
+from .._tables import dataframe
 from ..errors import ParameterError
-from ..navigator import NavigatorStatus
+from ..navigator import DEFAULT_MAX_DISTANCE, NavigatorStatus
 from ..sim.batch import rng as batch_rng
 from ..sim.batch import simulate_batch, unsupported_reason
 from ..sim.scenario import Scenario
@@ -101,7 +102,10 @@ class RunStatus(enum.Enum):
         "Not docked: the navigator never declared DOCKED (d_eps > 0), or the distance did not settle below "
         "the docking radius within the duration (d_eps = 0)"
     )
-    FAULT = "Fault: the navigator ended in FAULT (too many consecutive rejected readings)"
+    FAULT = (
+        "Fault: the navigator ended in FAULT (too many rejected readings in a row, or no accepted "
+        "range within the range timeout; the message says which)"
+    )
     ERROR = "Error: the run raised an exception (see its message)"
 
 
@@ -238,6 +242,13 @@ def _check_estimator(name: str | None, scenario: Scenario) -> None:
     _make_estimator(name, scenario)
 
 
+def check_start_radius(radius: Any) -> float:
+    """A start radius [m]: > 0, and no farther than the navigator's ``max_distance`` (a start
+    beyond it sees every range rejected, in every engine)."""
+    return check.real(radius, "start_radius [m]", minimum=0, strict=True, maximum=DEFAULT_MAX_DISTANCE,
+                      hint=" (the navigator's max_distance: a start farther away has every range rejected)")
+
+
 def _engine_name(engine: str) -> str:
     if engine in _ENGINE_ALIASES:
         new = _ENGINE_ALIASES[engine]
@@ -335,7 +346,12 @@ def _batch_rows(
     rows = []
     for b, i in enumerate(part.tolist()):
         if res.status[b] == _FAULT_CODE:
-            status, message = RunStatus.FAULT, f"FAULT after {int(res.rejections[b])} rejected readings"
+            # every period of a batch world has a reading: its fault is always rejections in a row,
+            # bounded by max_rejections and by the range timeout (problem.py)
+            status, message = RunStatus.FAULT, (
+                f"FAULT after {int(res.rejections[b])} rejected readings (in a row: max_rejections = "
+                f"{scenario.max_rejections} or range_timeout = {scenario.range_timeout:g} s, whichever came first)"
+            )
         elif res.docked[b]:
             status, message = RunStatus.DOCKED, ""
         else:
@@ -408,6 +424,8 @@ def run_one(
     """
     seed = check.seed(seed)
     window = check.real(window, "window [s]", minimum=0, strict=True)
+    if start_radius is not None:
+        start_radius = check_start_radius(start_radius)
     if resolve_engine(engine, scenario, estimator, kernel) == "batch":
         index = check.count(index, "run index", minimum=0)
         return _batch_rows(scenario, seed, start_radius, window, kernel, None, [index])[0]
@@ -437,7 +455,10 @@ def run_one(
     speed = np.linalg.norm(tr.command, axis=1)
     any_nan = bool(np.isnan(tr.command).any() or np.isnan(tr.estimate).any())
     if m.status == "FAULT":
-        status, message = RunStatus.FAULT, f"FAULT after {m.rejections} rejected readings"
+        reason = tr.meta.get("fault_reason", "")
+        status, message = RunStatus.FAULT, f"FAULT after {m.rejections} rejected readings" + (
+            f": {reason}" if reason else ""
+        )
     elif m.docked:
         status, message = RunStatus.DOCKED, ""
     else:
@@ -662,11 +683,7 @@ class MonteCarloResult:
 
     def to_dataframe(self) -> Any:
         """The per-run table as a pandas DataFrame (needs the ``data`` extra)."""
-        try:
-            import pandas as pd
-        except ImportError:  # pragma: no cover - depends on the environment
-            raise ImportError("MonteCarloResult.to_dataframe needs pandas: pip install 'rangedock[data]'") from None
-        return pd.DataFrame(self.table())
+        return dataframe(self.table(), "MonteCarloResult")
 
     def save(self, directory: str | Path) -> dict[str, Path]:
         """Write ``summary.json`` and ``runs.csv`` into ``directory`` (created if needed)."""
@@ -748,7 +765,7 @@ def monte_carlo(
     seed = check.seed(seed)
     window = check.real(window, "window [s]", minimum=0, strict=True)
     if start_radius is not None:
-        start_radius = check.real(start_radius, "start_radius [m]", minimum=0, strict=True)
+        start_radius = check_start_radius(start_radius)
     _check_estimator(estimator, scenario)
     used = resolve_engine(engine, scenario, estimator, kernel)
     order = list(range(int(runs))) if indices is None else [int(i) for i in indices]

@@ -32,11 +32,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import _validate as check
 from .._jsonutil import jsonable
+from .._tables import dataframe
 from ..errors import ParameterError, ParameterWarning
 from ..params import ConditionReport, DockingParams, check_conditions
 from ..sim.scenario import Scenario
 from ..sim.trajectory import docking_rule
 from .executor import ChunkTask, Simulator, check_executor, describe, run_chunks, split_worlds, threads_for
+from .montecarlo import ball_offsets, check_start_radius
 
 __all__ = [
     "PER_WORLD_PARAMETERS",
@@ -362,11 +364,7 @@ class SweepResult:
 
     def to_dataframe(self) -> Any:
         """:meth:`columns` as a pandas DataFrame (needs the ``data`` extra)."""
-        try:
-            import pandas as pd
-        except ImportError:  # pragma: no cover - depends on the environment
-            raise ImportError("SweepResult.to_dataframe needs pandas: pip install 'rangedock[data]'") from None
-        return pd.DataFrame(self.columns())
+        return dataframe(self.columns(), "SweepResult")
 
 
 # -- the sweep --------------------------------------------------------------------------------
@@ -462,7 +460,7 @@ def sweep(
     runs_per_cell = check.count(runs_per_cell, "runs_per_cell")
     seed = check.seed(seed)
     if start_radius is not None:
-        start_radius = check.real(start_radius, "start_radius [m]", minimum=0, strict=True)
+        start_radius = check_start_radius(start_radius)
     if kernel not in ("numba", "numpy"):
         raise ParameterError(f"kernel must be 'numba' or 'numpy', got {kernel!r}")
     check_executor(executor, workers)
@@ -609,8 +607,6 @@ def _cell_params(base: DockingParams, values: Mapping[str, float]) -> DockingPar
 
 def _starts(scenario: Scenario, runs: int, seed: int, radius: float | None) -> NDArray[np.float64]:
     """q_0 of each run, UAV minus landmark at step 0, shape (runs, w) [m]."""
-    from .montecarlo import ball_offsets
-
     if radius is None:
         q = scenario.uav_start - scenario.landmark.position(0, 0.0)
         return np.tile(q, (runs, 1))

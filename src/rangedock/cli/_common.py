@@ -89,6 +89,15 @@ class CLIError(Exception):
     """A usage or input error found by the command line itself; ``main`` prints it in one line."""
 
 
+def check_executor_options(executor: str | None, workers: int | None) -> None:
+    """The command-line words for what ``rangedock.analysis.executor`` would refuse."""
+    if workers is not None and executor not in ("processes", "local"):
+        raise CLIError("--workers applies to --executor processes or --executor local "
+                       "(in this process the engine uses every core; an existing Dask cluster has its own workers)")
+    if workers is not None and workers < 1:
+        raise CLIError(f"--workers must be >= 1, got {workers}")
+
+
 def exit_codes(one: str | None = None) -> str:
     """The epilog sentence that states a command's exit codes (``one``: when it returns 1)."""
     middle = f", 1 {one}" if one else ""

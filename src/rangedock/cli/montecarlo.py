@@ -7,7 +7,15 @@ import math
 from pathlib import Path
 from typing import Any
 
-from ._common import CLIError, Outputs, exit_codes, load_with_note, require_plotting, save_figure
+from ._common import (
+    CLIError,
+    Outputs,
+    check_executor_options,
+    exit_codes,
+    load_with_note,
+    require_plotting,
+    save_figure,
+)
 
 __all__ = ["register", "run", "format_summary"]
 
@@ -100,6 +108,8 @@ def format_summary(result: Any) -> str:
         f"  (95% Wilson {_f(lo, '.1%')} - {_f(hi, '.1%')})",
         "statuses      " + ", ".join(f"{k} {v}" for k, v in s.statuses.items() if v),
     ]
+    if result.meta.get("docking_rule"):
+        lines.insert(2, f"docked means  {result.meta['docking_rule']}")
     for label, q, unit in (
         ("docking time", s.docking_time, "s"),
         ("time ratio", s.time_ratio, ""),
@@ -130,6 +140,7 @@ def run(args: argparse.Namespace) -> int:
         print("note: --jobs J is now --executor processes --workers J", file=sys.stderr)
         if args.jobs > 1 and executor is None:
             executor, workers = "processes", args.jobs
+    check_executor_options(executor, workers)
     if engine == "batch":
         reason = batch_unsupported(scenario, args.estimator, args.kernel)
         if reason is not None:

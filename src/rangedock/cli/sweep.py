@@ -4,10 +4,19 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 from typing import Any
 
-from ._common import Outputs, exit_codes, load_with_note, require_plotting, save_figure
+from ._common import (
+    CLIError,
+    Outputs,
+    check_executor_options,
+    exit_codes,
+    load_with_note,
+    require_plotting,
+    save_figure,
+)
 from .progress import Progress
 
 __all__ = ["register"]
@@ -48,10 +57,10 @@ def register(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of starts and sensor noise (default 0)")
     p.add_argument("--start-radius", type=float, default=None, metavar="M",
                    help="draw starts uniformly within M metres of the landmark (default: the scenario's start)")
-    p.add_argument("--executor", "--scheduler", dest="executor", default=None,
-                   metavar="processes|local|tcp://HOST:PORT",
+    p.add_argument("--executor", default=None, metavar="processes|local|tcp://HOST:PORT",
                    help="run on a process pool, a Dask LocalCluster ('local') or an existing Dask scheduler "
-                   "(default: in this process); --scheduler is its deprecated name")
+                   "(default: in this process)")
+    p.add_argument("--scheduler", default=None, help=argparse.SUPPRESS)  # deprecated name of --executor
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes of --executor processes|local (default: one per core)")
     p.add_argument("--kernel", choices=("numba", "numpy"), default="numba",
@@ -69,6 +78,13 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..analysis.sweep import DEFAULT_CHUNK_SIZE, parse_grid, sweep
 
+    if args.scheduler is not None:
+        print("note: --scheduler is now --executor; the old name goes in the next release", file=sys.stderr)
+        if args.executor is None:
+            args.executor = args.scheduler
+    check_executor_options(args.executor, args.workers)
+    if args.chunk_size is not None and args.chunk_size < 1:
+        raise CLIError(f"--chunk-size must be >= 1 world, got {args.chunk_size}")
     if not args.no_plots:
         require_plotting("pass --no-plots to write sweep.json and sweep.csv only")
     grid = parse_grid(args.grid)

@@ -28,6 +28,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .._tables import dataframe
 from ..errors import LogError
 
 __all__ = ["RangeLog", "read_log", "write_log", "log_from_trajectory", "detect_layout", "LAYOUTS"]
@@ -240,11 +241,7 @@ class RangeLog:
 
     def to_dataframe(self) -> Any:
         """:meth:`columns` as a pandas DataFrame (needs the ``data`` extra)."""
-        try:
-            import pandas as pd
-        except ImportError:  # pragma: no cover - depends on the environment
-            raise ImportError("RangeLog.to_dataframe needs pandas: pip install 'rangedock[data]'") from None
-        return pd.DataFrame(self.columns())
+        return dataframe(self.columns(), "RangeLog")
 
     def to_csv(self, path: str | Path) -> Path:
         """Write in the native layout (see :func:`write_log`)."""

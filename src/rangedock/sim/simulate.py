@@ -6,8 +6,9 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..estimators import Estimator, lyapunov_series
-from ..navigator import DockingNavigator, NavigatorStatus
-from ..planar import planar_distance
+from ..navigator import DockingNavigator, NavigatorStatus, RejectedRange
+from ..onboard import planar_reading
+from ..planar import DEFAULT_HEIGHT_TOLERANCE
 from .scenario import Scenario
 from .trajectory import STATUS_CODES, Trajectory
 
@@ -73,22 +74,23 @@ def simulate(
     status = np.empty(n + 1, dtype=np.int64)
     accepted = np.empty(n + 1, dtype=bool)
 
-    def read_range(k: int) -> float | None:
-        # None: the range sensor has no new reading this period (stored as nan in d_meas).
+    def read_range(k: int) -> float | RejectedRange | None:
+        # None: the range sensor has no new reading this period (stored as nan in d_meas);
+        # a RejectedRange: a planar reading of impossible geometry (nan in d_meas too).
         rel = uav[k] - landmark[k]
         true_range = float(np.sqrt(rel @ rel))
         r = scenario.range_sensor.measure_range(true_range, k, k * T, rng)
         if planar:
             d_true[k] = float(np.hypot(rel[0], rel[1]))
             q[k] = rel[:2]
-            return None if r is None else planar_distance(r, rel[2])
+            return None if r is None else planar_reading(r, rel[2], DEFAULT_HEIGHT_TOLERANCE)
         d_true[k] = true_range
         q[k] = rel
         return r
 
     uav[0] = scenario.uav_start
     r0 = read_range(0)
-    d_meas[0] = np.nan if r0 is None else r0
+    d_meas[0] = _measured(r0)
     cmd[0] = nav.start(r0)
     q_hat[0] = nav.estimate
     status[0] = STATUS_CODES[nav.status]
@@ -102,7 +104,7 @@ def simulate(
         else:
             uav[k] = uav[k - 1] + move
         r = read_range(k)
-        d_meas[k] = np.nan if r is None else r
+        d_meas[k] = _measured(r)
         phi_meas[k] = scenario.odometry_sensor.measure_odometry(move, k, k * T, rng)
         cmd[k] = nav.step(r, phi_meas[k])
         q_hat[k] = nav.estimate
@@ -135,4 +137,10 @@ def simulate(
         docking_radius=scenario.metrics_radius,
         localization_threshold=scenario.localization_threshold,
         name=scenario.name,
+        meta={"fault_reason": nav.fault_reason} if nav.fault_reason else {},
     )
+
+
+def _measured(reading: float | RejectedRange | None) -> float:
+    """What the trajectory records as the measured distance: nan for no reading or a refused one."""
+    return np.nan if reading is None or isinstance(reading, RejectedRange) else float(reading)

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._numeric import row_norms
+from .._tables import dataframe, write_numeric_csv
 from ..navigator import NavigatorStatus
 
 __all__ = ["Trajectory", "Metrics", "settle_time", "docking_rule", "criterion_radius", "STATUS_CODES"]
@@ -271,21 +272,11 @@ class Trajectory:
 
     def to_dataframe(self) -> Any:
         """The columns as a pandas DataFrame (needs the ``data`` extra)."""
-        try:
-            import pandas as pd
-        except ImportError:  # pragma: no cover - depends on the environment
-            raise ImportError("Trajectory.to_dataframe needs pandas: pip install 'rangedock[data]'") from None
-        return pd.DataFrame(self.columns())
+        return dataframe(self.columns(), "Trajectory")
 
     def to_csv(self, path: str | Path) -> Path:
         """Write the columns as CSV with a header naming each column and its unit."""
-        path = Path(path)
-        cols = self.columns()
-        names = list(cols)
-        table = np.column_stack([np.asarray(cols[n], dtype=float) for n in names])
-        fmt = ["%.10g"] * len(names)
-        np.savetxt(path, table, delimiter=",", header=",".join(names), comments="", fmt=fmt)
-        return path
+        return write_numeric_csv(path, self.columns())
 
     def save(self, path: str | Path) -> Path:
         """Save to ``.npz`` (every array and the metadata); ``.csv`` writes :meth:`to_csv`."""

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ... import _validate as check
 from ...errors import ParameterError, ScenarioError
+from ...navigator import DEFAULT_MAX_DISTANCE, timeout_periods
 from ..landmark import OrbitingLandmark, StaticLandmark
 from ..scenario import Scenario
 from ..sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
@@ -156,6 +157,13 @@ def make_problem(
             raise ParameterError(f"initial_relative_positions must have shape (B, {m}), got {q0.shape}")
         if not np.all(np.isfinite(q0)):
             raise ParameterError("initial_relative_positions must be finite")
+        far = np.flatnonzero(np.sqrt(np.einsum("ij,ij->i", q0, q0)) > DEFAULT_MAX_DISTANCE)
+        if far.size:
+            raise ParameterError(
+                f"initial_relative_positions row {int(far[0])} starts {float(np.linalg.norm(q0[far[0]])):.6g} m from "
+                f"the landmark, beyond the navigator's max_distance = {DEFAULT_MAX_DISTANCE:g} m (it would reject "
+                "every range)"
+            )
     q0 = np.ascontiguousarray(q0)
     n = q0.shape[0]
     if steps is None:
@@ -218,7 +226,9 @@ def make_problem(
         steps=int(steps),
         d_eps=d_eps,
         radius=float(scenario.metrics_radius),
-        max_rej=float(scenario.max_rejections),
+        # Every period of a batch world has a reading, so the periods without an accepted range
+        # are the rejections in a row: the range timeout is a second bound on the same count.
+        max_rej=float(min(scenario.max_rejections, timeout_periods(scenario.range_timeout, p.period))),
         gain=gain,
         beta=beta,
         exc=exc,

@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 
 from ..._jsonutil import jsonable
 from ..._numeric import row_norms
+from ..._tables import dataframe
 from ..trajectory import STATUS_CODES, criterion_radius
 from .problem import Problem
 
@@ -207,11 +208,7 @@ class BatchResult:
 
     def to_dataframe(self) -> Any:
         """:meth:`columns` as a pandas DataFrame, one row per world (needs the ``data`` extra)."""
-        try:
-            import pandas as pd
-        except ImportError:  # pragma: no cover - depends on the environment
-            raise ImportError("BatchResult.to_dataframe needs pandas: pip install 'rangedock[data]'") from None
-        return pd.DataFrame(self.columns())
+        return dataframe(self.columns(), "BatchResult")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain lists and numbers (JSON-ready); trajectories included when recorded."""
