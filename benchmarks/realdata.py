@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path
@@ -23,6 +22,7 @@ from typing import Any
 import numpy as np
 from shared_data import ENV_VAR, rcv_log_path, uwb_data_dir
 
+from rangedock._jsonutil import jsonable
 from rangedock.cli.progress import Progress
 from rangedock.io.logs import read_log
 from rangedock.replay import BATCH_FIT_NAME, available_estimators, replay
@@ -30,12 +30,6 @@ from rangedock.replay import BATCH_FIT_NAME, available_estimators, replay
 SEQUENCES = (1, 3, 6)
 ANCHORS = (1, 2, 3, 4)
 START, END = "<!-- realdata-table:start -->", "<!-- realdata-table:end -->"
-
-
-def _clean(v: Any) -> Any:
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
 
 
 def run_setting(names: list[str], noise: float, seed: int, bar: Progress) -> dict[str, Any]:
@@ -51,8 +45,8 @@ def run_setting(names: list[str], noise: float, seed: int, bar: Progress) -> dic
                 rng = np.random.default_rng(np.random.SeedSequence([seed, seq, anchor]))
                 s = replay(log, estimator=name, anchor=anchor, odometry_noise=noise, seed=rng).summary()
                 results[name] = {
-                    "median_error_second_half_m": _clean(s.median_error_second_half_m),
-                    "final_error_m": _clean(s.final_error_m),
+                    "median_error_second_half_m": jsonable(s.median_error_second_half_m),
+                    "final_error_m": jsonable(s.final_error_m),
                     "diverged": s.diverged,
                     "rejections": s.rejections,
                 }
@@ -65,9 +59,9 @@ def run_setting(names: list[str], noise: float, seed: int, bar: Progress) -> dic
         med_f = [np.inf if v is None else v for v in med]
         fin_f = [np.inf if v is None else v for v in fin]
         summary[name] = {
-            "median_of_median_errors_m": _clean(float(np.median(med_f))),
-            "median_final_error_m": _clean(float(np.median(fin_f))),
-            "worst_median_error_m": _clean(float(np.max(med_f))),
+            "median_of_median_errors_m": jsonable(float(np.median(med_f))),
+            "median_final_error_m": jsonable(float(np.median(fin_f))),
+            "worst_median_error_m": jsonable(float(np.max(med_f))),
             "diverged_cases": int(sum(c["results"][name]["diverged"] for c in cases)),
         }
     ratio = None
