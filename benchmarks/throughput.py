@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import resource
@@ -33,9 +34,13 @@ import tracemalloc
 from typing import Any
 
 import numpy as np
+from numba import njit, prange
 
 import rangedock as rd
-from rangedock.sim.batch import compile_kernels, simulate_batch
+from rangedock.controller import INSIDE
+from rangedock.sim.batch import compile_kernels, rng, simulate_batch
+from rangedock.sim.batch._numba import normal_pair, world_key
+from rangedock.sim.batch.problem import make_problem
 from rangedock.sim.sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
 
 
@@ -87,6 +92,251 @@ def navigator_latency(n: int = 10_000) -> dict[str, float]:
         lat[k] = time.perf_counter_ns() - t0
     lat /= 1000.0
     return {"steps": n, "median_us": float(np.median(lat)), "p99_us": float(np.percentile(lat, 99))}
+
+
+# ---- the yardstick: a plain blocked structure-of-arrays kernel of the same 2D mathematics ---------------
+# fig2d's scalar gains, no metrics, no status beyond what the mathematics needs, IEEE-exact
+# (fastmath "contract" only, as the engine). Its final states must equal the engine's (checked below).
+
+YARD_BLOCK = 128
+
+
+
+
+@njit(cache=True, parallel=True, error_model="numpy", fastmath={"contract"})
+def yardstick_ideal(q0_in, samples_in, T, n_steps, gain, beta, exc, umax):  # pragma: no cover - compiled
+    """fig2d, ideal sensors: plant (2), estimator (6), control (7), saturation (3); final q, q_hat."""
+    B = q0_in.shape[0]
+    samples = samples_in.copy()
+    P = samples.shape[0]
+    px = np.empty(B)
+    py = np.empty(B)
+    ex = np.empty(B)
+    ey = np.empty(B)
+    ux = np.empty(B)
+    uy = np.empty(B)
+    ld = np.empty(B)
+    for i in range(B):
+        px[i] = q0_in[i, 0]
+        py[i] = q0_in[i, 1]
+    s2 = (T * umax) * (T * umax)
+    is2 = 1.0 / s2
+    for blk in prange((B + YARD_BLOCK - 1) // YARD_BLOCK):
+        b0 = np.uint64(blk * YARD_BLOCK)
+        b1 = np.uint64(min(blk * YARD_BLOCK + YARD_BLOCK, B))
+        for i in range(b0, b1):
+            ex[i] = 0.0
+            ey[i] = 0.0
+            ux[i] = 0.0
+            uy[i] = 0.0
+            ld[i] = 0.0
+        for k in range(n_steps + 1):
+            S0 = samples[k % P, 0]
+            S1 = samples[k % P, 1]
+            pair = 1.0 if k > 0 else 0.0  # (6) needs a previous range
+            for i in range(b0, b1):
+                mx = T * ux[i]
+                my = T * uy[i]
+                x = px[i] + mx
+                y = py[i] + my
+                d = math.sqrt(x * x + y * y)
+                phi2 = mx * mx + my * my
+                ratio = 2.0 - phi2 * is2 if phi2 > s2 else 1.0  # (T U)^2 / ||Phi||^2 to 1e-30
+                eps = 0.5 * (d * d - ld[i] * ld[i] - phi2) - (mx * ex[i] + my * ey[i])
+                ge = pair * ((gain * ratio) * eps)
+                qx = ex[i] + mx + ge * mx
+                qy = ey[i] + my + ge * my
+                cf = exc * d
+                vx = -beta * qx + cf * S0
+                vy = -beta * qy + cf * S1
+                un = math.sqrt(vx * vx + vy * vy)
+                s = (umax / un) * INSIDE if un > umax else 1.0
+                px[i] = x
+                py[i] = y
+                ex[i] = qx
+                ey[i] = qy
+                ld[i] = d
+                ux[i] = s * vx
+                uy[i] = s * vy
+    return px, py, ex, ey
+
+
+@njit(cache=True, parallel=True, error_model="numpy", fastmath={"contract"})
+def yardstick_noisy(
+    q0_in, samples_in, T, n_steps, gain, beta, exc, umax, rs, os_, seed_key, world_offset,
+):  # pragma: no cover - compiled
+    """The same with Gaussian range and odometry noise: the engine's normals (counters 2k + 1, 2k + 2 of
+    the world's key), a negative range rejected and its displacement kept; final q, q_hat."""
+    B = q0_in.shape[0]
+    samples = samples_in.copy()
+    P = samples.shape[0]
+    px = np.empty(B)
+    py = np.empty(B)
+    ex = np.empty(B)
+    ey = np.empty(B)
+    ax = np.empty(B)
+    ay = np.empty(B)
+    ux = np.empty(B)
+    uy = np.empty(B)
+    ld = np.empty(B)
+    pa = np.empty(B)
+    keys = np.empty(B, dtype=np.uint64)
+    for i in range(B):
+        px[i] = q0_in[i, 0]
+        py[i] = q0_in[i, 1]
+    s2 = (T * umax) * (T * umax)
+    for blk in prange((B + YARD_BLOCK - 1) // YARD_BLOCK):
+        b0 = np.uint64(blk * YARD_BLOCK)
+        b1 = np.uint64(min(blk * YARD_BLOCK + YARD_BLOCK, B))
+        for i in range(b0, b1):
+            ex[i] = 0.0
+            ey[i] = 0.0
+            ax[i] = 0.0
+            ay[i] = 0.0
+            ux[i] = 0.0
+            uy[i] = 0.0
+            ld[i] = 0.0
+            pa[i] = 0.0
+            keys[i] = world_key(seed_key, np.uint64(world_offset) + i)
+        for k in range(n_steps + 1):
+            S0 = samples[k % P, 0]
+            S1 = samples[k % P, 1]
+            later = k > 0  # k = 0 is start(d_0): no displacement yet
+            c1 = np.uint64(2 * k + 1)
+            c2 = np.uint64(2 * k + 2)
+            for i in range(b0, b1):
+                z0, z1 = normal_pair(keys[i], c1)
+                z2, _ = normal_pair(keys[i], c2)
+                mx = T * ux[i]
+                my = T * uy[i]
+                x = px[i] + mx
+                y = py[i] + my
+                d = math.sqrt(x * x + y * y)
+                r = d + rs * z0
+                ox = mx + os_ * z1
+                oy = my + os_ * z2
+                e0 = ex[i]
+                e1 = ey[i]
+                anx = ax[i] + ox if later else ax[i]
+                any_ = ay[i] + oy if later else ay[i]
+                phi2 = anx * anx + any_ * any_
+                ratio = s2 / phi2 if phi2 > s2 else 1.0
+                eps = 0.5 * (r * r - ld[i] * ld[i] - phi2) - (anx * e0 + any_ * e1)
+                ge = (gain * ratio) * eps
+                paired = pa[i] > 0.5
+                qx = e0 + anx
+                qy = e1 + any_
+                qx = qx + ge * anx if paired else qx
+                qy = qy + ge * any_ if paired else qy
+                ok = r >= 0.0  # a negative range is rejected; its displacement is kept
+                e0 = qx if ok else e0
+                e1 = qy if ok else e1
+                a0 = 0.0 if ok else anx
+                a1 = 0.0 if ok else any_
+                dl = r if ok else ld[i]
+                run = ok | paired
+                cf = exc * dl
+                vx = -beta * (e0 + a0) + cf * S0
+                vy = -beta * (e1 + a1) + cf * S1
+                vx = vx if run else 0.0
+                vy = vy if run else 0.0
+                un = math.sqrt(vx * vx + vy * vy)
+                s = (umax / un) * INSIDE if un > umax else 1.0
+                px[i] = x
+                py[i] = y
+                ex[i] = e0
+                ey[i] = e1
+                ax[i] = a0
+                ay[i] = a1
+                ld[i] = dl
+                pa[i] = 1.0 if run else 0.0
+                ux[i] = s * vx
+                uy[i] = s * vy
+    return px, py, ex + ax, ey + ay
+
+
+def _yard_inputs(sc: rd.Scenario, q0: np.ndarray, steps: int) -> tuple[Any, ...]:
+    prob = make_problem(sc, q0, steps, record="summary", decimate=1, stop_when_docked=False, seed=None,
+                        world_offset=0, overrides=None, window=None)
+    p = sc.params
+    return (prob.q0 + prob.landmark[0], prob.samples, p.period, steps, p.estimator_gain, p.control_gain,
+            p.excitation_gain, p.max_speed)
+
+
+def _yard_call(noisy: bool, args: tuple[Any, ...], sc: rd.Scenario) -> tuple[np.ndarray, ...]:
+    if noisy:
+        return yardstick_noisy(*args, 0.1, 0.01, np.uint64(rng.seed_key(sc.seed)), 0)
+    return yardstick_ideal(*args)
+
+
+def _spread(seconds: list[float], world_steps: int) -> dict[str, Any]:
+    med = float(np.median(seconds))
+    return {"seconds": seconds, "median_s": med,
+            "median_world_steps_per_s": world_steps / med,
+            "min_world_steps_per_s": world_steps / max(seconds),
+            "max_world_steps_per_s": world_steps / min(seconds),
+            "max_over_min": max(seconds) / min(seconds)}
+
+
+def against_yardstick(worlds: int, steps: int, noisy: bool, threads: int, repeat: int) -> dict[str, Any]:
+    """``repeat`` calls of the engine and of the yardstick, alternated, on the same inputs and threads.
+
+    Rates are world-steps per second: (median, min, max) over the calls, and max/min of the call times.
+    """
+    import numba
+
+    sc = _scenario(noisy)
+    q0 = _starts(worlds)
+    args = _yard_inputs(sc, q0, steps)
+    old = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        _yard_call(noisy, _yard_inputs(sc, q0[:64], 4), sc)  # compile/load
+        simulate_batch(sc, q0[:64], 4, stop_when_docked=False, threads=threads)
+        te, ty = [], []
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            r = simulate_batch(sc, q0, steps, stop_when_docked=False, threads=threads)
+            te.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            y = _yard_call(noisy, args, sc)
+            ty.append(time.perf_counter() - t0)
+    finally:
+        numba.set_num_threads(old)
+    # the yardstick computes the same thing: final q and q_hat equal to 1e-9
+    diff = max(float(np.max(np.abs(r.final_relative_position[:, 0] - y[0]))),
+               float(np.max(np.abs(r.final_relative_position[:, 1] - y[1]))),
+               float(np.max(np.abs(r.final_estimate[:, 0] - y[2]))),
+               float(np.max(np.abs(r.final_estimate[:, 1] - y[3]))))
+    assert diff <= 1e-9, f"the yardstick differs from the engine by {diff}"
+    ws = worlds * steps
+    eng, yd = _spread(te, ws), _spread(ty, ws)
+    return {"noisy": noisy, "threads": threads, "worlds": worlds, "steps": steps, "engine": eng, "yardstick": yd,
+            "ratio_median": eng["median_world_steps_per_s"] / yd["median_world_steps_per_s"],
+            "max_abs_difference": diff, "loadavg": os.getloadavg()}
+
+
+def _engine_row(y: dict[str, Any]) -> dict[str, Any]:
+    e = y["engine"]
+    return {"kernel": "numba", "noisy": y["noisy"], "worlds": y["worlds"], "steps": y["steps"],
+            "seconds": e["median_s"], "world_steps_per_s": e["median_world_steps_per_s"], "statistic": "median"}
+
+
+def _acceptance(yard: dict[str, Any], threads: int) -> dict[str, Any]:
+    """The targets of issue 11, each with its measured value."""
+    out: dict[str, Any] = {}
+    for sensors in ("ideal", "noisy"):
+        one, many = yard[f"{sensors}_1_thread"], yard[f"{sensors}_{threads}_threads"]
+        for label, y in ((f"{threads}_threads", many), ("1_thread", one)):
+            out[f"{sensors}_{label}_median_vs_yardstick"] = {
+                "target": 0.9, "value": y["ratio_median"], "met": y["ratio_median"] >= 0.9}
+            out[f"{sensors}_{label}_max_over_min"] = {
+                "target": 1.2, "value": y["engine"]["max_over_min"], "met": y["engine"]["max_over_min"] <= 1.2}
+        sp = many["engine"]["median_world_steps_per_s"] / one["engine"]["median_world_steps_per_s"]
+        ysp = many["yardstick"]["median_world_steps_per_s"] / one["yardstick"]["median_world_steps_per_s"]
+        out[f"{sensors}_{threads}_over_1_thread"] = {"target": 1.7, "value": sp, "met": sp >= 1.7,
+                                                     "yardstick_value": ysp}
+    return out
 
 
 def batch(kernel: str, worlds: int, steps: int, noisy: bool, threads: int | None, repeat: int) -> dict[str, Any]:
@@ -184,26 +434,47 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mc-runs", type=int, default=10_000, help="Monte Carlo runs (default 10000)")
     ap.add_argument("--mc-steps", type=int, default=3_000, help="Monte Carlo step limit (default 3000)")
     ap.add_argument("--threads", type=int, default=None, help="numba threads (default: all cores)")
-    ap.add_argument("--repeat", type=int, default=3, help="repetitions; the best is reported (default 3)")
+    ap.add_argument("--repeat", type=int, default=5,
+                    help="calls per measurement: the compiled engine against the yardstick reports median, min and "
+                    "max; the others the best (default 5)")
+    ap.add_argument("--yardstick-only", action="store_true",
+                    help="only the compiled engine against the yardstick (and the acceptance figures)")
     ap.add_argument("--skip-cold-compile", action="store_true", help="do not measure the cold compile time")
     args = ap.parse_args(argv)
     passed = sys.argv[1:] if argv is None else argv
 
     load_before = os.getloadavg()
+    if args.yardstick_only:
+        import numba
+
+        threads = args.threads or numba.get_num_threads()
+        yard = {f"{sensors}_{th}_thread{'s' if th > 1 else ''}": against_yardstick(
+            args.worlds, args.steps, sensors == "noisy", th, args.repeat)
+            for sensors in ("ideal", "noisy") for th in (threads, 1)}
+        json.dump({"loadavg_before": load_before, "loadavg_after": os.getloadavg(), "yardstick": yard,
+                   "acceptance": _acceptance(yard, threads)}, sys.stdout, indent=2)
+        print()
+        return 0
     first_call = {"ideal_2d_s": compile_kernels(2, False), "noisy_2d_s": compile_kernels(2, True)}
     py = python_loop(args.python_worlds, args.steps)
     lat = navigator_latency()
-    ideal = batch("numba", args.worlds, args.steps, False, args.threads, args.repeat)
-    noisy = batch("numba", args.worlds, args.steps, True, args.threads, args.repeat)
-    ideal_1 = batch("numba", args.worlds, args.steps, False, 1, args.repeat)
-    noisy_1 = batch("numba", args.worlds, args.steps, True, 1, args.repeat)
+    import numba
+
+    threads = args.threads or numba.get_num_threads()
+    yard = {}
+    for sensors in ("ideal", "noisy"):
+        for th in (threads, 1):
+            yard[f"{sensors}_{th}_thread{'s' if th > 1 else ''}"] = against_yardstick(
+                args.worlds, args.steps, sensors == "noisy", th, args.repeat)
+    ideal, noisy = _engine_row(yard[f"ideal_{threads}_threads"]), _engine_row(yard[f"noisy_{threads}_threads"])
+    ideal_1, noisy_1 = _engine_row(yard["ideal_1_thread"]), _engine_row(yard["noisy_1_thread"])
+    acceptance = _acceptance(yard, threads)
     np_steps = args.numpy_steps or args.steps
     np_ideal = batch("numpy", args.worlds, np_steps, False, None, 1)
     np_noisy = batch("numpy", args.worlds, np_steps, True, None, 1)
     mc = monte_carlo(args.mc_runs, args.mc_steps, args.threads, args.repeat)
     mc_lib = monte_carlo_library(args.mc_runs, args.mc_steps, args.repeat)
     cold = None if args.skip_cold_compile else cold_compile()
-    import numba
 
     report = {
         "benchmark": "benchmarks/throughput.py",
@@ -227,6 +498,8 @@ def main(argv: list[str] | None = None) -> int:
         "numba_noisy": noisy,
         "numba_ideal_1_thread": ideal_1,
         "numba_noisy_1_thread": noisy_1,
+        "yardstick": yard,
+        "acceptance": acceptance,
         "monte_carlo": mc,
         "monte_carlo_library": mc_lib,
         "compile": {"cold": cold, "first_call_with_cache": first_call},
