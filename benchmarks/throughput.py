@@ -439,6 +439,8 @@ def main(argv: list[str] | None = None) -> int:
                     "max; the others the best (default 5)")
     ap.add_argument("--yardstick-only", action="store_true",
                     help="only the compiled engine against the yardstick (and the acceptance figures)")
+    ap.add_argument("--label", default=None,
+                    help="with --yardstick-only: the engine change measured (kept in the JSON)")
     ap.add_argument("--skip-cold-compile", action="store_true", help="do not measure the cold compile time")
     args = ap.parse_args(argv)
     passed = sys.argv[1:] if argv is None else argv
@@ -451,7 +453,9 @@ def main(argv: list[str] | None = None) -> int:
         yard = {f"{sensors}_{th}_thread{'s' if th > 1 else ''}": against_yardstick(
             args.worlds, args.steps, sensors == "noisy", th, args.repeat)
             for sensors in ("ideal", "noisy") for th in (threads, 1)}
-        json.dump({"loadavg_before": load_before, "loadavg_after": os.getloadavg(), "yardstick": yard,
+        cmd = " ".join(["PYTHONPATH=src python benchmarks/throughput.py", *passed])
+        json.dump({"label": args.label, "command": cmd,
+                   "loadavg_before": load_before, "loadavg_after": os.getloadavg(), "yardstick": yard,
                    "acceptance": _acceptance(yard, threads)}, sys.stdout, indent=2)
         print()
         return 0

@@ -171,7 +171,7 @@ def run_batch(
     period, n_steps, d_eps, radius, max_rej,
     gain_in, beta_in, exc_in, umax_in, range_std_in, odo_std_in,
     gain_matrix, project, exc_limit, offset, noisy,
-    seed_key, world_offset, stop_when_docked, dock_on_status, decimate, n_rec,
+    seed_key, world_offset, stop_when_docked, dock_on_status, track_first, decimate, n_rec,
     window_start, block,
 ):  # pragma: no cover - compiled
     """Simulate all worlds; see ``simulate_batch`` for the meaning of every output.
@@ -242,7 +242,7 @@ def run_batch(
     wse = np.zeros(B)  # sum of ||q_hat - q||^2 over the final window [m^2]
     wsd = np.zeros(B)  # sum of d over the final window [m]
     wcn = np.zeros(B)  # steps in the final window
-    wstart = float(window_start)
+    wstart = float(n_steps + 1) if window_start is None else float(window_start)
     st2 = np.empty(B)  # (T U)^2 [m^2]
     ist2 = np.empty(B)  # 1 / (T U)^2 [1/m^2]
     keys = np.empty(B, dtype=np.uint64)
@@ -320,29 +320,38 @@ def run_batch(
                 lv = (stop_when_docked is None) | (live[i] > 0.0)
                 stt = status[i]
                 ld_old = lastd[i]
-                pa = paired[i] > 0.5
-                cons = consec[i]
+                # Ideal sensors never reject a range: the accumulated displacement is zero after
+                # every step, the consecutive-rejection count stays zero, and every world has a
+                # range to pair with from step 1 on (step 0 always accepts). Those rows are then
+                # neither loaded nor stored (each was a load and a store per world-step).
+                pa = (noisy is None) | (paired[i] > 0.5)
+                cons = 0.0
+                ax = 0.0
+                ay = 0.0
+                az = 0.0
+                if noisy is not None:
+                    cons = consec[i]
+                    ax = acc0[i]
+                    if M > 1:
+                        ay = acc1[i]
+                    if M > 2:
+                        az = acc2[i]
                 px = p0[i]
                 ux = u0[i]
-                ax = acc0[i]
                 ex = qe0[i]
                 py = 0.0
                 uy = 0.0
-                ay = 0.0
                 ey = 0.0
                 pz = 0.0
                 uz = 0.0
-                az = 0.0
                 ez = 0.0
                 if M > 1:
                     py = p1[i]
                     uy = u1[i]
-                    ay = acc1[i]
                     ey = qe1[i]
                 if M > 2:
                     pz = p2[i]
                     uz = u2[i]
-                    az = acc2[i]
                     ez = qe2[i]
                 # -- plant (2): the UAV flew T u_bar_{k-1}; the sensors read d_k and phi_{k-1} --
                 z0 = 0.0
@@ -503,29 +512,33 @@ def run_batch(
                 # -- store ---------------------------------------------------------------------------
                 p0[i] = px
                 u0[i] = s * vx if lv else ux
-                acc0[i] = ax
                 qe0[i] = ex
                 if M > 1:
                     p1[i] = py
                     u1[i] = s * vy if lv else uy
-                    acc1[i] = ay
                     qe1[i] = ey
                 if M > 2:
                     p2[i] = pz
                     u2[i] = s * vz if lv else uz
-                    acc2[i] = az
                     qe2[i] = ez
+                if noisy is not None:
+                    acc0[i] = ax
+                    if M > 1:
+                        acc1[i] = ay
+                    if M > 2:
+                        acc2[i] = az
+                    paired[i] = 1.0 if (ok | pa) else 0.0
+                    consec[i] = cn
+                    rej[i] = rej[i] + (1.0 if bad else 0.0)
                 status[i] = ns
                 lastd[i] = ld
-                paired[i] = 1.0 if (ok | pa) else 0.0
-                consec[i] = cn
-                rej[i] = rej[i] + (1.0 if bad else 0.0)
-                wse[i] = wse[i] + (ew if inw else 0.0)
-                wsd[i] = wsd[i] + (d if inw else 0.0)
-                wcn[i] = wcn[i] + (1.0 if inw else 0.0)
+                if window_start is not None:  # the final window's sums (the count follows from steps)
+                    wse[i] = wse[i] + (ew if inw else 0.0)
+                    wsd[i] = wsd[i] + (d if inw else 0.0)
                 umx[i] = sun if (lv & (sun > umx[i])) else umx[i]
                 last_above[i] = kf if (lv & (not below)) else last_above[i]
-                first[i] = kf if (lv & crit & (fi < 0.0)) else fi
+                if track_first is not None:  # only the docking rules that use the first passage
+                    first[i] = kf if (lv & crit & (fi < 0.0)) else fi
                 if stop_when_docked is not None:
                     steps[i] = kf if lv else steps[i]
                     live[i] = 0.0 if crit else live[i]
@@ -562,6 +575,8 @@ def run_batch(
         if stop_when_docked is None:
             steps[i] = n_steps
         ks = steps[i]
+        # steps k = window_start ... steps[i] were flown inside the final window
+        wcn[i] = ks - wstart + 1.0 if ks >= wstart else 0.0
         for j in range(M):
             lmj = lm_init[j] + lm_amp[j] * math.cos(lm_rate[j] * ks + lm_phase[j]) + (ks * T) * lm_vel[j]
             if drift_in is not None:

@@ -177,7 +177,8 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
             None if prob.offset is None else tuple(float(x) for x in prob.offset),
             True if prob.noisy else None,
             np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None, prob.dock_on_status,
-            prob.decimate, n_rec, prob.window_start, BLOCK,
+            True if (prob.dock_on_status or prob.stop_when_docked) else None,  # the first passage is used
+            prob.decimate, n_rec, prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
         )
     finally:
         numba.set_num_threads(old)
