@@ -38,8 +38,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
 from numba.cpython.unsafe.numbers import viewer
+from numba.extending import overload
 
 from ...controller import INSIDE  # the projection (3) lands a hair inside the U-ball
 from .rng import GOLDEN as _GOLDEN  # splitmix64 constants and the counter stride: one definition
@@ -159,6 +160,31 @@ def normal_pair(key: np.uint64, counter: np.uint64) -> tuple[float, float]:
     return rad * cs, rad * sn
 
 
+def _own(a):  # pragma: no cover - replaced by the overload in compiled code
+    """A per-world parameter as the kernel keeps it: an array is copied (so that it is ``noalias``),
+    a float (the same value for every world) stays a float."""
+    raise NotImplementedError
+
+
+def _w(a, i):  # pragma: no cover - replaced by the overload in compiled code
+    """World i's value of a per-world parameter (an array, or one float for all worlds)."""
+    raise NotImplementedError
+
+
+@overload(_own, inline="always")
+def _own_impl(a):
+    if isinstance(a, types.Array):
+        return lambda a: a.copy()
+    return lambda a: a
+
+
+@overload(_w, inline="always")
+def _w_impl(a, i):
+    if isinstance(a, types.Array):
+        return lambda a, i: a[i]
+    return lambda a, i: a
+
+
 @njit(cache=True, inline="always")
 def _pick(j, a, b, c):
     """Component j of a vector held in three scalars (j is a constant once the axis loop is unrolled)."""
@@ -202,12 +228,12 @@ def run_batch(
     B = q0_in.shape[0]
     q0 = q0_in.copy()
     samples = samples_in.copy()
-    gain = gain_in.copy()
-    beta = beta_in.copy()
-    exc = exc_in.copy()
-    umax = umax_in.copy()
-    range_std = range_std_in.copy()
-    odo_std = odo_std_in.copy()
+    gain = _own(gain_in)
+    beta = _own(beta_in)
+    exc = _own(exc_in)
+    umax = _own(umax_in)
+    range_std = _own(range_std_in)
+    odo_std = _own(odo_std_in)
     rec_q = np.full((B, n_rec, M), np.nan)
     rec_qhat = np.full((B, n_rec, M), np.nan)
     rec_cmd = np.full((B, n_rec, M), np.nan)
@@ -243,8 +269,9 @@ def run_batch(
     wsd = np.zeros(B)  # sum of d over the final window [m]
     wcn = np.zeros(B)  # steps in the final window
     wstart = float(n_steps + 1) if window_start is None else float(window_start)
-    st2 = np.empty(B)  # (T U)^2 [m^2]
-    ist2 = np.empty(B)  # 1 / (T U)^2 [1/m^2]
+    # (T U)^2 [m^2] and its inverse, per world (arrays) or for all (floats) as umax is
+    st2 = (T * umax) * (T * umax)
+    ist2 = 1.0 / st2
     keys = np.empty(B, dtype=np.uint64)
     # per-world landmark drift [m/s], one array per axis (length 1 and unused without drift)
     nd_ = B if drift_in is not None else 1
@@ -269,8 +296,6 @@ def run_batch(
         b0 = np.uint64(blk * block)
         b1 = np.uint64(min(blk * block + block, B))
         for i in range(b0, b1):
-            st2[i] = (T * umax[i]) * (T * umax[i])
-            ist2[i] = 1.0 / st2[i]
             keys[i] = world_key(seed_key, np.uint64(world_offset) + i)
             p0[i] = (lm_init[0] + lm_amp[0] * math.cos(lm_phase[0])) + q0[i, 0]
             qe0[i] = qhat0[0]
@@ -318,7 +343,15 @@ def run_batch(
                 # compile-time True when not stopping: the selects on it fold away. (One
                 # assignment: a bool assigned twice is an "alias" to numba and costs noalias.)
                 lv = (stop_when_docked is None) | (live[i] > 0.0)
-                stt = status[i]
+                # compile-time flags are computed here, inside the parallel body: a value computed
+                # before the prange reaches the outlined body as a runtime argument, and the
+                # selects and stores it guards would stay in the loop
+                dos = dock_on_status is not None  # d_eps > 0: the navigator's DOCKED is the criterion
+                steady = (noisy is None) & (dock_on_status is None)
+                # Ideal sensors and no DOCKED rule (d_eps = 0): every range is accepted and the
+                # status is RUNNING from step 0 on, for every world; the row is then not loaded or
+                # stored per step (it is set once after the loop).
+                stt = 1.0 if steady else status[i]
                 ld_old = lastd[i]
                 # Ideal sensors never reject a range: the accumulated displacement is zero after
                 # every step, the consecutive-rejection count stays zero, and every world has a
@@ -384,14 +417,16 @@ def run_batch(
                 d = math.sqrt(d2)
                 r = d
                 if noisy is not None:
-                    r = d + range_std[i] * z0
-                    mx = mx + odo_std[i] * z1
-                    my = my + odo_std[i] * z2
-                    mz = mz + odo_std[i] * z3
+                    r = d + _w(range_std, i) * z0
+                    mx = mx + _w(odo_std, i) * z1
+                    my = my + _w(odo_std, i) * z2
+                    mz = mz + _w(odo_std, i) * z3
                 # accumulated displacement Phi (k = 0 is start(d_0): no displacement yet)
-                anx = ax if first_step else ax + mx
-                any_ = ay if first_step else ay + my
-                anz = az if first_step else az + mz
+                # (ideal: nothing accumulated, and at k = 0 the command is still zero, so Phi = T u_bar
+                # exactly, without adding a zero or selecting on the step)
+                anx = mx if noisy is None else (ax if first_step else ax + mx)
+                any_ = my if noisy is None else (ay if first_step else ay + my)
+                anz = mz if noisy is None else (az if first_step else az + mz)
                 phi2 = anx * anx
                 aq = anx * ex
                 if M > 1:
@@ -407,17 +442,17 @@ def run_batch(
                 bad = (not valid) & nd  # a rejected one
                 pr = pa & (not first_step)  # (6) pairs the range with the previous one
                 # PaperEstimator keeps (9) for long Phi: Gamma (T U)^2 / ||Phi||^2 when ||Phi|| > T U
-                s2 = st2[i]
+                s2 = _w(st2, i)
                 if noisy is None:
                     # Ideal sensors: Phi = T u_bar with ||u_bar|| <= U, so ||Phi||^2 / (T U)^2 = y
                     # exceeds 1 by a rounding error at most, and 1 / y = 2 - y to (y - 1)^2 < 1e-30:
                     # one division fewer per step.
-                    ratio = 2.0 - phi2 * ist2[i] if phi2 > s2 else 1.0
+                    ratio = 2.0 - phi2 * _w(ist2, i) if phi2 > s2 else 1.0
                 else:
                     ratio = s2 / phi2 if phi2 > s2 else 1.0
                 eps = 0.5 * (r * r - ld_old * ld_old - phi2) - aq
                 if gain_matrix is None:
-                    ge = (gain[i] * ratio) * eps
+                    ge = (_w(gain, i) * ratio) * eps
                     cx = ge * anx
                     cy = ge * any_
                     cz = ge * anz
@@ -460,7 +495,7 @@ def run_batch(
                 ay = 0.0 if ok else (any_ if bad else ay)
                 az = 0.0 if ok else (anz if bad else az)
                 ns = 1.0 if (ok & (stt == 0.0)) else stt
-                ns = 2.0 if (ok & (ns == 1.0) & (r < d_eps)) else ns
+                ns = 2.0 if (dos & ok & (ns == 1.0) & (r < d_eps)) else ns
                 cn = 0.0 if ok else (cons + 1.0 if bad else cons)
                 ns = 3.0 if (bad & (cn >= max_rej)) else ns
                 ld = r if ok else ld_old
@@ -469,22 +504,22 @@ def run_batch(
                 fd = ld
                 if exc_limit is not None:
                     fd = exc_limit if ld > exc_limit else ld
-                tx = ex + ax
-                ty = ey + ay
-                tz = ez + az
+                tx = ex if noisy is None else ex + ax
+                ty = ey if noisy is None else ey + ay
+                tz = ez if noisy is None else ez + az
                 if offset is None:
-                    cf = exc[i] * fd
-                    vx = -beta[i] * tx + cf * S0
-                    vy = -beta[i] * ty + cf * S1
-                    vz = -beta[i] * tz + cf * S2
+                    cf = _w(exc, i) * fd
+                    vx = -_w(beta, i) * tx + cf * S0
+                    vy = -_w(beta, i) * ty + cf * S1
+                    vz = -_w(beta, i) * tz + cf * S2
                 else:
-                    vx = -beta[i] * (tx - offset[0]) + exc[i] * S0
+                    vx = -_w(beta, i) * (tx - offset[0]) + _w(exc, i) * S0
                     vy = 0.0
                     vz = 0.0
                     if M > 1:
-                        vy = -beta[i] * (ty - offset[1]) + exc[i] * S1
+                        vy = -_w(beta, i) * (ty - offset[1]) + _w(exc, i) * S1
                     if M > 2:
-                        vz = -beta[i] * (tz - offset[2]) + exc[i] * S2
+                        vz = -_w(beta, i) * (tz - offset[2]) + _w(exc, i) * S2
                 vx = vx if run else 0.0
                 vy = vy if run else 0.0
                 vz = vz if run else 0.0
@@ -494,7 +529,7 @@ def run_batch(
                 if M > 2:
                     un2 = un2 + vz * vz
                 un = math.sqrt(un2)
-                um = umax[i]
+                um = _w(umax, i)
                 # U / max(U, ||u||) of (3), a few ulp inside the ball as rangedock.saturate does
                 s = (um / un) * INSIDE if un > um else 1.0
                 sun = s * un
@@ -507,7 +542,7 @@ def run_batch(
                 if M > 2:
                     ew = ew + (tz - rz) * (tz - rz)
                 # (no `x if c else y` between two bools: numba would see an alias and drop noalias)
-                crit = (dock_on_status & (ns == 2.0)) | ((not dock_on_status) & below)
+                crit = (dos & (ns == 2.0)) | ((not dos) & below)
                 fi = first[i]
                 # -- store ---------------------------------------------------------------------------
                 p0[i] = px
@@ -530,7 +565,8 @@ def run_batch(
                     paired[i] = 1.0 if (ok | pa) else 0.0
                     consec[i] = cn
                     rej[i] = rej[i] + (1.0 if bad else 0.0)
-                status[i] = ns
+                if not steady:
+                    status[i] = ns
                 lastd[i] = ld
                 if window_start is not None:  # the final window's sums (the count follows from steps)
                     wse[i] = wse[i] + (ew if inw else 0.0)
@@ -574,6 +610,8 @@ def run_batch(
     for i in range(B):
         if stop_when_docked is None:
             steps[i] = n_steps
+        if (noisy is None) & (dock_on_status is None):
+            status[i] = 1.0  # RUNNING (see the time loop)
         ks = steps[i]
         # steps k = window_start ... steps[i] were flown inside the final window
         wcn[i] = ks - wstart + 1.0 if ks >= wstart else 0.0

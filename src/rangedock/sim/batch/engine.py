@@ -171,12 +171,13 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
         res = kern.run_batch(
             prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.drift, prob.samples,
             prob.period, prob.steps, prob.d_eps, prob.radius, prob.max_rej,
-            prob.gain, prob.beta, prob.exc, prob.umax, prob.range_std, prob.odo_std,
+            *_per_world_parameters(prob),
             None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
             True if prob.project else None, prob.exc_limit,
             None if prob.offset is None else tuple(float(x) for x in prob.offset),
             True if prob.noisy else None,
-            np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None, prob.dock_on_status,
+            np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None,
+            True if prob.dock_on_status else None,
             True if (prob.dock_on_status or prob.stop_when_docked) else None,  # the first passage is used
             prob.decimate, n_rec, prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
         )
@@ -188,6 +189,15 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
     for name in ("status", "first", "last_above", "steps", "rej"):
         out[name] = out[name].astype(np.int64)
     return out
+
+
+def _per_world_parameters(prob: Problem) -> tuple[Any, ...]:
+    """gain, beta, C, U and the two noise stds for the kernel: six floats when every world has the
+    same values (then the kernel loads none of them per world-step), else six arrays."""
+    rows = (prob.gain, prob.beta, prob.exc, prob.umax, prob.range_std, prob.odo_std)
+    if all(a.size > 0 and bool(np.all(a == a[0])) for a in rows):
+        return tuple(float(a[0]) for a in rows)
+    return rows
 
 
 def compile_kernels(dimension: int = 2, noisy: bool = False) -> float:
