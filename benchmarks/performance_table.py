@@ -58,6 +58,85 @@ def _asm_line(cold: dict[str, Any]) -> str:
     )
 
 
+def _yardstick_lines(r: dict[str, Any]) -> list[str]:
+    yard = r.get("yardstick")
+    if not yard:
+        return []
+    out = [
+        "## Against the yardstick (issue 11)",
+        "",
+        "The benchmark carries a plain blocked structure-of-arrays numba kernel of the same 2D mathematics "
+        "(fig2d's gains, no metrics; the noisy one draws the same normals with the same counter-based generator), "
+        "IEEE-exact as the engine (`fastmath={\"contract\"}` only), run alternately with the engine in the same "
+        "process on the same inputs; its final states equal the engine's to 1e-9 (asserted). "
+        f"{_calls(yard)} calls each; rates in world-steps/s, load average at the end of each row.",
+        "",
+        "| sensors | threads | engine median (min - max) | yardstick median (min - max) | engine / yardstick "
+        "| engine max/min | load |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for y in yard.values():
+        e, d = y["engine"], y["yardstick"]
+        out.append(
+            f"| {'noisy' if y['noisy'] else 'ideal'} | {y['threads']} | {_rate(e['median_world_steps_per_s'])} "
+            f"({_rate(e['min_world_steps_per_s'])} - {_rate(e['max_world_steps_per_s'])}) | "
+            f"{_rate(d['median_world_steps_per_s'])} ({_rate(d['min_world_steps_per_s'])} - "
+            f"{_rate(d['max_world_steps_per_s'])}) | {y['ratio_median']:.2f} | {e['max_over_min']:.2f} | "
+            f"{y['loadavg'][0]:.2f} |")
+    out += ["", "| acceptance (issue 11) | target | measured | met |", "|---|---|---|---|"]
+    for name, a in r.get("acceptance", {}).items():
+        op = "<=" if ("max_over_min" in name or name.endswith("_s")) else ">="
+        extra = f" (yardstick {a['yardstick_value']:.2f})" if "yardstick_value" in a else ""
+        out.append(f"| {name.replace('_', ' ')} | {op} {a['target']:g} | {a['value']:.2f}{extra} | "
+                   f"{'yes' if a['met'] else 'no'} |")
+    return [*out, ""]
+
+
+def _calls(yard: dict[str, Any]) -> int:
+    return len(next(iter(yard.values()))["engine"]["seconds"])
+
+
+def _changes_lines(results: list[dict[str, Any]]) -> list[str]:
+    """What each change of issue 11 bought, from benchmarks/results/issue11-*.json (one run of
+    ``throughput.py --yardstick-only`` after each change)."""
+    if not results:
+        return []
+    out = [
+        "## What each change bought (issue 11)",
+        "",
+        "Each row is one run of `PYTHONPATH=src python benchmarks/throughput.py --yardstick-only` after the change "
+        "(`benchmarks/results/issue11-*.json`), 100,000 worlds x 2,000 steps, median of 5 calls, with the load "
+        "average before / after the run. Engine / yardstick in brackets.",
+        "",
+        "| change | ideal, 2 threads | ideal, 1 thread | noisy, 2 threads | noisy, 1 thread | load |",
+        "|---|---|---|---|---|---|",
+    ]
+    for res in results:
+        cells = []
+        for y in res["yardstick"].values():
+            cells.append(f"{_rate(y['engine']['median_world_steps_per_s'])} ({y['ratio_median']:.2f})")
+        out.append(f"| {res['label']} | " + " | ".join(cells) +
+                   f" | {res['loadavg_before'][0]:.2f} / {res['loadavg_after'][0]:.2f} |")
+    return [*out, ""]
+
+
+def _cold_lines(r: dict[str, Any]) -> list[str]:
+    c = r["compile"]
+    cold, mc = c.get("cold") or {}, c.get("cold_montecarlo_fig2d")
+    out = []
+    if "plain_2d_s" in cold:
+        out.append(
+            f"* Cold compile (empty numba cache, fresh process): the small kernel `run_batch_plain` that "
+            f"`rangedock montecarlo fig2d` and the ideal benchmarks use {cold['plain_2d_s']:.1f} s; the general "
+            f"kernel `run_batch`, ideal {cold['ideal_2d_s']:.1f} s, noisy {cold['noisy_2d_s']:.1f} s.")
+    if mc:
+        out.append(
+            f"* `rangedock montecarlo fig2d --runs {mc['runs']}` on an empty numba cache: first result line after "
+            f"**{mc['first_result_s']:.1f} s** (process end {mc['total_s']:.1f} s; load {mc['loadavg'][0]:.2f}); "
+            f"its stderr: \"{mc['stderr']}\".")
+    return out
+
+
 def render(r: dict[str, Any], source: str) -> str:
     m = r["machine"]
     py, lat, mc = r["python_loop"], r["navigator_latency"], r["monte_carlo"]
@@ -106,8 +185,8 @@ def render(r: dict[str, Any], source: str) -> str:
         *_library_mc_line(r),
         f"* Navigator per-step latency (plain Python, {lat['steps']:,} steps): median "
         f"**{lat['median_us']:.1f} us**, p99 {lat['p99_us']:.1f} us.",
-        f"* Compile time (cold numba cache, fresh process): ideal {cold.get('ideal_2d_s', float('nan')):.1f} s, "
-        f"noisy {cold.get('noisy_2d_s', float('nan')):.1f} s. First call in the benchmark process "
+        *_cold_lines(r),
+        "* First call in the benchmark process "
         "(a cache load, or a compile if the cache was stale): ideal "
         f"{first['ideal_2d_s']:.2f} s, noisy {first['noisy_2d_s']:.2f} s (numba `cache=True`; one "
         "compilation per combination of features: dimension, noise, projection, matrix gain, ...).",
@@ -115,6 +194,8 @@ def render(r: dict[str, Any], source: str) -> str:
         f"* Peak resident memory of the benchmark process: {_mb(r['peak_rss_bytes'])}. Summary mode keeps "
         "O(B) state (about 30 floats per world), independent of the number of steps.",
         "",
+        *_yardstick_lines(r),
+        *_changes_lines(r.get("changes", [])),
         "## Targets",
         "",
         "| target | value | met |",
@@ -147,7 +228,9 @@ def render(r: dict[str, Any], source: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     path = Path(args[0] if args else "benchmarks/throughput.json")
-    print(render(json.loads(path.read_text()), str(path)))
+    r = json.loads(path.read_text())
+    r["changes"] = [json.loads(f.read_text()) for f in sorted(path.parent.glob("results/issue11-*.json"))]
+    print(render(r, str(path)))
     return 0
 
 

@@ -402,10 +402,16 @@ def monte_carlo_library(runs: int, steps: int, repeat: int) -> dict[str, Any]:
 
 
 _ASM_PROBE = """
-import json, re
+import json, re, time
+import numpy as np
+import rangedock as rd
 from rangedock.sim.batch import _numba as K
-from rangedock.sim.batch import compile_kernels
-out = {"ideal_2d_s": compile_kernels(2, False), "noisy_2d_s": compile_kernels(2, True)}
+from rangedock.sim.batch import compile_kernels, simulate_batch
+sc = rd.load_scenario("fig2d")
+t0 = time.perf_counter()
+simulate_batch(sc, np.full((1, 2), -5.0), 2, stop_when_docked=False, window=0.1)  # montecarlo fig2d's kernel
+out = {"plain_2d_s": time.perf_counter() - t0}
+out |= {"ideal_2d_s": compile_kernels(2, False), "noisy_2d_s": compile_kernels(2, True)}
 asm = "\\n".join(K.run_batch.inspect_asm().values())
 out["asm"] = {name: len(re.findall(pat, asm)) for name, pat in {
     "zmm_operands": r"%zmm", "ymm_operands": r"%ymm",
@@ -425,6 +431,24 @@ def cold_compile() -> dict[str, Any]:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
+def cold_montecarlo(runs: int = 10_000) -> dict[str, Any]:
+    """``rangedock montecarlo fig2d --runs N`` on an empty numba cache (a fresh install): seconds from
+    the start of the process to its first line of results on stdout, and to its end."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        t0 = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "rangedock", "montecarlo", "fig2d", "--runs", str(runs)],
+                                env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert proc.stdout is not None
+        first = proc.stdout.readline()
+        t_first = time.perf_counter() - t0
+        rest, err = proc.communicate()
+        t_end = time.perf_counter() - t0
+    assert proc.returncode == 0, err
+    return {"runs": runs, "first_result_s": t_first, "total_s": t_end, "first_line": first.strip(),
+            "stderr": err.strip(), "loadavg": os.getloadavg()}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--worlds", type=int, default=100_000, help="B for the batch measurements (default 100000)")
@@ -442,6 +466,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--label", default=None,
                     help="with --yardstick-only: the engine change measured (kept in the JSON)")
     ap.add_argument("--skip-cold-compile", action="store_true", help="do not measure the cold compile time")
+    ap.add_argument("--write-compile-estimates", action="store_true",
+                    help="store the measured cold compile times in src/rangedock/sim/batch/compile_seconds.json "
+                    "(the estimate of the command line's 'compiling the batch kernels' notice)")
     args = ap.parse_args(argv)
     passed = sys.argv[1:] if argv is None else argv
 
@@ -479,6 +506,20 @@ def main(argv: list[str] | None = None) -> int:
     mc = monte_carlo(args.mc_runs, args.mc_steps, args.threads, args.repeat)
     mc_lib = monte_carlo_library(args.mc_runs, args.mc_steps, args.repeat)
     cold = None if args.skip_cold_compile else cold_compile()
+    cold_mc = None if args.skip_cold_compile else cold_montecarlo()
+    if cold_mc is not None:
+        acceptance["montecarlo_fig2d_10000_cold_first_result_s"] = {
+            "target": 5.0, "value": cold_mc["first_result_s"], "met": cold_mc["first_result_s"] <= 5.0}
+    if cold is not None:
+        acceptance["compile_plain_2d_s"] = {"target": 3.0, "value": cold["plain_2d_s"],
+                                            "met": cold["plain_2d_s"] <= 3.0}
+    if cold is not None and args.write_compile_estimates:
+        from pathlib import Path
+
+        est = {"plain": round(cold["plain_2d_s"], 1), "ideal": round(cold["ideal_2d_s"], 1),
+               "noisy": round(cold["noisy_2d_s"], 1), "measured_by": "benchmarks/throughput.py"}
+        path = Path(__file__).resolve().parents[1] / "src" / "rangedock" / "sim" / "batch" / "compile_seconds.json"
+        path.write_text(json.dumps(est, indent=2) + "\n")
 
     report = {
         "benchmark": "benchmarks/throughput.py",
@@ -506,7 +547,7 @@ def main(argv: list[str] | None = None) -> int:
         "acceptance": acceptance,
         "monte_carlo": mc,
         "monte_carlo_library": mc_lib,
-        "compile": {"cold": cold, "first_call_with_cache": first_call},
+        "compile": {"cold": cold, "first_call_with_cache": first_call, "cold_montecarlo_fig2d": cold_mc},
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
         "speedup_numba_vs_python": ideal["world_steps_per_s"] / py["world_steps_per_s"],
         "speedup_numba_vs_numpy": ideal["world_steps_per_s"] / np_ideal["world_steps_per_s"],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from importlib import resources
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -41,7 +42,8 @@ def test_montecarlo_writes_summary_runs_and_plots(short_scenario, tmp_path, caps
     printed = capsys.readouterr()
     assert code == 0
     assert "docked" in printed.out and "runs 4" in printed.out and "95% Wilson" in printed.out
-    assert printed.err == ""  # no progress bar when asked not to
+    # no progress bar when asked not to (a first compile in this process is announced, and only that)
+    assert [ln for ln in printed.err.splitlines() if not ln.startswith("compiling the batch kernels, once")] == []
     summary = json.loads((out / "summary.json").read_text())
     assert summary["runs"] == 4 and summary["seed"] == 5 and summary["start_radius"] == 20.0
     runs = pd.read_csv(out / "runs.csv")
@@ -108,3 +110,21 @@ def test_bad_seed_and_directory_arguments_exit_2_with_a_message(capsys, tmp_path
     assert "seed must be an integer >= 0" in capsys.readouterr().err
     assert main(["replay", str(tmp_path)]) == 2  # a directory, not a log
     assert "error" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_first_call_that_compiles_says_so(tmp_path):
+    """On an empty numba cache the command line announces the compile (issue 11), once, on stderr."""
+    import os
+    import subprocess
+    import sys
+
+    src = Path(__file__).resolve().parents[2] / "src"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), PYTHONPATH=str(src))
+    done = subprocess.run([sys.executable, "-m", "rangedock", "montecarlo", "fig2d", "--runs", "3", "--no-progress"],
+                          env=env, capture_output=True, text=True, check=True)
+    notices = [ln for ln in done.stderr.splitlines() if ln.startswith("compiling the batch kernels, once")]
+    assert len(notices) == 1 and "docked" in done.stdout
+    again = subprocess.run([sys.executable, "-m", "rangedock", "montecarlo", "fig2d", "--runs", "3", "--no-progress"],
+                           env=env, capture_output=True, text=True, check=True)
+    assert "compiling" not in again.stderr  # loaded from the cache this time

@@ -93,6 +93,19 @@ def _ensure_numba_cache() -> None:
         config.CACHE_DIR = str(folder)  # type: ignore[attr-defined]
 
 
+def _compiling(estimate_s: float | None) -> None:
+    about = f": ~{estimate_s:.0f} s" if estimate_s is not None else " (a few seconds)"
+    print(f"compiling the batch kernels, once{about}", file=sys.stderr, flush=True)
+
+
+def _announce_compiling() -> None:
+    """Say so on stderr when a batch call must compile a kernel (numba's cache had none for it);
+    the estimate is the cold compile time measured by benchmarks/throughput.py."""
+    from ..sim.batch import engine
+
+    engine.on_compile(_compiling)
+
+
 def _one_line(exc: BaseException) -> str:
     text = str(exc)
     if isinstance(exc, MemoryError):
@@ -124,6 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the tool; returns the exit code (0 success, 1 a negative verdict, 2 bad usage or input)."""
     _ensure_numba_cache()
     _ignore_file_size_signal()
+    _announce_compiling()
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:

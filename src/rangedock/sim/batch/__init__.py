@@ -6,7 +6,7 @@ See docs/batch-engine.md; the modules are laid out in :mod:`.engine`'s docstring
 
 from __future__ import annotations
 
-from .engine import BLOCK, KERNELS, compile_kernels, simulate_batch
+from .engine import BLOCK, KERNELS, compile_estimate, compile_kernels, on_compile, simulate_batch
 from .problem import OVERRIDABLE, unsupported_reason
 from .result import BatchResult, FiniteMedian, concatenate
 
@@ -16,8 +16,10 @@ __all__ = [
     "OVERRIDABLE",
     "BatchResult",
     "FiniteMedian",
+    "compile_estimate",
     "compile_kernels",
     "concatenate",
+    "on_compile",
     "simulate_batch",
     "unsupported_reason",
 ]

@@ -625,3 +625,124 @@ def run_batch(
         out_q, out_qhat, status, first, last_above, steps, umx, out_d0, rej, rec_q, rec_qhat, rec_cmd, rec_d,
         wse, wsd, wcn,
     )
+
+
+@njit(cache=True, parallel=True, error_model="numpy", fastmath={"contract"})
+def run_batch_plain(
+    q0_in, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, samples_in,
+    period, n_steps, radius, gain, beta, exc, umax, window_start, block,
+):  # pragma: no cover - compiled
+    """``run_batch`` for the common case alone, small enough to compile in about a second: 2D, ideal
+    sensors, a static landmark, one scalar gain set for all worlds, no projection, bounded f(d) or
+    docking offset, d_eps = 0, every world flown ``n_steps`` periods, summary only (window_start None:
+    no final window). The same operations in the same order as ``run_batch``'s steady path (ideal
+    sensors, no DOCKED rule), and the same outputs."""
+    B = q0_in.shape[0]
+    q0 = q0_in.copy()
+    samples = samples_in.copy()
+    P = samples.shape[0]
+    T = period
+    p0 = np.empty(B)
+    p1 = np.empty(B)
+    qe0 = np.empty(B)
+    qe1 = np.empty(B)
+    u0 = np.zeros(B)
+    u1 = np.zeros(B)
+    lastd = np.zeros(B)
+    umx = np.zeros(B)
+    last_above = np.full(B, -1.0)
+    wse = np.zeros(B)
+    wsd = np.zeros(B)
+    out_d0 = np.empty(B)
+    wstart = float(n_steps + 1) if window_start is None else float(window_start)
+    st2 = (T * umax) * (T * umax)
+    ist2 = 1.0 / st2
+    L0 = lm_init[0]
+    L1 = lm_init[1]
+    n_blocks = (B + block - 1) // block
+    for blk in prange(n_blocks):
+        b0 = np.uint64(blk * block)
+        b1 = np.uint64(min(blk * block + block, B))
+        for i in range(b0, b1):
+            p0[i] = (lm_init[0] + lm_amp[0] * math.cos(lm_phase[0])) + q0[i, 0]
+            p1[i] = (lm_init[1] + lm_amp[1] * math.cos(lm_phase[1])) + q0[i, 1]
+            qe0[i] = qhat0[0]
+            qe1[i] = qhat0[1]
+            rx = p0[i] - (lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * 0.0 + lm_phase[0]) + (0.0 * T) * lm_vel[0])
+            ry = p1[i] - (lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * 0.0 + lm_phase[1]) + (0.0 * T) * lm_vel[1])
+            d2 = rx * rx
+            d2 = d2 + ry * ry
+            out_d0[i] = math.sqrt(d2)
+        for k in range(n_steps + 1):
+            kf = float(k)
+            pr = k > 0  # (6) pairs the range with the previous one from step 1 on
+            kp = k % P
+            S0 = samples[kp, 0]
+            S1 = samples[kp, 1]
+            for i in range(b0, b1):
+                mx = T * u0[i]
+                my = T * u1[i]
+                px = p0[i] + mx
+                py = p1[i] + my
+                ex = qe0[i]
+                ey = qe1[i]
+                ld_old = lastd[i]
+                rx = px - L0
+                ry = py - L1
+                d2 = rx * rx
+                d2 = d2 + ry * ry
+                d = math.sqrt(d2)
+                phi2 = mx * mx
+                phi2 = phi2 + my * my
+                aq = mx * ex
+                aq = aq + my * ey
+                ratio = 2.0 - phi2 * ist2 if phi2 > st2 else 1.0  # see run_batch
+                eps = 0.5 * (d * d - ld_old * ld_old - phi2) - aq
+                ge = (gain * ratio) * eps
+                qx = ex + mx
+                qy = ey + my
+                qx = qx + ge * mx if pr else qx
+                qy = qy + ge * my if pr else qy
+                cf = exc * d
+                vx = -beta * qx + cf * S0
+                vy = -beta * qy + cf * S1
+                un2 = vx * vx
+                un2 = un2 + vy * vy
+                un = math.sqrt(un2)
+                s = (umax / un) * INSIDE if un > umax else 1.0
+                sun = s * un
+                p0[i] = px
+                p1[i] = py
+                qe0[i] = qx
+                qe1[i] = qy
+                lastd[i] = d
+                u0[i] = s * vx
+                u1[i] = s * vy
+                if window_start is not None:
+                    inw = kf >= wstart
+                    ew = (qx - rx) * (qx - rx)
+                    ew = ew + (qy - ry) * (qy - ry)
+                    wse[i] = wse[i] + (ew if inw else 0.0)
+                    wsd[i] = wsd[i] + (d if inw else 0.0)
+                umx[i] = sun if sun > umx[i] else umx[i]
+                last_above[i] = kf if not (d < radius) else last_above[i]
+    out_q = np.empty((B, 2))
+    out_qhat = np.empty((B, 2))
+    status = np.ones(B)
+    first = np.full(B, -1.0)
+    steps = np.full(B, float(n_steps))
+    rej = np.zeros(B)
+    wcn = np.zeros(B)
+    ks = float(n_steps)
+    for i in range(B):
+        wcn[i] = ks - wstart + 1.0 if ks >= wstart else 0.0
+        for j in range(2):
+            lmj = lm_init[j] + lm_amp[j] * math.cos(lm_rate[j] * ks + lm_phase[j]) + (ks * T) * lm_vel[j]
+            out_q[i, j] = _pick(j, p0[i], p1[i], 0.0) - lmj
+            out_qhat[i, j] = _pick(j, qe0[i] + 0.0, qe1[i] + 0.0, 0.0)
+    rec_q = np.empty((B, 0, 2))
+    rec_d = np.empty((B, 0))
+    return (
+        out_q, out_qhat, status, first, last_above, steps, umx, out_d0, rej, rec_q, rec_q.copy(), rec_q.copy(),
+        rec_d, wse, wsd, wcn,
+    )

@@ -14,9 +14,12 @@ counter-based random numbers both use, :mod:`.result` the :class:`BatchResult`.
 
 from __future__ import annotations
 
+import contextlib
+import json
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -31,7 +34,7 @@ from ..trajectory import docking_rule
 from .problem import Problem, make_problem
 from .result import BatchResult, assemble
 
-__all__ = ["simulate_batch", "compile_kernels", "KERNELS", "BLOCK"]
+__all__ = ["simulate_batch", "compile_kernels", "on_compile", "compile_estimate", "KERNELS", "BLOCK"]
 
 #: Implementations of the batch engine ("numba": compiled, SIMD, multi-core; "numpy": vectorised).
 KERNELS = ("numba", "numpy")
@@ -157,6 +160,52 @@ def _kernels() -> Any:
     return _numba
 
 
+_NOTICE: list[Callable[[float | None], None]] = []
+_NOTICED: set[str] = set()
+#: Cold compile times of the kernels, measured by ``benchmarks/throughput.py`` (written there).
+_ESTIMATES = Path(__file__).with_name("compile_seconds.json")
+
+
+def on_compile(callback: Callable[[float | None], None] | None) -> None:
+    """Call ``callback(estimate_s)`` when a batch call is about to compile a kernel (not when numba
+    loads it from its cache): once per kernel and process, with the measured cold compile time of
+    that kernel (None if unknown). ``rangedock``'s command line prints its notice this way."""
+    _NOTICE[:] = [] if callback is None else [callback]
+
+
+def compile_estimate(kernel: str) -> float | None:
+    """The cold compile time [s] of a kernel ("plain", "ideal" or "noisy") as last measured by
+    ``benchmarks/throughput.py``, or None."""
+    try:
+        value = json.loads(_ESTIMATES.read_text()).get(kernel)
+    except (OSError, ValueError):
+        return None
+    return float(value) if isinstance(value, int | float) else None
+
+
+@contextlib.contextmanager
+def _compile_notice(kern: Any, kernel: str) -> Iterator[None]:
+    if not _NOTICE or kernel in _NOTICED:
+        yield
+        return
+    from numba.core import event
+
+    ours = (kern.run_batch, kern.run_batch_plain)
+
+    class _Listener(event.Listener):  # type: ignore[misc]
+        def on_start(self, ev: Any) -> None:
+            if ev.data.get("dispatcher") in ours and kernel not in _NOTICED:
+                _NOTICED.add(kernel)
+                for cb in _NOTICE:
+                    cb(compile_estimate(kernel))
+
+        def on_end(self, ev: Any) -> None:
+            pass
+
+    with event.install_listener("numba:compile", _Listener()):
+        yield
+
+
 def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
     kern = _kernels()
     import numba
@@ -167,20 +216,32 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
         threads = check.count(threads, "threads")
         numba.set_num_threads(min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
     n_rec = prob.steps // prob.decimate + 1 if prob.record else 0
+    params = _per_world_parameters(prob)
+    plain = _plain(prob, params, n_rec)
+    notice = _compile_notice(kern, "plain" if plain else ("noisy" if prob.noisy else "ideal"))
     try:
-        res = kern.run_batch(
-            prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.drift, prob.samples,
-            prob.period, prob.steps, prob.d_eps, prob.radius, prob.max_rej,
-            *_per_world_parameters(prob),
-            None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
-            True if prob.project else None, prob.exc_limit,
-            None if prob.offset is None else tuple(float(x) for x in prob.offset),
-            True if prob.noisy else None,
-            np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None,
-            True if prob.dock_on_status else None,
-            True if (prob.dock_on_status or prob.stop_when_docked) else None,  # the first passage is used
-            prob.decimate, n_rec, prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
-        )
+        with notice:
+            if plain:
+                gain, beta, exc, umax = params[:4]
+                res = kern.run_batch_plain(
+                    prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.samples, prob.period, prob.steps,
+                    prob.radius, gain, beta, exc, umax,
+                    prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
+                )
+            else:
+                res = kern.run_batch(
+                    prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.drift, prob.samples,
+                    prob.period, prob.steps, prob.d_eps, prob.radius, prob.max_rej,
+                    *params,
+                    None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
+                    True if prob.project else None, prob.exc_limit,
+                    None if prob.offset is None else tuple(float(x) for x in prob.offset),
+                    True if prob.noisy else None,
+                    np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None,
+                    True if prob.dock_on_status else None,
+                    True if (prob.dock_on_status or prob.stop_when_docked) else None,  # the first passage is used
+                    prob.decimate, n_rec, prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
+                )
     finally:
         numba.set_num_threads(old)
     names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej",
@@ -189,6 +250,17 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
     for name in ("status", "first", "last_above", "steps", "rej"):
         out[name] = out[name].astype(np.int64)
     return out
+
+
+def _plain(prob: Problem, params: tuple[Any, ...], n_rec: int) -> bool:
+    """Whether the small kernel ``run_batch_plain`` covers this problem (it compiles in a fraction of
+    ``run_batch``'s time: the Monte Carlo of fig2d and the ideal-sensor benchmarks take it)."""
+    return (
+        prob.q0.shape[1] == 2 and not prob.noisy and prob.drift is None and isinstance(params[0], float)
+        and prob.gain_matrix is None and not prob.project and prob.exc_limit is None and prob.offset is None
+        and not prob.dock_on_status and not prob.stop_when_docked and n_rec == 0
+        and not any(np.any(np.asarray(a) != 0.0) for a in (prob.landmark[1], prob.landmark[4]))
+    )
 
 
 def _per_world_parameters(prob: Problem) -> tuple[Any, ...]:
