@@ -221,6 +221,31 @@ def render(r: dict[str, Any], source: str) -> str:
         "Box-Muller) uses branch-free polynomial `log` and `sincos` so that it vectorises too. "
         "float64 throughout: the equality tests with `rangedock.simulate` need 1e-9.",
         "",
+        "What issue 11 changed (the table above says what each step bought):",
+        "",
+        "* Per world-step work beyond the mathematics. With ideal sensors the accumulated displacement, the "
+        "pairing flag, the consecutive-rejection count and the rejection count never change, and without d_eps "
+        "the status stays RUNNING: those rows are no longer loaded and stored every step. The final-window sums "
+        "run only when a window is asked for, the first passage only for the docking rules that read it, and the "
+        "window's step count follows from the steps run.",
+        "* Compile-time flags inside the parallel body. A value computed before the `prange` reaches numba's "
+        "outlined parallel body as a runtime argument, so `steady = noisy is None and ...` computed there left "
+        "its selects and a masked store in the loop; computed inside the body it is a constant and they vanish.",
+        "* Shared gains as floats. When every world has the same gain, beta, C, U and noise (no overrides), the "
+        "kernel gets six floats instead of six arrays: six loads fewer per world-step and fewer spilled registers.",
+        "* A small kernel for the common case. `run_batch_plain` (2D, ideal, static landmark, shared gains, "
+        "d_eps = 0, whole run, summary) is the steady path of `run_batch` alone, with the same operations in the "
+        "same order; it compiles in a fraction of the time (see the compile line above), and has fewer live "
+        "values, so fewer spills.",
+        "* Per-call overhead: the final norms by `np.hypot` over the columns (one pass, still overflow-safe) "
+        "instead of the scaled four-pass norm, the final loop over the worlds in parallel, the landmark's last "
+        "position computed once.",
+        "",
+        "Not changed, because measuring did not show a gain on this machine: dynamic scheduling of the blocks "
+        "(`numba.set_parallel_chunksize`), first-touch of the state rows inside the blocks. Spread between calls "
+        "(max/min) here follows the machine's other load: the yardstick's own calls spread as much in the same "
+        "runs (table above).",
+        "",
     ]
     return "\n".join(out)
 

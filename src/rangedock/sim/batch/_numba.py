@@ -18,7 +18,16 @@ What keeps the world loop vectorised (each was measured to matter):
   numba's alias analysis give up ``noalias`` for the whole loop;
 * ``fastmath={"contract"}``: multiply-adds fuse into FMA (no reassociation; results move by
   rounding only, far inside the 1e-9 of the equality tests);
-* one 1-D array per axis rather than rows of a 2-D array.
+* one 1-D array per axis rather than rows of a 2-D array;
+* a compile-time flag (``noisy is None`` ...) is computed inside the parallel body: computed
+  before the ``prange`` it reaches numba's outlined body as a runtime argument, and the selects
+  and stores it guards stay in the loop;
+* per-world parameters shared by all worlds are passed as floats (``_own``/``_w``), not arrays.
+
+``run_batch_plain`` is ``run_batch``'s steady path alone (2D, ideal sensors, static landmark,
+shared gains, d_eps = 0, whole run, summary): the same operations in the same order, fewer live
+values, and a small fraction of ``run_batch``'s compile time (both measured in
+docs/performance.md). ``engine._plain`` decides which kernel a problem takes.
 
 The dimension m is a compile-time constant: it is the length of the tuple ``lm_init``, so the
 axis code for m = 2 or 3 is resolved at compile time. Optional features (matrix gain,
@@ -607,7 +616,7 @@ def run_batch(
                     break
     out_q = np.empty((B, M))
     out_qhat = np.empty((B, M))
-    for i in range(B):
+    for i in prange(B):
         if stop_when_docked is None:
             steps[i] = n_steps
         if (noisy is None) & (dock_on_status is None):
@@ -632,7 +641,7 @@ def run_batch_plain(
     q0_in, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, samples_in,
     period, n_steps, radius, gain, beta, exc, umax, window_start, block,
 ):  # pragma: no cover - compiled
-    """``run_batch`` for the common case alone, small enough to compile in about a second: 2D, ideal
+    """``run_batch`` for the common case alone, small enough to compile quickly: 2D, ideal
     sensors, a static landmark, one scalar gain set for all worlds, no projection, bounded f(d) or
     docking offset, d_eps = 0, every world flown ``n_steps`` periods, summary only (window_start None:
     no final window). The same operations in the same order as ``run_batch``'s steady path (ideal
@@ -734,12 +743,16 @@ def run_batch_plain(
     rej = np.zeros(B)
     wcn = np.zeros(B)
     ks = float(n_steps)
-    for i in range(B):
-        wcn[i] = ks - wstart + 1.0 if ks >= wstart else 0.0
-        for j in range(2):
-            lmj = lm_init[j] + lm_amp[j] * math.cos(lm_rate[j] * ks + lm_phase[j]) + (ks * T) * lm_vel[j]
-            out_q[i, j] = _pick(j, p0[i], p1[i], 0.0) - lmj
-            out_qhat[i, j] = _pick(j, qe0[i] + 0.0, qe1[i] + 0.0, 0.0)
+    # the landmark at the last step, the same for every world here
+    lmx = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * ks + lm_phase[0]) + (ks * T) * lm_vel[0]
+    lmy = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * ks + lm_phase[1]) + (ks * T) * lm_vel[1]
+    nw = ks - wstart + 1.0 if ks >= wstart else 0.0
+    for i in prange(B):
+        wcn[i] = nw
+        out_q[i, 0] = p0[i] - lmx
+        out_q[i, 1] = p1[i] - lmy
+        out_qhat[i, 0] = qe0[i] + 0.0
+        out_qhat[i, 1] = qe1[i] + 0.0
     rec_q = np.empty((B, 0, 2))
     rec_d = np.empty((B, 0))
     return (

@@ -248,6 +248,18 @@ def concatenate(results: Sequence[BatchResult]) -> BatchResult:
 
 
 
+def _norms(x: np.ndarray) -> np.ndarray:
+    """Row norms of a (B, m) array as ``row_norms`` gives them (no overflow: inf where a row holds
+    inf, nan where nan), by ``np.hypot`` over the columns: one pass instead of four, which was a tenth
+    of a 100,000-world call on two threads."""
+    if x.ndim != 2 or x.shape[1] == 0:
+        return row_norms(x)
+    out = np.abs(x[:, 0])
+    for j in range(1, x.shape[1]):
+        out = np.hypot(out, x[:, j])
+    return out
+
+
 def assemble(prob: Problem, raw: dict[str, Any], meta: dict[str, Any]) -> BatchResult:
     """The kernels' raw outputs as a :class:`BatchResult`."""
     T = prob.period
@@ -288,8 +300,8 @@ def assemble(prob: Problem, raw: dict[str, Any], meta: dict[str, Any]) -> BatchR
         final_estimate=qhat,
         docked=docked,
         docking_time=t_dock,
-        final_distance=row_norms(q),
-        final_error=row_norms(qhat - q),
+        final_distance=_norms(q),
+        final_error=_norms(qhat - q),
         initial_distance=d0,
         time_ratio=ratio,
         steps_run=steps,
