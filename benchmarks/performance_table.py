@@ -243,8 +243,8 @@ def render(r: dict[str, Any], source: str) -> str:
         "",
         "Not changed, because measuring did not show a gain on this machine: dynamic scheduling of the blocks "
         "(`numba.set_parallel_chunksize`), first-touch of the state rows inside the blocks. Spread between calls "
-        "(max/min) here follows the machine's other load: the yardstick's own calls spread as much in the same "
-        "runs (table above).",
+        "(max/min) here follows the machine's other load: the yardstick's own calls spread too in the same "
+        "runs (its min - max in the table above).",
         "",
     ]
     return "\n".join(out)
