@@ -668,17 +668,23 @@ def run_batch_plain(
     ist2 = 1.0 / st2
     L0 = lm_init[0]
     L1 = lm_init[1]
+    # the landmark at k = 0, by the expressions of run_batch, once for all worlds (a smaller
+    # parallel body compiles faster)
+    c0 = lm_init[0] + lm_amp[0] * math.cos(lm_phase[0])
+    c1 = lm_init[1] + lm_amp[1] * math.cos(lm_phase[1])
+    z0 = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * 0.0 + lm_phase[0]) + (0.0 * T) * lm_vel[0]
+    z1 = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * 0.0 + lm_phase[1]) + (0.0 * T) * lm_vel[1]
     n_blocks = (B + block - 1) // block
     for blk in prange(n_blocks):
         b0 = np.uint64(blk * block)
         b1 = np.uint64(min(blk * block + block, B))
         for i in range(b0, b1):
-            p0[i] = (lm_init[0] + lm_amp[0] * math.cos(lm_phase[0])) + q0[i, 0]
-            p1[i] = (lm_init[1] + lm_amp[1] * math.cos(lm_phase[1])) + q0[i, 1]
+            p0[i] = c0 + q0[i, 0]
+            p1[i] = c1 + q0[i, 1]
             qe0[i] = qhat0[0]
             qe1[i] = qhat0[1]
-            rx = p0[i] - (lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * 0.0 + lm_phase[0]) + (0.0 * T) * lm_vel[0])
-            ry = p1[i] - (lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * 0.0 + lm_phase[1]) + (0.0 * T) * lm_vel[1])
+            rx = p0[i] - z0
+            ry = p1[i] - z1
             d2 = rx * rx
             d2 = d2 + ry * ry
             out_d0[i] = math.sqrt(d2)
@@ -743,11 +749,12 @@ def run_batch_plain(
     rej = np.zeros(B)
     wcn = np.zeros(B)
     ks = float(n_steps)
-    # the landmark at the last step, the same for every world here
+    # the landmark at the last step, the same for every world here (a serial loop: as a second
+    # prange it cost half a second of compile time for a few microseconds of work per call)
     lmx = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * ks + lm_phase[0]) + (ks * T) * lm_vel[0]
     lmy = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * ks + lm_phase[1]) + (ks * T) * lm_vel[1]
     nw = ks - wstart + 1.0 if ks >= wstart else 0.0
-    for i in prange(B):
+    for i in range(B):
         wcn[i] = nw
         out_q[i, 0] = p0[i] - lmx
         out_q[i, 1] = p1[i] - lmy
