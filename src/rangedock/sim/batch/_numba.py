@@ -18,7 +18,16 @@ What keeps the world loop vectorised (each was measured to matter):
   numba's alias analysis give up ``noalias`` for the whole loop;
 * ``fastmath={"contract"}``: multiply-adds fuse into FMA (no reassociation; results move by
   rounding only, far inside the 1e-9 of the equality tests);
-* one 1-D array per axis rather than rows of a 2-D array.
+* one 1-D array per axis rather than rows of a 2-D array;
+* a compile-time flag (``noisy is None`` ...) is computed inside the parallel body: computed
+  before the ``prange`` it reaches numba's outlined body as a runtime argument, and the selects
+  and stores it guards stay in the loop;
+* per-world parameters shared by all worlds are passed as floats (``_own``/``_w``), not arrays.
+
+``run_batch_plain`` is ``run_batch``'s steady path alone (2D, ideal sensors, static landmark,
+shared gains, d_eps = 0, whole run, summary): the same operations in the same order, fewer live
+values, and a small fraction of ``run_batch``'s compile time (both measured in
+docs/performance.md). ``engine._plain`` decides which kernel a problem takes.
 
 The dimension m is a compile-time constant: it is the length of the tuple ``lm_init``, so the
 axis code for m = 2 or 3 is resolved at compile time. Optional features (matrix gain,
@@ -38,8 +47,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
 from numba.cpython.unsafe.numbers import viewer
+from numba.extending import overload
 
 from ...controller import INSIDE  # the projection (3) lands a hair inside the U-ball
 from .rng import GOLDEN as _GOLDEN  # splitmix64 constants and the counter stride: one definition
@@ -159,6 +169,31 @@ def normal_pair(key: np.uint64, counter: np.uint64) -> tuple[float, float]:
     return rad * cs, rad * sn
 
 
+def _own(a):  # pragma: no cover - replaced by the overload in compiled code
+    """A per-world parameter as the kernel keeps it: an array is copied (so that it is ``noalias``),
+    a float (the same value for every world) stays a float."""
+    raise NotImplementedError
+
+
+def _w(a, i):  # pragma: no cover - replaced by the overload in compiled code
+    """World i's value of a per-world parameter (an array, or one float for all worlds)."""
+    raise NotImplementedError
+
+
+@overload(_own, inline="always")
+def _own_impl(a):
+    if isinstance(a, types.Array):
+        return lambda a: a.copy()
+    return lambda a: a
+
+
+@overload(_w, inline="always")
+def _w_impl(a, i):
+    if isinstance(a, types.Array):
+        return lambda a, i: a[i]
+    return lambda a, i: a
+
+
 @njit(cache=True, inline="always")
 def _pick(j, a, b, c):
     """Component j of a vector held in three scalars (j is a constant once the axis loop is unrolled)."""
@@ -171,7 +206,7 @@ def run_batch(
     period, n_steps, d_eps, radius, max_rej,
     gain_in, beta_in, exc_in, umax_in, range_std_in, odo_std_in,
     gain_matrix, project, exc_limit, offset, noisy,
-    seed_key, world_offset, stop_when_docked, dock_on_status, decimate, n_rec,
+    seed_key, world_offset, stop_when_docked, dock_on_status, track_first, decimate, n_rec,
     window_start, block,
 ):  # pragma: no cover - compiled
     """Simulate all worlds; see ``simulate_batch`` for the meaning of every output.
@@ -202,12 +237,12 @@ def run_batch(
     B = q0_in.shape[0]
     q0 = q0_in.copy()
     samples = samples_in.copy()
-    gain = gain_in.copy()
-    beta = beta_in.copy()
-    exc = exc_in.copy()
-    umax = umax_in.copy()
-    range_std = range_std_in.copy()
-    odo_std = odo_std_in.copy()
+    gain = _own(gain_in)
+    beta = _own(beta_in)
+    exc = _own(exc_in)
+    umax = _own(umax_in)
+    range_std = _own(range_std_in)
+    odo_std = _own(odo_std_in)
     rec_q = np.full((B, n_rec, M), np.nan)
     rec_qhat = np.full((B, n_rec, M), np.nan)
     rec_cmd = np.full((B, n_rec, M), np.nan)
@@ -242,9 +277,10 @@ def run_batch(
     wse = np.zeros(B)  # sum of ||q_hat - q||^2 over the final window [m^2]
     wsd = np.zeros(B)  # sum of d over the final window [m]
     wcn = np.zeros(B)  # steps in the final window
-    wstart = float(window_start)
-    st2 = np.empty(B)  # (T U)^2 [m^2]
-    ist2 = np.empty(B)  # 1 / (T U)^2 [1/m^2]
+    wstart = float(n_steps + 1) if window_start is None else float(window_start)
+    # (T U)^2 [m^2] and its inverse, per world (arrays) or for all (floats) as umax is
+    st2 = (T * umax) * (T * umax)
+    ist2 = 1.0 / st2
     keys = np.empty(B, dtype=np.uint64)
     # per-world landmark drift [m/s], one array per axis (length 1 and unused without drift)
     nd_ = B if drift_in is not None else 1
@@ -269,8 +305,6 @@ def run_batch(
         b0 = np.uint64(blk * block)
         b1 = np.uint64(min(blk * block + block, B))
         for i in range(b0, b1):
-            st2[i] = (T * umax[i]) * (T * umax[i])
-            ist2[i] = 1.0 / st2[i]
             keys[i] = world_key(seed_key, np.uint64(world_offset) + i)
             p0[i] = (lm_init[0] + lm_amp[0] * math.cos(lm_phase[0])) + q0[i, 0]
             qe0[i] = qhat0[0]
@@ -318,31 +352,48 @@ def run_batch(
                 # compile-time True when not stopping: the selects on it fold away. (One
                 # assignment: a bool assigned twice is an "alias" to numba and costs noalias.)
                 lv = (stop_when_docked is None) | (live[i] > 0.0)
-                stt = status[i]
+                # compile-time flags are computed here, inside the parallel body: a value computed
+                # before the prange reaches the outlined body as a runtime argument, and the
+                # selects and stores it guards would stay in the loop
+                dos = dock_on_status is not None  # d_eps > 0: the navigator's DOCKED is the criterion
+                steady = (noisy is None) & (dock_on_status is None)
+                # Ideal sensors and no DOCKED rule (d_eps = 0): every range is accepted and the
+                # status is RUNNING from step 0 on, for every world; the row is then not loaded or
+                # stored per step (it is set once after the loop).
+                stt = 1.0 if steady else status[i]
                 ld_old = lastd[i]
-                pa = paired[i] > 0.5
-                cons = consec[i]
+                # Ideal sensors never reject a range: the accumulated displacement is zero after
+                # every step, the consecutive-rejection count stays zero, and every world has a
+                # range to pair with from step 1 on (step 0 always accepts). Those rows are then
+                # neither loaded nor stored (each was a load and a store per world-step).
+                pa = (noisy is None) | (paired[i] > 0.5)
+                cons = 0.0
+                ax = 0.0
+                ay = 0.0
+                az = 0.0
+                if noisy is not None:
+                    cons = consec[i]
+                    ax = acc0[i]
+                    if M > 1:
+                        ay = acc1[i]
+                    if M > 2:
+                        az = acc2[i]
                 px = p0[i]
                 ux = u0[i]
-                ax = acc0[i]
                 ex = qe0[i]
                 py = 0.0
                 uy = 0.0
-                ay = 0.0
                 ey = 0.0
                 pz = 0.0
                 uz = 0.0
-                az = 0.0
                 ez = 0.0
                 if M > 1:
                     py = p1[i]
                     uy = u1[i]
-                    ay = acc1[i]
                     ey = qe1[i]
                 if M > 2:
                     pz = p2[i]
                     uz = u2[i]
-                    az = acc2[i]
                     ez = qe2[i]
                 # -- plant (2): the UAV flew T u_bar_{k-1}; the sensors read d_k and phi_{k-1} --
                 z0 = 0.0
@@ -375,14 +426,16 @@ def run_batch(
                 d = math.sqrt(d2)
                 r = d
                 if noisy is not None:
-                    r = d + range_std[i] * z0
-                    mx = mx + odo_std[i] * z1
-                    my = my + odo_std[i] * z2
-                    mz = mz + odo_std[i] * z3
+                    r = d + _w(range_std, i) * z0
+                    mx = mx + _w(odo_std, i) * z1
+                    my = my + _w(odo_std, i) * z2
+                    mz = mz + _w(odo_std, i) * z3
                 # accumulated displacement Phi (k = 0 is start(d_0): no displacement yet)
-                anx = ax if first_step else ax + mx
-                any_ = ay if first_step else ay + my
-                anz = az if first_step else az + mz
+                # (ideal: nothing accumulated, and at k = 0 the command is still zero, so Phi = T u_bar
+                # exactly, without adding a zero or selecting on the step)
+                anx = mx if noisy is None else (ax if first_step else ax + mx)
+                any_ = my if noisy is None else (ay if first_step else ay + my)
+                anz = mz if noisy is None else (az if first_step else az + mz)
                 phi2 = anx * anx
                 aq = anx * ex
                 if M > 1:
@@ -398,17 +451,17 @@ def run_batch(
                 bad = (not valid) & nd  # a rejected one
                 pr = pa & (not first_step)  # (6) pairs the range with the previous one
                 # PaperEstimator keeps (9) for long Phi: Gamma (T U)^2 / ||Phi||^2 when ||Phi|| > T U
-                s2 = st2[i]
+                s2 = _w(st2, i)
                 if noisy is None:
                     # Ideal sensors: Phi = T u_bar with ||u_bar|| <= U, so ||Phi||^2 / (T U)^2 = y
                     # exceeds 1 by a rounding error at most, and 1 / y = 2 - y to (y - 1)^2 < 1e-30:
                     # one division fewer per step.
-                    ratio = 2.0 - phi2 * ist2[i] if phi2 > s2 else 1.0
+                    ratio = 2.0 - phi2 * _w(ist2, i) if phi2 > s2 else 1.0
                 else:
                     ratio = s2 / phi2 if phi2 > s2 else 1.0
                 eps = 0.5 * (r * r - ld_old * ld_old - phi2) - aq
                 if gain_matrix is None:
-                    ge = (gain[i] * ratio) * eps
+                    ge = (_w(gain, i) * ratio) * eps
                     cx = ge * anx
                     cy = ge * any_
                     cz = ge * anz
@@ -451,7 +504,7 @@ def run_batch(
                 ay = 0.0 if ok else (any_ if bad else ay)
                 az = 0.0 if ok else (anz if bad else az)
                 ns = 1.0 if (ok & (stt == 0.0)) else stt
-                ns = 2.0 if (ok & (ns == 1.0) & (r < d_eps)) else ns
+                ns = 2.0 if (dos & ok & (ns == 1.0) & (r < d_eps)) else ns
                 cn = 0.0 if ok else (cons + 1.0 if bad else cons)
                 ns = 3.0 if (bad & (cn >= max_rej)) else ns
                 ld = r if ok else ld_old
@@ -460,22 +513,22 @@ def run_batch(
                 fd = ld
                 if exc_limit is not None:
                     fd = exc_limit if ld > exc_limit else ld
-                tx = ex + ax
-                ty = ey + ay
-                tz = ez + az
+                tx = ex if noisy is None else ex + ax
+                ty = ey if noisy is None else ey + ay
+                tz = ez if noisy is None else ez + az
                 if offset is None:
-                    cf = exc[i] * fd
-                    vx = -beta[i] * tx + cf * S0
-                    vy = -beta[i] * ty + cf * S1
-                    vz = -beta[i] * tz + cf * S2
+                    cf = _w(exc, i) * fd
+                    vx = -_w(beta, i) * tx + cf * S0
+                    vy = -_w(beta, i) * ty + cf * S1
+                    vz = -_w(beta, i) * tz + cf * S2
                 else:
-                    vx = -beta[i] * (tx - offset[0]) + exc[i] * S0
+                    vx = -_w(beta, i) * (tx - offset[0]) + _w(exc, i) * S0
                     vy = 0.0
                     vz = 0.0
                     if M > 1:
-                        vy = -beta[i] * (ty - offset[1]) + exc[i] * S1
+                        vy = -_w(beta, i) * (ty - offset[1]) + _w(exc, i) * S1
                     if M > 2:
-                        vz = -beta[i] * (tz - offset[2]) + exc[i] * S2
+                        vz = -_w(beta, i) * (tz - offset[2]) + _w(exc, i) * S2
                 vx = vx if run else 0.0
                 vy = vy if run else 0.0
                 vz = vz if run else 0.0
@@ -485,7 +538,7 @@ def run_batch(
                 if M > 2:
                     un2 = un2 + vz * vz
                 un = math.sqrt(un2)
-                um = umax[i]
+                um = _w(umax, i)
                 # U / max(U, ||u||) of (3), a few ulp inside the ball as rangedock.saturate does
                 s = (um / un) * INSIDE if un > um else 1.0
                 sun = s * un
@@ -498,34 +551,39 @@ def run_batch(
                 if M > 2:
                     ew = ew + (tz - rz) * (tz - rz)
                 # (no `x if c else y` between two bools: numba would see an alias and drop noalias)
-                crit = (dock_on_status & (ns == 2.0)) | ((not dock_on_status) & below)
+                crit = (dos & (ns == 2.0)) | ((not dos) & below)
                 fi = first[i]
                 # -- store ---------------------------------------------------------------------------
                 p0[i] = px
                 u0[i] = s * vx if lv else ux
-                acc0[i] = ax
                 qe0[i] = ex
                 if M > 1:
                     p1[i] = py
                     u1[i] = s * vy if lv else uy
-                    acc1[i] = ay
                     qe1[i] = ey
                 if M > 2:
                     p2[i] = pz
                     u2[i] = s * vz if lv else uz
-                    acc2[i] = az
                     qe2[i] = ez
-                status[i] = ns
+                if noisy is not None:
+                    acc0[i] = ax
+                    if M > 1:
+                        acc1[i] = ay
+                    if M > 2:
+                        acc2[i] = az
+                    paired[i] = 1.0 if (ok | pa) else 0.0
+                    consec[i] = cn
+                    rej[i] = rej[i] + (1.0 if bad else 0.0)
+                if not steady:
+                    status[i] = ns
                 lastd[i] = ld
-                paired[i] = 1.0 if (ok | pa) else 0.0
-                consec[i] = cn
-                rej[i] = rej[i] + (1.0 if bad else 0.0)
-                wse[i] = wse[i] + (ew if inw else 0.0)
-                wsd[i] = wsd[i] + (d if inw else 0.0)
-                wcn[i] = wcn[i] + (1.0 if inw else 0.0)
+                if window_start is not None:  # the final window's sums (the count follows from steps)
+                    wse[i] = wse[i] + (ew if inw else 0.0)
+                    wsd[i] = wsd[i] + (d if inw else 0.0)
                 umx[i] = sun if (lv & (sun > umx[i])) else umx[i]
                 last_above[i] = kf if (lv & (not below)) else last_above[i]
-                first[i] = kf if (lv & crit & (fi < 0.0)) else fi
+                if track_first is not None:  # only the docking rules that use the first passage
+                    first[i] = kf if (lv & crit & (fi < 0.0)) else fi
                 if stop_when_docked is not None:
                     steps[i] = kf if lv else steps[i]
                     live[i] = 0.0 if crit else live[i]
@@ -558,10 +616,14 @@ def run_batch(
                     break
     out_q = np.empty((B, M))
     out_qhat = np.empty((B, M))
-    for i in range(B):
+    for i in prange(B):
         if stop_when_docked is None:
             steps[i] = n_steps
+        if (noisy is None) & (dock_on_status is None):
+            status[i] = 1.0  # RUNNING (see the time loop)
         ks = steps[i]
+        # steps k = window_start ... steps[i] were flown inside the final window
+        wcn[i] = ks - wstart + 1.0 if ks >= wstart else 0.0
         for j in range(M):
             lmj = lm_init[j] + lm_amp[j] * math.cos(lm_rate[j] * ks + lm_phase[j]) + (ks * T) * lm_vel[j]
             if drift_in is not None:
@@ -571,4 +633,136 @@ def run_batch(
     return (
         out_q, out_qhat, status, first, last_above, steps, umx, out_d0, rej, rec_q, rec_qhat, rec_cmd, rec_d,
         wse, wsd, wcn,
+    )
+
+
+@njit(cache=True, parallel=True, error_model="numpy", fastmath={"contract"})
+def run_batch_plain(
+    q0_in, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, samples_in,
+    period, n_steps, radius, gain, beta, exc, umax, window_start, block,
+):  # pragma: no cover - compiled
+    """``run_batch`` for the common case alone, small enough to compile quickly: 2D, ideal
+    sensors, a static landmark, one scalar gain set for all worlds, no projection, bounded f(d) or
+    docking offset, d_eps = 0, every world flown ``n_steps`` periods, summary only (window_start None:
+    no final window). The same operations in the same order as ``run_batch``'s steady path (ideal
+    sensors, no DOCKED rule), and the same outputs."""
+    B = q0_in.shape[0]
+    q0 = q0_in.copy()
+    samples = samples_in.copy()
+    P = samples.shape[0]
+    T = period
+    p0 = np.empty(B)
+    p1 = np.empty(B)
+    qe0 = np.empty(B)
+    qe1 = np.empty(B)
+    u0 = np.zeros(B)
+    u1 = np.zeros(B)
+    lastd = np.zeros(B)
+    umx = np.zeros(B)
+    last_above = np.full(B, -1.0)
+    wse = np.zeros(B)
+    wsd = np.zeros(B)
+    out_d0 = np.empty(B)
+    wstart = float(n_steps + 1) if window_start is None else float(window_start)
+    st2 = (T * umax) * (T * umax)
+    ist2 = 1.0 / st2
+    L0 = lm_init[0]
+    L1 = lm_init[1]
+    # the landmark at k = 0, by the expressions of run_batch, once for all worlds (a smaller
+    # parallel body compiles faster)
+    c0 = lm_init[0] + lm_amp[0] * math.cos(lm_phase[0])
+    c1 = lm_init[1] + lm_amp[1] * math.cos(lm_phase[1])
+    z0 = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * 0.0 + lm_phase[0]) + (0.0 * T) * lm_vel[0]
+    z1 = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * 0.0 + lm_phase[1]) + (0.0 * T) * lm_vel[1]
+    n_blocks = (B + block - 1) // block
+    for blk in prange(n_blocks):
+        b0 = np.uint64(blk * block)
+        b1 = np.uint64(min(blk * block + block, B))
+        for i in range(b0, b1):
+            p0[i] = c0 + q0[i, 0]
+            p1[i] = c1 + q0[i, 1]
+            qe0[i] = qhat0[0]
+            qe1[i] = qhat0[1]
+            rx = p0[i] - z0
+            ry = p1[i] - z1
+            d2 = rx * rx
+            d2 = d2 + ry * ry
+            out_d0[i] = math.sqrt(d2)
+        for k in range(n_steps + 1):
+            kf = float(k)
+            pr = k > 0  # (6) pairs the range with the previous one from step 1 on
+            kp = k % P
+            S0 = samples[kp, 0]
+            S1 = samples[kp, 1]
+            for i in range(b0, b1):
+                mx = T * u0[i]
+                my = T * u1[i]
+                px = p0[i] + mx
+                py = p1[i] + my
+                ex = qe0[i]
+                ey = qe1[i]
+                ld_old = lastd[i]
+                rx = px - L0
+                ry = py - L1
+                d2 = rx * rx
+                d2 = d2 + ry * ry
+                d = math.sqrt(d2)
+                phi2 = mx * mx
+                phi2 = phi2 + my * my
+                aq = mx * ex
+                aq = aq + my * ey
+                ratio = 2.0 - phi2 * ist2 if phi2 > st2 else 1.0  # see run_batch
+                eps = 0.5 * (d * d - ld_old * ld_old - phi2) - aq
+                ge = (gain * ratio) * eps
+                qx = ex + mx
+                qy = ey + my
+                qx = qx + ge * mx if pr else qx
+                qy = qy + ge * my if pr else qy
+                cf = exc * d
+                vx = -beta * qx + cf * S0
+                vy = -beta * qy + cf * S1
+                un2 = vx * vx
+                un2 = un2 + vy * vy
+                un = math.sqrt(un2)
+                s = (umax / un) * INSIDE if un > umax else 1.0
+                sun = s * un
+                p0[i] = px
+                p1[i] = py
+                qe0[i] = qx
+                qe1[i] = qy
+                lastd[i] = d
+                u0[i] = s * vx
+                u1[i] = s * vy
+                if window_start is not None:
+                    inw = kf >= wstart
+                    ew = (qx - rx) * (qx - rx)
+                    ew = ew + (qy - ry) * (qy - ry)
+                    wse[i] = wse[i] + (ew if inw else 0.0)
+                    wsd[i] = wsd[i] + (d if inw else 0.0)
+                umx[i] = sun if sun > umx[i] else umx[i]
+                last_above[i] = kf if not (d < radius) else last_above[i]
+    out_q = np.empty((B, 2))
+    out_qhat = np.empty((B, 2))
+    status = np.ones(B)
+    first = np.full(B, -1.0)
+    steps = np.full(B, float(n_steps))
+    rej = np.zeros(B)
+    wcn = np.zeros(B)
+    ks = float(n_steps)
+    # the landmark at the last step, the same for every world here (a serial loop: as a second
+    # prange it cost half a second of compile time for a few microseconds of work per call)
+    lmx = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * ks + lm_phase[0]) + (ks * T) * lm_vel[0]
+    lmy = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * ks + lm_phase[1]) + (ks * T) * lm_vel[1]
+    nw = ks - wstart + 1.0 if ks >= wstart else 0.0
+    for i in range(B):
+        wcn[i] = nw
+        out_q[i, 0] = p0[i] - lmx
+        out_q[i, 1] = p1[i] - lmy
+        out_qhat[i, 0] = qe0[i] + 0.0
+        out_qhat[i, 1] = qe1[i] + 0.0
+    rec_q = np.empty((B, 0, 2))
+    rec_d = np.empty((B, 0))
+    return (
+        out_q, out_qhat, status, first, last_above, steps, umx, out_d0, rej, rec_q, rec_q.copy(), rec_q.copy(),
+        rec_d, wse, wsd, wcn,
     )
