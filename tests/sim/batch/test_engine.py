@@ -378,3 +378,30 @@ def test_columns_and_dataframe_name_their_units() -> None:
         assert name in df.columns, name
     np.testing.assert_array_equal(df["final_distance_m"].to_numpy(), r.final_distance)
     assert set(df["status"]) <= {"WAITING", "RUNNING", "DOCKED", "FAULT"}
+
+
+@pytest.mark.parametrize("window", [None, 20.0])
+def test_the_small_kernel_of_the_common_case_equals_the_numpy_kernel_and_simulate(window) -> None:
+    # fig2d in summary mode (2D, ideal, shared gains, d_eps = 0) takes run_batch_plain: it must
+    # give what run_batch / the numpy kernel / rangedock.simulate give
+    pytest.importorskip("numba")
+    from rangedock.sim.batch import engine
+    from rangedock.sim.batch.problem import make_problem
+
+    sc = _load("fig2d")
+    q0 = np.random.default_rng(1).uniform(-30.0, 30.0, (6, 2))
+    prob = make_problem(sc, q0, stop_when_docked=False, window=window)
+    assert engine._plain(prob, engine._per_world_parameters(prob), 0)
+    fast = simulate_batch(sc, q0, stop_when_docked=False, window=window)
+    ref = simulate_batch(sc, q0, stop_when_docked=False, window=window, kernel="numpy")
+    for name in ("final_relative_position", "final_estimate", "docking_time", "time_ratio", "max_command",
+                 "status", "rejections", "steps_run", "rms_error_window", "mean_distance_window"):
+        a, b = getattr(fast, name), getattr(ref, name)
+        if a is None:
+            assert b is None and window is None, name
+            continue
+        np.testing.assert_allclose(a, b, rtol=0, atol=TOL, err_msg=name)
+    for i in range(2):
+        tr = rd.simulate(sc.replace(uav_start=sc.landmark.position(0, 0.0) + q0[i]))
+        np.testing.assert_allclose(fast.final_relative_position[i], tr.relative_position[-1], rtol=0, atol=TOL)
+        assert fast.docking_time[i] == pytest.approx(tr.metrics().docking_time, abs=TOL)
