@@ -44,6 +44,7 @@ from .. import _validate as check
 from .._jsonutil import jsonable
 from .._tables import dataframe
 from ..errors import ParameterError
+from ..estimators import by_name
 from ..navigator import DEFAULT_MAX_DISTANCE, NavigatorStatus
 from ..sim.batch import rng as batch_rng
 from ..sim.batch import simulate_batch, unsupported_reason
@@ -225,16 +226,7 @@ def random_start(scenario: Scenario, radius: float, rng: np.random.Generator) ->
 def _make_estimator(name: str | None, scenario: Scenario) -> Any:
     if name is None:
         return None
-    try:
-        from .. import estimators  # type: ignore[attr-defined]
-    except ImportError:
-        if name == "paper":
-            return None
-        raise ParameterError(
-            f"estimator {name!r} needs rangedock.estimators, which this installation lacks; "
-            "only the default (paper) estimator is available"
-        ) from None
-    return estimators.by_name(name, scenario.params)  # type: ignore[attr-defined]
+    return by_name(name, scenario.params)
 
 
 def _check_estimator(name: str | None, scenario: Scenario) -> None:

@@ -178,9 +178,5 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _engine_message(reason: str, scenario: str) -> str:
-    """The library's reason why the batch engine cannot run, in command-line words (its advice
-    to call ``rangedock.simulate`` is the option ``--engine loop`` here)."""
-    for cut in (". Use ", "; use "):
-        reason = reason.split(cut)[0]
-    return (f"--engine batch cannot run scenario {scenario!r}: {reason.rstrip('.')}; "
-            "pass --engine loop (or --engine auto)")
+    """The library's reason why the batch engine cannot run, with the command line's advice."""
+    return f"--engine batch cannot run scenario {scenario!r}: {reason}; pass --engine loop (or --engine auto)"

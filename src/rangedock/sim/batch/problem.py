@@ -23,7 +23,7 @@ from ..scenario import Scenario
 from ..sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
 from .rng import seed_key
 
-__all__ = ["OVERRIDABLE", "Problem", "make_problem", "unsupported_reason", "allocate_outputs"]
+__all__ = ["OVERRIDABLE", "BatchUnsupported", "Problem", "make_problem", "unsupported_reason", "allocate_outputs"]
 
 #: Per-world parameters ``overrides`` accepts: name -> (rule, description).
 OVERRIDABLE: dict[str, str] = {
@@ -38,11 +38,19 @@ OVERRIDABLE: dict[str, str] = {
 }
 
 
+class BatchUnsupported(ScenarioError):
+    """A scenario the batch engine cannot fly; ``reason`` is the why without the advice, for
+    callers that give their own advice (Monte Carlo: the loop engine; the CLI: ``--engine loop``)."""
+
+    def __init__(self, reason: str) -> None:
+        super().__init__(f"{reason}. Use rangedock.simulate for this scenario (one world at a time).")
+        self.reason = reason
+
+
 def _unsupported(what: str) -> ScenarioError:
-    return ScenarioError(
+    return BatchUnsupported(
         f"simulate_batch does not support {what}; it runs ideal sensors, additive Gaussian range "
-        "and odometry noise, static and orbiting landmarks, in the navigator's own dimension. "
-        "Use rangedock.simulate for this scenario (one world at a time)."
+        "and odometry noise, static and orbiting landmarks, in the navigator's own dimension"
     )
 
 
@@ -257,6 +265,8 @@ def unsupported_reason(scenario: Scenario) -> str | None:
     one additive Gaussian, a callable landmark, ...), or None when it can."""
     try:
         make_problem(scenario)
+    except BatchUnsupported as exc:
+        return exc.reason
     except ScenarioError as exc:
         return str(exc)
     return None
