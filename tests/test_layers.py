@@ -28,6 +28,8 @@ LAYERS: dict[str, int] = {
     "sim": 7,
     "io": 7,
     "replay": 8,
+    "vehicle": 8,
+    "ros": 8,
     "analysis": 9,
     "plotting": 10,
     "paper": 11,
