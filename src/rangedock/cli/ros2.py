@@ -1,0 +1,51 @@
+"""``rangedock ros2 [--ros-args ...]``: run the ROS 2 docking node (docs/ros.md)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from ._common import exit_codes
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = subparsers.add_parser(
+        "ros2",
+        help="run the ROS 2 docking node (needs rclpy: a sourced ROS 2 install)",
+        description=(
+            "Start the docking node: it subscribes to range (sensor_msgs/Range) and odom (nav_msgs/Odometry), "
+            "runs the navigator at the period T and publishes cmd_vel (geometry_msgs/TwistStamped), ~/landmark "
+            "(geometry_msgs/PointStamped), ~/status (diagnostic_msgs/DiagnosticArray) and ~/input "
+            "(std_msgs/Float64MultiArray: what the navigator was fed). Parameters are ROS parameters: "
+            "rangedock ros2 --ros-args -p scenario:=section6_experiment -p relative_height:=-1.5"
+        ),
+        epilog="--parameters lists the parameters without starting ROS. Stops on Ctrl-C (exit 0). " + exit_codes(),
+    )
+    p.add_argument("--parameters", action="store_true", help="list the node's parameters and defaults, and exit")
+    p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None, metavar="...",
+                   help="ROS arguments (-p NAME:=VALUE, -r FROM:=TO, --params-file FILE, ...), to the end")
+    p.set_defaults(func=run)
+
+
+def _default(value: object) -> str:
+    if isinstance(value, float) and math.isnan(value):
+        return "(unset)"
+    if value == "" or (isinstance(value, int) and not isinstance(value, bool) and value == 0):
+        return "(unset)"
+    return str(value).lower() if isinstance(value, bool) else str(value)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.parameters:
+        from ..ros.core import PARAMETERS
+
+        width = max(len(n) for n in PARAMETERS)
+        for name, (default, description) in PARAMETERS.items():
+            print(f"{name:<{width}}  {_default(default):<9}  {description}")
+        return 0
+    from ..ros.node import main, require_rclpy
+
+    require_rclpy()
+    return main(["--ros-args", *args.ros_args] if args.ros_args is not None else [])
