@@ -12,7 +12,16 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterWarning
-from ._common import Outputs, add_gain_arguments, exit_codes, gain_overrides, load_with_note, plot_target, save_figure
+from ._common import (
+    CLIError,
+    Outputs,
+    add_gain_arguments,
+    exit_codes,
+    gain_overrides,
+    load_with_note,
+    plot_target,
+    save_figure,
+)
 
 __all__ = ["register", "run"]
 
@@ -26,7 +35,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
             "through the navigator's estimator (open loop: the logged trajectory, not our controller), "
             "and report the landmark-position error |p_k - qhat_k - p*| where the log has ground truth. "
             "LOG may be a rangedock log, a CSV written by 'rangedock simulate' (Trajectory.to_csv), or a "
-            "<name>_ranges.csv of ../shared/data/uwb (see docs/log-format.md). The parameters default to "
+            "<name>_ranges.csv of ../shared/data/uwb, or a ROS bag: a ROS 1 .bag, a ROS 2 bag folder or a ROS 2 "
+            ".db3 / .mcap file, read from --range-topic and --odom-topic (or the rangedock ros2 node's "
+            "--input-topic; needs the ros extra; see docs/log-format.md). The parameters default to "
             "ones fitted to the log (rangedock.replay.replay_params); --scenario takes them from a scenario "
             "instead, and the gain options override single values."
         ),
@@ -34,9 +45,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "position_x_m, ..., landmark_estimate_x_m, ..., true_landmark_x_m, ... (with ground truth), error_m "
         "(docs/replay.md). " + exit_codes(),
     )
-    p.add_argument("log", metavar="LOG", help="CSV log file")
-    p.add_argument("--anchor", type=int, default=None, help="anchor id to treat as the landmark (needed when "
-                   "the log holds several)")
+    p.add_argument("log", metavar="LOG", help="CSV log file, or a ROS bag (.bag, .db3, .mcap or a rosbag2 folder)")
+    p.add_argument("--anchor", type=_anchor, default=None, help="anchor id to treat as the landmark (needed when "
+                   "the log holds several); for a bag, the ranges' frame_id or its number (2 picks anchor_2)")
     p.add_argument("--tag", type=int, default=None, help="tag id (needed when the log holds several)")
     p.add_argument("--estimator", default="paper", metavar="NAME",
                    help="estimator name: paper (the faithful (6), default), recommended, rls, mig, ekf where "
@@ -48,6 +59,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="take the DockingParams (gains, period, speed limit, excitation) from this scenario; "
                    "its terminal distance is set to 0, so the replay never stops estimating")
     add_gain_arguments(p.add_argument_group("parameter overrides (as in 'rangedock check')"), required=False)
+    bag = p.add_argument_group("ROS bags (docs/log-format.md, 'ROS bags')")
+    bag.add_argument("--range-topic", default=None, metavar="TOPIC",
+                     help="the ranges: sensor_msgs/msg/Range, std_msgs/msg/Float32 or Float64 "
+                     f"(default {_RANGE_TOPIC})")
+    bag.add_argument("--odom-topic", default=None, metavar="TOPIC",
+                     help="the odometry positions: nav_msgs/msg/Odometry, geometry_msgs/msg/PoseStamped, "
+                     f"PoseWithCovarianceStamped or PointStamped (default {_ODOM_TOPIC})")
+    bag.add_argument("--truth-topic", default=None, metavar="TOPIC",
+                     help="the true vehicle position (same types), for scoring")
+    bag.add_argument("--landmark", default=None, metavar="X,Y[,Z]", type=_point,
+                     help="the true landmark position [m] in the truth's frame, for scoring")
+    bag.add_argument("--landmark-topic", default=None, metavar="TOPIC",
+                     help="the true landmark as a topic (TOPIC/<frame_id> per anchor, as rangedock writes it)")
+    bag.add_argument("--stamp", choices=("header", "bag"), default="header",
+                     help="a message's time: its header stamp (default) or when the bag recorded it")
+    bag.add_argument("--input-topic", default=None, metavar="TOPIC",
+                     help="the rangedock ros2 node's input (std_msgs/msg/Float64MultiArray [t_s, distance_m, dx_m, "
+                     "dy_m(, dz_m)]) instead of --range-topic and --odom-topic")
+    bag.add_argument("--dimension", type=int, choices=(2, 3), default=None,
+                     help="the odometry's dimension (default: 2 when every odometry z is 0, else 3)")
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the summary as JSON here")
     p.add_argument("--csv", type=Path, default=None, metavar="FILE", help="write the time series as CSV here")
     p.add_argument("--plot", default=None, metavar="FILE|DIR",
@@ -56,13 +87,79 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.set_defaults(func=run)
 
 
+_RANGE_TOPIC = "/uwb/range"
+_ODOM_TOPIC = "/odom"
+_BAG_OPTIONS = ("range_topic", "odom_topic", "truth_topic", "landmark", "landmark_topic", "input_topic", "dimension")
+
+
+def _anchor(text: str) -> int | str:
+    """--anchor: an integer id, or (for a bag) a frame_id."""
+    text = text.strip()
+    try:
+        return int(text)
+    except ValueError:
+        if not text:
+            raise argparse.ArgumentTypeError("an anchor id or frame_id, not empty") from None
+        return text
+
+
+def _point(text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"X,Y[,Z] in metres, got {text!r}") from None
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"X,Y[,Z]: 2 or 3 finite numbers in metres, got {text!r}")
+    return values
+
+
+def _read_input(args: argparse.Namespace) -> tuple[Any, int | None, list[str], dict[str, Any]]:
+    """LOG as a RangeLog, chosen by what the path is (one branch per reader; the bag reader picks
+    the anchor itself). Returns the log, the anchor left for replay to pick, the lines to print
+    about the reading, and what to add to the JSON."""
+    from ..io.bags import is_bag
+
+    if is_bag(args.log):
+        return _read_bag(args)
+    given = [f"--{n.replace('_', '-')}" for n in _BAG_OPTIONS if getattr(args, n) is not None]
+    if args.stamp != "header":
+        given.append("--stamp")
+    if given:
+        raise CLIError(f"{', '.join(given)}: options for a ROS bag, but {args.log} is a CSV log")
+    if isinstance(args.anchor, str):
+        raise CLIError(f"--anchor {args.anchor!r}: a CSV log's anchors are integer ids")
+    from ..io.logs import read_log
+
+    return read_log(args.log), args.anchor, [], {}
+
+
+def _read_bag(args: argparse.Namespace) -> tuple[Any, int | None, list[str], dict[str, Any]]:
+    from ..io.bags import read_bag
+
+    topics: dict[str, Any] = {"input_topic": args.input_topic}
+    if args.input_topic is None:
+        topics = {"range_topic": args.range_topic or _RANGE_TOPIC, "odom_topic": args.odom_topic or _ODOM_TOPIC}
+    elif args.range_topic is not None or args.odom_topic is not None:
+        raise CLIError("--input-topic replaces --range-topic and --odom-topic: give one or the other")
+    if args.tag is not None:
+        raise CLIError("--tag: a bag holds the ranges of one tag; drop --tag")
+    log, report = read_bag(
+        args.log, **topics, truth_topic=args.truth_topic, anchor=args.anchor, landmark=args.landmark,
+        landmark_topic=args.landmark_topic, stamp=args.stamp, dimension=args.dimension,
+    )
+    lines = [f"bag {args.log} ({report.format}, {report.stamp} stamps"
+             + (f", anchor {report.anchor}" if report.anchor else "") + "):"]
+    lines += [f"  {line}" for line in report.lines()]
+    return log, None, lines, {"bag": report.to_dict()}
+
+
 def _fmt(value: float | None, unit: str = " m") -> str:
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "n/a"
     return f"{value:.3f}{unit}"
 
 
-def _params(args: argparse.Namespace, log: Any) -> Any:
+def _params(args: argparse.Namespace, log: Any, anchor: int | None) -> Any:
     """The DockingParams of the replay: None (the library's default) unless --scenario or a gain is given."""
     from ..replay import BATCH_FIT_NAME, prepare_replay, replay_params
 
@@ -74,7 +171,7 @@ def _params(args: argparse.Namespace, log: Any) -> Any:
     if args.scenario is not None:
         base = dataclasses.replace(load_with_note(args.scenario).params, terminal_distance=0.0)
     else:
-        base = replay_params(prepare_replay(log, anchor=args.anchor, tag=args.tag))
+        base = replay_params(prepare_replay(log, anchor=anchor, tag=args.tag))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ParameterWarning)
         params = dataclasses.replace(base, **overrides)
@@ -85,23 +182,23 @@ def _params(args: argparse.Namespace, log: Any) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..io.logs import read_log
     from ..replay import replay
 
     plot = plot_target(args.plot, f"{Path(args.log).stem}_replay") if args.plot is not None else None
-    log = read_log(args.log)
+    log, anchor, read_lines, read_json = _read_input(args)
     result = replay(
         log,
         estimator=args.estimator,
-        params=_params(args, log),
+        params=_params(args, log, anchor),
         odometry_noise=args.odometry_noise,
         seed=args.seed,
-        anchor=args.anchor,
+        anchor=anchor,
         tag=args.tag,
     )
+    summary = {**result.to_dict(), **read_json}
     with Outputs() as out:
         if args.json is not None:
-            out.write(args.json, lambda tmp: tmp.write_text(json.dumps(result.to_dict(), indent=2) + "\n", "utf-8"))
+            out.write(args.json, lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n", "utf-8"))
         if args.csv is not None:
             out.write(args.csv, result.to_csv)
         if plot is not None:
@@ -109,8 +206,10 @@ def run(args: argparse.Namespace) -> int:
 
             out.write(plot, lambda tmp: save_figure(plot_replay(result), tmp, 120))
     s = result.summary()
-    anchor = f", anchor {s.anchor}" if s.anchor is not None else ""
-    print(f"replay of {args.log}{anchor}: estimator {s.estimator}, {s.n_ranges} ranges over {s.duration_s:.1f} s")
+    for line in read_lines:
+        print(line)
+    which = f", anchor {s.anchor}" if s.anchor is not None else ""
+    print(f"replay of {args.log}{which}: estimator {s.estimator}, {s.n_ranges} ranges over {s.duration_s:.1f} s")
     print(f"  median error, second half : {_fmt(s.median_error_second_half_m)}")
     print(f"  final error               : {_fmt(s.final_error_m)}")
     print(f"  rejections                : {s.rejections}")

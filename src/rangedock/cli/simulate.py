@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from ..sim.scenario import list_scenarios
 from ..sim.simulate import simulate
@@ -27,18 +28,37 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "its unit: t_s, measured_distance_m, uav_x_m, ..., q_x_m, qhat_x_m, qtilde_x_m, u_x_mps, "
         f"distance_m, lyapunov, status, accepted. status is the navigator's state after the step as an "
         f"integer code ({STATUS_LEGEND}); accepted is 1 when the step's reading was used, 0 when refused. "
-        "'rangedock replay FILE' reads it back. " + exit_codes(),
+        "'rangedock replay FILE' reads it back. --out FILE.bag, FILE.mcap or FILE.db3 writes the run as a ROS 1 bag "
+        "or a ROS 2 mcap / sqlite3 file instead (needs the ros extra): /uwb/range (std_msgs/msg/Float64, exact), "
+        "/odom (nav_msgs/msg/Odometry, the measured odometry), /mocap/pose (geometry_msgs/msg/PoseStamped, the "
+        "true position) and /landmark/truth (geometry_msgs/msg/PointStamped); see docs/log-format.md. "
+        + exit_codes(),
     )
     p.add_argument("scenario", metavar="SCENARIO", help="shipped scenario name or path to a .toml file")
     p.add_argument("--csv", "--out", dest="csv", metavar="FILE",
-                   help="write the trajectory to this CSV file (columns with units). --out is its older "
-                   "name: every other command's --out is a folder")
+                   help="write the trajectory to this CSV file (columns with units); a FILE ending in .bag, "
+                   ".mcap or .db3 is written as a ROS bag (see below). --out is its older name: every other "
+                   "command's --out is a folder")
     p.add_argument("--plot", metavar="FILE|DIR",
                    help="save an overview figure: FILE.png (the suffix picks the format: png, pdf, svg, ...; "
                    "none adds .png) or DIR/SCENARIO.png for an existing folder (needs the plot extra)")
     p.add_argument("--duration", type=float, metavar="S", help="override the simulated time [s]")
     p.add_argument("--seed", type=int, help="override the noise seed")
     p.set_defaults(func=run)
+
+
+def is_bag_name(path: str | Path) -> bool:
+    """An output path that names a bag: .bag (ROS 1), .mcap or .db3 (ROS 2)."""
+    return Path(path).suffix.lower() in (".bag", ".mcap", ".db3")
+
+
+def _write_bag(traj: Any, path: Path) -> None:
+    """The run as a bag with write_bag's topics; the ranges as Float64, so the bag replays as the CSV does
+    (a sensor_msgs/msg/Range holds a float32, which would round the simulated ranges)."""
+    from ..io.bags import write_bag
+    from ..io.logs import log_from_trajectory
+
+    write_bag(log_from_trajectory(traj), path, range_type="Float64", overwrite=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -60,7 +80,9 @@ def run(args: argparse.Namespace) -> int:
             traj = simulate(scenario)
         except MemoryError as exc:
             raise MemoryError(f"{exc} (--duration {scenario.duration:g} s is too long to hold in memory)") from None
-        if args.csv:
+        if args.csv and is_bag_name(args.csv):
+            out.write(args.csv, lambda tmp: _write_bag(traj, tmp))
+        elif args.csv:
             out.write(args.csv, traj.to_csv)
         if plot is not None:
             from ..plotting import plot_overview
@@ -70,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     title += f": {traj.n_steps} steps of T = {scenario.params.period:g} s"
     print_table(metrics_rows(traj.metrics()), title)
     if args.csv:
-        print(f"trajectory written to {args.csv}")
+        kind = "bag" if is_bag_name(args.csv) else "trajectory"
+        print(f"{kind} written to {args.csv}")
     if plot is not None:
         print(f"figure written to {plot}")
     return 0
