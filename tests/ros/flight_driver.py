@@ -9,11 +9,11 @@ and in this process
 
 * a test vehicle node: every 10 ms it integrates the last ``cmd_vel``, publishes ``odom``
   (nav_msgs/Odometry: the start position plus the displacements measured by the scenario's
-  odometry sensor model), ``range`` (sensor_msgs/Range: the 3D distance through the scenario's
-  range sensor model), ``truth`` (geometry_msgs/PoseStamped, the true position) and, every
+  odometry sensor model), every 50 ms ``range`` (sensor_msgs/Range: the 3D distance through the
+  scenario's range sensor model), ``truth`` (geometry_msgs/PoseStamped, the true position) and, every
   100 ms, ``relative_height`` (std_msgs/Float64);
 * a burst of bad messages 3 s after the node starts running: ranges that are NaN, negative,
-  stale (stamped 10 s ago) or in a wrong frame, and odometry in a wrong frame;
+  stale (stamped 10 s ago) or in a wrong frame, and odometry positions that are NaN;
 * a recorder: every topic above and the node's outputs, written as they arrive (serialized
   CDR, as received) into an mcap bag with rosbags' Writer.
 
@@ -56,11 +56,12 @@ BURST: dict[str, int] = {
     "range negative": 5,
     "range stale": 5,
     "range wrong frame": 5,
-    "odometry wrong frame": 5,
+    "odometry non-finite": 5,
 }
 
 RANGE_FRAME = "uwb_tag"
 STEP = 0.01  # the vehicle's step [s]
+RANGE_EVERY = 5  # a range every 5 steps: 20 Hz, the node's rate (about one range per tick)
 
 
 def _stamp(msg: Any, t: float) -> None:
@@ -190,7 +191,9 @@ def main(argv: list[str] | None = None) -> int:
         t = time.time()
         true_move = STEP * state["command"]
         position = position + true_move
-        odometry = odometry + scenario.odometry_sensor.measure_odometry(true_move, k, k * STEP, rng)
+        measured = np.array(scenario.odometry_sensor.measure_odometry(true_move, k, k * STEP, rng))
+        measured[2] = true_move[2]  # the height from the altimeter, as the altitude hold keeps it
+        odometry = odometry + measured
         pub_odom.publish(odom_msg(odometry, t))
         truth = PoseStamped()
         _stamp(truth, t)
@@ -198,9 +201,11 @@ def main(argv: list[str] | None = None) -> int:
         truth.pose.position.x, truth.pose.position.y, truth.pose.position.z = (float(v) for v in position)
         truth.pose.orientation.w = 1.0
         pub_truth.publish(truth)
-        r = scenario.range_sensor.measure_range(float(np.linalg.norm(position - landmark)), k, k * STEP, rng)
-        if r is not None and math.isfinite(r):
-            pub_range.publish(range_msg(r, t))
+        if k % RANGE_EVERY == 0:
+            true_range = float(np.linalg.norm(position - landmark))
+            r = scenario.range_sensor.measure_range(true_range, k // RANGE_EVERY, k * STEP, rng)
+            if r is not None and math.isfinite(r):
+                pub_range.publish(range_msg(r, t))
         if k % 10 == 0:
             pub_height.publish(Float64(data=height))
         if sim["burst"]:
@@ -215,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
             elif reason == "range wrong frame":
                 pub_range.publish(range_msg(5.0, t, frame="other_tag"))
             else:
-                pub_odom.publish(odom_msg(odometry + 50.0, t, frame="map"))
+                pub_odom.publish(odom_msg(odometry + math.nan, t))
 
     vehicle.create_timer(STEP, step)
     start = time.monotonic()

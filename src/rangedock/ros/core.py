@@ -14,6 +14,12 @@ when the sensor has one (often faster than 1/T, sometimes not at all); the tick 
 one received since the previous tick, if it is not older than ``max_range_age``, and gives the
 navigator ``None`` (no new range) otherwise, so the range timeout counts periods without a
 usable range.
+
+Where the vehicle was: a range was measured at its header stamp, not at the tick, and at
+3 m/s the 50 ms between the two are 15 cm. So the displacement given with a range is taken
+to the odometry position *at the range's stamp* (interpolated in the last second of odometry),
+and without a range to the newest odometry; the displacements of successive ticks then add up
+to the move between the two ranges they pair, whatever the delays.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import warnings
+from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -48,6 +55,9 @@ __all__ = [
 ]
 
 _NAN = math.nan
+
+#: Odometry positions kept to find where the vehicle was at a range's stamp (1 s at 200 Hz).
+_HISTORY = 200
 
 #: The gains that may be given one by one (each overrides the scenario's value).
 GAIN_PARAMETERS: tuple[str, ...] = (
@@ -83,7 +93,8 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
 #: Why the node refused a message, in the order the status lists them.
 REASONS: tuple[str, ...] = (
     "range non-finite", "range negative", "range outside min/max", "range stale", "range from the future",
-    "range wrong frame", "odometry non-finite", "odometry wrong frame", "height non-finite",
+    "range wrong frame", "odometry non-finite", "odometry wrong frame", "odometry out of order",
+    "height non-finite",
 )
 
 #: ``layout.dim[0].label`` of ``~/input`` for a 2D and a 3D navigator.
@@ -333,7 +344,9 @@ class DockingCore:
         self.ranges_used = 0
         self._m = config.dimension
         self._range: tuple[float, float] | None = None  # (value, stamp)
-        self._pose: NDArray[np.float64] | None = None
+        self._pose: NDArray[np.float64] | None = None  # the newest odometry position
+        self._pose_stamp = -math.inf
+        self._history: deque[tuple[float, NDArray[np.float64]]] = deque(maxlen=_HISTORY)
         self._previous: NDArray[np.float64] | None = None
         self._height: float | None = config.relative_height
         self._landmark = np.full(3, _NAN)
@@ -371,15 +384,36 @@ class DockingCore:
         self._range = (r, float(stamp))
         return True
 
-    def on_odometry(self, position: Any, *, frame_id: str = "") -> bool:
-        """A nav_msgs/Odometry pose position (x, y, z) [m] in ``frame_id``; returns whether kept."""
+    def on_odometry(self, position: Any, stamp: float, *, frame_id: str = "") -> bool:
+        """A nav_msgs/Odometry pose position (x, y, z) [m] in ``frame_id`` with its header stamp
+        [s]; returns whether kept (a stamp older than the newest kept one is refused)."""
         if frame_id != self.config.odom_frame:
             return self._refuse("odometry wrong frame")
-        p = np.asarray(position, dtype=float).reshape(3)
+        p = np.array(position, dtype=float).reshape(3)
         if not np.isfinite(p).all():
             return self._refuse("odometry non-finite")
+        t = float(stamp)
+        if t < self._pose_stamp:
+            return self._refuse("odometry out of order")
         self._pose = p
+        self._pose_stamp = t
+        self._history.append((t, p))
         return True
+
+    def _position_at(self, t: float) -> NDArray[np.float64]:
+        """The odometry position at time ``t``: interpolated between the two kept positions
+        around it, the newest after the newest, the oldest kept before the oldest."""
+        hist = self._history
+        t1, p1 = hist[-1]
+        if t >= t1:
+            return p1
+        for i in range(len(hist) - 2, -1, -1):
+            t0, p0 = hist[i]
+            if t0 <= t:
+                w = (t - t0) / (t1 - t0)  # t0 <= t < t1: t1 > t0
+                return p0 + w * (p1 - p0)
+            t1, p1 = t0, p0
+        return p1
 
     def on_relative_height(self, value: float) -> bool:
         """The relative height q_z [m] from its topic (ignored when the parameter sets it)."""
@@ -407,6 +441,7 @@ class DockingCore:
                 self._refuse("range stale")
             else:
                 r = value
+                pose = self._position_at(stamp)
         if self._previous is None:
             displacement = np.zeros(3)
         else:

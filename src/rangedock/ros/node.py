@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import collections
 import math
+import signal
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -121,7 +122,8 @@ def make_node(name: str = NODE_NAME, **node_options: Any) -> Any:
 
         def _on_odom(self, msg: Any) -> None:
             p = msg.pose.pose.position
-            self.core.on_odometry((p.x, p.y, p.z), frame_id=msg.header.frame_id)
+            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            self.core.on_odometry((p.x, p.y, p.z), stamp or self._now(), frame_id=msg.header.frame_id)
 
         def _on_height(self, msg: Any) -> None:
             self.core.on_relative_height(msg.data)
@@ -180,8 +182,13 @@ def main(args: Sequence[str] | None = None) -> int:
     (``["--ros-args", "-p", "scenario:=fig2d"]``). Returns 0."""
     rclpy = require_rclpy()
     from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=list(args) if args is not None else None)
+    # Python's own SIGINT (KeyboardInterrupt), and SIGTERM made the same, stop the spin between
+    # callbacks' bytecodes; rclpy's handler would shut the context down under a running
+    # callback, which then fails publishing into it.
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = make_node()
@@ -189,7 +196,12 @@ def main(args: Sequence[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        signal.signal(signal.SIGTERM, previous)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
