@@ -61,7 +61,7 @@ def test_the_node_docks_the_vehicle_from_30_m(flight: Flight) -> None:
     s = flight.summary
     assert s["status"]["status"] == "DOCKED"
     assert s["status"]["fault_reason"] == ""
-    # DOCKED when a measured (planar) range fell below d_eps = 1 m (noise 0.03 m)
+    # DOCKED when a measured (planar) range fell below d_eps = 0.5 m (noise 0.02 m)
     final = np.linalg.norm(np.asarray(s["final_position"])[:2] - landmark)
     assert final < scenario.params.terminal_distance + 0.2
     assert s["flight_s"] < 60.0
@@ -75,7 +75,7 @@ def test_the_published_landmark_estimate_converges(flight: Flight) -> None:
     assert error[0] > 20.0  # q_hat_0 = 0: the first estimate is the vehicle's own position
     tail = error[int(0.9 * len(error)):]
     assert tail.max() < 0.5, tail
-    assert error[-1] < 0.3
+    assert error[-1] < 0.25
     # in the odometry frame, at the landmark's height (relative height 0 from its topic, nan in
     # the ticks before it first arrived)
     height = lm[:, 3]
@@ -106,9 +106,15 @@ def test_the_input_topic_holds_what_the_navigator_was_fed(flight: Flight) -> Non
     assert np.all(np.diff(rows[:, 0]) > 0)
     np.testing.assert_array_equal(rows[0, 2:], 0.0)  # the first tick has no displacement
     step = np.linalg.norm(rows[1:, 2:], axis=1)
-    assert step.max() < 1.5 * 0.05 * 3.0  # at most about T U per tick
+    TU = 0.05 * 3.0
+    assert 0.5 * TU < np.median(step) < 1.05 * TU  # flying at up to U, T apart
+    assert step.max() < 3 * TU  # a late tick may span two periods, never more
     used = np.isfinite(rows[:, 1])
-    assert used.sum() == int(s["status"]["ranges_used"])
+    # every range the node used is a distance here, but for the first ticks, before the relative
+    # height arrived (the planar reduction gives nan, which the navigator rejects)
+    no_height = np.isnan(flight.landmarks[:, 3])
+    assert used.sum() <= int(s["status"]["ranges_used"]) <= used.sum() + no_height.sum()
+    assert used[~no_height].mean() > 0.8  # about one range per tick
     # the tick's time is the landmark estimate's stamp
     np.testing.assert_allclose(rows[:, 0], flight.landmarks[:, 0], rtol=0, atol=1e-6)
 

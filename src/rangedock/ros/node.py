@@ -181,27 +181,33 @@ def main(args: Sequence[str] | None = None) -> int:
     """Run the node until it is interrupted (Ctrl-C or SIGTERM): ``args`` are ROS arguments
     (``["--ros-args", "-p", "scenario:=fig2d"]``). Returns 0."""
     rclpy = require_rclpy()
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    # Python's own SIGINT (KeyboardInterrupt), and SIGTERM made the same, stop the spin between
-    # callbacks' bytecodes; rclpy's handler would shut the context down under a running
-    # callback, which then fails publishing into it.
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    # SIGINT and SIGTERM only set a flag, read between two executor passes (at most 0.1 s
+    # apart): an exception raised by a handler in the middle of a callback, or rclpy's own
+    # handler shutting the context down under one, would end the node with an error instead
+    # (and SIGINT works also when the shell started the node with it ignored).
+    stop: list[int] = []
+
+    def request_stop(signum: int, frame: Any) -> None:
+        stop.append(signum)
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = make_node()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
-
-
-def _interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
