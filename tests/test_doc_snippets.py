@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
-PAGES = ["batch-engine.md", "sensors.md", "log-format.md", "execution.md", "montecarlo.md", "estimators.md"]
+PAGES = ["batch-engine.md", "sensors.md", "log-format.md", "execution.md", "montecarlo.md", "estimators.md",
+         "ros.md"]
 
 _BLOCK = re.compile(r"```(\w*)\n(.*?)```", re.S)
 

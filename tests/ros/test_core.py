@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -310,3 +311,10 @@ def test_the_status_lists_every_reason_and_the_last_one() -> None:
     assert d["last_reason"] == "range non-finite" and d["status"] == "WAITING"
     assert diagnostic_level(NavigatorStatus.WAITING) == 1
     assert all(isinstance(v, str) for _, v in values)
+
+
+def test_the_ros_page_documents_every_parameter() -> None:
+    page = (Path(__file__).resolve().parents[2] / "docs" / "ros.md").read_text("utf-8")
+    table = page.split("## Parameters", 1)[1].split("\n## ", 1)[0]
+    for name in PARAMETERS:
+        assert f"`{name}`" in table, name

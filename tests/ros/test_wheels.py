@@ -42,3 +42,4 @@ def test_the_environment_runs_the_source_with_fast_dds(monkeypatch: pytest.Monke
 def test_a_failed_step_is_one_line_naming_it(tmp_path: Path) -> None:
     with pytest.raises(wheels.WheelsUnavailable, match=r"^probing failed: .+"):
         wheels._run([sys.executable, "-c", "raise SystemExit('no luck')"], "probing", 30)
+
