@@ -434,6 +434,8 @@ def read_bag(
         raise LogError("give either input_topic (the node's input) or range_topic and odom_topic, not both")
     if input_topic is None and (range_topic is None or odom_topic is None):
         raise LogError("read_bag needs range_topic and odom_topic (or input_topic)")
+    if range_topic is not None and range_topic in (odom_topic, truth_topic, landmark_topic):
+        raise LogError(f"{range_topic} is given as the range topic and as a position topic; they are different topics")
     if landmark is not None and landmark_topic is not None:
         raise LogError("give the true landmark as landmark= or landmark_topic=, not both")
     if landmark is not None:
