@@ -328,3 +328,23 @@ def test_simulated_run_replays_from_a_bag_as_from_its_csv(tmp_path: Path, scenar
     assert back.dimension == log.dimension
     _same_replay(log, back, None, "paper", 1e-9)  # the bag holds the run exactly
     _same_replay(read_log(traj.to_csv(tmp_path / "sim.csv")), back, None, "paper", 1e-6)  # the CSV to 10 digits
+
+
+def test_reading_advances_a_progress_bar_over_the_messages(tmp_path: Path) -> None:
+    import io
+
+    from rangedock.cli.progress import Progress
+
+    log = read_log(LIAS)
+    path = write_bag(log, tmp_path / "p.mcap")
+    stream = io.StringIO()
+    bars: list[Progress] = []
+
+    def factory(total: int, label: str) -> Progress:
+        bars.append(Progress(total, label, enabled=True, stream=stream))
+        return bars[-1]
+
+    read_bag(path, **TOPICS, anchor=1, progress=factory)
+    n = log.n_rows + len(np.unique(log.t))  # the ranges, and one odometry message per distinct time
+    assert len(bars) == 1 and bars[0].total == n and bars[0].done == n
+    assert stream.getvalue().rstrip().endswith("done") and f"{n}/{n} messages" in stream.getvalue()

@@ -135,6 +135,7 @@ def _read_input(args: argparse.Namespace) -> tuple[Any, int | None, list[str], d
 
 def _read_bag(args: argparse.Namespace) -> tuple[Any, int | None, list[str], dict[str, Any]]:
     from ..io.bags import read_bag
+    from .progress import Progress
 
     topics: dict[str, Any] = {"input_topic": args.input_topic}
     if args.input_topic is None:
@@ -145,7 +146,7 @@ def _read_bag(args: argparse.Namespace) -> tuple[Any, int | None, list[str], dic
         raise CLIError("--tag: a bag holds the ranges of one tag; drop --tag")
     log, report = read_bag(
         args.log, **topics, truth_topic=args.truth_topic, anchor=args.anchor, landmark=args.landmark,
-        landmark_topic=args.landmark_topic, stamp=args.stamp, dimension=args.dimension,
+        landmark_topic=args.landmark_topic, stamp=args.stamp, dimension=args.dimension, progress=Progress,
     )
     lines = [f"bag {args.log} ({report.format}, {report.stamp} stamps"
              + (f", anchor {report.anchor}" if report.anchor else "") + "):"]

@@ -42,11 +42,12 @@ same log back.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 import shutil
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -228,7 +229,8 @@ def _open_reader(path: Path, where: str) -> Any:
     return reader
 
 
-def _collect(reader: Any, wanted: dict[str, tuple[str, ...]], stamp: Stamp, where: str) -> dict[str, _Series]:
+def _collect(reader: Any, wanted: dict[str, tuple[str, ...]], stamp: Stamp, where: str,
+             progress: Any = None) -> dict[str, _Series]:
     """Deserialize the wanted topics (topic -> accepted types) into series, in bag order."""
     topics = {c.topic: c.msgtype for c in reader.connections}
     listing = ", ".join(f"{t} ({m})" for t, m in sorted(topics.items())) or "none"
@@ -241,8 +243,21 @@ def _collect(reader: Any, wanted: dict[str, tuple[str, ...]], stamp: Stamp, wher
             )
     series = {t: _Series(t, topics[t]) for t in wanted}
     conns = [c for c in reader.connections if c.topic in wanted]
+    total = sum(int(getattr(c, "msgcount", 0) or 0) for c in conns)
+    bar = contextlib.nullcontext(None) if progress is None else progress(total, "messages")
+    with bar as b:
+        _read_messages(reader, conns, series, stamp, where, None if b is None else b.update)
+    return series
+
+
+def _read_messages(reader: Any, conns: list[Any], series: dict[str, _Series], stamp: Stamp, where: str,
+                   update: Any) -> None:
+    done = 0
     try:
         for conn, bag_ns, raw in reader.messages(connections=conns):
+            done += 1
+            if update is not None and done % 2000 == 0:
+                update(2000)
             s = series[conn.topic]
             msg = reader.deserialize(raw, conn.msgtype)
             hdr = getattr(msg, "header", None)
@@ -267,11 +282,8 @@ def _collect(reader: Any, wanted: dict[str, tuple[str, ...]], stamp: Stamp, wher
             s.stamps.append(ns)
             s.values.append(value)
             s.frames.append("" if hdr is None else str(hdr.frame_id))
-    except LogError:
-        raise
     except Exception as exc:  # a message that does not deserialize: the bag is damaged
         raise LogError(f"{where}: cannot read the messages of the bag: {exc}") from None
-    return series
 
 
 def _order(s: _Series, report: BagReport, *, key_frames: bool) -> NDArray[np.int64]:
@@ -379,6 +391,7 @@ def read_bag(
     stamp: Stamp = "header",
     input_topic: str | None = None,
     dimension: int | None = None,
+    progress: Callable[[int, str], Any] | None = None,
 ) -> tuple[RangeLog, BagReport]:
     """Read ranges and odometry (or the node's input topic) from a ROS 1 or ROS 2 bag.
 
@@ -407,6 +420,9 @@ def read_bag(
     dimension : {2, 3}, optional
         The odometry's dimension. Default: 2 when every odometry z is exactly 0 (a planar log,
         as rangedock writes one), else 3. The input topic's label decides it there.
+    progress : callable, optional
+        A progress bar factory ``progress(total, label)`` returning a context manager with
+        ``update(n)`` (``rangedock.cli.progress.Progress`` is one), advanced as messages are read.
 
     Returns
     -------
@@ -464,7 +480,7 @@ def read_bag(
                 wanted[landmark_topic] = POSITION_TYPES  # reports the missing topic with the listing
             for t in landmark_names:
                 wanted[t] = POSITION_TYPES
-        series = _collect(reader, wanted, stamp, where)
+        series = _collect(reader, wanted, stamp, where, progress)
     finally:
         reader.close()
 
