@@ -4,6 +4,7 @@ replayed from a bag to the same numbers as from their CSV."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 from typing import Any
@@ -23,7 +24,7 @@ from rangedock import load_scenario, simulate  # noqa: E402
 from rangedock.errors import LogError  # noqa: E402
 from rangedock.io.bags import INPUT_LABELS, bag_format, is_bag, read_bag, write_bag  # noqa: E402
 from rangedock.io.logs import RangeLog, log_from_trajectory, read_log  # noqa: E402
-from rangedock.replay import replay  # noqa: E402
+from rangedock.replay import make_estimator, replay  # noqa: E402
 
 LIAS = Path(__file__).resolve().parents[1] / "data" / "lias" / "lias_fast_tag0_slice_ranges.csv"
 TOPICS = {"range_topic": "/uwb/range", "odom_topic": "/odom"}
@@ -348,3 +349,31 @@ def test_reading_advances_a_progress_bar_over_the_messages(tmp_path: Path) -> No
     n = log.n_rows + len(np.unique(log.t))  # the ranges, and one odometry message per distinct time
     assert len(bars) == 1 and bars[0].total == n and bars[0].done == n
     assert stream.getvalue().rstrip().endswith("done") and f"{n}/{n} messages" in stream.getvalue()
+
+
+def test_a_navigator_fed_tick_by_tick_is_reproduced_by_the_replay_of_its_input_topic(tmp_path: Path) -> None:
+    # what the node does: one navigator tick per period, None when no range arrived, and the
+    # input topic records exactly what each tick was fed
+    from rangedock.navigator import DockingNavigator
+
+    params = dataclasses.replace(load_scenario("fig2d").params, terminal_distance=0.0)
+    nav = DockingNavigator(params, estimator=make_estimator("recommended", params), max_rejections=10_000)
+    rng = np.random.default_rng(7)
+    q = np.array([30.0, -10.0])
+    rows, estimates = [], []
+    d0 = float(np.linalg.norm(q))
+    u = nav.start(d0)
+    rows.append([0.0, d0, 0.0, 0.0])
+    estimates.append(nav.estimate.copy())
+    for k in range(1, 600):
+        phi = params.period * u + rng.normal(0.0, 0.002, 2)
+        q = q + phi
+        d = None if k % 5 == 2 else float(np.linalg.norm(q) + rng.normal(0.0, 0.05))
+        u = nav.step(d, phi)
+        rows.append([k * params.period, math.nan if d is None else d, *phi])
+        estimates.append(nav.estimate.copy())
+    msgs = [("/in", "std_msgs/msg/Float64MultiArray", 0, _input(r, INPUT_LABELS[0])) for r in rows]
+    log, _ = read_bag(_bag(tmp_path / "node.mcap", msgs), input_topic="/in")
+    result = replay(log, estimator="recommended", params=params)
+    np.testing.assert_allclose(result.estimate, np.array(estimates), rtol=0, atol=1e-9)
+    assert np.linalg.norm(result.estimate[-1] - q) < np.linalg.norm(result.estimate[0] - q)  # it localised
