@@ -183,13 +183,13 @@ def test_out_of_order_duplicate_zero_stamp_and_bad_messages_are_counted(tmp_path
     np.testing.assert_allclose(log.odometry, [[1.0, 0.5], [2.0, 1.0], [3.0, 1.5], [4.0, 2.0]], rtol=0, atol=1e-15)
     r, o = report.counts["/uwb/range"], report.counts["/odom"]
     assert r == {"messages": 9, "used": 4, "out_of_order": 1, "duplicate": 1, "zero_stamp": 1, "bad_value": 2,
-                 "other_anchor": 1, "outside_odometry": 2, "malformed": 0}
+                 "other_anchor": 1, "outside_span": 2, "malformed": 0}
     assert o["messages"] == 4 and o["used"] == 2 and o["duplicate"] == 1 and o["bad_value"] == 1
     assert any("1 zero stamp" in line for line in report.lines())
     # the recorder's clock instead: every message in the order the bag holds it, the zero stamp too
     log, report = read_bag(path, **TOPICS, anchor=1, stamp="bag")
     r = report.counts["/uwb/range"]
-    assert r["zero_stamp"] == r["out_of_order"] == r["duplicate"] == 0 and r["used"] == 7 and r["outside_odometry"] == 1
+    assert r["zero_stamp"] == r["out_of_order"] == r["duplicate"] == 0 and r["used"] == 7 and r["outside_span"] == 1
     assert log.range.tolist()[:3] == [9.0, 5.0, 5.5] and log.t[0] == 2.000000007
     assert log.odometry[0, 0] == pytest.approx(0.7, abs=1e-12)  # between x = 0 at 1 s and x = 7 at 11 s (NaN dropped)
 
@@ -281,6 +281,16 @@ def test_input_topic_is_what_the_navigator_was_fed(tmp_path: Path) -> None:
     np.testing.assert_array_equal(replay(log).estimate, replay(direct).estimate)
     with pytest.raises(LogError, match="either input_topic"):
         read_bag(path, input_topic="/rd/input", **TOPICS)
+    # a truth shorter than the flight: every tick kept, the ones outside scored against its ends
+    truth = [("/truth", "geometry_msgs/msg/PointStamped", ns, _point(ns, x, "map"))
+             for ns, x in ((100_300_000_000, 1.0), (100_800_000_000, 2.0))]
+    scored, report = read_bag(_bag(tmp_path / "in2.mcap", msgs + truth), input_topic="/rd/input",
+                              truth_topic="/truth")
+    np.testing.assert_array_equal(scored.range, d)
+    inside = (t >= 100.3) & (t <= 100.8)
+    assert report.counts["/rd/input"]["outside_span"] == int(np.count_nonzero(~inside))
+    expected = np.clip(1.0 + (t - 100.3) / 0.5, 1.0, 2.0)
+    np.testing.assert_allclose(scored.true_position[:, 0], expected, rtol=0, atol=1e-9)
 
 
 # -- real recordings and simulated runs: the bag replays as the CSV ------------------------------

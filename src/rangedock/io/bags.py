@@ -11,9 +11,10 @@ Reading (:func:`read_bag`) turns the messages of a few topics into a :class:`~ra
   ``PoseWithCovarianceStamped`` or ``PointStamped``, in that message's frame (one frame per topic).
   The position at each range's time is the **linear interpolation** between the two poses
   around it (exact when a pose has the range's stamp); a range before the first pose or after
-  the last is dropped and counted (``outside_odometry``): no extrapolation.
+  the last is dropped and counted (``outside_span``): no extrapolation.
 * **truth** (optional): the true vehicle position, the same types, interpolated the same way
-  (a range outside the truth's span is dropped too, so every row is scored).
+  (a range outside the truth's span is dropped too, so every row is scored; a tick of the input
+  topic is kept, scored against the truth held at its first / last value).
 * **landmark** (optional): the true landmark, either a fixed point (``landmark=``) or a topic of
   the same types (``landmark_topic=``, or ``landmark_topic + "/" + frame`` per anchor), held at
   its first / last value outside its span.
@@ -26,7 +27,7 @@ recorded the message (``stamp="bag"``). Messages are sorted by stamp; the report
 (:class:`BagReport`) counts, per topic, those out of order, duplicated (same stamp and frame
 as an earlier one: the first is kept), with a zero stamp (dropped: an unset stamp), with a bad
 value (a NaN or negative range is kept, the navigator rejects it; a non-finite position is
-dropped), to another anchor, and outside the odometry. None of these is an error; an unknown
+dropped), to another anchor, and outside the time span of the odometry or truth. None of these is an error; an unknown
 topic, a topic of a type that is not read, an empty result or several anchors with none chosen
 are (:class:`~rangedock.errors.LogError`, naming what the bag holds).
 
@@ -87,7 +88,7 @@ INPUT_LABELS: tuple[str, ...] = ("t_s,distance_m,dx_m,dy_m", "t_s,distance_m,dx_
 _ROS_EXTRA = "reading or writing ROS bags needs the rosbags library: pip install 'rangedock[ros]'"
 _BAG_SUFFIXES = (".bag", ".mcap", ".db3")
 _COUNTS = ("messages", "used", "out_of_order", "duplicate", "zero_stamp", "bad_value", "other_anchor",
-           "outside_odometry", "malformed")
+           "outside_span", "malformed")
 
 Stamp = Literal["header", "bag"]
 
@@ -144,8 +145,9 @@ class BagReport:
         ``duplicate`` (same stamp and frame as an earlier message; dropped), ``zero_stamp``
         (header stamp 0; dropped), ``bad_value`` (NaN or negative range: kept, the navigator
         rejects it; non-finite position: dropped), ``other_anchor`` (dropped),
-        ``outside_odometry`` (a range outside the time span of the odometry or the truth;
-        dropped), ``malformed`` (an input-topic message of the wrong length; dropped).
+        ``outside_span`` (a range outside the time span of the odometry or the truth: dropped;
+        an input-topic tick outside the truth's span: kept, scored against the truth's end),
+        ``malformed`` (an input-topic message of the wrong length or label; dropped).
     """
 
     source: str
@@ -492,7 +494,7 @@ def read_bag(
         t_ns, rng, chosen = _ranges(series[range_topic], report, anchor, where)
         ons, oxyz = _positions(series[odom_topic], report, where)
         inside = (t_ns >= ons[0]) & (t_ns <= ons[-1])
-        t_ns, rng = _keep(t_ns, rng, inside, report, range_topic)
+        t_ns, rng = _keep(t_ns, rng, inside, report, range_topic, f"the odometry on {odom_topic}")
         odo = _interpolate(ons, oxyz, t_ns)
         kind = "position"
         extra = {}
@@ -503,17 +505,16 @@ def read_bag(
     if truth_topic is not None:
         tns, txyz = _positions(series[truth_topic], report, where)
         inside = (t_ns >= tns[0]) & (t_ns <= tns[-1])
-        keep_topic = input_topic if input_topic is not None else range_topic
-        assert keep_topic is not None
-        if not inside.all():
-            report.topic(keep_topic)["outside_odometry"] += int(np.count_nonzero(~inside))
-            report.topic(keep_topic)["used"] -= int(np.count_nonzero(~inside))
-            t_ns, rng, odo = t_ns[inside], rng[inside], odo[inside]
-            for k, v in list(extra.items()):
-                extra[k] = v[inside]
-        if t_ns.size == 0:
-            raise LogError(f"{where}: no range lies within the time span of the truth on {truth_topic}")
-        truth = _interpolate(tns, txyz, t_ns)
+        if input_topic is not None:
+            # every tick stays (dropping one would change what the navigator is fed): a tick
+            # outside the truth's span is scored against the truth held at its first / last value
+            report.topic(input_topic)["outside_span"] += int(np.count_nonzero(~inside))
+            truth = _interpolate(tns, txyz, np.clip(t_ns, tns[0], tns[-1]))
+        else:
+            assert range_topic is not None
+            t_ns, rng = _keep(t_ns, rng, inside, report, range_topic, f"the truth on {truth_topic}")
+            odo = odo[inside]
+            truth = _interpolate(tns, txyz, t_ns)
     landmark_arr = None
     if landmark is not None:
         landmark_arr = np.tile(np.asarray(landmark, dtype=float).reshape(1, -1), (t_ns.size, 1))
@@ -559,13 +560,14 @@ def read_bag(
 
 
 def _keep(t_ns: NDArray[np.int64], rng: NDArray[np.float64], inside: NDArray[np.bool_], report: BagReport,
-          topic: str) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+          topic: str, what: str) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+    """The ranges inside the time span of ``what`` (counted as outside_span otherwise)."""
     c = report.topic(topic)
     out = int(np.count_nonzero(~inside))
-    c["outside_odometry"] += out
+    c["outside_span"] += out
     c["used"] -= out
     if not inside.any():
-        raise LogError(f"{report.source}: no range on {topic} lies within the time span of the odometry")
+        raise LogError(f"{report.source}: no range on {topic} lies within the time span of {what}")
     return t_ns[inside], rng[inside]
 
 
