@@ -61,10 +61,10 @@ def test_replay_of_a_real_recording_bag_prints_the_counts_and_matches_the_csv(tm
     # the fixed landmark of --landmark scores the same as the landmark topic (the anchor does not move)
     landmark = log.select(anchor=1).landmark_position[0]
     code, _, err = run_cli(["replay", str(bag), "--anchor", "anchor_1", "--truth-topic", "/mocap/pose",
-                            "--landmark", ",".join(f"{v:.17g}" for v in landmark), "--estimator", "recommended",
-                            "--json", str(jl)], capsys)
+                            "--landmark", ",".join(f"{v:.17g}" for v in landmark), "--json", str(jl)], capsys)
     assert code == 0, err
-    _close(json.loads(jl.read_text()), json.loads(jc.read_text()), 1e-6)
+    assert run_cli(["replay", str(bag), "--anchor", "1", *SCORED, "--json", str(jb)], capsys)[0] == 0
+    _close(json.loads(jl.read_text()), json.loads(jb.read_text()), 1e-12)
 
 
 def test_replay_of_the_node_input_topic(tmp_path: Path, capsys) -> None:
