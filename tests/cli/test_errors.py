@@ -64,6 +64,8 @@ CASES = {
         ["{good_log}", "--csv", "{under_file}.csv"], ["{good_log}", "--estimator", "nope"],
         ["{good_log}", "--max-speed", "1e300"], ["{good_log}", "--plot", "x.xyz"],
     ],
+    # without rclpy: what to install; with it: the unknown parameter (both one line, exit 2)
+    "ros2": [["--bogus"], ["--ros-args", "-p", "nonsense:=1"]],
 }
 
 
