@@ -6,7 +6,7 @@ code that already catches ``ValueError`` keeps working.
 
 from __future__ import annotations
 
-__all__ = ["ParameterError", "MeasurementError", "ParameterWarning", "ScenarioError", "LogError"]
+__all__ = ["ParameterError", "MeasurementError", "ParameterWarning", "ScenarioError", "LogError", "LinkError"]
 
 
 class ParameterError(ValueError):
@@ -33,6 +33,12 @@ class LogError(ValueError):
     """A recorded log that cannot be read or replayed: a missing column, time running backwards,
     an empty file, an anchor the log does not hold. The message names the file, the row or
     column, and what the log should contain (see docs/log-format.md)."""
+
+
+class LinkError(ConnectionError):
+    """A vehicle link that cannot be opened or has failed: no connection, no heartbeat, a
+    command the autopilot refused (arming, mode), the heartbeat lost in flight. A
+    ``ConnectionError`` (so an ``OSError``): the message names the connection and what failed."""
 
 
 class ParameterWarning(UserWarning):

@@ -1,0 +1,165 @@
+"""The autopilot-specific part of the vehicle link, kept small behind one interface.
+
+Two flight stacks let an outside computer command velocity over MAVLink, and they differ in
+only a few places, which are the members of :class:`Autopilot`:
+
+==========================  ===============================  ==================================
+                            ArduPilot Copter                 PX4 (issue 13)
+==========================  ===============================  ==================================
+recognised by               HEARTBEAT.autopilot = 3          HEARTBEAT.autopilot = 12
+                            (MAV_AUTOPILOT_ARDUPILOTMEGA)    (MAV_AUTOPILOT_PX4)
+mode encoding               custom_mode = mode number        custom_mode = main << 16 | sub << 24
+the commanding mode         GUIDED (4)                       OFFBOARD (main 6)
+before entering it          nothing                          setpoints streamed (> 2 Hz) first:
+                                                             :attr:`stream_before_mode`
+no position (GPS-denied)    SET_GPS_GLOBAL_ORIGIN first      its EKF2 local frame as it is
+commands stop               keeps the last velocity for      leaves OFFBOARD after
+                            GUID_TIMEOUT, then brakes        COM_OF_LOSS_T (failsafe mode)
+hold (docked, failsafe)     zero velocity in GUIDED          AUTO.LOITER (hold mode)
+==========================  ===============================  ==================================
+
+The flight loop (:func:`rangedock.vehicle.fly.fly`) calls, in order: :meth:`request_streams`,
+:meth:`prepare`, :meth:`enter_command_mode`, :meth:`arm`, :meth:`takeoff`, then every period
+:meth:`commanding_allowed` before each velocity command, and at the end :meth:`hold` (and
+:meth:`land` when asked). Between :meth:`enter_command_mode` and the end of the flight the
+loop itself keeps a setpoint stream going (it commands every control period), which is what
+PX4's OFFBOARD needs; :meth:`enter_command_mode` of a stack whose :attr:`stream_before_mode`
+is True must stream zero-velocity setpoints itself until the mode is accepted.
+
+A new stack is a subclass with ``register_autopilot``; :func:`detect` picks the class whose
+:meth:`Autopilot.matches` accepts the vehicle's heartbeat.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar
+
+from ..errors import LinkError
+from .link import MavlinkLink
+
+__all__ = ["Autopilot", "register_autopilot", "detect", "autopilots", "MAV_MODE_FLAG_SAFETY_ARMED"]
+
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+
+_REGISTRY: dict[str, type[Autopilot]] = {}
+
+
+class Autopilot(ABC):
+    """One flight stack's way of being commanded by an outside computer over MAVLink.
+
+    Parameters
+    ----------
+    link : MavlinkLink
+        The open link to the vehicle (its heartbeat already seen).
+
+    Class attributes
+    ----------------
+    name : str
+        Short name ("ardupilot", "px4"), as ``rangedock fly --autopilot`` takes it.
+    stream_before_mode : bool
+        True when the commanding mode is refused unless setpoints are already streaming (PX4
+        OFFBOARD); :meth:`enter_command_mode` then streams them itself.
+    """
+
+    name: ClassVar[str] = "autopilot"
+    stream_before_mode: ClassVar[bool] = False
+
+    def __init__(self, link: MavlinkLink) -> None:
+        if not isinstance(link, MavlinkLink):
+            raise TypeError(f"an Autopilot needs a MavlinkLink, got {type(link).__name__}")
+        self.link = link
+
+    # -- recognising the stack ------------------------------------------------------------
+    @classmethod
+    @abstractmethod
+    def matches(cls, heartbeat: Any) -> bool:
+        """Whether a HEARTBEAT message comes from this stack."""
+
+    # -- modes ----------------------------------------------------------------------------
+    @abstractmethod
+    def mode_name(self, heartbeat: Any | None = None) -> str:
+        """The flight mode's name in the (latest, or given) heartbeat, as the stack calls it."""
+
+    @abstractmethod
+    def commanding_allowed(self, heartbeat: Any | None = None) -> bool:
+        """Whether the (latest, or given) heartbeat says we may still command velocity: the
+        vehicle is in the commanding mode (GUIDED, OFFBOARD) and armed. False means the pilot
+        (or a failsafe) has taken over: the loop stops commanding at once and never switches
+        the mode back."""
+
+    def armed(self, heartbeat: Any | None = None) -> bool:
+        """Whether the (latest, or given) heartbeat says the motors are armed."""
+        hb = self.link.heartbeat if heartbeat is None else heartbeat
+        return hb is not None and bool(hb.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+
+    # -- the flight sequence --------------------------------------------------------------
+    @abstractmethod
+    def request_streams(self, rate_hz: float) -> None:
+        """Ask for the messages the loop needs (the local position at ``rate_hz`` of vehicle
+        time, the heartbeat, SIM_STATE where a simulator sends it, the EKF origin)."""
+
+    @abstractmethod
+    def prepare(self, *, origin: tuple[float, float, float] | None = None, timeout: float = 120.0) -> None:
+        """Make the vehicle ready to arm: send the EKF origin (lat [deg], lon [deg], alt [m])
+        where the stack needs one without GPS; wait for its estimator. ``timeout`` in vehicle
+        seconds."""
+
+    @abstractmethod
+    def enter_command_mode(self, *, timeout: float = 10.0) -> None:
+        """Switch to the mode in which velocity setpoints are obeyed (GUIDED, OFFBOARD);
+        :class:`LinkError` if the stack refuses."""
+
+    @abstractmethod
+    def arm(self, *, timeout: float = 90.0) -> None:
+        """Arm, retrying while the stack's start-up checks refuse (reading COMMAND_ACK and
+        STATUSTEXT); :class:`LinkError` naming the last refusal after ``timeout`` vehicle s."""
+
+    @abstractmethod
+    def takeoff(self, height: float, *, timeout: float = 60.0) -> None:
+        """Climb to ``height`` [m] above the take-off point and settle there."""
+
+    @abstractmethod
+    def hold(self) -> None:
+        """Hover where the vehicle is (docked, or a failsafe): the stack's hold, without
+        leaving the commanding mode where the stack hovers in it (ArduPilot GUIDED)."""
+
+    @abstractmethod
+    def land(self, *, timeout: float = 120.0) -> None:
+        """Land where the vehicle is."""
+
+
+def register_autopilot(cls: type[Autopilot]) -> type[Autopilot]:
+    """Class decorator: make a stack known to :func:`detect` and ``rangedock fly --autopilot``."""
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def autopilots() -> dict[str, type[Autopilot]]:
+    """The registered stacks by name (importing the shipped ones first)."""
+    from . import ardupilot  # noqa: F401 - registers itself
+
+    try:  # PX4 lives in its own module where installed (issue 13)
+        from . import px4  # type: ignore[attr-defined]  # noqa: F401
+    except ImportError:
+        pass
+    return dict(_REGISTRY)
+
+
+def detect(link: MavlinkLink, name: str | None = None) -> Autopilot:
+    """The :class:`Autopilot` for the vehicle behind ``link``: the one named, or the one whose
+    ``matches`` accepts the vehicle's heartbeat; :class:`LinkError` when none does."""
+    known = autopilots()
+    if name is not None:
+        if name not in known:
+            raise LinkError(f"unknown autopilot {name!r}; known: {', '.join(sorted(known))}")
+        return known[name](link)
+    for cls in known.values():
+        if cls.matches(link.heartbeat):
+            return cls(link)
+    kind = getattr(link.heartbeat, "autopilot", None)
+    raise LinkError(
+        f"the vehicle on {link.connection!r} runs an autopilot rangedock cannot command "
+        f"(HEARTBEAT.autopilot = {kind}); known: {', '.join(sorted(known))}"
+    )
