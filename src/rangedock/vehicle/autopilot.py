@@ -32,18 +32,23 @@ A new stack is a subclass with ``register_autopilot``; :func:`detect` picks the 
 
 from __future__ import annotations
 
+import importlib
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
 from ..errors import LinkError
 from .link import MavlinkLink
 
-__all__ = ["Autopilot", "register_autopilot", "detect", "autopilots", "MAV_MODE_FLAG_SAFETY_ARMED"]
+__all__ = ["Autopilot", "register_autopilot", "detect", "autopilots", "STACK_MODULES", "MAV_MODE_FLAG_SAFETY_ARMED"]
 
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 
 _REGISTRY: dict[str, type[Autopilot]] = {}
+
+#: Modules of this package that hold stacks (each registers its class on import); a module
+#: missing from the installation is skipped.
+STACK_MODULES: tuple[str, ...] = ("ardupilot", "px4")
 
 
 class Autopilot(ABC):
@@ -138,12 +143,13 @@ def register_autopilot(cls: type[Autopilot]) -> type[Autopilot]:
 
 def autopilots() -> dict[str, type[Autopilot]]:
     """The registered stacks by name (importing the shipped ones first)."""
-    from . import ardupilot  # noqa: F401 - registers itself
-
-    try:  # PX4 lives in its own module where installed (issue 13)
-        from . import px4  # type: ignore[attr-defined]  # noqa: F401
-    except ImportError:
-        pass
+    for module in STACK_MODULES:  # by name: the stacks import this module, not the other way round
+        name = f"{__package__}.{module}"
+        try:
+            importlib.import_module(name)
+        except ModuleNotFoundError as exc:
+            if exc.name != name:
+                raise
     return dict(_REGISTRY)
 
 
