@@ -26,7 +26,9 @@ from ._common import CLIError
 __all__ = ["main", "build_parser"]
 
 #: Sub-command modules, in the order ``--help`` lists them.
-_COMMANDS: tuple[str, ...] = ("demo", "simulate", "reproduce", "check", "scenarios", "montecarlo", "sweep", "replay")
+_COMMANDS: tuple[str, ...] = (
+    "demo", "simulate", "reproduce", "check", "scenarios", "montecarlo", "sweep", "replay", "fly",
+)
 
 #: Errors that are the user's input or environment: one line, exit 2.
 _INPUT_ERRORS = (ParameterError, ScenarioError, MeasurementError, LogError, CLIError, OSError, ImportError,

@@ -410,14 +410,17 @@ class MavlinkLink(VehicleLink):
         self._messages += 1
         return msg
 
-    def pump(self, timeout: float = 0.0) -> int:
-        """Handle every message waiting (and wait up to ``timeout`` wall seconds for the first);
-        returns how many were handled. Also sends our own heartbeat once a wall second."""
+    def pump(self, timeout: float = 0.0, until: Callable[[], bool] | None = None) -> int:
+        """Handle every message waiting (and wait up to ``timeout`` wall seconds for the first),
+        or only until ``until()`` is true; returns how many were handled. Also sends our own
+        heartbeat once a wall second."""
         n = 0
         msg = self._recv(timeout)
         while msg is not None:
             self._handle(msg)
             n += 1
+            if until is not None and until():
+                break
             msg = self._recv(0.0)
         now = time.monotonic()
         if now - self._last_own_heartbeat >= 1.0:
@@ -495,10 +498,14 @@ class MavlinkLink(VehicleLink):
 
     def next_sample(self, not_before: float, *, timeout: float = 10.0) -> Sample:
         deadline = time.monotonic() + timeout
+
+        def ready() -> bool:
+            return self._fresh and self._pos is not None and self._pos[0] >= not_before
+
         while True:
-            if self._fresh and self._pos is not None and self._pos[0] >= not_before:
+            if ready():
                 self._fresh = False
-                t, p, v = self._pos
+                t, p, v = self._pos  # type: ignore[misc]
                 truth = self.true_state()
                 return Sample(t, p.copy(), v.copy(), None if truth is None else truth[0],
                               None if truth is None else truth[1])
@@ -509,7 +516,7 @@ class MavlinkLink(VehicleLink):
                     f"no position sample at or after vehicle time {not_before:.3f} s within {timeout:g} s "
                     f"(latest vehicle time {self._time:.3f} s); are LOCAL_POSITION_NED messages requested?"
                 )
-            self.pump(0.05)
+            self.pump(0.05, until=ready)  # stop at the sample: a later one would be late for the tick
 
     def send_velocity(self, velocity_ned: ArrayLike) -> None:
         v = np.asarray(velocity_ned, dtype=float).reshape(-1)

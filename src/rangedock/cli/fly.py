@@ -1,0 +1,209 @@
+"""``rangedock fly``: dock a real flight stack over MAVLink (docs/flight.md)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from .._jsonutil import jsonable
+from ._common import CLIError, exit_codes, load_with_note
+
+__all__ = ["register", "run"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = subparsers.add_parser(
+        "fly",
+        help="fly Algorithm 1 on a real autopilot (ArduPilot Copter, SITL or a vehicle) over MAVLink",
+        description=(
+            "Connect to a vehicle over MAVLink, take off in the mode that obeys velocity commands (ArduPilot "
+            "GUIDED), and dock onto the landmark with the navigator of a scenario, one velocity command per "
+            "control period on the vehicle's clock, odometry from the vehicle's own local position (EKF). "
+            "The range comes from --range-source: 'sim' (the simulator's true position to --landmark-ned, "
+            "through the scenario's UWB sensor model), 'mavlink' (DISTANCE_SENSOR of --sensor-id, from a UWB "
+            "bridge), or a second vehicle as the target (--landmark-connect). Failsafes: heartbeat lost "
+            "(stop commanding), range lost past the range timeout (FAULT, hover), the pilot switching mode "
+            "(stop commanding, never switch back), --geofence (hover), Ctrl-C (zero velocity, then exit)."
+        ),
+        epilog="--json FILE keys: docked, status, stop_reason, docking_time_s, initial_distance_m, "
+        "final_distance_m, final_planar_distance_m, path_length_m, rejections, vehicle_time_s, wall_time_s, "
+        "commands_sent, ... (docs/flight.md). Exit code 0 docked, 1 the flight ended without docking "
+        "(fault, geofence, mode change, heartbeat lost, time limit), 130 interrupted; "
+        + exit_codes().replace("0 success, ", ""),
+    )
+    p.add_argument("--connect", required=True, metavar="URL",
+                   help="pymavlink connection string: tcp:127.0.0.1:5760, udpin:0.0.0.0:14550, /dev/ttyACM0,921600")
+    p.add_argument("--scenario", default="section6_experiment", metavar="NAME|FILE",
+                   help="the gains, period, speed limit, terminal distance and UWB sensor model "
+                   "(default section6_experiment)")
+    p.add_argument("--range-source", choices=("sim", "mavlink"), default="sim",
+                   help="where the range comes from (default sim; ignored with --landmark-connect)")
+    p.add_argument("--landmark-ned", default=None, metavar="N,E,D",
+                   help="the landmark in the local NED frame [m] (sim: needed; mavlink: for scoring)")
+    p.add_argument("--landmark-connect", default=None, metavar="URL",
+                   help="the landmark is a second vehicle (the target UAV, e.g. SITL -I 1 on tcp:127.0.0.1:5770): "
+                   "its position gives the range and its altitude the relative height")
+    p.add_argument("--landmark-takeoff", type=float, default=None, metavar="M",
+                   help="take the target vehicle off to this height first and hover it there")
+    p.add_argument("--sensor-id", type=int, default=0, help="DISTANCE_SENSOR id of the UWB range (mavlink; default 0)")
+    p.add_argument("--landmark-height", type=float, default=None, metavar="M",
+                   help="the landmark's height above the origin [m] (mavlink; default -D of --landmark-ned, else 0)")
+    p.add_argument("--takeoff", type=float, default=5.0, metavar="M", help="take-off height [m] (default 5)")
+    p.add_argument("--airborne", action="store_true",
+                   help="the vehicle is already flying in the commanding mode: no take-off sequence")
+    p.add_argument("--origin", default=None, metavar="LAT,LON,ALT",
+                   help="EKF origin to send before arming (no GPS: optical flow); degrees, degrees, metres")
+    p.add_argument("--autopilot", default=None, metavar="NAME",
+                   help="the flight stack (default: detected from the heartbeat; 'ardupilot')")
+    p.add_argument("--geofence", type=float, default=None, metavar="M",
+                   help="radius around the start the vehicle may not leave [m] (it hovers and the flight stops)")
+    p.add_argument("--max-time", type=float, default=None, metavar="S",
+                   help="vehicle seconds of docking before giving up (hover) (default: the scenario's duration)")
+    p.add_argument("--range-timeout", type=float, default=None, metavar="S",
+                   help="seconds without an accepted range before FAULT (default: the navigator's, 5 s)")
+    p.add_argument("--heartbeat-timeout", type=float, default=3.0, metavar="S",
+                   help="wall seconds without a heartbeat before the link counts as lost (default 3)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the simulated UWB model (default: the scenario's)")
+    p.add_argument("--land", action="store_true", help="land after docking")
+    p.add_argument("--log", type=Path, default=None, metavar="FILE",
+                   help="flight log (CSV, rangedock's log format, one row per period, flushed as it flies)")
+    p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the flight summary as JSON here")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="show the progress line (default: when stderr is a terminal)")
+    p.set_defaults(func=run)
+
+
+def _triple(text: str | None, what: str) -> tuple[float, float, float] | None:
+    if text is None:
+        return None
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise CLIError(f"{what} must be three numbers separated by commas, got {text!r}") from None
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise CLIError(f"{what} must be three finite numbers separated by commas, got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def _positive(value: float | None, what: str) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise CLIError(f"{what} must be a positive number, got {value:g}")
+
+
+def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
+    """Validate the arguments that need no vehicle (exit 2 with one line before connecting)."""
+    landmark = _triple(args.landmark_ned, "--landmark-ned")
+    origin = _triple(args.origin, "--origin")
+    if origin is not None and not (-90 <= origin[0] <= 90 and -180 <= origin[1] <= 180):
+        raise CLIError(f"--origin latitude must be in [-90, 90] and longitude in [-180, 180], got {args.origin!r}")
+    for value, what in ((args.takeoff, "--takeoff"), (args.geofence, "--geofence"), (args.max_time, "--max-time"),
+                        (args.range_timeout, "--range-timeout"), (args.heartbeat_timeout, "--heartbeat-timeout"),
+                        (args.landmark_takeoff, "--landmark-takeoff")):
+        _positive(value, what)
+    if args.landmark_connect is None and args.range_source == "sim" and landmark is None:
+        raise CLIError("--range-source sim needs --landmark-ned N,E,D (or --landmark-connect for a target vehicle)")
+    if args.sensor_id < 0:
+        raise CLIError(f"--sensor-id must be >= 0, got {args.sensor_id}")
+    scenario = load_with_note(args.scenario)
+    if scenario.params.dimension != 2:
+        raise CLIError(f"scenario {scenario.name!r} is {scenario.params.dimension}D; fly needs a planar (2D) one "
+                       "such as section6_experiment")
+    return {"landmark": landmark, "origin": origin, "scenario": scenario}
+
+
+class _ProgressLine:
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self._last = -math.inf
+        self._shown = False
+
+    def __call__(self, t: float, d: float, status: str) -> None:
+        if not self.enabled or t - self._last < 0.5:
+            return
+        self._last = t
+        self._shown = True
+        sys.stderr.write(f"\rfly: vehicle time {t:7.1f} s   distance {d:7.2f} m   {status:<8}")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self._shown:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def run(args: argparse.Namespace) -> int:
+    checked = check_arguments(args)
+    from ..vehicle.autopilot import detect
+    from ..vehicle.fly import fly
+    from ..vehicle.link import MavlinkLink
+    from ..vehicle.sources import MavlinkRange, RangeSource, SimRange, TargetVehicleRange
+
+    scenario = checked["scenario"]
+    seed = scenario.seed if args.seed is None else args.seed
+    link = MavlinkLink(args.connect, heartbeat_timeout=args.heartbeat_timeout)
+    target = None
+    bar = _ProgressLine(sys.stderr.isatty() if args.progress is None else args.progress)
+    try:
+        autopilot = detect(link, args.autopilot)
+        source: RangeSource
+        if args.landmark_connect is not None:
+            target = MavlinkLink(args.landmark_connect, heartbeat_timeout=args.heartbeat_timeout)
+            target_ap = detect(target, args.autopilot)
+            target_ap.request_streams(10.0)
+            if args.landmark_takeoff is not None:
+                target_ap.prepare()
+                target_ap.enter_command_mode()
+                target_ap.arm()
+                target_ap.takeoff(args.landmark_takeoff)
+            source = TargetVehicleRange(target, link, scenario.range_sensor, seed=seed)
+        elif args.range_source == "sim":
+            source = SimRange(checked["landmark"], scenario.range_sensor, seed=seed)
+        else:
+            lm = checked["landmark"]
+            height = args.landmark_height if args.landmark_height is not None else (-lm[2] if lm else 0.0)
+            source = MavlinkRange(link, args.sensor_id, landmark_height=height, landmark_ned=lm)
+        try:
+            result = fly(
+                link, autopilot, scenario.params, source,
+                takeoff=None if args.airborne else args.takeoff, origin=checked["origin"], geofence=args.geofence,
+                max_time=scenario.duration if args.max_time is None else args.max_time,
+                range_timeout=args.range_timeout, initial_estimate=scenario.initial_estimate, land=args.land,
+                log=args.log, progress=bar,
+            )
+        finally:
+            bar.close()
+    except KeyboardInterrupt:  # before the docking loop (take-off): nothing is commanded yet but the climb
+        print("fly: interrupted before docking started", file=sys.stderr)
+        return 130
+    finally:
+        link.close()
+        if target is not None:
+            target.close()
+    if args.json is not None:
+        args.json.write_text(json.dumps(jsonable(result.to_dict()), indent=2, allow_nan=False) + "\n")
+    _print(result)
+    return result.exit_code
+
+
+def _print(r: Any) -> None:
+    def f(x: float | None, unit: str) -> str:
+        return "n/a" if x is None or not math.isfinite(x) else f"{x:.2f} {unit}"
+
+    rows = [
+        ("ended", f"{r.stop_reason} ({r.status})" + (f": {r.message}" if r.message else "")),
+        ("docking time", f(r.docking_time_s, "s")),
+        ("distance start -> end", f"{f(r.initial_distance_m, 'm')} -> {f(r.final_distance_m, 'm')} "
+                                  f"(planar {f(r.final_planar_distance_m, 'm')})"),
+        ("path length", f(r.path_length_m, "m")),
+        ("commands / periods", f"{r.commands_sent} / {r.periods} ({r.missed_periods} missed)"),
+        ("max command", f"{r.max_command_mps:.3f} m/s (U = {r.max_speed_mps:g})"),
+        ("rejections, bad bytes", f"{r.rejections}, {r.bad_bytes}"),
+        ("vehicle / wall time", f"{r.vehicle_time_s:.1f} s / {r.wall_time_s:.1f} s"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{width}}  {v}")

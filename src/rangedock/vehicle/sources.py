@@ -1,0 +1,183 @@
+"""Range sources for a flight: where each control period's range (and relative height) comes from.
+
+A source's :meth:`RangeSource.read` is called once per control period with the vehicle's
+:class:`~rangedock.vehicle.link.Sample` and returns a :class:`RangeReading`: the 3D range [m]
+(None: no new reading this period; nan: a reading that failed), the relative height q_z =
+p_z - p*_z [m] that reduces it to the planar distance (Section VI), and the landmark's true
+position where it is known (for scoring only).
+
+* :class:`SimRange` (``--range-source sim``): the true distance from the simulator's position
+  of the vehicle (SIM_STATE) to a fixed landmark in the local NED frame, through rangedock's UWB
+  sensor model (:class:`rangedock.sim.sensors.SensorChain`, e.g. a scenario's
+  ``[[sensors.range]]`` table: bias, noise, outliers, dropouts, rate), seeded.
+* :class:`MavlinkRange` (``--range-source mavlink``): the DISTANCE_SENSOR messages of one
+  sensor id, as a UWB bridge on a real vehicle publishes its range (``current_distance`` in cm).
+* :class:`TargetVehicleRange` (``--landmark-connect``): the landmark is a second vehicle (the
+  paper's target UAV), on its own link; its true position (SIM_STATE) gives the range through
+  the UWB model, and its altitude gives the relative height, as the paper's radio link did.
+
+The relative height of the fixed-landmark forms is the vehicle's own height estimate (the
+EKF's, from baro and rangefinder) less the landmark's height, as a real vehicle would know it.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import _validate as check
+from ..errors import LinkError, ParameterError
+from ..sim.sensors import SensorChain
+from .link import MavlinkLink, Sample, ned_from_global
+
+__all__ = ["RangeReading", "RangeSource", "SimRange", "MavlinkRange", "TargetVehicleRange"]
+
+
+class RangeReading(NamedTuple):
+    """One period's reading: ``range`` [m] (None: none this period, nan: failed),
+    ``relative_height`` q_z [m], ``landmark`` true position (NED) or None."""
+
+    range: float | None
+    relative_height: float
+    landmark: NDArray[np.float64] | None = None
+
+
+class RangeSource(ABC):
+    """One range per control period; see the module docstring."""
+
+    #: Short name for reports ("sim", "mavlink", "target").
+    name: str = "source"
+
+    @abstractmethod
+    def read(self, sample: Sample, k: int) -> RangeReading:
+        """The reading for control period ``k`` at ``sample`` (the vehicle's state at the tick)."""
+
+    def close(self) -> None:  # noqa: B027 - optional
+        """Release what the source holds (a second link)."""
+
+
+def _landmark(value: ArrayLike, name: str = "landmark (north, east, down) [m]") -> NDArray[np.float64]:
+    return check.vector(np.asarray(value, dtype=float), 3, name, max_norm=check.MAX_LENGTH).copy()
+
+
+class SimRange(RangeSource):
+    """A simulated UWB range to a fixed landmark, from the simulator's truth.
+
+    Parameters
+    ----------
+    landmark_ned : array_like, shape (3,)
+        The landmark in the vehicle's local NED frame [m] (down negative: above the ground).
+    sensor : SensorChain
+        The UWB model (a scenario's ``range_sensor``); empty: the exact distance.
+    seed : int
+        Seed of the sensor model's random numbers.
+    """
+
+    name = "sim"
+
+    def __init__(self, landmark_ned: ArrayLike, sensor: SensorChain | None = None, *, seed: int = 0) -> None:
+        self.landmark = _landmark(landmark_ned)
+        self.sensor = SensorChain() if sensor is None else sensor
+        if not isinstance(self.sensor, SensorChain):
+            raise ParameterError(f"sensor must be a SensorChain, got {type(self.sensor).__name__}")
+        self.sensor.reset()
+        self.rng = np.random.default_rng(check.seed(seed))
+
+    def read(self, sample: Sample, k: int) -> RangeReading:
+        if sample.true_position is None:
+            raise LinkError(
+                "range source 'sim' needs the simulator's true position (SIM_STATE) and the EKF origin; "
+                "this vehicle sends neither (a real vehicle: use --range-source mavlink)"
+            )
+        true_range = float(np.linalg.norm(sample.true_position - self.landmark))
+        r = self.sensor.measure_range(true_range, k, sample.t, self.rng)
+        return RangeReading(r, float(sample.position[2] - self.landmark[2]), self.landmark)
+
+
+class MavlinkRange(RangeSource):
+    """The range of the DISTANCE_SENSOR messages of one sensor id, on the vehicle's link.
+
+    Parameters
+    ----------
+    link : MavlinkLink
+    sensor_id : int
+        DISTANCE_SENSOR ``id``.
+    landmark_height : float
+        The landmark's height above the local origin [m] (for the relative height).
+    landmark_ned : array_like, optional
+        The landmark's true position, for scoring only.
+    max_age : float
+        A reading older than this (vehicle seconds) is not new: the period gets None.
+    """
+
+    name = "mavlink"
+
+    def __init__(self, link: MavlinkLink, sensor_id: int, *, landmark_height: float = 0.0,
+                 landmark_ned: ArrayLike | None = None, max_age: float = 0.5) -> None:
+        self.link = link
+        self.sensor_id = check.count(sensor_id, "sensor id", minimum=0)
+        self.landmark_height = check.real(landmark_height, "landmark height [m]")
+        self.landmark = None if landmark_ned is None else _landmark(landmark_ned)
+        self.max_age = check.real(max_age, "max_age [s]", minimum=0.0, strict=True)
+        self._last_t = -math.inf
+
+    def read(self, sample: Sample, k: int) -> RangeReading:
+        h = float(sample.position[2] + self.landmark_height)  # p_z - p*_z in NED: -height + landmark height
+        got = self.link.distance_sensors.get(self.sensor_id)
+        if got is None or got[0] <= self._last_t or sample.t - got[0] > self.max_age:
+            return RangeReading(None, h, self.landmark)
+        self._last_t = got[0]
+        return RangeReading(got[1], h, self.landmark)
+
+
+class TargetVehicleRange(RangeSource):
+    """The landmark is a second (simulated) vehicle on its own link: the paper's target UAV.
+
+    Its true position (its SIM_STATE, put in the flying vehicle's local frame through the
+    flying vehicle's EKF origin) gives the range through the UWB model; the relative height is
+    the difference of the two vehicles' altitudes (GLOBAL_POSITION_INT), as the paper sent the
+    target's height over its radio link.
+
+    Parameters
+    ----------
+    target : MavlinkLink
+        The link to the target vehicle (SIM_STATE and GLOBAL_POSITION_INT requested).
+    vehicle : MavlinkLink
+        The flying vehicle's link (for its origin and altitude).
+    sensor, seed
+        As :class:`SimRange`.
+    """
+
+    name = "target"
+
+    def __init__(self, target: MavlinkLink, vehicle: MavlinkLink, sensor: SensorChain | None = None, *,
+                 seed: int = 0) -> None:
+        self.target = target
+        self.vehicle = vehicle
+        self.sensor = SensorChain() if sensor is None else sensor
+        self.sensor.reset()
+        self.rng = np.random.default_rng(check.seed(seed))
+
+    def landmark_ned(self) -> NDArray[np.float64] | None:
+        """The target's true position in the flying vehicle's local NED frame, or None."""
+        self.target.pump(0.0)
+        where = self.target.true_global()
+        if where is None or self.vehicle.origin is None:
+            return None
+        return ned_from_global(*where, self.vehicle.origin)
+
+    def read(self, sample: Sample, k: int) -> RangeReading:
+        lm = self.landmark_ned()
+        if lm is None or sample.true_position is None:
+            raise LinkError("the target vehicle's true position (SIM_STATE) or the EKF origin is not known")
+        true_range = float(np.linalg.norm(sample.true_position - lm))
+        r = self.sensor.measure_range(true_range, k, sample.t, self.rng)
+        h = self.target.global_altitude - self.vehicle.global_altitude  # p_z - p*_z = -(alt - alt*)
+        return RangeReading(r, float(h), lm)
+
+    def close(self) -> None:
+        self.target.close()
