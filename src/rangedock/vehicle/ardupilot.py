@@ -51,6 +51,10 @@ class ArduPilot(Autopilot):
     name: ClassVar[str] = "ardupilot"
     stream_before_mode: ClassVar[bool] = False
 
+    def __init__(self, link: Any) -> None:
+        super().__init__(link)
+        self._send_origin: Callable[[], None] = lambda: None
+
     @classmethod
     def matches(cls, heartbeat: Any) -> bool:
         return heartbeat is not None and int(heartbeat.autopilot) == 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
@@ -121,6 +125,8 @@ class ArduPilot(Autopilot):
                     link.target_system, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000.0)),
                     int(time.time() * 1e6)))
 
+        self._send_origin = send_origin
+
         def ask() -> None:
             send_origin()
             link.request_message(MSG_GPS_GLOBAL_ORIGIN)
@@ -136,6 +142,9 @@ class ArduPilot(Autopilot):
         link = self.link
 
         def attempt() -> None:
+            texts = [t for _, _, t in list(link.statustexts)[-3:]]
+            if any("waiting for home" in t for t in texts):
+                self._send_origin()  # EKF3 took the origin before it could use it: send it again
             link.send(lambda mav: mav.command_long_send(link.target_system, link.target_component,
                                                         MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
 

@@ -1,0 +1,315 @@
+"""Driver of the SITL flight tests, run inside a private network namespace.
+
+``python sitl_driver.py CASE OUT.json [SITL_DIR]`` starts ArduCopter SITL (no GPS: optical flow,
+as in the paper; 20x real time), puts a TCP proxy between it and rangedock (on 127.0.0.1: the
+proxy watches both directions, can cut the link or inject corrupted bytes), flies one case and
+writes what it measured as JSON. The test (tests/vehicle/test_sitl_flights.py) runs it with
+``unshare -n sh -c 'ip link set lo up && exec python sitl_driver.py ...'`` because SITL binds
+every interface, and asserts on the JSON.
+
+A second MAVLink client on SITL's second port (5762) is the observer (true position and speed
+from SIM_STATE, the mode from the heartbeat) and, in the mode-change case, the pilot.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink.dialects.v20 import ardupilotmega as mavlink2  # noqa: E402
+
+from rangedock.vehicle.link import MavlinkLink  # noqa: E402
+from rangedock.vehicle.sitl import DEFAULT_HOME, ArduCopterSitl  # noqa: E402
+from rangedock.vehicle.sources import RangeReading, RangeSource, SimRange  # noqa: E402
+
+SPEEDUP = 20
+ORIGIN = ",".join(f"{x}" for x in DEFAULT_HOME[:3])
+PROXY_PORT = 6760
+T = 0.1
+
+
+class Proxy:
+    """TCP proxy 127.0.0.1:PROXY_PORT <-> SITL, parsing both directions."""
+
+    def __init__(self, upstream: int) -> None:
+        self.upstream = upstream
+        self.cut = False
+        self.inject_every: float | None = None  # wall seconds between garbage bursts
+        self.injected = 0
+        self.vehicle_time = math.nan
+        self.mode_changes: list[tuple[float, int]] = []  # (vehicle time, custom_mode) as heartbeats pass
+        self.commands: list[tuple[float, float, float, float]] = []  # (vehicle time at arrival, vx, vy, vz)
+        self._mode: int | None = None
+        self._down = mavlink2.MAVLink(None)
+        self._down.robust_parsing = True
+        self._up = mavlink2.MAVLink(None)
+        self._up.robust_parsing = True
+        self._srv = socket.socket()
+        self._srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self._srv.bind(("127.0.0.1", PROXY_PORT))
+        self._srv.listen(1)
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self) -> None:
+        client, _ = self._srv.accept()
+        vehicle = socket.create_connection(("127.0.0.1", self.upstream))
+        for sock in (client, vehicle):  # no Nagle: a 40 ms wall delay is 0.8 s of vehicle time at 20x
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        threading.Thread(target=self._pipe, args=(vehicle, client, True), daemon=True).start()
+        threading.Thread(target=self._pipe, args=(client, vehicle, False), daemon=True).start()
+
+    def _pipe(self, src: socket.socket, dst: socket.socket, down: bool) -> None:
+        rng = random.Random(1)
+        last_inject = time.monotonic()
+        while True:
+            try:
+                data = src.recv(65536)
+            except OSError:
+                return
+            if not data:
+                return
+            if self.cut:
+                continue
+            if down:
+                for msg in self._down.parse_buffer(data) or []:
+                    kind = msg.get_type()
+                    if hasattr(msg, "time_boot_ms") and kind != "DISTANCE_SENSOR":
+                        self.vehicle_time = msg.time_boot_ms / 1000.0
+                    if kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.custom_mode != self._mode:
+                        self._mode = msg.custom_mode
+                        self.mode_changes.append((self.vehicle_time, int(msg.custom_mode)))
+                if self.inject_every is not None and time.monotonic() - last_inject > self.inject_every:
+                    last_inject = time.monotonic()
+                    junk = bytes(rng.randrange(256) for _ in range(64))
+                    # a MAVLink 2 start byte followed by garbage, and bare garbage
+                    data = data + b"\xfd" + junk
+                    self.injected += len(junk) + 1
+            else:
+                for msg in self._up.parse_buffer(data) or []:
+                    if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                        self.commands.append((self.vehicle_time, msg.vx, msg.vy, msg.vz))
+            try:
+                dst.sendall(data)
+            except OSError:
+                return
+
+
+class Observer(threading.Thread):
+    """A second MAVLink client (SITL's port 5762): truth, speed and mode against vehicle time."""
+
+    def __init__(self, sitl: ArduCopterSitl) -> None:
+        super().__init__(daemon=True)
+        self.link = MavlinkLink(sitl.second_connection, heartbeat_timeout=30.0, source_system=250)
+        self.link.request_interval(108, 20.0)  # SIM_STATE
+        self.link.request_interval(30, 20.0)  # ATTITUDE: a time_boot_ms at 20 Hz
+        self.link.request_interval(0, 10.0)
+        self.track: list[tuple[float, float, float, float, int]] = []  # t, north, east, speed, mode
+        self._origin = None
+        self.running = True
+        self.lock = threading.Lock()
+        self.pending: list[Any] = []
+
+    def run(self) -> None:
+        origin_lat, origin_lon, origin_alt = DEFAULT_HOME[:3]
+        origin = (origin_lat * 1e7, origin_lon * 1e7, origin_alt)
+        from rangedock.vehicle.link import ned_from_global
+
+        while self.running:
+            with self.lock:
+                for send in self.pending:
+                    self.link.send(send)
+                self.pending.clear()
+            self.link.pump(0.02)
+            g = self.link.true_global()
+            hb = self.link.heartbeat
+            if g is None or hb is None or not math.isfinite(self.link.vehicle_time):
+                continue
+            ned = ned_from_global(*g, origin)
+            vel = self.link._truth_global[3]  # type: ignore[index]
+            t = self.link.vehicle_time
+            if not self.track or t > self.track[-1][0]:
+                self.track.append((t, float(ned[0]), float(ned[1]), float(np.hypot(vel[0], vel[1])),
+                                   int(hb.custom_mode)))
+
+    def send(self, write: Any) -> None:
+        with self.lock:
+            self.pending.append(write)
+
+    def stop(self) -> None:
+        self.running = False
+        self.join(2.0)
+
+
+def _rangedock(*args: str) -> list[str]:
+    return [sys.executable, "-m", "rangedock", "fly", "--connect", f"tcp:127.0.0.1:{PROXY_PORT}",
+            f"--origin={ORIGIN}", "--takeoff", "5", "--heartbeat-timeout", "1", *args]
+
+
+def _wait(cond: Any, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def _first_command_time(proxy: Proxy) -> float:
+    return proxy.commands[0][0] if proxy.commands else math.nan
+
+
+class _SilentAfter(RangeSource):
+    """The simulated UWB range, which stops answering ``after`` vehicle seconds into the flight."""
+
+    name = "sim"
+
+    def __init__(self, inner: SimRange, after: float) -> None:
+        self.inner, self.after = inner, after
+        self.t0: float | None = None
+        self.silent_from: float | None = None
+
+    def read(self, sample: Any, k: int) -> RangeReading:
+        got = self.inner.read(sample, k)
+        self.t0 = sample.t if self.t0 is None else self.t0
+        if sample.t - self.t0 >= self.after:
+            self.silent_from = sample.t if self.silent_from is None else self.silent_from
+            return RangeReading(None, got.relative_height, got.landmark)
+        return got
+
+
+def range_loss(sitl: ArduCopterSitl, result: dict[str, Any]) -> None:
+    """In process (the API): the range stops 10 s into the flight; range timeout 2 s."""
+    from rangedock.sim.scenario import load_scenario
+    from rangedock.vehicle.autopilot import detect
+    from rangedock.vehicle.fly import fly
+
+    scenario = load_scenario("section6_experiment")
+    link = MavlinkLink(sitl.connection, heartbeat_timeout=1.0)
+    observer = Observer(sitl)
+    observer.start()
+    source = _SilentAfter(SimRange((30, -20, -5), scenario.range_sensor, seed=1), 10.0)
+    flight = fly(link, detect(link), scenario.params, source, takeoff=5.0, origin=DEFAULT_HOME[:3],
+                 range_timeout=2.0, max_time=60.0)
+    result["flight"] = flight.to_dict()
+    result["silent_from"] = source.silent_from
+    result["fault_t"] = link.vehicle_time
+    t_end = link.vehicle_time
+    _wait(lambda: observer.track and observer.track[-1][0] > t_end + 10.0, 30)
+    observer.stop()
+    link.close()
+    result["track"] = observer.track
+
+
+def target(sitl: ArduCopterSitl, out: Path, sitl_dir: str | None, result: dict[str, Any]) -> None:
+    """The landmark is a second SITL (-I 1, with GPS) hovering 3 m up, 14 m north and 9 m east."""
+    lat, lon, alt, hdg = DEFAULT_HOME
+    north, east = 14.0, 9.0
+    home = (lat + north / 111319.49, lon + east / (111319.49 * math.cos(math.radians(lat))), alt, hdg)
+    log, js = out.parent / "target.csv", out.parent / "target.json"
+    with ArduCopterSitl(sitl_dir, instance=1, speedup=SPEEDUP, gps=True, home=home, serial1=False) as other:
+        proc = subprocess.run(
+            [sys.executable, "-m", "rangedock", "fly", "--connect", sitl.connection, f"--origin={ORIGIN}",
+             "--takeoff", "5", "--landmark-connect", other.connection, "--landmark-takeoff", "3",
+             "--log", str(log), "--json", str(js)],
+            capture_output=True, text=True, timeout=180,
+        )
+    result.update(returncode=proc.returncode, stdout=proc.stdout, stderr=proc.stderr[-2000:], log=str(log),
+                  target_home_ned=[north, east])
+    if js.exists():
+        result["flight"] = json.loads(js.read_text())
+
+
+def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
+    params = {"GUID_TIMEOUT": 3}
+    with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params=params) as sitl:
+        if case == "range_loss":
+            result: dict[str, Any] = {"case": case}
+            range_loss(sitl, result)
+            return result
+        if case == "target":
+            result = {"case": case}
+            target(sitl, out, sitl_dir, result)
+            return result
+        proxy = Proxy(sitl.port)
+        observer: Observer | None = None
+        result = {"case": case}
+        work = out.parent
+        log, js = work / f"{case}.csv", work / f"{case}.json"
+        if case == "dock":
+            proxy.inject_every = 0.05
+            proc = subprocess.run(
+                _rangedock("--landmark-ned", "12,-9,-5", "--log", str(log), "--json", str(js)),
+                capture_output=True, text=True, timeout=120,
+            )
+            result.update(returncode=proc.returncode, stdout=proc.stdout, stderr=proc.stderr[-2000:],
+                          injected=proxy.injected, log=str(log))
+        else:
+            # the observer needs the vehicle started: connect after rangedock has (SITL waits for 5760)
+            extra = {
+                "heartbeat": [],
+                "mode": [],
+                "geofence": ["--geofence", "4"],
+                "interrupt": [],
+            }[case]
+            proc_p = subprocess.Popen(
+                _rangedock("--landmark-ned", "30,-20,-5", "--log", str(log), "--json", str(js), *extra),
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            )
+            _wait(lambda: proxy.vehicle_time > 0, 30)
+            observer = Observer(sitl)
+            observer.start()
+            _wait(lambda: len(proxy.commands) > 0, 60)
+            t0 = _first_command_time(proxy)
+            result["first_command_t"] = t0
+            _wait(lambda: proxy.vehicle_time > t0 + 10.0, 30)  # 10 s of docking
+            if case == "heartbeat":
+                proxy.cut = True
+                result["cut_t"] = proxy.vehicle_time
+            elif case == "mode":
+                ol = observer.link
+                observer.send(lambda mav: mav.command_long_send(ol.target_system, ol.target_component, 176, 0,
+                                                                1, 5, 0, 0, 0, 0, 0))  # LOITER
+                result["pilot_t"] = proxy.vehicle_time
+            elif case == "interrupt":
+                proc_p.send_signal(signal.SIGINT)
+                result["sigint_t"] = proxy.vehicle_time
+            try:
+                stdout, stderr = proc_p.communicate(timeout=60)
+            except subprocess.TimeoutExpired:
+                proc_p.kill()
+                stdout, stderr = proc_p.communicate()
+            result.update(returncode=proc_p.returncode, stdout=stdout, stderr=stderr[-2000:])
+            # watch the vehicle for 15 s more of its time
+            t_end = observer.track[-1][0] if observer.track else 0.0
+            _wait(lambda: observer.track and observer.track[-1][0] > t_end + 15.0, 30)
+            observer.stop()
+            result["track"] = observer.track
+        result["commands"] = proxy.commands
+        result["mode_changes"] = proxy.mode_changes
+        if js.exists():
+            result["flight"] = json.loads(js.read_text())
+        return result
+
+
+def main() -> None:
+    case, out = sys.argv[1], Path(sys.argv[2])
+    sitl_dir = sys.argv[3] if len(sys.argv) > 3 else None
+    result = run_case(case, out, sitl_dir)
+    out.write_text(json.dumps(result))
+
+
+if __name__ == "__main__":
+    main()
