@@ -1,0 +1,211 @@
+"""rangedock fly against the real ArduCopter SITL, GPS-denied (optical flow), at 20x real time.
+
+Each case runs ``sitl_driver.py`` inside a private network namespace (SITL binds every
+interface; only 127.0.0.1 is up in there) and asserts on the JSON it writes. The firmware comes
+from ``../shared/tools/ardupilot-sitl`` next to the repository (never copied into it); the tests
+skip, saying why, only where it is absent or ``unshare -n`` is not permitted.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import rangedock
+from rangedock.vehicle.sitl import sitl_dir
+
+pytestmark = pytest.mark.slow
+
+DRIVER = Path(__file__).with_name("sitl_driver.py")
+REPO = Path(__file__).resolve().parents[2]
+SITL = REPO.parent / "shared" / "tools" / "ardupilot-sitl" if not os.environ.get("RANGEDOCK_ARDUPILOT_SITL") \
+    else sitl_dir()
+T = 0.1          # the period of section6_experiment [s]
+GUID_TIMEOUT = 3.0  # set by the driver [s]
+
+
+@cache
+def _unshare_problem() -> str | None:
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return "unshare or ip is not installed"
+    probe = subprocess.run(["unshare", "-n", "sh", "-c", "ip link set lo up"], capture_output=True, text=True)
+    if probe.returncode != 0:
+        return f"unshare -n is not permitted here: {probe.stderr.strip()}"
+    return None
+
+
+def _skip_reason() -> str | None:
+    if not (SITL / "arducopter").is_file():
+        return f"ArduCopter SITL not found at {SITL} (../shared/tools/ardupilot-sitl next to the repository)"
+    return _unshare_problem()
+
+
+@cache
+def drive(case: str, tmp: str) -> dict[str, Any]:
+    reason = _skip_reason()
+    if reason:
+        pytest.skip(reason)
+    out = Path(tmp) / f"{case}.result.json"
+    env = dict(os.environ)
+    src = str(Path(rangedock.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join([src, env.get("PYTHONPATH", "")])
+    inner = f"ip link set lo up && exec {sys.executable} {DRIVER} {case} {out} {SITL}"
+    proc = subprocess.run(["unshare", "-n", "sh", "-c", inner], capture_output=True, text=True, timeout=300,
+                          cwd=tmp, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(out.read_text())
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory: pytest.TempPathFactory) -> str:
+    return str(tmp_path_factory.mktemp("sitl"))
+
+
+def _track(result: dict[str, Any]) -> np.ndarray:
+    return np.array(result["track"], dtype=float)  # t, north, east, speed, mode
+
+
+def test_docking_flight_with_corrupted_bytes(workdir: str) -> None:
+    r = drive("dock", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 0, r["stderr"]
+    assert f["docked"] is True and f["status"] == "DOCKED" and f["stop_reason"] == "docked"
+    for key in ("docking_time_s", "initial_distance_m", "final_distance_m", "final_planar_distance_m",
+                "path_length_m", "rejections", "vehicle_time_s", "wall_time_s", "commands_sent"):
+        assert key in f
+    assert 14.0 < f["initial_distance_m"] < 16.0  # |(12, -9, 0)| from the take-off point, landmark 5 m up
+    assert f["final_planar_distance_m"] <= 2.0
+    assert 0 < f["docking_time_s"] <= f["vehicle_time_s"] + 1e-9
+    assert f["path_length_m"] >= f["initial_distance_m"] - 2.0
+    assert f["max_command_mps"] <= f["max_speed_mps"] * (1 + 1e-9)
+    # corrupted bytes injected by the proxy were counted, not fatal
+    assert r["injected"] > 1000
+    assert f["bad_bytes"] >= r["injected"]
+    # one command per period on the vehicle's clock; a tick whose sample the corruption destroyed
+    # is counted as missed (the next sample serves the next tick)
+    assert f["commands_sent"] >= f["periods"]
+    assert f["periods"] + f["missed_periods"] == pytest.approx(f["vehicle_time_s"] / T, abs=3)
+    assert f["missed_periods"] <= 0.1 * f["periods"]
+
+
+def test_flight_log_replays_and_is_scored(workdir: str) -> None:
+    r = drive("dock", workdir)
+    log = Path(r["log"])
+    rows = [line for line in log.read_text().splitlines() if line and not line.startswith("#")]
+    assert len(rows) - 1 == r["flight"]["periods"]  # header + one row a period
+    out = Path(workdir) / "replay.json"
+    proc = subprocess.run([sys.executable, "-m", "rangedock", "replay", str(log), "--scenario", "section6_experiment",
+                           "--json", str(out)], capture_output=True, text=True, env=_env())
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(out.read_text())
+    flat = json.dumps(summary)
+    assert "final_error_m" in flat
+    final = _find(summary, "final_error_m")
+    assert final is not None and math.isfinite(final) and final < 2.0  # scored against the simulator's truth
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    src = str(Path(rangedock.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join([src, env.get("PYTHONPATH", "")])
+    return env
+
+
+def _find(obj: Any, key: str) -> Any:
+    if isinstance(obj, dict):
+        if key in obj:
+            return obj[key]
+        for v in obj.values():
+            got = _find(v, key)
+            if got is not None:
+                return got
+    return None
+
+
+def test_heartbeat_loss_stops_commanding_and_the_vehicle_hovers(workdir: str) -> None:
+    r = drive("heartbeat", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 1 and f["stop_reason"] == "heartbeat lost"
+    assert "no heartbeat" in r["stdout"]
+    cut = r["cut_t"]
+    last_cmd = max(c[0] for c in r["commands"])
+    assert last_cmd <= cut + 1e-6  # nothing passes a cut link; rangedock stopped on its own side too
+    tr = _track(r)
+    after = tr[tr[:, 0] > last_cmd]
+    still = after[after[:, 3] < 0.2]
+    assert len(still), "the vehicle never slowed below 0.2 m/s"
+    t_hover = still[0, 0]
+    assert t_hover - last_cmd <= GUID_TIMEOUT + 2.0
+    held = after[(after[:, 0] >= t_hover) & (after[:, 0] <= t_hover + 10.0)]
+    assert held[-1, 0] > t_hover + 9.0
+    spread = np.hypot(held[:, 1] - held[0, 1], held[:, 2] - held[0, 2])
+    assert spread.max() <= 1.0
+    assert np.all(held[:, 4] == 4)  # still GUIDED: it hovers, it does not land
+
+
+def test_range_loss_faults_within_the_timeout_then_hovers(workdir: str) -> None:
+    r = drive("range_loss", workdir)
+    f = r["flight"]
+    assert f["stop_reason"] == "fault" and f["status"] == "FAULT"
+    assert "range timeout" in f["fault_reason"]
+    silent, fault = r["silent_from"], r["fault_t"]
+    assert 2.0 - T - 1e-6 <= fault - silent <= 2.0 + 2 * T  # range_timeout = 2 s, counted in periods
+    tr = _track(r)
+    after = tr[tr[:, 0] > fault]
+    slow = after[after[:, 3] < 0.2]
+    assert len(slow) and slow[0, 0] - fault <= 2.0  # zero command: it brakes to a hover
+    later = after[after[:, 0] > slow[0, 0] + 2.0]
+    assert len(later) > 10 and later[:, 3].max() < 0.3
+
+
+def test_pilot_mode_change_stops_commanding_within_one_period(workdir: str) -> None:
+    r = drive("mode", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 1 and f["stop_reason"] == "mode change" and f["mode"] == "LOITER"
+    loiter = [t for t, mode in r["mode_changes"] if mode == 5]
+    assert loiter, r["mode_changes"]
+    seen = loiter[0]  # vehicle time of the first LOITER heartbeat on rangedock's link
+    late = [c for c in r["commands"] if c[0] > seen + T + 1e-6]
+    assert not late, f"commands after the mode change: {late[:3]}"
+    tr = _track(r)
+    assert np.all(tr[tr[:, 0] > seen + 1.0, 4] == 5)  # never switched back to GUIDED
+
+
+def test_geofence_hovers_at_the_fence(workdir: str) -> None:
+    r = drive("geofence", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 1 and f["stop_reason"] == "geofence"
+    assert 4.0 < f["max_fence_distance_m"] < 4.0 + 0.75 * 2 * T + 0.05
+    assert r["commands"][-1][1:] == [0.0, 0.0, 0.0]
+    tr = _track(r)
+    start = tr[0, 1:3]
+    assert np.hypot(*(tr[:, 1:3] - start).T).max() < 4.0 + 1.0  # braking and EKF error included
+    assert tr[-1, 3] < 0.2
+
+
+def test_ctrl_c_sends_zero_velocity_and_exits_cleanly(workdir: str) -> None:
+    r = drive("interrupt", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 130 and f["stop_reason"] == "interrupted"
+    assert "Traceback" not in r["stderr"]
+    assert r["commands"][-1][1:] == [0.0, 0.0, 0.0]
+    tr = _track(r)
+    assert tr[-1, 3] < 0.2 and tr[-1, 4] == 4
+
+
+def test_target_vehicle_as_the_landmark(workdir: str) -> None:
+    r = drive("target", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 0, r["stderr"]
+    assert f["docked"] and f["final_planar_distance_m"] <= 2.0
+    assert f["initial_distance_m"] == pytest.approx(math.hypot(*r["target_home_ned"], 2.0), abs=1.0)
