@@ -65,6 +65,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="vehicle seconds of docking before giving up (hover) (default: the scenario's duration)")
     p.add_argument("--range-timeout", type=float, default=None, metavar="S",
                    help="seconds without an accepted range before FAULT (default: the navigator's, 5 s)")
+    p.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
+                   help="wall seconds to wait for the connection and the first heartbeat (default 30)")
     p.add_argument("--heartbeat-timeout", type=float, default=3.0, metavar="S",
                    help="wall seconds without a heartbeat before the link counts as lost (default 3)")
     p.add_argument("--seed", type=int, default=None, help="seed of the simulated UWB model (default: the scenario's)")
@@ -102,6 +104,7 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError(f"--origin latitude must be in [-90, 90] and longitude in [-180, 180], got {args.origin!r}")
     for value, what in ((args.takeoff, "--takeoff"), (args.geofence, "--geofence"), (args.max_time, "--max-time"),
                         (args.range_timeout, "--range-timeout"), (args.heartbeat_timeout, "--heartbeat-timeout"),
+                        (args.connect_timeout, "--connect-timeout"),
                         (args.landmark_takeoff, "--landmark-takeoff")):
         _positive(value, what)
     if args.landmark_connect is None and args.range_source == "sim" and landmark is None:
@@ -144,14 +147,15 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = checked["scenario"]
     seed = scenario.seed if args.seed is None else args.seed
-    link = MavlinkLink(args.connect, heartbeat_timeout=args.heartbeat_timeout)
+    link = MavlinkLink(args.connect, heartbeat_timeout=args.heartbeat_timeout, connect_timeout=args.connect_timeout)
     target = None
     bar = _ProgressLine(sys.stderr.isatty() if args.progress is None else args.progress)
     try:
         autopilot = detect(link, args.autopilot)
         source: RangeSource
         if args.landmark_connect is not None:
-            target = MavlinkLink(args.landmark_connect, heartbeat_timeout=args.heartbeat_timeout)
+            target = MavlinkLink(args.landmark_connect, heartbeat_timeout=args.heartbeat_timeout,
+                                 connect_timeout=args.connect_timeout)
             target_ap = detect(target, args.autopilot)
             target_ap.request_streams(10.0)
             if args.landmark_takeoff is not None:

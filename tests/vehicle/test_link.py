@@ -1,0 +1,227 @@
+"""The pure parts of the vehicle link: pacing, displacements, frames, sources, the log, arguments."""
+
+from __future__ import annotations
+
+import math
+import socket
+from pathlib import Path
+
+import numpy as np
+import pytest
+from cli._run import assert_one_line_error, run_cli
+
+import rangedock as rd
+from rangedock.errors import LinkError, ParameterError
+from rangedock.io.logs import read_log
+from rangedock.sim.sensors import SensorChain, chain_from_list
+from rangedock.vehicle.fly import LOG_COLUMNS, FlightLog, fly
+from rangedock.vehicle.link import ControlClock, MavlinkLink, Odometer, Sample, ned_from_global
+from rangedock.vehicle.sitl import ArduCopterSitl
+from rangedock.vehicle.sources import MavlinkRange, SimRange
+
+
+# -- pacing -------------------------------------------------------------------------------------
+def test_clock_ticks_on_the_nominal_grid_whatever_the_sample_jitter() -> None:
+    clock = ControlClock(0.1, 10.0)
+    rng = np.random.default_rng(0)
+    ticks = []
+    for _ in range(200):
+        t = clock.next_time + rng.uniform(0.0, 0.03)  # samples up to 30 ms late
+        assert clock.due(t)
+        assert clock.advance(t) == 0
+        ticks.append(t)
+    assert clock.k == 200
+    assert clock.next_time == pytest.approx(10.0 + 200 * 0.1)  # no drift: late samples do not push the grid
+
+
+def test_clock_counts_skipped_ticks_and_refuses_early_samples() -> None:
+    clock = ControlClock(0.1, 0.0)
+    assert clock.advance(0.0) == 0
+    assert not clock.due(0.05)
+    with pytest.raises(ParameterError, match="no tick is due"):
+        clock.advance(0.05)
+    assert clock.advance(0.35) == 2  # ticks at 0.1 and 0.2 missed, 0.3 served
+    assert clock.next_time == pytest.approx(0.4)
+    assert clock.due(0.4 - 0.0005)  # within the millisecond tolerance
+
+
+def test_clock_pacing_is_the_same_at_any_speedup() -> None:
+    # the same vehicle-time samples reach us at 1x and at 50x: the ticks depend on vehicle time only
+    samples = np.arange(0.0, 20.0, 0.02)
+    runs = []
+    for _speedup in (1.0, 50.0):
+        clock = ControlClock(0.1, 0.0)
+        served = [t for t in samples if clock.due(t) and clock.advance(t) >= 0]
+        runs.append(served)
+    assert runs[0] == runs[1]
+    assert len(runs[0]) == pytest.approx(200, abs=1)
+
+
+@pytest.mark.parametrize("period", [0.0, -0.1, math.nan])
+def test_clock_refuses_a_bad_period(period: float) -> None:
+    with pytest.raises(ParameterError, match="period"):
+        ControlClock(period, 0.0)
+
+
+# -- odometry -----------------------------------------------------------------------------------
+def test_odometer_differences_positions() -> None:
+    odo = Odometer()
+    np.testing.assert_array_equal(odo.update([1.0, 2.0, -5.0]), np.zeros(3))
+    np.testing.assert_allclose(odo.update([1.5, 1.0, -5.0]), [0.5, -1.0, 0.0])
+    d = odo.update([math.nan, 0.0, 0.0])
+    assert np.all(np.isnan(d))
+    np.testing.assert_allclose(odo.update([2.0, 1.0, -5.5]), [0.5, 0.0, -0.5])  # against the last finite one
+    with pytest.raises(ParameterError, match="shape"):
+        odo.update([1.0, 2.0])
+
+
+def test_ned_from_global_matches_ardupilot_scaling() -> None:
+    origin = (-353632610.0, 1491652300.0, 584.0)
+    ned = ned_from_global(origin[0] + 1000.0, origin[1], 590.0, origin)
+    assert ned[0] == pytest.approx(11.131884502145034)
+    assert ned[1] == 0.0 and ned[2] == pytest.approx(-6.0)
+    east = ned_from_global(origin[0], origin[1] + 1000.0, 584.0, origin)[1]
+    assert east == pytest.approx(11.131884502145034 * math.cos(math.radians(-35.363261)))
+
+
+# -- range sources ------------------------------------------------------------------------------
+def _sample(t: float, p: list[float], truth: list[float] | None) -> Sample:
+    return Sample(t, np.array(p), np.zeros(3), None if truth is None else np.array(truth), np.zeros(3))
+
+
+def test_sim_range_is_the_true_distance_through_the_sensor_model() -> None:
+    src = SimRange((30.0, -20.0, -5.0))
+    r = src.read(_sample(1.0, [0.1, 0.0, -4.9], [0.0, 0.0, -5.0]), 0)
+    assert r.range == pytest.approx(math.hypot(30.0, 20.0))  # from the truth, not the EKF
+    assert r.relative_height == pytest.approx(0.1)  # the vehicle's own height estimate less the landmark's
+    np.testing.assert_array_equal(r.landmark, [30.0, -20.0, -5.0])
+    noisy = chain_from_list([{"kind": "gaussian", "std": 0.05}], odometry=False)
+    runs = []
+    for _ in range(2):
+        one = SimRange((3, 4, 0), noisy, seed=7)
+        runs.append([one.read(_sample(k * 0.1, [0, 0, 0], [0, 0, 0]), k).range for k in range(200)])
+    a, b = runs
+    assert a == b  # seeded
+    assert np.std(np.array(a) - 5.0) == pytest.approx(0.05, rel=0.35)
+
+
+def test_sim_range_needs_the_simulators_truth() -> None:
+    with pytest.raises(LinkError, match="SIM_STATE"):
+        SimRange((1, 2, 3)).read(_sample(0.0, [0, 0, 0], None), 0)
+    with pytest.raises(ParameterError):
+        SimRange((1, 2))
+
+
+class _Readings:
+    """Stands in for a link's DISTANCE_SENSOR table (what MavlinkLink fills from the messages)."""
+
+    def __init__(self) -> None:
+        self.distance_sensors: dict[int, tuple[float, float]] = {}
+
+
+def test_mavlink_range_takes_each_distance_sensor_reading_once() -> None:
+    link = _Readings()
+    src = MavlinkRange(link, 3, landmark_height=5.0)  # type: ignore[arg-type]
+    s = _sample(1.0, [0, 0, -5.0], None)
+    assert src.read(s, 0).range is None  # nothing yet
+    link.distance_sensors[3] = (0.95, 12.34)
+    r = src.read(s, 0)
+    assert r.range == 12.34 and r.relative_height == pytest.approx(0.0)
+    assert src.read(_sample(1.1, [0, 0, -5.0], None), 1).range is None  # the same reading is not new
+    link.distance_sensors[3] = (1.0, 12.0)
+    assert src.read(_sample(2.0, [0, 0, -5.0], None), 2).range is None  # 1 s old: stale
+    link.distance_sensors[4] = (2.0, 1.0)  # another sensor id is ignored
+    assert src.read(_sample(2.0, [0, 0, -5.0], None), 3).range is None
+
+
+# -- the log ------------------------------------------------------------------------------------
+def test_flight_log_is_flushed_each_row_and_reads_as_a_native_log(tmp_path: Path) -> None:
+    path = tmp_path / "flight.csv"
+    log = FlightLog(path)
+    for k in range(5):
+        log.write({"t_s": 0.1 * k, "range_m": 10.0 - k, "dx_m": 0.1, "dy_m": 0.0, "true_x_m": 0.1 * k,
+                   "true_y_m": 0.0, "true_z_m": -5.0, "landmark_x_m": 10.0, "landmark_y_m": 0.0,
+                   "landmark_z_m": -5.0, "status": 1})
+    # not closed: a killed flight leaves every row written so far
+    got = read_log(path)
+    assert len(got.t) == 5 and got.odometry.shape == (5, 2)
+    np.testing.assert_allclose(got.range, [10, 9, 8, 7, 6])
+    assert got.true_position.shape == (5, 3)
+    log.close()
+    assert path.read_text().splitlines()[1] == ",".join(LOG_COLUMNS)
+
+
+# -- the launcher and the loop's own checks -----------------------------------------------------
+def test_sitl_launcher_says_where_it_looked(tmp_path: Path) -> None:
+    with pytest.raises(LinkError, match="ArduCopter SITL not found.*RANGEDOCK_ARDUPILOT_SITL"):
+        ArduCopterSitl(tmp_path)
+
+
+def test_fly_refuses_a_3d_navigator_and_a_slow_stream() -> None:
+    link = object.__new__(MavlinkLink)  # never opened: the checks come first
+    p3 = rd.DockingParams.from_dict(rd.load_scenario("journal_3d_ideal").params.to_dict())
+    with pytest.raises(ParameterError, match="planar"):
+        fly(link, None, p3, SimRange((1, 2, 3)))
+    p2 = rd.load_scenario("section6_experiment").params
+    with pytest.raises(ParameterError, match="two samples per period"):
+        fly(link, None, p2, SimRange((1, 2, 3)), stream_rate=5.0)
+    with pytest.raises(ParameterError, match="geofence"):
+        fly(link, None, p2, SimRange((1, 2, 3)), geofence=-1.0)
+
+
+def test_mavlink_link_refuses_bad_arguments_before_connecting() -> None:
+    with pytest.raises(ParameterError, match="connection string"):
+        MavlinkLink("")
+    with pytest.raises(ParameterError, match="odometry"):
+        MavlinkLink("tcp:127.0.0.1:1", odometry="gps")
+
+
+def test_no_heartbeat_is_one_clear_error() -> None:
+    # a real TCP peer on 127.0.0.1 that accepts and stays silent
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    port = srv.getsockname()[1]
+    try:
+        with pytest.raises(LinkError, match="no autopilot heartbeat"):
+            MavlinkLink(f"tcp:127.0.0.1:{port}", connect_timeout=0.5)
+    finally:
+        srv.close()
+
+
+# -- the command line ---------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--landmark-ned", "30,-20"], "--landmark-ned must be three"),
+        (["--landmark-ned", "a,b,c"], "--landmark-ned must be three"),
+        ([], "needs --landmark-ned"),
+        (["--landmark-ned", "1,2,3", "--origin", "95,0,0"], "--origin latitude"),
+        (["--landmark-ned", "1,2,3", "--geofence", "-4"], "--geofence must be a positive"),
+        (["--landmark-ned", "1,2,3", "--takeoff", "0"], "--takeoff must be a positive"),
+        (["--landmark-ned", "1,2,3", "--scenario", "journal_3d_ideal"], "planar"),
+        (["--landmark-ned", "1,2,3", "--scenario", "no_such_scenario"], "no_such_scenario"),
+    ],
+)
+def test_cli_refuses_bad_arguments_in_one_line(args: list[str], words: str, capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = run_cli(["fly", "--connect", "tcp:127.0.0.1:1", *args], capsys)
+    assert_one_line_error(code, err)
+    assert words in err
+
+
+def test_cli_says_when_no_vehicle_answers(capsys: pytest.CaptureFixture[str]) -> None:
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    try:
+        code, out, err = run_cli(["fly", "--connect", f"tcp:127.0.0.1:{srv.getsockname()[1]}", "--landmark-ned",
+                                  "1,2,3", "--connect-timeout", "0.5"], capsys)
+    finally:
+        srv.close()
+    assert_one_line_error(code, err)
+    assert "no autopilot heartbeat" in err
+
+
+def test_sensor_chain_of_the_flight_scenario_is_the_papers_uwb() -> None:
+    chain = rd.load_scenario("section6_experiment").range_sensor
+    assert isinstance(chain, SensorChain) and len(chain) == 1
