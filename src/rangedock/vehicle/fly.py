@@ -123,6 +123,7 @@ class FlightResult:
     message: str = ""
     log: str | None = None
     estimate: list[float] = field(default_factory=list)
+    start_true_position_m: list[float] | None = None
     true_distance_series: list[tuple[float, float]] = field(default_factory=list, repr=False)
 
     def to_dict(self, *, series: bool = False) -> dict[str, Any]:
@@ -260,6 +261,7 @@ class _Flight:
         self.link_cpu = 0.0
         self.nav_cpu = 0.0
         self._last_true: NDArray[np.float64] | None = None
+        self._start_true: NDArray[np.float64] | None = None
         self._u = np.zeros(3)
 
     # -- pieces ---------------------------------------------------------------------------
@@ -297,6 +299,8 @@ class _Flight:
         d_true = math.nan
         d3 = math.nan
         if truth is not None:
+            if self._start_true is None:
+                self._start_true = truth.copy()
             if self._last_true is not None:
                 self.path += float(np.hypot(*(truth[:2] - self._last_true[:2])))
             self._last_true = truth
@@ -458,5 +462,6 @@ class _Flight:
             message=self.message,
             log=None if self.log is None else str(self.log.path),
             estimate=[float(x) for x in self.nav.estimate],
+            start_true_position_m=None if self._start_true is None else [float(x) for x in self._start_true],
             true_distance_series=self.series,
         )
