@@ -148,3 +148,18 @@ def test_write_reproduction_files(tmp_path):
     for p in files.figures:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"figures/{p.name}" in text
+
+
+def test_report_includes_the_sitl_flight_table_when_the_benchmark_wrote_it(tmp_path):
+    from rangedock.paper.reproduce import FLIGHT_TABLE, flight_section
+
+    assert flight_section(tmp_path) == []  # no flights flown: no section
+    part = reproduce(["fig2d"])
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / FLIGHT_TABLE).write_text("| flight | docked |\n|---|---|\n| 1 | yes |\n")
+    text = write_reproduction(part, out, figures=False).report.read_text()
+    head = "## Section VI on a real autopilot: ArduCopter SITL"
+    assert head in text
+    assert text.index(head) > text.index("## fig2d")  # after the simulated scenarios
+    assert "| 1 | yes |" in text

@@ -743,4 +743,20 @@ def _report_markdown(
         for p in figs.get(name, []):
             lines.append(f"![{name}]({p.relative_to(out).as_posix()})")
         lines.append("")
+    lines += flight_section(out)
     return "\n".join(lines)
+
+
+#: Written by ``benchmarks/flight.py --update-doc`` into docs/: the Section VI flights on SITL.
+FLIGHT_TABLE = "flight-table.md"
+
+
+def flight_section(out: Path) -> list[str]:
+    """The report's section on Section VI flown by a real autopilot (ArduCopter SITL), from
+    ``out/flight-table.md`` when the flight benchmark has written it there (it needs SITL, so the
+    report includes its last results rather than flying); none otherwise."""
+    table = Path(out) / FLIGHT_TABLE
+    if not table.is_file():
+        return []
+    return ["## Section VI on a real autopilot: ArduCopter SITL", "",
+            table.read_text(encoding="utf-8").strip(), ""]
