@@ -119,6 +119,8 @@ def one_flight(i: int, landmark_ne: tuple[float, float], gps: bool, sitl_dir: st
         "sim_docking_time_s": sim["docking_time_s"], "time_ratio": ratio,
         "final_planar_distance_m": f["final_planar_distance_m"], "final_distance_m": f["final_distance_m"],
         "path_length_m": f["path_length_m"], "sim_path_length_m": sim["path_length_m"],
+        "ekf_path_length_m": f["ekf_path_length_m"],
+        "mean_true_speed_mps": (f["path_length_m"] / f["vehicle_time_s"]) if f["vehicle_time_s"] else None,
         "max_command_mps": f["max_command_mps"], "max_speed_mps": f["max_speed_mps"],
         "max_fence_distance_m": f["max_fence_distance_m"], "geofence_m": fence,
         "inside_geofence": f["stop_reason"] != "geofence" and f["max_fence_distance_m"] <= fence,
@@ -210,10 +212,18 @@ def costs(data: dict[str, Any]) -> str:
         return "No GPS-denied flight docked."
     extra_t = [f["docking_time_s"] - f["sim_docking_time_s"] for f in docked]
     extra_p = [f["path_length_m"] - f["sim_path_length_m"] for f in docked]
+    scale = [f["ekf_path_length_m"] / f["path_length_m"] for f in docked if f.get("ekf_path_length_m")]
+    speed = [f["mean_true_speed_mps"] for f in docked if f.get("mean_true_speed_mps")]
     lines = [f"Over the {len(docked)} docked GPS-denied flights the real vehicle took "
              f"{_f(float(np.median(extra_t)), 1)} s longer than the single integrator (median; "
-             f"{_f(min(extra_t), 1)} to {_f(max(extra_t), 1)} s) and flew "
-             f"{_f(float(np.median(extra_p)), 1)} m more (median)."]
+             f"{_f(min(extra_t), 1)} to {_f(max(extra_t), 1)} s) and its true path was "
+             f"{_f(float(np.median(extra_p)), 1)} m longer (median; negative: shorter, the excitation's turns "
+             "rounded off)."]
+    if scale and speed:
+        lines.append(f"The EKF's optical-flow odometry read the path {_f(100 * (float(np.median(scale)) - 1), 1)} % "
+                     f"longer than it truly was (median of path(EKF) / path(true)), so the vehicle, tracking U in "
+                     f"its own estimate, truly flew at {_f(float(np.median(speed)), 3)} m/s on average (median) "
+                     f"against U = {docked[0]['max_speed_mps']:g} m/s; that is most of the extra time.")
     if "gps" in data:
         g = [f for f in data["gps"]["flights"] if f["docked"] and f["time_ratio"] is not None]
         if g:
@@ -221,8 +231,9 @@ def costs(data: dict[str, Any]) -> str:
                 return _f(float(np.median([f[key] for f in fl])))
 
             lines.append(f"With GPS the median ratio is {med(g, 'time_ratio')} against {med(docked, 'time_ratio')} "
-                         f"without, and the median final planar distance {med(g, 'final_planar_distance_m')} m "
-                         f"against {med(docked, 'final_planar_distance_m')} m.")
+                         f"without (mean true speed {med(g, 'mean_true_speed_mps')} m/s: acceleration limits and "
+                         f"tracking lag alone), and the median final planar distance "
+                         f"{med(g, 'final_planar_distance_m')} m against {med(docked, 'final_planar_distance_m')} m.")
     return " ".join(lines)
 
 

@@ -64,6 +64,12 @@ CASES = {
         ["{good_log}", "--csv", "{under_file}.csv"], ["{good_log}", "--estimator", "nope"],
         ["{good_log}", "--max-speed", "1e300"], ["{good_log}", "--plot", "x.xyz"],
     ],
+    "fly": [
+        ["--landmark-ned", "1,2,3"], ["--connect", "tcp:127.0.0.1:1", "--landmark-ned", "1,2"],
+        ["--connect", "tcp:127.0.0.1:1", "--landmark-ned", "1,2,3", "--scenario", "{toml}"],
+        ["--connect", "tcp:127.0.0.1:1", "--landmark-ned", "1,2,3", "--max-time", "-1"],
+        ["--connect", "tcp:127.0.0.1:1", "--range-source", "radio"],
+    ],
 }
 
 

@@ -104,6 +104,7 @@ class FlightResult:
     final_distance_m: float | None
     final_planar_distance_m: float | None
     path_length_m: float
+    ekf_path_length_m: float
     rejections: int
     vehicle_time_s: float
     wall_time_s: float
@@ -251,6 +252,7 @@ class _Flight:
         self.max_cmd = 0.0
         self.max_fence = 0.0
         self.path = 0.0
+        self.ekf_path = 0.0
         self.t_first = math.nan
         self.t_last = math.nan
         self.t_docked: float | None = None
@@ -311,8 +313,11 @@ class _Flight:
                     self.d_initial = d3
                 self.d_final, self.d_final_planar = d3, d_true
                 self.series.append((round(t, 4), round(d_true, 4)))
-        elif self._last_pos is not None:
-            self.path += float(np.hypot(*(s.position[:2] - self._last_pos[:2])))
+        if self._last_pos is not None:
+            step = float(np.hypot(*(s.position[:2] - self._last_pos[:2])))
+            self.ekf_path += step
+            if truth is None:
+                self.path += step
         self._last_pos = s.position
         if self.log is not None:
             r = reading.range
@@ -443,6 +448,7 @@ class _Flight:
             final_distance_m=self.d_final,
             final_planar_distance_m=self.d_final_planar,
             path_length_m=self.path,
+            ekf_path_length_m=self.ekf_path,
             rejections=int(self.nav.rejections),
             vehicle_time_s=0.0 if not math.isfinite(self.t_last) else self.t_last - self.t_first,
             wall_time_s=time.perf_counter() - wall0,
