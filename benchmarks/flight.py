@@ -221,19 +221,26 @@ def costs(data: dict[str, Any]) -> str:
              "rounded off)."]
     if scale and speed:
         lines.append(f"The EKF's optical-flow odometry read the path {_f(100 * (float(np.median(scale)) - 1), 1)} % "
-                     f"longer than it truly was (median of path(EKF) / path(true)), so the vehicle, tracking U in "
-                     f"its own estimate, truly flew at {_f(float(np.median(speed)), 3)} m/s on average (median) "
-                     f"against U = {docked[0]['max_speed_mps']:g} m/s; that is most of the extra time.")
+                     f"longer than it truly was (median of path(EKF) / path(true)): the vehicle, tracking U in "
+                     f"its own estimate, truly flew at {_f(float(np.median(speed)), 3)} m/s on average (median, "
+                     f"against U = {docked[0]['max_speed_mps']:g} m/s).")
     if "gps" in data:
         g = [f for f in data["gps"]["flights"] if f["docked"] and f["time_ratio"] is not None]
         if g:
             def med(fl: list[dict[str, Any]], key: str) -> str:
                 return _f(float(np.median([f[key] for f in fl])))
 
-            lines.append(f"With GPS the median ratio is {med(g, 'time_ratio')} against {med(docked, 'time_ratio')} "
-                         f"without (mean true speed {med(g, 'mean_true_speed_mps')} m/s: acceleration limits and "
-                         f"tracking lag alone), and the median final planar distance "
-                         f"{med(g, 'final_planar_distance_m')} m against {med(docked, 'final_planar_distance_m')} m.")
+            gs = float(np.median([f["mean_true_speed_mps"] for f in g]))
+            g_scale = float(np.median([f["ekf_path_length_m"] / f["path_length_m"] for f in g]))
+            lines.append(f"With GPS (the EKF's odometry within {_f(100 * abs(1 - g_scale), 1)} % of the truth) the "
+                         f"median ratio is {med(g, 'time_ratio')} against {med(docked, 'time_ratio')} without, "
+                         f"and the mean true speed {_f(gs, 3)} m/s: acceleration limits and tracking lag "
+                         f"alone cost that much, and the real vehicle's path is shorter than the single "
+                         f"integrator's because it rounds off the excitation's turns. Without GPS the vehicle truly "
+                         f"flew {_f(100 * (1 - float(np.median(speed)) / gs), 1)} % slower than with it, of which "
+                         f"the odometry's scale error accounts for {_f(100 * (float(np.median(scale)) - 1), 1)} "
+                         f"points. Median final planar distance: {med(g, 'final_planar_distance_m')} m with GPS, "
+                         f"{med(docked, 'final_planar_distance_m')} m without.")
     return " ".join(lines)
 
 

@@ -50,7 +50,7 @@ __all__ = [
 
 #: Subpackages reachable as ``rangedock.<name>`` without importing them (and matplotlib, numba
 #: or dask behind them) when ``rangedock`` is imported: PEP 562 loads one on first access.
-_SUBPACKAGES = ("analysis", "cli", "estimators", "io", "paper", "plotting", "replay", "scenarios", "sim")
+_SUBPACKAGES = ("analysis", "cli", "estimators", "io", "paper", "plotting", "replay", "scenarios", "sim", "vehicle")
 
 
 def __getattr__(name: str) -> Any:

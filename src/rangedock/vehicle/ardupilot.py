@@ -170,9 +170,6 @@ class ArduPilot(Autopilot):
         self.hold()
         link.wait_vehicle_time(2.0)  # settle
 
-    def hold(self) -> None:
-        self.link.send_velocity((0.0, 0.0, 0.0))
-
     def land(self, *, timeout: float = 120.0) -> None:
         self.set_mode(LAND)
         self._wait(lambda: not self.armed(), timeout, "landing")

@@ -123,12 +123,18 @@ class Autopilot(ABC):
 
     @abstractmethod
     def takeoff(self, height: float, *, timeout: float = 60.0) -> None:
-        """Climb to ``height`` [m] above the take-off point and settle there."""
+        """Climb to ``height`` [m] above the take-off point and settle there, leaving the
+        vehicle hovering **in the commanding mode** (a stack that takes off in another mode,
+        such as PX4's AUTO.TAKEOFF, switches back before returning), so that the loop's first
+        velocity command is obeyed."""
 
-    @abstractmethod
     def hold(self) -> None:
-        """Hover where the vehicle is (docked, or a failsafe): the stack's hold, without
-        leaving the commanding mode where the stack hovers in it (ArduPilot GUIDED)."""
+        """Hover where the vehicle is, called once when the loop ends with the vehicle still
+        ours (docked, FAULT, geofence, time limit, Ctrl-C; never after a pilot's mode change or
+        a lost heartbeat). Default: one zero-velocity command, which is enough where the stack
+        keeps hovering in its commanding mode when commands stop (ArduPilot GUIDED); a stack that
+        leaves that mode when setpoints stop (PX4 OFFBOARD) switches to its hold mode here."""
+        self.link.send_velocity((0.0, 0.0, 0.0))
 
     @abstractmethod
     def land(self, *, timeout: float = 120.0) -> None:

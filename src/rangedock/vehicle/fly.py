@@ -286,12 +286,20 @@ class _Flight:
         self._u = u
 
     def _hover(self) -> None:
-        """Zero velocity, if we may still command."""
-        if self.commanding:
-            try:
+        """Hover, if we may still command: the autopilot's hold (ArduPilot: a zero-velocity
+        command in GUIDED; a stack that leaves its commanding mode when setpoints stop switches
+        to its hold mode), or a zero-velocity command without an autopilot."""
+        if not self.commanding:
+            return
+        try:
+            if self.autopilot is None:
                 self._send(np.zeros(3))
-            except LinkError:
-                self.commanding = False
+            else:
+                self.autopilot.hold()
+                self.commands += 1
+                self._u = np.zeros(3)
+        except LinkError:
+            self.commanding = False
 
     def _record(self, s: Sample, reading: RangeReading, disp: NDArray[np.float64]) -> float:
         t = s.t - self.t_first
