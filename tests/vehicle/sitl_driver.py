@@ -57,6 +57,12 @@ class Proxy:
         self._down.robust_parsing = True
         self._up = mavlink2.MAVLink(None)
         self._up.robust_parsing = True
+        self.bridge: tuple[float, float, float] | None = None  # landmark NED of the emulated UWB bridge
+        self.bridge_id = 7
+        self.bridged = 0
+        self._bridge_t = -math.inf
+        self._enc = mavlink2.MAVLink(None, srcSystem=1, srcComponent=158)  # MAV_COMP_ID_PERIPHERAL
+        self._truth: Any = None
         self._srv = socket.socket()
         self._srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self._srv.bind(("127.0.0.1", PROXY_PORT))
@@ -91,6 +97,12 @@ class Proxy:
                     if kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.custom_mode != self._mode:
                         self._mode = msg.custom_mode
                         self.mode_changes.append((self.vehicle_time, int(msg.custom_mode)))
+                    if kind == "SIM_STATE":
+                        self._truth = msg
+                if self.bridge is not None and self._truth is not None and self._down.buf_len() == 0 \
+                        and self.vehicle_time - self._bridge_t >= 0.1:  # 10 Hz, between whole frames
+                    self._bridge_t = self.vehicle_time
+                    data = data + self._bridge_frame()
                 if self.inject_every is not None and time.monotonic() - last_inject > self.inject_every:
                     last_inject = time.monotonic()
                     junk = bytes(rng.randrange(256) for _ in range(64))
@@ -105,6 +117,19 @@ class Proxy:
                 dst.sendall(data)
             except OSError:
                 return
+
+
+    def _bridge_frame(self) -> bytes:
+        from rangedock.vehicle.link import ned_from_global
+
+        lat, lon, alt = DEFAULT_HOME[:3]
+        m = self._truth
+        p = ned_from_global(m.lat_int, m.lon_int, m.alt, (lat * 1e7, lon * 1e7, alt))
+        r = float(np.linalg.norm(p - np.array(self.bridge)))
+        self.bridged += 1
+        msg = self._enc.distance_sensor_encode(int(self.vehicle_time * 1000), 10, 20000, int(round(r * 100)), 0,
+                                               self.bridge_id, 25, 0)
+        return bytes(msg.pack(self._enc))
 
 
 class Observer(threading.Thread):
@@ -232,7 +257,25 @@ def target(sitl: ArduCopterSitl, out: Path, sitl_dir: str | None, result: dict[s
         result["flight"] = json.loads(js.read_text())
 
 
+def speedups(out: Path, sitl_dir: str | None) -> dict[str, Any]:
+    """The same flight at 10x and at 40x real time: paced by the vehicle's clock, it is the same."""
+    flights = {}
+    for speedup in (10, 40):
+        with ArduCopterSitl(sitl_dir, speedup=speedup, gps=False, serial1=False) as sitl:
+            js = out.parent / f"speedup{speedup}.json"
+            proc = subprocess.run(
+                [sys.executable, "-m", "rangedock", "fly", "--connect", sitl.connection, f"--origin={ORIGIN}",
+                 "--takeoff", "5", "--landmark-ned", "10,-6,-5", "--json", str(js)],
+                capture_output=True, text=True, timeout=120,
+            )
+            flights[str(speedup)] = {"returncode": proc.returncode, "stderr": proc.stderr[-2000:],
+                                     "flight": json.loads(js.read_text()) if js.exists() else None}
+    return {"case": "speedups", "flights": flights}
+
+
 def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
+    if case == "speedups":
+        return speedups(out, sitl_dir)
     params = {"GUID_TIMEOUT": 3}
     with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params=params) as sitl:
         if case == "range_loss":
@@ -242,6 +285,18 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
         if case == "target":
             result = {"case": case}
             target(sitl, out, sitl_dir, result)
+            return result
+        if case == "bridge":
+            proxy = Proxy(sitl.port)
+            proxy.bridge = (10.0, -6.0, -5.0)
+            js = out.parent / "bridge.json"
+            proc = subprocess.run(
+                _rangedock("--range-source", "mavlink", "--sensor-id", str(proxy.bridge_id), "--landmark-height", "5",
+                           "--landmark-ned", "10,-6,-5", "--json", str(js)),
+                capture_output=True, text=True, timeout=120,
+            )
+            result = {"case": case, "returncode": proc.returncode, "stdout": proc.stdout, "stderr": proc.stderr[-2000:],
+                      "bridged": proxy.bridged, "flight": json.loads(js.read_text()) if js.exists() else None}
             return result
         proxy = Proxy(sitl.port)
         observer: Observer | None = None

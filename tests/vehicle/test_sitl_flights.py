@@ -209,3 +209,27 @@ def test_target_vehicle_as_the_landmark(workdir: str) -> None:
     assert r["returncode"] == 0, r["stderr"]
     assert f["docked"] and f["final_planar_distance_m"] <= 2.0
     assert f["initial_distance_m"] == pytest.approx(math.hypot(*r["target_home_ned"], 2.0), abs=1.0)
+
+
+def test_range_from_a_uwb_bridge_on_the_link(workdir: str) -> None:
+    # the proxy plays a UWB bridge: DISTANCE_SENSOR id 7 at 10 Hz of vehicle time, the true range in cm
+    r = drive("bridge", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 0, r["stderr"]
+    assert f["docked"] and f["final_planar_distance_m"] <= 2.0
+    assert r["bridged"] >= f["periods"] * 0.8  # one reading about every period
+    assert f["rejections"] <= 0.05 * f["periods"]
+
+
+def test_the_same_flight_at_10x_and_40x_real_time(workdir: str) -> None:
+    r = drive("speedups", workdir)
+    slow, fast = r["flights"]["10"]["flight"], r["flights"]["40"]["flight"]
+    assert slow["docked"] and fast["docked"]
+    # paced by the vehicle's clock: one period per T of vehicle time at either speed
+    for f in (slow, fast):
+        assert f["periods"] + f["missed_periods"] == pytest.approx(f["vehicle_time_s"] / T, abs=3)
+        assert f["missed_periods"] <= 0.05 * f["periods"]
+    # the same docking (SITL's own sensor noise differs run to run: a few percent)
+    assert fast["docking_time_s"] == pytest.approx(slow["docking_time_s"], rel=0.15)
+    assert fast["path_length_m"] == pytest.approx(slow["path_length_m"], rel=0.15)
+    assert fast["wall_time_s"] < slow["wall_time_s"]
