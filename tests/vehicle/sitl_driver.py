@@ -51,7 +51,10 @@ class Proxy:
         self.injected = 0
         self.vehicle_time = math.nan
         self.mode_changes: list[tuple[float, int]] = []  # (vehicle time, custom_mode) as heartbeats pass
-        self.commands: list[tuple[float, float, float, float]] = []  # (vehicle time at arrival, vx, vy, vz)
+        # (vehicle time at arrival, vx, vy, vz, rangedock's own stamp time_boot_ms / 1000): forwarded, and
+        # sent while the link was cut (dropped)
+        self.commands: list[tuple[float, float, float, float, float]] = []
+        self.dropped: list[tuple[float, float, float, float, float]] = []
         self._mode: int | None = None
         self._down = mavlink2.MAVLink(None)
         self._down.robust_parsing = True
@@ -87,7 +90,7 @@ class Proxy:
                 return
             if not data:
                 return
-            if self.cut:
+            if self.cut and down:
                 continue
             if down:
                 for msg in self._down.parse_buffer(data) or []:
@@ -112,7 +115,10 @@ class Proxy:
             else:
                 for msg in self._up.parse_buffer(data) or []:
                     if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-                        self.commands.append((self.vehicle_time, msg.vx, msg.vy, msg.vz))
+                        row = (self.vehicle_time, msg.vx, msg.vy, msg.vz, msg.time_boot_ms / 1000.0)
+                        (self.dropped if self.cut else self.commands).append(row)
+                if self.cut:
+                    continue
             try:
                 dst.sendall(data)
             except OSError:
@@ -353,6 +359,7 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
             observer.stop()
             result["track"] = observer.track
         result["commands"] = proxy.commands
+        result["dropped_commands"] = proxy.dropped
         result["mode_changes"] = proxy.mode_changes
         if js.exists():
             result["flight"] = json.loads(js.read_text())
