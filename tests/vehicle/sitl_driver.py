@@ -186,7 +186,7 @@ class Observer(threading.Thread):
 
 def _rangedock(*args: str) -> list[str]:
     return [sys.executable, "-m", "rangedock", "fly", "--connect", f"tcp:127.0.0.1:{PROXY_PORT}",
-            f"--origin={ORIGIN}", "--takeoff", "5", "--heartbeat-timeout", "1", *args]
+            f"--origin={ORIGIN}", "--takeoff", "5", "--heartbeat-timeout", "2", *args]
 
 
 def _wait(cond: Any, timeout: float) -> bool:
