@@ -127,7 +127,7 @@ def one_flight(i: int, landmark_ne: tuple[float, float], gps: bool, sitl_dir: st
         "rejections": f["rejections"], "periods": f["periods"], "missed_periods": f["missed_periods"],
         "link_ms_per_period": f["link_ms_per_period"], "navigator_ms_per_period": f["navigator_ms_per_period"],
         "vehicle_time_s": f["vehicle_time_s"], "wall_time_s": time.perf_counter() - wall0,
-        "series": series[::2], "sim_series": sim["series"],
+        "series": series[::4], "sim_series": sim["series"],
     }
 
 
@@ -173,6 +173,30 @@ def run_all(n: int, sitl_dir: str | None, gps_too: bool) -> dict[str, Any]:
     print(file=sys.stderr)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
+
+
+def dump(data: dict[str, Any]) -> str:
+    """JSON, indented, with each time series on one line (they are most of the file)."""
+    series: list[str] = []
+
+    def strip(obj: Any) -> Any:
+        if isinstance(obj, dict):
+            out = {}
+            for k, v in obj.items():
+                if k in ("series", "sim_series"):
+                    series.append(json.dumps(v, separators=(",", ":")))
+                    out[k] = f"@@series{len(series) - 1}@@"
+                else:
+                    out[k] = strip(v)
+            return out
+        if isinstance(obj, list):
+            return [strip(v) for v in obj]
+        return obj
+
+    text = json.dumps(strip(data), indent=1)
+    for i, s in enumerate(series):
+        text = text.replace(f'"@@series{i}@@"', s)
+    return text + "\n"
 
 
 # -- documents ----------------------------------------------------------------------------------
@@ -324,7 +348,7 @@ def main() -> None:
     else:
         data = run_all(args.flights, args.sitl, not args.no_gps_table)
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(data, indent=1) + "\n")
+        args.out.write_text(dump(data))
         summary = {k: data[k]["acceptance"] for k in ("gps_denied", "gps") if k in data}
         print(json.dumps(summary, indent=2))
     if args.update_doc:
