@@ -66,6 +66,12 @@ CASES = {
     ],
     # without rclpy: what to install; with it: the unknown parameter (both one line, exit 2)
     "ros2": [["--bogus"], ["--ros-args", "-p", "nonsense:=1"]],
+    "fly": [
+        ["--landmark-ned", "1,2,3"], ["--connect", "tcp:127.0.0.1:1", "--landmark-ned", "1,2"],
+        ["--connect", "tcp:127.0.0.1:1", "--landmark-ned", "1,2,3", "--scenario", "{toml}"],
+        ["--connect", "tcp:127.0.0.1:1", "--landmark-ned", "1,2,3", "--max-time", "-1"],
+        ["--connect", "tcp:127.0.0.1:1", "--range-source", "radio"],
+    ],
 }
 
 
