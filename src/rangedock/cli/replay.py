@@ -12,7 +12,16 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterWarning
-from ._common import Outputs, add_gain_arguments, exit_codes, gain_overrides, load_with_note, plot_target, save_figure
+from ._common import (
+    CLIError,
+    Outputs,
+    add_gain_arguments,
+    exit_codes,
+    gain_overrides,
+    load_with_note,
+    plot_target,
+    save_figure,
+)
 
 __all__ = ["register", "run"]
 
@@ -26,7 +35,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
             "through the navigator's estimator (open loop: the logged trajectory, not our controller), "
             "and report the landmark-position error |p_k - qhat_k - p*| where the log has ground truth. "
             "LOG may be a rangedock log, a CSV written by 'rangedock simulate' (Trajectory.to_csv), or a "
-            "<name>_ranges.csv of ../shared/data/uwb (see docs/log-format.md). The parameters default to "
+            "<name>_ranges.csv of ../shared/data/uwb (see docs/log-format.md), or a PX4 flight log FLIGHT.ulg (the "
+            "px4 extra; docs/px4.md). The parameters default to "
             "ones fitted to the log (rangedock.replay.replay_params); --scenario takes them from a scenario "
             "instead, and the gain options override single values."
         ),
@@ -34,7 +44,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "position_x_m, ..., landmark_estimate_x_m, ..., true_landmark_x_m, ... (with ground truth), error_m "
         "(docs/replay.md). " + exit_codes(),
     )
-    p.add_argument("log", metavar="LOG", help="CSV log file")
+    p.add_argument("log", metavar="LOG", help="CSV log file, or a PX4 ULog (.ulg)")
     p.add_argument("--anchor", type=int, default=None, help="anchor id to treat as the landmark (needed when "
                    "the log holds several)")
     p.add_argument("--tag", type=int, default=None, help="tag id (needed when the log holds several)")
@@ -47,6 +57,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--scenario", default=None, metavar="NAME|FILE",
                    help="take the DockingParams (gains, period, speed limit, excitation) from this scenario; "
                    "its terminal distance is set to 0, so the replay never stops estimating")
+    ulog = p.add_argument_group("PX4 ULog (.ulg) options (docs/px4.md)")
+    ulog.add_argument("--range-instance", type=int, default=None, metavar="N",
+                      help="the distance_sensor instance that carries the UWB range (default: the only one that "
+                      "is not a downward rangefinder)")
+    ulog.add_argument("--range-device-id", type=int, default=None, metavar="ID",
+                      help="choose the UWB distance_sensor by its device_id")
+    ulog.add_argument("--range-orientation", type=int, default=None, metavar="O",
+                      help="choose the UWB distance_sensor by its MAV_SENSOR_ORIENTATION")
+    ulog.add_argument("--landmark-ned", default=None, metavar="N,E,D",
+                      help="the landmark's position in the EKF's local NED frame [m], to score against the "
+                      "log's ground truth (PX4 SITL logs one)")
+    ulog.add_argument("--start", type=float, default=None, metavar="S", help="first vehicle time to replay [s]")
+    ulog.add_argument("--end", type=float, default=None, metavar="S", help="last vehicle time to replay [s]")
     add_gain_arguments(p.add_argument_group("parameter overrides (as in 'rangedock check')"), required=False)
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the summary as JSON here")
     p.add_argument("--csv", type=Path, default=None, metavar="FILE", help="write the time series as CSV here")
@@ -84,12 +107,48 @@ def _params(args: argparse.Namespace, log: Any) -> Any:
     return params
 
 
-def run(args: argparse.Namespace) -> int:
+_ULOG_OPTIONS = ("range_instance", "range_device_id", "range_orientation", "landmark_ned", "start", "end")
+
+
+def _landmark(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        values = tuple(float(v) for v in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise CLIError(f"--landmark-ned takes three numbers N,E,D in metres, got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def read_flight(args: argparse.Namespace) -> Any:
+    """The RangeLog of LOG, by its extension: ``.ulg`` is a PX4 ULog (rangedock.io.ulog), anything else
+    a CSV range log (rangedock.io.logs); the ULog options are refused for a CSV log."""
+    if Path(args.log).suffix.lower() == ".ulg":
+        from ..io.ulog import read_ulog
+
+        return read_ulog(
+            args.log,
+            range_instance=args.range_instance,
+            range_device_id=args.range_device_id,
+            range_orientation=args.range_orientation,
+            landmark=None if args.landmark_ned is None else _landmark(args.landmark_ned),
+            start_s=args.start,
+            end_s=args.end,
+        )
+    given = [f"--{name.replace('_', '-')}" for name in _ULOG_OPTIONS if getattr(args, name, None) is not None]
+    if given:
+        raise CLIError(f"{', '.join(given)}: only for a PX4 ULog (.ulg); {args.log} is read as a CSV range log")
     from ..io.logs import read_log
+
+    return read_log(args.log)
+
+
+def run(args: argparse.Namespace) -> int:
     from ..replay import replay
 
     plot = plot_target(args.plot, f"{Path(args.log).stem}_replay") if args.plot is not None else None
-    log = read_log(args.log)
+    log = read_flight(args)
     result = replay(
         log,
         estimator=args.estimator,
