@@ -47,7 +47,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
 
-__all__ = ["Px4Sitl", "ENV_VAR", "find_px4_sitl", "MAX_INSTANCE"]
+from ..errors import LinkError
+
+__all__ = ["Px4Sitl", "ENV_VAR", "find_px4_sitl", "default_px4_sitl", "MAX_INSTANCE"]
 
 #: Environment variable naming the PX4 SITL tree (the folder holding ``bin/px4`` and ``etc``).
 ENV_VAR = "RANGEDOCK_PX4_SITL"
@@ -64,8 +66,16 @@ _PX4_LOCK = "/tmp/px4_lock-{}"
 _PX4_SOCK = "/tmp/px4-sock-{}"
 
 
+def default_px4_sitl() -> Path:
+    """``$RANGEDOCK_PX4_SITL``, else ``<repository>/../shared/tools/px4-sitl`` (not checked)."""
+    env = os.environ.get(ENV_VAR)
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[3].parent / "shared" / "tools" / "px4-sitl"
+
+
 def find_px4_sitl(root: str | os.PathLike[str] | None = None) -> Path:
-    """The PX4 SITL tree: ``root``, else ``$RANGEDOCK_PX4_SITL``; checked to hold ``bin/px4`` and ``etc``.
+    """The PX4 SITL tree: ``root``, else :func:`default_px4_sitl`; checked to hold ``bin/px4`` and ``etc``.
 
     Raises
     ------
@@ -73,19 +83,12 @@ def find_px4_sitl(root: str | os.PathLike[str] | None = None) -> Path:
         When neither is given, or the folder has no executable ``bin/px4`` or no ``etc``
         (the message says what is missing and how to point at a PX4 build).
     """
-    if root is None:
-        env = os.environ.get(ENV_VAR)
-        if not env:
-            raise FileNotFoundError(
-                f"no PX4 SITL given: pass its folder (the one holding bin/px4 and etc/) or set {ENV_VAR}; "
-                "a PX4 v1.16 px4_sitl_default build (build/px4_sitl_default) has that layout"
-            )
-        root = env
-    root = Path(root)
+    root = default_px4_sitl() if root is None else Path(root)
     binary = root / "bin" / "px4"
     if not binary.is_file() or not os.access(binary, os.X_OK):
         raise FileNotFoundError(f"PX4 SITL binary not found: {binary} is missing or not executable "
-                                "(build PX4 with 'make px4_sitl_default', or point at its build folder)")
+                                "(build PX4 with 'make px4_sitl_default' and pass its build folder, "
+                                f"the one holding bin/px4 and etc/, or set {ENV_VAR})")
     if not (root / "etc" / "init.d-posix" / "rcS").is_file():
         raise FileNotFoundError(f"PX4 SITL start-up scripts not found: {root / 'etc' / 'init.d-posix' / 'rcS'} "
                                 "is missing (the etc/ folder of a px4_sitl_default build)")
@@ -132,7 +135,7 @@ class Px4Sitl:
     Parameters
     ----------
     root : path, optional
-        The PX4 SITL tree (``bin/px4``, ``etc``); default ``$RANGEDOCK_PX4_SITL``.
+        The PX4 SITL tree (``bin/px4``, ``etc``); default :func:`default_px4_sitl`.
     instance : int, optional
         PX4's ``-i N`` (0-9). None (default): the first number no other launcher or PX4 uses.
     speed_factor : float
@@ -260,7 +263,7 @@ class Px4Sitl:
     def _claim_instance(self) -> None:
         if self._requested_instance is not None:
             if not self._try_claim(self._requested_instance):
-                raise RuntimeError(
+                raise LinkError(
                     f"PX4 SITL instance {self._requested_instance} is in use (another PX4 holds "
                     f"{_PX4_LOCK.format(self._requested_instance)} or another launcher claimed it); "
                     "pick another number or pass instance=None"
@@ -269,7 +272,7 @@ class Px4Sitl:
         for n in range(MAX_INSTANCE + 1):
             if self._try_claim(n):
                 return
-        raise RuntimeError(f"no free PX4 SITL instance number: 0-{MAX_INSTANCE} are all in use")
+        raise LinkError(f"no free PX4 SITL instance number: 0-{MAX_INSTANCE} are all in use")
 
     def _release_instance(self) -> None:
         if self._claim_fd is not None:
@@ -317,13 +320,12 @@ class Px4Sitl:
 
         Raises
         ------
-        RuntimeError
-            PX4 exited during start-up (the message quotes its last output lines).
-        TimeoutError
-            No heartbeat within ``timeout`` seconds.
+        LinkError
+            The instance number is in use; PX4 exited during start-up (the message quotes its
+            last output lines); no heartbeat within ``timeout`` seconds.
         """
         if self.process is not None:
-            raise RuntimeError("this PX4 SITL was started already; make a new Px4Sitl")
+            raise LinkError("this PX4 SITL was started already; make a new Px4Sitl")
         self._claim_instance()
         try:
             self._remove_files()  # stale ones of a PX4 that died
@@ -357,10 +359,10 @@ class Px4Sitl:
         while True:
             if self.process is not None and self.process.poll() is not None:
                 tail = " | ".join(self.output().strip().splitlines()[-4:])
-                raise RuntimeError(f"PX4 SITL exited during start-up (code {self.process.returncode}): {tail}")
+                raise LinkError(f"PX4 SITL exited during start-up (code {self.process.returncode}): {tail}")
             left = deadline - time.monotonic()
             if left <= 0:
-                raise TimeoutError(
+                raise LinkError(
                     f"no heartbeat from PX4 SITL on udp 127.0.0.1:{self.mavlink_port} within {self.timeout:g} s "
                     f"(its output is in {self.output_path})"
                 )

@@ -1,0 +1,405 @@
+"""PX4 behind the :class:`~rangedock.vehicle.autopilot.Autopilot` interface: OFFBOARD velocity control.
+
+What PX4 v1.16 does, measured against its SITL (docs/px4.md):
+
+* **Heartbeat**: ``autopilot`` = 12 (MAV_AUTOPILOT_PX4); ``custom_mode`` packs the main mode in
+  bits 16-23 and the sub mode in bits 24-31 (OFFBOARD is main 6; Hold is AUTO.LOITER, main 4
+  sub 3). PX4 sends it at 1 Hz and refuses a faster interval, so :meth:`Px4.commanding_allowed`
+  asks for the next one each time it is called (MAV_CMD_REQUEST_MESSAGE): a pilot's mode change
+  is then seen within one control period.
+* **OFFBOARD** is accepted only while setpoints stream (> 2 Hz): :meth:`Px4.enter_command_mode`
+  streams zero velocity for 1 vehicle second, then sends MAV_CMD_DO_SET_MODE (base 1, main 6),
+  and keeps streaming until the heartbeat shows OFFBOARD; :meth:`Px4.arm` and :meth:`Px4.takeoff`
+  keep the stream going.
+* **Height**: under velocity-only setpoints with vz = 0 PX4 lets the altitude wander 1-2 m, so a
+  command with zero vertical velocity is sent with ``vz = k (z_hold - z)`` (k = 1/s, at most
+  :attr:`Px4.max_climb` m/s), holding the height of the take-off (or of the last commanded
+  vertical motion). The link's ``send_velocity`` goes through :meth:`Px4.send_velocity` for that.
+* **Setpoints stop**: after COM_OF_LOSS_T PX4 leaves OFFBOARD for the reaction of COM_OBL_RC_ACT.
+  Without RC its default (0, Position) becomes a descent to the ground; 5 (Hold) hovers at
+  the altitude. :meth:`Px4.prepare` reads both and refuses to fly (LinkError naming
+  COM_OBL_RC_ACT) unless the reaction is Hold.
+* **Truth** in SITL: PX4's SIH streams HIL_STATE_QUATERNION when asked (lat, lon, alt), which is
+  put in the EKF's local frame about its origin (GPS_GLOBAL_ORIGIN), as ArduPilot's SIM_STATE.
+* **Ranges into the ULog**: a DISTANCE_SENSOR sent to PX4 is logged as a ``distance_sensor``
+  instance (:meth:`Px4.send_range`; never with orientation 25, downward, which EKF2 would fuse
+  as height), so ``rangedock replay FLIGHT.ulg`` finds the range the loop flew with.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .. import _validate as check
+from ..errors import LinkError
+from .autopilot import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, Autopilot, register_autopilot
+from .link import MavlinkLink
+
+__all__ = [
+    "Px4",
+    "MAIN_MODES",
+    "AUTO_SUB_MODES",
+    "custom_mode",
+    "decode_mode",
+    "mode_name",
+    "SAFE_OBL_RC_ACT",
+    "OBL_RC_ACT",
+    "param_value",
+]
+
+MAV_AUTOPILOT_PX4 = 12
+
+#: PX4's main modes (bits 16-23 of custom_mode).
+MAIN_MODES: dict[int, str] = {
+    1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD", 7: "STABILIZED", 8: "RATTITUDE",
+}
+#: Sub modes of AUTO (bits 24-31).
+AUTO_SUB_MODES: dict[int, str] = {
+    1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND", 8: "FOLLOW_TARGET", 9: "PRECLAND",
+}
+OFFBOARD = 6
+AUTO = 4
+AUTO_LOITER = 3
+AUTO_LAND = 6
+
+#: COM_OBL_RC_ACT: what PX4 does when OFFBOARD setpoints stop (without RC the first three
+#: fall back to a descent).
+OBL_RC_ACT: dict[int, str] = {
+    0: "Position (without RC: descend and land)", 1: "Altitude (without RC: descend)", 2: "Manual (without RC: "
+    "descend)", 3: "Return", 4: "Land", 5: "Hold", 6: "Terminate", 7: "Disarm",
+}
+#: The only reaction rangedock flies with: a docking approach must end in a hover, not a descent.
+SAFE_OBL_RC_ACT = 5
+
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_RESULT_ACCEPTED = 0
+MSG_HEARTBEAT = 0
+MSG_LOCAL_POSITION_NED = 32
+MSG_GPS_GLOBAL_ORIGIN = 49
+MSG_HIL_STATE_QUATERNION = 115
+MAV_CMD_REQUEST_MESSAGE = 512
+MAV_PARAM_TYPE_REAL32 = 9
+MAV_DISTANCE_SENSOR_UNKNOWN = 4  # MAV_DISTANCE_SENSOR: 0 laser, 1 ultrasound, 2 infrared, 3 radar, 4 unknown
+MAV_SENSOR_ROTATION_NONE = 0
+MAV_SENSOR_ROTATION_PITCH_270 = 25
+
+
+def custom_mode(main: int, sub: int = 0) -> int:
+    """PX4's custom_mode of a main and sub mode."""
+    return (int(main) & 0xFF) << 16 | (int(sub) & 0xFF) << 24
+
+
+def decode_mode(custom: int) -> tuple[int, int]:
+    """(main, sub) of a PX4 custom_mode."""
+    return (int(custom) >> 16) & 0xFF, (int(custom) >> 24) & 0xFF
+
+
+def mode_name(custom: int) -> str:
+    """The PX4 mode of a custom_mode as QGroundControl names it ("OFFBOARD", "AUTO.LOITER")."""
+    main, sub = decode_mode(custom)
+    name = MAIN_MODES.get(main, f"main {main}")
+    if main == AUTO:
+        return f"AUTO.{AUTO_SUB_MODES.get(sub, f'sub {sub}')}"
+    return name
+
+
+def param_value(value: float, param_type: int) -> float:
+    """A PARAM_VALUE's value: PX4 sends integer parameters byte-wise in the float field
+    (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)."""
+    if int(param_type) == MAV_PARAM_TYPE_REAL32:
+        return float(value)
+    return float(struct.unpack("<i", struct.pack("<f", float(value)))[0])
+
+
+@register_autopilot
+class Px4(Autopilot):
+    """PX4 (OFFBOARD mode); see the module docstring.
+
+    Attributes
+    ----------
+    hold_gain : float
+        k of the height hold, vz = k (z_hold - z) [1/s].
+    max_climb : float
+        Largest vertical speed the height hold and the take-off command [m/s].
+    parameters : dict
+        The PX4 parameters read by :meth:`prepare` (COM_OF_LOSS_T, COM_OBL_RC_ACT).
+    """
+
+    name: ClassVar[str] = "px4"
+    stream_before_mode: ClassVar[bool] = True
+
+    #: Setpoint stream rate while rangedock is not commanding itself (mode switch, arm, take-off) [Hz].
+    stream_rate: ClassVar[float] = 20.0
+
+    def __init__(self, link: MavlinkLink) -> None:
+        super().__init__(link)
+        self.hold_gain = 1.0
+        self.max_climb = 1.0
+        self.parameters: dict[str, float] = {}
+        self.z_hold: float = math.nan
+        self._z = math.nan
+        self._last_request = -math.inf
+        sender = link.send_velocity
+        owner = getattr(sender, "__self__", None)
+        self._send_raw = owner._send_raw if isinstance(owner, Px4) else sender  # one height hold per link
+        link.send_velocity = self.send_velocity  # type: ignore[method-assign]
+        link.add_listener(self._listen)
+
+    # -- recognising the stack ------------------------------------------------------------
+    @classmethod
+    def matches(cls, heartbeat: Any) -> bool:
+        return heartbeat is not None and int(heartbeat.autopilot) == MAV_AUTOPILOT_PX4
+
+    def mode_name(self, heartbeat: Any | None = None) -> str:
+        hb = self.link.heartbeat if heartbeat is None else heartbeat
+        return "unknown" if hb is None else mode_name(hb.custom_mode)
+
+    def _main(self, heartbeat: Any | None = None) -> tuple[int, int]:
+        hb = self.link.heartbeat if heartbeat is None else heartbeat
+        return (-1, -1) if hb is None else decode_mode(hb.custom_mode)
+
+    def commanding_allowed(self, heartbeat: Any | None = None) -> bool:
+        if heartbeat is None:
+            self._request_heartbeat()
+        hb = self.link.heartbeat if heartbeat is None else heartbeat
+        return hb is not None and self._main(hb)[0] == OFFBOARD and self.armed(hb)
+
+    def _request_heartbeat(self) -> None:
+        """Ask for the next heartbeat (PX4 sends it at 1 Hz and refuses a faster interval)."""
+        link = self.link
+        now = link.vehicle_time
+        if math.isfinite(now) and now - self._last_request < 0.05:
+            return
+        self._last_request = now if math.isfinite(now) else self._last_request
+        link.send(lambda mav: mav.command_long_send(link.target_system, link.target_component,
+                                                    MAV_CMD_REQUEST_MESSAGE, 0, MSG_HEARTBEAT, 0, 0, 0, 0, 0, 0))
+
+    # -- messages -------------------------------------------------------------------------
+    def _listen(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if msg.get_srcSystem() != self.link.target_system:
+            return
+        if kind == "LOCAL_POSITION_NED":
+            self._z = float(msg.z)
+        elif kind == "HIL_STATE_QUATERNION":  # SIH's truth, the link's SIM_STATE for PX4
+            self.link._truth_global = (
+                float(msg.lat), float(msg.lon), msg.alt / 1000.0, np.array([msg.vx, msg.vy, msg.vz]) / 100.0
+            )
+
+    def read_parameter(self, name: str, *, timeout: float = 5.0, retries: int = 3) -> float:
+        """A PX4 parameter's value (PARAM_REQUEST_READ); LinkError when it does not answer."""
+        link = self.link
+        got: list[float] = []
+
+        def listen(msg: Any) -> None:
+            if msg.get_type() == "PARAM_VALUE" and msg.param_id == name and not got:
+                got.append(param_value(msg.param_value, msg.param_type))
+
+        link.add_listener(listen)
+        try:
+            for _ in range(retries):
+                link.send(lambda mav: mav.param_request_read_send(link.target_system, link.target_component,
+                                                                  name.encode(), -1))
+                deadline = time.monotonic() + timeout
+                while not got and time.monotonic() < deadline:
+                    link.pump(0.05)
+                if got:
+                    self.parameters[name] = got[0]
+                    return got[0]
+        finally:
+            link._listeners.remove(listen)
+        raise LinkError(f"PX4 did not answer the read of parameter {name} on {link.connection!r}")
+
+    # -- commands -------------------------------------------------------------------------
+    def send_velocity(self, velocity_ned: ArrayLike) -> None:
+        """Send a velocity (NED, m/s); a zero vertical velocity holds the height :attr:`z_hold`."""
+        v = np.asarray(velocity_ned, dtype=float).reshape(-1)
+        if v.shape == (3,) and np.all(np.isfinite(v)) and math.isfinite(self._z):
+            if v[2] != 0.0 or not math.isfinite(self.z_hold):
+                self.z_hold = self._z  # commanded vertical motion: hold wherever it ends
+            if v[2] == 0.0:
+                v = v.copy()
+                v[2] = float(np.clip(self.hold_gain * (self.z_hold - self._z), -self.max_climb, self.max_climb))
+        self._send_raw(v)
+
+    def send_range(self, range_m: float, *, sensor_id: int = 0, max_m: float = 100.0,
+                   orientation: int = MAV_SENSOR_ROTATION_NONE) -> None:
+        """Send a range to PX4 as DISTANCE_SENSOR, so that its ULog records it (``distance_sensor``).
+
+        Centimetres, as the message carries them; a missing range (None, NaN) is not sent."""
+        if range_m is None or not math.isfinite(float(range_m)):
+            return
+        if orientation == MAV_SENSOR_ROTATION_PITCH_270:
+            raise LinkError("orientation 25 (downward) would make PX4's EKF2 fuse the range as height; use another")
+        link = self.link
+        t_ms = int(link.vehicle_time * 1000.0) if math.isfinite(link.vehicle_time) else 0
+        cm = int(round(min(max(float(range_m), 0.0), max_m) * 100.0))
+        link.send(lambda mav: mav.distance_sensor_send(t_ms, 1, int(max_m * 100), cm, MAV_DISTANCE_SENSOR_UNKNOWN,
+                                                       int(sensor_id), int(orientation), 0))
+
+    def _stream_until(self, done: Callable[[], bool], vehicle_seconds: float, what: str,
+                      velocity: Callable[[], ArrayLike] | None = None,
+                      every: Callable[[], None] | None = None, every_s: float = 1.0) -> None:
+        """Stream setpoints at :attr:`stream_rate` (vehicle time) until ``done()``; LinkError
+        after ``vehicle_seconds`` (or ten times that in wall seconds, plus 30, when the clock stalls)."""
+        link = self.link
+        link.pump(0.05)
+        t0 = link.vehicle_time if math.isfinite(link.vehicle_time) else 0.0
+        wall_deadline = time.monotonic() + 10.0 * vehicle_seconds + 30.0
+        next_sp = -math.inf
+        last_every = -math.inf
+        while not done():
+            link.check_heartbeat()
+            now = link.vehicle_time if math.isfinite(link.vehicle_time) else t0
+            if now - t0 > vehicle_seconds or time.monotonic() > wall_deadline:
+                raise LinkError(f"{what}: not done after {now - t0:.1f} s of vehicle time{self._last_texts()}")
+            if now >= next_sp:
+                next_sp = now + 1.0 / self.stream_rate
+                self.send_velocity((0.0, 0.0, 0.0) if velocity is None else velocity())
+            if every is not None and now - last_every >= every_s:
+                last_every = now
+                every()
+            link.pump(0.01)
+
+    def _last_texts(self, n: int = 3) -> str:
+        texts = [t for _, _, t in list(self.link.statustexts)[-n:]]
+        return f" (vehicle said: {'; '.join(texts)})" if texts else ""
+
+    def set_mode(self, main: int, sub: int = 0, *, timeout: float = 10.0, stream: bool = True) -> None:
+        """Switch to a PX4 mode and wait for the heartbeat to show it (streaming setpoints meanwhile
+        when ``stream``, as OFFBOARD needs)."""
+        link = self.link
+        name = mode_name(custom_mode(main, sub))
+
+        def ask() -> None:
+            link.send(lambda mav: mav.command_long_send(link.target_system, link.target_component,
+                                                        MAV_CMD_DO_SET_MODE, 0, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                                        main, sub, 0, 0, 0, 0))
+            self._request_heartbeat()
+
+        def shown() -> bool:
+            m, s = self._main()
+            return m == main and (main != AUTO or s == sub)
+
+        if stream:
+            self._stream_until(shown, timeout, f"switching to {name}", every=ask, every_s=0.5)
+        else:
+            link.pump(0.05)
+            t0 = link.vehicle_time
+            deadline = time.monotonic() + 10.0 * timeout + 30.0
+            last = -math.inf
+            while not shown():
+                link.check_heartbeat()
+                if link.vehicle_time - t0 > timeout or time.monotonic() > deadline:
+                    raise LinkError(f"switching to {name}: not done after {link.vehicle_time - t0:.1f} s of "
+                                    f"vehicle time{self._last_texts()}")
+                if link.vehicle_time - last >= 0.5:
+                    last = link.vehicle_time
+                    ask()
+                link.pump(0.02)
+
+    # -- the flight sequence --------------------------------------------------------------
+    def request_streams(self, rate_hz: float) -> None:
+        rate = check.real(rate_hz, "stream rate [Hz]", minimum=0.0, strict=True)
+        link = self.link
+        link.request_interval(MSG_LOCAL_POSITION_NED, rate)
+        link.request_interval(MSG_HIL_STATE_QUATERNION, rate)  # SIH's truth; refused (harmlessly) on a real vehicle
+        link.request_message(MSG_GPS_GLOBAL_ORIGIN)
+
+    def check_failsafe(self) -> None:
+        """Read COM_OF_LOSS_T and COM_OBL_RC_ACT; LinkError unless losing the setpoint stream ends
+        in a hover (COM_OBL_RC_ACT = 5, Hold)."""
+        loss_t = self.read_parameter("COM_OF_LOSS_T")
+        act = int(self.read_parameter("COM_OBL_RC_ACT"))
+        if act != SAFE_OBL_RC_ACT:
+            raise LinkError(
+                f"PX4's COM_OBL_RC_ACT is {act} ({OBL_RC_ACT.get(act, 'unknown')}): if rangedock's setpoints stop, "
+                f"PX4 would do that after COM_OF_LOSS_T = {loss_t:g} s, which is unsafe during a docking approach; "
+                f"set COM_OBL_RC_ACT = {SAFE_OBL_RC_ACT} (Hold: hover at the altitude) and fly again (docs/px4.md)"
+            )
+        if not (math.isfinite(loss_t) and loss_t > 0.0):
+            raise LinkError(f"PX4's COM_OF_LOSS_T is {loss_t:g}: it must be a positive number of seconds")
+
+    def prepare(self, *, origin: tuple[float, float, float] | None = None, timeout: float = 120.0) -> None:
+        """Check the setpoint-loss failsafe (:meth:`check_failsafe`), then wait for the EKF's
+        local position and origin (``origin`` is not needed: PX4's EKF2 sets its own)."""
+        self.check_failsafe()
+        link = self.link
+
+        def ready() -> bool:
+            return link.origin is not None and math.isfinite(self._z)
+
+        link.pump(0.05)
+        t0 = link.vehicle_time
+        deadline = time.monotonic() + 10.0 * timeout + 30.0
+        last = -math.inf
+        while not ready():
+            link.check_heartbeat()
+            now = link.vehicle_time
+            if (math.isfinite(now) and math.isfinite(t0) and now - t0 > timeout) or time.monotonic() > deadline:
+                raise LinkError("waiting for PX4's local position and EKF origin (GPS_GLOBAL_ORIGIN): not there after "
+                                f"{timeout:g} s of vehicle time{self._last_texts()}")
+            if not math.isfinite(t0):
+                t0 = now
+            if not math.isfinite(now) or now - last >= 1.0:
+                last = now if math.isfinite(now) else last
+                link.request_message(MSG_GPS_GLOBAL_ORIGIN)
+            link.pump(0.05)
+
+    def enter_command_mode(self, *, timeout: float = 10.0) -> None:
+        link = self.link
+        link.pump(0.05)
+        t0 = link.vehicle_time
+        # PX4 takes OFFBOARD only from a live stream: 1 vehicle second of setpoints first
+        self._stream_until(lambda: link.vehicle_time - t0 >= 1.0, 5.0, "streaming setpoints before OFFBOARD")
+        self.set_mode(OFFBOARD, timeout=timeout)
+
+    def arm(self, *, timeout: float = 90.0) -> None:
+        link = self.link
+
+        def attempt() -> None:
+            link.send(lambda mav: mav.command_long_send(link.target_system, link.target_component,
+                                                        MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+            self._request_heartbeat()
+
+        self._stream_until(self.armed, timeout, "arming", every=attempt, every_s=0.5)
+
+    def takeoff(self, height: float, *, timeout: float = 60.0) -> None:
+        """Climb ``height`` m above the take-off point in OFFBOARD (vertical velocity up to
+        :attr:`max_climb`), then hold there for 2 vehicle seconds."""
+        h = check.real(height, "take-off height [m]", minimum=0.0, strict=True)
+        z_target = self._z - h
+        link = self.link
+        climb = max(self.max_climb, 1.0)
+
+        def velocity() -> tuple[float, float, float]:
+            return (0.0, 0.0, float(np.clip(1.5 * (z_target - self._z), -climb, climb)))
+
+        self._stream_until(lambda: self._z <= z_target + 0.05 * h, timeout, f"taking off to {h:g} m", velocity)
+        self.z_hold = z_target
+        t0 = link.vehicle_time
+        self._stream_until(lambda: link.vehicle_time - t0 >= 2.0, 10.0, "settling after the take-off")
+
+    def hold(self) -> None:
+        """PX4 Hold (AUTO.LOITER): hovers where it is without further setpoints."""
+        self.set_mode(AUTO, AUTO_LOITER, stream=True)
+
+    def land(self, *, timeout: float = 120.0) -> None:
+        self.set_mode(AUTO, AUTO_LAND, stream=False)
+        link = self.link
+        t0 = link.vehicle_time
+        deadline = time.monotonic() + 10.0 * timeout + 30.0
+        while self.armed():
+            link.check_heartbeat()
+            if link.vehicle_time - t0 > timeout or time.monotonic() > deadline:
+                raise LinkError(f"landing: still armed after {timeout:g} s of vehicle time{self._last_texts()}")
+            self._request_heartbeat()
+            link.pump(0.05)
