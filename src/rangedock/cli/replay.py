@@ -68,6 +68,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     ulog.add_argument("--landmark-ned", default=None, metavar="N,E,D",
                       help="the landmark's position in the EKF's local NED frame [m], to score against the "
                       "log's ground truth (PX4 SITL logs one)")
+    ulog.add_argument("--planar", action="store_true", default=None,
+                      help="Section VI's planar form: the range reduced to the planar distance with the relative "
+                      "height to the landmark (needs --landmark-ned), the odometry's x, y")
     ulog.add_argument("--start", type=float, default=None, metavar="S", help="first vehicle time to replay [s]")
     ulog.add_argument("--end", type=float, default=None, metavar="S", help="last vehicle time to replay [s]")
     add_gain_arguments(p.add_argument_group("parameter overrides (as in 'rangedock check')"), required=False)
@@ -107,7 +110,7 @@ def _params(args: argparse.Namespace, log: Any) -> Any:
     return params
 
 
-_ULOG_OPTIONS = ("range_instance", "range_device_id", "range_orientation", "landmark_ned", "start", "end")
+_ULOG_OPTIONS = ("range_instance", "range_device_id", "range_orientation", "landmark_ned", "planar", "start", "end")
 
 
 def _landmark(text: str) -> tuple[float, float, float]:
@@ -135,6 +138,7 @@ def read_flight(args: argparse.Namespace) -> Any:
             landmark=None if args.landmark_ned is None else _landmark(args.landmark_ned),
             start_s=args.start,
             end_s=args.end,
+            planar=bool(args.planar),
         )
     given = [f"--{name.replace('_', '-')}" for name in _ULOG_OPTIONS if getattr(args, name, None) is not None]
     if given:

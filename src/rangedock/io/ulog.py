@@ -226,6 +226,7 @@ def read_ulog(
     landmark: Sequence[float] | None = None,
     start_s: float | None = None,
     end_s: float | None = None,
+    planar: bool = False,
 ) -> RangeLog:
     """A PX4 ULog as a :class:`~rangedock.io.logs.RangeLog`, one row per range (see the module doc).
 
@@ -240,6 +241,11 @@ def read_ulog(
         The landmark's position in the EKF's local NED frame [m], for scoring (the log cannot know it).
     start_s, end_s : float, optional
         Keep only the ranges in this window of vehicle time [s] (PX4's boot time).
+    planar : bool
+        Section VI's planar form: the range reduced to the planar distance
+        ``sqrt(max(r^2 - q_z^2, 0))`` with the relative height ``q_z = z - landmark_down`` of the
+        EKF's height (as the paper's vehicle knew the landmark's height), and the odometry's
+        horizontal part x, y. Needs ``landmark``.
 
     Returns
     -------
@@ -260,6 +266,8 @@ def read_ulog(
     """
     where = str(path)
     lm = _point(landmark, "landmark")
+    if planar and lm is None:
+        raise LogError("planar needs the landmark (its down coordinate gives the relative height)")
     ulog = _open(path, _TOPICS)
     sensors = [(_sensor_info(ds), ds) for ds in _datasets(ulog, "distance_sensor")]
     sensor, ds = _choose_sensor(sensors, where, range_instance, range_device_id, range_orientation)
@@ -293,7 +301,12 @@ def read_ulog(
         "alt": _hold(t_lp, np.asarray(lp["ref_alt"], dtype=float), t),
     } if {"ref_lat", "ref_lon", "ref_alt"} <= set(lp) else None
     truth, truth_topic = _truth(ulog, t, ref)
+    if planar:
+        assert lm is not None
+        rng = np.sqrt(np.maximum(rng**2 - (odometry[:, 2] - lm[2]) ** 2, 0.0))
+        odometry = odometry[:, :2]
     meta: dict[str, Any] = {
+        "planar": bool(planar),
         "range_instance": sensor.instance,
         "range_device_id": sensor.device_id,
         "range_orientation": sensor.orientation,

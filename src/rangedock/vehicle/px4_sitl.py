@@ -170,7 +170,6 @@ class Px4Sitl:
         timeout: float = 30.0,
         env: Mapping[str, str] | None = None,
     ) -> None:
-        self.root = find_px4_sitl(root)
         if instance is not None and not (isinstance(instance, int) and 0 <= instance <= MAX_INSTANCE):
             raise ValueError(f"instance must be an integer 0-{MAX_INSTANCE} (PX4 -i N), got {instance!r}")
         if not (isinstance(speed_factor, int | float) and 0.1 <= float(speed_factor) <= 100.0):
@@ -180,6 +179,7 @@ class Px4Sitl:
             if not name or not name.replace("_", "").isalnum() or not name.isupper():
                 raise ValueError(f"PX4 parameter names are upper case letters, digits and _, got {name!r}")
         self.speed_factor = float(speed_factor)
+        self.root = find_px4_sitl(root)
         self._requested_instance = instance
         self.instance: int = -1
         self._claim_fd: int | None = None

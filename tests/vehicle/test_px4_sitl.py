@@ -1,0 +1,88 @@
+"""The PX4 SITL launcher against the real PX4 (SIH), inside a private network namespace."""
+
+from __future__ import annotations
+
+import json
+import textwrap
+
+import pytest
+from px4_flights import require_px4, run_json
+
+from rangedock.vehicle.px4_sitl import Px4Sitl, find_px4_sitl
+
+TWO_INSTANCES = textwrap.dedent(
+    """
+    import json, os, time
+    from rangedock.errors import LinkError
+    from rangedock.vehicle.px4_sitl import Px4Sitl
+    out = {}
+    t0 = time.monotonic()
+    with Px4Sitl(speed_factor=8) as a, Px4Sitl(speed_factor=8, params={"COM_OBL_RC_ACT": 5}) as b:
+        out["start_s"] = time.monotonic() - t0
+        out["instances"] = [a.instance, b.instance]
+        out["ports"] = [a.mavlink_port, b.mavlink_port]
+        out["running"] = [a.running, b.running]
+        out["files_while_running"] = [a.lock_file.exists(), a.socket_file.exists(), b.lock_file.exists()]
+        try:
+            Px4Sitl(instance=a.instance)
+            out["same_number"] = "started"
+        except LinkError as exc:
+            out["same_number"] = str(exc)
+        time.sleep(1.0)
+        out["returncode"] = a.stop()
+        out["files_after_stop"] = [a.lock_file.exists(), a.socket_file.exists()]
+        out["ulog_bytes"] = a.ulog_path.stat().st_size if a.ulog_path else 0
+        out["b_running_after_a_stopped"] = b.running
+        out["b_param_set"] = "COM_OBL_RC_ACT: curr: 0 -> new: 5" in b.output()
+        out["a_param_set"] = "COM_OBL_RC_ACT: curr" in a.output()
+        workdir = a.workdir
+    out["workdir_removed"] = not workdir.exists()
+    out["files_after_close"] = [os.path.exists(f"/tmp/px4_lock-{n}") or os.path.exists(f"/tmp/px4-sock-{n}")
+                                for n in out["instances"]]
+    print(json.dumps(out))
+    """
+)
+
+
+def test_missing_binary_is_a_clear_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="bin/px4"):
+        find_px4_sitl(tmp_path)
+    (tmp_path / "bin").mkdir()
+    (tmp_path / "bin" / "px4").write_text("#!/bin/sh\n")
+    (tmp_path / "bin" / "px4").chmod(0o755)
+    with pytest.raises(FileNotFoundError, match="rcS"):
+        find_px4_sitl(tmp_path)
+
+
+@pytest.mark.parametrize(
+    ("option", "match"),
+    [
+        ({"instance": 10}, "instance must be"),
+        ({"speed_factor": 0}, "speed_factor"),
+        ({"params": {"bad-name": 1}}, "names"),
+    ],
+)
+def test_bad_options_are_refused_before_starting(option, match):
+    with pytest.raises(ValueError, match=match):
+        Px4Sitl("/nonexistent", start=False, **option)
+
+
+@pytest.mark.slow
+def test_two_instances_start_apart_and_clean_up():
+    require_px4()
+    out = run_json(["-c", TWO_INSTANCES])
+    a, b = out["instances"]
+    assert a != b and 0 <= a <= 9 and 0 <= b <= 9
+    assert out["ports"] == [14540 + a, 14540 + b]
+    assert out["running"] == [True, True]
+    assert out["start_s"] < 20.0  # both heartbeats (about 1.5 s each on 2 cores)
+    assert out["files_while_running"] == [True, True, True]
+    assert "in use" in out["same_number"]
+    assert out["returncode"] == 0
+    assert out["files_after_stop"] == [False, False]
+    assert out["ulog_bytes"] > 100_000  # the logger writes from boot
+    assert out["b_running_after_a_stopped"] is True
+    assert out["b_param_set"] is True and out["a_param_set"] is False  # PX4_PARAM_COM_OBL_RC_ACT reached PX4
+    assert out["workdir_removed"] is True
+    assert out["files_after_close"] == [False, False]
+    json.dumps(out)
