@@ -134,6 +134,7 @@ def fly(
             prev_true = s.true_position.copy()
             resume: threading.Timer | None = None
             event_wall = math.nan
+            event_k = 0
             transitions: list[tuple[float, str]] = [(link.vehicle_time, ap.mode_name())]
 
             def on_message(msg: Any) -> None:
@@ -170,6 +171,7 @@ def fly(
                 elapsed = s.t - t_start
                 if event != "none" and not math.isfinite(event_t) and elapsed >= event_after:
                     event_t = s.t
+                    event_k = k
                     event_wall = time.monotonic()
                     if event == "pilot":
                         link._conn.mav.srcSystem = 254  # a ground station on the same link
@@ -195,6 +197,7 @@ def fly(
                 if nav.status is NavigatorStatus.FAULT and "fault_t" not in out:
                     out["fault_t"] = s.t
                     out["fault_after_s"] = s.t - event_t if math.isfinite(event_t) else math.nan
+                    out["fault_after_periods"] = k - event_k if math.isfinite(event_t) else -1
                     out["fault_reason"] = nav.fault_reason
                 if nav.status is NavigatorStatus.DOCKED:
                     status = "DOCKED"
@@ -214,7 +217,7 @@ def fly(
                 after = [t_ for t_, name in transitions if t_ >= event_t and name != "OFFBOARD"]
                 out["mode_change_seen_t"] = after[0] if after else math.nan
             # watch what the vehicle does next (failsafe, hover) without commanding
-            watch_rows: list[tuple[float, float, float, float, float, str, bool]] = []
+            watch_rows: list[tuple[float, float, float, float, float, str, bool, float]] = []
             if event in ("loss", "heartbeat", "pilot", "range") or status != "DOCKED":
                 if resume is not None:
                     resume.join()
@@ -227,7 +230,8 @@ def fly(
                         tpos = tp[0] if tp is not None else link._pos[1]
                         tvel = tp[1] if tp is not None else link._pos[2]
                         watch_rows.append((link.vehicle_time, float(tpos[2]), float(np.hypot(tvel[0], tvel[1])),
-                                           float(tpos[0]), float(tpos[1]), ap.mode_name(), ap.armed()))
+                                           float(tpos[0]), float(tpos[1]), ap.mode_name(), ap.armed(),
+                                           float(link._pos[1][2])))
                     if event == "range" and ap.commanding_allowed():
                         # the loop is still in charge while FAULT: it keeps commanding zero
                         link.send_velocity((0.0, 0.0, 0.0))
@@ -243,7 +247,8 @@ def fly(
                     "z_max": max(r_[1] for r_ in watch_rows) if watch_rows else math.nan,
                     "speed_end": watch_rows[-1][2] if watch_rows else math.nan,
                     "armed_end": watch_rows[-1][6] if watch_rows else False,
-                    "samples": [(round(a, 2), round(b, 3), round(c, 3)) for a, b, c, *_ in watch_rows[::10]],
+                    "samples": [(round(a, 2), round(b, 3), round(c, 3), round(z_, 3))
+                                for a, b, c, *_, z_ in watch_rows[::10]],
                 }
             elif status == "DOCKED":
                 ap.hold()

@@ -86,7 +86,8 @@ def _open(path: str | Path, topics: Sequence[str]) -> Any:
         raise FileNotFoundError(f"{path}: no such ULog file")
     pyulog = _pyulog()
     try:
-        return pyulog.ULog(str(path), list(topics))
+        with open(path, "rb") as handle:  # closed even when pyulog gives up half way
+            return pyulog.ULog(handle, list(topics))
     except Exception as exc:  # pyulog raises bare Exception / struct.error / IndexError on bad input
         raise LogError(f"{path}: not a readable PX4 ULog ({type(exc).__name__}: {exc})") from None
 

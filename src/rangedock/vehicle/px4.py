@@ -84,6 +84,11 @@ MAV_RESULT_ACCEPTED = 0
 MSG_HEARTBEAT = 0
 MSG_LOCAL_POSITION_NED = 32
 MSG_GPS_GLOBAL_ORIGIN = 49
+MSG_GLOBAL_POSITION_INT = 33
+#: High-rate streams of PX4's onboard link that the loop never reads (ATTITUDE, ATTITUDE_QUATERNION,
+#: HIGHRES_IMU, ODOMETRY, ALTITUDE, VFR_HUD, SERVO_OUTPUT_RAW, ATTITUDE_TARGET, POSITION_TARGET_LOCAL_NED,
+#: DISTANCE_SENSOR excepted): turned off so that a SITL at 8-10x real time does not bury the loop in messages.
+UNUSED_STREAMS = (30, 31, 105, 331, 141, 74, 36, 83, 85)
 MSG_HIL_STATE_QUATERNION = 115
 MAV_CMD_REQUEST_MESSAGE = 512
 MAV_PARAM_TYPE_REAL32 = 9
@@ -310,8 +315,11 @@ class Px4(Autopilot):
     def request_streams(self, rate_hz: float) -> None:
         rate = check.real(rate_hz, "stream rate [Hz]", minimum=0.0, strict=True)
         link = self.link
+        for message_id in UNUSED_STREAMS:
+            link.request_interval(message_id, 0.0)
         link.request_interval(MSG_LOCAL_POSITION_NED, rate)
         link.request_interval(MSG_HIL_STATE_QUATERNION, rate)  # SIH's truth; refused (harmlessly) on a real vehicle
+        link.request_interval(MSG_GLOBAL_POSITION_INT, 10.0)
         link.request_message(MSG_GPS_GLOBAL_ORIGIN)
 
     def check_failsafe(self) -> None:

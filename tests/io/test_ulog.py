@@ -1,0 +1,159 @@
+"""PX4 ULog flight logs read as range logs (rangedock.io.ulog) and replayed by 'rangedock replay'.
+
+On the committed ULog of a real PX4 SITL docking flight (tests/data/px4) and on one flown at
+test time against PX4 SITL (inside a private network namespace), whose ULog replay must score
+like the replay of rangedock's own CSV log of the same flight.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pyulog")
+
+from px4_flights import flight  # noqa: E402
+
+from rangedock.cli import main  # noqa: E402
+from rangedock.errors import LogError  # noqa: E402
+from rangedock.io.logs import read_log  # noqa: E402
+from rangedock.io.ulog import DOWNWARD, distance_sensors, read_ulog  # noqa: E402
+from rangedock.replay import replay  # noqa: E402
+from rangedock.sim.scenario import load_scenario  # noqa: E402
+
+ULOG = Path(__file__).resolve().parents[1] / "data" / "px4" / "docking_sih.ulg"
+LANDMARK = (8.0, -6.0, -3.0)  # where the committed flight's landmark was (tests/data/px4/README.md)
+
+
+def test_lists_the_distance_sensors_of_the_log():
+    sensors = distance_sensors(ULOG)
+    assert [s.instance for s in sensors] == [0, 1]
+    assert sensors[0].orientation == DOWNWARD and sensors[1].orientation == 0
+    assert sensors[1].samples > 250
+    assert "downward rangefinder" in sensors[0].describe()
+
+
+def test_reads_ranges_odometry_and_truth_in_one_frame():
+    log = read_ulog(ULOG, landmark=LANDMARK)
+    assert log.layout == "ulog" and log.dimension == 3 and log.odometry_kind == "position"
+    assert log.meta["range_instance"] == 1 and log.meta["truth"] == "vehicle_global_position_groundtruth"
+    assert log.n_rows == distance_sensors(ULOG)[1].samples
+    assert np.all(np.diff(log.t) >= 0)
+    assert 20.0 < log.t[-1] - log.t[0] < 60.0
+    # the range was the true distance to the landmark, in cm: truth and landmark share the EKF frame
+    true_range = np.linalg.norm(log.true_position - log.landmark_position, axis=1)
+    err = np.abs(log.range - true_range)
+    assert np.median(err) < 0.03 and err.max() < 0.1
+    # the EKF (with GPS) follows the truth to decimetres
+    assert np.abs(log.odometry - log.true_position).max() < 1.0
+    # the vehicle flew towards the landmark: the range fell by several metres
+    assert log.range[0] - log.range[-1] > 5.0
+
+
+def test_planar_form_uses_the_relative_height():
+    log3 = read_ulog(ULOG, landmark=LANDMARK)
+    log2 = read_ulog(ULOG, landmark=LANDMARK, planar=True)
+    assert log2.dimension == 2 and log2.meta["planar"] is True
+    qz = log3.odometry[:, 2] - LANDMARK[2]
+    assert np.allclose(log2.range**2, np.maximum(log3.range**2 - qz**2, 0.0))
+    assert np.all(log2.range <= log3.range + 1e-12)
+    assert np.allclose(log2.odometry, log3.odometry[:, :2])
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"range_orientation": 3}, "no distance_sensor has orientation 3; the log holds instance 0"),
+        ({"range_device_id": 1}, "no distance_sensor has device_id 1"),
+        ({"range_instance": 5}, "instance 5"),
+        ({"planar": True}, "planar needs the landmark"),
+        ({"landmark": (1.0, 2.0)}, "three finite numbers"),
+        ({"start_s": 1e6}, "no range of distance_sensor instance 1"),
+    ],
+)
+def test_bad_choices_are_refused_with_what_the_log_holds(options, match):
+    with pytest.raises(LogError, match=match):
+        read_ulog(ULOG, **options)
+
+
+def test_the_downward_rangefinder_can_be_chosen_explicitly():
+    log = read_ulog(ULOG, range_orientation=DOWNWARD)
+    assert log.meta["range_instance"] == 0
+    assert np.median(log.range) == pytest.approx(-np.median(log.odometry[:, 2]), abs=0.5)  # it measures height
+
+
+def test_not_a_ulog_and_missing_file(tmp_path):
+    bad = tmp_path / "x.ulg"
+    bad.write_bytes(b"not a ulog at all" * 10)
+    with pytest.raises(LogError, match="not a readable PX4 ULog"):
+        read_ulog(bad)
+    with pytest.raises(FileNotFoundError):
+        read_ulog(tmp_path / "missing.ulg")
+
+
+def test_replay_cli_reads_a_ulog(tmp_path, capsys):
+    out = tmp_path / "s.json"
+    code = main(["replay", str(ULOG), "--landmark-ned", "8,-6,-3", "--planar", "--scenario", "section6_experiment",
+                 "--json", str(out)])
+    assert code == 0
+    summary = json.loads(out.read_text())
+    assert summary["n_ranges"] == distance_sensors(ULOG)[1].samples
+    assert summary["final_error_m"] < 1.0  # the estimate converged during the docking
+    assert "replay of" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--landmark-ned", "1,2"], "--landmark-ned takes three numbers"),
+        (["--range-orientation", "9"], "no distance_sensor has orientation 9"),
+    ],
+)
+def test_replay_cli_refuses_bad_ulog_options_in_one_line(argv, message, capsys):
+    assert main(["replay", str(ULOG), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+
+
+def test_replay_cli_refuses_ulog_options_for_a_csv(capsys):
+    csv = Path(__file__).resolve().parents[1] / "data" / "lias" / "lias_fast_tag0_slice_ranges.csv"
+    assert main(["replay", str(csv), "--anchor", "1", "--planar"]) == 2
+    assert "--planar: only for a PX4 ULog" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
+    """A docking flight against PX4 SITL: the ULog PX4 wrote and rangedock's CSV log of the same
+    flight give the same landmark error in replay (within 0.1 m)."""
+    f = flight(landmark_ned="8,-6,-3")
+    assert f["docked"] is True
+    params = load_scenario("section6_experiment").params
+    csv_log = read_log(f["log"])
+    ulog_log = read_ulog(f["ulog"], landmark=(8.0, -6.0, -3.0), planar=True, start_s=float(csv_log.t[0]) - 0.05)
+    # the same ranges: every range of the CSV log is in the ULog, in cm
+    assert abs(ulog_log.n_rows - csv_log.n_rows) <= 2
+    a = replay(csv_log, params=params).summary()
+    b = replay(ulog_log, params=params).summary()
+    assert abs(a.final_error_m - b.final_error_m) < 0.1
+    assert abs(a.median_error_second_half_m - b.median_error_second_half_m) < 0.1
+    assert b.final_error_m < 1.0
+
+
+@pytest.mark.slow
+def test_truth_from_the_local_groundtruth_agrees_with_the_global_one(tmp_path):
+    """Without vehicle_global_position_groundtruth the reader falls back on the local ground truth,
+    moved from the simulator's origin to the EKF's: the same true positions to centimetres."""
+    from pyulog import ULog
+
+    f = flight(landmark_ned="8,-6,-3")
+    only_local = tmp_path / "local_truth.ulg"
+    ULog(f["ulog"], ["distance_sensor", "vehicle_local_position", "vehicle_local_position_groundtruth"]).write_ulog(
+        str(only_local))
+    a = read_ulog(f["ulog"])
+    b = read_ulog(only_local)
+    assert a.meta["truth"] == "vehicle_global_position_groundtruth"
+    assert b.meta["truth"] == "vehicle_local_position_groundtruth"
+    assert np.abs(a.true_position - b.true_position).max() < 0.05

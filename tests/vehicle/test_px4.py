@@ -1,0 +1,123 @@
+"""PX4 behind the Autopilot interface: the pure pieces, and docking flights with failsafes against
+PX4 v1.16 SITL (SIH), each flown by benchmarks/px4_flight.py inside a private network namespace."""
+
+from __future__ import annotations
+
+import struct
+
+import pytest
+from px4_flights import flight
+
+from rangedock.sim.scenario import load_scenario
+from rangedock.vehicle.px4 import (
+    AUTO,
+    AUTO_LOITER,
+    OFFBOARD,
+    Px4,
+    custom_mode,
+    decode_mode,
+    mode_name,
+    param_value,
+)
+
+PARAMS = load_scenario("section6_experiment").params
+T = PARAMS.period
+FAR = "20,-15,-3"  # a landmark 25 m away: the failure comes well before docking
+
+
+def test_mode_encoding_round_trips():
+    assert custom_mode(OFFBOARD) == 6 << 16
+    assert decode_mode(custom_mode(AUTO, AUTO_LOITER)) == (4, 3)
+    assert mode_name(custom_mode(OFFBOARD)) == "OFFBOARD"
+    assert mode_name(custom_mode(AUTO, AUTO_LOITER)) == "AUTO.LOITER"
+    assert mode_name(50593792) == "AUTO.LOITER"  # PX4 SITL's heartbeat on the ground (measured)
+    assert mode_name(custom_mode(9)) == "main 9"
+
+
+def test_integer_parameters_are_decoded_bytewise():
+    as_float = struct.unpack("<f", struct.pack("<i", 5))[0]  # how PX4 sends COM_OBL_RC_ACT = 5
+    assert param_value(as_float, 6) == 5.0  # MAV_PARAM_TYPE_INT32
+    assert param_value(8.0, 9) == 8.0  # MAV_PARAM_TYPE_REAL32, as it is
+
+
+def test_matches_only_a_px4_heartbeat():
+    class Hb:
+        def __init__(self, autopilot):
+            self.autopilot = autopilot
+
+    assert Px4.matches(Hb(12)) and not Px4.matches(Hb(3)) and not Px4.matches(None)
+
+
+@pytest.mark.slow
+def test_docks_in_offboard_and_holds():
+    f = flight(landmark_ned="8,-6,-3")
+    assert f["autopilot"] == "px4"  # detected from the heartbeat
+    assert f["docked"] is True and f["status"] == "DOCKED"
+    assert f["final_planar_distance_m"] < 2.0
+    assert f["max_command"] <= PARAMS.max_speed + 1e-9
+    assert f["mode_after"] == "AUTO.LOITER"  # PX4 Hold at DOCKED
+    assert [name for _, name in f["transitions"]] == ["OFFBOARD", "AUTO.LOITER"]
+    assert f["px4_returncode"] == 0 and f["lock_left"] is False
+
+
+@pytest.mark.slow
+def test_refuses_to_fly_when_setpoint_loss_would_descend():
+    f = flight(landmark_ned="8,-6,-3", param="COM_OBL_RC_ACT=0")
+    assert f["docked"] is False
+    assert "COM_OBL_RC_ACT is 0" in f["refused"] and "set COM_OBL_RC_ACT = 5" in f["refused"]
+    assert "periods" not in f  # it never took off
+
+
+@pytest.mark.slow
+def test_setpoint_loss_ends_in_a_hover_at_altitude():
+    f = flight(landmark_ned=FAR, event="loss", event_after=5, watch=25)
+    w = f["watch"]
+    modes = dict((name, t) for t, name in reversed(w["modes"]))
+    assert "AUTO.LOITER" in modes  # PX4's failsafe with COM_OBL_RC_ACT = 5: Hold
+    hold_t = modes["AUTO.LOITER"]
+    assert hold_t - f["event_t"] < 8.0 * 1.0 + 3.0  # COM_OF_LOSS_T (1 s scaled by the speed factor 8) + margin
+    assert w["armed_end"] is True
+    window = [s for s in w["samples"] if hold_t + 2.0 <= s[0] <= hold_t + 12.0]
+    assert len(window) >= 10 and window[-1][0] - window[0][0] >= 9.0
+    ekf_z = [s[3] for s in window]
+    true_z = [s[1] for s in window]
+    assert max(ekf_z) - min(ekf_z) <= 1.0  # the altitude it holds, within 1 m for 10 s
+    assert max(true_z) - min(true_z) <= 1.5  # the true altitude (EKF altitude error included)
+    assert max(true_z) < -2.0  # still well above the ground: no descent
+
+
+@pytest.mark.slow
+def test_pilot_switching_to_hold_stops_the_commands_within_one_period():
+    f = flight(landmark_ned=FAR, event="pilot", event_after=5, watch=5)
+    assert f["stop_reason"] == "mode AUTO.LOITER"
+    seen = f["mode_change_seen_t"]
+    assert seen - f["event_t"] <= 3 * T  # the heartbeat is asked for every period
+    assert f["last_command_t"] <= seen + T + 1e-6
+    assert f["mode_end"] == "AUTO.LOITER"  # rangedock never switched back
+
+
+@pytest.mark.slow
+def test_range_loss_faults_and_hovers():
+    f = flight(landmark_ned=FAR, event="range", event_after=5, watch=5)
+    assert f["status"] == "FAULT" and f["fault_reason"].startswith("range timeout")
+    # the navigator's range timeout, 5 s = 50 periods without a range (counted in periods of the
+    # vehicle's clock, which a loaded machine makes uneven: the vehicle time is near 5 s, not equal)
+    assert f["fault_after_periods"] in (50, 51)
+    assert 4.0 <= f["fault_after_s"] <= 7.0
+    w = f["watch"]
+    assert w["modes"][-1][1] == "OFFBOARD"  # rangedock still in charge, commanding zero
+    assert w["speed_end"] < 0.3
+    true_z = [s[1] for s in w["samples"]]
+    assert max(true_z) - min(true_z) <= 1.0
+
+
+@pytest.mark.slow
+def test_heartbeat_loss_stops_the_loop_and_px4_holds():
+    f = flight(landmark_ned=FAR, event="heartbeat", event_after=5, watch=25)
+    assert f["stop_reason"] == "heartbeat lost" and "no heartbeat" in f["heartbeat_error"]
+    assert 2.5 <= f["heartbeat_lost_wall_s"] <= 4.5  # the link's 3 s heartbeat timeout
+    assert f["last_command_t"] <= f["event_t"] + T + 1e-6
+    w = f["watch"]
+    assert w["modes"][-1][1] == "AUTO.LOITER"  # resumed, PX4 met a dead stream and held
+    assert w["armed_end"] is True
+    assert max(s[1] for s in w["samples"]) < -2.0
