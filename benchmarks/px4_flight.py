@@ -197,7 +197,7 @@ def fly(
                 if nav.status is NavigatorStatus.FAULT and "fault_t" not in out:
                     out["fault_t"] = s.t
                     out["fault_after_s"] = s.t - event_t if math.isfinite(event_t) else math.nan
-                    out["fault_after_periods"] = k - event_k if math.isfinite(event_t) else -1
+                    out["fault_after_periods"] = k - event_k + 1 if math.isfinite(event_t) else -1
                     out["fault_reason"] = nav.fault_reason
                 if nav.status is NavigatorStatus.DOCKED:
                     status = "DOCKED"
