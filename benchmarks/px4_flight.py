@@ -58,6 +58,7 @@ def fly(
     log: str | None = None,
     ulog: str | None = None,
     range_id: int = 7,
+    of_loss_t: float | None = 3.0,
 ) -> dict[str, Any]:
     """Fly one docking flight against a fresh PX4 SITL; the summary (see the module doc)."""
     from rangedock.errors import LinkError
@@ -87,6 +88,11 @@ def fly(
             ap = detect(link)
             out["autopilot"] = ap.name
             ap.request_streams(1.0 / T * 2)
+            if of_loss_t is not None:
+                # PX4's start-up script scales COM_OF_LOSS_T by the speed factor (8 s of vehicle time
+                # at 8x); for that long PX4 would fly the dead stream's fallback (zero velocity, no
+                # height hold) before its failsafe. Set it back near the real-time default.
+                out["COM_OF_LOSS_T"] = ap.set_parameter("COM_OF_LOSS_T", of_loss_t)
             try:
                 ap.prepare()
             except LinkError as exc:
@@ -217,7 +223,7 @@ def fly(
                 after = [t_ for t_, name in transitions if t_ >= event_t and name != "OFFBOARD"]
                 out["mode_change_seen_t"] = after[0] if after else math.nan
             # watch what the vehicle does next (failsafe, hover) without commanding
-            watch_rows: list[tuple[float, float, float, float, float, str, bool, float]] = []
+            watch_rows: list[tuple[float, float, float, float, float, str, bool, float, float]] = []
             if event in ("loss", "heartbeat", "pilot", "range") or status != "DOCKED":
                 if resume is not None:
                     resume.join()
@@ -231,7 +237,7 @@ def fly(
                         tvel = tp[1] if tp is not None else link._pos[2]
                         watch_rows.append((link.vehicle_time, float(tpos[2]), float(np.hypot(tvel[0], tvel[1])),
                                            float(tpos[0]), float(tpos[1]), ap.mode_name(), ap.armed(),
-                                           float(link._pos[1][2])))
+                                           float(link._pos[1][2]), float(np.hypot(*link._pos[2][:2]))))
                     if event == "range" and ap.commanding_allowed():
                         # the loop is still in charge while FAULT: it keeps commanding zero
                         link.send_velocity((0.0, 0.0, 0.0))
@@ -247,8 +253,9 @@ def fly(
                     "z_max": max(r_[1] for r_ in watch_rows) if watch_rows else math.nan,
                     "speed_end": watch_rows[-1][2] if watch_rows else math.nan,
                     "armed_end": watch_rows[-1][6] if watch_rows else False,
-                    "samples": [(round(a, 2), round(b, 3), round(c, 3), round(z_, 3))
-                                for a, b, c, *_, z_ in watch_rows[::10]],
+                    # (vehicle time, true z, true speed, EKF z, EKF speed)
+                    "samples": [(round(a, 2), round(b, 3), round(c, 3), round(z_, 3), round(v_, 3))
+                                for a, b, c, *_, z_, v_ in watch_rows[::10]],
                 }
             elif status == "DOCKED":
                 ap.hold()
@@ -303,6 +310,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--log", default=None)
     ap.add_argument("--ulog", default=None)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--of-loss-t", type=float, default=3.0, help="COM_OF_LOSS_T to set [vehicle s]; <= 0 keeps PX4's")
     args = ap.parse_args(argv)
     params = {}
     for item in args.param:
@@ -311,7 +319,8 @@ def main(argv: list[str] | None = None) -> int:
     result = fly(landmark=_floats(args.landmark_ned, 3, "--landmark-ned"), sitl=args.sitl,  # type: ignore[arg-type]
                  speed_factor=args.speed_factor, params=params, scenario=args.scenario, takeoff=args.takeoff,
                  max_time=args.max_time, range_noise=args.range_noise, seed=args.seed, event=args.event,
-                 event_after=args.event_after, watch=args.watch, log=args.log, ulog=args.ulog)
+                 event_after=args.event_after, watch=args.watch, log=args.log, ulog=args.ulog,
+                 of_loss_t=args.of_loss_t if args.of_loss_t > 0 else None)
     text = json.dumps(result, indent=1, default=float)
     if args.json:
         Path(args.json).write_text(text + "\n", "utf-8")

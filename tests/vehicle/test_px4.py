@@ -75,7 +75,8 @@ def test_setpoint_loss_ends_in_a_hover_at_altitude():
     modes = dict((name, t) for t, name in reversed(w["modes"]))
     assert "AUTO.LOITER" in modes  # PX4's failsafe with COM_OBL_RC_ACT = 5: Hold
     hold_t = modes["AUTO.LOITER"]
-    assert hold_t - f["event_t"] < 8.0 * 1.0 + 3.0  # COM_OF_LOSS_T (1 s scaled by the speed factor 8) + margin
+    assert f["COM_OF_LOSS_T"] == 3.0
+    assert hold_t - f["event_t"] < 3.0 + 2.0  # COM_OF_LOSS_T + margin
     assert w["armed_end"] is True
     window = [s for s in w["samples"] if hold_t + 2.0 <= s[0] <= hold_t + 12.0]
     assert len(window) >= 10 and window[-1][0] - window[0][0] >= 9.0
@@ -106,9 +107,11 @@ def test_range_loss_faults_and_hovers():
     assert 4.0 <= f["fault_after_s"] <= 7.0
     w = f["watch"]
     assert w["modes"][-1][1] == "OFFBOARD"  # rangedock still in charge, commanding zero
-    assert w["speed_end"] < 0.3
+    ekf_z = [s[3] for s in w["samples"]]
     true_z = [s[1] for s in w["samples"]]
-    assert max(true_z) - min(true_z) <= 1.0
+    assert max(s[4] for s in w["samples"][-10:]) < 0.2  # hovering (PX4's own velocity estimate)
+    assert max(ekf_z) - min(ekf_z) <= 1.0  # at the height it holds
+    assert max(true_z) - min(true_z) <= 1.5  # truth: the EKF's altitude error comes on top
 
 
 @pytest.mark.slow

@@ -223,6 +223,38 @@ class Px4(Autopilot):
             link._listeners.remove(listen)
         raise LinkError(f"PX4 did not answer the read of parameter {name} on {link.connection!r}")
 
+    def set_parameter(self, name: str, value: float, *, timeout: float = 5.0, retries: int = 3) -> float:
+        """Set a PX4 parameter (PARAM_SET, REAL32 or INT32 as PX4 declares it) and return the value
+        PX4 echoes; LinkError when it does not answer."""
+        link = self.link
+        got: list[tuple[float, int]] = []
+
+        def listen(msg: Any) -> None:
+            if msg.get_type() == "PARAM_VALUE" and msg.param_id == name:
+                got.append((param_value(msg.param_value, msg.param_type), int(msg.param_type)))
+
+        link.add_listener(listen)
+        try:
+            self.read_parameter(name, timeout=timeout, retries=retries)  # its type, for the encoding
+            kind = got[-1][1] if got else MAV_PARAM_TYPE_REAL32
+            if kind == MAV_PARAM_TYPE_REAL32:
+                wire = float(value)
+            else:
+                wire = struct.unpack("<f", struct.pack("<i", int(value)))[0]
+            for _ in range(retries):
+                got.clear()
+                link.send(lambda mav: mav.param_set_send(link.target_system, link.target_component, name.encode(),
+                                                         wire, kind))
+                deadline = time.monotonic() + timeout
+                while not got and time.monotonic() < deadline:
+                    link.pump(0.05)
+                if got:
+                    self.parameters[name] = got[-1][0]
+                    return got[-1][0]
+        finally:
+            link._listeners.remove(listen)
+        raise LinkError(f"PX4 did not confirm setting parameter {name} on {link.connection!r}")
+
     # -- commands -------------------------------------------------------------------------
     def send_velocity(self, velocity_ned: ArrayLike) -> None:
         """Send a velocity (NED, m/s); a zero vertical velocity holds the height :attr:`z_hold`."""
