@@ -132,9 +132,10 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     assert f["docked"] is True
     params = load_scenario("section6_experiment").params
     csv_log = read_log(f["log"])
-    ulog_log = read_ulog(f["ulog"], landmark=(8.0, -6.0, -3.0), planar=True, start_s=float(csv_log.t[0]) - 0.05)
-    # the same ranges: every range of the CSV log is in the ULog, in cm
-    assert abs(ulog_log.n_rows - csv_log.n_rows) <= 2
+    ulog_log = read_ulog(f["ulog"], landmark=(8.0, -6.0, -3.0), planar=True)
+    # the same ranges, in cm: PX4's logger subscribes to the new distance_sensor instance up to
+    # about 0.6 s after its first message, so the ULog may miss the first few of the flight
+    assert 0 <= csv_log.n_rows - ulog_log.n_rows <= 10
     a = replay(csv_log, params=params).summary()
     b = replay(ulog_log, params=params).summary()
     assert abs(a.final_error_m - b.final_error_m) < 0.1

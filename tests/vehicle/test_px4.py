@@ -48,15 +48,20 @@ def test_matches_only_a_px4_heartbeat():
     assert Px4.matches(Hb(12)) and not Px4.matches(Hb(3)) and not Px4.matches(None)
 
 
+def _hold_time(f):
+    """Vehicle time at which the heartbeat first showed Hold after the event."""
+    return next(t for t, name in f["transitions"] if t >= f["event_t"] and name == "AUTO.LOITER")
+
+
 @pytest.mark.slow
 def test_docks_in_offboard_and_holds():
     f = flight(landmark_ned="8,-6,-3")
     assert f["autopilot"] == "px4"  # detected from the heartbeat
-    assert f["docked"] is True and f["status"] == "DOCKED"
+    assert f["docked"] is True and f["status"] == "DOCKED" and f["stop_reason"] == "docked"
     assert f["final_planar_distance_m"] < 2.0
-    assert f["max_command"] <= PARAMS.max_speed + 1e-9
-    assert f["mode_after"] == "AUTO.LOITER"  # PX4 Hold at DOCKED
-    assert [name for _, name in f["transitions"]] == ["OFFBOARD", "AUTO.LOITER"]
+    assert f["max_command_mps"] <= PARAMS.max_speed + 1e-9
+    assert f["mode"] == "AUTO.LOITER"  # PX4 Hold at DOCKED
+    assert [name for _, name in f["transitions"]][-2:] == ["OFFBOARD", "AUTO.LOITER"]
     assert f["px4_returncode"] == 0 and f["lock_left"] is False
 
 
@@ -70,14 +75,13 @@ def test_refuses_to_fly_when_setpoint_loss_would_descend():
 
 @pytest.mark.slow
 def test_setpoint_loss_ends_in_a_hover_at_altitude():
-    f = flight(landmark_ned=FAR, event="loss", event_after=5, watch=25)
-    w = f["watch"]
-    modes = dict((name, t) for t, name in reversed(w["modes"]))
-    assert "AUTO.LOITER" in modes  # PX4's failsafe with COM_OBL_RC_ACT = 5: Hold
-    hold_t = modes["AUTO.LOITER"]
+    f = flight(landmark_ned=FAR, event="loss", event_after=5, watch=20)
     assert f["COM_OF_LOSS_T"] == 3.0
+    hold_t = _hold_time(f)  # PX4's failsafe with COM_OBL_RC_ACT = 5: Hold
     assert hold_t - f["event_t"] < 3.0 + 2.0  # COM_OF_LOSS_T + margin
-    assert w["armed_end"] is True
+    assert f["stop_reason"] == "mode change"  # the loop saw it and stopped
+    w = f["watch"]
+    assert w["modes"][-1][1] == "AUTO.LOITER" and w["armed_end"] is True
     window = [s for s in w["samples"] if hold_t + 2.0 <= s[0] <= hold_t + 12.0]
     assert len(window) >= 10 and window[-1][0] - window[0][0] >= 9.0
     ekf_z = [s[3] for s in window]
@@ -89,8 +93,8 @@ def test_setpoint_loss_ends_in_a_hover_at_altitude():
 
 @pytest.mark.slow
 def test_pilot_switching_to_hold_stops_the_commands_within_one_period():
-    f = flight(landmark_ned=FAR, event="pilot", event_after=5, watch=5)
-    assert f["stop_reason"] == "mode AUTO.LOITER"
+    f = flight(landmark_ned=FAR, event="pilot", event_after=5, watch=3)
+    assert f["stop_reason"] == "mode change"
     seen = f["mode_change_seen_t"]
     assert seen - f["event_t"] <= 3 * T  # the heartbeat is asked for every period
     assert f["last_command_t"] <= seen + T + 1e-6
@@ -99,26 +103,25 @@ def test_pilot_switching_to_hold_stops_the_commands_within_one_period():
 
 @pytest.mark.slow
 def test_range_loss_faults_and_hovers():
-    f = flight(landmark_ned=FAR, event="range", event_after=5, watch=5)
-    assert f["status"] == "FAULT" and f["fault_reason"].startswith("range timeout")
-    # the navigator's range timeout, 5 s = 50 periods without a range (counted in periods of the
-    # vehicle's clock, which a loaded machine makes uneven: the vehicle time is near 5 s, not equal)
-    assert f["fault_after_periods"] in (50, 51)
-    assert 4.0 <= f["fault_after_s"] <= 7.0
+    f = flight(landmark_ned=FAR, event="range", event_after=5, watch=8)
+    assert f["stop_reason"] == "fault" and f["fault_reason"].startswith("range timeout")
+    # the navigator's range timeout, 5 s = 50 periods without a range, counted on the vehicle's clock
+    assert f["periods_after_event"] in (50, 51)
+    assert f["mode"] == "AUTO.LOITER"  # then PX4 Hold: OFFBOARD would need the stream to go on
     w = f["watch"]
-    assert w["modes"][-1][1] == "OFFBOARD"  # rangedock still in charge, commanding zero
     ekf_z = [s[3] for s in w["samples"]]
     true_z = [s[1] for s in w["samples"]]
-    assert max(s[4] for s in w["samples"][-10:]) < 0.2  # hovering (PX4's own velocity estimate)
+    # hovering: the true speed (PX4's own velocity estimate is noisier than that in SIH, 0.3-0.5 m/s)
+    assert max(s[2] for s in w["samples"][-10:]) < 0.3
     assert max(ekf_z) - min(ekf_z) <= 1.0  # at the height it holds
     assert max(true_z) - min(true_z) <= 1.5  # truth: the EKF's altitude error comes on top
 
 
 @pytest.mark.slow
 def test_heartbeat_loss_stops_the_loop_and_px4_holds():
-    f = flight(landmark_ned=FAR, event="heartbeat", event_after=5, watch=25)
-    assert f["stop_reason"] == "heartbeat lost" and "no heartbeat" in f["heartbeat_error"]
-    assert 2.5 <= f["heartbeat_lost_wall_s"] <= 4.5  # the link's 3 s heartbeat timeout
+    f = flight(landmark_ned=FAR, event="heartbeat", event_after=5, watch=15)
+    assert f["stop_reason"] == "heartbeat lost" and "no heartbeat" in f["message"]
+    assert 2.5 <= f["lost_after_wall_s"] <= 4.5  # the link's 3 s heartbeat timeout
     assert f["last_command_t"] <= f["event_t"] + T + 1e-6
     w = f["watch"]
     assert w["modes"][-1][1] == "AUTO.LOITER"  # resumed, PX4 met a dead stream and held

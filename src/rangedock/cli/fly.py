@@ -18,7 +18,7 @@ __all__ = ["register", "run"]
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = subparsers.add_parser(
         "fly",
-        help="fly Algorithm 1 on a real autopilot (ArduPilot Copter, SITL or a vehicle) over MAVLink",
+        help="fly Algorithm 1 on a real autopilot (ArduPilot Copter or PX4, SITL or a vehicle) over MAVLink",
         description=(
             "Connect to a vehicle over MAVLink, take off in the mode that obeys velocity commands (ArduPilot "
             "GUIDED), and dock onto the landmark with the navigator of a scenario, one velocity command per "
@@ -57,8 +57,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="the vehicle is already flying in the commanding mode: no take-off sequence")
     p.add_argument("--origin", default=None, metavar="LAT,LON,ALT",
                    help="EKF origin to send before arming (no GPS: optical flow); degrees, degrees, metres")
-    p.add_argument("--autopilot", default=None, metavar="NAME",
-                   help="the flight stack (default: detected from the heartbeat; 'ardupilot')")
+    p.add_argument("--autopilot", default="auto", choices=("auto", "ardupilot", "px4"),
+                   help="the flight stack: auto (default) detects it from the heartbeat (ArduPilot Copter in "
+                   "GUIDED, PX4 in OFFBOARD: docs/flight.md, docs/px4.md)")
     p.add_argument("--geofence", type=float, default=None, metavar="M",
                    help="radius around the start the vehicle may not leave [m] (it hovers and the flight stops)")
     p.add_argument("--max-time", type=float, default=None, metavar="S",
@@ -151,12 +152,12 @@ def run(args: argparse.Namespace) -> int:
     target = None
     bar = _ProgressLine(sys.stderr.isatty() if args.progress is None else args.progress)
     try:
-        autopilot = detect(link, args.autopilot)
+        autopilot = detect(link, None if args.autopilot == "auto" else args.autopilot)
         source: RangeSource
         if args.landmark_connect is not None:
             target = MavlinkLink(args.landmark_connect, heartbeat_timeout=args.heartbeat_timeout,
                                  connect_timeout=args.connect_timeout)
-            target_ap = detect(target, args.autopilot)
+            target_ap = detect(target, None if args.autopilot == "auto" else args.autopilot)
             target_ap.request_streams(10.0)
             if args.landmark_takeoff is not None:
                 target_ap.prepare()

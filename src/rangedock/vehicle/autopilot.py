@@ -66,10 +66,17 @@ class Autopilot(ABC):
     stream_before_mode : bool
         True when the commanding mode is refused unless setpoints are already streaming (PX4
         OFFBOARD); :meth:`enter_command_mode` then streams them itself.
+    zero_velocity_hovers : bool
+        False when hovering at the end of the loop (docked, FAULT, geofence, time limit) needs
+        :meth:`hold` rather than one zero-velocity command (PX4).
     """
 
     name: ClassVar[str] = "autopilot"
     stream_before_mode: ClassVar[bool] = False
+    #: True when one zero-velocity command keeps the vehicle hovering after the loop stops
+    #: commanding (ArduPilot GUIDED); False when the loop must hand over to :meth:`hold` instead
+    #: (PX4 OFFBOARD needs a live setpoint stream, and leaves OFFBOARD for its failsafe without one).
+    zero_velocity_hovers: ClassVar[bool] = True
 
     def __init__(self, link: MavlinkLink) -> None:
         if not isinstance(link, MavlinkLink):
@@ -133,6 +140,10 @@ class Autopilot(ABC):
     @abstractmethod
     def land(self, *, timeout: float = 120.0) -> None:
         """Land where the vehicle is."""
+
+    def record_range(self, range_m: float | None, source: str) -> None:  # noqa: B027 - optional
+        """The range the loop flew with this period (``source``: the range source's name); a
+        stack that logs it (PX4: DISTANCE_SENSOR into its ULog) sends it on. Default: nothing."""
 
 
 def register_autopilot(cls: type[Autopilot]) -> type[Autopilot]:

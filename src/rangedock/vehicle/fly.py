@@ -284,10 +284,15 @@ class _Flight:
         self._u = u
 
     def _hover(self) -> None:
-        """Zero velocity, if we may still command."""
+        """Zero velocity, if we may still command; then the stack's hold where one zero command
+        does not keep it hovering (PX4: Hold, since OFFBOARD needs a live setpoint stream)."""
         if self.commanding:
             try:
                 self._send(np.zeros(3))
+                ap = self.autopilot
+                if ap is not None and not ap.zero_velocity_hovers:
+                    ap.hold()
+                    self.commanding = False
             except LinkError:
                 self.commanding = False
 
@@ -362,6 +367,8 @@ class _Flight:
                 self.message = f"the vehicle left the commanding mode ({self.autopilot.mode_name()})"  # type: ignore[union-attr]
                 return
             reading = self.source.read(s, 0)
+            if self.autopilot is not None:
+                self.autopilot.record_range(reading.range, self.source.name)
             c0 = time.process_time()
             u = self.loop.start(reading.range, reading.relative_height)
             self.nav_cpu += time.process_time() - c0
@@ -384,6 +391,8 @@ class _Flight:
                 if stop is not None and stop(self.periods, s):
                     raise KeyboardInterrupt
                 reading = self.source.read(s, self.periods)
+                if self.autopilot is not None:
+                    self.autopilot.record_range(reading.range, self.source.name)
                 c0 = time.process_time()
                 u = self.loop.step(reading.range, disp, reading.relative_height)
                 self.nav_cpu += time.process_time() - c0

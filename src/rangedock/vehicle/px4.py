@@ -140,6 +140,13 @@ class Px4(Autopilot):
 
     name: ClassVar[str] = "px4"
     stream_before_mode: ClassVar[bool] = True
+    zero_velocity_hovers: ClassVar[bool] = False
+
+    #: Range sources whose ranges already reach PX4 on their own (a UWB bridge publishing
+    #: DISTANCE_SENSOR): :meth:`record_range` does not send those again.
+    ranges_on_the_bus: ClassVar[tuple[str, ...]] = ("mavlink",)
+    #: DISTANCE_SENSOR id :meth:`record_range` sends the loop's range with.
+    range_sensor_id: int = 7
 
     #: Setpoint stream rate while rangedock is not commanding itself (mode switch, arm, take-off) [Hz].
     stream_rate: ClassVar[float] = 20.0
@@ -281,6 +288,11 @@ class Px4(Autopilot):
         cm = int(round(min(max(float(range_m), 0.0), max_m) * 100.0))
         link.send(lambda mav: mav.distance_sensor_send(t_ms, 1, int(max_m * 100), cm, MAV_DISTANCE_SENSOR_UNKNOWN,
                                                        int(sensor_id), int(orientation), 0))
+
+    def record_range(self, range_m: float | None, source: str) -> None:
+        """Send the loop's range to PX4 (its ULog's ``distance_sensor``), unless it came from the bus."""
+        if source not in self.ranges_on_the_bus:
+            self.send_range(math.nan if range_m is None else range_m, sensor_id=self.range_sensor_id)
 
     def _stream_until(self, done: Callable[[], bool], vehicle_seconds: float, what: str,
                       velocity: Callable[[], ArrayLike] | None = None,
