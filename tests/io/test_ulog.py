@@ -133,13 +133,16 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     params = load_scenario("section6_experiment").params
     csv_log = read_log(f["log"])
     ulog_log = read_ulog(f["ulog"], landmark=(8.0, -6.0, -3.0), planar=True)
-    # the same ranges, in cm: PX4's logger subscribes to the new distance_sensor instance up to
-    # about 0.6 s after its first message, so the ULog may miss the first few of the flight
-    assert 0 <= csv_log.n_rows - ulog_log.n_rows <= 10
+    # the same ranges, in cm (the loop announced its sensor to PX4 before the docking, flagged
+    # invalid, so that PX4's logger was subscribed when the first range came)
+    assert ulog_log.n_rows == csv_log.n_rows
+    assert np.abs(ulog_log.range - csv_log.range).max() <= 0.0051
     a = replay(csv_log, params=params).summary()
     b = replay(ulog_log, params=params).summary()
     assert abs(a.final_error_m - b.final_error_m) < 0.1
-    assert abs(a.median_error_second_half_m - b.median_error_second_half_m) < 0.1
+    # the odometry differs by millimetres (PX4 stamps a range when it arrives, 4-30 ms after the
+    # tick the loop used), which the estimator turns into decimetres mid-flight
+    assert abs(a.median_error_second_half_m - b.median_error_second_half_m) < 0.3
     assert b.final_error_m < 1.0
 
 

@@ -8,7 +8,10 @@ A PX4 flight log holds everything a replay needs, as uORB topics (docs/px4.md):
   (orientation 25, which EKF2 fuses for height; PX4's SIH simulates one) is another instance.
   Choose the UWB one by instance number, device id or orientation; with none given, the only
   instance that is not downward is taken, and an ambiguous log is refused with the list of
-  instances present.
+  instances present. Samples the sensor flagged invalid (``signal_quality`` 0; PX4 logs MAVLink's
+  "invalid signal", 1, as 0) are left out: ``rangedock fly`` announces its range that way before
+  the docking starts, so that PX4's logger, which subscribes to a new instance some 0.5 s after
+  its first message, has every range of the flight.
 * **odometry**: ``vehicle_local_position`` x, y, z (the EKF's local NED frame), interpolated to
   the time of each range: the position form of rangedock's log.
 * **truth** where the log has it (PX4 SITL's SIH logs its ground truth):
@@ -274,6 +277,9 @@ def read_ulog(
     sensor, ds = _choose_sensor(sensors, where, range_instance, range_device_id, range_orientation)
     t = np.asarray(ds.data["timestamp"], dtype=float) * 1e-6
     rng = np.asarray(ds.data["current_distance"], dtype=float)
+    if "signal_quality" in ds.data:  # 0: the sensor itself says invalid (-1 unknown, 1-100 valid)
+        valid = np.asarray(ds.data["signal_quality"]) != 0
+        t, rng = t[valid], rng[valid]
     order = np.argsort(t, kind="stable")
     t, rng = t[order], rng[order]
 

@@ -147,6 +147,8 @@ class Px4(Autopilot):
     ranges_on_the_bus: ClassVar[tuple[str, ...]] = ("mavlink",)
     #: DISTANCE_SENSOR id :meth:`record_range` sends the loop's range with.
     range_sensor_id: int = 7
+    #: Announce that instance (ranges flagged invalid) while streaming before the loop starts.
+    announce_range: bool = True
 
     #: Setpoint stream rate while rangedock is not commanding itself (mode switch, arm, take-off) [Hz].
     stream_rate: ClassVar[float] = 20.0
@@ -275,19 +277,24 @@ class Px4(Autopilot):
         self._send_raw(v)
 
     def send_range(self, range_m: float, *, sensor_id: int = 0, max_m: float = 100.0,
-                   orientation: int = MAV_SENSOR_ROTATION_NONE) -> None:
+                   orientation: int = MAV_SENSOR_ROTATION_NONE, valid: bool = True) -> None:
         """Send a range to PX4 as DISTANCE_SENSOR, so that its ULog records it (``distance_sensor``).
 
-        Centimetres, as the message carries them; a missing range (None, NaN) is not sent."""
-        if range_m is None or not math.isfinite(float(range_m)):
+        Centimetres, as the message carries them; a missing range (None, NaN) is not sent.
+        ``valid=False`` sends signal_quality 1 (MAVLink's "invalid signal"), which PX4 logs as
+        signal_quality 0 and :func:`rangedock.io.ulog.read_ulog` leaves out."""
+        quality = 100 if valid else 1
+        if valid and (range_m is None or not math.isfinite(float(range_m))):
             return
+        if not valid:
+            range_m = 0.0
         if orientation == MAV_SENSOR_ROTATION_PITCH_270:
             raise LinkError("orientation 25 (downward) would make PX4's EKF2 fuse the range as height; use another")
         link = self.link
         t_ms = int(link.vehicle_time * 1000.0) if math.isfinite(link.vehicle_time) else 0
         cm = int(round(min(max(float(range_m), 0.0), max_m) * 100.0))
         link.send(lambda mav: mav.distance_sensor_send(t_ms, 1, int(max_m * 100), cm, MAV_DISTANCE_SENSOR_UNKNOWN,
-                                                       int(sensor_id), int(orientation), 0))
+                                                       int(sensor_id), int(orientation), 0, signal_quality=quality))
 
     def record_range(self, range_m: float | None, source: str) -> None:
         """Send the loop's range to PX4 (its ULog's ``distance_sensor``), unless it came from the bus."""
@@ -313,6 +320,11 @@ class Px4(Autopilot):
             if now >= next_sp:
                 next_sp = now + 1.0 / self.stream_rate
                 self.send_velocity((0.0, 0.0, 0.0) if velocity is None else velocity())
+                if self.announce_range:
+                    # PX4's logger subscribes to a new distance_sensor instance only some 0.5 s after
+                    # its first message: announce the UWB instance (flagged invalid) before the
+                    # loop starts, so that the ULog holds every range the loop flies with
+                    self.send_range(0.0, sensor_id=self.range_sensor_id, valid=False)
             if every is not None and now - last_every >= every_s:
                 last_every = now
                 every()
