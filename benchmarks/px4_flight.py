@@ -58,6 +58,7 @@ def fly(
     log: str | None = None,
     ulog: str | None = None,
     of_loss_t: float | None = 3.0,
+    geofence: float | None = None,
 ) -> dict[str, Any]:
     """Fly one docking with :func:`rangedock.vehicle.fly.fly` against a fresh PX4 SITL; the summary."""
     from rangedock.errors import LinkError
@@ -145,7 +146,7 @@ def fly(
                 return False
 
             try:
-                result = fly_loop(link, ap, p, source, takeoff=takeoff, max_time=max_time,
+                result = fly_loop(link, ap, p, source, takeoff=takeoff, max_time=max_time, geofence=geofence,
                                   initial_estimate=sc.initial_estimate, log=log, stop=provoke, stream_rate=2.0 / T)
             except LinkError as exc:
                 out.update(refused=str(exc), docked=False)
