@@ -374,7 +374,8 @@ class Px4(Autopilot):
         for message_id in UNUSED_STREAMS:
             link.request_interval(message_id, 0.0)
         link.request_interval(MSG_LOCAL_POSITION_NED, rate)
-        link.request_interval(MSG_HIL_STATE_QUATERNION, rate)  # SIH's truth; refused (harmlessly) on a real vehicle
+        # SIH's truth (refused, harmlessly, on a real vehicle): 20 Hz is plenty for scoring
+        link.request_interval(MSG_HIL_STATE_QUATERNION, min(rate, 20.0))
         link.request_interval(MSG_GLOBAL_POSITION_INT, 10.0)
         link.request_message(MSG_GPS_GLOBAL_ORIGIN)
 
