@@ -136,7 +136,10 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     # the same ranges, in cm (the loop announced its sensor to PX4 before the docking, flagged
     # invalid, so that PX4's logger was subscribed when the first range came)
     assert ulog_log.n_rows == csv_log.n_rows
-    assert np.abs(ulog_log.range - csv_log.range).max() <= 0.0051
+    range_3d = np.genfromtxt(f["log"], delimiter=",", names=True, skip_header=1)["range_3d_m"]
+    assert np.abs(read_ulog(f["ulog"]).range - range_3d).max() <= 0.0051
+    # the planar distance also carries the EKF height, taken a few ms later in the ULog
+    assert np.abs(ulog_log.range - csv_log.range).max() <= 0.03
     a = replay(csv_log, params=params).summary()
     b = replay(ulog_log, params=params).summary()
     assert abs(a.final_error_m - b.final_error_m) < 0.1
