@@ -119,6 +119,8 @@ def one_flight(i: int, landmark_ne: tuple[float, float], gps: bool, sitl_dir: st
         "sim_docking_time_s": sim["docking_time_s"], "time_ratio": ratio,
         "final_planar_distance_m": f["final_planar_distance_m"], "final_distance_m": f["final_distance_m"],
         "path_length_m": f["path_length_m"], "sim_path_length_m": sim["path_length_m"],
+        "ekf_path_length_m": f["ekf_path_length_m"],
+        "mean_true_speed_mps": (f["path_length_m"] / f["vehicle_time_s"]) if f["vehicle_time_s"] else None,
         "max_command_mps": f["max_command_mps"], "max_speed_mps": f["max_speed_mps"],
         "max_fence_distance_m": f["max_fence_distance_m"], "geofence_m": fence,
         "inside_geofence": f["stop_reason"] != "geofence" and f["max_fence_distance_m"] <= fence,
@@ -210,19 +212,35 @@ def costs(data: dict[str, Any]) -> str:
         return "No GPS-denied flight docked."
     extra_t = [f["docking_time_s"] - f["sim_docking_time_s"] for f in docked]
     extra_p = [f["path_length_m"] - f["sim_path_length_m"] for f in docked]
+    scale = [f["ekf_path_length_m"] / f["path_length_m"] for f in docked if f.get("ekf_path_length_m")]
+    speed = [f["mean_true_speed_mps"] for f in docked if f.get("mean_true_speed_mps")]
     lines = [f"Over the {len(docked)} docked GPS-denied flights the real vehicle took "
              f"{_f(float(np.median(extra_t)), 1)} s longer than the single integrator (median; "
-             f"{_f(min(extra_t), 1)} to {_f(max(extra_t), 1)} s) and flew "
-             f"{_f(float(np.median(extra_p)), 1)} m more (median)."]
+             f"{_f(min(extra_t), 1)} to {_f(max(extra_t), 1)} s) and its true path was "
+             f"{_f(float(np.median(extra_p)), 1)} m longer (median; negative: shorter, the excitation's turns "
+             "rounded off)."]
+    if scale and speed:
+        lines.append(f"The EKF's optical-flow odometry read the path {_f(100 * (float(np.median(scale)) - 1), 1)} % "
+                     f"longer than it truly was (median of path(EKF) / path(true)): the vehicle, tracking U in "
+                     f"its own estimate, truly flew at {_f(float(np.median(speed)), 3)} m/s on average (median, "
+                     f"against U = {docked[0]['max_speed_mps']:g} m/s).")
     if "gps" in data:
         g = [f for f in data["gps"]["flights"] if f["docked"] and f["time_ratio"] is not None]
         if g:
             def med(fl: list[dict[str, Any]], key: str) -> str:
                 return _f(float(np.median([f[key] for f in fl])))
 
-            lines.append(f"With GPS the median ratio is {med(g, 'time_ratio')} against {med(docked, 'time_ratio')} "
-                         f"without, and the median final planar distance {med(g, 'final_planar_distance_m')} m "
-                         f"against {med(docked, 'final_planar_distance_m')} m.")
+            gs = float(np.median([f["mean_true_speed_mps"] for f in g]))
+            g_scale = float(np.median([f["ekf_path_length_m"] / f["path_length_m"] for f in g]))
+            lines.append(f"With GPS (the EKF's odometry within {_f(100 * abs(1 - g_scale), 1)} % of the truth) the "
+                         f"median ratio is {med(g, 'time_ratio')} against {med(docked, 'time_ratio')} without, "
+                         f"and the mean true speed {_f(gs, 3)} m/s: acceleration limits and tracking lag "
+                         f"alone cost that much, and the real vehicle's path is shorter than the single "
+                         f"integrator's because it rounds off the excitation's turns. Without GPS the vehicle truly "
+                         f"flew {_f(100 * (1 - float(np.median(speed)) / gs), 1)} % slower than with it, of which "
+                         f"the odometry's scale error accounts for {_f(100 * (float(np.median(scale)) - 1), 1)} "
+                         f"points. Median final planar distance: {med(g, 'final_planar_distance_m')} m with GPS, "
+                         f"{med(docked, 'final_planar_distance_m')} m without.")
     return " ".join(lines)
 
 

@@ -66,17 +66,10 @@ class Autopilot(ABC):
     stream_before_mode : bool
         True when the commanding mode is refused unless setpoints are already streaming (PX4
         OFFBOARD); :meth:`enter_command_mode` then streams them itself.
-    zero_velocity_hovers : bool
-        False when hovering at the end of the loop (docked, FAULT, geofence, time limit) needs
-        :meth:`hold` rather than one zero-velocity command (PX4).
     """
 
     name: ClassVar[str] = "autopilot"
     stream_before_mode: ClassVar[bool] = False
-    #: True when one zero-velocity command keeps the vehicle hovering after the loop stops
-    #: commanding (ArduPilot GUIDED); False when the loop must hand over to :meth:`hold` instead
-    #: (PX4 OFFBOARD needs a live setpoint stream, and leaves OFFBOARD for its failsafe without one).
-    zero_velocity_hovers: ClassVar[bool] = True
 
     def __init__(self, link: MavlinkLink) -> None:
         if not isinstance(link, MavlinkLink):
@@ -130,12 +123,18 @@ class Autopilot(ABC):
 
     @abstractmethod
     def takeoff(self, height: float, *, timeout: float = 60.0) -> None:
-        """Climb to ``height`` [m] above the take-off point and settle there."""
+        """Climb to ``height`` [m] above the take-off point and settle there, leaving the
+        vehicle hovering **in the commanding mode** (a stack that takes off in another mode,
+        such as PX4's AUTO.TAKEOFF, switches back before returning), so that the loop's first
+        velocity command is obeyed."""
 
-    @abstractmethod
     def hold(self) -> None:
-        """Hover where the vehicle is (docked, or a failsafe): the stack's hold, without
-        leaving the commanding mode where the stack hovers in it (ArduPilot GUIDED)."""
+        """Hover where the vehicle is, called once when the loop ends with the vehicle still
+        ours (docked, FAULT, geofence, time limit, Ctrl-C; never after a pilot's mode change or
+        a lost heartbeat). Default: one zero-velocity command, which is enough where the stack
+        keeps hovering in its commanding mode when commands stop (ArduPilot GUIDED); a stack that
+        leaves that mode when setpoints stop (PX4 OFFBOARD) switches to its hold mode here."""
+        self.link.send_velocity((0.0, 0.0, 0.0))
 
     @abstractmethod
     def land(self, *, timeout: float = 120.0) -> None:

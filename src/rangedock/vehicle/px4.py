@@ -140,7 +140,6 @@ class Px4(Autopilot):
 
     name: ClassVar[str] = "px4"
     stream_before_mode: ClassVar[bool] = True
-    zero_velocity_hovers: ClassVar[bool] = False
 
     #: Range sources whose ranges already reach PX4 on their own (a UWB bridge publishing
     #: DISTANCE_SENSOR): :meth:`record_range` does not send those again.
