@@ -127,3 +127,17 @@ def test_heartbeat_loss_stops_the_loop_and_px4_holds():
     assert w["modes"][-1][1] == "AUTO.LOITER"  # resumed, PX4 met a dead stream and held
     assert w["armed_end"] is True
     assert max(s[1] for s in w["samples"]) < -2.0
+
+
+def test_fly_takes_px4_by_name_and_refuses_an_unknown_stack(capsys):
+    from rangedock.cli import build_parser, main
+
+    args = build_parser().parse_args(["fly", "--connect", "udpin:127.0.0.1:14540", "--autopilot", "px4",
+                                      "--landmark-ned", "1,2,-3"])
+    assert args.autopilot == "px4"
+    assert build_parser().parse_args(["fly", "--connect", "x", "--landmark-ned", "1,2,-3"]).autopilot == "auto"
+    with pytest.raises(SystemExit) as exc:
+        main(["fly", "--connect", "udpin:127.0.0.1:14540", "--autopilot", "inav"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'inav'" in err and "px4" in err
