@@ -175,11 +175,14 @@ def fly(
                     if not modes or modes[-1][1] != name:
                         modes.append((link.vehicle_time, name))
                     rows.append((link.vehicle_time, float(tp[2]), float(np.hypot(tv[0], tv[1])),
-                                 float(link._pos[1][2]), float(np.hypot(*link._pos[2][:2])), float(ap.armed())))
+                                 float(link._pos[1][2]), float(np.hypot(*link._pos[2][:2])), float(ap.armed()),
+                                 float(tp[0]), float(tp[1])))
             out["watch"] = {
                 "t0": t0,
                 "modes": modes,
                 "armed_end": bool(rows[-1][5]) if rows else False,
+                # the true horizontal distance flown over the last 3 vehicle seconds of the watch
+                "moved_last_3s_m": _moved(rows, 3.0),
                 # (vehicle time, true z, true speed, EKF z, EKF speed)
                 "samples": [tuple(round(x, 3) for x in r_[:5]) for r_ in rows[::10]],
             }
@@ -195,6 +198,13 @@ def fly(
         out["lock_left"] = px4.lock_file.exists() or px4.socket_file.exists()
     out["total_wall_s"] = time.monotonic() - wall0
     return out
+
+
+def _moved(rows: list[tuple[float, ...]], seconds: float) -> float:
+    last = [r for r in rows if r[0] >= rows[-1][0] - seconds] if rows else []
+    if len(last) < 2:
+        return math.nan
+    return float(np.hypot(last[-1][6] - last[0][6], last[-1][7] - last[0][7]))
 
 
 def _floats(text: str, n: int, name: str) -> tuple[float, ...]:

@@ -127,8 +127,10 @@ def test_replay_cli_refuses_ulog_options_for_a_csv(capsys):
 @pytest.mark.slow
 def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     """A docking flight against PX4 SITL: the ULog PX4 wrote and rangedock's CSV log of the same
-    flight give the same landmark error in replay (within 0.1 m)."""
-    f = flight(landmark_ned="8,-6,-3")
+    flight give the same landmark error in replay (within 0.1 m). Flown at speed factor 2: PX4
+    stamps a range when it arrives, and the wall milliseconds between the loop's tick and then
+    count N times in vehicle time at speed factor N (the ULog's odometry is taken at the stamp)."""
+    f = flight(landmark_ned="8,-6,-3", speed_factor=2)
     assert f["docked"] is True
     params = load_scenario("section6_experiment").params
     csv_log = read_log(f["log"])
@@ -155,7 +157,7 @@ def test_truth_from_the_local_groundtruth_agrees_with_the_global_one(tmp_path):
     moved from the simulator's origin to the EKF's: the same true positions to centimetres."""
     from pyulog import ULog
 
-    f = flight(landmark_ned="8,-6,-3")
+    f = flight(landmark_ned="8,-6,-3", speed_factor=2)
     only_local = tmp_path / "local_truth.ulg"
     ULog(f["ulog"], ["distance_sensor", "vehicle_local_position", "vehicle_local_position_groundtruth"]).write_ulog(
         str(only_local))

@@ -55,7 +55,7 @@ def _hold_time(f):
 
 @pytest.mark.slow
 def test_docks_in_offboard_and_holds():
-    f = flight(landmark_ned="8,-6,-3")
+    f = flight(landmark_ned="8,-6,-3", speed_factor=2)
     assert f["autopilot"] == "px4"  # detected from the heartbeat
     assert f["docked"] is True and f["status"] == "DOCKED" and f["stop_reason"] == "docked"
     assert f["final_planar_distance_m"] < 2.0
@@ -103,7 +103,7 @@ def test_pilot_switching_to_hold_stops_the_commands_within_one_period():
 
 @pytest.mark.slow
 def test_range_loss_faults_and_hovers():
-    f = flight(landmark_ned=FAR, event="range", event_after=5, watch=8)
+    f = flight(landmark_ned=FAR, event="range", event_after=5, watch=10)
     assert f["stop_reason"] == "fault" and f["fault_reason"].startswith("range timeout")
     # the navigator's range timeout, 5 s = 50 periods without a range, counted on the vehicle's clock
     assert f["periods_after_event"] in (50, 51)
@@ -111,8 +111,9 @@ def test_range_loss_faults_and_hovers():
     w = f["watch"]
     ekf_z = [s[3] for s in w["samples"]]
     true_z = [s[1] for s in w["samples"]]
-    # hovering: the true speed (PX4's own velocity estimate is noisier than that in SIH, 0.3-0.5 m/s)
-    assert max(s[2] for s in w["samples"][-10:]) < 0.3
+    # hovering: Hold keeps the position (it wobbles by decimetres with SIH's GPS noise)
+    assert w["moved_last_3s_m"] < 1.0
+    assert max(s[2] for s in w["samples"][-20:]) < 0.75  # slower than the approach
     assert max(ekf_z) - min(ekf_z) <= 1.0  # at the height it holds
     assert max(true_z) - min(true_z) <= 1.5  # truth: the EKF's altitude error comes on top
 
@@ -127,6 +128,7 @@ def test_heartbeat_loss_stops_the_loop_and_px4_holds():
     assert w["modes"][-1][1] == "AUTO.LOITER"  # resumed, PX4 met a dead stream and held
     assert w["armed_end"] is True
     assert max(s[1] for s in w["samples"]) < -2.0
+    assert w["moved_last_3s_m"] < 1.0
 
 
 def test_fly_takes_px4_by_name_and_refuses_an_unknown_stack(capsys):

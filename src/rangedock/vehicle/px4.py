@@ -78,6 +78,9 @@ OBL_RC_ACT: dict[int, str] = {
 #: The only reaction rangedock flies with: a docking approach must end in a hover, not a descent.
 SAFE_OBL_RC_ACT = 5
 
+#: SET_POSITION_TARGET_LOCAL_NED type_mask: velocity and acceleration (position, yaw, yaw rate ignored).
+VELOCITY_ACCELERATION_TYPE_MASK = 0x0C07
+
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_RESULT_ACCEPTED = 0
@@ -158,6 +161,9 @@ class Px4(Autopilot):
         self.max_climb = 1.0
         self.parameters: dict[str, float] = {}
         self.z_hold: float = math.nan
+        self.feedforward = True
+        self.max_feedforward = 3.0
+        self._last_command: tuple[float, np.ndarray] | None = None
         self._z = math.nan
         self._last_request = -math.inf
         sender = link.send_velocity
@@ -273,7 +279,29 @@ class Px4(Autopilot):
             if v[2] == 0.0:
                 v = v.copy()
                 v[2] = float(np.clip(self.hold_gain * (self.z_hold - self._z), -self.max_climb, self.max_climb))
+        if self.feedforward and v.shape == (3,) and np.all(np.isfinite(v)):
+            self._send_with_feedforward(v)
+            return
         self._send_raw(v)
+
+    def _send_with_feedforward(self, v: np.ndarray) -> None:
+        """The velocity with the horizontal acceleration of the command as feedforward: the change
+        of the commanded velocity over the last command interval (capped at :attr:`max_feedforward`)."""
+        link = self.link
+        now = link.vehicle_time
+        acc = np.zeros(2)
+        prev = self._last_command
+        if prev is not None and math.isfinite(now) and 0.0 < now - prev[0] <= 0.5:
+            acc = (v[:2] - prev[1][:2]) / (now - prev[0])
+            norm = float(np.hypot(*acc))
+            if norm > self.max_feedforward:
+                acc *= self.max_feedforward / norm
+        self._last_command = (now, v.copy())
+        t_ms = 0 if not math.isfinite(now) else int(now * 1000.0)
+        link.send(lambda mav: mav.set_position_target_local_ned_send(
+            t_ms, link.target_system, link.target_component, 1, VELOCITY_ACCELERATION_TYPE_MASK,
+            0.0, 0.0, 0.0, float(v[0]), float(v[1]), float(v[2]), float(acc[0]), float(acc[1]), 0.0, 0.0, 0.0))
+        link._commands += 1
 
     def send_range(self, range_m: float, *, sensor_id: int = 0, max_m: float = 100.0,
                    orientation: int = MAV_SENSOR_ROTATION_NONE, valid: bool = True) -> None:
