@@ -166,3 +166,26 @@ def test_truth_from_the_local_groundtruth_agrees_with_the_global_one(tmp_path):
     assert a.meta["truth"] == "vehicle_global_position_groundtruth"
     assert b.meta["truth"] == "vehicle_local_position_groundtruth"
     assert np.abs(a.true_position - b.true_position).max() < 0.05
+
+
+def test_samples_flagged_invalid_are_left_out(tmp_path):
+    """rangedock fly announces its range to PX4 with samples flagged invalid (signal_quality 0 in
+    the log): they are no ranges, and an instance with nothing else is no candidate."""
+    from pyulog import ULog
+
+    src = ULog(str(ULOG))
+    uwb = next(d for d in src.data_list if d.name == "distance_sensor" and d.multi_id == 1)
+    quality = uwb.data["signal_quality"]
+    quality[:10] = 0  # the first ten flagged invalid
+    partly = tmp_path / "partly.ulg"
+    src.write_ulog(str(partly))
+    full = read_ulog(ULOG)
+    log = read_ulog(partly)
+    assert log.n_rows == full.n_rows - 10
+    assert np.array_equal(log.range, full.range[10:])
+    quality[:] = 0
+    none_valid = tmp_path / "invalid.ulg"
+    src.write_ulog(str(none_valid))
+    assert distance_sensors(none_valid)[1].samples == 0
+    with pytest.raises(LogError, match="none that is not a downward rangefinder"):
+        read_ulog(none_valid)

@@ -64,7 +64,7 @@ class RangeSensor:
     instance: int
     device_id: int
     orientation: int
-    samples: int
+    samples: int  #: valid samples (not flagged invalid)
     median_m: float
 
     def describe(self) -> str:
@@ -102,10 +102,13 @@ def _datasets(ulog: Any, name: str) -> list[Any]:
 def _sensor_info(ds: Any) -> RangeSensor:
     d = ds.data
     dist = np.asarray(d["current_distance"], dtype=float)
+    if "signal_quality" in d:  # the samples the sensor did not flag invalid
+        dist = dist[np.asarray(d["signal_quality"]) != 0]
     return RangeSensor(
         instance=int(ds.multi_id),
-        device_id=int(np.bincount(np.asarray(d["device_id"], dtype=np.int64)).argmax()) if len(dist) else 0,
-        orientation=int(np.bincount(np.asarray(d["orientation"], dtype=np.int64)).argmax()) if len(dist) else -1,
+        device_id=int(np.bincount(np.asarray(d["device_id"], dtype=np.int64)).argmax()) if len(d["device_id"]) else 0,
+        orientation=int(np.bincount(np.asarray(d["orientation"], dtype=np.int64)).argmax())
+        if len(d["orientation"]) else -1,
         samples=int(dist.shape[0]),
         median_m=float(np.median(dist)) if len(dist) else math.nan,
     )
@@ -138,7 +141,7 @@ def _choose_sensor(
     ]
     given = instance is not None or device_id is not None or orientation is not None
     if not given:
-        chosen = [(s, ds) for s, ds in sensors if s.orientation != DOWNWARD]
+        chosen = [(s, ds) for s, ds in sensors if s.orientation != DOWNWARD and s.samples > 0]
         if len(chosen) != 1:
             why = "none that is not a downward rangefinder" if not chosen else f"{len(chosen)} that are not downward"
             raise LogError(

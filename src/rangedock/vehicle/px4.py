@@ -139,6 +139,9 @@ class Px4(Autopilot):
         Largest vertical speed the height hold and the take-off command [m/s].
     parameters : dict
         The PX4 parameters read by :meth:`prepare` (COM_OF_LOSS_T, COM_OBL_RC_ACT).
+    feedforward : bool
+        Send the command's horizontal acceleration (its change over the last command interval,
+        at most :attr:`max_feedforward` m/s^2) with the velocity (default True).
     """
 
     name: ClassVar[str] = "px4"
