@@ -81,7 +81,7 @@ def one_flight(i: int, landmark_ne: tuple[float, float], sitl: str | None,
         "rejections": f["rejections"], "periods": f["periods"], "missed_periods": f["missed_periods"],
         "link_ms_per_period": f["link_ms_per_period"], "navigator_ms_per_period": f["navigator_ms_per_period"],
         "vehicle_time_s": f["vehicle_time_s"], "wall_time_s": time.perf_counter() - wall0,
-        "mode_at_end": f["mode"], "series": series[::2], "sim_series": sim["series"],
+        "mode_at_end": f["mode"], "series": series[::4], "sim_series": sim["series"],
     }
 
 
