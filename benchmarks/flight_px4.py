@@ -35,17 +35,16 @@ from flight import table as flight_table
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "flight_px4.json"
-#: The same flights with PX4's default velocity-loop gain (``--px4-param`` none), for the comparison.
-RESULTS_DEFAULT = ROOT / "benchmarks" / "results" / "flight_px4_default_tuning.json"
+#: The same flights with the velocity loop's P gain doubled (``--px4-param MPC_XY_VEL_P_ACC=3.6``).
+RESULTS_OTHER = ROOT / "benchmarks" / "results" / "flight_px4_vel_p_3.6.json"
 ARDUPILOT = ROOT / "benchmarks" / "results" / "flight.json"
 DOC = ROOT / "docs" / "flight.md"
 FIGURE = ROOT / "docs" / "figures" / "flight_px4_distance.png"
 START, END = "<!-- flight-px4-table:start -->", "<!-- flight-px4-table:end -->"
 INSIDE = "RANGEDOCK_FLIGHT_PX4_NAMESPACE"
 SPEED_FACTOR = 8.0
-#: PX4 parameters of the table's vehicle: the velocity loop's P gain twice PX4's default (1.8),
-#: which otherwise lags the excitation's 3.6 s turn by about a second (docs/flight.md).
-PX4_PARAMS = {"MPC_XY_VEL_P_ACC": 3.6}
+#: PX4 parameters of the table's vehicle: PX4's defaults (``--px4-param NAME=VALUE`` changes them).
+PX4_PARAMS: dict[str, float] = {}
 FENCE_MARGIN = 10.0
 ACCEPT = {"docked_of_10": 9, "time_ratio": 1.5}
 
@@ -193,7 +192,7 @@ def doc_block(data: dict[str, Any]) -> str:
         f"{'yes' if a['docked_ok'] else 'no'}); every docked flight within 1.5x its simulated docking time: "
         f"{'yes' if a['time_ratio_ok'] else 'no'}; the command never above U: {'yes' if a['command_ok'] else 'no'}.",
         "",
-        default_tuning(),
+        other_run(),
         "",
         "### The two stacks",
         "",
@@ -201,23 +200,21 @@ def doc_block(data: dict[str, Any]) -> str:
     ])
 
 
-def default_tuning() -> str:
-    """One line on the same flights with PX4's default velocity-loop gain (RESULTS_DEFAULT)."""
-    if not RESULTS_DEFAULT.is_file():
-        return ("(The same flights with PX4's default velocity-loop gain: run `benchmarks/flight_px4.py "
-                f"--px4-param none --out {RESULTS_DEFAULT.relative_to(ROOT)}`.)")
-    d = json.loads(RESULTS_DEFAULT.read_text())
+def other_run() -> str:
+    """One line on the same flights with the other PX4 velocity-loop gain (RESULTS_OTHER)."""
+    if not RESULTS_OTHER.is_file():
+        return ""
+    d = json.loads(RESULTS_OTHER.read_text())
     fl = d["px4"]["flights"]
     a = d["px4"]["acceptance"]
     ratios = [f["time_ratio"] for f in fl if f["time_ratio"] is not None]
     over = sum(r > ACCEPT["time_ratio"] for r in ratios)
-    return (f"With PX4's default velocity-loop gain (MPC_XY_VEL_P_ACC = 1.8, speed factor "
-            f"{d['speed_factor']:g}; [{RESULTS_DEFAULT.name}](../benchmarks/results/{RESULTS_DEFAULT.name})) "
-            f"{a['docked']} of {a['flights']} dock, the docking time over the simulated one has median "
-            f"{_f(float(np.median(ratios)) if ratios else None)} and largest {_f(a['max_time_ratio'])}, and "
-            f"{over} of the {len(ratios)} docked flights take more than {ACCEPT['time_ratio']:g}x: the vehicle "
-            "follows the excitation's turns about a second late and with a smaller speed, so the estimate "
-            "converges later.")
+    params = ", ".join(f"{k} = {v:g}" for k, v in d.get("px4_params", {}).items()) or "PX4's defaults"
+    return (f"The same flights with {params} (speed factor {d['speed_factor']:g}; "
+            f"[{RESULTS_OTHER.name}](../benchmarks/results/{RESULTS_OTHER.name})): {a['docked']} of "
+            f"{a['flights']} dock, the docking time over the simulated one has median "
+            f"{_f(float(np.median(ratios)) if ratios else None)} and largest {_f(a['max_time_ratio'])}, "
+            f"{over} of the {len(ratios)} docked flights over {ACCEPT['time_ratio']:g}x.")
 
 
 def update_docs(data: dict[str, Any]) -> None:
@@ -237,7 +234,7 @@ def main() -> None:
     ap.add_argument("--speed-factor", type=float, default=SPEED_FACTOR,
                     help=f"PX4_SIM_SPEED_FACTOR (default {SPEED_FACTOR:g})")
     ap.add_argument("--px4-param", action="append", default=None, metavar="NAME=VALUE",
-                    help="PX4 parameters of the vehicle (default: MPC_XY_VEL_P_ACC=3.6; 'none' for PX4's defaults)")
+                    help="a PX4 parameter of the vehicle (default: PX4's defaults)")
     ap.add_argument("--out", type=Path, default=RESULTS)
     ap.add_argument("--update-doc", action="store_true", help="write the PX4 table and figure of docs/flight.md")
     ap.add_argument("--from-json", action="store_true", help="do not fly: read --out and write the docs")
@@ -253,9 +250,8 @@ def main() -> None:
         if args.px4_param is not None:
             px4_params = {}
             for item in args.px4_param:
-                if item != "none":
-                    name, _, value = item.partition("=")
-                    px4_params[name] = float(value)
+                name, _, value = item.partition("=")
+                px4_params[name] = float(value)
         data = run_all(args.flights, args.sitl, args.speed_factor, px4_params)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(data, indent=1) + "\n")
