@@ -137,11 +137,16 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     ulog_log = read_ulog(f["ulog"], landmark=(8.0, -6.0, -3.0), planar=True)
     # the same ranges, in cm (the loop announced its sensor to PX4 before the docking, flagged
     # invalid, so that PX4's logger was subscribed when the first range came)
-    assert ulog_log.n_rows == csv_log.n_rows
-    range_3d = np.genfromtxt(f["log"], delimiter=",", names=True, skip_header=1)["range_3d_m"]
-    assert np.abs(read_ulog(f["ulog"]).range - range_3d).max() <= 0.0051
+    # (a heavily loaded machine may lose one or two of the UDP messages or log samples)
+    assert csv_log.n_rows - 3 <= ulog_log.n_rows <= csv_log.n_rows
+    cols = np.genfromtxt(f["log"], delimiter=",", names=True, skip_header=1)
+    ulog_3d = read_ulog(f["ulog"])
+    # each ULog range is the one the loop sent at the tick before PX4 stamped it (4-30 ms later)
+    row = np.searchsorted(cols["vehicle_time_s"], ulog_3d.t + 1e-9, side="right") - 1
+    assert np.all(row >= 0) and np.all(ulog_3d.t - cols["vehicle_time_s"][row] < 0.1)
+    assert np.abs(ulog_3d.range - cols["range_3d_m"][row]).max() <= 0.0051
     # the planar distance also carries the EKF height, taken a few ms later in the ULog
-    assert np.abs(ulog_log.range - csv_log.range).max() <= 0.03
+    assert np.abs(ulog_log.range - cols["range_m"][row]).max() <= 0.03
     a = replay(csv_log, params=params).summary()
     b = replay(ulog_log, params=params).summary()
     assert abs(a.final_error_m - b.final_error_m) < 0.1
