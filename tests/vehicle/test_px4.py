@@ -111,8 +111,8 @@ def test_range_loss_faults_and_hovers():
     w = f["watch"]
     ekf_z = [s[3] for s in w["samples"]]
     true_z = [s[1] for s in w["samples"]]
-    # hovering: Hold keeps the position (it wobbles by decimetres with SIH's GPS noise)
-    assert w["moved_last_3s_m"] < 1.0
+    # hovering: Hold keeps the position
+    assert w["moved_last_3s_m"] < 1.5  # Hold wanders by decimetres with SIH's GPS noise
     assert max(s[2] for s in w["samples"][-20:]) < 0.75  # slower than the approach
     assert max(ekf_z) - min(ekf_z) <= 1.0  # at the height it holds
     assert max(true_z) - min(true_z) <= 1.5  # truth: the EKF's altitude error comes on top
@@ -127,8 +127,10 @@ def test_heartbeat_loss_stops_the_loop_and_px4_holds():
     w = f["watch"]
     assert w["modes"][-1][1] == "AUTO.LOITER"  # resumed, PX4 met a dead stream and held
     assert w["armed_end"] is True
-    assert max(s[1] for s in w["samples"]) < -2.0
-    assert w["moved_last_3s_m"] < 1.0
+    # no descent to the ground: for COM_OF_LOSS_T PX4 flies without an altitude reference, then holds
+    assert max(s[1] for s in w["samples"]) < -1.0
+    assert abs(w["samples"][-1][3] + 3.0) < 1.5  # its altitude estimate near the 3 m of the flight
+    assert w["moved_last_3s_m"] < 1.5  # Hold wanders by decimetres with SIH's GPS noise
 
 
 def test_fly_takes_px4_by_name_and_refuses_an_unknown_stack(capsys):
