@@ -37,7 +37,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
             "LOG may be a rangedock log, a CSV written by 'rangedock simulate' (Trajectory.to_csv), or a "
             "<name>_ranges.csv of ../shared/data/uwb, or a ROS bag: a ROS 1 .bag, a ROS 2 bag folder or a ROS 2 "
             ".db3 / .mcap file, read from --range-topic and --odom-topic (or the rangedock ros2 node's "
-            "--input-topic; needs the ros extra; see docs/log-format.md). The parameters default to "
+            "--input-topic; needs the ros extra; see docs/log-format.md), "
+            "or a PX4 flight log FLIGHT.ulg (the px4 extra; docs/px4.md). "
+            "The parameters default to "
             "ones fitted to the log (rangedock.replay.replay_params); --scenario takes them from a scenario "
             "instead, and the gain options override single values."
         ),
@@ -45,7 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         "position_x_m, ..., landmark_estimate_x_m, ..., true_landmark_x_m, ... (with ground truth), error_m "
         "(docs/replay.md). " + exit_codes(),
     )
-    p.add_argument("log", metavar="LOG", help="CSV log file, or a ROS bag (.bag, .db3, .mcap or a rosbag2 folder)")
+    p.add_argument("log", metavar="LOG", help="CSV log file, a ROS bag (.bag, .db3, .mcap or a rosbag2 "
+                   "folder) or a PX4 ULog (.ulg)")
     p.add_argument("--anchor", type=_anchor, default=None, help="anchor id to treat as the landmark (needed when "
                    "the log holds several); for a bag, the ranges' frame_id or its number (2 picks anchor_2)")
     p.add_argument("--tag", type=int, default=None, help="tag id (needed when the log holds several)")
@@ -58,6 +61,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--scenario", default=None, metavar="NAME|FILE",
                    help="take the DockingParams (gains, period, speed limit, excitation) from this scenario; "
                    "its terminal distance is set to 0, so the replay never stops estimating")
+    ulog = p.add_argument_group("PX4 ULog (.ulg) options (docs/px4.md)")
+    ulog.add_argument("--range-instance", type=int, default=None, metavar="N",
+                      help="the distance_sensor instance that carries the UWB range (default: the only one that "
+                      "is not a downward rangefinder)")
+    ulog.add_argument("--range-device-id", type=int, default=None, metavar="ID",
+                      help="choose the UWB distance_sensor by its device_id")
+    ulog.add_argument("--range-orientation", type=int, default=None, metavar="O",
+                      help="choose the UWB distance_sensor by its MAV_SENSOR_ORIENTATION")
+    ulog.add_argument("--landmark-ned", default=None, metavar="N,E,D",
+                      help="the landmark's position in the EKF's local NED frame [m], to score against the "
+                      "log's ground truth (PX4 SITL logs one)")
+    ulog.add_argument("--planar", action="store_true", default=None,
+                      help="Section VI's planar form: the range reduced to the planar distance with the relative "
+                      "height to the landmark (needs --landmark-ned), the odometry's x, y")
+    ulog.add_argument("--start", type=float, default=None, metavar="S", help="first vehicle time to replay [s]")
+    ulog.add_argument("--end", type=float, default=None, metavar="S", help="last vehicle time to replay [s]")
     add_gain_arguments(p.add_argument_group("parameter overrides (as in 'rangedock check')"), required=False)
     bag = p.add_argument_group("ROS bags (docs/log-format.md, 'ROS bags')")
     bag.add_argument("--range-topic", default=None, metavar="TOPIC",
@@ -119,13 +138,25 @@ def _read_input(args: argparse.Namespace) -> tuple[Any, int | None, list[str], d
     about the reading, and what to add to the JSON."""
     from ..io.bags import is_bag
 
-    if is_bag(args.log):
+    ulog = Path(args.log).suffix.lower() == ".ulg"
+    bag = not ulog and is_bag(args.log)
+    kind = "a PX4 ULog" if ulog else "a ROS bag" if bag else "a CSV log"
+    if not ulog:
+        given = [f"--{n.replace('_', '-')}" for n in _ULOG_OPTIONS if getattr(args, n, None) is not None]
+        if given:
+            raise CLIError(f"{', '.join(given)}: options for a PX4 ULog (.ulg), but {args.log} is {kind}")
+    if bag:
         return _read_bag(args)
     given = [f"--{n.replace('_', '-')}" for n in _BAG_OPTIONS if getattr(args, n) is not None]
     if args.stamp != "header":
         given.append("--stamp")
     if given:
-        raise CLIError(f"{', '.join(given)}: options for a ROS bag, but {args.log} is a CSV log")
+        raise CLIError(f"{', '.join(given)}: options for a ROS bag, but {args.log} is {kind}")
+    if ulog:
+        if args.anchor is not None or args.tag is not None:
+            raise CLIError("--anchor/--tag: a PX4 ULog holds one range sensor, chosen with --range-instance, "
+                           "--range-device-id or --range-orientation")
+        return _read_ulog(args), None, [], {}
     if isinstance(args.anchor, str):
         raise CLIError(f"--anchor {args.anchor!r}: a CSV log's anchors are integer ids")
     from ..io.logs import read_log
@@ -180,6 +211,36 @@ def _params(args: argparse.Namespace, log: Any, anchor: int | None) -> Any:
         if issubclass(w.category, ParameterWarning):
             print(f"note: the replay's parameters are {w.message}", file=sys.stderr)
     return params
+
+
+_ULOG_OPTIONS = ("range_instance", "range_device_id", "range_orientation", "landmark_ned", "planar", "start", "end")
+
+
+def _landmark(text: str) -> tuple[float, float, float]:
+    parts = text.split(",")
+    try:
+        values = tuple(float(v) for v in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise CLIError(f"--landmark-ned takes three numbers N,E,D in metres, got {text!r}")
+    return values  # type: ignore[return-value]
+
+
+def _read_ulog(args: argparse.Namespace) -> Any:
+    """The RangeLog of a PX4 ULog (rangedock.io.ulog)."""
+    from ..io.ulog import read_ulog
+
+    return read_ulog(
+        args.log,
+        range_instance=args.range_instance,
+        range_device_id=args.range_device_id,
+        range_orientation=args.range_orientation,
+        landmark=None if args.landmark_ned is None else _landmark(args.landmark_ned),
+        start_s=args.start,
+        end_s=args.end,
+        planar=bool(args.planar),
+    )
 
 
 def run(args: argparse.Namespace) -> int:

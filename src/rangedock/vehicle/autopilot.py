@@ -140,6 +140,10 @@ class Autopilot(ABC):
     def land(self, *, timeout: float = 120.0) -> None:
         """Land where the vehicle is."""
 
+    def record_range(self, range_m: float | None, source: str) -> None:  # noqa: B027 - optional
+        """The range the loop flew with this period (``source``: the range source's name); a
+        stack that logs it (PX4: DISTANCE_SENSOR into its ULog) sends it on. Default: nothing."""
+
 
 def register_autopilot(cls: type[Autopilot]) -> type[Autopilot]:
     """Class decorator: make a stack known to :func:`detect` and ``rangedock fly --autopilot``."""

@@ -375,6 +375,8 @@ class _Flight:
                 self.message = f"the vehicle left the commanding mode ({self.autopilot.mode_name()})"  # type: ignore[union-attr]
                 return
             reading = self.source.read(s, 0)
+            if self.autopilot is not None:
+                self.autopilot.record_range(reading.range, self.source.name)
             c0 = time.process_time()
             u = self.loop.start(reading.range, reading.relative_height)
             self.nav_cpu += time.process_time() - c0
@@ -397,6 +399,8 @@ class _Flight:
                 if stop is not None and stop(self.periods, s):
                     raise KeyboardInterrupt
                 reading = self.source.read(s, self.periods)
+                if self.autopilot is not None:
+                    self.autopilot.record_range(reading.range, self.source.name)
                 c0 = time.process_time()
                 u = self.loop.step(reading.range, disp, reading.relative_height)
                 self.nav_cpu += time.process_time() - c0

@@ -1,0 +1,147 @@
+"""PX4 behind the Autopilot interface: the pure pieces, and docking flights with failsafes against
+PX4 v1.16 SITL (SIH), each flown by benchmarks/px4_flight.py inside a private network namespace."""
+
+from __future__ import annotations
+
+import struct
+
+import pytest
+from px4_flights import flight
+
+from rangedock.sim.scenario import load_scenario
+from rangedock.vehicle.px4 import (
+    AUTO,
+    AUTO_LOITER,
+    OFFBOARD,
+    Px4,
+    custom_mode,
+    decode_mode,
+    mode_name,
+    param_value,
+)
+
+PARAMS = load_scenario("section6_experiment").params
+T = PARAMS.period
+FAR = "20,-15,-3"  # a landmark 25 m away: the failure comes well before docking
+
+
+def test_mode_encoding_round_trips():
+    assert custom_mode(OFFBOARD) == 6 << 16
+    assert decode_mode(custom_mode(AUTO, AUTO_LOITER)) == (4, 3)
+    assert mode_name(custom_mode(OFFBOARD)) == "OFFBOARD"
+    assert mode_name(custom_mode(AUTO, AUTO_LOITER)) == "AUTO.LOITER"
+    assert mode_name(50593792) == "AUTO.LOITER"  # PX4 SITL's heartbeat on the ground (measured)
+    assert mode_name(custom_mode(9)) == "main 9"
+
+
+def test_integer_parameters_are_decoded_bytewise():
+    as_float = struct.unpack("<f", struct.pack("<i", 5))[0]  # how PX4 sends COM_OBL_RC_ACT = 5
+    assert param_value(as_float, 6) == 5.0  # MAV_PARAM_TYPE_INT32
+    assert param_value(8.0, 9) == 8.0  # MAV_PARAM_TYPE_REAL32, as it is
+
+
+def test_matches_only_a_px4_heartbeat():
+    class Hb:
+        def __init__(self, autopilot):
+            self.autopilot = autopilot
+
+    assert Px4.matches(Hb(12)) and not Px4.matches(Hb(3)) and not Px4.matches(None)
+
+
+def _hold_time(f):
+    """Vehicle time at which the heartbeat first showed Hold after the event."""
+    return next(t for t, name in f["transitions"] if t >= f["event_t"] and name == "AUTO.LOITER")
+
+
+@pytest.mark.slow
+def test_docks_in_offboard_and_holds():
+    f = flight(landmark_ned="8,-6,-3", speed_factor=2)
+    assert f["autopilot"] == "px4"  # detected from the heartbeat
+    assert f["docked"] is True and f["status"] == "DOCKED" and f["stop_reason"] == "docked"
+    assert f["final_planar_distance_m"] < 2.0
+    assert f["max_command_mps"] <= PARAMS.max_speed + 1e-9
+    assert f["mode"] == "AUTO.LOITER"  # PX4 Hold at DOCKED
+    assert [name for _, name in f["transitions"]][-2:] == ["OFFBOARD", "AUTO.LOITER"]
+    assert f["px4_returncode"] == 0 and f["lock_left"] is False
+
+
+@pytest.mark.slow
+def test_refuses_to_fly_when_setpoint_loss_would_descend():
+    f = flight(landmark_ned="8,-6,-3", param="COM_OBL_RC_ACT=0")
+    assert f["docked"] is False
+    assert "COM_OBL_RC_ACT is 0" in f["refused"] and "set COM_OBL_RC_ACT = 5" in f["refused"]
+    assert "periods" not in f  # it never took off
+
+
+@pytest.mark.slow
+def test_setpoint_loss_ends_in_a_hover_at_altitude():
+    f = flight(landmark_ned=FAR, event="loss", event_after=5, watch=20)
+    assert f["COM_OF_LOSS_T"] == 3.0
+    hold_t = _hold_time(f)  # PX4's failsafe with COM_OBL_RC_ACT = 5: Hold
+    assert hold_t - f["event_t"] < 3.0 + 2.0  # COM_OF_LOSS_T + margin
+    assert f["stop_reason"] == "mode change"  # the loop saw it and stopped
+    w = f["watch"]
+    assert w["modes"][-1][1] == "AUTO.LOITER" and w["armed_end"] is True
+    window = [s for s in w["samples"] if hold_t + 2.0 <= s[0] <= hold_t + 12.0]
+    assert len(window) >= 10 and window[-1][0] - window[0][0] >= 9.0
+    ekf_z = [s[3] for s in window]
+    true_z = [s[1] for s in window]
+    assert max(ekf_z) - min(ekf_z) <= 1.0  # the altitude it holds, within 1 m for 10 s
+    assert max(true_z) - min(true_z) <= 1.5  # the true altitude (EKF altitude error included)
+    assert max(true_z) < -1.0  # above the ground (flown at 3 m; SIH's EKF altitude is off by up to 1 m)
+
+
+@pytest.mark.slow
+def test_pilot_switching_to_hold_stops_the_commands_within_one_period():
+    f = flight(landmark_ned=FAR, event="pilot", event_after=5, watch=3)
+    assert f["stop_reason"] == "mode change"
+    seen = f["mode_change_seen_t"]
+    assert seen - f["event_t"] <= 3 * T  # the heartbeat is asked for every period
+    assert f["last_command_t"] <= seen + T + 1e-6
+    assert f["mode_end"] == "AUTO.LOITER"  # rangedock never switched back
+
+
+@pytest.mark.slow
+def test_range_loss_faults_and_hovers():
+    f = flight(landmark_ned=FAR, event="range", event_after=5, watch=10)
+    assert f["stop_reason"] == "fault" and f["fault_reason"].startswith("range timeout")
+    # the navigator's range timeout, 5 s = 50 periods without a range, counted on the vehicle's clock
+    assert f["periods_after_event"] in (50, 51)
+    assert f["mode"] == "AUTO.LOITER"  # then PX4 Hold: OFFBOARD would need the stream to go on
+    w = f["watch"]
+    ekf_z = [s[3] for s in w["samples"]]
+    true_z = [s[1] for s in w["samples"]]
+    # hovering: Hold keeps the position
+    assert w["moved_last_3s_m"] < 1.5  # Hold wanders by decimetres with SIH's GPS noise
+    assert max(s[2] for s in w["samples"][-20:]) < 0.75  # slower than the approach
+    assert max(ekf_z) - min(ekf_z) <= 1.0  # at the height it holds
+    assert max(true_z) - min(true_z) <= 1.5  # truth: the EKF's altitude error comes on top
+
+
+@pytest.mark.slow
+def test_heartbeat_loss_stops_the_loop_and_px4_holds():
+    f = flight(landmark_ned=FAR, event="heartbeat", event_after=5, watch=15)
+    assert f["stop_reason"] == "heartbeat lost" and "no heartbeat" in f["message"]
+    assert 2.5 <= f["lost_after_wall_s"] <= 4.5  # the link's 3 s heartbeat timeout
+    assert f["last_command_t"] <= f["event_t"] + T + 1e-6
+    w = f["watch"]
+    assert w["modes"][-1][1] == "AUTO.LOITER"  # resumed, PX4 met a dead stream and held
+    assert w["armed_end"] is True
+    # no descent to the ground: for COM_OF_LOSS_T PX4 flies without an altitude reference, then holds
+    assert max(s[1] for s in w["samples"]) < -1.0
+    assert abs(w["samples"][-1][3] + 3.0) < 1.5  # its altitude estimate near the 3 m of the flight
+    assert w["moved_last_3s_m"] < 1.5  # Hold wanders by decimetres with SIH's GPS noise
+
+
+def test_fly_takes_px4_by_name_and_refuses_an_unknown_stack(capsys):
+    from rangedock.cli import build_parser, main
+
+    args = build_parser().parse_args(["fly", "--connect", "udpin:127.0.0.1:14540", "--autopilot", "px4",
+                                      "--landmark-ned", "1,2,-3"])
+    assert args.autopilot == "px4"
+    assert build_parser().parse_args(["fly", "--connect", "x", "--landmark-ned", "1,2,-3"]).autopilot == "auto"
+    with pytest.raises(SystemExit) as exc:
+        main(["fly", "--connect", "udpin:127.0.0.1:14540", "--autopilot", "inav"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "invalid choice: 'inav'" in err and "px4" in err
