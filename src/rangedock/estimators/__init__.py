@@ -9,9 +9,10 @@ gradient       (6) with the robust options available (gate, bias, projection); a
 rls            recursive least squares with forgetting (ICRA 2019)
 mig            multi-innovation forgetting gradient, sliding window (Drones 2023)
 ekf            extended Kalman filter on q (options: bias, landmark drift, gate)
-recommended    what docs/estimators.md recommends for real sensors: a causal sliding-window
-               robust fit of landmark and range bias (static landmark, good geometry), else
-               the EKF with range bias, landmark-drift state and innovation gating
+recommended    what docs/estimators.md recommends for real sensors: a causal growing-window
+               robust fit in information form (bias and drift chosen by BIC, planar-ambiguity
+               test, covariance published), else the EKF with range bias, landmark-drift
+               state and innovation gating
 ============== ===========================================================================
 
 ``by_name(k, params).name == k`` for each of them. The modules, from the bottom up:
@@ -21,7 +22,8 @@ recommended    what docs/estimators.md recommends for real sensors: a causal sli
 * :mod:`.robust` - :class:`RobustEstimator` (gate, bias, projection) and its building blocks;
 * :mod:`.lsq` - the robust least squares: the offline batch fit :func:`fit_landmark` (the
   real-data yardstick) and the per-reading Gauss-Newton of the windowed estimator;
-* :mod:`.gradient`, :mod:`.rls`, :mod:`.mig`, :mod:`.ekf`, :mod:`.window` - the estimators.
+* :mod:`.gradient`, :mod:`.rls`, :mod:`.mig`, :mod:`.ekf`, :mod:`.window`, :mod:`.info` - the
+  estimators.
 
 This package imports only ``errors``, ``_validate``, ``params`` (and ``excitation``,
 ``controller``) from the rest of rangedock: never the navigator, the simulator, replay or
@@ -38,6 +40,7 @@ from ..params import DockingParams
 from .base import Estimator, EstimatorUpdate
 from .ekf import KalmanEstimator
 from .gradient import GradientEstimator
+from .info import InformationEstimator
 from .lsq import BatchFit, fit_landmark
 from .mig import MultiInnovationEstimator
 from .paper import (
@@ -76,6 +79,7 @@ __all__ = [
     "MultiInnovationEstimator",
     "KalmanEstimator",
     "WindowedEstimator",
+    "InformationEstimator",
     "RobustEstimator",
     "Prepared",
     "InnovationGate",
@@ -84,10 +88,12 @@ __all__ = [
     "project_biased",
     "range_step_consistent",
     "recommended",
+    "windowed",
     "by_name",
     "available",
     "RECOMMENDED_OPTIONS",
     "RECOMMENDED_WINDOW_OPTIONS",
+    "RECOMMENDED_INFO_OPTIONS",
 ]
 
 #: The configuration of ``recommended`` (see docs/estimators.md for why each choice).
@@ -129,26 +135,60 @@ RECOMMENDED_WINDOW_OPTIONS: dict[str, Any] = {
 }
 
 
-def recommended(params: DockingParams, **options: Any) -> WindowedEstimator:
+#: The options of ``recommended``'s own fit (:class:`InformationEstimator`); ``range_std`` also
+#: goes to the EKF fallback (it is the sensor's).
+RECOMMENDED_INFO_OPTIONS: dict[str, Any] = {
+    "range_std": 0.1,
+    "refit_growth": 0.1,
+    "compare_time": 10.0,
+    "compare_clip": 1.0,
+    "estimate_bias": True,
+    "test_drift": True,
+    "criterion": "aic",
+    "bias_std": 0.3,
+}
+
+
+def recommended(params: DockingParams, **options: Any) -> InformationEstimator:
     """The estimator docs/estimators.md recommends for real sensors.
 
-    A causal sliding-window robust least-squares fit of the landmark and the range bias
-    (:class:`WindowedEstimator`), used while the landmark looks static and the window's
-    geometry is observable; otherwise the EKF (:class:`KalmanEstimator`) with the range bias
-    as a state, a constant-velocity landmark-drift state and innovation gating at 4 sigma,
-    which also decides the readings the navigator counts as accepted. Keywords of
-    :data:`RECOMMENDED_WINDOW_OPTIONS` go to the window fit, any other (those of
-    :data:`RECOMMENDED_OPTIONS` or a KalmanEstimator keyword) to the EKF.
+    A causal robust least-squares fit of the landmark over *all* the readings since the start
+    (growing window, recursive information form between exact solves), with the range bias
+    and a moving landmark chosen or not by an information criterion, a planar-ambiguity test
+    and a covariance published with every estimate (:class:`InformationEstimator`); while the
+    landmark moves, the fit is uninformative or predicts the next range worse, the EKF
+    (:class:`KalmanEstimator`) with range bias, a constant-velocity landmark-drift state and
+    innovation gating at 4 sigma, which also decides the readings the navigator counts as
+    accepted. Keywords of :data:`RECOMMENDED_INFO_OPTIONS` go to the fit (``range_std`` to both),
+    any other (those of :data:`RECOMMENDED_OPTIONS` or a KalmanEstimator keyword) to the EKF.
 
     Its :attr:`~Estimator.name` is "recommended" (the name :func:`by_name` and reports use),
-    not the class's "window": the class with another fallback is not this configuration.
+    not the class's "information". The previous ``recommended`` (a sliding window of 1500
+    readings) is :func:`windowed`.
+    """
+    info = {k: options.pop(k) for k in list(options) if k in RECOMMENDED_INFO_OPTIONS}
+    initial = options.pop("initial_estimate", None)
+    ekf = {**RECOMMENDED_OPTIONS, **options}
+    if "range_std" in info:
+        ekf["range_std"] = info["range_std"]
+    fallback = _kalman(params, ekf)
+    est = InformationEstimator(params, initial, fallback=fallback, **{**RECOMMENDED_INFO_OPTIONS, **info})
+    est.name = "recommended"
+    return est
+
+
+def windowed(params: DockingParams, **options: Any) -> WindowedEstimator:
+    """The previous ``recommended``: the sliding-window robust fit with the EKF fallback.
+
+    Kept (name "window") as the baseline of ``benchmarks/realdata.py``: a window of 1500
+    readings and fixed ratios tuned on RCV sequences 1, 3 and 6. Same keywords as
+    :func:`recommended` had: those of :data:`RECOMMENDED_WINDOW_OPTIONS` go to the window fit,
+    any other to the EKF.
     """
     window = {k: options.pop(k) for k in list(options) if k in RECOMMENDED_WINDOW_OPTIONS}
     initial = options.pop("initial_estimate", None)
     fallback = _kalman(params, {**RECOMMENDED_OPTIONS, **options})
-    est = WindowedEstimator(params, initial, fallback=fallback, **{**RECOMMENDED_WINDOW_OPTIONS, **window})
-    est.name = "recommended"
-    return est
+    return WindowedEstimator(params, initial, fallback=fallback, **{**RECOMMENDED_WINDOW_OPTIONS, **window})
 
 
 def _split_common(opts: dict[str, Any]) -> dict[str, Any]:

@@ -1,0 +1,508 @@
+"""Growing-window robust fit in information form, with model selection and a quality figure.
+
+The estimator behind ``recommended`` (docs/estimators.md). Every setting is a property of the
+sensor or a textbook statistical constant; none is a count of readings, so the same trajectory
+ranged at 5 Hz or 100 Hz gives the same estimate:
+
+* **all the data while the landmark is static.** A static landmark is best located by *every*
+  range since the start (the offline batch fit, made causal): a window counted in readings is
+  2 s at 100 Hz and 8 min at 0.4 Hz. The fit is kept current by a recursive information
+  (recursive least squares) update per reading, linearised at the current estimate, and
+  re-solved exactly - robust IRLS Gauss-Newton over all stored readings
+  (:func:`~rangedock.estimators.lsq.gauss_newton`) - whenever the data have grown by
+  ``refit_growth`` (10 %) since the last solve: a geometric schedule, so the cost per reading
+  stays bounded however long the run (about 1/growth passes over the data in total). Every
+  time the data have doubled, the solve restarts from the robust linear start, its mirror
+  images and the fallback's estimate as well, so no wrong local minimum survives.
+* **model selection by an information criterion.** At each solve the models with and without a
+  range bias, and (every doubling) a constant-velocity landmark, are compared by BIC:
+  2 x (truncated-Huber loss) + k log n_eff on one robust scale. A bias is kept only when the
+  data pay for it (ranges already bias-corrected then get none, and the bias's degenerate
+  plane-wave solution on a short arc is not chosen: it does not lower the loss by log n_eff).
+  n_eff = n (1 - rho_1) / (1 + rho_1), rho_1 the lag-1 autocorrelation of the residuals: UWB
+  errors at 100 Hz are strongly correlated (they depend on the direction the anchor is seen
+  from), so 100 Hz does not carry 20 times the information of 5 Hz, and the criterion must not
+  think so.
+* **a planar-ambiguity test.** Ranges from a trajectory in a plane cannot tell the landmark
+  from its mirror image in that plane. At each full solve the mirror image is refined too; if
+  its BIC is not decisively worse (by less than log n_eff, a Bayes factor below n_eff^(1/2)),
+  the height above the plane is declared unobservable (``planar_ambiguous``), the published
+  landmark is the midpoint of the two (in the plane: the estimate that minimises the worst
+  error) and the published covariance carries the height offset as its uncertainty.
+* **a quality figure with every estimate.** :attr:`covariance` is the landmark's covariance
+  s^2 (J'WJ)^-1 inflated by n / n_eff (and by the planar ambiguity); :attr:`quality` holds it
+  with the model chosen, the number of effective readings and whether the fit is in use.
+
+While the landmark moves (the constant-velocity model chosen), while the fit has too little
+information to locate the landmark better than the range itself (its worst standard deviation
+above the last range: not even the bearing known), and while the ``fallback`` (the EKF with
+bias, drift state and gate) predicts the next range better (a prequential comparison: the
+exponentially averaged one-step-ahead absolute prediction error of each, over
+``compare_time`` seconds, computed before either sees the reading), the estimate is the
+fallback's. The fallback sees every reading and decides which ones the navigator counts as
+accepted; the fit does its own outlier rejection (residuals beyond 4 robust scales).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import _validate as check
+from ..errors import ParameterError
+from ..params import DockingParams
+from .base import Estimator, EstimatorUpdate
+from .lsq import Fit, gauss_newton, start_bias, starts, truncated_huber
+
+__all__ = ["InformationEstimator", "effective_count", "bic"]
+
+_HUBER = 1.345  # 95 % efficiency at the Gaussian (Huber 1964)
+_THRESHOLD = 4.0  # residuals beyond 4 robust scales are outliers
+
+
+def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64] | None = None) -> float:
+    """n (1 - rho_1) / (1 + rho_1): the readings' worth in independent ones (AR(1) correction).
+
+    rho_1 is the lag-1 autocorrelation of the (inlier) residuals in time order, clipped to
+    [0, 1); at least 1.
+    """
+    e = np.asarray(residuals, dtype=float)
+    if weights is not None:
+        e = e[np.asarray(weights) > 0]
+    n = e.shape[0]
+    if n < 3:
+        return float(max(n, 1))
+    e = e - e.mean()
+    den = float(e @ e)
+    if den <= 0.0:
+        return float(n)
+    rho = min(max(float(e[1:] @ e[:-1]) / den, 0.0), 0.999)
+    return max(n * (1.0 - rho) / (1.0 + rho), 1.0)
+
+
+def bic(fit: Fit, scale: float, parameters: int, n_eff: float, penalty: str = "bic") -> float:
+    """2 x truncated-Huber loss on ``scale`` (scaled to n_eff readings) + k log n_eff (or 2 k: "aic")."""
+    n = max(int(fit.residuals.shape[0]), 1)
+    loss = truncated_huber(fit.residuals / scale, _HUBER, _THRESHOLD)
+    per = 2.0 if penalty == "aic" else math.log(max(n_eff, 1.0))
+    return 2.0 * loss * (n_eff / n) + parameters * per
+
+
+class InformationEstimator(Estimator):
+    """Growing-window robust landmark fit in information form (see the module docstring).
+
+    Parameters
+    ----------
+    params : DockingParams
+        T (time per step: readings are time-stamped steps x T).
+    initial_estimate : array_like, shape (m,), optional
+    fallback : Estimator
+        Used while the fit is not (required; ``recommended`` gives the EKF).
+    range_std : float
+        The range noise the sensor is specified at [m] (UWB: 0.1): the robust scale before the
+        data give one, and its floor is the 1 cm quantisation (``scale_floor``).
+    refit_growth : float
+        Re-solve exactly when the readings have grown by this fraction (default 0.1).
+    compare_time : float
+        Time constant of the prequential comparison with the fallback [s] (default 10 s).
+    compare_clip : float
+        Prediction errors are clipped here before averaging [m] (default 1 m: one gross
+        outlier must not decide).
+    estimate_bias : bool
+        Let the model selection consider a range bias (default True).
+    test_drift : bool
+        Let it consider a moving (constant-velocity) landmark (default True).
+    max_readings : int
+        Memory bound: the oldest half is dropped beyond this (default 200,000).
+    scale_floor : float
+        Smallest robust scale [m] (default 0.01, the UWB quantisation).
+    """
+
+    name = "information"
+
+    def __init__(
+        self,
+        params: DockingParams,
+        initial_estimate: ArrayLike | None = None,
+        *,
+        fallback: Estimator,
+        range_std: float = 0.1,
+        refit_growth: float = 0.1,
+        compare_time: float = 10.0,
+        compare_clip: float = 1.0,
+        estimate_bias: bool = True,
+        test_drift: bool = True,
+        max_readings: int = 200_000,
+        scale_floor: float = 0.01,
+        criterion: str = "aic",
+        bias_std: float = 0.3,
+    ) -> None:
+        if not isinstance(params, DockingParams):
+            raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
+        if not isinstance(fallback, Estimator):
+            raise ParameterError(f"fallback must be an Estimator, got {type(fallback).__name__}")
+        self.params = params
+        self.m = params.dimension
+        self.fallback = fallback
+        self.range_std = check.real(range_std, "range_std", minimum=0.0, strict=True, hint=" [m]; UWB: 0.1")
+        self.refit_growth = check.real(refit_growth, "refit_growth", minimum=0.0, strict=True, hint="; 0.1 default")
+        self.compare_time = check.real(compare_time, "compare_time", minimum=0.0, strict=True, hint=" [s]")
+        self.compare_clip = check.real(compare_clip, "compare_clip", minimum=0.0, strict=True, hint=" [m]")
+        self.scale_floor = check.real(scale_floor, "scale_floor", minimum=0.0, strict=True, hint=" [m]")
+        self.max_readings = check.count(max_readings, "max_readings", minimum=64)
+        if criterion not in ("aic", "bic"):
+            raise ParameterError(f"criterion must be 'aic' or 'bic', got {criterion!r}")
+        self.criterion = criterion
+        self.bias_std = check.real(bias_std, "bias_std", minimum=0.0, strict=True, hint=" [m]; UWB: 0.3")
+        self.estimate_bias = bool(estimate_bias)
+        self.test_drift = bool(test_drift)
+        q0 = np.zeros(self.m) if initial_estimate is None else np.array(initial_estimate, dtype=float)
+        self.reset(q0)
+
+    # -- published state ------------------------------------------------------------------
+    @property
+    def estimate(self) -> NDArray[np.float64]:
+        if self._use_fit:
+            return self._x_last - self._published_landmark()
+        return self.fallback.estimate
+
+    @property
+    def bias(self) -> float:
+        return self._b if self._use_fit else float(self.fallback.bias)
+
+    @property
+    def using_fit(self) -> bool:
+        """True while the estimate comes from the fit (static, informative, predicting better)."""
+        return self._use_fit
+
+    @property
+    def model(self) -> str:
+        """The model the last selection chose: "static", "static+bias" or "moving"."""
+        return self._model
+
+    @property
+    def planar_ambiguous(self) -> bool:
+        """True when the landmark's mirror image in the trajectory's plane fits about as well."""
+        return self._ambiguous
+
+    @property
+    def effective_readings(self) -> float:
+        """n_eff of the last solve."""
+        return self._n_eff
+
+    @property
+    def covariance(self) -> NDArray[np.float64]:
+        """Covariance of the published landmark position [m^2], shape (m, m).
+
+        The fit's s^2 (J'WJ)^-1 n / n_eff (plus h^2 n n' for a planar ambiguity, h the offset
+        of the fit from the plane); the fallback's covariance of q (or inf) while the fallback
+        is in use.
+        """
+        if self._use_fit:
+            return self._landmark_cov()
+        cov = getattr(self.fallback, "covariance", None)
+        if isinstance(cov, np.ndarray) and cov.shape[0] >= self.m:
+            return np.array(cov[: self.m, : self.m])
+        return np.full((self.m, self.m), math.inf)
+
+    @property
+    def std(self) -> float:
+        """sqrt of the largest eigenvalue of :attr:`covariance`: the worst-direction std [m]."""
+        cov = self.covariance
+        if not np.all(np.isfinite(cov)):
+            return math.inf
+        return math.sqrt(max(float(np.linalg.eigvalsh(0.5 * (cov + cov.T))[-1]), 0.0))
+
+    @property
+    def quality(self) -> dict[str, Any]:
+        """The quality figure published with the estimate (JSON-ready)."""
+        return {
+            "source": "fit" if self._use_fit else self.fallback.name,
+            "model": self._model,
+            "std_m": self.std,
+            "planar_ambiguous": self._ambiguous,
+            "effective_readings": self._n_eff,
+            "readings": self._n,
+        }
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def reset(self, initial_estimate: NDArray[np.float64]) -> None:
+        q0 = np.array(initial_estimate, dtype=float)
+        self.fallback.reset(q0.copy())
+        m = self.m
+        cap = 256
+        self._X = np.zeros((cap, m))
+        self._R = np.zeros(cap)
+        self._T = np.zeros(cap)
+        self._n = 0
+        self._x_last = np.zeros(m)
+        self._t_last = 0.0
+        self._p = -q0
+        self._b = 0.0
+        self._k = m + 1  # unknowns of the recursion: p and b (b held at 0 without a bias)
+        self._P: NDArray[np.float64] | None = None  # (J'WJ)^-1 of (p, b), unit weight
+        self._s = self.range_std
+        self._with_bias = False
+        self._model = "static"
+        self._ambiguous = False
+        self._normal = np.zeros(m)
+        self._centre = np.zeros(m)
+        self._height = 0.0
+        self._n_eff = 0.0
+        self._n_solved = 0
+        self._n_restart = 0
+        self._use_fit = False
+        self._solved = False
+        self._err_fit = 0.0
+        self._err_fb = 0.0
+        self._cmp_ready = False
+
+    def initialize(self, distance: float) -> None:
+        self.fallback.initialize(distance)
+        d = float(distance)
+        if math.isfinite(d) and d > 0:
+            self._store(self._x_last, d, self._t_last)
+
+    def update(
+        self, distance: float, previous_distance: float, displacement: NDArray[np.float64], steps: int
+    ) -> EstimatorUpdate:
+        phi = np.asarray(displacement, dtype=float)
+        x = self._x_last + phi
+        dt = max(int(steps), 1) * self.params.period
+        t = self._t_last + dt
+        d = float(distance)
+        good = math.isfinite(d) and d > 0 and bool(np.all(np.isfinite(x)))
+        if good and self._solved:
+            # One-step-ahead prediction of both, before either sees the reading (prequential).
+            q_fb = self.fallback.estimate + phi
+            e_fb = abs(d - math.sqrt(float(q_fb @ q_fb)) - float(self.fallback.bias))
+            diff = x - self._published_landmark()
+            e_fit = abs(d - math.sqrt(float(diff @ diff)) - self._b)
+            if math.isfinite(e_fb) and math.isfinite(e_fit):
+                a = 1.0 - math.exp(-dt / self.compare_time)
+                if not self._cmp_ready:
+                    a, self._cmp_ready = 1.0, True
+                self._err_fb += a * (min(e_fb, self.compare_clip) - self._err_fb)
+                self._err_fit += a * (min(e_fit, self.compare_clip) - self._err_fit)
+        result = self.fallback.update(distance, previous_distance, displacement, steps)
+        if good:
+            self._store(x, d, t)
+            if self._solved:
+                self._recursive(x, d)
+        if result.accepted:
+            self._x_last = x
+            self._t_last = t
+        if good:
+            self._schedule()
+        self._decide(d)
+        return result
+
+    # -- data -----------------------------------------------------------------------------
+    def _store(self, x: NDArray[np.float64], r: float, t: float) -> None:
+        n = self._n
+        if n == self._R.shape[0]:
+            if n >= self.max_readings:
+                keep = n // 2
+                self._X[:keep] = self._X[n - keep : n]
+                self._R[:keep] = self._R[n - keep : n]
+                self._T[:keep] = self._T[n - keep : n]
+                n = self._n = keep
+                self._n_solved = min(self._n_solved, keep)
+                self._n_restart = min(self._n_restart, keep)
+            else:
+                cap = min(2 * n, self.max_readings)
+                self._X = np.concatenate([self._X, np.zeros((cap - n, self.m))])
+                self._R = np.concatenate([self._R, np.zeros(cap - n)])
+                self._T = np.concatenate([self._T, np.zeros(cap - n)])
+        self._X[n] = x
+        self._R[n] = r
+        self._T[n] = t
+        self._n = n + 1
+
+    # -- the recursion between solves ----------------------------------------------------------
+    def _recursive(self, x: NDArray[np.float64], r: float) -> None:
+        P = self._P
+        if P is None:
+            return
+        m = self.m
+        diff = x - self._p
+        dist = math.sqrt(float(diff @ diff))
+        if dist < 1e-9:
+            return
+        e = r - dist - self._b
+        a = abs(e) / self._s
+        if a > _THRESHOLD:
+            return
+        w = 1.0 if a <= _HUBER else _HUBER / a
+        h = np.empty(self._k)
+        h[:m] = -diff / dist  # d(range)/dp
+        if self._with_bias:
+            h[m] = 1.0
+        Ph = P @ h
+        denom = 1.0 / w + float(h @ Ph)
+        K = Ph / denom
+        step = K * e
+        self._p = self._p + step[:m]
+        if self._with_bias:
+            self._b += float(step[m])
+        self._P = P - np.outer(K, Ph)
+
+    # -- exact solves ---------------------------------------------------------------------------
+    def _schedule(self) -> None:
+        n = self._n
+        need = self.m + 3
+        if n < need:
+            return
+        if not self._solved or n >= self._n_solved * (1.0 + self.refit_growth):
+            self._solve(full=not self._solved or n >= 2 * self._n_restart)
+
+    def _gn(self, X: NDArray[np.float64], R: NDArray[np.float64], p: NDArray[np.float64], b: float, bias: bool,
+            iterations: int, **kw: Any) -> Fit:
+        return gauss_newton(X, R, p, b if bias else 0.0, with_bias=bias, iterations=iterations, huber=_HUBER,
+                            threshold=_THRESHOLD, floor=self.scale_floor, **kw)
+
+    def _solve(self, full: bool) -> None:
+        n = self._n
+        X, R, T = self._X[:n], self._R[:n], self._T[:n]
+        m = self.m
+        self._n_solved = n
+        candidates = [self._p.copy()] if self._solved else []
+        if full:
+            self._n_restart = n
+            candidates += starts(X, R)
+            fb = self._x_last - self.fallback.estimate
+            if np.all(np.isfinite(fb)):
+                candidates.append(fb)
+        iters = 8 if full else 3
+        fits: dict[bool, Fit] = {}
+        for bias in ([False, True] if self.estimate_bias else [False]):
+            trial = []
+            for c in candidates:
+                b0 = (self._b if (self._solved and c is candidates[0]) else start_bias(X, R, c)) if bias else 0.0
+                trial.append(self._gn(X, R, c, b0, bias, iters))
+            trial = [f for f in trial if np.all(np.isfinite(f.landmark)) and math.isfinite(f.bias)]
+            if trial:
+                s_ref = min(f.scale for f in trial)
+                fits[bias] = min(trial, key=lambda f: f.loss(s_ref, _HUBER, _THRESHOLD))
+        if not fits:
+            self._solved = False
+            return
+        # Model selection on one scale: the smaller of the two fits' robust scales.
+        s_ref = min(f.scale for f in fits.values())
+        best_fit = fits[False] if False in fits else fits[True]
+        n_eff = effective_count(best_fit.residuals, best_fit.weights)
+        crit = {bias: bic(f, s_ref, m + int(bias), n_eff, self.criterion) for bias, f in fits.items()}
+        if True in crit:
+            # The sensor's prior on the bias, b ~ N(0, bias_std^2): -2 log of its density.
+            crit[True] += (fits[True].bias / self.bias_std) ** 2
+        with_bias = min(crit, key=lambda k: (crit[k], k))
+        fit = fits[with_bias]
+        n_eff = effective_count(fit.residuals, fit.weights)
+        self._with_bias = with_bias
+        self._p = fit.landmark.copy()
+        self._b = float(fit.bias) if with_bias else 0.0
+        self._s = max(fit.scale, self.scale_floor)
+        self._n_eff = n_eff
+        self._model = "static+bias" if with_bias else "static"
+        if full and self.test_drift and n >= 2 * m + 4:
+            self._drift_test(X, R, T, fit, crit[with_bias], s_ref, n_eff)
+        if full:
+            self._planar_test(X, R, fit, s_ref, n_eff)
+        self._k = m + (1 if with_bias else 0)
+        self._P = self._information_inverse(X, R, fit)
+        self._solved = self._P is not None
+
+    def _information_inverse(self, X: NDArray[np.float64], R: NDArray[np.float64], fit: Fit) -> NDArray[np.float64] | None:
+        m = self.m
+        diff = X - self._p
+        dist = np.maximum(np.sqrt(np.einsum("ij,ij->i", diff, diff)), 1e-9)
+        J = np.empty((X.shape[0], self._k))
+        J[:, :m] = -diff / dist[:, None]
+        if self._k > m:
+            J[:, m] = 1.0
+        H = (J * fit.weights[:, None]).T @ J
+        H += 1e-9 * max(float(np.trace(H)), 1e-12) * np.eye(self._k)
+        try:
+            P = np.linalg.inv(H)
+        except np.linalg.LinAlgError:
+            return None
+        return P if np.all(np.isfinite(P)) else None
+
+    def _drift_test(self, X: NDArray[np.float64], R: NDArray[np.float64], T: NDArray[np.float64], static: Fit,
+                    crit_static: float, s_ref: float, n_eff: float) -> None:
+        tc = T - T[-1]
+        cv = self._gn(X, R, static.landmark, static.bias, self._with_bias, 8, t=tc, velocity=np.zeros(self.m))
+        if not (np.all(np.isfinite(cv.landmark)) and np.all(np.isfinite(cv.velocity))):
+            return
+        k = 2 * self.m + int(self._with_bias)
+        if bic(cv, s_ref, k, n_eff, self.criterion) < crit_static:
+            self._model = "moving"
+
+    def _planar_test(self, X: NDArray[np.float64], R: NDArray[np.float64], fit: Fit, s_ref: float,
+                     n_eff: float) -> None:
+        self._ambiguous = False
+        if self.m < 3:
+            return
+        centre = X.mean(axis=0)
+        _, _, vt = np.linalg.svd(X - centre, full_matrices=False)
+        normal = vt[-1]
+        h = float((fit.landmark - centre) @ normal)
+        mirror = fit.landmark - 2.0 * h * normal
+        mfit = self._gn(X, R, mirror, fit.bias, self._with_bias, 4)
+        if not np.all(np.isfinite(mfit.landmark)):
+            return
+        k = self.m + int(self._with_bias)
+        gap = bic(mfit, s_ref, k, n_eff, self.criterion) - bic(fit, s_ref, k, n_eff, self.criterion)
+        if gap < -math.log(max(n_eff, 1.0)):
+            # The mirror is decisively better: move there (the search had missed it).
+            fit = mfit
+            self._p = mfit.landmark.copy()
+            self._b = float(mfit.bias) if self._with_bias else 0.0
+            h = float((self._p - centre) @ normal)
+        elif abs(gap) < math.log(max(n_eff, 1.0)):
+            self._ambiguous = True
+        self._normal, self._centre, self._height = normal, centre, h
+
+    # -- publication ------------------------------------------------------------------------
+    def _published_landmark(self) -> NDArray[np.float64]:
+        return self._p
+
+    def _landmark_cov(self, plane_only: bool = False) -> NDArray[np.float64]:
+        m = self.m
+        if self._P is None:
+            return np.full((m, m), math.inf)
+        inflate = self._n / max(self._n_eff, 1.0)
+        cov = self._s**2 * inflate * self._P[:m, :m]
+        cov = 0.5 * (cov + cov.T)
+        if self._ambiguous:
+            nn = np.outer(self._normal, self._normal)
+            if plane_only:
+                # What the trajectory's plane can tell: the in-plane part of the covariance.
+                proj = np.eye(m) - nn
+                return np.asarray(proj @ cov @ proj)
+            h = float((self._p - self._centre) @ self._normal)
+            cov = cov + h * h * nn
+        return np.asarray(cov)
+
+    def _decide(self, d: float) -> None:
+        if not self._solved or self._model == "moving":
+            self._use_fit = False
+            return
+        cov = self._landmark_cov(plane_only=True)
+        worst = math.sqrt(max(float(np.max(np.diag(cov))), 0.0)) if np.all(np.isfinite(cov)) else math.inf
+        informative = worst < (d if math.isfinite(d) and d > 0 else math.inf)
+        self._use_fit = informative and self._err_fit <= self._err_fb
+
+    def options(self) -> dict[str, Any]:
+        """The options this estimator was built with (for reports)."""
+        names = ("range_std", "refit_growth", "compare_time", "compare_clip", "estimate_bias", "test_drift",
+                 "max_readings", "scale_floor", "criterion", "bias_std")
+        opts: dict[str, Any] = {k: getattr(self, k) for k in names}
+        opts["fallback"] = {"name": self.fallback.name, **self.fallback.options()}
+        return opts
+
+    def __repr__(self) -> str:
+        return f"InformationEstimator({self.options()})"
