@@ -10,7 +10,7 @@ ranged at 5 Hz or 100 Hz gives the same estimate:
   (recursive least squares) update per reading, linearised at the current estimate, and
   re-solved exactly - robust IRLS Gauss-Newton over all stored readings
   (:func:`~rangedock.estimators.lsq.gauss_newton`) - whenever the data have grown by
-  ``refit_growth`` (10 %) since the last solve: a geometric schedule, so the cost per reading
+  ``refit_growth`` (25 %) since the last solve: a geometric schedule, so the cost per reading
   stays bounded however long the run (about 1/growth passes over the data in total). Every
   time the data have doubled, the solve restarts from the robust linear start, its mirror
   images and the fallback's estimate as well, so no wrong local minimum survives.
@@ -61,6 +61,7 @@ __all__ = ["InformationEstimator", "effective_count", "bic"]
 
 _HUBER = 1.345  # 95 % efficiency at the Gaussian (Huber 1964)
 _THRESHOLD = 4.0  # residuals beyond 4 robust scales are outliers
+_MAX_REFUSED = 10  # readings the fit refuses in a row before it lets one through (as the gate does)
 
 
 def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64] | None = None) -> float:
@@ -105,7 +106,7 @@ class InformationEstimator(Estimator):
         The range noise the sensor is specified at [m] (UWB: 0.1): the robust scale before the
         data give one, and its floor is the 1 cm quantisation (``scale_floor``).
     refit_growth : float
-        Re-solve exactly when the readings have grown by this fraction (default 0.1).
+        Re-solve exactly when the readings have grown by this fraction (default 0.25).
     compare_time : float
         Time constant of the prequential comparison with the fallback [s] (default 10 s).
     compare_clip : float
@@ -130,7 +131,7 @@ class InformationEstimator(Estimator):
         *,
         fallback: Estimator,
         range_std: float = 0.1,
-        refit_growth: float = 0.1,
+        refit_growth: float = 0.25,
         compare_time: float = 10.0,
         compare_clip: float = 1.0,
         estimate_bias: bool = True,
@@ -167,7 +168,7 @@ class InformationEstimator(Estimator):
     def estimate(self) -> NDArray[np.float64]:
         if self._use_fit:
             return self._x_last - self._published_landmark()
-        return self.fallback.estimate
+        return self.fallback.estimate + self._fb_disp
 
     @property
     def bias(self) -> float:
@@ -256,13 +257,21 @@ class InformationEstimator(Estimator):
         self._n_restart = 0
         self._use_fit = False
         self._solved = False
+        self._worst = math.inf
         self._err_fit = 0.0
         self._err_fb = 0.0
         self._cmp_ready = False
+        self._fb_disp = np.zeros(m)
+        self._fb_steps = 0
+        self._fb_prev = math.nan
+        self._fb_since = 0.0
+        self._fb_interval = 0.0
+        self._refused = 0
 
     def initialize(self, distance: float) -> None:
         self.fallback.initialize(distance)
         d = float(distance)
+        self._fb_prev = d
         if math.isfinite(d) and d > 0:
             self._store(self._x_last, d, self._t_last)
 
@@ -271,15 +280,18 @@ class InformationEstimator(Estimator):
     ) -> EstimatorUpdate:
         phi = np.asarray(displacement, dtype=float)
         x = self._x_last + phi
-        dt = max(int(steps), 1) * self.params.period
+        steps = max(int(steps), 1)
+        dt = steps * self.params.period
         t = self._t_last + dt
         d = float(distance)
         good = math.isfinite(d) and d > 0 and bool(np.all(np.isfinite(x)))
+        fb_phi = self._fb_disp + phi  # the fallback's displacement since its last accepted range
+        e_fit = math.inf
         if good and self._solved:
             # One-step-ahead prediction of both, before either sees the reading (prequential).
-            q_fb = self.fallback.estimate + phi
+            q_fb = self.fallback.estimate + fb_phi
             e_fb = abs(d - math.sqrt(float(q_fb @ q_fb)) - float(self.fallback.bias))
-            diff = x - self._published_landmark()
+            diff = x - self._p
             e_fit = abs(d - math.sqrt(float(diff @ diff)) - self._b)
             if math.isfinite(e_fb) and math.isfinite(e_fit):
                 a = 1.0 - math.exp(-dt / self.compare_time)
@@ -287,7 +299,17 @@ class InformationEstimator(Estimator):
                     a, self._cmp_ready = 1.0, True
                 self._err_fb += a * (min(e_fb, self.compare_clip) - self._err_fb)
                 self._err_fit += a * (min(e_fit, self.compare_clip) - self._err_fit)
-        result = self.fallback.update(distance, previous_distance, displacement, steps)
+        self._fb_since += dt
+        if self._fb_since >= self._fb_interval or not good:
+            # The fallback sees one reading per decorrelation time of the range errors.
+            self._fb_since = 0.0
+            result = self.fallback.update(distance, self._fb_prev, fb_phi, self._fb_steps + steps)
+            fed = True
+        else:
+            outlier = self._use_fit and e_fit > _THRESHOLD * self._s and self._refused < _MAX_REFUSED
+            result = EstimatorUpdate(False, e_fit, "fit: outlier") if outlier else EstimatorUpdate(True, e_fit)
+            fed = False
+        self._refused = 0 if result.accepted else self._refused + 1
         if good:
             self._store(x, d, t)
             if self._solved:
@@ -295,6 +317,13 @@ class InformationEstimator(Estimator):
         if result.accepted:
             self._x_last = x
             self._t_last = t
+            if fed:
+                self._fb_disp = np.zeros(self.m)
+                self._fb_steps = 0
+                self._fb_prev = d
+            else:
+                self._fb_disp = fb_phi
+                self._fb_steps += steps
         if good:
             self._schedule()
         self._decide(d)
@@ -378,15 +407,26 @@ class InformationEstimator(Estimator):
                 candidates.append(fb)
         iters = 8 if full else 3
         fits: dict[bool, Fit] = {}
-        for bias in ([False, True] if self.estimate_bias else [False]):
-            trial = []
-            for c in candidates:
-                b0 = (self._b if (self._solved and c is candidates[0]) else start_bias(X, R, c)) if bias else 0.0
-                trial.append(self._gn(X, R, c, b0, bias, iters))
-            trial = [f for f in trial if np.all(np.isfinite(f.landmark)) and math.isfinite(f.bias)]
+        # The richer model is searched from every start; the simpler one from its solution
+        # (and from its own previous one), so a full solve costs one multi-start search.
+        first = bool(self.estimate_bias)
+        trial = []
+        for i, c in enumerate(candidates):
+            b0 = (self._b if (self._solved and i == 0 and self._with_bias) else start_bias(X, R, c)) if first else 0.0
+            trial.append(self._gn(X, R, c, b0, first, iters))
+        trial = [f for f in trial if np.all(np.isfinite(f.landmark)) and math.isfinite(f.bias)]
+        if trial:
+            s_ref = min(f.scale for f in trial)
+            fits[first] = min(trial, key=lambda f: f.loss(s_ref, _HUBER, _THRESHOLD))
+        if first:
+            starts_nb = [fits[True].landmark] if True in fits else []
+            if self._solved and not self._with_bias:
+                starts_nb.append(self._p.copy())
+            trial = [self._gn(X, R, c, 0.0, False, iters) for c in starts_nb]
+            trial = [f for f in trial if np.all(np.isfinite(f.landmark))]
             if trial:
                 s_ref = min(f.scale for f in trial)
-                fits[bias] = min(trial, key=lambda f: f.loss(s_ref, _HUBER, _THRESHOLD))
+                fits[False] = min(trial, key=lambda f: f.loss(s_ref, _HUBER, _THRESHOLD))
         if not fits:
             self._solved = False
             return
@@ -406,6 +446,9 @@ class InformationEstimator(Estimator):
         self._b = float(fit.bias) if with_bias else 0.0
         self._s = max(fit.scale, self.scale_floor)
         self._n_eff = n_eff
+        # Time per independent reading: the fallback is fed at this rate (faster readings carry
+        # no new information, only correlated error the filter would count as independent).
+        self._fb_interval = float(T[-1] - T[0]) / max(n_eff, 1.0)
         self._model = "static+bias" if with_bias else "static"
         if full and self.test_drift and n >= 2 * m + 4:
             self._drift_test(X, R, T, fit, crit[with_bias], s_ref, n_eff)
@@ -414,6 +457,10 @@ class InformationEstimator(Estimator):
         self._k = m + (1 if with_bias else 0)
         self._P = self._information_inverse(X, R, fit)
         self._solved = self._P is not None
+        if self._solved:
+            cov = self._landmark_cov(plane_only=True)
+            self._worst = (math.sqrt(max(float(np.max(np.diag(cov))), 0.0)) if np.all(np.isfinite(cov))
+                           else math.inf)
 
     def _information_inverse(self, X: NDArray[np.float64], R: NDArray[np.float64], fit: Fit) -> NDArray[np.float64] | None:
         m = self.m
@@ -491,9 +538,8 @@ class InformationEstimator(Estimator):
         if not self._solved or self._model == "moving":
             self._use_fit = False
             return
-        cov = self._landmark_cov(plane_only=True)
-        worst = math.sqrt(max(float(np.max(np.diag(cov))), 0.0)) if np.all(np.isfinite(cov)) else math.inf
-        informative = worst < (d if math.isfinite(d) and d > 0 else math.inf)
+        # The worst std at the last solve (the recursion only adds information since).
+        informative = self._worst < (d if math.isfinite(d) and d > 0 else math.inf)
         self._use_fit = informative and self._err_fit <= self._err_fb
 
     def options(self) -> dict[str, Any]:
