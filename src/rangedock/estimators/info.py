@@ -55,9 +55,9 @@ from .. import _validate as check
 from ..errors import ParameterError
 from ..params import DockingParams
 from .base import Estimator, EstimatorUpdate
-from .lsq import Fit, gauss_newton, start_bias, starts, truncated_huber
+from .lsq import Fit, robust_scale, start_bias, starts, truncated_huber
 
-__all__ = ["InformationEstimator", "effective_count", "bic"]
+__all__ = ["InformationEstimator", "effective_count", "bic", "lean_gauss_newton"]
 
 _HUBER = 1.345  # 95 % efficiency at the Gaussian (Huber 1964)
 _THRESHOLD = 4.0  # residuals beyond 4 robust scales are outliers
@@ -92,6 +92,91 @@ def bic(fit: Fit, scale: float, parameters: int, n_eff: float, penalty: str = "b
     return 2.0 * loss * (n_eff / n) + parameters * per
 
 
+def lean_gauss_newton(
+    x: NDArray[np.float64],
+    r: NDArray[np.float64],
+    landmark: NDArray[np.float64],
+    bias: float,
+    *,
+    with_bias: bool,
+    iterations: int,
+    floor: float,
+    t: NDArray[np.float64] | None = None,
+    velocity: NDArray[np.float64] | None = None,
+    halvings: int = 8,
+    tolerance: float = 1e-6,
+) -> Fit:
+    """The IRLS Gauss-Newton of :func:`~rangedock.estimators.lsq.gauss_newton`, lean.
+
+    The same iteration (Huber weights on the one-partition robust scale, zero beyond 4
+    scales, normal equations damped by 1e-9 trace, step halving while the weighted cost
+    increases) without the final eigen-analysis (:class:`InformationEstimator` computes its
+    own information matrix), so a per-reading caller pays about half the fixed cost.
+    ``sigma_min`` and ``std`` of the returned :class:`Fit` are nan.
+    """
+    n, m = x.shape
+    cv = t is not None
+    p = np.array(landmark, dtype=float)
+    v = np.zeros(m) if velocity is None or not cv else np.array(velocity, dtype=float)
+    b = float(bias)
+    k = (2 * m if cv else m) + (1 if with_bias else 0)
+
+    def residual(pp: NDArray[np.float64], vv: NDArray[np.float64], bb: float) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]
+    ]:
+        diff = x - pp if not cv else x - pp - t[:, None] * vv  # type: ignore[index]
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        np.maximum(dist, 1e-9, out=dist)
+        return r - dist - bb, diff, dist
+
+    def weights(res: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+        sc = robust_scale(res, floor)
+        a = np.abs(res) * (1.0 / sc)
+        w = np.minimum(1.0, _HUBER / np.maximum(a, 1e-12))
+        w[a > _THRESHOLD] = 0.0
+        return w, sc
+
+    res, diff, dist = residual(p, v, b)
+    J = np.empty((n, k))
+    taken = 0
+    converged = False
+    eye = np.eye(k)
+    for _ in range(iterations):
+        w, _s = weights(res)
+        U = diff / dist[:, None]
+        J[:, :m] = U
+        if cv:
+            J[:, m : 2 * m] = U * t[:, None]  # type: ignore[index]
+        if with_bias:
+            J[:, -1] = -1.0
+        Jw = J * w[:, None]
+        H = Jw.T @ J
+        try:
+            step = -np.linalg.solve(H + 1e-9 * max(float(np.trace(H)), 1e-12) * eye, Jw.T @ res)
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(step)):
+            break
+        cost = float(w @ (res * res))
+        for _ in range(halvings):
+            pn = p + step[:m]
+            vn = v + step[m : 2 * m] if cv else v
+            bn = b + float(step[-1]) if with_bias else b
+            res_n, diff_n, dist_n = residual(pn, vn, bn)
+            if float(w @ (res_n * res_n)) <= cost:
+                break
+            step = 0.5 * step
+        else:
+            break
+        p, v, b, res, diff, dist = pn, vn, bn, res_n, diff_n, dist_n
+        taken += 1
+        if float(np.sqrt(step @ step)) < tolerance:
+            converged = True
+            break
+    w, sc = weights(res)
+    return Fit(p, v, b, sc, w, res, math.nan, math.nan, taken, converged)
+
+
 class InformationEstimator(Estimator):
     """Growing-window robust landmark fit in information form (see the module docstring).
 
@@ -107,6 +192,10 @@ class InformationEstimator(Estimator):
         data give one, and its floor is the 1 cm quantisation (``scale_floor``).
     refit_growth : float
         Re-solve exactly when the readings have grown by this fraction (default 0.25).
+    restart_growth : float
+        Restart the solve from the robust linear start and the fallback's estimate, and run the
+        drift and planar tests, when the readings have grown by this factor since the last
+        restart (default 2: every doubling).
     compare_time : float
         Time constant of the prequential comparison with the fallback [s] (default 10 s).
     compare_clip : float
@@ -132,6 +221,7 @@ class InformationEstimator(Estimator):
         fallback: Estimator,
         range_std: float = 0.1,
         refit_growth: float = 0.25,
+        restart_growth: float = 2.0,
         compare_time: float = 10.0,
         compare_clip: float = 1.0,
         estimate_bias: bool = True,
@@ -150,6 +240,8 @@ class InformationEstimator(Estimator):
         self.fallback = fallback
         self.range_std = check.real(range_std, "range_std", minimum=0.0, strict=True, hint=" [m]; UWB: 0.1")
         self.refit_growth = check.real(refit_growth, "refit_growth", minimum=0.0, strict=True, hint="; 0.1 default")
+        self.restart_growth = check.real(restart_growth, "restart_growth", minimum=1.0, strict=True,
+                                         hint="; 2 is the default")
         self.compare_time = check.real(compare_time, "compare_time", minimum=0.0, strict=True, hint=" [s]")
         self.compare_clip = check.real(compare_clip, "compare_clip", minimum=0.0, strict=True, hint=" [m]")
         self.scale_floor = check.real(scale_floor, "scale_floor", minimum=0.0, strict=True, hint=" [m]")
@@ -386,12 +478,12 @@ class InformationEstimator(Estimator):
         if n < need:
             return
         if not self._solved or n >= self._n_solved * (1.0 + self.refit_growth):
-            self._solve(full=not self._solved or n >= 2 * self._n_restart)
+            self._solve(full=not self._solved or n >= self.restart_growth * self._n_restart)
 
     def _gn(self, X: NDArray[np.float64], R: NDArray[np.float64], p: NDArray[np.float64], b: float, bias: bool,
             iterations: int, **kw: Any) -> Fit:
-        return gauss_newton(X, R, p, b if bias else 0.0, with_bias=bias, iterations=iterations, huber=_HUBER,
-                            threshold=_THRESHOLD, floor=self.scale_floor, **kw)
+        return lean_gauss_newton(X, R, p, b if bias else 0.0, with_bias=bias, iterations=iterations,
+                                 floor=self.scale_floor, **kw)
 
     def _solve(self, full: bool) -> None:
         n = self._n
@@ -401,7 +493,8 @@ class InformationEstimator(Estimator):
         candidates = [self._p.copy()] if self._solved else []
         if full:
             self._n_restart = n
-            candidates += starts(X, R)
+            # The robust linear start (its mirror image is the planar test's business).
+            candidates += starts(X, R, linear_iterations=10)[:1]
             fb = self._x_last - self.fallback.estimate
             if np.all(np.isfinite(fb)):
                 candidates.append(fb)
@@ -544,7 +637,7 @@ class InformationEstimator(Estimator):
 
     def options(self) -> dict[str, Any]:
         """The options this estimator was built with (for reports)."""
-        names = ("range_std", "refit_growth", "compare_time", "compare_clip", "estimate_bias", "test_drift",
+        names = ("range_std", "refit_growth", "restart_growth", "compare_time", "compare_clip", "estimate_bias", "test_drift",
                  "max_readings", "scale_floor", "criterion", "bias_std")
         opts: dict[str, Any] = {k: getattr(self, k) for k in names}
         opts["fallback"] = {"name": self.fallback.name, **self.fallback.options()}
