@@ -264,7 +264,7 @@ class InformationEstimator(Estimator):
 
     @property
     def bias(self) -> float:
-        return self._b if self._use_fit else float(self.fallback.bias)
+        return self._b + self._b_offset if self._use_fit else float(self.fallback.bias)
 
     @property
     def using_fit(self) -> bool:
@@ -335,6 +335,9 @@ class InformationEstimator(Estimator):
         self._t_last = 0.0
         self._p = -q0
         self._b = 0.0
+        self._offset = np.zeros(m)
+        self._b_offset = 0.0
+        self._weight_other = 0.0
         self._k = m + 1  # unknowns of the recursion: p and b (b held at 0 without a bias)
         self._P: NDArray[np.float64] | None = None  # (J'WJ)^-1 of (p, b), unit weight
         self._s = self.range_std
@@ -383,8 +386,8 @@ class InformationEstimator(Estimator):
             # One-step-ahead prediction of both, before either sees the reading (prequential).
             q_fb = self.fallback.estimate + fb_phi
             e_fb = abs(d - math.sqrt(float(q_fb @ q_fb)) - float(self.fallback.bias))
-            diff = x - self._p
-            e_fit = abs(d - math.sqrt(float(diff @ diff)) - self._b)
+            diff = x - self._p - self._offset
+            e_fit = abs(d - math.sqrt(float(diff @ diff)) - self._b - self._b_offset)
             if math.isfinite(e_fb) and math.isfinite(e_fit):
                 a = 1.0 - math.exp(-dt / self.compare_time)
                 if not self._cmp_ready:
@@ -543,6 +546,16 @@ class InformationEstimator(Estimator):
         # no new information, only correlated error the filter would count as independent).
         self._fb_interval = float(T[-1] - T[0]) / max(n_eff, 1.0)
         self._model = "static+bias" if with_bias else "static"
+        # Akaike weights: the other model's share of the evidence moves the published
+        # landmark towards its solution (model averaging; no knife edge between the two).
+        self._offset = np.zeros(m)
+        self._b_offset = 0.0
+        other = not with_bias
+        if other in crit:
+            w_other = 1.0 / (1.0 + math.exp(min(0.5 * (crit[other] - crit[with_bias]), 700.0)))
+            self._offset = w_other * (fits[other].landmark - fit.landmark)
+            self._b_offset = w_other * ((float(fits[other].bias) if other else 0.0) - self._b)
+            self._weight_other = w_other
         if full and self.test_drift and n >= 2 * m + 4:
             self._drift_test(X, R, T, fit, crit[with_bias], s_ref, n_eff)
         if full:
@@ -599,6 +612,8 @@ class InformationEstimator(Estimator):
         if gap < -math.log(max(n_eff, 1.0)):
             # The mirror is decisively better: move there (the search had missed it).
             fit = mfit
+            self._offset = np.zeros(self.m)
+            self._b_offset = 0.0
             self._p = mfit.landmark.copy()
             self._b = float(mfit.bias) if self._with_bias else 0.0
             h = float((self._p - centre) @ normal)
@@ -608,7 +623,7 @@ class InformationEstimator(Estimator):
 
     # -- publication ------------------------------------------------------------------------
     def _published_landmark(self) -> NDArray[np.float64]:
-        return self._p
+        return self._p + self._offset
 
     def _landmark_cov(self, plane_only: bool = False) -> NDArray[np.float64]:
         m = self.m
