@@ -3,7 +3,15 @@ import pytest
 
 import rangedock as rd
 from rangedock.errors import ParameterError
-from rangedock.estimators import KalmanEstimator, PaperEstimator, WindowedEstimator, available, by_name
+from rangedock.estimators import (
+    InformationEstimator,
+    KalmanEstimator,
+    PaperEstimator,
+    WindowedEstimator,
+    available,
+    by_name,
+    windowed,
+)
 
 
 def test_available_names():
@@ -25,11 +33,21 @@ def test_paper_is_the_faithful_estimator(fig2d):
 
 def test_recommended_configuration(fig2d):
     est = by_name("recommended", fig2d.params)
-    assert isinstance(est, WindowedEstimator) and est.estimate_bias
+    assert isinstance(est, InformationEstimator) and est.estimate_bias and est.test_drift
+    assert est.options()["criterion"] == "aic" and est.range_std == 0.1
     fb = est.fallback
     assert isinstance(fb, KalmanEstimator)
     assert fb.estimate_bias and fb.drift and fb.gate is not None and fb.gate.sigmas == 4.0
     assert by_name("recommended", fig2d.params, drift=False).fallback.drift is False
+    # range_std is the sensor's: it reaches both the fit and the EKF
+    both = by_name("recommended", fig2d.params, range_std=0.2)
+    assert both.range_std == 0.2 and both.fallback.noise.range_std == 0.2
+
+
+def test_windowed_is_the_previous_recommended(fig2d):
+    est = windowed(fig2d.params)
+    assert isinstance(est, WindowedEstimator) and est.name == "window" and est.window == 1500
+    assert isinstance(est.fallback, KalmanEstimator) and est.fallback.drift
 
 
 def test_flat_options(fig2d):

@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 import rangedock as rd
 from rangedock.errors import ParameterError
-from rangedock.estimators import KalmanEstimator, WindowedEstimator, by_name
+from rangedock.estimators import KalmanEstimator, WindowedEstimator, by_name, windowed
 
 
 def _feed(est, x, r, t_step=1):
@@ -39,7 +39,7 @@ def test_static_landmark_with_bias_and_outliers_known_answer(fig2d):
     p = np.array([-5.0, 5.0])
     r = np.linalg.norm(x - p, axis=1) + 0.25 + 0.05 * rng.standard_normal(1500)
     r[7::37] += 250.0
-    est = by_name("recommended", fig2d.params)
+    est = windowed(fig2d.params)
     x_last = _feed(est, x, r)
     assert est.using_fit and not est.moving
     assert np.linalg.norm(est.estimate - (x_last - p)) < 0.05
@@ -53,7 +53,7 @@ def test_moving_landmark_picks_the_drift_model(fig2d):
     t = np.arange(n) * fig2d.params.period
     p = np.array([-5.0, 5.0]) + np.outer(t, [0.06, -0.05])  # 0.08 m/s
     r = np.linalg.norm(x - p, axis=1) + 0.1 * rng.standard_normal(n)
-    est = by_name("recommended", fig2d.params)
+    est = windowed(fig2d.params)
     _feed(est, x, r)
     assert est.moving and not est.using_fit
     assert est.drift_ratio_last > 1.5
@@ -64,7 +64,7 @@ def test_static_landmark_picks_the_static_model(fig2d):
     rng = np.random.default_rng(5)
     x = _orbit_positions(1500)
     r = np.linalg.norm(x - [-5.0, 5.0], axis=1) + 0.1 * rng.standard_normal(1500)
-    est = by_name("recommended", fig2d.params)
+    est = windowed(fig2d.params)
     _feed(est, x, r)
     assert not est.moving and est.using_fit
     assert est.drift_ratio_last < 1.2
@@ -75,7 +75,7 @@ def test_straight_line_approach_falls_back(fig2d):
     n = 400
     x = np.column_stack([np.linspace(-30, -5, n), np.full(n, -2.0)])
     r = np.linalg.norm(x, axis=1)
-    est = by_name("recommended", fig2d.params)
+    est = windowed(fig2d.params)
     _feed(est, x, r)
     assert not est.using_fit
     assert np.array_equal(est.estimate, est.fallback.estimate)
@@ -88,7 +88,7 @@ def test_straight_line_approach_falls_back(fig2d):
 )
 def test_never_nan(ranges, step):
     params = rd.load_scenario("fig2d").params
-    est = by_name("recommended", params, min_readings=5)
+    est = windowed(params, min_readings=5)
     n = len(ranges)
     x = np.column_stack([np.arange(n) * step * 1e-2, np.zeros(n)])  # a line, or standing still
     r = np.abs(np.array(ranges))
@@ -101,14 +101,14 @@ def test_docks_on_fig2d_with_gross_outliers_and_uses_the_fit(fig2d):
 
     sc = fig2d.replace(seed=11, range_sensor=SensorChain([GrossOutliers(probability=0.05),
                                                           BurstDropout(rate=0.05, duration=2.0)]))
-    est = by_name("recommended", sc.params)
+    est = windowed(sc.params)
     m = rd.simulate(sc, estimator=est).metrics(window=50.0)
     assert m.docked and m.rms_error_window < 1e-3
     assert est.using_fit
 
 
-def test_recommended_options_reach_both_parts(fig2d):
-    est = by_name("recommended", fig2d.params, window=500, drift=False)
+def test_windowed_options_reach_both_parts(fig2d):
+    est = windowed(fig2d.params, window=500, drift=False)
     assert isinstance(est, WindowedEstimator) and isinstance(est.fallback, KalmanEstimator)
     assert est.window == 500 and est.fallback.drift is False
     assert est.options()["fallback"]["name"] == "ekf"

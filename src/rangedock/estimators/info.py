@@ -346,7 +346,7 @@ class InformationEstimator(Estimator):
         self._ambiguous = False
         self._normal = np.zeros(m)
         self._centre = np.zeros(m)
-        self._height = 0.0
+        self._moving = False
         self._n_eff = 0.0
         self._n_solved = 0
         self._n_restart = 0
@@ -528,8 +528,10 @@ class InformationEstimator(Estimator):
             return
         # Model selection on one scale: the smaller of the two fits' robust scales.
         s_ref = min(f.scale for f in fits.values())
-        best_fit = fits[False] if False in fits else fits[True]
-        n_eff = effective_count(best_fit.residuals, best_fit.weights)
+        # The noise's correlation is judged under the richest model: the residual structure a
+        # simpler, wrong model leaves is not noise and must not shrink n_eff.
+        richest = fits[True] if True in fits else fits[False]
+        n_eff = effective_count(richest.residuals, richest.weights)
         crit = {bias: bic(f, s_ref, m + int(bias), n_eff, self.criterion) for bias, f in fits.items()}
         if True in crit:
             # The sensor's prior on the bias, b ~ N(0, bias_std^2): -2 log of its density.
@@ -557,11 +559,14 @@ class InformationEstimator(Estimator):
             self._b_offset = w_other * ((float(fits[other].bias) if other else 0.0) - self._b)
             self._weight_other = w_other
         if full and self.test_drift and n >= 2 * m + 4:
-            self._drift_test(X, R, T, fit, crit[with_bias], s_ref, n_eff)
-        if full:
-            self._planar_test(X, R, fit, s_ref, n_eff)
+            # The drift test runs at the restarts; its verdict stands until the next one.
+            self._moving = self._drift_test(X, R, T, fit, s_ref)
+        if self._moving:
+            self._model = "moving"
         self._k = m + (1 if with_bias else 0)
         self._P = self._information_inverse(X, R, fit)
+        if full and self._P is not None and self._planar_test(X, R, fit, s_ref, n_eff):
+            self._P = self._information_inverse(X, R, fit)  # moved to the mirror image
         self._solved = self._P is not None
         if self._solved:
             cov = self._landmark_cov(plane_only=True)
@@ -585,41 +590,58 @@ class InformationEstimator(Estimator):
         return P if np.all(np.isfinite(P)) else None
 
     def _drift_test(self, X: NDArray[np.float64], R: NDArray[np.float64], T: NDArray[np.float64], static: Fit,
-                    crit_static: float, s_ref: float, n_eff: float) -> None:
+                    s_ref: float) -> bool:
+        """True when the constant-velocity landmark has the lower criterion.
+
+        Both models are scored on the moving model's scale and n_eff (the richer model's
+        residuals are the ones that show the noise, not the misfit).
+        """
         tc = T - T[-1]
         cv = self._gn(X, R, static.landmark, static.bias, self._with_bias, 8, t=tc, velocity=np.zeros(self.m))
         if not (np.all(np.isfinite(cv.landmark)) and np.all(np.isfinite(cv.velocity))):
-            return
-        k = 2 * self.m + int(self._with_bias)
-        if bic(cv, s_ref, k, n_eff, self.criterion) < crit_static:
-            self._model = "moving"
+            return False
+        n_eff = effective_count(cv.residuals, cv.weights)
+        scale = min(s_ref, cv.scale)
+        k = self.m + int(self._with_bias)
+        # BIC, whatever the bias criterion: declaring the landmark moving is a structural decision
+        # (it drops the static fit), so it takes the consistent criterion, not the predictive one.
+        return bool(bic(cv, scale, k + self.m, n_eff, "bic") < bic(static, scale, k, n_eff, "bic"))
 
     def _planar_test(self, X: NDArray[np.float64], R: NDArray[np.float64], fit: Fit, s_ref: float,
-                     n_eff: float) -> None:
+                     n_eff: float) -> bool:
+        """Set :attr:`planar_ambiguous`; True when the fit moved to its mirror image."""
         self._ambiguous = False
         if self.m < 3:
-            return
+            return False
         centre = X.mean(axis=0)
         _, _, vt = np.linalg.svd(X - centre, full_matrices=False)
         normal = vt[-1]
-        h = float((fit.landmark - centre) @ normal)
-        mirror = fit.landmark - 2.0 * h * normal
-        mfit = self._gn(X, R, mirror, fit.bias, self._with_bias, 4)
+        h = float((self._p - centre) @ normal)
+        self._normal, self._centre = normal, centre
+        # The fit's own std along the normal: a mirror image within it cannot be told apart.
+        assert self._P is not None
+        var_h = self._s**2 * (self._n / max(n_eff, 1.0)) * float(normal @ self._P[: self.m, : self.m] @ normal)
+        if not math.isfinite(var_h) or var_h >= h * h:
+            self._ambiguous = True
+            return False
+        mirror = self._p - 2.0 * h * normal
+        mfit = self._gn(X, R, mirror, self._b, self._with_bias, 4)
         if not np.all(np.isfinite(mfit.landmark)):
-            return
+            return False
+        if float(np.linalg.norm(mfit.landmark - self._p)) < abs(h):
+            return False  # the mirror image is no minimum: it slid back (the data tell the sides apart)
         k = self.m + int(self._with_bias)
         gap = bic(mfit, s_ref, k, n_eff, self.criterion) - bic(fit, s_ref, k, n_eff, self.criterion)
-        if gap < -math.log(max(n_eff, 1.0)):
+        decisive = math.log(max(n_eff, 1.0))
+        if gap < -decisive:
             # The mirror is decisively better: move there (the search had missed it).
-            fit = mfit
             self._offset = np.zeros(self.m)
             self._b_offset = 0.0
             self._p = mfit.landmark.copy()
             self._b = float(mfit.bias) if self._with_bias else 0.0
-            h = float((self._p - centre) @ normal)
-        elif abs(gap) < math.log(max(n_eff, 1.0)):
-            self._ambiguous = True
-        self._normal, self._centre, self._height = normal, centre, h
+            return True
+        self._ambiguous = abs(gap) < decisive
+        return False
 
     # -- publication ------------------------------------------------------------------------
     def _published_landmark(self) -> NDArray[np.float64]:
