@@ -65,10 +65,11 @@ _MAX_REFUSED = 10  # readings the fit refuses in a row before it lets one throug
 
 
 def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64] | None = None) -> float:
-    """n (1 - rho_1) / (1 + rho_1): the readings' worth in independent ones (AR(1) correction).
+    """n / tau: the readings' worth in independent ones (tau the integrated autocorrelation time).
 
-    rho_1 is the lag-1 autocorrelation of the (inlier) residuals in time order, clipped to
-    [0, 1); at least 1.
+    tau = 1 + 2 sum_k rho_k over the lags k >= 1 of the (inlier) residuals in time order,
+    summed up to Sokal's automatic window (the first lag M with M >= 5 tau_M), the standard
+    estimate for a correlated series; at least 1, at most n.
     """
     e = np.asarray(residuals, dtype=float)
     if weights is not None:
@@ -77,11 +78,17 @@ def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64]
     if n < 3:
         return float(max(n, 1))
     e = e - e.mean()
-    den = float(e @ e)
-    if den <= 0.0:
+    size = 1 << (2 * n - 1).bit_length()
+    f = np.fft.rfft(e, size)
+    acf = np.fft.irfft(f * np.conj(f), size)[:n]
+    if acf[0] <= 0.0:
         return float(n)
-    rho = min(max(float(e[1:] @ e[:-1]) / den, 0.0), 0.999)
-    return max(n * (1.0 - rho) / (1.0 + rho), 1.0)
+    rho = acf / acf[0]
+    tau = 1.0 + 2.0 * np.cumsum(rho[1:])
+    lags = np.arange(1, n)
+    ok = lags >= 5.0 * tau
+    t = float(tau[int(np.argmax(ok))]) if ok.any() else float(tau[-1])
+    return float(min(max(n / max(t, 1.0), 1.0), n))
 
 
 def bic(fit: Fit, scale: float, parameters: int, n_eff: float, penalty: str = "bic") -> float:
@@ -605,6 +612,11 @@ class InformationEstimator(Estimator):
         k = self.m + int(self._with_bias)
         # BIC, whatever the bias criterion: declaring the landmark moving is a structural decision
         # (it drops the static fit), so it takes the consistent criterion, not the predictive one.
+        # And a goodness-of-fit condition from the sensor: a static landmark whose ranges are
+        # explained to within the specified range noise is not abandoned (slow, direction-
+        # dependent ranging errors make the moving model fit a little better on static anchors).
+        if static.scale <= self.range_std:
+            return False
         return bool(bic(cv, scale, k + self.m, n_eff, "bic") < bic(static, scale, k, n_eff, "bic"))
 
     def _planar_test(self, X: NDArray[np.float64], R: NDArray[np.float64], fit: Fit, s_ref: float,
