@@ -140,7 +140,7 @@ RECOMMENDED_WINDOW_OPTIONS: dict[str, Any] = {
 RECOMMENDED_INFO_OPTIONS: dict[str, Any] = {
     "range_std": 0.1,
     "refit_growth": 0.25,
-    "restart_growth": 2.0,
+    "restart_growth": 1.5,
     "compare_time": 10.0,
     "compare_clip": 1.0,
     "estimate_bias": True,

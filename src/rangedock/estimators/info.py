@@ -202,7 +202,7 @@ class InformationEstimator(Estimator):
     restart_growth : float
         Restart the solve from the robust linear start and the fallback's estimate, and run the
         drift and planar tests, when the readings have grown by this factor since the last
-        restart (default 2: every doubling).
+        restart (default 1.5).
     compare_time : float
         Time constant of the prequential comparison with the fallback [s] (default 10 s).
     compare_clip : float
@@ -228,7 +228,7 @@ class InformationEstimator(Estimator):
         fallback: Estimator,
         range_std: float = 0.1,
         refit_growth: float = 0.25,
-        restart_growth: float = 2.0,
+        restart_growth: float = 1.5,
         compare_time: float = 10.0,
         compare_clip: float = 1.0,
         estimate_bias: bool = True,
@@ -248,7 +248,7 @@ class InformationEstimator(Estimator):
         self.range_std = check.real(range_std, "range_std", minimum=0.0, strict=True, hint=" [m]; UWB: 0.1")
         self.refit_growth = check.real(refit_growth, "refit_growth", minimum=0.0, strict=True, hint="; 0.1 default")
         self.restart_growth = check.real(restart_growth, "restart_growth", minimum=1.0, strict=True,
-                                         hint="; 2 is the default")
+                                         hint="; 1.5 is the default")
         self.compare_time = check.real(compare_time, "compare_time", minimum=0.0, strict=True, hint=" [s]")
         self.compare_clip = check.real(compare_clip, "compare_clip", minimum=0.0, strict=True, hint=" [m]")
         self.scale_floor = check.real(scale_floor, "scale_floor", minimum=0.0, strict=True, hint=" [m]")
@@ -345,6 +345,8 @@ class InformationEstimator(Estimator):
         self._offset = np.zeros(m)
         self._b_offset = 0.0
         self._weight_other = 0.0
+        self._pb: NDArray[np.float64] | None = None  # the biased model's last solution
+        self._bb = 0.0
         self._k = m + 1  # unknowns of the recursion: p and b (b held at 0 without a bias)
         self._P: NDArray[np.float64] | None = None  # (J'WJ)^-1 of (p, b), unit weight
         self._s = self.range_std
@@ -500,27 +502,37 @@ class InformationEstimator(Estimator):
         X, R, T = self._X[:n], self._R[:n], self._T[:n]
         m = self.m
         self._n_solved = n
-        candidates = [self._p.copy()] if self._solved else []
+        # Each model warm-starts from its own last solution (the one not selected keeps its
+        # basin too); a restart adds the robust linear start and the fallback's estimate.
+        first = bool(self.estimate_bias)
+        cands: list[tuple[NDArray[np.float64], float | None]] = []
+        if self._pb is not None and first:
+            cands.append((self._pb, self._bb))
+        if self._solved:
+            cands.append((self._p.copy(), self._b if self._with_bias else None))
         if full:
             self._n_restart = n
             # The robust linear start (its mirror image is the planar test's business).
-            candidates += starts(X, R, linear_iterations=10)[:1]
+            cands += [(c, None) for c in starts(X, R, linear_iterations=10)[:1]]
             fb = self._x_last - self.fallback.estimate
             if np.all(np.isfinite(fb)):
-                candidates.append(fb)
+                cands.append((fb, None))
+        elif len(cands) > 1:
+            cands = cands[:1]
         iters = 8 if full else 3
         fits: dict[bool, Fit] = {}
         # The richer model is searched from every start; the simpler one from its solution
         # (and from its own previous one), so a full solve costs one multi-start search.
-        first = bool(self.estimate_bias)
         trial = []
-        for i, c in enumerate(candidates):
-            b0 = (self._b if (self._solved and i == 0 and self._with_bias) else start_bias(X, R, c)) if first else 0.0
+        for c, b in cands:
+            b0 = (b if b is not None else start_bias(X, R, c)) if first else 0.0
             trial.append(self._gn(X, R, c, b0, first, iters))
         trial = [f for f in trial if np.all(np.isfinite(f.landmark)) and math.isfinite(f.bias)]
         if trial:
             s_ref = min(f.scale for f in trial)
             fits[first] = min(trial, key=lambda f: f.loss(s_ref, _HUBER, _THRESHOLD))
+            if first:
+                self._pb, self._bb = fits[True].landmark.copy(), float(fits[True].bias)
         if first:
             starts_nb = [fits[True].landmark] if True in fits else []
             if self._solved and not self._with_bias:

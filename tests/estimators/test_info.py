@@ -1,0 +1,224 @@
+"""The growing-window information-form estimator behind ``recommended`` (InformationEstimator)."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import rangedock as rd
+from rangedock.errors import ParameterError
+from rangedock.estimators import InformationEstimator, KalmanEstimator, by_name
+from rangedock.estimators.info import effective_count, lean_gauss_newton
+from rangedock.estimators.lsq import gauss_newton
+from rangedock.excitation import spatial
+
+
+def _params(period):
+    return rd.DockingParams(period, 1.0, 1.0, 0.5 / period, 0.25 / period, excitation=spatial(96))
+
+
+def _feed(est, x, r, record=None):
+    """Feed vehicle positions x (n, m) and ranges r (n,) straight to an estimator (one step each)."""
+    est.reset(np.zeros(x.shape[1]))
+    est.initialize(r[0])
+    last, acc, steps, x_last = r[0], np.zeros(x.shape[1]), 0, x[0]
+    for k in range(1, len(r)):
+        acc = acc + (x[k] - x[k - 1])
+        steps += 1
+        if est.update(r[k], last, acc, steps).accepted:
+            last, acc, steps, x_last = r[k], np.zeros(x.shape[1]), 0, x[k]
+        if record is not None:
+            record.append((k, est.std, est.using_fit))
+    return x_last
+
+
+def _orbit(t, m=3, planar=False):
+    """A wobbling 3D orbit of radius 4-6 m (height varying unless ``planar``), t in seconds."""
+    w = 2 * np.pi / 60.0
+    radius = 5 + np.sin(2 * np.pi * t / 17.0)
+    x = np.column_stack([radius * np.cos(w * t), radius * np.sin(w * t)])
+    if m == 3:
+        z = np.zeros_like(t) if planar else 1.5 * np.sin(2 * np.pi * t / 23.0)
+        x = np.column_stack([x, z])
+    return x + 2.0
+
+
+LANDMARK = np.array([-1.0, 3.0, 0.5])
+
+
+def _ranges(x, p, rng, bias=0.0, std=0.05):
+    return np.linalg.norm(x - p, axis=1) + bias + std * rng.standard_normal(x.shape[0])
+
+
+def _recommended(period, **kw):
+    return by_name("recommended", _params(period), **kw)
+
+
+@pytest.mark.parametrize("bias", [0.0, 0.3])
+def test_model_selection_finds_the_bias_only_when_there_is_one(bias):
+    rng = np.random.default_rng(1)
+    t = np.arange(0, 120, 0.2)
+    x = _orbit(t)
+    r = _ranges(x, LANDMARK, rng, bias=bias)
+    est = _recommended(0.2)
+    x_last = _feed(est, x, r)
+    assert est.using_fit
+    assert est.model == ("static+bias" if bias else "static")
+    assert est.bias == pytest.approx(bias, abs=0.03)
+    assert np.linalg.norm(est.estimate - (x_last - LANDMARK)) < 0.1
+
+
+def test_moving_landmark_picks_the_drift_model_and_the_fallback():
+    rng = np.random.default_rng(2)
+    t = np.arange(0, 120, 0.2)
+    x = _orbit(t)
+    p = LANDMARK + np.outer(t, [0.05, -0.04, 0.0])  # 0.064 m/s
+    r = np.linalg.norm(x - p, axis=1) + 0.05 * rng.standard_normal(t.size)
+    est = _recommended(0.2)
+    _feed(est, x, r)
+    assert est.model == "moving" and not est.using_fit
+    assert est.quality["source"] == "ekf"
+
+
+def test_static_landmark_with_gross_outliers():
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 120, 0.2)
+    x = _orbit(t)
+    r = _ranges(x, LANDMARK, rng, bias=0.2)
+    r[7::37] += 250.0
+    est = _recommended(0.2)
+    x_last = _feed(est, x, r)
+    assert est.using_fit and est.model == "static+bias"
+    assert np.linalg.norm(est.estimate - (x_last - LANDMARK)) < 0.1
+
+
+def test_planar_trajectory_is_flagged_and_the_covariance_says_so():
+    rng = np.random.default_rng(4)
+    t = np.arange(0, 120, 0.2)
+    x = _orbit(t, planar=True)
+    p = np.array([-1.0, 3.0, 2.0])  # 2 m above the plane of the trajectory: a mirror at -2 m
+    r = _ranges(x, p, rng)
+    est = _recommended(0.2)
+    x_last = _feed(est, x, r)
+    assert est.planar_ambiguous
+    landmark = x_last - est.estimate
+    assert np.linalg.norm(landmark[:2] - p[:2]) < 0.1  # the plane locates it in-plane
+    assert abs(abs(landmark[2]) - 2.0) < 0.2  # and its height up to the sign
+    cov = est.covariance
+    assert cov[2, 2] >= 0.9 * 2.0**2  # the published uncertainty covers the mirror image
+    # the same landmark seen from a 3D trajectory: no ambiguity, a small covariance
+    x3 = _orbit(t)
+    est3 = _recommended(0.2)
+    _feed(est3, x3, _ranges(x3, p, rng))
+    assert not est3.planar_ambiguous and est3.std < 0.1
+
+
+def test_quality_figure_shrinks_with_information():
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 240, 0.2)
+    x = _orbit(t)
+    r = _ranges(x, LANDMARK, rng, bias=0.2)
+    est = _recommended(0.2)
+    record = []
+    _feed(est, x, r, record)
+    std = {k: s for k, s, used in record if used}
+    ks = sorted(std)
+    early, late = std[ks[len(ks) // 10]], std[ks[-1]]
+    assert math.isfinite(early) and late < 0.6 * early
+    q = est.quality
+    assert q["source"] == "fit" and q["std_m"] == pytest.approx(late) and q["readings"] == t.size
+    assert 1.0 <= q["effective_readings"] <= t.size
+
+
+def _correlated_noise(t, tau, std, rng):
+    """AR(1) noise of correlation time ``tau`` [s] sampled at the times t (a physical error process)."""
+    e = np.empty(t.size)
+    e[0] = std * rng.standard_normal()
+    for k in range(1, t.size):
+        a = math.exp(-(t[k] - t[k - 1]) / tau)
+        e[k] = a * e[k - 1] + std * math.sqrt(1 - a * a) * rng.standard_normal()
+    return e
+
+
+def test_time_window_is_rate_independent():
+    """The same trajectory and error process ranged at 5 Hz and 50 Hz: the same estimate and std."""
+    rng = np.random.default_rng(6)
+    t50 = np.arange(0, 150, 0.02)
+    x50 = _orbit(t50)
+    r50 = np.linalg.norm(x50 - LANDMARK, axis=1) + 0.2 + _correlated_noise(t50, 1.0, 0.08, rng)
+    out = {}
+    for hz, step in ((50, 1), (5, 10)):
+        est = _recommended(1.0 / hz)
+        x_last = _feed(est, x50[::step], r50[::step])
+        assert est.using_fit
+        out[hz] = (x_last - est.estimate, est.std, est.effective_readings)
+    (p50, s50, n50), (p5, s5, n5) = out[50], out[5]
+    assert np.linalg.norm(p50 - LANDMARK) < 0.15 and np.linalg.norm(p5 - LANDMARK) < 0.15
+    assert np.linalg.norm(p50 - p5) < 0.1
+    # ten times the readings, about the same information: n_eff and the std agree within 2x
+    assert 0.5 < n50 / n5 < 2.0 and 0.5 < s50 / s5 < 2.0
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(50, 400), seed=st.integers(0, 2**16))
+def test_effective_count_of_white_noise_is_about_n_and_never_more(n, seed):
+    e = np.random.default_rng(seed).standard_normal(n)
+    ne = effective_count(e)
+    assert 1.0 <= ne <= n
+    smooth = np.convolve(e, np.ones(10) / 10, mode="same")  # correlated: worth fewer readings
+    assert effective_count(smooth) < ne
+
+
+def test_lean_gauss_newton_equals_the_shared_one():
+    rng = np.random.default_rng(7)
+    x = _orbit(np.arange(0, 60, 0.2))
+    r = _ranges(x, LANDMARK, rng, bias=0.2)
+    r[5::40] += 50.0
+    a = lean_gauss_newton(x, r, LANDMARK + 0.5, 0.0, with_bias=True, iterations=10, floor=0.01)
+    b = gauss_newton(x, r, LANDMARK + 0.5, 0.0, with_bias=True, iterations=10, halvings=8)
+    assert np.allclose(a.landmark, b.landmark, atol=1e-12) and a.bias == pytest.approx(b.bias, abs=1e-12)
+    assert np.array_equal(a.weights > 0, b.weights > 0)
+
+
+def test_fallback_is_the_ekf_and_is_fed_at_the_decorrelation_rate():
+    rng = np.random.default_rng(8)
+    t = np.arange(0, 60, 0.02)
+    x = _orbit(t)
+    r = np.linalg.norm(x - LANDMARK, axis=1) + _correlated_noise(t, 1.0, 0.08, rng)
+    est = _recommended(0.02)
+    assert isinstance(est.fallback, KalmanEstimator)
+    calls = []
+    update = est.fallback.update
+    est.fallback.update = lambda *a: calls.append(1) or update(*a)
+    _feed(est, x, r)
+    assert len(calls) < 0.3 * t.size  # correlated 50 Hz errors: far fewer independent readings
+
+
+def test_docks_on_fig2d_with_gross_outliers_and_dropouts(fig2d):
+    from rangedock.sim.sensors import BurstDropout, GrossOutliers, SensorChain
+
+    sc = fig2d.replace(seed=11, range_sensor=SensorChain([GrossOutliers(probability=0.05),
+                                                          BurstDropout(rate=0.05, duration=2.0)]))
+    est = by_name("recommended", sc.params)
+    m = rd.simulate(sc, estimator=est).metrics(window=50.0)
+    assert m.docked
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"criterion": "hqc"}, "criterion must be 'aic' or 'bic'"),
+        ({"refit_growth": 0.0}, "refit_growth must be > 0"),
+        ({"restart_growth": 1.0}, "restart_growth must be > 1"),
+        ({"compare_time": -1.0}, "compare_time must be > 0"),
+        ({"range_std": 0.0}, "range_std must be > 0"),
+        ({"bias_std": 0.0}, "bias_std must be > 0"),
+    ],
+)
+def test_bad_options_are_refused(kwargs, match, fig2d):
+    with pytest.raises(ParameterError, match=match):
+        by_name("recommended", fig2d.params, **kwargs)
+    with pytest.raises(ParameterError, match="fallback must be an Estimator"):
+        InformationEstimator(fig2d.params, fallback=None)
