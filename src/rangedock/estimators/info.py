@@ -624,10 +624,10 @@ class InformationEstimator(Estimator):
         k = self.m + int(self._with_bias)
         # BIC, whatever the bias criterion: declaring the landmark moving is a structural decision
         # (it drops the static fit), so it takes the consistent criterion, not the predictive one.
-        # And a goodness-of-fit condition from the sensor: a static landmark whose ranges are
-        # explained to within the specified range noise is not abandoned (slow, direction-
-        # dependent ranging errors make the moving model fit a little better on static anchors).
-        if static.scale <= self.range_std:
+        # And a condition from the sensor: the motion must explain at least the range noise's
+        # variance (s_static^2 > s_cv^2 + range_std^2). Slow, direction-dependent ranging
+        # errors let a moving model fit static anchors a little better, never by that much.
+        if static.scale**2 <= cv.scale**2 + self.range_std**2:
             return False
         return bool(bic(cv, scale, k + self.m, n_eff, "bic") < bic(static, scale, k, n_eff, "bic"))
 
