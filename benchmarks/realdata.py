@@ -37,10 +37,10 @@ from typing import Any
 import numpy as np
 from shared_data import ENV_VAR, rcv_log_path, uwb_data_dir
 
+from rangedock import estimators as _estimators
 from rangedock._jsonutil import jsonable
 from rangedock.cli.progress import Progress
 from rangedock.io.logs import read_log
-from rangedock import estimators as _estimators
 from rangedock.replay import BATCH_FIT_NAME, available_estimators, prepare_replay, replay, replay_params
 
 SEQUENCES = (1, 3, 6)
@@ -108,8 +108,8 @@ def run_lodo(candidates: dict[str, dict[str, Any]], noise: float, seed: int, bar
                         r = replay(log, estimator=BATCH_FIT_NAME, anchor=anchor, odometry_noise=noise, seed=rng)
                     else:
                         params = replay_params(inputs)
-                        r = replay(log, estimator=make(params), params=params, anchor=anchor, odometry_noise=noise,
-                                   seed=rng)
+                        est = make(params)
+                        r = replay(log, estimator=est, params=params, anchor=anchor, odometry_noise=noise, seed=rng)
                     cpu = time.process_time() - t0
                     s = r.summary()
                     res[name] = {
@@ -118,6 +118,9 @@ def run_lodo(candidates: dict[str, dict[str, Any]], noise: float, seed: int, bar
                         "diverged": s.diverged,
                         "cpu_ms_per_range": round(1e3 * cpu / max(n, 1), 4),
                     }
+                    if make is not None and hasattr(est, "quality"):
+                        # the quality figure published with the final estimate
+                        res[name]["final_quality"] = jsonable(est.quality)
                     if bar is not None:
                         bar.update()
                 cases.append({"dataset": dataset, "recording": label, "anchor": int(anchor), "n_ranges": n,
@@ -204,15 +207,19 @@ def lodo_markdown(lodo: dict[str, Any]) -> str:
             f"| {f(old['worst_m'])} | {old['above_1m']} | {f(r.get('cpu_ms_per_range_median'))} |"
         )
     lines += ["", "Per case (median error over the second half [m]; **D** = diverged):", "",
-              "| dataset | recording | anchor | ranges | recommended | batch fit | window (previous) |",
-              "|---|---|---|---|---|---|---|"]
+              "| dataset | recording | anchor | ranges | recommended | batch fit | window (previous) "
+              "| recommended's final model / height / std [m] |",
+              "|---|---|---|---|---|---|---|---|"]
     for c in lodo["cases"]:
         cells = []
         for n in ("recommended[default]", BATCH_FIT_NAME, BASELINE_NAME):
             r = c["results"][n]
             cells.append(f(r["median_error_second_half_m"]) + (" **D**" if r["diverged"] else ""))
+        q = c["results"]["recommended[default]"].get("final_quality") or {}
+        quality = (f"{q.get('model', '-')} / {'ambiguous' if q.get('planar_ambiguous') else 'observed'} / "
+                   f"{f(q.get('std_m'))} ({q.get('source', '-')})")
         lines.append(f"| {c['dataset']} | {c['recording']} | {c['anchor']} | {c['n_ranges']} | " + " | ".join(cells)
-                     + " |")
+                     + f" | {quality} |")
     lines.append("")
     return "\n".join(lines)
 

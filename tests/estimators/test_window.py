@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 import rangedock as rd
 from rangedock.errors import ParameterError
-from rangedock.estimators import KalmanEstimator, WindowedEstimator, by_name, windowed
+from rangedock.estimators import KalmanEstimator, WindowedEstimator, windowed
 
 
 def _feed(est, x, r, t_step=1):

@@ -592,7 +592,8 @@ class InformationEstimator(Estimator):
             self._worst = (math.sqrt(max(float(np.max(np.diag(cov))), 0.0)) if np.all(np.isfinite(cov))
                            else math.inf)
 
-    def _information_inverse(self, X: NDArray[np.float64], R: NDArray[np.float64], fit: Fit) -> NDArray[np.float64] | None:
+    def _information_inverse(self, X: NDArray[np.float64], R: NDArray[np.float64],
+                             fit: Fit) -> NDArray[np.float64] | None:
         m = self.m
         diff = X - self._p
         dist = np.maximum(np.sqrt(np.einsum("ij,ij->i", diff, diff)), 1e-9)
@@ -698,8 +699,8 @@ class InformationEstimator(Estimator):
 
     def options(self) -> dict[str, Any]:
         """The options this estimator was built with (for reports)."""
-        names = ("range_std", "refit_growth", "restart_growth", "compare_time", "compare_clip", "estimate_bias", "test_drift",
-                 "max_readings", "scale_floor", "criterion", "bias_std")
+        names = ("range_std", "refit_growth", "restart_growth", "compare_time", "compare_clip", "estimate_bias",
+                 "test_drift", "max_readings", "scale_floor", "criterion", "bias_std")
         opts: dict[str, Any] = {k: getattr(self, k) for k in names}
         opts["fallback"] = {"name": self.fallback.name, **self.fallback.options()}
         return opts
