@@ -16,7 +16,7 @@ The target of issue 10 (``recommended`` at most 0.1 ms per range, median over th
 recordings, in Python on this machine) is checked on ``ms_per_range`` (the amortised figure:
 the stricter of the two). The 1-, 5- and 15-minute load averages are printed beside.
 
-    PYTHONPATH=src python benchmarks/estimator_cost.py
+    PYTHONPATH=src python benchmarks/estimator_cost.py --out benchmarks/results/estimator_cost.json
     PYTHONPATH=src python benchmarks/estimator_cost.py --estimators recommended --repeats 5
 """
 
@@ -27,6 +27,7 @@ import json
 import math
 import os
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -81,6 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--estimators", nargs="+", default=["paper", "ekf", "recommended"])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=None, metavar="JSON", help="also write the report here")
     args = parser.parse_args(argv)
     cases = _inputs()
     if not cases:
@@ -127,7 +129,10 @@ def main(argv: list[str] | None = None) -> int:
     }
     if "recommended" in summary:
         report["recommended_meets_target"] = summary["recommended"]["median_ms_per_range"] <= TARGET_MS
-    print(json.dumps(report, indent=1))
+    text = json.dumps(report, indent=1)
+    print(text)
+    if args.out is not None:
+        args.out.write_text(text + "\n")
     return 0
 
 

@@ -177,8 +177,9 @@ def lodo_table(cases: list[dict[str, Any]], names: list[str], candidates: list[s
         })
     held_out = [c for c in cases if c["dataset"] not in ("rcv-1/3/6",) and c["dataset"] not in LOW_EXCITATION]
     if held_out:
-        rows.append({"held_out": "all but rcv-1/3/6 and rcv-5", "cases": len(held_out), "chosen": "default",
-                     "recommended": _stats(held_out, "recommended[default]"),
+        first = f"recommended[{candidates[0]}]"
+        rows.append({"held_out": "all but rcv-1/3/6 and rcv-5", "cases": len(held_out), "chosen": candidates[0],
+                     "recommended": _stats(held_out, first),
                      "batch_fit": _stats(held_out, BATCH_FIT_NAME), BASELINE_NAME: _stats(held_out, BASELINE_NAME)})
     return rows
 
@@ -206,16 +207,17 @@ def lodo_markdown(lodo: dict[str, Any]) -> str:
             f"| {f(rec['worst_m'])} | {rec['above_1m']} | {rec['diverged']} | {f(old['median_m'])} | {f(ro, 2)} "
             f"| {f(old['worst_m'])} | {old['above_1m']} | {f(r.get('cpu_ms_per_range_median'))} |"
         )
-    lines += ["", "Per case (median error over the second half [m]; **D** = diverged):", "",
+    first = f"recommended[{next(iter(lodo.get('candidates') or {'default': {}}))}]"
+    lines += ["", f"Per case (`{first}`; median error over the second half [m]; **D** = diverged):", "",
               "| dataset | recording | anchor | ranges | recommended | batch fit | window (previous) "
               "| recommended's final model / height / std [m] |",
               "|---|---|---|---|---|---|---|---|"]
     for c in lodo["cases"]:
         cells = []
-        for n in ("recommended[default]", BATCH_FIT_NAME, BASELINE_NAME):
+        for n in (first, BATCH_FIT_NAME, BASELINE_NAME):
             r = c["results"][n]
             cells.append(f(r["median_error_second_half_m"]) + (" **D**" if r["diverged"] else ""))
-        q = c["results"]["recommended[default]"].get("final_quality") or {}
+        q = c["results"][first].get("final_quality") or {}
         quality = (f"{q.get('model', '-')} / {'ambiguous' if q.get('planar_ambiguous') else 'observed'} / "
                    f"{f(q.get('std_m'))} ({q.get('source', '-')})")
         lines.append(f"| {c['dataset']} | {c['recording']} | {c['anchor']} | {c['n_ranges']} | " + " | ".join(cells)
