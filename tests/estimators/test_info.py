@@ -183,17 +183,35 @@ def test_lean_gauss_newton_equals_the_shared_one():
 
 
 def test_fallback_is_the_ekf_and_is_fed_at_the_decorrelation_rate():
+    """A standby while the fit is published: one reading per decorrelation time; else every one."""
     rng = np.random.default_rng(8)
     t = np.arange(0, 60, 0.02)
     x = _orbit(t)
     r = np.linalg.norm(x - LANDMARK, axis=1) + _correlated_noise(t, 1.0, 0.08, rng)
     est = _recommended(0.02)
     assert isinstance(est.fallback, KalmanEstimator)
-    calls = []
+    fed = []
     update = est.fallback.update
-    est.fallback.update = lambda *a: calls.append(1) or update(*a)
-    _feed(est, x, r)
-    assert len(calls) < 0.3 * t.size  # correlated 50 Hz errors: far fewer independent readings
+
+    def spy(*a):
+        fed[-1] = True
+        return update(*a)
+
+    est.fallback.update = spy
+    est.reset(np.zeros(3))
+    est.initialize(r[0])
+    last, acc, steps, states = r[0], np.zeros(3), 0, []
+    for k in range(1, t.size):
+        acc, steps = acc + (x[k] - x[k - 1]), steps + 1
+        using = est.using_fit
+        fed.append(False)
+        if est.update(r[k], last, acc, steps).accepted:
+            last, acc, steps = r[k], np.zeros(3), 0
+        states.append(using)
+    states, fed = np.array(states), np.array(fed)
+    assert states.sum() > 0.3 * states.size  # the fit is published for much of the run
+    assert fed[~states].all()  # the fallback's own estimate: it sees every reading
+    assert fed[states].mean() < 0.3  # correlated 50 Hz errors: far fewer independent readings
 
 
 def test_docks_on_fig2d_with_gross_outliers_and_dropouts(fig2d):

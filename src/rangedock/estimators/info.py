@@ -404,8 +404,9 @@ class InformationEstimator(Estimator):
                 self._err_fb += a * (min(e_fb, self.compare_clip) - self._err_fb)
                 self._err_fit += a * (min(e_fit, self.compare_clip) - self._err_fit)
         self._fb_since += dt
-        if self._fb_since >= self._fb_interval or not good:
-            # The fallback sees one reading per decorrelation time of the range errors.
+        if not self._use_fit or self._fb_since >= self._fb_interval or not good:
+            # While the fit is published the fallback is a standby and sees one reading per
+            # decorrelation time of the range errors; while its own estimate is, every reading.
             self._fb_since = 0.0
             result = self.fallback.update(distance, self._fb_prev, fb_phi, self._fb_steps + steps)
             fed = True
