@@ -139,8 +139,8 @@ RECOMMENDED_WINDOW_OPTIONS: dict[str, Any] = {
 #: goes to the EKF fallback (it is the sensor's).
 RECOMMENDED_INFO_OPTIONS: dict[str, Any] = {
     "range_std": 0.1,
-    "refit_growth": 0.25,
-    "restart_growth": 1.5,
+    "refit_growth": 0.5,
+    "restart_growth": 2.0,
     "compare_time": 10.0,
     "compare_clip": 1.0,
     "estimate_bias": True,

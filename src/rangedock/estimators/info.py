@@ -10,7 +10,7 @@ ranged at 5 Hz or 100 Hz gives the same estimate:
   (recursive least squares) update per reading, linearised at the current estimate, and
   re-solved exactly - robust IRLS Gauss-Newton over all stored readings
   (:func:`~rangedock.estimators.lsq.gauss_newton`) - whenever the data have grown by
-  ``refit_growth`` (25 %) since the last solve: a geometric schedule, so the cost per reading
+  ``refit_growth`` (50 %) since the last solve: a geometric schedule, so the cost per reading
   stays bounded however long the run (about 1/growth passes over the data in total). Every
   time the data have doubled, the solve restarts from the robust linear start, its mirror
   images and the fallback's estimate as well, so no wrong local minimum survives.
@@ -198,11 +198,11 @@ class InformationEstimator(Estimator):
         The range noise the sensor is specified at [m] (UWB: 0.1): the robust scale before the
         data give one, and its floor is the 1 cm quantisation (``scale_floor``).
     refit_growth : float
-        Re-solve exactly when the readings have grown by this fraction (default 0.25).
+        Re-solve exactly when the readings have grown by this fraction (default 0.5).
     restart_growth : float
         Restart the solve from the robust linear start and the fallback's estimate, and run the
         drift and planar tests, when the readings have grown by this factor since the last
-        restart (default 1.5).
+        restart (default 2: every doubling).
     compare_time : float
         Time constant of the prequential comparison with the fallback [s] (default 10 s).
     compare_clip : float
@@ -227,8 +227,8 @@ class InformationEstimator(Estimator):
         *,
         fallback: Estimator,
         range_std: float = 0.1,
-        refit_growth: float = 0.25,
-        restart_growth: float = 1.5,
+        refit_growth: float = 0.5,
+        restart_growth: float = 2.0,
         compare_time: float = 10.0,
         compare_clip: float = 1.0,
         estimate_bias: bool = True,
@@ -246,9 +246,9 @@ class InformationEstimator(Estimator):
         self.m = params.dimension
         self.fallback = fallback
         self.range_std = check.real(range_std, "range_std", minimum=0.0, strict=True, hint=" [m]; UWB: 0.1")
-        self.refit_growth = check.real(refit_growth, "refit_growth", minimum=0.0, strict=True, hint="; 0.1 default")
+        self.refit_growth = check.real(refit_growth, "refit_growth", minimum=0.0, strict=True, hint="; 0.5 default")
         self.restart_growth = check.real(restart_growth, "restart_growth", minimum=1.0, strict=True,
-                                         hint="; 1.5 is the default")
+                                         hint="; 2 is the default")
         self.compare_time = check.real(compare_time, "compare_time", minimum=0.0, strict=True, hint=" [s]")
         self.compare_clip = check.real(compare_clip, "compare_clip", minimum=0.0, strict=True, hint=" [m]")
         self.scale_floor = check.real(scale_floor, "scale_floor", minimum=0.0, strict=True, hint=" [m]")
@@ -346,9 +346,13 @@ class InformationEstimator(Estimator):
         self._b_offset = 0.0
         self._weight_other = 0.0
         self._pb: NDArray[np.float64] | None = None  # the biased model's last solution
+        self._pnb: NDArray[np.float64] | None = None  # the unbiased model's
         self._bb = 0.0
         self._k = m + 1  # unknowns of the recursion: p and b (b held at 0 without a bias)
         self._P: NDArray[np.float64] | None = None  # (J'WJ)^-1 of (p, b), unit weight
+        self._Pl: list[list[float]] | None = None  # the same as lists, updated per reading
+        self._pl: list[float] = [float(v) for v in self._p]
+        self._P_stale = False
         self._s = self.range_std
         self._with_bias = False
         self._model = "static"
@@ -458,31 +462,39 @@ class InformationEstimator(Estimator):
 
     # -- the recursion between solves ----------------------------------------------------------
     def _recursive(self, x: NDArray[np.float64], r: float) -> None:
-        P = self._P
+        """One recursive-least-squares step (scalar Python: k <= 4 unknowns, cheaper than numpy)."""
+        P = self._Pl
         if P is None:
             return
         m = self.m
-        diff = x - self._p
-        dist = math.sqrt(float(diff @ diff))
+        p = self._pl
+        diff = [float(x[i]) - p[i] for i in range(m)]
+        dist = math.sqrt(sum(d * d for d in diff))
         if dist < 1e-9:
             return
-        e = r - dist - self._b
+        b = self._b
+        e = r - dist - b
         a = abs(e) / self._s
         if a > _THRESHOLD:
             return
         w = 1.0 if a <= _HUBER else _HUBER / a
-        h = np.empty(self._k)
-        h[:m] = -diff / dist  # d(range)/dp
+        h = [-d / dist for d in diff]  # d(range)/dp
         if self._with_bias:
-            h[m] = 1.0
-        Ph = P @ h
-        denom = 1.0 / w + float(h @ Ph)
-        K = Ph / denom
-        step = K * e
-        self._p = self._p + step[:m]
+            h.append(1.0)
+        k = len(h)
+        Ph = [sum(P[i][j] * h[j] for j in range(k)) for i in range(k)]
+        denom = 1.0 / w + sum(h[i] * Ph[i] for i in range(k))
+        K = [v / denom for v in Ph]
+        for i in range(m):
+            p[i] += K[i] * e
         if self._with_bias:
-            self._b += float(step[m])
-        self._P = P - np.outer(K, Ph)
+            self._b = b + K[m] * e
+        for i in range(k):
+            Ki, row = K[i], P[i]
+            for j in range(k):
+                row[j] -= Ki * Ph[j]
+        self._p = np.array(p)
+        self._P_stale = True
 
     # -- exact solves ---------------------------------------------------------------------------
     def _schedule(self) -> None:
@@ -495,8 +507,9 @@ class InformationEstimator(Estimator):
 
     def _gn(self, X: NDArray[np.float64], R: NDArray[np.float64], p: NDArray[np.float64], b: float, bias: bool,
             iterations: int, **kw: Any) -> Fit:
+        # Steps below 0.1 mm are immaterial against a range noise of centimetres.
         return lean_gauss_newton(X, R, p, b if bias else 0.0, with_bias=bias, iterations=iterations,
-                                 floor=self.scale_floor, **kw)
+                                 floor=self.scale_floor, tolerance=1e-4, **kw)
 
     def _solve(self, full: bool) -> None:
         n = self._n
@@ -520,6 +533,12 @@ class InformationEstimator(Estimator):
                 cands.append((fb, None))
         elif len(cands) > 1:
             cands = cands[:1]
+        # (a start that repeats an earlier one to within 1 mm adds nothing)
+        unique: list[tuple[NDArray[np.float64], float | None]] = []
+        for c, b in cands:
+            if all(float(np.max(np.abs(c - u))) > 1e-3 for u, _ in unique):
+                unique.append((c, b))
+        cands = unique
         iters = 8 if full else 3
         fits: dict[bool, Fit] = {}
         # The richer model is searched from every start; the simpler one from its solution
@@ -535,14 +554,16 @@ class InformationEstimator(Estimator):
             if first:
                 self._pb, self._bb = fits[True].landmark.copy(), float(fits[True].bias)
         if first:
-            starts_nb = [fits[True].landmark] if True in fits else []
-            if self._solved and not self._with_bias:
-                starts_nb.append(self._p.copy())
+            # Warm: from its own last solution only; at a restart also from the biased model's.
+            starts_nb = [] if self._pnb is None else [self._pnb]
+            if (full or not starts_nb) and True in fits:
+                starts_nb.append(fits[True].landmark)
             trial = [self._gn(X, R, c, 0.0, False, iters) for c in starts_nb]
             trial = [f for f in trial if np.all(np.isfinite(f.landmark))]
             if trial:
                 s_ref = min(f.scale for f in trial)
                 fits[False] = min(trial, key=lambda f: f.loss(s_ref, _HUBER, _THRESHOLD))
+                self._pnb = fits[False].landmark.copy()
         if not fits:
             self._solved = False
             return
@@ -558,7 +579,6 @@ class InformationEstimator(Estimator):
             crit[True] += (fits[True].bias / self.bias_std) ** 2
         with_bias = min(crit, key=lambda k: (crit[k], k))
         fit = fits[with_bias]
-        n_eff = effective_count(fit.residuals, fit.weights)
         self._with_bias = with_bias
         self._p = fit.landmark.copy()
         self._b = float(fit.bias) if with_bias else 0.0
@@ -585,9 +605,12 @@ class InformationEstimator(Estimator):
             self._model = "moving"
         self._k = m + (1 if with_bias else 0)
         self._P = self._information_inverse(X, R, fit)
+        self._P_stale = False
         if full and self._P is not None and self._planar_test(X, R, fit, s_ref, n_eff):
             self._P = self._information_inverse(X, R, fit)  # moved to the mirror image
         self._solved = self._P is not None
+        self._Pl = None if self._P is None else self._P.tolist()
+        self._pl = [float(v) for v in self._p]
         if self._solved:
             cov = self._landmark_cov(plane_only=True)
             self._worst = (math.sqrt(max(float(np.max(np.diag(cov))), 0.0)) if np.all(np.isfinite(cov))
@@ -617,6 +640,8 @@ class InformationEstimator(Estimator):
         Both models are scored on the moving model's scale and n_eff (the richer model's
         residuals are the ones that show the noise, not the misfit).
         """
+        if static.scale <= self.range_std:
+            return False  # the condition below cannot hold (s_cv >= 0): no need to fit
         tc = T - T[-1]
         cv = self._gn(X, R, static.landmark, static.bias, self._with_bias, 8, t=tc, velocity=np.zeros(self.m))
         if not (np.all(np.isfinite(cv.landmark)) and np.all(np.isfinite(cv.velocity))):
@@ -675,6 +700,9 @@ class InformationEstimator(Estimator):
 
     def _landmark_cov(self, plane_only: bool = False) -> NDArray[np.float64]:
         m = self.m
+        if self._P_stale and self._Pl is not None:
+            self._P = np.array(self._Pl)
+            self._P_stale = False
         if self._P is None:
             return np.full((m, m), math.inf)
         inflate = self._n / max(self._n_eff, 1.0)
