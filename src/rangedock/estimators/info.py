@@ -388,19 +388,21 @@ class InformationEstimator(Estimator):
     ) -> EstimatorUpdate:
         phi = np.asarray(displacement, dtype=float)
         x = self._x_last + phi
+        xl = x.tolist()
         steps = max(int(steps), 1)
         dt = steps * self.params.period
         t = self._t_last + dt
         d = float(distance)
-        good = math.isfinite(d) and d > 0 and bool(np.all(np.isfinite(x)))
+        good = math.isfinite(d) and d > 0 and all(map(math.isfinite, xl))
         fb_phi = self._fb_disp + phi  # the fallback's displacement since its last accepted range
         e_fit = math.inf
         if good and self._solved:
             # One-step-ahead prediction of both, before either sees the reading (prequential).
-            q_fb = self.fallback.estimate + fb_phi
-            e_fb = abs(d - math.sqrt(float(q_fb @ q_fb)) - float(self.fallback.bias))
-            diff = x - self._p - self._offset
-            e_fit = abs(d - math.sqrt(float(diff @ diff)) - self._b - self._b_offset)
+            q_fb = (self.fallback.estimate + fb_phi).tolist()
+            e_fb = abs(d - math.sqrt(sum(v * v for v in q_fb)) - float(self.fallback.bias))
+            pub = self._p + self._offset
+            dist = math.sqrt(sum((a - c) ** 2 for a, c in zip(xl, pub.tolist(), strict=True)))
+            e_fit = abs(d - dist - self._b - self._b_offset)
             if math.isfinite(e_fb) and math.isfinite(e_fit):
                 a = 1.0 - math.exp(-dt / self.compare_time)
                 if not self._cmp_ready:
@@ -422,7 +424,7 @@ class InformationEstimator(Estimator):
         if good:
             self._store(x, d, t)
             if self._solved:
-                self._recursive(x, d)
+                self._recursive(xl, d)
         if result.accepted:
             self._x_last = x
             self._t_last = t
@@ -461,14 +463,14 @@ class InformationEstimator(Estimator):
         self._n = n + 1
 
     # -- the recursion between solves ----------------------------------------------------------
-    def _recursive(self, x: NDArray[np.float64], r: float) -> None:
+    def _recursive(self, x: list[float], r: float) -> None:
         """One recursive-least-squares step (scalar Python: k <= 4 unknowns, cheaper than numpy)."""
         P = self._Pl
         if P is None:
             return
         m = self.m
         p = self._pl
-        diff = [float(x[i]) - p[i] for i in range(m)]
+        diff = [x[i] - p[i] for i in range(m)]
         dist = math.sqrt(sum(d * d for d in diff))
         if dist < 1e-9:
             return
