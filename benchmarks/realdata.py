@@ -194,7 +194,7 @@ def lodo_markdown(lodo: dict[str, Any]) -> str:
         "half of each case, then over the cases of the dataset [m]; `window` is the previous `recommended`).",
         "",
         "| held-out dataset | cases | chosen on the others | recommended | batch fit | ratio | worst | > 1 m "
-        "| diverged | window (previous) | ratio | worst | > 1 m | ms / range |",
+        "| diverged | window (previous) | ratio | worst | > 1 m | replay ms / range * |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in lodo["table"]:
@@ -208,6 +208,9 @@ def lodo_markdown(lodo: dict[str, Any]) -> str:
             f"| {f(old['worst_m'])} | {old['above_1m']} | {f(r.get('cpu_ms_per_range_median'))} |"
         )
     first = f"recommended[{next(iter(lodo.get('candidates') or {'default': {}}))}]"
+    lines += ["", "\\* CPU time of the whole replay of `recommended` per range, median over the cases, with the "
+              "log's preparation and under whatever load the machine had; the estimator's own cost is "
+              "`benchmarks/estimator_cost.py`'s."]
     lines += ["", f"Per case (`{first}`; median error over the second half [m]; **D** = diverged):", "",
               "| dataset | recording | anchor | ranges | recommended | batch fit | window (previous) "
               "| recommended's final model / height / std [m] |",
@@ -343,7 +346,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, metavar="JSON", help="also write the report here")
     parser.add_argument("--update-doc", type=Path, default=None, metavar="MD",
                         help="replace the table blocks of this markdown file (docs/realdata.md)")
+    parser.add_argument("--from-json", type=Path, default=None, metavar="JSON",
+                        help="write the tables of a report saved with --out (with --update-doc) instead of running")
     args = parser.parse_args(argv)
+    if args.from_json is not None:
+        saved = json.loads(args.from_json.read_text())
+        if args.update_doc is None:
+            raise SystemExit("--from-json needs --update-doc MD")
+        if "settings" in saved:
+            update_doc(args.update_doc, markdown(saved))
+        if "lodo" in saved:
+            update_doc(args.update_doc, lodo_markdown(saved["lodo"]), LODO_START, LODO_END)
+        print(f"tables of {args.from_json} written to {args.update_doc}", file=sys.stderr)
+        return 0
     base = uwb_data_dir()
     missing = [s for s in SEQUENCES if rcv_log_path(s) is None]
     if base is None or missing:
