@@ -1,6 +1,8 @@
 """The growing-window information-form estimator behind ``recommended`` (InformationEstimator)."""
 
+import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +15,8 @@ from rangedock.estimators import InformationEstimator, KalmanEstimator, by_name
 from rangedock.estimators.info import effective_count, lean_gauss_newton
 from rangedock.estimators.lsq import gauss_newton
 from rangedock.excitation import spatial
+from rangedock.io.logs import read_log
+from rangedock.replay import prepare_replay, replay_params
 
 
 def _params(period):
@@ -240,3 +244,38 @@ def test_bad_options_are_refused(kwargs, match, fig2d):
         by_name("recommended", fig2d.params, **kwargs)
     with pytest.raises(ParameterError, match="fallback must be an Estimator"):
         InformationEstimator(fig2d.params, fallback=None)
+
+
+LIAS = Path(__file__).resolve().parents[1] / "data" / "lias" / "lias_fast_tag0_slice_ranges.csv"
+
+
+def _replay_decimated(inputs, step):
+    """Feed every ``step``-th range of real inputs straight to ``recommended``; return it and the landmark."""
+    x, r, t = inputs.odometry_position[::step], inputs.range[::step], inputs.t[::step]
+    p0 = replay_params(inputs)
+    period = float(np.median(np.diff(t)))
+    params = dataclasses.replace(p0, period=period, control_gain=0.5 / period, excitation_gain=0.25 / period,
+                                 estimator_gain=min(p0.estimator_gain, 1.0 / (period * p0.max_speed) ** 2))
+    est = by_name("recommended", params)
+    est.reset(np.zeros(3))
+    est.initialize(r[0])
+    last, acc, steps, x_last = r[0], np.zeros(3), 0, x[0]
+    for k in range(1, len(r)):
+        acc = acc + (x[k] - x[k - 1])
+        steps += max(round((t[k] - t[k - 1]) / period), 1)
+        if est.update(r[k], last, acc, steps).accepted:
+            last, acc, steps, x_last = r[k], np.zeros(3), 0, x[k]
+    return est, x_last - est.estimate
+
+
+@pytest.mark.parametrize("anchor", [1, 5])
+def test_real_lias_slice_is_rate_independent_and_its_std_is_honest(anchor):
+    """Real UWB (LIAS slice, 20 Hz) and every 4th range of it (5 Hz): the same landmark within the
+    published std, and the true error within twice the published std."""
+    inputs = prepare_replay(read_log(LIAS), anchor=anchor)
+    true = inputs.true_landmark[0] - (inputs.true_position[0] - inputs.odometry_position[0])
+    (e20, p20), (e5, p5) = _replay_decimated(inputs, 1), _replay_decimated(inputs, 4)
+    assert e20.using_fit and e5.using_fit
+    assert np.linalg.norm(p20 - p5) < max(e20.std, e5.std)
+    for est, p in ((e20, p20), (e5, p5)):
+        assert np.linalg.norm(p - true) < 2.0 * est.std
