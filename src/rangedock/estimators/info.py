@@ -1,0 +1,740 @@
+"""Growing-window robust fit in information form, with model selection and a quality figure.
+
+The estimator behind ``recommended`` (docs/estimators.md). Every setting is a property of the
+sensor or a textbook statistical constant; none is a count of readings, so the same trajectory
+ranged at 5 Hz or 100 Hz gives the same estimate:
+
+* **all the data while the landmark is static.** A static landmark is best located by *every*
+  range since the start (the offline batch fit, made causal): a window counted in readings is
+  2 s at 100 Hz and 8 min at 0.4 Hz. The fit is kept current by a recursive information
+  (recursive least squares) update per reading, linearised at the current estimate, and
+  re-solved exactly - robust IRLS Gauss-Newton over all stored readings
+  (:func:`~rangedock.estimators.lsq.gauss_newton`) - whenever the data have grown by
+  ``refit_growth`` (50 %) since the last solve: a geometric schedule, so the cost per reading
+  stays bounded however long the run (about 1/growth passes over the data in total). Every
+  time the data have doubled, the solve restarts from the robust linear start, its mirror
+  images and the fallback's estimate as well, so no wrong local minimum survives.
+* **model selection by an information criterion.** At each solve the models with and without a
+  range bias, and (every doubling) a constant-velocity landmark, are compared by BIC:
+  2 x (truncated-Huber loss) + k log n_eff on one robust scale. A bias is kept only when the
+  data pay for it (ranges already bias-corrected then get none, and the bias's degenerate
+  plane-wave solution on a short arc is not chosen: it does not lower the loss by log n_eff).
+  n_eff = n (1 - rho_1) / (1 + rho_1), rho_1 the lag-1 autocorrelation of the residuals: UWB
+  errors at 100 Hz are strongly correlated (they depend on the direction the anchor is seen
+  from), so 100 Hz does not carry 20 times the information of 5 Hz, and the criterion must not
+  think so.
+* **a planar-ambiguity test.** Ranges from a trajectory in a plane cannot tell the landmark
+  from its mirror image in that plane. At each full solve the mirror image is refined too; if
+  its BIC is not decisively worse (by less than log n_eff, a Bayes factor below n_eff^(1/2)),
+  the height above the plane is declared unobservable (``planar_ambiguous``), the published
+  landmark is the midpoint of the two (in the plane: the estimate that minimises the worst
+  error) and the published covariance carries the height offset as its uncertainty.
+* **a quality figure with every estimate.** :attr:`covariance` is the landmark's covariance
+  s^2 (J'WJ)^-1 inflated by n / n_eff (and by the planar ambiguity); :attr:`quality` holds it
+  with the model chosen, the number of effective readings and whether the fit is in use.
+
+While the landmark moves (the constant-velocity model chosen), while the fit has too little
+information to locate the landmark better than the range itself (its worst standard deviation
+above the last range: not even the bearing known), and while the ``fallback`` (the EKF with
+bias, drift state and gate) predicts the next range better (a prequential comparison: the
+exponentially averaged one-step-ahead absolute prediction error of each, over
+``compare_time`` seconds, computed before either sees the reading), the estimate is the
+fallback's. The fallback sees every reading and decides which ones the navigator counts as
+accepted; the fit does its own outlier rejection (residuals beyond 4 robust scales).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import _validate as check
+from ..errors import ParameterError
+from ..params import DockingParams
+from .base import Estimator, EstimatorUpdate
+from .lsq import Fit, robust_scale, start_bias, starts, truncated_huber
+
+__all__ = ["InformationEstimator", "effective_count", "bic", "lean_gauss_newton"]
+
+_HUBER = 1.345  # 95 % efficiency at the Gaussian (Huber 1964)
+_THRESHOLD = 4.0  # residuals beyond 4 robust scales are outliers
+_MAX_REFUSED = 10  # readings the fit refuses in a row before it lets one through (as the gate does)
+
+
+def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64] | None = None) -> float:
+    """n / tau: the readings' worth in independent ones (tau the integrated autocorrelation time).
+
+    tau = 1 + 2 sum_k rho_k over the lags k >= 1 of the (inlier) residuals in time order,
+    summed up to Sokal's automatic window (the first lag M with M >= 5 tau_M), the standard
+    estimate for a correlated series; at least 1, at most n.
+    """
+    e = np.asarray(residuals, dtype=float)
+    if weights is not None:
+        e = e[np.asarray(weights) > 0]
+    n = e.shape[0]
+    if n < 3:
+        return float(max(n, 1))
+    e = e - e.mean()
+    size = 1 << (2 * n - 1).bit_length()
+    f = np.fft.rfft(e, size)
+    acf = np.fft.irfft(f * np.conj(f), size)[:n]
+    if acf[0] <= 0.0:
+        return float(n)
+    rho = acf / acf[0]
+    tau = 1.0 + 2.0 * np.cumsum(rho[1:])
+    lags = np.arange(1, n)
+    ok = lags >= 5.0 * tau
+    t = float(tau[int(np.argmax(ok))]) if ok.any() else float(tau[-1])
+    return float(min(max(n / max(t, 1.0), 1.0), n))
+
+
+def bic(fit: Fit, scale: float, parameters: int, n_eff: float, penalty: str = "bic") -> float:
+    """2 x truncated-Huber loss on ``scale`` (scaled to n_eff readings) + k log n_eff (or 2 k: "aic")."""
+    n = max(int(fit.residuals.shape[0]), 1)
+    loss = truncated_huber(fit.residuals / scale, _HUBER, _THRESHOLD)
+    per = 2.0 if penalty == "aic" else math.log(max(n_eff, 1.0))
+    return 2.0 * loss * (n_eff / n) + parameters * per
+
+
+def lean_gauss_newton(
+    x: NDArray[np.float64],
+    r: NDArray[np.float64],
+    landmark: NDArray[np.float64],
+    bias: float,
+    *,
+    with_bias: bool,
+    iterations: int,
+    floor: float,
+    t: NDArray[np.float64] | None = None,
+    velocity: NDArray[np.float64] | None = None,
+    halvings: int = 8,
+    tolerance: float = 1e-6,
+) -> Fit:
+    """The IRLS Gauss-Newton of :func:`~rangedock.estimators.lsq.gauss_newton`, lean.
+
+    The same iteration (Huber weights on the one-partition robust scale, zero beyond 4
+    scales, normal equations damped by 1e-9 trace, step halving while the weighted cost
+    increases) without the final eigen-analysis (:class:`InformationEstimator` computes its
+    own information matrix), so a per-reading caller pays about half the fixed cost.
+    ``sigma_min`` and ``std`` of the returned :class:`Fit` are nan.
+    """
+    n, m = x.shape
+    cv = t is not None
+    p = np.array(landmark, dtype=float)
+    v = np.zeros(m) if velocity is None or not cv else np.array(velocity, dtype=float)
+    b = float(bias)
+    k = (2 * m if cv else m) + (1 if with_bias else 0)
+
+    def residual(pp: NDArray[np.float64], vv: NDArray[np.float64], bb: float) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]
+    ]:
+        diff = x - pp if not cv else x - pp - t[:, None] * vv  # type: ignore[index]
+        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        np.maximum(dist, 1e-9, out=dist)
+        return r - dist - bb, diff, dist
+
+    def weights(res: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+        sc = robust_scale(res, floor)
+        a = np.abs(res) * (1.0 / sc)
+        w = np.minimum(1.0, _HUBER / np.maximum(a, 1e-12))
+        w[a > _THRESHOLD] = 0.0
+        return w, sc
+
+    res, diff, dist = residual(p, v, b)
+    J = np.empty((n, k))
+    taken = 0
+    converged = False
+    eye = np.eye(k)
+    for _ in range(iterations):
+        w, _s = weights(res)
+        U = diff / dist[:, None]
+        J[:, :m] = U
+        if cv:
+            J[:, m : 2 * m] = U * t[:, None]  # type: ignore[index]
+        if with_bias:
+            J[:, -1] = -1.0
+        Jw = J * w[:, None]
+        H = Jw.T @ J
+        try:
+            step = -np.linalg.solve(H + 1e-9 * max(float(np.trace(H)), 1e-12) * eye, Jw.T @ res)
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(step)):
+            break
+        cost = float(w @ (res * res))
+        for _ in range(halvings):
+            pn = p + step[:m]
+            vn = v + step[m : 2 * m] if cv else v
+            bn = b + float(step[-1]) if with_bias else b
+            res_n, diff_n, dist_n = residual(pn, vn, bn)
+            if float(w @ (res_n * res_n)) <= cost:
+                break
+            step = 0.5 * step
+        else:
+            break
+        p, v, b, res, diff, dist = pn, vn, bn, res_n, diff_n, dist_n
+        taken += 1
+        if float(np.sqrt(step @ step)) < tolerance:
+            converged = True
+            break
+    w, sc = weights(res)
+    return Fit(p, v, b, sc, w, res, math.nan, math.nan, taken, converged)
+
+
+class InformationEstimator(Estimator):
+    """Growing-window robust landmark fit in information form (see the module docstring).
+
+    Parameters
+    ----------
+    params : DockingParams
+        T (time per step: readings are time-stamped steps x T).
+    initial_estimate : array_like, shape (m,), optional
+    fallback : Estimator
+        Used while the fit is not (required; ``recommended`` gives the EKF).
+    range_std : float
+        The range noise the sensor is specified at [m] (UWB: 0.1): the robust scale before the
+        data give one, and its floor is the 1 cm quantisation (``scale_floor``).
+    refit_growth : float
+        Re-solve exactly when the readings have grown by this fraction (default 0.5).
+    restart_growth : float
+        Restart the solve from the robust linear start and the fallback's estimate, and run the
+        drift and planar tests, when the readings have grown by this factor since the last
+        restart (default 2: every doubling).
+    compare_time : float
+        Time constant of the prequential comparison with the fallback [s] (default 10 s).
+    compare_clip : float
+        Prediction errors are clipped here before averaging [m] (default 1 m: one gross
+        outlier must not decide).
+    estimate_bias : bool
+        Let the model selection consider a range bias (default True).
+    test_drift : bool
+        Let it consider a moving (constant-velocity) landmark (default True).
+    max_readings : int
+        Memory bound: the oldest half is dropped beyond this (default 200,000).
+    scale_floor : float
+        Smallest robust scale [m] (default 0.01, the UWB quantisation).
+    """
+
+    name = "information"
+
+    def __init__(
+        self,
+        params: DockingParams,
+        initial_estimate: ArrayLike | None = None,
+        *,
+        fallback: Estimator,
+        range_std: float = 0.1,
+        refit_growth: float = 0.5,
+        restart_growth: float = 2.0,
+        compare_time: float = 10.0,
+        compare_clip: float = 1.0,
+        estimate_bias: bool = True,
+        test_drift: bool = True,
+        max_readings: int = 200_000,
+        scale_floor: float = 0.01,
+        criterion: str = "aic",
+        bias_std: float = 0.3,
+    ) -> None:
+        if not isinstance(params, DockingParams):
+            raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
+        if not isinstance(fallback, Estimator):
+            raise ParameterError(f"fallback must be an Estimator, got {type(fallback).__name__}")
+        self.params = params
+        self.m = params.dimension
+        self.fallback = fallback
+        self.range_std = check.real(range_std, "range_std", minimum=0.0, strict=True, hint=" [m]; UWB: 0.1")
+        self.refit_growth = check.real(refit_growth, "refit_growth", minimum=0.0, strict=True, hint="; 0.5 default")
+        self.restart_growth = check.real(restart_growth, "restart_growth", minimum=1.0, strict=True,
+                                         hint="; 2 is the default")
+        self.compare_time = check.real(compare_time, "compare_time", minimum=0.0, strict=True, hint=" [s]")
+        self.compare_clip = check.real(compare_clip, "compare_clip", minimum=0.0, strict=True, hint=" [m]")
+        self.scale_floor = check.real(scale_floor, "scale_floor", minimum=0.0, strict=True, hint=" [m]")
+        self.max_readings = check.count(max_readings, "max_readings", minimum=64)
+        if criterion not in ("aic", "bic"):
+            raise ParameterError(f"criterion must be 'aic' or 'bic', got {criterion!r}")
+        self.criterion = criterion
+        self.bias_std = check.real(bias_std, "bias_std", minimum=0.0, strict=True, hint=" [m]; UWB: 0.3")
+        self.estimate_bias = bool(estimate_bias)
+        self.test_drift = bool(test_drift)
+        q0 = np.zeros(self.m) if initial_estimate is None else np.array(initial_estimate, dtype=float)
+        self.reset(q0)
+
+    # -- published state ------------------------------------------------------------------
+    @property
+    def estimate(self) -> NDArray[np.float64]:
+        if self._use_fit:
+            return self._x_last - self._published_landmark()
+        return self.fallback.estimate + self._fb_disp
+
+    @property
+    def bias(self) -> float:
+        return self._b + self._b_offset if self._use_fit else float(self.fallback.bias)
+
+    @property
+    def using_fit(self) -> bool:
+        """True while the estimate comes from the fit (static, informative, predicting better)."""
+        return self._use_fit
+
+    @property
+    def model(self) -> str:
+        """The model the last selection chose: "static", "static+bias" or "moving"."""
+        return self._model
+
+    @property
+    def planar_ambiguous(self) -> bool:
+        """True when the landmark's mirror image in the trajectory's plane fits about as well."""
+        return self._ambiguous
+
+    @property
+    def effective_readings(self) -> float:
+        """n_eff of the last solve."""
+        return self._n_eff
+
+    @property
+    def covariance(self) -> NDArray[np.float64]:
+        """Covariance of the published landmark position [m^2], shape (m, m).
+
+        The fit's s^2 (J'WJ)^-1 n / n_eff (plus h^2 n n' for a planar ambiguity, h the offset
+        of the fit from the plane); the fallback's covariance of q (or inf) while the fallback
+        is in use.
+        """
+        if self._use_fit:
+            return self._landmark_cov()
+        cov = getattr(self.fallback, "covariance", None)
+        if isinstance(cov, np.ndarray) and cov.shape[0] >= self.m:
+            return np.array(cov[: self.m, : self.m])
+        return np.full((self.m, self.m), math.inf)
+
+    @property
+    def std(self) -> float:
+        """sqrt of the largest eigenvalue of :attr:`covariance`: the worst-direction std [m]."""
+        cov = self.covariance
+        if not np.all(np.isfinite(cov)):
+            return math.inf
+        return math.sqrt(max(float(np.linalg.eigvalsh(0.5 * (cov + cov.T))[-1]), 0.0))
+
+    @property
+    def quality(self) -> dict[str, Any]:
+        """The quality figure published with the estimate (JSON-ready)."""
+        return {
+            "source": "fit" if self._use_fit else self.fallback.name,
+            "model": self._model,
+            "std_m": self.std,
+            "planar_ambiguous": self._ambiguous,
+            "effective_readings": self._n_eff,
+            "readings": self._n,
+        }
+
+    # -- lifecycle --------------------------------------------------------------------------
+    def reset(self, initial_estimate: NDArray[np.float64]) -> None:
+        q0 = np.array(initial_estimate, dtype=float)
+        self.fallback.reset(q0.copy())
+        m = self.m
+        cap = 256
+        self._X = np.zeros((cap, m))
+        self._R = np.zeros(cap)
+        self._T = np.zeros(cap)
+        self._n = 0
+        self._x_last = np.zeros(m)
+        self._t_last = 0.0
+        self._p = -q0
+        self._b = 0.0
+        self._offset = np.zeros(m)
+        self._b_offset = 0.0
+        self._weight_other = 0.0
+        self._pb: NDArray[np.float64] | None = None  # the biased model's last solution
+        self._pnb: NDArray[np.float64] | None = None  # the unbiased model's
+        self._bb = 0.0
+        self._k = m + 1  # unknowns of the recursion: p and b (b held at 0 without a bias)
+        self._P: NDArray[np.float64] | None = None  # (J'WJ)^-1 of (p, b), unit weight
+        self._Pl: list[list[float]] | None = None  # the same as lists, updated per reading
+        self._pl: list[float] = [float(v) for v in self._p]
+        self._P_stale = False
+        self._s = self.range_std
+        self._with_bias = False
+        self._model = "static"
+        self._ambiguous = False
+        self._normal = np.zeros(m)
+        self._centre = np.zeros(m)
+        self._moving = False
+        self._n_eff = 0.0
+        self._n_solved = 0
+        self._n_restart = 0
+        self._use_fit = False
+        self._solved = False
+        self._worst = math.inf
+        self._err_fit = 0.0
+        self._err_fb = 0.0
+        self._cmp_ready = False
+        self._fb_disp = np.zeros(m)
+        self._fb_steps = 0
+        self._fb_prev = math.nan
+        self._fb_since = 0.0
+        self._fb_interval = 0.0
+        self._refused = 0
+
+    def initialize(self, distance: float) -> None:
+        self.fallback.initialize(distance)
+        d = float(distance)
+        self._fb_prev = d
+        if math.isfinite(d) and d > 0:
+            self._store(self._x_last, d, self._t_last)
+
+    def update(
+        self, distance: float, previous_distance: float, displacement: NDArray[np.float64], steps: int
+    ) -> EstimatorUpdate:
+        phi = np.asarray(displacement, dtype=float)
+        x = self._x_last + phi
+        xl = x.tolist()
+        steps = max(int(steps), 1)
+        dt = steps * self.params.period
+        t = self._t_last + dt
+        d = float(distance)
+        good = math.isfinite(d) and d > 0 and all(map(math.isfinite, xl))
+        fb_phi = self._fb_disp + phi  # the fallback's displacement since its last accepted range
+        e_fit = math.inf
+        if good and self._solved:
+            # One-step-ahead prediction of both, before either sees the reading (prequential).
+            q_fb = (self.fallback.estimate + fb_phi).tolist()
+            e_fb = abs(d - math.sqrt(sum(v * v for v in q_fb)) - float(self.fallback.bias))
+            pub = self._p + self._offset
+            dist = math.sqrt(sum((a - c) ** 2 for a, c in zip(xl, pub.tolist(), strict=True)))
+            e_fit = abs(d - dist - self._b - self._b_offset)
+            if math.isfinite(e_fb) and math.isfinite(e_fit):
+                a = 1.0 - math.exp(-dt / self.compare_time)
+                if not self._cmp_ready:
+                    a, self._cmp_ready = 1.0, True
+                self._err_fb += a * (min(e_fb, self.compare_clip) - self._err_fb)
+                self._err_fit += a * (min(e_fit, self.compare_clip) - self._err_fit)
+        self._fb_since += dt
+        if not self._use_fit or self._fb_since >= self._fb_interval or not good:
+            # While the fit is published the fallback is a standby and sees one reading per
+            # decorrelation time of the range errors; while its own estimate is, every reading.
+            self._fb_since = 0.0
+            result = self.fallback.update(distance, self._fb_prev, fb_phi, self._fb_steps + steps)
+            fed = True
+        else:
+            outlier = self._use_fit and e_fit > _THRESHOLD * self._s and self._refused < _MAX_REFUSED
+            result = EstimatorUpdate(False, e_fit, "fit: outlier") if outlier else EstimatorUpdate(True, e_fit)
+            fed = False
+        self._refused = 0 if result.accepted else self._refused + 1
+        if good:
+            self._store(x, d, t)
+            if self._solved:
+                self._recursive(xl, d)
+        if result.accepted:
+            self._x_last = x
+            self._t_last = t
+            if fed:
+                self._fb_disp = np.zeros(self.m)
+                self._fb_steps = 0
+                self._fb_prev = d
+            else:
+                self._fb_disp = fb_phi
+                self._fb_steps += steps
+        if good:
+            self._schedule()
+        self._decide(d)
+        return result
+
+    # -- data -----------------------------------------------------------------------------
+    def _store(self, x: NDArray[np.float64], r: float, t: float) -> None:
+        n = self._n
+        if n == self._R.shape[0]:
+            if n >= self.max_readings:
+                keep = n // 2
+                self._X[:keep] = self._X[n - keep : n]
+                self._R[:keep] = self._R[n - keep : n]
+                self._T[:keep] = self._T[n - keep : n]
+                n = self._n = keep
+                self._n_solved = min(self._n_solved, keep)
+                self._n_restart = min(self._n_restart, keep)
+            else:
+                cap = min(2 * n, self.max_readings)
+                self._X = np.concatenate([self._X, np.zeros((cap - n, self.m))])
+                self._R = np.concatenate([self._R, np.zeros(cap - n)])
+                self._T = np.concatenate([self._T, np.zeros(cap - n)])
+        self._X[n] = x
+        self._R[n] = r
+        self._T[n] = t
+        self._n = n + 1
+
+    # -- the recursion between solves ----------------------------------------------------------
+    def _recursive(self, x: list[float], r: float) -> None:
+        """One recursive-least-squares step (scalar Python: k <= 4 unknowns, cheaper than numpy)."""
+        P = self._Pl
+        if P is None:
+            return
+        m = self.m
+        p = self._pl
+        diff = [x[i] - p[i] for i in range(m)]
+        dist = math.sqrt(sum(d * d for d in diff))
+        if dist < 1e-9:
+            return
+        b = self._b
+        e = r - dist - b
+        a = abs(e) / self._s
+        if a > _THRESHOLD:
+            return
+        w = 1.0 if a <= _HUBER else _HUBER / a
+        h = [-d / dist for d in diff]  # d(range)/dp
+        if self._with_bias:
+            h.append(1.0)
+        k = len(h)
+        Ph = [sum(P[i][j] * h[j] for j in range(k)) for i in range(k)]
+        denom = 1.0 / w + sum(h[i] * Ph[i] for i in range(k))
+        K = [v / denom for v in Ph]
+        for i in range(m):
+            p[i] += K[i] * e
+        if self._with_bias:
+            self._b = b + K[m] * e
+        for i in range(k):
+            Ki, row = K[i], P[i]
+            for j in range(k):
+                row[j] -= Ki * Ph[j]
+        self._p = np.array(p)
+        self._P_stale = True
+
+    # -- exact solves ---------------------------------------------------------------------------
+    def _schedule(self) -> None:
+        n = self._n
+        need = self.m + 3
+        if n < need:
+            return
+        if not self._solved or n >= self._n_solved * (1.0 + self.refit_growth):
+            self._solve(full=not self._solved or n >= self.restart_growth * self._n_restart)
+
+    def _gn(self, X: NDArray[np.float64], R: NDArray[np.float64], p: NDArray[np.float64], b: float, bias: bool,
+            iterations: int, **kw: Any) -> Fit:
+        # Steps below 0.1 mm are immaterial against a range noise of centimetres.
+        return lean_gauss_newton(X, R, p, b if bias else 0.0, with_bias=bias, iterations=iterations,
+                                 floor=self.scale_floor, tolerance=1e-4, **kw)
+
+    def _solve(self, full: bool) -> None:
+        n = self._n
+        X, R, T = self._X[:n], self._R[:n], self._T[:n]
+        m = self.m
+        self._n_solved = n
+        # Each model warm-starts from its own last solution (the one not selected keeps its
+        # basin too); a restart adds the robust linear start and the fallback's estimate.
+        first = bool(self.estimate_bias)
+        cands: list[tuple[NDArray[np.float64], float | None]] = []
+        if self._pb is not None and first:
+            cands.append((self._pb, self._bb))
+        if self._solved:
+            cands.append((self._p.copy(), self._b if self._with_bias else None))
+        if full:
+            self._n_restart = n
+            # The robust linear start (its mirror image is the planar test's business).
+            cands += [(c, None) for c in starts(X, R, linear_iterations=10)[:1]]
+            fb = self._x_last - self.fallback.estimate
+            if np.all(np.isfinite(fb)):
+                cands.append((fb, None))
+        elif len(cands) > 1:
+            cands = cands[:1]
+        # (a start that repeats an earlier one to within 1 mm adds nothing)
+        unique: list[tuple[NDArray[np.float64], float | None]] = []
+        for c, b in cands:
+            if all(float(np.max(np.abs(c - u))) > 1e-3 for u, _ in unique):
+                unique.append((c, b))
+        cands = unique
+        iters = 8 if full else 3
+        fits: dict[bool, Fit] = {}
+        # The richer model is searched from every start; the simpler one from its solution
+        # (and from its own previous one), so a full solve costs one multi-start search.
+        trial = []
+        for c, b in cands:
+            b0 = (b if b is not None else start_bias(X, R, c)) if first else 0.0
+            trial.append(self._gn(X, R, c, b0, first, iters))
+        trial = [f for f in trial if np.all(np.isfinite(f.landmark)) and math.isfinite(f.bias)]
+        if trial:
+            s_ref = min(f.scale for f in trial)
+            fits[first] = min(trial, key=lambda f: f.loss(s_ref, _HUBER, _THRESHOLD))
+            if first:
+                self._pb, self._bb = fits[True].landmark.copy(), float(fits[True].bias)
+        if first:
+            # Warm: from its own last solution only; at a restart also from the biased model's.
+            starts_nb = [] if self._pnb is None else [self._pnb]
+            if (full or not starts_nb) and True in fits:
+                starts_nb.append(fits[True].landmark)
+            trial = [self._gn(X, R, c, 0.0, False, iters) for c in starts_nb]
+            trial = [f for f in trial if np.all(np.isfinite(f.landmark))]
+            if trial:
+                s_ref = min(f.scale for f in trial)
+                fits[False] = min(trial, key=lambda f: f.loss(s_ref, _HUBER, _THRESHOLD))
+                self._pnb = fits[False].landmark.copy()
+        if not fits:
+            self._solved = False
+            return
+        # Model selection on one scale: the smaller of the two fits' robust scales.
+        s_ref = min(f.scale for f in fits.values())
+        # The noise's correlation is judged under the richest model: the residual structure a
+        # simpler, wrong model leaves is not noise and must not shrink n_eff.
+        richest = fits[True] if True in fits else fits[False]
+        n_eff = effective_count(richest.residuals, richest.weights)
+        crit = {bias: bic(f, s_ref, m + int(bias), n_eff, self.criterion) for bias, f in fits.items()}
+        if True in crit:
+            # The sensor's prior on the bias, b ~ N(0, bias_std^2): -2 log of its density.
+            crit[True] += (fits[True].bias / self.bias_std) ** 2
+        with_bias = min(crit, key=lambda k: (crit[k], k))
+        fit = fits[with_bias]
+        self._with_bias = with_bias
+        self._p = fit.landmark.copy()
+        self._b = float(fit.bias) if with_bias else 0.0
+        self._s = max(fit.scale, self.scale_floor)
+        self._n_eff = n_eff
+        # Time per independent reading: the fallback is fed at this rate (faster readings carry
+        # no new information, only correlated error the filter would count as independent).
+        self._fb_interval = float(T[-1] - T[0]) / max(n_eff, 1.0)
+        self._model = "static+bias" if with_bias else "static"
+        # Akaike weights: the other model's share of the evidence moves the published
+        # landmark towards its solution (model averaging; no knife edge between the two).
+        self._offset = np.zeros(m)
+        self._b_offset = 0.0
+        other = not with_bias
+        if other in crit:
+            w_other = 1.0 / (1.0 + math.exp(min(0.5 * (crit[other] - crit[with_bias]), 700.0)))
+            self._offset = w_other * (fits[other].landmark - fit.landmark)
+            self._b_offset = w_other * ((float(fits[other].bias) if other else 0.0) - self._b)
+            self._weight_other = w_other
+        if full and self.test_drift and n >= 2 * m + 4:
+            # The drift test runs at the restarts; its verdict stands until the next one.
+            self._moving = self._drift_test(X, R, T, fit, s_ref)
+        if self._moving:
+            self._model = "moving"
+        self._k = m + (1 if with_bias else 0)
+        self._P = self._information_inverse(X, R, fit)
+        self._P_stale = False
+        if full and self._P is not None and self._planar_test(X, R, fit, s_ref, n_eff):
+            self._P = self._information_inverse(X, R, fit)  # moved to the mirror image
+        self._solved = self._P is not None
+        self._Pl = None if self._P is None else self._P.tolist()
+        self._pl = [float(v) for v in self._p]
+        if self._solved:
+            cov = self._landmark_cov(plane_only=True)
+            self._worst = (math.sqrt(max(float(np.max(np.diag(cov))), 0.0)) if np.all(np.isfinite(cov))
+                           else math.inf)
+
+    def _information_inverse(self, X: NDArray[np.float64], R: NDArray[np.float64],
+                             fit: Fit) -> NDArray[np.float64] | None:
+        m = self.m
+        diff = X - self._p
+        dist = np.maximum(np.sqrt(np.einsum("ij,ij->i", diff, diff)), 1e-9)
+        J = np.empty((X.shape[0], self._k))
+        J[:, :m] = -diff / dist[:, None]
+        if self._k > m:
+            J[:, m] = 1.0
+        H = (J * fit.weights[:, None]).T @ J
+        H += 1e-9 * max(float(np.trace(H)), 1e-12) * np.eye(self._k)
+        try:
+            P = np.linalg.inv(H)
+        except np.linalg.LinAlgError:
+            return None
+        return P if np.all(np.isfinite(P)) else None
+
+    def _drift_test(self, X: NDArray[np.float64], R: NDArray[np.float64], T: NDArray[np.float64], static: Fit,
+                    s_ref: float) -> bool:
+        """True when the constant-velocity landmark has the lower criterion.
+
+        Both models are scored on the moving model's scale and n_eff (the richer model's
+        residuals are the ones that show the noise, not the misfit).
+        """
+        if static.scale <= self.range_std:
+            return False  # the condition below cannot hold (s_cv >= 0): no need to fit
+        tc = T - T[-1]
+        cv = self._gn(X, R, static.landmark, static.bias, self._with_bias, 8, t=tc, velocity=np.zeros(self.m))
+        if not (np.all(np.isfinite(cv.landmark)) and np.all(np.isfinite(cv.velocity))):
+            return False
+        n_eff = effective_count(cv.residuals, cv.weights)
+        scale = min(s_ref, cv.scale)
+        k = self.m + int(self._with_bias)
+        # BIC, whatever the bias criterion: declaring the landmark moving is a structural decision
+        # (it drops the static fit), so it takes the consistent criterion, not the predictive one.
+        # And a condition from the sensor: the motion must explain at least the range noise's
+        # variance (s_static^2 > s_cv^2 + range_std^2). Slow, direction-dependent ranging
+        # errors let a moving model fit static anchors a little better, never by that much.
+        if static.scale**2 <= cv.scale**2 + self.range_std**2:
+            return False
+        return bool(bic(cv, scale, k + self.m, n_eff, "bic") < bic(static, scale, k, n_eff, "bic"))
+
+    def _planar_test(self, X: NDArray[np.float64], R: NDArray[np.float64], fit: Fit, s_ref: float,
+                     n_eff: float) -> bool:
+        """Set :attr:`planar_ambiguous`; True when the fit moved to its mirror image."""
+        self._ambiguous = False
+        if self.m < 3:
+            return False
+        centre = X.mean(axis=0)
+        _, _, vt = np.linalg.svd(X - centre, full_matrices=False)
+        normal = vt[-1]
+        h = float((self._p - centre) @ normal)
+        self._normal, self._centre = normal, centre
+        # The fit's own std along the normal: a mirror image within it cannot be told apart.
+        assert self._P is not None
+        var_h = self._s**2 * (self._n / max(n_eff, 1.0)) * float(normal @ self._P[: self.m, : self.m] @ normal)
+        if not math.isfinite(var_h) or var_h >= h * h:
+            self._ambiguous = True
+            return False
+        mirror = self._p - 2.0 * h * normal
+        mfit = self._gn(X, R, mirror, self._b, self._with_bias, 4)
+        if not np.all(np.isfinite(mfit.landmark)):
+            return False
+        if float(np.linalg.norm(mfit.landmark - self._p)) < abs(h):
+            return False  # the mirror image is no minimum: it slid back (the data tell the sides apart)
+        k = self.m + int(self._with_bias)
+        gap = bic(mfit, s_ref, k, n_eff, self.criterion) - bic(fit, s_ref, k, n_eff, self.criterion)
+        decisive = math.log(max(n_eff, 1.0))
+        if gap < -decisive:
+            # The mirror is decisively better: move there (the search had missed it).
+            self._offset = np.zeros(self.m)
+            self._b_offset = 0.0
+            self._p = mfit.landmark.copy()
+            self._b = float(mfit.bias) if self._with_bias else 0.0
+            return True
+        self._ambiguous = abs(gap) < decisive
+        return False
+
+    # -- publication ------------------------------------------------------------------------
+    def _published_landmark(self) -> NDArray[np.float64]:
+        return self._p + self._offset
+
+    def _landmark_cov(self, plane_only: bool = False) -> NDArray[np.float64]:
+        m = self.m
+        if self._P_stale and self._Pl is not None:
+            self._P = np.array(self._Pl)
+            self._P_stale = False
+        if self._P is None:
+            return np.full((m, m), math.inf)
+        inflate = self._n / max(self._n_eff, 1.0)
+        cov = self._s**2 * inflate * self._P[:m, :m]
+        cov = 0.5 * (cov + cov.T)
+        if self._ambiguous:
+            nn = np.outer(self._normal, self._normal)
+            if plane_only:
+                # What the trajectory's plane can tell: the in-plane part of the covariance.
+                proj = np.eye(m) - nn
+                return np.asarray(proj @ cov @ proj)
+            h = float((self._p - self._centre) @ self._normal)
+            cov = cov + h * h * nn
+        return np.asarray(cov)
+
+    def _decide(self, d: float) -> None:
+        if not self._solved or self._model == "moving":
+            self._use_fit = False
+            return
+        # The worst std at the last solve (the recursion only adds information since).
+        informative = self._worst < (d if math.isfinite(d) and d > 0 else math.inf)
+        self._use_fit = informative and self._err_fit <= self._err_fb
+
+    def options(self) -> dict[str, Any]:
+        """The options this estimator was built with (for reports)."""
+        names = ("range_std", "refit_growth", "restart_growth", "compare_time", "compare_clip", "estimate_bias",
+                 "test_drift", "max_readings", "scale_floor", "criterion", "bias_std")
+        opts: dict[str, Any] = {k: getattr(self, k) for k in names}
+        opts["fallback"] = {"name": self.fallback.name, **self.fallback.options()}
+        return opts
+
+    def __repr__(self) -> str:
+        return f"InformationEstimator({self.options()})"
