@@ -13,14 +13,17 @@ from SIM_STATE, the mode from the heartbeat) and, in the mode-change case, the p
 
 from __future__ import annotations
 
+import fcntl
 import json
 import math
 import os
 import random
+import select
 import signal
 import socket
 import subprocess
 import sys
+import termios
 import threading
 import time
 from pathlib import Path
@@ -51,10 +54,17 @@ class Proxy:
         self.injected = 0
         self.vehicle_time = math.nan
         self.mode_changes: list[tuple[float, int]] = []  # (vehicle time, custom_mode) as heartbeats pass
-        # (vehicle time at arrival, vx, vy, vz, rangedock's own stamp time_boot_ms / 1000): forwarded, and
-        # sent while the link was cut (dropped)
+        # (vehicle time at arrival, vx, vy, vz, rangedock's own stamp time_boot_ms / 1000): forwarded,
+        # sent before the cut but read by us after it (inflight), and sent after the cut (dropped)
         self.commands: list[tuple[float, float, float, float, float]] = []
         self.dropped: list[tuple[float, float, float, float, float]] = []
+        self.inflight: list[tuple[float, float, float, float, float]] = []  # sent before the cut, read after
+        self.cut_t = math.nan
+        self._inflight = 0
+        self._lock = threading.Lock()
+        self._rng = random.Random(1)
+        self._last_inject = time.monotonic()
+        self._client: socket.socket | None = None
         self._mode: int | None = None
         self._down = mavlink2.MAVLink(None)
         self._down.robust_parsing = True
@@ -74,56 +84,82 @@ class Proxy:
 
     def _accept(self) -> None:
         client, _ = self._srv.accept()
+        self._client = client
         vehicle = socket.create_connection(("127.0.0.1", self.upstream))
         for sock in (client, vehicle):  # no Nagle: a 40 ms wall delay is 0.8 s of vehicle time at 20x
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         threading.Thread(target=self._pipe, args=(vehicle, client, True), daemon=True).start()
         threading.Thread(target=self._pipe, args=(client, vehicle, False), daemon=True).start()
 
-    def _pipe(self, src: socket.socket, dst: socket.socket, down: bool) -> None:
-        rng = random.Random(1)
-        last_inject = time.monotonic()
-        while True:
-            try:
-                data = src.recv(65536)
-            except OSError:
-                return
-            if not data:
-                return
-            if self.cut and down:
-                continue
-            if down:
-                for msg in self._down.parse_buffer(data) or []:
-                    kind = msg.get_type()
-                    if hasattr(msg, "time_boot_ms") and kind != "DISTANCE_SENSOR":
-                        self.vehicle_time = msg.time_boot_ms / 1000.0
-                    if kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.custom_mode != self._mode:
-                        self._mode = msg.custom_mode
-                        self.mode_changes.append((self.vehicle_time, int(msg.custom_mode)))
-                    if kind == "SIM_STATE":
-                        self._truth = msg
-                if self.bridge is not None and self._truth is not None and self._down.buf_len() == 0 \
-                        and self.vehicle_time - self._bridge_t >= 0.1:  # 10 Hz, between whole frames
-                    self._bridge_t = self.vehicle_time
-                    data = data + self._bridge_frame()
-                if self.inject_every is not None and time.monotonic() - last_inject > self.inject_every:
-                    last_inject = time.monotonic()
-                    junk = bytes(rng.randrange(256) for _ in range(64))
-                    # a MAVLink 2 start byte followed by garbage, and bare garbage
-                    data = data + b"\xfd" + junk
-                    self.injected += len(junk) + 1
-            else:
-                for msg in self._up.parse_buffer(data) or []:
-                    if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-                        row = (self.vehicle_time, msg.vx, msg.vy, msg.vz, msg.time_boot_ms / 1000.0)
-                        (self.dropped if self.cut else self.commands).append(row)
-                if self.cut:
-                    continue
-            try:
-                dst.sendall(data)
-            except OSError:
-                return
+    def cut_link(self) -> None:
+        """Cut both directions at once. The cut is atomic with the forwarding (one lock): every
+        vehicle byte is either forwarded before it or never, and ``cut_t`` is the vehicle time
+        of the last message forwarded. The bytes already waiting in our socket from rangedock at
+        that instant (FIONREAD) were sent before the cut; only what follows them was sent after
+        (``dropped``), whatever the delay before our thread reads them on a loaded machine."""
+        with self._lock:
+            self.cut = True
+            self.cut_t = self.vehicle_time
+            self._inflight = int.from_bytes(
+                fcntl.ioctl(self._client.fileno(), termios.FIONREAD, b"\0\0\0\0"), "little")
 
+    def _pipe(self, src: socket.socket, dst: socket.socket, down: bool) -> None:
+        while True:
+            try:  # wait outside the lock; read, classify and forward inside it (see cut_link)
+                if not select.select([src], [], [], 1.0)[0]:
+                    continue
+            except (OSError, ValueError):
+                return
+            with self._lock:
+                try:
+                    data = src.recv(65536)
+                except OSError:
+                    return
+                if not data:
+                    return
+                if down:
+                    if self.cut:
+                        continue
+                    data = self._down_chunk(data)
+                elif self.cut:  # the bytes left from before the cut were in flight, the rest is dropped
+                    n = min(self._inflight, len(data))
+                    self._inflight -= n
+                    self._commands(data[:n], self.inflight)
+                    self._commands(data[n:], self.dropped)
+                    continue
+                else:
+                    self._commands(data, self.commands)
+                try:
+                    dst.sendall(data)
+                except OSError:
+                    return
+
+    def _commands(self, data: bytes, into: list[tuple[float, float, float, float, float]]) -> None:
+        for msg in self._up.parse_buffer(data) or []:
+            if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                into.append((self.vehicle_time, msg.vx, msg.vy, msg.vz, msg.time_boot_ms / 1000.0))
+
+    def _down_chunk(self, data: bytes) -> bytes:
+        for msg in self._down.parse_buffer(data) or []:
+            kind = msg.get_type()
+            if hasattr(msg, "time_boot_ms") and kind != "DISTANCE_SENSOR":
+                self.vehicle_time = msg.time_boot_ms / 1000.0
+            if kind == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.custom_mode != self._mode:
+                self._mode = msg.custom_mode
+                self.mode_changes.append((self.vehicle_time, int(msg.custom_mode)))
+            if kind == "SIM_STATE":
+                self._truth = msg
+        if self.bridge is not None and self._truth is not None and self._down.buf_len() == 0 \
+                and self.vehicle_time - self._bridge_t >= 0.1:  # 10 Hz, between whole frames
+            self._bridge_t = self.vehicle_time
+            data = data + self._bridge_frame()
+        if self.inject_every is not None and time.monotonic() - self._last_inject > self.inject_every:
+            self._last_inject = time.monotonic()
+            junk = bytes(self._rng.randrange(256) for _ in range(64))
+            # a MAVLink 2 start byte followed by garbage, and bare garbage
+            data = data + b"\xfd" + junk
+            self.injected += len(junk) + 1
+        return data
 
     def _bridge_frame(self) -> bytes:
         from rangedock.vehicle.link import ned_from_global
@@ -337,8 +373,8 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
             result["first_command_t"] = t0
             _wait(lambda: proxy.vehicle_time > t0 + 10.0, 30)  # 10 s of docking
             if case == "heartbeat":
-                proxy.cut = True
-                result["cut_t"] = proxy.vehicle_time
+                proxy.cut_link()
+                result["cut_t"] = proxy.cut_t
             elif case == "mode":
                 ol = observer.link
                 observer.send(lambda mav: mav.command_long_send(ol.target_system, ol.target_component, 176, 0,
@@ -360,6 +396,7 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
             result["track"] = observer.track
         result["commands"] = proxy.commands
         result["dropped_commands"] = proxy.dropped
+        result["inflight_commands"] = proxy.inflight
         result["mode_changes"] = proxy.mode_changes
         if js.exists():
             result["flight"] = json.loads(js.read_text())

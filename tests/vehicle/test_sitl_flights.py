@@ -137,9 +137,19 @@ def test_heartbeat_loss_stops_commanding_and_the_vehicle_hovers(workdir: str) ->
     f = r["flight"]
     assert r["returncode"] == 1 and f["stop_reason"] == "heartbeat lost"
     assert "no heartbeat" in r["stdout"]
-    # rangedock commands only on a fresh sample: with the link cut it sends nothing more (at most
-    # the command of the tick in flight when the cut came)
-    assert len(r["dropped_commands"]) <= 1, r["dropped_commands"]
+    # Each command is stamped with the vehicle time rangedock had seen when it sent it. It commands
+    # only on the freshest sample it has, so no two commands carry the same stamp (a loop that fell
+    # behind and worked through stale samples sent bursts of them, all stamped with the newest).
+    sent = r["commands"] + r["inflight_commands"] + r["dropped_commands"]
+    stamps = [c[4] for c in sent]
+    assert all(b > a for a, b in zip(stamps, stamps[1:])), [s for s in zip(stamps, stamps[1:]) if s[1] <= s[0]]
+    # After the cut (the proxy's cut is exact: see Proxy.cut_link) rangedock sends at most the
+    # command of the tick in flight, computed before it had handled the last message forwarded
+    # (vehicle time cut_t), and at most one on that last data; nothing more.
+    after = r["dropped_commands"]
+    assert sum(c[4] < r["cut_t"] - 1e-6 for c in after) <= 1, (r["cut_t"], after)
+    assert sum(c[4] >= r["cut_t"] - 1e-6 for c in after) <= 1, (r["cut_t"], after)
+    assert all(c[4] <= r["cut_t"] + 1e-6 for c in sent)
     last_cmd = max(c[0] for c in r["commands"])  # the last command the vehicle got
     tr = _track(r)
     after = tr[tr[:, 0] > last_cmd]

@@ -40,7 +40,7 @@ from ..navigator import DockingNavigator, NavigatorStatus
 from ..onboard import PlanarDockingLoop, planar_reading
 from ..params import DockingParams
 from .autopilot import Autopilot
-from .link import ControlClock, HeartbeatLost, MavlinkLink, Odometer, Sample, VehicleLink
+from .link import ControlClock, HeartbeatLost, Odometer, Sample, VehicleLink
 from .sources import RangeReading, RangeSource
 
 __all__ = ["fly", "FlightResult", "FlightLog", "STOP_REASONS", "LOG_COLUMNS"]
@@ -271,8 +271,9 @@ class _Flight:
         ap = self.autopilot
         if ap is None:
             return True
-        if isinstance(self.link, MavlinkLink):
-            self.link.pump(0.0)
+        # the heartbeat as of the sample: next_sample has just handled every message waiting
+        # (pumping again here could bring a newer sample in, and the tick would command on a
+        # stale one)
         return ap.commanding_allowed()
 
     def _send(self, u: NDArray[np.float64]) -> None:

@@ -6,8 +6,10 @@ The on-board loop (:func:`rangedock.vehicle.fly.fly`) talks to a vehicle only th
 * a **clock**: the vehicle's own time (:attr:`VehicleLink.vehicle_time`, from MAVLink's
   ``time_boot_ms``). The loop is paced by it, never by the wall clock, so a simulator running
   at 20x or 50x real time flies the same flight as at 1x (:class:`ControlClock`);
-* **samples**: :meth:`VehicleLink.next_sample` waits for the first odometry sample at or after
-  a vehicle time and returns a :class:`Sample` (the vehicle's own local NED position estimate,
+* **samples**: :meth:`VehicleLink.next_sample` waits for an odometry sample at or after a
+  vehicle time and returns the freshest one received (never an older one with a newer one in
+  hand: a loop that fell behind skips ticks rather than commanding on stale positions), a
+  :class:`Sample` (the vehicle's own local NED position estimate,
   and the simulator's truth where there is one); the loop differences consecutive samples into
   the displacement over each control period (:class:`Odometer`);
 * a **command**: :meth:`VehicleLink.send_velocity`, a velocity in the local NED frame [m/s];
@@ -224,7 +226,8 @@ class VehicleLink(ABC):
 
     @abstractmethod
     def next_sample(self, not_before: float, *, timeout: float = 10.0) -> Sample:
-        """Wait for the first odometry sample with vehicle time >= ``not_before`` [s].
+        """Wait for an odometry sample with vehicle time >= ``not_before`` [s] and return the
+        freshest one received (every message already waiting is handled first).
 
         Raises :class:`HeartbeatLost` if the heartbeat stops meanwhile, :class:`LinkError` if
         no such sample comes within ``timeout`` wall seconds.
@@ -410,16 +413,19 @@ class MavlinkLink(VehicleLink):
         self._messages += 1
         return msg
 
-    def pump(self, timeout: float = 0.0, until: Callable[[], bool] | None = None) -> int:
+    def pump(self, timeout: float = 0.0, until: Callable[[], bool] | None = None, *, budget: float = 0.25) -> int:
         """Handle every message waiting (and wait up to ``timeout`` wall seconds for the first),
-        or only until ``until()`` is true; returns how many were handled. Also sends our own
-        heartbeat once a wall second."""
+        or only until ``until()`` is true; returns how many were handled. Draining stops after
+        ``budget`` wall seconds even if messages keep coming (a stream faster than we parse must
+        not keep the caller from its heartbeat and deadline checks). Also sends our own heartbeat
+        once a wall second."""
         n = 0
+        stop_at = time.monotonic() + timeout + budget
         msg = self._recv(timeout)
         while msg is not None:
             self._handle(msg)
             n += 1
-            if until is not None and until():
+            if (until is not None and until()) or time.monotonic() > stop_at:
                 break
             msg = self._recv(0.0)
         now = time.monotonic()
@@ -497,18 +503,19 @@ class MavlinkLink(VehicleLink):
         return None if self._truth_global is None else self._truth_global[:3]
 
     def next_sample(self, not_before: float, *, timeout: float = 10.0) -> Sample:
+        """Wait for a sample at or after ``not_before`` and return the **freshest** one: every
+        message already waiting is handled first, so a loop that fell behind the vehicle (a
+        loaded computer, a burst of delayed packets) commands on the newest position it has,
+        never on an older one with a newer one already received (the ticks in between are missed,
+        and :class:`ControlClock` counts them). With the link down nothing is waiting, nothing is
+        fresh, and no sample (hence no command) comes until the heartbeat timeout."""
         deadline = time.monotonic() + timeout
 
         def ready() -> bool:
             return self._fresh and self._pos is not None and self._pos[0] >= not_before
 
-        while True:
-            if ready():
-                self._fresh = False
-                t, p, v = self._pos  # type: ignore[misc]
-                truth = self.true_state()
-                return Sample(t, p.copy(), v.copy(), None if truth is None else truth[0],
-                              None if truth is None else truth[1])
+        self.pump(0.0)
+        while not ready():
             self._fresh = False
             self.check_heartbeat()
             if time.monotonic() > deadline:
@@ -516,7 +523,12 @@ class MavlinkLink(VehicleLink):
                     f"no position sample at or after vehicle time {not_before:.3f} s within {timeout:g} s "
                     f"(latest vehicle time {self._time:.3f} s); are LOCAL_POSITION_NED messages requested?"
                 )
-            self.pump(0.05, until=ready)  # stop at the sample: a later one would be late for the tick
+            self.pump(0.05)  # the first message, then all that is waiting behind it
+        self._fresh = False
+        t, p, v = self._pos  # type: ignore[misc]
+        truth = self.true_state()
+        return Sample(t, p.copy(), v.copy(), None if truth is None else truth[0],
+                      None if truth is None else truth[1])
 
     def send_velocity(self, velocity_ned: ArrayLike) -> None:
         v = np.asarray(velocity_ned, dtype=float).reshape(-1)
