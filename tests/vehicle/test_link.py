@@ -225,3 +225,55 @@ def test_cli_says_when_no_vehicle_answers(capsys: pytest.CaptureFixture[str]) ->
 def test_sensor_chain_of_the_flight_scenario_is_the_papers_uwb() -> None:
     chain = rd.load_scenario("section6_experiment").range_sensor
     assert isinstance(chain, SensorChain) and len(chain) == 1
+
+
+# -- the freshest sample --------------------------------------------------------------------------
+def _vehicle_peer(frames: list[bytes]) -> tuple[socket.socket, list[socket.socket]]:
+    """A MAVLink peer on 127.0.0.1 that sends a heartbeat on connection, then ``frames`` at once."""
+    import threading
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    conns: list[socket.socket] = []
+
+    def serve() -> None:
+        conn, _ = srv.accept()
+        conns.append(conn)
+        conn.sendall(frames[0])
+
+    threading.Thread(target=serve, daemon=True).start()
+    return srv, conns
+
+
+def test_next_sample_returns_the_freshest_sample_not_a_stale_one() -> None:
+    # a loop that fell behind finds several samples waiting: it must command on the newest (the
+    # ticks in between are missed), never on an older one with a newer one already received
+    import os
+    import time
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = bytes(enc.heartbeat_encode(2, 3, 0, 4, 4).pack(enc))
+    burst = b"".join(bytes(enc.local_position_ned_encode(1000 + 20 * i, 0.1 * i, 0.0, -5.0, 1.0, 0.0, 0.0)
+                           .pack(enc)) for i in range(26))  # t = 1.00 ... 1.50 s
+    srv, conns = _vehicle_peer([hb])
+    try:
+        link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
+        conns[0].sendall(burst + hb)
+        time.sleep(0.2)  # all of it is waiting in our socket
+        s = link.next_sample(1.0)
+        assert s.t == pytest.approx(1.5) and s.position[0] == pytest.approx(2.5)
+        clock = ControlClock(0.1, 1.0)
+        clock.advance(1.0)
+        assert clock.advance(s.t) == 4  # ticks 1.1 ... 1.4 missed, 1.5 served
+        # nothing new: no sample (hence no command) until the heartbeat timeout
+        with pytest.raises(LinkError, match="no position sample"):
+            link.next_sample(1.6, timeout=0.3)
+        link.close()
+    finally:
+        for c in conns:
+            c.close()
+        srv.close()

@@ -142,7 +142,8 @@ def test_heartbeat_loss_stops_commanding_and_the_vehicle_hovers(workdir: str) ->
     # behind and worked through stale samples sent bursts of them, all stamped with the newest).
     sent = r["commands"] + r["inflight_commands"] + r["dropped_commands"]
     stamps = [c[4] for c in sent]
-    assert all(b > a for a, b in zip(stamps, stamps[1:])), [s for s in zip(stamps, stamps[1:]) if s[1] <= s[0]]
+    repeats = [(a, b) for a, b in zip(stamps, stamps[1:], strict=False) if b <= a]
+    assert not repeats, repeats
     # After the cut (the proxy's cut is exact: see Proxy.cut_link) rangedock sends at most the
     # command of the tick in flight, computed before it had handled the last message forwarded
     # (vehicle time cut_t), and at most one on that last data; nothing more.
