@@ -15,7 +15,7 @@ from rangedock.errors import LinkError, ParameterError
 from rangedock.io.logs import read_log
 from rangedock.sim.sensors import SensorChain, chain_from_list
 from rangedock.vehicle.fly import LOG_COLUMNS, FlightLog, fly
-from rangedock.vehicle.link import ControlClock, MavlinkLink, Odometer, Sample, ned_from_global
+from rangedock.vehicle.link import ControlClock, LinkStats, MavlinkLink, Odometer, Sample, VehicleLink, ned_from_global
 from rangedock.vehicle.sitl import ArduCopterSitl
 from rangedock.vehicle.sources import MavlinkRange, SimRange
 
@@ -277,3 +277,81 @@ def test_next_sample_returns_the_freshest_sample_not_a_stale_one() -> None:
         for c in conns:
             c.close()
         srv.close()
+
+
+# -- failsafe paths of the loop, on a scripted link ------------------------------------------------
+class _ScriptedLink(VehicleLink):
+    """A vehicle that hovers at the origin in GUIDED, armed; on sample ``switch_at`` the pilot's
+    LOITER shows in its heartbeat and Ctrl-C arrives while the loop waits for the next sample."""
+
+    def __init__(self, switch_at: int) -> None:
+        from types import SimpleNamespace
+
+        self.heartbeat = SimpleNamespace(custom_mode=4, base_mode=128 | 1, autopilot=3)
+        self.switch_at = switch_at
+        self.calls = 0
+        self.sent: list[tuple[int, list[float]]] = []  # (custom_mode when sent, velocity)
+        self._t = 10.0
+
+    @property
+    def vehicle_time(self) -> float:
+        return self._t
+
+    def next_sample(self, not_before: float, *, timeout: float = 10.0) -> Sample:
+        self.calls += 1
+        if self.calls == self.switch_at:
+            self.heartbeat.custom_mode = 5  # LOITER
+            raise KeyboardInterrupt
+        self._t = max(self._t + 0.1, not_before)
+        return Sample(self._t, np.zeros(3), np.zeros(3), np.array([0.0, 0.0, -5.0]), np.zeros(3))
+
+    def send_velocity(self, velocity_ned: object) -> None:
+        self.sent.append((self.heartbeat.custom_mode, list(np.asarray(velocity_ned, dtype=float))))
+
+    def heartbeat_age(self) -> float:
+        return 0.0
+
+    def request_interval(self, message_id: int, rate_hz: float) -> int:
+        return 0
+
+    @property
+    def stats(self) -> LinkStats:
+        return LinkStats(0, 0, 0, len(self.sent))
+
+
+def test_ctrl_c_after_the_pilot_took_over_sends_nothing() -> None:
+    from rangedock.vehicle.ardupilot import ArduPilot
+
+    link = _ScriptedLink(switch_at=6)
+    ap = object.__new__(ArduPilot)  # ArduPilot's own logic on the scripted link
+    ap.link = link  # type: ignore[assignment]
+    params = rd.load_scenario("section6_experiment").params
+    result = fly(link, ap, params, SimRange((20.0, 5.0, -5.0)), takeoff=None)
+    assert result.stop_reason == "interrupted" and result.exit_code == 130
+    assert len(link.sent) == 5 and all(mode == 4 for mode, _ in link.sent)  # one a period while in GUIDED
+    assert "nothing sent" in result.message and "LOITER" in result.message
+    # while still in GUIDED, Ctrl-C does hold: the last command is zero velocity
+    link = _ScriptedLink(switch_at=10**9)
+    ap.link = link  # type: ignore[assignment]
+    result = fly(link, ap, params, SimRange((20.0, 5.0, -5.0)), takeoff=None,
+                 stop=lambda k, s: k >= 5)
+    assert result.stop_reason == "interrupted" and link.sent[-1] == (4, [0.0, 0.0, 0.0])
+
+
+def test_sitl_that_cannot_start_is_one_error_and_leaves_nothing(tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    import tempfile
+
+    folder = tmp_path / "sitl"
+    folder.mkdir()
+    (folder / "arducopter").write_bytes(b"\x00\x01 not a program")
+    (folder / "arducopter").chmod(0o755)
+    (folder / "copter.parm").write_text("")
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    sitl = ArduCopterSitl(folder)
+    with pytest.raises(LinkError, match="cannot start ArduCopter SITL"):
+        sitl.start()
+    assert sitl.process is None and sitl.workdir is None
+    assert list(scratch.iterdir()) == []  # its working folder (and the log open in it) are gone

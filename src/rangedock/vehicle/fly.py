@@ -286,12 +286,19 @@ class _Flight:
         self.max_cmd = max(self.max_cmd, float(np.hypot(u[0], u[1])))
         self._u = u
 
-    def _hover(self) -> None:
+    def _hover(self) -> bool:
         """Hover, if we may still command: the autopilot's hold (ArduPilot: a zero-velocity
         command in GUIDED; a stack that leaves its commanding mode when setpoints stop switches
-        to its hold mode), or a zero-velocity command without an autopilot."""
+        to its hold mode), or a zero-velocity command without an autopilot. Returns whether it
+        was sent."""
         if not self.commanding:
-            return
+            return False
+        if not self._allowed():
+            # the pilot (or a failsafe) took over since the tick's check (a Ctrl-C can come at any
+            # moment, say while waiting for a sample): a hold now would command in their mode, and
+            # a stack whose hold is a mode switch (PX4) would take the vehicle back from them
+            self.commanding = False
+            return False
         try:
             if self.autopilot is None:
                 self._send(np.zeros(3))
@@ -301,6 +308,8 @@ class _Flight:
                 self._u = np.zeros(3)
         except LinkError:
             self.commanding = False
+            return False
+        return True
 
     def _record(self, s: Sample, reading: RangeReading, disp: NDArray[np.float64]) -> float:
         t = s.t - self.t_first
@@ -436,9 +445,12 @@ class _Flight:
             self.stop_reason = "heartbeat lost"
             self.message = f"{exc}; commanding stopped (the autopilot's own failsafe takes over)"
         except KeyboardInterrupt:
-            self._hover()
             self.stop_reason = "interrupted"
-            self.message = "interrupted: zero velocity sent, commanding stopped"
+            if self._hover():
+                self.message = "interrupted: zero velocity sent, commanding stopped"
+            else:
+                mode = self.autopilot.mode_name() if self.autopilot is not None else "?"
+                self.message = f"interrupted; the vehicle is no longer ours ({mode}): nothing sent"
 
     def close(self) -> None:
         if self.log is not None:

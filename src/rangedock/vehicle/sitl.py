@@ -151,8 +151,12 @@ class ArduCopterSitl:
         if not self.serial1:
             cmd += ["--serial1", "none"]
         self._log = open(self.workdir / "sitl.out", "wb")  # noqa: SIM115 - closed in stop()
-        self.process = subprocess.Popen(cmd, cwd=self.workdir, stdout=self._log, stderr=subprocess.STDOUT,
-                                        stdin=subprocess.DEVNULL)
+        try:
+            self.process = subprocess.Popen(cmd, cwd=self.workdir, stdout=self._log, stderr=subprocess.STDOUT,
+                                            stdin=subprocess.DEVNULL)
+        except OSError as exc:  # not executable, wrong architecture...: no log file or folder left behind
+            self.stop()
+            raise LinkError(f"cannot start ArduCopter SITL {self.binary}: {exc}") from None
         time.sleep(0.05)
         if self.process.poll() is not None:
             out = (self.workdir / "sitl.out").read_text(errors="replace")[-500:]
