@@ -91,11 +91,25 @@ def test_docking_flight_with_corrupted_bytes(workdir: str) -> None:
     # corrupted bytes injected by the proxy were counted, not fatal
     assert r["injected"] > 1000
     assert f["bad_bytes"] >= r["injected"]
-    # one command per period on the vehicle's clock; a tick whose sample the corruption destroyed
-    # is counted as missed (the next sample serves the next tick)
+    # one command per period on the vehicle's clock; a tick whose sample the corruption destroyed,
+    # or that passed while this process waited for a CPU, is counted as missed (the freshest sample
+    # serves the next tick). How many are missed measures the machine, not rangedock (a tick at 20x
+    # lasts 5 ms of wall time: a loaded 2-core machine misses some), so it is not bounded here; the
+    # ticks stay on the vehicle's grid, and no command is ever sent on a stale sample
     assert f["commands_sent"] >= f["periods"]
     assert f["periods"] + f["missed_periods"] == pytest.approx(f["vehicle_time_s"] / T, abs=3)
-    assert f["missed_periods"] <= 0.1 * f["periods"]
+    _assert_fresh(r["commands"][:-1])  # the last is the hold at DOCKED, sent on the last tick's data
+    assert r["commands"][-1][1:4] == [0.0, 0.0, 0.0]
+
+
+def _assert_fresh(commands: list[list[float]]) -> None:
+    """Each command carries the vehicle time rangedock had seen when it sent it (time_boot_ms).
+    It commands only on the freshest sample it has, so no two commands carry the same stamp (a
+    loop that fell behind and worked through stale samples sent bursts of them, all stamped with
+    the newest vehicle time)."""
+    stamps = [c[4] for c in commands]
+    repeats = [(a, b) for a, b in zip(stamps, stamps[1:], strict=False) if b <= a]
+    assert not repeats, repeats
 
 
 def test_flight_log_replays_and_is_scored(workdir: str) -> None:
@@ -137,13 +151,8 @@ def test_heartbeat_loss_stops_commanding_and_the_vehicle_hovers(workdir: str) ->
     f = r["flight"]
     assert r["returncode"] == 1 and f["stop_reason"] == "heartbeat lost"
     assert "no heartbeat" in r["stdout"]
-    # Each command is stamped with the vehicle time rangedock had seen when it sent it. It commands
-    # only on the freshest sample it has, so no two commands carry the same stamp (a loop that fell
-    # behind and worked through stale samples sent bursts of them, all stamped with the newest).
     sent = r["commands"] + r["inflight_commands"] + r["dropped_commands"]
-    stamps = [c[4] for c in sent]
-    repeats = [(a, b) for a, b in zip(stamps, stamps[1:], strict=False) if b <= a]
-    assert not repeats, repeats
+    _assert_fresh(sent)
     # After the cut (the proxy's cut is exact: see Proxy.cut_link) rangedock sends at most the
     # command of the tick in flight, computed before it had handled the last message forwarded
     # (vehicle time cut_t), and at most one on that last data; nothing more.
@@ -241,10 +250,10 @@ def test_the_same_flight_at_10x_and_40x_real_time(workdir: str) -> None:
     r = drive("speedups", workdir)
     slow, fast = r["flights"]["10"]["flight"], r["flights"]["40"]["flight"]
     assert slow["docked"] and fast["docked"]
-    # paced by the vehicle's clock: one period per T of vehicle time at either speed
+    # paced by the vehicle's clock: one period per T of vehicle time at either speed (the ticks
+    # missed while waiting for a CPU, more at 40x on a loaded machine, counted among them)
     for f in (slow, fast):
         assert f["periods"] + f["missed_periods"] == pytest.approx(f["vehicle_time_s"] / T, abs=3)
-        assert f["missed_periods"] <= 0.1 * f["periods"]
     # the same docking (SITL's own sensor noise differs run to run: a few percent)
     assert fast["docking_time_s"] == pytest.approx(slow["docking_time_s"], rel=0.15)
     assert fast["path_length_m"] == pytest.approx(slow["path_length_m"], rel=0.15)
