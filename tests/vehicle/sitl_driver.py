@@ -404,6 +404,11 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
 
 
 def main() -> None:
+    # A process started in the background by a non-interactive shell (a CI step, `cmd &`) inherits
+    # SIGINT ignored, and an ignored signal stays ignored across exec: rangedock would never see the
+    # Ctrl-C of the interrupt case. A handler of our own is reset to the default at exec, so the
+    # rangedock we start gets Python's KeyboardInterrupt whatever our parent did.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     case, out = sys.argv[1], Path(sys.argv[2])
     sitl_dir = sys.argv[3] if len(sys.argv) > 3 else None
     result = run_case(case, out, sitl_dir)

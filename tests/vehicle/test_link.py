@@ -355,3 +355,80 @@ def test_sitl_that_cannot_start_is_one_error_and_leaves_nothing(tmp_path: Path,
         sitl.start()
     assert sitl.process is None and sitl.workdir is None
     assert list(scratch.iterdir()) == []  # its working folder (and the log open in it) are gone
+
+
+def test_a_uwb_bridge_on_its_own_clock_is_timed_by_the_vehicles() -> None:
+    # a bridge stamps DISTANCE_SENSOR with its own boot time (here 5 s while the autopilot is at
+    # 100 s): the reading's age is judged on the autopilot's clock, at its arrival
+    import os
+    import time
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    ap = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    bridge = mav2.MAVLink(None, srcSystem=1, srcComponent=158)
+    hb = bytes(ap.heartbeat_encode(2, 3, 0, 4, 4).pack(ap))
+
+    def pos(t_ms: int) -> bytes:
+        return bytes(ap.local_position_ned_encode(t_ms, 0.0, 0.0, -5.0, 0.0, 0.0, 0.0).pack(ap))
+
+    def rng(t_ms: int, cm: int) -> bytes:
+        return bytes(bridge.distance_sensor_encode(t_ms, 10, 20000, cm, 0, 7, 25, 0).pack(bridge))
+
+    srv, conns = _vehicle_peer([hb])
+    try:
+        link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
+        src = MavlinkRange(link, 7, landmark_height=5.0)
+        conns[0].sendall(pos(100_000) + rng(5_000, 1234) + pos(100_020))
+        time.sleep(0.2)
+        s = link.next_sample(100.0)
+        r = src.read(s, 0)
+        assert r.range == pytest.approx(12.34)  # fresh: it came with the vehicle at 100 s
+        conns[0].sendall(rng(5_100, 30000) + pos(100_120))  # beyond the bridge's 200 m: a failed reading
+        time.sleep(0.2)
+        r = src.read(link.next_sample(100.1), 1)
+        assert r.range is not None and math.isnan(r.range)
+        conns[0].sendall(pos(101_000))  # no reading for 0.9 s of vehicle time
+        time.sleep(0.2)
+        assert src.read(link.next_sample(100.5), 2).range is None
+        link.close()
+    finally:
+        for c in conns:
+            c.close()
+        srv.close()
+
+
+def test_a_target_vehicle_whose_link_went_quiet_gives_no_range() -> None:
+    import os
+    import time
+    from types import SimpleNamespace
+
+    from rangedock.vehicle.sources import TargetVehicleRange
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = bytes(enc.heartbeat_encode(2, 3, 0, 4, 4).pack(enc))
+    lat, lon = -353632610, 1491652300
+    truth = bytes(enc.sim_state_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 587.0, 0, 0, 0, 0, 0,
+                                       lat + 1000, lon).pack(enc))
+    srv, conns = _vehicle_peer([hb])
+    try:
+        target = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=0.5)
+        conns[0].sendall(truth + hb)
+        time.sleep(0.1)
+        vehicle = SimpleNamespace(origin=(lat, lon, 584.0), global_altitude=589.0)
+        src = TargetVehicleRange(target, vehicle)  # type: ignore[arg-type]
+        s = _sample(1.0, [0, 0, -5.0], [0.0, 0.0, -5.0])
+        r = src.read(s, 0)
+        assert r.range == pytest.approx(math.hypot(11.131884502145034, 2.0), abs=1e-6)  # 3 m up, 11 m north
+        time.sleep(0.8)  # the target is silent past its heartbeat timeout
+        r = src.read(_sample(1.1, [0, 0, -5.0], [0.0, 0.0, -5.0]), 1)
+        assert r.range is None
+        target.close()
+    finally:
+        for c in conns:
+            c.close()
+        srv.close()

@@ -295,7 +295,10 @@ class MavlinkLink(VehicleLink):
     acks : dict
         Latest COMMAND_ACK result by command id.
     distance_sensors : dict
-        Latest (vehicle time [s], distance [m]) of DISTANCE_SENSOR by sensor id.
+        Latest DISTANCE_SENSOR by sensor id: (the vehicle's time when it arrived [s], distance
+        [m]; nan when the sensor says it is out of its range). The arrival is timed on the
+        autopilot's clock, not by the message's own ``time_boot_ms``: a UWB bridge stamps its
+        messages with its own boot time.
     origin : (lat_e7, lon_e7, alt_m) or None
         The EKF origin (GPS_GLOBAL_ORIGIN), needed to put SIM_STATE in the local frame.
     """
@@ -469,7 +472,9 @@ class MavlinkLink(VehicleLink):
         elif kind == "COMMAND_ACK":
             self.acks[int(msg.command)] = int(msg.result)
         elif kind == "DISTANCE_SENSOR":
-            self.distance_sensors[int(msg.id)] = (msg.time_boot_ms / 1000.0, msg.current_distance / 100.0)
+            cm = msg.current_distance
+            ok = msg.min_distance <= cm <= msg.max_distance or msg.max_distance <= msg.min_distance
+            self.distance_sensors[int(msg.id)] = (self._time, cm / 100.0 if ok else math.nan)
         for cb in self._listeners:
             cb(msg)
 

@@ -111,7 +111,9 @@ class MavlinkRange(RangeSource):
     landmark_ned : array_like, optional
         The landmark's true position, for scoring only.
     max_age : float
-        A reading older than this (vehicle seconds) is not new: the period gets None.
+        A reading that arrived more than this many vehicle seconds before the sample is not new:
+        the period gets None. A reading out of the sensor's own range (outside its
+        ``min_distance``..``max_distance``) is a failed one: nan.
     """
 
     name = "mavlink"
@@ -128,7 +130,7 @@ class MavlinkRange(RangeSource):
     def read(self, sample: Sample, k: int) -> RangeReading:
         h = float(sample.position[2] + self.landmark_height)  # p_z - p*_z in NED: -height + landmark height
         got = self.link.distance_sensors.get(self.sensor_id)
-        if got is None or got[0] <= self._last_t or sample.t - got[0] > self.max_age:
+        if got is None or not got[0] > self._last_t or sample.t - got[0] > self.max_age:
             return RangeReading(None, h, self.landmark)
         self._last_t = got[0]
         return RangeReading(got[1], h, self.landmark)
@@ -140,7 +142,8 @@ class TargetVehicleRange(RangeSource):
     Its true position (its SIM_STATE, put in the flying vehicle's local frame through the
     flying vehicle's EKF origin) gives the range through the UWB model; the relative height is
     the difference of the two vehicles' altitudes (GLOBAL_POSITION_INT), as the paper sent the
-    target's height over its radio link.
+    target's height over its radio link. When the target's heartbeat has been missing for its
+    link's ``heartbeat_timeout``, the periods get no range (its last position is stale).
 
     Parameters
     ----------
@@ -172,6 +175,10 @@ class TargetVehicleRange(RangeSource):
 
     def read(self, sample: Sample, k: int) -> RangeReading:
         lm = self.landmark_ned()
+        if self.target.heartbeat_age() > self.target.heartbeat_timeout:
+            # the target's link is lost: its last position is stale, so no range (the navigator's
+            # range timeout then faults and the vehicle hovers), never a range to where it was
+            return RangeReading(None, math.nan, lm)
         if lm is None or sample.true_position is None:
             raise LinkError("the target vehicle's true position (SIM_STATE) or the EKF origin is not known")
         true_range = float(np.linalg.norm(sample.true_position - lm))
