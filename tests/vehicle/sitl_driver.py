@@ -409,6 +409,14 @@ def main() -> None:
     # Ctrl-C of the interrupt case. A handler of our own is reset to the default at exec, so the
     # rangedock we start gets Python's KeyboardInterrupt whatever our parent did.
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    # SITL, rangedock, the proxy and the observer play an on-board computer, which runs its flight
+    # software ahead of anything else: a busy CI machine must not starve them (a period at 20x is
+    # 5 ms of wall time, at 40x 2.5 ms; rangedock's own work is about 1 ms of it). Root (as unshare
+    # -n needs) may raise the priority; elsewhere the flights run at the normal one.
+    try:
+        os.nice(-10)
+    except OSError:
+        pass
     case, out = sys.argv[1], Path(sys.argv[2])
     sitl_dir = sys.argv[3] if len(sys.argv) > 3 else None
     result = run_case(case, out, sitl_dir)

@@ -432,3 +432,61 @@ def test_a_target_vehicle_whose_link_went_quiet_gives_no_range() -> None:
         for c in conns:
             c.close()
         srv.close()
+
+
+def test_a_command_is_retried_after_vehicle_time_not_wall_time() -> None:
+    # a vehicle whose clock runs at 20x (100 ms every 5 ms) and never acknowledges: the three sends
+    # are 2 s of its time apart (0.1 s of wall time), not 5 wall seconds (100 s of its time)
+    import os
+    import threading
+    import time
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = bytes(enc.heartbeat_encode(2, 3, 0, 4, 4).pack(enc))
+    srv, conns = _vehicle_peer([hb])
+    got: list[float] = []  # vehicle time of each COMMAND_LONG received
+    clock = [1.0]
+    running = [True]
+
+    def vehicle() -> None:
+        parser = mav2.MAVLink(None)
+        parser.robust_parsing = True
+        while not conns:
+            time.sleep(0.01)
+        conn = conns[0]
+        conn.settimeout(0.005)
+        while running[0]:
+            clock[0] += 0.1
+            try:
+                conn.sendall(bytes(enc.attitude_encode(int(clock[0] * 1000), 0, 0, 0, 0, 0, 0).pack(enc)) + hb)
+                data = conn.recv(4096)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            for msg in parser.parse_buffer(data) or []:
+                if msg.get_type() == "COMMAND_LONG":
+                    got.append(clock[0])
+
+    try:
+        link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
+        thread = threading.Thread(target=vehicle, daemon=True)
+        thread.start()
+        w0 = time.monotonic()
+        assert link.command_long(511, 32, 20000.0) == -1
+        wall = time.monotonic() - w0
+        running[0] = False
+        thread.join(2.0)
+        assert len(got) == 3
+        gaps = np.diff(got)
+        assert np.all(gaps >= 2.0 - 0.3) and np.all(gaps <= 2.0 + 1.0)  # 2 s of vehicle time apart
+        assert wall < 5.0  # the old wall-time wait took 15 s
+        link.close()
+    finally:
+        running[0] = False
+        for c in conns:
+            c.close()
+        srv.close()

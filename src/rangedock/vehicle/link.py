@@ -564,19 +564,31 @@ class MavlinkLink(VehicleLink):
         MAVLink object, already carrying our ids)."""
         self._send(write)
 
-    def command_long(self, command: int, *params: float, timeout: float = 5.0, retries: int = 3) -> int:
-        """Send COMMAND_LONG and wait for its COMMAND_ACK; returns the MAV_RESULT (or -1 when no
-        acknowledgement came after ``retries`` sends ``timeout`` wall seconds apart)."""
+    def command_long(self, command: int, *params: float, timeout: float = 2.0, retries: int = 3,
+                     wall_timeout: float = 5.0) -> int:
+        """Send COMMAND_LONG and wait for its COMMAND_ACK; returns the MAV_RESULT, or -1 when no
+        acknowledgement came after ``retries`` sends.
+
+        Each send waits ``timeout`` seconds of **vehicle** time (an autopilot answers within
+        milliseconds of its own time; a wait in wall seconds would be 20 times longer for a
+        simulator at 20x, long enough for everything the caller paces by vehicle time to run
+        out), or ``wall_timeout`` wall seconds while the vehicle's clock is unknown or stalls.
+        """
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         for attempt in range(retries):
             self.acks.pop(command, None)
             self._send(lambda mav, a=attempt: mav.command_long_send(self.target_system, self.target_component,
                                                                     command, a, *p))
-            deadline = time.monotonic() + timeout
+            t0 = self._time
+            deadline = time.monotonic() + wall_timeout
             while time.monotonic() < deadline:
                 self.pump(0.05)
                 if command in self.acks:
                     return self.acks.pop(command)
+                if not math.isfinite(t0):
+                    t0 = self._time
+                elif self._time - t0 >= timeout:
+                    break
         return -1
 
     def request_interval(self, message_id: int, rate_hz: float) -> int:
