@@ -15,7 +15,7 @@ from rangedock.errors import LinkError, ParameterError
 from rangedock.io.logs import read_log
 from rangedock.sim.sensors import SensorChain, chain_from_list
 from rangedock.vehicle.fly import LOG_COLUMNS, FlightLog, fly
-from rangedock.vehicle.link import ControlClock, MavlinkLink, Odometer, Sample, ned_from_global
+from rangedock.vehicle.link import ControlClock, LinkStats, MavlinkLink, Odometer, Sample, VehicleLink, ned_from_global
 from rangedock.vehicle.sitl import ArduCopterSitl
 from rangedock.vehicle.sources import MavlinkRange, SimRange
 
@@ -225,3 +225,268 @@ def test_cli_says_when_no_vehicle_answers(capsys: pytest.CaptureFixture[str]) ->
 def test_sensor_chain_of_the_flight_scenario_is_the_papers_uwb() -> None:
     chain = rd.load_scenario("section6_experiment").range_sensor
     assert isinstance(chain, SensorChain) and len(chain) == 1
+
+
+# -- the freshest sample --------------------------------------------------------------------------
+def _vehicle_peer(frames: list[bytes]) -> tuple[socket.socket, list[socket.socket]]:
+    """A MAVLink peer on 127.0.0.1 that sends a heartbeat on connection, then ``frames`` at once."""
+    import threading
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    conns: list[socket.socket] = []
+
+    def serve() -> None:
+        conn, _ = srv.accept()
+        conns.append(conn)
+        conn.sendall(frames[0])
+
+    threading.Thread(target=serve, daemon=True).start()
+    return srv, conns
+
+
+def test_next_sample_returns_the_freshest_sample_not_a_stale_one() -> None:
+    # a loop that fell behind finds several samples waiting: it must command on the newest (the
+    # ticks in between are missed), never on an older one with a newer one already received
+    import os
+    import time
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = bytes(enc.heartbeat_encode(2, 3, 0, 4, 4).pack(enc))
+    burst = b"".join(bytes(enc.local_position_ned_encode(1000 + 20 * i, 0.1 * i, 0.0, -5.0, 1.0, 0.0, 0.0)
+                           .pack(enc)) for i in range(26))  # t = 1.00 ... 1.50 s
+    srv, conns = _vehicle_peer([hb])
+    try:
+        link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
+        conns[0].sendall(burst + hb)
+        time.sleep(0.2)  # all of it is waiting in our socket
+        s = link.next_sample(1.0)
+        assert s.t == pytest.approx(1.5) and s.position[0] == pytest.approx(2.5)
+        clock = ControlClock(0.1, 1.0)
+        clock.advance(1.0)
+        assert clock.advance(s.t) == 4  # ticks 1.1 ... 1.4 missed, 1.5 served
+        # nothing new: no sample (hence no command) until the heartbeat timeout
+        with pytest.raises(LinkError, match="no position sample"):
+            link.next_sample(1.6, timeout=0.3)
+        link.close()
+    finally:
+        for c in conns:
+            c.close()
+        srv.close()
+
+
+# -- failsafe paths of the loop, on a scripted link ------------------------------------------------
+class _ScriptedLink(VehicleLink):
+    """A vehicle that hovers at the origin in GUIDED, armed; on sample ``switch_at`` the pilot's
+    LOITER shows in its heartbeat and Ctrl-C arrives while the loop waits for the next sample."""
+
+    def __init__(self, switch_at: int) -> None:
+        from types import SimpleNamespace
+
+        self.heartbeat = SimpleNamespace(custom_mode=4, base_mode=128 | 1, autopilot=3)
+        self.switch_at = switch_at
+        self.calls = 0
+        self.sent: list[tuple[int, list[float]]] = []  # (custom_mode when sent, velocity)
+        self._t = 10.0
+
+    @property
+    def vehicle_time(self) -> float:
+        return self._t
+
+    def next_sample(self, not_before: float, *, timeout: float = 10.0) -> Sample:
+        self.calls += 1
+        if self.calls == self.switch_at:
+            self.heartbeat.custom_mode = 5  # LOITER
+            raise KeyboardInterrupt
+        self._t = max(self._t + 0.1, not_before)
+        return Sample(self._t, np.zeros(3), np.zeros(3), np.array([0.0, 0.0, -5.0]), np.zeros(3))
+
+    def send_velocity(self, velocity_ned: object) -> None:
+        self.sent.append((self.heartbeat.custom_mode, list(np.asarray(velocity_ned, dtype=float))))
+
+    def heartbeat_age(self) -> float:
+        return 0.0
+
+    def request_interval(self, message_id: int, rate_hz: float) -> int:
+        return 0
+
+    @property
+    def stats(self) -> LinkStats:
+        return LinkStats(0, 0, 0, len(self.sent))
+
+
+def test_ctrl_c_after_the_pilot_took_over_sends_nothing() -> None:
+    from rangedock.vehicle.ardupilot import ArduPilot
+
+    link = _ScriptedLink(switch_at=6)
+    ap = object.__new__(ArduPilot)  # ArduPilot's own logic on the scripted link
+    ap.link = link  # type: ignore[assignment]
+    params = rd.load_scenario("section6_experiment").params
+    result = fly(link, ap, params, SimRange((20.0, 5.0, -5.0)), takeoff=None)
+    assert result.stop_reason == "interrupted" and result.exit_code == 130
+    assert len(link.sent) == 5 and all(mode == 4 for mode, _ in link.sent)  # one a period while in GUIDED
+    assert "nothing sent" in result.message and "LOITER" in result.message
+    # while still in GUIDED, Ctrl-C does hold: the last command is zero velocity
+    link = _ScriptedLink(switch_at=10**9)
+    ap.link = link  # type: ignore[assignment]
+    result = fly(link, ap, params, SimRange((20.0, 5.0, -5.0)), takeoff=None,
+                 stop=lambda k, s: k >= 5)
+    assert result.stop_reason == "interrupted" and link.sent[-1] == (4, [0.0, 0.0, 0.0])
+
+
+def test_sitl_that_cannot_start_is_one_error_and_leaves_nothing(tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    import tempfile
+
+    folder = tmp_path / "sitl"
+    folder.mkdir()
+    (folder / "arducopter").write_bytes(b"\x00\x01 not a program")
+    (folder / "arducopter").chmod(0o755)
+    (folder / "copter.parm").write_text("")
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    sitl = ArduCopterSitl(folder)
+    with pytest.raises(LinkError, match="cannot start ArduCopter SITL"):
+        sitl.start()
+    assert sitl.process is None and sitl.workdir is None
+    assert list(scratch.iterdir()) == []  # its working folder (and the log open in it) are gone
+
+
+def test_a_uwb_bridge_on_its_own_clock_is_timed_by_the_vehicles() -> None:
+    # a bridge stamps DISTANCE_SENSOR with its own boot time (here 5 s while the autopilot is at
+    # 100 s): the reading's age is judged on the autopilot's clock, at its arrival
+    import os
+    import time
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    ap = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    bridge = mav2.MAVLink(None, srcSystem=1, srcComponent=158)
+    hb = bytes(ap.heartbeat_encode(2, 3, 0, 4, 4).pack(ap))
+
+    def pos(t_ms: int) -> bytes:
+        return bytes(ap.local_position_ned_encode(t_ms, 0.0, 0.0, -5.0, 0.0, 0.0, 0.0).pack(ap))
+
+    def rng(t_ms: int, cm: int) -> bytes:
+        return bytes(bridge.distance_sensor_encode(t_ms, 10, 20000, cm, 0, 7, 25, 0).pack(bridge))
+
+    srv, conns = _vehicle_peer([hb])
+    try:
+        link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
+        src = MavlinkRange(link, 7, landmark_height=5.0)
+        conns[0].sendall(pos(100_000) + rng(5_000, 1234) + pos(100_020))
+        time.sleep(0.2)
+        s = link.next_sample(100.0)
+        r = src.read(s, 0)
+        assert r.range == pytest.approx(12.34)  # fresh: it came with the vehicle at 100 s
+        conns[0].sendall(rng(5_100, 30000) + pos(100_120))  # beyond the bridge's 200 m: a failed reading
+        time.sleep(0.2)
+        r = src.read(link.next_sample(100.1), 1)
+        assert r.range is not None and math.isnan(r.range)
+        conns[0].sendall(pos(101_000))  # no reading for 0.9 s of vehicle time
+        time.sleep(0.2)
+        assert src.read(link.next_sample(100.5), 2).range is None
+        link.close()
+    finally:
+        for c in conns:
+            c.close()
+        srv.close()
+
+
+def test_a_target_vehicle_whose_link_went_quiet_gives_no_range() -> None:
+    import os
+    import time
+    from types import SimpleNamespace
+
+    from rangedock.vehicle.sources import TargetVehicleRange
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = bytes(enc.heartbeat_encode(2, 3, 0, 4, 4).pack(enc))
+    lat, lon = -353632610, 1491652300
+    truth = bytes(enc.sim_state_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 587.0, 0, 0, 0, 0, 0,
+                                       lat + 1000, lon).pack(enc))
+    srv, conns = _vehicle_peer([hb])
+    try:
+        target = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=0.5)
+        conns[0].sendall(truth + hb)
+        time.sleep(0.1)
+        vehicle = SimpleNamespace(origin=(lat, lon, 584.0), global_altitude=589.0)
+        src = TargetVehicleRange(target, vehicle)  # type: ignore[arg-type]
+        s = _sample(1.0, [0, 0, -5.0], [0.0, 0.0, -5.0])
+        r = src.read(s, 0)
+        assert r.range == pytest.approx(math.hypot(11.131884502145034, 2.0), abs=1e-6)  # 3 m up, 11 m north
+        time.sleep(0.8)  # the target is silent past its heartbeat timeout
+        r = src.read(_sample(1.1, [0, 0, -5.0], [0.0, 0.0, -5.0]), 1)
+        assert r.range is None
+        target.close()
+    finally:
+        for c in conns:
+            c.close()
+        srv.close()
+
+
+def test_a_command_is_retried_after_vehicle_time_not_wall_time() -> None:
+    # a vehicle whose clock runs at 20x (100 ms every 5 ms) and never acknowledges: the three sends
+    # are 2 s of its time apart (0.1 s of wall time), not 5 wall seconds (100 s of its time)
+    import os
+    import threading
+    import time
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = bytes(enc.heartbeat_encode(2, 3, 0, 4, 4).pack(enc))
+    srv, conns = _vehicle_peer([hb])
+    got: list[float] = []  # vehicle time of each COMMAND_LONG received
+    clock = [1.0]
+    running = [True]
+
+    def vehicle() -> None:
+        parser = mav2.MAVLink(None)
+        parser.robust_parsing = True
+        while not conns:
+            time.sleep(0.01)
+        conn = conns[0]
+        conn.settimeout(0.005)
+        while running[0]:
+            clock[0] += 0.1
+            try:
+                conn.sendall(bytes(enc.attitude_encode(int(clock[0] * 1000), 0, 0, 0, 0, 0, 0).pack(enc)) + hb)
+                data = conn.recv(4096)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            for msg in parser.parse_buffer(data) or []:
+                if msg.get_type() == "COMMAND_LONG":
+                    got.append(clock[0])
+
+    try:
+        link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
+        thread = threading.Thread(target=vehicle, daemon=True)
+        thread.start()
+        w0 = time.monotonic()
+        assert link.command_long(511, 32, 20000.0) == -1
+        wall = time.monotonic() - w0
+        running[0] = False
+        thread.join(2.0)
+        assert len(got) == 3
+        gaps = np.diff(got)
+        assert np.all(gaps >= 2.0 - 0.3) and np.all(gaps <= 2.0 + 1.0)  # 2 s of vehicle time apart
+        assert wall < 5.0  # the old wall-time wait took 15 s
+        link.close()
+    finally:
+        running[0] = False
+        for c in conns:
+            c.close()
+        srv.close()

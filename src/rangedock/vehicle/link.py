@@ -6,8 +6,10 @@ The on-board loop (:func:`rangedock.vehicle.fly.fly`) talks to a vehicle only th
 * a **clock**: the vehicle's own time (:attr:`VehicleLink.vehicle_time`, from MAVLink's
   ``time_boot_ms``). The loop is paced by it, never by the wall clock, so a simulator running
   at 20x or 50x real time flies the same flight as at 1x (:class:`ControlClock`);
-* **samples**: :meth:`VehicleLink.next_sample` waits for the first odometry sample at or after
-  a vehicle time and returns a :class:`Sample` (the vehicle's own local NED position estimate,
+* **samples**: :meth:`VehicleLink.next_sample` waits for an odometry sample at or after a
+  vehicle time and returns the freshest one received (never an older one with a newer one in
+  hand: a loop that fell behind skips ticks rather than commanding on stale positions), a
+  :class:`Sample` (the vehicle's own local NED position estimate,
   and the simulator's truth where there is one); the loop differences consecutive samples into
   the displacement over each control period (:class:`Odometer`);
 * a **command**: :meth:`VehicleLink.send_velocity`, a velocity in the local NED frame [m/s];
@@ -224,7 +226,8 @@ class VehicleLink(ABC):
 
     @abstractmethod
     def next_sample(self, not_before: float, *, timeout: float = 10.0) -> Sample:
-        """Wait for the first odometry sample with vehicle time >= ``not_before`` [s].
+        """Wait for an odometry sample with vehicle time >= ``not_before`` [s] and return the
+        freshest one received (every message already waiting is handled first).
 
         Raises :class:`HeartbeatLost` if the heartbeat stops meanwhile, :class:`LinkError` if
         no such sample comes within ``timeout`` wall seconds.
@@ -292,7 +295,10 @@ class MavlinkLink(VehicleLink):
     acks : dict
         Latest COMMAND_ACK result by command id.
     distance_sensors : dict
-        Latest (vehicle time [s], distance [m]) of DISTANCE_SENSOR by sensor id.
+        Latest DISTANCE_SENSOR by sensor id: (the vehicle's time when it arrived [s], distance
+        [m]; nan when the sensor says it is out of its range). The arrival is timed on the
+        autopilot's clock, not by the message's own ``time_boot_ms``: a UWB bridge stamps its
+        messages with its own boot time.
     origin : (lat_e7, lon_e7, alt_m) or None
         The EKF origin (GPS_GLOBAL_ORIGIN), needed to put SIM_STATE in the local frame.
     """
@@ -410,16 +416,19 @@ class MavlinkLink(VehicleLink):
         self._messages += 1
         return msg
 
-    def pump(self, timeout: float = 0.0, until: Callable[[], bool] | None = None) -> int:
+    def pump(self, timeout: float = 0.0, until: Callable[[], bool] | None = None, *, budget: float = 0.25) -> int:
         """Handle every message waiting (and wait up to ``timeout`` wall seconds for the first),
-        or only until ``until()`` is true; returns how many were handled. Also sends our own
-        heartbeat once a wall second."""
+        or only until ``until()`` is true; returns how many were handled. Draining stops after
+        ``budget`` wall seconds even if messages keep coming (a stream faster than we parse must
+        not keep the caller from its heartbeat and deadline checks). Also sends our own heartbeat
+        once a wall second."""
         n = 0
+        stop_at = time.monotonic() + timeout + budget
         msg = self._recv(timeout)
         while msg is not None:
             self._handle(msg)
             n += 1
-            if until is not None and until():
+            if (until is not None and until()) or time.monotonic() > stop_at:
                 break
             msg = self._recv(0.0)
         now = time.monotonic()
@@ -463,7 +472,9 @@ class MavlinkLink(VehicleLink):
         elif kind == "COMMAND_ACK":
             self.acks[int(msg.command)] = int(msg.result)
         elif kind == "DISTANCE_SENSOR":
-            self.distance_sensors[int(msg.id)] = (msg.time_boot_ms / 1000.0, msg.current_distance / 100.0)
+            cm = msg.current_distance
+            ok = msg.min_distance <= cm <= msg.max_distance or msg.max_distance <= msg.min_distance
+            self.distance_sensors[int(msg.id)] = (self._time, cm / 100.0 if ok else math.nan)
         for cb in self._listeners:
             cb(msg)
 
@@ -497,18 +508,19 @@ class MavlinkLink(VehicleLink):
         return None if self._truth_global is None else self._truth_global[:3]
 
     def next_sample(self, not_before: float, *, timeout: float = 10.0) -> Sample:
+        """Wait for a sample at or after ``not_before`` and return the **freshest** one: every
+        message already waiting is handled first, so a loop that fell behind the vehicle (a
+        loaded computer, a burst of delayed packets) commands on the newest position it has,
+        never on an older one with a newer one already received (the ticks in between are missed,
+        and :class:`ControlClock` counts them). With the link down nothing is waiting, nothing is
+        fresh, and no sample (hence no command) comes until the heartbeat timeout."""
         deadline = time.monotonic() + timeout
 
         def ready() -> bool:
             return self._fresh and self._pos is not None and self._pos[0] >= not_before
 
-        while True:
-            if ready():
-                self._fresh = False
-                t, p, v = self._pos  # type: ignore[misc]
-                truth = self.true_state()
-                return Sample(t, p.copy(), v.copy(), None if truth is None else truth[0],
-                              None if truth is None else truth[1])
+        self.pump(0.0)
+        while not ready():
             self._fresh = False
             self.check_heartbeat()
             if time.monotonic() > deadline:
@@ -516,7 +528,12 @@ class MavlinkLink(VehicleLink):
                     f"no position sample at or after vehicle time {not_before:.3f} s within {timeout:g} s "
                     f"(latest vehicle time {self._time:.3f} s); are LOCAL_POSITION_NED messages requested?"
                 )
-            self.pump(0.05, until=ready)  # stop at the sample: a later one would be late for the tick
+            self.pump(0.05)  # the first message, then all that is waiting behind it
+        self._fresh = False
+        t, p, v = self._pos  # type: ignore[misc]
+        truth = self.true_state()
+        return Sample(t, p.copy(), v.copy(), None if truth is None else truth[0],
+                      None if truth is None else truth[1])
 
     def send_velocity(self, velocity_ned: ArrayLike) -> None:
         v = np.asarray(velocity_ned, dtype=float).reshape(-1)
@@ -547,19 +564,31 @@ class MavlinkLink(VehicleLink):
         MAVLink object, already carrying our ids)."""
         self._send(write)
 
-    def command_long(self, command: int, *params: float, timeout: float = 5.0, retries: int = 3) -> int:
-        """Send COMMAND_LONG and wait for its COMMAND_ACK; returns the MAV_RESULT (or -1 when no
-        acknowledgement came after ``retries`` sends ``timeout`` wall seconds apart)."""
+    def command_long(self, command: int, *params: float, timeout: float = 2.0, retries: int = 3,
+                     wall_timeout: float = 5.0) -> int:
+        """Send COMMAND_LONG and wait for its COMMAND_ACK; returns the MAV_RESULT, or -1 when no
+        acknowledgement came after ``retries`` sends.
+
+        Each send waits ``timeout`` seconds of **vehicle** time (an autopilot answers within
+        milliseconds of its own time; a wait in wall seconds would be 20 times longer for a
+        simulator at 20x, long enough for everything the caller paces by vehicle time to run
+        out), or ``wall_timeout`` wall seconds while the vehicle's clock is unknown or stalls.
+        """
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         for attempt in range(retries):
             self.acks.pop(command, None)
             self._send(lambda mav, a=attempt: mav.command_long_send(self.target_system, self.target_component,
                                                                     command, a, *p))
-            deadline = time.monotonic() + timeout
+            t0 = self._time
+            deadline = time.monotonic() + wall_timeout
             while time.monotonic() < deadline:
                 self.pump(0.05)
                 if command in self.acks:
                     return self.acks.pop(command)
+                if not math.isfinite(t0):
+                    t0 = self._time
+                elif self._time - t0 >= timeout:
+                    break
         return -1
 
     def request_interval(self, message_id: int, rate_hz: float) -> int:
