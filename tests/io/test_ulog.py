@@ -127,9 +127,15 @@ def test_replay_cli_refuses_ulog_options_for_a_csv(capsys):
 @pytest.mark.slow
 def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     """A docking flight against PX4 SITL: the ULog PX4 wrote and rangedock's CSV log of the same
-    flight give the same landmark error in replay (within 0.1 m). Flown at speed factor 2: PX4
-    stamps a range when it arrives, and the wall milliseconds between the loop's tick and then
-    count N times in vehicle time at speed factor N (the ULog's odometry is taken at the stamp)."""
+    flight give the same final landmark error in replay (within 0.1 m), both ending at the same
+    range: the docking tick's. (It once failed on a loaded machine, 0.216 m against 0.051 m: the
+    hold at DOCKED announced the sensor again with an invalid sample right after the last range,
+    PX4's logger kept only the later of the two, and the ULog's replay ended one period early,
+    where this estimator, still in its transient, moves its estimate by up to 0.16 m a period.)
+    The residual difference, some 0.05 m under load, comes from the inputs: PX4 stamps a range
+    when it arrives, 4-30 ms of vehicle time after the tick (the ULog's odometry and truth are
+    taken at the stamp), and DISTANCE_SENSOR carries centimetres. Flown at speed factor 2: the
+    wall milliseconds of that delay count N times in vehicle time at speed factor N."""
     f = flight(landmark_ned="8,-6,-3", speed_factor=2)
     assert f["docked"] is True
     params = load_scenario("section6_experiment").params
@@ -147,6 +153,9 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     assert np.abs(ulog_3d.range - cols["range_3d_m"][row]).max() <= 0.0051
     # the planar distance also carries the EKF height, taken a few ms later in the ULog
     assert np.abs(ulog_log.range - cols["range_m"][row]).max() <= 0.03
+    # the last range of the flight (the docking tick's) is in the ULog: the final errors compare
+    # the same tick
+    assert row[-1] == csv_log.n_rows - 1
     a = replay(csv_log, params=params).summary()
     b = replay(ulog_log, params=params).summary()
     assert abs(a.final_error_m - b.final_error_m) < 0.1

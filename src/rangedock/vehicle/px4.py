@@ -169,6 +169,9 @@ class Px4(Autopilot):
         self._last_command: tuple[float, np.ndarray] | None = None
         self._z = math.nan
         self._last_request = -math.inf
+        #: whether the loop has sent its first range (from then on nothing is announced: see
+        #: :meth:`_stream_until`)
+        self.loop_ranges_sent = False
         sender = link.send_velocity
         owner = getattr(sender, "__self__", None)
         self._send_raw = owner._send_raw if isinstance(owner, Px4) else sender  # one height hold per link
@@ -329,6 +332,7 @@ class Px4(Autopilot):
     def record_range(self, range_m: float | None, source: str) -> None:
         """Send the loop's range to PX4 (its ULog's ``distance_sensor``), unless it came from the bus."""
         if source not in self.ranges_on_the_bus:
+            self.loop_ranges_sent = True
             self.send_range(math.nan if range_m is None else range_m, sensor_id=self.range_sensor_id)
 
     def _stream_until(self, done: Callable[[], bool], vehicle_seconds: float, what: str,
@@ -350,10 +354,14 @@ class Px4(Autopilot):
             if now >= next_sp:
                 next_sp = now + 1.0 / self.stream_rate
                 self.send_velocity((0.0, 0.0, 0.0) if velocity is None else velocity())
-                if self.announce_range:
+                if self.announce_range and not self.loop_ranges_sent:
                     # PX4's logger subscribes to a new distance_sensor instance only some 0.5 s after
                     # its first message: announce the UWB instance (flagged invalid) before the
-                    # loop starts, so that the ULog holds every range the loop flies with
+                    # loop starts, so that the ULog holds every range the loop flies with. Never
+                    # once the loop has sent ranges: the hold at DOCKED streams too, and an invalid
+                    # sample right after the last range replaced it in the ULog (PX4's logger keeps
+                    # the latest sample of a topic when two arrive between its polls), so the
+                    # ULog's replay ended one period before the CSV log's
                     self.send_range(0.0, sensor_id=self.range_sensor_id, valid=False)
             if every is not None and now - last_every >= every_s:
                 last_every = now
