@@ -132,10 +132,13 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     hold at DOCKED announced the sensor again with an invalid sample right after the last range,
     PX4's logger kept only the later of the two, and the ULog's replay ended one period early,
     where this estimator, still in its transient, moves its estimate by up to 0.16 m a period.)
-    The residual difference, some 0.05 m under load, comes from the inputs: PX4 stamps a range
-    when it arrives, 4-30 ms of vehicle time after the tick (the ULog's odometry and truth are
-    taken at the stamp), and DISTANCE_SENSOR carries centimetres. Flown at speed factor 2: the
-    wall milliseconds of that delay count N times in vehicle time at speed factor N."""
+    PX4 stamps a range when it arrives, 0-16 ms of vehicle time after the tick, and the reader
+    pairs it with the EKF position published at or before the stamp (the loop's own sample for
+    most ranges, one 8 ms later for the rest; interpolated at the stamp, the odometry was later
+    for nearly all, and the final errors differed by up to 0.15 m on a loaded machine). What
+    remains (0.01-0.06 m measured under load) is those later samples, the truth's timing and
+    the centimetres of DISTANCE_SENSOR. Flown at speed factor 2: the wall milliseconds of the
+    delay count N times in vehicle time at speed factor N."""
     f = flight(landmark_ned="8,-6,-3", speed_factor=2)
     assert f["docked"] is True
     params = load_scenario("section6_experiment").params
@@ -147,7 +150,12 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     assert csv_log.n_rows - 3 <= ulog_log.n_rows <= csv_log.n_rows
     cols = np.genfromtxt(f["log"], delimiter=",", names=True, skip_header=1)
     ulog_3d = read_ulog(f["ulog"])
-    # each ULog range is the one the loop sent at the tick before PX4 stamped it (4-30 ms later)
+    # each ULog range is the one the loop sent at the tick before PX4 stamped it (0-30 ms later),
+    # paired with the loop's own odometry sample or one a few ms later
+    rows_odo = np.searchsorted(cols["vehicle_time_s"], ulog_3d.t + 1e-9, side="right") - 1
+    ekf = np.column_stack([cols["ekf_north_m"], cols["ekf_east_m"], cols["ekf_down_m"]])[rows_odo]
+    same = np.all(np.abs(ulog_3d.odometry - ekf) < 1e-4, axis=1)
+    assert same.mean() > 0.5, f"only {same.mean():.0%} of the ranges paired with the loop's own sample"
     row = np.searchsorted(cols["vehicle_time_s"], ulog_3d.t + 1e-9, side="right") - 1
     assert np.all(row >= 0) and np.all(ulog_3d.t - cols["vehicle_time_s"][row] < 0.1)
     assert np.abs(ulog_3d.range - cols["range_3d_m"][row]).max() <= 0.0051

@@ -12,8 +12,10 @@ A PX4 flight log holds everything a replay needs, as uORB topics (docs/px4.md):
   "invalid signal", 1, as 0) are left out: ``rangedock fly`` announces its range that way before
   the docking starts, so that PX4's logger, which subscribes to a new instance some 0.5 s after
   its first message, has every range of the flight.
-* **odometry**: ``vehicle_local_position`` x, y, z (the EKF's local NED frame), interpolated to
-  the time of each range: the position form of rangedock's log.
+* **odometry**: ``vehicle_local_position`` x, y, z (the EKF's local NED frame), the latest
+  sample published at or before each range's stamp (PX4 stamps a range when it arrives, so it
+  was measured on a position already published; interpolating at the stamp would take a later
+  one), with the truth at that sample's time: the position form of rangedock's log.
 * **truth** where the log has it (PX4 SITL's SIH logs its ground truth):
   ``vehicle_global_position_groundtruth`` (lat, lon, alt) projected about the EKF's origin
   (``ref_lat, ref_lon, ref_alt`` of ``vehicle_local_position``, PX4's azimuthal equidistant
@@ -304,13 +306,19 @@ def read_ulog(
             f"position (ranges at {span}, local position at {t_lp[0]:.1f}-{t_lp[-1]:.1f} s)"
         )
     t, rng = t[keep], rng[keep]
-    odometry = _interp(t_lp, np.column_stack([np.asarray(lp[a], dtype=float) for a in "xyz"]), t)
+    # the EKF position PX4 had published when it stamped the range (at or before; the stamp is the arrival:
+    # the range was measured, or computed by the sender, on a position already published, never
+    # on a later one); interpolating at the stamp took one up to a lockstep step later, which the
+    # estimator in its transient turned into decimetres of landmark error
+    idx = np.clip(np.searchsorted(t_lp, t, side="right") - 1, 0, len(t_lp) - 1)
+    odometry = np.column_stack([np.asarray(lp[a], dtype=float) for a in "xyz"])[idx]
+    t_odometry = t_lp[idx]
     ref = {
         "lat": _hold(t_lp, np.asarray(lp["ref_lat"], dtype=float), t),
         "lon": _hold(t_lp, np.asarray(lp["ref_lon"], dtype=float), t),
         "alt": _hold(t_lp, np.asarray(lp["ref_alt"], dtype=float), t),
     } if {"ref_lat", "ref_lon", "ref_alt"} <= set(lp) else None
-    truth, truth_topic = _truth(ulog, t, ref)
+    truth, truth_topic = _truth(ulog, t_odometry, ref)  # the true position at the odometry's time
     if planar:
         assert lm is not None
         rng = np.sqrt(np.maximum(rng**2 - (odometry[:, 2] - lm[2]) ** 2, 0.0))
