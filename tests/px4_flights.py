@@ -8,9 +8,11 @@ The tests skip only where ``../shared/tools/px4-sitl`` is absent.
 
 from __future__ import annotations
 
+import atexit
 import functools
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -52,6 +54,7 @@ def run_json(args: list[str], *, timeout: float = 240.0) -> Any:
 @functools.cache
 def _flight(options: tuple[tuple[str, str], ...]) -> dict[str, Any]:
     folder = Path(tempfile.mkdtemp(prefix="rangedock-px4-test-"))
+    atexit.register(shutil.rmtree, folder, True)  # the logs serve the whole session, then go
     args = [str(DRIVER), "--log", str(folder / "flight.csv"), "--ulog", str(folder / "flight.ulg")]
     for name, value in options:
         if name == "param":
