@@ -127,9 +127,18 @@ def test_replay_cli_refuses_ulog_options_for_a_csv(capsys):
 @pytest.mark.slow
 def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     """A docking flight against PX4 SITL: the ULog PX4 wrote and rangedock's CSV log of the same
-    flight give the same landmark error in replay (within 0.1 m). Flown at speed factor 2: PX4
-    stamps a range when it arrives, and the wall milliseconds between the loop's tick and then
-    count N times in vehicle time at speed factor N (the ULog's odometry is taken at the stamp)."""
+    flight give the same final landmark error in replay (within 0.1 m), both ending at the same
+    range: the docking tick's. (It once failed on a loaded machine, 0.216 m against 0.051 m: the
+    hold at DOCKED announced the sensor again with an invalid sample right after the last range,
+    PX4's logger kept only the later of the two, and the ULog's replay ended one period early,
+    where this estimator, still in its transient, moves its estimate by up to 0.16 m a period.)
+    PX4 stamps a range when it arrives, 0-16 ms of vehicle time after the tick, and the reader
+    pairs it with the EKF position published at or before the stamp (the loop's own sample for
+    most ranges, one 8 ms later for the rest; interpolated at the stamp, the odometry was later
+    for nearly all, and the final errors differed by up to 0.15 m on a loaded machine). What
+    remains (0.01-0.06 m measured under load) is those later samples, the truth's timing and
+    the centimetres of DISTANCE_SENSOR. Flown at speed factor 2: the wall milliseconds of the
+    delay count N times in vehicle time at speed factor N."""
     f = flight(landmark_ned="8,-6,-3", speed_factor=2)
     assert f["docked"] is True
     params = load_scenario("section6_experiment").params
@@ -141,12 +150,20 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     assert csv_log.n_rows - 3 <= ulog_log.n_rows <= csv_log.n_rows
     cols = np.genfromtxt(f["log"], delimiter=",", names=True, skip_header=1)
     ulog_3d = read_ulog(f["ulog"])
-    # each ULog range is the one the loop sent at the tick before PX4 stamped it (4-30 ms later)
+    # each ULog range is the one the loop sent at the tick before PX4 stamped it (0-30 ms later),
+    # paired with the loop's own odometry sample or one a few ms later
+    rows_odo = np.searchsorted(cols["vehicle_time_s"], ulog_3d.t + 1e-9, side="right") - 1
+    ekf = np.column_stack([cols["ekf_north_m"], cols["ekf_east_m"], cols["ekf_down_m"]])[rows_odo]
+    same = np.all(np.abs(ulog_3d.odometry - ekf) < 1e-4, axis=1)
+    assert same.mean() > 0.5, f"only {same.mean():.0%} of the ranges paired with the loop's own sample"
     row = np.searchsorted(cols["vehicle_time_s"], ulog_3d.t + 1e-9, side="right") - 1
     assert np.all(row >= 0) and np.all(ulog_3d.t - cols["vehicle_time_s"][row] < 0.1)
     assert np.abs(ulog_3d.range - cols["range_3d_m"][row]).max() <= 0.0051
     # the planar distance also carries the EKF height, taken a few ms later in the ULog
     assert np.abs(ulog_log.range - cols["range_m"][row]).max() <= 0.03
+    # the last range of the flight (the docking tick's) is in the ULog: the final errors compare
+    # the same tick
+    assert row[-1] == csv_log.n_rows - 1
     a = replay(csv_log, params=params).summary()
     b = replay(ulog_log, params=params).summary()
     assert abs(a.final_error_m - b.final_error_m) < 0.1
