@@ -269,13 +269,20 @@ def costs(data: dict[str, Any]) -> str:
 
 
 def figure(data: dict[str, Any], path: Path) -> None:
+    plot_flights(data["gps_denied"]["flights"], path,
+                 "ArduCopter SITL without GPS (solid) and the single integrator (dotted), Fig. 2d gains")
+
+
+def plot_flights(flights: list[dict[str, Any]], path: Path, title: str) -> None:
+    """The Fig. 5-style figure: true planar distance against vehicle time, every flight (solid) beside
+    its single-integrator simulation (dotted); also used by benchmarks/flight_px4.py."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
-    for k, f in enumerate(data["gps_denied"]["flights"]):
+    for k, f in enumerate(flights):
         s = np.array(f["series"], dtype=float)
         color = f"C{k % 10}"
         ax.plot(s[:, 0], s[:, 1], color=color, lw=1.3, label=f"flight {f['flight'] + 1}")
@@ -285,7 +292,7 @@ def figure(data: dict[str, Any], path: Path) -> None:
     ax.text(1, 1.7, "d_eps = 1.5 m", fontsize=8)
     ax.set_xlabel("time since the first command [s] (vehicle clock)")
     ax.set_ylabel("true planar distance [m]")
-    ax.set_title("ArduCopter SITL without GPS (solid) and the single integrator (dotted), Fig. 2d gains")
+    ax.set_title(title)
     ax.legend(fontsize=7, ncol=2)
     ax.set_ylim(bottom=0)
     fig.tight_layout()

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from flight import LANDMARK_HEIGHT, SCENARIO, TAKEOFF, simulate_same_start, starts
+from flight import LANDMARK_HEIGHT, SCENARIO, TAKEOFF, plot_flights, simulate_same_start, starts
 from flight import acceptance as flight_acceptance
 from flight import table as flight_table
 
@@ -153,29 +153,8 @@ def compare(data: dict[str, Any]) -> str:
 
 
 def figure(data: dict[str, Any], path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    for k, f in enumerate(data["px4"]["flights"]):
-        s = np.array(f["series"], dtype=float)
-        color = f"C{k % 10}"
-        ax.plot(s[:, 0], s[:, 1], color=color, lw=1.3, label=f"flight {f['flight'] + 1}")
-        sim = np.array(f["sim_series"], dtype=float)
-        ax.plot(sim[:, 0], sim[:, 1], color=color, lw=0.8, ls=":")
-    ax.axhline(1.5, color="k", lw=0.8, ls="--")
-    ax.text(1, 1.7, "d_eps = 1.5 m", fontsize=8)
-    ax.set_xlabel("time since the first command [s] (vehicle clock)")
-    ax.set_ylabel("true planar distance [m]")
-    ax.set_title("PX4 SITL (SIH) in OFFBOARD (solid) and the single integrator (dotted), Fig. 2d gains")
-    ax.legend(fontsize=7, ncol=2)
-    ax.set_ylim(bottom=0)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
+    plot_flights(data["px4"]["flights"], path,
+                 "PX4 SITL (SIH) in OFFBOARD (solid) and the single integrator (dotted), Fig. 2d gains")
 
 
 def doc_block(data: dict[str, Any]) -> str:
