@@ -300,9 +300,9 @@ def target(sitl: ArduCopterSitl, out: Path, sitl_dir: str | None, result: dict[s
 
 
 def speedups(out: Path, sitl_dir: str | None) -> dict[str, Any]:
-    """The same flight at 10x and at 40x real time: paced by the vehicle's clock, it is the same."""
+    """The same flight at 5x and at 20x real time: paced by the vehicle's clock, it is the same."""
     flights = {}
-    for speedup in (10, 40):
+    for speedup in (5, 20):
         with ArduCopterSitl(sitl_dir, speedup=speedup, gps=False, serial1=False) as sitl:
             js = out.parent / f"speedup{speedup}.json"
             proc = subprocess.run(

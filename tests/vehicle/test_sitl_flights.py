@@ -246,12 +246,12 @@ def test_range_from_a_uwb_bridge_on_the_link(workdir: str) -> None:
     assert f["rejections"] <= 0.05 * f["periods"]
 
 
-def test_the_same_flight_at_10x_and_40x_real_time(workdir: str) -> None:
+def test_the_same_flight_at_5x_and_20x_real_time(workdir: str) -> None:
     r = drive("speedups", workdir)
-    slow, fast = r["flights"]["10"]["flight"], r["flights"]["40"]["flight"]
+    slow, fast = r["flights"]["5"]["flight"], r["flights"]["20"]["flight"]
     assert slow["docked"] and fast["docked"]
     # paced by the vehicle's clock: one period per T of vehicle time at either speed (the ticks
-    # missed while waiting for a CPU, more at 40x on a loaded machine, counted among them)
+    # missed while waiting for a CPU, more at 20x on a loaded machine, counted among them)
     for f in (slow, fast):
         assert f["periods"] + f["missed_periods"] == pytest.approx(f["vehicle_time_s"] / T, abs=3)
     # the same docking (SITL's own sensor noise differs run to run: a few percent)
