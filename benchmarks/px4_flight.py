@@ -59,6 +59,7 @@ def fly(
     ulog: str | None = None,
     of_loss_t: float | None = 3.0,
     geofence: float | None = None,
+    feedforward: bool = True,
 ) -> dict[str, Any]:
     """Fly one docking with :func:`rangedock.vehicle.fly.fly` against a fresh PX4 SITL; the summary."""
     from rangedock.errors import LinkError
@@ -98,6 +99,8 @@ def fly(
         try:
             ap = detect(link)
             out["autopilot"] = ap.name
+            if hasattr(ap, "feedforward"):
+                ap.feedforward = feedforward  # the command's acceleration sent with it (PX4)
             if of_loss_t is not None:
                 # PX4's start-up script scales COM_OF_LOSS_T by the speed factor (8 s of vehicle time
                 # at 8x); for that long PX4 would fly a dead stream's fallback (zero velocity, no
@@ -128,6 +131,10 @@ def fly(
                 if event == "none" or state["event_k"] >= 0 or k * T < event_after:
                     return False
                 state.update(event_t=sample.t, event_k=k, event_wall=time.monotonic())
+                truth = link.true_state()
+                # the true altitude (SIH's, in the EKF's frame) and the EKF's when the failure came
+                state.update(event_true_z=float(truth[0][2]) if truth is not None else math.nan,
+                             event_ekf_z=float(link._pos[1][2]) if link._pos is not None else math.nan)
                 if event == "pilot":  # a ground station (system 254) on the same link switches to Hold
                     mav = link._conn.mav
                     mav.srcSystem = 254
@@ -154,6 +161,8 @@ def fly(
             out["lost_after_wall_s"] = time.monotonic() - state["event_wall"]
             out.update(result.to_dict(series=True))
             out.update(event_t=state["event_t"], event_k=state["event_k"],
+                       event_true_z=state.get("event_true_z", math.nan),
+                       event_ekf_z=state.get("event_ekf_z", math.nan),
                        last_command_t=sent[-1] if sent else math.nan, transitions=transitions)
             if math.isfinite(state["event_t"]):
                 after = [t_ for t_, name in transitions if t_ >= state["event_t"] and name != "OFFBOARD"]
@@ -230,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--log", default=None)
     ap.add_argument("--ulog", default=None)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--no-feedforward", action="store_true", help="send the velocity without its acceleration")
     ap.add_argument("--of-loss-t", type=float, default=3.0, help="COM_OF_LOSS_T to set [vehicle s]; <= 0 keeps PX4's")
     args = ap.parse_args(argv)
     params = {}
@@ -240,7 +250,7 @@ def main(argv: list[str] | None = None) -> int:
                  speed_factor=args.speed_factor, params=params, scenario=args.scenario, takeoff=args.takeoff,
                  max_time=args.max_time, seed=args.seed, event=args.event,
                  event_after=args.event_after, watch=args.watch, log=args.log, ulog=args.ulog,
-                 of_loss_t=args.of_loss_t if args.of_loss_t > 0 else None)
+                 of_loss_t=args.of_loss_t if args.of_loss_t > 0 else None, feedforward=not args.no_feedforward)
     text = json.dumps(result, indent=1, default=float)
     if args.json:
         Path(args.json).write_text(text + "\n", "utf-8")

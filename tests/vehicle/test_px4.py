@@ -82,13 +82,14 @@ def test_setpoint_loss_ends_in_a_hover_at_altitude():
     assert f["stop_reason"] == "mode change"  # the loop saw it and stopped
     w = f["watch"]
     assert w["modes"][-1][1] == "AUTO.LOITER" and w["armed_end"] is True
-    window = [s for s in w["samples"] if hold_t + 2.0 <= s[0] <= hold_t + 12.0]
+    # the 10 vehicle seconds from the switch to Hold, the switch's transient included
+    window = [s for s in w["samples"] if hold_t <= s[0] <= hold_t + 10.0]
     assert len(window) >= 10 and window[-1][0] - window[0][0] >= 9.0
-    ekf_z = [s[3] for s in window]
-    true_z = [s[1] for s in window]
-    assert max(ekf_z) - min(ekf_z) <= 1.0  # the altitude it holds, within 1 m for 10 s
-    assert max(true_z) - min(true_z) <= 1.5  # the true altitude (EKF altitude error included)
-    assert max(true_z) < -1.0  # above the ground (flown at 3 m; SIH's EKF altitude is off by up to 1 m)
+    true_z = [s[1] for s in window]  # SIH's true altitude (z down, in the EKF's frame)
+    assert max(true_z) - min(true_z) <= 1.0  # the vehicle holds its altitude within 1 m for 10 s
+    # and holds it where the stream died: no descent (or climb) between the loss and Hold either
+    assert max(abs(z - f["event_true_z"]) for z in true_z) <= 1.0
+    assert max(true_z) < -1.0  # above the ground (flown at 3 m)
 
 
 @pytest.mark.slow
