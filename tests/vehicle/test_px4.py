@@ -146,3 +146,58 @@ def test_fly_takes_px4_by_name_and_refuses_an_unknown_stack(capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert "invalid choice: 'inav'" in err and "px4" in err
+
+
+def test_a_zero_vertical_command_is_sent_as_the_altitude_to_hold():
+    """A setpoint that outlives a dead stream must hold the altitude, not fly a stale vz: the
+    height hold goes out as z = z_hold (PX4 keeps the last setpoint until COM_OF_LOSS_T)."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from rangedock.vehicle.link import MavlinkLink
+
+    class Capture:
+        def __init__(self):
+            self.buf = bytearray()
+
+        def write(self, data):
+            self.buf += data
+
+    class Link(MavlinkLink):  # what PX4 would receive, encoded and decoded by pymavlink
+        target_system, target_component, vehicle_time = 1, 1, 10.0
+        _commands = 0
+
+        def __init__(self):  # no connection: nothing to open
+            self.out = Capture()
+            self.mav = mavlink.MAVLink(self.out, srcSystem=255)
+
+        def send_velocity(self, v):
+            raise AssertionError("the velocity-only sender must not be used for a height hold")
+
+        def add_listener(self, fn):
+            pass
+
+        def send(self, write):
+            write(self.mav)
+
+    def sent(link):
+        parser = mavlink.MAVLink(Capture())
+        msgs = parser.parse_buffer(bytes(link.out.buf)) or []
+        link.out.buf.clear()
+        return msgs[-1]
+
+    link = Link()
+    px4 = Px4(link)
+    px4._z, px4.z_hold = -3.4, -3.0  # 0.4 m above the height to hold
+    px4.send_velocity((0.5, -0.25, 0.0))
+    m = sent(link)
+    assert m.type_mask & 0x4 == 0 and m.type_mask & 0x3 == 0x3  # z kept, x and y ignored
+    assert m.z == pytest.approx(-3.0) and m.vz == 0.0  # the altitude itself, vz its zero feedforward
+    assert (m.vx, m.vy) == (pytest.approx(0.5), pytest.approx(-0.25))
+    px4.send_velocity((0.0, 0.0, -0.5))  # commanded vertical motion: velocity only, and a new z_hold
+    m = sent(link)
+    assert m.type_mask & 0x7 == 0x7 and m.vz == pytest.approx(-0.5) and px4.z_hold == pytest.approx(-3.4)
+    px4.hold_with_altitude = False  # the former hold: vz = k (z_hold - z)
+    px4._z = -3.0
+    px4.send_velocity((0.0, 0.0, 0.0))
+    m = sent(link)
+    assert m.type_mask & 0x7 == 0x7 and m.vz == pytest.approx(-0.4)

@@ -12,9 +12,13 @@ What PX4 v1.16 does, measured against its SITL (docs/px4.md):
   and keeps streaming until the heartbeat shows OFFBOARD; :meth:`Px4.arm` and :meth:`Px4.takeoff`
   keep the stream going.
 * **Height**: under velocity-only setpoints with vz = 0 PX4 lets the altitude wander 1-2 m, so a
-  command with zero vertical velocity is sent with ``vz = k (z_hold - z)`` (k = 1/s, at most
-  :attr:`Px4.max_climb` m/s), holding the height of the take-off (or of the last commanded
-  vertical motion). The link's ``send_velocity`` goes through :meth:`Px4.send_velocity` for that.
+  command with zero vertical velocity is sent with the altitude to hold, z = z_hold (and vz = 0
+  as its feedforward), holding the height of the take-off (or of the last commanded vertical
+  motion) with PX4's own altitude controller. A vertical velocity ``vz = k (z_hold - z)`` (k =
+  1/s, :attr:`Px4.hold_with_altitude` False) did the same while the stream lived, but when it
+  died PX4 flew the last one open loop until its failsafe: 0.2 m/s for COM_OF_LOSS_T + 1 s
+  descended the vehicle 0.6-0.8 m before Hold. The link's ``send_velocity`` goes through
+  :meth:`Px4.send_velocity` for that.
 * **Setpoints stop**: after COM_OF_LOSS_T PX4 leaves OFFBOARD for the reaction of COM_OBL_RC_ACT.
   Without RC its default (0, Position) becomes a descent to the ground; 5 (Hold) hovers at
   the altitude. :meth:`Px4.prepare` reads both and refuses to fly (LinkError naming
@@ -80,6 +84,12 @@ SAFE_OBL_RC_ACT = 5
 
 #: SET_POSITION_TARGET_LOCAL_NED type_mask: velocity and acceleration (position, yaw, yaw rate ignored).
 VELOCITY_ACCELERATION_TYPE_MASK = 0x0C07
+#: The same with the altitude (z position) kept: horizontal velocity and acceleration, z, vz as
+#: its feedforward (x, y, yaw, yaw rate ignored). PX4 takes each axis on its own (NaN where
+#: ignored) and holds z with its own altitude controller.
+ALTITUDE_VELOCITY_ACCELERATION_TYPE_MASK = 0x0C03
+#: Velocity and the altitude, without acceleration.
+ALTITUDE_VELOCITY_TYPE_MASK = 0x0DC3
 
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
@@ -142,6 +152,9 @@ class Px4(Autopilot):
     feedforward : bool
         Send the command's horizontal acceleration (its change over the last command interval,
         at most :attr:`max_feedforward` m/s^2) with the velocity (default True).
+    hold_with_altitude : bool
+        Send a zero vertical velocity as the altitude z_hold (PX4 holds it, also from a stale
+        setpoint after the stream died; default True), not as vz = k (z_hold - z).
     """
 
     name: ClassVar[str] = "px4"
@@ -166,6 +179,7 @@ class Px4(Autopilot):
         self.z_hold: float = math.nan
         self.feedforward = True
         self.max_feedforward = 3.0
+        self.hold_with_altitude = True
         self._last_command: tuple[float, np.ndarray] | None = None
         self._z = math.nan
         self._last_request = -math.inf
@@ -279,18 +293,43 @@ class Px4(Autopilot):
     def send_velocity(self, velocity_ned: ArrayLike) -> None:
         """Send a velocity (NED, m/s); a zero vertical velocity holds the height :attr:`z_hold`."""
         v = np.asarray(velocity_ned, dtype=float).reshape(-1)
+        altitude: float | None = None
         if v.shape == (3,) and np.all(np.isfinite(v)) and math.isfinite(self._z):
             if v[2] != 0.0 or not math.isfinite(self.z_hold):
                 self.z_hold = self._z  # commanded vertical motion: hold wherever it ends
             if v[2] == 0.0:
-                v = v.copy()
-                v[2] = float(np.clip(self.hold_gain * (self.z_hold - self._z), -self.max_climb, self.max_climb))
+                if self.hold_with_altitude:
+                    # the altitude itself: a setpoint that outlives the stream still holds it
+                    altitude = self.z_hold
+                else:
+                    v = v.copy()
+                    v[2] = float(np.clip(self.hold_gain * (self.z_hold - self._z), -self.max_climb, self.max_climb))
         if self.feedforward and v.shape == (3,) and np.all(np.isfinite(v)):
-            self._send_with_feedforward(v)
+            self._send_with_feedforward(v, altitude)
+            return
+        if altitude is not None:
+            self._send_setpoint(v, altitude, None)
             return
         self._send_raw(v)
 
-    def _send_with_feedforward(self, v: np.ndarray) -> None:
+    def _send_setpoint(self, v: np.ndarray, altitude: float | None, acc: np.ndarray | None) -> None:
+        """One SET_POSITION_TARGET_LOCAL_NED: the velocity, the altitude z when given (then v[2]
+        is its feedforward), the horizontal acceleration when given."""
+        link = self.link
+        now = link.vehicle_time
+        t_ms = 0 if not math.isfinite(now) else int(now * 1000.0)
+        if altitude is None:
+            mask = VELOCITY_ACCELERATION_TYPE_MASK
+        else:
+            mask = ALTITUDE_VELOCITY_ACCELERATION_TYPE_MASK if acc is not None else ALTITUDE_VELOCITY_TYPE_MASK
+        z = 0.0 if altitude is None else float(altitude)
+        ax, ay = (0.0, 0.0) if acc is None else (float(acc[0]), float(acc[1]))
+        link.send(lambda mav: mav.set_position_target_local_ned_send(
+            t_ms, link.target_system, link.target_component, 1, mask,
+            0.0, 0.0, z, float(v[0]), float(v[1]), float(v[2]), ax, ay, 0.0, 0.0, 0.0))
+        link._commands += 1
+
+    def _send_with_feedforward(self, v: np.ndarray, altitude: float | None = None) -> None:
         """The velocity with the horizontal acceleration of the command as feedforward: the change
         of the commanded velocity over the last command interval (capped at :attr:`max_feedforward`)."""
         link = self.link
@@ -303,11 +342,7 @@ class Px4(Autopilot):
             if norm > self.max_feedforward:
                 acc *= self.max_feedforward / norm
         self._last_command = (now, v.copy())
-        t_ms = 0 if not math.isfinite(now) else int(now * 1000.0)
-        link.send(lambda mav: mav.set_position_target_local_ned_send(
-            t_ms, link.target_system, link.target_component, 1, VELOCITY_ACCELERATION_TYPE_MASK,
-            0.0, 0.0, 0.0, float(v[0]), float(v[1]), float(v[2]), float(acc[0]), float(acc[1]), 0.0, 0.0, 0.0))
-        link._commands += 1
+        self._send_setpoint(v, altitude, acc)
 
     def send_range(self, range_m: float, *, sensor_id: int = 0, max_m: float = 100.0,
                    orientation: int = MAV_SENSOR_ROTATION_NONE, valid: bool = True) -> None:
