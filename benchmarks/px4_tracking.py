@@ -1,6 +1,6 @@
 """Where PX4 docking flights lose time: PX4's velocity tracking against its own EKF2, from the ULog.
 
-    PYTHONPATH=src python benchmarks/px4_tracking.py                  # flies, writes benchmarks/results/px4_tracking.json
+    PYTHONPATH=src python benchmarks/px4_tracking.py               # flies, writes results/px4_tracking.json
     PYTHONPATH=src python benchmarks/px4_tracking.py --update-doc     # and the block of docs/px4.md
     PYTHONPATH=src python benchmarks/px4_tracking.py --from-json --update-doc
 
