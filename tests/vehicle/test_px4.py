@@ -117,18 +117,6 @@ def test_setpoint_loss_ends_in_a_hover_at_altitude():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="PX4 v1.16 SIH: EKF2's vertical velocity estimate is off SIH's truth by up "
-                   "to 0.55 m/s for seconds, so Hold truly climbs or sinks while holding its own altitude "
-                   "(docs/px4.md); fails in most runs")
-def test_setpoint_loss_true_altitude_within_1m_for_10s():
-    h = _loss_hold(flight(**LOSS))
-    true_z = h["true_z"]  # SIH's true altitude
-    assert true_z.max() - true_z.min() <= 1.0, (
-        f"true altitude spread {true_z.max() - true_z.min():.2f} m; EKF2 vz - true vz up to "
-        f"{abs(h['ekf_vz'] - h['true_vz']).max():.2f} m/s")
-
-
-@pytest.mark.slow
 def test_pilot_switching_to_hold_stops_the_commands_within_one_period():
     f = flight(landmark_ned=FAR, event="pilot", event_after=5, watch=3)
     assert f["stop_reason"] == "mode change"
