@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from docblock import replace_block
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "flight.json"
@@ -321,12 +322,7 @@ def doc_block(data: dict[str, Any]) -> str:
 
 def update_docs(data: dict[str, Any]) -> None:
     figure(data, FIGURE)
-    text = DOC.read_text()
-    if START not in text or END not in text:
-        raise SystemExit(f"{DOC}: no {START} ... {END} block to replace")
-    head, rest = text.split(START, 1)
-    _, tail = rest.split(END, 1)
-    DOC.write_text(head + START + "\n" + doc_block(data) + "\n" + END + tail)
+    replace_block(DOC, START, END, doc_block(data))
     # the reproduction report (rangedock reproduce --out docs/) includes this file when it is there
     REPRO_TABLE.write_text(
         "Section VI flown by ArduCopter SITL without GPS (`benchmarks/flight.py`, see [flight.md](flight.md)):\n\n"

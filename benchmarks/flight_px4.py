@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from docblock import replace_block
 from flight import LANDMARK_HEIGHT, SCENARIO, TAKEOFF, plot_flights, simulate_same_start, starts
 from flight import acceptance as flight_acceptance
 from flight import table as flight_table
@@ -205,12 +206,7 @@ def other_run() -> str:
 
 def update_docs(data: dict[str, Any]) -> None:
     figure(data, FIGURE)
-    text = DOC.read_text()
-    if START not in text or END not in text:
-        raise SystemExit(f"{DOC}: no {START} ... {END} block to replace")
-    head, rest = text.split(START, 1)
-    _, tail = rest.split(END, 1)
-    DOC.write_text(head + START + "\n" + doc_block(data) + "\n" + END + tail)
+    replace_block(DOC, START, END, doc_block(data))
 
 
 def main() -> None:

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from docblock import replace_block
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "px4_tracking.json"
@@ -133,12 +134,7 @@ def doc_block(data: dict[str, Any]) -> str:
 
 
 def update_doc(data: dict[str, Any]) -> None:
-    text = DOC.read_text()
-    if START not in text or END not in text:
-        raise SystemExit(f"{DOC}: no {START} ... {END} block to replace")
-    head, rest = text.split(START, 1)
-    _, tail = rest.split(END, 1)
-    DOC.write_text(head + START + "\n" + doc_block(data) + "\n" + END + tail)
+    replace_block(DOC, START, END, doc_block(data))
 
 
 def main() -> None:
