@@ -81,7 +81,8 @@ def one_flight(i: int, landmark_ne: tuple[float, float], sitl: str | None,
         "rejections": f["rejections"], "periods": f["periods"], "missed_periods": f["missed_periods"],
         "link_ms_per_period": f["link_ms_per_period"], "navigator_ms_per_period": f["navigator_ms_per_period"],
         "vehicle_time_s": f["vehicle_time_s"], "wall_time_s": time.perf_counter() - wall0,
-        "mode_at_end": f["mode"], "series": series[::4], "sim_series": sim["series"],
+        "mode_at_end": f["mode"], "sih_sensor_params": f["sih_sensor_params"],
+        "series": series[::4], "sim_series": sim["series"],
     }
 
 
@@ -98,8 +99,10 @@ def acceptance(flights: list[dict[str, Any]]) -> dict[str, Any]:
 
 def run_all(n: int, sitl: str | None, speed_factor: float = SPEED_FACTOR,
             px4_params: dict[str, float] | None = None) -> dict[str, Any]:
+    from rangedock.vehicle.px4_sitl import SIH_SENSOR_PARAMS
+
     out: dict[str, Any] = {"scenario": SCENARIO, "autopilot": "px4", "speed_factor": speed_factor,
-                           "px4_params": dict(px4_params or {}),
+                           "px4_params": dict(px4_params or {}), "sih_sensor_params": dict(SIH_SENSOR_PARAMS),
                            "takeoff_m": TAKEOFF, "landmark_height_m": LANDMARK_HEIGHT, "acceptance_targets": ACCEPT}
     flights = []
     t0 = time.perf_counter()
@@ -161,6 +164,10 @@ def figure(data: dict[str, Any], path: Path) -> None:
 def doc_block(data: dict[str, Any]) -> str:
     a = data["px4"]["acceptance"]
     tuned = ", ".join(f"{k} = {v:g}" for k, v in data.get("px4_params", {}).items())
+    if all(f.get("sih_sensor_params") for f in data["px4"]["flights"]):
+        sih = ", ".join(f"{k} = {v:g}" for k, v in data.get("sih_sensor_params", {}).items())
+        tuned = (tuned + "; " if tuned else "its defaults, and ") + (
+            f"EKF2 told SIH's barometer ({sih}: `Px4Sitl`'s SIH_SENSOR_PARAMS, [px4.md](px4.md#ekf2-on-sihs-sensors))")
     within = sum(1 for f in data["px4"]["flights"]
                  if f["docked"] and f["time_ratio"] is not None and f["time_ratio"] <= ACCEPT["time_ratio"])
     return "\n".join([

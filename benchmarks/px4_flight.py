@@ -60,6 +60,7 @@ def fly(
     of_loss_t: float | None = 3.0,
     geofence: float | None = None,
     feedforward: bool = True,
+    sih_sensor_params: bool = True,
 ) -> dict[str, Any]:
     """Fly one docking with :func:`rangedock.vehicle.fly.fly` against a fresh PX4 SITL; the summary."""
     from rangedock.errors import LinkError
@@ -94,13 +95,19 @@ def fly(
             return RangeReading(None, reading.relative_height, reading.landmark) if self.silent else reading
 
     wall0 = time.monotonic()
-    with Px4Sitl(sitl, speed_factor=speed_factor, params={"COM_OBL_RC_ACT": 5, **(params or {})}) as px4:
+    out["sih_sensor_params"] = sih_sensor_params
+    with Px4Sitl(sitl, speed_factor=speed_factor, params={"COM_OBL_RC_ACT": 5, **(params or {})},
+                 sih_sensor_params=sih_sensor_params) as px4:
         link = MavlinkLink(px4.connection_string)
         try:
             ap = detect(link)
             out["autopilot"] = ap.name
             if hasattr(ap, "feedforward"):
                 ap.feedforward = feedforward  # the command's acceleration sent with it (PX4)
+            # PX4 streams some 2000 messages a wall second at 8x; on a loaded machine the link's
+            # socket overflows and a PARAM_VALUE may be lost among them (fly() turns the unused
+            # streams off first too): turn them off before setting parameters
+            ap.request_streams(2.0 / T)
             if of_loss_t is not None:
                 # PX4's start-up script scales COM_OF_LOSS_T by the speed factor (8 s of vehicle time
                 # at 8x); for that long PX4 would fly a dead stream's fallback (zero velocity, no
@@ -240,6 +247,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ulog", default=None)
     ap.add_argument("--json", default=None)
     ap.add_argument("--no-feedforward", action="store_true", help="send the velocity without its acceleration")
+    ap.add_argument("--px4-ekf2-defaults", action="store_true",
+                    help="fly PX4's EKF2 defaults, not rangedock.vehicle.px4_sitl.SIH_SENSOR_PARAMS")
     ap.add_argument("--of-loss-t", type=float, default=3.0, help="COM_OF_LOSS_T to set [vehicle s]; <= 0 keeps PX4's")
     args = ap.parse_args(argv)
     params = {}
@@ -250,7 +259,8 @@ def main(argv: list[str] | None = None) -> int:
                  speed_factor=args.speed_factor, params=params, scenario=args.scenario, takeoff=args.takeoff,
                  max_time=args.max_time, seed=args.seed, event=args.event,
                  event_after=args.event_after, watch=args.watch, log=args.log, ulog=args.ulog,
-                 of_loss_t=args.of_loss_t if args.of_loss_t > 0 else None, feedforward=not args.no_feedforward)
+                 of_loss_t=args.of_loss_t if args.of_loss_t > 0 else None, feedforward=not args.no_feedforward,
+                 sih_sensor_params=not args.px4_ekf2_defaults)
     text = json.dumps(result, indent=1, default=float)
     if args.json:
         Path(args.json).write_text(text + "\n", "utf-8")

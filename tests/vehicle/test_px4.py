@@ -113,6 +113,10 @@ def test_setpoint_loss_ends_in_a_hover_at_altitude():
     assert abs(float(h["setpoint_z"].mean()) - h["ekf_z_at_loss"]) <= 0.5
     # PX4's altitude (what it holds) within 1 m for the 10 s from the switch, the switch included
     assert h["ekf_z"].max() - h["ekf_z"].min() <= 1.0
+    # and the vehicle's true altitude (SIH's) too: with EKF2 told SIH's barometer
+    # (SIH_SENSOR_PARAMS, Px4Sitl's default) EKF2's height is the baro's, not an IMU-driven drift
+    assert f["sih_sensor_params"] is True
+    assert h["true_z"].max() - h["true_z"].min() <= 1.0
     assert h["true_z"].max() < -1.0  # truly above the ground (flown at 3 m): a hover, not a descent
 
 

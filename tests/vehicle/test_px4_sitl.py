@@ -8,7 +8,7 @@ import textwrap
 import pytest
 from px4_flights import require_px4, run_json
 
-from rangedock.vehicle.px4_sitl import Px4Sitl, find_px4_sitl
+from rangedock.vehicle.px4_sitl import SIH_SENSOR_PARAMS, Px4Sitl, find_px4_sitl
 
 TWO_INSTANCES = textwrap.dedent(
     """
@@ -17,7 +17,8 @@ TWO_INSTANCES = textwrap.dedent(
     from rangedock.vehicle.px4_sitl import Px4Sitl
     out = {}
     t0 = time.monotonic()
-    with Px4Sitl(speed_factor=8) as a, Px4Sitl(speed_factor=8, params={"COM_OBL_RC_ACT": 5}) as b:
+    with (Px4Sitl(speed_factor=8, sih_sensor_params=False) as a,
+          Px4Sitl(speed_factor=8, params={"COM_OBL_RC_ACT": 5}) as b):
         out["start_s"] = time.monotonic() - t0
         out["instances"] = [a.instance, b.instance]
         out["ports"] = [a.mavlink_port, b.mavlink_port]
@@ -35,6 +36,8 @@ TWO_INSTANCES = textwrap.dedent(
         out["b_running_after_a_stopped"] = b.running
         out["b_param_set"] = "COM_OBL_RC_ACT: curr: 0 -> new: 5" in b.output()
         out["a_param_set"] = "COM_OBL_RC_ACT: curr" in a.output()
+        out["b_baro_noise_set"] = "EKF2_BARO_NOISE: curr: 3.5000 -> new: 0.1000" in b.output()
+        out["a_baro_noise_set"] = "EKF2_BARO_NOISE: curr" in a.output()
         workdir = a.workdir
     out["workdir_removed"] = not workdir.exists()
     out["files_after_close"] = [os.path.exists(f"/tmp/px4_lock-{n}") or os.path.exists(f"/tmp/px4-sock-{n}")
@@ -42,6 +45,28 @@ TWO_INSTANCES = textwrap.dedent(
     print(json.dumps(out))
     """
 )
+
+
+def _fake_tree(root):
+    (root / "bin").mkdir()
+    (root / "bin" / "px4").write_text("#!/bin/sh\n")
+    (root / "bin" / "px4").chmod(0o755)
+    (root / "bin" / "px4-param").symlink_to("px4")  # usable module links: no shim needed
+    (root / "etc" / "init.d-posix").mkdir(parents=True)
+    (root / "etc" / "init.d-posix" / "rcS").write_text("")
+    return root
+
+
+def test_sih_sensor_params_are_set_unless_asked_not_to_and_params_override_them(tmp_path):
+    root = _fake_tree(tmp_path)
+    assert Px4Sitl(root, start=False).params == SIH_SENSOR_PARAMS
+    assert SIH_SENSOR_PARAMS == {"EKF2_HGT_REF": 0, "EKF2_BARO_NOISE": 0.1}  # baro as height, its SIH noise
+    assert Px4Sitl(root, start=False, sih_sensor_params=False, params={"COM_OBL_RC_ACT": 5}).params == {
+        "COM_OBL_RC_ACT": 5}
+    mixed = Px4Sitl(root, start=False, params={"EKF2_BARO_NOISE": 3.5}).params
+    assert mixed == {"EKF2_HGT_REF": 0, "EKF2_BARO_NOISE": 3.5}
+    env = Px4Sitl(root, start=False)._environment()
+    assert env["PX4_PARAM_EKF2_BARO_NOISE"] == "0.1" and env["PX4_PARAM_EKF2_HGT_REF"] == "0"
 
 
 def test_missing_binary_is_a_clear_error(tmp_path):
@@ -83,6 +108,7 @@ def test_two_instances_start_apart_and_clean_up():
     assert out["ulog_bytes"] > 100_000  # the logger writes from boot
     assert out["b_running_after_a_stopped"] is True
     assert out["b_param_set"] is True and out["a_param_set"] is False  # PX4_PARAM_COM_OBL_RC_ACT reached PX4
+    assert out["b_baro_noise_set"] is True and out["a_baro_noise_set"] is False  # SIH_SENSOR_PARAMS unless asked not to
     assert out["workdir_removed"] is True
     assert out["files_after_close"] == [False, False]
     json.dumps(out)

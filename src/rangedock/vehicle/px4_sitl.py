@@ -20,7 +20,10 @@ What it takes care of (see docs/px4.md for the measured behaviour):
 * ``PX4_SIM_SPEED_FACTOR``: lockstep at N times real time (PX4's start-up script then scales
   COM_OF_LOSS_T, COM_RC_LOSS_T, COM_DL_LOSS_T and COM_OBC_LOSS_T by N, so they keep their
   wall-clock length and grow N-fold in vehicle time).
-* parameters at boot through PX4's ``PX4_PARAM_<NAME>`` environment variables.
+* parameters at boot through PX4's ``PX4_PARAM_<NAME>`` environment variables, and EKF2
+  told what SIH's barometer is (:data:`SIH_SENSOR_PARAMS`, on by default): PX4's defaults
+  describe a real barometer, and with them EKF2 flies SIH on its GPS height and IMU, whose
+  vertical velocity error climbs or sinks the vehicle by a metre and more in Hold.
 * the module commands (``px4-param``, ...) the start-up script calls: when the PX4 tree's
   ``bin/px4-*`` are not usable symlinks (a copy that flattened them), links to ``bin/px4``
   are made in the working directory and put first on PATH.
@@ -49,7 +52,7 @@ from types import TracebackType
 
 from ..errors import LinkError
 
-__all__ = ["Px4Sitl", "ENV_VAR", "find_px4_sitl", "default_px4_sitl", "MAX_INSTANCE"]
+__all__ = ["Px4Sitl", "ENV_VAR", "find_px4_sitl", "default_px4_sitl", "MAX_INSTANCE", "SIH_SENSOR_PARAMS"]
 
 #: Environment variable naming the PX4 SITL tree (the folder holding ``bin/px4`` and ``etc``).
 ENV_VAR = "RANGEDOCK_PX4_SITL"
@@ -60,6 +63,20 @@ MAX_INSTANCE = 9
 #: PX4 SITL's airframe for the SIH quadrotor and its model name.
 SIH_QUADX_AUTOSTART = 10040
 SIH_QUADX_MODEL = "sihsim_quadx"
+
+#: EKF2 settings for the sensors SIH simulates, applied by :class:`Px4Sitl` unless
+#: ``sih_sensor_params=False`` (``params`` given to it override them). Measured by
+#: ``benchmarks/px4_sensors.py`` against SIH's truth (docs/px4.md, "EKF2 on SIH's sensors"): SIH's
+#: barometer reads the true altitude to 0.07 m (std; offset 0.35 m, drifting by centimetres a
+#: minute), its GPS altitude to 0.56 m (white) while reporting epv 1.8 m, and its GPS velocity to
+#: 0.06 m/s while reporting 0.4 m/s. PX4's default EKF2_BARO_NOISE (3.5 m, for a real baro's
+#: temperature and airflow errors) makes EKF2 weigh that baro at 1/1000 of its worth, so its
+#: height comes from the noisy GPS height through an IMU-driven vertical velocity that is off
+#: the truth by up to 0.5 m/s. Telling EKF2 the baro's noise (0.1 m: the measured 0.07 m with
+#: margin for the drift) and taking the baro as the height reference holds the true height in
+#: Hold to about 0.5 m. (The GPS velocity's over-stated accuracy cannot be corrected by a
+#: parameter: EKF2 takes the larger of the reported one and EKF2_GPS_V_NOISE.)
+SIH_SENSOR_PARAMS: dict[str, float | int] = {"EKF2_HGT_REF": 0, "EKF2_BARO_NOISE": 0.1}
 
 _CLAIM = "/tmp/rangedock-px4-claim-{}"
 _PX4_LOCK = "/tmp/px4_lock-{}"
@@ -144,6 +161,10 @@ class Px4Sitl:
     params : mapping, optional
         Parameters set at boot (``PX4_PARAM_<NAME>=value``), e.g. ``{"COM_OBL_RC_ACT": 5}``.
         The four loss timeouts the speed factor scales are overwritten by that scaling.
+        These override :data:`SIH_SENSOR_PARAMS`.
+    sih_sensor_params : bool
+        Set :data:`SIH_SENSOR_PARAMS` (EKF2 told the noise of SIH's barometer). Default True;
+        False flies PX4's defaults.
     workdir : path, optional
         PX4's working directory (parameters, dataman, ``log/``); kept after ``close``. Default:
         a new temporary directory, removed by ``close`` unless ``keep=True``.
@@ -164,6 +185,7 @@ class Px4Sitl:
         instance: int | None = None,
         speed_factor: float = 1.0,
         params: Mapping[str, float | int] | None = None,
+        sih_sensor_params: bool = True,
         workdir: str | os.PathLike[str] | None = None,
         keep: bool = False,
         start: bool = True,
@@ -174,7 +196,7 @@ class Px4Sitl:
             raise ValueError(f"instance must be an integer 0-{MAX_INSTANCE} (PX4 -i N), got {instance!r}")
         if not (isinstance(speed_factor, int | float) and 0.1 <= float(speed_factor) <= 100.0):
             raise ValueError(f"speed_factor must be a number of times real time in [0.1, 100], got {speed_factor!r}")
-        self.params = dict(params or {})
+        self.params = {**(SIH_SENSOR_PARAMS if sih_sensor_params else {}), **(params or {})}
         for name in self.params:
             if not name or not name.replace("_", "").isalnum() or not name.isupper():
                 raise ValueError(f"PX4 parameter names are upper case letters, digits and _, got {name!r}")
