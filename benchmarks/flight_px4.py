@@ -204,6 +204,8 @@ def other_run() -> str:
     ratios = [f["time_ratio"] for f in fl if f["time_ratio"] is not None]
     over = sum(r > ACCEPT["time_ratio"] for r in ratios)
     params = ", ".join(f"{k} = {v:g}" for k, v in d.get("px4_params", {}).items()) or "PX4's defaults"
+    if not all(f.get("sih_sensor_params") for f in fl):
+        params += " and PX4's EKF2 defaults (flown before SIH_SENSOR_PARAMS)"
     return (f"The same flights with {params} (speed factor {d['speed_factor']:g}; "
             f"[{RESULTS_OTHER.name}](../benchmarks/results/{RESULTS_OTHER.name})): {a['docked']} of "
             f"{a['flights']} dock, the docking time over the simulated one has median "

@@ -165,6 +165,7 @@ def fly(
             except LinkError as exc:
                 out.update(refused=str(exc), docked=False)
                 return out
+            out["truth_height_shift_m"] = getattr(ap, "truth_height_shift", None)
             out["lost_after_wall_s"] = time.monotonic() - state["event_wall"]
             out.update(result.to_dict(series=True))
             out.update(event_t=state["event_t"], event_k=state["event_k"],

@@ -116,6 +116,10 @@ def test_setpoint_loss_ends_in_a_hover_at_altitude():
     # and the vehicle's true altitude (SIH's) too: with EKF2 told SIH's barometer
     # (SIH_SENSOR_PARAMS, Px4Sitl's default) EKF2's height is the baro's, not an IMU-driven drift
     assert f["sih_sensor_params"] is True
+    # the truth's height was anchored to EKF2's on the ground (its origin's altitude is one sample
+    # off): at the loss the two heights agree to decimetres
+    assert f["truth_height_shift_m"] is not None and abs(f["truth_height_shift_m"]) < 2.0
+    assert abs(f["event_true_z"] - f["event_ekf_z"]) <= 0.6
     assert h["true_z"].max() - h["true_z"].min() <= 1.0
     assert h["true_z"].max() < -1.0  # truly above the ground (flown at 3 m): a hover, not a descent
 

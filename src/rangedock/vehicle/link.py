@@ -333,6 +333,9 @@ class MavlinkLink(VehicleLink):
         self.acks: dict[int, int] = {}
         self.distance_sensors: dict[int, tuple[float, float]] = {}
         self.origin: tuple[float, float, float] | None = None
+        #: The altitude [m] the simulator's truth is put in the local frame about, when it is not
+        #: the EKF origin's (None: the origin's). See :meth:`anchor_truth_height`.
+        self.truth_origin_altitude: float | None = None
         self.global_altitude: float = math.nan
         self._time = math.nan
         self._last_heartbeat_wall = -math.inf
@@ -501,7 +504,42 @@ class MavlinkLink(VehicleLink):
         if self._truth_global is None or self.origin is None:
             return None
         lat, lon, alt, vel = self._truth_global
-        return ned_from_global(lat, lon, alt, self.origin), vel
+        origin = self.origin if self.truth_origin_altitude is None else (*self.origin[:2], self.truth_origin_altitude)
+        return ned_from_global(lat, lon, alt, origin), vel
+
+    def anchor_truth_height(self, seconds: float = 1.0, *, timeout: float = 10.0) -> float | None:
+        """Put the simulator's truth at the EKF's height: over ``seconds`` of vehicle time (on the
+        ground, before take-off), the truth's local z is made to equal the EKF's on average by
+        moving the altitude it is taken about (:attr:`truth_origin_altitude`); returns the shift
+        [m] from the EKF origin's altitude, or None without truth (a real vehicle).
+
+        Why: the EKF's local z is zero where its height reference reads zero (PX4 with the baro as
+        reference: the take-off point), but the altitude of its origin (GPS_GLOBAL_ORIGIN) comes
+        from one GPS sample, whose noise (half a metre in SIH) would otherwise offset the truth's
+        heights (the simulated range's geometry and the scoring) from the vehicle's own for the
+        whole flight. A landmark given in the local frame is then where the vehicle's own height
+        estimate puts it relative to the take-off point, as it would be on a real vehicle.
+        """
+        if self.origin is None:
+            return None
+        self.truth_origin_altitude = None
+        sums: list[float] = []
+        t0 = self.vehicle_time
+        deadline = time.monotonic() + timeout
+        last = math.nan
+        while (not sums or self.vehicle_time - t0 < seconds) and time.monotonic() < deadline:
+            self.pump(0.02)
+            truth = self.true_state()
+            if truth is None or self._pos is None or self._pos[0] == last:
+                continue
+            last = self._pos[0]
+            sums.append(float(self._pos[1][2] - truth[0][2]))
+        if not sums:
+            return None
+        # truth z = -(alt - origin alt): raising the origin altitude by dz raises truth z by dz
+        shift = float(np.mean(sums))
+        self.truth_origin_altitude = self.origin[2] + shift
+        return shift
 
     def true_global(self) -> tuple[float, float, float] | None:
         """The simulator's latest true (lat_e7, lon_e7, alt_m), or None."""

@@ -180,6 +180,9 @@ class Px4(Autopilot):
         self.feedforward = True
         self.max_feedforward = 3.0
         self.hold_with_altitude = True
+        #: what :meth:`prepare` moved the simulator's truth by to put it at the EKF's height on
+        #: the ground [m] (:meth:`MavlinkLink.anchor_truth_height`); None without truth
+        self.truth_height_shift: float | None = None
         self._last_command: tuple[float, np.ndarray] | None = None
         self._z = math.nan
         self._last_request = -math.inf
@@ -491,6 +494,8 @@ class Px4(Autopilot):
                 last = now if math.isfinite(now) else last
                 link.request_message(MSG_GPS_GLOBAL_ORIGIN)
             link.pump(0.05)
+        # SITL: the truth at the EKF's height on the ground (EKF2's origin altitude is one GPS sample)
+        self.truth_height_shift = link.anchor_truth_height(1.0)
 
     def enter_command_mode(self, *, timeout: float = 10.0) -> None:
         link = self.link
