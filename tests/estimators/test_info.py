@@ -279,3 +279,14 @@ def test_real_lias_slice_is_rate_independent_and_its_std_is_honest(anchor):
     assert np.linalg.norm(p20 - p5) < max(e20.std, e5.std)
     for est, p in ((e20, p20), (e5, p5)):
         assert np.linalg.norm(p - true) < 2.0 * est.std
+
+
+def test_effective_count_of_rounding_level_residuals_is_n():
+    """Residuals of a noise-free fit are the arithmetic's rounding: below the resolution their
+    autocorrelation is no property of the sensor and n_eff is n; above it nothing changes."""
+    rng = np.random.default_rng(3)
+    smooth = np.sin(np.linspace(0, 6, 400))
+    assert effective_count(1e-13 * smooth) < 50  # without a resolution, rounding noise is "correlated"
+    assert effective_count(1e-13 * smooth, resolution=1e-6) == 400.0
+    noisy = 0.05 * smooth + 0.01 * rng.standard_normal(400)
+    assert effective_count(noisy, resolution=1e-6) == effective_count(noisy) < 400

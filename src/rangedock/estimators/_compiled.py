@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from ..errors import ParameterError
 from .base import Estimator, EstimatorUpdate
 from .ekf import KalmanEstimator
-from .info import InformationEstimator
+from .info import _RESOLUTION, InformationEstimator
 from .paper import PaperEstimator
 
 try:
@@ -78,6 +78,7 @@ _THRESHOLD = 4.0
 _MAX_REFUSED = 10
 _MAD = 1.4826
 _EPS = 2.220446049250313e-16
+
 
 # -- paper: settings ------------------------------------------------------------------------
 _P_MATRIX = 0  # 1: Gamma is a matrix (at _P_G, m x m row-major); 0: scalar at _P_GAIN
@@ -371,7 +372,8 @@ def _bic(res: NDArray[np.float64], n: int, scale: float, parameters: int, n_eff:
 
 
 @njit(cache=True)
-def _effective_count(res: NDArray[np.float64], w: NDArray[np.float64], n: int, scr: NDArray[np.float64]) -> float:
+def _effective_count(res: NDArray[np.float64], w: NDArray[np.float64], n: int, resolution: float,
+                     scr: NDArray[np.float64]) -> float:
     """info.effective_count with a direct autocorrelation sum (stopping at Sokal's window)."""
     ne = 0
     for i in range(n):
@@ -386,6 +388,8 @@ def _effective_count(res: NDArray[np.float64], w: NDArray[np.float64], n: int, s
     a0 = 0.0
     for i in range(ne):
         a0 += scr[i] * scr[i]
+    if resolution > 0 and math.sqrt(a0 / ne) < resolution:
+        return float(ne)
     if a0 <= 0.0:
         return float(ne)
     cum = 0.0
@@ -1408,7 +1412,7 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
         s_ref = min(s_ref, fs[fit_f])
     richest = fit_t if fit_t >= 0 else fit_f
     _weights(fres[richest], n, floor, w, scr)
-    n_eff = _effective_count(fres[richest], w, n, scr)
+    n_eff = _effective_count(fres[richest], w, n, _RESOLUTION * floor, scr)
     crit_t = math.inf
     crit_f = math.inf
     if fit_t >= 0:
@@ -1491,7 +1495,7 @@ def _drift_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np.
                  fres[slot], res_n, w, scr)
     if not (_finite(fp[slot], m) and _finite(fv[slot], m)):
         return False
-    n_eff = _effective_count(fres[slot], w, n, scr)
+    n_eff = _effective_count(fres[slot], w, n, _RESOLUTION * se[_I_FLOOR], scr)
     scale = min(s_ref, sc)
     k = m + (1 if with_bias else 0)
     if fs[fit] ** 2 <= sc**2 + rstd**2:

@@ -62,14 +62,21 @@ __all__ = ["InformationEstimator", "effective_count", "bic", "lean_gauss_newton"
 _HUBER = 1.345  # 95 % efficiency at the Gaussian (Huber 1964)
 _THRESHOLD = 4.0  # residuals beyond 4 robust scales are outliers
 _MAX_REFUSED = 10  # readings the fit refuses in a row before it lets one through (as the gate does)
+_RESOLUTION = 1e-4  # residuals below 1e-4 scale_floor RMS are rounding, not noise (effective_count)
 
 
-def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64] | None = None) -> float:
+def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64] | None = None, *,
+                    resolution: float = 0.0) -> float:
     """n / tau: the readings' worth in independent ones (tau the integrated autocorrelation time).
 
     tau = 1 + 2 sum_k rho_k over the lags k >= 1 of the (inlier) residuals in time order,
     summed up to Sokal's automatic window (the first lag M with M >= 5 tau_M), the standard
     estimate for a correlated series; at least 1, at most n.
+
+    Residuals whose RMS about their mean is below ``resolution`` [m] are n: they are the
+    arithmetic's rounding (a fit of noise-free ranges), whose autocorrelation is no property of
+    the sensor, and would make the estimator's decisions depend on the order of floating-point
+    sums (:class:`InformationEstimator` passes 1e-4 scale_floor, a micrometre).
     """
     e = np.asarray(residuals, dtype=float)
     if weights is not None:
@@ -78,6 +85,8 @@ def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64]
     if n < 3:
         return float(max(n, 1))
     e = e - e.mean()
+    if resolution > 0 and math.sqrt(float(e @ e) / n) < resolution:
+        return float(n)
     size = 1 << (2 * n - 1).bit_length()
     f = np.fft.rfft(e, size)
     acf = np.fft.irfft(f * np.conj(f), size)[:n]
@@ -574,7 +583,7 @@ class InformationEstimator(Estimator):
         # The noise's correlation is judged under the richest model: the residual structure a
         # simpler, wrong model leaves is not noise and must not shrink n_eff.
         richest = fits[True] if True in fits else fits[False]
-        n_eff = effective_count(richest.residuals, richest.weights)
+        n_eff = effective_count(richest.residuals, richest.weights, resolution=_RESOLUTION * self.scale_floor)
         crit = {bias: bic(f, s_ref, m + int(bias), n_eff, self.criterion) for bias, f in fits.items()}
         if True in crit:
             # The sensor's prior on the bias, b ~ N(0, bias_std^2): -2 log of its density.
@@ -648,7 +657,7 @@ class InformationEstimator(Estimator):
         cv = self._gn(X, R, static.landmark, static.bias, self._with_bias, 8, t=tc, velocity=np.zeros(self.m))
         if not (np.all(np.isfinite(cv.landmark)) and np.all(np.isfinite(cv.velocity))):
             return False
-        n_eff = effective_count(cv.residuals, cv.weights)
+        n_eff = effective_count(cv.residuals, cv.weights, resolution=_RESOLUTION * self.scale_floor)
         scale = min(s_ref, cv.scale)
         k = self.m + int(self._with_bias)
         # BIC, whatever the bias criterion: declaring the landmark moving is a structural decision

@@ -1,0 +1,289 @@
+"""The compiled (numba) cores of paper, ekf and recommended equal the Python estimators.
+
+Each case drives the Python estimator in the loop (``rangedock.simulate``, a replay of a real
+recording, or a feed of readings) and gives the compiled core the very same calls; after every
+call the estimates agree to 1e-9 relative to the distance (1e-9 m at 1 m), the accepted flags
+are identical and the biases agree. Where the Python estimator is itself ill-conditioned (a
+second Python copy whose ranges are one ulp longer moves by more than 1e-10: the biased fit's
+degenerate valley early on, a drifting EKF from a wrong start) the bound is ten times that
+self-sensitivity instead: no implementation with a different order of floating-point sums
+(numpy's BLAS, say) can do better there. docs/estimators.md ("Compiled cores") has the numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+pytest.importorskip("numba")
+
+import rangedock as rd  # noqa: E402
+from rangedock.errors import ParameterError  # noqa: E402
+from rangedock.estimators import (  # noqa: E402
+    RECOMMENDED_INFO_OPTIONS,  # noqa: E402
+    RECOMMENDED_OPTIONS,
+    Estimator,
+    InformationEstimator,
+    PaperEstimator,
+    by_name,
+)
+from rangedock.estimators._compiled import _EREANCH, _N, CODES, CompiledEstimator, layout  # noqa: E402
+from rangedock.io.logs import read_log  # noqa: E402
+from rangedock.replay import prepare_replay, replay, replay_params  # noqa: E402
+
+LIAS = Path(__file__).resolve().parents[1] / "data" / "lias" / "lias_fast_tag0_slice_ranges.csv"
+TOL = 1e-9
+
+
+class _Ulp(Estimator):
+    """An estimator fed every range one ulp longer: how sensitive it is to rounding."""
+
+    def __init__(self, inner: Estimator) -> None:
+        self.inner, self.name = inner, inner.name
+
+    @property
+    def estimate(self):
+        return self.inner.estimate
+
+    @property
+    def bias(self):
+        return self.inner.bias
+
+    def reset(self, initial_estimate):
+        self.inner.reset(initial_estimate)
+
+    def initialize(self, distance):
+        self.inner.initialize(distance * _ULP)
+
+    def update(self, distance, previous_distance, displacement, steps):
+        return self.inner.update(distance * _ULP, previous_distance * _ULP, displacement, steps)
+
+
+_ULP = 1.0 + 2.0**-52
+
+
+class Twin(Estimator):
+    """Drives a Python estimator, its compiled twin and a one-ulp copy with the same calls."""
+
+    def __init__(self, python: Estimator, compiled: CompiledEstimator, ulp: Estimator | None = None) -> None:
+        self.py, self.c, self.name = python, compiled, python.name
+        self.ulp = None if ulp is None else _Ulp(ulp)
+        self.gap = 0.0  # max |q_py - q_c| / max(1, |q_py|)
+        self.bias_gap = 0.0
+        self.self_gap = 0.0  # the same between the Python estimator and its one-ulp copy
+        self.flag_mismatches = 0
+        self.updates = 0
+        self.accepted = 0
+
+    @property
+    def estimate(self):
+        return self.py.estimate
+
+    @property
+    def bias(self):
+        return self.py.bias
+
+    def _compare(self) -> None:
+        q, qc = self.py.estimate, self.c.estimate
+        scale = max(1.0, float(np.linalg.norm(q)))
+        self.gap = max(self.gap, float(np.max(np.abs(q - qc))) / scale)
+        self.bias_gap = max(self.bias_gap, abs(self.py.bias - self.c.bias) / scale)
+        if self.ulp is not None:
+            self.self_gap = max(self.self_gap, float(np.max(np.abs(q - self.ulp.estimate))) / scale,
+                                abs(self.py.bias - self.ulp.bias) / scale)
+
+    def reset(self, initial_estimate):
+        for e in self._all():
+            e.reset(initial_estimate)
+        self._compare()
+
+    def _all(self):
+        return [self.py, self.c] + ([] if self.ulp is None else [self.ulp])
+
+    def initialize(self, distance):
+        for e in self._all():
+            e.initialize(distance)
+        self._compare()
+
+    def update(self, distance, previous_distance, displacement, steps):
+        a = self.py.update(distance, previous_distance, displacement, steps)
+        b = self.c.update(distance, previous_distance, displacement, steps)
+        if self.ulp is not None:
+            self.ulp.update(distance, previous_distance, displacement, steps)
+        self.updates += 1
+        self.accepted += int(a.accepted)
+        self.flag_mismatches += int(a.accepted != b.accepted)
+        self._compare()
+        return a
+
+
+def twin(name, params, capacity=None, **options):
+    return Twin(by_name(name, params, **options), CompiledEstimator(by_name(name, params, **options), capacity),
+                by_name(name, params, **options))
+
+
+def assert_twins(tw: Twin, min_updates: int) -> None:
+    assert tw.updates >= min_updates
+    assert tw.flag_mismatches == 0
+    bound = TOL if tw.self_gap <= 0.1 * TOL else 10 * tw.self_gap
+    assert tw.gap <= bound, f"estimates differ by {tw.gap:.3g} (relative; Python's one-ulp self-gap {tw.self_gap:.3g})"
+    assert tw.bias_gap <= bound
+
+
+@pytest.mark.parametrize(
+    ("scenario", "name"),
+    [
+        ("fig2d", "paper"),
+        ("fig2d", "ekf"),
+        ("fig2d", "recommended"),
+        ("journal_3d_ideal", "ekf"),
+        ("journal_3d_ideal", "recommended"),
+        ("fig2d_realistic", "ekf"),
+        ("fig2d_realistic", "recommended"),
+        ("journal_3d_noisy", "recommended"),
+    ],
+)
+def test_compiled_core_equals_the_python_estimator_in_the_loop(scenario, name):
+    sc = rd.load_scenario(scenario)
+    tw = twin(name, sc.params)
+    rd.simulate(sc, estimator=tw)
+    assert_twins(tw, 1000)
+
+
+@pytest.mark.parametrize("scenario", ["journal_3d_noisy", "fig2d_realistic"])
+def test_the_recommended_fallback_configuration_with_gate_bias_and_drift(scenario):
+    """The EKF as recommended configures it (bias, drift state, 4-sigma gate, linear regime
+    only): on the noisy moving landmark, and with gross outliers (gate refusals)."""
+    sc = rd.load_scenario(scenario)
+    tw = twin("ekf", sc.params, **RECOMMENDED_OPTIONS)
+    rd.simulate(sc, estimator=tw)
+    assert_twins(tw, 1000)
+    if scenario == "fig2d_realistic":
+        assert tw.accepted < tw.updates  # the gate refused the outliers
+
+
+def test_a_locked_gate_forces_a_reanchor_in_both():
+    params = rd.load_scenario("fig2d").params
+    tw = twin("ekf", params, **RECOMMENDED_OPTIONS)
+    _orbit_feed(tw, [0.0, 0.0], n=600, burst=(300, 330))
+    assert_twins(tw, 600)
+    assert tw.py.reanchors == round(tw.c.state[_EREANCH]) >= 1
+
+
+def _recommended_with_max_readings(params, max_readings):
+    return InformationEstimator(params, fallback=by_name("ekf", params, **RECOMMENDED_OPTIONS),
+                                max_readings=max_readings, **RECOMMENDED_INFO_OPTIONS)
+
+
+@pytest.mark.parametrize("scenario", ["fig2d", "journal_3d_ideal"])
+def test_stored_readings_beyond_max_readings_drop_the_oldest_half_as_in_python(scenario):
+    sc = rd.load_scenario(scenario)
+    tw = Twin(_recommended_with_max_readings(sc.params, 300),
+              CompiledEstimator(_recommended_with_max_readings(sc.params, 300)),
+              _recommended_with_max_readings(sc.params, 300))
+    rd.simulate(sc, estimator=tw)
+    assert_twins(tw, 1000)
+    assert tw.py._n < 300  # the oldest half was dropped at least once
+
+
+def test_a_capacity_smaller_than_the_run_drops_the_oldest_half_instead_of_overflowing():
+    sc = rd.load_scenario("fig2d_realistic")
+    small = CompiledEstimator(by_name("recommended", sc.params), capacity=200)
+    tr = rd.simulate(sc, estimator=small)
+    assert np.all(np.isfinite(tr.estimate))
+    assert 100 <= small.state[_N] <= 200
+
+
+@pytest.mark.parametrize("anchor", [1, 5])
+@pytest.mark.parametrize("name", ["ekf", "recommended"])
+def test_compiled_core_equals_the_python_estimator_on_a_real_recording(anchor, name):
+    log = read_log(LIAS)
+    inputs = prepare_replay(log, anchor=anchor)
+    params = replay_params(inputs)
+    tw = twin(name, params, capacity=int(inputs.t.shape[0]))
+    res = replay(log, estimator=tw, params=params, anchor=anchor)
+    assert_twins(tw, 500)
+    assert np.all(np.isfinite(res.estimate))
+
+
+def _orbit_feed(est, q0, n=400, m=2, range_std=0.05, seed=0, burst=None):
+    """Drive an estimator along a wobbling orbit (no navigator), starting from q0."""
+    k = np.arange(n + 1)
+    radius = 10 + 2 * np.sin(2 * np.pi * k / 170)
+    q = np.column_stack([radius * np.cos(2 * np.pi * k / 600), radius * np.sin(2 * np.pi * k / 600)])
+    if m == 3:
+        q = np.column_stack([q, 3 * np.sin(2 * np.pi * k / 230)])
+    r = np.linalg.norm(q, axis=1) + 0.2 + range_std * np.random.default_rng(seed).standard_normal(n + 1)
+    r[::37] += 30.0  # gross outliers
+    if burst is not None:
+        r[burst[0] : burst[1]] += 50.0  # a burst of them: the gate locks, then forces a pass
+    est.reset(np.asarray(q0, dtype=float))
+    est.initialize(r[0])
+    last, acc, steps = r[0], np.zeros(m), 0
+    for i in range(1, n + 1):
+        acc = acc + (q[i] - q[i - 1])
+        steps += 1
+        if est.update(r[i], last, acc, steps).accepted:
+            last, acc, steps = r[i], np.zeros(m), 0
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    q0=st.lists(st.floats(-30, 30), min_size=3, max_size=3),
+    m=st.sampled_from([2, 3]),
+    gain=st.floats(0.05, 1.0),
+    bias=st.booleans(),
+    drift=st.booleans(),
+    gate=st.booleans(),
+    switch=st.sampled_from([0.0, 0.3, 1.0]),
+    seed=st.integers(0, 2**16),
+)
+def test_random_starts_gains_and_options_agree(q0, m, gain, bias, drift, gate, switch, seed):
+    sc = rd.load_scenario("fig2d" if m == 2 else "journal_3d_ideal")
+    params = dataclasses.replace(sc.params, estimator_gain=gain * float(sc.params.estimator_gain))
+    for name, opts in (("paper", {}), ("ekf", {"estimate_bias": bias, "drift": drift, "switch_ratio": switch,
+                                              "gate": gate, "max_drift_speed": 0.3 if drift else None})):
+        tw = twin(name, params, **opts)
+        _orbit_feed(tw, q0[:m], m=m, seed=seed)
+        assert_twins(tw, 300)
+
+
+@settings(max_examples=5, deadline=None)
+@given(q0=st.lists(st.floats(-30, 30), min_size=2, max_size=2), seed=st.integers(0, 2**16))
+def test_random_starts_agree_for_recommended(q0, seed):
+    params = rd.load_scenario("fig2d").params
+    tw = twin("recommended", params)
+    _orbit_feed(tw, q0, n=600, seed=seed)
+    assert_twins(tw, 600)
+
+
+def test_layout_codes_and_sizes():
+    params = rd.load_scenario("fig2d").params
+    assert layout(PaperEstimator(params), 2, 10)[0] == CODES["paper"] == 0
+    assert layout(by_name("ekf", params), 2, 10)[0] == CODES["ekf"] == 1
+    code, settings_, size = layout(by_name("recommended", params), 2, 1501)
+    assert code == CODES["recommended"] == 2
+    assert size >= 1501 * 4  # the readings: x (2), r, t
+    assert settings_.dtype == np.float64 and settings_.ndim == 1
+
+
+@pytest.mark.parametrize(
+    ("build", "m", "capacity", "message"),
+    [
+        (lambda p: by_name("rls", p), 2, 10, "'rls'.*has no compiled core; compiled: paper, ekf, recommended"),
+        (lambda p: by_name("gradient", p), 2, 10, "has no compiled core"),
+        (lambda p: by_name("ekf", p), 3, 10, "2-dimensional, m = 3"),
+        (lambda p: by_name("ekf", p), 4, 10, "m must be 2 or 3"),
+        (lambda p: by_name("ekf", p), 2, 0, "capacity must be an integer >= 1"),
+        (lambda p: InformationEstimator(p, fallback=by_name("rls", p)), 2, 10, "needs a KalmanEstimator fallback"),
+    ],
+)
+def test_layout_refuses_what_has_no_compiled_core(build, m, capacity, message):
+    params = rd.load_scenario("fig2d").params
+    with pytest.raises(ParameterError, match=message):
+        layout(build(params), m, capacity)
