@@ -287,3 +287,17 @@ def test_layout_refuses_what_has_no_compiled_core(build, m, capacity, message):
     params = rd.load_scenario("fig2d").params
     with pytest.raises(ParameterError, match=message):
         layout(build(params), m, capacity)
+
+
+@pytest.mark.parametrize("name", ["ekf", "recommended"])
+def test_a_compiled_estimator_flies_the_same_closed_loop(name):
+    """CompiledEstimator in the navigator's seat: the trajectory is the Python estimator's."""
+    sc = rd.load_scenario("fig2d_realistic").replace(duration=60.0)
+    py = rd.simulate(sc, estimator=by_name(name, sc.params))
+    comp = CompiledEstimator(by_name(name, sc.params))
+    assert comp.name == name and comp.options()["compiled"] is True
+    c = rd.simulate(sc, estimator=comp)
+    scale = max(1.0, float(np.max(np.abs(py.relative_position))))
+    assert np.max(np.abs(py.relative_position - c.relative_position)) <= 1e-9 * scale
+    assert np.max(np.abs(py.estimate - c.estimate)) <= 1e-9 * scale
+    assert np.array_equal(py.accepted, c.accepted)
