@@ -146,6 +146,10 @@ def assert_twins(tw: Twin, min_updates: int) -> None:
         ("fig2d_realistic", "ekf"),
         ("fig2d_realistic", "recommended"),
         ("journal_3d_noisy", "recommended"),
+        ("fig3", "ekf"),
+        ("fig3", "recommended"),
+        ("journal_relative", "ekf"),
+        ("journal_relative", "recommended"),
     ],
 )
 def test_compiled_core_equals_the_python_estimator_in_the_loop(scenario, name):
