@@ -26,11 +26,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ... import _validate as check
-from ...errors import ParameterError
+from ...errors import ParameterError, ScenarioError
+from ...estimators import Estimator
 from ..landmark import StaticLandmark
 from ..scenario import Scenario
 from ..sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
 from ..trajectory import docking_rule
+from . import worlds
 from .problem import Problem, make_problem
 from .result import BatchResult, assemble
 
@@ -58,16 +60,17 @@ def simulate_batch(
     threads: int | None = None,
     window: float | None = None,
     backend: str | None = None,
+    estimator: Estimator | str | None = None,
 ) -> BatchResult:
     """Fly B independent worlds of ``scenario`` with Algorithm 1 in the loop.
 
     Parameters
     ----------
     scenario : Scenario
-        Gains, excitation, landmark motion, sensors, duration. Supported: ideal sensors or one
-        additive Gaussian model per sensor, static or orbiting landmarks, scalar or matrix
-        Gamma, projection, bounded f(d), relative docking. Anything else (planar reduction,
-        other sensor models, callable landmarks) raises :class:`ScenarioError`.
+        Gains, excitation, landmark motion, sensors, duration. Supported: every sensor model of
+        :mod:`rangedock.sim.sensors` in any chain, static or orbiting landmarks, scalar or
+        matrix Gamma, projection, bounded f(d), relative docking. Anything else (planar
+        reduction, a sensor model of your own, callable landmarks) raises :class:`ScenarioError`.
     initial_relative_positions : array_like, shape (B, m), optional
         q_0 of each world [m]: the UAV starts at the landmark's position at k = 0 plus q_0.
         None: one world from ``scenario.uav_start``.
@@ -100,6 +103,12 @@ def simulate_batch(
         the final ``window`` seconds (``rms_error_window``, ``mean_distance_window``) [s].
     backend : {"numba", "numpy"}, optional
         Deprecated spelling of ``kernel`` (warns; goes in the next release).
+    estimator : str or Estimator, optional
+        The navigator's estimator: a name for ``rangedock.estimators.by_name`` ("paper",
+        "ekf", "recommended") or an instance; None: the paper's (6). An estimator other than
+        the paper's, or a sensor chain beyond one additive Gaussian model, is flown by the
+        per-world kernel (numba only; overrides limited to :data:`.worlds.WORLD_OVERRIDES`);
+        an estimator without a compiled core raises :class:`ParameterError`.
 
     Returns
     -------
@@ -122,11 +131,25 @@ def simulate_batch(
         kernel = backend  # type: ignore[assignment]
     if kernel not in KERNELS:
         raise ParameterError(f"kernel must be 'numba' or 'numpy', got {kernel!r}")
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"simulate_batch needs a rangedock.Scenario, got {type(scenario).__name__}")
+    est = worlds.build_estimator(estimator, scenario)
+    per_world = worlds.needs_worlds(scenario, est)
+    if per_world:
+        if kernel != "numba":
+            raise ParameterError(
+                f"kernel={kernel!r} flies the paper's estimator with ideal or Gaussian sensors only; estimator "
+                f"{est.name!r} with these sensors needs the compiled per-world kernel (kernel='numba')"
+            )
+        worlds.check_overrides(overrides, est)
     prob = make_problem(
         scenario, initial_relative_positions, steps, record=record, decimate=decimate,
         stop_when_docked=stop_when_docked, seed=seed, world_offset=world_offset, overrides=overrides, window=window,
+        gaussian_only=not per_world,
     )
-    if kernel == "numba":
+    if per_world:
+        raw = worlds.run(prob, scenario, est, threads, lambda mod: _compile_notice((mod.run_worlds,), "worlds"))
+    elif kernel == "numba":
         raw = _run_numba(prob, threads)
     else:
         from ._numpy import run_numpy
@@ -142,7 +165,9 @@ def simulate_batch(
         "docking_rule": docking_rule(prob.d_eps, prob.radius, prob.stop_when_docked),
         "decimate": prob.decimate,
         "kernel": kernel,
-        "noisy": prob.noisy,
+        "noisy": not (scenario.range_sensor.ideal and scenario.odometry_sensor.ideal) if per_world else prob.noisy,
+        "estimator": est.name,
+        "per_world": per_world,
     }
     return assemble(prob, raw, meta)
 
@@ -174,8 +199,9 @@ def on_compile(callback: Callable[[float | None], None] | None) -> None:
 
 
 def compile_estimate(kernel: str) -> float | None:
-    """The cold compile time [s] of a kernel ("plain", "ideal" or "noisy") as last measured by
-    ``benchmarks/throughput.py``, or None."""
+    """The cold compile time [s] of a kernel ("plain", "ideal" or "noisy", as last measured by
+    ``benchmarks/throughput.py``; "worlds", the per-world kernel with its estimator cores, by
+    ``benchmarks/montecarlo_estimators.py``), or None."""
     try:
         value = json.loads(_ESTIMATES.read_text()).get(kernel)
     except (OSError, ValueError):
@@ -184,13 +210,11 @@ def compile_estimate(kernel: str) -> float | None:
 
 
 @contextlib.contextmanager
-def _compile_notice(kern: Any, kernel: str) -> Iterator[None]:
+def _compile_notice(ours: tuple[Any, ...], kernel: str) -> Iterator[None]:
     if not _NOTICE or kernel in _NOTICED:
         yield
         return
     from numba.core import event
-
-    ours = (kern.run_batch, kern.run_batch_plain)
 
     class _Listener(event.Listener):  # type: ignore[misc]
         def on_start(self, ev: Any) -> None:
@@ -218,7 +242,8 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
     n_rec = prob.steps // prob.decimate + 1 if prob.record else 0
     params = _per_world_parameters(prob)
     plain = _plain(prob, params, n_rec)
-    notice = _compile_notice(kern, "plain" if plain else ("noisy" if prob.noisy else "ideal"))
+    name = "plain" if plain else ("noisy" if prob.noisy else "ideal")
+    notice = _compile_notice((kern.run_batch, kern.run_batch_plain), name)
     try:
         with notice:
             if plain:

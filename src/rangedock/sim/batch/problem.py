@@ -49,8 +49,8 @@ class BatchUnsupported(ScenarioError):
 
 def _unsupported(what: str) -> ScenarioError:
     return BatchUnsupported(
-        f"simulate_batch does not support {what}; it runs ideal sensors, additive Gaussian range "
-        "and odometry noise, static and orbiting landmarks, in the navigator's own dimension"
+        f"simulate_batch does not support {what}; it runs static and orbiting landmarks in the navigator's "
+        "own dimension, with the sensor models of rangedock.sim.sensors and the estimators that have a compiled core"
     )
 
 
@@ -136,8 +136,12 @@ def make_problem(
     world_offset: int = 0,
     overrides: Mapping[str, ArrayLike] | None = None,
     window: float | None = None,
+    gaussian_only: bool = True,
 ) -> Problem:
     """Check the arguments of :func:`simulate_batch` (same meaning) and lay them out.
+
+    ``gaussian_only=False`` (the per-world kernel, :mod:`.worlds`) leaves the sensor chains to
+    the caller: the Gaussian stds are then zero here.
 
     Raises
     ------
@@ -153,8 +157,11 @@ def make_problem(
     p = scenario.params
     m = p.dimension
     lm = _landmark_arrays(scenario)
-    range_std = _gaussian_std(scenario.range_sensor, GaussianRangeNoise, "range")
-    odo_std = _gaussian_std(scenario.odometry_sensor, GaussianOdometryNoise, "odometry")
+    if gaussian_only:
+        range_std = _gaussian_std(scenario.range_sensor, GaussianRangeNoise, "range")
+        odo_std = _gaussian_std(scenario.odometry_sensor, GaussianOdometryNoise, "odometry")
+    else:
+        range_std = odo_std = 0.0
     if initial_relative_positions is None:
         q0 = (scenario.uav_start - scenario.landmark.position(0, 0.0)).reshape(1, m)
     else:
@@ -260,14 +267,26 @@ def make_problem(
 
 
 
-def unsupported_reason(scenario: Scenario) -> str | None:
-    """Why the batch engine cannot fly ``scenario`` (planar reduction, a sensor model other than
-    one additive Gaussian, a callable landmark, ...), or None when it can."""
+def unsupported_reason(scenario: Scenario, estimator: Any = None) -> str | None:
+    """Why the batch engine cannot fly ``scenario`` with ``estimator`` (a name for
+    ``rangedock.estimators.by_name``, an Estimator, or None for the paper's (6)), or None when
+    it can: the planar reduction, a callable landmark, a sensor model or an estimator the
+    compiled kernels do not have."""
+    from . import worlds
+
     try:
-        make_problem(scenario)
+        est = worlds.build_estimator(estimator, scenario)
+        if not worlds.needs_worlds(scenario, est):
+            make_problem(scenario)
+            return None
+        make_problem(scenario, gaussian_only=False)
+        m = scenario.params.dimension
+        worlds.sensor_layout(scenario.range_sensor, False, m)
+        worlds.sensor_layout(scenario.odometry_sensor, True, m)
+        worlds.estimator_layout(est, m, 2)
     except BatchUnsupported as exc:
         return exc.reason
-    except ScenarioError as exc:
+    except (ScenarioError, ParameterError) as exc:
         return str(exc)
     return None
 

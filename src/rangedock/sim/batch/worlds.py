@@ -1,0 +1,199 @@
+"""The per-world kernel's inputs: sensor chains as rows of (kind code, parameters), the estimator's
+compiled core, and the call of :func:`._worlds.run_worlds` (numba, imported when it runs).
+
+:func:`simulate_batch` takes this path when the estimator is not the paper's (6) or a sensor is
+more than one additive Gaussian model (:func:`needs_worlds`); the SIMD kernels of
+:mod:`._numba` keep the rest.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ...errors import ParameterError, ScenarioError
+from ...estimators import Estimator, PaperEstimator, by_name
+from ...navigator import DEFAULT_MAX_DISTANCE, DEFAULT_MAX_STEP_FACTOR, timeout_periods
+from .. import sensors as S
+from ..scenario import Scenario
+from .problem import Problem
+
+__all__ = ["needs_worlds", "build_estimator", "sensor_layout", "estimator_layout", "run", "WORLD_OVERRIDES"]
+
+#: Per-world overrides the per-world kernel takes (the others change the estimator's or the
+#: sensors' settings, which the kernel shares between worlds).
+WORLD_OVERRIDES = ("control_gain", "excitation_gain", "landmark_velocity")
+
+# the codes of _worlds.py (kept here too so that laying out needs no numba)
+_RANGE = {
+    S.GaussianRangeNoise: 1, S.RangeBias: 2, S.RangeScale: 3, S.RangeQuantisation: 4, S.NLOSOutliers: 5,
+    S.GrossOutliers: 6, S.RangeDropout: 7, S.BurstDropout: 8, S.RangeRate: 9,
+}
+_ODOMETRY = {S.GaussianOdometryNoise: 11, S.OdometryScale: 12, S.OdometryBiasDrift: 13, S.OdometryDropout: 14}
+#: Random draws a stage may take per step (range stages; odometry: per axis where "m").
+_DRAWS = {1: 1, 2: 0, 3: 0, 4: 0, 5: 2, 6: 3, 7: 1, 8: 1, 9: 0, 12: 0, 14: 1}
+
+
+def build_estimator(estimator: Estimator | str | None, scenario: Scenario) -> Estimator:
+    """The estimator instance a batch flies: a name for ``rangedock.estimators.by_name`` (None:
+    the paper's (6)) or an instance (not used by the kernel itself: it reads its settings)."""
+    if estimator is None:
+        return PaperEstimator(scenario.params)
+    if isinstance(estimator, Estimator):
+        return estimator
+    if isinstance(estimator, str):
+        return by_name(estimator, scenario.params)
+    raise ParameterError(
+        f"estimator must be a name for rangedock.estimators.by_name (such as 'recommended') or an Estimator, "
+        f"got {type(estimator).__name__} {estimator!r}"
+    )
+
+
+def _gaussian_only(chain: S.SensorChain, cls: type) -> bool:
+    return chain.ideal or (len(chain.models) == 1 and type(chain.models[0]) is cls)
+
+
+def needs_worlds(scenario: Scenario, estimator: Estimator) -> bool:
+    """Whether ``scenario`` with ``estimator`` needs the per-world kernel: an estimator other than
+    the paper's (6), or a sensor chain beyond one additive Gaussian model."""
+    return (
+        type(estimator) is not PaperEstimator
+        or not _gaussian_only(scenario.range_sensor, S.GaussianRangeNoise)
+        or not _gaussian_only(scenario.odometry_sensor, S.GaussianOdometryNoise)
+    )
+
+
+def sensor_layout(chain: S.SensorChain, odometry: bool, m: int) -> tuple[NDArray[np.int64], NDArray[np.float64],
+                                                                         NDArray[np.float64], int]:
+    """(codes, parameters (stages, 4), initial odometry bias (stages, 3), random draws per step) of
+    a chain; a model the kernel does not have raises :class:`ScenarioError` naming it."""
+    table = _ODOMETRY if odometry else _RANGE
+    what = "odometry" if odometry else "range"
+    n = len(chain.models)
+    codes = np.zeros(n, dtype=np.int64)
+    par = np.zeros((n, 4))
+    init = np.zeros((n, 3))
+    draws = 0
+    for s, model in enumerate(chain.models):
+        code = table.get(type(model))  # type: ignore[call-overload]
+        if code is None:
+            kind = getattr(model, "kind", type(model).__name__)
+            raise ScenarioError(
+                f"simulate_batch has no compiled {what} sensor model {kind!r} ({type(model).__name__}); "
+                f"it has {sorted(k.kind for k in table)}. Use rangedock.simulate for this scenario "
+                "(one world at a time)"
+            )
+        codes[s] = code
+        if code in (1, 11):
+            par[s, 0] = model.std  # type: ignore[union-attr]
+        elif code == 2:
+            par[s, 0] = model.bias  # type: ignore[union-attr]
+        elif code == 3:
+            par[s, 0] = model.error  # type: ignore[union-attr]
+        elif code == 4:
+            par[s, 0] = model.step  # type: ignore[union-attr]
+        elif code == 5:
+            par[s, :3] = (model.probability, model.scale,  # type: ignore[union-attr]
+                          0.0 if model.distribution == "exponential" else 1.0)  # type: ignore[union-attr]
+        elif code == 6:
+            par[s] = (model.probability, model.negative_fraction,  # type: ignore[union-attr]
+                      model.min_error, model.max_error)  # type: ignore[union-attr]
+        elif code in (7, 14):
+            par[s, 0] = model.probability  # type: ignore[union-attr]
+        elif code == 8:
+            par[s, :2] = (model.rate, model.duration)  # type: ignore[union-attr]
+        elif code == 9:
+            par[s, :2] = (model.rate_hz, float(model.every))  # type: ignore[union-attr]
+        elif code == 12:
+            par[s, 1 : 1 + m] = S._axis_array(model.error, m, "odometry scale error")  # type: ignore[union-attr]
+        elif code == 13:
+            par[s, 0] = model.step_std  # type: ignore[union-attr]
+            init[s, :m] = S._axis_array(model.initial, m, "odometry initial bias")  # type: ignore[union-attr]
+        draws += m if code in (11, 13) else _DRAWS[code]
+    return codes, par, init, draws
+
+
+def estimator_layout(estimator: Estimator, m: int, capacity: int) -> tuple[int, NDArray[np.float64], int]:
+    """(code, settings, state size) of the estimator's compiled core (ParameterError if it has none)."""
+    try:
+        from ...estimators._compiled import layout
+    except ImportError:  # pragma: no cover - the paper's core alone
+        from ._paper_core import layout
+    code, settings, size = layout(estimator, m, capacity)
+    return int(code), np.ascontiguousarray(settings, dtype=np.float64), int(size)
+
+
+def check_overrides(overrides: Any, estimator: Estimator) -> None:
+    """Refuse per-world overrides the per-world kernel cannot vary (one clear line)."""
+    bad = sorted(set(overrides or {}) - set(WORLD_OVERRIDES))
+    if bad:
+        raise ParameterError(
+            f"overrides {bad} are not supported with estimator {estimator.name!r} or these sensors (the per-world "
+            f"kernel shares the estimator's and the sensors' settings between worlds); it varies "
+            f"{list(WORLD_OVERRIDES)} per world"
+        )
+
+
+def run(prob: Problem, scenario: Scenario, estimator: Estimator, threads: int | None,
+        notice: Any) -> dict[str, Any]:
+    """Fly ``prob`` in the per-world kernel; the raw outputs of the SIMD kernel plus
+    ``fault_kind`` and ``fault_count``."""
+    from ... import _validate as check
+
+    try:
+        from . import _worlds
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        if "numba" in str(exc):
+            raise ImportError(
+                "the compiled per-world kernel needs numba: pip install 'rangedock[fast]'"
+            ) from None
+        raise
+    import numba
+
+    p = scenario.params
+    m = p.dimension
+    T = float(p.period)
+    n = prob.steps
+    init, amp, rate, phase, vel = prob.landmark
+    k = np.arange(n + 1, dtype=np.float64)[:, None]
+    lm_table = np.ascontiguousarray(init + amp * np.cos(rate * k + phase) + (k * T) * vel)
+    B = prob.q0.shape[0]
+    drift = np.zeros((B, m)) if prob.drift is None else prob.drift
+    rc, rp, _, rdraws = sensor_layout(scenario.range_sensor, False, m)
+    oc, op, oinit, odraws = sensor_layout(scenario.odometry_sensor, True, m)
+    code, settings, size = estimator_layout(estimator, m, n + 1)
+    umax = float(p.max_speed)
+    n_rec = prob.steps // prob.decimate + 1 if prob.record else 0
+    offset = np.zeros(m) if prob.offset is None else np.asarray(prob.offset, dtype=float)
+    old = numba.get_num_threads()
+    if threads is not None:
+        threads = check.count(threads, "threads")
+        numba.set_num_threads(min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
+    try:
+        with notice(_worlds):
+            res = _worlds.run_worlds(
+                prob.q0, lm_table, np.ascontiguousarray(drift, dtype=float), prob.samples, T, n,
+                np.ascontiguousarray(prob.qhat0, dtype=float),
+                np.ascontiguousarray(prob.beta), np.ascontiguousarray(prob.exc), umax,
+                math.nan if prob.exc_limit is None else float(prob.exc_limit), offset, prob.offset is not None,
+                prob.d_eps, prob.radius, float(scenario.max_rejections),
+                float(timeout_periods(scenario.range_timeout, T)), DEFAULT_MAX_DISTANCE,
+                (DEFAULT_MAX_STEP_FACTOR * p.step_length) ** 2,
+                rc, rp, oc, op, oinit, max(1, rdraws + odraws), np.uint64(prob.key), prob.world_offset,
+                code, settings, size,
+                prob.stop_when_docked, prob.dock_on_status, prob.dock_on_status or prob.stop_when_docked,
+                prob.decimate, n_rec, float(prob.window_start),
+            )
+    finally:
+        numba.set_num_threads(old)
+    names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej",
+             "rec_q", "rec_qhat", "rec_cmd", "rec_d", "wse", "wsd", "wcn", "fault_kind", "fault_count")
+    out = dict(zip(names, res, strict=True))
+    for name in ("status", "first", "last_above", "steps", "rej", "fault_kind"):
+        out[name] = out[name].astype(np.int64)
+    if not prob.record:
+        out["rec_q"] = out["rec_qhat"] = out["rec_cmd"] = out["rec_d"] = None
+    return out
