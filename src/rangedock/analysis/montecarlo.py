@@ -12,8 +12,9 @@ dock, are recorded in its row as a :class:`RunStatus` with a message.
 
 Two engines give the rows (the vocabulary of docs/execution.md). ``engine="loop"`` flies
 each run with :func:`rangedock.simulate` (any sensor model, any estimator). ``engine="batch"``
-flies all of them at once in the batch engine (:func:`rangedock.sim.simulate_batch`: ideal or
-Gaussian sensors, the paper's estimator), thousands of times faster; there run i draws its
+flies all of them at once in the batch engine (:func:`rangedock.sim.simulate_batch`: every
+sensor model of :mod:`rangedock.sim.sensors`, the estimators with a compiled core: paper, ekf,
+recommended), hundreds to thousands of times faster; there run i draws its
 start and its noise from the counter-based generator keyed by (seed, i), so :func:`run_one`
 with the same engine still replays it alone. ``engine="auto"`` (the default) takes the batch
 engine whenever it supports the scenario and its kernel is installed. Either runs on any
@@ -48,6 +49,7 @@ from ..estimators import by_name
 from ..navigator import DEFAULT_MAX_DISTANCE, NavigatorStatus
 from ..sim.batch import rng as batch_rng
 from ..sim.batch import simulate_batch, unsupported_reason
+from ..sim.batch.worlds import build_estimator, needs_worlds
 from ..sim.scenario import Scenario
 from ..sim.simulate import simulate
 from ..sim.trajectory import STATUS_CODES, criterion_radius, docking_rule
@@ -277,13 +279,17 @@ def resolve_engine(engine: str, scenario: Scenario, estimator: str | None, kerne
 
 
 def batch_unsupported(scenario: Scenario, estimator: str | None = None, kernel: str = "numba") -> str | None:
-    """Why the batch engine cannot fly this Monte Carlo (its estimator, its scenario, a missing
-    kernel), or None when it can."""
-    if estimator not in (None, "paper"):
-        return f"the batch engine flies the paper's estimator (6) only, not {estimator!r}"
-    reason = unsupported_reason(scenario)
+    """Why the batch engine cannot fly this Monte Carlo (an estimator without a compiled core, a
+    planar or callable-landmark scenario, a sensor model of the user's own, the numpy kernel for
+    what only the per-world kernel flies, a missing numba), or None when it can."""
+    reason = unsupported_reason(scenario, estimator)
     if reason is not None:
         return reason
+    if kernel == "numpy" and needs_worlds(scenario, build_estimator(estimator, scenario)):
+        return (
+            "the numpy kernel flies the paper's estimator (6) with ideal or Gaussian sensors only; "
+            f"estimator {estimator or 'paper'!r} with these sensors needs the numba kernel"
+        )
     if kernel == "numba":
         try:
             import numba  # noqa: F401
@@ -322,6 +328,7 @@ def _batch_rows(
     kernel: str,
     threads: int | None,
     part: Sequence[int],
+    estimator: str | None = None,
 ) -> list[RunResult]:
     """Rows of runs ``part`` (consecutive indices) flown by one call of the batch engine."""
     part = np.asarray(part, dtype=np.int64)
@@ -332,14 +339,14 @@ def _batch_rows(
         starts = counter_starts(scenario, seed, part, float(start_radius))
     res = simulate_batch(
         scenario, starts - p0, stop_when_docked=False, seed=int(seed), world_offset=int(part[0]),
-        window=window, kernel=kernel, threads=threads,  # type: ignore[arg-type]
+        window=window, kernel=kernel, threads=threads, estimator=estimator,  # type: ignore[arg-type]
     )
     finite = np.isfinite(res.final_estimate).all(axis=1) & np.isfinite(res.max_command)
     rows = []
     for b, i in enumerate(part.tolist()):
         if res.status[b] == _FAULT_CODE:
-            # every period of a batch world has a reading: its fault is always rejections in a row,
-            # bounded by max_rejections and by the range timeout (problem.py)
+            # rejections in a row (bounded by max_rejections and by the range timeout, problem.py), or,
+            # in the per-world kernel, periods without an accepted range (the range timeout)
             status, message = RunStatus.FAULT, (
                 f"FAULT after {int(res.rejections[b])} rejected readings (in a row: max_rejections = "
                 f"{scenario.max_rejections} or range_timeout = {scenario.range_timeout:g} s, whichever came first)"
@@ -420,7 +427,7 @@ def run_one(
         start_radius = check_start_radius(start_radius)
     if resolve_engine(engine, scenario, estimator, kernel) == "batch":
         index = check.count(index, "run index", minimum=0)
-        return _batch_rows(scenario, seed, start_radius, window, kernel, None, [index])[0]
+        return _batch_rows(scenario, seed, start_radius, window, kernel, None, [index], estimator)[0]
     rng = run_generator(seed, index)
     start = np.array(scenario.uav_start, dtype=float)
     try:
@@ -729,8 +736,8 @@ def monte_carlo(
         Run only these indices (default ``range(runs)``).
     engine : {"auto", "loop", "batch"}
         "loop": one :func:`rangedock.simulate` per run (any sensors and estimator);
-        "batch": the batch engine (ideal or Gaussian sensors, the paper's estimator; much
-        faster); "auto" (default): batch where it can run. The result's ``meta["engine"]``
+        "batch": the batch engine (the sensor models of :mod:`rangedock.sim.sensors`, the
+        estimators with a compiled core; much faster); "auto" (default): batch where it can run. The result's ``meta["engine"]``
         says which ran. ("python" and "compiled" are deprecated names of loop and batch.)
     kernel : {"numba", "numpy"}
         The batch engine's kernel.
@@ -767,7 +774,7 @@ def monte_carlo(
     if used == "batch":
         size = _CHUNK if executor is None else max(1, min(_CHUNK, -(-len(order) // (4 * (workers or cores())))))
         fn: Callable[[Any], list[RunResult]] = partial(
-            _batch_rows, scenario, seed, start_radius, window, kernel, threads
+            _batch_rows, scenario, seed, start_radius, window, kernel, threads, estimator=estimator
         )
         parts = _batch_parts(order, size)
     else:

@@ -63,7 +63,8 @@ def register(subparsers: Any) -> None:
         choices=("auto", "loop", "batch", "python", "compiled"),
         default="auto",
         help="auto (default): the batch engine where it supports the scenario and estimator "
-        "(ideal or Gaussian sensors, the paper's estimator), else loop: one rangedock.simulate per run "
+        "(the sensor models of rangedock.sim.sensors; the paper, ekf and recommended estimators), "
+        "else loop: one rangedock.simulate per run "
         "(python and compiled are deprecated names of loop and batch)",
     )
     p.add_argument("--kernel", choices=("numba", "numpy"), default="numba",

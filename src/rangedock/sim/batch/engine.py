@@ -38,8 +38,10 @@ from .result import BatchResult, assemble
 
 __all__ = ["simulate_batch", "compile_kernels", "on_compile", "compile_estimate", "KERNELS", "BLOCK"]
 
-#: Implementations of the batch engine ("numba": compiled, SIMD, multi-core; "numpy": vectorised).
-KERNELS = ("numba", "numpy")
+#: Implementations of the batch engine ("numba": compiled, SIMD blocks of worlds where they fly
+#: the problem, else the per-world kernel; "numpy": vectorised; "worlds": the compiled per-world
+#: kernel, whatever the problem).
+KERNELS = ("numba", "numpy", "worlds")
 
 #: Worlds per SIMD block: the block's state (about 20 rows of ``BLOCK`` floats) stays in L1.
 BLOCK = 128
@@ -56,7 +58,7 @@ def simulate_batch(
     seed: int | None = None,
     world_offset: int = 0,
     overrides: Mapping[str, ArrayLike] | None = None,
-    kernel: Literal["numba", "numpy"] = "numba",
+    kernel: Literal["numba", "numpy", "worlds"] = "numba",
     threads: int | None = None,
     window: float | None = None,
     backend: str | None = None,
@@ -93,9 +95,12 @@ def simulate_batch(
     overrides : mapping of str to array_like, shape (B,) or scalar, optional
         Per-world parameters, see :data:`OVERRIDABLE`. They are not checked against (9)-(10),
         so that sweeps can explore outside the proven region.
-    kernel : {"numba", "numpy"}
-        "numba" (compiled, SIMD, multi-core; needs ``pip install 'rangedock[fast]'``) or
-        "numpy" (vectorised across worlds, the baseline). Both give the same numbers.
+    kernel : {"numba", "numpy", "worlds"}
+        "numba" (compiled, multi-core; needs ``pip install 'rangedock[fast]'``: SIMD blocks of
+        worlds for the paper's estimator with ideal or Gaussian sensors, the per-world kernel for
+        the rest), "numpy" (vectorised across worlds, the baseline; the SIMD kernel's problems
+        only) or "worlds" (the compiled per-world kernel for any problem). With ideal sensors all
+        give the same numbers; with noise the per-world kernel draws other (counter-based) streams.
     threads : int, optional
         Threads for the numba backend (default: numba's, i.e. all cores).
     window : float, optional
@@ -130,13 +135,13 @@ def simulate_batch(
         )
         kernel = backend  # type: ignore[assignment]
     if kernel not in KERNELS:
-        raise ParameterError(f"kernel must be 'numba' or 'numpy', got {kernel!r}")
+        raise ParameterError(f"kernel must be 'numba', 'numpy' or 'worlds', got {kernel!r}")
     if not isinstance(scenario, Scenario):
         raise ScenarioError(f"simulate_batch needs a rangedock.Scenario, got {type(scenario).__name__}")
     est = worlds.build_estimator(estimator, scenario)
-    per_world = worlds.needs_worlds(scenario, est)
+    per_world = kernel == "worlds" or worlds.needs_worlds(scenario, est)
     if per_world:
-        if kernel != "numba":
+        if kernel == "numpy":
             raise ParameterError(
                 f"kernel={kernel!r} flies the paper's estimator with ideal or Gaussian sensors only; estimator "
                 f"{est.name!r} with these sensors needs the compiled per-world kernel (kernel='numba')"
@@ -164,7 +169,7 @@ def simulate_batch(
         "stop_when_docked": prob.stop_when_docked,
         "docking_rule": docking_rule(prob.d_eps, prob.radius, prob.stop_when_docked),
         "decimate": prob.decimate,
-        "kernel": kernel,
+        "kernel": "worlds" if per_world else kernel,
         "noisy": not (scenario.range_sensor.ideal and scenario.odometry_sensor.ideal) if per_world else prob.noisy,
         "estimator": est.name,
         "per_world": per_world,

@@ -1,0 +1,233 @@
+"""The per-world kernel against the one-world simulator: equal with ideal (and deterministic)
+sensors for every compiled estimator, statistically equal stage by stage with random sensors."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import rangedock as rd
+from rangedock.analysis.montecarlo import monte_carlo
+from rangedock.errors import ParameterError, ParameterWarning, ScenarioError
+from rangedock.estimators import by_name
+from rangedock.sim import sensors as S
+from rangedock.sim.batch import BatchResult, simulate_batch
+
+pytest.importorskip("numba")
+
+TOL = 1e-9
+
+
+def _compiled_estimators() -> list[str]:
+    """The estimators with a compiled core (the paper's always; ekf and recommended once installed)."""
+    try:
+        from rangedock.estimators._compiled import CODES
+    except ImportError:
+        return ["paper"]
+    return [name for name in ("paper", "ekf", "recommended") if name in CODES]
+
+
+ESTIMATORS = _compiled_estimators()
+
+
+def _load(name: str) -> rd.Scenario:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ParameterWarning)
+        return rd.load_scenario(name)
+
+
+def _assert_equals_simulate(sc: rd.Scenario, q0s: np.ndarray, r: BatchResult, estimator: str) -> None:
+    lm0 = sc.landmark.position(0, 0.0)
+    for b, q0 in enumerate(q0s):
+        world = sc.replace(uav_start=lm0 + q0)
+        tr = rd.simulate(world, estimator=by_name(estimator, world.params))
+        assert r.estimate is not None and r.relative_position is not None and r.command is not None
+        np.testing.assert_allclose(r.relative_position[b], tr.relative_position, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.estimate[b], tr.estimate, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.command[b], tr.command, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.distance[b], tr.distance, rtol=0, atol=TOL)
+        m = tr.metrics()
+        np.testing.assert_allclose(r.docking_time[b], m.docking_time, atol=TOL)
+        assert bool(r.docked[b]) == m.docked
+        assert r.status[b] == tr.status[-1]
+        assert r.rejections[b] == m.rejections
+        assert r.max_command[b] == pytest.approx(np.max(np.linalg.norm(tr.command, axis=1)), abs=TOL)
+
+
+@pytest.mark.parametrize("estimator", ESTIMATORS)
+@pytest.mark.parametrize("name", ["fig2d", "fig3", "journal_3d_ideal", "journal_relative"])
+def test_ideal_worlds_equal_simulate_with_the_same_estimator(name: str, estimator: str) -> None:
+    sc = _load(name).replace(duration=40.0)
+    m = sc.params.dimension
+    rng = np.random.default_rng(4)
+    q0s = np.vstack([sc.uav_start - sc.landmark.position(0, 0.0), rng.uniform(-3, 3, (1, m)),
+                     rng.uniform(-30, 30, (1, m))])
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, kernel="worlds", estimator=estimator)
+    assert r.meta["kernel"] == "worlds" and r.meta["estimator"] == estimator
+    assert r.relative_position.shape == (3, sc.n_steps + 1, m)
+    _assert_equals_simulate(sc, q0s, r, estimator)
+
+
+def test_matrix_gain_bounded_excitation_and_terminal_distance_equal_simulate() -> None:
+    sc = _load("fig2d").replace(
+        params={"estimator_gain": np.array([[10.0, 2.0], [2.0, 6.0]]), "terminal_distance": 1.5,
+                "excitation_limit": 5.0},
+        duration=60.0,
+    )
+    q0s = np.array([[-25.0, -32.0], [3.0, 1.0], [0.5, 0.2]])
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, kernel="worlds")
+    assert r.status[2] == 2 and np.all(r.command[2] == 0.0)  # inside d_eps from the start
+    _assert_equals_simulate(sc, q0s, r, "paper")
+    simd = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False)
+    np.testing.assert_allclose(r.estimate, simd.estimate, rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("estimator", ESTIMATORS)
+def test_deterministic_sensor_stages_equal_simulate(estimator: str) -> None:
+    """Bias, scale, 1 cm quantisation (round half to even in both), a 3 Hz range rate and an
+    odometry scale error draw no random number: every world equals simulate to 1e-9, the empty
+    periods of the slow sensor (no reading, no rejection) and a range timeout included."""
+    sc = _load("fig2d").replace(
+        duration=40.0,
+        range_sensor=S.SensorChain([S.RangeBias(0.23), S.RangeScale(0.01), S.RangeQuantisation(0.01),
+                                    S.RangeRate(rate_hz=3.0)]),
+        odometry_sensor=S.SensorChain([S.OdometryScale([0.02, -0.03])]),
+    )
+    q0s = np.array([[-25.0, -32.0], [2.0, -1.5]])
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, estimator=estimator)
+    assert r.meta["kernel"] == "worlds"
+    _assert_equals_simulate(sc, q0s, r, estimator)
+    # a sensor every 4th period with a 0.25 s timeout: FAULT by the range timeout, as the navigator
+    slow = sc.replace(range_sensor=S.SensorChain([S.RangeRate(every=4)]), range_timeout=0.25)
+    r = simulate_batch(slow, q0s, record="trajectory", stop_when_docked=False, estimator=estimator)
+    assert np.all(r.status == 3) and np.all(r.rejections == 0)
+    _assert_equals_simulate(slow, q0s, r, estimator)
+
+
+def _ks(a: np.ndarray, b: np.ndarray) -> float:
+    """Two-sample Kolmogorov-Smirnov statistic sup |F_a - F_b| (nan rows dropped)."""
+    a, b = np.sort(a[np.isfinite(a)]), np.sort(b[np.isfinite(b)])
+    x = np.concatenate([a, b])
+    return float(np.max(np.abs(np.searchsorted(a, x, "right") / a.size - np.searchsorted(b, x, "right") / b.size)))
+
+
+_LOOP, _WORLDS = 80, 2000
+#: KS critical value at alpha = 0.001 for n = 80 loop runs against m = 2000 worlds.
+_CRIT = 1.95 * np.sqrt((_LOOP + _WORLDS) / (_LOOP * _WORLDS))
+
+_STAGES = {
+    # one stage each, set where its effect on the run is plain (the rejection counts or the error)
+    "gaussian": ([S.GaussianRangeNoise(0.3)], []),
+    "nlos_exponential": ([S.NLOSOutliers(0.2, 1.0)], []),
+    "nlos_uniform": ([S.NLOSOutliers(0.3, 2.0, "uniform")], []),
+    "gross_outliers": ([S.GrossOutliers(0.05)], []),
+    "dropout": ([S.RangeDropout(0.2)], []),
+    "burst_dropout": ([S.BurstDropout(0.1, 1.0)], []),
+    "odometry_gaussian": ([], [S.GaussianOdometryNoise(0.02)]),
+    "odometry_bias_drift": ([], [S.OdometryBiasDrift(1e-3, [0.002, -0.001])]),
+    "odometry_dropout": ([], [S.OdometryDropout(0.1)]),
+    "realistic": (list(S.realistic_uwb(nlos_probability=0.01, rate_hz=6.0).models),
+                  list(S.drifting_odometry().models)),
+}
+
+
+def _mc(rng_models: list, odo_models: list, engine: str, runs: int) -> dict[str, np.ndarray]:
+    sc = _load("fig2d").replace(uav_start=np.array([-8.0, 6.0]), duration=30.0,
+                                range_sensor=S.SensorChain(rng_models), odometry_sensor=S.SensorChain(odo_models))
+    res = monte_carlo(sc, runs, 3, window=10.0, engine=engine)
+    assert res.meta["engine"] == engine
+    return {n: res.column(n).astype(float) for n in ("final_distance", "rms_error", "rejections")}
+
+
+@pytest.mark.parametrize("stage", sorted(_STAGES))
+def test_each_random_stage_is_statistically_equal_to_the_loop(stage: str) -> None:
+    """KS two-sample test at alpha = 0.001 on the final distance, the RMS error of the last 10 s and
+    the rejection count after 30 s of fig2d, 80 runs of rangedock.simulate against 2000 worlds."""
+    rm, om = _STAGES[stage]
+    loop = _mc(rm, om, "loop", _LOOP)
+    worlds = _mc(rm, om, "batch", _WORLDS)
+    stats = {n: _ks(loop[n], worlds[n]) for n in loop}
+    assert max(stats.values()) < _CRIT, stats
+    if stage in ("dropout", "burst_dropout", "gross_outliers", "odometry_dropout"):
+        assert worlds["rejections"].mean() > 5  # the stage is seen by the navigator
+
+
+def test_the_stage_test_tells_a_wrong_stage_apart() -> None:
+    """Negative control: the same test fails when the worlds' outlier rate is twice the loop's."""
+    loop = _mc([S.GrossOutliers(0.05)], [], "loop", _LOOP)
+    worlds = _mc([S.GrossOutliers(0.10)], [], "batch", _WORLDS)
+    assert _ks(loop["rejections"], worlds["rejections"]) > _CRIT
+
+
+def test_noise_does_not_depend_on_chunks_or_threads() -> None:
+    sc = _load("fig2d_realistic").replace(duration=40.0)
+    q0 = np.random.default_rng(0).uniform(-20, 20, (60, 2))
+    whole = simulate_batch(sc, q0, stop_when_docked=False, window=10.0)
+    parts = [simulate_batch(sc, q0[i:j], stop_when_docked=False, window=10.0, world_offset=i, threads=1)
+             for i, j in [(0, 7), (7, 60)]]
+    for name in ("final_estimate", "final_relative_position", "rejections", "docking_time", "rms_error_window"):
+        np.testing.assert_array_equal(getattr(whole, name), np.concatenate([getattr(p, name) for p in parts]))
+    assert whole.rejections.sum() > 0
+    other = simulate_batch(sc, q0, stop_when_docked=False, seed=1)
+    assert not np.array_equal(other.final_estimate, whole.final_estimate)
+
+
+def test_stop_when_docked_stops_each_world_at_its_first_passage() -> None:
+    sc = _load("fig2d_realistic").replace(duration=60.0)
+    q0 = np.array([[-10.0, 4.0], [0.3, 0.1], [-80.0, 60.0]])
+    whole = simulate_batch(sc, q0, stop_when_docked=False, record="trajectory")
+    stop = simulate_batch(sc, q0, record="trajectory")
+    for b in range(3):
+        below = np.flatnonzero(whole.distance[b] < sc.metrics_radius)
+        if below.size == 0:
+            assert not stop.docked[b] and stop.steps_run[b] == sc.n_steps
+            continue
+        k = int(below[0])
+        assert stop.docked[b] and stop.steps_run[b] == k and stop.docking_time[b] == pytest.approx(k * 0.1)
+        np.testing.assert_array_equal(stop.estimate[b, : k + 1], whole.estimate[b, : k + 1])
+        assert np.all(np.isnan(stop.distance[b, k + 1 :]))
+
+
+def test_bad_input_is_refused_naming_it() -> None:
+    sc = _load("fig2d_realistic")
+
+    class Custom(S.RangeModel):
+        kind = "custom"
+
+        def apply(self, value, true_distance, k, t, rng):
+            return value
+
+    with pytest.raises(ScenarioError, match="no compiled range sensor model 'custom'"):
+        simulate_batch(sc.replace(range_sensor=S.SensorChain([Custom()])))
+    with pytest.raises(ParameterError, match="kernel='numpy' flies the paper's estimator"):
+        simulate_batch(sc, kernel="numpy")
+    with pytest.raises(ParameterError, match=r"overrides \['max_speed'\] are not supported"):
+        simulate_batch(sc, np.zeros((2, 2)) + 5.0, overrides={"max_speed": 1.0})
+    with pytest.raises(ParameterError, match="unknown estimator 'nope'"):
+        simulate_batch(sc, estimator="nope")
+    with pytest.raises(ParameterError, match="estimator must be a name"):
+        simulate_batch(sc, estimator=3)  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="no core for estimator 'rls'|'rls'"):
+        simulate_batch(_load("fig2d"), estimator="rls")
+    with pytest.raises(ScenarioError, match="planar"):
+        simulate_batch(_load("section6_experiment"), estimator="paper", kernel="worlds")
+
+
+def test_per_world_gains_and_landmark_velocity_equal_simulate() -> None:
+    sc = _load("fig2d").replace(duration=40.0)
+    over = {"control_gain": np.array([5.0, 2.0]), "excitation_gain": np.array([4.0, 1.0]),
+            "landmark_velocity": np.array([[0.0, 0.0], [0.1, -0.05]])}
+    q0s = np.array([[-10.0, 4.0], [2.0, -3.0]])
+    r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, overrides=over, kernel="worlds")
+    lm = sc.landmark
+    for b in range(2):
+        moving = rd.sim.landmark.OrbitingLandmark(lm.location, np.zeros(2), np.zeros(2), np.zeros(2),
+                                                  over["landmark_velocity"][b])
+        world = sc.replace(landmark=moving, uav_start=moving.position(0, 0.0) + q0s[b],
+                           params={"control_gain": float(over["control_gain"][b]),
+                                   "excitation_gain": float(over["excitation_gain"][b])})
+        tr = rd.simulate(world)
+        np.testing.assert_allclose(r.estimate[b], tr.estimate, rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.relative_position[b], tr.relative_position, rtol=0, atol=TOL)
