@@ -205,10 +205,15 @@ def test_auto_engine_is_batch_where_supported_and_loop_elsewhere():
     from rangedock.analysis.montecarlo import resolve_engine
 
     assert resolve_engine("auto", rd.load_scenario("fig2d"), None) == "batch"
-    assert resolve_engine("auto", rd.load_scenario("fig2d"), "recommended") == "loop"
-    assert resolve_engine("auto", rd.load_scenario("fig2d_realistic"), None) == "loop"
-    with pytest.raises(rd.ParameterError, match="the batch engine cannot run this Monte Carlo: .*bias"):
-        resolve_engine("batch", rd.load_scenario("fig2d_realistic"), None)
+    # the realistic sensors and the compiled estimators fly per world (tests/sim/batch/test_worlds.py)
+    assert resolve_engine("auto", rd.load_scenario("fig2d_realistic"), None) == "batch"
+    assert resolve_engine("auto", rd.load_scenario("fig2d_realistic"), None, kernel="numpy") == "loop"
+    assert resolve_engine("auto", rd.load_scenario("fig2d"), "rls") == "loop"  # no compiled core
+    assert resolve_engine("auto", rd.load_scenario("section6_experiment"), None) == "loop"  # planar
+    with pytest.raises(rd.ParameterError, match="the batch engine cannot run this Monte Carlo: .*'rls'"):
+        resolve_engine("batch", rd.load_scenario("fig2d_realistic"), "rls")
+    with pytest.raises(rd.ParameterError, match="the batch engine cannot run this Monte Carlo: .*numpy kernel"):
+        resolve_engine("batch", rd.load_scenario("fig2d_realistic"), None, kernel="numpy")
     with pytest.raises(rd.ParameterError, match="kernel must be one of"):
         resolve_engine("batch", rd.load_scenario("fig2d"), None, kernel="cuda")
     with pytest.warns(DeprecationWarning, match="engine='compiled' is now engine='batch'"):

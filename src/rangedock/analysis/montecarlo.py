@@ -737,8 +737,9 @@ def monte_carlo(
     engine : {"auto", "loop", "batch"}
         "loop": one :func:`rangedock.simulate` per run (any sensors and estimator);
         "batch": the batch engine (the sensor models of :mod:`rangedock.sim.sensors`, the
-        estimators with a compiled core; much faster); "auto" (default): batch where it can run. The result's ``meta["engine"]``
-        says which ran. ("python" and "compiled" are deprecated names of loop and batch.)
+        estimators with a compiled core; much faster); "auto" (default): batch where it can
+        run. The result's ``meta["engine"]`` says which ran. ("python" and "compiled" are
+        deprecated names of loop and batch.)
     kernel : {"numba", "numpy"}
         The batch engine's kernel.
     executor : None, "processes", "local", "tcp://HOST:PORT" or distributed.Client

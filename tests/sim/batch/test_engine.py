@@ -245,8 +245,8 @@ def test_unsupported_features_raise_naming_them() -> None:
     with pytest.raises(ScenarioError, match="CallableLandmark.*rangedock.simulate"):
         simulate_batch(moving)
     two = sc.replace(range_sensor=SensorChain([GaussianRangeNoise(0.1), GaussianRangeNoise(0.1)]))
-    with pytest.raises(ScenarioError, match=r"range sensor chain \['gaussian', 'gaussian'\]"):
-        simulate_batch(two)
+    with pytest.raises(ParameterError, match="kernel='numpy' flies the paper's estimator with ideal or Gaussian"):
+        simulate_batch(two, kernel="numpy")  # the numba kernel flies it per world (test_worlds.py)
     with pytest.raises(ParameterError, match="unknown override.*'period'"):
         simulate_batch(sc, overrides={"period": np.ones(1)})
     with pytest.raises(ParameterError, match=r"overrides\['control_gain'\] must be > 0"):
