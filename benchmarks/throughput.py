@@ -516,9 +516,10 @@ def main(argv: list[str] | None = None) -> int:
     if cold is not None and args.write_compile_estimates:
         from pathlib import Path
 
-        est = {"plain": round(cold["plain_2d_s"], 1), "ideal": round(cold["ideal_2d_s"], 1),
-               "noisy": round(cold["noisy_2d_s"], 1), "measured_by": "benchmarks/throughput.py"}
         path = Path(__file__).resolve().parents[1] / "src" / "rangedock" / "sim" / "batch" / "compile_seconds.json"
+        est = json.loads(path.read_text()) if path.exists() else {}  # keeps the per-world kernel's entry
+        est.update({"plain": round(cold["plain_2d_s"], 1), "ideal": round(cold["ideal_2d_s"], 1),
+                    "noisy": round(cold["noisy_2d_s"], 1), "measured_by": "benchmarks/throughput.py"})
         path.write_text(json.dumps(est, indent=2) + "\n")
 
     report = {
