@@ -39,10 +39,8 @@ DOC_END = "<!-- montecarlo-estimators:end -->"
 
 
 def _estimators() -> list[str]:
-    try:
-        from rangedock.estimators._compiled import CODES
-    except ImportError:
-        return ["paper"]
+    from rangedock.estimators._compiled import CODES
+
     return [n for n in ("paper", "ekf", "recommended") if n in CODES]
 
 

@@ -12,6 +12,7 @@ import rangedock as rd
 from rangedock.analysis.montecarlo import monte_carlo
 from rangedock.errors import ParameterError, ParameterWarning, ScenarioError
 from rangedock.estimators import by_name
+from rangedock.estimators._compiled import CompiledEstimator
 from rangedock.sim import sensors as S
 from rangedock.sim.batch import BatchResult, simulate_batch
 
@@ -20,16 +21,8 @@ pytest.importorskip("numba")
 TOL = 1e-9
 
 
-def _compiled_estimators() -> list[str]:
-    """The estimators with a compiled core (the paper's always; ekf and recommended once installed)."""
-    try:
-        from rangedock.estimators._compiled import CODES
-    except ImportError:
-        return ["paper"]
-    return [name for name in ("paper", "ekf", "recommended") if name in CODES]
-
-
-ESTIMATORS = _compiled_estimators()
+#: The estimators with a compiled core (rangedock.estimators._compiled).
+ESTIMATORS = ["paper", "ekf", "recommended"]
 
 
 def _load(name: str) -> rd.Scenario:
@@ -38,11 +31,16 @@ def _load(name: str) -> rd.Scenario:
         return rd.load_scenario(name)
 
 
-def _assert_equals_simulate(sc: rd.Scenario, q0s: np.ndarray, r: BatchResult, estimator: str) -> None:
+def _assert_equals_simulate(sc: rd.Scenario, q0s: np.ndarray, r: BatchResult, estimator: str,
+                            twin: bool = False) -> None:
+    """Every world of ``r`` equals rangedock.simulate with the Python estimator (``twin``: with the
+    compiled core wrapped as an Estimator, which isolates the kernel's own navigator, sensors and
+    plant from the core's agreement with the Python class)."""
     lm0 = sc.landmark.position(0, 0.0)
     for b, q0 in enumerate(q0s):
         world = sc.replace(uav_start=lm0 + q0)
-        tr = rd.simulate(world, estimator=by_name(estimator, world.params))
+        est = by_name(estimator, world.params)
+        tr = rd.simulate(world, estimator=CompiledEstimator(est, sc.n_steps + 1) if twin else est)
         assert r.estimate is not None and r.relative_position is not None and r.command is not None
         np.testing.assert_allclose(r.relative_position[b], tr.relative_position, rtol=0, atol=TOL)
         np.testing.assert_allclose(r.estimate[b], tr.estimate, rtol=0, atol=TOL)
@@ -67,6 +65,7 @@ def test_ideal_worlds_equal_simulate_with_the_same_estimator(name: str, estimato
     r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, kernel="worlds", estimator=estimator)
     assert r.meta["kernel"] == "worlds" and r.meta["estimator"] == estimator
     assert r.relative_position.shape == (3, sc.n_steps + 1, m)
+    _assert_equals_simulate(sc, q0s, r, estimator, twin=True)
     _assert_equals_simulate(sc, q0s, r, estimator)
 
 

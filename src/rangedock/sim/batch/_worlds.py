@@ -28,10 +28,10 @@ from ...controller import INSIDE
 from ._numba import normal_pair, splitmix64, world_key
 from .rng import STEP as _STEP
 
-try:  # the estimator cores (ekf, recommended, paper), when installed
-    from ...estimators._compiled import est_estimate, est_initialize, est_reset, est_update
-except ImportError:  # pragma: no cover - the paper's core alone
-    from ._paper_core import est_estimate, est_initialize, est_reset, est_update  # type: ignore[assignment]
+# The estimator cores (paper, ekf, recommended). numba's cache of this module does not notice a
+# change of that module: after editing estimators/_compiled.py, touch this file (or clear
+# NUMBA_CACHE_DIR) so that run_worlds is compiled again with the new cores.
+from ...estimators._compiled import est_estimate, est_initialize, est_reset, est_update
 
 # sensor stage codes (:mod:`.worlds` lays the chains out with them)
 R_GAUSSIAN, R_BIAS, R_SCALE, R_QUANTISE, R_NLOS, R_GROSS, R_DROPOUT, R_BURST, R_RATE = 1, 2, 3, 4, 5, 6, 7, 8, 9

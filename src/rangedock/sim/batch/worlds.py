@@ -118,10 +118,8 @@ def sensor_layout(chain: S.SensorChain, odometry: bool, m: int) -> tuple[NDArray
 
 def estimator_layout(estimator: Estimator, m: int, capacity: int) -> tuple[int, NDArray[np.float64], int]:
     """(code, settings, state size) of the estimator's compiled core (ParameterError if it has none)."""
-    try:
-        from ...estimators._compiled import layout
-    except ImportError:  # pragma: no cover - the paper's core alone
-        from ._paper_core import layout
+    from ...estimators._compiled import layout
+
     code, settings, size = layout(estimator, m, capacity)
     return int(code), np.ascontiguousarray(settings, dtype=np.float64), int(size)
 
