@@ -15,6 +15,10 @@ Random numbers: the counter-based generator of :mod:`.rng` (splitmix64 of (seed,
 counter)); draw j of step k of a world uses counter 1 + k * per_step + j, a normal is the first
 of :func:`._numba.normal_pair`, a uniform has 53 bits of the same hash. A world's numbers
 therefore do not depend on the thread or the call that flies it.
+
+The estimator cores (paper, ekf, recommended) are compiled into ``run_worlds``; numba's cache of
+this module does not notice a change of ``estimators/_compiled.py``: after editing that module,
+touch this file (or clear ``NUMBA_CACHE_DIR``) so that the kernel is compiled again with them.
 """
 
 from __future__ import annotations
@@ -25,13 +29,9 @@ import numpy as np
 from numba import njit, prange
 
 from ...controller import INSIDE
+from ...estimators._compiled import est_estimate, est_initialize, est_reset, est_update
 from ._numba import normal_pair, splitmix64, world_key
 from .rng import STEP as _STEP
-
-# The estimator cores (paper, ekf, recommended). numba's cache of this module does not notice a
-# change of that module: after editing estimators/_compiled.py, touch this file (or clear
-# NUMBA_CACHE_DIR) so that run_worlds is compiled again with the new cores.
-from ...estimators._compiled import est_estimate, est_initialize, est_reset, est_update
 
 # sensor stage codes (:mod:`.worlds` lays the chains out with them)
 R_GAUSSIAN, R_BIAS, R_SCALE, R_QUANTISE, R_NLOS, R_GROSS, R_DROPOUT, R_BURST, R_RATE = 1, 2, 3, 4, 5, 6, 7, 8, 9
