@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import rangedock as rd
-from rangedock.analysis.montecarlo import monte_carlo
+from rangedock.analysis.montecarlo import monte_carlo, run_one
 from rangedock.errors import ParameterError, ParameterWarning, ScenarioError
 from rangedock.estimators import by_name
 from rangedock.estimators._compiled import CompiledEstimator
@@ -276,3 +276,30 @@ def test_per_world_gains_and_landmark_velocity_equal_simulate() -> None:
         tr = rd.simulate(world)
         np.testing.assert_allclose(r.estimate[b], tr.estimate, rtol=0, atol=TOL)
         np.testing.assert_allclose(r.relative_position[b], tr.relative_position, rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("estimator", ["ekf", "recommended"])
+def test_compiled_estimators_with_realistic_sensors_are_statistically_equal_to_the_loop(estimator: str) -> None:
+    """fig2d_realistic for 60 s from random starts within 20 m: 60 runs of rangedock.simulate with the
+    Python estimator against 1000 worlds of the per-world kernel; KS at alpha = 0.001 on the final
+    distance, the RMS error of the last 20 s and the docking time."""
+    sc = _load("fig2d_realistic").replace(duration=60.0)
+    loop = monte_carlo(sc, 60, 5, start_radius=20.0, window=20.0, estimator=estimator, engine="loop")
+    batch = monte_carlo(sc, 1000, 5, start_radius=20.0, window=20.0, estimator=estimator)
+    assert batch.meta["engine"] == "batch" and loop.meta["engine"] == "loop"
+    crit = 1.95 * np.sqrt((60 + 1000) / (60 * 1000))
+    stats = {n: _ks(loop.column(n).astype(float), batch.column(n).astype(float))
+             for n in ("final_distance", "rms_error", "docking_time")}
+    assert max(stats.values()) < crit, stats
+    assert batch.summary.runs_with_nan == 0
+
+
+def test_a_compiled_estimator_row_replays_alone() -> None:
+    sc = _load("fig2d_realistic").replace(duration=40.0)
+    batch = monte_carlo(sc, 10, 2, start_radius=30.0, window=10.0, estimator="recommended")
+    assert batch.meta["engine"] == "batch" and batch.estimator == "recommended"
+    for i in (0, 6, 9):
+        assert run_one(sc, 2, i, start_radius=30.0, window=10.0, estimator="recommended").same_as(batch.row(i))
+    paper = monte_carlo(sc, 10, 2, start_radius=30.0, window=10.0)
+    assert [r.start for r in paper.rows] == [r.start for r in batch.rows]  # same starts, other estimator
+    assert any(a.final_distance != b.final_distance for a, b in zip(paper.rows, batch.rows, strict=True))
