@@ -2,7 +2,7 @@
 
     PYTHONPATH=src python benchmarks/montecarlo_estimators.py [--runs 1000] [--loop-runs 20]
         [--repeat 3] [--out benchmarks/results/montecarlo_estimators.json] [--update-doc]
-        [--write-compile-estimate]
+        [--write-compile-estimate] [--doc-only]
 
 For each estimator with a compiled core (paper, ekf, recommended): the cold compile time of the
 per-world kernel with that core (a fresh process on an empty numba cache, one 2-run Monte Carlo),
@@ -14,8 +14,9 @@ included), and the Python loop (``engine="loop"``) for ``--loop-runs`` runs, for
 ``os.getloadavg()`` is recorded before and after: the machine is shared.
 
 ``--update-doc`` rewrites the generated blocks of docs/montecarlo.md and docs/batch-engine.md
-from the JSON; ``--write-compile-estimate`` stores the largest cold compile time as the
-"worlds" entry of src/rangedock/sim/batch/compile_seconds.json (the command line's notice).
+from the JSON (``--doc-only``: from the saved JSON, without measuring);
+``--write-compile-estimate`` stores the cold compile time as the "worlds" entry of
+src/rangedock/sim/batch/compile_seconds.json (the command line's notice).
 """
 
 from __future__ import annotations
@@ -143,6 +144,15 @@ def _doc_block(report: dict[str, Any]) -> str:
     return "\n".join(rows)
 
 
+def _update_doc(report: dict[str, Any]) -> None:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from docblock import replace_block
+
+    block = _doc_block(report)
+    for page in ("montecarlo.md", "batch-engine.md"):
+        replace_block(ROOT / "docs" / page, DOC_START, DOC_END, block)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--runs", type=int, default=1000)
@@ -153,7 +163,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "montecarlo_estimators.json")
     ap.add_argument("--update-doc", action="store_true")
     ap.add_argument("--write-compile-estimate", action="store_true")
+    ap.add_argument("--doc-only", action="store_true", help="only rewrite the docs blocks from the JSON of --out")
     args = ap.parse_args(argv)
+    if args.doc_only:
+        _update_doc(json.loads(args.out.read_text()))
+        return 0
     import numba
 
     report: dict[str, Any] = {
@@ -180,12 +194,7 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps(report, indent=2) + "\n")
     print(json.dumps(report, indent=2))
     if args.update_doc:
-        sys.path.insert(0, str(ROOT / "benchmarks"))
-        from docblock import replace_block
-
-        block = _doc_block(report)
-        for page in ("montecarlo.md", "batch-engine.md"):
-            replace_block(ROOT / "docs" / page, DOC_START, DOC_END, block)
+        _update_doc(report)
     if args.write_compile_estimate and report["cold_compile_s"] is not None:
         path = ROOT / "src" / "rangedock" / "sim" / "batch" / "compile_seconds.json"
         est = json.loads(path.read_text()) if path.exists() else {}

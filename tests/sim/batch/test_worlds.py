@@ -303,3 +303,24 @@ def test_a_compiled_estimator_row_replays_alone() -> None:
     paper = monte_carlo(sc, 10, 2, start_radius=30.0, window=10.0)
     assert [r.start for r in paper.rows] == [r.start for r in batch.rows]  # same starts, other estimator
     assert any(a.final_distance != b.final_distance for a, b in zip(paper.rows, batch.rows, strict=True))
+
+
+def test_the_compile_notice_covers_the_per_world_kernel(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The command line's "compiling the batch kernels" notice listens for run_worlds under the name
+    "worlds", whose cold compile time benchmarks/montecarlo_estimators.py stores (the notice itself
+    is tested end to end, on an empty cache, in tests/cli/test_montecarlo.py)."""
+    import contextlib
+
+    from rangedock.sim.batch import _worlds, compile_estimate, engine
+
+    seen = []
+
+    @contextlib.contextmanager
+    def spy(ours, kernel):
+        seen.append((ours, kernel))
+        yield
+
+    monkeypatch.setattr(engine, "_compile_notice", spy)
+    simulate_batch(_load("fig2d_realistic"), steps=5, estimator="ekf")
+    assert seen == [((_worlds.run_worlds,), "worlds")]
+    assert compile_estimate("worlds") is not None and compile_estimate("worlds") > 0
