@@ -23,9 +23,8 @@ TOL = 1e-9
 
 #: The estimators with a compiled core (rangedock.estimators._compiled).
 ESTIMATORS = ["paper", "ekf", "recommended"]
-#: Those whose closed loop with ideal sensors is a continuous function of its rounding: for them
-#: every world equals simulate to 1e-9 with ideal sensors (for recommended see
-#: test_recommended_with_ideal_sensors_agrees_as_closely_as_its_own_rounding_allows).
+#: Those held to 1e-9 with ideal sensors in every world (recommended:
+#: test_recommended_with_ideal_sensors_equals_simulate).
 CONTINUOUS = ["paper", "ekf"]
 
 
@@ -104,8 +103,8 @@ def test_deterministic_sensor_stages_equal_simulate(name: str, estimator: str) -
     assert r.meta["kernel"] == "worlds"
     _assert_equals_simulate(sc, q0s, r, estimator, twin=True)
     # recommended's compiled core and its Python class part by up to 6e-8 m in 3D over the first
-    # readings, where the fit of a handful of ranges is ill-conditioned (kcore's own tests compare
-    # them); the kernel equals the core to 1e-9 (the twin above)
+    # readings, where the fit of a handful of ranges (a 3 Hz sensor) is ill-conditioned
+    # (tests/estimators/test_compiled.py compares them); the kernel equals the core to 1e-9 (above)
     _assert_equals_simulate(sc, q0s, r, estimator, tol=1e-7 if estimator == "recommended" else TOL)
 
 
@@ -127,28 +126,27 @@ def test_quantisation_and_a_range_timeout_equal_simulate(estimator: str) -> None
     _assert_equals_simulate(slow, q0s, r, estimator)
 
 
-def test_recommended_with_ideal_sensors_agrees_as_closely_as_its_own_rounding_allows() -> None:
-    """With exact ranges the windowed fit's residuals are rounding noise, and its discrete choices
-    (model selection, fallback) are then made on that noise: rangedock.simulate itself, from a start
-    moved by one part in 1e15, leaves 1e-9 of its own trajectory in about half of the worlds (by up
-    to a few cm). The kernel must agree with simulate at least as often and as closely as that, and
-    its worlds that agree must agree to 1e-9 over the whole run (with any sensor error that is not
-    rounding noise every world agrees: test_deterministic_sensor_stages_equal_simulate)."""
-    sc = _load("fig2d").replace(duration=40.0)
-    q0s = np.random.default_rng(0).uniform(-30, 30, (24, 2))
+@pytest.mark.parametrize(("name", "worlds", "within"), [("fig2d", 24, 0.9), ("journal_3d_ideal", 12, 0.5)])
+def test_recommended_with_ideal_sensors_equals_simulate(name: str, worlds: int, within: float) -> None:
+    """recommended with exact ranges, from the scenario's start and random ones within 30 m: every
+    world within 1e-8 of simulate with the Python class over the whole run, and ``within`` of them
+    within 1e-9 (fig2d: all but the scenario's own start, 1.3e-9 at step 4; in 3D the first fits
+    of a handful of ranges are ill-conditioned and the compiled core and the class part there by a
+    few 1e-9, tests/estimators/test_compiled.py); and within 1e-8 of simulate driven by the same
+    compiled core."""
+    sc = _load(name).replace(duration=40.0)
+    m = sc.params.dimension
+    q0s = np.vstack([sc.uav_start - sc.landmark.position(0, 0.0),
+                     np.random.default_rng(0).uniform(-30, 30, (worlds, m))])
     r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, estimator="recommended")
+    assert r.meta["kernel"] == "worlds"
+    _assert_equals_simulate(sc, q0s, r, "recommended", twin=True, tol=1e-8)
+    _assert_equals_simulate(sc, q0s, r, "recommended", tol=1e-8)
     lm0 = sc.landmark.position(0, 0.0)
-    kernel, itself = [], []
-    for b, q0 in enumerate(q0s):
-        tr = rd.simulate(sc.replace(uav_start=lm0 + q0), estimator="recommended")
-        moved = rd.simulate(sc.replace(uav_start=lm0 + q0 * (1 + 1e-15)), estimator="recommended")
-        kernel.append(np.max(np.abs(r.estimate[b] - tr.estimate)))
-        itself.append(np.max(np.abs(moved.estimate - tr.estimate)))
-    kernel, itself = np.array(kernel), np.array(itself)
-    agree, agree_itself = int(np.sum(kernel <= TOL)), int(np.sum(itself <= TOL))
-    assert agree_itself < len(q0s)  # the premise: simulate is not stable to its own rounding here
-    assert agree >= agree_itself - 4 and agree >= len(q0s) // 3, (agree, agree_itself)
-    assert kernel.max() <= max(0.2, 5 * itself.max()), (kernel.max(), itself.max())
+    gaps = [np.max(np.abs(r.estimate[b] - rd.simulate(sc.replace(uav_start=lm0 + q0),
+                                                      estimator="recommended").estimate))
+            for b, q0 in enumerate(q0s)]
+    assert np.mean(np.array(gaps) <= TOL) >= within, gaps
 
 
 def _ks(a: np.ndarray, b: np.ndarray) -> float:
@@ -324,3 +322,25 @@ def test_the_compile_notice_covers_the_per_world_kernel(monkeypatch: pytest.Monk
     simulate_batch(_load("fig2d_realistic"), steps=5, estimator="ekf")
     assert seen == [((_worlds.run_worlds,), "worlds")]
     assert compile_estimate("worlds") is not None and compile_estimate("worlds") > 0
+
+
+def test_a_change_of_a_linked_module_drops_the_cached_kernel(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """numba keys run_worlds' cache on _worlds.py alone: worlds.run keeps a stamp of the modules
+    linked into it (the estimator cores...) and flushes the cached kernel when the stamp changes."""
+    from types import SimpleNamespace
+
+    from rangedock.sim.batch import worlds
+
+    flushed = []
+    cache = SimpleNamespace(_cache_path=str(tmp_path), flush=lambda: flushed.append(1))
+    kernel = SimpleNamespace(run_worlds=SimpleNamespace(_cache=cache))
+    for expect in (1, 1, 2):  # first sight: flush; same sources: keep; a changed stamp: flush
+        if expect == 2:
+            (tmp_path / "_worlds.linked.sha256").write_text("another build\n")
+        monkeypatch.setattr(worlds, "_FRESH", [])
+        worlds._refresh_cache(kernel)
+        assert len(flushed) == expect
+    monkeypatch.setattr(worlds, "_FRESH", [True])  # once per process
+    (tmp_path / "_worlds.linked.sha256").write_text("yet another\n")
+    worlds._refresh_cache(kernel)
+    assert len(flushed) == 2

@@ -16,9 +16,10 @@ counter)); draw j of step k of a world uses counter 1 + k * per_step + j, a norm
 of :func:`._numba.normal_pair`, a uniform has 53 bits of the same hash. A world's numbers
 therefore do not depend on the thread or the call that flies it.
 
-The estimator cores (paper, ekf, recommended) are compiled into ``run_worlds``; numba's cache of
-this module does not notice a change of ``estimators/_compiled.py``: after editing that module,
-touch this file (or clear ``NUMBA_CACHE_DIR``) so that the kernel is compiled again with them.
+The estimator cores (paper, ekf, recommended) are compiled into ``run_worlds``. numba keys the
+cache of this module on its own source only, so :func:`.worlds.run` keeps a stamp of the linked
+modules (``estimators/_compiled.py``, ``_numba.py``, ``rng.py``, ``controller.py``) next to the
+cache and drops the cached kernel when one of them changed.
 """
 
 from __future__ import annotations

@@ -135,6 +135,39 @@ def check_overrides(overrides: Any, estimator: Estimator) -> None:
         )
 
 
+#: The modules whose compiled code numba links into ``run_worlds`` (its cache notices a change of
+#: ``_worlds.py`` only): the estimator cores, the random numbers, the projection's constant.
+_LINKED = ("estimators/_compiled.py", "sim/batch/_numba.py", "sim/batch/rng.py", "controller.py")
+_FRESH: list[bool] = []
+
+
+def _refresh_cache(kernel: Any) -> None:
+    """Drop numba's cached ``run_worlds`` when a module linked into it changed since it was cached
+    (numba keys the cache on the source of ``_worlds.py`` alone, so new estimator cores would
+    otherwise keep running the old compiled ones). Once per process; a stamp of the linked sources
+    is kept next to numba's cache."""
+    if _FRESH:
+        return
+    _FRESH.append(True)
+    import hashlib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    digest = hashlib.sha256()
+    for rel in _LINKED:
+        digest.update((root / rel).read_bytes())
+    stamp = digest.hexdigest()
+    try:
+        cache = kernel.run_worlds._cache
+        marker = Path(cache._cache_path) / "_worlds.linked.sha256"
+        if marker.is_file() and marker.read_text().strip() == stamp:
+            return
+        cache.flush()  # the index of run_worlds: the next call compiles it again, and caches that
+        marker.write_text(stamp + "\n")
+    except (AttributeError, OSError):  # pragma: no cover - another numba, or a read-only cache
+        return
+
+
 def run(prob: Problem, scenario: Scenario, estimator: Estimator, threads: int | None,
         notice: Any) -> dict[str, Any]:
     """Fly ``prob`` in the per-world kernel; the raw outputs of the SIMD kernel plus
@@ -151,6 +184,7 @@ def run(prob: Problem, scenario: Scenario, estimator: Estimator, threads: int | 
         raise
     import numba
 
+    _refresh_cache(_worlds)
     p = scenario.params
     m = p.dimension
     T = float(p.period)
