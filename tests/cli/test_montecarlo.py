@@ -100,9 +100,15 @@ def test_engine_flag_selects_and_reports_the_engine(capsys):
     assert main(["montecarlo", "fig2d_realistic", "--runs", "2", "--engine", "batch", "--estimator", "rls"]) == 2
     err = capsys.readouterr().err
     assert "--engine batch cannot run scenario" in err and "'rls'" in err and len(err.strip().splitlines()) == 1
-    # realistic sensors: the batch engine by default (the per-world kernel)
+    # realistic sensors and a compiled estimator: the batch engine by default (the per-world kernel)
     assert main(["montecarlo", "fig2d_realistic", "--runs", "20", "--start-radius", "30"]) == 0
     assert "engine batch" in capsys.readouterr().out
+    assert main(["montecarlo", "fig2d_realistic", "--runs", "20", "--estimator", "recommended"]) == 0
+    out = capsys.readouterr().out
+    assert "estimator recommended  engine batch" in out and "runs with NaN 0" in out
+    assert main(["montecarlo", "fig2d_realistic", "--runs", "3", "--estimator", "recommended",
+                 "--engine", "python"]) == 0  # the deprecated name of loop
+    assert "engine loop" in capsys.readouterr().out
 
 
 def test_bad_seed_and_directory_arguments_exit_2_with_a_message(capsys, tmp_path):
