@@ -344,21 +344,22 @@ def run_worlds(
                         for j in range(m):
                             before[j] = est[j]
                         ok, innovation = est_update(est_code, est_settings, state, m, r, lastd, acc, steps_since)
-                        if not ok:
-                            reject = True
-                        else:
-                            est_estimate(est_code, est_settings, state, m, tmp)
-                            fin = True
+                        est_estimate(est_code, est_settings, state, m, tmp)
+                        fin = True
+                        for j in range(m):
+                            if not math.isfinite(tmp[j]):
+                                fin = False
+                        if not ok:  # refused by the estimator (whatever its estimate is now)
                             for j in range(m):
-                                if not math.isfinite(tmp[j]):
-                                    fin = False
-                            if fin:
-                                for j in range(m):
-                                    est[j] = tmp[j]
-                                accept = True
-                            else:  # overflow from an absurd pair: undo it, as a rejection
-                                est_reset(est_code, est_settings, state, m, before)
-                                reject = True
+                                est[j] = tmp[j]
+                            reject = True
+                        elif fin:
+                            for j in range(m):
+                                est[j] = tmp[j]
+                            accept = True
+                        else:  # overflow from an absurd pair: undo it, as a rejection
+                            est_reset(est_code, est_settings, state, m, before)
+                            reject = True
                 if first_range:
                     # fold the dead-reckoned displacement into the estimator: a new pair starts
                     for j in range(m):
