@@ -19,7 +19,6 @@ from ...estimators import Estimator, PaperEstimator, by_name
 from ...navigator import DEFAULT_MAX_DISTANCE, DEFAULT_MAX_STEP_FACTOR, timeout_periods
 from .. import sensors as S
 from ..scenario import Scenario
-from .problem import Problem
 
 __all__ = ["needs_worlds", "build_estimator", "sensor_layout", "estimator_layout", "run", "WORLD_OVERRIDES"]
 
@@ -168,10 +167,10 @@ def _refresh_cache(kernel: Any) -> None:
         return
 
 
-def run(prob: Problem, scenario: Scenario, estimator: Estimator, threads: int | None,
+def run(prob: Any, scenario: Scenario, estimator: Estimator, threads: int | None,
         notice: Any) -> dict[str, Any]:
-    """Fly ``prob`` in the per-world kernel; the raw outputs of the SIMD kernel plus
-    ``fault_kind`` and ``fault_count``."""
+    """Fly ``prob`` (a :class:`.problem.Problem`, made with ``gaussian_only=False``) in the per-world
+    kernel; the raw outputs of the SIMD kernel plus ``fault_kind`` and ``fault_count``."""
     from ... import _validate as check
 
     try:
