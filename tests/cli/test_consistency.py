@@ -86,7 +86,8 @@ def test_sweep_note_is_the_same_as_simulate(tmp_path, capsys) -> None:
 
 
 def test_engine_error_names_the_option(capsys) -> None:
-    code, _, err = run_cli(["montecarlo", "fig2d_realistic", "--runs", "2", "--engine", "batch"], capsys)
+    code, _, err = run_cli(["montecarlo", "fig2d_realistic", "--runs", "2", "--engine", "batch", "--estimator", "rls"],
+                           capsys)  # rls has no compiled core (the realistic sensors alone fly in the batch engine)
     assert_one_line_error(code, err)
     assert "--engine loop" in err and "engine=" not in err and "rangedock.simulate" not in err
 

@@ -52,7 +52,8 @@ CASES = {
     "scenarios": [["--bogus"], ["extra"]],
     "montecarlo": [
         ["no_such_case"], ["fig2d", "--runs", "abc"], ["{toml}"], ["fig2d", "--runs", "2", "--estimator", "nope"],
-        ["fig2d_realistic", "--runs", "2", "--engine", "batch"], ["fig2d", "--runs", "2", "--out", "{under_file}"],
+        ["fig2d_realistic", "--runs", "2", "--engine", "batch", "--estimator", "rls"],
+        ["fig2d", "--runs", "2", "--out", "{under_file}"],
     ],
     "sweep": [
         ["no_such_case", "--grid", "estimator_gain=10"], ["fig2d", "--grid", "gamma=1:2:3"], ["{toml}", "--grid",
