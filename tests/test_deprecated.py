@@ -60,7 +60,7 @@ def test_monte_carlo_jobs_is_a_process_pool() -> None:
     new = monte_carlo(sc, 4, 3, start_radius=10.0, window=4.0, executor="processes", workers=2)
     with pytest.warns(DeprecationWarning, match="jobs=N\\) is now executor='processes'"):
         old = monte_carlo(sc, 4, 3, start_radius=10.0, window=4.0, jobs=2)
-    assert old.meta["executor"] == "processes" and old.meta["engine"] == "loop"
+    assert old.meta["executor"] == "processes" and old.meta["engine"] == "batch"  # realistic sensors fly batch
     assert all(a.same_as(b) for a, b in zip(old.rows, new.rows, strict=True))
 
 
