@@ -126,7 +126,11 @@ def simulate_batch(
     range is rejected as the navigator does (the displacement is accumulated and paired with
     the next accepted range; after ``scenario.max_rejections`` in a row the world enters FAULT).
     The noise streams are not those of ``np.random.default_rng(seed)``: a noisy world is
-    statistically, not bitwise, equal to ``rangedock.simulate``.
+    statistically, not bitwise, equal to ``rangedock.simulate``. The per-world kernel applies the
+    scenario's sensor chains stage by stage as ``rangedock.simulate`` does, drawing from the same
+    counter-based generator (other counters: its worlds are statistically equal to the SIMD
+    kernel's, not bitwise), and rejects what the navigator rejects (dropouts, negative or
+    impossible ranges, lost displacements, readings the estimator refuses).
     """
     if backend is not None:
         warnings.warn(
