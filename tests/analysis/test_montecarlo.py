@@ -108,6 +108,7 @@ def test_exceptions_and_faults_are_recorded_never_raised(scenario):
     res = monte_carlo(blind, 2, 0)
     assert [r.status for r in res.rows] == ["FAULT", "FAULT"]
     assert res.rows[0].rejections == 101 and "FAULT after 101" in res.rows[0].message
+    assert res.meta["engine"] == "batch" and "50 consecutive rejected readings" in res.rows[0].message
     assert res.summary.success_rate == 0.0
 
 

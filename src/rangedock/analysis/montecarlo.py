@@ -344,7 +344,10 @@ def _batch_rows(
     finite = np.isfinite(res.final_estimate).all(axis=1) & np.isfinite(res.max_command)
     rows = []
     for b, i in enumerate(part.tolist()):
-        if res.status[b] == _FAULT_CODE:
+        if res.status[b] == _FAULT_CODE and res.fault_reason is not None:  # the per-world kernel: as the loop
+            status, message = RunStatus.FAULT, f"FAULT after {int(res.rejections[b])} rejected readings: " + str(
+                res.fault_reason[b])
+        elif res.status[b] == _FAULT_CODE:
             # rejections in a row (bounded by max_rejections and by the range timeout, problem.py), or,
             # in the per-world kernel, periods without an accepted range (the range timeout)
             status, message = RunStatus.FAULT, (

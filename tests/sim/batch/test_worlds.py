@@ -124,6 +124,14 @@ def test_quantisation_and_a_range_timeout_equal_simulate(estimator: str) -> None
     r = simulate_batch(slow, q0s, record="trajectory", stop_when_docked=False, estimator=estimator)
     assert np.all(r.status == 3) and np.all(r.rejections == 0)
     _assert_equals_simulate(slow, q0s, r, estimator)
+    blind = sc.replace(range_sensor=S.SensorChain([S.RangeDropout(1.0)]), duration=10.0)
+    rb = simulate_batch(blind, q0s, stop_when_docked=False, estimator=estimator)
+    lm0 = sc.landmark.position(0, 0.0)
+    for b, q0 in enumerate(q0s):  # the navigator's own words, but for the last rejected reading's reason
+        assert r.fault_reason[b] == rd.simulate(slow.replace(uav_start=lm0 + q0)).meta["fault_reason"]
+        assert r.fault_reason[b].startswith("range timeout: no accepted range for 0.3 s (3 periods")
+        assert rd.simulate(blind.replace(uav_start=lm0 + q0)).meta["fault_reason"].startswith(rb.fault_reason[b])
+        assert rb.fault_reason[b] == "50 consecutive rejected readings" and rb.rejections[b] == 101
 
 
 @pytest.mark.parametrize(("name", "worlds", "within"), [("fig2d", 24, 0.9), ("journal_3d_ideal", 12, 0.5)])

@@ -88,6 +88,10 @@ class BatchResult:
         With ``window=W``: RMS ||q_hat - q|| and mean true distance over the steps with
         t >= t_end - W, t_end = steps * T, exactly the final window of
         :meth:`Trajectory.metrics` (nan for a world that stopped before the window) [m].
+    fault_reason : (B,) str or None
+        The per-world kernel only: why a world ended in FAULT, in the words of
+        ``DockingNavigator.fault_reason`` ("N consecutive rejected readings", "range timeout: no
+        accepted range for X s (...)", "non-finite command"); "" for the others.
     docking_radius : float
         [m], the radius of the criterion: d_eps when d_eps > 0, else the scenario's
         ``metrics_radius``.
@@ -116,6 +120,7 @@ class BatchResult:
     distance: NDArray[np.float64] | None = None
     rms_error_window: NDArray[np.float64] | None = None
     mean_distance_window: NDArray[np.float64] | None = None
+    fault_reason: NDArray[np.str_] | None = None
     docking_radius: float = 0.5
     period: float = 0.1
     meta: dict[str, Any] = field(default_factory=dict)
@@ -181,7 +186,8 @@ class BatchResult:
         ``docked``, ``docking_time_s``, ``time_ratio``, ``final_distance_m``,
         ``final_error_m``, ``max_command_mps``, ``rejections``, ``steps_run``, ``status`` (by
         name), the final q and q_hat per axis (``q_x_m``, ``qhat_x_m``, ...), and the final-window
-        figures when accumulated (``rms_error_window_m``, ``mean_distance_window_m``). Missing
+        figures when accumulated (``rms_error_window_m``, ``mean_distance_window_m``), and
+        ``fault_reason`` from the per-world kernel. Missing
         values are nan (a world that did not dock has no docking time)."""
         offset = int(self.meta.get("world_offset", 0))
         cols: dict[str, NDArray[Any]] = {
@@ -204,6 +210,8 @@ class BatchResult:
             cols["rms_error_window_m"] = self.rms_error_window
         if self.mean_distance_window is not None:
             cols["mean_distance_window_m"] = self.mean_distance_window
+        if self.fault_reason is not None:
+            cols["fault_reason"] = self.fault_reason
         return cols
 
     def to_dataframe(self) -> Any:
@@ -283,6 +291,8 @@ def assemble(prob: Problem, raw: dict[str, Any], meta: dict[str, Any]) -> BatchR
             cnt = np.where(raw["wcn"] > 0, raw["wcn"], np.nan)
             kw["rms_error_window"] = np.sqrt(raw["wse"] / cnt)
             kw["mean_distance_window"] = raw["wsd"] / cnt
+    if "fault_reason" in raw:
+        kw["fault_reason"] = raw["fault_reason"]
     if prob.record:
         n_rec = prob.steps // prob.decimate + 1
         kw |= {

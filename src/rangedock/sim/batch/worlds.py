@@ -167,10 +167,28 @@ def _refresh_cache(kernel: Any) -> None:
         return
 
 
+def _fault_reasons(status: NDArray[np.int64], kind: NDArray[np.int64], count: NDArray[np.float64], period: float,
+                   range_timeout: float) -> NDArray[np.str_]:
+    """Each world's ``DockingNavigator.fault_reason`` ("" unless it ended in FAULT), from the kernel's
+    cause and count (the last rejected reading's reason is not kept)."""
+    out = np.full(status.shape[0], "", dtype=object)
+    for i in np.flatnonzero(status == 3):
+        n = int(count[i])
+        if kind[i] == 1:
+            out[i] = f"{n} consecutive rejected readings"
+        elif kind[i] == 2:
+            out[i] = (f"range timeout: no accepted range for {n * period:g} s "
+                      f"({n} periods; range_timeout = {range_timeout:g} s)")
+        else:
+            out[i] = "non-finite command"
+    return out.astype(str)
+
+
 def run(prob: Any, scenario: Scenario, estimator: Estimator, threads: int | None,
         notice: Any) -> dict[str, Any]:
     """Fly ``prob`` (a :class:`.problem.Problem`, made with ``gaussian_only=False``) in the per-world
-    kernel; the raw outputs of the SIMD kernel plus ``fault_kind`` and ``fault_count``."""
+    kernel; the raw outputs of the SIMD kernel plus ``fault_kind``, ``fault_count`` and
+    ``fault_reason`` (the navigator's words)."""
     from ... import _validate as check
 
     try:
@@ -225,6 +243,8 @@ def run(prob: Any, scenario: Scenario, estimator: Estimator, threads: int | None
     out = dict(zip(names, res, strict=True))
     for name in ("status", "first", "last_above", "steps", "rej", "fault_kind"):
         out[name] = out[name].astype(np.int64)
+    out["fault_reason"] = _fault_reasons(out["status"], out["fault_kind"], out["fault_count"], T,
+                                         float(scenario.range_timeout))
     if not prob.record:
         out["rec_q"] = out["rec_qhat"] = out["rec_cmd"] = out["rec_d"] = None
     return out
