@@ -26,18 +26,22 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ... import _validate as check
-from ...errors import ParameterError
+from ...errors import ParameterError, ScenarioError
+from ...estimators import Estimator
 from ..landmark import StaticLandmark
 from ..scenario import Scenario
 from ..sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
 from ..trajectory import docking_rule
+from . import worlds
 from .problem import Problem, make_problem
 from .result import BatchResult, assemble
 
 __all__ = ["simulate_batch", "compile_kernels", "on_compile", "compile_estimate", "KERNELS", "BLOCK"]
 
-#: Implementations of the batch engine ("numba": compiled, SIMD, multi-core; "numpy": vectorised).
-KERNELS = ("numba", "numpy")
+#: Implementations of the batch engine ("numba": compiled, SIMD blocks of worlds where they fly
+#: the problem, else the per-world kernel; "numpy": vectorised; "worlds": the compiled per-world
+#: kernel, whatever the problem).
+KERNELS = ("numba", "numpy", "worlds")
 
 #: Worlds per SIMD block: the block's state (about 20 rows of ``BLOCK`` floats) stays in L1.
 BLOCK = 128
@@ -54,20 +58,21 @@ def simulate_batch(
     seed: int | None = None,
     world_offset: int = 0,
     overrides: Mapping[str, ArrayLike] | None = None,
-    kernel: Literal["numba", "numpy"] = "numba",
+    kernel: Literal["numba", "numpy", "worlds"] = "numba",
     threads: int | None = None,
     window: float | None = None,
     backend: str | None = None,
+    estimator: Estimator | str | None = None,
 ) -> BatchResult:
     """Fly B independent worlds of ``scenario`` with Algorithm 1 in the loop.
 
     Parameters
     ----------
     scenario : Scenario
-        Gains, excitation, landmark motion, sensors, duration. Supported: ideal sensors or one
-        additive Gaussian model per sensor, static or orbiting landmarks, scalar or matrix
-        Gamma, projection, bounded f(d), relative docking. Anything else (planar reduction,
-        other sensor models, callable landmarks) raises :class:`ScenarioError`.
+        Gains, excitation, landmark motion, sensors, duration. Supported: every sensor model of
+        :mod:`rangedock.sim.sensors` in any chain, static or orbiting landmarks, scalar or
+        matrix Gamma, projection, bounded f(d), relative docking. Anything else (planar
+        reduction, a sensor model of your own, callable landmarks) raises :class:`ScenarioError`.
     initial_relative_positions : array_like, shape (B, m), optional
         q_0 of each world [m]: the UAV starts at the landmark's position at k = 0 plus q_0.
         None: one world from ``scenario.uav_start``.
@@ -90,9 +95,12 @@ def simulate_batch(
     overrides : mapping of str to array_like, shape (B,) or scalar, optional
         Per-world parameters, see :data:`OVERRIDABLE`. They are not checked against (9)-(10),
         so that sweeps can explore outside the proven region.
-    kernel : {"numba", "numpy"}
-        "numba" (compiled, SIMD, multi-core; needs ``pip install 'rangedock[fast]'``) or
-        "numpy" (vectorised across worlds, the baseline). Both give the same numbers.
+    kernel : {"numba", "numpy", "worlds"}
+        "numba" (compiled, multi-core; needs ``pip install 'rangedock[fast]'``: SIMD blocks of
+        worlds for the paper's estimator with ideal or Gaussian sensors, the per-world kernel for
+        the rest), "numpy" (vectorised across worlds, the baseline; the SIMD kernel's problems
+        only) or "worlds" (the compiled per-world kernel for any problem). With ideal sensors all
+        give the same numbers; with noise the per-world kernel draws other (counter-based) streams.
     threads : int, optional
         Threads for the numba backend (default: numba's, i.e. all cores).
     window : float, optional
@@ -100,6 +108,12 @@ def simulate_batch(
         the final ``window`` seconds (``rms_error_window``, ``mean_distance_window``) [s].
     backend : {"numba", "numpy"}, optional
         Deprecated spelling of ``kernel`` (warns; goes in the next release).
+    estimator : str or Estimator, optional
+        The navigator's estimator: a name for ``rangedock.estimators.by_name`` ("paper",
+        "ekf", "recommended") or an instance; None: the paper's (6). An estimator other than
+        the paper's, or a sensor chain beyond one additive Gaussian model, is flown by the
+        per-world kernel (numba only; overrides limited to :data:`.worlds.WORLD_OVERRIDES`);
+        an estimator without a compiled core raises :class:`ParameterError`.
 
     Returns
     -------
@@ -112,7 +126,11 @@ def simulate_batch(
     range is rejected as the navigator does (the displacement is accumulated and paired with
     the next accepted range; after ``scenario.max_rejections`` in a row the world enters FAULT).
     The noise streams are not those of ``np.random.default_rng(seed)``: a noisy world is
-    statistically, not bitwise, equal to ``rangedock.simulate``.
+    statistically, not bitwise, equal to ``rangedock.simulate``. The per-world kernel applies the
+    scenario's sensor chains stage by stage as ``rangedock.simulate`` does, drawing from the same
+    counter-based generator (other counters: its worlds are statistically equal to the SIMD
+    kernel's, not bitwise), and rejects what the navigator rejects (dropouts, negative or
+    impossible ranges, lost displacements, readings the estimator refuses).
     """
     if backend is not None:
         warnings.warn(
@@ -121,12 +139,26 @@ def simulate_batch(
         )
         kernel = backend  # type: ignore[assignment]
     if kernel not in KERNELS:
-        raise ParameterError(f"kernel must be 'numba' or 'numpy', got {kernel!r}")
+        raise ParameterError(f"kernel must be 'numba', 'numpy' or 'worlds', got {kernel!r}")
+    if not isinstance(scenario, Scenario):
+        raise ScenarioError(f"simulate_batch needs a rangedock.Scenario, got {type(scenario).__name__}")
+    est = worlds.build_estimator(estimator, scenario)
+    per_world = kernel == "worlds" or worlds.needs_worlds(scenario, est)
+    if per_world:
+        if kernel == "numpy":
+            raise ParameterError(
+                f"kernel={kernel!r} flies the paper's estimator with ideal or Gaussian sensors only; estimator "
+                f"{est.name!r} with these sensors needs the compiled per-world kernel (kernel='numba')"
+            )
+        worlds.check_overrides(overrides, est)
     prob = make_problem(
         scenario, initial_relative_positions, steps, record=record, decimate=decimate,
         stop_when_docked=stop_when_docked, seed=seed, world_offset=world_offset, overrides=overrides, window=window,
+        gaussian_only=not per_world,
     )
-    if kernel == "numba":
+    if per_world:
+        raw = worlds.run(prob, scenario, est, threads, lambda mod: _compile_notice((mod.run_worlds,), "worlds"))
+    elif kernel == "numba":
         raw = _run_numba(prob, threads)
     else:
         from ._numpy import run_numpy
@@ -141,8 +173,10 @@ def simulate_batch(
         "stop_when_docked": prob.stop_when_docked,
         "docking_rule": docking_rule(prob.d_eps, prob.radius, prob.stop_when_docked),
         "decimate": prob.decimate,
-        "kernel": kernel,
-        "noisy": prob.noisy,
+        "kernel": "worlds" if per_world else kernel,
+        "noisy": not (scenario.range_sensor.ideal and scenario.odometry_sensor.ideal) if per_world else prob.noisy,
+        "estimator": est.name,
+        "per_world": per_world,
     }
     return assemble(prob, raw, meta)
 
@@ -174,8 +208,9 @@ def on_compile(callback: Callable[[float | None], None] | None) -> None:
 
 
 def compile_estimate(kernel: str) -> float | None:
-    """The cold compile time [s] of a kernel ("plain", "ideal" or "noisy") as last measured by
-    ``benchmarks/throughput.py``, or None."""
+    """The cold compile time [s] of a kernel ("plain", "ideal" or "noisy", as last measured by
+    ``benchmarks/throughput.py``; "worlds", the per-world kernel with its estimator cores, by
+    ``benchmarks/montecarlo_estimators.py``), or None."""
     try:
         value = json.loads(_ESTIMATES.read_text()).get(kernel)
     except (OSError, ValueError):
@@ -184,13 +219,11 @@ def compile_estimate(kernel: str) -> float | None:
 
 
 @contextlib.contextmanager
-def _compile_notice(kern: Any, kernel: str) -> Iterator[None]:
+def _compile_notice(ours: tuple[Any, ...], kernel: str) -> Iterator[None]:
     if not _NOTICE or kernel in _NOTICED:
         yield
         return
     from numba.core import event
-
-    ours = (kern.run_batch, kern.run_batch_plain)
 
     class _Listener(event.Listener):  # type: ignore[misc]
         def on_start(self, ev: Any) -> None:
@@ -218,7 +251,8 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
     n_rec = prob.steps // prob.decimate + 1 if prob.record else 0
     params = _per_world_parameters(prob)
     plain = _plain(prob, params, n_rec)
-    notice = _compile_notice(kern, "plain" if plain else ("noisy" if prob.noisy else "ideal"))
+    name = "plain" if plain else ("noisy" if prob.noisy else "ideal")
+    notice = _compile_notice((kern.run_batch, kern.run_batch_plain), name)
     try:
         with notice:
             if plain:
