@@ -30,8 +30,6 @@ import argparse
 import dataclasses
 import json
 import math
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -39,6 +37,7 @@ from typing import Any
 
 import numpy as np
 from docblock import replace_block
+from netns import inside, rerun_inside
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "flight.json"
@@ -343,11 +342,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.from_json:
         data = json.loads(args.out.read_text())
-    elif os.environ.get(INSIDE) != "1":
-        env = dict(os.environ, **{INSIDE: "1"})
-        argv = [sys.executable, *sys.argv]
-        inner = "ip link set lo up && exec " + " ".join(f"'{a}'" for a in argv)
-        sys.exit(subprocess.run(["unshare", "-n", "sh", "-c", inner], env=env).returncode)
+    elif not inside(INSIDE):
+        rerun_inside(INSIDE)
     else:
         data = run_all(args.flights, args.sitl, not args.no_gps_table)
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -21,8 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -33,6 +31,7 @@ from docblock import replace_block
 from flight import LANDMARK_HEIGHT, SCENARIO, TAKEOFF, plot_flights, simulate_same_start, starts
 from flight import acceptance as flight_acceptance
 from flight import table as flight_table
+from netns import inside, rerun_inside
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "flight_px4.json"
@@ -232,10 +231,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.from_json:
         data = json.loads(args.out.read_text())
-    elif os.environ.get(INSIDE) != "1":
-        env = dict(os.environ, **{INSIDE: "1"})
-        inner = "ip link set lo up && exec " + " ".join(f"'{a}'" for a in [sys.executable, *sys.argv])
-        sys.exit(subprocess.run(["unshare", "-n", "sh", "-c", inner], env=env).returncode)
+    elif not inside(INSIDE):
+        rerun_inside(INSIDE)
     else:
         px4_params: dict[str, float] = dict(PX4_PARAMS)
         if args.px4_param is not None:

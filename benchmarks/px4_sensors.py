@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -35,6 +34,7 @@ from typing import Any
 
 import numpy as np
 from docblock import replace_block
+from netns import inside, rerun_inside
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "px4_sensors.json"
@@ -176,10 +176,8 @@ def main() -> None:
         return
     if args.from_json:
         data = json.loads(args.out.read_text())
-    elif os.environ.get(INSIDE) != "1":
-        env = dict(os.environ, **{INSIDE: "1"})
-        inner = "ip link set lo up && exec " + " ".join(f"'{a}'" for a in [sys.executable, *sys.argv])
-        sys.exit(subprocess.run(["unshare", "-n", "sh", "-c", inner], env=env).returncode)
+    elif not inside(INSIDE):
+        rerun_inside(INSIDE)
     else:
         t0 = time.perf_counter()
         runs = []
