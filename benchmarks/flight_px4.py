@@ -35,8 +35,6 @@ from netns import inside, rerun_inside
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "flight_px4.json"
-#: The same flights with the velocity loop's P gain doubled (``--px4-param MPC_XY_VEL_P_ACC=3.6``).
-RESULTS_OTHER = ROOT / "benchmarks" / "results" / "flight_px4_vel_p_3.6.json"
 ARDUPILOT = ROOT / "benchmarks" / "results" / "flight.json"
 DOC = ROOT / "docs" / "flight.md"
 FIGURE = ROOT / "docs" / "figures" / "flight_px4_distance.png"
@@ -185,31 +183,10 @@ def doc_block(data: dict[str, Any]) -> str:
         f"docked flight within 1.5x: {'yes' if a['time_ratio_ok'] else 'no'}; the command never above U: "
         f"{'yes' if a['command_ok'] else 'no'}.",
         "",
-        other_run(),
-        "",
         "### The two stacks",
         "",
         compare(data),
     ])
-
-
-def other_run() -> str:
-    """One line on the same flights with the other PX4 velocity-loop gain (RESULTS_OTHER)."""
-    if not RESULTS_OTHER.is_file():
-        return ""
-    d = json.loads(RESULTS_OTHER.read_text())
-    fl = d["px4"]["flights"]
-    a = d["px4"]["acceptance"]
-    ratios = [f["time_ratio"] for f in fl if f["time_ratio"] is not None]
-    over = sum(r > ACCEPT["time_ratio"] for r in ratios)
-    params = ", ".join(f"{k} = {v:g}" for k, v in d.get("px4_params", {}).items()) or "PX4's defaults"
-    if not all(f.get("sih_sensor_params") for f in fl):
-        params += " and PX4's EKF2 defaults (flown before SIH_SENSOR_PARAMS)"
-    return (f"The same flights with {params} (speed factor {d['speed_factor']:g}; "
-            f"[{RESULTS_OTHER.name}](../benchmarks/results/{RESULTS_OTHER.name})): {a['docked']} of "
-            f"{a['flights']} dock, the docking time over the simulated one has median "
-            f"{_f(float(np.median(ratios)) if ratios else None)} and largest {_f(a['max_time_ratio'])}, "
-            f"{over} of the {len(ratios)} docked flights over {ACCEPT['time_ratio']:g}x.")
 
 
 def update_docs(data: dict[str, Any]) -> None:

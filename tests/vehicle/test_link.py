@@ -490,3 +490,74 @@ def test_a_command_is_retried_after_vehicle_time_not_wall_time() -> None:
         for c in conns:
             c.close()
         srv.close()
+
+
+# -- the truth's height anchored to the EKF's ---------------------------------------------------------
+def _anchor_link(with_truth: bool) -> tuple[MavlinkLink, socket.socket, list[socket.socket]]:
+    """A link to a peer on the ground streaming at 4x real time: EKF origin 584.0 m, EKF z -0.1 m,
+    and (``with_truth``) SIM_STATE at 584.5 m, i.e. the truth 0.4 m below the EKF's height."""
+    import os
+    import threading
+    import time
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = bytes(enc.heartbeat_encode(2, 3, 0, 4, 4).pack(enc))
+    lat, lon = -353632610, 1491652300
+    origin = bytes(enc.gps_global_origin_encode(lat, lon, 584000).pack(enc))
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    conns: list[socket.socket] = []
+
+    def serve() -> None:
+        conn, _ = srv.accept()
+        conns.append(conn)
+        try:
+            conn.sendall(hb + origin)
+            for i in range(400):  # 8 s of vehicle time in 2 s
+                frame = bytes(enc.local_position_ned_encode(1000 + 20 * i, 0.0, 0.0, -0.1, 0.0, 0.0, 0.0).pack(enc))
+                if with_truth:
+                    frame += bytes(enc.sim_state_encode(1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 584.5, 0, 0,
+                                                        0, 0, 0, lat, lon).pack(enc))
+                conn.sendall(frame + (hb if i % 50 == 0 else b""))
+                time.sleep(0.005)
+        except OSError:  # the link closed first
+            pass
+
+    threading.Thread(target=serve, daemon=True).start()
+    link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
+    return link, srv, conns
+
+
+@pytest.mark.parametrize("with_truth", [True, False])
+def test_truth_height_is_anchored_to_the_ekfs_on_the_ground(with_truth: bool) -> None:
+    import time
+
+    link, srv, conns = _anchor_link(with_truth)
+    try:
+        deadline = time.monotonic() + 5.0
+        while link.origin is None and time.monotonic() < deadline:
+            link.pump(0.02)
+        if with_truth:
+            while link.true_state() is None and time.monotonic() < deadline:
+                link.pump(0.02)
+            assert link.true_state()[0][2] == pytest.approx(-0.5)  # about the origin: 0.4 m off the EKF
+        t0, v0 = time.monotonic(), link.vehicle_time
+        shift = link.anchor_truth_height(1.0, timeout=10.0)
+        assert link.vehicle_time - v0 >= 1.0  # one vehicle second
+        if with_truth:
+            assert shift == pytest.approx(0.4, abs=1e-6)
+            assert link.truth_origin_altitude == pytest.approx(584.4)
+            assert link.true_state()[0][2] == pytest.approx(-0.1)  # now at the EKF's height
+        else:
+            # a real vehicle (no simulator truth): None after that vehicle second, not the wall timeout
+            assert shift is None and link.truth_origin_altitude is None
+            assert time.monotonic() - t0 < 3.0
+        link.close()
+    finally:
+        for c in conns:
+            c.close()
+        srv.close()

@@ -511,7 +511,9 @@ class MavlinkLink(VehicleLink):
         """Put the simulator's truth at the EKF's height: over ``seconds`` of vehicle time (on the
         ground, before take-off), the truth's local z is made to equal the EKF's on average by
         moving the altitude it is taken about (:attr:`truth_origin_altitude`); returns the shift
-        [m] from the EKF origin's altitude, or None without truth (a real vehicle).
+        [m] from the EKF origin's altitude, or None without truth (a real vehicle: after
+        ``seconds`` of vehicle time). ``timeout`` [s of wall time] bounds the wait if the
+        vehicle's clock stalls; a lost heartbeat raises :class:`LinkError`.
 
         Why: the EKF's local z is zero where its height reference reads zero (PX4 with the baro as
         reference: the take-off point), but the altitude of its origin (GPS_GLOBAL_ORIGIN) comes
@@ -524,11 +526,20 @@ class MavlinkLink(VehicleLink):
             return None
         self.truth_origin_altitude = None
         sums: list[float] = []
+        self.pump(0.0)
         t0 = self.vehicle_time
         deadline = time.monotonic() + timeout
         last = math.nan
-        while (not sums or self.vehicle_time - t0 < seconds) and time.monotonic() < deadline:
+        # ``seconds`` of vehicle time (a real vehicle, with no truth, is done after it, with
+        # None); ``timeout`` of wall time bounds the wait should the vehicle clock stall
+        while time.monotonic() < deadline:
+            self.check_heartbeat()
             self.pump(0.02)
+            now = self.vehicle_time
+            if not math.isfinite(t0):
+                t0 = now
+            elif math.isfinite(now) and now - t0 >= seconds:
+                break
             truth = self.true_state()
             if truth is None or self._pos is None or self._pos[0] == last:
                 continue

@@ -65,17 +65,17 @@ SIH_QUADX_AUTOSTART = 10040
 SIH_QUADX_MODEL = "sihsim_quadx"
 
 #: EKF2 settings for the sensors SIH simulates, applied by :class:`Px4Sitl` unless
-#: ``sih_sensor_params=False`` (``params`` given to it override them). Measured by
-#: ``benchmarks/px4_sensors.py`` against SIH's truth (docs/px4.md, "EKF2 on SIH's sensors"): SIH's
-#: barometer reads the true altitude to 0.07 m (std; offset 0.35 m, drifting by centimetres a
-#: minute), its GPS altitude to 0.56 m (white) while reporting epv 1.8 m, and its GPS velocity to
-#: 0.06 m/s while reporting 0.4 m/s. PX4's default EKF2_BARO_NOISE (3.5 m, for a real baro's
-#: temperature and airflow errors) makes EKF2 weigh that baro at 1/1000 of its worth, so its
-#: height comes from the noisy GPS height through an IMU-driven vertical velocity that is off
-#: the truth by up to 0.5 m/s. Telling EKF2 the baro's noise (0.1 m: the measured 0.07 m with
-#: margin for the drift) and taking the baro as the height reference holds the true height in
-#: Hold to about 0.5 m. (The GPS velocity's over-stated accuracy cannot be corrected by a
-#: parameter: EKF2 takes the larger of the reported one and EKF2_GPS_V_NOISE.)
+#: ``sih_sensor_params=False`` (``params`` given to it override them). ``benchmarks/px4_sensors.py``
+#: measures SIH's sensors against its truth (docs/px4.md, "EKF2 on SIH's sensors"): its barometer
+#: reads the true altitude to centimetres (std; an offset of decimetres that drifts slowly), its
+#: GPS altitude to about half a metre (white) while reporting a larger epv, and its GPS velocity
+#: several times better than the accuracy it reports. PX4's default EKF2_BARO_NOISE (3.5 m, for a
+#: real baro's temperature and airflow errors) makes EKF2 weigh that baro at a thousandth of its
+#: worth, so its height comes from the noisy GPS height through an IMU-driven vertical velocity
+#: that is off the truth by decimetres per second. Telling EKF2 the baro's noise (0.1 m: the
+#: measured std rounded up for the drift) and taking the baro as the height reference holds the
+#: true height in Hold to about half a metre. (The GPS velocity's over-stated accuracy cannot be
+#: corrected by a parameter: EKF2 takes the larger of the reported one and EKF2_GPS_V_NOISE.)
 SIH_SENSOR_PARAMS: dict[str, float | int] = {"EKF2_HGT_REF": 0, "EKF2_BARO_NOISE": 0.1}
 
 _CLAIM = "/tmp/rangedock-px4-claim-{}"
