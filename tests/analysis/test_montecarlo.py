@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -335,3 +337,28 @@ def test_a_start_radius_beyond_the_navigators_reach_is_refused():
 
     with pytest.raises(rd.ParameterError, match="beyond the navigator's max_distance"):
         simulate_batch(sc, [[2e4, 0.0]], 10)
+
+
+_WITHOUT_NUMBA = """
+import sys
+sys.modules["numba"] = None  # as if numba were not installed
+import rangedock as rd
+from rangedock.analysis.montecarlo import monte_carlo
+from rangedock.cli import main
+res = monte_carlo(rd.load_scenario("fig2d_realistic").replace(duration=20.0), 2, 0, engine="auto")
+print(res.meta["engine"], len(res.rows), sum(math.isfinite(r.final_distance) for r in res.rows))
+print("exit", main(["montecarlo", "fig2d_realistic", "--runs", "2", "--engine", "batch", "--no-progress"]))
+""".replace("import sys\n", "import math, sys\n", 1)
+
+
+def test_without_numba_auto_flies_the_loop_and_batch_says_numba_is_missing():
+    # the compiled estimator cores import numba at load: engine="auto" must fall back to the loop
+    # (not fail), and --engine batch must name the missing numba in one line (exit 2)
+    out = subprocess.run([sys.executable, "-c", _WITHOUT_NUMBA], capture_output=True, text=True, timeout=120,
+                         check=False)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.split("\n")
+    assert lines[0] == "loop 2 2"
+    assert lines[1] == "exit 2"
+    err = out.stderr.strip().splitlines()
+    assert len(err) == 1 and "numba is not installed" in err[0] and "Traceback" not in out.stderr

@@ -274,6 +274,7 @@ def unsupported_reason(scenario: Scenario, estimator: Any = None) -> str | None:
     compiled kernels do not have."""
     from . import worlds
 
+    est = None
     try:
         est = worlds.build_estimator(estimator, scenario)
         if not worlds.needs_worlds(scenario, est):
@@ -284,6 +285,9 @@ def unsupported_reason(scenario: Scenario, estimator: Any = None) -> str | None:
         worlds.sensor_layout(scenario.range_sensor, False, m)
         worlds.sensor_layout(scenario.odometry_sensor, True, m)
         worlds.estimator_layout(est, m, 2)
+    except ImportError:  # the compiled cores import numba at load
+        return (f"numba is not installed (pip install 'rangedock[fast]'): estimator {getattr(est, 'name', 'paper')!r} "
+                "with these sensors flies in the compiled per-world kernel only")
     except BatchUnsupported as exc:
         return exc.reason
     except (ScenarioError, ParameterError) as exc:
