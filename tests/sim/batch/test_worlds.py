@@ -333,22 +333,43 @@ def test_the_compile_notice_covers_the_per_world_kernel(monkeypatch: pytest.Monk
 
 
 def test_a_change_of_a_linked_module_drops_the_cached_kernel(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """numba keys run_worlds' cache on _worlds.py alone: worlds.run keeps a stamp of the modules
-    linked into it (the estimator cores...) and flushes the cached kernel when the stamp changes."""
-    from types import SimpleNamespace
+    """numba keys each cached dispatcher of _worlds.py on _worlds.py alone: worlds.run keeps a stamp
+    of the modules linked into them (the estimator cores, info.py's resolution, the random numbers...)
+    and flushes every cached dispatcher of _worlds.py when the stamp changes; the stamp is written
+    only once the kernel ran."""
+    from types import ModuleType, SimpleNamespace
 
     from rangedock.sim.batch import worlds
 
-    flushed = []
-    cache = SimpleNamespace(_cache_path=str(tmp_path), flush=lambda: flushed.append(1))
-    kernel = SimpleNamespace(run_worlds=SimpleNamespace(_cache=cache))
-    for expect in (1, 1, 2):  # first sight: flush; same sources: keep; a changed stamp: flush
-        if expect == 2:
-            (tmp_path / "_worlds.linked.sha256").write_text("another build\n")
-        monkeypatch.setattr(worlds, "_FRESH", [])
-        worlds._refresh_cache(kernel)
-        assert len(flushed) == expect
+    assert "estimators/info.py" in worlds._LINKED
+    flushed: list[str] = []
+
+    def dispatcher(name: str, module: str = "fake_worlds") -> SimpleNamespace:
+        cache = SimpleNamespace(_cache_path=str(tmp_path), flush=lambda: flushed.append(name))
+        return SimpleNamespace(_cache=cache, __module__=module)
+
+    kernel = ModuleType("fake_worlds")
+    for name in ("run_worlds", "_measure_range", "_measure_odometry", "_command"):
+        setattr(kernel, name, dispatcher(name))
+    kernel.normal_pair = dispatcher("normal_pair", module="elsewhere")  # imported: cached on its own source
+    marker = tmp_path / worlds._MARKER
+    per_call = ["_command", "_measure_odometry", "_measure_range", "run_worlds"]
+
+    monkeypatch.setattr(worlds, "_FRESH", [])
+    write = worlds._refresh_cache(kernel)  # first sight: flush them all, no stamp until the kernel ran
+    assert sorted(flushed) == per_call and not marker.exists()
+    monkeypatch.setattr(worlds, "_FRESH", [])
+    assert worlds._refresh_cache(kernel) is not None  # the kernel failed last time: flush again
+    assert len(flushed) == 8
+    write()
+    assert marker.is_file()
+    monkeypatch.setattr(worlds, "_FRESH", [])
+    assert worlds._refresh_cache(kernel) is None and len(flushed) == 8  # same sources: keep
+    marker.write_text("another build\n")
+    monkeypatch.setattr(worlds, "_FRESH", [])
+    assert worlds._refresh_cache(kernel) is not None and len(flushed) == 12  # a changed stamp: flush
     monkeypatch.setattr(worlds, "_FRESH", [True])  # once per process
-    (tmp_path / "_worlds.linked.sha256").write_text("yet another\n")
-    worlds._refresh_cache(kernel)
-    assert len(flushed) == 2
+    marker.write_text("yet another\n")
+    assert worlds._refresh_cache(kernel) is None and len(flushed) == 12
+    monkeypatch.setattr(worlds, "_FRESH", [])  # a sourceless install (only .pyc): no stamp, no error
+    assert worlds._refresh_cache(kernel, root=tmp_path / "no-sources") is None and len(flushed) == 12

@@ -134,37 +134,69 @@ def check_overrides(overrides: Any, estimator: Estimator) -> None:
         )
 
 
-#: The modules whose compiled code numba links into ``run_worlds`` (its cache notices a change of
-#: ``_worlds.py`` only): the estimator cores, the random numbers, the projection's constant.
-_LINKED = ("estimators/_compiled.py", "sim/batch/_numba.py", "sim/batch/rng.py", "controller.py")
+#: The modules whose compiled code numba links into the cached dispatchers of ``_worlds.py`` (its
+#: cache notices a change of ``_worlds.py`` only): the estimator cores and the constant they compile
+#: in (``info._RESOLUTION``), the random numbers, the projection's constant.
+_LINKED = ("estimators/_compiled.py", "estimators/info.py", "sim/batch/_numba.py", "sim/batch/rng.py",
+           "controller.py")
 _FRESH: list[bool] = []
+_MARKER = "_worlds.linked.sha256"
 
 
-def _refresh_cache(kernel: Any) -> None:
-    """Drop numba's cached ``run_worlds`` when a module linked into it changed since it was cached
-    (numba keys the cache on the source of ``_worlds.py`` alone, so new estimator cores would
-    otherwise keep running the old compiled ones). Once per process; a stamp of the linked sources
-    is kept next to numba's cache."""
+def _cached_dispatchers(kernel: Any) -> list[Any]:
+    """Every ``cache=True`` numba dispatcher of ``kernel`` (``run_worlds`` and the helpers it calls,
+    each cached separately), not those it imports from other modules (cached on their own source)."""
+    module = getattr(kernel, "__name__", None)
+    out = []
+    for obj in vars(kernel).values():
+        cache = getattr(obj, "_cache", None)
+        if module is not None and getattr(obj, "__module__", None) != module:
+            continue
+        if cache is not None and hasattr(cache, "flush") and getattr(cache, "_cache_path", None):
+            out.append(obj)
+    return out
+
+
+def _refresh_cache(kernel: Any, root: Any = None) -> Any:
+    """Drop numba's cached ``_worlds`` dispatchers (``run_worlds``, ``_measure_range``,
+    ``_measure_odometry``, ``_command``...) when a module linked into them changed since they were
+    cached (numba keys each cache on the source of ``_worlds.py`` alone, so new estimator cores or
+    random numbers would otherwise keep running the old compiled ones). Once per process; a stamp
+    of the linked sources is kept next to numba's cache.
+
+    Returns a callable that writes the stamp, to be called after the first successful call of
+    the kernel (a failed compile leaves no stamp, so the next process flushes again), or None
+    when there is nothing to write (the stamp is current, the sources or the cache are not
+    readable, or this process already checked)."""
     if _FRESH:
-        return
+        return None
     _FRESH.append(True)
     import hashlib
     from pathlib import Path
 
-    root = Path(__file__).resolve().parents[2]
-    digest = hashlib.sha256()
-    for rel in _LINKED:
-        digest.update((root / rel).read_bytes())
-    stamp = digest.hexdigest()
+    root = Path(__file__).resolve().parents[2] if root is None else Path(root)
     try:
-        cache = kernel.run_worlds._cache
-        marker = Path(cache._cache_path) / "_worlds.linked.sha256"
+        digest = hashlib.sha256()
+        for rel in _LINKED:
+            digest.update((root / rel).read_bytes())  # a sourceless install: FileNotFoundError
+        stamp = digest.hexdigest()
+        dispatchers = _cached_dispatchers(kernel)
+        main = kernel.run_worlds._cache
+        marker = Path(main._cache_path) / _MARKER
         if marker.is_file() and marker.read_text().strip() == stamp:
-            return
-        cache.flush()  # the index of run_worlds: the next call compiles it again, and caches that
-        marker.write_text(stamp + "\n")
-    except (AttributeError, OSError):  # pragma: no cover - another numba, or a read-only cache
-        return
+            return None
+        for d in dispatchers:
+            d._cache.flush()  # its index: the next call compiles it again, and caches that
+    except (AttributeError, OSError):  # another numba, a read-only cache, no sources to hash
+        return None
+
+    def write() -> None:
+        try:
+            marker.write_text(stamp + "\n")
+        except OSError:  # pragma: no cover - a read-only cache
+            pass
+
+    return write
 
 
 def _fault_reasons(status: NDArray[np.int64], kind: NDArray[np.int64], count: NDArray[np.float64], period: float,
@@ -201,7 +233,7 @@ def run(prob: Any, scenario: Scenario, estimator: Estimator, threads: int | None
         raise
     import numba
 
-    _refresh_cache(_worlds)
+    stamp = _refresh_cache(_worlds)
     p = scenario.params
     m = p.dimension
     T = float(p.period)
@@ -238,6 +270,8 @@ def run(prob: Any, scenario: Scenario, estimator: Estimator, threads: int | None
             )
     finally:
         numba.set_num_threads(old)
+    if stamp is not None:
+        stamp()  # compiled (or loaded) and ran: the cache now matches the linked sources
     names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej",
              "rec_q", "rec_qhat", "rec_cmd", "rec_d", "wse", "wsd", "wcn", "fault_kind", "fault_count")
     out = dict(zip(names, res, strict=True))
