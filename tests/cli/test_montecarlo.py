@@ -138,3 +138,12 @@ def test_a_first_call_that_compiles_says_so(tmp_path):
     again = subprocess.run([sys.executable, "-m", "rangedock", "montecarlo", "fig2d", "--runs", "3", "--no-progress"],
                            env=env, capture_output=True, text=True, check=True)
     assert "compiling" not in again.stderr  # loaded from the cache this time
+
+
+@pytest.mark.parametrize("engine", ["batch", "auto", "loop"])
+def test_montecarlo_unknown_estimator_says_so_whatever_the_engine(engine, capsys):
+    # not "...; pass --engine loop", which fails the same way
+    assert main(["montecarlo", "fig2d_realistic", "--runs", "2", "--engine", engine, "--estimator", "nosuch"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "unknown estimator 'nosuch'" in err and "paper" in err
+    assert "--engine" not in err

@@ -126,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from ..analysis.montecarlo import batch_unsupported, monte_carlo
+    from ..estimators import by_name
     from .progress import Progress
 
     plots = args.out is not None and not args.no_plots
@@ -142,6 +143,8 @@ def run(args: argparse.Namespace) -> int:
         if args.jobs > 1 and executor is None:
             executor, workers = "processes", args.jobs
     check_executor_options(executor, workers)
+    if args.estimator is not None:  # an unknown name: its own message, not the engines' advice
+        by_name(args.estimator, scenario.params)
     if engine == "batch":
         reason = batch_unsupported(scenario, args.estimator, args.kernel)
         if reason is not None:
