@@ -362,3 +362,14 @@ def test_without_numba_auto_flies_the_loop_and_batch_says_numba_is_missing():
     assert lines[1] == "exit 2"
     err = out.stderr.strip().splitlines()
     assert len(err) == 1 and "numba is not installed" in err[0] and "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize("engine", ["auto", "loop", "batch"])
+def test_kernel_worlds_is_refused_in_one_line(engine):
+    # simulate_batch's kernel="worlds" is chosen by the batch engine itself: monte_carlo and run_one
+    # refuse it (they would otherwise skip the numba check) whatever the engine
+    sc = rd.load_scenario("fig2d").replace(duration=5.0)
+    for call in (lambda: monte_carlo(sc, 2, 0, engine=engine, kernel="worlds"),
+                 lambda: run_one(sc, 0, 0, engine=engine, kernel="worlds")):
+        with pytest.raises(rd.ParameterError, match="kernel must be one of numba, numpy, got 'worlds'"):
+            call()

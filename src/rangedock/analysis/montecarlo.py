@@ -79,7 +79,8 @@ ENGINES = ("auto", "loop", "batch")
 #: Deprecated engine names (one release): old -> new.
 _ENGINE_ALIASES = {"python": "loop", "compiled": "batch"}
 
-#: Kernels of the batch engine.
+#: Kernels of the batch engine a Monte Carlo takes (not ``simulate_batch``'s "worlds": the batch
+#: engine picks the per-world kernel itself, with the numba kernel, where the run needs it).
 KERNELS = ("numba", "numpy")
 
 #: Runs per task of an executor other than None with the loop engine.
@@ -348,8 +349,8 @@ def _batch_rows(
             status, message = RunStatus.FAULT, f"FAULT after {int(res.rejections[b])} rejected readings: " + str(
                 res.fault_reason[b])
         elif res.status[b] == _FAULT_CODE:
-            # rejections in a row (bounded by max_rejections and by the range timeout, problem.py), or,
-            # in the per-world kernel, periods without an accepted range (the range timeout)
+            # the SIMD kernels (no fault_reason): rejections in a row, bounded by max_rejections and by
+            # the range timeout (problem.py)
             status, message = RunStatus.FAULT, (
                 f"FAULT after {int(res.rejections[b])} rejected readings (in a row: max_rejections = "
                 f"{scenario.max_rejections} or range_timeout = {scenario.range_timeout:g} s, whichever came first)"
