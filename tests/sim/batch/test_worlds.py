@@ -373,3 +373,24 @@ def test_a_change_of_a_linked_module_drops_the_cached_kernel(tmp_path, monkeypat
     assert worlds._refresh_cache(kernel) is None and len(flushed) == 12
     monkeypatch.setattr(worlds, "_FRESH", [])  # a sourceless install (only .pyc): no stamp, no error
     assert worlds._refresh_cache(kernel, root=tmp_path / "no-sources") is None and len(flushed) == 12
+
+
+def test_a_paper_estimator_instance_with_its_own_settings_flies_them() -> None:
+    """The SIMD kernels take the paper estimator's gain from the scenario: an instance with its own
+    gain goes to the per-world kernel, which reads the instance (as rangedock.simulate does)."""
+    from rangedock.estimators import PaperEstimator
+
+    sc = _load("fig2d").replace(duration=20.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ParameterWarning)
+        slow = sc.replace(params={"estimator_gain": 1.0})
+    q0s = np.array([[-25.0, -32.0], [30.0, 10.0], [5.0, -40.0]])
+    own = simulate_batch(sc, q0s, estimator=PaperEstimator(slow.params))
+    assert own.meta["per_world"]
+    same = simulate_batch(slow, q0s, kernel="worlds")  # the scenario's gain 1.0, the same kernel
+    np.testing.assert_array_equal(own.final_estimate, same.final_estimate)
+    default = simulate_batch(sc, q0s)  # gain 10: not what the instance asked for
+    assert not default.meta["per_world"]
+    assert np.max(np.abs(own.final_estimate - default.final_estimate)) > 0.1
+    # an instance with the scenario's settings stays on the SIMD kernel
+    assert not simulate_batch(sc, q0s, estimator=PaperEstimator(sc.params)).meta["per_world"]

@@ -55,11 +55,24 @@ def _gaussian_only(chain: S.SensorChain, cls: type) -> bool:
     return chain.ideal or (len(chain.models) == 1 and type(chain.models[0]) is cls)
 
 
+def _scenario_settings(estimator: PaperEstimator, scenario: Scenario) -> bool:
+    """Whether a PaperEstimator instance has the settings the SIMD kernels take from the scenario
+    (its gain, step length and projection: those its compiled core reads)."""
+    own, p = estimator.params, scenario.params
+    return (
+        np.array_equal(np.asarray(own.estimator_gain, dtype=float), np.asarray(p.estimator_gain, dtype=float))
+        and own.step_length == p.step_length
+        and own.project_estimate == p.project_estimate
+    )
+
+
 def needs_worlds(scenario: Scenario, estimator: Estimator) -> bool:
     """Whether ``scenario`` with ``estimator`` needs the per-world kernel: an estimator other than
-    the paper's (6), or a sensor chain beyond one additive Gaussian model."""
+    the paper's (6) (or an instance of it with settings of its own: the SIMD kernels read the
+    scenario's), or a sensor chain beyond one additive Gaussian model."""
     return (
         type(estimator) is not PaperEstimator
+        or not _scenario_settings(estimator, scenario)
         or not _gaussian_only(scenario.range_sensor, S.GaussianRangeNoise)
         or not _gaussian_only(scenario.odometry_sensor, S.GaussianOdometryNoise)
     )
