@@ -4,8 +4,8 @@ The vocabulary of every many-world API (docs/execution.md):
 
 * ``engine`` - what flies a world: ``"loop"`` (one :func:`rangedock.simulate` per world: any
   sensor model, any estimator) or ``"batch"`` (:func:`rangedock.sim.simulate_batch`, many
-  worlds per call: ideal or Gaussian sensors, the paper's estimator); ``"auto"`` picks batch
-  where it can run. Sweeps always use the batch engine.
+  worlds per call: every sensor model of :mod:`rangedock.sim.sensors`, the estimators with a
+  compiled core); ``"auto"`` picks batch where it can run. Sweeps always use the batch engine.
 * ``kernel`` - how the batch engine computes: ``"numba"`` (compiled) or ``"numpy"``.
 * ``executor`` - where the work runs, this module:
 

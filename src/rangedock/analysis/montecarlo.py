@@ -1,11 +1,10 @@
 """Monte Carlo: many seeded runs of one scenario, any one of which can be replayed alone.
 
-Run i of ``monte_carlo(scenario, runs, seed)`` draws everything random - its start (when
-``start_radius`` is given) and then its sensor noise - from one generator built on the i-th
-child of ``np.random.SeedSequence(seed)``. :func:`run_one` ``(scenario, seed, i)`` builds the
-same child without spawning the others, so it reproduces row i exactly, alone, in any order
-and in any process. :func:`monte_carlo` is a thin loop over :func:`run_one` (a batch engine
-can replace the loop and keep the rows).
+With the loop engine, run i of ``monte_carlo(scenario, runs, seed)`` draws everything random -
+its start (when ``start_radius`` is given) and then its sensor noise - from one generator built
+on the i-th child of ``np.random.SeedSequence(seed)``; with the batch engine, from the
+counter-based generator keyed by (seed, i). Either way :func:`run_one` ``(scenario, seed, i)``
+with the same engine reproduces row i exactly, alone, in any order and in any process.
 
 A run never raises: an exception inside it, a FAULT of the navigator, a run that does not
 dock, are recorded in its row as a :class:`RunStatus` with a message.
@@ -14,9 +13,10 @@ Two engines give the rows (the vocabulary of docs/execution.md). ``engine="loop"
 each run with :func:`rangedock.simulate` (any sensor model, any estimator). ``engine="batch"``
 flies all of them at once in the batch engine (:func:`rangedock.sim.simulate_batch`: every
 sensor model of :mod:`rangedock.sim.sensors`, the estimators with a compiled core: paper, ekf,
-recommended), hundreds to thousands of times faster; there run i draws its
-start and its noise from the counter-based generator keyed by (seed, i), so :func:`run_one`
-with the same engine still replays it alone. ``engine="auto"`` (the default) takes the batch
+recommended), much faster (the table of docs/montecarlo.md, written by
+``benchmarks/montecarlo_estimators.py``); there run i draws its start and its noise from the
+counter-based generator keyed by (seed, i), so :func:`run_one` with the same engine still
+replays it alone. ``engine="auto"`` (the default) takes the batch
 engine whenever it supports the scenario and its kernel is installed. Either runs on any
 executor of :mod:`rangedock.analysis.executor` (in this process, a process pool, Dask). The
 metrics are defined identically in both, by :func:`rangedock.sim.trajectory.docking_rule`
