@@ -29,8 +29,8 @@ def register(subparsers: Any) -> None:
             "numpy.random.SeedSequence(S) in the loop engine, from the generator keyed by (S, i) in the "
             "batch engine; either way any single run can be replayed alone "
             "(rangedock.analysis.montecarlo.run_one(scenario, S, i, engine=...), with the same engine). "
-            "Failures inside a run are recorded as statuses. With --out DIR, writes DIR/summary.json, DIR/runs.csv, DIR/histograms.png "
-            "and DIR/cdf.png (all or none of them; the plots need matplotlib, --no-plots skips them)."
+            "Failures inside a run are recorded as statuses. With --out DIR, writes DIR/summary.json, "
+            "DIR/runs.csv, DIR/histograms.png and DIR/cdf.png (all or none of them; the plots need matplotlib, --no-plots skips them)."
         ),
         epilog=exit_codes(),
     )
