@@ -30,7 +30,8 @@ def register(subparsers: Any) -> None:
             "batch engine; either way any single run can be replayed alone "
             "(rangedock.analysis.montecarlo.run_one(scenario, S, i, engine=...), with the same engine). "
             "Failures inside a run are recorded as statuses. With --out DIR, writes DIR/summary.json, "
-            "DIR/runs.csv, DIR/histograms.png and DIR/cdf.png (all or none of them; the plots need matplotlib, --no-plots skips them)."
+            "DIR/runs.csv, DIR/histograms.png and DIR/cdf.png (all or none of them; the plots need "
+            "matplotlib, --no-plots skips them)."
         ),
         epilog=exit_codes(),
     )
