@@ -26,10 +26,12 @@ def register(subparsers: Any) -> None:
         help="run a scenario many times with spawned seeds; print and save the statistics",
         description=(
             "Run SCENARIO N times. Run i draws its start and its sensor noise from the i-th child of "
-            "numpy.random.SeedSequence(S), so any single run can be replayed alone "
-            "(rangedock.analysis.montecarlo.run_one(scenario, S, i)). Failures inside a run are "
-            "recorded as statuses. With --out DIR, writes DIR/summary.json, DIR/runs.csv, DIR/histograms.png "
-            "and DIR/cdf.png (all or none of them; the plots need matplotlib, --no-plots skips them)."
+            "numpy.random.SeedSequence(S) in the loop engine, from the generator keyed by (S, i) in the "
+            "batch engine; either way any single run can be replayed alone "
+            "(rangedock.analysis.montecarlo.run_one(scenario, S, i, engine=...), with the same engine). "
+            "Failures inside a run are recorded as statuses. With --out DIR, writes DIR/summary.json, "
+            "DIR/runs.csv, DIR/histograms.png and DIR/cdf.png (all or none of them; the plots need "
+            "matplotlib, --no-plots skips them)."
         ),
         epilog=exit_codes(),
     )
@@ -126,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
     import sys
 
     from ..analysis.montecarlo import batch_unsupported, monte_carlo
+    from ..estimators import by_name
     from .progress import Progress
 
     plots = args.out is not None and not args.no_plots
@@ -142,6 +145,8 @@ def run(args: argparse.Namespace) -> int:
         if args.jobs > 1 and executor is None:
             executor, workers = "processes", args.jobs
     check_executor_options(executor, workers)
+    if args.estimator is not None:  # an unknown name: its own message, not the engines' advice
+        by_name(args.estimator, scenario.params)
     if engine == "batch":
         reason = batch_unsupported(scenario, args.estimator, args.kernel)
         if reason is not None:
