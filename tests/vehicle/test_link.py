@@ -561,3 +561,64 @@ def test_truth_height_is_anchored_to_the_ekfs_on_the_ground(with_truth: bool) ->
         for c in conns:
             c.close()
         srv.close()
+
+
+# -- a take-off ArduCopter refuses right after arming --------------------------------------------------
+class _TakeoffLink(MavlinkLink):
+    """The part of MavlinkLink that ArduPilot.takeoff uses, on a clock of its own (no socket): the
+    take-off is refused (MAV_RESULT 4) ``refusals`` times, then accepted, and the climb is immediate."""
+
+    vehicle_time = 10.0  # shadows the link's property: this clock is the test's
+
+    def __init__(self, refusals: int, armed: bool = True) -> None:  # noqa: D107 - no connection
+        from types import SimpleNamespace
+
+        self.refusals = refusals
+        self.heartbeat = SimpleNamespace(base_mode=128 if armed else 0, custom_mode=4)
+        self.statustexts: list[tuple[float, int, str]] = []
+        self._listeners: list = []
+        self.takeoffs = 0
+        self.z = 0.0
+
+    def command_long(self, command: int, *params: float) -> int:
+        self.takeoffs += 1
+        if self.takeoffs <= self.refusals:
+            return 4
+        self.z = -params[6]
+        return 0
+
+    def wait_vehicle_time(self, seconds: float) -> None:
+        self.vehicle_time += seconds
+        for f in list(self._listeners):
+            from types import SimpleNamespace
+
+            f(SimpleNamespace(get_type=lambda: "LOCAL_POSITION_NED", z=self.z))
+
+    def add_listener(self, f) -> None:
+        self._listeners.append(f)
+
+    def pump(self, seconds: float) -> None:
+        self.wait_vehicle_time(0.05)
+
+    def check_heartbeat(self) -> None:
+        pass
+
+    def send_velocity(self, v) -> None:
+        pass
+
+
+@pytest.mark.parametrize(("refusals", "armed", "ok"), [(0, True, True), (2, True, True), (9, True, False),
+                                                       (1, False, False)])
+def test_a_refused_take_off_is_asked_again_while_armed(refusals: int, armed: bool, ok: bool) -> None:
+    from rangedock.vehicle.ardupilot import TAKEOFF_RETRY_S, ArduPilot
+
+    link = _TakeoffLink(refusals, armed)
+    ap = ArduPilot(link)  # type: ignore[arg-type]
+    if ok:
+        ap.takeoff(4.0)
+        assert link.takeoffs == refusals + 1
+    else:
+        with pytest.raises(LinkError, match="refused the take-off to 4 m"):
+            ap.takeoff(4.0)
+        # disarmed: no second ask; armed: once a vehicle second for TAKEOFF_RETRY_S
+        assert link.takeoffs == (1 if not armed else int(TAKEOFF_RETRY_S) + 1)

@@ -77,8 +77,8 @@ def _track(result: dict[str, Any]) -> np.ndarray:
 
 def test_docking_flight_with_corrupted_bytes(workdir: str) -> None:
     r = drive("dock", workdir)
-    f = r["flight"]
     assert r["returncode"] == 0, r["stderr"]
+    f = r["flight"]
     assert f["docked"] is True and f["status"] == "DOCKED" and f["stop_reason"] == "docked"
     for key in ("docking_time_s", "initial_distance_m", "final_distance_m", "final_planar_distance_m",
                 "path_length_m", "rejections", "vehicle_time_s", "wall_time_s", "commands_sent"):

@@ -35,6 +35,8 @@ MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_RESULT_ACCEPTED = 0
+#: Vehicle seconds during which a refused take-off is asked for again (see :meth:`ArduPilot.takeoff`).
+TAKEOFF_RETRY_S = 5.0
 
 # MAVLink message ids the loop asks for
 MSG_HEARTBEAT = 0
@@ -153,9 +155,19 @@ class ArduPilot(Autopilot):
     def takeoff(self, height: float, *, timeout: float = 60.0) -> None:
         h = check.real(height, "take-off height [m]", minimum=0.0, strict=True)
         link = self.link
-        result = link.command_long(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, h)
-        if result not in (MAV_RESULT_ACCEPTED, -1):
-            raise LinkError(f"the vehicle refused the take-off to {h:g} m (MAV_RESULT {result}){self._last_texts()}")
+        # Right after arming ArduCopter may refuse a take-off for a moment (its EKF still settling:
+        # seen in SITL on a loaded machine after "Arm: Gyros inconsistent" pre-arm failures): ask
+        # again, once a vehicle second, for up to TAKEOFF_RETRY_S while the vehicle stays armed.
+        t0 = link.vehicle_time
+        while True:
+            result = link.command_long(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, h)
+            if result in (MAV_RESULT_ACCEPTED, -1):
+                break
+            now = link.vehicle_time
+            if not self.armed() or not (math.isfinite(now) and math.isfinite(t0)) or now - t0 >= TAKEOFF_RETRY_S:
+                raise LinkError(f"the vehicle refused the take-off to {h:g} m (MAV_RESULT {result})"
+                                f"{self._last_texts()}")
+            link.wait_vehicle_time(1.0)
         z = [math.nan]
 
         def listen(msg: Any) -> None:
