@@ -507,16 +507,13 @@ def _anchor_link(with_truth: bool) -> tuple[MavlinkLink, socket.socket, list[soc
     hb = bytes(enc.heartbeat_encode(2, 3, 0, 4, 4).pack(enc))
     lat, lon = -353632610, 1491652300
     origin = bytes(enc.gps_global_origin_encode(lat, lon, 584000).pack(enc))
-    srv = socket.socket()
-    srv.bind(("127.0.0.1", 0))
-    srv.listen(1)
-    conns: list[socket.socket] = []
+    srv, conns = _vehicle_peer([hb + origin])
 
     def serve() -> None:
-        conn, _ = srv.accept()
-        conns.append(conn)
+        while not conns:
+            time.sleep(0.005)
+        conn = conns[0]
         try:
-            conn.sendall(hb + origin)
             for i in range(400):  # 8 s of vehicle time in 2 s
                 frame = bytes(enc.local_position_ned_encode(1000 + 20 * i, 0.0, 0.0, -0.1, 0.0, 0.0, 0.0).pack(enc))
                 if with_truth:
@@ -539,8 +536,8 @@ def test_truth_height_is_anchored_to_the_ekfs_on_the_ground(with_truth: bool) ->
     link, srv, conns = _anchor_link(with_truth)
     try:
         deadline = time.monotonic() + 5.0
-        while link.origin is None and time.monotonic() < deadline:
-            link.pump(0.02)
+        while (link.origin is None or not math.isfinite(link.vehicle_time)) and time.monotonic() < deadline:
+            link.pump(0.02)  # the origin and the vehicle's clock (its positions) are in
         if with_truth:
             while link.true_state() is None and time.monotonic() < deadline:
                 link.pump(0.02)
