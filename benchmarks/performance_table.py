@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import json
+import statistics
 import sys
 from pathlib import Path
 from typing import Any
@@ -124,6 +125,16 @@ def _cold_lines(r: dict[str, Any]) -> list[str]:
     c = r["compile"]
     cold, mc = c.get("cold") or {}, c.get("cold_montecarlo_fig2d")
     out = []
+    plain = c.get("cold_plain")
+    if plain:
+        floor = statistics.median(x["floor_s"] for x in plain["runs"])
+        llvm = statistics.median(x["llvm_s"] for x in plain["runs"] if x.get("llvm_s") is not None)
+        out.append(
+            f"* Cold compile of `run_batch_plain`, the kernel of the demo's and `rangedock montecarlo fig2d`'s "
+            f"batch runs, {len(plain['runs'])} times in fresh processes: median **{plain['median_s']:.2f} s** "
+            f"(min {plain['min_s']:.2f}, max {plain['max_s']:.2f}; load {plain['loadavg'][0]:.2f}), of which LLVM "
+            f"{llvm:.2f} s (numba's timers); the smallest parallel kernel compiles in {floor:.2f} s in fresh "
+            "processes (numba's fixed cost of a first parallel compile).")
     if "plain_2d_s" in cold:
         out.append(
             f"* Cold compile (empty numba cache, fresh process): the small kernel `run_batch_plain` that "
@@ -240,6 +251,12 @@ def render(r: dict[str, Any], source: str) -> str:
         "* Per-call overhead: the final norms by `np.hypot` over the columns (one pass, still overflow-safe) "
         "instead of the scaled four-pass norm, the final loop over the worlds in parallel, the landmark's last "
         "position computed once.",
+        "* Compile time. Under `parallel=True` numba turns every `np.zeros`, `np.full`, `np.ones` and `copy` "
+        "into a parallel loop of its own, outlined and compiled as a separate gufunc. `run_batch_plain` had five "
+        "(the prange, two input copies, the state fill and the output fill); the copies and the outputs are now "
+        "`np.empty` and a serial loop written out, leaving two. The state fill stays a parallel `np.zeros`: "
+        "written out (serially, or inside the prange's blocks) it saved another 0.2 s of compile but the "
+        "two-thread rate fell 5-10 % in alternated runs.",
         "",
         "Not changed, because measuring did not show a gain on this machine: dynamic scheduling of the blocks "
         "(`numba.set_parallel_chunksize`), first-touch of the state rows inside the blocks. Spread between calls "

@@ -13,8 +13,9 @@ Measures (fig2d gains, 2D): world-steps per second of
 * the wall time of a 10,000-run Monte Carlo of fig2d from random starts, to docking or 3,000
   steps (compile time excluded);
 * the same on one thread (per-core throughput, less sensitive to a shared machine);
-* the compile time (cold, in a subprocess with an empty numba cache) and the first-call time
-  in this process (numba's on-disk cache);
+* the compile time (cold, in a subprocess with an empty numba cache; the small kernel
+  ``run_batch_plain`` that ``rangedock montecarlo fig2d`` uses ``--compile-repeat`` times, as a
+  median) and the first-call time in this process (numba's on-disk cache);
 * peak memory, and the load average (the machine may be shared: compare with ``cpu_count``).
 """
 
@@ -422,6 +423,58 @@ print(json.dumps(out))
 """
 
 
+_FLOOR_PROBE = """
+import json, time
+import numpy as np
+from numba import njit, prange
+
+@njit(parallel=True)
+def floor_kernel(a):
+    s = np.empty(a.shape[0])
+    for i in prange(a.shape[0]):
+        s[i] = 2.0 * a[i]
+    return s
+
+t0 = time.perf_counter()
+floor_kernel(np.ones(3))
+print(json.dumps({"floor_s": time.perf_counter() - t0}))
+"""
+
+_PLAIN_PROBE = """
+import json, time
+import numpy as np
+import rangedock as rd
+from rangedock.sim.batch import _numba as K
+from rangedock.sim.batch import simulate_batch
+sc = rd.load_scenario("fig2d")
+t0 = time.perf_counter()
+simulate_batch(sc, np.full((1, 2), -5.0), 2, stop_when_docked=False, window=0.1)  # montecarlo fig2d's kernel
+t1 = time.perf_counter()
+timers = K.run_batch_plain.get_metadata(K.run_batch_plain.signatures[0]).get("timers", {})
+print(json.dumps({"plain_s": t1 - t0, "llvm_s": timers.get("llvm_lock"), "compiler_s": timers.get("compiler_lock")}))
+"""
+
+
+def cold_compile_plain(runs: int) -> dict[str, Any]:
+    """``runs`` cold compiles of ``run_batch_plain`` alone, each in a fresh interpreter with an empty
+    numba cache: the median, min and max (the machine's speed varies from run to run), with numba's
+    own split (the whole compile and its LLVM part); beside each, in another fresh process, the cold
+    compile of the smallest parallel kernel (what any first parallel compile costs: numba's setup)."""
+    rows = []
+    for _ in range(runs):
+        row: dict[str, Any] = {}
+        for probe in (_PLAIN_PROBE, _FLOOR_PROBE):
+            with tempfile.TemporaryDirectory() as cache:
+                env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+                out = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True, text=True,
+                                     check=True)
+            row |= json.loads(out.stdout.strip().splitlines()[-1])
+        rows.append(row)
+    plain = [r["plain_s"] for r in rows]
+    return {"runs": rows, "median_s": float(np.median(plain)), "min_s": min(plain), "max_s": max(plain),
+            "loadavg": os.getloadavg()}
+
+
 def cold_compile() -> dict[str, Any]:
     """Compile time with an empty numba cache, in a fresh interpreter; also counts the SIMD
     instructions in the compiled kernels (numba can only disassemble code it just compiled)."""
@@ -466,6 +519,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--label", default=None,
                     help="with --yardstick-only: the engine change measured (kept in the JSON)")
     ap.add_argument("--skip-cold-compile", action="store_true", help="do not measure the cold compile time")
+    ap.add_argument("--compile-repeat", type=int, default=5,
+                    help="cold compiles of the small kernel run_batch_plain, each in a fresh process (default 5)")
     ap.add_argument("--write-compile-estimates", action="store_true",
                     help="store the measured cold compile times in src/rangedock/sim/batch/compile_seconds.json "
                     "(the estimate of the command line's 'compiling the batch kernels' notice)")
@@ -506,19 +561,22 @@ def main(argv: list[str] | None = None) -> int:
     mc = monte_carlo(args.mc_runs, args.mc_steps, args.threads, args.repeat)
     mc_lib = monte_carlo_library(args.mc_runs, args.mc_steps, args.repeat)
     cold = None if args.skip_cold_compile else cold_compile()
+    cold_plain = None if args.skip_cold_compile else cold_compile_plain(args.compile_repeat)
     cold_mc = None if args.skip_cold_compile else cold_montecarlo()
     if cold_mc is not None:
         acceptance["montecarlo_fig2d_10000_cold_first_result_s"] = {
             "target": 5.0, "value": cold_mc["first_result_s"], "met": cold_mc["first_result_s"] <= 5.0}
-    if cold is not None:
-        acceptance["compile_plain_2d_s"] = {"target": 3.0, "value": cold["plain_2d_s"],
-                                            "met": cold["plain_2d_s"] <= 3.0}
+    if cold_plain is not None:
+        acceptance["compile_plain_2d_s"] = {"target": 3.0, "value": cold_plain["median_s"],
+                                            "statistic": f"median of {args.compile_repeat} cold compiles",
+                                            "met": cold_plain["median_s"] <= 3.0}
     if cold is not None and args.write_compile_estimates:
         from pathlib import Path
 
         path = Path(__file__).resolve().parents[1] / "src" / "rangedock" / "sim" / "batch" / "compile_seconds.json"
         est = json.loads(path.read_text()) if path.exists() else {}  # keeps the per-world kernel's entry
-        est.update({"plain": round(cold["plain_2d_s"], 1), "ideal": round(cold["ideal_2d_s"], 1),
+        plain_s = cold_plain["median_s"] if cold_plain else cold["plain_2d_s"]
+        est.update({"plain": round(plain_s, 1), "ideal": round(cold["ideal_2d_s"], 1),
                     "noisy": round(cold["noisy_2d_s"], 1), "measured_by": "benchmarks/throughput.py"})
         path.write_text(json.dumps(est, indent=2) + "\n")
 
@@ -548,7 +606,8 @@ def main(argv: list[str] | None = None) -> int:
         "acceptance": acceptance,
         "monte_carlo": mc,
         "monte_carlo_library": mc_lib,
-        "compile": {"cold": cold, "first_call_with_cache": first_call, "cold_montecarlo_fig2d": cold_mc},
+        "compile": {"cold": cold, "cold_plain": cold_plain, "first_call_with_cache": first_call,
+                    "cold_montecarlo_fig2d": cold_mc},
         "peak_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024,
         "speedup_numba_vs_python": ideal["world_steps_per_s"] / py["world_steps_per_s"],
         "speedup_numba_vs_numpy": ideal["world_steps_per_s"] / np_ideal["world_steps_per_s"],

@@ -646,22 +646,32 @@ def run_batch_plain(
     docking offset, d_eps = 0, every world flown ``n_steps`` periods, summary only (window_start None:
     no final window). The same operations in the same order as ``run_batch``'s steady path (ideal
     sensors, no DOCKED rule), and the same outputs."""
+    # The input copies and the outputs filled after the time loop are np.empty and a loop written
+    # out: under parallel=True numba makes each np.zeros / np.full / copy a parallel loop of its
+    # own, compiled as a separate gufunc (docs/performance.md, "Compile time"). The state arrays
+    # the time loop starts from stay np.zeros / np.full, which numba fuses into one parallel fill.
     B = q0_in.shape[0]
-    q0 = q0_in.copy()
-    samples = samples_in.copy()
-    P = samples.shape[0]
+    P = samples_in.shape[0]
+    q0 = np.empty((B, 2))
+    for i in range(B):
+        q0[i, 0] = q0_in[i, 0]
+        q0[i, 1] = q0_in[i, 1]
+    samples = np.empty((P, 2))
+    for i in range(P):
+        samples[i, 0] = samples_in[i, 0]
+        samples[i, 1] = samples_in[i, 1]
     T = period
     p0 = np.empty(B)
     p1 = np.empty(B)
     qe0 = np.empty(B)
     qe1 = np.empty(B)
-    u0 = np.zeros(B)
+    u0 = np.zeros(B)  # the np.zeros in a row, so that numba fuses them into one parallel fill
     u1 = np.zeros(B)
     lastd = np.zeros(B)
     umx = np.zeros(B)
-    last_above = np.full(B, -1.0)
     wse = np.zeros(B)
     wsd = np.zeros(B)
+    last_above = np.full(B, -1.0)
     out_d0 = np.empty(B)
     wstart = float(n_steps + 1) if window_start is None else float(window_start)
     st2 = (T * umax) * (T * umax)
@@ -743,11 +753,11 @@ def run_batch_plain(
                 last_above[i] = kf if not (d < radius) else last_above[i]
     out_q = np.empty((B, 2))
     out_qhat = np.empty((B, 2))
-    status = np.ones(B)
-    first = np.full(B, -1.0)
-    steps = np.full(B, float(n_steps))
-    rej = np.zeros(B)
-    wcn = np.zeros(B)
+    status = np.empty(B)
+    first = np.empty(B)
+    steps = np.empty(B)
+    rej = np.empty(B)
+    wcn = np.empty(B)
     ks = float(n_steps)
     # the landmark at the last step, the same for every world here (a serial loop: as a second
     # prange it cost half a second of compile time for a few microseconds of work per call)
@@ -755,6 +765,10 @@ def run_batch_plain(
     lmy = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * ks + lm_phase[1]) + (ks * T) * lm_vel[1]
     nw = ks - wstart + 1.0 if ks >= wstart else 0.0
     for i in range(B):
+        status[i] = 1.0
+        first[i] = -1.0
+        steps[i] = ks
+        rej[i] = 0.0
         wcn[i] = nw
         out_q[i, 0] = p0[i] - lmx
         out_q[i, 1] = p1[i] - lmy
@@ -763,6 +777,6 @@ def run_batch_plain(
     rec_q = np.empty((B, 0, 2))
     rec_d = np.empty((B, 0))
     return (
-        out_q, out_qhat, status, first, last_above, steps, umx, out_d0, rej, rec_q, rec_q.copy(), rec_q.copy(),
-        rec_d, wse, wsd, wcn,
+        out_q, out_qhat, status, first, last_above, steps, umx, out_d0, rej, rec_q, np.empty((B, 0, 2)),
+        np.empty((B, 0, 2)), rec_d, wse, wsd, wcn,
     )
