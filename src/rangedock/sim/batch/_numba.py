@@ -648,8 +648,9 @@ def run_batch_plain(
     sensors, no DOCKED rule), and the same outputs."""
     # The input copies and the outputs filled after the time loop are np.empty and a loop written
     # out: under parallel=True numba makes each np.zeros / np.full / copy a parallel loop of its
-    # own, compiled as a separate gufunc (docs/performance.md, "Compile time"). The state arrays
-    # the time loop starts from stay np.zeros / np.full, which numba fuses into one parallel fill.
+    # own, compiled as a separate gufunc (docs/performance.md, "How the compiled engine gets
+    # there"). The state the time loop starts from stays np.zeros, in a row, which numba fuses into
+    # one parallel fill: written out, the two-thread rate fell.
     B = q0_in.shape[0]
     P = samples_in.shape[0]
     q0 = np.empty((B, 2))
