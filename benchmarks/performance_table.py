@@ -251,12 +251,11 @@ def render(r: dict[str, Any], source: str) -> str:
         "* Per-call overhead: the final norms by `np.hypot` over the columns (one pass, still overflow-safe) "
         "instead of the scaled four-pass norm, the final loop over the worlds in parallel, the landmark's last "
         "position computed once.",
-        "* Compile time. Under `parallel=True` numba turns every `np.zeros`, `np.full`, `np.ones` and `copy` "
-        "into a parallel loop of its own, outlined and compiled as a separate gufunc. `run_batch_plain` had five "
-        "(the prange, two input copies, the state fill and the output fill); the copies and the outputs are now "
-        "`np.empty` and a serial loop written out, leaving two. The state fill stays a parallel `np.zeros`: "
-        "written out (serially, or inside the prange's blocks) it saved another 0.2 s of compile but the "
-        "two-thread rate fell 5-10 % in alternated runs.",
+        "* Compile time. Under `parallel=True` numba outlines every parallel loop into a gufunc compiled apart, "
+        "and turns each `np.zeros`, `np.full` or `copy` into one more: `run_batch_plain` had five, most of its "
+        "cold compile beyond numba's fixed cost. It is now serial and `nogil`, flying a range of worlds, and "
+        "the engine gives each thread a contiguous share of whole blocks (the cut of numba's static schedule). "
+        "The cold compile line above has the figure; the ideal rows of the tables show the same speed.",
         "",
         "Not changed, because measuring did not show a gain on this machine: dynamic scheduling of the blocks "
         "(`numba.set_parallel_chunksize`), first-touch of the state rows inside the blocks. Spread between calls "

@@ -405,3 +405,26 @@ def test_the_small_kernel_of_the_common_case_equals_the_numpy_kernel_and_simulat
         tr = rd.simulate(sc.replace(uav_start=sc.landmark.position(0, 0.0) + q0[i]))
         np.testing.assert_allclose(fast.final_relative_position[i], tr.relative_position[-1], rtol=0, atol=TOL)
         assert fast.docking_time[i] == pytest.approx(tr.metrics().docking_time, abs=TOL)
+
+
+def test_the_small_kernel_gives_the_same_worlds_on_any_number_of_threads() -> None:
+    # run_batch_plain is serial; the engine cuts the worlds into one share of whole blocks per
+    # thread, and the shares must cover every world once (the output starts uninitialised): 1,000
+    # worlds are 7 full blocks and one of 104
+    pytest.importorskip("numba")
+    import numba
+
+    from rangedock.sim.batch import BLOCK
+
+    sc = _load("fig2d")
+    q0 = np.random.default_rng(7).uniform(-30.0, 30.0, (1000, 2))
+    assert q0.shape[0] % BLOCK != 0
+    runs = {th: simulate_batch(sc, q0, 300, stop_when_docked=False, window=10.0, threads=th)
+            for th in sorted({1, 2, int(numba.config.NUMBA_NUM_THREADS)})}
+    ref = simulate_batch(sc, q0, 300, stop_when_docked=False, window=10.0, kernel="numpy")
+    for r in runs.values():
+        for name in ("final_relative_position", "final_estimate", "max_command", "status", "steps_run",
+                     "rms_error_window", "initial_distance"):
+            a, b = getattr(r, name), getattr(runs[1], name)
+            np.testing.assert_array_equal(a, b, err_msg=name)
+            np.testing.assert_allclose(a, getattr(ref, name), rtol=0, atol=TOL, err_msg=name)

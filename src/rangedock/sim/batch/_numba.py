@@ -27,7 +27,9 @@ What keeps the world loop vectorised (each was measured to matter):
 ``run_batch_plain`` is ``run_batch``'s steady path alone (2D, ideal sensors, static landmark,
 shared gains, d_eps = 0, whole run, summary): the same operations in the same order, fewer live
 values, and a small fraction of ``run_batch``'s compile time (both measured in
-docs/performance.md). ``engine._plain`` decides which kernel a problem takes.
+docs/performance.md). It is serial (``nogil``) and flies a range of worlds; the engine spreads the
+worlds over threads itself, which spares numba's parallel lowering at compile time.
+``engine._plain`` decides which kernel a problem takes.
 
 The dimension m is a compile-time constant: it is the length of the tuple ``lm_init``, so the
 axis code for m = 2 or 3 is resolved at compile time. Optional features (matrix gain,
@@ -636,27 +638,34 @@ def run_batch(
     )
 
 
-@njit(cache=True, parallel=True, error_model="numpy", fastmath={"contract"})
+#: Rows of ``run_batch_plain``'s output array ``out`` (one column per world).
+PLAIN_ROWS = ("q0", "q1", "qhat0", "qhat1", "status", "first", "last_above", "steps", "umax", "d0", "rej",
+              "wse", "wsd", "wcn")
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
 def run_batch_plain(
     q0_in, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, samples_in,
-    period, n_steps, radius, gain, beta, exc, umax, window_start, block,
+    period, n_steps, radius, gain, beta, exc, umax, window_start, block, w0, w1, out,
 ):  # pragma: no cover - compiled
     """``run_batch`` for the common case alone, small enough to compile quickly: 2D, ideal
     sensors, a static landmark, one scalar gain set for all worlds, no projection, bounded f(d) or
     docking offset, d_eps = 0, every world flown ``n_steps`` periods, summary only (window_start None:
     no final window). The same operations in the same order as ``run_batch``'s steady path (ideal
-    sensors, no DOCKED rule), and the same outputs."""
-    # The input copies and the outputs filled after the time loop are np.empty and a loop written
-    # out: under parallel=True numba makes each np.zeros / np.full / copy a parallel loop of its
-    # own, compiled as a separate gufunc (docs/performance.md, "How the compiled engine gets
-    # there"). The state the time loop starts from stays np.zeros, in a row, which numba fuses into
-    # one parallel fill: written out, the two-thread rate fell.
-    B = q0_in.shape[0]
+    sensors, no DOCKED rule), and the same outputs.
+
+    It flies worlds ``w0 <= w < w1`` of ``q0_in`` and writes their results into the columns
+    ``w0:w1`` of ``out`` (rows ``PLAIN_ROWS``). It is serial and releases the GIL: the engine runs
+    it on one thread per share of the worlds (``engine._run_plain``). Without ``parallel=True`` it
+    compiles in well under half the time: numba's parallel lowering outlines every parallel loop
+    (the prange and each np.zeros / copy it turns into one) into a gufunc compiled apart
+    (docs/performance.md)."""
+    B = w1 - w0
     P = samples_in.shape[0]
     q0 = np.empty((B, 2))
     for i in range(B):
-        q0[i, 0] = q0_in[i, 0]
-        q0[i, 1] = q0_in[i, 1]
+        q0[i, 0] = q0_in[w0 + i, 0]
+        q0[i, 1] = q0_in[w0 + i, 1]
     samples = np.empty((P, 2))
     for i in range(P):
         samples[i, 0] = samples_in[i, 0]
@@ -666,7 +675,7 @@ def run_batch_plain(
     p1 = np.empty(B)
     qe0 = np.empty(B)
     qe1 = np.empty(B)
-    u0 = np.zeros(B)  # the np.zeros in a row, so that numba fuses them into one parallel fill
+    u0 = np.zeros(B)
     u1 = np.zeros(B)
     lastd = np.zeros(B)
     umx = np.zeros(B)
@@ -679,14 +688,13 @@ def run_batch_plain(
     ist2 = 1.0 / st2
     L0 = lm_init[0]
     L1 = lm_init[1]
-    # the landmark at k = 0, by the expressions of run_batch, once for all worlds (a smaller
-    # parallel body compiles faster)
+    # the landmark at k = 0, by the expressions of run_batch, once for all worlds
     c0 = lm_init[0] + lm_amp[0] * math.cos(lm_phase[0])
     c1 = lm_init[1] + lm_amp[1] * math.cos(lm_phase[1])
     z0 = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * 0.0 + lm_phase[0]) + (0.0 * T) * lm_vel[0]
     z1 = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * 0.0 + lm_phase[1]) + (0.0 * T) * lm_vel[1]
     n_blocks = (B + block - 1) // block
-    for blk in prange(n_blocks):
+    for blk in range(n_blocks):
         b0 = np.uint64(blk * block)
         b1 = np.uint64(min(blk * block + block, B))
         for i in range(b0, b1):
@@ -752,32 +760,24 @@ def run_batch_plain(
                     wsd[i] = wsd[i] + (d if inw else 0.0)
                 umx[i] = sun if sun > umx[i] else umx[i]
                 last_above[i] = kf if not (d < radius) else last_above[i]
-    out_q = np.empty((B, 2))
-    out_qhat = np.empty((B, 2))
-    status = np.empty(B)
-    first = np.empty(B)
-    steps = np.empty(B)
-    rej = np.empty(B)
-    wcn = np.empty(B)
     ks = float(n_steps)
-    # the landmark at the last step, the same for every world here (a serial loop: as a second
-    # prange it cost half a second of compile time for a few microseconds of work per call)
+    # the landmark at the last step, the same for every world here
     lmx = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * ks + lm_phase[0]) + (ks * T) * lm_vel[0]
     lmy = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * ks + lm_phase[1]) + (ks * T) * lm_vel[1]
     nw = ks - wstart + 1.0 if ks >= wstart else 0.0
     for i in range(B):
-        status[i] = 1.0
-        first[i] = -1.0
-        steps[i] = ks
-        rej[i] = 0.0
-        wcn[i] = nw
-        out_q[i, 0] = p0[i] - lmx
-        out_q[i, 1] = p1[i] - lmy
-        out_qhat[i, 0] = qe0[i] + 0.0
-        out_qhat[i, 1] = qe1[i] + 0.0
-    rec_q = np.empty((B, 0, 2))
-    rec_d = np.empty((B, 0))
-    return (
-        out_q, out_qhat, status, first, last_above, steps, umx, out_d0, rej, rec_q, np.empty((B, 0, 2)),
-        np.empty((B, 0, 2)), rec_d, wse, wsd, wcn,
-    )
+        w = w0 + i
+        out[0, w] = p0[i] - lmx
+        out[1, w] = p1[i] - lmy
+        out[2, w] = qe0[i] + 0.0
+        out[3, w] = qe1[i] + 0.0
+        out[4, w] = 1.0  # RUNNING (see run_batch's time loop)
+        out[5, w] = -1.0
+        out[6, w] = last_above[i]
+        out[7, w] = ks
+        out[8, w] = umx[i]
+        out[9, w] = out_d0[i]
+        out[10, w] = 0.0
+        out[11, w] = wse[i]
+        out[12, w] = wsd[i]
+        out[13, w] = nw

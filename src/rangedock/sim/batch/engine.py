@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import threading
 import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping
@@ -257,11 +258,11 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
         with notice:
             if plain:
                 gain, beta, exc, umax = params[:4]
-                res = kern.run_batch_plain(
+                res = _run_plain(kern, (
                     prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.samples, prob.period, prob.steps,
                     prob.radius, gain, beta, exc, umax,
                     prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
-                )
+                ), numba.get_num_threads())
             else:
                 res = kern.run_batch(
                     prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.drift, prob.samples,
@@ -284,6 +285,44 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
     for name in ("status", "first", "last_above", "steps", "rej"):
         out[name] = out[name].astype(np.int64)
     return out
+
+
+def _run_plain(kern: Any, args: tuple[Any, ...], threads: int) -> tuple[np.ndarray, ...]:
+    """``run_batch_plain`` over all worlds: one contiguous share of whole blocks per thread (as
+    numba's static schedule of a prange would cut them), each thread running the serial kernel
+    with the GIL released, all writing their columns of one output array. The results in
+    ``run_batch``'s order."""
+    B = args[0].shape[0]
+    out = np.empty((len(kern.PLAIN_ROWS), B))
+    n_blocks = -(-B // BLOCK)
+    n = max(1, min(int(threads), n_blocks))
+    edges = [min(B, (n_blocks * j // n) * BLOCK) for j in range(n + 1)]
+    if n == 1:
+        kern.run_batch_plain(*args, 0, B, out)
+    else:
+        errors: list[BaseException] = []
+
+        def share(j: int) -> None:
+            try:
+                kern.run_batch_plain(*args, edges[j], edges[j + 1], out)
+            except BaseException as exc:  # pragma: no cover - re-raised below
+                errors.append(exc)
+
+        pool = [threading.Thread(target=share, args=(j,), daemon=True) for j in range(1, n)]
+        for t in pool:
+            t.start()
+        share(0)
+        for t in pool:
+            t.join()
+        if errors:
+            raise errors[0]
+    row = dict(zip(kern.PLAIN_ROWS, out, strict=True))
+    empty = np.empty((B, 0, 2))
+    return (
+        np.stack([row["q0"], row["q1"]], axis=1), np.stack([row["qhat0"], row["qhat1"]], axis=1), row["status"],
+        row["first"], row["last_above"], row["steps"], row["umax"], row["d0"], row["rej"], empty, empty.copy(),
+        empty.copy(), np.empty((B, 0)), row["wse"], row["wsd"], row["wcn"],
+    )
 
 
 def _plain(prob: Problem, params: tuple[Any, ...], n_rec: int) -> bool:
