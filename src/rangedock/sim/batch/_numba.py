@@ -1,16 +1,21 @@
 """Compiled kernels of the batch engine (numba). Imported lazily by :mod:`.engine`.
 
-Layout: worlds are cut into blocks of ``block`` worlds; ``prange`` spreads the blocks over the
-cores. The state is a structure of arrays (one 1-D array of B floats per component, so a
-block's slice of each stays in L1 for the whole run), the time loop is outside and the world
-loop innermost, and the body of the world loop is branch-free arithmetic (selects instead of
-jumps; each state element loaded once and stored once per step), so LLVM turns it into SIMD
-code (AVX-512 instructions on ymm registers here; see docs/performance.md).
+Layout: worlds are cut into blocks of ``block`` worlds. The kernels are serial and release the
+GIL (``nogil``); the engine gives each thread a contiguous share of whole blocks and runs the
+kernel on it (``engine._in_shares``), the cut numba's static schedule of a ``prange`` over the
+blocks would make. (They were ``parallel=True`` with a ``prange`` over the blocks; numba's
+parallel lowering, which outlines each parallel loop into a gufunc compiled apart, was more than
+half of their cold compile, for the same speed: docs/performance.md.) The state is a structure
+of arrays (one 1-D array of B floats per component, so a block's slice of each stays in L1 for
+the whole run), the time loop is outside and the world loop innermost, and the body of the world
+loop is branch-free arithmetic (selects instead of jumps; each state element loaded once and
+stored once per step), so LLVM turns it into SIMD code (AVX-512 instructions on ymm registers
+here; see docs/performance.md).
 
-What keeps the world loop vectorised (each was measured to matter):
-* every array the parallel body touches is allocated inside the kernel (inputs are copied),
-  so numba finds no possible alias and marks them ``noalias``; arrays passed in from Python
-  would need runtime overlap checks, too many for LLVM;
+What keeps the world loop vectorised (each was measured to matter, when the kernels were
+parallel; the serial kernels were measured at the same speed):
+* every array the world loop touches is allocated inside the kernel (inputs are copied);
+  arrays passed in from Python would need runtime overlap checks, too many for LLVM;
 * no ``x if c else y`` between two booleans (numba's alias analysis then gives up noalias);
 * unsigned world indices (no negative-index wraparound in the addresses);
 * ``error_model="numpy"`` (no ZeroDivisionError branch), no min()/max() builtins;
@@ -19,16 +24,15 @@ What keeps the world loop vectorised (each was measured to matter):
 * ``fastmath={"contract"}``: multiply-adds fuse into FMA (no reassociation; results move by
   rounding only, far inside the 1e-9 of the equality tests);
 * one 1-D array per axis rather than rows of a 2-D array;
-* a compile-time flag (``noisy is None`` ...) is computed inside the parallel body: computed
-  before the ``prange`` it reaches numba's outlined body as a runtime argument, and the selects
-  and stores it guards stay in the loop;
+* a compile-time flag (``noisy is None`` ...) is computed inside the block loop: computed
+  before a ``prange`` it reached numba's outlined body as a runtime argument, and the selects
+  and stores it guards stayed in the loop;
 * per-world parameters shared by all worlds are passed as floats (``_own``/``_w``), not arrays.
 
 ``run_batch_plain`` is ``run_batch``'s steady path alone (2D, ideal sensors, static landmark,
 shared gains, d_eps = 0, whole run, summary): the same operations in the same order, fewer live
 values, and a small fraction of ``run_batch``'s compile time (both measured in
-docs/performance.md). It is serial (``nogil``) and flies a range of worlds; the engine spreads the
-worlds over threads itself, which spares numba's parallel lowering at compile time.
+docs/performance.md). It flies a range of worlds ``w0:w1`` and writes into one output array.
 ``engine._plain`` decides which kernel a problem takes.
 
 The dimension m is a compile-time constant: it is the length of the tuple ``lm_init``, so the
@@ -49,7 +53,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange, types
+from numba import njit, types
 from numba.cpython.unsafe.numbers import viewer
 from numba.extending import overload
 
@@ -202,7 +206,7 @@ def _pick(j, a, b, c):
     return a if j == 0 else (b if j == 1 else c)
 
 
-@njit(cache=True, parallel=True, error_model="numpy", fastmath={"contract"})
+@njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
 def run_batch(
     q0_in, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, drift_in, samples_in,
     period, n_steps, d_eps, radius, max_rej,
@@ -231,9 +235,9 @@ def run_batch(
     k >= window_start (the final window of the metrics).
     (Integer results are returned as floats; the caller converts.)
 
-    Every array the parallel loop touches is allocated here (inputs are copied): numba then
-    finds no possible alias among them and marks them ``noalias`` in the parallel body, so
-    LLVM vectorises the world loop without runtime alias checks.
+    Every array the world loop touches is allocated here (inputs are copied). Serial: the
+    engine runs it on one share of the worlds per thread (``world_offset`` then names the share's
+    first world, for the noise streams).
     """
     M = len(lm_init)
     B = q0_in.shape[0]
@@ -301,7 +305,7 @@ def run_batch(
         if lm_amp[j] != 0.0 or lm_vel[j] != 0.0:
             moving = True
     n_blocks = (B + block - 1) // block
-    for blk in prange(n_blocks):
+    for blk in range(n_blocks):
         # unsigned world indices: numba then emits no negative-index wraparound, and the
         # addresses stay affine in i, which the vectoriser needs
         b0 = np.uint64(blk * block)
@@ -354,9 +358,9 @@ def run_batch(
                 # compile-time True when not stopping: the selects on it fold away. (One
                 # assignment: a bool assigned twice is an "alias" to numba and costs noalias.)
                 lv = (stop_when_docked is None) | (live[i] > 0.0)
-                # compile-time flags are computed here, inside the parallel body: a value computed
-                # before the prange reaches the outlined body as a runtime argument, and the
-                # selects and stores it guards would stay in the loop
+                # compile-time flags are computed here, inside the block loop (a value computed
+                # before a prange reached numba's outlined body as a runtime argument, and the
+                # selects and stores it guards stayed in the loop)
                 dos = dock_on_status is not None  # d_eps > 0: the navigator's DOCKED is the criterion
                 steady = (noisy is None) & (dock_on_status is None)
                 # Ideal sensors and no DOCKED rule (d_eps = 0): every range is accepted and the
@@ -618,7 +622,7 @@ def run_batch(
                     break
     out_q = np.empty((B, M))
     out_qhat = np.empty((B, M))
-    for i in prange(B):
+    for i in range(B):
         if stop_when_docked is None:
             steps[i] = n_steps
         if (noisy is None) & (dock_on_status is None):
@@ -655,11 +659,8 @@ def run_batch_plain(
     sensors, no DOCKED rule), and the same outputs.
 
     It flies worlds ``w0 <= w < w1`` of ``q0_in`` and writes their results into the columns
-    ``w0:w1`` of ``out`` (rows ``PLAIN_ROWS``). It is serial and releases the GIL: the engine runs
-    it on one thread per share of the worlds (``engine._run_plain``). Without ``parallel=True`` it
-    compiles in well under half the time: numba's parallel lowering outlines every parallel loop
-    (the prange and each np.zeros / copy it turns into one) into a gufunc compiled apart
-    (docs/performance.md)."""
+    ``w0:w1`` of ``out`` (rows ``PLAIN_ROWS``), so that the engine's threads, one per share of the
+    worlds, fill one array."""
     B = w1 - w0
     P = samples_in.shape[0]
     q0 = np.empty((B, 2))

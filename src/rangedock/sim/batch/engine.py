@@ -264,19 +264,25 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
                     prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
                 ), numba.get_num_threads())
             else:
-                res = kern.run_batch(
-                    prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.drift, prob.samples,
-                    prob.period, prob.steps, prob.d_eps, prob.radius, prob.max_rej,
-                    *params,
-                    None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
-                    True if prob.project else None, prob.exc_limit,
-                    None if prob.offset is None else tuple(float(x) for x in prob.offset),
-                    True if prob.noisy else None,
-                    np.uint64(prob.key), prob.world_offset, True if prob.stop_when_docked else None,
-                    True if prob.dock_on_status else None,
-                    True if (prob.dock_on_status or prob.stop_when_docked) else None,  # the first passage is used
-                    prob.decimate, n_rec, prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
-                )
+                def share(w0: int, w1: int) -> tuple[np.ndarray, ...]:
+                    cut = slice(w0, w1)
+                    return kern.run_batch(  # type: ignore[no-any-return]
+                        prob.q0[cut], tuple(float(x) for x in prob.qhat0), *lm,
+                        None if prob.drift is None else prob.drift[cut], prob.samples,
+                        prob.period, prob.steps, prob.d_eps, prob.radius, prob.max_rej,
+                        *(p if isinstance(p, float) else p[cut] for p in params),
+                        None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
+                        True if prob.project else None, prob.exc_limit,
+                        None if prob.offset is None else tuple(float(x) for x in prob.offset),
+                        True if prob.noisy else None,
+                        np.uint64(prob.key), prob.world_offset + w0, True if prob.stop_when_docked else None,
+                        True if prob.dock_on_status else None,
+                        True if (prob.dock_on_status or prob.stop_when_docked) else None,  # the first passage is used
+                        prob.decimate, n_rec, prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
+                    )
+
+                parts = _in_shares(prob.q0.shape[0], numba.get_num_threads(), share)
+                res = parts[0] if len(parts) == 1 else tuple(np.concatenate(c) for c in zip(*parts, strict=True))
     finally:
         numba.set_num_threads(old)
     names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej",
@@ -287,35 +293,41 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
     return out
 
 
+def _in_shares(n_worlds: int, threads: int, run: Callable[[int, int], Any]) -> list[Any]:
+    """``run(w0, w1)`` on one contiguous share of whole blocks of the worlds per thread, the cut
+    numba's static schedule of a prange over the blocks makes; the calling thread takes the first
+    share. The kernels release the GIL, so the shares run in parallel. Results in share order."""
+    n_blocks = -(-n_worlds // BLOCK)
+    n = max(1, min(int(threads), n_blocks))
+    edges = [min(n_worlds, (n_blocks * j // n) * BLOCK) for j in range(n + 1)]
+    if n == 1:
+        return [run(0, n_worlds)]
+    results: list[Any] = [None] * n
+    errors: list[BaseException] = []
+
+    def one(j: int) -> None:
+        try:
+            results[j] = run(edges[j], edges[j + 1])
+        except BaseException as exc:  # re-raised in the calling thread
+            errors.append(exc)
+
+    pool = [threading.Thread(target=one, args=(j,), daemon=True) for j in range(1, n)]
+    for t in pool:
+        t.start()
+    one(0)
+    for t in pool:
+        t.join()
+    if errors:
+        raise errors[0]
+    return results
+
+
 def _run_plain(kern: Any, args: tuple[Any, ...], threads: int) -> tuple[np.ndarray, ...]:
-    """``run_batch_plain`` over all worlds: one contiguous share of whole blocks per thread (as
-    numba's static schedule of a prange would cut them), each thread running the serial kernel
-    with the GIL released, all writing their columns of one output array. The results in
-    ``run_batch``'s order."""
+    """``run_batch_plain`` over all worlds, one share per thread, all writing their columns of one
+    output array; the results in ``run_batch``'s order."""
     B = args[0].shape[0]
     out = np.empty((len(kern.PLAIN_ROWS), B))
-    n_blocks = -(-B // BLOCK)
-    n = max(1, min(int(threads), n_blocks))
-    edges = [min(B, (n_blocks * j // n) * BLOCK) for j in range(n + 1)]
-    if n == 1:
-        kern.run_batch_plain(*args, 0, B, out)
-    else:
-        errors: list[BaseException] = []
-
-        def share(j: int) -> None:
-            try:
-                kern.run_batch_plain(*args, edges[j], edges[j + 1], out)
-            except BaseException as exc:  # pragma: no cover - re-raised below
-                errors.append(exc)
-
-        pool = [threading.Thread(target=share, args=(j,), daemon=True) for j in range(1, n)]
-        for t in pool:
-            t.start()
-        share(0)
-        for t in pool:
-            t.join()
-        if errors:
-            raise errors[0]
+    _in_shares(B, threads, lambda w0, w1: kern.run_batch_plain(*args, w0, w1, out))
     row = dict(zip(kern.PLAIN_ROWS, out, strict=True))
     empty = np.empty((B, 0, 2))
     return (
