@@ -428,3 +428,28 @@ def test_the_small_kernel_gives_the_same_worlds_on_any_number_of_threads() -> No
             a, b = getattr(r, name), getattr(runs[1], name)
             np.testing.assert_array_equal(a, b, err_msg=name)
             np.testing.assert_allclose(a, getattr(ref, name), rtol=0, atol=TOL, err_msg=name)
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+@pytest.mark.parametrize("n_worlds", [1, 127, 128, 1000, 100_000])
+def test_shares_cover_every_world_once_in_whole_blocks(threads, n_worlds) -> None:
+    from rangedock.sim.batch import BLOCK, engine
+
+    seen: list[tuple[int, int]] = []
+    out = engine._in_shares(n_worlds, threads, lambda w0, w1: seen.append((w0, w1)) or (w0, w1))
+    assert out == sorted(seen)  # results in share order, whichever thread ran them
+    assert out[0][0] == 0 and out[-1][1] == n_worlds
+    assert all(a[1] == b[0] for a, b in zip(out, out[1:], strict=False))
+    assert all(w0 < w1 and w0 % BLOCK == 0 for w0, w1 in out)
+    assert len(out) <= max(1, threads * engine.SHARES_PER_THREAD)
+
+
+def test_an_error_in_one_share_reaches_the_caller() -> None:
+    from rangedock.sim.batch import engine
+
+    def run(w0: int, w1: int) -> None:
+        if w0 > 0:
+            raise ValueError(f"share {w0}")
+
+    with pytest.raises(ValueError, match="share"):
+        engine._in_shares(10_000, 2, run)

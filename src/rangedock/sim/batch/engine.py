@@ -15,6 +15,7 @@ counter-based random numbers both use, :mod:`.result` the :class:`BatchResult`.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import json
 import threading
 import time
@@ -293,28 +294,41 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
     return out
 
 
+#: Shares of the worlds per thread (``_in_shares``): the threads take the next share as they finish
+#: one, so a thread slowed by the machine's other work does not hold the call up.
+SHARES_PER_THREAD = 8
+
+
 def _in_shares(n_worlds: int, threads: int, run: Callable[[int, int], Any]) -> list[Any]:
-    """``run(w0, w1)`` on one contiguous share of whole blocks of the worlds per thread, the cut
-    numba's static schedule of a prange over the blocks makes; the calling thread takes the first
-    share. The kernels release the GIL, so the shares run in parallel. Results in share order."""
+    """``run(w0, w1)`` over contiguous shares of whole blocks of the worlds, up to
+    ``SHARES_PER_THREAD`` per thread, on ``threads`` threads (the calling one among them) that each
+    take the next share when done (dynamic scheduling). The kernels release the GIL, so the
+    shares run in parallel; a world's results do not depend on the share it falls in (its noise
+    streams are keyed by its index). Results in share order."""
     n_blocks = -(-n_worlds // BLOCK)
-    n = max(1, min(int(threads), n_blocks))
-    edges = [min(n_worlds, (n_blocks * j // n) * BLOCK) for j in range(n + 1)]
-    if n == 1:
+    n_threads = max(1, min(int(threads), n_blocks))
+    if n_threads == 1:
         return [run(0, n_worlds)]
+    n = min(n_blocks, n_threads * SHARES_PER_THREAD)
+    edges = [min(n_worlds, (n_blocks * j // n) * BLOCK) for j in range(n + 1)]
     results: list[Any] = [None] * n
     errors: list[BaseException] = []
+    order = itertools.count()  # next() on it is atomic under the GIL
 
-    def one(j: int) -> None:
-        try:
-            results[j] = run(edges[j], edges[j + 1])
-        except BaseException as exc:  # re-raised in the calling thread
-            errors.append(exc)
+    def work() -> None:
+        while not errors:
+            j = next(order)
+            if j >= n:
+                return
+            try:
+                results[j] = run(edges[j], edges[j + 1])
+            except BaseException as exc:  # re-raised in the calling thread
+                errors.append(exc)
 
-    pool = [threading.Thread(target=one, args=(j,), daemon=True) for j in range(1, n)]
+    pool = [threading.Thread(target=work, daemon=True) for _ in range(n_threads - 1)]
     for t in pool:
         t.start()
-    one(0)
+    work()
     for t in pool:
         t.join()
     if errors:
