@@ -433,23 +433,23 @@ def test_the_small_kernel_gives_the_same_worlds_on_any_number_of_threads() -> No
 @pytest.mark.parametrize("threads", [1, 2, 3])
 @pytest.mark.parametrize("n_worlds", [1, 127, 128, 1000, 100_000])
 def test_shares_cover_every_world_once_in_whole_blocks(threads, n_worlds) -> None:
-    from rangedock.sim.batch import BLOCK, engine
+    from rangedock.sim.batch import BLOCK, shares
 
     seen: list[tuple[int, int]] = []
-    out = engine._in_shares(n_worlds, threads, lambda w0, w1: seen.append((w0, w1)) or (w0, w1))
+    out = shares.in_shares(n_worlds, threads, lambda w0, w1: seen.append((w0, w1)) or (w0, w1), BLOCK)
     assert out == sorted(seen)  # results in share order, whichever thread ran them
     assert out[0][0] == 0 and out[-1][1] == n_worlds
     assert all(a[1] == b[0] for a, b in zip(out, out[1:], strict=False))
     assert all(w0 < w1 and w0 % BLOCK == 0 for w0, w1 in out)
-    assert len(out) <= max(1, threads * engine.SHARES_PER_THREAD)
+    assert len(out) <= max(1, threads * shares.SHARES_PER_THREAD)
 
 
 def test_an_error_in_one_share_reaches_the_caller() -> None:
-    from rangedock.sim.batch import engine
+    from rangedock.sim.batch import shares
 
     def run(w0: int, w1: int) -> None:
         if w0 > 0:
             raise ValueError(f"share {w0}")
 
     with pytest.raises(ValueError, match="share"):
-        engine._in_shares(10_000, 2, run)
+        shares.in_shares(10_000, 2, run, 1)

@@ -1,10 +1,9 @@
 """Compiled kernels of the batch engine (numba). Imported lazily by :mod:`.engine`.
 
 Layout: worlds are cut into blocks of ``block`` worlds. The kernels are serial and release the
-GIL (``nogil``); the engine gives each thread a contiguous share of whole blocks and runs the
-kernel on it (``engine._in_shares``), the cut numba's static schedule of a ``prange`` over the
-blocks would make. (They were ``parallel=True`` with a ``prange`` over the blocks; numba's
-parallel lowering, which outlines each parallel loop into a gufunc compiled apart, was more than
+GIL (``nogil``); the engine runs them on threads over shares of whole blocks
+(:func:`.shares.in_shares`). (They were ``parallel=True`` with a ``prange`` over the blocks;
+numba's parallel lowering, which outlines each parallel loop into a gufunc compiled apart, was more than
 half of their cold compile, for the same speed: docs/performance.md.) The state is a structure
 of arrays (one 1-D array of B floats per component, so a block's slice of each stays in L1 for
 the whole run), the time loop is outside and the world loop innermost, and the body of the world

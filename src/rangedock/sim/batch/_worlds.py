@@ -1,8 +1,9 @@
 """The per-world compiled kernel of the batch engine (numba). Imported lazily by :mod:`.engine`.
 
 Where :mod:`._numba` runs blocks of worlds in lock-step SIMD code (the paper's estimator, ideal or
-Gaussian sensors), this kernel spreads the worlds over the cores with ``prange`` and flies each
-one as a scalar loop over its steps, doing what :func:`rangedock.simulate` and
+Gaussian sensors), this kernel flies a share of the worlds (serial, ``nogil``: :mod:`.worlds`
+runs it on threads over shares, :func:`.shares.in_shares`; as ``parallel=True`` with a ``prange``
+it compiled about a third longer), each one as a scalar loop over its steps, doing what :func:`rangedock.simulate` and
 :class:`rangedock.DockingNavigator` do, in the same order: the plant (2), the landmark, the
 sensor chains stage by stage (:mod:`rangedock.sim.sensors`, laid out by :mod:`.worlds` as rows
 of (kind code, parameters)), the navigator's handling of each reading (first range, displacement
@@ -27,7 +28,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ...controller import INSIDE
 from ...estimators._compiled import est_estimate, est_initialize, est_reset, est_update
@@ -200,7 +201,7 @@ def _command(status, has_last, est, acc, lastd, sigma, m, beta, cgain, exc_limit
     return True
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True)
 def run_worlds(
     q0, lm_table, drift, samples, period, n_steps, qhat0,
     beta_w, cgain_w, umax, exc_limit, offset, has_offset,
@@ -242,7 +243,7 @@ def run_worlds(
     fcount_o = np.zeros(B)
     nr = rcodes.shape[0]
     no = ocodes.shape[0]
-    for i in prange(B):
+    for i in range(B):
         key = world_key(seed_key, np.uint64(world_offset + i))
         state = np.zeros(state_size)
         rsst = np.empty((max(nr, 1), STATE))

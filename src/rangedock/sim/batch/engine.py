@@ -15,9 +15,7 @@ counter-based random numbers both use, :mod:`.result` the :class:`BatchResult`.
 from __future__ import annotations
 
 import contextlib
-import itertools
 import json
-import threading
 import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping
@@ -37,6 +35,7 @@ from ..trajectory import docking_rule
 from . import worlds
 from .problem import Problem, make_problem
 from .result import BatchResult, assemble
+from .shares import in_shares
 
 __all__ = ["simulate_batch", "compile_kernels", "on_compile", "compile_estimate", "KERNELS", "BLOCK"]
 
@@ -282,7 +281,7 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
                         prob.decimate, n_rec, prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
                     )
 
-                parts = _in_shares(prob.q0.shape[0], numba.get_num_threads(), share)
+                parts = in_shares(prob.q0.shape[0], numba.get_num_threads(), share, BLOCK)
                 res = parts[0] if len(parts) == 1 else tuple(np.concatenate(c) for c in zip(*parts, strict=True))
     finally:
         numba.set_num_threads(old)
@@ -294,54 +293,12 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
     return out
 
 
-#: Shares of the worlds per thread (``_in_shares``): the threads take the next share as they finish
-#: one, so a thread slowed by the machine's other work does not hold the call up.
-SHARES_PER_THREAD = 8
-
-
-def _in_shares(n_worlds: int, threads: int, run: Callable[[int, int], Any]) -> list[Any]:
-    """``run(w0, w1)`` over contiguous shares of whole blocks of the worlds, up to
-    ``SHARES_PER_THREAD`` per thread, on ``threads`` threads (the calling one among them) that each
-    take the next share when done (dynamic scheduling). The kernels release the GIL, so the
-    shares run in parallel; a world's results do not depend on the share it falls in (its noise
-    streams are keyed by its index). Results in share order."""
-    n_blocks = -(-n_worlds // BLOCK)
-    n_threads = max(1, min(int(threads), n_blocks))
-    if n_threads == 1:
-        return [run(0, n_worlds)]
-    n = min(n_blocks, n_threads * SHARES_PER_THREAD)
-    edges = [min(n_worlds, (n_blocks * j // n) * BLOCK) for j in range(n + 1)]
-    results: list[Any] = [None] * n
-    errors: list[BaseException] = []
-    order = itertools.count()  # next() on it is atomic under the GIL
-
-    def work() -> None:
-        while not errors:
-            j = next(order)
-            if j >= n:
-                return
-            try:
-                results[j] = run(edges[j], edges[j + 1])
-            except BaseException as exc:  # re-raised in the calling thread
-                errors.append(exc)
-
-    pool = [threading.Thread(target=work, daemon=True) for _ in range(n_threads - 1)]
-    for t in pool:
-        t.start()
-    work()
-    for t in pool:
-        t.join()
-    if errors:
-        raise errors[0]
-    return results
-
-
 def _run_plain(kern: Any, args: tuple[Any, ...], threads: int) -> tuple[np.ndarray, ...]:
     """``run_batch_plain`` over all worlds, one share per thread, all writing their columns of one
     output array; the results in ``run_batch``'s order."""
     B = args[0].shape[0]
     out = np.empty((len(kern.PLAIN_ROWS), B))
-    _in_shares(B, threads, lambda w0, w1: kern.run_batch_plain(*args, w0, w1, out))
+    in_shares(B, threads, lambda w0, w1: kern.run_batch_plain(*args, w0, w1, out), BLOCK)
     row = dict(zip(kern.PLAIN_ROWS, out, strict=True))
     empty = np.empty((B, 0, 2))
     return (

@@ -19,6 +19,7 @@ from ...estimators import Estimator, PaperEstimator, by_name
 from ...navigator import DEFAULT_MAX_DISTANCE, DEFAULT_MAX_STEP_FACTOR, timeout_periods
 from .. import sensors as S
 from ..scenario import Scenario
+from .shares import in_shares
 
 __all__ = ["needs_worlds", "build_estimator", "sensor_layout", "estimator_layout", "run", "WORLD_OVERRIDES"]
 
@@ -267,20 +268,28 @@ def run(prob: Any, scenario: Scenario, estimator: Estimator, threads: int | None
         threads = check.count(threads, "threads")
         numba.set_num_threads(min(int(threads), int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
     try:
-        with notice(_worlds):
-            res = _worlds.run_worlds(
-                prob.q0, lm_table, np.ascontiguousarray(drift, dtype=float), prob.samples, T, n,
-                np.ascontiguousarray(prob.qhat0, dtype=float),
-                np.ascontiguousarray(prob.beta), np.ascontiguousarray(prob.exc), umax,
+        drift = np.ascontiguousarray(drift, dtype=float)
+        beta, exc = np.ascontiguousarray(prob.beta), np.ascontiguousarray(prob.exc)
+
+        def share(w0: int, w1: int) -> tuple[np.ndarray, ...]:
+            cut = slice(w0, w1)
+            return _worlds.run_worlds(  # type: ignore[no-any-return]
+                prob.q0[cut], lm_table, drift[cut], prob.samples, T, n,
+                np.ascontiguousarray(prob.qhat0, dtype=float), beta[cut], exc[cut], umax,
                 math.nan if prob.exc_limit is None else float(prob.exc_limit), offset, prob.offset is not None,
                 prob.d_eps, prob.radius, float(scenario.max_rejections),
                 float(timeout_periods(scenario.range_timeout, T)), DEFAULT_MAX_DISTANCE,
                 (DEFAULT_MAX_STEP_FACTOR * p.step_length) ** 2,
-                rc, rp, oc, op, oinit, max(1, rdraws + odraws), np.uint64(prob.key), prob.world_offset,
+                rc, rp, oc, op, oinit, max(1, rdraws + odraws), np.uint64(prob.key), prob.world_offset + w0,
                 code, settings, size,
                 prob.stop_when_docked, prob.dock_on_status, prob.dock_on_status or prob.stop_when_docked,
                 prob.decimate, n_rec, float(prob.window_start),
             )
+
+        with notice(_worlds):
+            # one world per unit: worlds differ in length (docking, faults), shares balance them
+            parts = in_shares(B, numba.get_num_threads(), share, 1)
+            res = parts[0] if len(parts) == 1 else tuple(np.concatenate(c) for c in zip(*parts, strict=True))
     finally:
         numba.set_num_threads(old)
     if stamp is not None:
