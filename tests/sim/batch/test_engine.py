@@ -3,6 +3,7 @@ equal with noise, independent of how worlds are chunked."""
 
 from __future__ import annotations
 
+import math
 import tracemalloc
 import warnings
 
@@ -441,7 +442,11 @@ def test_shares_cover_every_world_once_in_whole_blocks(threads, n_worlds) -> Non
     assert out[0][0] == 0 and out[-1][1] == n_worlds
     assert all(a[1] == b[0] for a, b in zip(out, out[1:], strict=False))
     assert all(w0 < w1 and w0 % BLOCK == 0 for w0, w1 in out)
-    assert len(out) <= max(1, threads * shares.SHARES_PER_THREAD)
+    sizes = [w1 - w0 for w0, w1 in out]
+    assert sizes == sorted(sizes, reverse=True)  # guided: large first, small last
+    if threads > 1 and n_worlds >= 100 * BLOCK:
+        assert sizes[0] <= n_worlds // (2 * threads) + BLOCK and sizes[-1] <= BLOCK
+        assert len(out) <= 4 * threads * math.log(n_worlds / BLOCK)  # a few dozen calls, not one per block
 
 
 def test_an_error_in_one_share_reaches_the_caller() -> None:

@@ -13,25 +13,31 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["in_shares", "SHARES_PER_THREAD"]
+__all__ = ["in_shares", "share_edges"]
 
-#: Shares of the worlds per thread (:func:`in_shares`): the threads take the next share as they finish
-#: one, so a thread slowed by the machine's other work does not hold the call up.
-SHARES_PER_THREAD = 8
+
+def share_edges(n_worlds: int, n_threads: int, unit: int) -> list[int]:
+    """Where the shares of the worlds begin and end, guided as OpenMP's guided schedule: each share
+    is 1/(2 n_threads) of the worlds left, in whole ``unit``s (at least one), so the first shares
+    are large (few calls) and the last small (the threads finish together, whichever was slowed)."""
+    n_units = -(-n_worlds // unit)
+    edges, done = [0], 0
+    while done < n_units:
+        done += max(1, -(-(n_units - done) // (2 * n_threads)))
+        edges.append(min(n_worlds, done * unit))
+    return edges
 
 
 def in_shares(n_worlds: int, threads: int, run: Callable[[int, int], Any], unit: int) -> list[Any]:
-    """``run(w0, w1)`` over contiguous shares of the worlds, each a whole number of ``unit``
-    worlds (the SIMD kernels' blocks, or 1) but the last, up to ``SHARES_PER_THREAD`` per thread,
-    on ``threads`` threads (the calling one among them), each taking the next share when done.
-    The kernels release the GIL, so the shares run in parallel; a world's results do not depend
-    on the share it falls in (its noise streams are keyed by its index). Results in share order."""
-    n_units = -(-n_worlds // unit)
-    n_threads = max(1, min(int(threads), n_units))
+    """``run(w0, w1)`` over contiguous shares of the worlds (:func:`share_edges`) on ``threads``
+    threads (the calling one among them), each taking the next share when done. The kernels
+    release the GIL, so the shares run in parallel; a world's results do not depend on the share
+    it falls in (its noise streams are keyed by its index). Results in share order."""
+    n_threads = max(1, min(int(threads), -(-n_worlds // unit)))
     if n_threads == 1:
         return [run(0, n_worlds)]
-    n = min(n_units, n_threads * SHARES_PER_THREAD)
-    edges = [min(n_worlds, (n_units * j // n) * unit) for j in range(n + 1)]
+    edges = share_edges(n_worlds, n_threads, unit)
+    n = len(edges) - 1
     results: list[Any] = [None] * n
     errors: list[BaseException] = []
     order = itertools.count()  # next() on it is atomic under the GIL
