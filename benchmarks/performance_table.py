@@ -255,7 +255,10 @@ def render(r: dict[str, Any], source: str) -> str:
         "and turns each `np.zeros`, `np.full` or `copy` into one more: `run_batch_plain` had five, most of its "
         "cold compile beyond numba's fixed cost. It is now serial and `nogil`, flying a range of worlds, and "
         "the engine gives each thread a contiguous share of whole blocks (the cut of numba's static schedule). "
-        "The cold compile line above has the figure; the ideal rows of the tables show the same speed.",
+        "Serial, the world loop lost the `noalias` arguments of the gufunc numba makes of a prange body, "
+        "and LLVM checked the rows for overlap at every entry into it (5-10 % on one thread); the block "
+        "loop of `run_batch_plain` is a function of its own now, compiled with `noalias` arguments through a "
+        "numba pipeline with one extra pass. The cold compile line above has the figure.",
         "",
         "Not changed, because measuring did not show a gain on this machine: dynamic scheduling of the blocks "
         "(`numba.set_parallel_chunksize`), first-touch of the state rows inside the blocks. Spread between calls "

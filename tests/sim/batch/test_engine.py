@@ -411,11 +411,11 @@ def test_the_small_kernel_of_the_common_case_equals_the_numpy_kernel_and_simulat
 def test_the_small_kernel_gives_the_same_worlds_on_any_number_of_threads() -> None:
     # run_batch_plain is serial; the engine cuts the worlds into shares of whole blocks, one or
     # more per thread, and the shares must cover every world once (the output starts
-    # uninitialised): 1,000 worlds are 3 full blocks of the small kernel and one of 232
+    # uninitialised): 1,000 worlds are 7 full blocks and one of 104
     pytest.importorskip("numba")
     import numba
 
-    from rangedock.sim.batch.engine import PLAIN_BLOCK as BLOCK
+    from rangedock.sim.batch import BLOCK
 
     sc = _load("fig2d")
     q0 = np.random.default_rng(7).uniform(-30.0, 30.0, (1000, 2))

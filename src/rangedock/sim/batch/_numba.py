@@ -14,7 +14,10 @@ here; see docs/performance.md).
 What keeps the world loop vectorised (each was measured to matter, when the kernels were
 parallel; the serial kernels were measured at the same speed):
 * every array the world loop touches is allocated inside the kernel (inputs are copied);
-  arrays passed in from Python would need runtime overlap checks, too many for LLVM;
+  arrays passed in from Python would need runtime overlap checks, too many for LLVM. A serial
+  kernel's own allocations are no better known to LLVM than arguments: ``run_batch_plain``'s
+  block loop is therefore a function of its own, ``_plain_blocks``, compiled with ``noalias``
+  arguments (as numba compiles a prange's body), which made it 5-10 % faster on one thread;
 * no ``x if c else y`` between two booleans (numba's alias analysis then gives up noalias);
 * unsigned world indices (no negative-index wraparound in the addresses);
 * ``error_model="numpy"`` (no ZeroDivisionError branch), no min()/max() builtins;
@@ -50,9 +53,13 @@ about 1e-15, so that the noisy loop vectorises too.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit, types
+from numba.core.compiler import CompilerBase, DefaultPassBuilder
+from numba.core.compiler_machinery import FunctionPass, register_pass
+from numba.core.typed_passes import NopythonTypeInference
 from numba.cpython.unsafe.numbers import viewer
 from numba.extending import overload
 
@@ -641,58 +648,40 @@ def run_batch(
     )
 
 
-#: Rows of ``run_batch_plain``'s output array ``out`` (one column per world).
-PLAIN_ROWS = ("q0", "q1", "qhat0", "qhat1", "status", "first", "last_above", "steps", "umax", "d0", "rej",
-              "wse", "wsd", "wcn")
+@register_pass(mutates_CFG=False, analysis_only=True)
+class _ArgumentsDoNotAlias(FunctionPass):  # type: ignore[misc]
+    """Tells numba that no two array arguments of the function overlap (``flags.noalias``, what
+    numba sets for the body of a ``prange``): LLVM then vectorises the world loop without runtime
+    overlap checks of every pair of rows at every entry into it."""
+
+    _name = "rangedock_arguments_do_not_alias"
+
+    def __init__(self) -> None:
+        FunctionPass.__init__(self)
+
+    def run_pass(self, state: Any) -> bool:
+        state.flags.noalias = True
+        return False
 
 
-@njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
-def run_batch_plain(
-    q0_in, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, samples_in,
-    period, n_steps, radius, gain, beta, exc, umax, window_start, block, w0, w1, out,
+class _NoAliasCompiler(CompilerBase):  # type: ignore[misc]
+    """numba's nopython pipeline with :class:`_ArgumentsDoNotAlias`."""
+
+    def define_pipelines(self) -> list[Any]:
+        pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
+        pm.add_pass_after(_ArgumentsDoNotAlias, NopythonTypeInference)
+        pm.finalize()
+        return [pm]
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"}, pipeline_class=_NoAliasCompiler,
+      no_cpython_wrapper=True, no_cfunc_wrapper=True)
+def _plain_blocks(
+    q0, samples, p0, p1, qe0, qe1, u0, u1, lastd, umx, wse, wsd, last_above, out_d0, qhat0, B, block,
+    n_steps, P, T, L0, L1, c0, c1, z0, z1, st2, ist2, gain, beta, exc, umax, radius, window_start, wstart,
 ):  # pragma: no cover - compiled
-    """``run_batch`` for the common case alone, small enough to compile quickly: 2D, ideal
-    sensors, a static landmark, one scalar gain set for all worlds, no projection, bounded f(d) or
-    docking offset, d_eps = 0, every world flown ``n_steps`` periods, summary only (window_start None:
-    no final window). The same operations in the same order as ``run_batch``'s steady path (ideal
-    sensors, no DOCKED rule), and the same outputs.
-
-    It flies worlds ``w0 <= w < w1`` of ``q0_in`` and writes their results into the columns
-    ``w0:w1`` of ``out`` (rows ``PLAIN_ROWS``), so that the engine's threads, one per share of the
-    worlds, fill one array."""
-    B = w1 - w0
-    P = samples_in.shape[0]
-    q0 = np.empty((B, 2))
-    for i in range(B):
-        q0[i, 0] = q0_in[w0 + i, 0]
-        q0[i, 1] = q0_in[w0 + i, 1]
-    samples = np.empty((P, 2))
-    for i in range(P):
-        samples[i, 0] = samples_in[i, 0]
-        samples[i, 1] = samples_in[i, 1]
-    T = period
-    p0 = np.empty(B)
-    p1 = np.empty(B)
-    qe0 = np.empty(B)
-    qe1 = np.empty(B)
-    u0 = np.zeros(B)
-    u1 = np.zeros(B)
-    lastd = np.zeros(B)
-    umx = np.zeros(B)
-    wse = np.zeros(B)
-    wsd = np.zeros(B)
-    last_above = np.full(B, -1.0)
-    out_d0 = np.empty(B)
-    wstart = float(n_steps + 1) if window_start is None else float(window_start)
-    st2 = (T * umax) * (T * umax)
-    ist2 = 1.0 / st2
-    L0 = lm_init[0]
-    L1 = lm_init[1]
-    # the landmark at k = 0, by the expressions of run_batch, once for all worlds
-    c0 = lm_init[0] + lm_amp[0] * math.cos(lm_phase[0])
-    c1 = lm_init[1] + lm_amp[1] * math.cos(lm_phase[1])
-    z0 = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * 0.0 + lm_phase[0]) + (0.0 * T) * lm_vel[0]
-    z1 = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * 0.0 + lm_phase[1]) + (0.0 * T) * lm_vel[1]
+    """The block loop of ``run_batch_plain``, over state rows it allocated: every array argument is
+    a distinct allocation, so the function is compiled with ``noalias`` arguments."""
     n_blocks = (B + block - 1) // block
     for blk in range(n_blocks):
         b0 = np.uint64(blk * block)
@@ -760,6 +749,64 @@ def run_batch_plain(
                     wsd[i] = wsd[i] + (d if inw else 0.0)
                 umx[i] = sun if sun > umx[i] else umx[i]
                 last_above[i] = kf if not (d < radius) else last_above[i]
+
+
+#: Rows of ``run_batch_plain``'s output array ``out`` (one column per world).
+PLAIN_ROWS = ("q0", "q1", "qhat0", "qhat1", "status", "first", "last_above", "steps", "umax", "d0", "rej",
+              "wse", "wsd", "wcn")
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath={"contract"})
+def run_batch_plain(
+    q0_in, qhat0, lm_init, lm_amp, lm_rate, lm_phase, lm_vel, samples_in,
+    period, n_steps, radius, gain, beta, exc, umax, window_start, block, w0, w1, out,
+):  # pragma: no cover - compiled
+    """``run_batch`` for the common case alone, small enough to compile quickly: 2D, ideal
+    sensors, a static landmark, one scalar gain set for all worlds, no projection, bounded f(d) or
+    docking offset, d_eps = 0, every world flown ``n_steps`` periods, summary only (window_start None:
+    no final window). The same operations in the same order as ``run_batch``'s steady path (ideal
+    sensors, no DOCKED rule), and the same outputs.
+
+    It flies worlds ``w0 <= w < w1`` of ``q0_in`` and writes their results into the columns
+    ``w0:w1`` of ``out`` (rows ``PLAIN_ROWS``), so that the engine's threads, one per share of the
+    worlds, fill one array."""
+    B = w1 - w0
+    P = samples_in.shape[0]
+    q0 = np.empty((B, 2))
+    for i in range(B):
+        q0[i, 0] = q0_in[w0 + i, 0]
+        q0[i, 1] = q0_in[w0 + i, 1]
+    samples = np.empty((P, 2))
+    for i in range(P):
+        samples[i, 0] = samples_in[i, 0]
+        samples[i, 1] = samples_in[i, 1]
+    T = period
+    p0 = np.empty(B)
+    p1 = np.empty(B)
+    qe0 = np.empty(B)
+    qe1 = np.empty(B)
+    u0 = np.zeros(B)
+    u1 = np.zeros(B)
+    lastd = np.zeros(B)
+    umx = np.zeros(B)
+    wse = np.zeros(B)
+    wsd = np.zeros(B)
+    last_above = np.full(B, -1.0)
+    out_d0 = np.empty(B)
+    wstart = float(n_steps + 1) if window_start is None else float(window_start)
+    st2 = (T * umax) * (T * umax)
+    ist2 = 1.0 / st2
+    L0 = lm_init[0]
+    L1 = lm_init[1]
+    # the landmark at k = 0, by the expressions of run_batch, once for all worlds
+    c0 = lm_init[0] + lm_amp[0] * math.cos(lm_phase[0])
+    c1 = lm_init[1] + lm_amp[1] * math.cos(lm_phase[1])
+    z0 = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * 0.0 + lm_phase[0]) + (0.0 * T) * lm_vel[0]
+    z1 = lm_init[1] + lm_amp[1] * math.cos(lm_rate[1] * 0.0 + lm_phase[1]) + (0.0 * T) * lm_vel[1]
+    _plain_blocks(
+        q0, samples, p0, p1, qe0, qe1, u0, u1, lastd, umx, wse, wsd, last_above, out_d0, qhat0, B, block,
+        n_steps, P, T, L0, L1, c0, c1, z0, z1, st2, ist2, gain, beta, exc, umax, radius, window_start, wstart,
+    )
     ks = float(n_steps)
     # the landmark at the last step, the same for every world here
     lmx = lm_init[0] + lm_amp[0] * math.cos(lm_rate[0] * ks + lm_phase[0]) + (ks * T) * lm_vel[0]

@@ -46,10 +46,6 @@ KERNELS = ("numba", "numpy", "worlds")
 
 #: Worlds per SIMD block: the block's state (about 20 rows of ``BLOCK`` floats) stays in L1.
 BLOCK = 128
-#: Worlds per block of ``run_batch_plain``, whose state is about 10 rows: twice as long a world
-#: loop for the same L1, so half as many entries into it, each paying LLVM's runtime overlap
-#: checks of the rows (the serial kernel's arrays are not ``noalias``; the parallel one's were).
-PLAIN_BLOCK = 2 * BLOCK
 
 
 def simulate_batch(
@@ -265,7 +261,7 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
                 res = _run_plain(kern, (
                     prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.samples, prob.period, prob.steps,
                     prob.radius, gain, beta, exc, umax,
-                    prob.window_start if prob.window_start <= prob.steps else None, PLAIN_BLOCK,
+                    prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
                 ), numba.get_num_threads())
             else:
                 def share(w0: int, w1: int) -> tuple[np.ndarray, ...]:
@@ -302,7 +298,7 @@ def _run_plain(kern: Any, args: tuple[Any, ...], threads: int) -> tuple[np.ndarr
     output array; the results in ``run_batch``'s order."""
     B = args[0].shape[0]
     out = np.empty((len(kern.PLAIN_ROWS), B))
-    in_shares(B, threads, lambda w0, w1: kern.run_batch_plain(*args, w0, w1, out), PLAIN_BLOCK)
+    in_shares(B, threads, lambda w0, w1: kern.run_batch_plain(*args, w0, w1, out), BLOCK)
     row = dict(zip(kern.PLAIN_ROWS, out, strict=True))
     empty = np.empty((B, 0, 2))
     return (
