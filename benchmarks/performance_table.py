@@ -252,18 +252,20 @@ def render(r: dict[str, Any], source: str) -> str:
         "instead of the scaled four-pass norm, the final loop over the worlds in parallel, the landmark's last "
         "position computed once.",
         "* Compile time. Under `parallel=True` numba outlines every parallel loop into a gufunc compiled apart, "
-        "and turns each `np.zeros`, `np.full` or `copy` into one more: `run_batch_plain` had five, most of its "
-        "cold compile beyond numba's fixed cost. It is now serial and `nogil`, flying a range of worlds, and "
-        "the engine gives each thread a contiguous share of whole blocks (the cut of numba's static schedule). "
-        "Serial, the world loop lost the `noalias` arguments of the gufunc numba makes of a prange body, "
-        "and LLVM checked the rows for overlap at every entry into it (5-10 % on one thread); the block "
-        "loop of `run_batch_plain` is a function of its own now, compiled with `noalias` arguments through a "
-        "numba pipeline with one extra pass. The cold compile line above has the figure.",
+        "and turns each `np.zeros`, `np.full` or `copy` into one more (`run_batch_plain` had five); with parfor "
+        "fusion that was more than half of the SIMD kernels' cold compile. All the kernels (`run_batch_plain`, "
+        "`run_batch`, the per-world `run_worlds`) are serial and `nogil` now, and `rangedock.sim.batch.shares` "
+        "runs them on threads over contiguous shares of the worlds (whole blocks), guided as OpenMP's guided "
+        "schedule (each share 1/(2 x threads) of the worlds left), each thread taking the next share when "
+        "done. Serial, the world loop lost the `noalias` arguments of the gufunc numba makes of a prange body, "
+        "and LLVM checked the rows for overlap at every entry into it (5-10 % on one thread); the block loop of "
+        "`run_batch_plain` is a function of its own now, compiled with `noalias` arguments through a numba "
+        "pipeline with one extra pass. The cold compile lines above have the figures.",
         "",
-        "Not changed, because measuring did not show a gain on this machine: dynamic scheduling of the blocks "
-        "(`numba.set_parallel_chunksize`), first-touch of the state rows inside the blocks. Spread between calls "
-        "(max/min) here follows the machine's other load: the yardstick's own calls spread too in the same "
-        "runs (its min - max in the table above).",
+        "Not changed, because measuring did not show a gain on this machine: first-touch of the state rows "
+        "inside the blocks; dynamic scheduling of the parallel kernels' blocks (`numba.set_parallel_chunksize`, "
+        "before they were serial). Spread between calls (max/min) here follows the machine's other load: the "
+        "yardstick's own calls spread too in the same runs (its min - max in the table above).",
         "",
     ]
     return "\n".join(out)
