@@ -128,13 +128,14 @@ def _cold_lines(r: dict[str, Any]) -> list[str]:
     plain = c.get("cold_plain")
     if plain:
         floor = statistics.median(x["floor_s"] for x in plain["runs"])
-        llvm = statistics.median(x["llvm_s"] for x in plain["runs"] if x.get("llvm_s") is not None)
+        llvm_runs = [x["llvm_s"] for x in plain["runs"] if x.get("llvm_s") is not None]
+        llvm = f"{statistics.median(llvm_runs):.2f} s" if llvm_runs else "unknown"
         out.append(
             f"* Cold compile of `run_batch_plain`, the kernel of the demo's and `rangedock montecarlo fig2d`'s "
             f"batch runs, {len(plain['runs'])} times in fresh processes: median **{plain['median_s']:.2f} s** "
             f"(min {plain['min_s']:.2f}, max {plain['max_s']:.2f}; load {plain['loadavg'][0]:.2f}), of which LLVM "
-            f"{llvm:.2f} s (numba's timers); the smallest parallel kernel compiles in {floor:.2f} s in fresh "
-            "processes (numba's fixed cost of a first parallel compile).")
+            f"{llvm} (numba's timers); the smallest serial kernel compiles in {floor:.2f} s in fresh "
+            "processes (numba's fixed cost of a first compile).")
     if "plain_2d_s" in cold:
         out.append(
             f"* Cold compile (empty numba cache, fresh process): the small kernel `run_batch_plain` that "
@@ -223,8 +224,9 @@ def render(r: dict[str, Any], source: str) -> str:
         "",
         "## How the compiled engine gets there",
         "",
-        "Worlds are processed in blocks of 128 (`rangedock.sim.batch.BLOCK`); `prange` spreads the "
-        "blocks over the cores. Within a block the time loop is outside and the world loop innermost; "
+        "Worlds are processed in blocks of 128 (`rangedock.sim.batch.BLOCK`); threads take shares of whole "
+        "blocks in turn (`rangedock.sim.batch.shares`; the kernels are serial and release the GIL). "
+        "Within a block the time loop is outside and the world loop innermost; "
         "the state is a structure of arrays (one 1-D array per component) and the loop body is "
         "branch-free (selects), so LLVM vectorises it (AVX-512 instructions on 256-bit registers on this "
         "CPU, 4 worlds per instruction). The details that were needed for LLVM to vectorise are listed in "
@@ -239,9 +241,10 @@ def render(r: dict[str, Any], source: str) -> str:
         "the status stays RUNNING: those rows are no longer loaded and stored every step. The final-window sums "
         "run only when a window is asked for, the first passage only for the docking rules that read it, and the "
         "window's step count follows from the steps run.",
-        "* Compile-time flags inside the parallel body. A value computed before the `prange` reaches numba's "
-        "outlined parallel body as a runtime argument, so `steady = noisy is None and ...` computed there left "
-        "its selects and a masked store in the loop; computed inside the body it is a constant and they vanish.",
+        "* Compile-time flags inside the parallel body (while the kernels were parallel). A value computed before "
+        "the `prange` reached numba's outlined parallel body as a runtime argument, so `steady = noisy is None and "
+        "...` computed there left its selects and a masked store in the loop; computed inside the body it was a "
+        "constant and they vanished.",
         "* Shared gains as floats. When every world has the same gain, beta, C, U and noise (no overrides), the "
         "kernel gets six floats instead of six arrays: six loads fewer per world-step and fewer spilled registers.",
         "* A small kernel for the common case. `run_batch_plain` (2D, ideal, static landmark, shared gains, "
@@ -249,7 +252,7 @@ def render(r: dict[str, Any], source: str) -> str:
         "same order; it compiles in a fraction of the time (see the compile line above), and has fewer live "
         "values, so fewer spills.",
         "* Per-call overhead: the final norms by `np.hypot` over the columns (one pass, still overflow-safe) "
-        "instead of the scaled four-pass norm, the final loop over the worlds in parallel, the landmark's last "
+        "instead of the scaled four-pass norm, the final loop over the worlds in parallel (then), the landmark's last "
         "position computed once.",
         "* Compile time. Under `parallel=True` numba outlines every parallel loop into a gufunc compiled apart, "
         "and turns each `np.zeros`, `np.full` or `copy` into one more (`run_batch_plain` had five); with parfor "

@@ -426,12 +426,12 @@ print(json.dumps(out))
 _FLOOR_PROBE = """
 import json, time
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-@njit(parallel=True)
+@njit(nogil=True)
 def floor_kernel(a):
     s = np.empty(a.shape[0])
-    for i in prange(a.shape[0]):
+    for i in range(a.shape[0]):
         s[i] = 2.0 * a[i]
     return s
 
@@ -459,7 +459,8 @@ def cold_compile_plain(runs: int) -> dict[str, Any]:
     """``runs`` cold compiles of ``run_batch_plain`` alone, each in a fresh interpreter with an empty
     numba cache: the median, min and max (the machine's speed varies from run to run), with numba's
     own split (the whole compile and its LLVM part); beside each, in another fresh process, the cold
-    compile of the smallest parallel kernel (what any first parallel compile costs: numba's setup)."""
+    compile of the smallest kernel of the same kind (serial, ``nogil``: what any first compile costs,
+    numba's setup)."""
     rows = []
     for _ in range(runs):
         row: dict[str, Any] = {}

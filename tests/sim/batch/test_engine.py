@@ -4,6 +4,7 @@ equal with noise, independent of how worlds are chunked."""
 from __future__ import annotations
 
 import math
+import time
 import tracemalloc
 import warnings
 
@@ -162,6 +163,31 @@ def test_early_exit_with_terminal_distance_matches_simulate_stop_when_docked(ker
         assert tr.final_status is rd.NavigatorStatus.DOCKED and r.status[b] == 2 and r.docked[b]
         assert r.steps_run[b] == tr.n_steps
         np.testing.assert_allclose(r.final_relative_position[b], tr.relative_position[-1], atol=TOL)
+
+
+@pytest.mark.parametrize("stop", [False, True])
+def test_the_general_kernel_gives_the_same_worlds_on_any_number_of_threads(stop: bool) -> None:
+    # run_batch over several shares (600 worlds: 5 blocks; guided shares on 2 and 3 threads), with
+    # noise keyed by the world's index, per-world gains and landmark drift sliced per share,
+    # records joined back in order, a world offset, and (stop) worlds that end at different steps
+    pytest.importorskip("numba")
+    sc = _noisy(_load("fig2d")).replace(duration=25.0)
+    rng = np.random.default_rng(3)
+    q0 = rng.uniform(-8, 8, (600, 2))
+    over = {"estimator_gain": rng.uniform(5.0, 20.0, 600), "landmark_velocity": rng.uniform(-0.05, 0.05, (600, 2))}
+    kw = {"stop_when_docked": stop, "record": "trajectory", "decimate": 5, "overrides": over, "world_offset": 17}
+    one = simulate_batch(sc, q0, threads=1, **kw)
+    assert one.meta["kernel"] == "numba" and not one.meta["per_world"]
+    for threads in (2, 3):
+        many = simulate_batch(sc, q0, threads=threads, **kw)
+        for name in ("estimate", "relative_position", "command", "distance", "final_distance", "docking_time",
+                     "rejections", "steps_run", "status"):
+            np.testing.assert_array_equal(getattr(many, name), getattr(one, name), err_msg=f"{name}, {threads}")
+    if stop:
+        assert len(set(one.steps_run.tolist())) > 10  # the worlds stop at many different steps
+    # the noise is the world's: another offset gives other noise
+    other = simulate_batch(sc, q0, threads=2, **(kw | {"world_offset": 18}))
+    assert not np.array_equal(other.estimate, one.estimate)
 
 
 def test_noise_does_not_depend_on_chunks_threads_or_kernel() -> None:
@@ -437,8 +463,18 @@ def test_shares_cover_every_world_once_in_whole_blocks(threads, n_worlds) -> Non
     from rangedock.sim.batch import BLOCK, shares
 
     seen: list[tuple[int, int]] = []
-    out = shares.in_shares(n_worlds, threads, lambda w0, w1: seen.append((w0, w1)) or (w0, w1), BLOCK)
-    assert out == sorted(seen)  # results in share order, whichever thread ran them
+
+    def run(w0: int, w1: int) -> tuple[int, int]:
+        if w0 == w1:  # the warm-up call on the calling thread (a kernel compiles there)
+            return (w0, w1)
+        if w0 == 0:
+            time.sleep(0.02)  # the first share finishes last
+        seen.append((w0, w1))
+        return (w0, w1)
+
+    out = shares.in_shares(n_worlds, threads, run, BLOCK)
+    assert sorted(out) == sorted(seen) and len(out) == len(seen)  # every share run once
+    assert out == sorted(out)  # results in share order, whichever finished first
     assert out[0][0] == 0 and out[-1][1] == n_worlds
     assert all(a[1] == b[0] for a, b in zip(out, out[1:], strict=False))
     assert all(w0 < w1 and w0 % BLOCK == 0 for w0, w1 in out)
@@ -449,12 +485,33 @@ def test_shares_cover_every_world_once_in_whole_blocks(threads, n_worlds) -> Non
         assert len(out) <= 4 * threads * math.log(n_worlds / BLOCK)  # a few dozen calls, not one per block
 
 
-def test_an_error_in_one_share_reaches_the_caller() -> None:
+def test_an_error_in_a_worker_thread_reaches_the_caller() -> None:
+    import threading
+
     from rangedock.sim.batch import shares
 
-    def run(w0: int, w1: int) -> None:
-        if w0 > 0:
-            raise ValueError(f"share {w0}")
+    ran: list[int] = []
 
-    with pytest.raises(ValueError, match="share"):
+    def run(w0: int, w1: int) -> None:
+        if w0 == w1:
+            return
+        if threading.current_thread() is not threading.main_thread():
+            raise ValueError(f"share {w0} in a worker")
+        time.sleep(0.01)
+        ran.append(w0)
+
+    with pytest.raises(ValueError, match="in a worker"):
         shares.in_shares(10_000, 2, run, 1)
+    assert len(ran) < len(shares.share_edges(10_000, 2, 1)) - 2  # no share is taken after the error
+
+
+def test_a_kernel_compiles_on_the_calling_thread() -> None:
+    # the first call has no worlds and runs on the caller (Ctrl-C reaches a compile there)
+    import threading
+
+    from rangedock.sim.batch import shares
+
+    calls: list[tuple[int, int, bool]] = []
+    shares.in_shares(1000, 2, lambda w0, w1: calls.append((w0, w1, threading.current_thread() is
+                                                            threading.main_thread())), 1)
+    assert calls[0] == (0, 0, True)

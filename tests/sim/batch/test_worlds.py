@@ -215,7 +215,12 @@ def test_the_stage_test_tells_a_wrong_stage_apart() -> None:
 def test_noise_does_not_depend_on_chunks_or_threads() -> None:
     sc = _load("fig2d_realistic").replace(duration=40.0)
     q0 = np.random.default_rng(0).uniform(-20, 20, (60, 2))
-    whole = simulate_batch(sc, q0, stop_when_docked=False, window=10.0)
+    whole = simulate_batch(sc, q0, stop_when_docked=False, window=10.0, threads=2)
+    assert whole.meta["kernel"] == "worlds"
+    rec = [simulate_batch(sc, q0[:9], record="trajectory", decimate=4, threads=th) for th in (1, 2, 3)]
+    for r in rec[1:]:  # records of worlds that stop at different steps, joined back in order
+        for name in ("estimate", "relative_position", "distance", "steps_run", "status"):
+            np.testing.assert_array_equal(getattr(r, name), getattr(rec[0], name), err_msg=name)
     parts = [simulate_batch(sc, q0[i:j], stop_when_docked=False, window=10.0, world_offset=i, threads=1)
              for i, j in [(0, 7), (7, 60)]]
     for name in ("final_estimate", "final_relative_position", "rejections", "docking_time", "rms_error_window"):

@@ -182,8 +182,8 @@ def normal_pair(key: np.uint64, counter: np.uint64) -> tuple[float, float]:
 
 
 def _own(a):  # pragma: no cover - replaced by the overload in compiled code
-    """A per-world parameter as the kernel keeps it: an array is copied (so that it is ``noalias``),
-    a float (the same value for every world) stays a float."""
+    """A per-world parameter as the kernel keeps it: an array is copied (an allocation of the kernel's
+    own, like its state rows), a float (the same value for every world) stays a float."""
     raise NotImplementedError
 
 
@@ -242,8 +242,10 @@ def run_batch(
     (Integer results are returned as floats; the caller converts.)
 
     Every array the world loop touches is allocated here (inputs are copied). Serial: the
-    engine runs it on one share of the worlds per thread (``world_offset`` then names the share's
-    first world, for the noise streams).
+    engine's threads run it on shares of the worlds (``world_offset`` then names the share's first
+    world, for the noise streams). Its rows are not ``noalias`` as ``_plain_blocks``' are; on one
+    thread it measured as fast as the parallel kernel it was, alternated in one process, so it
+    stays one function.
     """
     M = len(lm_init)
     B = q0_in.shape[0]
@@ -768,8 +770,8 @@ def run_batch_plain(
     sensors, no DOCKED rule), and the same outputs.
 
     It flies worlds ``w0 <= w < w1`` of ``q0_in`` and writes their results into the columns
-    ``w0:w1`` of ``out`` (rows ``PLAIN_ROWS``), so that the engine's threads, one per share of the
-    worlds, fill one array."""
+    ``w0:w1`` of ``out`` (rows ``PLAIN_ROWS``), so that the engine's threads, taking shares of the
+    worlds in turn, fill one array."""
     B = w1 - w0
     P = samples_in.shape[0]
     q0 = np.empty((B, 2))

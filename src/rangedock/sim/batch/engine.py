@@ -186,7 +186,7 @@ def _kernels() -> Any:
     try:
         from . import _numba
     except ImportError as exc:  # pragma: no cover - depends on the environment
-        if "numba" in str(exc):
+        if isinstance(exc, ModuleNotFoundError) and exc.name == "numba":  # not a numba internal renamed
             raise ImportError(
                 "the compiled batch kernel needs numba: pip install 'rangedock[fast]' "
                 "(or use the numpy kernel: kernel='numpy', --kernel numpy on the command line)"
@@ -294,7 +294,7 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
 
 
 def _run_plain(kern: Any, args: tuple[Any, ...], threads: int) -> tuple[np.ndarray, ...]:
-    """``run_batch_plain`` over all worlds, one share per thread, all writing their columns of one
+    """``run_batch_plain`` over all worlds, threads taking shares in turn, all writing their columns of one
     output array; the results in ``run_batch``'s order."""
     B = args[0].shape[0]
     out = np.empty((len(kern.PLAIN_ROWS), B))

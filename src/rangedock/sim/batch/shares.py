@@ -36,6 +36,9 @@ def in_shares(n_worlds: int, threads: int, run: Callable[[int, int], Any], unit:
     n_threads = max(1, min(int(threads), -(-n_worlds // unit)))
     if n_threads == 1:
         return [run(0, n_worlds)]
+    # no worlds, on this thread first: a kernel that must compile compiles here, where Ctrl-C
+    # reaches it, not in a worker the caller would then wait for
+    run(0, 0)
     edges = share_edges(n_worlds, n_threads, unit)
     n = len(edges) - 1
     results: list[Any] = [None] * n
@@ -53,11 +56,16 @@ def in_shares(n_worlds: int, threads: int, run: Callable[[int, int], Any], unit:
                 errors.append(exc)
 
     pool = [threading.Thread(target=work, daemon=True) for _ in range(n_threads - 1)]
-    for t in pool:
-        t.start()
-    work()
-    for t in pool:
-        t.join()
+    try:
+        for t in pool:
+            t.start()
+        work()
+        for t in pool:
+            while t.is_alive():
+                t.join(0.1)  # in steps, so that Ctrl-C is not held up by a long share
+    except BaseException as exc:  # Ctrl-C: the workers take no further share
+        errors.append(exc)
+        raise
     if errors:
         raise errors[0]
     return results
