@@ -35,7 +35,7 @@ from ..trajectory import docking_rule
 from . import worlds
 from .problem import Problem, make_problem
 from .result import BatchResult, assemble
-from .shares import in_shares
+from .shares import in_shares, joined
 
 __all__ = ["simulate_batch", "compile_kernels", "on_compile", "compile_estimate", "KERNELS", "BLOCK"]
 
@@ -282,7 +282,7 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
                     )
 
                 parts = in_shares(prob.q0.shape[0], numba.get_num_threads(), share, BLOCK)
-                res = parts[0] if len(parts) == 1 else tuple(np.concatenate(c) for c in zip(*parts, strict=True))
+                res = joined(parts)
     finally:
         numba.set_num_threads(old)
     names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej",

@@ -13,7 +13,7 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["in_shares", "share_edges"]
+__all__ = ["in_shares", "share_edges", "joined"]
 
 
 def share_edges(n_worlds: int, n_threads: int, unit: int) -> list[int]:
@@ -69,3 +69,10 @@ def in_shares(n_worlds: int, threads: int, run: Callable[[int, int], Any], unit:
     if errors:
         raise errors[0]
     return results
+
+
+def joined(parts: list[tuple[Any, ...]]) -> tuple[Any, ...]:
+    """The shares' output tuples as one: each array joined along the worlds (the first axis)."""
+    import numpy as np
+
+    return parts[0] if len(parts) == 1 else tuple(np.concatenate(c) for c in zip(*parts, strict=True))

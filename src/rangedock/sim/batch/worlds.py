@@ -19,7 +19,7 @@ from ...estimators import Estimator, PaperEstimator, by_name
 from ...navigator import DEFAULT_MAX_DISTANCE, DEFAULT_MAX_STEP_FACTOR, timeout_periods
 from .. import sensors as S
 from ..scenario import Scenario
-from .shares import in_shares
+from .shares import in_shares, joined
 
 __all__ = ["needs_worlds", "build_estimator", "sensor_layout", "estimator_layout", "run", "WORLD_OVERRIDES"]
 
@@ -289,7 +289,7 @@ def run(prob: Any, scenario: Scenario, estimator: Estimator, threads: int | None
         with notice(_worlds):
             # one world per unit: worlds differ in length (docking, faults), shares balance them
             parts = in_shares(B, numba.get_num_threads(), share, 1)
-            res = parts[0] if len(parts) == 1 else tuple(np.concatenate(c) for c in zip(*parts, strict=True))
+            res = joined(parts)
     finally:
         numba.set_num_threads(old)
     if stamp is not None:
