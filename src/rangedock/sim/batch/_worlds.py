@@ -3,7 +3,7 @@
 Where :mod:`._numba` runs blocks of worlds in lock-step SIMD code (the paper's estimator, ideal or
 Gaussian sensors), this kernel flies a share of the worlds (serial, ``nogil``: :mod:`.worlds`
 runs it on threads over shares, :func:`.shares.in_shares`; as ``parallel=True`` with a ``prange``
-it compiled about a third longer), each one as a scalar loop over its steps, doing what :func:`rangedock.simulate` and
+it compiled longer, by numba's parallel lowering), each one as a scalar loop over its steps, doing what :func:`rangedock.simulate` and
 :class:`rangedock.DockingNavigator` do, in the same order: the plant (2), the landmark, the
 sensor chains stage by stage (:mod:`rangedock.sim.sensors`, laid out by :mod:`.worlds` as rows
 of (kind code, parameters)), the navigator's handling of each reading (first range, displacement
