@@ -1,16 +1,16 @@
 """The per-world compiled kernel of the batch engine (numba). Imported lazily by :mod:`.engine`.
 
 Where :mod:`._numba` runs blocks of worlds in lock-step SIMD code (the paper's estimator, ideal or
-Gaussian sensors), this kernel flies a share of the worlds (serial, ``nogil``: :mod:`.worlds`
-runs it on threads over shares, :func:`.shares.in_shares`; as ``parallel=True`` with a ``prange``
-it compiled longer, by numba's parallel lowering), each one as a scalar loop over its steps, doing what :func:`rangedock.simulate` and
-:class:`rangedock.DockingNavigator` do, in the same order: the plant (2), the landmark, the
-sensor chains stage by stage (:mod:`rangedock.sim.sensors`, laid out by :mod:`.worlds` as rows
-of (kind code, parameters)), the navigator's handling of each reading (first range, displacement
-accumulated between accepted ranges, rejections, max displacement and dead reckoning, the
-rejection count and the range timeout to FAULT, DOCKED below d_eps), one estimator call per
-accepted range through the dispatch of ``rangedock.estimators._compiled`` (``est_update``
-...), and the bounded controller (7) with the projection (3).
+Gaussian sensors), this kernel flies a share of the worlds (serial, ``nogil``: :mod:`.worlds` runs
+it on threads over shares, :func:`.shares.in_shares`; as ``parallel=True`` with a ``prange`` it
+compiled longer, by numba's parallel lowering), each one as a scalar loop over its steps, doing
+what :func:`rangedock.simulate` and :class:`rangedock.DockingNavigator` do, in the same order: the
+plant (2), the landmark, the sensor chains stage by stage (:mod:`rangedock.sim.sensors`, laid out
+by :mod:`.worlds` as rows of (kind code, parameters)), the navigator's handling of each reading
+(first range, displacement accumulated between accepted ranges, rejections, max displacement and
+dead reckoning, the rejection count and the range timeout to FAULT, DOCKED below d_eps), one
+estimator call per accepted range through the dispatch of ``rangedock.estimators._compiled``
+(``est_update`` ...), and the bounded controller (7) with the projection (3).
 
 Random numbers: the counter-based generator of :mod:`.rng` (splitmix64 of (seed, world,
 counter)); draw j of step k of a world uses counter 1 + k * per_step + j, a normal is the first
