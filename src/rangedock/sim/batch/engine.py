@@ -264,21 +264,27 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
                     prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
                 ), numba.get_num_threads())
             else:
+                # the same for every share, built once
+                qhat0 = tuple(float(x) for x in prob.qhat0)
+                middle = (
+                    None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
+                    True if prob.project else None, prob.exc_limit,
+                    None if prob.offset is None else tuple(float(x) for x in prob.offset),
+                    True if prob.noisy else None, np.uint64(prob.key),
+                )
+                tail = (
+                    True if prob.stop_when_docked else None, True if prob.dock_on_status else None,
+                    True if (prob.dock_on_status or prob.stop_when_docked) else None,  # the first passage is used
+                    prob.decimate, n_rec, prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
+                )
+
                 def share(w0: int, w1: int) -> tuple[np.ndarray, ...]:
                     cut = slice(w0, w1)
                     return kern.run_batch(  # type: ignore[no-any-return]
-                        prob.q0[cut], tuple(float(x) for x in prob.qhat0), *lm,
-                        None if prob.drift is None else prob.drift[cut], prob.samples,
+                        prob.q0[cut], qhat0, *lm, None if prob.drift is None else prob.drift[cut], prob.samples,
                         prob.period, prob.steps, prob.d_eps, prob.radius, prob.max_rej,
                         *(p if isinstance(p, float) else p[cut] for p in params),
-                        None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
-                        True if prob.project else None, prob.exc_limit,
-                        None if prob.offset is None else tuple(float(x) for x in prob.offset),
-                        True if prob.noisy else None,
-                        np.uint64(prob.key), prob.world_offset + w0, True if prob.stop_when_docked else None,
-                        True if prob.dock_on_status else None,
-                        True if (prob.dock_on_status or prob.stop_when_docked) else None,  # the first passage is used
-                        prob.decimate, n_rec, prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
+                        *middle, prob.world_offset + w0, *tail,
                     )
 
                 parts = in_shares(prob.q0.shape[0], numba.get_num_threads(), share, BLOCK)

@@ -270,12 +270,13 @@ def run(prob: Any, scenario: Scenario, estimator: Estimator, threads: int | None
     try:
         drift = np.ascontiguousarray(drift, dtype=float)
         beta, exc = np.ascontiguousarray(prob.beta), np.ascontiguousarray(prob.exc)
+        qhat0 = np.ascontiguousarray(prob.qhat0, dtype=float)
 
         def share(w0: int, w1: int) -> tuple[np.ndarray, ...]:
             cut = slice(w0, w1)
             return _worlds.run_worlds(  # type: ignore[no-any-return]
                 prob.q0[cut], lm_table, drift[cut], prob.samples, T, n,
-                np.ascontiguousarray(prob.qhat0, dtype=float), beta[cut], exc[cut], umax,
+                qhat0, beta[cut], exc[cut], umax,
                 math.nan if prob.exc_limit is None else float(prob.exc_limit), offset, prob.offset is not None,
                 prob.d_eps, prob.radius, float(scenario.max_rejections),
                 float(timeout_periods(scenario.range_timeout, T)), DEFAULT_MAX_DISTANCE,
