@@ -261,7 +261,7 @@ def render(r: dict[str, Any], source: str) -> str:
         "runs them on threads over contiguous shares of the worlds (whole blocks), guided as OpenMP's guided "
         "schedule (each share 1/(2 x threads) of the worlds left), each thread taking the next share when "
         "done. Serial, the world loop lost the `noalias` arguments of the gufunc numba makes of a prange body, "
-        "and LLVM checked the rows for overlap at every entry into it (5-10 % on one thread); the block loop of "
+        "and LLVM checked the rows for overlap at every entry into it (slower on one thread); the block loop of "
         "`run_batch_plain` is a function of its own now, compiled with `noalias` arguments through a numba "
         "pipeline with one extra pass. The cold compile lines above have the figures.",
         "",

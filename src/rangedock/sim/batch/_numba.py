@@ -17,7 +17,7 @@ parallel; the serial kernels were measured at the same speed):
   arrays passed in from Python would need runtime overlap checks, too many for LLVM. A serial
   kernel's own allocations are no better known to LLVM than arguments: ``run_batch_plain``'s
   block loop is therefore a function of its own, ``_plain_blocks``, compiled with ``noalias``
-  arguments (as numba compiles a prange's body), which made it 5-10 % faster on one thread;
+  arguments (as numba compiles a prange's body): without, it ran slower on one thread;
 * no ``x if c else y`` between two booleans (numba's alias analysis then gives up noalias);
 * unsigned world indices (no negative-index wraparound in the addresses);
 * ``error_model="numpy"`` (no ZeroDivisionError branch), no min()/max() builtins;
