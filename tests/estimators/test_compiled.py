@@ -4,8 +4,8 @@ Each case drives the Python estimator in the loop (``rangedock.simulate``, a rep
 recording, or a feed of readings) and gives the compiled core the very same calls; after every
 call the estimates agree to 1e-9 relative to the distance (1e-9 m at 1 m), the accepted flags
 are identical and the biases agree. Where the Python estimator is itself ill-conditioned (a
-second Python copy whose ranges are one ulp longer moves by more than 1e-10: the biased fit's
-degenerate valley early on, a drifting EKF from a wrong start) the bound is ten times that
+second Python copy whose ranges are one ulp longer, or shorter, moves by more than 1e-10: an
+early ill-conditioned fit of real ranges, a drifting EKF from a wrong start) the bound is ten times that
 self-sensitivity instead: no implementation with a different order of floating-point sums
 (numpy's BLAS, say) can do better there. docs/estimators.md ("Compiled cores") has the numbers.
 """
@@ -41,10 +41,11 @@ TOL = 1e-9
 
 
 class _Ulp(Estimator):
-    """An estimator fed every range one ulp longer: how sensitive it is to rounding."""
+    """An estimator fed every range one ulp longer (or shorter): how sensitive it is to rounding."""
 
-    def __init__(self, inner: Estimator) -> None:
+    def __init__(self, inner: Estimator, factor: float | None = None) -> None:
         self.inner, self.name = inner, inner.name
+        self.factor = _ULP if factor is None else factor
 
     @property
     def estimate(self):
@@ -58,21 +59,29 @@ class _Ulp(Estimator):
         self.inner.reset(initial_estimate)
 
     def initialize(self, distance):
-        self.inner.initialize(distance * _ULP)
+        self.inner.initialize(distance * self.factor)
 
     def update(self, distance, previous_distance, displacement, steps):
-        return self.inner.update(distance * _ULP, previous_distance * _ULP, displacement, steps)
+        f = self.factor
+        return self.inner.update(distance * f, previous_distance * f, displacement, steps)
 
 
 _ULP = 1.0 + 2.0**-52
+_ULP_DOWN = 1.0 - 2.0**-52  # one to two ulps shorter
 
 
 class Twin(Estimator):
-    """Drives a Python estimator, its compiled twin and a one-ulp copy with the same calls."""
+    """Drives a Python estimator, its compiled twin and one-ulp copies with the same calls.
 
-    def __init__(self, python: Estimator, compiled: CompiledEstimator, ulp: Estimator | None = None) -> None:
+    ``ulp`` is fed ranges one ulp longer, ``ulp_down`` one ulp shorter: one sample of the
+    rounding can miss how sensitive an ill-conditioned solve is (on the LIAS slice, anchor 5,
+    the longer copy moves by 1.2e-7, the shorter by 1.3e-6), so the self-gap is the larger.
+    """
+
+    def __init__(self, python: Estimator, compiled: CompiledEstimator, ulp: Estimator | None = None,
+                 ulp_down: Estimator | None = None) -> None:
         self.py, self.c, self.name = python, compiled, python.name
-        self.ulp = None if ulp is None else _Ulp(ulp)
+        self.ulps = [_Ulp(e, f) for e, f in ((ulp, _ULP), (ulp_down, _ULP_DOWN)) if e is not None]
         self.gap = 0.0  # max |q_py - q_c| / max(1, |q_py|)
         self.bias_gap = 0.0
         self.self_gap = 0.0  # the same between the Python estimator and its one-ulp copy
@@ -93,9 +102,9 @@ class Twin(Estimator):
         scale = max(1.0, float(np.linalg.norm(q)))
         self.gap = max(self.gap, float(np.max(np.abs(q - qc))) / scale)
         self.bias_gap = max(self.bias_gap, abs(self.py.bias - self.c.bias) / scale)
-        if self.ulp is not None:
-            self.self_gap = max(self.self_gap, float(np.max(np.abs(q - self.ulp.estimate))) / scale,
-                                abs(self.py.bias - self.ulp.bias) / scale)
+        for u in self.ulps:
+            self.self_gap = max(self.self_gap, float(np.max(np.abs(q - u.estimate))) / scale,
+                                abs(self.py.bias - u.bias) / scale)
 
     def reset(self, initial_estimate):
         for e in self._all():
@@ -103,7 +112,7 @@ class Twin(Estimator):
         self._compare()
 
     def _all(self):
-        return [self.py, self.c] + ([] if self.ulp is None else [self.ulp])
+        return [self.py, self.c, *self.ulps]
 
     def initialize(self, distance):
         for e in self._all():
@@ -113,8 +122,8 @@ class Twin(Estimator):
     def update(self, distance, previous_distance, displacement, steps):
         a = self.py.update(distance, previous_distance, displacement, steps)
         b = self.c.update(distance, previous_distance, displacement, steps)
-        if self.ulp is not None:
-            self.ulp.update(distance, previous_distance, displacement, steps)
+        for u in self.ulps:
+            u.update(distance, previous_distance, displacement, steps)
         self.updates += 1
         self.accepted += int(a.accepted)
         self.flag_mismatches += int(a.accepted != b.accepted)
@@ -124,7 +133,7 @@ class Twin(Estimator):
 
 def twin(name, params, capacity=None, **options):
     return Twin(by_name(name, params, **options), CompiledEstimator(by_name(name, params, **options), capacity),
-                by_name(name, params, **options))
+                by_name(name, params, **options), by_name(name, params, **options))
 
 
 def assert_twins(tw: Twin, min_updates: int) -> None:

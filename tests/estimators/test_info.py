@@ -13,7 +13,7 @@ import rangedock as rd
 from rangedock.errors import ParameterError
 from rangedock.estimators import InformationEstimator, KalmanEstimator, by_name
 from rangedock.estimators.info import effective_count, lean_gauss_newton
-from rangedock.estimators.lsq import gauss_newton
+from rangedock.estimators.lsq import gauss_newton, start_bias
 from rangedock.excitation import spatial
 from rangedock.io.logs import read_log
 from rangedock.replay import prepare_replay, replay_params
@@ -184,6 +184,51 @@ def test_lean_gauss_newton_equals_the_shared_one():
     b = gauss_newton(x, r, LANDMARK + 0.5, 0.0, with_bias=True, iterations=10, halvings=8)
     assert np.allclose(a.landmark, b.landmark, atol=1e-12) and a.bias == pytest.approx(b.bias, abs=1e-12)
     assert np.array_equal(a.weights > 0, b.weights > 0)
+
+
+@pytest.mark.parametrize("precision", [0.0, 1.0, 30.0, 1e4])
+def test_lean_gauss_newton_with_a_bias_prior_is_the_map_fit(precision):
+    """With bias_precision the fit is stationary for sum w res^2 + lambda b^2 (lambda = precision
+    s^2): J'W res + lambda b e_b = 0 at its weights; the bias shrinks towards 0 as the prior
+    tightens, and a zero precision is the plain fit to the last bit."""
+    rng = np.random.default_rng(11)
+    x = _orbit(np.arange(0, 20, 0.2))[:40]  # a short arc: bias and distance trade off
+    r = _ranges(x, LANDMARK, rng, bias=0.25, std=0.05)
+    start = LANDMARK + 0.05
+    b0 = start_bias(x, r, start)
+    plain = lean_gauss_newton(x, r, start, b0, with_bias=True, iterations=50, floor=0.01,
+                              tolerance=1e-13)
+    fit = lean_gauss_newton(x, r, start, b0, with_bias=True, iterations=50, floor=0.01,
+                            tolerance=1e-13, bias_precision=precision)
+    if precision == 0.0:
+        assert np.array_equal(fit.landmark, plain.landmark) and fit.bias == plain.bias
+        return
+    diff = x - fit.landmark
+    dist = np.linalg.norm(diff, axis=1)
+    J = np.column_stack([diff / dist[:, None], -np.ones(len(r))])
+    lam = precision * fit.scale**2
+    grad = J.T @ (fit.weights * fit.residuals)
+    grad[-1] += lam * fit.bias
+    assert np.max(np.abs(grad)) < 1e-8 * max(1.0, float(np.sum(fit.weights)))
+    assert abs(fit.bias) < abs(plain.bias)
+    if precision >= 1e4:
+        assert abs(fit.bias) < 1e-2  # a tight prior: no bias
+
+
+def test_biased_fit_of_exact_ranges_is_insensitive_to_rounding():
+    """The first fits over a handful of exact ranges far out: with the bias prior inside the fit
+    (MAP) the biased model's degenerate valley is bounded, so ranges one ulp longer move the
+    estimate by rounding only (1.3e-9 with the prior only in the criterion, 1e-12 with it)."""
+    sc = rd.load_scenario("fig2d").replace(duration=3.0)
+    ulp = 1.0 + 2.0**-52
+    runs = []
+    for scale in (1.0, ulp):
+        est = by_name("recommended", sc.params)
+        update, initialize = est.update, est.initialize
+        est.initialize = lambda d, f=initialize, s=scale: f(d * s)
+        est.update = lambda d, pd, phi, k, f=update, s=scale: f(d * s, pd * s, phi, k)
+        runs.append(rd.simulate(sc, estimator=est).estimate)
+    assert np.max(np.abs(runs[0] - runs[1])) < 1e-10
 
 
 def test_fallback_is_the_ekf_and_is_fed_at_the_decorrelation_rate():

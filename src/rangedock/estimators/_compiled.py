@@ -179,7 +179,8 @@ _FBSINCE = 66
 _FBINT = 67
 _REFUSED = 68
 _PYCAP = 69
-_I_FB = 70  # the fallback's state
+_TAU = 70  # n / n_eff of the last solve (the bias prior's weight)
+_I_FB = 71  # the fallback's state
 _I_DATA = _I_FB + _E_STATE
 
 
@@ -884,10 +885,10 @@ def _residuals(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.fl
 @njit(cache=True)
 def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64], n: int, m: int,
         p0: NDArray[np.float64], v0: NDArray[np.float64], b0: float, with_bias: bool, cv: bool,
-        iterations: int, floor: float, tol: float, p: NDArray[np.float64], v: NDArray[np.float64],
-        res: NDArray[np.float64], res_n: NDArray[np.float64], w: NDArray[np.float64],
+        iterations: int, floor: float, tol: float, bprec: float, p: NDArray[np.float64],
+        v: NDArray[np.float64], res: NDArray[np.float64], res_n: NDArray[np.float64], w: NDArray[np.float64],
         scr: NDArray[np.float64]) -> tuple[float, float]:
-    """info.lean_gauss_newton: writes p, v, res (and w); returns (b, scale)."""
+    """info.lean_gauss_newton (bprec its bias_precision): writes p, v, res (and w); returns (b, scale)."""
     halvings = 8
     for j in range(m):
         p[j] = p0[j]
@@ -902,8 +903,10 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
     pn = np.empty(m)
     vn = np.empty(m)
     diff = np.empty(m)
+    prior = bprec if with_bias else 0.0
     for _it in range(iterations):
-        _weights(res, n, floor, w, scr)
+        sc = _weights(res, n, floor, w, scr)
+        lam = prior * sc * sc
         H[:, :] = 0.0
         g[:] = 0.0
         for i in range(n):
@@ -929,6 +932,9 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
                 g[a] += ja * ri
                 for c in range(k):
                     H[a, c] += ja * jr[c]
+        if lam > 0.0:
+            H[k - 1, k - 1] += lam
+            g[k - 1] += lam * b
         tr = 0.0
         for a in range(k):
             tr += H[a, a]
@@ -947,6 +953,7 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
         cost = 0.0
         for i in range(n):
             cost += w[i] * (res[i] * res[i])
+        cost += lam * b * b
         ok = False
         bn = b
         for _h in range(halvings):
@@ -958,6 +965,7 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
             c2 = 0.0
             for i in range(n):
                 c2 += w[i] * (res_n[i] * res_n[i])
+            c2 += lam * bn * bn
             if c2 <= cost:
                 ok = True
                 break
@@ -1051,8 +1059,8 @@ def _start_bias(X: NDArray[np.float64], R: NDArray[np.float64], n: int, m: int, 
 
 @njit(cache=True)
 def _info_inverse(X: NDArray[np.float64], n: int, m: int, k: int, p: NDArray[np.float64],
-                  w: NDArray[np.float64], out: NDArray[np.float64]) -> bool:
-    """(J'WJ + 1e-9 trace I)^-1 at p (k = m or m + 1); False when singular or not finite."""
+                  w: NDArray[np.float64], prior: float, out: NDArray[np.float64]) -> bool:
+    """(J'WJ + prior e_b e_b' + 1e-9 trace I)^-1 at p (k = m or m + 1); False if singular or not finite."""
     H = np.zeros((k, k))
     jr = np.empty(k)
     for i in range(n):
@@ -1071,6 +1079,8 @@ def _info_inverse(X: NDArray[np.float64], n: int, m: int, k: int, p: NDArray[np.
             ja = jr[a] * wi
             for c in range(k):
                 H[a, c] += ja * jr[c]
+    if k > m:
+        H[m, m] += prior
     tr = 0.0
     for a in range(k):
         tr += H[a, a]
@@ -1323,6 +1333,8 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
             nu += 1
     nc = nu
     iters = 8 if full else 3
+    bstd = se[_I_BSTD]
+    bprec = st[_TAU] / (bstd * bstd)
     # fit slots: trials of the first model 0..3, of the unbiased one 4..5, mirror 6, moving 7
     fres = np.empty((NS, n))
     fp = np.empty((NS, m))
@@ -1340,8 +1352,8 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
         else:
             b0 = 0.0
         b0 = b0 if first else 0.0
-        bb, sc = _gn(X, R, tc, n, m, cp[c], zero, b0, first, False, iters, floor, 1e-4, fp[c], fv[c], fres[c],
-                     res_n, w, scr)
+        bb, sc = _gn(X, R, tc, n, m, cp[c], zero, b0, first, False, iters, floor, 1e-4, bprec, fp[c], fv[c],
+                     fres[c], res_n, w, scr)
         fb[c] = bb
         fs[c] = sc
         ok_slot[c] = _finite(fp[c], m) and math.isfinite(bb)
@@ -1354,6 +1366,8 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
     for c in range(nc):
         if ok_slot[c]:
             loss = _truncated_huber(fres[c], n, s_ref, scr)
+            if first:
+                loss = loss + 0.5 * st[_TAU] * (fb[c] / bstd) ** 2
             if best_first < 0 or loss < best_loss:
                 best_first = c
                 best_loss = loss
@@ -1381,7 +1395,7 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
             nb += 1
         for c in range(nb):
             slot = 4 + c
-            bb, sc = _gn(X, R, tc, n, m, sp[c], zero, 0.0, False, False, iters, floor, 1e-4, fp[slot],
+            bb, sc = _gn(X, R, tc, n, m, sp[c], zero, 0.0, False, False, iters, floor, 1e-4, bprec, fp[slot],
                          fv[slot], fres[slot], res_n, w, scr)
             fb[slot] = bb
             fs[slot] = sc
@@ -1431,6 +1445,7 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
     st[_BB] = fb[fit] if with_bias else 0.0
     st[_S] = max(fs[fit], floor)
     st[_NEFF] = n_eff
+    st[_TAU] = n / max(n_eff, 1.0)
     st[_FBINT] = (T[n - 1] - T[0]) / max(n_eff, 1.0)
     st[_MODEL] = 1.0 if with_bias else 0.0
     for j in range(m):
@@ -1454,12 +1469,13 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
     k = m + (1 if with_bias else 0)
     st[_K] = k
     _weights(fres[fit], n, floor, w, scr)
-    has_p = _info_inverse(X, n, m, k, st[_PP : _PP + m], w, st[_PM : _PM + 16])
+    prior_b = st[_S] ** 2 * st[_TAU] / (bstd * bstd)  # the bias prior in unit-weight units
+    has_p = _info_inverse(X, n, m, k, st[_PP : _PP + m], w, prior_b, st[_PM : _PM + 16])
     st[_HASP] = 1.0 if has_p else 0.0
     if full and has_p and _planar_test(se, st, X, R, n, m, fit, fres, fp, fv, fb, fs, s_ref, n_eff, res_n, w,
                                        scr, aic):
         _weights(fres[fit], n, floor, w, scr)
-        has_p = _info_inverse(X, n, m, k, st[_PP : _PP + m], w, st[_PM : _PM + 16])
+        has_p = _info_inverse(X, n, m, k, st[_PP : _PP + m], w, prior_b, st[_PM : _PM + 16])
         st[_HASP] = 1.0 if has_p else 0.0
     st[_SOLVED] = 1.0 if has_p else 0.0
     if has_p:
@@ -1491,8 +1507,9 @@ def _drift_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np.
     slot = 7
     zero = np.zeros(m)
     b0 = fb[fit] if with_bias else 0.0
-    bb, sc = _gn(X, R, tc, n, m, fp[fit], zero, b0, with_bias, True, 8, se[_I_FLOOR], 1e-4, fp[slot], fv[slot],
-                 fres[slot], res_n, w, scr)
+    bprec = st[_TAU] / se[_I_BSTD] ** 2
+    bb, sc = _gn(X, R, tc, n, m, fp[fit], zero, b0, with_bias, True, 8, se[_I_FLOOR], 1e-4, bprec, fp[slot],
+                 fv[slot], fres[slot], res_n, w, scr)
     if not (_finite(fp[slot], m) and _finite(fv[slot], m)):
         return False
     n_eff = _effective_count(fres[slot], w, n, _RESOLUTION * se[_I_FLOOR], scr)
@@ -1540,8 +1557,9 @@ def _planar_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np
     zero = np.zeros(m)
     tc = np.empty(0)
     b0 = st[_BB] if with_bias else 0.0
-    bb, sc = _gn(X, R, tc, n, m, mirror, zero, b0, with_bias, False, 4, se[_I_FLOOR], 1e-4, fp[slot], fv[slot],
-                 fres[slot], res_n, w, scr)
+    bprec = st[_TAU] / se[_I_BSTD] ** 2
+    bb, sc = _gn(X, R, tc, n, m, mirror, zero, b0, with_bias, False, 4, se[_I_FLOOR], 1e-4, bprec, fp[slot],
+                 fv[slot], fres[slot], res_n, w, scr)
     if not _finite(fp[slot], m):
         return False
     dd = 0.0
@@ -1576,6 +1594,7 @@ def _info_reset(se: NDArray[np.float64], st: NDArray[np.float64], m: int, q0: ND
     st[_WORST] = math.inf
     st[_FBPREV] = math.nan
     st[_PYCAP] = 256.0
+    st[_TAU] = 1.0
 
 
 @njit(cache=True)

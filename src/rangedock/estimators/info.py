@@ -121,6 +121,7 @@ def lean_gauss_newton(
     velocity: NDArray[np.float64] | None = None,
     halvings: int = 8,
     tolerance: float = 1e-6,
+    bias_precision: float = 0.0,
 ) -> Fit:
     """The IRLS Gauss-Newton of :func:`~rangedock.estimators.lsq.gauss_newton`, lean.
 
@@ -129,6 +130,11 @@ def lean_gauss_newton(
     increases) without the final eigen-analysis (:class:`InformationEstimator` computes its
     own information matrix), so a per-reading caller pays about half the fixed cost.
     ``sigma_min`` and ``std`` of the returned :class:`Fit` are nan.
+
+    ``bias_precision`` [1/m^2] (with ``with_bias``) makes it the MAP fit under the prior
+    b ~ N(0, 1 / bias_precision) on the robust scale's units: the cost is sum w res^2 + lambda b^2
+    with lambda = bias_precision s^2 (s the iteration's robust scale), the quadratic form of
+    2 x loss / s^2 + (b / bias_std)^2 when bias_precision = (n / n_eff) / bias_std^2.
     """
     n, m = x.shape
     cv = t is not None
@@ -152,13 +158,15 @@ def lean_gauss_newton(
         w[a > _THRESHOLD] = 0.0
         return w, sc
 
+    prior = bias_precision if with_bias else 0.0
     res, diff, dist = residual(p, v, b)
     J = np.empty((n, k))
     taken = 0
     converged = False
     eye = np.eye(k)
     for _ in range(iterations):
-        w, _s = weights(res)
+        w, sc = weights(res)
+        lam = prior * sc * sc
         U = diff / dist[:, None]
         J[:, :m] = U
         if cv:
@@ -167,19 +175,24 @@ def lean_gauss_newton(
             J[:, -1] = -1.0
         Jw = J * w[:, None]
         H = Jw.T @ J
+        g = Jw.T @ res
+        if lam > 0.0:
+            # the prior's pseudo-residual sqrt(lam) b (gradient lam b, curvature lam)
+            H[-1, -1] += lam
+            g[-1] += lam * b
         try:
-            step = -np.linalg.solve(H + 1e-9 * max(float(np.trace(H)), 1e-12) * eye, Jw.T @ res)
+            step = -np.linalg.solve(H + 1e-9 * max(float(np.trace(H)), 1e-12) * eye, g)
         except np.linalg.LinAlgError:
             break
         if not np.all(np.isfinite(step)):
             break
-        cost = float(w @ (res * res))
+        cost = float(w @ (res * res)) + lam * b * b
         for _ in range(halvings):
             pn = p + step[:m]
             vn = v + step[m : 2 * m] if cv else v
             bn = b + float(step[-1]) if with_bias else b
             res_n, diff_n, dist_n = residual(pn, vn, bn)
-            if float(w @ (res_n * res_n)) <= cost:
+            if float(w @ (res_n * res_n)) + lam * bn * bn <= cost:
                 break
             step = 0.5 * step
         else:
@@ -370,6 +383,7 @@ class InformationEstimator(Estimator):
         self._centre = np.zeros(m)
         self._moving = False
         self._n_eff = 0.0
+        self._tau = 1.0  # n / n_eff of the last solve (the readings' correlation time, in readings)
         self._n_solved = 0
         self._n_restart = 0
         self._use_fit = False
@@ -519,8 +533,17 @@ class InformationEstimator(Estimator):
     def _gn(self, X: NDArray[np.float64], R: NDArray[np.float64], p: NDArray[np.float64], b: float, bias: bool,
             iterations: int, **kw: Any) -> Fit:
         # Steps below 0.1 mm are immaterial against a range noise of centimetres.
+        # The bias is fitted under its prior (MAP), weighed as the criterion weighs it: the
+        # loss counts n_eff of the n readings, so the prior counts n / n_eff times as much per
+        # unit of loss (tau, the last solve's n / n_eff).
         return lean_gauss_newton(X, R, p, b if bias else 0.0, with_bias=bias, iterations=iterations,
-                                 floor=self.scale_floor, tolerance=1e-4, **kw)
+                                 floor=self.scale_floor, tolerance=1e-4,
+                                 bias_precision=self._tau / self.bias_std**2, **kw)
+
+    def _map_loss(self, fit: Fit, scale: float, bias: bool) -> float:
+        """The fit's loss on ``scale`` plus the bias prior's, in loss units (the MAP objective)."""
+        loss = fit.loss(scale, _HUBER, _THRESHOLD)
+        return loss + 0.5 * self._tau * (fit.bias / self.bias_std) ** 2 if bias else loss
 
     def _solve(self, full: bool) -> None:
         n = self._n
@@ -561,7 +584,7 @@ class InformationEstimator(Estimator):
         trial = [f for f in trial if np.all(np.isfinite(f.landmark)) and math.isfinite(f.bias)]
         if trial:
             s_ref = min(f.scale for f in trial)
-            fits[first] = min(trial, key=lambda f: f.loss(s_ref, _HUBER, _THRESHOLD))
+            fits[first] = min(trial, key=lambda f: self._map_loss(f, s_ref, first))
             if first:
                 self._pb, self._bb = fits[True].landmark.copy(), float(fits[True].bias)
         if first:
@@ -595,6 +618,7 @@ class InformationEstimator(Estimator):
         self._b = float(fit.bias) if with_bias else 0.0
         self._s = max(fit.scale, self.scale_floor)
         self._n_eff = n_eff
+        self._tau = n / max(n_eff, 1.0)
         # Time per independent reading: the fallback is fed at this rate (faster readings carry
         # no new information, only correlated error the filter would count as independent).
         self._fb_interval = float(T[-1] - T[0]) / max(n_eff, 1.0)
@@ -637,6 +661,9 @@ class InformationEstimator(Estimator):
         if self._k > m:
             J[:, m] = 1.0
         H = (J * fit.weights[:, None]).T @ J
+        if self._k > m:
+            # the bias prior, in these unit-weight units (the covariance is s^2 tau H^-1)
+            H[m, m] += self._s**2 * self._tau / self.bias_std**2
         H += 1e-9 * max(float(np.trace(H)), 1e-12) * np.eye(self._k)
         try:
             P = np.linalg.inv(H)

@@ -23,8 +23,8 @@ TOL = 1e-9
 
 #: The estimators with a compiled core (rangedock.estimators._compiled).
 ESTIMATORS = ["paper", "ekf", "recommended"]
-#: Those held to 1e-9 with ideal sensors in every world (recommended:
-#: test_recommended_with_ideal_sensors_equals_simulate).
+#: Those held to 1e-9 in every world by the tests below that run them all alike (recommended
+#: with ideal sensors: test_recommended_with_ideal_sensors_equals_simulate).
 CONTINUOUS = ["paper", "ekf"]
 
 
@@ -101,11 +101,26 @@ def test_deterministic_sensor_stages_equal_simulate(name: str, estimator: str) -
     q0s = np.vstack([sc.uav_start - sc.landmark.position(0, 0.0), np.random.default_rng(0).uniform(-30, 30, (4, m))])
     r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, estimator=estimator)
     assert r.meta["kernel"] == "worlds"
-    _assert_equals_simulate(sc, q0s, r, estimator, twin=True)
-    # recommended's compiled core and its Python class part by up to 6e-8 m in 3D over the first
-    # readings, where the fit of a handful of ranges (a 3 Hz sensor) is ill-conditioned
-    # (tests/estimators/test_compiled.py compares them); the kernel equals the core to 1e-9 (above)
-    _assert_equals_simulate(sc, q0s, r, estimator, tol=1e-7 if estimator == "recommended" else TOL)
+    # recommended with a real bias: the biased fit of the first handful of 3 Hz ranges is
+    # ill-conditioned, and rounding alone moves it (Python's own one-ulp self-gap); every world
+    # is then held to ten times that, as tests/estimators/test_compiled.py does, else to 1e-9
+    tol = max(TOL, 10.0 * _self_gap(sc, q0s, estimator)) if estimator == "recommended" else TOL
+    _assert_equals_simulate(sc, q0s, r, estimator, twin=True, tol=tol)
+    _assert_equals_simulate(sc, q0s, r, estimator, tol=tol)
+
+
+def _self_gap(sc: rd.Scenario, q0s: np.ndarray, estimator: str) -> float:
+    """How far simulate's estimate moves when every range is one ulp longer or shorter [m]."""
+    lm0 = sc.landmark.position(0, 0.0)
+    gap = 0.0
+    for q0 in q0s:
+        world = sc.replace(uav_start=lm0 + q0)
+        base = rd.simulate(world, estimator=by_name(estimator, world.params)).estimate
+        for ulp in (2.0**-52, -(2.0**-52)):
+            moved = world.replace(range_sensor=S.SensorChain([*world.range_sensor.models, S.RangeScale(ulp)]))
+            other = rd.simulate(moved, estimator=by_name(estimator, world.params)).estimate
+            gap = max(gap, float(np.max(np.abs(other - base))))
+    return gap
 
 
 @pytest.mark.parametrize("estimator", CONTINUOUS)
@@ -134,27 +149,21 @@ def test_quantisation_and_a_range_timeout_equal_simulate(estimator: str) -> None
         assert rb.fault_reason[b] == "50 consecutive rejected readings" and rb.rejections[b] == 101
 
 
-@pytest.mark.parametrize(("name", "worlds", "within"), [("fig2d", 24, 0.9), ("journal_3d_ideal", 12, 0.5)])
-def test_recommended_with_ideal_sensors_equals_simulate(name: str, worlds: int, within: float) -> None:
+@pytest.mark.parametrize(("name", "worlds"), [("fig2d", 24), ("journal_3d_ideal", 12)])
+def test_recommended_with_ideal_sensors_equals_simulate(name: str, worlds: int) -> None:
     """recommended with exact ranges, from the scenario's start and random ones within 30 m: every
-    world within 1e-8 of simulate with the Python class over the whole run, and ``within`` of them
-    within 1e-9 (fig2d: all but the scenario's own start, 1.3e-9 at step 4; in 3D the first fits
-    of a handful of ranges are ill-conditioned and the compiled core and the class part there by a
-    few 1e-9, tests/estimators/test_compiled.py); and within 1e-8 of simulate driven by the same
-    compiled core."""
+    world within 1e-9 of simulate with the Python class over the whole run, and of simulate
+    driven by the same compiled core. (With the bias prior only in the criterion, not in the
+    fit, the biased model's degenerate valley over the first handful of ranges made both
+    implementations part by up to 1e-8 there.)"""
     sc = _load(name).replace(duration=40.0)
     m = sc.params.dimension
     q0s = np.vstack([sc.uav_start - sc.landmark.position(0, 0.0),
                      np.random.default_rng(0).uniform(-30, 30, (worlds, m))])
     r = simulate_batch(sc, q0s, record="trajectory", stop_when_docked=False, estimator="recommended")
     assert r.meta["kernel"] == "worlds"
-    _assert_equals_simulate(sc, q0s, r, "recommended", twin=True, tol=1e-8)
-    _assert_equals_simulate(sc, q0s, r, "recommended", tol=1e-8)
-    lm0 = sc.landmark.position(0, 0.0)
-    gaps = [np.max(np.abs(r.estimate[b] - rd.simulate(sc.replace(uav_start=lm0 + q0),
-                                                      estimator="recommended").estimate))
-            for b, q0 in enumerate(q0s)]
-    assert np.mean(np.array(gaps) <= TOL) >= within, gaps
+    _assert_equals_simulate(sc, q0s, r, "recommended", twin=True)
+    _assert_equals_simulate(sc, q0s, r, "recommended")
 
 
 def _ks(a: np.ndarray, b: np.ndarray) -> float:
