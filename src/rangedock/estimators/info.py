@@ -19,6 +19,8 @@ ranged at 5 Hz or 100 Hz gives the same estimate:
   2 x (truncated-Huber loss) + k log n_eff on one robust scale. A bias is kept only when the
   data pay for it (ranges already bias-corrected then get none, and the bias's degenerate
   plane-wave solution on a short arc is not chosen: it does not lower the loss by log n_eff).
+  The biased model is the MAP fit under the sensor's prior b ~ N(0, bias_std^2), which the
+  criterion also scores: fitted without it, the search could settle in that degenerate valley.
   n_eff = n (1 - rho_1) / (1 + rho_1), rho_1 the lag-1 autocorrelation of the residuals: UWB
   errors at 100 Hz are strongly correlated (they depend on the direction the anchor is seen
   from), so 100 Hz does not carry 20 times the information of 5 Hz, and the criterion must not
@@ -238,6 +240,11 @@ class InformationEstimator(Estimator):
         Memory bound: the oldest half is dropped beyond this (default 200,000).
     scale_floor : float
         Smallest robust scale [m] (default 0.01, the UWB quantisation).
+    criterion : str
+        "aic" (default) or "bic" for the bias decision (the drift test always takes BIC).
+    bias_std : float
+        The sensor's prior on the range bias, b ~ N(0, bias_std^2) [m] (default 0.3): the
+        biased model is fitted under it (MAP) and scored with it.
     """
 
     name = "information"
