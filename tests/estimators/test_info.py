@@ -215,6 +215,33 @@ def test_lean_gauss_newton_with_a_bias_prior_is_the_map_fit(precision):
         assert abs(fit.bias) < 1e-2  # a tight prior: no bias
 
 
+def test_the_bias_prior_is_in_the_criterion_the_trial_choice_and_the_covariance():
+    """The MAP objective in loss units is loss + tau (b / bias_std)^2 / 2, and the information of
+    the (p, b) fit carries the prior as s^2 tau / bias_std^2 on the bias diagonal."""
+    rng = np.random.default_rng(3)
+    x = _orbit(np.arange(0, 40, 0.1))
+    r = _ranges(x, LANDMARK, rng, bias=0.2, std=0.08)
+    est = _recommended(0.1, bias_std=0.25)
+    _feed(est, x - x[0], r)
+    assert est._solved and est._tau >= 1.0
+    fit = lean_gauss_newton(x, r, LANDMARK, 0.2, with_bias=True, iterations=20, floor=0.01,
+                            bias_precision=est._tau / 0.25**2)
+    loss = fit.loss(fit.scale, 1.345, 4.0)
+    assert est._map_loss(fit, fit.scale, True) == pytest.approx(loss + 0.5 * est._tau * (fit.bias / 0.25) ** 2)
+    assert est._map_loss(fit, fit.scale, False) == loss
+    est._p, est._k, est._s = fit.landmark.copy(), 4, fit.scale
+    P = est._information_inverse(x, r, fit)
+    diff = x - fit.landmark
+    J = np.column_stack([-diff / np.linalg.norm(diff, axis=1)[:, None], np.ones(len(r))])
+    H = (J * fit.weights[:, None]).T @ J
+    H[3, 3] += fit.scale**2 * est._tau / 0.25**2
+    H += 1e-9 * np.trace(H) * np.eye(4)
+    assert np.allclose(P, np.linalg.inv(H), rtol=1e-10, atol=0)
+    # without the prior the bias variance is larger
+    H0 = (J * fit.weights[:, None]).T @ J
+    assert P[3, 3] < np.linalg.inv(H0 + 1e-9 * np.trace(H0) * np.eye(4))[3, 3]
+
+
 def test_biased_fit_of_exact_ranges_is_insensitive_to_rounding():
     """The first fits over a handful of exact ranges far out: with the bias prior inside the fit
     (MAP) the biased model's degenerate valley is bounded, so ranges one ulp longer move the

@@ -32,8 +32,9 @@ ranged at 5 Hz or 100 Hz gives the same estimate:
   landmark is the midpoint of the two (in the plane: the estimate that minimises the worst
   error) and the published covariance carries the height offset as its uncertainty.
 * **a quality figure with every estimate.** :attr:`covariance` is the landmark's covariance
-  s^2 (J'WJ)^-1 inflated by n / n_eff (and by the planar ambiguity); :attr:`quality` holds it
-  with the model chosen, the number of effective readings and whether the fit is in use.
+  s^2 (J'WJ + the bias prior)^-1 inflated by n / n_eff (and by the planar ambiguity);
+  :attr:`quality` holds it with the model chosen, the number of effective readings and whether
+  the fit is in use.
 
 While the landmark moves (the constant-velocity model chosen), while the fit has too little
 information to locate the landmark better than the range itself (its worst standard deviation
@@ -133,10 +134,12 @@ def lean_gauss_newton(
     own information matrix), so a per-reading caller pays about half the fixed cost.
     ``sigma_min`` and ``std`` of the returned :class:`Fit` are nan.
 
-    ``bias_precision`` [1/m^2] (with ``with_bias``) makes it the MAP fit under the prior
-    b ~ N(0, 1 / bias_precision) on the robust scale's units: the cost is sum w res^2 + lambda b^2
-    with lambda = bias_precision s^2 (s the iteration's robust scale), the quadratic form of
-    2 x loss / s^2 + (b / bias_std)^2 when bias_precision = (n / n_eff) / bias_std^2.
+    ``bias_precision`` [1/m^2] (with ``with_bias``) adds a prior on the bias: the cost is
+    sum w res^2 + lambda b^2 with lambda = bias_precision s^2 (s the iteration's robust scale).
+    :class:`InformationEstimator` passes bias_precision = tau / bias_std^2 (tau = n / n_eff), so
+    that the cost is s^2 tau [sum w (res / s)^2 / tau + (b / bias_std)^2]: the iteratively
+    reweighted quadratic form of its criterion 2 loss n_eff / n + (b / bias_std)^2 (2 loss is
+    the sum of (res / s)^2 inside Huber's corner), i.e. the MAP fit under b ~ N(0, bias_std^2).
     """
     n, m = x.shape
     cv = t is not None
@@ -326,7 +329,7 @@ class InformationEstimator(Estimator):
     def covariance(self) -> NDArray[np.float64]:
         """Covariance of the published landmark position [m^2], shape (m, m).
 
-        The fit's s^2 (J'WJ)^-1 n / n_eff (plus h^2 n n' for a planar ambiguity, h the offset
+        The fit's s^2 (J'WJ + the bias prior)^-1 n / n_eff (plus h^2 n n' for a planar ambiguity, h the offset
         of the fit from the plane); the fallback's covariance of q (or inf) while the fallback
         is in use.
         """
@@ -378,7 +381,7 @@ class InformationEstimator(Estimator):
         self._pnb: NDArray[np.float64] | None = None  # the unbiased model's
         self._bb = 0.0
         self._k = m + 1  # unknowns of the recursion: p and b (b held at 0 without a bias)
-        self._P: NDArray[np.float64] | None = None  # (J'WJ)^-1 of (p, b), unit weight
+        self._P: NDArray[np.float64] | None = None  # (J'WJ + bias prior)^-1 of (p, b), unit weight
         self._Pl: list[list[float]] | None = None  # the same as lists, updated per reading
         self._pl: list[float] = [float(v) for v in self._p]
         self._P_stale = False

@@ -104,7 +104,11 @@ def test_deterministic_sensor_stages_equal_simulate(name: str, estimator: str) -
     # recommended with a real bias: the biased fit of the first handful of 3 Hz ranges is
     # ill-conditioned, and rounding alone moves it (Python's own one-ulp self-gap); every world
     # is then held to ten times that, as tests/estimators/test_compiled.py does, else to 1e-9
-    tol = max(TOL, 10.0 * _self_gap(sc, q0s, estimator)) if estimator == "recommended" else TOL
+    tol = TOL
+    if estimator == "recommended":
+        gap = _self_gap(sc, q0s, estimator)
+        assert gap < 1e-7, f"recommended moves by {gap:.3g} m with one ulp of its ranges"  # not chaotic
+        tol = max(TOL, 10.0 * gap)
     _assert_equals_simulate(sc, q0s, r, estimator, twin=True, tol=tol)
     _assert_equals_simulate(sc, q0s, r, estimator, tol=tol)
 
