@@ -74,16 +74,58 @@ def test_model_selection_finds_the_bias_only_when_there_is_one(bias):
     assert np.linalg.norm(est.estimate - (x_last - LANDMARK)) < 0.1
 
 
-def test_moving_landmark_picks_the_drift_model_and_the_fallback():
+def _moving_feed(est, t, p, rng, std=0.05):
+    """Feed an orbit around a moving landmark p(t); returns the errors of the estimate and of the
+    fallback's, and whether the fit was in use, per reading."""
+    x = _orbit(t)
+    r = np.linalg.norm(x - p, axis=1) + std * rng.standard_normal(t.size)
+    est.reset(np.zeros(3))
+    est.initialize(r[0])
+    last, acc, steps, xl = r[0], np.zeros(3), 0, x[0]
+    out = []
+    for k in range(1, t.size):
+        acc = acc + (x[k] - x[k - 1])
+        steps += 1
+        if est.update(r[k], last, acc, steps).accepted:
+            last, acc, steps, xl = r[k], np.zeros(3), 0, x[k]
+        truth = xl - p[k if steps == 0 else k - steps]
+        fb = est.fallback.estimate + est._fb_disp
+        out.append((np.linalg.norm(est.estimate - truth), np.linalg.norm(fb - truth), est.using_fit))
+    return np.array(out)
+
+
+def test_moving_landmark_picks_the_drift_model_and_a_windowed_constant_velocity_fit():
+    """A landmark drifting at 0.064 m/s: the drift model is chosen and, once its windows have
+    predicted the readings better than the fallback, the constant-velocity fit of the best window
+    is published (source "fit", model "moving"), with its own covariance; it beats the EKF."""
     rng = np.random.default_rng(2)
     t = np.arange(0, 120, 0.2)
-    x = _orbit(t)
-    p = LANDMARK + np.outer(t, [0.05, -0.04, 0.0])  # 0.064 m/s
-    r = np.linalg.norm(x - p, axis=1) + 0.05 * rng.standard_normal(t.size)
+    p = LANDMARK + np.outer(t, [0.05, -0.04, 0.0])
     est = _recommended(0.2)
-    _feed(est, x, r)
-    assert est.model == "moving" and not est.using_fit
-    assert est.quality["source"] == "ekf"
+    out = _moving_feed(est, t, p, rng)
+    assert est.model == "moving"
+    assert est.using_fit and est.quality["source"] == "fit" and est.quality["model"] == "moving"
+    assert np.all(est._cv_has) and est._cv_best in (0, 1, 2)
+    assert np.isfinite(est.std) and est.std < 0.5 and est.covariance.shape == (3, 3)
+    last = out[-200:]  # the last 40 s
+    assert last[:, 2].mean() > 0.5  # the fit is in use most of the time
+    assert np.median(last[:, 0]) < 0.6 * np.median(last[:, 1])  # and better than the EKF there
+
+
+def test_windowed_fit_of_an_accelerating_landmark_beats_the_ekf_and_is_determined():
+    """A landmark on a circle (0.1 m/s, radius 3 m, beyond a constant velocity over any window):
+    the window chosen is one whose fit determines the landmark (a short window predicts the
+    ranges well while leaving it undetermined across them), and it beats the EKF."""
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 240, 0.2)
+    w = 0.1 / 3.0
+    p = LANDMARK + np.column_stack([3 * np.cos(w * t), 3 * np.sin(w * t), np.zeros_like(t)])
+    est = _recommended(0.2)
+    out = _moving_feed(est, t, p, rng)
+    assert est.model == "moving" and est.using_fit
+    assert est._cv_worst[est._cv_best] < 1.0 < est._cv_worst[0]  # the 10 s window is undetermined here
+    last = out[-300:]
+    assert np.median(last[:, 0]) < 0.7 * np.median(last[:, 1])
 
 
 def test_static_landmark_with_gross_outliers():

@@ -75,6 +75,8 @@ CODES = {"paper": 0, "ekf": 1, "recommended": 2}
 
 _HUBER = 1.345
 _THRESHOLD = 4.0
+_CV_WINDOWS = (1.0, 2.0, 4.0)  # info._CV_WINDOWS
+_CV_EVERY = 0.1  # info._CV_EVERY
 _MAX_REFUSED = 10
 _MAD = 1.4826
 _EPS = 2.220446049250313e-16
@@ -180,7 +182,22 @@ _FBINT = 67
 _REFUSED = 68
 _PYCAP = 69
 _TAU = 70  # n / n_eff of the last solve (the bias prior's weight)
-_I_FB = 71  # the fallback's state
+# the moving landmark's constant-velocity fits, one block of _CVW per window of info._CV_WINDOWS
+_CVREADY = 71
+_CVDUE = 72
+_CVBEST = 73
+_CV = 74
+_CVP = 0  # landmark at the solve time (3)
+_CVV = 3  # velocity (3)
+_CVB = 6
+_CVT = 7  # solve time
+_CVWORST = 8
+_CVS = 9
+_CVHAS = 10
+_CVERR = 11
+_CVW = 12
+_NCV = 3
+_I_FB = _CV + _NCV * _CVW  # the fallback's state
 _I_DATA = _I_FB + _E_STATE
 
 
@@ -1462,8 +1479,11 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
         st[_BOFF] = w_other * (ob - st[_BB])
         st[_WOTHER] = w_other
     if full and se[_I_TDRIFT] != 0.0 and n >= 2 * m + 4:
+        was = st[_MOVING] != 0.0
         st[_MOVING] = 1.0 if _drift_test(se, st, X, R, T, n, m, fit, fres, fp, fv, fb, fs, s_ref, res_n, w,
                                          scr) else 0.0
+        if st[_MOVING] != 0.0 and not was:
+            _cv_reset(st)
     if st[_MOVING] != 0.0:
         st[_MODEL] = 2.0
     k = m + (1 if with_bias else 0)
@@ -1583,6 +1603,186 @@ def _planar_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np
 
 
 @njit(cache=True)
+def _moving_fit(st: NDArray[np.float64]) -> bool:
+    """info._moving_fit: solved, declared moving, and the chosen window fitted."""
+    return (st[_SOLVED] != 0.0 and st[_MODEL] == 2.0
+            and st[_CV + int(st[_CVBEST]) * _CVW + _CVHAS] != 0.0)
+
+
+@njit(cache=True)
+def _cv_reset(st: NDArray[np.float64]) -> None:
+    for i in range(_NCV):
+        base = _CV + i * _CVW
+        st[base + _CVHAS] = 0.0
+        st[base + _CVERR] = 0.0
+        st[base + _CVWORST] = math.inf
+    st[_CVREADY] = 0.0
+    st[_CVDUE] = -math.inf
+    st[_CVBEST] = _NCV - 1
+
+
+@njit(cache=True)
+def _cv_prequential(se: NDArray[np.float64], st: NDArray[np.float64], m: int, x: NDArray[np.float64], d: float,
+                    t: float, dt: float) -> float:
+    """info._cv_prequential."""
+    a = 1.0 - math.exp(-dt / se[_I_CTIME])
+    if st[_CVREADY] == 0.0:
+        a = 1.0
+        st[_CVREADY] = 1.0
+    out = math.inf
+    best = int(st[_CVBEST])
+    clip = se[_I_CLIP]
+    for i in range(_NCV):
+        base = _CV + i * _CVW
+        if st[base + _CVHAS] == 0.0:
+            continue
+        dtc = t - st[base + _CVT]
+        acc = 0.0
+        for j in range(m):
+            dj = x[j] - (st[base + _CVP + j] + st[base + _CVV + j] * dtc)
+            acc += dj * dj
+        e = abs(d - math.sqrt(acc) - st[base + _CVB])
+        if math.isfinite(e):
+            st[base + _CVERR] += a * (min(e, clip) - st[base + _CVERR])
+        if i == best:
+            out = e
+    return out
+
+
+@njit(cache=True)
+def _cv_worst(X: NDArray[np.float64], tc: NDArray[np.float64], n: int, m: int, p: NDArray[np.float64],
+              v: NDArray[np.float64], with_bias: bool, res: NDArray[np.float64], w: NDArray[np.float64],
+              scale: float, floor: float, bstd: float, scr: NDArray[np.float64]) -> float:
+    """info._cv_covariance's worst std: sqrt of the largest diagonal of s^2 tau (J'WJ + prior)^-1[:m, :m]."""
+    k = 2 * m + (1 if with_bias else 0)
+    H = np.zeros((k, k))
+    jr = np.empty(k)
+    for i in range(n):
+        acc = 0.0
+        for j in range(m):
+            dj = X[i, j] - p[j]
+            dj = dj - tc[i] * v[j]
+            jr[j] = dj
+            acc += dj * dj
+        dist = max(math.sqrt(acc), 1e-9)
+        for j in range(m):
+            jr[j] = -jr[j] / dist
+            jr[m + j] = jr[j] * tc[i]
+        if with_bias:
+            jr[k - 1] = 1.0
+        wi = w[i]
+        for a in range(k):
+            ja = jr[a] * wi
+            for c in range(k):
+                H[a, c] += ja * jr[c]
+    n_eff = _effective_count(res, w, n, _RESOLUTION * floor, scr)
+    tau = n / max(n_eff, 1.0)
+    s = max(scale, floor)
+    if with_bias:
+        H[k - 1, k - 1] += s * s * tau / (bstd * bstd)
+    tr = 0.0
+    for a in range(k):
+        tr += H[a, a]
+    damp = 1e-9 * max(tr, 1e-12)
+    for a in range(k):
+        H[a, a] = H[a, a] + damp
+    Pi = np.empty((k, k))
+    if not _inverse(H, k, Pi):
+        return math.inf
+    worst = -math.inf
+    for a in range(m):
+        for c in range(m):
+            if not math.isfinite(Pi[a, c]):
+                return math.inf
+        worst = max(worst, s * s * tau * Pi[a, a])
+    return math.sqrt(max(worst, 0.0))
+
+
+@njit(cache=True)
+def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> None:
+    """info._cv_schedule."""
+    if st[_TLAST] < st[_CVDUE]:
+        return
+    ct = se[_I_CTIME]
+    st[_CVDUE] = st[_TLAST] + _CV_EVERY * ct
+    Xa, Ra, Ta = _data(se, st, m)
+    n = int(st[_N])
+    floor = se[_I_FLOOR]
+    with_bias = st[_WITHB] != 0.0
+    bprec = st[_TAU] / se[_I_BSTD] ** 2
+    tl = st[_TLAST]
+    est = st[_I_FB:]
+    p0 = np.empty(m)
+    v0 = np.empty(m)
+    p = np.empty(m)
+    v = np.empty(m)
+    for i in range(_NCV):
+        base = _CV + i * _CVW
+        lim = tl - _CV_WINDOWS[i] * ct
+        lo = n
+        while lo > 0 and Ta[lo - 1] > lim:
+            lo -= 1
+        k = n - lo
+        if k < 2 * m + 3:
+            continue
+        X = Xa[lo:n]
+        R = Ra[lo:n]
+        tc = np.empty(k)
+        for r in range(k):
+            tc[r] = Ta[lo + r] - tl
+        if st[base + _CVHAS] != 0.0:
+            dtc = tl - st[base + _CVT]
+            for j in range(m):
+                p0[j] = st[base + _CVP + j] + st[base + _CVV + j] * dtc
+                v0[j] = st[base + _CVV + j]
+            b0 = st[base + _CVB]
+            iters = 3
+        else:
+            for j in range(m):
+                p0[j] = st[_XLAST + j] - est[_EQ + j]
+                v0[j] = est[_EV + j] if se[_I_EKF + _E_DRIFT] != 0.0 else 0.0
+            b0 = st[_BB]
+            iters = 8
+        if not (_finite(p0, m) and _finite(v0, m)):
+            continue
+        res = np.empty(k)
+        res_n = np.empty(k)
+        w = np.empty(k)
+        scr = np.empty(k)
+        b, sc = _gn(X, R, tc, k, m, p0, v0, b0 if with_bias else 0.0, with_bias, True, iters, floor, 1e-4, bprec,
+                    p, v, res, res_n, w, scr)
+        if not (_finite(p, m) and _finite(v, m) and math.isfinite(b)):
+            continue
+        worst = _cv_worst(X, tc, k, m, p, v, with_bias, res, w, sc, floor, se[_I_BSTD], scr)
+        for j in range(m):
+            st[base + _CVP + j] = p[j]
+            st[base + _CVV + j] = v[j]
+        st[base + _CVB] = b if with_bias else 0.0
+        st[base + _CVT] = tl
+        st[base + _CVS] = max(sc, floor)
+        st[base + _CVWORST] = worst
+        st[base + _CVHAS] = 1.0
+    ready = st[_CVREADY] != 0.0
+    best = -1
+    be = math.inf
+    for i in range(_NCV):
+        base = _CV + i * _CVW
+        if st[base + _CVHAS] == 0.0:
+            continue
+        if not ready:
+            best = i
+            continue
+        e = st[base + _CVERR]
+        wst = st[base + _CVWORST]
+        val = e * e + wst * wst
+        if best < 0 or val <= be:
+            best = i
+            be = val
+    if best >= 0:
+        st[_CVBEST] = best
+
+
+@njit(cache=True)
 def _info_reset(se: NDArray[np.float64], st: NDArray[np.float64], m: int, q0: NDArray[np.float64]) -> None:
     _ekf_reset(se[_I_EKF:], st[_I_FB:], m, q0)
     for i in range(_I_FB):
@@ -1595,6 +1795,9 @@ def _info_reset(se: NDArray[np.float64], st: NDArray[np.float64], m: int, q0: ND
     st[_FBPREV] = math.nan
     st[_PYCAP] = 256.0
     st[_TAU] = 1.0
+    for i in range(_NCV):
+        st[_CV + i * _CVW + _CVS] = se[_I_RSTD]
+    _cv_reset(st)
 
 
 @njit(cache=True)
@@ -1624,17 +1827,21 @@ def _info_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: fl
         fb_phi[j] = st[_FBDISP + j] + phi[j]
     e_fit = math.inf
     solved = st[_SOLVED] != 0.0
+    moving = _moving_fit(st)
     if good and solved:
         acc = 0.0
         for j in range(m):
             qj = est[_EQ + j] + fb_phi[j]
             acc += qj * qj
         e_fb = abs(d - math.sqrt(acc) - est[_EB])
-        acc = 0.0
-        for j in range(m):
-            dj = x[j] - (st[_PP + j] + st[_OFF + j])
-            acc += dj * dj
-        e_fit = abs(d - math.sqrt(acc) - st[_BB] - st[_BOFF])
+        if moving:
+            e_fit = _cv_prequential(se, st, m, x, d, t, dt)
+        else:
+            acc = 0.0
+            for j in range(m):
+                dj = x[j] - (st[_PP + j] + st[_OFF + j])
+                acc += dj * dj
+            e_fit = abs(d - math.sqrt(acc) - st[_BB] - st[_BOFF])
         if math.isfinite(e_fb) and math.isfinite(e_fit):
             a = 1.0 - math.exp(-dt / se[_I_CTIME])
             if st[_CMPREADY] == 0.0:
@@ -1650,7 +1857,8 @@ def _info_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: fl
         accepted, innov = _ekf_update(ese, est, m, d, st[_FBPREV], fb_phi, int(st[_FBSTEPS]) + steps)
         fed = True
     else:
-        outlier = use_fit and e_fit > _THRESHOLD * st[_S] and st[_REFUSED] < _MAX_REFUSED
+        scale = st[_CV + int(st[_CVBEST]) * _CVW + _CVS] if moving else st[_S]
+        outlier = use_fit and e_fit > _THRESHOLD * scale and st[_REFUSED] < _MAX_REFUSED
         accepted = not outlier
         innov = e_fit
         fed = False
@@ -1677,9 +1885,16 @@ def _info_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: fl
         if n >= m + 3:
             if st[_SOLVED] == 0.0 or n >= st[_NSOLVED] * (1.0 + se[_I_REFIT]):
                 _solve(se, st, m, st[_SOLVED] == 0.0 or n >= se[_I_RESTART] * st[_NRESTART])
+        if st[_SOLVED] != 0.0 and st[_MODEL] == 2.0:
+            _cv_schedule(se, st, m)
     # decide
-    if st[_SOLVED] == 0.0 or st[_MODEL] == 2.0:
+    if st[_SOLVED] == 0.0:
         st[_USEFIT] = 0.0
+    elif st[_MODEL] == 2.0:
+        base = _CV + int(st[_CVBEST]) * _CVW
+        limit = d if (math.isfinite(d) and d > 0) else math.inf
+        ok = st[base + _CVHAS] != 0.0 and st[base + _CVWORST] < limit and st[base + _CVERR] <= st[_ERRFB]
+        st[_USEFIT] = 1.0 if ok else 0.0
     else:
         limit = d if (math.isfinite(d) and d > 0) else math.inf
         informative = st[_WORST] < limit
@@ -1735,7 +1950,12 @@ def est_estimate(code: int, settings: NDArray[np.float64], state: NDArray[np.flo
         for j in range(m):
             out[j] = state[_EQ + j]
     else:
-        if state[_USEFIT] != 0.0:
+        if state[_USEFIT] != 0.0 and _moving_fit(state):
+            base = _CV + int(state[_CVBEST]) * _CVW
+            dt = state[_TLAST] - state[base + _CVT]
+            for j in range(m):
+                out[j] = state[_XLAST + j] - (state[base + _CVP + j] + state[base + _CVV + j] * dt)
+        elif state[_USEFIT] != 0.0:
             for j in range(m):
                 out[j] = state[_XLAST + j] - (state[_PP + j] + state[_OFF + j])
         else:
@@ -1750,6 +1970,8 @@ def est_bias(code: int, settings: NDArray[np.float64], state: NDArray[np.float64
         return 0.0
     if code == 1:
         return state[_EB]
+    if state[_USEFIT] != 0.0 and _moving_fit(state):
+        return state[_CV + int(state[_CVBEST]) * _CVW + _CVB]
     if state[_USEFIT] != 0.0:
         return state[_BB] + state[_BOFF]
     return state[_I_FB + _EB]

@@ -66,6 +66,8 @@ _HUBER = 1.345  # 95 % efficiency at the Gaussian (Huber 1964)
 _THRESHOLD = 4.0  # residuals beyond 4 robust scales are outliers
 _MAX_REFUSED = 10  # readings the fit refuses in a row before it lets one through (as the gate does)
 _RESOLUTION = 1e-4  # residuals below 1e-4 scale_floor RMS are rounding, not noise (effective_count)
+_CV_WINDOWS = (1.0, 2.0, 4.0)  # the moving landmark's windows, in units of compare_time
+_CV_EVERY = 0.1  # its fits are re-solved every 0.1 compare_time
 
 
 def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64] | None = None, *,
@@ -303,7 +305,9 @@ class InformationEstimator(Estimator):
 
     @property
     def bias(self) -> float:
-        return self._b + self._b_offset if self._use_fit else float(self.fallback.bias)
+        if self._use_fit:
+            return float(self._cv_b[self._cv_best]) if self._moving_fit() else self._b + self._b_offset
+        return float(self.fallback.bias)
 
     @property
     def using_fit(self) -> bool:
@@ -334,7 +338,8 @@ class InformationEstimator(Estimator):
         is in use.
         """
         if self._use_fit:
-            return self._landmark_cov()
+            cv = self._cv_cov[self._cv_best] if self._moving_fit() else None
+            return np.array(cv) if cv is not None else self._landmark_cov()
         cov = getattr(self.fallback, "covariance", None)
         if isinstance(cov, np.ndarray) and cov.shape[0] >= self.m:
             return np.array(cov[: self.m, : self.m])
@@ -392,6 +397,19 @@ class InformationEstimator(Estimator):
         self._normal = np.zeros(m)
         self._centre = np.zeros(m)
         self._moving = False
+        k = len(_CV_WINDOWS)
+        self._cv_p = np.zeros((k, m))  # per window: the landmark at its solve time, its velocity,
+        self._cv_v = np.zeros((k, m))  # bias, solve time, worst std, robust scale, whether fitted,
+        self._cv_b = np.zeros(k)  # and its prequential error
+        self._cv_t = np.zeros(k)
+        self._cv_worst = np.full(k, math.inf)
+        self._cv_s = np.full(k, self.range_std)
+        self._cv_has = np.zeros(k, dtype=bool)
+        self._cv_err = np.zeros(k)
+        self._cv_cov: list[NDArray[np.float64] | None] = [None] * k
+        self._cv_ready = False
+        self._cv_due = -math.inf
+        self._cv_best = k - 1
         self._n_eff = 0.0
         self._tau = 1.0  # n / n_eff of the last solve (the readings' correlation time, in readings)
         self._n_solved = 0
@@ -429,13 +447,17 @@ class InformationEstimator(Estimator):
         good = math.isfinite(d) and d > 0 and all(map(math.isfinite, xl))
         fb_phi = self._fb_disp + phi  # the fallback's displacement since its last accepted range
         e_fit = math.inf
+        moving = self._moving_fit()
         if good and self._solved:
             # One-step-ahead prediction of both, before either sees the reading (prequential).
             q_fb = (self.fallback.estimate + fb_phi).tolist()
             e_fb = abs(d - math.sqrt(sum(v * v for v in q_fb)) - float(self.fallback.bias))
-            pub = self._p + self._offset
-            dist = math.sqrt(sum((a - c) ** 2 for a, c in zip(xl, pub.tolist(), strict=True)))
-            e_fit = abs(d - dist - self._b - self._b_offset)
+            if moving:
+                e_fit = self._cv_prequential(xl, d, t, dt)
+            else:
+                pub = self._p + self._offset
+                dist = math.sqrt(sum((a - c) ** 2 for a, c in zip(xl, pub.tolist(), strict=True)))
+                e_fit = abs(d - dist - self._b - self._b_offset)
             if math.isfinite(e_fb) and math.isfinite(e_fit):
                 a = 1.0 - math.exp(-dt / self.compare_time)
                 if not self._cmp_ready:
@@ -450,7 +472,8 @@ class InformationEstimator(Estimator):
             result = self.fallback.update(distance, self._fb_prev, fb_phi, self._fb_steps + steps)
             fed = True
         else:
-            outlier = self._use_fit and e_fit > _THRESHOLD * self._s and self._refused < _MAX_REFUSED
+            scale = self._cv_s[self._cv_best] if moving else self._s
+            outlier = self._use_fit and e_fit > _THRESHOLD * scale and self._refused < _MAX_REFUSED
             result = EstimatorUpdate(False, e_fit, "fit: outlier") if outlier else EstimatorUpdate(True, e_fit)
             fed = False
         self._refused = 0 if result.accepted else self._refused + 1
@@ -470,8 +493,114 @@ class InformationEstimator(Estimator):
                 self._fb_steps += steps
         if good:
             self._schedule()
+            if self._solved and self._model == "moving":
+                self._cv_schedule()
         self._decide(d)
         return result
+
+    # -- the moving landmark: constant-velocity fits over windows of time ------------------------
+    def _moving_fit(self) -> bool:
+        return self._solved and self._model == "moving" and bool(self._cv_has[self._cv_best])
+
+    def _cv_landmark(self, i: int, t: float) -> NDArray[np.float64]:
+        return self._cv_p[i] + self._cv_v[i] * (t - self._cv_t[i])
+
+    def _cv_prequential(self, x: list[float], d: float, t: float, dt: float) -> float:
+        """Every window's one-step-ahead prediction error at time t (averaged over compare_time);
+        returns the chosen window's."""
+        a = 1.0 - math.exp(-dt / self.compare_time)
+        if not self._cv_ready:
+            a, self._cv_ready = 1.0, True
+        out = math.inf
+        for i in range(len(_CV_WINDOWS)):
+            if not self._cv_has[i]:
+                continue
+            lm = self._cv_landmark(i, t).tolist()
+            dist = math.sqrt(sum((u - c) ** 2 for u, c in zip(x, lm, strict=True)))
+            e = abs(d - dist - float(self._cv_b[i]))
+            if math.isfinite(e):
+                self._cv_err[i] += a * (min(e, self.compare_clip) - self._cv_err[i])
+            if i == self._cv_best:
+                out = e
+        return out
+
+    def _cv_reset(self) -> None:
+        self._cv_has[:] = False
+        self._cv_err[:] = 0.0
+        self._cv_worst[:] = math.inf
+        self._cv_ready = False
+        self._cv_due = -math.inf
+        self._cv_best = len(_CV_WINDOWS) - 1
+
+    def _cv_schedule(self) -> None:
+        """Re-solve the constant-velocity fit of each window (every 0.1 compare_time), then take
+        the window whose fit has predicted the readings best (the longest before any comparison)."""
+        if self._t_last < self._cv_due:
+            return
+        self._cv_due = self._t_last + _CV_EVERY * self.compare_time
+        n, m = self._n, self.m
+        X, R, T = self._X[:n], self._R[:n], self._T[:n]
+        for i, f in enumerate(_CV_WINDOWS):
+            lo = int(np.searchsorted(T, self._t_last - f * self.compare_time, side="right"))
+            if n - lo < 2 * m + 3:
+                continue
+            tc = T[lo:n] - self._t_last
+            if self._cv_has[i]:
+                p0, v0, b0, iters = self._cv_landmark(i, self._t_last), self._cv_v[i].copy(), float(self._cv_b[i]), 3
+            else:
+                p0 = self._x_last - self.fallback.estimate
+                v0 = np.array(getattr(self.fallback, "velocity", np.zeros(m)), dtype=float)
+                b0, iters = self._b, 8
+            if not (np.all(np.isfinite(p0)) and np.all(np.isfinite(v0))):
+                continue
+            fit = self._gn(X[lo:n], R[lo:n], p0, b0, self._with_bias, iters, t=tc, velocity=v0)
+            if not (np.all(np.isfinite(fit.landmark)) and np.all(np.isfinite(fit.velocity))
+                    and math.isfinite(fit.bias)):
+                continue
+            cov = self._cv_covariance(X[lo:n], tc, fit)
+            self._cv_p[i], self._cv_v[i] = fit.landmark, fit.velocity
+            self._cv_b[i] = fit.bias if self._with_bias else 0.0
+            self._cv_t[i] = self._t_last
+            self._cv_s[i] = max(fit.scale, self.scale_floor)
+            self._cv_cov[i] = cov
+            self._cv_worst[i] = (math.sqrt(max(float(np.max(np.diag(cov))), 0.0)) if np.all(np.isfinite(cov))
+                                 else math.inf)
+            self._cv_has[i] = True
+        fitted = [i for i in range(len(_CV_WINDOWS)) if self._cv_has[i]]
+        if fitted:
+            # The window of the least expected squared error: its prediction error (the misfit of
+            # the constant-velocity model over it, with the noise all share) squared, plus its
+            # worst-direction variance (a short window predicts well along the ranges while
+            # leaving the landmark undetermined across them); the longest before any comparison.
+            err, worst = self._cv_err, self._cv_worst
+            self._cv_best = (min(fitted, key=lambda i: (err[i] * err[i] + worst[i] * worst[i], -i))
+                             if self._cv_ready else fitted[-1])
+
+    def _cv_covariance(self, X: NDArray[np.float64], tc: NDArray[np.float64], fit: Fit) -> NDArray[np.float64]:
+        """Covariance of a window's landmark at its solve time: s^2 (J'WJ + bias prior)^-1 n / n_eff."""
+        m = self.m
+        n = X.shape[0]
+        diff = X - fit.landmark - tc[:, None] * fit.velocity
+        dist = np.maximum(np.sqrt(np.einsum("ij,ij->i", diff, diff)), 1e-9)
+        k = 2 * m + (1 if self._with_bias else 0)
+        J = np.empty((n, k))
+        J[:, :m] = -diff / dist[:, None]
+        J[:, m : 2 * m] = J[:, :m] * tc[:, None]
+        if self._with_bias:
+            J[:, -1] = 1.0
+        n_eff = effective_count(fit.residuals, fit.weights, resolution=_RESOLUTION * self.scale_floor)
+        tau = n / max(n_eff, 1.0)
+        s = max(fit.scale, self.scale_floor)
+        H = (J * fit.weights[:, None]).T @ J
+        if self._with_bias:
+            H[-1, -1] += s * s * tau / (self.bias_std * self.bias_std)
+        H += 1e-9 * max(float(np.trace(H)), 1e-12) * np.eye(k)
+        try:
+            P = np.linalg.inv(H)
+        except np.linalg.LinAlgError:
+            return np.full((m, m), math.inf)
+        cov = s * s * tau * P[:m, :m]
+        return np.asarray(0.5 * (cov + cov.T)) if np.all(np.isfinite(cov)) else np.full((m, m), math.inf)
 
     # -- data -----------------------------------------------------------------------------
     def _store(self, x: NDArray[np.float64], r: float, t: float) -> None:
@@ -645,7 +774,10 @@ class InformationEstimator(Estimator):
             self._weight_other = w_other
         if full and self.test_drift and n >= 2 * m + 4:
             # The drift test runs at the restarts; its verdict stands until the next one.
+            was = self._moving
             self._moving = self._drift_test(X, R, T, fit, s_ref)
+            if self._moving and not was:
+                self._cv_reset()
         if self._moving:
             self._model = "moving"
         self._k = m + (1 if with_bias else 0)
@@ -744,6 +876,8 @@ class InformationEstimator(Estimator):
 
     # -- publication ------------------------------------------------------------------------
     def _published_landmark(self) -> NDArray[np.float64]:
+        if self._moving_fit():
+            return self._cv_landmark(self._cv_best, self._t_last)
         return self._p + self._offset
 
     def _landmark_cov(self, plane_only: bool = False) -> NDArray[np.float64]:
@@ -767,8 +901,14 @@ class InformationEstimator(Estimator):
         return np.asarray(cov)
 
     def _decide(self, d: float) -> None:
-        if not self._solved or self._model == "moving":
+        if not self._solved:
             self._use_fit = False
+            return
+        if self._model == "moving":
+            # The moving landmark's fit: informative, and predicting better than the fallback.
+            i = self._cv_best
+            self._use_fit = bool(self._cv_has[i]) and self._cv_worst[i] < (
+                d if math.isfinite(d) and d > 0 else math.inf) and self._cv_err[i] <= self._err_fb
             return
         # The worst std at the last solve (the recursion only adds information since).
         informative = self._worst < (d if math.isfinite(d) and d > 0 else math.inf)
