@@ -11,8 +11,9 @@ mig            multi-innovation forgetting gradient, sliding window (Drones 2023
 ekf            extended Kalman filter on q (options: bias, landmark drift, gate)
 recommended    what docs/estimators.md recommends for real sensors: a causal growing-window
                robust fit in information form (bias and drift chosen by BIC, planar-ambiguity
-               test, covariance published), else the EKF with range bias, landmark-drift
-               state and innovation gating
+               test, covariance published; a moving landmark: constant-velocity fits over
+               windows of time), else the EKF with range bias, landmark-drift state and
+               innovation gating
 ============== ===========================================================================
 
 ``by_name(k, params).name == k`` for each of them. The modules, from the bottom up:
@@ -157,7 +158,9 @@ def recommended(params: DockingParams, **options: Any) -> InformationEstimator:
     (growing window, recursive information form between exact solves), with the range bias
     and a moving landmark chosen or not by an information criterion, a planar-ambiguity test
     and a covariance published with every estimate (:class:`InformationEstimator`); while the
-    landmark moves, the fit is uninformative or predicts the next range worse, the EKF
+    landmark moves, a constant-velocity fit over the window of time (1, 2 or 4 x 10 s) whose
+    predictions and conditioning are best; while the fit is uninformative or predicts the next
+    range worse, the EKF
     (:class:`KalmanEstimator`) with range bias, a constant-velocity landmark-drift state and
     innovation gating at 4 sigma, which also decides the readings the navigator counts as
     accepted. Keywords of :data:`RECOMMENDED_INFO_OPTIONS` go to the fit (``range_std`` to both),

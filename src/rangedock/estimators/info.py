@@ -35,14 +35,23 @@ ranged at 5 Hz or 100 Hz gives the same estimate:
   s^2 (J'WJ + the bias prior)^-1 inflated by n / n_eff (and by the planar ambiguity);
   :attr:`quality` holds it with the model chosen, the number of effective readings and whether
   the fit is in use.
+* **a moving landmark: constant-velocity fits over windows of time.** Once the drift test has
+  declared the landmark moving, all the data since the start no longer locate it; a
+  constant-velocity landmark p0 + v t is fitted (robust Gauss-Newton, every 0.1
+  ``compare_time``) over each of the last 1, 2 and 4 ``compare_time`` seconds: a local model,
+  whose validity time depends on the landmark's acceleration, which is not known. The
+  published one is the window of least expected squared error: its prequential prediction
+  error (the constant-velocity misfit over the window, plus the noise all windows share)
+  squared, plus its worst-direction variance (a short window predicts the ranges well while
+  leaving the landmark undetermined across them). On the journal's orbiting landmark this is
+  what beats the drift-state EKF (``benchmarks/accuracy.py``).
 
-While the landmark moves (the constant-velocity model chosen), while the fit has too little
-information to locate the landmark better than the range itself (its worst standard deviation
-above the last range: not even the bearing known), and while the ``fallback`` (the EKF with
-bias, drift state and gate) predicts the next range better (a prequential comparison: the
-exponentially averaged one-step-ahead absolute prediction error of each, over
-``compare_time`` seconds, computed before either sees the reading), the estimate is the
-fallback's. The fallback sees every reading and decides which ones the navigator counts as
+While the fit has too little information to locate the landmark better than the range itself
+(its worst standard deviation above the last range: not even the bearing known), and while the
+``fallback`` (the EKF with bias, drift state and gate) predicts the next range better (a
+prequential comparison: the exponentially averaged one-step-ahead absolute prediction error of
+each, over ``compare_time`` seconds, computed before either sees the reading), the estimate is
+the fallback's. The fallback sees every reading and decides which ones the navigator counts as
 accepted; the fit does its own outlier rejection (residuals beyond 4 robust scales).
 """
 
