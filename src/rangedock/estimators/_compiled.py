@@ -183,10 +183,9 @@ _REFUSED = 68
 _PYCAP = 69
 _TAU = 70  # n / n_eff of the last solve (the bias prior's weight)
 # the moving landmark's constant-velocity fits, one block of _CVW per window of info._CV_WINDOWS
-_CVREADY = 71
-_CVDUE = 72
-_CVBEST = 73
-_CV = 74
+_CVDUE = 71
+_CVBEST = 72
+_CV = 73
 _CVP = 0  # landmark at the solve time (3)
 _CVV = 3  # velocity (3)
 _CVB = 6
@@ -195,7 +194,8 @@ _CVWORST = 8
 _CVS = 9
 _CVHAS = 10
 _CVERR = 11
-_CVW = 12
+_CVRDY = 12  # has predicted a reading since it was first fitted
+_CVW = 13
 _NCV = 3
 _I_FB = _CV + _NCV * _CVW  # the fallback's state
 _I_DATA = _I_FB + _E_STATE
@@ -1616,7 +1616,7 @@ def _cv_reset(st: NDArray[np.float64]) -> None:
         st[base + _CVHAS] = 0.0
         st[base + _CVERR] = 0.0
         st[base + _CVWORST] = math.inf
-    st[_CVREADY] = 0.0
+        st[base + _CVRDY] = 0.0
     st[_CVDUE] = -math.inf
     st[_CVBEST] = _NCV - 1
 
@@ -1625,10 +1625,7 @@ def _cv_reset(st: NDArray[np.float64]) -> None:
 def _cv_prequential(se: NDArray[np.float64], st: NDArray[np.float64], m: int, x: NDArray[np.float64], d: float,
                     t: float, dt: float) -> float:
     """info._cv_prequential."""
-    a = 1.0 - math.exp(-dt / se[_I_CTIME])
-    if st[_CVREADY] == 0.0:
-        a = 1.0
-        st[_CVREADY] = 1.0
+    a0 = 1.0 - math.exp(-dt / se[_I_CTIME])
     out = math.inf
     best = int(st[_CVBEST])
     clip = se[_I_CLIP]
@@ -1643,6 +1640,8 @@ def _cv_prequential(se: NDArray[np.float64], st: NDArray[np.float64], m: int, x:
             acc += dj * dj
         e = abs(d - math.sqrt(acc) - st[base + _CVB])
         if math.isfinite(e):
+            a = a0 if st[base + _CVRDY] != 0.0 else 1.0
+            st[base + _CVRDY] = 1.0
             st[base + _CVERR] += a * (min(e, clip) - st[base + _CVERR])
         if i == best:
             out = e
@@ -1723,6 +1722,13 @@ def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> No
         while lo > 0 and Ta[lo - 1] > lim:
             lo -= 1
         k = n - lo
+        # a window that cannot be re-solved is dropped, not extrapolated on
+        was = st[base + _CVHAS] != 0.0
+        err = st[base + _CVERR]
+        rdy = st[base + _CVRDY]
+        st[base + _CVHAS] = 0.0
+        st[base + _CVRDY] = 0.0
+        st[base + _CVERR] = 0.0
         if k < 2 * m + 3:
             continue
         X = Xa[lo:n]
@@ -1730,7 +1736,7 @@ def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> No
         tc = np.empty(k)
         for r in range(k):
             tc[r] = Ta[lo + r] - tl
-        if st[base + _CVHAS] != 0.0:
+        if was:
             dtc = tl - st[base + _CVT]
             for j in range(m):
                 p0[j] = st[base + _CVP + j] + st[base + _CVV + j] * dtc
@@ -1739,7 +1745,7 @@ def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> No
             iters = 3
         else:
             for j in range(m):
-                p0[j] = st[_XLAST + j] - est[_EQ + j]
+                p0[j] = st[_XLAST + j] - (est[_EQ + j] + st[_FBDISP + j])
                 v0[j] = est[_EV + j] if se[_I_EKF + _E_DRIFT] != 0.0 else 0.0
             b0 = st[_BB]
             iters = 8
@@ -1762,15 +1768,18 @@ def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> No
         st[base + _CVS] = max(sc, floor)
         st[base + _CVWORST] = worst
         st[base + _CVHAS] = 1.0
-    ready = st[_CVREADY] != 0.0
+        if was:
+            st[base + _CVERR] = err
+            st[base + _CVRDY] = rdy
     best = -1
+    last = -1
     be = math.inf
     for i in range(_NCV):
         base = _CV + i * _CVW
         if st[base + _CVHAS] == 0.0:
             continue
-        if not ready:
-            best = i
+        last = i
+        if st[base + _CVRDY] == 0.0:
             continue
         e = st[base + _CVERR]
         wst = st[base + _CVWORST]
@@ -1778,6 +1787,8 @@ def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> No
         if best < 0 or val <= be:
             best = i
             be = val
+    if best < 0:
+        best = last
     if best >= 0:
         st[_CVBEST] = best
 
@@ -1852,7 +1863,7 @@ def _info_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: fl
             st[_ERRFIT] += a * (min(e_fit, clip) - st[_ERRFIT])
     st[_FBSINCE] += dt
     use_fit = st[_USEFIT] != 0.0
-    if not use_fit or st[_FBSINCE] >= st[_FBINT] or not good:
+    if not use_fit or st[_FBSINCE] >= st[_FBINT] or not good or st[_MODEL] == 2.0:
         st[_FBSINCE] = 0.0
         accepted, innov = _ekf_update(ese, est, m, d, st[_FBPREV], fb_phi, int(st[_FBSTEPS]) + steps)
         fed = True
@@ -1893,7 +1904,8 @@ def _info_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: fl
     elif st[_MODEL] == 2.0:
         base = _CV + int(st[_CVBEST]) * _CVW
         limit = d if (math.isfinite(d) and d > 0) else math.inf
-        ok = st[base + _CVHAS] != 0.0 and st[base + _CVWORST] < limit and st[base + _CVERR] <= st[_ERRFB]
+        ok = (st[base + _CVHAS] != 0.0 and st[base + _CVRDY] != 0.0 and st[base + _CVWORST] < limit
+              and st[base + _CVERR] <= st[_ERRFB])
         st[_USEFIT] = 1.0 if ok else 0.0
     else:
         limit = d if (math.isfinite(d) and d > 0) else math.inf

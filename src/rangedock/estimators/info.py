@@ -320,7 +320,8 @@ class InformationEstimator(Estimator):
 
     @property
     def using_fit(self) -> bool:
-        """True while the estimate comes from the fit (static, informative, predicting better)."""
+        """True while the estimate comes from the fit (informative, predicting better than the fallback;
+        while the landmark moves, the windowed constant-velocity fit)."""
         return self._use_fit
 
     @property
@@ -342,13 +343,20 @@ class InformationEstimator(Estimator):
     def covariance(self) -> NDArray[np.float64]:
         """Covariance of the published landmark position [m^2], shape (m, m).
 
-        The fit's s^2 (J'WJ + the bias prior)^-1 n / n_eff (plus h^2 n n' for a planar ambiguity, h the offset
-        of the fit from the plane); the fallback's covariance of q (or inf) while the fallback
-        is in use.
+        The fit's s^2 (J'WJ + the bias prior)^-1 n / n_eff (plus h^2 n n' for a planar ambiguity,
+        h the offset of the fit from the plane); while the landmark moves, the chosen window's
+        (of p0 + v dt, dt the time since its solve; it leaves out the misfit of the
+        constant-velocity model and any planar ambiguity); the fallback's covariance of q (or
+        inf) while the fallback is in use.
         """
         if self._use_fit:
             cv = self._cv_cov[self._cv_best] if self._moving_fit() else None
-            return np.array(cv) if cv is not None else self._landmark_cov()
+            if cv is None:
+                return self._landmark_cov()
+            # the landmark p0 + v (t_last - t_solve): A cov A', A = [I, (t_last - t_solve) I]
+            m = self.m
+            A = np.hstack([np.eye(m), (self._t_last - self._cv_t[self._cv_best]) * np.eye(m)])
+            return np.asarray(A @ cv @ A.T)
         cov = getattr(self.fallback, "covariance", None)
         if isinstance(cov, np.ndarray) and cov.shape[0] >= self.m:
             return np.array(cov[: self.m, : self.m])
@@ -415,8 +423,8 @@ class InformationEstimator(Estimator):
         self._cv_s = np.full(k, self.range_std)
         self._cv_has = np.zeros(k, dtype=bool)
         self._cv_err = np.zeros(k)
-        self._cv_cov: list[NDArray[np.float64] | None] = [None] * k
-        self._cv_ready = False
+        self._cv_ready = np.zeros(k, dtype=bool)  # has predicted a reading since it was first fitted
+        self._cv_cov: list[NDArray[np.float64] | None] = [None] * k  # of (p0, v), at the solve time
         self._cv_due = -math.inf
         self._cv_best = k - 1
         self._n_eff = 0.0
@@ -474,9 +482,11 @@ class InformationEstimator(Estimator):
                 self._err_fb += a * (min(e_fb, self.compare_clip) - self._err_fb)
                 self._err_fit += a * (min(e_fit, self.compare_clip) - self._err_fit)
         self._fb_since += dt
-        if not self._use_fit or self._fb_since >= self._fb_interval or not good:
+        if not self._use_fit or self._fb_since >= self._fb_interval or not good or self._model == "moving":
             # While the fit is published the fallback is a standby and sees one reading per
-            # decorrelation time of the range errors; while its own estimate is, every reading.
+            # decorrelation time of the range errors; while its own estimate is, every reading;
+            # and while the landmark moves (the static fit's n_eff then counts its misfit, not the
+            # correlation of the noise), every reading too.
             self._fb_since = 0.0
             result = self.fallback.update(distance, self._fb_prev, fb_phi, self._fb_steps + steps)
             fed = True
@@ -517,9 +527,7 @@ class InformationEstimator(Estimator):
     def _cv_prequential(self, x: list[float], d: float, t: float, dt: float) -> float:
         """Every window's one-step-ahead prediction error at time t (averaged over compare_time);
         returns the chosen window's."""
-        a = 1.0 - math.exp(-dt / self.compare_time)
-        if not self._cv_ready:
-            a, self._cv_ready = 1.0, True
+        a0 = 1.0 - math.exp(-dt / self.compare_time)
         out = math.inf
         for i in range(len(_CV_WINDOWS)):
             if not self._cv_has[i]:
@@ -528,6 +536,9 @@ class InformationEstimator(Estimator):
             dist = math.sqrt(sum((u - c) ** 2 for u, c in zip(x, lm, strict=True)))
             e = abs(d - dist - float(self._cv_b[i]))
             if math.isfinite(e):
+                # each window's average starts at its own first prediction (not at 0)
+                a = a0 if self._cv_ready[i] else 1.0
+                self._cv_ready[i] = True
                 self._cv_err[i] += a * (min(e, self.compare_clip) - self._cv_err[i])
             if i == self._cv_best:
                 out = e
@@ -537,7 +548,7 @@ class InformationEstimator(Estimator):
         self._cv_has[:] = False
         self._cv_err[:] = 0.0
         self._cv_worst[:] = math.inf
-        self._cv_ready = False
+        self._cv_ready[:] = False
         self._cv_due = -math.inf
         self._cv_best = len(_CV_WINDOWS) - 1
 
@@ -549,15 +560,22 @@ class InformationEstimator(Estimator):
         self._cv_due = self._t_last + _CV_EVERY * self.compare_time
         n, m = self._n, self.m
         X, R, T = self._X[:n], self._R[:n], self._T[:n]
+        was = self._cv_has.copy()
+        err, ready = self._cv_err.copy(), self._cv_ready.copy()
         for i, f in enumerate(_CV_WINDOWS):
             lo = int(np.searchsorted(T, self._t_last - f * self.compare_time, side="right"))
+            # a window that cannot be re-solved is dropped, not extrapolated on
+            self._cv_has[i] = False
+            self._cv_ready[i] = False
+            self._cv_err[i] = 0.0
             if n - lo < 2 * m + 3:
                 continue
             tc = T[lo:n] - self._t_last
-            if self._cv_has[i]:
+            if was[i]:
                 p0, v0, b0, iters = self._cv_landmark(i, self._t_last), self._cv_v[i].copy(), float(self._cv_b[i]), 3
             else:
-                p0 = self._x_last - self.fallback.estimate
+                # the fallback's estimate, moved on by the displacement since it was last fed
+                p0 = self._x_last - (self.fallback.estimate + self._fb_disp)
                 v0 = np.array(getattr(self.fallback, "velocity", np.zeros(m)), dtype=float)
                 b0, iters = self._b, 8
             if not (np.all(np.isfinite(p0)) and np.all(np.isfinite(v0))):
@@ -572,9 +590,11 @@ class InformationEstimator(Estimator):
             self._cv_t[i] = self._t_last
             self._cv_s[i] = max(fit.scale, self.scale_floor)
             self._cv_cov[i] = cov
-            self._cv_worst[i] = (math.sqrt(max(float(np.max(np.diag(cov))), 0.0)) if np.all(np.isfinite(cov))
-                                 else math.inf)
+            pos = np.diag(cov)[:m]
+            self._cv_worst[i] = math.sqrt(max(float(np.max(pos)), 0.0)) if np.all(np.isfinite(cov)) else math.inf
             self._cv_has[i] = True
+            if was[i]:
+                self._cv_err[i], self._cv_ready[i] = err[i], ready[i]
         fitted = [i for i in range(len(_CV_WINDOWS)) if self._cv_has[i]]
         if fitted:
             # The window of the least expected squared error: its prediction error (the misfit of
@@ -582,11 +602,12 @@ class InformationEstimator(Estimator):
             # worst-direction variance (a short window predicts well along the ranges while
             # leaving the landmark undetermined across them); the longest before any comparison.
             err, worst = self._cv_err, self._cv_worst
-            self._cv_best = (min(fitted, key=lambda i: (err[i] * err[i] + worst[i] * worst[i], -i))
-                             if self._cv_ready else fitted[-1])
+            compared = [i for i in fitted if self._cv_ready[i]]
+            self._cv_best = (min(compared, key=lambda i: (err[i] * err[i] + worst[i] * worst[i], -i))
+                             if compared else fitted[-1])
 
     def _cv_covariance(self, X: NDArray[np.float64], tc: NDArray[np.float64], fit: Fit) -> NDArray[np.float64]:
-        """Covariance of a window's landmark at its solve time: s^2 (J'WJ + bias prior)^-1 n / n_eff."""
+        """Covariance of a window's (p0, v) at its solve time: s^2 (J'WJ + bias prior)^-1 n / n_eff."""
         m = self.m
         n = X.shape[0]
         diff = X - fit.landmark - tc[:, None] * fit.velocity
@@ -607,9 +628,9 @@ class InformationEstimator(Estimator):
         try:
             P = np.linalg.inv(H)
         except np.linalg.LinAlgError:
-            return np.full((m, m), math.inf)
-        cov = s * s * tau * P[:m, :m]
-        return np.asarray(0.5 * (cov + cov.T)) if np.all(np.isfinite(cov)) else np.full((m, m), math.inf)
+            return np.full((2 * m, 2 * m), math.inf)
+        cov = s * s * tau * P[: 2 * m, : 2 * m]
+        return np.asarray(0.5 * (cov + cov.T)) if np.all(np.isfinite(cov)) else np.full((2 * m, 2 * m), math.inf)
 
     # -- data -----------------------------------------------------------------------------
     def _store(self, x: NDArray[np.float64], r: float, t: float) -> None:
@@ -916,7 +937,7 @@ class InformationEstimator(Estimator):
         if self._model == "moving":
             # The moving landmark's fit: informative, and predicting better than the fallback.
             i = self._cv_best
-            self._use_fit = bool(self._cv_has[i]) and self._cv_worst[i] < (
+            self._use_fit = bool(self._cv_has[i] and self._cv_ready[i]) and self._cv_worst[i] < (
                 d if math.isfinite(d) and d > 0 else math.inf) and self._cv_err[i] <= self._err_fb
             return
         # The worst std at the last solve (the recursion only adds information since).
