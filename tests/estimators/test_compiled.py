@@ -32,6 +32,7 @@ from rangedock.estimators import (  # noqa: E402
     PaperEstimator,
     by_name,
 )
+from rangedock.estimators import _compiled as C  # noqa: E402
 from rangedock.estimators._compiled import _EREANCH, _N, CODES, CompiledEstimator, layout  # noqa: E402
 from rangedock.io.logs import read_log  # noqa: E402
 from rangedock.replay import prepare_replay, replay, replay_params  # noqa: E402
@@ -79,9 +80,10 @@ class Twin(Estimator):
     """
 
     def __init__(self, python: Estimator, compiled: CompiledEstimator, ulp: Estimator | None = None,
-                 ulp_down: Estimator | None = None) -> None:
+                 ulp_down: Estimator | None = None, perturb: float | None = None) -> None:
         self.py, self.c, self.name = python, compiled, python.name
-        self.ulps = [_Ulp(e, f) for e, f in ((ulp, _ULP), (ulp_down, _ULP_DOWN)) if e is not None]
+        up, down = (_ULP, _ULP_DOWN) if perturb is None else (1.0 + perturb, 1.0 - perturb)
+        self.ulps = [_Ulp(e, f) for e, f in ((ulp, up), (ulp_down, down)) if e is not None]
         self.gap = 0.0  # max |q_py - q_c| / max(1, |q_py|)
         self.bias_gap = 0.0
         self.self_gap = 0.0  # the same between the Python estimator and its one-ulp copy
@@ -131,9 +133,9 @@ class Twin(Estimator):
         return a
 
 
-def twin(name, params, capacity=None, **options):
+def twin(name, params, capacity=None, perturb=None, **options):
     return Twin(by_name(name, params, **options), CompiledEstimator(by_name(name, params, **options), capacity),
-                by_name(name, params, **options), by_name(name, params, **options))
+                by_name(name, params, **options), by_name(name, params, **options), perturb=perturb)
 
 
 def assert_twins(tw: Twin, min_updates: int) -> None:
@@ -162,10 +164,37 @@ def assert_twins(tw: Twin, min_updates: int) -> None:
     ],
 )
 def test_compiled_core_equals_the_python_estimator_in_the_loop(scenario, name):
+    """Per call, to 1e-9 or ten times Python's own sensitivity. On the noisy moving landmark
+    recommended's windowed constant-velocity fits are chaotic: a Python copy fed ranges 1e-12
+    longer parts from it by a good part of the distance within the run, and the compiled core's
+    other order of sums in those ill-conditioned solves (1e-12 relative, not an ulp of the
+    inputs) does the same; there the sensitivity is measured with a 1e-12 perturbation."""
     sc = rd.load_scenario(scenario)
-    tw = twin(name, sc.params)
+    chaotic = (scenario, name) == ("journal_3d_noisy", "recommended")
+    tw = twin(name, sc.params, perturb=1e-12 if chaotic else None)
     rd.simulate(sc, estimator=tw)
     assert_twins(tw, 1000)
+
+
+def test_the_moving_landmark_windows_agree_exactly_without_noise():
+    """fig3, the paper's drifting landmark with ideal sensors: recommended declares it moving and
+    publishes its windowed constant-velocity fit, in both implementations alike, to 1e-9."""
+    sc = rd.load_scenario("fig3")
+    tw = twin("recommended", sc.params)
+    moving = []
+    compare = tw._compare
+
+    def spy():
+        compare()
+        moving.append((tw.py.model == "moving" and tw.py.using_fit, tw.c.state[C._MODEL] == 2.0
+                       and tw.c.state[C._USEFIT] == 1.0))
+
+    tw._compare = spy
+    rd.simulate(sc, estimator=tw)
+    assert_twins(tw, 1000)
+    assert tw.gap <= TOL
+    m = np.array(moving)
+    assert m[:, 0].mean() > 0.5 and np.array_equal(m[:, 0], m[:, 1])
 
 
 @pytest.mark.parametrize("scenario", ["journal_3d_noisy", "fig2d_realistic"])
