@@ -193,7 +193,8 @@ def markdown(report: dict[str, Any]) -> str:
               f"loading them from numba's cache: {c['cached_load_s']} s. `recommended` compiled, on "
               f"`fig2d_realistic`: {report['fig2d_realistic_recommended_us']:.2f} us per update, so 1,000 worlds "
               f"of it take about {report['fig2d_realistic_1000_worlds_s']:.1f} s of estimator time on one core. "
-              "The gap of the plain `ekf` on `journal_3d_noisy` is its chaos (above), not the core's."]
+              "The gaps of the plain `ekf` and of `recommended` on `journal_3d_noisy` are their chaos (above), "
+              "not the cores'."]
     return "\n".join(lines)
 
 
