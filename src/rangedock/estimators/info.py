@@ -554,7 +554,7 @@ class InformationEstimator(Estimator):
 
     def _cv_schedule(self) -> None:
         """Re-solve the constant-velocity fit of each window (every 0.1 compare_time), then take
-        the window whose fit has predicted the readings best (the longest before any comparison)."""
+        the window of least expected squared error (below; the longest before any comparison)."""
         if self._t_last < self._cv_due:
             return
         self._cv_due = self._t_last + _CV_EVERY * self.compare_time
