@@ -952,12 +952,7 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
         if lam > 0.0:
             H[k - 1, k - 1] += lam
             g[k - 1] += lam * b
-        tr = 0.0
-        for a in range(k):
-            tr += H[a, a]
-        damp = 1e-9 * max(tr, 1e-12)
-        for a in range(k):
-            H[a, a] = H[a, a] + damp
+        _damp(H, k)
         if not _solve_lin(H, g, k, step):
             break
         finite = True
@@ -1075,37 +1070,64 @@ def _start_bias(X: NDArray[np.float64], R: NDArray[np.float64], n: int, m: int, 
 
 
 @njit(cache=True)
-def _info_inverse(X: NDArray[np.float64], n: int, m: int, k: int, p: NDArray[np.float64],
-                  w: NDArray[np.float64], prior: float, out: NDArray[np.float64]) -> bool:
-    """(J'WJ + prior e_b e_b' + 1e-9 trace I)^-1 at p (k = m or m + 1); False if singular or not finite."""
-    H = np.zeros((k, k))
+def _information(X: NDArray[np.float64], tc: NDArray[np.float64], n: int, m: int, p: NDArray[np.float64],
+                 v: NDArray[np.float64], cv: bool, with_bias: bool, w: NDArray[np.float64],
+                 H: NDArray[np.float64]) -> None:
+    """H += J'WJ of the landmark p (and velocity v at times tc when ``cv``; a last bias column when
+    ``with_bias``), J the derivative of the range, as info._information_inverse and
+    info._cv_covariance build it."""
+    k = H.shape[0]
     jr = np.empty(k)
     for i in range(n):
         acc = 0.0
         for j in range(m):
             dj = X[i, j] - p[j]
+            if cv:
+                dj = dj - tc[i] * v[j]
             jr[j] = dj
             acc += dj * dj
         dist = max(math.sqrt(acc), 1e-9)
         for j in range(m):
             jr[j] = -jr[j] / dist
-        if k > m:
-            jr[m] = 1.0
+            if cv:
+                jr[m + j] = jr[j] * tc[i]
+        if with_bias:
+            jr[k - 1] = 1.0
         wi = w[i]
         for a in range(k):
             ja = jr[a] * wi
             for c in range(k):
                 H[a, c] += ja * jr[c]
-    if k > m:
-        H[m, m] += prior
+
+
+@njit(cache=True)
+def _damp(H: NDArray[np.float64], k: int) -> None:
+    """H += 1e-9 trace(H) I, the damping of the Python fits' normal equations."""
     tr = 0.0
     for a in range(k):
         tr += H[a, a]
     damp = 1e-9 * max(tr, 1e-12)
     for a in range(k):
         H[a, a] = H[a, a] + damp
+
+
+@njit(cache=True)
+def _damped_inverse(H: NDArray[np.float64], k: int, out: NDArray[np.float64]) -> bool:
+    """out = (H + 1e-9 trace(H) I)^-1 (H damped in place); False if singular."""
+    _damp(H, k)
+    return _inverse(H, k, out)
+
+
+@njit(cache=True)
+def _info_inverse(X: NDArray[np.float64], n: int, m: int, k: int, p: NDArray[np.float64],
+                  w: NDArray[np.float64], prior: float, out: NDArray[np.float64]) -> bool:
+    """(J'WJ + prior e_b e_b' + 1e-9 trace I)^-1 at p (k = m or m + 1); False if singular or not finite."""
+    H = np.zeros((k, k))
+    _information(X, X[:0, 0], n, m, p, p, False, k > m, w, H)
+    if k > m:
+        H[m, m] += prior
     Pi = np.empty((k, k))
-    if not _inverse(H, k, Pi):
+    if not _damped_inverse(H, k, Pi):
         return False
     for a in range(k):
         for c in range(k):
@@ -1655,38 +1677,14 @@ def _cv_worst(X: NDArray[np.float64], tc: NDArray[np.float64], n: int, m: int, p
     """info._cv_covariance's worst std: sqrt of the largest diagonal of s^2 tau (J'WJ + prior)^-1[:m, :m]."""
     k = 2 * m + (1 if with_bias else 0)
     H = np.zeros((k, k))
-    jr = np.empty(k)
-    for i in range(n):
-        acc = 0.0
-        for j in range(m):
-            dj = X[i, j] - p[j]
-            dj = dj - tc[i] * v[j]
-            jr[j] = dj
-            acc += dj * dj
-        dist = max(math.sqrt(acc), 1e-9)
-        for j in range(m):
-            jr[j] = -jr[j] / dist
-            jr[m + j] = jr[j] * tc[i]
-        if with_bias:
-            jr[k - 1] = 1.0
-        wi = w[i]
-        for a in range(k):
-            ja = jr[a] * wi
-            for c in range(k):
-                H[a, c] += ja * jr[c]
+    _information(X, tc, n, m, p, v, True, with_bias, w, H)
     n_eff = _effective_count(res, w, n, _RESOLUTION * floor, scr)
     tau = n / max(n_eff, 1.0)
     s = max(scale, floor)
     if with_bias:
         H[k - 1, k - 1] += s * s * tau / (bstd * bstd)
-    tr = 0.0
-    for a in range(k):
-        tr += H[a, a]
-    damp = 1e-9 * max(tr, 1e-12)
-    for a in range(k):
-        H[a, a] = H[a, a] + damp
     Pi = np.empty((k, k))
-    if not _inverse(H, k, Pi):
+    if not _damped_inverse(H, k, Pi):
         return math.inf
     worst = -math.inf
     for a in range(m):
