@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from ..errors import ParameterError
 from .base import Estimator, EstimatorUpdate
 from .ekf import KalmanEstimator
-from .info import _RESOLUTION, InformationEstimator
+from .info import _CV_EVERY, _CV_WINDOWS, _RESOLUTION, InformationEstimator
 from .paper import PaperEstimator
 
 try:
@@ -75,8 +75,6 @@ CODES = {"paper": 0, "ekf": 1, "recommended": 2}
 
 _HUBER = 1.345
 _THRESHOLD = 4.0
-_CV_WINDOWS = (1.0, 2.0, 4.0)  # info._CV_WINDOWS
-_CV_EVERY = 0.1  # info._CV_EVERY
 _MAX_REFUSED = 10
 _MAD = 1.4826
 _EPS = 2.220446049250313e-16
@@ -191,11 +189,10 @@ _CVV = 3  # velocity (3)
 _CVB = 6
 _CVT = 7  # solve time
 _CVWORST = 8
-_CVS = 9
-_CVHAS = 10
-_CVERR = 11
-_CVRDY = 12  # has predicted a reading since it was first fitted
-_CVW = 13
+_CVHAS = 9
+_CVERR = 10
+_CVRDY = 11  # has predicted a reading since it was first fitted
+_CVW = 12
 _NCV = 3
 _I_FB = _CV + _NCV * _CVW  # the fallback's state
 _I_DATA = _I_FB + _E_STATE
@@ -1373,7 +1370,7 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
     nc = nu
     iters = 8 if full else 3
     bstd = se[_I_BSTD]
-    bprec = st[_TAU] / (bstd * bstd)
+    bprec = _bias_precision(se, st)
     # fit slots: trials of the first model 0..3, of the unbiased one 4..5, mirror 6, moving 7
     fres = np.empty((NS, n))
     fp = np.empty((NS, m))
@@ -1549,7 +1546,7 @@ def _drift_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np.
     slot = 7
     zero = np.zeros(m)
     b0 = fb[fit] if with_bias else 0.0
-    bprec = st[_TAU] / se[_I_BSTD] ** 2
+    bprec = _bias_precision(se, st)
     bb, sc = _gn(X, R, tc, n, m, fp[fit], zero, b0, with_bias, True, 8, se[_I_FLOOR], 1e-4, bprec, fp[slot],
                  fv[slot], fres[slot], res_n, w, scr)
     if not (_finite(fp[slot], m) and _finite(fv[slot], m)):
@@ -1599,7 +1596,7 @@ def _planar_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np
     zero = np.zeros(m)
     tc = np.empty(0)
     b0 = st[_BB] if with_bias else 0.0
-    bprec = st[_TAU] / se[_I_BSTD] ** 2
+    bprec = _bias_precision(se, st)
     bb, sc = _gn(X, R, tc, n, m, mirror, zero, b0, with_bias, False, 4, se[_I_FLOOR], 1e-4, bprec, fp[slot],
                  fv[slot], fres[slot], res_n, w, scr)
     if not _finite(fp[slot], m):
@@ -1622,6 +1619,12 @@ def _planar_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np
         return True
     st[_AMBIG] = 1.0 if abs(gap) < decisive else 0.0
     return False
+
+
+@njit(cache=True)
+def _bias_precision(se: NDArray[np.float64], st: NDArray[np.float64]) -> float:
+    """info.InformationEstimator._gn's bias_precision: tau / bias_std^2."""
+    return st[_TAU] / se[_I_BSTD] ** 2
 
 
 @njit(cache=True)
@@ -1706,7 +1709,7 @@ def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> No
     n = int(st[_N])
     floor = se[_I_FLOOR]
     with_bias = st[_WITHB] != 0.0
-    bprec = st[_TAU] / se[_I_BSTD] ** 2
+    bprec = _bias_precision(se, st)
     tl = st[_TLAST]
     est = st[_I_FB:]
     p0 = np.empty(m)
@@ -1763,7 +1766,6 @@ def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> No
             st[base + _CVV + j] = v[j]
         st[base + _CVB] = b if with_bias else 0.0
         st[base + _CVT] = tl
-        st[base + _CVS] = max(sc, floor)
         st[base + _CVWORST] = worst
         st[base + _CVHAS] = 1.0
         if was:
@@ -1804,8 +1806,6 @@ def _info_reset(se: NDArray[np.float64], st: NDArray[np.float64], m: int, q0: ND
     st[_FBPREV] = math.nan
     st[_PYCAP] = 256.0
     st[_TAU] = 1.0
-    for i in range(_NCV):
-        st[_CV + i * _CVW + _CVS] = se[_I_RSTD]
     _cv_reset(st)
 
 
@@ -1866,8 +1866,7 @@ def _info_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: fl
         accepted, innov = _ekf_update(ese, est, m, d, st[_FBPREV], fb_phi, int(st[_FBSTEPS]) + steps)
         fed = True
     else:
-        scale = st[_CV + int(st[_CVBEST]) * _CVW + _CVS] if moving else st[_S]
-        outlier = use_fit and e_fit > _THRESHOLD * scale and st[_REFUSED] < _MAX_REFUSED
+        outlier = use_fit and e_fit > _THRESHOLD * st[_S] and st[_REFUSED] < _MAX_REFUSED
         accepted = not outlier
         innov = e_fit
         fed = False
@@ -1897,16 +1896,15 @@ def _info_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: fl
         if st[_SOLVED] != 0.0 and st[_MODEL] == 2.0:
             _cv_schedule(se, st, m)
     # decide
+    limit = d if (math.isfinite(d) and d > 0) else math.inf
     if st[_SOLVED] == 0.0:
         st[_USEFIT] = 0.0
     elif st[_MODEL] == 2.0:
         base = _CV + int(st[_CVBEST]) * _CVW
-        limit = d if (math.isfinite(d) and d > 0) else math.inf
         ok = (st[base + _CVHAS] != 0.0 and st[base + _CVRDY] != 0.0 and st[base + _CVWORST] < limit
               and st[base + _CVERR] <= st[_ERRFB])
         st[_USEFIT] = 1.0 if ok else 0.0
     else:
-        limit = d if (math.isfinite(d) and d > 0) else math.inf
         informative = st[_WORST] < limit
         st[_USEFIT] = 1.0 if (informative and st[_ERRFIT] <= st[_ERRFB]) else 0.0
     return accepted, innov

@@ -416,11 +416,10 @@ class InformationEstimator(Estimator):
         self._moving = False
         k = len(_CV_WINDOWS)
         self._cv_p = np.zeros((k, m))  # per window: the landmark at its solve time, its velocity,
-        self._cv_v = np.zeros((k, m))  # bias, solve time, worst std, robust scale, whether fitted,
-        self._cv_b = np.zeros(k)  # and its prequential error
+        self._cv_v = np.zeros((k, m))  # bias, solve time, worst std, whether fitted, and its
+        self._cv_b = np.zeros(k)  # prequential error
         self._cv_t = np.zeros(k)
         self._cv_worst = np.full(k, math.inf)
-        self._cv_s = np.full(k, self.range_std)
         self._cv_has = np.zeros(k, dtype=bool)
         self._cv_err = np.zeros(k)
         self._cv_ready = np.zeros(k, dtype=bool)  # has predicted a reading since it was first fitted
@@ -491,8 +490,7 @@ class InformationEstimator(Estimator):
             result = self.fallback.update(distance, self._fb_prev, fb_phi, self._fb_steps + steps)
             fed = True
         else:
-            scale = self._cv_s[self._cv_best] if moving else self._s
-            outlier = self._use_fit and e_fit > _THRESHOLD * scale and self._refused < _MAX_REFUSED
+            outlier = self._use_fit and e_fit > _THRESHOLD * self._s and self._refused < _MAX_REFUSED
             result = EstimatorUpdate(False, e_fit, "fit: outlier") if outlier else EstimatorUpdate(True, e_fit)
             fed = False
         self._refused = 0 if result.accepted else self._refused + 1
@@ -588,7 +586,6 @@ class InformationEstimator(Estimator):
             self._cv_p[i], self._cv_v[i] = fit.landmark, fit.velocity
             self._cv_b[i] = fit.bias if self._with_bias else 0.0
             self._cv_t[i] = self._t_last
-            self._cv_s[i] = max(fit.scale, self.scale_floor)
             self._cv_cov[i] = cov
             pos = np.diag(cov)[:m]
             self._cv_worst[i] = math.sqrt(max(float(np.max(pos)), 0.0)) if np.all(np.isfinite(cov)) else math.inf
@@ -934,14 +931,15 @@ class InformationEstimator(Estimator):
         if not self._solved:
             self._use_fit = False
             return
+        limit = d if math.isfinite(d) and d > 0 else math.inf
         if self._model == "moving":
             # The moving landmark's fit: informative, and predicting better than the fallback.
             i = self._cv_best
-            self._use_fit = bool(self._cv_has[i] and self._cv_ready[i]) and self._cv_worst[i] < (
-                d if math.isfinite(d) and d > 0 else math.inf) and self._cv_err[i] <= self._err_fb
+            self._use_fit = (bool(self._cv_has[i] and self._cv_ready[i]) and self._cv_worst[i] < limit
+                             and self._cv_err[i] <= self._err_fb)
             return
         # The worst std at the last solve (the recursion only adds information since).
-        informative = self._worst < (d if math.isfinite(d) and d > 0 else math.inf)
+        informative = self._worst < limit
         self._use_fit = informative and self._err_fit <= self._err_fb
 
     def options(self) -> dict[str, Any]:
