@@ -284,6 +284,14 @@ def test_the_bias_prior_is_in_the_criterion_the_trial_choice_and_the_covariance(
     assert P[3, 3] < np.linalg.inv(H0 + 1e-9 * np.trace(H0) * np.eye(4))[3, 3]
 
 
+@pytest.mark.parametrize("bad", [-1.0, math.nan, math.inf])
+def test_lean_gauss_newton_refuses_a_bias_precision_that_is_no_precision(bad):
+    x = _orbit(np.arange(0, 10, 0.2))
+    r = np.linalg.norm(x - LANDMARK, axis=1)
+    with pytest.raises(ParameterError, match="bias_precision must be finite and >= 0"):
+        lean_gauss_newton(x, r, LANDMARK, 0.0, with_bias=True, iterations=3, floor=0.01, bias_precision=bad)
+
+
 def test_biased_fit_of_exact_ranges_is_insensitive_to_rounding():
     """The first fits over a handful of exact ranges far out: with the bias prior inside the fit
     (MAP) the biased model's degenerate valley is bounded, so ranges one ulp longer move the

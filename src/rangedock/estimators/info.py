@@ -152,6 +152,8 @@ def lean_gauss_newton(
     reweighted quadratic form of its criterion 2 loss n_eff / n + (b / bias_std)^2 (2 loss is
     the sum of (res / s)^2 inside Huber's corner), i.e. the MAP fit under b ~ N(0, bias_std^2).
     """
+    if not (math.isfinite(bias_precision) and bias_precision >= 0.0):
+        raise ParameterError(f"bias_precision must be finite and >= 0 [1/m^2], got {bias_precision!r}")
     n, m = x.shape
     cv = t is not None
     p = np.array(landmark, dtype=float)
