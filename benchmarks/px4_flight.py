@@ -114,7 +114,8 @@ def fly(
                 # height hold) before its failsafe. Set it back near the real-time default.
                 out["COM_OF_LOSS_T"] = ap.set_parameter("COM_OF_LOSS_T", of_loss_t)
             transitions: list[tuple[float, str]] = []
-            sent: list[float] = []
+            sent: list[float] = []  # vehicle time of each velocity command
+            sent_wall: list[float] = []  # and its wall time
 
             def on_message(msg: Any) -> None:
                 if msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == link.target_system:
@@ -127,6 +128,7 @@ def fly(
 
             def send_velocity(v: Any) -> None:
                 sent.append(link.vehicle_time)
+                sent_wall.append(time.monotonic())
                 send(v)
 
             link.send_velocity = send_velocity  # type: ignore[method-assign]
@@ -165,8 +167,13 @@ def fly(
             except LinkError as exc:
                 out.update(refused=str(exc), docked=False)
                 return out
+            end_wall = time.monotonic()
+            # the last vehicle time any message carried: after a SIGSTOP, PX4's clock when it froze
+            # (the messages it had sent before are still read, and commanded on, after the event)
+            out["frozen_t"] = link.vehicle_time
             out["truth_height_shift_m"] = getattr(ap, "truth_height_shift", None)
-            out["lost_after_wall_s"] = time.monotonic() - state["event_wall"]
+            out["lost_after_wall_s"] = end_wall - state["event_wall"]
+            out["silent_before_end_wall_s"] = end_wall - sent_wall[-1] if sent_wall else math.nan
             out.update(result.to_dict(series=True))
             out.update(event_t=state["event_t"], event_k=state["event_k"],
                        event_true_z=state.get("event_true_z", math.nan),

@@ -175,7 +175,8 @@ class Proxy:
 
 
 class Observer(threading.Thread):
-    """A second MAVLink client (SITL's port 5762): truth, speed and mode against vehicle time."""
+    """A second MAVLink client (SITL's port 5762): truth, speed, mode and the EKF's own position
+    against vehicle time."""
 
     def __init__(self, sitl: ArduCopterSitl) -> None:
         super().__init__(daemon=True)
@@ -183,7 +184,9 @@ class Observer(threading.Thread):
         self.link.request_interval(108, 20.0)  # SIM_STATE
         self.link.request_interval(30, 20.0)  # ATTITUDE: a time_boot_ms at 20 Hz
         self.link.request_interval(0, 10.0)
-        self.track: list[tuple[float, float, float, float, int]] = []  # t, north, east, speed, mode
+        self.link.request_interval(32, 20.0)  # LOCAL_POSITION_NED: the EKF's estimate, rangedock's odometry
+        # t, true north, true east, true speed, mode, EKF north, EKF east (NaN before the EKF's first)
+        self.track: list[tuple[float, float, float, float, int, float, float]] = []
         self._origin = None
         self.running = True
         self.lock = threading.Lock()
@@ -207,9 +210,10 @@ class Observer(threading.Thread):
             ned = ned_from_global(*g, origin)
             vel = self.link._truth_global[3]  # type: ignore[index]
             t = self.link.vehicle_time
+            ekf = self.link._pos[1] if self.link._pos is not None else (math.nan, math.nan)
             if not self.track or t > self.track[-1][0]:
                 self.track.append((t, float(ned[0]), float(ned[1]), float(np.hypot(vel[0], vel[1])),
-                                   int(hb.custom_mode)))
+                                   int(hb.custom_mode), float(ekf[0]), float(ekf[1])))
 
     def send(self, write: Any) -> None:
         with self.lock:

@@ -72,7 +72,8 @@ def workdir(tmp_path_factory: pytest.TempPathFactory) -> str:
 
 
 def _track(result: dict[str, Any]) -> np.ndarray:
-    return np.array(result["track"], dtype=float)  # t, north, east, speed, mode
+    # t, true north, true east, true speed, mode, EKF north, EKF east
+    return np.array(result["track"], dtype=float)
 
 
 def test_docking_flight_with_corrupted_bytes(workdir: str) -> None:
@@ -216,9 +217,25 @@ def test_geofence_hovers_at_the_fence(workdir: str) -> None:
     assert r["returncode"] == 1 and f["stop_reason"] == "geofence"
     assert 4.0 < f["max_fence_distance_m"] < 4.0 + 3 * 0.75 * T  # stopped at the first period past the fence
     assert r["commands"][-1][1:4] == [0.0, 0.0, 0.0]
+    # The fence is on the vehicle's own estimate (docs/flight.md), which drifts from the truth like
+    # real optical-flow odometry: how far the truth goes is the EKF's business, not rangedock's. So
+    # the stop is judged in the EKF's frame, from the start rangedock measured its fence from, and
+    # the braking in both frames from the zero command's arrival on (a few seconds, too short for
+    # drift; measured 0.5-0.65 m from 0.75 m/s).
     tr = _track(r)
-    start = tr[0, 1:3]
-    assert np.hypot(*(tr[:, 1:3] - start).T).max() < 4.0 + 1.0  # braking and EKF error included
+    t_stop = r["commands"][-1][0]  # vehicle time at which the zero command reached the vehicle
+    log = np.genfromtxt(f["log"], delimiter=",", names=True, skip_header=1)  # after the comment line
+    start = np.array([log["ekf_north_m"][0], log["ekf_east_m"][0]])
+    ekf = tr[np.isfinite(tr[:, 5])]
+    after = tr[tr[:, 0] >= t_stop]
+    assert len(after) > 20 and after[-1, 0] > t_stop + 5.0  # the braking and the hover were watched
+    true_start = after[0, 1:3]
+    drift = np.hypot(*(log["ekf_north_m"][-1] - log["true_x_m"][-1] - start[0] + log["true_x_m"][0],
+                       log["ekf_east_m"][-1] - log["true_y_m"][-1] - start[1] + log["true_y_m"][0]))
+    note = f"EKF drift from the truth at the stop {drift:.2f} m"
+    assert np.hypot(*(ekf[:, 5:7] - start).T).max() < 4.0 + 1.0, note  # fence + braking, own estimate
+    assert np.hypot(*(after[:, 5:7] - after[0, 5:7]).T).max() < 1.0, note  # braked: 0.75 m/s to rest
+    assert np.hypot(*(after[:, 1:3] - true_start).T).max() < 1.0, note  # ... truly
     assert tr[-1, 3] < 0.2
 
 
