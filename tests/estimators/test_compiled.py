@@ -197,6 +197,28 @@ def test_the_moving_landmark_windows_agree_exactly_without_noise():
     assert m[:, 0].mean() > 0.5 and np.array_equal(m[:, 0], m[:, 1])
 
 
+def test_the_windows_published_while_the_landmark_is_static_agree():
+    """fig2d_realistic: the odometry random-walks, so recommended publishes a constant-velocity
+    window for about half the run while the landmark is static; both implementations publish the
+    same window at the same readings, and agree per call as the loop test demands."""
+    sc = rd.load_scenario("fig2d_realistic")
+    tw = twin("recommended", sc.params)
+    flags = []
+    compare = tw._compare
+
+    def spy():
+        compare()
+        flags.append((tw.py.model != "moving" and tw.py._window_published() and tw.py.using_fit,
+                      tw.c.state[C._MODEL] != 2.0 and tw.c.state[C._CVPUB] == 1.0 and tw.c.state[C._USEFIT] == 1.0,
+                      tw.py._cv_best, int(tw.c.state[C._CVBEST])))
+
+    tw._compare = spy
+    rd.simulate(sc, estimator=tw)
+    assert_twins(tw, 1000)
+    f = np.array(flags)
+    assert f[:, 0].mean() > 0.2 and np.array_equal(f[:, 0], f[:, 1]) and np.array_equal(f[:, 2], f[:, 3])
+
+
 @pytest.mark.parametrize("scenario", ["journal_3d_noisy", "fig2d_realistic"])
 def test_the_recommended_fallback_configuration_with_gate_bias_and_drift(scenario):
     """The EKF as recommended configures it (bias, drift state, 4-sigma gate, linear regime

@@ -128,6 +128,86 @@ def test_windowed_fit_of_an_accelerating_landmark_beats_the_ekf_and_is_determine
     assert np.median(last[:, 0]) < 0.7 * np.median(last[:, 1])
 
 
+def _walk_feed(est, t, walk_std, rng, std=0.05):
+    """A static landmark seen through odometry that random-walks (walk_std per reading per axis):
+    in the odometry's frame the landmark walks. Per reading: the error of the estimate, of the
+    static fit's and whether a window was published."""
+    steps = rng.normal(0.0, walk_std, (t.size, 3))
+    steps[:, 2] = 0.0
+    p = LANDMARK + np.cumsum(steps, axis=0)  # the landmark in the odometry's frame
+    x = _orbit(t)
+    r = np.linalg.norm(x - p, axis=1) + std * rng.standard_normal(t.size)
+    est.reset(np.zeros(3))
+    est.initialize(r[0])
+    last, acc, n, xl = r[0], np.zeros(3), 0, x[0]
+    out = []
+    for k in range(1, t.size):
+        acc = acc + (x[k] - x[k - 1])
+        n += 1
+        if est.update(r[k], last, acc, n).accepted:
+            last, acc, n, xl = r[k], np.zeros(3), 0, x[k]
+        truth = xl - p[k if n == 0 else k - n]
+        static = est._x_last - (est._p + est._offset)  # the static fit's, in the estimator's frame
+        out.append((np.linalg.norm(est.estimate - truth), np.linalg.norm(static - truth),
+                    est._window_published() and est.using_fit))
+    return np.array(out)
+
+
+def test_static_landmark_through_drifting_odometry_publishes_a_window_that_follows_the_walk():
+    """The growing-window fit takes the landmark as fixed in the odometry's frame, where it walks
+    (5 mm per reading, 0.24 m in 240 s): it lags the walk. The constant-velocity windows, kept
+    while the landmark is static too, are published while their expected squared error is below
+    the static fit's, and then beat it (over eight runs: on one run either can be ahead)."""
+    sse_window = sse_static = 0.0
+    published = checked = 0
+    for seed in range(20, 28):
+        rng = np.random.default_rng(seed)
+        est = _recommended(0.2)
+        out = _walk_feed(est, np.arange(0, 240, 0.2), 0.005, rng)
+        assert est.model in ("static", "static+bias")  # a random walk is no drift: not declared moving
+        last = out[-600:]  # the last 120 s
+        pub = last[:, 2] > 0
+        sse_window += float(np.sum(last[pub, 0] ** 2))
+        sse_static += float(np.sum(last[pub, 1] ** 2))
+        published += int(pub.sum())
+        if est._window_published() and est.using_fit:
+            i = est._cv_best
+            assert np.allclose(est.estimate, est._x_last - est._cv_landmark(i, est._t_last))
+            assert est.bias == est._cv_b[i] and np.all(np.isfinite(est.covariance))
+            checked += 1
+    assert checked >= 1 and published > 0.1 * 8 * 600
+    assert math.sqrt(sse_window / published) < 0.85 * math.sqrt(sse_static / published)
+
+
+def test_while_static_the_published_window_is_refreshed_often_and_the_others_once_per_length():
+    rng = np.random.default_rng(22)
+    t = np.arange(0, 240, 0.2)
+    est = _recommended(0.2)
+    solves = []
+    solve = est._cv_solve
+
+    def spy(i, from_fallback):
+        solves.append((est._t_last, i, est._cv_pub and i == est._cv_best))
+        solve(i, from_fallback)
+
+    est._cv_solve = spy
+    out = _walk_feed(est, t, 0.005, rng)
+    assert out[:, 2].any() and not est._moving
+    ct = est.compare_time
+    for i, f in enumerate((1.0, 2.0, 4.0)):
+        times = [(ts, pub) for ts, j, pub in solves if j == i]
+        assert len(times) >= 3
+        # never sooner than 0.1 compare_time (the published window's cadence), and while not
+        # published not sooner than its own length after the solve before (unless it was then)
+        for (t0, pub0), (t1, pub) in zip(times, times[1:], strict=False):
+            assert t1 - t0 >= 0.1 * ct - 1e-9
+            if not (pub or pub0):
+                assert t1 - t0 >= f * ct - 1e-9
+        slow = [ts for ts, pub in times if not pub]
+        assert len(slow) <= t[-1] / (f * ct) + 2
+    assert any(pub for _, _, pub in solves)  # the published window was refreshed
+
+
 def test_static_landmark_with_gross_outliers():
     rng = np.random.default_rng(3)
     t = np.arange(0, 120, 0.2)

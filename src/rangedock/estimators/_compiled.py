@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 from ..errors import ParameterError
 from .base import Estimator, EstimatorUpdate
 from .ekf import KalmanEstimator
-from .info import _CV_EVERY, _CV_WINDOWS, _RESOLUTION, InformationEstimator
+from .info import _CV_EVERY, _CV_STATIC_EVERY, _CV_WINDOWS, _RESOLUTION, InformationEstimator
 from .paper import PaperEstimator
 
 try:
@@ -180,10 +180,11 @@ _FBINT = 67
 _REFUSED = 68
 _PYCAP = 69
 _TAU = 70  # n / n_eff of the last solve (the bias prior's weight)
-# the moving landmark's constant-velocity fits, one block of _CVW per window of info._CV_WINDOWS
+# the constant-velocity fits, one block of _CVW per window of info._CV_WINDOWS
 _CVDUE = 71
 _CVBEST = 72
-_CV = 73
+_CVPUB = 73  # the published estimate is the chosen window's
+_CV = 74
 _CVP = 0  # landmark at the solve time (3)
 _CVV = 3  # velocity (3)
 _CVB = 6
@@ -192,7 +193,8 @@ _CVWORST = 8
 _CVHAS = 9
 _CVERR = 10
 _CVRDY = 11  # has predicted a reading since it was first fitted
-_CVW = 12
+_CVTRY = 12  # while static: when it was last solved or tried
+_CVW = 13
 _NCV = 3
 _I_FB = _CV + _NCV * _CVW  # the fallback's state
 _I_DATA = _I_FB + _E_STATE
@@ -1628,9 +1630,9 @@ def _bias_precision(se: NDArray[np.float64], st: NDArray[np.float64]) -> float:
 
 
 @njit(cache=True)
-def _moving_fit(st: NDArray[np.float64]) -> bool:
-    """info._moving_fit: solved, declared moving, and the chosen window fitted."""
-    return (st[_SOLVED] != 0.0 and st[_MODEL] == 2.0
+def _window_published(st: NDArray[np.float64]) -> bool:
+    """info._window_published: solved, a window published, and the chosen window fitted."""
+    return (st[_SOLVED] != 0.0 and st[_CVPUB] != 0.0
             and st[_CV + int(st[_CVBEST]) * _CVW + _CVHAS] != 0.0)
 
 
@@ -1642,6 +1644,7 @@ def _cv_reset(st: NDArray[np.float64]) -> None:
         st[base + _CVERR] = 0.0
         st[base + _CVWORST] = math.inf
         st[base + _CVRDY] = 0.0
+        st[base + _CVTRY] = -math.inf
     st[_CVDUE] = -math.inf
     st[_CVBEST] = _NCV - 1
 
@@ -1699,78 +1702,84 @@ def _cv_worst(X: NDArray[np.float64], tc: NDArray[np.float64], n: int, m: int, p
 
 
 @njit(cache=True)
-def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> None:
-    """info._cv_schedule."""
-    if st[_TLAST] < st[_CVDUE]:
-        return
+def _cv_solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, i: int, from_fallback: bool) -> None:
+    """info._cv_solve."""
     ct = se[_I_CTIME]
-    st[_CVDUE] = st[_TLAST] + _CV_EVERY * ct
     Xa, Ra, Ta = _data(se, st, m)
     n = int(st[_N])
     floor = se[_I_FLOOR]
     with_bias = st[_WITHB] != 0.0
-    bprec = _bias_precision(se, st)
     tl = st[_TLAST]
     est = st[_I_FB:]
+    base = _CV + i * _CVW
+    lim = tl - _CV_WINDOWS[i] * ct
+    lo = n
+    while lo > 0 and Ta[lo - 1] > lim:
+        lo -= 1
+    k = n - lo
+    # a window that cannot be re-solved is dropped, not extrapolated on
+    was = st[base + _CVHAS] != 0.0
+    err = st[base + _CVERR]
+    rdy = st[base + _CVRDY]
+    st[base + _CVHAS] = 0.0
+    st[base + _CVRDY] = 0.0
+    st[base + _CVERR] = 0.0
+    if k < 2 * m + 3:
+        return
     p0 = np.empty(m)
     v0 = np.empty(m)
+    X = Xa[lo:n]
+    R = Ra[lo:n]
+    tc = np.empty(k)
+    for r in range(k):
+        tc[r] = Ta[lo + r] - tl
+    if was:
+        dtc = tl - st[base + _CVT]
+        for j in range(m):
+            p0[j] = st[base + _CVP + j] + st[base + _CVV + j] * dtc
+            v0[j] = st[base + _CVV + j]
+        b0 = st[base + _CVB]
+        iters = 3
+    elif from_fallback:
+        for j in range(m):
+            p0[j] = st[_XLAST + j] - (est[_EQ + j] + st[_FBDISP + j])
+            v0[j] = est[_EV + j] if se[_I_EKF + _E_DRIFT] != 0.0 else 0.0
+        b0 = st[_BB]
+        iters = 8
+    else:
+        for j in range(m):
+            p0[j] = st[_PP + j] + st[_OFF + j]
+            v0[j] = 0.0
+        b0 = st[_BB]
+        iters = 8
+    if not (_finite(p0, m) and _finite(v0, m)):
+        return
     p = np.empty(m)
     v = np.empty(m)
-    for i in range(_NCV):
-        base = _CV + i * _CVW
-        lim = tl - _CV_WINDOWS[i] * ct
-        lo = n
-        while lo > 0 and Ta[lo - 1] > lim:
-            lo -= 1
-        k = n - lo
-        # a window that cannot be re-solved is dropped, not extrapolated on
-        was = st[base + _CVHAS] != 0.0
-        err = st[base + _CVERR]
-        rdy = st[base + _CVRDY]
-        st[base + _CVHAS] = 0.0
-        st[base + _CVRDY] = 0.0
-        st[base + _CVERR] = 0.0
-        if k < 2 * m + 3:
-            continue
-        X = Xa[lo:n]
-        R = Ra[lo:n]
-        tc = np.empty(k)
-        for r in range(k):
-            tc[r] = Ta[lo + r] - tl
-        if was:
-            dtc = tl - st[base + _CVT]
-            for j in range(m):
-                p0[j] = st[base + _CVP + j] + st[base + _CVV + j] * dtc
-                v0[j] = st[base + _CVV + j]
-            b0 = st[base + _CVB]
-            iters = 3
-        else:
-            for j in range(m):
-                p0[j] = st[_XLAST + j] - (est[_EQ + j] + st[_FBDISP + j])
-                v0[j] = est[_EV + j] if se[_I_EKF + _E_DRIFT] != 0.0 else 0.0
-            b0 = st[_BB]
-            iters = 8
-        if not (_finite(p0, m) and _finite(v0, m)):
-            continue
-        res = np.empty(k)
-        res_n = np.empty(k)
-        w = np.empty(k)
-        scr = np.empty(k)
-        b, sc = _gn(X, R, tc, k, m, p0, v0, b0 if with_bias else 0.0, with_bias, True, iters, floor, 1e-4, bprec,
-                    p, v, res, res_n, w, scr)
-        if not (_finite(p, m) and _finite(v, m) and math.isfinite(b)):
-            continue
-        worst = _cv_worst(X, tc, k, m, p, v, with_bias, res, w, sc, floor, se[_I_BSTD], scr)
-        for j in range(m):
-            st[base + _CVP + j] = p[j]
-            st[base + _CVV + j] = v[j]
-        st[base + _CVB] = b if with_bias else 0.0
-        st[base + _CVT] = tl
-        st[base + _CVWORST] = worst
-        st[base + _CVHAS] = 1.0
-        if was:
-            st[base + _CVERR] = err
-            st[base + _CVRDY] = rdy
+    res = np.empty(k)
+    res_n = np.empty(k)
+    w = np.empty(k)
+    scr = np.empty(k)
+    b, sc = _gn(X, R, tc, k, m, p0, v0, b0 if with_bias else 0.0, with_bias, True, iters, floor, 1e-4,
+                _bias_precision(se, st), p, v, res, res_n, w, scr)
+    if not (_finite(p, m) and _finite(v, m) and math.isfinite(b)):
+        return
+    worst = _cv_worst(X, tc, k, m, p, v, with_bias, res, w, sc, floor, se[_I_BSTD], scr)
+    for j in range(m):
+        st[base + _CVP + j] = p[j]
+        st[base + _CVV + j] = v[j]
+    st[base + _CVB] = b if with_bias else 0.0
+    st[base + _CVT] = tl
+    st[base + _CVWORST] = worst
+    st[base + _CVHAS] = 1.0
+    if was:
+        st[base + _CVERR] = err
+        st[base + _CVRDY] = rdy
+
+
+@njit(cache=True)
+def _cv_choose(st: NDArray[np.float64]) -> None:
+    """info._cv_choose."""
     best = -1
     last = -1
     be = math.inf
@@ -1791,6 +1800,37 @@ def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> No
         best = last
     if best >= 0:
         st[_CVBEST] = best
+
+
+@njit(cache=True)
+def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> None:
+    """info._cv_schedule."""
+    if st[_TLAST] < st[_CVDUE]:
+        return
+    st[_CVDUE] = st[_TLAST] + _CV_EVERY * se[_I_CTIME]
+    for i in range(_NCV):
+        _cv_solve(se, st, m, i, True)
+    _cv_choose(st)
+
+
+@njit(cache=True)
+def _cv_static_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> None:
+    """info._cv_static_schedule (its plan, info._cv_plan, made afresh at every call)."""
+    best = int(st[_CVBEST])
+    pub = st[_CVPUB] != 0.0
+    nxt = math.inf
+    win = 0
+    for j in range(_NCV):
+        every = _CV_EVERY if (pub and j == best) else _CV_STATIC_EVERY * _CV_WINDOWS[j]
+        due = st[_CV + j * _CVW + _CVTRY] + every * se[_I_CTIME]
+        if due < nxt:
+            nxt = due
+            win = j
+    if st[_TLAST] < nxt:
+        return
+    st[_CV + win * _CVW + _CVTRY] = st[_TLAST]
+    _cv_solve(se, st, m, win, False)
+    _cv_choose(st)
 
 
 @njit(cache=True)
@@ -1836,15 +1876,20 @@ def _info_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: fl
         fb_phi[j] = st[_FBDISP + j] + phi[j]
     e_fit = math.inf
     solved = st[_SOLVED] != 0.0
-    moving = _moving_fit(st)
+    moving = st[_MODEL] == 2.0 and _window_published(st)
+    any_cv = False
+    for i in range(_NCV):
+        if st[_CV + i * _CVW + _CVHAS] != 0.0:
+            any_cv = True
     if good and solved:
         acc = 0.0
         for j in range(m):
             qj = est[_EQ + j] + fb_phi[j]
             acc += qj * qj
         e_fb = abs(d - math.sqrt(acc) - est[_EB])
+        e_win = _cv_prequential(se, st, m, x, d, t, dt) if any_cv else math.inf
         if moving:
-            e_fit = _cv_prequential(se, st, m, x, d, t, dt)
+            e_fit = e_win
         else:
             acc = 0.0
             for j in range(m):
@@ -1893,20 +1938,33 @@ def _info_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: fl
         if n >= m + 3:
             if st[_SOLVED] == 0.0 or n >= st[_NSOLVED] * (1.0 + se[_I_REFIT]):
                 _solve(se, st, m, st[_SOLVED] == 0.0 or n >= se[_I_RESTART] * st[_NRESTART])
-        if st[_SOLVED] != 0.0 and st[_MODEL] == 2.0:
-            _cv_schedule(se, st, m)
+        if st[_SOLVED] != 0.0:
+            if st[_MODEL] == 2.0:
+                _cv_schedule(se, st, m)
+            else:
+                _cv_static_schedule(se, st, m)
     # decide
     limit = d if (math.isfinite(d) and d > 0) else math.inf
     if st[_SOLVED] == 0.0:
         st[_USEFIT] = 0.0
-    elif st[_MODEL] == 2.0:
-        base = _CV + int(st[_CVBEST]) * _CVW
-        ok = (st[base + _CVHAS] != 0.0 and st[base + _CVRDY] != 0.0 and st[base + _CVWORST] < limit
-              and st[base + _CVERR] <= st[_ERRFB])
-        st[_USEFIT] = 1.0 if ok else 0.0
     else:
-        informative = st[_WORST] < limit
-        st[_USEFIT] = 1.0 if (informative and st[_ERRFIT] <= st[_ERRFB]) else 0.0
+        base = _CV + int(st[_CVBEST]) * _CVW
+        ready = st[base + _CVHAS] != 0.0 and st[base + _CVRDY] != 0.0
+        e = st[base + _CVERR]
+        wst = st[base + _CVWORST]
+        if st[_MODEL] == 2.0:
+            st[_CVPUB] = 1.0
+            ok = ready and wst < limit and e <= st[_ERRFB]
+            st[_USEFIT] = 1.0 if ok else 0.0
+        else:
+            ef = st[_ERRFIT]
+            wf = st[_WORST]
+            pub = ready and e * e + wst * wst < ef * ef + wf * wf
+            st[_CVPUB] = 1.0 if pub else 0.0
+            if pub:
+                st[_USEFIT] = 1.0 if (wst < limit and e <= st[_ERRFB]) else 0.0
+            else:
+                st[_USEFIT] = 1.0 if (wf < limit and ef <= st[_ERRFB]) else 0.0
     return accepted, innov
 
 
@@ -1958,7 +2016,7 @@ def est_estimate(code: int, settings: NDArray[np.float64], state: NDArray[np.flo
         for j in range(m):
             out[j] = state[_EQ + j]
     else:
-        if state[_USEFIT] != 0.0 and _moving_fit(state):
+        if state[_USEFIT] != 0.0 and _window_published(state):
             base = _CV + int(state[_CVBEST]) * _CVW
             dt = state[_TLAST] - state[base + _CVT]
             for j in range(m):
@@ -1978,7 +2036,7 @@ def est_bias(code: int, settings: NDArray[np.float64], state: NDArray[np.float64
         return 0.0
     if code == 1:
         return state[_EB]
-    if state[_USEFIT] != 0.0 and _moving_fit(state):
+    if state[_USEFIT] != 0.0 and _window_published(state):
         return state[_CV + int(state[_CVBEST]) * _CVW + _CVB]
     if state[_USEFIT] != 0.0:
         return state[_BB] + state[_BOFF]

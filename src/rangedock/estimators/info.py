@@ -76,7 +76,8 @@ _THRESHOLD = 4.0  # residuals beyond 4 robust scales are outliers
 _MAX_REFUSED = 10  # readings the fit refuses in a row before it lets one through (as the gate does)
 _RESOLUTION = 1e-4  # residuals below 1e-4 scale_floor RMS are rounding, not noise (effective_count)
 _CV_WINDOWS = (1.0, 2.0, 4.0)  # the moving landmark's windows, in units of compare_time
-_CV_EVERY = 0.1  # its fits are re-solved every 0.1 compare_time
+_CV_EVERY = 0.1  # while the landmark moves, its fits are re-solved every 0.1 compare_time
+_CV_STATIC_EVERY = 1.0  # while it is static, window i every 0.5 x its own length, one per reading
 
 
 def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64] | None = None, *,
@@ -317,7 +318,7 @@ class InformationEstimator(Estimator):
     @property
     def bias(self) -> float:
         if self._use_fit:
-            return float(self._cv_b[self._cv_best]) if self._moving_fit() else self._b + self._b_offset
+            return float(self._cv_b[self._cv_best]) if self._window_published() else self._b + self._b_offset
         return float(self.fallback.bias)
 
     @property
@@ -352,7 +353,7 @@ class InformationEstimator(Estimator):
         inf) while the fallback is in use.
         """
         if self._use_fit:
-            cv = self._cv_cov[self._cv_best] if self._moving_fit() else None
+            cv = self._cv_cov[self._cv_best] if self._window_published() else None
             if cv is None:
                 return self._landmark_cov()
             # the landmark p0 + v (t_last - t_solve): A cov A', A = [I, (t_last - t_solve) I]
@@ -427,7 +428,10 @@ class InformationEstimator(Estimator):
         self._cv_ready = np.zeros(k, dtype=bool)  # has predicted a reading since it was first fitted
         self._cv_cov: list[NDArray[np.float64] | None] = [None] * k  # of (p0, v), at the solve time
         self._cv_due = -math.inf
+        self._cv_tried = np.full(k, -math.inf)  # while static: when each window was last solved or tried
         self._cv_best = k - 1
+        self._cv_pub = False  # the published estimate is the chosen window's
+        self._cv_reset()
         self._n_eff = 0.0
         self._tau = 1.0  # n / n_eff of the last solve (the readings' correlation time, in readings)
         self._n_solved = 0
@@ -465,16 +469,16 @@ class InformationEstimator(Estimator):
         good = math.isfinite(d) and d > 0 and all(map(math.isfinite, xl))
         fb_phi = self._fb_disp + phi  # the fallback's displacement since its last accepted range
         e_fit = math.inf
-        moving = self._moving_fit()
         if good and self._solved:
-            # One-step-ahead prediction of both, before either sees the reading (prequential).
+            # One-step-ahead prediction of all, before any sees the reading (prequential).
             q_fb = (self.fallback.estimate + fb_phi).tolist()
-            e_fb = abs(d - math.sqrt(sum(v * v for v in q_fb)) - float(self.fallback.bias))
-            if moving:
-                e_fit = self._cv_prequential(xl, d, t, dt)
+            e_fb = abs(d - math.sqrt(sum([v * v for v in q_fb])) - float(self.fallback.bias))
+            e_win = self._cv_prequential(xl, d, t, dt) if self._cv_any else math.inf
+            if self._model == "moving" and self._window_published():
+                e_fit = e_win
             else:
                 pub = self._p + self._offset
-                dist = math.sqrt(sum((a - c) ** 2 for a, c in zip(xl, pub.tolist(), strict=True)))
+                dist = math.sqrt(sum([(a - c) ** 2 for a, c in zip(xl, pub.tolist(), strict=True)]))
                 e_fit = abs(d - dist - self._b - self._b_offset)
             if math.isfinite(e_fb) and math.isfinite(e_fit):
                 a = 1.0 - math.exp(-dt / self.compare_time)
@@ -512,14 +516,18 @@ class InformationEstimator(Estimator):
                 self._fb_steps += steps
         if good:
             self._schedule()
-            if self._solved and self._model == "moving":
-                self._cv_schedule()
+            if self._solved:
+                if self._model == "moving":
+                    self._cv_schedule()
+                else:
+                    self._cv_static_schedule()
         self._decide(d)
         return result
 
-    # -- the moving landmark: constant-velocity fits over windows of time ------------------------
-    def _moving_fit(self) -> bool:
-        return self._solved and self._model == "moving" and bool(self._cv_has[self._cv_best])
+    # -- constant-velocity fits over windows of time ---------------------------------------------
+    def _window_published(self) -> bool:
+        """True while the published estimate is the chosen window's (see :meth:`_decide`)."""
+        return self._solved and self._cv_pub and bool(self._cv_has[self._cv_best])
 
     def _cv_landmark(self, i: int, t: float) -> NDArray[np.float64]:
         return self._cv_p[i] + self._cv_v[i] * (t - self._cv_t[i])
@@ -529,81 +537,125 @@ class InformationEstimator(Estimator):
         returns the chosen window's."""
         a0 = 1.0 - math.exp(-dt / self.compare_time)
         out = math.inf
-        for i in range(len(_CV_WINDOWS)):
+        clip = self.compare_clip
+        for i, (p, v, b, t0) in enumerate(self._cv_lists):
             if not self._cv_has[i]:
                 continue
-            lm = self._cv_landmark(i, t).tolist()
-            dist = math.sqrt(sum((u - c) ** 2 for u, c in zip(x, lm, strict=True)))
-            e = abs(d - dist - float(self._cv_b[i]))
+            dtc = t - t0
+            e = abs(d - math.dist(x, [c + w * dtc for c, w in zip(p, v, strict=True)]) - b)
             if math.isfinite(e):
                 # each window's average starts at its own first prediction (not at 0)
                 a = a0 if self._cv_ready[i] else 1.0
                 self._cv_ready[i] = True
-                self._cv_err[i] += a * (min(e, self.compare_clip) - self._cv_err[i])
+                self._cv_err[i] += a * (min(e, clip) - self._cv_err[i])
             if i == self._cv_best:
                 out = e
         return out
 
     def _cv_reset(self) -> None:
+        k = len(_CV_WINDOWS)
         self._cv_has[:] = False
         self._cv_err[:] = 0.0
         self._cv_worst[:] = math.inf
         self._cv_ready[:] = False
         self._cv_due = -math.inf
-        self._cv_best = len(_CV_WINDOWS) - 1
+        self._cv_tried[:] = -math.inf
+        self._cv_next = -math.inf  # (re-planned at the next static schedule)
+        self._cv_next_window = 0
+        self._cv_best = k - 1
+        self._cv_any = False
+        self._cv_lists: list[tuple[list[float], list[float], float, float]] = [([], [], 0.0, 0.0)] * k
 
-    def _cv_schedule(self) -> None:
-        """Re-solve the constant-velocity fit of each window (every 0.1 compare_time), then take
-        the window of least expected squared error (below; the longest before any comparison)."""
-        if self._t_last < self._cv_due:
-            return
-        self._cv_due = self._t_last + _CV_EVERY * self.compare_time
+    def _cv_solve(self, i: int, from_fallback: bool) -> None:
+        """Re-solve window i over the last ``_CV_WINDOWS[i]`` compare_time, warm from its own
+        fit; a fresh one starts from the fallback (the landmark moves: the static fit is stale)
+        or from the static fit. A window that cannot be re-solved is dropped, not extrapolated on."""
         n, m = self._n, self.m
         X, R, T = self._X[:n], self._R[:n], self._T[:n]
-        was = self._cv_has.copy()
-        err, ready = self._cv_err.copy(), self._cv_ready.copy()
-        for i, f in enumerate(_CV_WINDOWS):
-            lo = int(np.searchsorted(T, self._t_last - f * self.compare_time, side="right"))
-            # a window that cannot be re-solved is dropped, not extrapolated on
-            self._cv_has[i] = False
-            self._cv_ready[i] = False
-            self._cv_err[i] = 0.0
-            if n - lo < 2 * m + 3:
-                continue
-            tc = T[lo:n] - self._t_last
-            if was[i]:
-                p0, v0, b0, iters = self._cv_landmark(i, self._t_last), self._cv_v[i].copy(), float(self._cv_b[i]), 3
-            else:
-                # the fallback's estimate, moved on by the displacement since it was last fed
-                p0 = self._x_last - (self.fallback.estimate + self._fb_disp)
-                v0 = np.array(getattr(self.fallback, "velocity", np.zeros(m)), dtype=float)
-                b0, iters = self._b, 8
-            if not (np.all(np.isfinite(p0)) and np.all(np.isfinite(v0))):
-                continue
-            fit = self._gn(X[lo:n], R[lo:n], p0, b0, self._with_bias, iters, t=tc, velocity=v0)
-            if not (np.all(np.isfinite(fit.landmark)) and np.all(np.isfinite(fit.velocity))
-                    and math.isfinite(fit.bias)):
-                continue
-            cov = self._cv_covariance(X[lo:n], tc, fit)
-            self._cv_p[i], self._cv_v[i] = fit.landmark, fit.velocity
-            self._cv_b[i] = fit.bias if self._with_bias else 0.0
-            self._cv_t[i] = self._t_last
-            self._cv_cov[i] = cov
-            pos = np.diag(cov)[:m]
-            self._cv_worst[i] = math.sqrt(max(float(np.max(pos)), 0.0)) if np.all(np.isfinite(cov)) else math.inf
-            self._cv_has[i] = True
-            if was[i]:
-                self._cv_err[i], self._cv_ready[i] = err[i], ready[i]
+        lo = int(np.searchsorted(T, self._t_last - _CV_WINDOWS[i] * self.compare_time, side="right"))
+        was = bool(self._cv_has[i])
+        err, ready = float(self._cv_err[i]), bool(self._cv_ready[i])
+        self._cv_has[i] = False
+        self._cv_ready[i] = False
+        self._cv_err[i] = 0.0
+        if n - lo < 2 * m + 3:
+            return
+        tc = T[lo:n] - self._t_last
+        if was:
+            p0, v0, b0, iters = self._cv_landmark(i, self._t_last), self._cv_v[i].copy(), float(self._cv_b[i]), 3
+        elif from_fallback:
+            # the fallback's estimate, moved on by the displacement since it was last fed
+            p0 = self._x_last - (self.fallback.estimate + self._fb_disp)
+            v0 = np.array(getattr(self.fallback, "velocity", np.zeros(m)), dtype=float)
+            b0, iters = self._b, 8
+        else:
+            p0, v0, b0, iters = self._p + self._offset, np.zeros(m), self._b, 8
+        if not (np.all(np.isfinite(p0)) and np.all(np.isfinite(v0))):
+            return
+        fit = self._gn(X[lo:n], R[lo:n], p0, b0, self._with_bias, iters, t=tc, velocity=v0)
+        if not (np.all(np.isfinite(fit.landmark)) and np.all(np.isfinite(fit.velocity))
+                and math.isfinite(fit.bias)):
+            return
+        cov = self._cv_covariance(X[lo:n], tc, fit)
+        self._cv_p[i], self._cv_v[i] = fit.landmark, fit.velocity
+        self._cv_b[i] = fit.bias if self._with_bias else 0.0
+        self._cv_t[i] = self._t_last
+        self._cv_lists[i] = (fit.landmark.tolist(), fit.velocity.tolist(), float(self._cv_b[i]), self._t_last)
+        self._cv_cov[i] = cov
+        pos = np.diag(cov)[:m]
+        self._cv_worst[i] = math.sqrt(max(float(np.max(pos)), 0.0)) if np.all(np.isfinite(cov)) else math.inf
+        self._cv_has[i] = True
+        if was:
+            self._cv_err[i], self._cv_ready[i] = err, ready
+
+    def _cv_choose(self) -> None:
+        """The window of the least expected squared error: its prediction error (the misfit of the
+        constant-velocity model over it, with the noise all share) squared, plus its
+        worst-direction variance (a short window predicts well along the ranges while leaving
+        the landmark undetermined across them); the longest before any comparison."""
         fitted = [i for i in range(len(_CV_WINDOWS)) if self._cv_has[i]]
+        self._cv_any = bool(fitted)
         if fitted:
-            # The window of the least expected squared error: its prediction error (the misfit of
-            # the constant-velocity model over it, with the noise all share) squared, plus its
-            # worst-direction variance (a short window predicts well along the ranges while
-            # leaving the landmark undetermined across them); the longest before any comparison.
             err, worst = self._cv_err, self._cv_worst
             compared = [i for i in fitted if self._cv_ready[i]]
             self._cv_best = (min(compared, key=lambda i: (err[i] * err[i] + worst[i] * worst[i], -i))
                              if compared else fitted[-1])
+
+    def _cv_schedule(self) -> None:
+        """While the landmark moves: re-solve every window (every 0.1 compare_time), then choose."""
+        if self._t_last < self._cv_due:
+            return
+        self._cv_due = self._t_last + _CV_EVERY * self.compare_time
+        for i in range(len(_CV_WINDOWS)):
+            self._cv_solve(i, True)
+        self._cv_choose()
+
+    def _cv_static_schedule(self) -> None:
+        """While the landmark is static (in the odometry's frame, which drifts): the window most
+        overdue, if due, is re-solved, then the choice is made. The published window is due every
+        0.1 compare_time (as while the landmark moves: it is extrapolated on), the others every
+        ``_CV_STATIC_EVERY`` times their own length (a solve per window of new data, not per
+        reading: a candidate only needs to be current when it is compared)."""
+        if self._t_last < self._cv_next:
+            return
+        self._cv_plan()
+        if self._t_last < self._cv_next:
+            return
+        i = self._cv_next_window
+        self._cv_tried[i] = self._t_last
+        self._cv_solve(i, False)
+        self._cv_choose()
+        self._cv_plan()
+
+    def _cv_plan(self) -> None:
+        """When the next window is due while static, and which (see :meth:`_cv_static_schedule`)."""
+        best, pub = self._cv_best, self._cv_pub
+        self._cv_next, self._cv_next_window = math.inf, 0
+        for j, f in enumerate(_CV_WINDOWS):
+            every = _CV_EVERY if (pub and j == best) else _CV_STATIC_EVERY * f
+            due = self._cv_tried[j] + every * self.compare_time
+            if due < self._cv_next:
+                self._cv_next, self._cv_next_window = due, j
 
     def _cv_covariance(self, X: NDArray[np.float64], tc: NDArray[np.float64], fit: Fit) -> NDArray[np.float64]:
         """Covariance of a window's (p0, v) at its solve time: s^2 (J'WJ + bias prior)^-1 n / n_eff."""
@@ -662,7 +714,7 @@ class InformationEstimator(Estimator):
         m = self.m
         p = self._pl
         diff = [x[i] - p[i] for i in range(m)]
-        dist = math.sqrt(sum(d * d for d in diff))
+        dist = math.sqrt(sum([d * d for d in diff]))
         if dist < 1e-9:
             return
         b = self._b
@@ -675,17 +727,17 @@ class InformationEstimator(Estimator):
         if self._with_bias:
             h.append(1.0)
         k = len(h)
-        Ph = [sum(P[i][j] * h[j] for j in range(k)) for i in range(k)]
-        denom = 1.0 / w + sum(h[i] * Ph[i] for i in range(k))
+        # (sums of lists, in index order: the arithmetic of explicit loops, faster in CPython)
+        Ph = [sum([pij * hj for pij, hj in zip(P[i], h, strict=True)]) for i in range(k)]
+        denom = 1.0 / w + sum([hi * phi for hi, phi in zip(h, Ph, strict=True)])
         K = [v / denom for v in Ph]
         for i in range(m):
             p[i] += K[i] * e
         if self._with_bias:
             self._b = b + K[m] * e
         for i in range(k):
-            Ki, row = K[i], P[i]
-            for j in range(k):
-                row[j] -= Ki * Ph[j]
+            Ki = K[i]
+            P[i] = [pij - Ki * phj for pij, phj in zip(P[i], Ph, strict=True)]
         self._p = np.array(p)
         self._P_stale = True
 
@@ -905,7 +957,7 @@ class InformationEstimator(Estimator):
 
     # -- publication ------------------------------------------------------------------------
     def _published_landmark(self) -> NDArray[np.float64]:
-        if self._moving_fit():
+        if self._window_published():
             return self._cv_landmark(self._cv_best, self._t_last)
         return self._p + self._offset
 
@@ -934,13 +986,27 @@ class InformationEstimator(Estimator):
             self._use_fit = False
             return
         limit = d if math.isfinite(d) and d > 0 else math.inf
+        i = self._cv_best
+        ready = bool(self._cv_has[i] and self._cv_ready[i])
         if self._model == "moving":
             # The moving landmark's fit: informative, and predicting better than the fallback.
-            i = self._cv_best
-            self._use_fit = (bool(self._cv_has[i] and self._cv_ready[i]) and self._cv_worst[i] < limit
-                             and self._cv_err[i] <= self._err_fb)
+            self._cv_pub = True
+            self._cv_next = -math.inf  # re-planned if the landmark is declared static again
+            self._use_fit = ready and self._cv_worst[i] < limit and self._cv_err[i] <= self._err_fb
             return
-        # The worst std at the last solve (the recursion only adds information since).
+        # A static landmark in the odometry's frame still moves as the odometry drifts (a random
+        # walk): the chosen window is published while its expected squared error is below the
+        # static fit's, each its prequential error squared plus its worst-direction variance
+        # (the static fit's within the trajectory's plane, the worst at its last solve: the
+        # recursion only adds information since).
+        e, w = self._cv_err[i], self._cv_worst[i]
+        pub = ready and e * e + w * w < self._err_fit * self._err_fit + self._worst * self._worst
+        if pub != self._cv_pub:
+            self._cv_pub = pub
+            self._cv_next = -math.inf  # the published window is due sooner (or no longer)
+        if self._cv_pub:
+            self._use_fit = w < limit and e <= self._err_fb
+            return
         informative = self._worst < limit
         self._use_fit = informative and self._err_fit <= self._err_fb
 
