@@ -98,7 +98,9 @@ def _arrays(calls: list, m: int) -> tuple[np.ndarray, ...]:
     return kind, d, pd, vec, steps
 
 
-@njit(cache=True)
+# Not cached: numba keys a cached function on its own file, and the compiled cores it links in
+# would stay those of the first run after they change (a stale drive parted from Python by 2 m).
+@njit
 def drive(code, settings, state, m, kind, d, pd, vec, steps, out):  # pragma: no cover - compiled
     """Feed the recorded calls to a compiled core; out[i] = the estimate after call i."""
     for i in range(kind.shape[0]):

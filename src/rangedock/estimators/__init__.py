@@ -11,9 +11,9 @@ mig            multi-innovation forgetting gradient, sliding window (Drones 2023
 ekf            extended Kalman filter on q (options: bias, landmark drift, gate)
 recommended    what docs/estimators.md recommends for real sensors: a causal growing-window
                robust fit in information form (bias and drift chosen by BIC, planar-ambiguity
-               test, covariance published; a moving landmark: constant-velocity fits over
-               windows of time), else the EKF with range bias, landmark-drift state and
-               innovation gating
+               test, covariance published; constant-velocity fits over windows of time for
+               a moving landmark, and for a static one whose odometry drifts), else the EKF
+               with range bias, landmark-drift state and innovation gating
 ============== ===========================================================================
 
 ``by_name(k, params).name == k`` for each of them. The modules, from the bottom up:
@@ -159,7 +159,9 @@ def recommended(params: DockingParams, **options: Any) -> InformationEstimator:
     and a moving landmark chosen or not by an information criterion, a planar-ambiguity test
     and a covariance published with every estimate (:class:`InformationEstimator`); while the
     landmark moves, a constant-velocity fit over the window of time (1, 2 or 4 x 10 s) whose
-    predictions and conditioning are best; while the fit is uninformative or predicts the next
+    predictions and conditioning are best (while it is static too, when that window's expected
+    error beats the static fit's: drifting odometry makes a static landmark walk in its frame);
+    while the fit is uninformative or predicts the next
     range worse, the EKF
     (:class:`KalmanEstimator`) with range bias, a constant-velocity landmark-drift state and
     innovation gating at 4 sigma, which also decides the readings the navigator counts as

@@ -45,6 +45,13 @@ ranged at 5 Hz or 100 Hz gives the same estimate:
   squared, plus its worst-direction variance (a short window predicts the ranges well while
   leaving the landmark undetermined across them). On the journal's orbiting landmark this is
   what beats the drift-state EKF (``benchmarks/accuracy.py``).
+* **the same windows while the landmark is static.** In the odometry's frame a static landmark
+  walks as the odometry drifts, and the growing window lags the walk (a random walk is no
+  drift: the drift test does not declare it moving). The windows are kept as candidates then
+  too: the chosen one is published while its expected squared error is below the static fit's
+  (prequential error squared plus worst variance, the static fit's in the trajectory's plane);
+  with exact odometry they rarely win. The published window is re-solved every 0.1
+  ``compare_time``, the others once per their own length (one per reading at most).
 
 While the fit has too little information to locate the landmark better than the range itself
 (its worst standard deviation above the last range: not even the bearing known), and while the
@@ -75,9 +82,9 @@ _HUBER = 1.345  # 95 % efficiency at the Gaussian (Huber 1964)
 _THRESHOLD = 4.0  # residuals beyond 4 robust scales are outliers
 _MAX_REFUSED = 10  # readings the fit refuses in a row before it lets one through (as the gate does)
 _RESOLUTION = 1e-4  # residuals below 1e-4 scale_floor RMS are rounding, not noise (effective_count)
-_CV_WINDOWS = (1.0, 2.0, 4.0)  # the moving landmark's windows, in units of compare_time
+_CV_WINDOWS = (1.0, 2.0, 4.0)  # the constant-velocity windows, in units of compare_time
 _CV_EVERY = 0.1  # while the landmark moves, its fits are re-solved every 0.1 compare_time
-_CV_STATIC_EVERY = 1.0  # while it is static, window i every 0.5 x its own length, one per reading
+_CV_STATIC_EVERY = 1.0  # while it is static, window i once per its own length (one solve per reading at most)
 
 
 def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64] | None = None, *,
