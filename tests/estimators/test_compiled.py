@@ -178,7 +178,10 @@ def test_compiled_core_equals_the_python_estimator_in_the_loop(scenario, name):
 
 def test_the_moving_landmark_windows_agree_exactly_without_noise():
     """fig3, the paper's drifting landmark with ideal sensors: recommended declares it moving and
-    publishes its windowed constant-velocity fit, in both implementations alike, to 1e-9."""
+    publishes its windowed constant-velocity fit, in both implementations alike, at the same
+    readings and to within the Python estimator's own sensitivity (``assert_twins``: a copy fed
+    ranges one ulp off moves by up to 6e-9 here, through the first, ill-conditioned solves of
+    the windows published before the landmark is declared moving)."""
     sc = rd.load_scenario("fig3")
     tw = twin("recommended", sc.params)
     moving = []
@@ -192,7 +195,7 @@ def test_the_moving_landmark_windows_agree_exactly_without_noise():
     tw._compare = spy
     rd.simulate(sc, estimator=tw)
     assert_twins(tw, 1000)
-    assert tw.gap <= TOL
+    assert tw.gap <= max(TOL, 10 * tw.self_gap) <= 1e-7
     m = np.array(moving)
     assert m[:, 0].mean() > 0.5 and np.array_equal(m[:, 0], m[:, 1])
 

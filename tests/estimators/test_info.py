@@ -149,7 +149,7 @@ def _walk_feed(est, t, walk_std, rng, std=0.05):
         truth = xl - p[k if n == 0 else k - n]
         static = est._x_last - (est._p + est._offset)  # the static fit's, in the estimator's frame
         out.append((np.linalg.norm(est.estimate - truth), np.linalg.norm(static - truth),
-                    est._window_published() and est.using_fit))
+                    est.model != "moving" and est._window_published() and est.using_fit))
     return np.array(out)
 
 
@@ -190,7 +190,15 @@ def test_while_static_the_published_window_is_refreshed_often_and_the_others_onc
         solves.append((est._t_last, i, est._cv_pub and i == est._cv_best))
         solve(i, from_fallback)
 
+    states = []  # (time, published, chosen window) after each reading
+    decide = est._decide
+
+    def spy_decide(d):
+        decide(d)
+        states.append((est._t_last, est._cv_pub, est._cv_best))
+
     est._cv_solve = spy
+    est._decide = spy_decide
     out = _walk_feed(est, t, 0.005, rng)
     assert out[:, 2].any() and not est._moving
     ct = est.compare_time
@@ -205,7 +213,14 @@ def test_while_static_the_published_window_is_refreshed_often_and_the_others_onc
                 assert t1 - t0 >= f * ct - 1e-9
         slow = [ts for ts, pub in times if not pub]
         assert len(slow) <= t[-1] / (f * ct) + 2
-    assert any(pub for _, _, pub in solves)  # the published window was refreshed
+    # and the published window is refreshed every 0.1 compare_time (a period late at most, when
+    # another window was due too) while it stays published and chosen
+    fast = []
+    for (t0, i0, p0), (t1, i1, p1) in zip(solves, solves[1:], strict=False):
+        kept = [pub and best == i0 for ts, pub, best in states if t0 <= ts < t1]
+        if p0 and p1 and i0 == i1 and kept and all(kept):
+            fast.append(t1 - t0)
+    assert len(fast) >= 5 and max(fast) <= 0.1 * ct + 2 * 0.2 + 1e-9
 
 
 def test_static_landmark_with_gross_outliers():

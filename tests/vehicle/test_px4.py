@@ -157,10 +157,11 @@ def test_heartbeat_loss_stops_the_loop_and_px4_holds():
     assert f["stop_reason"] == "heartbeat lost" and "no heartbeat" in f["message"]
     assert 2.5 <= f["lost_after_wall_s"] <= 4.5  # the link's 3 s heartbeat timeout
     # PX4 froze at the event, but the messages it had already sent are still read after it: the
-    # loop commands on those (every period, up to the last), then nothing while it waits out the
-    # heartbeat timeout
-    assert f["event_t"] <= f["last_command_t"] <= f["frozen_t"] + 1e-6
-    assert f["frozen_t"] - f["last_command_t"] <= T + 1e-6
+    # loop commands on those, every period up to the last position sample of a period (the last
+    # message, of another stream, can be half a period of the 2/T position stream later), then
+    # sends nothing while it waits out the heartbeat timeout
+    assert f["last_command_t"] <= f["frozen_t"] + 1e-6
+    assert f["frozen_t"] - f["last_command_t"] <= 1.5 * T + 1e-6
     assert f["silent_before_end_wall_s"] >= 2.5
     w = f["watch"]
     assert w["modes"][-1][1] == "AUTO.LOITER"  # resumed, PX4 met a dead stream and held

@@ -218,24 +218,25 @@ def test_geofence_hovers_at_the_fence(workdir: str) -> None:
     assert 4.0 < f["max_fence_distance_m"] < 4.0 + 3 * 0.75 * T  # stopped at the first period past the fence
     assert r["commands"][-1][1:4] == [0.0, 0.0, 0.0]
     # The fence is on the vehicle's own estimate (docs/flight.md), which drifts from the truth like
-    # real optical-flow odometry: how far the truth goes is the EKF's business, not rangedock's. So
-    # the stop is judged in the EKF's frame, from the start rangedock measured its fence from, and
-    # the braking in both frames from the zero command's arrival on (a few seconds, too short for
-    # drift; measured 0.5-0.65 m from 0.75 m/s).
+    # real optical-flow odometry, and the vehicle flies on while the zero command is on its way:
+    # at 20x real time a 0.1 s stall of this host is 2 s of vehicle time (two CI runs went 2 m past
+    # the fence so, with rangedock's stop on time). So rangedock is judged on what it controls:
+    # the stop at the first period past the fence (above), its own compute per period, and the
+    # vehicle on the braking from the zero command's arrival, in its own frame and truly (a few
+    # seconds, too short for drift; measured 0.5-0.65 m from 0.75 m/s).
     tr = _track(r)
-    t_stop = r["commands"][-1][0]  # vehicle time at which the zero command reached the vehicle
+    sent_t, t_stop = r["commands"][-1][4], r["commands"][-1][0]  # rangedock's stamp, arrival [vehicle s]
+    assert f["navigator_ms_per_period"] + f["link_ms_per_period"] < 10.0
     log = np.genfromtxt(f["log"], delimiter=",", names=True, skip_header=1)  # after the comment line
     start = np.array([log["ekf_north_m"][0], log["ekf_east_m"][0]])
-    ekf = tr[np.isfinite(tr[:, 5])]
     after = tr[tr[:, 0] >= t_stop]
     assert len(after) > 20 and after[-1, 0] > t_stop + 5.0  # the braking and the hover were watched
-    true_start = after[0, 1:3]
-    drift = np.hypot(*(log["ekf_north_m"][-1] - log["true_x_m"][-1] - start[0] + log["true_x_m"][0],
-                       log["ekf_east_m"][-1] - log["true_y_m"][-1] - start[1] + log["true_y_m"][0]))
-    note = f"EKF drift from the truth at the stop {drift:.2f} m"
-    assert np.hypot(*(ekf[:, 5:7] - start).T).max() < 4.0 + 1.0, note  # fence + braking, own estimate
+    ekf = tr[np.isfinite(tr[:, 5])]
+    note = (f"zero command sent at {sent_t:.2f} s, arrived {t_stop:.2f} s (vehicle time); own estimate "
+            f"{np.hypot(*(after[0, 5:7] - start)):.2f} m from the start at the arrival, at most "
+            f"{np.hypot(*(ekf[:, 5:7] - start).T).max():.2f} m")
     assert np.hypot(*(after[:, 5:7] - after[0, 5:7]).T).max() < 1.0, note  # braked: 0.75 m/s to rest
-    assert np.hypot(*(after[:, 1:3] - true_start).T).max() < 1.0, note  # ... truly
+    assert np.hypot(*(after[:, 1:3] - after[0, 1:3]).T).max() < 1.0, note  # ... truly
     assert tr[-1, 3] < 0.2
 
 

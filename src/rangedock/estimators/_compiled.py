@@ -1647,6 +1647,7 @@ def _cv_reset(st: NDArray[np.float64]) -> None:
         st[base + _CVTRY] = -math.inf
     st[_CVDUE] = -math.inf
     st[_CVBEST] = _NCV - 1
+    st[_CVPUB] = 0.0
 
 
 @njit(cache=True)
@@ -1875,6 +1876,7 @@ def _info_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: fl
     for j in range(m):
         fb_phi[j] = st[_FBDISP + j] + phi[j]
     e_fit = math.inf
+    e_win = math.inf
     solved = st[_SOLVED] != 0.0
     moving = st[_MODEL] == 2.0 and _window_published(st)
     any_cv = False
@@ -1911,9 +1913,10 @@ def _info_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: fl
         accepted, innov = _ekf_update(ese, est, m, d, st[_FBPREV], fb_phi, int(st[_FBSTEPS]) + steps)
         fed = True
     else:
-        outlier = use_fit and e_fit > _THRESHOLD * st[_S] and st[_REFUSED] < _MAX_REFUSED
+        e_pub = e_win if _window_published(st) else e_fit
+        outlier = use_fit and e_pub > _THRESHOLD * st[_S] and st[_REFUSED] < _MAX_REFUSED
         accepted = not outlier
-        innov = e_fit
+        innov = e_pub
         fed = False
     st[_REFUSED] = 0.0 if accepted else st[_REFUSED] + 1.0
     if good:

@@ -330,8 +330,9 @@ class InformationEstimator(Estimator):
 
     @property
     def using_fit(self) -> bool:
-        """True while the estimate comes from the fit (informative, predicting better than the fallback;
-        while the landmark moves, the windowed constant-velocity fit)."""
+        """True while the estimate comes from the fit (informative, predicting better than the fallback):
+        the static fit, or a windowed constant-velocity fit (while the landmark moves, and while it
+        is static when the window's expected error is the lower)."""
         return self._use_fit
 
     @property
@@ -354,8 +355,8 @@ class InformationEstimator(Estimator):
         """Covariance of the published landmark position [m^2], shape (m, m).
 
         The fit's s^2 (J'WJ + the bias prior)^-1 n / n_eff (plus h^2 n n' for a planar ambiguity,
-        h the offset of the fit from the plane); while the landmark moves, the chosen window's
-        (of p0 + v dt, dt the time since its solve; it leaves out the misfit of the
+        h the offset of the fit from the plane); while a window is published, the chosen
+        window's (of p0 + v dt, dt the time since its solve; it leaves out the misfit of the
         constant-velocity model and any planar ambiguity); the fallback's covariance of q (or
         inf) while the fallback is in use.
         """
@@ -385,6 +386,9 @@ class InformationEstimator(Estimator):
         """The quality figure published with the estimate (JSON-ready)."""
         return {
             "source": "fit" if self._use_fit else self.fallback.name,
+            # the length [s] of the constant-velocity window published, None for the static fit
+            "window_s": (_CV_WINDOWS[self._cv_best] * self.compare_time
+                         if self._use_fit and self._window_published() else None),
             "model": self._model,
             "std_m": self.std,
             "planar_ambiguous": self._ambiguous,
@@ -475,7 +479,7 @@ class InformationEstimator(Estimator):
         d = float(distance)
         good = math.isfinite(d) and d > 0 and all(map(math.isfinite, xl))
         fb_phi = self._fb_disp + phi  # the fallback's displacement since its last accepted range
-        e_fit = math.inf
+        e_fit = e_win = math.inf
         if good and self._solved:
             # One-step-ahead prediction of all, before any sees the reading (prequential).
             q_fb = (self.fallback.estimate + fb_phi).tolist()
@@ -503,8 +507,10 @@ class InformationEstimator(Estimator):
             result = self.fallback.update(distance, self._fb_prev, fb_phi, self._fb_steps + steps)
             fed = True
         else:
-            outlier = self._use_fit and e_fit > _THRESHOLD * self._s and self._refused < _MAX_REFUSED
-            result = EstimatorUpdate(False, e_fit, "fit: outlier") if outlier else EstimatorUpdate(True, e_fit)
+            # the readings are gated by the published fit's prediction (a window's, when one is)
+            e_pub = e_win if self._window_published() else e_fit
+            outlier = self._use_fit and e_pub > _THRESHOLD * self._s and self._refused < _MAX_REFUSED
+            result = EstimatorUpdate(False, e_pub, "fit: outlier") if outlier else EstimatorUpdate(True, e_pub)
             fed = False
         self._refused = 0 if result.accepted else self._refused + 1
         if good:
@@ -570,6 +576,7 @@ class InformationEstimator(Estimator):
         self._cv_next = -math.inf  # (re-planned at the next static schedule)
         self._cv_next_window = 0
         self._cv_best = k - 1
+        self._cv_pub = False
         self._cv_any = False
         self._cv_lists: list[tuple[list[float], list[float], float, float]] = [([], [], 0.0, 0.0)] * k
 
@@ -642,7 +649,9 @@ class InformationEstimator(Estimator):
         overdue, if due, is re-solved, then the choice is made. The published window is due every
         0.1 compare_time (as while the landmark moves: it is extrapolated on), the others every
         ``_CV_STATIC_EVERY`` times their own length (a solve per window of new data, not per
-        reading: a candidate only needs to be current when it is compared)."""
+        reading: the cost). Candidates are compared at every reading on their extrapolation
+        since their last solve, so a stale one predicts worse and is not chosen: the slower
+        cadence costs a candidate its chances, not the published estimate its freshness."""
         if self._t_last < self._cv_next:
             return
         self._cv_plan()
