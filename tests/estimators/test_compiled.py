@@ -176,6 +176,19 @@ def test_compiled_core_equals_the_python_estimator_in_the_loop(scenario, name):
     assert_twins(tw, 1000)
 
 
+def _record(tw: Twin, flags) -> list:
+    """After every call of the twins, append flags() (of both implementations) to the list returned."""
+    out: list = []
+    compare = tw._compare
+
+    def spy():
+        compare()
+        out.append(flags())
+
+    tw._compare = spy
+    return out
+
+
 def test_the_moving_landmark_windows_agree_exactly_without_noise():
     """fig3, the paper's drifting landmark with ideal sensors: recommended declares it moving and
     publishes its windowed constant-velocity fit, in both implementations alike, at the same
@@ -184,15 +197,8 @@ def test_the_moving_landmark_windows_agree_exactly_without_noise():
     the windows published before the landmark is declared moving)."""
     sc = rd.load_scenario("fig3")
     tw = twin("recommended", sc.params)
-    moving = []
-    compare = tw._compare
-
-    def spy():
-        compare()
-        moving.append((tw.py.model == "moving" and tw.py.using_fit, tw.c.state[C._MODEL] == 2.0
-                       and tw.c.state[C._USEFIT] == 1.0))
-
-    tw._compare = spy
+    moving = _record(tw, lambda: (tw.py.model == "moving" and tw.py.using_fit,
+                                  tw.c.state[C._MODEL] == 2.0 and tw.c.state[C._USEFIT] == 1.0))
     rd.simulate(sc, estimator=tw)
     assert_twins(tw, 1000)
     assert tw.gap <= max(TOL, 10 * tw.self_gap) <= 1e-7
@@ -206,16 +212,10 @@ def test_the_windows_published_while_the_landmark_is_static_agree():
     same window at the same readings, and agree per call as the loop test demands."""
     sc = rd.load_scenario("fig2d_realistic")
     tw = twin("recommended", sc.params)
-    flags = []
-    compare = tw._compare
-
-    def spy():
-        compare()
-        flags.append((tw.py.model != "moving" and tw.py._window_published() and tw.py.using_fit,
-                      tw.c.state[C._MODEL] != 2.0 and tw.c.state[C._CVPUB] == 1.0 and tw.c.state[C._USEFIT] == 1.0,
-                      tw.py._cv_best, int(tw.c.state[C._CVBEST])))
-
-    tw._compare = spy
+    flags = _record(tw, lambda: (
+        tw.py.model != "moving" and tw.py._window_published() and tw.py.using_fit,
+        tw.c.state[C._MODEL] != 2.0 and tw.c.state[C._CVPUB] == 1.0 and tw.c.state[C._USEFIT] == 1.0,
+        tw.py._cv_best, int(tw.c.state[C._CVBEST])))
     rd.simulate(sc, estimator=tw)
     assert_twins(tw, 1000)
     f = np.array(flags)

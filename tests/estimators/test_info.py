@@ -74,9 +74,14 @@ def test_model_selection_finds_the_bias_only_when_there_is_one(bias):
     assert np.linalg.norm(est.estimate - (x_last - LANDMARK)) < 0.1
 
 
-def _moving_feed(est, t, p, rng, std=0.05):
-    """Feed an orbit around a moving landmark p(t); returns the errors of the estimate and of the
-    fallback's, and whether the fit was in use, per reading."""
+def _fallback_row(est, truth):
+    fb = est.fallback.estimate + est._fb_disp
+    return np.linalg.norm(est.estimate - truth), np.linalg.norm(fb - truth), est.using_fit
+
+
+def _moving_feed(est, t, p, rng, std=0.05, row=_fallback_row):
+    """Feed an orbit around a moving landmark p(t); returns row(est, true q) per reading (default:
+    the errors of the estimate and of the fallback's, and whether the fit was in use)."""
     x = _orbit(t)
     r = np.linalg.norm(x - p, axis=1) + std * rng.standard_normal(t.size)
     est.reset(np.zeros(3))
@@ -88,9 +93,7 @@ def _moving_feed(est, t, p, rng, std=0.05):
         steps += 1
         if est.update(r[k], last, acc, steps).accepted:
             last, acc, steps, xl = r[k], np.zeros(3), 0, x[k]
-        truth = xl - p[k if steps == 0 else k - steps]
-        fb = est.fallback.estimate + est._fb_disp
-        out.append((np.linalg.norm(est.estimate - truth), np.linalg.norm(fb - truth), est.using_fit))
+        out.append(row(est, xl - p[k if steps == 0 else k - steps]))
     return np.array(out)
 
 
@@ -135,22 +138,13 @@ def _walk_feed(est, t, walk_std, rng, std=0.05):
     steps = rng.normal(0.0, walk_std, (t.size, 3))
     steps[:, 2] = 0.0
     p = LANDMARK + np.cumsum(steps, axis=0)  # the landmark in the odometry's frame
-    x = _orbit(t)
-    r = np.linalg.norm(x - p, axis=1) + std * rng.standard_normal(t.size)
-    est.reset(np.zeros(3))
-    est.initialize(r[0])
-    last, acc, n, xl = r[0], np.zeros(3), 0, x[0]
-    out = []
-    for k in range(1, t.size):
-        acc = acc + (x[k] - x[k - 1])
-        n += 1
-        if est.update(r[k], last, acc, n).accepted:
-            last, acc, n, xl = r[k], np.zeros(3), 0, x[k]
-        truth = xl - p[k if n == 0 else k - n]
+
+    def row(est, truth):
         static = est._x_last - (est._p + est._offset)  # the static fit's, in the estimator's frame
-        out.append((np.linalg.norm(est.estimate - truth), np.linalg.norm(static - truth),
-                    est.model != "moving" and est._window_published() and est.using_fit))
-    return np.array(out)
+        return (np.linalg.norm(est.estimate - truth), np.linalg.norm(static - truth),
+                est.model != "moving" and est._window_published() and est.using_fit)
+
+    return _moving_feed(est, t, p, rng, std, row)
 
 
 def test_static_landmark_through_drifting_odometry_publishes_a_window_that_follows_the_walk():
