@@ -140,7 +140,7 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     the centimetres of DISTANCE_SENSOR. Flown at speed factor 2: the wall milliseconds of the
     delay count N times in vehicle time at speed factor N."""
     f = flight(landmark_ned="8,-6,-3", speed_factor=2)
-    assert f["docked"] is True
+    assert f["docked"] is True, f.get("refused") or f.get("message")
     params = load_scenario("section6_experiment").params
     csv_log = read_log(f["log"])
     ulog_log = read_ulog(f["ulog"], landmark=(8.0, -6.0, -3.0), planar=True)

@@ -57,7 +57,8 @@ def _hold_time(f):
 def test_docks_in_offboard_and_holds():
     f = flight(landmark_ned="8,-6,-3", speed_factor=2)
     assert f["autopilot"] == "px4"  # detected from the heartbeat
-    assert f["docked"] is True and f["status"] == "DOCKED" and f["stop_reason"] == "docked"
+    why = f.get("refused") or f.get("message")  # the flight's LinkError (arming, take-off) or its end
+    assert f["docked"] is True and f["status"] == "DOCKED" and f["stop_reason"] == "docked", why
     assert f["final_planar_distance_m"] < 2.0
     assert f["max_command_mps"] <= PARAMS.max_speed + 1e-9
     assert f["mode"] == "AUTO.LOITER"  # PX4 Hold at DOCKED
