@@ -438,11 +438,8 @@ class InformationEstimator(Estimator):
         self._cv_err = np.zeros(k)
         self._cv_ready = np.zeros(k, dtype=bool)  # has predicted a reading since it was first fitted
         self._cv_cov: list[NDArray[np.float64] | None] = [None] * k  # of (p0, v), at the solve time
-        self._cv_due = -math.inf
         self._cv_tried = np.full(k, -math.inf)  # while static: when each window was last solved or tried
-        self._cv_best = k - 1
-        self._cv_pub = False  # the published estimate is the chosen window's
-        self._cv_reset()
+        self._cv_reset()  # and the scalars: the schedule, the chosen window, whether it is published
         self._n_eff = 0.0
         self._tau = 1.0  # n / n_eff of the last solve (the readings' correlation time, in readings)
         self._n_solved = 0
@@ -576,8 +573,9 @@ class InformationEstimator(Estimator):
         self._cv_next = -math.inf  # (re-planned at the next static schedule)
         self._cv_next_window = 0
         self._cv_best = k - 1
-        self._cv_pub = False
-        self._cv_any = False
+        self._cv_pub = False  # the published estimate is the chosen window's
+        self._cv_any = False  # some window is fitted (kept by _cv_choose: _cv_has.any())
+        # each window's (p0, v, b, solve time) as Python floats, for the per-reading prequential
         self._cv_lists: list[tuple[list[float], list[float], float, float]] = [([], [], 0.0, 0.0)] * k
 
     def _cv_solve(self, i: int, from_fallback: bool) -> None:
