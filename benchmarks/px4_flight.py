@@ -117,13 +117,27 @@ def fly(
             sent: list[float] = []  # vehicle time of each velocity command
             sent_wall: list[float] = []  # and its wall time
 
+            heartbeats: list[float] = []  # vehicle time of each heartbeat read
+            polls: list[float] = []  # and of each heartbeat rangedock asked for (MAV_CMD_REQUEST_MESSAGE)
+            ticks: list[float] = []  # the sample time of each control period that went on to command
+
             def on_message(msg: Any) -> None:
                 if msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == link.target_system:
+                    heartbeats.append(link.vehicle_time)
                     name = ap.mode_name(msg)
                     if not transitions or name != transitions[-1][1]:
                         transitions.append((link.vehicle_time, name))
 
             link.add_listener(on_message)
+            request_heartbeat = ap._request_heartbeat
+
+            def poll() -> None:
+                before = ap._last_request
+                request_heartbeat()
+                if ap._last_request != before:  # sent, not throttled
+                    polls.append(link.vehicle_time)
+
+            ap._request_heartbeat = poll  # type: ignore[method-assign]
             send = link.send_velocity
 
             def send_velocity(v: Any) -> None:
@@ -137,6 +151,7 @@ def fly(
             resume: list[threading.Timer] = []
 
             def provoke(k: int, sample: Any) -> bool:
+                ticks.append(sample.t)
                 if event == "none" or state["event_k"] >= 0 or k * T < event_after:
                     return False
                 state.update(event_t=sample.t, event_k=k, event_wall=time.monotonic())
@@ -166,51 +181,54 @@ def fly(
                                   initial_estimate=sc.initial_estimate, log=log, stop=provoke, stream_rate=2.0 / T)
             except LinkError as exc:
                 out.update(refused=str(exc), docked=False)
-                return out
-            end_wall = time.monotonic()
-            # the last vehicle time any message carried: after a SIGSTOP, PX4's clock when it froze
-            # (the messages it had sent before are still read, and commanded on, after the event)
-            out["frozen_t"] = link.vehicle_time
-            out["truth_height_shift_m"] = getattr(ap, "truth_height_shift", None)
-            out["lost_after_wall_s"] = end_wall - state["event_wall"]
-            out["silent_before_end_wall_s"] = end_wall - sent_wall[-1] if sent_wall else math.nan
-            out.update(result.to_dict(series=True))
-            out.update(event_t=state["event_t"], event_k=state["event_k"],
-                       event_true_z=state.get("event_true_z", math.nan),
-                       event_ekf_z=state.get("event_ekf_z", math.nan),
-                       last_command_t=sent[-1] if sent else math.nan, transitions=transitions)
-            if math.isfinite(state["event_t"]):
-                after = [t_ for t_, name in transitions if t_ >= state["event_t"] and name != "OFFBOARD"]
-                out["mode_change_seen_t"] = after[0] if after else math.nan
-                out["periods_after_event"] = result.periods - state["event_k"]
-            for timer in resume:
-                timer.join()
-                link._last_heartbeat_wall = time.monotonic()
-            # watch what the vehicle does next, without commanding
-            rows: list[tuple[float, ...]] = []
-            modes: list[tuple[float, str]] = []
-            t0 = link.vehicle_time
-            while link.vehicle_time - t0 < watch:
-                link.pump(0.02)
-                if link._pos is not None:
-                    truth = link.true_state()
-                    tp, tv = (truth if truth is not None else (link._pos[1], link._pos[2]))
-                    name = ap.mode_name()
-                    if not modes or modes[-1][1] != name:
-                        modes.append((link.vehicle_time, name))
-                    rows.append((link.vehicle_time, float(tp[2]), float(np.hypot(tv[0], tv[1])),
-                                 float(link._pos[1][2]), float(np.hypot(*link._pos[2][:2])), float(ap.armed()),
-                                 float(tp[0]), float(tp[1])))
-            out["watch"] = {
-                "t0": t0,
-                "modes": modes,
-                "armed_end": bool(rows[-1][5]) if rows else False,
-                # the true horizontal distance flown over the last 3 vehicle seconds of the watch
-                "moved_last_3s_m": _moved(rows, 3.0),
-                # (vehicle time, true z, true speed, EKF z, EKF speed)
-                "samples": [tuple(round(x, 3) for x in r_[:5]) for r_ in rows[::10]],
-            }
-            out["mode_end"] = ap.mode_name()
+            else:  # flown: its summary (a refusal keeps its ULog too, below, to say why)
+                end_wall = time.monotonic()
+                # the last vehicle time any message carried: after a SIGSTOP, PX4's clock when it froze
+                # (the messages it had sent before are still read, and commanded on, after the event)
+                out["frozen_t"] = link.vehicle_time
+                out["truth_height_shift_m"] = getattr(ap, "truth_height_shift", None)
+                out["lost_after_wall_s"] = end_wall - state["event_wall"]
+                out["silent_before_end_wall_s"] = end_wall - sent_wall[-1] if sent_wall else math.nan
+                out.update(result.to_dict(series=True))
+                out.update(event_t=state["event_t"], event_k=state["event_k"],
+                           event_true_z=state.get("event_true_z", math.nan),
+                           event_ekf_z=state.get("event_ekf_z", math.nan),
+                           last_command_t=sent[-1] if sent else math.nan, transitions=transitions)
+                if math.isfinite(state["event_t"]):
+                    after = [t_ for t_, name in transitions if t_ >= state["event_t"] and name != "OFFBOARD"]
+                    out["mode_change_seen_t"] = after[0] if after else math.nan
+                    out["periods_after_event"] = result.periods - state["event_k"]
+                    # the heartbeats read, and asked for, from 1 vehicle second before the event to 1 after
+                    out.update({f"{name}_near_event": [t_ for t_ in ts if abs(t_ - state["event_t"]) <= 1.0]
+                                for name, ts in (("heartbeats", heartbeats), ("polls", polls), ("ticks", ticks))})
+                for timer in resume:
+                    timer.join()
+                    link._last_heartbeat_wall = time.monotonic()
+                # watch what the vehicle does next, without commanding
+                rows: list[tuple[float, ...]] = []
+                modes: list[tuple[float, str]] = []
+                t0 = link.vehicle_time
+                while link.vehicle_time - t0 < watch:
+                    link.pump(0.02)
+                    if link._pos is not None:
+                        truth = link.true_state()
+                        tp, tv = (truth if truth is not None else (link._pos[1], link._pos[2]))
+                        name = ap.mode_name()
+                        if not modes or modes[-1][1] != name:
+                            modes.append((link.vehicle_time, name))
+                        rows.append((link.vehicle_time, float(tp[2]), float(np.hypot(tv[0], tv[1])),
+                                     float(link._pos[1][2]), float(np.hypot(*link._pos[2][:2])), float(ap.armed()),
+                                     float(tp[0]), float(tp[1])))
+                out["watch"] = {
+                    "t0": t0,
+                    "modes": modes,
+                    "armed_end": bool(rows[-1][5]) if rows else False,
+                    # the true horizontal distance flown over the last 3 vehicle seconds of the watch
+                    "moved_last_3s_m": _moved(rows, 3.0),
+                    # (vehicle time, true z, true speed, EKF z, EKF speed)
+                    "samples": [tuple(round(x, 3) for x in r_[:5]) for r_ in rows[::10]],
+                }
+                out["mode_end"] = ap.mode_name()
         finally:
             link.close()
         px4.stop()

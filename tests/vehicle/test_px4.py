@@ -12,6 +12,7 @@ from rangedock.sim.scenario import load_scenario
 from rangedock.vehicle.px4 import (
     AUTO,
     AUTO_LOITER,
+    MAV_CMD_DO_SET_MODE,
     OFFBOARD,
     Px4,
     custom_mode,
@@ -125,13 +126,48 @@ def test_setpoint_loss_ends_in_a_hover_at_altitude():
     assert h["true_z"].max() < -1.0  # truly above the ground (flown at 3 m): a hover, not a descent
 
 
+def _px4_switch(f):
+    """From the flight's ULog, after the event: when PX4 received the ground station's
+    MAV_CMD_DO_SET_MODE, and when its commander switched to Hold (vehicle time, s)."""
+    from pyulog import ULog
+
+    d = {x.name: x.data for x in ULog(f["ulog"], ["vehicle_status", "vehicle_command"]).data_list
+         if x.multi_id == 0}
+    status_t, command_t = d["vehicle_status"]["timestamp"] / 1e6, d["vehicle_command"]["timestamp"] / 1e6
+    hold = (status_t >= f["event_t"]) & (d["vehicle_status"]["nav_state"] == NAVIGATION_STATE_AUTO_LOITER)
+    asked = (command_t >= f["event_t"] - T) & (d["vehicle_command"]["command"] == MAV_CMD_DO_SET_MODE)
+    return float(command_t[asked][0]), float(status_t[hold][0])
+
+
+NAVIGATION_STATE_AUTO_LOITER = 4  # PX4's vehicle_status.nav_state for Hold
+
+
 @pytest.mark.slow
 def test_pilot_switching_to_hold_stops_the_commands_within_one_period():
-    f = flight(landmark_ned=FAR, event="pilot", event_after=5, watch=3)
-    assert f["stop_reason"] == "mode change"
+    # at speed factor 2: the host's own delays (the ground station's command reaching PX4, the
+    # heartbeat's round trip) pass 2x faster in vehicle time, not 8x (a real vehicle flies at 1x)
+    f = flight(landmark_ned=FAR, event="pilot", event_after=5, watch=3, speed_factor=2)
+    assert f["stop_reason"] == "mode change", f.get("refused") or f.get("message")
     seen = f["mode_change_seen_t"]
-    assert seen - f["event_t"] <= 3 * T  # the heartbeat is asked for every period
-    assert f["last_command_t"] <= seen + T + 1e-6
+    received, switched = _px4_switch(f)  # PX4's own record of what it did, and when
+    ticks = [t for t in f["ticks_near_event"] if t > switched]  # periods that commanded after it
+    why = (f"event {f['event_t']:.3f}, PX4 received the command {received:.3f} and switched {switched:.3f}, "
+           f"rangedock saw it {seen:.3f}; its periods {f['ticks_near_event']}, heartbeats asked for "
+           f"{f['polls_near_event']}, read {f['heartbeats_near_event']}")
+    assert f["event_t"] <= received <= switched, why
+    # rangedock asks for the next heartbeat every period (PX4 sends it at 1 Hz of its own): the
+    # first period after the switch asks, the answer shows Hold, and the next period stops; one
+    # more period where the answer took longer than a sample to come back
+    assert len(ticks) <= 2, why
+    # asked every period: at its sample, or within the 50 ms before (Px4 asks at most that often)
+    polls = f["polls_near_event"]
+    unasked = [t for t in f["ticks_near_event"] if t >= f["event_t"] - 0.9
+               and not any(t - 0.05 - 1e-3 <= p_ <= t + T / 2 for p_ in polls)]
+    assert not unasked, why
+    # in vehicle time: the next period (T, opened by the first sample at or after it, up to T/2
+    # later), the heartbeat's round trip, and the period that stops
+    assert seen - switched <= 3 * T, why
+    assert f["last_command_t"] <= seen + T + 1e-6, why
     assert f["mode_end"] == "AUTO.LOITER"  # rangedock never switched back
 
 

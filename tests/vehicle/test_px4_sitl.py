@@ -47,6 +47,34 @@ TWO_INSTANCES = textwrap.dedent(
 )
 
 
+TAKEOFF_TIMEOUT = textwrap.dedent(
+    """
+    import json
+    from rangedock.errors import LinkError
+    from rangedock.vehicle.autopilot import detect
+    from rangedock.vehicle.link import MavlinkLink
+    from rangedock.vehicle.px4_sitl import Px4Sitl
+    out = {}
+    with Px4Sitl(speed_factor=8, params={"COM_OBL_RC_ACT": 5}) as px4:
+        link = MavlinkLink(px4.connection_string)
+        try:
+            ap = detect(link)
+            ap.request_streams(20.0)
+            ap.prepare()
+            ap.enter_command_mode()
+            ap.arm()
+            try:
+                ap.takeoff(3.0, timeout=0.5)  # half a second cannot climb 3 m
+                out["error"] = None
+            except LinkError as exc:
+                out["error"] = str(exc)
+        finally:
+            link.close()
+    print(json.dumps(out))
+    """
+)
+
+
 def _fake_tree(root):
     (root / "bin").mkdir()
     (root / "bin" / "px4").write_text("#!/bin/sh\n")
@@ -112,3 +140,14 @@ def test_two_instances_start_apart_and_clean_up():
     assert out["workdir_removed"] is True
     assert out["files_after_close"] == [False, False]
     json.dumps(out)
+
+
+@pytest.mark.slow
+def test_a_take_off_that_times_out_says_how_far_it_got():
+    require_px4()
+    out = run_json(["-c", TAKEOFF_TIMEOUT])
+    error = out["error"]
+    assert error is not None and error.startswith("taking off to 3 m: not done after 0.")
+    climbed = float(error.split("climbed ")[1].split(" m")[0])
+    assert 0.0 <= climbed < 2.85  # short of the 95 % that counts as done
+    assert "of 3, in OFFBOARD, armed" in error

@@ -375,9 +375,11 @@ class Px4(Autopilot):
 
     def _stream_until(self, done: Callable[[], bool], vehicle_seconds: float, what: str,
                       velocity: Callable[[], ArrayLike] | None = None,
-                      every: Callable[[], None] | None = None, every_s: float = 1.0) -> None:
+                      every: Callable[[], None] | None = None, every_s: float = 1.0,
+                      state: Callable[[], str] | None = None) -> None:
         """Stream setpoints at :attr:`stream_rate` (vehicle time) until ``done()``; LinkError
-        after ``vehicle_seconds`` (or ten times that in wall seconds, plus 30, when the clock stalls)."""
+        after ``vehicle_seconds`` (or ten times that in wall seconds, plus 30, when the clock stalls),
+        saying ``state()`` (how far it got) when given."""
         link = self.link
         link.pump(0.05)
         t0 = link.vehicle_time if math.isfinite(link.vehicle_time) else 0.0
@@ -388,7 +390,8 @@ class Px4(Autopilot):
             link.check_heartbeat()
             now = link.vehicle_time if math.isfinite(link.vehicle_time) else t0
             if now - t0 > vehicle_seconds or time.monotonic() > wall_deadline:
-                raise LinkError(f"{what}: not done after {now - t0:.1f} s of vehicle time{self._last_texts()}")
+                got = "" if state is None else f" ({state()})"
+                raise LinkError(f"{what}: not done after {now - t0:.1f} s of vehicle time{got}{self._last_texts()}")
             if now >= next_sp:
                 next_sp = now + 1.0 / self.stream_rate
                 self.send_velocity((0.0, 0.0, 0.0) if velocity is None else velocity())
@@ -526,7 +529,14 @@ class Px4(Autopilot):
         def velocity() -> tuple[float, float, float]:
             return (0.0, 0.0, float(np.clip(1.5 * (z_target - self._z), -climb, climb)))
 
-        self._stream_until(lambda: self._z <= z_target + 0.05 * h, timeout, f"taking off to {h:g} m", velocity)
+        z0 = self._z
+
+        def state() -> str:
+            return (f"climbed {z0 - self._z:.2f} m of {h:g}, in {self.mode_name()}, "
+                    f"{'armed' if self.armed() else 'disarmed'}")
+
+        self._stream_until(lambda: self._z <= z_target + 0.05 * h, timeout, f"taking off to {h:g} m", velocity,
+                           state=state)
         self.z_hold = z_target
         t0 = link.vehicle_time
         self._stream_until(lambda: link.vehicle_time - t0 >= 2.0, 10.0, "settling after the take-off")
