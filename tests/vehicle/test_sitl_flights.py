@@ -276,7 +276,14 @@ def test_the_same_flight_at_5x_and_20x_real_time(workdir: str) -> None:
     # missed while waiting for a CPU, more at 20x on a loaded machine, counted among them)
     for f in (slow, fast):
         assert f["periods"] + f["missed_periods"] == pytest.approx(f["vehicle_time_s"] / T, abs=3)
-    # the same docking (SITL's own sensor noise differs run to run: a few percent)
-    assert fast["docking_time_s"] == pytest.approx(slow["docking_time_s"], rel=0.15)
-    assert fast["path_length_m"] == pytest.approx(slow["path_length_m"], rel=0.15)
+    # The same docking, within what one speed does from run to run: SITL's sensor noise and the
+    # commands' arrival, a few ms apart, make each flight another one. DOCKED comes while the
+    # excitation circles the vehicle at about d_eps, on one lap (3.6 s) or the next, and even the
+    # approach varies: nine runs of `sitl_driver.py speedups` and a CI run docked at 5x in
+    # 25.1-30.3 s (1.21x; paths 15.9-18.2 m), at 20x in 25.8-30.1 s. So 1.3x, which a loop paced by
+    # the wall clock (a period of 2 vehicle seconds at 20x) or one that lost its ticks would not meet.
+    why = (f"5x: {slow['docking_time_s']} s, {slow['path_length_m']:.2f} m; 20x: {fast['docking_time_s']} s, "
+           f"{fast['path_length_m']:.2f} m, {fast['missed_periods']} periods missed")
+    assert fast["docking_time_s"] == pytest.approx(slow["docking_time_s"], rel=0.3), why
+    assert fast["path_length_m"] == pytest.approx(slow["path_length_m"], rel=0.3), why
     assert fast["wall_time_s"] < slow["wall_time_s"]
