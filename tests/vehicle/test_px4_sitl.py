@@ -149,5 +149,5 @@ def test_a_take_off_that_times_out_says_how_far_it_got():
     error = out["error"]
     assert error is not None and error.startswith("taking off to 3 m: not done after 0.")
     climbed = float(error.split("climbed ")[1].split(" m")[0])
-    assert 0.0 <= climbed < 2.85  # short of the 95 % that counts as done
+    assert -0.5 < climbed < 2.85  # short of the 95 % that counts as done (on the ground: EKF noise, cm)
     assert "of 3, in OFFBOARD, armed" in error
