@@ -147,7 +147,7 @@ def test_pilot_switching_to_hold_stops_the_commands_within_one_period():
     # at speed factor 2: the host's own delays (the ground station's command reaching PX4, the
     # heartbeat's round trip) pass 2x faster in vehicle time, not 8x (a real vehicle flies at 1x)
     f = flight(landmark_ned=FAR, event="pilot", event_after=5, watch=3, speed_factor=2)
-    assert f["stop_reason"] == "mode change", f.get("refused") or f.get("message")
+    assert f.get("stop_reason") == "mode change", f.get("refused") or f.get("message")
     seen = f["mode_change_seen_t"]
     received, switched = _px4_switch(f)  # PX4's own record of what it did, and when
     ticks = [t for t in f["ticks_near_event"] if t > switched]  # periods that commanded after it
