@@ -16,6 +16,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +52,14 @@ def run_json(args: list[str], *, timeout: float = 240.0) -> Any:
     return json.loads(proc.stdout)
 
 
+#: Refusals of the start sequence (arming, take-off) after which a flight is flown once more:
+#: PX4 SITL refused the start of about one flight in thirty so on a loaded 2-core host (two of
+#: some sixty in eight CI runs, one of about ninety flown by hand with the cores saturated; none
+#: reproduced since), before rangedock's loop had begun.
+START_REFUSALS = ("arming", "taking off", "settling after the take-off", "switching to OFFBOARD",
+                  "streaming setpoints before OFFBOARD", "waiting for PX4's local position")
+
+
 @functools.cache
 def _flight(options: tuple[tuple[str, str], ...]) -> dict[str, Any]:
     folder = Path(tempfile.mkdtemp(prefix="rangedock-px4-test-"))
@@ -62,7 +71,15 @@ def _flight(options: tuple[tuple[str, str], ...]) -> dict[str, Any]:
                 args += ["--param", item]
         else:
             args += [f"--{name.replace('_', '-')}", value]
-    return dict(run_json(args))
+    out = dict(run_json(args))
+    refused = out.get("refused") or ""
+    if "periods" not in out and refused.startswith(START_REFUSALS):
+        # the stack refused the start sequence: not what the tests judge (the loop, its failsafes),
+        # and said aloud, with how far it got (Px4.takeoff), so that a pattern would show
+        warnings.warn(f"PX4 SITL refused the start of a flight ({dict(options)}): {refused}; flying it again",
+                      stacklevel=1)
+        out = dict(run_json(args), first_refusal=refused)
+    return out
 
 
 def flight(**options: Any) -> dict[str, Any]:

@@ -49,6 +49,21 @@ def test_matches_only_a_px4_heartbeat():
     assert Px4.matches(Hb(12)) and not Px4.matches(Hb(3)) and not Px4.matches(None)
 
 
+def test_a_flight_refused_at_its_start_is_flown_again_and_says_so(monkeypatch):
+    import px4_flights
+
+    answers = [{"refused": "taking off to 3 m: not done after 60.0 s of vehicle time (climbed 0.00 m of 3, "
+                           "in OFFBOARD, armed)", "docked": False},
+               {"periods": 10, "docked": True}]
+    monkeypatch.setattr(px4_flights, "run_json", lambda args: answers.pop(0))
+    with pytest.warns(UserWarning, match="refused the start of a flight.*climbed 0.00 m"):
+        f = px4_flights._flight.__wrapped__((("event", "never-seen"),))
+    assert f["docked"] is True and f["first_refusal"].startswith("taking off to 3 m")
+    # a refusal that is the test's point (an unsafe parameter) is not flown again
+    answers[:] = [{"refused": "PX4's COM_OBL_RC_ACT is 0 (...)", "docked": False}]
+    assert px4_flights._flight.__wrapped__((("event", "other"),))["refused"].startswith("PX4's COM_OBL_RC_ACT")
+
+
 def _hold_time(f):
     """Vehicle time at which the heartbeat first showed Hold after the event."""
     return next(t for t, name in f["transitions"] if t >= f["event_t"] and name == "AUTO.LOITER")
