@@ -166,7 +166,14 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     assert row[-1] == csv_log.n_rows - 1
     a = replay(csv_log, params=params).summary()
     b = replay(ulog_log, params=params).summary()
-    assert abs(a.final_error_m - b.final_error_m) < 0.1
+    # within 0.1 m (measured 0.003-0.06 m over eight flights, five with both cores busy), and
+    # 0.16 m more for each range the ULog lost (allowed above): one update fewer of an estimate
+    # that still moves by up to that much a period (a CI run gave 0.113 m; how many it lost, it
+    # did not say: the message now does)
+    missing = csv_log.n_rows - ulog_log.n_rows
+    assert abs(a.final_error_m - b.final_error_m) < 0.1 + 0.16 * missing, (
+        f"final errors {a.final_error_m:.3f} m (CSV) and {b.final_error_m:.3f} m (ULog); {missing} ranges "
+        "missing from the ULog")
     # the odometry differs by millimetres (PX4 stamps a range when it arrives, 4-30 ms after the
     # tick the loop used), which the estimator turns into decimetres mid-flight
     assert abs(a.median_error_second_half_m - b.median_error_second_half_m) < 0.3

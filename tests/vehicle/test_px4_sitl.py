@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import textwrap
 
 import pytest
@@ -147,7 +148,9 @@ def test_a_take_off_that_times_out_says_how_far_it_got():
     require_px4()
     out = run_json(["-c", TAKEOFF_TIMEOUT])
     error = out["error"]
-    assert error is not None and error.startswith("taking off to 3 m: not done after 0.")
-    climbed = float(error.split("climbed ")[1].split(" m")[0])
-    assert -0.5 < climbed < 2.85  # short of the 95 % that counts as done (on the ground: EKF noise, cm)
-    assert "of 3, in OFFBOARD, armed" in error
+    said = re.fullmatch(r"taking off to 3 m: not done after (\d+\.\d) s of vehicle time "
+                        r"\(climbed (-?\d+\.\d\d) m of 3, in OFFBOARD, armed\)", error or "")
+    assert said, error
+    # the timeout is checked between messages: some vehicle time after the 0.5 s (8x, a busy host)
+    assert float(said[1]) >= 0.5
+    assert -0.5 < float(said[2]) < 2.85  # short of the 95 % that counts as done (on the ground: EKF noise, cm)
