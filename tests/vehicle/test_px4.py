@@ -90,14 +90,20 @@ def test_refuses_to_fly_when_setpoint_loss_would_descend():
     assert "periods" not in f  # it never took off
 
 
+def _ulog_topics(f, topics):
+    """The first instance of each topic in the flight's ULog: {name: {field: array}}."""
+    from pyulog import ULog
+
+    return {x.name: x.data for x in ULog(f["ulog"], topics).data_list if x.multi_id == 0}
+
+
 def _loss_hold(f):
     """The 10 vehicle seconds from the switch to Hold after the setpoint loss, from the flight's
     ULog: time, PX4's altitude setpoint, EKF2's z and vz, SIH's true z and vz (NED, m, m/s)."""
     import numpy as np
-    from pyulog import ULog
 
-    topics = ["vehicle_local_position", "vehicle_local_position_setpoint", "vehicle_local_position_groundtruth"]
-    d = {x.name: x.data for x in ULog(f["ulog"], topics).data_list if x.multi_id == 0}
+    d = _ulog_topics(f, ["vehicle_local_position", "vehicle_local_position_setpoint",
+                         "vehicle_local_position_groundtruth"])
     hold_t = _hold_time(f)
     t = np.arange(hold_t, hold_t + 10.0, 0.05)
 
@@ -141,20 +147,17 @@ def test_setpoint_loss_ends_in_a_hover_at_altitude():
     assert h["true_z"].max() < -1.0  # truly above the ground (flown at 3 m): a hover, not a descent
 
 
+NAVIGATION_STATE_AUTO_LOITER = 4  # PX4's vehicle_status.nav_state for Hold
+
+
 def _px4_switch(f):
     """From the flight's ULog, after the event: when PX4 received the ground station's
     MAV_CMD_DO_SET_MODE, and when its commander switched to Hold (vehicle time, s)."""
-    from pyulog import ULog
-
-    d = {x.name: x.data for x in ULog(f["ulog"], ["vehicle_status", "vehicle_command"]).data_list
-         if x.multi_id == 0}
+    d = _ulog_topics(f, ["vehicle_status", "vehicle_command"])
     status_t, command_t = d["vehicle_status"]["timestamp"] / 1e6, d["vehicle_command"]["timestamp"] / 1e6
     hold = (status_t >= f["event_t"]) & (d["vehicle_status"]["nav_state"] == NAVIGATION_STATE_AUTO_LOITER)
     asked = (command_t >= f["event_t"] - T) & (d["vehicle_command"]["command"] == MAV_CMD_DO_SET_MODE)
     return float(command_t[asked][0]), float(status_t[hold][0])
-
-
-NAVIGATION_STATE_AUTO_LOITER = 4  # PX4's vehicle_status.nav_state for Hold
 
 
 @pytest.mark.slow

@@ -522,14 +522,13 @@ class Px4(Autopilot):
         """Climb ``height`` m above the take-off point in OFFBOARD (vertical velocity up to
         :attr:`max_climb`), then hold there for 2 vehicle seconds."""
         h = check.real(height, "take-off height [m]", minimum=0.0, strict=True)
-        z_target = self._z - h
+        z0 = self._z
+        z_target = z0 - h
         link = self.link
         climb = max(self.max_climb, 1.0)
 
         def velocity() -> tuple[float, float, float]:
             return (0.0, 0.0, float(np.clip(1.5 * (z_target - self._z), -climb, climb)))
-
-        z0 = self._z
 
         def state() -> str:
             return (f"climbed {z0 - self._z:.2f} m of {h:g}, in {self.mode_name()}, "
