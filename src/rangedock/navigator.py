@@ -445,9 +445,9 @@ class DockingNavigator:
         raise MeasurementError(f"distance must be a real scalar [m], got {type(value).__name__} {value!r}")
 
     def _vector(self, value: ArrayLike, name: str) -> NDArray[np.float64]:
-        m = self.params.dimension
         if type(value) is np.ndarray and value.dtype.char == "d" and value.shape == self._shape:
             return value  # the fast path: never modified in place, only read
+        m = self.params.dimension
         try:
             arr = np.asarray(value)
         except (TypeError, ValueError):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -139,6 +140,7 @@ class KalmanEstimator(RobustEstimator):
         return self._linear
 
     def _reset_state(self) -> None:
+        self._process_cache: dict[tuple[float, int, bool, float, float], tuple[Any, Any, Any]] = {}
         self._v = np.zeros(self.m)
         self._linear = True
         self._set_prior(1.0 if self.initial_std is None else float(self.initial_std))
@@ -160,12 +162,14 @@ class KalmanEstimator(RobustEstimator):
         self._linear = True
 
     def _x(self) -> NDArray[np.float64]:
-        parts = [self._q]
+        """A new array [q; b; v] (the blocks present)."""
+        x = np.empty(self._n)
+        x[: self.m] = self._q
         if self.estimate_bias:
-            parts.append(np.array([self._b]))
+            x[self._ib] = self._b
         if self.drift:
-            parts.append(self._v)
-        return np.concatenate(parts)
+            x[self._iv :] = self._v
+        return x
 
     def _set_x(self, x: NDArray[np.float64]) -> None:
         self._q = x[: self.m].copy()
@@ -178,31 +182,56 @@ class KalmanEstimator(RobustEstimator):
     def _predict(
         self, displacement: NDArray[np.float64], steps: int
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        m, n = self.m, self._n
+        m = self.m
         tau = max(steps, 1) * self.params.period
         x = self._x()
         P = self._P
+        F, Q, D = self._process(tau, max(steps, 1))
         if self.drift:
             iv = self._iv
-            x = x.copy()
             x[:m] += displacement - tau * x[iv:]
+            P = F @ P @ F.T
+            P = P + Q
+        else:
+            x[:m] += displacement
+            P = P.copy()
+        P[:m, :m] += D
+        if self.estimate_bias and self.bias_std > 0:
+            P[self._ib, self._ib] += self.bias_std**2 * tau
+        return x, P
+
+    def _process(self, tau: float, steps: int) -> tuple[
+        NDArray[np.float64] | None, NDArray[np.float64] | None, NDArray[np.float64]
+    ]:
+        """(F, Q, odometry noise on q) of one prediction over ``steps`` periods of ``tau`` s in all.
+
+        They depend on the period and the noise settings only, so they are made once per
+        (steps, settings) and kept read-only: building them was most of a prediction's cost.
+        """
+        key = (tau, steps, self.drift, self.drift_std, self.noise.odometry_std)
+        cache = self._process_cache
+        out = cache.get(key)
+        if out is not None:
+            return out
+        m, n = self.m, self._n
+        F = Q = None
+        if self.drift:
+            iv = self._iv
             F = np.eye(n)
             F[:m, iv:] = -tau * np.eye(m)
-            P = F @ P @ F.T
             s = self.drift_std**2
             Q = np.zeros((n, n))
             Q[:m, :m] = (s * tau**3 / 3) * np.eye(m)
             Q[:m, iv:] = Q[iv:, :m] = (-s * tau**2 / 2) * np.eye(m)
             Q[iv:, iv:] = (s * tau) * np.eye(m)
-            P = P + Q
-        else:
-            x = x.copy()
-            x[:m] += displacement
-            P = P.copy()
-        P[:m, :m] += (self.noise.odometry_std**2 * max(steps, 1)) * np.eye(m)
-        if self.estimate_bias and self.bias_std > 0:
-            P[self._ib, self._ib] += self.bias_std**2 * tau
-        return x, P
+        D = (self.noise.odometry_std**2 * steps) * np.eye(m)
+        for a in (F, Q, D):
+            if a is not None:
+                a.flags.writeable = False
+        if len(cache) > 64:  # (irregular steps: a bounded cache)
+            cache.clear()
+        out = cache[key] = (F, Q, D)
+        return out
 
     def _prepare(
         self, distance: float, previous_distance: float, displacement: NDArray[np.float64], steps: int
@@ -211,7 +240,7 @@ class KalmanEstimator(RobustEstimator):
         x, P = self._predict(displacement, steps)
         q = x[:m]
         b = float(x[self._ib]) if self.estimate_bias else 0.0
-        spread = math.sqrt(float(np.trace(P[:m, :m])))
+        spread = math.sqrt(float(P[:m, :m].trace()))
         rq = math.sqrt(float(q @ q))
         linear = self._linear
         if linear and spread < self.switch_ratio * max(distance - b, 1e-9):
@@ -262,7 +291,7 @@ class KalmanEstimator(RobustEstimator):
         e = prep.extra
         K = e["PH"] / e["S"]
         x = e["x"] + K * prep.innovation
-        P = e["P"] - np.outer(K, e["PH"])
+        P = e["P"] - K[:, None] * e["PH"][None, :]  # (np.outer's arithmetic, without its wrapper)
         self._P = 0.5 * (P + P.T)
         self._linear = e["linear"]
         self._set_x(x)

@@ -65,12 +65,15 @@ accepted; the fit does its own outlier rejection (residuals beyond 4 robust scal
 from __future__ import annotations
 
 import math
+from operator import mul as _mul
+from operator import sub as _sub
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _validate as check
+from .._numeric import solve
 from ..errors import ParameterError
 from ..params import DockingParams
 from .base import Estimator, EstimatorUpdate
@@ -122,6 +125,18 @@ def effective_count(residuals: NDArray[np.float64], weights: NDArray[np.float64]
     return float(min(max(n / max(t, 1.0), 1.0), n))
 
 
+_EYES: dict[int, NDArray[np.float64]] = {}
+
+
+def _eye(k: int) -> NDArray[np.float64]:
+    """np.eye(k), made once per size (read only)."""
+    e = _EYES.get(k)
+    if e is None:
+        e = _EYES[k] = np.eye(k)
+        e.flags.writeable = False
+    return e
+
+
 def bic(fit: Fit, scale: float, parameters: int, n_eff: float, penalty: str = "bic") -> float:
     """2 x truncated-Huber loss on ``scale`` (scaled to n_eff readings) + k log n_eff (or 2 k: "aic")."""
     n = max(int(fit.residuals.shape[0]), 1)
@@ -168,11 +183,12 @@ def lean_gauss_newton(
     v = np.zeros(m) if velocity is None or not cv else np.array(velocity, dtype=float)
     b = float(bias)
     k = (2 * m if cv else m) + (1 if with_bias else 0)
+    tcol = t[:, None] if cv else None  # type: ignore[index]
 
     def residual(pp: NDArray[np.float64], vv: NDArray[np.float64], bb: float) -> tuple[
         NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]
     ]:
-        diff = x - pp if not cv else x - pp - t[:, None] * vv  # type: ignore[index]
+        diff = x - pp if not cv else x - pp - tcol * vv
         dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
         np.maximum(dist, 1e-9, out=dist)
         return r - dist - bb, diff, dist
@@ -186,19 +202,25 @@ def lean_gauss_newton(
 
     prior = bias_precision if with_bias else 0.0
     res, diff, dist = residual(p, v, b)
+    res2 = res * res
+    # The Jacobian's columns: the unit vectors, the unit vectors x t (constant velocity), and
+    # -1 for the bias, which never changes. Each array operation below is one numpy call (a
+    # fixed cost of a microsecond or so, the most of it at these sizes), written into J where
+    # it can be, without changing a single value.
     J = np.empty((n, k))
+    Ju = J[:, :m]
+    Jt = J[:, m : 2 * m] if cv else None
+    if with_bias:
+        J[:, -1] = -1.0
     taken = 0
     converged = False
-    eye = np.eye(k)
+    eye = _eye(k)
     for _ in range(iterations):
         w, sc = weights(res)
         lam = prior * sc * sc
-        U = diff / dist[:, None]
-        J[:, :m] = U
+        np.divide(diff, dist[:, None], out=Ju)
         if cv:
-            J[:, m : 2 * m] = U * t[:, None]  # type: ignore[index]
-        if with_bias:
-            J[:, -1] = -1.0
+            np.multiply(Ju, tcol, out=Jt)
         Jw = J * w[:, None]
         H = Jw.T @ J
         g = Jw.T @ res
@@ -207,25 +229,26 @@ def lean_gauss_newton(
             H[-1, -1] += lam
             g[-1] += lam * b
         try:
-            step = -np.linalg.solve(H + 1e-9 * max(float(np.trace(H)), 1e-12) * eye, g)
+            step = -solve(H + 1e-9 * max(float(H.trace()), 1e-12) * eye, g)
         except np.linalg.LinAlgError:
             break
-        if not np.all(np.isfinite(step)):
+        if not np.isfinite(step).all():
             break
-        cost = float(w @ (res * res)) + lam * b * b
+        cost = float(w @ res2) + lam * b * b
         for _ in range(halvings):
             pn = p + step[:m]
             vn = v + step[m : 2 * m] if cv else v
             bn = b + float(step[-1]) if with_bias else b
             res_n, diff_n, dist_n = residual(pn, vn, bn)
-            if float(w @ (res_n * res_n)) + lam * bn * bn <= cost:
+            res2_n = res_n * res_n
+            if float(w @ res2_n) + lam * bn * bn <= cost:
                 break
             step = 0.5 * step
         else:
             break
-        p, v, b, res, diff, dist = pn, vn, bn, res_n, diff_n, dist_n
+        p, v, b, res, diff, dist, res2 = pn, vn, bn, res_n, diff_n, dist_n, res2_n
         taken += 1
-        if float(np.sqrt(step @ step)) < tolerance:
+        if math.sqrt(float(step @ step)) < tolerance:
             converged = True
             break
     w, sc = weights(res)
@@ -318,9 +341,16 @@ class InformationEstimator(Estimator):
     # -- published state ------------------------------------------------------------------
     @property
     def estimate(self) -> NDArray[np.float64]:
-        if self._use_fit:
-            return self._x_last - self._published_landmark()
-        return self.fallback.estimate + self._fb_disp
+        # Computed once per reading (the navigator asks up to three times): update, initialize
+        # and reset clear it. Like the other estimators' arrays, it is not to be written to.
+        q = self._estimate
+        if q is None:
+            if self._use_fit:
+                q = self._x_last - self._published_landmark()
+            else:
+                q = self.fallback.estimate + self._fb_disp
+            self._estimate = q
+        return q
 
     @property
     def bias(self) -> float:
@@ -400,6 +430,7 @@ class InformationEstimator(Estimator):
     def reset(self, initial_estimate: NDArray[np.float64]) -> None:
         q0 = np.array(initial_estimate, dtype=float)
         self.fallback.reset(q0.copy())
+        self._estimate: NDArray[np.float64] | None = None
         m = self.m
         cap = 256
         self._X = np.zeros((cap, m))
@@ -411,6 +442,7 @@ class InformationEstimator(Estimator):
         self._p = -q0
         self._b = 0.0
         self._offset = np.zeros(m)
+        self._offl = self._offset.tolist()  # the same as a list (set with the offset by _solve)
         self._b_offset = 0.0
         self._weight_other = 0.0
         self._pb: NDArray[np.float64] | None = None  # the biased model's last solution
@@ -429,17 +461,16 @@ class InformationEstimator(Estimator):
         self._centre = np.zeros(m)
         self._moving = False
         k = len(_CV_WINDOWS)
-        self._cv_p = np.zeros((k, m))  # per window: the landmark at its solve time, its velocity,
-        self._cv_v = np.zeros((k, m))  # bias, solve time, worst std, whether fitted, and its
-        self._cv_b = np.zeros(k)  # prequential error
-        self._cv_t = np.zeros(k)
-        self._cv_worst = np.full(k, math.inf)
-        self._cv_has = np.zeros(k, dtype=bool)
-        self._cv_err = np.zeros(k)
-        self._cv_ready = np.zeros(k, dtype=bool)  # has predicted a reading since it was first fitted
+        # Per window: the landmark at its solve time, its velocity, bias, solve time and
+        # covariance; _cv_reset sets the rest. (The per-window scalars are lists of Python
+        # floats and bools: they are read at every reading, and a numpy scalar costs several
+        # times as much per operation.)
+        self._cv_p = np.zeros((k, m))
+        self._cv_v = np.zeros((k, m))
+        self._cv_b = [0.0] * k
+        self._cv_t = [0.0] * k
         self._cv_cov: list[NDArray[np.float64] | None] = [None] * k  # of (p0, v), at the solve time
-        self._cv_tried = np.full(k, -math.inf)  # while static: when each window was last solved or tried
-        self._cv_reset()  # and the scalars: the schedule, the chosen window, whether it is published
+        self._cv_reset()
         self._n_eff = 0.0
         self._tau = 1.0  # n / n_eff of the last solve (the readings' correlation time, in readings)
         self._n_solved = 0
@@ -458,6 +489,7 @@ class InformationEstimator(Estimator):
         self._refused = 0
 
     def initialize(self, distance: float) -> None:
+        self._estimate = None
         self.fallback.initialize(distance)
         d = float(distance)
         self._fb_prev = d
@@ -467,6 +499,7 @@ class InformationEstimator(Estimator):
     def update(
         self, distance: float, previous_distance: float, displacement: NDArray[np.float64], steps: int
     ) -> EstimatorUpdate:
+        self._estimate = None
         phi = np.asarray(displacement, dtype=float)
         x = self._x_last + phi
         xl = x.tolist()
@@ -480,13 +513,13 @@ class InformationEstimator(Estimator):
         if good and self._solved:
             # One-step-ahead prediction of all, before any sees the reading (prequential).
             q_fb = (self.fallback.estimate + fb_phi).tolist()
-            e_fb = abs(d - math.sqrt(sum([v * v for v in q_fb])) - float(self.fallback.bias))
+            e_fb = abs(d - math.sqrt(sum(map(_mul, q_fb, q_fb))) - float(self.fallback.bias))
             e_win = self._cv_prequential(xl, d, t, dt) if self._cv_any else math.inf
             if self._model == "moving" and self._window_published():
                 e_fit = e_win
             else:
-                pub = self._p + self._offset
-                dist = math.sqrt(sum([(a - c) ** 2 for a, c in zip(xl, pub.tolist(), strict=True)]))
+                # (the published landmark p + offset, in Python floats)
+                dist = math.sqrt(sum([(a - (c + o)) ** 2 for a, c, o in zip(xl, self._pl, self._offl, strict=True)]))
                 e_fit = abs(d - dist - self._b - self._b_offset)
             if math.isfinite(e_fb) and math.isfinite(e_fit):
                 a = 1.0 - math.exp(-dt / self.compare_time)
@@ -564,17 +597,17 @@ class InformationEstimator(Estimator):
 
     def _cv_reset(self) -> None:
         k = len(_CV_WINDOWS)
-        self._cv_has[:] = False
-        self._cv_err[:] = 0.0
-        self._cv_worst[:] = math.inf
-        self._cv_ready[:] = False
-        self._cv_due = -math.inf
-        self._cv_tried[:] = -math.inf
+        self._cv_has = [False] * k  # per window: whether fitted, its prequential error, its
+        self._cv_err = [0.0] * k  # worst std, whether it has predicted a reading since it was
+        self._cv_worst = [math.inf] * k  # first fitted, and (while static) when it was last
+        self._cv_ready = [False] * k  # solved or tried;
+        self._cv_tried = [-math.inf] * k
+        self._cv_due = -math.inf  # the schedule, the chosen window, whether it is published
         self._cv_next = -math.inf  # (re-planned at the next static schedule)
         self._cv_next_window = 0
         self._cv_best = k - 1
         self._cv_pub = False  # the published estimate is the chosen window's
-        self._cv_any = False  # some window is fitted (kept by _cv_choose: _cv_has.any())
+        self._cv_any = False  # some window is fitted (kept by _cv_choose: any(_cv_has))
         # each window's (p0, v, b, solve time) as Python floats, for the per-reading prequential
         self._cv_lists: list[tuple[list[float], list[float], float, float]] = [([], [], 0.0, 0.0)] * k
 
@@ -721,14 +754,17 @@ class InformationEstimator(Estimator):
 
     # -- the recursion between solves ----------------------------------------------------------
     def _recursive(self, x: list[float], r: float) -> None:
-        """One recursive-least-squares step (scalar Python: k <= 4 unknowns, cheaper than numpy)."""
+        """One recursive-least-squares step (scalar Python: k <= 4 unknowns, cheaper than numpy).
+
+        The sums are ``sum`` over ``map(operator.mul, ...)``, in index order: the arithmetic of
+        explicit loops, at a third of the cost of list comprehensions in CPython.
+        """
         P = self._Pl
         if P is None:
             return
-        m = self.m
         p = self._pl
-        diff = [x[i] - p[i] for i in range(m)]
-        dist = math.sqrt(sum([d * d for d in diff]))
+        diff = list(map(_sub, x, p))
+        dist = math.sqrt(sum(map(_mul, diff, diff)))
         if dist < 1e-9:
             return
         b = self._b
@@ -740,18 +776,14 @@ class InformationEstimator(Estimator):
         h = [-d / dist for d in diff]  # d(range)/dp
         if self._with_bias:
             h.append(1.0)
-        k = len(h)
-        # (sums of lists, in index order: the arithmetic of explicit loops, faster in CPython)
-        Ph = [sum([pij * hj for pij, hj in zip(P[i], h, strict=True)]) for i in range(k)]
-        denom = 1.0 / w + sum([hi * phi for hi, phi in zip(h, Ph, strict=True)])
+        Ph = [sum(map(_mul, row, h)) for row in P]
+        denom = 1.0 / w + sum(map(_mul, h, Ph))
         K = [v / denom for v in Ph]
-        for i in range(m):
+        for i in range(self.m):
             p[i] += K[i] * e
         if self._with_bias:
-            self._b = b + K[m] * e
-        for i in range(k):
-            Ki = K[i]
-            P[i] = [pij - Ki * phj for pij, phj in zip(P[i], Ph, strict=True)]
+            self._b = b + K[-1] * e
+        self._Pl = [list(map(_sub, row, map(Ki.__mul__, Ph))) for row, Ki in zip(P, K, strict=True)]
         self._p = np.array(p)
         self._P_stale = True
 
@@ -883,6 +915,7 @@ class InformationEstimator(Estimator):
         self._solved = self._P is not None
         self._Pl = None if self._P is None else self._P.tolist()
         self._pl = [float(v) for v in self._p]
+        self._offl = self._offset.tolist()
         if self._solved:
             cov = self._landmark_cov(plane_only=True)
             self._worst = (math.sqrt(max(float(np.max(np.diag(cov))), 0.0)) if np.all(np.isfinite(cov))

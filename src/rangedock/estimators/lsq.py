@@ -124,9 +124,14 @@ def robust_scale(res: NDArray[np.float64], floor: float, *, exact: bool = False)
     sort); the default, the upper median by one O(n) partition, is cheaper per reading and
     differs by half a gap between two order statistics, which is immaterial for a scale.
     """
-    median = _exact_median if exact else _median
-    med = median(res)
-    return max(_MAD_TO_SIGMA * median(np.abs(res - med)), floor)
+    if exact:
+        med = _exact_median(res)
+        return max(_MAD_TO_SIGMA * _exact_median(np.abs(res - med)), floor)
+    k = res.shape[0] // 2
+    med = float(np.partition(res, k)[k])
+    dev = np.abs(res - med)
+    dev.partition(k)  # (in place: dev is ours; the same order statistic as _median's copy)
+    return max(_MAD_TO_SIGMA * float(dev[k]), floor)
 
 
 def linear_start(x: NDArray[np.float64], r: NDArray[np.float64], iterations: int = 20) -> NDArray[np.float64]:
