@@ -10,14 +10,22 @@ per range are reported:
   repeats (the repeated-minimum figure: load only ever adds time);
 * ``median_call_ms``: the median over the ranges of the CPU time of one navigator step
   (minimum over the repeats, range by range), which the occasional exact re-solve of
-  ``recommended`` does not move.
+  ``recommended`` does not move;
+* ``relative_to_paper`` (when ``paper`` is measured too): ``ms_per_range`` over the paper
+  estimator's on the same recording, a figure of the code rather than of the machine.
+
+The repeats are taken in rounds, one replay of every recording and estimator per round, so
+that each minimum is drawn from the whole run: on a virtual machine whose host is shared, the
+speed of the CPU itself drifts over minutes (the paper estimator's own figure moves with it:
+compare ``relative_to_paper`` between runs), and a minimum over back-to-back repeats would
+only see one phase of it.
 
 The target of issue 10 (``recommended`` at most 0.1 ms per range, median over the
 recordings, in Python on this machine) is checked on ``ms_per_range`` (the amortised figure:
 the stricter of the two). The 1-, 5- and 15-minute load averages are printed beside.
 
     PYTHONPATH=src python benchmarks/estimator_cost.py --out benchmarks/results/estimator_cost.json
-    PYTHONPATH=src python benchmarks/estimator_cost.py --estimators recommended --repeats 5
+    PYTHONPATH=src python benchmarks/estimator_cost.py --estimators recommended paper --repeats 7
 """
 
 from __future__ import annotations
@@ -81,7 +89,7 @@ def time_replay(inputs: Any, name: str) -> tuple[float, np.ndarray]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--estimators", nargs="+", default=["paper", "ekf", "recommended"])
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=7, help="rounds of replays (default 7)")
     parser.add_argument("--out", type=Path, default=None, metavar="JSON", help="also write the report here")
     args = parser.parse_args(argv)
     cases = _inputs()
@@ -89,24 +97,29 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps({"benchmark": "estimator_cost", "skipped": "shared UWB data not found (../shared/data/uwb)"}))
         return 0
     load_before = os.getloadavg()
-    rows: list[dict[str, Any]] = []
+    totals: dict[tuple[int, str], float] = {}
+    per_call: dict[tuple[int, str], np.ndarray] = {}
     with Progress(len(cases) * len(args.estimators) * args.repeats, "replays") as bar:
-        for label, inputs in cases:
-            n = int(inputs.t.shape[0])
-            row: dict[str, Any] = {"recording": label, "ranges": n, "estimators": {}}
-            for name in args.estimators:
-                totals, per_call = [], None
-                for _ in range(args.repeats):
+        for _ in range(args.repeats):  # in rounds: see the module docstring
+            for i, (_label, inputs) in enumerate(cases):
+                for name in args.estimators:
                     total, calls = time_replay(inputs, name)
-                    totals.append(total)
-                    per_call = calls if per_call is None else np.minimum(per_call, calls)
+                    key = (i, name)
+                    totals[key] = min(total, totals.get(key, math.inf))
+                    per_call[key] = calls if key not in per_call else np.minimum(per_call[key], calls)
                     bar.update()
-                assert per_call is not None
-                row["estimators"][name] = {
-                    "ms_per_range": round(1e3 * min(totals) / n, 4),
-                    "median_call_ms": round(1e3 * float(np.median(per_call)), 4),
-                }
-            rows.append(row)
+    rows: list[dict[str, Any]] = []
+    for i, (label, inputs) in enumerate(cases):
+        n = int(inputs.t.shape[0])
+        row: dict[str, Any] = {"recording": label, "ranges": n, "estimators": {}}
+        for name in args.estimators:
+            row["estimators"][name] = {
+                "ms_per_range": round(1e3 * totals[i, name] / n, 4),
+                "median_call_ms": round(1e3 * float(np.median(per_call[i, name])), 4),
+            }
+            if "paper" in args.estimators:
+                row["estimators"][name]["relative_to_paper"] = round(totals[i, name] / totals[i, "paper"], 2)
+        rows.append(row)
     summary = {}
     for name in args.estimators:
         amort = [r["estimators"][name]["ms_per_range"] for r in rows]
@@ -116,9 +129,12 @@ def main(argv: list[str] | None = None) -> int:
             "worst_ms_per_range": round(float(np.max(amort)), 4),
             "median_of_median_call_ms": round(float(np.median(med)), 4),
         }
+        if "paper" in args.estimators:
+            rel = [r["estimators"][name]["relative_to_paper"] for r in rows]
+            summary[name]["median_relative_to_paper"] = round(float(np.median(rel)), 2)
     report = {
         "benchmark": "estimator_cost",
-        "clock": "time.process_time, minimum over repeats",
+        "clock": "time.process_time, minimum over repeats taken in rounds",
         "repeats": args.repeats,
         "cpu_count": os.cpu_count(),
         "load_average_before": [round(v, 2) for v in load_before],

@@ -2,11 +2,24 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from rangedock.errors import ParameterError
-from rangedock.estimators.lsq import OFFLINE, OFFLINE_LINEAR_ITERATIONS, fit_landmark, gauss_newton, start_bias, starts
+from rangedock.estimators.lsq import (
+    OFFLINE,
+    OFFLINE_LINEAR_ITERATIONS,
+    _exact_median,
+    fit_landmark,
+    gauss_newton,
+    start_bias,
+    starts,
+)
 
 LANDMARK = np.array([2.0, -1.0, 0.5])
 BIAS = 0.25
@@ -177,3 +190,21 @@ def test_per_reading_settings_reach_the_offline_fit() -> None:
     cold = _cold(p, r)
     np.testing.assert_allclose(fit.landmark, cold.landmark, rtol=0, atol=1e-9)
     assert fit.bias == pytest.approx(cold.bias, abs=1e-9)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    arrays(np.float64, st.integers(1, 41),
+           elements=st.one_of(st.floats(-1e6, 1e6, allow_nan=False), st.sampled_from([0.0, -0.0, 1.0, -np.inf]))),
+)
+def test_exact_median_is_np_median_to_the_bit(a: np.ndarray) -> None:
+    expected = float(np.median(a))
+    got = _exact_median(a)
+    assert got == expected and math.copysign(1.0, got) == math.copysign(1.0, expected)  # -0.0 included
+
+
+def test_exact_median_leaves_a_nan_or_an_infinity_to_np_median() -> None:
+    assert math.isnan(_exact_median(np.array([1.0, np.nan, 2.0])))
+    assert _exact_median(np.array([np.inf, 1.0, 2.0])) == 2.0
+    with pytest.warns(RuntimeWarning):  # np.median's own warning for inf - inf
+        assert math.isnan(_exact_median(np.array([np.inf, -np.inf])))

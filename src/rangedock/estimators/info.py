@@ -72,6 +72,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+try:  # the C einsum np.einsum calls when not optimising (the same function, without its wrapper)
+    from numpy._core.multiarray import c_einsum as _einsum
+except ImportError:  # pragma: no cover - other numpy versions
+    _einsum = np.einsum
+
 from .. import _validate as check
 from .._numeric import solve
 from ..errors import ParameterError
@@ -189,7 +194,7 @@ def lean_gauss_newton(
         NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]
     ]:
         diff = x - pp if not cv else x - pp - tcol * vv
-        dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+        dist = np.sqrt(_einsum("ij,ij->i", diff, diff))
         np.maximum(dist, 1e-9, out=dist)
         return r - dist - bb, diff, dist
 

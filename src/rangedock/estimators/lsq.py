@@ -114,7 +114,24 @@ def _median(a: NDArray[np.float64]) -> float:
 
 
 def _exact_median(a: NDArray[np.float64]) -> float:
-    return float(np.median(a))
+    """``float(np.median(a))`` of a 1-D float64 array, the same value, by one partition.
+
+    np.median's own wrapper costs several times its partition on the short arrays of a
+    per-reading fit. Where the largest value is not finite (a nan, +inf, or all -inf), or the
+    array is empty, it is np.median itself, warnings and all.
+    """
+    n = a.shape[0]
+    if n == 0:
+        return float(np.median(a))
+    h = n // 2
+    part = np.partition(a, [h - 1, h, -1] if n % 2 == 0 and n > 1 else [h, -1])
+    if not math.isfinite(part[-1]):
+        return float(np.median(a))
+    # np.median's mean of the middle value or two: their sum from 0 (so -0.0 gives 0.0), divided
+    # by their count
+    if n % 2:
+        return 0.0 + float(part[h])
+    return (0.0 + float(part[h - 1]) + float(part[h])) / 2.0
 
 
 def robust_scale(res: NDArray[np.float64], floor: float, *, exact: bool = False) -> float:
@@ -147,7 +164,7 @@ def linear_start(x: NDArray[np.float64], r: NDArray[np.float64], iterations: int
         sw = np.sqrt(w)
         sol, *_ = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)
         res = np.abs(A @ sol - y)
-        w = 1.0 / np.maximum(res, 1e-6 * max(float(np.median(res)), 1e-12))
+        w = 1.0 / np.maximum(res, 1e-6 * max(_exact_median(res), 1e-12))
     return sol[:-1]
 
 
@@ -180,7 +197,7 @@ def starts(x: NDArray[np.float64], r: NDArray[np.float64], *, linear_iterations:
 
 def start_bias(x: NDArray[np.float64], r: NDArray[np.float64], landmark: NDArray[np.float64]) -> float:
     """The bias start for a landmark start: the median of r - ||x - p*|| [m]."""
-    return float(np.median(r - np.linalg.norm(x - landmark, axis=1)))
+    return _exact_median(r - np.linalg.norm(x - landmark, axis=1))
 
 
 def truncated_huber(a: NDArray[np.float64], huber: float, threshold: float) -> float:
