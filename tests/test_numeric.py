@@ -1,4 +1,4 @@
-"""rangedock._numeric: the small-system solve is np.linalg.solve to the last bit, errors included."""
+"""rangedock._numeric: the small solves are numpy's to the last bit, errors included."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from rangedock._numeric import solve
+from rangedock._numeric import lstsq, solve
 
 _FLOATS = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
 
@@ -53,3 +53,24 @@ def test_non_finite_entries_give_what_numpy_gives_without_a_warning() -> None:
     a = np.array([[np.inf, 0.0], [0.0, 1.0]])
     b = np.ones(2)
     assert np.array_equal(solve(a, b), np.linalg.solve(a, b), equal_nan=True)
+
+
+@settings(max_examples=200, deadline=None)
+@given(n=st.integers(1, 60), k=st.integers(1, 5), rank_deficient=st.booleans(), data=st.data())
+def test_lstsq_is_numpys_solution_bit_for_bit(n: int, k: int, rank_deficient: bool, data: st.DataObject) -> None:
+    a = data.draw(arrays(np.float64, (n, k), elements=_FLOATS))
+    if rank_deficient and k > 1:
+        a[:, -1] = a[:, 0]
+    b = data.draw(arrays(np.float64, (n,), elements=_FLOATS))
+    got = lstsq(a, b)
+    assert got.shape == (k,) and got.flags.owndata
+    assert np.array_equal(got, np.linalg.lstsq(a, b, rcond=None)[0], equal_nan=True)
+
+
+def test_lstsq_of_a_nan_raises_like_numpy() -> None:
+    a = np.array([[1.0, np.nan], [0.0, 1.0], [1.0, 1.0]])
+    with pytest.raises(np.linalg.LinAlgError) as ours:
+        lstsq(a, np.ones(3))
+    with pytest.raises(np.linalg.LinAlgError) as numpys:
+        np.linalg.lstsq(a, np.ones(3), rcond=None)
+    assert str(ours.value) == str(numpys.value)

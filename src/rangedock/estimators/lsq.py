@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .._numeric import lstsq
 from ..errors import ParameterError
 
 __all__ = [
@@ -162,7 +163,7 @@ def linear_start(x: NDArray[np.float64], r: NDArray[np.float64], iterations: int
     sol = np.zeros(A.shape[1])
     for _ in range(iterations):
         sw = np.sqrt(w)
-        sol, *_ = np.linalg.lstsq(A * sw[:, None], y * sw, rcond=None)
+        sol = lstsq(A * sw[:, None], y * sw)
         res = np.abs(A @ sol - y)
         w = 1.0 / np.maximum(res, 1e-6 * max(_exact_median(res), 1e-12))
     return sol[:-1]
