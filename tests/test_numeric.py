@@ -74,3 +74,8 @@ def test_lstsq_of_a_nan_raises_like_numpy() -> None:
     with pytest.raises(np.linalg.LinAlgError) as numpys:
         np.linalg.lstsq(a, np.ones(3), rcond=None)
     assert str(ours.value) == str(numpys.value)
+
+
+def test_lstsq_of_no_rows_is_numpys_zeros() -> None:
+    got = lstsq(np.zeros((0, 3)), np.zeros(0))
+    assert np.array_equal(got, np.zeros(3)) and np.array_equal(got, np.linalg.lstsq(np.zeros((0, 3)), np.zeros(0))[0])

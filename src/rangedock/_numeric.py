@@ -55,13 +55,13 @@ _EPS = float(np.finfo(np.float64).eps)
 
 
 def lstsq(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """The solution of ``np.linalg.lstsq(a, b, rcond=None)`` for a float64 (n, k) matrix with
-    n >= 1 and a float64 (n,) vector: numpy's own gufunc (LAPACK's gelsd), its rcond and its
+    """The solution of ``np.linalg.lstsq(a, b, rcond=None)`` for a float64 (n, k) matrix and a
+    float64 (n,) vector: numpy's own gufunc (LAPACK's gelsd), its rcond and its
     error state, so the same numbers to the last bit, without the wrapper (residuals, rank and
     singular values are not returned). Falls back to ``np.linalg.lstsq`` where numpy's
     internals differ.
     """
-    if _SOLVE_ERRORS is None:  # pragma: no cover - other numpy versions
+    if _SOLVE_ERRORS is None or a.shape[0] == 0:  # (no rows: numpy's zeros)
         return np.linalg.lstsq(a, b, rcond=None)[0]  # type: ignore[no-any-return]
     rcond = _EPS * max(a.shape)
     token = _extobj_contextvar.set(_LSTSQ_ERRORS)

@@ -501,3 +501,32 @@ def test_effective_count_of_rounding_level_residuals_is_n():
     assert effective_count(1e-13 * smooth, resolution=1e-6) == 400.0
     noisy = 0.05 * smooth + 0.01 * rng.standard_normal(400)
     assert effective_count(noisy, resolution=1e-6) == effective_count(noisy) < 400
+
+
+def test_the_estimate_is_made_once_per_reading_read_only_and_always_current():
+    """The navigator reads the estimate up to three times per reading: it is computed once, handed
+    out read-only, and made afresh after every update (on the fit's, the window's and the
+    fallback's path alike); ``using_fit`` is a plain bool on all of them."""
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 90, 0.2)
+    p = LANDMARK + np.outer(t, [0.05, -0.04, 0.0])
+    est = _recommended(0.2)
+    arrays, sources = [], set()
+
+    def row(e, q):
+        a = e.estimate
+        assert a is e.estimate and not a.flags.writeable
+        fresh = e._x_last - e._published_landmark() if e.using_fit else e.fallback.estimate + e._fb_disp
+        assert np.array_equal(a, fresh)
+        assert type(e.using_fit) is bool
+        arrays.append(a)
+        sources.add((e.using_fit, e._window_published()))
+        return [0.0]
+
+    _moving_feed(est, t, p, rng, row=row)
+    assert len({id(a) for a in arrays[-50:]}) == 50  # a new array after every update
+    assert {(True, True), (False, False)} <= sources  # the window's and the fallback's paths were both seen
+    with pytest.raises(ValueError, match="read-only"):
+        est.estimate[0] = 1.0
+    est.reset(np.ones(3))  # and a reset is seen at once
+    assert np.array_equal(est.estimate, np.ones(3))

@@ -208,3 +208,12 @@ def test_exact_median_leaves_a_nan_or_an_infinity_to_np_median() -> None:
     assert _exact_median(np.array([np.inf, 1.0, 2.0])) == 2.0
     with pytest.warns(RuntimeWarning):  # np.median's own warning for inf - inf
         assert math.isnan(_exact_median(np.array([np.inf, -np.inf])))
+
+
+def test_exact_median_leaves_other_dtypes_shapes_and_overflow_to_np_median() -> None:
+    a32 = np.array([1.0, 1.0 + 2.0**-23], np.float32)
+    assert _exact_median(a32) == float(np.median(a32))  # averaged in float32, as numpy does
+    a2 = np.array([[1.0, 2.0], [3.0, 7.0]])
+    assert _exact_median(a2) == float(np.median(a2))
+    with pytest.warns(RuntimeWarning, match="overflow"):
+        assert _exact_median(np.array([1.7e308, 1.7e308])) == math.inf

@@ -82,7 +82,7 @@ from .._numeric import solve
 from ..errors import ParameterError
 from ..params import DockingParams
 from .base import Estimator, EstimatorUpdate
-from .lsq import Fit, robust_scale, start_bias, starts, truncated_huber
+from .lsq import Fit, linear_start, robust_scale, start_bias, truncated_huber
 
 __all__ = ["InformationEstimator", "effective_count", "bic", "lean_gauss_newton"]
 
@@ -346,14 +346,15 @@ class InformationEstimator(Estimator):
     # -- published state ------------------------------------------------------------------
     @property
     def estimate(self) -> NDArray[np.float64]:
-        # Computed once per reading (the navigator asks up to three times): update, initialize
-        # and reset clear it. Like the other estimators' arrays, it is not to be written to.
+        # Computed once per reading (the navigator asks up to three times; update, initialize
+        # and reset clear it), and read-only: the same array is handed to every caller.
         q = self._estimate
         if q is None:
             if self._use_fit:
                 q = self._x_last - self._published_landmark()
             else:
                 q = self.fallback.estimate + self._fb_disp
+            q.flags.writeable = False
             self._estimate = q
         return q
 
@@ -831,8 +832,10 @@ class InformationEstimator(Estimator):
             cands.append((self._p.copy(), self._b if self._with_bias else None))
         if full:
             self._n_restart = n
-            # The robust linear start (its mirror image is the planar test's business).
-            cands += [(c, None) for c in starts(X, R, linear_iterations=10)[:1]]
+            # The robust linear start (its mirror image is the planar test's business: this is
+            # lsq.starts(...)[0], without the mirror images it would compute for nothing).
+            c = linear_start(X, R, 10)
+            cands.append((c if np.all(np.isfinite(c)) else X.mean(axis=0), None))
             fb = self._x_last - self.fallback.estimate
             if np.all(np.isfinite(fb)):
                 cands.append((fb, None))

@@ -115,13 +115,14 @@ def _median(a: NDArray[np.float64]) -> float:
 
 
 def _exact_median(a: NDArray[np.float64]) -> float:
-    """``float(np.median(a))`` of a 1-D float64 array, the same value, by one partition.
+    """``float(np.median(a))``, the same value, by one partition for a 1-D float64 array.
 
     np.median's own wrapper costs several times its partition on the short arrays of a
-    per-reading fit. Where the largest value is not finite (a nan, +inf, or all -inf), or the
-    array is empty, it is np.median itself, warnings and all.
+    per-reading fit. Anything else - another dtype or shape, an empty array, a largest value
+    that is not finite (a nan, +inf, or all -inf), two middle values whose sum is not finite -
+    is np.median itself, warnings and all.
     """
-    n = a.shape[0]
+    n = a.shape[0] if a.ndim == 1 and a.dtype == np.float64 else 0
     if n == 0:
         return float(np.median(a))
     h = n // 2
@@ -132,7 +133,8 @@ def _exact_median(a: NDArray[np.float64]) -> float:
     # by their count
     if n % 2:
         return 0.0 + float(part[h])
-    return (0.0 + float(part[h - 1]) + float(part[h])) / 2.0
+    total = 0.0 + float(part[h - 1]) + float(part[h])
+    return total / 2.0 if math.isfinite(total) else float(np.median(a))
 
 
 def robust_scale(res: NDArray[np.float64], floor: float, *, exact: bool = False) -> float:
