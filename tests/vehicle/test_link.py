@@ -308,6 +308,10 @@ class _ScriptedLink(VehicleLink):
     def send_velocity(self, velocity_ned: object) -> None:
         self.sent.append((self.heartbeat.custom_mode, list(np.asarray(velocity_ned, dtype=float))))
 
+    def pump(self, timeout: float = 0.0, until: object = None, *, budget: float = 0.25) -> int:
+        self._t += 0.05  # (what the hold reads between its commands: half a period of the vehicle's time)
+        return 0
+
     def heartbeat_age(self) -> float:
         return 0.0
 
@@ -336,6 +340,9 @@ def test_ctrl_c_after_the_pilot_took_over_sends_nothing() -> None:
     result = fly(link, ap, params, SimRange((20.0, 5.0, -5.0)), takeoff=None,
                  stop=lambda k, s: k >= 5)
     assert result.stop_reason == "interrupted" and link.sent[-1] == (4, [0.0, 0.0, 0.0])
+    # the hold is a stream of zeros, one a period, not one message that a lossy link could drop
+    assert link.sent[-ArduPilot.HOLD_COMMANDS:] == [(4, [0.0, 0.0, 0.0])] * ArduPilot.HOLD_COMMANDS
+    assert result.commands_sent == len(link.sent)
 
 
 def test_sitl_that_cannot_start_is_one_error_and_leaves_nothing(tmp_path: Path,
@@ -619,3 +626,88 @@ def test_a_refused_take_off_is_asked_again_while_armed(refusals: int, armed: boo
             ap.takeoff(4.0)
         # disarmed: no second ask; armed: once a vehicle second for TAKEOFF_RETRY_S
         assert link.takeoffs == (1 if not armed else int(TAKEOFF_RETRY_S) + 1)
+
+
+def _hold_against(mode_after_first: int | None) -> tuple[list[tuple[float, list[float]]], int | None]:
+    """ArduPilot's hold against a peer whose clock runs at 20x (100 ms every 5 ms of wall time),
+    GUIDED and armed; with ``mode_after_first``, the peer's heartbeat shows that mode once the
+    first zero has arrived (the pilot took over). Returns (vehicle time, velocity) of each
+    SET_POSITION_TARGET_LOCAL_NED received, and what hold() returned."""
+    import os
+    import threading
+    import time
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    from rangedock.vehicle.ardupilot import ArduPilot
+
+    enc = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    mode = [4]
+
+    def heartbeat() -> bytes:
+        return bytes(enc.heartbeat_encode(2, 3, 128 | 1, mode[0], 4).pack(enc))
+
+    srv, conns = _vehicle_peer([heartbeat()])
+    got: list[tuple[float, list[float]]] = []
+    clock = [1.0]
+    running = [True]
+
+    def vehicle() -> None:
+        parser = mav2.MAVLink(None)
+        parser.robust_parsing = True
+        while not conns:
+            time.sleep(0.01)
+        conn = conns[0]
+        conn.settimeout(0.005)
+        while running[0]:
+            clock[0] += 0.1
+            try:
+                conn.sendall(bytes(enc.attitude_encode(int(clock[0] * 1000), 0, 0, 0, 0, 0, 0).pack(enc)) + heartbeat())
+                data = conn.recv(4096)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            for msg in parser.parse_buffer(data) or []:
+                if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                    got.append((clock[0], [msg.vx, msg.vy, msg.vz]))
+                    if mode_after_first is not None:
+                        mode[0] = mode_after_first
+
+    try:
+        link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
+        thread = threading.Thread(target=vehicle, daemon=True)
+        thread.start()
+        link.wait_vehicle_time(0.5)
+        sent = ArduPilot(link).hold()
+        link.close()
+        time.sleep(0.05)
+        running[0] = False
+        thread.join(2.0)
+        return got, sent
+    finally:
+        running[0] = False
+        for c in conns:
+            c.close()
+        srv.close()
+
+
+def test_the_hold_is_a_stream_of_zero_velocity_one_a_period() -> None:
+    from rangedock.vehicle.ardupilot import ArduPilot
+
+    got, sent = _hold_against(None)
+    n = ArduPilot.HOLD_COMMANDS
+    assert sent == n and [v for _, v in got] == [[0.0, 0.0, 0.0]] * n
+    # paced by the vehicle's clock (a period apart; the peer's reading of it lags by up to a tick),
+    # not by wall time: waiting 0.1 wall s a command would span 6 s of this vehicle's time
+    span = got[-1][0] - got[0][0]
+    assert span <= (n - 1) * ArduPilot.HOLD_INTERVAL + 0.4
+
+
+def test_the_hold_stops_when_the_pilot_takes_over() -> None:
+    from rangedock.vehicle.ardupilot import ArduPilot
+
+    got, sent = _hold_against(5)  # LOITER shows once the first zero has arrived
+    assert sent is not None and sent < ArduPilot.HOLD_COMMANDS and len(got) == sent
+    assert [v for _, v in got] == [[0.0, 0.0, 0.0]] * sent

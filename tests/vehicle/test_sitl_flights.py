@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 import rangedock
+from rangedock.vehicle.ardupilot import ArduPilot
 from rangedock.vehicle.sitl import sitl_dir
 
 pytestmark = pytest.mark.slow
@@ -99,8 +100,10 @@ def test_docking_flight_with_corrupted_bytes(workdir: str) -> None:
     # ticks stay on the vehicle's grid, and no command is ever sent on a stale sample
     assert f["commands_sent"] >= f["periods"]
     assert f["periods"] + f["missed_periods"] == pytest.approx(f["vehicle_time_s"] / T, abs=3)
-    _assert_fresh(r["commands"][:-1])  # the last is the hold at DOCKED, sent on the last tick's data
-    assert r["commands"][-1][1:4] == [0.0, 0.0, 0.0]
+    # the last ones are the hold at DOCKED, the first of them sent on the last tick's data
+    hold = ArduPilot.HOLD_COMMANDS
+    _assert_fresh(r["commands"][:-hold])
+    assert [c[1:4] for c in r["commands"][-hold:]] == [[0.0, 0.0, 0.0]] * hold
 
 
 def _assert_fresh(commands: list[list[float]]) -> None:

@@ -33,6 +33,7 @@ A new stack is a subclass with ``register_autopilot``; :func:`detect` picks the 
 from __future__ import annotations
 
 import importlib
+import time
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
@@ -128,13 +129,39 @@ class Autopilot(ABC):
         such as PX4's AUTO.TAKEOFF, switches back before returning), so that the loop's first
         velocity command is obeyed."""
 
-    def hold(self) -> None:
+    #: The default hold's zero-velocity commands: ``HOLD_COMMANDS`` of them, ``HOLD_INTERVAL``
+    #: s of vehicle time apart (a period of the 10 Hz loop). A setpoint is a stream, not a message: one
+    #: lost - on a radio; ArduPilot SITL, which ignored the last command of 2 in 54 geofence
+    #: flights in the tests - leaves the last velocity in force until the stack's own timeout
+    #: (ArduPilot GUIDED: 3 s, over 2 m at 0.75 m/s).
+    HOLD_COMMANDS: ClassVar[int] = 3
+    HOLD_INTERVAL: ClassVar[float] = 0.1
+
+    def hold(self) -> int | None:
         """Hover where the vehicle is, called once when the loop ends with the vehicle still
         ours (docked, FAULT, geofence, time limit, Ctrl-C; never after a pilot's mode change or
-        a lost heartbeat). Default: one zero-velocity command, which is enough where the stack
-        keeps hovering in its commanding mode when commands stop (ArduPilot GUIDED); a stack that
-        leaves that mode when setpoints stop (PX4 OFFBOARD) switches to its hold mode here."""
-        self.link.send_velocity((0.0, 0.0, 0.0))
+        a lost heartbeat). Default: zero velocity, ``HOLD_COMMANDS`` times, ``HOLD_INTERVAL`` s
+        of vehicle time apart (the link read meanwhile), which is enough where the stack keeps
+        hovering in its commanding mode when commands stop (ArduPilot GUIDED); the repeats stop
+        early if the heartbeat shows the pilot has taken over, if the link fails, and after one
+        wall second on a link gone quiet. A stack that leaves that mode when setpoints stop (PX4
+        OFFBOARD) switches to its hold mode here instead. Returns the velocity commands sent
+        (None: a mode switch)."""
+        link = self.link
+        link.send_velocity((0.0, 0.0, 0.0))
+        sent, t0 = 1, link.vehicle_time
+        deadline = time.monotonic() + 1.0
+        try:
+            while sent < self.HOLD_COMMANDS and time.monotonic() < deadline:
+                link.pump(0.01)
+                if not self.commanding_allowed():
+                    break  # theirs now: nothing more in their mode
+                if not link.vehicle_time - t0 < sent * self.HOLD_INTERVAL:  # (a nan clock: at once)
+                    link.send_velocity((0.0, 0.0, 0.0))
+                    sent += 1
+        except LinkError:
+            pass  # the first one went; the loop's own handling of a dead link follows
+        return sent
 
     @abstractmethod
     def land(self, *, timeout: float = 120.0) -> None:

@@ -303,8 +303,8 @@ class _Flight:
             if self.autopilot is None:
                 self._send(np.zeros(3))
             else:
-                self.autopilot.hold()
-                self.commands += 1
+                sent = self.autopilot.hold()
+                self.commands += 1 if sent is None else sent
                 self._u = np.zeros(3)
         except LinkError:
             self.commanding = False
