@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 import socket
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -441,6 +443,39 @@ def test_a_target_vehicle_whose_link_went_quiet_gives_no_range() -> None:
         srv.close()
 
 
+def _fast_vehicle(enc: Any, conns: list[socket.socket], heartbeat: Callable[[], bytes],
+                  on_message: Callable[[Any, float], None], running: list[bool]) -> Callable[[], None]:
+    """The loop of a vehicle peer (``_vehicle_peer``'s connection) whose clock runs at 20x: every
+    5 ms of wall time, 100 ms of its time pass and it sends ATTITUDE on that clock and a
+    heartbeat; every message it receives goes to ``on_message(msg, its time)``. Runs while
+    ``running[0]``."""
+    import time
+
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    def vehicle() -> None:
+        parser = mav2.MAVLink(None)
+        parser.robust_parsing = True
+        while not conns:
+            time.sleep(0.01)
+        conn = conns[0]
+        conn.settimeout(0.005)
+        clock = 1.0
+        while running[0]:
+            clock += 0.1
+            try:
+                conn.sendall(bytes(enc.attitude_encode(int(clock * 1000), 0, 0, 0, 0, 0, 0).pack(enc)) + heartbeat())
+                data = conn.recv(4096)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            for msg in parser.parse_buffer(data) or []:
+                on_message(msg, clock)
+
+    return vehicle
+
+
 def test_a_command_is_retried_after_vehicle_time_not_wall_time() -> None:
     # a vehicle whose clock runs at 20x (100 ms every 5 ms) and never acknowledges: the three sends
     # are 2 s of its time apart (0.1 s of wall time), not 5 wall seconds (100 s of its time)
@@ -455,32 +490,15 @@ def test_a_command_is_retried_after_vehicle_time_not_wall_time() -> None:
     hb = bytes(enc.heartbeat_encode(2, 3, 0, 4, 4).pack(enc))
     srv, conns = _vehicle_peer([hb])
     got: list[float] = []  # vehicle time of each COMMAND_LONG received
-    clock = [1.0]
     running = [True]
 
-    def vehicle() -> None:
-        parser = mav2.MAVLink(None)
-        parser.robust_parsing = True
-        while not conns:
-            time.sleep(0.01)
-        conn = conns[0]
-        conn.settimeout(0.005)
-        while running[0]:
-            clock[0] += 0.1
-            try:
-                conn.sendall(bytes(enc.attitude_encode(int(clock[0] * 1000), 0, 0, 0, 0, 0, 0).pack(enc)) + hb)
-                data = conn.recv(4096)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            for msg in parser.parse_buffer(data) or []:
-                if msg.get_type() == "COMMAND_LONG":
-                    got.append(clock[0])
+    def on_message(msg: Any, t: float) -> None:
+        if msg.get_type() == "COMMAND_LONG":
+            got.append(t)
 
     try:
         link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
-        thread = threading.Thread(target=vehicle, daemon=True)
+        thread = threading.Thread(target=_fast_vehicle(enc, conns, lambda: hb, on_message, running), daemon=True)
         thread.start()
         w0 = time.monotonic()
         assert link.command_long(511, 32, 20000.0) == -1
@@ -650,34 +668,17 @@ def _hold_against(mode_after_first: int | None) -> tuple[list[tuple[float, list[
 
     srv, conns = _vehicle_peer([heartbeat()])
     got: list[tuple[float, list[float]]] = []
-    clock = [1.0]
     running = [True]
 
-    def vehicle() -> None:
-        parser = mav2.MAVLink(None)
-        parser.robust_parsing = True
-        while not conns:
-            time.sleep(0.01)
-        conn = conns[0]
-        conn.settimeout(0.005)
-        while running[0]:
-            clock[0] += 0.1
-            try:
-                conn.sendall(bytes(enc.attitude_encode(int(clock[0] * 1000), 0, 0, 0, 0, 0, 0).pack(enc)) + heartbeat())
-                data = conn.recv(4096)
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-            for msg in parser.parse_buffer(data) or []:
-                if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-                    got.append((clock[0], [msg.vx, msg.vy, msg.vz]))
-                    if mode_after_first is not None:
-                        mode[0] = mode_after_first
+    def on_message(msg: Any, t: float) -> None:
+        if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+            got.append((t, [msg.vx, msg.vy, msg.vz]))
+            if mode_after_first is not None:
+                mode[0] = mode_after_first
 
     try:
         link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
-        thread = threading.Thread(target=vehicle, daemon=True)
+        thread = threading.Thread(target=_fast_vehicle(enc, conns, heartbeat, on_message, running), daemon=True)
         thread.start()
         link.wait_vehicle_time(0.5)
         sent = ArduPilot(link).hold()
