@@ -166,12 +166,13 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     assert row[-1] == csv_log.n_rows - 1
     a = replay(csv_log, params=params).summary()
     b = replay(ulog_log, params=params).summary()
-    # within 0.1 m (measured 0.003-0.06 m over eight flights, five with both cores busy), and
-    # 0.16 m more for each range the ULog lost (allowed above): one update fewer of an estimate
-    # that still moves by up to that much a period (a CI run gave 0.113 m; how many it lost, it
-    # did not say: the message now does)
+    # within what the estimate, still in its transient, moves in one period (0.16 m): the same
+    # ranges on odometry some milliseconds apart can leave the two replays a period out of step
+    # (measured 0.003-0.06 m over eight flights here, five with both cores busy; two CI runs gave
+    # 0.113 m with no range missing), and 0.16 m more for each range the ULog lost (allowed
+    # above: one update fewer). The early end that once failed this is asserted above.
     missing = csv_log.n_rows - ulog_log.n_rows
-    assert abs(a.final_error_m - b.final_error_m) < 0.1 + 0.16 * missing, (
+    assert abs(a.final_error_m - b.final_error_m) < 0.16 * (1 + missing), (
         f"final errors {a.final_error_m:.3f} m (CSV) and {b.final_error_m:.3f} m (ULog); {missing} ranges "
         "missing from the ULog")
     # the odometry differs by millimetres (PX4 stamps a range when it arrives, 4-30 ms after the
