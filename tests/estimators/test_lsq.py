@@ -217,3 +217,15 @@ def test_exact_median_leaves_other_dtypes_shapes_and_overflow_to_np_median() -> 
     assert _exact_median(a2) == float(np.median(a2))
     with pytest.warns(RuntimeWarning, match="overflow"):
         assert _exact_median(np.array([1.7e308, 1.7e308])) == math.inf
+
+
+def test_starts_without_mirrors_is_the_linear_start_alone() -> None:
+    rng = np.random.default_rng(4)
+    x = _trajectory(300, flat=True)
+    r, _, _ = _ranges(x, rng)
+    with_mirrors = starts(x, r)
+    assert len(with_mirrors) == 4  # flat: the mirror images are added
+    alone = starts(x, r, mirrors=False)
+    assert len(alone) == 1 and np.array_equal(alone[0], with_mirrors[0])
+    # in 2D there are no mirror images to leave out
+    assert np.array_equal(starts(x[:, :2], r, mirrors=False)[0], starts(x[:, :2], r)[0])

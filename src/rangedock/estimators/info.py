@@ -82,7 +82,7 @@ from .._numeric import solve
 from ..errors import ParameterError
 from ..params import DockingParams
 from .base import Estimator, EstimatorUpdate
-from .lsq import Fit, linear_start, robust_scale, start_bias, truncated_huber
+from .lsq import Fit, robust_scale, start_bias, starts, truncated_huber
 
 __all__ = ["InformationEstimator", "effective_count", "bic", "lean_gauss_newton"]
 
@@ -832,10 +832,8 @@ class InformationEstimator(Estimator):
             cands.append((self._p.copy(), self._b if self._with_bias else None))
         if full:
             self._n_restart = n
-            # The robust linear start (its mirror image is the planar test's business: this is
-            # lsq.starts(...)[0], without the mirror images it would compute for nothing).
-            c = linear_start(X, R, 10)
-            cands.append((c if np.all(np.isfinite(c)) else X.mean(axis=0), None))
+            # The robust linear start (its mirror image is the planar test's business).
+            cands.append((starts(X, R, linear_iterations=10, mirrors=False)[0], None))
             fb = self._x_last - self.fallback.estimate
             if np.all(np.isfinite(fb)):
                 cands.append((fb, None))

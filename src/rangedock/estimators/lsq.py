@@ -147,10 +147,9 @@ def robust_scale(res: NDArray[np.float64], floor: float, *, exact: bool = False)
     if exact:
         med = _exact_median(res)
         return max(_MAD_TO_SIGMA * _exact_median(np.abs(res - med)), floor)
+    dev = np.abs(res - _median(res))
     k = res.shape[0] // 2
-    med = float(np.partition(res, k)[k])
-    dev = np.abs(res - med)
-    dev.partition(k)  # (in place: dev is ours; the same order statistic as _median's copy)
+    dev.partition(k)  # (_median in place: dev is ours, so no copy)
     return max(_MAD_TO_SIGMA * float(dev[k]), floor)
 
 
@@ -171,19 +170,20 @@ def linear_start(x: NDArray[np.float64], r: NDArray[np.float64], iterations: int
     return sol[:-1]
 
 
-def starts(x: NDArray[np.float64], r: NDArray[np.float64], *, linear_iterations: int = 20) -> list[
-    NDArray[np.float64]
-]:
+def starts(x: NDArray[np.float64], r: NDArray[np.float64], *, linear_iterations: int = 20,
+           mirrors: bool = True) -> list[NDArray[np.float64]]:
     """The robust linear start and, for a nearly flat 3D trajectory, its mirror images.
 
     Ranges from a trajectory confined to a plane cannot tell a landmark from its reflection in
     that plane, and the linear start's out-of-plane coordinate is then ill-determined; both
     sides of the plane (and the plane itself) are tried and the best fit kept.
-    ``linear_iterations`` goes to :func:`linear_start`.
+    ``linear_iterations`` goes to :func:`linear_start`; ``mirrors=False`` leaves the mirror
+    images out (a caller that tests the plane itself). Never empty: the trajectory's centre
+    when no start is finite.
     """
     p = linear_start(x, r, linear_iterations)
     out = [p]
-    if x.shape[1] >= 3:
+    if mirrors and x.shape[1] >= 3:
         centre = x.mean(axis=0)
         _, sv, vt = np.linalg.svd(x - centre, full_matrices=False)
         normal = vt[-1]
