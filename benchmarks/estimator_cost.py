@@ -134,7 +134,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.from_json is not None:
         if args.update_doc is None:
             parser.error("--from-json needs --update-doc")
-        replace_block(args.update_doc, START, END, markdown(json.loads(args.from_json.read_text())))
+        try:
+            saved = json.loads(args.from_json.read_text())
+            block = markdown(saved)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            parser.error(f"--from-json {args.from_json}: not a saved report of this script ({exc!r})")
+        replace_block(args.update_doc, START, END, block)
         return 0
     cases = _inputs()
     if not cases:

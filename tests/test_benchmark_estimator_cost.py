@@ -4,7 +4,8 @@ saved results are complete."""
 import json
 from pathlib import Path
 
-from estimator_cost import DEFAULT_ESTIMATORS, END, START, TARGET_MS, markdown
+import pytest
+from estimator_cost import DEFAULT_ESTIMATORS, END, START, TARGET_MS, main, markdown
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -37,3 +38,17 @@ def test_markdown_lists_each_recording_and_the_median():
     lines = markdown(report).splitlines()
     assert sum(line.startswith("| ") for line in lines) == 1 + len(report["recordings"]) + 1  # header, rows, median
     assert any(line.startswith("| median |") for line in lines)
+
+
+@pytest.mark.parametrize("content", [None, "not json", '{"benchmark": "estimator_cost"}'])
+def test_from_json_of_a_missing_or_foreign_file_is_one_clear_error(tmp_path, capsys, content):
+    saved = tmp_path / "saved.json"
+    if content is not None:
+        saved.write_text(content)
+    doc = tmp_path / "page.md"
+    doc.write_text(f"{START}\n{END}\n")
+    with pytest.raises(SystemExit) as exc:
+        main(["--from-json", str(saved), "--update-doc", str(doc)])
+    assert exc.value.code == 2
+    assert "not a saved report of this script" in capsys.readouterr().err
+    assert doc.read_text() == f"{START}\n{END}\n"  # the page is left as it was

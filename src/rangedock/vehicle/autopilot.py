@@ -131,8 +131,8 @@ class Autopilot(ABC):
 
     #: The default hold's zero-velocity commands: ``HOLD_COMMANDS`` of them, ``HOLD_INTERVAL``
     #: s of vehicle time apart (a period of the 10 Hz loop). A setpoint is a stream, not a message: one
-    #: lost - on a radio; ArduPilot SITL, which ignored the last command of 2 in 54 geofence
-    #: flights in the tests - leaves the last velocity in force until the stack's own timeout
+    #: lost - on a radio; ArduPilot SITL, which now and then ignored the last command of the
+    #: tests' geofence flight - leaves the last velocity in force until the stack's own timeout
     #: (ArduPilot GUIDED: 3 s, over 2 m at 0.75 m/s).
     HOLD_COMMANDS: ClassVar[int] = 3
     HOLD_INTERVAL: ClassVar[float] = 0.1
