@@ -20,7 +20,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "rangedock"
 LAYERS: dict[str, int] = {
     "errors": 0,
     "_validate": 1, "_numeric": 1, "_jsonutil": 1, "_tables": 1, "_deprecated": 1, "_version": 1,
-    "excitation": 2, "controller": 2, "planar": 2,
+    "excitation": 2, "controller": 2, "planar": 2, "gate": 2,
     "params": 3,
     "estimators": 4,
     "navigator": 5,

@@ -13,9 +13,10 @@ from rangedock.estimators import lyapunov
 FIG2D = DockingParams(period=0.1, max_speed=0.75, estimator_gain=10.0, control_gain=5.0, excitation_gain=4.0)
 
 
-def fly(params, q0, steps, q_hat0=None, reading=None):
-    """Fly the plant (2) around a navigator; returns q, q_hat, commands, displacements."""
-    nav = DockingNavigator(params, q_hat0)
+def fly(params, q0, steps, q_hat0=None, reading=None, gate=None):
+    """Fly the plant (2) around a navigator (the paper's Algorithm 1: no physics gate unless
+    given); returns q, q_hat, commands, displacements."""
+    nav = DockingNavigator(params, q_hat0, gate=gate)
     q = np.array(q0, dtype=float)
     qs, qhs, us, phis = [q.copy()], [nav.estimate.copy()], [], [np.zeros_like(q)]
     u = nav.start(np.linalg.norm(q))
@@ -92,9 +93,25 @@ def test_terminal_distance_docks_and_hovers():
 def test_docks_at_once_if_already_inside():
     params = DockingParams(period=0.1, max_speed=0.75, estimator_gain=10.0, control_gain=5.0, excitation_gain=4.0,
                            terminal_distance=1.5)
-    nav = DockingNavigator(params)
+    nav = DockingNavigator(params, gate=None)
     np.testing.assert_array_equal(nav.start(1.0), [0.0, 0.0])
     assert nav.docked
+
+
+def test_with_the_gate_a_first_reading_inside_holds_and_the_next_one_docks():
+    """One reading is no evidence: inside d_eps the navigator hovers (zero command) until a
+    second reading agrees, then docks; a second reading that disagrees does not dock."""
+    params = DockingParams(period=0.1, max_speed=0.75, estimator_gain=10.0, control_gain=5.0, excitation_gain=4.0,
+                           terminal_distance=1.5)
+    nav = DockingNavigator(params)
+    np.testing.assert_array_equal(nav.start(1.0), [0.0, 0.0])
+    assert nav.status is NavigatorStatus.RUNNING
+    np.testing.assert_array_equal(nav.step(1.02, [0.0, 0.0]), [0.0, 0.0])
+    assert nav.docked
+    nav = DockingNavigator(params)
+    nav.start(1.0)  # a bad first reading: the vehicle is really 20 m away
+    nav.step(20.0, [0.0, 0.0])
+    assert not nav.docked and nav.rejection_counts["gate"] == 1
 
 
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), -1.0, -np.inf])

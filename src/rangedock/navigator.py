@@ -13,9 +13,10 @@ from . import _validate as check
 from .controller import control, saturate
 from .errors import MeasurementError, ParameterError
 from .estimators import Estimator, PaperEstimator, by_name
+from .gate import REJECTION_KINDS, RangeGate
 from .params import DockingParams
 
-__all__ = ["DockingNavigator", "NavigatorStatus", "StepRecord", "RejectedRange", "timeout_periods"]
+__all__ = ["DockingNavigator", "NavigatorStatus", "StepRecord", "RejectedRange", "timeout_periods", "DEFAULT_GATE"]
 
 #: Consecutive rejected readings after which the navigator enters FAULT (default).
 DEFAULT_MAX_REJECTIONS = 50
@@ -28,6 +29,9 @@ DEFAULT_MAX_STEP_FACTOR = 100.0
 #: 50 periods at the paper's T = 0.1 s, the same span as DEFAULT_MAX_REJECTIONS: see
 #: :class:`DockingNavigator` for why.
 DEFAULT_RANGE_TIMEOUT = 5.0
+#: The physics gate a navigator gets unless told otherwise: a real UWB module and optical-flow
+#: odometry (:class:`~rangedock.gate.RangeGate`'s defaults).
+DEFAULT_GATE = RangeGate()
 
 
 class NavigatorStatus(enum.Enum):
@@ -59,9 +63,17 @@ class RejectedRange(NamedTuple):
     The navigator treats it as a rejected distance (counted in ``rejections`` and towards
     ``max_rejections``, its displacement kept) and records ``reason`` in ``last.reason``.
     :class:`~rangedock.onboard.PlanarDockingLoop` uses it for a range shorter than the height.
+    ``kind`` is the reason it is counted under in ``rejection_counts``
+    (:data:`rangedock.gate.REJECTION_KINDS`; default "caller").
     """
 
     reason: str
+    kind: str = "caller"
+
+
+def _kind(rejected: RejectedRange) -> str:
+    kind = getattr(rejected, "kind", "caller")
+    return kind if kind in REJECTION_KINDS else "caller"
 
 
 def _finite(x: NDArray[np.float64]) -> bool:
@@ -91,6 +103,16 @@ class DockingNavigator:
     max_rejections : int
         Consecutive rejected readings after which the status becomes FAULT (latched until
         :meth:`recover`, or until ``recover_after`` good readings). Default 50 (5 s at T = 0.1 s).
+    gate : RangeGate or None
+        The physics gate (:mod:`rangedock.gate`): a reading at or below the sensor's floor, or
+        one that the triangle inequality rules out over the displacement measured since the
+        last accepted range, is rejected (counted in :attr:`rejection_counts` by reason), never
+        given to the estimator, and never docks; the first reading of a pair reaches the
+        estimator only once the next one agrees with it, and DOCKED needs a reading that agrees
+        with the one before. Default :data:`DEFAULT_GATE` (a real UWB module and optical flow;
+        :meth:`RangeGate.from_sensors` makes one from a scenario's sensor models). None:
+        Algorithm 1 exactly as the paper states it (every finite, non-negative reading is
+        used; :func:`rangedock.simulate` and the batch engine fly it so).
     range_timeout : float
         Seconds without an accepted range after which a RUNNING navigator enters FAULT and
         commands zero (latched like ``max_rejections``; :attr:`fault_reason` says
@@ -155,6 +177,7 @@ class DockingNavigator:
         recover_after: int | None = None,
         max_displacement: float | None = None,
         range_timeout: float = DEFAULT_RANGE_TIMEOUT,
+        gate: RangeGate | None = DEFAULT_GATE,
     ) -> None:
         if not isinstance(params, DockingParams):
             raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
@@ -168,6 +191,13 @@ class DockingNavigator:
             max_displacement = DEFAULT_MAX_STEP_FACTOR * params.step_length
         self._max_step2 = _limit(max_displacement, "max_displacement", "[m]") ** 2
         self.range_timeout = range_timeout  # type: ignore[assignment]
+        if gate is not None and not isinstance(gate, RangeGate):
+            raise ParameterError(f"gate must be a rangedock.gate.RangeGate or None, got {type(gate).__name__}")
+        self.gate = gate
+        # True when the distances are reduced from raw ranges by a caller that applies the
+        # sensor's floor to the raw range itself (PlanarDockingLoop: a planar 0 is a vehicle
+        # right above the landmark, not a sensor without a distance)
+        self._reduced = False
         self._shape = (params.dimension,)
         self._zeros = np.zeros(params.dimension)
         self._zeros.setflags(write=False)
@@ -200,6 +230,12 @@ class DockingNavigator:
         self._without_range = 0  # periods since the last accepted range (for range_timeout)
         self._fault_reason = ""
         self.rejections = 0
+        #: Rejected readings by reason (:data:`rangedock.gate.REJECTION_KINDS`).
+        self.rejection_counts: dict[str, int] = dict.fromkeys(REJECTION_KINDS, 0)
+        #: Times the gate replaced its anchor by readings that agreed with each other.
+        self.anchor_replacements = 0
+        self._pending = False  # the anchor (last accepted range) has not reached the estimator yet
+        self._candidate: list | None = None  # [d, displacement since, steps since, agreeing] refused by the gate
         self.last = StepRecord(True, "", 0.0)
         self._started = False
 
@@ -274,13 +310,11 @@ class DockingNavigator:
             self.last = StepRecord(True, "no new range", math.nan)
             return self._next_command()
         if isinstance(distance, RejectedRange):
-            self._reject(str(distance.reason))
+            self._reject(str(distance.reason), _kind(distance))
             return self._next_command()
         d = self._scalar(distance)
-        if 0.0 <= d <= self.max_distance:
+        if self._usable(d):
             self._accept_first(d)
-        else:
-            self._reject(f"invalid distance {d!r}")
         return self._next_command()
 
     def step(self, distance: float | RejectedRange | None, displacement: ArrayLike) -> NDArray[np.float64]:
@@ -324,45 +358,104 @@ class DockingNavigator:
             # The move is unknown: dead-reckon with what was commanded and break the pair.
             self._accumulated = self._accumulated + self.params.period * self._command
             self._paired = False
-            self._reject("non-finite displacement" if not _finite(phi) else "impossible displacement")
+            self._candidate = None
+            self._reject("non-finite displacement" if not _finite(phi) else "impossible displacement", "displacement")
             return self._next_command()
         self._accumulated = self._accumulated + phi
         self._steps_since += 1
+        candidate = self._candidate
+        if candidate is not None:
+            candidate[1] = candidate[1] + phi
+            candidate[2] += 1
         if invalid is not None:
-            self._reject(str(invalid.reason))
+            self._reject(str(invalid.reason), _kind(invalid))
             return self._next_command()
         if d is None:
             self.last = _NO_RANGE
             self._check_timeout()
             return self._next_command()
-        if not 0.0 <= d <= self.max_distance:  # False for nan and inf too
-            self._reject(f"invalid distance {d!r}")
+        if not self._usable(d):
             return self._next_command()
         if not self._paired:
             self._accept_first(d)
             return self._next_command()
+        if self.gate is not None and not self._gate(d):
+            return self._next_command()
         estimator = self.estimator
+        if self._pending:
+            # the anchor has been confirmed by this reading: only now does it reach the estimator
+            estimator.initialize(self._last_distance)  # type: ignore[arg-type]
+            self._pending = False
         before = estimator.estimate.copy()
         result = estimator.update(d, self._last_distance, self._accumulated, self._steps_since)  # type: ignore[arg-type]
         if not result.accepted:
-            self._reject(result.reason or "rejected by the estimator")
+            self._reject(result.reason or "rejected by the estimator", "estimator")
             return self._next_command()
         if not _finite(estimator.estimate):
             # Overflow from an absurd but finite pair of readings: undo it, as a rejection.
             estimator.reset(before)
-            self._reject("update overflowed")
+            self._reject("update overflowed", "estimator")
             return self._next_command()
         self._accept(d, result.innovation)
         return self._next_command()
 
     # -- helpers --------------------------------------------------------------------------
+    def _usable(self, d: float) -> bool:
+        """Whether d can be a distance at all; if not, it is rejected and counted."""
+        gate = self.gate
+        floor = 0.0 if gate is None or self._reduced else gate.floor
+        if d != d or d == math.inf or d == -math.inf:
+            self._reject(f"invalid distance {d!r}", "not finite")
+        elif d < floor or (gate is not None and not self._reduced and d <= floor):
+            self._reject(f"invalid distance {d!r}: at or below the sensor's floor ({floor:g} m)", "floor")
+        elif d > self.max_distance:
+            self._reject(f"invalid distance {d!r}: above max_distance ({self.max_distance:g} m)", "too far")
+        else:
+            return True
+        return False
+
+    def _gate(self, d: float) -> bool:
+        """The physics gate on a paired reading; True to go on with it (see :mod:`rangedock.gate`)."""
+        gate, T, m = self.gate, self.params.period, self.params.dimension
+        last = self._last_distance
+        acc = self._accumulated
+        band = gate.band(math.sqrt(float(acc @ acc)), self._steps_since, T, m)  # type: ignore[union-attr]
+        if abs(d - last) <= band:  # type: ignore[operator]
+            self._candidate = None
+            return True
+        candidate = self._candidate
+        agreeing = 0
+        if candidate is not None:
+            c_d, c_acc, c_steps, c_agree = candidate
+            if abs(d - c_d) <= gate.band(math.sqrt(float(c_acc @ c_acc)), c_steps, T, m):  # type: ignore[union-attr]
+                agreeing = c_agree + 1
+                if agreeing + 1 >= (2 if self._pending else gate.confirm):  # type: ignore[union-attr]
+                    # Readings that agree with each other outvote the anchor: a new pair starts at
+                    # the candidate (the estimate dead-reckoned to it), paired with this reading.
+                    self.estimator.reset(self.estimator.estimate + (acc - c_acc))
+                    self._last_distance = c_d
+                    self._accumulated = c_acc
+                    self._steps_since = c_steps
+                    self._pending = True
+                    self._candidate = None
+                    self.anchor_replacements += 1
+                    return True
+        self._candidate = [d, self._zeros, 0, agreeing]
+        self._reject(f"ruled out by the physics gate: |{d:.6g} - {last:.6g}| m > {band:.3g} m possible over "
+                     f"the {math.sqrt(float(acc @ acc)):.3g} m measured since", "gate")
+        return False
+
     def _accept_first(self, d: float) -> None:
         # Fold the dead-reckoned displacement into the estimator's state: a new pair starts here.
         self.estimator.reset(self.estimator.estimate + self._accumulated)
-        self.estimator.initialize(d)
-        self._accept(d, 0.0)
+        self._candidate = None
+        if self.gate is None:
+            self.estimator.initialize(d)
+        else:
+            self._pending = True  # the estimator gets d once the next reading agrees with it
+        self._accept(d, 0.0, may_dock=self.gate is None)
 
-    def _accept(self, d: float, innovation: float) -> None:
+    def _accept(self, d: float, innovation: float, *, may_dock: bool = True) -> None:
         self._last_distance = d
         self._paired = True
         self._accumulated = self._zeros
@@ -381,11 +474,12 @@ class DockingNavigator:
             self._status = NavigatorStatus.RUNNING
         if self._status is not NavigatorStatus.FAULT:
             self._fault_reason = ""
-        if self._status is NavigatorStatus.RUNNING and d < self._terminal_distance:
+        if self._status is NavigatorStatus.RUNNING and d < self._terminal_distance and may_dock:
             self._status = NavigatorStatus.DOCKED
 
-    def _reject(self, reason: str) -> None:
+    def _reject(self, reason: str, kind: str) -> None:
         self.rejections += 1
+        self.rejection_counts[kind] += 1
         self._consecutive += 1
         self._good_in_fault = 0
         self.last = StepRecord(False, reason, math.nan)
@@ -408,7 +502,10 @@ class DockingNavigator:
 
     def _next_command(self) -> NDArray[np.float64]:
         p = self.params
-        if self._status is not NavigatorStatus.RUNNING or self._last_distance is None:
+        if (self._status is not NavigatorStatus.RUNNING or self._last_distance is None
+                or (self._pending and self._last_distance < self._terminal_distance)):
+            # (a lone first reading inside d_eps is no evidence of docking: hover until the
+            # next reading agrees with it, or not)
             self._command = self._zeros
             return self._zeros.copy()
         estimate = self.estimator.estimate

@@ -39,6 +39,13 @@ class PlanarDockingLoop:
         Sets the navigator's ``range_timeout`` [s] (see :class:`DockingNavigator`); None
         (default) keeps the navigator's own.
 
+    Notes
+    -----
+    The navigator's physics gate (``DockingNavigator(gate=...)``) judges the planar distances
+    it is given, but its sensor floor applies here to the 3D range: a range at or below the
+    floor is rejected (reason "at or below the sensor's floor"), while a planar distance of 0
+    (the vehicle above the landmark, within the height tolerance) is a distance.
+
     Examples
     --------
     >>> loop = PlanarDockingLoop(DockingNavigator(params))          # doctest: +SKIP
@@ -60,6 +67,7 @@ class PlanarDockingLoop:
                 f"the planar loop needs a 2D navigator (planar excitation), got m = {navigator.params.dimension}"
             )
         self.navigator = navigator
+        navigator._reduced = True  # the gate's floor applies to the 3D range, in _planar
         self.height_tolerance = check.real(height_tolerance, "height_tolerance [m]", minimum=0.0)
         if range_timeout is not None:
             navigator.range_timeout = range_timeout
@@ -88,6 +96,9 @@ class PlanarDockingLoop:
             raise MeasurementError(
                 f"range and relative height must be real numbers, got {range_!r}, {relative_height!r}"
             ) from None
+        gate = self.navigator.gate
+        if gate is not None and r <= gate.floor:
+            return _floor_rejection(r, gate.floor)
         return planar_reading(r, h, self.height_tolerance)
 
     @staticmethod
@@ -114,6 +125,10 @@ def planar_reading(range_: float, relative_height: float, tolerance: float) -> f
             f"|q_z| = {abs(h):.6g} m by more than height_tolerance = {tolerance:g} m"
         )
     return planar_distance(r, h, tolerance=tolerance)
+
+
+def _floor_rejection(r: float, floor: float) -> RejectedRange:
+    return RejectedRange(f"invalid distance {r!r}: at or below the sensor's floor ({floor:g} m)", "floor")
 
 
 def _real(value: object) -> float:

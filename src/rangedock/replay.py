@@ -35,6 +35,7 @@ from .errors import LogError, ParameterError
 from .estimators import Estimator, PaperEstimator
 from .estimators.lsq import fit_landmark
 from .io.logs import RangeLog, read_log
+from .gate import RangeGate
 from .navigator import DockingNavigator
 from .params import DockingParams
 
@@ -502,6 +503,7 @@ def replay(
     seed: int | np.random.Generator | None = None,
     anchor: int | None = None,
     tag: int | None = None,
+    gate: RangeGate | None = None,
 ) -> ReplayResult:
     """Replay one anchor's ranges of ``log`` open loop through a navigator's estimator.
 
@@ -523,6 +525,10 @@ def replay(
         Source of that noise.
     anchor, tag : int, optional
         Which anchor is the landmark (required when the log holds several), which tag.
+    gate : RangeGate, optional
+        The navigator's physics gate (:mod:`rangedock.gate`), as a flight flies it. Default
+        None: the estimator alone sees every finite, non-negative range (how the estimators are
+        scored against each other, docs/realdata.md).
 
     Returns
     -------
@@ -540,7 +546,8 @@ def replay(
         )
     est = make_estimator(estimator, params)
     # one replayed step spans the time between two ranges, however long: no step-length limit
-    nav = DockingNavigator(params, estimator=est, max_rejections=max(inputs.t.shape[0], 1), max_displacement=math.inf)
+    nav = DockingNavigator(params, estimator=est, max_rejections=max(inputs.t.shape[0], 1), max_displacement=math.inf,
+                          gate=gate)
     n = inputs.t.shape[0]
     m = inputs.dimension
     q_hat = np.empty((n, m))

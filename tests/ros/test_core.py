@@ -249,9 +249,10 @@ def test_replay_of_the_input_rows_reproduces_the_landmark_estimates() -> None:
 def test_once_docked_nothing_is_fed() -> None:
     c = core(terminal_distance=1.0)
     c.on_odometry((0.0, 0.0, 0.0), 0.0, frame_id="odom")
-    c.on_range(5.0, 0.0, 0.0)
+    c.on_range(0.9, 0.0, 0.0)
     c.tick(0.0)
-    c.on_range(0.5, 0.1, 0.1)
+    assert not c.navigator.docked  # one reading is no evidence (the physics gate)
+    c.on_range(0.8, 0.1, 0.1)
     assert c.tick(0.1).fed and c.navigator.docked
     c.on_range(0.4, 0.2, 0.2)
     tick = c.tick(0.2)

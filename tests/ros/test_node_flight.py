@@ -180,7 +180,10 @@ def test_replay_of_the_raw_topics_ends_near_the_node(flight: Flight, capsys: Any
         capsys, flight.folder / "raw_replay.json")
     node_final = flight.landmarks[-1, 1:3]
     gap = float(np.linalg.norm(np.asarray(out["final_landmark_estimate"]) - node_final))
-    assert gap < 0.1, (out["final_landmark_estimate"], node_final)
+    # the flight docks at d_eps = 3 m (the safety minimum at U = 3 m/s), its estimate still in its
+    # transient: the raw topics, resampled onto the ranges, end up to about one period's move of it
+    # (U T = 0.15 m) from the node's
+    assert gap < 0.2, (out["final_landmark_estimate"], node_final)
     assert out["final_error_m"] < 0.3
     assert not out["diverged"]
     assert math.isfinite(out["median_error_second_half_m"])

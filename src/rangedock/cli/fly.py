@@ -6,11 +6,16 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from pathlib import Path
 from typing import Any
 
 from .._jsonutil import jsonable
-from ._common import CLIError, exit_codes, load_with_note
+from ..errors import ParameterWarning
+from ..estimators import available as available_estimators
+from ..gate import VEHICLE_RADIUS, RangeGate, flight_safety_problem
+from ..sim.scenario import load_scenario
+from ._common import CLIError, exit_codes
 
 __all__ = ["register", "run"]
 
@@ -27,12 +32,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
             "through the scenario's UWB sensor model), 'mavlink' (DISTANCE_SENSOR of --sensor-id, from a UWB "
             "bridge), or a second vehicle as the target (--landmark-connect). Failsafes: heartbeat lost "
             "(stop commanding), range lost past the range timeout (FAULT, hover), the pilot switching mode "
-            "(stop commanding, never switch back), --geofence (hover), Ctrl-C (zero velocity, then exit)."
+            "(stop commanding, never switch back), --geofence (hover), Ctrl-C, SIGTERM or SIGHUP (zero velocity, "
+            "then exit), a send failing twice or any error in the loop (zero velocity, the JSON says why). Every "
+            "range passes a physics gate (triangle inequality over the measured displacement, the sensor's floor) "
+            "before the estimator sees it. Refused before connecting: a terminal distance not above the safety "
+            "minimum, and gains outside (9)-(10) without --allow-unproven."
         ),
         epilog="--json FILE keys: docked, status, stop_reason, docking_time_s, initial_distance_m, "
         "final_distance_m, final_planar_distance_m, path_length_m, rejections, vehicle_time_s, wall_time_s, "
-        "commands_sent, ... (docs/flight.md). Exit code 0 docked, 1 the flight ended without docking "
-        "(fault, geofence, mode change, heartbeat lost, time limit), 130 interrupted; "
+        "commands_sent, estimator, gate, rejection_counts, ... (docs/flight.md). Exit code 0 docked, 1 the flight "
+        "ended without docking (fault, geofence, mode change, heartbeat lost, time limit, link error), 3 an error "
+        "inside the loop (after the hold), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP; "
         + exit_codes().replace("0 success, ", ""),
     )
     p.add_argument("--connect", required=True, metavar="URL",
@@ -40,6 +50,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--scenario", default="section6_experiment", metavar="NAME|FILE",
                    help="the gains, period, speed limit, terminal distance and UWB sensor model "
                    "(default section6_experiment)")
+    p.add_argument("--estimator", default="paper", choices=available_estimators(), metavar="NAME",
+                   help="the navigator's estimator: " + ", ".join(available_estimators()) + " (default paper, the "
+                   "paper's (6); on real UWB fly recommended: docs/flight.md)")
+    p.add_argument("--allow-unproven", action="store_true",
+                   help="fly gains outside the proven region (9)-(10) (refused otherwise)")
+    p.add_argument("--range-noise", type=float, default=None, metavar="SIGMA",
+                   help="1-sigma noise of the UWB range for the physics gate and the safety minimum [m] "
+                   "(default: the scenario's UWB model; 0.1 for an ideal one)")
+    p.add_argument("--vehicle-radius", type=float, default=VEHICLE_RADIUS, metavar="M",
+                   help=f"the vehicle's radius, part of the terminal distance's safety minimum [m] "
+                   f"(default {VEHICLE_RADIUS:g})")
     p.add_argument("--range-source", choices=("sim", "mavlink"), default="sim",
                    help="where the range comes from (default sim; ignored with --landmark-connect)")
     p.add_argument("--landmark-ned", default=None, metavar="N,E,D",
@@ -112,11 +133,32 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError("--range-source sim needs --landmark-ned N,E,D (or --landmark-connect for a target vehicle)")
     if args.sensor_id < 0:
         raise CLIError(f"--sensor-id must be >= 0, got {args.sensor_id}")
-    scenario = load_with_note(args.scenario)
+    if args.range_noise is not None and not (math.isfinite(args.range_noise) and args.range_noise >= 0):
+        raise CLIError(f"--range-noise must be a number >= 0 [m], got {args.range_noise:g}")
+    if not (math.isfinite(args.vehicle_radius) and args.vehicle_radius >= 0):
+        raise CLIError(f"--vehicle-radius must be a number >= 0 [m], got {args.vehicle_radius:g}")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ParameterWarning)
+        scenario = load_scenario(args.scenario)
+    unproven = "; ".join(str(w.message) for w in caught if issubclass(w.category, ParameterWarning))
     if scenario.params.dimension != 2:
         raise CLIError(f"scenario {scenario.name!r} is {scenario.params.dimension}D; fly needs a planar (2D) one "
                        "such as section6_experiment")
-    return {"landmark": landmark, "origin": origin, "scenario": scenario}
+    gate = flight_gate(scenario, args.range_noise)
+    problem = flight_safety_problem(scenario.params, gate.range_noise, unproven=unproven,
+                                    allow_unproven=args.allow_unproven, vehicle_radius=args.vehicle_radius)
+    if problem:
+        raise CLIError(f"scenario {scenario.name!r}: {problem}")
+    if unproven:
+        print(f"note: scenario {scenario.name!r} is {unproven} (flown: --allow-unproven)", file=sys.stderr)
+    return {"landmark": landmark, "origin": origin, "scenario": scenario, "gate": gate}
+
+
+def flight_gate(scenario: Any, range_noise: float | None = None) -> RangeGate:
+    """The physics gate a flight of ``scenario`` gets: from its UWB model (the odometry is the
+    vehicle's own, so the gate keeps its optical-flow defaults), ``range_noise`` overriding."""
+    over = {} if range_noise is None else {"range_noise": range_noise}
+    return RangeGate.from_sensors(scenario.range_sensor, None, **over)
 
 
 class _ProgressLine:
@@ -177,13 +219,16 @@ def run(args: argparse.Namespace) -> int:
                 takeoff=None if args.airborne else args.takeoff, origin=checked["origin"], geofence=args.geofence,
                 max_time=scenario.duration if args.max_time is None else args.max_time,
                 range_timeout=args.range_timeout, initial_estimate=scenario.initial_estimate, land=args.land,
-                log=args.log, progress=bar,
+                log=args.log, progress=bar, estimator=args.estimator, gate=checked["gate"],
             )
         finally:
             bar.close()
-    except KeyboardInterrupt:  # before the docking loop (take-off): nothing is commanded yet but the climb
-        print("fly: interrupted before docking started", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # before the docking loop (take-off): nothing is commanded yet but the climb
+        signum = getattr(exc, "signum", 2)
+        name = "Ctrl-C" if signum == 2 else exc.args[0]
+        print(f"fly: interrupted ({name}) before docking started; the autopilot finishes its take-off and hovers",
+              file=sys.stderr)
+        return 128 + signum
     finally:
         link.close()
         if target is not None:
@@ -191,6 +236,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None:
         args.json.write_text(json.dumps(jsonable(result.to_dict()), indent=2, allow_nan=False) + "\n")
     _print(result)
+    if result.stop_reason in ("error", "link error"):
+        print(f"fly: {result.stop_reason}: {result.message}", file=sys.stderr)
     return result.exit_code
 
 
@@ -206,7 +253,10 @@ def _print(r: Any) -> None:
         ("path length", f(r.path_length_m, "m")),
         ("commands / periods", f"{r.commands_sent} / {r.periods} ({r.missed_periods} missed)"),
         ("max command", f"{r.max_command_mps:.3f} m/s (U = {r.max_speed_mps:g})"),
-        ("rejections, bad bytes", f"{r.rejections}, {r.bad_bytes}"),
+        ("estimator", r.estimator),
+        ("rejections, bad bytes", f"{r.rejections}, {r.bad_bytes}"
+                                  + (f" ({', '.join(f'{k} {v}' for k, v in r.rejection_counts.items())})"
+                                     if r.rejection_counts else "")),
         ("vehicle / wall time", f"{r.vehicle_time_s:.1f} s / {r.wall_time_s:.1f} s"),
     ]
     width = max(len(k) for k, _ in rows)

@@ -38,7 +38,8 @@ from numpy.typing import NDArray
 from .. import _validate as check
 from .. import excitation as _excitation
 from ..errors import ParameterError, ParameterWarning, ScenarioError
-from ..navigator import DEFAULT_MAX_REJECTIONS, DEFAULT_RANGE_TIMEOUT, DockingNavigator, NavigatorStatus
+from ..gate import VEHICLE_RADIUS, RangeGate, flight_safety_problem
+from ..navigator import DEFAULT_GATE, DEFAULT_MAX_REJECTIONS, DEFAULT_RANGE_TIMEOUT, DockingNavigator, NavigatorStatus
 from ..onboard import PlanarDockingLoop, planar_reading
 from ..params import DockingParams
 from ..planar import DEFAULT_HEIGHT_TOLERANCE
@@ -88,6 +89,10 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "max_rejections": (0, f"consecutive rejected readings before FAULT (default {DEFAULT_MAX_REJECTIONS})"),
     "odom_frame": ("odom", "frame of the odometry, of cmd_vel and of ~/landmark; other frames are refused"),
     "range_frame": ("", "frame_id a Range must carry (\"\": any)"),
+    "range_noise": (_NAN, "1-sigma UWB range noise of the physics gate and the terminal distance's safety minimum "
+                          "[m] (nan: the scenario's UWB model, else 0.1)"),
+    "vehicle_radius": (VEHICLE_RADIUS, "the vehicle's radius, part of the terminal distance's safety minimum [m]"),
+    "allow_unproven": (False, "fly gains outside the proven region (9)-(10) (refused otherwise)"),
 }
 
 #: Why the node refused a message, in the order the status lists them.
@@ -133,6 +138,10 @@ class NodeConfig:
     range_frame: str = ""
     initial_estimate: NDArray[np.float64] | None = None
     scenario: str = ""
+    gate: RangeGate = DEFAULT_GATE
+    vehicle_radius: float = VEHICLE_RADIUS
+    allow_unproven: bool = False
+    unproven: str = ""
 
     @property
     def dimension(self) -> int:
@@ -180,15 +189,20 @@ class NodeConfig:
         initial: NDArray[np.float64] | None = None
         range_timeout: float = DEFAULT_RANGE_TIMEOUT
         max_rejections = DEFAULT_MAX_REJECTIONS
+        allow_unproven = check.flag(get("allow_unproven"), "parameter allow_unproven")
+        unproven = ""
+        range_sensor = None
         if scenario_name:
             from ..sim.scenario import load_scenario
 
-            with warnings.catch_warnings():
-                warnings.simplefilter("error", ParameterWarning)
-                try:
-                    scenario = load_scenario(scenario_name)
-                except ParameterWarning as exc:
-                    raise ParameterError(f"scenario {scenario_name}: {exc}") from None
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", ParameterWarning)
+                scenario = load_scenario(scenario_name)
+            unproven = "; ".join(str(w.message) for w in caught if issubclass(w.category, ParameterWarning))
+            if unproven and not allow_unproven:
+                raise ParameterError(f"scenario {scenario_name}: {unproven} (conditions (9)-(10); parameter "
+                                     "allow_unproven:=true flies it anyway)")
+            range_sensor = scenario.range_sensor
             base = scenario.params
             if dimension and dimension != base.dimension:
                 raise ParameterError(
@@ -218,7 +232,13 @@ class NodeConfig:
                 exc_signal = _excitation.planar(steps or 36)
             else:
                 exc_signal = _excitation.spatial(steps or 96)
-            params = DockingParams(excitation=exc_signal, **gains)  # raises on (9), (10), ranges
+            if allow_unproven:
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always", ParameterWarning)
+                    params = DockingParams(excitation=exc_signal, enforce_conditions=False, **gains)
+                unproven = "; ".join(str(w.message) for w in caught if issubclass(w.category, ParameterWarning))
+            else:
+                params = DockingParams(excitation=exc_signal, **gains)  # raises on (9), (10), ranges
         if planar and params.dimension != 2:
             raise ParameterError(
                 f"planar mode needs a 2D navigator (planar excitation), got a {params.dimension}D one"
@@ -242,6 +262,11 @@ class NodeConfig:
             max_rejections = check.count(rejections, "parameter max_rejections")
         elif isinstance(rejections, bool) or not isinstance(rejections, int):
             raise ParameterError(f"parameter max_rejections must be an integer >= 1, got {rejections!r}")
+        noise = get("range_noise")
+        over = {} if isinstance(noise, float) and math.isnan(noise) else {
+            "range_noise": check.real(noise, "parameter range_noise [m]", minimum=0.0)}
+        gate = RangeGate.from_sensors(range_sensor, None, **over)
+        radius = check.real(get("vehicle_radius"), "parameter vehicle_radius [m]", minimum=0.0)
         odom_frame = _string(values, "odom_frame")
         if not odom_frame:
             raise ParameterError("parameter odom_frame must name the odometry frame (such as 'odom'), got ''")
@@ -258,9 +283,20 @@ class NodeConfig:
             range_frame=_string(values, "range_frame"),
             initial_estimate=initial,
             scenario=scenario_name,
+            gate=gate,
+            vehicle_radius=radius,
+            allow_unproven=allow_unproven,
+            unproven=unproven,
         )
         config.navigator()  # an unknown estimator name is refused here, at start
         return config
+
+    def safety_problem(self) -> str | None:
+        """Why this configuration may not command a vehicle (None: it may): a terminal distance
+        not above the safety minimum, or gains outside (9)-(10) without ``allow_unproven``
+        (:func:`rangedock.gate.flight_safety_problem`). The node refuses to start on it."""
+        return flight_safety_problem(self.params, self.gate.range_noise, unproven=self.unproven,
+                                     allow_unproven=self.allow_unproven, vehicle_radius=self.vehicle_radius)
 
     def navigator(self) -> DockingNavigator:
         """A fresh navigator with this configuration."""
@@ -271,6 +307,7 @@ class NodeConfig:
                 estimator=self.estimator,
                 max_rejections=self.max_rejections,
                 range_timeout=self.range_timeout,
+                gate=self.gate,
             )
         except ParameterError as exc:
             raise ParameterError(f"parameter estimator: {exc}") from None

@@ -25,6 +25,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from ..errors import ParameterError
 from .core import INPUT_LABELS, PARAMETERS, DockingCore, NodeConfig, diagnostic_level
 
 __all__ = ["NODE_NAME", "make_node", "main", "require_rclpy"]
@@ -82,8 +83,11 @@ def make_node(name: str = NODE_NAME, **node_options: Any) -> Any:
                 n: p.value for n, p in self.get_parameters_by_prefix("").items()
                 if n not in _RCLPY_PARAMETERS and not n.startswith("qos_overrides.")
             }
-            self.core = DockingCore(NodeConfig.from_parameters(values))
-            config = self.core.config
+            config = NodeConfig.from_parameters(values)
+            problem = config.safety_problem()
+            if problem:
+                raise ParameterError(f"the node would command a vehicle unsafely: {problem}")
+            self.core = DockingCore(config)
             self.tick_costs: collections.deque[float] = collections.deque(maxlen=10_000)
             self._frame = config.odom_frame
             self._label = INPUT_LABELS[config.dimension]
@@ -178,7 +182,7 @@ def make_node(name: str = NODE_NAME, **node_options: Any) -> Any:
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    """Run the node until it is interrupted (Ctrl-C or SIGTERM): ``args`` are ROS arguments
+    """Run the node until it is interrupted (Ctrl-C, SIGTERM or SIGHUP): ``args`` are ROS arguments
     (``["--ros-args", "-p", "scenario:=fig2d"]``). Returns 0."""
     rclpy = require_rclpy()
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -193,7 +197,7 @@ def main(args: Sequence[str] | None = None) -> int:
     def request_stop(signum: int, frame: Any) -> None:
         stop.append(signum)
 
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:

@@ -6,6 +6,7 @@ import numpy as np
 
 from ..errors import ScenarioError
 from ..estimators import Estimator, lyapunov_series
+from ..gate import RangeGate
 from ..navigator import DockingNavigator, NavigatorStatus, RejectedRange
 from ..onboard import planar_reading
 from ..planar import DEFAULT_HEIGHT_TOLERANCE
@@ -21,6 +22,7 @@ def simulate(
     rng: np.random.Generator | None = None,
     estimator: Estimator | None = None,
     stop_when_docked: bool = False,
+    gate: RangeGate | None = None,
 ) -> Trajectory:
     """Fly one world: plant (2), landmark motion, sensors, and Algorithm 1 in the loop.
 
@@ -38,6 +40,11 @@ def simulate(
     stop_when_docked : bool
         End the run at the step the navigator docks (default: fly the whole duration,
         hovering once docked).
+    gate : RangeGate, optional
+        The navigator's physics gate (:mod:`rangedock.gate`; e.g.
+        ``RangeGate.from_sensors(scenario.range_sensor, scenario.odometry_sensor)``, what
+        ``rangedock fly`` flies). Default None: Algorithm 1 as the paper states it, as the batch
+        engine and the reproduction of the paper fly it.
 
     Returns
     -------
@@ -57,7 +64,7 @@ def simulate(
     scenario.odometry_sensor.reset()
     nav = DockingNavigator(
         p, scenario.initial_estimate, estimator=estimator, max_rejections=scenario.max_rejections,
-        range_timeout=scenario.range_timeout,
+        range_timeout=scenario.range_timeout, gate=gate,
     )
     gain = p.estimator_gain
     planar = scenario.planar

@@ -17,14 +17,22 @@ control period T on the vehicle's clock:
    writes one log row, flushed.
 
 It ends at DOCKED (hover), at FAULT (the navigator's range timeout or too many rejections:
-zero velocity, hover), at the time limit (hover), on Ctrl-C (zero velocity, then a clean end),
-or when the heartbeat is lost (no more commands: ArduPilot's GUID_TIMEOUT brings the vehicle to
-a hover). Corrupted bytes on the link are dropped by the parser and counted.
+zero velocity, hover), at the time limit (hover), on Ctrl-C, SIGTERM or SIGHUP (zero velocity,
+then a clean end: what systemd, docker, a companion computer's supervisor and a dropped ssh
+session send), on a send that fails twice in a row (the hold, if the link still takes it), on
+any other error inside the loop (the hold, the log flushed, ``stop_reason`` "error" with the
+message), or when the heartbeat is lost (no more commands: ArduPilot's GUID_TIMEOUT brings the
+vehicle to a hover). Corrupted bytes on the link are dropped by the parser and counted.
+
+Every range goes through the navigator's physics gate (:mod:`rangedock.gate`, by default made
+from the scenario's UWB model by the CLI) before any estimator sees it.
 """
 
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -36,17 +44,51 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import _validate as check
 from ..errors import LinkError, ParameterError
-from ..navigator import DockingNavigator, NavigatorStatus
+from ..gate import RangeGate
+from ..navigator import DEFAULT_GATE, DockingNavigator, NavigatorStatus
 from ..onboard import PlanarDockingLoop, planar_reading
 from ..params import DockingParams
 from .autopilot import Autopilot
 from .link import ControlClock, HeartbeatLost, Odometer, Sample, VehicleLink
 from .sources import RangeReading, RangeSource
 
-__all__ = ["fly", "FlightResult", "FlightLog", "STOP_REASONS", "LOG_COLUMNS"]
+__all__ = ["fly", "FlightResult", "FlightLog", "FlightSignal", "STOP_REASONS", "LOG_COLUMNS"]
 
 #: Why a flight ended, as ``FlightResult.stop_reason`` says it.
-STOP_REASONS = ("docked", "fault", "geofence", "mode change", "heartbeat lost", "time limit", "interrupted")
+STOP_REASONS = ("docked", "fault", "geofence", "mode change", "heartbeat lost", "time limit", "interrupted",
+                "link error", "error")
+
+#: The signals that end a flight as Ctrl-C does (zero velocity, then a clean end).
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+class FlightSignal(KeyboardInterrupt):
+    """SIGTERM or SIGHUP during a flight: handled as Ctrl-C (a KeyboardInterrupt), remembering
+    which signal it was (the exit code is 128 + its number)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+def _raise_signal(signum: int, frame: Any) -> None:
+    raise FlightSignal(signum)
+
+
+class stop_signals:
+    """While active (main thread only), SIGTERM and SIGHUP raise :class:`FlightSignal`; the
+    previous handlers come back on exit. Elsewhere it does nothing."""
+
+    def __enter__(self) -> stop_signals:
+        self._old: dict[int, Any] = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in STOP_SIGNALS:
+                self._old[sig] = signal.signal(sig, _raise_signal)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
 
 #: Columns of the flight log, in order (the first ones are the native log layout of
 #: docs/log-format.md: ``range_m`` is the planar distance the navigator got).
@@ -65,11 +107,13 @@ class FlightLog:
     """The flight log, one row per control period, flushed as it is written (a kill leaves a
     readable log up to the last period). Truth columns are nan on a real vehicle."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, *, about: str = "") -> None:
         self.path = Path(path)
         self._file: IO[str] | None = open(self.path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
         self._file.write("# rangedock range log v1 (docs/log-format.md); flight log of rangedock fly "
                          "(docs/flight.md): range_m is the planar distance\n")
+        if about:
+            self._file.write(f"# {about}\n")
         self._file.write(",".join(LOG_COLUMNS) + "\n")
         self._file.flush()
         self.rows = 0
@@ -122,6 +166,11 @@ class FlightResult:
     navigator_ms_per_period: float
     mode: str
     message: str = ""
+    estimator: str = "paper"
+    gate: dict[str, Any] | None = None
+    rejection_counts: dict[str, int] = field(default_factory=dict)
+    anchor_replacements: int = 0
+    signal: str | None = None
     log: str | None = None
     estimate: list[float] = field(default_factory=list)
     start_true_position_m: list[float] | None = None
@@ -135,8 +184,13 @@ class FlightResult:
 
     @property
     def exit_code(self) -> int:
-        """0 docked, 130 interrupted (Ctrl-C), 1 any other end."""
-        return 0 if self.docked else (130 if self.stop_reason == "interrupted" else 1)
+        """0 docked; 128 + the signal when interrupted (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP);
+        3 an error inside the loop; 1 any other end."""
+        if self.docked:
+            return 0
+        if self.stop_reason == "interrupted":
+            return 128 + (signal.Signals[self.signal].value if self.signal else signal.SIGINT.value)
+        return 3 if self.stop_reason == "error" else 1
 
 
 def fly(
@@ -152,6 +206,7 @@ def fly(
     range_timeout: float | None = None,
     initial_estimate: ArrayLike | None = None,
     estimator: Any = None,
+    gate: RangeGate | None = DEFAULT_GATE,
     stream_rate: float = 50.0,
     land: bool = False,
     log: str | Path | None = None,
@@ -182,7 +237,12 @@ def fly(
     range_timeout : float or None
         The navigator's range timeout [s] (None: its default, 5 s).
     initial_estimate, estimator
-        As :class:`~rangedock.navigator.DockingNavigator`.
+        As :class:`~rangedock.navigator.DockingNavigator` (an estimator name or object;
+        default the paper's (6); docs/flight.md says which to fly on real UWB).
+    gate : RangeGate or None
+        The navigator's physics gate (default :data:`~rangedock.navigator.DEFAULT_GATE`;
+        ``RangeGate.from_sensors`` makes one from a UWB model). None flies without it, which
+        trusts every reading: for comparison only.
     stream_rate : float
         Rate of the odometry messages asked for [Hz of vehicle time]; at least 2/T.
     land : bool
@@ -195,6 +255,10 @@ def fly(
     stop : callable, optional
         ``stop(k, sample) -> bool``, asked each period: True ends the flight as "interrupted"
         (what Ctrl-C does).
+
+    In the main thread, SIGTERM and SIGHUP end the docking loop as Ctrl-C does (zero velocity,
+    ``stop_reason`` "interrupted", :attr:`FlightResult.signal` naming the signal); before the
+    loop (take-off) they raise :class:`FlightSignal`, a KeyboardInterrupt.
     """
     if not isinstance(params, DockingParams):
         raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
@@ -209,28 +273,28 @@ def fly(
     stream_rate = check.real(stream_rate, "stream rate [Hz]", minimum=0.0, strict=True)
     if stream_rate < 2.0 / T:
         raise ParameterError(f"stream rate {stream_rate:g} Hz is below two samples per period (2/T = {2 / T:g} Hz)")
-    nav = DockingNavigator(params, initial_estimate, estimator=estimator)
+    nav = DockingNavigator(params, initial_estimate, estimator=estimator, gate=gate)
     loop = PlanarDockingLoop(nav, range_timeout=range_timeout)
     wall0 = time.perf_counter()
+    with stop_signals():
+        if autopilot is not None:
+            autopilot.request_streams(stream_rate)
+            if takeoff is not None:
+                autopilot.prepare(origin=origin)
+                autopilot.enter_command_mode()
+                autopilot.arm()
+                autopilot.takeoff(takeoff)
+            elif not autopilot.commanding_allowed():
+                raise LinkError(f"the vehicle is in {autopilot.mode_name()}, not in a mode that takes velocity commands")
 
-    if autopilot is not None:
-        autopilot.request_streams(stream_rate)
-        if takeoff is not None:
-            autopilot.prepare(origin=origin)
-            autopilot.enter_command_mode()
-            autopilot.arm()
-            autopilot.takeoff(takeoff)
-        elif not autopilot.commanding_allowed():
-            raise LinkError(f"the vehicle is in {autopilot.mode_name()}, not in a mode that takes velocity commands")
-
-    flight = _Flight(link, autopilot, loop, source, T, geofence, log)
-    try:
-        flight.run(max_time, progress, stop)
-    finally:
-        flight.close()
-    if flight.stop_reason == "docked" and land and autopilot is not None:
-        autopilot.land()
-    return flight.result(wall0)
+        flight = _Flight(link, autopilot, loop, source, T, geofence, log)
+        try:
+            flight.run(max_time, progress, stop)
+        finally:
+            flight.close()
+        if flight.stop_reason == "docked" and land and autopilot is not None:
+            autopilot.land()
+        return flight.result(wall0)
 
 
 class _Flight:
@@ -242,9 +306,13 @@ class _Flight:
         self.nav = loop.navigator
         self.T = period
         self.geofence = geofence
-        self.log = FlightLog(log) if log is not None else None
+        gate = self.nav.gate
+        about = f"estimator {self.nav.estimator.name}; physics gate " + (
+            "off" if gate is None else ", ".join(f"{k} {v:g}" for k, v in gate.to_dict().items()))
+        self.log = FlightLog(log, about=about) if log is not None else None
         self.stop_reason = "time limit"
         self.message = ""
+        self.signal: str | None = None
         self.commanding = True
         self.periods = 0
         self.missed = 0
@@ -280,7 +348,12 @@ class _Flight:
         if not self.commanding:
             return
         c0 = time.process_time()
-        self.link.send_velocity(u)
+        try:
+            self.link.send_velocity(u)
+        except HeartbeatLost:
+            raise
+        except LinkError:
+            self.link.send_velocity(u)  # once more: a second failure ends the flight (the hold)
         self.link_cpu += time.process_time() - c0
         self.commands += 1
         self.max_cmd = max(self.max_cmd, float(np.hypot(u[0], u[1])))
@@ -448,13 +521,35 @@ class _Flight:
             self.commanding = False
             self.stop_reason = "heartbeat lost"
             self.message = f"{exc}; commanding stopped (the autopilot's own failsafe takes over)"
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             self.stop_reason = "interrupted"
+            self.signal = exc.args[0] if isinstance(exc, FlightSignal) else None
+            what = f"interrupted ({self.signal})" if self.signal else "interrupted"
             if self._hover():
-                self.message = "interrupted: zero velocity sent, commanding stopped"
+                self.message = f"{what}: zero velocity sent, commanding stopped"
             else:
-                mode = self.autopilot.mode_name() if self.autopilot is not None else "?"
-                self.message = f"interrupted; the vehicle is no longer ours ({mode}): nothing sent"
+                self.message = f"{what}; the vehicle is no longer ours ({self._mode()}): nothing sent"
+        except LinkError as exc:
+            self.stop_reason = "link error"
+            self.message = f"{exc}; " + self._hover_note()
+        except Exception as exc:  # noqa: BLE001 - every ending is a hover: see the module docstring
+            self.stop_reason = "error"
+            self.message = f"{type(exc).__name__}: {exc}; " + self._hover_note()
+
+    def _mode(self) -> str:
+        try:
+            return self.autopilot.mode_name() if self.autopilot is not None else "?"
+        except Exception:  # noqa: BLE001 - only for the message
+            return "?"
+
+    def _hover_note(self) -> str:
+        try:
+            held = self._hover()
+        except Exception:  # noqa: BLE001 - the flight is ending already; the message says so
+            held = False
+        if held:
+            return "zero velocity sent (hovering), commanding stopped"
+        return f"no hold could be sent ({self._mode()}): the autopilot's own failsafe takes over"
 
     def close(self) -> None:
         if self.log is not None:
@@ -491,6 +586,11 @@ class _Flight:
             navigator_ms_per_period=1000.0 * self.nav_cpu / n,
             mode=mode,
             message=self.message,
+            estimator=self.nav.estimator.name,
+            gate=None if self.nav.gate is None else self.nav.gate.to_dict(),
+            rejection_counts={k: v for k, v in self.nav.rejection_counts.items() if v},
+            anchor_replacements=self.nav.anchor_replacements,
+            signal=self.signal,
             log=None if self.log is None else str(self.log.path),
             estimate=[float(x) for x in self.nav.estimate],
             start_true_position_m=None if self._start_true is None else [float(x) for x in self._start_true],
