@@ -17,6 +17,10 @@ pytestmark = pytest.mark.slow
         (["period:=0.1"], "without a scenario the gains are given one by one"),
         (["scenario:=fig2d", "estimator:=nope"], "parameter estimator: "),
         (["scenario:=fig2d", "speed:=3.0"], "unknown parameter speed; the node's parameters are"),
+        # a vehicle must not fly into the landmark (d_eps = 0), nor on unproven gains unasked
+        (["scenario:=fig2d"], "terminal distance 0 m is not above the safety minimum 0.99 m"),
+        (["scenario:=fig2a", "terminal_distance:=1.5"], "allow_unproven:=true"),
+        (["scenario:=section6_experiment", "vehicle_radius:=1.5"], "safety minimum 1.84 m"),
     ],
 )
 def test_bad_parameters_are_refused_at_start(ros2_run: Any, parameters: list[str], expected: str) -> None:

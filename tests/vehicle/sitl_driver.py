@@ -284,6 +284,72 @@ def range_loss(sitl: ArduCopterSitl, result: dict[str, Any]) -> None:
     result["track"] = observer.track
 
 
+class _BrokenAfter(RangeSource):
+    """A range source with a bug: it raises ``after`` vehicle seconds into the flight."""
+
+    name = "sim"
+
+    def __init__(self, inner: SimRange, after: float) -> None:
+        self.inner, self.after = inner, after
+        self.t0: float | None = None
+        self.raised_at: float | None = None
+
+    def read(self, sample: Any, k: int) -> RangeReading:
+        self.t0 = sample.t if self.t0 is None else self.t0
+        if sample.t - self.t0 >= self.after:
+            self.raised_at = sample.t
+            raise ZeroDivisionError("injected: float division by zero")
+        return self.inner.read(sample, k)
+
+
+class _SendFailsAfter(MavlinkLink):
+    """The real link, whose velocity sends fail twice in a row ``after`` vehicle seconds into the
+    docking (the socket refusing a write, as a dropped USB link does); everything else works."""
+
+    def __init__(self, *args: Any, after: float, **kw: Any) -> None:
+        super().__init__(*args, **kw)
+        self.after, self.t0, self.failures, self.failed_at = after, None, 0, None
+
+    def send_velocity(self, velocity_ned: Any) -> None:
+        t = self.vehicle_time
+        self.t0 = t if self.t0 is None else self.t0
+        if t - self.t0 >= self.after and self.failures < 2:
+            self.failures += 1
+            self.failed_at = t
+            from rangedock.errors import LinkError
+
+            raise LinkError("injected: send failed ([Errno 32] Broken pipe)")
+        super().send_velocity(velocity_ned)
+
+
+def ending(sitl: ArduCopterSitl, result: dict[str, Any], case: str) -> None:
+    """In process (the API): an error inside the loop (``loop_error``) or a send failing twice
+    (``send_failure``) 10 s into the docking; the observer watches the vehicle 10 s more."""
+    from rangedock.sim.scenario import load_scenario
+    from rangedock.vehicle.autopilot import detect
+    from rangedock.vehicle.fly import fly
+
+    scenario = load_scenario("section6_experiment")
+    sim = SimRange((30, -20, -5), scenario.range_sensor, seed=1)
+    if case == "send_failure":
+        link: MavlinkLink = _SendFailsAfter(sitl.connection, heartbeat_timeout=2.0, after=10.0)
+        source: RangeSource = sim
+    else:
+        link = MavlinkLink(sitl.connection, heartbeat_timeout=2.0)
+        source = _BrokenAfter(sim, 10.0)
+    observer = Observer(sitl)
+    observer.start()
+    flight = fly(link, detect(link), scenario.params, source, takeoff=5.0, origin=DEFAULT_HOME[:3], max_time=60.0,
+                 log=Path(result["work"]) / f"{case}.csv")
+    result["flight"] = flight.to_dict()
+    result["end_t"] = t_end = link.vehicle_time
+    result["failed_at"] = getattr(source, "raised_at", None) or getattr(link, "failed_at", None)
+    _wait(lambda: observer.track and observer.track[-1][0] > t_end + 10.0, 30)
+    observer.stop()
+    link.close()
+    result["track"] = observer.track
+
+
 def target(sitl: ArduCopterSitl, out: Path, sitl_dir: str | None, result: dict[str, Any]) -> None:
     """The landmark is a second SITL (-I 1, with GPS) hovering 3 m up, 14 m north and 9 m east."""
     lat, lon, alt, hdg = DEFAULT_HOME
@@ -328,6 +394,10 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
             result: dict[str, Any] = {"case": case}
             range_loss(sitl, result)
             return result
+        if case in ("loop_error", "send_failure"):
+            result = {"case": case, "work": str(out.parent)}
+            ending(sitl, result, case)
+            return result
         if case == "target":
             result = {"case": case}
             target(sitl, out, sitl_dir, result)
@@ -364,6 +434,7 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
                 "mode": [],
                 "geofence": ["--geofence", "4"],
                 "interrupt": [],
+                "sigterm": [],
             }[case]
             proc_p = subprocess.Popen(
                 _rangedock("--landmark-ned", "30,-20,-5", "--log", str(log), "--json", str(js), *extra),
@@ -387,6 +458,9 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
             elif case == "interrupt":
                 proc_p.send_signal(signal.SIGINT)
                 result["sigint_t"] = proxy.vehicle_time
+            elif case == "sigterm":
+                proc_p.send_signal(signal.SIGTERM)
+                result["signal_t"] = proxy.vehicle_time
             try:
                 stdout, stderr = proc_p.communicate(timeout=60)
             except subprocess.TimeoutExpired:

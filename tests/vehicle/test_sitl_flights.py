@@ -253,6 +253,45 @@ def test_ctrl_c_sends_zero_velocity_and_exits_cleanly(workdir: str) -> None:
     assert tr[-1, 3] < 0.2 and tr[-1, 4] == 4
 
 
+def _brakes_to_a_hover(r: dict[str, Any], t_end: float) -> None:
+    """After the flight's end at vehicle time ``t_end``: below 0.2 m/s within 2 s, still GUIDED."""
+    tr = _track(r)
+    after = tr[tr[:, 0] > t_end]
+    slow = after[after[:, 3] < 0.2]
+    assert len(slow) and slow[0, 0] - t_end <= 2.0, after[:40, :4]
+    later = after[after[:, 0] > slow[0, 0] + 2.0]
+    assert len(later) > 10 and later[:, 3].max() < 0.3
+    assert np.all(after[:, 4] == 4)  # GUIDED: it hovers where we may still command
+
+
+def test_sigterm_sends_zero_velocity_writes_the_json_and_log_and_exits_143(workdir: str) -> None:
+    r = drive("sigterm", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 143 and f["stop_reason"] == "interrupted" and f["signal"] == "SIGTERM"
+    assert "Traceback" not in r["stderr"]
+    assert r["commands"][-1][1:4] == [0.0, 0.0, 0.0]
+    rows = [ln for ln in Path(f["log"]).read_text().splitlines() if not ln.startswith("#")]
+    assert len(rows) - 1 == f["periods"]  # the header, then a row a period, flushed to the last
+    _brakes_to_a_hover(r, r["signal_t"])
+
+
+def test_an_error_inside_the_loop_ends_in_the_hold(workdir: str) -> None:
+    r = drive("loop_error", workdir)
+    f = r["flight"]
+    assert f["stop_reason"] == "error" and "ZeroDivisionError: injected" in f["message"], f["message"]
+    assert "hovering" in f["message"]
+    assert Path(f["log"]).is_file()
+    _brakes_to_a_hover(r, r["end_t"])
+
+
+def test_a_send_failing_twice_ends_in_the_hold(workdir: str) -> None:
+    r = drive("send_failure", workdir)
+    f = r["flight"]
+    assert f["stop_reason"] == "link error" and "Broken pipe" in f["message"], f["message"]
+    assert "hovering" in f["message"]
+    _brakes_to_a_hover(r, r["end_t"])
+
+
 def test_target_vehicle_as_the_landmark(workdir: str) -> None:
     r = drive("target", workdir)
     f = r["flight"]
