@@ -1,6 +1,6 @@
 """Trusting no reading: docking flights of GPS-less ArduCopter SITL on a real-data UWB chain.
 
-    PYTHONPATH=src python benchmarks/flight_robust.py                 # flies, writes benchmarks/results/flight_robust.json
+    PYTHONPATH=src python benchmarks/flight_robust.py                 # flies; benchmarks/results/flight_robust.json
     PYTHONPATH=src python benchmarks/flight_robust.py --update-doc    # and docs/flight.md's block
     PYTHONPATH=src python benchmarks/flight_robust.py --from-json --update-doc   # docs from the JSON, no flying
 
@@ -109,7 +109,8 @@ def one_flight(i: int, landmark_ne: tuple[float, float], estimator: str, chain_n
     ratio = f["docking_time_s"] / ideal if f["docking_time_s"] is not None and ideal else None
     return {"flight": i, "landmark_ned": list(landmark), "docked": f["docked"], "stop_reason": f["stop_reason"],
             "docking_time_s": f["docking_time_s"], "ideal_docking_time_s": ideal, "time_ratio": ratio,
-            "final_planar_distance_m": f["final_planar_distance_m"], "max_fence_distance_m": f["max_fence_distance_m"],
+            "final_planar_distance_m": f["final_planar_distance_m"],
+            "max_fence_distance_m": f["max_fence_distance_m"],
             "rejections": f["rejections"], "rejection_counts": f["rejection_counts"],
             "anchor_replacements": f["anchor_replacements"], "bad_bytes": f["bad_bytes"],
             "max_command_mps": f["max_command_mps"], "wall_time_s": time.perf_counter() - wall0}
@@ -170,8 +171,8 @@ def acceptance(flights: list[dict[str, Any]], bound: float | None) -> dict[str, 
         ok = (docked == len(flights) and all(f["time_ratio"] is not None and f["time_ratio"] <= bound
                                              and f["final_planar_distance_m"] <= FINAL_M for f in flights))
     return {"flights": len(flights), "docked": docked, "median_ratio": float(np.median(ratios)) if ratios else None,
-            "max_ratio": max(ratios) if ratios else None, "max_final_planar_distance_m": max(finals) if finals else None,
-            "ratio_bound": bound, "ok": ok,
+            "max_ratio": max(ratios) if ratios else None,
+            "max_final_planar_distance_m": max(finals) if finals else None, "ratio_bound": bound, "ok": ok,
             "max_bad_bytes": max(f["bad_bytes"] for f in flights)}
 
 

@@ -128,8 +128,8 @@ class RangeGate:
                                         or [0.0])
         odometry = _stages(odometry_sensor)
         if odometry:
-            fields["odometry_noise"] = max([_largest(s.get("std", 0.0)) for s in odometry if s.get("kind") == "gaussian"]
-                                           or [0.0])
+            noise = [_largest(s.get("std", 0.0)) for s in odometry if s.get("kind") == "gaussian"]
+            fields["odometry_noise"] = max(noise or [0.0])
             scale = [_largest(s.get("error", 0.0)) for s in odometry if s.get("kind") == "scale"]
             fields["odometry_scale"] = max(scale or [cls.odometry_scale])
         fields.update(overrides)

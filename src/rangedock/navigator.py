@@ -142,10 +142,12 @@ class DockingNavigator:
 
     Notes
     -----
-    *Bad readings.* A distance that is NaN, infinite, negative or above ``max_distance`` (or a
+    *Bad readings.* A distance that is NaN, infinite, negative (with the gate: at or below its
+    floor), above ``max_distance`` or ruled out by the physics gate (or a
     :class:`RejectedRange`), or a displacement that is not finite (whatever
     ``max_displacement``) or longer than ``max_displacement``, is rejected and counted in
-    :attr:`rejections`; the command stays finite and within U. The UAV moved all the same, so a
+    :attr:`rejections` and, by reason, in :attr:`rejection_counts`; the command stays finite
+    and within U. The UAV moved all the same, so a
     rejected distance keeps its displacement: the estimate is propagated by it, and the next
     accepted distance is paired with the displacement accumulated since the last accepted one
     (zeta = Phi' q_j holds for any such pair). A non-finite displacement cannot be accumulated:

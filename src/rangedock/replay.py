@@ -34,8 +34,8 @@ from ._tables import dataframe, write_numeric_csv
 from .errors import LogError, ParameterError
 from .estimators import Estimator, PaperEstimator
 from .estimators.lsq import fit_landmark
-from .io.logs import RangeLog, read_log
 from .gate import RangeGate
+from .io.logs import RangeLog, read_log
 from .navigator import DockingNavigator
 from .params import DockingParams
 

@@ -285,7 +285,8 @@ def fly(
                 autopilot.arm()
                 autopilot.takeoff(takeoff)
             elif not autopilot.commanding_allowed():
-                raise LinkError(f"the vehicle is in {autopilot.mode_name()}, not in a mode that takes velocity commands")
+                raise LinkError(f"the vehicle is in {autopilot.mode_name()}, "
+                                "not in a mode that takes velocity commands")
 
         flight = _Flight(link, autopilot, loop, source, T, geofence, log)
         try:
