@@ -203,7 +203,7 @@ def _f(x: Any, digits: int = 2) -> str:
 
 def doc_block(data: dict[str, Any]) -> str:
     rows = ["| row | SITL docked | SITL ratio median / worst | SITL worst final planar distance [m] | target | "
-            "single integrator docked | its ratio median / 99 % / worst | its docked beyond 2 m |",
+            "single integrator docked | its ratio median / 99 % / worst | its docked beyond 2 m (worst final) |",
             "|---|---|---|---|---|---|---|---|"]
     for name, row in data["rows"].items():
         a = row["acceptance"]
@@ -213,7 +213,7 @@ def doc_block(data: dict[str, Any]) -> str:
         rows.append(f"| {name} | {a['docked']} of {a['flights']} | {_f(a['median_ratio'])} / {_f(a['max_ratio'])} | "
                     f"{_f(a['max_final_planar_distance_m'])} | {target} | {si['docked']} of {si['runs']} | "
                     f"{_f(si['median_ratio'])} / {_f(si['p99_ratio'])} / {_f(si['max_ratio'])} | "
-                    f"{si['docked_beyond_2m']} |")
+                    f"{si['docked_beyond_2m']} ({_f(si['max_final_planar_distance_m'], 1)} m) |")
     bad = max(r["acceptance"]["max_bad_bytes"] for r in data["rows"].values())
     rows += ["", f"GPS-less ArduCopter 4.6.2 SITL at {data['speedup']:g}x, take-off to {data['takeoff_m']:g} m, "
              f"ten flights a row; the single integrator {next(iter(data['single_integrator'].values()))['runs']} "
