@@ -19,7 +19,7 @@ from .errors import MeasurementError, ParameterError
 from .navigator import DockingNavigator, RejectedRange
 from .planar import DEFAULT_HEIGHT_TOLERANCE, planar_distance
 
-__all__ = ["PlanarDockingLoop", "planar_reading"]
+__all__ = ["PlanarDockingLoop", "SpatialDockingLoop", "AltitudeBand", "SpeedTracker", "planar_reading"]
 
 
 class PlanarDockingLoop:
@@ -72,11 +72,13 @@ class PlanarDockingLoop:
         if range_timeout is not None:
             navigator.range_timeout = range_timeout
 
-    def start(self, range_: float | None, relative_height: float) -> NDArray[np.float64]:
-        """First command, shape (3,) [m/s] (vertical component 0). ``range_=None``: no reading yet."""
+    def start(self, range_: float | None, relative_height: float, *, altitude: float = math.nan) -> NDArray[np.float64]:
+        """First command, shape (3,) [m/s] (vertical component 0). ``range_=None``: no reading yet.
+        (``altitude`` is for the 3D loop's band; unused here.)"""
         return self._lift(self.navigator.start(self._planar(range_, relative_height)))
 
-    def step(self, range_: float | None, displacement: ArrayLike, relative_height: float) -> NDArray[np.float64]:
+    def step(self, range_: float | None, displacement: ArrayLike, relative_height: float, *,
+             altitude: float = math.nan) -> NDArray[np.float64]:
         """One period: 3D range [m] (None: no new range this period), displacement (x, y) or
         (x, y, z) [m], relative height [m].
 
@@ -104,6 +106,100 @@ class PlanarDockingLoop:
     @staticmethod
     def _lift(u: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.array([u[0], u[1], 0.0])
+
+
+class AltitudeBand:
+    """The heights [m, up] a 3D flight may use, and the clip that keeps the command inside them.
+
+    The journal's spatial excitation moves the vehicle up and down as much as sideways. Near an
+    edge of the band the vertical part of the command is limited to the speed that would reach
+    the edge in ``time`` seconds (so the vehicle slows to zero at the edge instead of crossing
+    it); outside the band it is turned back towards it. The horizontal part is left alone, so
+    the command's norm only shrinks: ||u|| <= U still holds. The navigator sees the measured
+    displacement, so the estimate is unaffected; only the excitation's vertical share is lost
+    while the vehicle rides an edge.
+
+    Parameters
+    ----------
+    floor, ceiling : float
+        Lowest and highest height above the take-off point's ground [m], floor < ceiling.
+    time : float
+        The braking time constant [s] (default 1).
+    """
+
+    def __init__(self, floor: float, ceiling: float, *, time: float = 1.0) -> None:
+        self.floor = check.real(floor, "altitude band floor [m]")
+        self.ceiling = check.real(ceiling, "altitude band ceiling [m]")
+        if not self.floor < self.ceiling:
+            raise ParameterError(f"the altitude band's floor must be below its ceiling, got {floor:g} and {ceiling:g}")
+        self.time = check.real(time, "altitude band time [s]", minimum=0.0, strict=True)
+
+    def clip(self, u_ned: NDArray[np.float64], altitude: float, max_speed: float) -> NDArray[np.float64]:
+        """``u_ned`` (NED velocity [m/s]) with its down component limited at ``altitude`` [m, up]."""
+        if not math.isfinite(altitude):
+            return u_ned
+        lo = -(self.ceiling - altitude) / self.time  # the fastest climb (negative down)
+        hi = (altitude - self.floor) / self.time    # the fastest descent
+        down = min(max(float(u_ned[2]), lo), hi)
+        down = min(max(down, -max_speed), max_speed)
+        if down == u_ned[2]:
+            return u_ned
+        out = u_ned.copy()
+        out[2] = down
+        return out
+
+    def __repr__(self) -> str:
+        return f"AltitudeBand({self.floor:g}, {self.ceiling:g}, time={self.time:g})"
+
+
+class SpatialDockingLoop:
+    """The journal's 3D scheme on a vehicle: a 3D navigator fed the 3D range and the 3D
+    displacement (NED), its command flown in all three axes, kept inside an altitude band.
+
+    The landmark's height is unknown, as its horizontal position: no relative height is used.
+
+    Parameters
+    ----------
+    navigator : DockingNavigator
+        A navigator whose params are spatial (m = 3).
+    band : AltitudeBand or None
+        Heights the command may not leave (None: no limit).
+    range_timeout : float, optional
+        As :class:`PlanarDockingLoop`.
+    """
+
+    def __init__(self, navigator: DockingNavigator, *, band: AltitudeBand | None = None,
+                 range_timeout: float | None = None) -> None:
+        if not isinstance(navigator, DockingNavigator):
+            raise ParameterError(f"navigator must be a DockingNavigator, got {type(navigator).__name__}")
+        if navigator.params.dimension != 3:
+            raise ParameterError(f"the spatial loop needs a 3D navigator (spatial excitation), got m = "
+                                 f"{navigator.params.dimension}")
+        if band is not None and not isinstance(band, AltitudeBand):
+            raise ParameterError(f"band must be an AltitudeBand or None, got {type(band).__name__}")
+        self.navigator = navigator
+        self.band = band
+        self.height_tolerance = DEFAULT_HEIGHT_TOLERANCE  # (unused in 3D; the flight log reads it)
+        if range_timeout is not None:
+            navigator.range_timeout = range_timeout
+
+    def start(self, range_: float | None, relative_height: float = math.nan, *,
+              altitude: float = math.nan) -> NDArray[np.float64]:
+        """First command, NED [m/s]; ``altitude`` [m, up] for the band."""
+        return self._band(self.navigator.start(range_), altitude)
+
+    def step(self, range_: float | None, displacement: ArrayLike, relative_height: float = math.nan, *,
+             altitude: float = math.nan) -> NDArray[np.float64]:
+        """One period: 3D range [m] (None: none), 3D displacement NED [m], the altitude [m, up]."""
+        phi = np.asarray(displacement, dtype=float)
+        if phi.shape != (3,):
+            raise MeasurementError(f"displacement must have shape (3,) [m] in 3D, got {phi.shape}")
+        return self._band(self.navigator.step(range_, phi), altitude)
+
+    def _band(self, u: NDArray[np.float64], altitude: float) -> NDArray[np.float64]:
+        if self.band is None:
+            return u
+        return self.band.clip(u, altitude, self.navigator.params.max_speed)
 
 
 def planar_reading(range_: float, relative_height: float, tolerance: float) -> float | RejectedRange:
@@ -135,3 +231,75 @@ def _real(value: object) -> float:
     if isinstance(value, (bool, np.bool_, str, bytes)):
         raise TypeError(value)
     return float(value)  # type: ignore[arg-type]
+
+
+class SpeedTracker:
+    """An outer correction on the setpoint, so that the vehicle flies the commanded T u.
+
+    A multicopter's velocity loop lags its setpoint: the excitation turns the command every
+    period, so the vehicle flies short of it (on SITL 83-92 % of the commanded speed). Each period
+    the setpoint sent is
+
+        c_k = u_k + gain (u_{k-1} - v_k),     v_k = phi_k / T,
+
+    the navigator's command plus what the vehicle fell short of the previous command by, over
+    the displacement it measured. The correction has its own bound: ||c_k|| <= ``boost`` U, and
+    no more than U while the measured speed is already at U, so the measured speed does not
+    exceed U. The navigator and its guarantees are untouched: (7) still gives u_k with
+    ||u_k|| <= U, and the estimator still sees the measured displacement phi_k. A zero command
+    (waiting, docked, FAULT: the hold) is sent as zero.
+
+    Parameters
+    ----------
+    period : float
+        T [s].
+    max_speed : float
+        U [m/s].
+    gain : float
+        Share of the previous period's shortfall added to the command (default 1: the whole).
+    boost : float
+        ||c|| <= boost U (default 1.5).
+    """
+
+    def __init__(self, period: float, max_speed: float, *, gain: float = 1.0, boost: float = 1.5) -> None:
+        self.period = check.real(period, "period [s]", minimum=0.0, strict=True)
+        self.max_speed = check.real(max_speed, "max_speed [m/s]", minimum=0.0, strict=True)
+        self.gain = check.real(gain, "speed tracking gain", minimum=0.0)
+        self.boost = check.real(boost, "speed tracking boost", minimum=1.0)
+        self.reset()
+
+    def reset(self) -> None:
+        self._last: NDArray[np.float64] | None = None
+        self.measured_speed_sum = 0.0
+        self.commanded_speed_sum = 0.0
+        self.periods = 0
+
+    def setpoint(self, u: NDArray[np.float64], displacement: ArrayLike | None) -> NDArray[np.float64]:
+        """The setpoint for command ``u`` [m/s], given the displacement [m] measured over the
+        period that just ended (None: not known, as at the first tick)."""
+        u = np.asarray(u, dtype=float)
+        last, self._last = self._last, u.copy()
+        if displacement is None or last is None:
+            return u
+        phi = np.asarray(displacement, dtype=float)[: u.shape[0]]
+        if phi.shape != u.shape or not np.all(np.isfinite(phi)):
+            return u
+        v = phi / self.period
+        speed = float(np.sqrt(v @ v))
+        if float(last @ last) > 0.0:  # a period we commanded: it counts in the speed means
+            self.measured_speed_sum += speed
+            self.commanded_speed_sum += float(np.sqrt(last @ last))
+            self.periods += 1
+        if not float(u @ u) > 0.0:
+            return u  # the hold stays a hold
+        c = u + self.gain * (last - v)
+        limit = self.max_speed if speed >= self.max_speed else self.boost * self.max_speed
+        norm = float(np.sqrt(c @ c))
+        if norm > limit:
+            c = c * (limit / norm)
+        return c
+
+    @property
+    def mean_measured_speed(self) -> float:
+        """Mean measured speed over the commanded periods [m/s] (nan before any)."""
+        return self.measured_speed_sum / self.periods if self.periods else math.nan

@@ -159,16 +159,18 @@ def test_sitl_launcher_says_where_it_looked(tmp_path: Path) -> None:
         ArduCopterSitl(tmp_path)
 
 
-def test_fly_refuses_a_3d_navigator_and_a_slow_stream() -> None:
+def test_fly_refuses_a_band_in_2d_and_a_slow_stream() -> None:
     link = object.__new__(MavlinkLink)  # never opened: the checks come first
     p3 = rd.DockingParams.from_dict(rd.load_scenario("journal_3d_ideal").params.to_dict())
-    with pytest.raises(ParameterError, match="planar"):
-        fly(link, None, p3, SimRange((1, 2, 3)))
+    with pytest.raises(ParameterError, match="floor must be below its ceiling"):
+        fly(link, None, p3, SimRange((1, 2, 3)), altitude_band=(5.0, 2.0))
     p2 = rd.load_scenario("section6_experiment").params
     with pytest.raises(ParameterError, match="two samples per period"):
         fly(link, None, p2, SimRange((1, 2, 3)), stream_rate=5.0)
     with pytest.raises(ParameterError, match="geofence"):
         fly(link, None, p2, SimRange((1, 2, 3)), geofence=-1.0)
+    with pytest.raises(ParameterError, match="altitude_band is for 3D"):
+        fly(link, None, p2, SimRange((1, 2, 3)), altitude_band=(2.0, 25.0))
 
 
 def test_mavlink_link_refuses_bad_arguments_before_connecting() -> None:
@@ -201,7 +203,12 @@ def test_no_heartbeat_is_one_clear_error() -> None:
         (["--landmark-ned", "1,2,3", "--origin", "95,0,0"], "--origin latitude"),
         (["--landmark-ned", "1,2,3", "--geofence", "-4"], "--geofence must be a positive"),
         (["--landmark-ned", "1,2,3", "--takeoff", "0"], "--takeoff must be a positive"),
-        (["--landmark-ned", "1,2,3", "--scenario", "journal_3d_ideal"], "planar"),
+        (["--landmark-ned", "1,2,3", "--scenario", "journal_3d_ideal"], "terminal distance 0 m"),
+        (["--landmark-ned", "1,2,3", "--dims", "2", "--scenario", "journal_3d_flight"], "use a 2D scenario"),
+        (["--landmark-ned", "1,2,3", "--dims", "3", "--scenario", "section6_experiment"], "use a 3D scenario"),
+        (["--landmark-ned", "1,2,3", "--dims", "3", "--floor", "9", "--ceiling", "3"], "--floor < --ceiling"),
+        (["--landmark-ned", "1,2,3", "--dims", "3", "--takeoff", "30"], "outside the altitude band 2-25 m"),
+        (["--landmark-ned", "1,2,3", "--floor", "3"], "are for 3D flights"),
         (["--landmark-ned", "1,2,3", "--scenario", "no_such_scenario"], "no_such_scenario"),
     ],
 )

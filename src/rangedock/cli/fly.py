@@ -47,9 +47,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     )
     p.add_argument("--connect", required=True, metavar="URL",
                    help="pymavlink connection string: tcp:127.0.0.1:5760, udpin:0.0.0.0:14550, /dev/ttyACM0,921600")
-    p.add_argument("--scenario", default="section6_experiment", metavar="NAME|FILE",
+    p.add_argument("--scenario", default=None, metavar="NAME|FILE",
                    help="the gains, period, speed limit, terminal distance and UWB sensor model "
-                   "(default section6_experiment)")
+                   "(default section6_experiment; with --dims 3 journal_3d_flight)")
+    p.add_argument("--dims", type=int, choices=(2, 3), default=None,
+                   help="2: Section VI (planar, the height held, the relative height known); 3: the journal's 3D "
+                   "scheme (all three velocity components, the landmark's height unknown, inside the altitude band) "
+                   "(default: the scenario's dimension)")
+    p.add_argument("--floor", type=float, default=None, metavar="M",
+                   help="3D: lowest height above the take-off ground [m] (default: the scenario's band, else "
+                   "min(2, takeoff / 2))")
+    p.add_argument("--ceiling", type=float, default=None, metavar="M",
+                   help="3D: highest height [m] (default: the scenario's band, else takeoff + 20)")
+    p.add_argument("--speed-tracking", action=argparse.BooleanOptionalAction, default=True,
+                   help="correct the setpoint so that the measured displacement matches T u (default on; "
+                   "--no-speed-tracking sends the navigator's command as it is)")
     p.add_argument("--estimator", default="paper", choices=available_estimators(), metavar="NAME",
                    help="the navigator's estimator: " + ", ".join(available_estimators()) + " (default paper, the "
                    "paper's (6); on real UWB fly recommended: docs/flight.md)")
@@ -137,13 +149,29 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError(f"--range-noise must be a number >= 0 [m], got {args.range_noise:g}")
     if not (math.isfinite(args.vehicle_radius) and args.vehicle_radius >= 0):
         raise CLIError(f"--vehicle-radius must be a number >= 0 [m], got {args.vehicle_radius:g}")
+    name = args.scenario or ("journal_3d_flight" if args.dims == 3 else "section6_experiment")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ParameterWarning)
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario(name)
     unproven = "; ".join(str(w.message) for w in caught if issubclass(w.category, ParameterWarning))
-    if scenario.params.dimension != 2:
-        raise CLIError(f"scenario {scenario.name!r} is {scenario.params.dimension}D; fly needs a planar (2D) one "
-                       "such as section6_experiment")
+    dims = scenario.params.dimension
+    if args.dims is not None and args.dims != dims:
+        other = "journal_3d_flight" if args.dims == 3 else "section6_experiment"
+        raise CLIError(f"--dims {args.dims} but scenario {scenario.name!r} is {dims}D; use a {args.dims}D scenario "
+                       f"such as {other}")
+    band = None
+    if dims == 3:
+        h = args.takeoff
+        floor, ceiling = scenario.altitude_band or (min(2.0, h / 2.0), h + 20.0)
+        floor = floor if args.floor is None else args.floor
+        ceiling = ceiling if args.ceiling is None else args.ceiling
+        if not (math.isfinite(floor) and math.isfinite(ceiling) and 0.0 <= floor < ceiling):
+            raise CLIError(f"the altitude band needs 0 <= --floor < --ceiling [m], got {floor:g} and {ceiling:g}")
+        if not args.airborne and not floor <= h <= ceiling:
+            raise CLIError(f"--takeoff {h:g} m is outside the altitude band {floor:g}-{ceiling:g} m")
+        band = (floor, ceiling)
+    elif args.floor is not None or args.ceiling is not None:
+        raise CLIError("--floor and --ceiling are for 3D flights (--dims 3); a planar flight holds its height")
     gate = flight_gate(scenario, args.range_noise)
     problem = flight_safety_problem(scenario.params, gate.range_noise, unproven=unproven,
                                     allow_unproven=args.allow_unproven, vehicle_radius=args.vehicle_radius)
@@ -151,7 +179,7 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError(f"scenario {scenario.name!r}: {problem}")
     if unproven:
         print(f"note: scenario {scenario.name!r} is {unproven} (flown: --allow-unproven)", file=sys.stderr)
-    return {"landmark": landmark, "origin": origin, "scenario": scenario, "gate": gate}
+    return {"landmark": landmark, "origin": origin, "scenario": scenario, "gate": gate, "band": band}
 
 
 def flight_gate(scenario: Any, range_noise: float | None = None) -> RangeGate:
@@ -220,6 +248,7 @@ def run(args: argparse.Namespace) -> int:
                 max_time=scenario.duration if args.max_time is None else args.max_time,
                 range_timeout=args.range_timeout, initial_estimate=scenario.initial_estimate, land=args.land,
                 log=args.log, progress=bar, estimator=args.estimator, gate=checked["gate"],
+                altitude_band=checked["band"], speed_tracking=args.speed_tracking,
             )
         finally:
             bar.close()
@@ -253,10 +282,14 @@ def _print(r: Any) -> None:
         ("path length", f(r.path_length_m, "m")),
         ("commands / periods", f"{r.commands_sent} / {r.periods} ({r.missed_periods} missed)"),
         ("max command", f"{r.max_command_mps:.3f} m/s (U = {r.max_speed_mps:g})"),
-        ("estimator", r.estimator),
+        ("estimator", r.estimator + f" ({r.dims}D" + (", speed tracking" if r.speed_tracking else "") + ")"),
+        ("mean speed true / measured", f"{f(r.mean_true_speed_mps, 'm/s')} / {f(r.mean_measured_speed_mps, 'm/s')}"),
         ("rejections, bad bytes", f"{r.rejections}, {r.bad_bytes}"
                                   + (f" ({', '.join(f'{k} {v}' for k, v in r.rejection_counts.items())})"
                                      if r.rejection_counts else "")),
+        *([("true altitude min / max", f"{f(r.min_true_altitude_m, 'm')} / {f(r.max_true_altitude_m, 'm')} "
+                                       f"(band {r.altitude_band_m[0]:g}-{r.altitude_band_m[1]:g} m)")]
+          if r.altitude_band_m else []),
         ("vehicle / wall time", f"{r.vehicle_time_s:.1f} s / {r.wall_time_s:.1f} s"),
     ]
     width = max(len(k) for k, _ in rows)

@@ -65,6 +65,9 @@ class Scenario:
         ||q_tilde|| below which the estimate counts as converged in the metrics [m].
     name, description, reference : str
         For reports: the scenario's name, a sentence, and the figure or section it reproduces.
+    altitude_band : (floor, ceiling) or None
+        For a 3D flight (``rangedock fly``): the heights above the take-off ground [m] the
+        vehicle keeps within. Not used by the simulator.
     """
 
     params: DockingParams
@@ -83,9 +86,17 @@ class Scenario:
     name: str = "custom"
     description: str = ""
     reference: str = ""
+    altitude_band: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         E = ScenarioError
+        if self.altitude_band is not None:
+            band = check.real_array(self.altitude_band, "altitude_band", error=E)
+            if band is None or band.shape != (2,) or not np.all(np.isfinite(band)) or not band[0] < band[1]:
+                raise E(f"altitude_band must be [floor, ceiling] [m] with floor < ceiling, got {self.altitude_band!r}")
+            if self.params.dimension != 3:
+                raise E("altitude_band is for 3D (spatial) scenarios: a planar flight holds its height")
+            object.__setattr__(self, "altitude_band", (float(band[0]), float(band[1])))
         if not isinstance(self.params, DockingParams):
             raise E("params must be a DockingParams")
         if not isinstance(self.landmark, Landmark):
@@ -183,12 +194,14 @@ class Scenario:
             out["docking_radius"] = self.docking_radius
         if self.initial_estimate is not None:
             out["initial_estimate"] = self.initial_estimate.tolist()
+        if self.altitude_band is not None:
+            out["altitude_band"] = list(self.altitude_band)
         return out
 
 
 _TOP_KEYS = {
     "name", "description", "reference", "duration", "seed", "planar", "max_rejections", "range_timeout",
-    "docking_radius",
+    "docking_radius", "altitude_band",
     "localization_threshold", "uav_start", "initial_estimate", "params", "landmark", "sensors",
 }
 

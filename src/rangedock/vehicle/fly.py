@@ -46,7 +46,7 @@ from .. import _validate as check
 from ..errors import LinkError, ParameterError
 from ..gate import RangeGate
 from ..navigator import DEFAULT_GATE, DockingNavigator, NavigatorStatus
-from ..onboard import PlanarDockingLoop, planar_reading
+from ..onboard import AltitudeBand, PlanarDockingLoop, SpatialDockingLoop, SpeedTracker, planar_reading
 from ..params import DockingParams
 from .autopilot import Autopilot
 from .link import ControlClock, HeartbeatLost, Odometer, Sample, VehicleLink
@@ -99,6 +99,17 @@ LOG_COLUMNS = (
     "cmd_north_mps", "cmd_east_mps", "qhat_x_m", "qhat_y_m", "true_planar_distance_m",
     "status", "accepted", "vehicle_time_s",
 )
+#: Columns of a 3D flight's log: ``range_m`` is the 3D range, the odometry and the command have
+#: their vertical part, ``true_distance_m`` is the true 3D distance; the setpoint sent (the
+#: command after speed tracking) closes both layouts.
+LOG_COLUMNS_3D = (
+    "t_s", "range_m", "dx_m", "dy_m", "dz_m",
+    "true_x_m", "true_y_m", "true_z_m", "landmark_x_m", "landmark_y_m", "landmark_z_m",
+    "ekf_north_m", "ekf_east_m", "ekf_down_m",
+    "cmd_north_mps", "cmd_east_mps", "cmd_down_mps", "qhat_x_m", "qhat_y_m", "qhat_z_m", "true_distance_m",
+    "status", "accepted", "vehicle_time_s", "sp_north_mps", "sp_east_mps", "sp_down_mps",
+)
+LOG_COLUMNS = LOG_COLUMNS + ("sp_north_mps", "sp_east_mps", "sp_down_mps")
 _STATUS_CODE = {NavigatorStatus.WAITING: 0, NavigatorStatus.RUNNING: 1, NavigatorStatus.DOCKED: 2,
                 NavigatorStatus.FAULT: 3}
 
@@ -107,21 +118,22 @@ class FlightLog:
     """The flight log, one row per control period, flushed as it is written (a kill leaves a
     readable log up to the last period). Truth columns are nan on a real vehicle."""
 
-    def __init__(self, path: str | Path, *, about: str = "") -> None:
+    def __init__(self, path: str | Path, *, about: str = "", columns: tuple[str, ...] = LOG_COLUMNS) -> None:
         self.path = Path(path)
+        self.columns = columns
         self._file: IO[str] | None = open(self.path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
         self._file.write("# rangedock range log v1 (docs/log-format.md); flight log of rangedock fly "
                          "(docs/flight.md): range_m is the planar distance\n")
         if about:
             self._file.write(f"# {about}\n")
-        self._file.write(",".join(LOG_COLUMNS) + "\n")
+        self._file.write(",".join(columns) + "\n")
         self._file.flush()
         self.rows = 0
 
     def write(self, values: dict[str, float]) -> None:
         if self._file is None:
             return
-        self._file.write(",".join(_fmt(values.get(c, math.nan)) for c in LOG_COLUMNS) + "\n")
+        self._file.write(",".join(_fmt(values.get(c, math.nan)) for c in self.columns) + "\n")
         self._file.flush()
         self.rows += 1
 
@@ -129,6 +141,10 @@ class FlightLog:
         if self._file is not None:
             self._file.close()
             self._file = None
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
 
 
 def _fmt(x: float) -> str:
@@ -171,6 +187,16 @@ class FlightResult:
     rejection_counts: dict[str, int] = field(default_factory=dict)
     anchor_replacements: int = 0
     signal: str | None = None
+    dims: int = 2
+    speed_tracking: bool = False
+    max_setpoint_mps: float = 0.0
+    mean_true_speed_mps: float | None = None
+    mean_measured_speed_mps: float | None = None
+    altitude_band_m: list[float] | None = None
+    min_true_altitude_m: float | None = None
+    max_true_altitude_m: float | None = None
+    min_ekf_altitude_m: float | None = None
+    max_ekf_altitude_m: float | None = None
     log: str | None = None
     estimate: list[float] = field(default_factory=list)
     start_true_position_m: list[float] | None = None
@@ -212,6 +238,9 @@ def fly(
     log: str | Path | None = None,
     progress: Callable[[float, float, str], None] | None = None,
     stop: Callable[[int, Sample], bool] | None = None,
+    altitude_band: tuple[float, float] | None = None,
+    speed_tracking: bool = True,
+    dims: int | None = None,
 ) -> FlightResult:
     """Fly one docking; see the module docstring.
 
@@ -223,7 +252,10 @@ def fly(
         The stack (:func:`rangedock.vehicle.autopilot.detect`); None: the vehicle is already
         airborne in a mode that obeys velocity commands, and no mode test is made.
     params : DockingParams
-        Planar (m = 2) parameters: gains, period T, speed limit U, terminal distance.
+        Gains, period T, speed limit U, terminal distance. Planar (m = 2): Section VI, the
+        range reduced by the relative height, the height held by the autopilot. Spatial (m = 3):
+        the journal's 3D scheme, the 3D range and displacement, all three velocity components
+        commanded, the landmark's height unknown, inside ``altitude_band``.
     source : RangeSource
     takeoff : float or None
         Take-off height [m]; None skips the start sequence (already flying in the commanding mode).
@@ -255,6 +287,16 @@ def fly(
     stop : callable, optional
         ``stop(k, sample) -> bool``, asked each period: True ends the flight as "interrupted"
         (what Ctrl-C does).
+    altitude_band : (floor, ceiling) or None
+        3D only: heights above the take-off point's ground [m] the command keeps the vehicle
+        within (:class:`~rangedock.onboard.AltitudeBand`: the vertical command is limited so
+        that the vehicle stops at an edge). Default: floor min(2, h/2), ceiling h + 20 m, h the
+        take-off height (5 m when already airborne).
+    dims : int or None
+        2 or 3, checked against ``params`` (None: theirs).
+    speed_tracking : bool
+        Correct the setpoint so that the measured displacement over a period matches T u
+        (:class:`~rangedock.onboard.SpeedTracker`; default on). False sends u as it is.
 
     In the main thread, SIGTERM and SIGHUP end the docking loop as Ctrl-C does (zero velocity,
     ``stop_reason`` "interrupted", :attr:`FlightResult.signal` naming the signal); before the
@@ -262,8 +304,10 @@ def fly(
     """
     if not isinstance(params, DockingParams):
         raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
-    if params.dimension != 2:
-        raise ParameterError(f"the flight loop flies the planar navigator (m = 2), got m = {params.dimension}")
+    if dims is not None and dims != params.dimension:
+        raise ParameterError(f"dims = {dims} but the params are {params.dimension}D (their excitation is "
+                             f"{params.excitation.kind}); use {dims}D params, such as scenario "
+                             f"{'journal_3d_flight' if dims == 3 else 'section6_experiment'}'s")
     if not isinstance(source, RangeSource):
         raise ParameterError(f"source must be a RangeSource, got {type(source).__name__}")
     if geofence is not None:
@@ -274,7 +318,16 @@ def fly(
     if stream_rate < 2.0 / T:
         raise ParameterError(f"stream rate {stream_rate:g} Hz is below two samples per period (2/T = {2 / T:g} Hz)")
     nav = DockingNavigator(params, initial_estimate, estimator=estimator, gate=gate)
-    loop = PlanarDockingLoop(nav, range_timeout=range_timeout)
+    loop: PlanarDockingLoop | SpatialDockingLoop
+    if params.dimension == 3:
+        h = 5.0 if takeoff is None else float(takeoff)
+        floor, ceiling = altitude_band if altitude_band is not None else (min(2.0, h / 2.0), h + 20.0)
+        loop = SpatialDockingLoop(nav, band=AltitudeBand(floor, ceiling), range_timeout=range_timeout)
+    else:
+        if altitude_band is not None:
+            raise ParameterError("altitude_band is for 3D flights (a spatial navigator); a planar one holds its height")
+        loop = PlanarDockingLoop(nav, range_timeout=range_timeout)
+    tracker = SpeedTracker(T, params.max_speed) if speed_tracking else None
     wall0 = time.perf_counter()
     with stop_signals():
         if autopilot is not None:
@@ -288,7 +341,7 @@ def fly(
                 raise LinkError(f"the vehicle is in {autopilot.mode_name()}, "
                                 "not in a mode that takes velocity commands")
 
-        flight = _Flight(link, autopilot, loop, source, T, geofence, log)
+        flight = _Flight(link, autopilot, loop, source, T, geofence, log, tracker)
         try:
             flight.run(max_time, progress, stop)
         finally:
@@ -301,16 +354,27 @@ def fly(
 class _Flight:
     """The state of one flight's loop (kept apart from :func:`fly` for the failsafe paths)."""
 
-    def __init__(self, link: VehicleLink, autopilot: Autopilot | None, loop: PlanarDockingLoop,
-                 source: RangeSource, period: float, geofence: float | None, log: str | Path | None) -> None:
+    def __init__(self, link: VehicleLink, autopilot: Autopilot | None, loop: PlanarDockingLoop | SpatialDockingLoop,
+                 source: RangeSource, period: float, geofence: float | None, log: str | Path | None,
+                 tracker: SpeedTracker | None = None) -> None:
         self.link, self.autopilot, self.loop, self.source = link, autopilot, loop, source
         self.nav = loop.navigator
+        self.dims = self.nav.params.dimension
+        self.tracker = tracker
+        self.alt_true = [math.inf, -math.inf]  # lowest, highest true altitude [m, up]
+        self.alt_ekf = [math.inf, -math.inf]
+        self.max_setpoint = 0.0
         self.T = period
         self.geofence = geofence
         gate = self.nav.gate
         about = f"estimator {self.nav.estimator.name}; physics gate " + (
             "off" if gate is None else ", ".join(f"{k} {v:g}" for k, v in gate.to_dict().items()))
-        self.log = FlightLog(log, about=about) if log is not None else None
+        about += f"; {self.dims}D" + ("" if tracker is None else "; speed tracking")
+        if isinstance(loop, SpatialDockingLoop) and loop.band is not None:
+            about += f"; altitude band {loop.band.floor:g}-{loop.band.ceiling:g} m"
+        columns = LOG_COLUMNS_3D if self.dims == 3 else LOG_COLUMNS
+        self.log = FlightLog(log, about=about, columns=columns) if log is not None else None
+        self._sp = np.zeros(3)
         self.stop_reason = "time limit"
         self.message = ""
         self.signal: str | None = None
@@ -357,8 +421,8 @@ class _Flight:
             self.link.send_velocity(u)  # once more: a second failure ends the flight (the hold)
         self.link_cpu += time.process_time() - c0
         self.commands += 1
-        self.max_cmd = max(self.max_cmd, float(np.hypot(u[0], u[1])))
-        self._u = u
+        self._sp = u
+        self.max_setpoint = max(self.max_setpoint, float(np.linalg.norm(u[: self.dims])))
 
     def _hover(self) -> bool:
         """Hover, if we may still command: the autopilot's hold (ArduPilot: a zero-velocity
@@ -380,6 +444,7 @@ class _Flight:
                 sent = self.autopilot.hold()
                 self.commands += 1 if sent is None else sent
                 self._u = np.zeros(3)
+                self._sp = np.zeros(3)
         except LinkError:
             self.commanding = False
             return False
@@ -396,17 +461,21 @@ class _Flight:
             if self._start_true is None:
                 self._start_true = truth.copy()
             if self._last_true is not None:
-                self.path += float(np.hypot(*(truth[:2] - self._last_true[:2])))
+                self.path += float(np.linalg.norm(truth[: self.dims] - self._last_true[: self.dims]))
             self._last_true = truth
+            alt = -float(truth[2])
+            self.alt_true = [min(self.alt_true[0], alt), max(self.alt_true[1], alt)]
             if lm is not None:
                 d_true = float(np.hypot(*(truth[:2] - lm[:2])))
                 d3 = float(np.linalg.norm(truth - lm))
                 if self.d_initial is None:
                     self.d_initial = d3
                 self.d_final, self.d_final_planar = d3, d_true
-                self.series.append((round(t, 4), round(d_true, 4)))
+                self.series.append((round(t, 4), round(d3 if self.dims == 3 else d_true, 4)))
+        alt = -float(s.position[2])
+        self.alt_ekf = [min(self.alt_ekf[0], alt), max(self.alt_ekf[1], alt)]
         if self._last_pos is not None:
-            step = float(np.hypot(*(s.position[:2] - self._last_pos[:2])))
+            step = float(np.linalg.norm(s.position[: self.dims] - self._last_pos[: self.dims]))
             self.ekf_path += step
             if truth is None:
                 self.path += step
@@ -417,9 +486,13 @@ class _Flight:
             tx, ty, tz = truth if truth is not None else nan3
             lx, ly, lz = lm if lm is not None else nan3
             q = self.nav.estimate
+            spatial = self.dims == 3
             self.log.write({
-                "t_s": t, "range_m": self._planar(r, reading.relative_height),
-                "dx_m": disp[0], "dy_m": disp[1],
+                "t_s": t,
+                "range_m": (math.nan if r is None else r) if spatial else self._planar(r, reading.relative_height),
+                "dx_m": disp[0], "dy_m": disp[1], "dz_m": disp[2],
+                "cmd_down_mps": self._u[2], "qhat_z_m": q[-1], "true_distance_m": d3,
+                "sp_north_mps": self._sp[0], "sp_east_mps": self._sp[1], "sp_down_mps": self._sp[2],
                 "true_x_m": tx, "true_y_m": ty, "true_z_m": tz, "landmark_x_m": lx, "landmark_y_m": ly,
                 "landmark_z_m": lz, "range_3d_m": math.nan if r is None else r,
                 "relative_height_m": reading.relative_height,
@@ -429,7 +502,17 @@ class _Flight:
                 "accepted": float(self.nav.last.accepted),
                 "vehicle_time_s": s.t,
             })
-        return d_true
+        return d3 if self.dims == 3 else d_true
+
+    def _command(self, u: NDArray[np.float64], disp: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        """The navigator's command ``u`` (recorded), and the setpoint to send for it."""
+        self._u = u
+        self.max_cmd = max(self.max_cmd, float(np.linalg.norm(u[: self.dims])))
+        if self.tracker is None:
+            return u
+        out = u.copy()  # the planar loop's vertical 0 stays 0: the autopilot holds the height
+        out[: self.dims] = self.tracker.setpoint(u[: self.dims], None if disp is None else disp[: self.dims])
+        return out
 
     def _planar(self, r: float | None, h: float) -> float:
         """The planar distance the navigator got (nan: none, or refused geometry)."""
@@ -462,9 +545,9 @@ class _Flight:
             if self.autopilot is not None:
                 self.autopilot.record_range(reading.range, self.source.name)
             c0 = time.process_time()
-            u = self.loop.start(reading.range, reading.relative_height)
+            u = self.loop.start(reading.range, reading.relative_height, altitude=-float(s.position[2]))
             self.nav_cpu += time.process_time() - c0
-            self._send(u)
+            self._send(self._command(u, None))
             d = self._record(s, reading, np.zeros(3))
             self.periods = 1
             while True:
@@ -486,7 +569,7 @@ class _Flight:
                 if self.autopilot is not None:
                     self.autopilot.record_range(reading.range, self.source.name)
                 c0 = time.process_time()
-                u = self.loop.step(reading.range, disp, reading.relative_height)
+                u = self.loop.step(reading.range, disp, reading.relative_height, altitude=-float(s.position[2]))
                 self.nav_cpu += time.process_time() - c0
                 fence = float(np.hypot(*(s.position[:2] - start)))
                 self.max_fence = max(self.max_fence, fence)
@@ -496,7 +579,7 @@ class _Flight:
                     self.message = f"left the geofence: {fence:.2f} m from the start > {self.geofence:g} m; hovering"
                     self._record(s, reading, disp)
                     return
-                self._send(u)
+                self._send(self._command(u, disp))
                 self.periods += 1
                 d = self._record(s, reading, disp)
                 if progress is not None:
@@ -560,6 +643,8 @@ class _Flight:
         stats = self.link.stats
         n = max(self.periods, 1)
         mode = self.autopilot.mode_name() if self.autopilot is not None else ""
+        duration = 0.0 if not math.isfinite(self.t_last) else self.t_last - self.t_first
+        band = getattr(self.loop, "band", None)
         return FlightResult(
             docked=self.stop_reason == "docked",
             status=self.nav.status.name,
@@ -592,6 +677,16 @@ class _Flight:
             rejection_counts={k: v for k, v in self.nav.rejection_counts.items() if v},
             anchor_replacements=self.nav.anchor_replacements,
             signal=self.signal,
+            dims=self.dims,
+            speed_tracking=self.tracker is not None,
+            max_setpoint_mps=self.max_setpoint,
+            mean_true_speed_mps=self.path / duration if duration > 0 and self._start_true is not None else None,
+            mean_measured_speed_mps=self.ekf_path / duration if duration > 0 else None,
+            altitude_band_m=None if band is None else [band.floor, band.ceiling],
+            min_true_altitude_m=_finite_or_none(self.alt_true[0]),
+            max_true_altitude_m=_finite_or_none(self.alt_true[1]),
+            min_ekf_altitude_m=_finite_or_none(self.alt_ekf[0]),
+            max_ekf_altitude_m=_finite_or_none(self.alt_ekf[1]),
             log=None if self.log is None else str(self.log.path),
             estimate=[float(x) for x in self.nav.estimate],
             start_true_position_m=None if self._start_true is None else [float(x) for x in self._start_true],
