@@ -19,7 +19,7 @@ from rangedock.sim.sensors import SensorChain, chain_from_list
 from rangedock.vehicle.fly import LOG_COLUMNS, FlightLog, fly
 from rangedock.vehicle.link import ControlClock, LinkStats, MavlinkLink, Odometer, Sample, VehicleLink, ned_from_global
 from rangedock.vehicle.sitl import ArduCopterSitl
-from rangedock.vehicle.sources import MavlinkRange, SimRange
+from rangedock.vehicle.sources import INTAKE_REASONS, MavlinkRange, SimRange
 
 
 # -- pacing -------------------------------------------------------------------------------------
@@ -114,26 +114,76 @@ def test_sim_range_needs_the_simulators_truth() -> None:
         SimRange((1, 2))
 
 
-class _Readings:
-    """Stands in for a link's DISTANCE_SENSOR table (what MavlinkLink fills from the messages)."""
+class _Bus:
+    """Stands in for a link's listeners (what MavlinkLink calls with every message): real pymavlink
+    DISTANCE_SENSOR messages, decoded from their bytes, arriving at ``vehicle_time``."""
 
     def __init__(self) -> None:
-        self.distance_sensors: dict[int, tuple[float, float]] = {}
+        import os
+
+        os.environ["MAVLINK20"] = "1"
+        from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+        self._mav2 = mav2
+        self._listeners: list[Any] = []
+        self.target_system = 1
+        self.vehicle_time = math.nan
+
+    def add_listener(self, cb: Any) -> None:
+        self._listeners.append(cb)
+
+    def distance(self, t: float, cm: int, *, sysid: int = 1, compid: int = 191, sensor_id: int = 3,
+                 orientation: int = 100, quality: int = 0, max_cm: int = 20000) -> None:
+        enc = self._mav2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        frame = bytes(enc.distance_sensor_encode(12345, 10, max_cm, cm, 0, sensor_id, orientation, 255,
+                                                 signal_quality=quality).pack(enc))
+        (msg,) = self._mav2.MAVLink(None).parse_buffer(frame)
+        self.vehicle_time = t
+        for cb in self._listeners:
+            cb(msg)
 
 
 def test_mavlink_range_takes_each_distance_sensor_reading_once() -> None:
-    link = _Readings()
+    link = _Bus()
     src = MavlinkRange(link, 3, landmark_height=5.0)  # type: ignore[arg-type]
     s = _sample(1.0, [0, 0, -5.0], None)
     assert src.read(s, 0).range is None  # nothing yet
-    link.distance_sensors[3] = (0.95, 12.34)
+    link.distance(0.95, 1234)
     r = src.read(s, 0)
     assert r.range == 12.34 and r.relative_height == pytest.approx(0.0)
     assert src.read(_sample(1.1, [0, 0, -5.0], None), 1).range is None  # the same reading is not new
-    link.distance_sensors[3] = (1.0, 12.0)
+    link.distance(1.0, 1200)
     assert src.read(_sample(2.0, [0, 0, -5.0], None), 2).range is None  # 1 s old: stale
-    link.distance_sensors[4] = (2.0, 1.0)  # another sensor id is ignored
+    link.distance(2.0, 100, sensor_id=4)  # another sensor id is not taken
     assert src.read(_sample(2.0, [0, 0, -5.0], None), 3).range is None
+    assert src.rejections == {"wrong sensor id": 1} and src.accepted == 2
+
+
+def test_mavlink_range_takes_only_the_named_sender_orientation_and_a_valid_signal() -> None:
+    link = _Bus()
+    src = MavlinkRange(link, 0, landmark_height=5.0)  # type: ignore[arg-type]
+    t = 10.0
+    # ArduCopter's own downward rangefinder: system 1, component 1, id 0, orientation 25
+    for _ in range(5):
+        link.distance(t, 123, compid=1, sensor_id=0, orientation=25, max_cm=700)
+    link.distance(t, 500, sysid=2, sensor_id=0)  # another vehicle's bridge
+    link.distance(t, 500, sensor_id=0, orientation=25)  # our bridge's component, but facing down
+    link.distance(t, 500, sensor_id=0, quality=1)  # "1 = invalid signal"
+    assert src.read(_sample(t, [0, 0, -5.0], None), 0).range is None  # nothing usable
+    assert src.rejections == {"wrong sender": 6, "wrong orientation": 1, "invalid signal": 1}
+    assert set(src.intake_rejections) <= set(INTAKE_REASONS)
+    link.distance(t + 0.1, 2050, sensor_id=0, quality=0)  # 0 is "unknown": taken
+    assert src.read(_sample(t + 0.1, [0, 0, -5.0], None), 1).range == pytest.approx(20.5)
+    link.distance(t + 0.2, 1900, sensor_id=0, quality=100)
+    link.distance(t + 0.2, 123, compid=1, sensor_id=0, orientation=25, max_cm=700)  # arrives last
+    assert src.read(_sample(t + 0.2, [0, 0, -5.0], None), 2).range == pytest.approx(19.0)  # never 1.23
+    assert src.accepted == 2 and src.rejections["wrong sender"] == 7
+    # a bridge configured otherwise is named on the command line (--sensor-system/-component/-orientation)
+    other = MavlinkRange(link, 7, system=1, component=158, orientation=0)  # type: ignore[arg-type]
+    link.distance(t + 0.3, 800, compid=158, sensor_id=7, orientation=0)
+    assert other.read(_sample(t + 0.3, [0, 0, 0.0], None), 0).range == pytest.approx(8.0)
+    with pytest.raises(ParameterError, match="255"):
+        MavlinkRange(link, 0, component=300)  # type: ignore[arg-type]
 
 
 # -- the log ------------------------------------------------------------------------------------
@@ -388,7 +438,7 @@ def test_a_uwb_bridge_on_its_own_clock_is_timed_by_the_vehicles() -> None:
     srv, conns = _vehicle_peer([hb])
     try:
         link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
-        src = MavlinkRange(link, 7, landmark_height=5.0)
+        src = MavlinkRange(link, 7, landmark_height=5.0, component=158, orientation=25)
         conns[0].sendall(pos(100_000) + rng(5_000, 1234) + pos(100_020))
         time.sleep(0.2)
         s = link.next_sample(100.0)

@@ -14,11 +14,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from ..errors import LogError, MeasurementError, ParameterError, ScenarioError
 from ._common import CLIError
@@ -35,8 +36,24 @@ _INPUT_ERRORS = (ParameterError, ScenarioError, MeasurementError, LogError, CLIE
                  ValueError, ArithmeticError, UnicodeError)
 
 
+#: A comma-separated list of numbers whose first is negative ("-25,15,-5", "-35.36,149.17,584"):
+#: the value of an option, not an option (argparse takes only a lone negative number for a value).
+_NEGATIVE_LIST = r"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?:,\s*[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)+$"
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse, with its errors in one line (the usage is one ``--help`` away)."""
+    """argparse, with its errors in one line (the usage is one ``--help`` away), and a
+    negative-leading list of numbers taken as an option's value (``--landmark-ned -25,15,-5``,
+    as ``--landmark-ned=-25,15,-5``): argparse reads a word starting with ``-`` as an option
+    unless it is one negative number. Sub-command parsers are of this class too."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # argparse's own test for "a negative number, hence a value" (no sub-command here has an
+        # option that looks like a negative number, so the test applies), widened to lists
+        plain = getattr(self, "_negative_number_matcher", None)
+        pattern = _NEGATIVE_LIST if plain is None else f"(?:{plain.pattern})|(?:{_NEGATIVE_LIST})"
+        self._negative_number_matcher = re.compile(pattern)
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")

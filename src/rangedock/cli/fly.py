@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from .._jsonutil import jsonable
+from ..errors import ParameterError
 from ._common import CLIError, exit_codes, load_with_note
 
 __all__ = ["register", "run"]
@@ -50,6 +51,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--landmark-takeoff", type=float, default=None, metavar="M",
                    help="take the target vehicle off to this height first and hover it there")
     p.add_argument("--sensor-id", type=int, default=0, help="DISTANCE_SENSOR id of the UWB range (mavlink; default 0)")
+    p.add_argument("--sensor-system", type=int, default=None, metavar="SYSID",
+                   help="MAVLink system id the UWB bridge sends DISTANCE_SENSOR from (mavlink; default: the vehicle's "
+                   "own, from its heartbeat)")
+    p.add_argument("--sensor-component", type=int, default=191, metavar="COMPID",
+                   help="MAVLink component id of the UWB bridge (mavlink; default 191, MAV_COMP_ID_ONBOARD_COMPUTER: "
+                   "a bridge on the companion computer; the autopilot's own rangefinder is component 1 and is "
+                   "never read as the UWB range)")
+    p.add_argument("--sensor-orientation", type=int, default=100, metavar="ORIENT",
+                   help="MAV_SENSOR_ORIENTATION of the UWB range's DISTANCE_SENSOR (mavlink; default 100, "
+                   "MAV_SENSOR_ROTATION_CUSTOM: neither ArduPilot nor PX4 takes it for a height or an obstacle)")
+    p.add_argument("--odometry", choices=("local_position", "odometry"), default="local_position",
+                   help="where the odometry comes from: LOCAL_POSITION_NED (default; ArduPilot and PX4) or ODOMETRY "
+                   "(PX4; frame_id MAV_FRAME_LOCAL_NED only)")
     p.add_argument("--landmark-height", type=float, default=None, metavar="M",
                    help="the landmark's height above the origin [m] (mavlink; default -D of --landmark-ned, else 0)")
     p.add_argument("--takeoff", type=float, default=5.0, metavar="M", help="take-off height [m] (default 5)")
@@ -110,8 +124,22 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         _positive(value, what)
     if args.landmark_connect is None and args.range_source == "sim" and landmark is None:
         raise CLIError("--range-source sim needs --landmark-ned N,E,D (or --landmark-connect for a target vehicle)")
-    if args.sensor_id < 0:
-        raise CLIError(f"--sensor-id must be >= 0, got {args.sensor_id}")
+    for value, what, low in ((args.sensor_id, "--sensor-id", 0), (args.sensor_system, "--sensor-system", 1),
+                             (args.sensor_component, "--sensor-component", 1),
+                             (args.sensor_orientation, "--sensor-orientation", 0)):
+        if value is not None and not low <= value <= 255:
+            raise CLIError(f"{what} must be in {low}-255 (one byte of the MAVLink message), got {value}")
+    if args.sensor_component == 1:
+        print("fly: note: --sensor-component 1 is the autopilot itself; its own rangefinder is told apart only by "
+              "--sensor-id and --sensor-orientation", file=sys.stderr)
+    from ..vehicle.link import parse_connection
+
+    for url, what in ((args.connect, "--connect"), (args.landmark_connect, "--landmark-connect")):
+        if url is not None:
+            try:
+                parse_connection(url)
+            except ParameterError as exc:
+                raise CLIError(f"{what}: {exc}") from None
     scenario = load_with_note(args.scenario)
     if scenario.params.dimension != 2:
         raise CLIError(f"scenario {scenario.name!r} is {scenario.params.dimension}D; fly needs a planar (2D) one "
@@ -148,7 +176,8 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = checked["scenario"]
     seed = scenario.seed if args.seed is None else args.seed
-    link = MavlinkLink(args.connect, heartbeat_timeout=args.heartbeat_timeout, connect_timeout=args.connect_timeout)
+    link = MavlinkLink(args.connect, heartbeat_timeout=args.heartbeat_timeout, connect_timeout=args.connect_timeout,
+                       odometry=args.odometry)
     target = None
     bar = _ProgressLine(sys.stderr.isatty() if args.progress is None else args.progress)
     try:
@@ -170,7 +199,9 @@ def run(args: argparse.Namespace) -> int:
         else:
             lm = checked["landmark"]
             height = args.landmark_height if args.landmark_height is not None else (-lm[2] if lm else 0.0)
-            source = MavlinkRange(link, args.sensor_id, landmark_height=height, landmark_ned=lm)
+            source = MavlinkRange(link, args.sensor_id, landmark_height=height, landmark_ned=lm,
+                                  system=args.sensor_system, component=args.sensor_component,
+                                  orientation=args.sensor_orientation)
         try:
             result = fly(
                 link, autopilot, scenario.params, source,
@@ -207,6 +238,7 @@ def _print(r: Any) -> None:
         ("commands / periods", f"{r.commands_sent} / {r.periods} ({r.missed_periods} missed)"),
         ("max command", f"{r.max_command_mps:.3f} m/s (U = {r.max_speed_mps:g})"),
         ("rejections, bad bytes", f"{r.rejections}, {r.bad_bytes}"),
+        ("range intake rejected", ", ".join(f"{n} {why}" for why, n in r.range_intake_rejections.items()) or "none"),
         ("vehicle / wall time", f"{r.vehicle_time_s:.1f} s / {r.wall_time_s:.1f} s"),
     ]
     width = max(len(k) for k, _ in rows)

@@ -110,11 +110,15 @@ class ArduPilot(Autopilot):
         rate = check.real(rate_hz, "stream rate [Hz]", minimum=0.0, strict=True)
         link = self.link
         link.request_interval(MSG_LOCAL_POSITION_NED, rate)
+        odometry = getattr(link, "odometry_message_id", MSG_LOCAL_POSITION_NED)
+        if odometry != MSG_LOCAL_POSITION_NED:  # ODOMETRY (ArduCopter 4.6 refuses it)
+            link.request_interval(odometry, rate)
         link.request_interval(MSG_SIM_STATE, rate)  # refused (harmlessly) outside SITL
         link.request_interval(MSG_GLOBAL_POSITION_INT, 10.0)
         link.request_interval(MSG_HEARTBEAT, 10.0)  # a mode change is seen within 0.1 s
 
     def prepare(self, *, origin: tuple[float, float, float] | None = None, timeout: float = 120.0) -> None:
+        self.refuse_if_flying()  # before an origin is sent to an EKF in flight
         link = self.link
         send_origin: Callable[[], None] = lambda: None  # noqa: E731
         if origin is not None:
@@ -165,8 +169,10 @@ class ArduPilot(Autopilot):
                 break
             now = link.vehicle_time
             if not self.armed() or not (math.isfinite(now) and math.isfinite(t0)) or now - t0 >= TAKEOFF_RETRY_S:
+                hint = ("; it is already flying: to dock from where it is, fly again with --airborne "
+                        "(fly(..., takeoff=None))" if self.flying() else "")
                 raise LinkError(f"the vehicle refused the take-off to {h:g} m (MAV_RESULT {result})"
-                                f"{self._last_texts()}")
+                                f"{self._last_texts()}{hint}")
             link.wait_vehicle_time(1.0)
         z = [math.nan]
 

@@ -33,17 +33,20 @@ A new stack is a subclass with ``register_autopilot``; :func:`detect` picks the 
 from __future__ import annotations
 
 import importlib
+import math
 import time
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
 from ..errors import LinkError
-from .link import MavlinkLink
+from .link import MAV_CMD_REQUEST_MESSAGE, MavlinkLink
 
 __all__ = ["Autopilot", "register_autopilot", "detect", "autopilots", "STACK_MODULES", "MAV_MODE_FLAG_SAFETY_ARMED"]
 
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
+MAV_STATE_ACTIVE = 4
+MSG_GPS_GLOBAL_ORIGIN = 49
 
 _REGISTRY: dict[str, type[Autopilot]] = {}
 
@@ -99,6 +102,49 @@ class Autopilot(ABC):
         """Whether the (latest, or given) heartbeat says the motors are armed."""
         hb = self.link.heartbeat if heartbeat is None else heartbeat
         return hb is not None and bool(hb.base_mode & MAV_MODE_FLAG_SAFETY_ARMED)
+
+    def flying(self, heartbeat: Any | None = None) -> bool:
+        """Whether the (latest, or given) heartbeat says the vehicle is armed and in the air
+        (system_status MAV_STATE_ACTIVE: ArduCopter reports it once it has left the ground)."""
+        hb = self.link.heartbeat if heartbeat is None else heartbeat
+        return self.armed(hb) and int(getattr(hb, "system_status", 0)) == MAV_STATE_ACTIVE
+
+    def refuse_if_flying(self) -> None:
+        """:class:`LinkError` when the vehicle is already flying: a take-off sequence (origin,
+        mode, arm, take-off) would be refused at the take-off, after re-sending an EKF origin to
+        an estimator in flight."""
+        if self.flying():
+            raise LinkError(
+                f"the vehicle is already flying (armed, {self.mode_name()}): it would refuse a take-off; to dock "
+                "from where it is, fly again with --airborne (fly(..., takeoff=None)), in a mode that takes "
+                "velocity commands"
+            )
+
+    def locate_origin(self, seconds: float = 3.0) -> bool:
+        """Ask for the EKF origin (GPS_GLOBAL_ORIGIN) without sending one, for a flight that starts
+        in the air (no take-off sequence, which asks for it, and an estimator in flight must not
+        be given another); waits up to ``seconds`` of vehicle time (ten times that of wall time
+        if the clock stalls). Returns whether the origin is known; the simulator's truth (range
+        source ``sim``, the scoring) needs it."""
+        link = self.link
+        if not isinstance(link, MavlinkLink):  # nothing to ask (a scripted link)
+            return getattr(link, "origin", None) is not None
+        t0 = link.vehicle_time
+        wall_deadline = time.monotonic() + 10.0 * seconds
+        asked = -math.inf
+        while link.origin is None:
+            now = link.vehicle_time
+            if (math.isfinite(now) and math.isfinite(t0) and now - t0 >= seconds) or time.monotonic() > wall_deadline:
+                return False
+            if not math.isfinite(t0):
+                t0 = now
+            if not now - asked < 1.0:
+                asked = now
+                link.send(lambda mav: mav.command_long_send(link.target_system, link.target_component,
+                                                            MAV_CMD_REQUEST_MESSAGE, 0, MSG_GPS_GLOBAL_ORIGIN,
+                                                            0, 0, 0, 0, 0, 0))
+            link.pump(0.05)
+        return True
 
     # -- the flight sequence --------------------------------------------------------------
     @abstractmethod

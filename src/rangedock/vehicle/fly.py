@@ -118,6 +118,10 @@ class FlightResult:
     fault_reason: str
     bad_bytes: int
     bad_messages: int
+    console_bytes: int
+    unknown_messages: int
+    range_intake_rejections: dict[str, int]
+    odometry_rejections: dict[str, int]
     link_ms_per_period: float
     navigator_ms_per_period: float
     mode: str
@@ -222,6 +226,8 @@ def fly(
             autopilot.takeoff(takeoff)
         elif not autopilot.commanding_allowed():
             raise LinkError(f"the vehicle is in {autopilot.mode_name()}, not in a mode that takes velocity commands")
+        if takeoff is None:  # no take-off sequence asked for the EKF origin, and the simulator's truth needs it
+            autopilot.locate_origin()
 
     flight = _Flight(link, autopilot, loop, source, T, geofence, log)
     try:
@@ -487,6 +493,10 @@ class _Flight:
             fault_reason=self.nav.fault_reason,
             bad_bytes=stats.bad_bytes,
             bad_messages=stats.bad_messages,
+            console_bytes=stats.console_bytes,
+            unknown_messages=stats.unknown_messages,
+            range_intake_rejections=dict(self.source.intake_rejections),
+            odometry_rejections=dict(getattr(self.link, "odometry_rejections", {})),
             link_ms_per_period=1000.0 * self.link_cpu / n,
             navigator_ms_per_period=1000.0 * self.nav_cpu / n,
             mode=mode,

@@ -16,23 +16,35 @@ The on-board loop (:func:`rangedock.vehicle.fly.fly`) talks to a vehicle only th
 * a **heartbeat watch**: :meth:`VehicleLink.next_sample` raises :class:`HeartbeatLost` when
   the vehicle's heartbeat has been missing for ``heartbeat_timeout`` seconds of wall time (with
   the link down there is no vehicle clock to count in);
-* **counters**: :attr:`VehicleLink.bad_bytes` (corrupted bytes dropped by the parser).
+* **counters**: :attr:`VehicleLink.stats` (:class:`LinkStats`): :attr:`~LinkStats.bad_bytes`
+  counts corrupted bytes only (frames whose checksum, length or flags fail, and bytes between
+  frames that are not text); the autopilot's console text between frames (ArduPilot prints its
+  boot banner and "Init Gyro**" on SERIAL0, which is SITL's first TCP port and a flight
+  controller's USB port) is :attr:`~LinkStats.console_bytes`, and well-framed messages of ids
+  the ardupilotmega dialect does not define are :attr:`~LinkStats.unknown_messages`. A clean
+  link reports 0 bad bytes.
 
 A ROS or Crazyflie link would implement the same few members. :class:`MavlinkLink` implements
 them over pymavlink (MAVLink 2; any pymavlink connection string: ``tcp:HOST:PORT``,
 ``udpin:0.0.0.0:14550``, ``udpout:HOST:PORT``, ``/dev/ttyACM0,921600``) and adds what the
 autopilot-specific part (:class:`rangedock.vehicle.autopilot.Autopilot`) needs: COMMAND_LONG
-with its COMMAND_ACK, STATUSTEXT, message intervals, the heartbeat's mode.
+with its COMMAND_ACK, STATUSTEXT, message intervals, the heartbeat's mode. The connection string
+is checked before anything is opened (:func:`parse_connection`): a typo is one clear error, not
+pymavlink's guess at what it meant.
 
 pymavlink is optional (``pip install rangedock[mavlink]``); it is imported when a
 :class:`MavlinkLink` is opened. Importing it sets ``MAVLINK20=1`` in the process environment
-(pymavlink's switch for MAVLink 2), which is what ArduPilot and PX4 speak.
+(pymavlink's switch for MAVLink 2), which is what ArduPilot and PX4 speak, and sends what
+pymavlink's connection code prints ("Connection refused sleeping", "EOF on TCP socket") to the
+``rangedock.vehicle.link`` logger at DEBUG level instead of stdout, which may carry JSON.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import os
+import re
 import time
 from abc import ABC, abstractmethod
 from collections import deque
@@ -53,6 +65,8 @@ __all__ = [
     "Odometer",
     "HeartbeatLost",
     "LinkStats",
+    "Connection",
+    "parse_connection",
     "import_mavutil",
     "ned_from_global",
     "VELOCITY_TYPE_MASK",
@@ -70,6 +84,10 @@ DEFAULT_HEARTBEAT_TIMEOUT = 3.0
 _LOCATION_SCALE = 0.011131884502145034
 
 MAV_FRAME_LOCAL_NED = 1
+MAV_FRAME_BODY_NED = 8
+MAV_FRAME_BODY_FRD = 12
+MSG_LOCAL_POSITION_NED = 32
+MSG_ODOMETRY = 331
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
 
@@ -106,12 +124,36 @@ class Sample(NamedTuple):
 
 
 class LinkStats(NamedTuple):
-    """Counters of a link, for the flight report."""
+    """Counters of a link, for the flight report.
+
+    Attributes
+    ----------
+    messages : int
+        Messages decoded (checksum good, id known).
+    bad_bytes : int
+        Corrupted bytes dropped: frames that fail their checksum, length or flags, and bytes
+        between frames that are not text. A clean link (SITL on loopback) reports 0.
+    bad_messages : int
+        Pieces of corruption dropped (one per bad frame or run of garbage).
+    commands_sent : int
+        Velocity commands sent.
+    console_bytes : int
+        Printable text between frames: the autopilot's console on a port it shares with
+        MAVLink (ArduPilot's boot banner and "Init Gyro**" on SERIAL0, some 160 bytes at SITL's
+        start). Not corruption.
+    unknown_messages : int
+        Well-framed messages of ids the ardupilotmega dialect does not define (another
+        dialect's, or newer, messages: PX4 sends some). Their checksum cannot be checked without
+        their definition, so a piece of corruption that happens to look like such a frame is
+        counted here too.
+    """
 
     messages: int
     bad_bytes: int
     bad_messages: int
     commands_sent: int
+    console_bytes: int = 0
+    unknown_messages: int = 0
 
 
 # -- pure pieces ------------------------------------------------------------------------------
@@ -200,8 +242,82 @@ def ned_from_global(
     return np.array([north, east, -(alt_m - alt0)])
 
 
+class Connection(NamedTuple):
+    """A checked connection string: ``kind`` is "tcp", "tcpin", "udpin", "udpout", "udpbcast"
+    or "serial"; ``host``/``port`` for the network kinds, ``device``/``baud`` for serial."""
+
+    kind: str
+    host: str = ""
+    port: int = 0
+    device: str = ""
+    baud: int = 0
+
+
+#: Network prefixes rangedock flies over, as pymavlink spells them ("udp:" is pymavlink's "udpin:").
+_NETWORK_KINDS = {"tcp": "tcp", "tcpin": "tcpin", "udp": "udpin", "udpin": "udpin", "udpout": "udpout",
+                  "udpbcast": "udpbcast"}
+_EXPECTED = ("tcp:HOST:PORT, tcpin:HOST:PORT, udpin:HOST:PORT (or udp:), udpout:HOST:PORT, "
+             "or a serial device such as /dev/ttyACM0,921600")
+
+
+def parse_connection(text: str, *, check_device: bool = True) -> Connection:
+    """Check a MAVLink connection string before anything is opened.
+
+    ``tcp:HOST:PORT`` (connect), ``tcpin:HOST:PORT`` (listen), ``udpin:HOST:PORT`` or
+    ``udp:HOST:PORT`` (listen), ``udpout:HOST:PORT``, ``udpbcast:HOST:PORT``, or a serial device
+    ``DEVICE[,BAUD]`` (``/dev/ttyACM0,921600``, ``COM3,57600``). With ``check_device`` a serial
+    device must exist.
+
+    Raises
+    ------
+    ParameterError
+        One line saying what is wrong and what is expected (an unknown prefix, a missing host,
+        a port that is not 1-65535, a baud rate that is not a positive integer, a device that
+        does not exist).
+    """
+    if not isinstance(text, str) or not text.strip():
+        raise ParameterError(f"connection must be a MAVLink connection string ({_EXPECTED}), got {text!r}")
+    text = text.strip()
+    head, sep, rest = text.partition(":")
+    if sep and head.lower() in _NETWORK_KINDS:
+        kind = _NETWORK_KINDS[head.lower()]
+        host, sep2, port_text = rest.rpartition(":")
+        if not sep2 or not host:
+            raise ParameterError(f"connection {text!r}: expected {head}:HOST:PORT (e.g. {head}:127.0.0.1:5760)")
+        if not re.fullmatch(r"\d{1,5}", port_text) or not 1 <= int(port_text) <= 65535:
+            raise ParameterError(f"connection {text!r}: the port must be a number in 1-65535, got {port_text!r}")
+        if ":" in host or not re.fullmatch(r"[A-Za-z0-9._-]+", host):
+            raise ParameterError(f"connection {text!r}: {host!r} is not a host name or IPv4 address")
+        return Connection(kind, host=host, port=int(port_text))
+    serial_like = text.startswith(("/", ".")) or re.fullmatch(r"(?i)com\d+(,.*)?", text) is not None
+    if not serial_like:
+        why = f"unknown kind {head!r}" if sep else "not a device path"
+        raise ParameterError(f"connection {text!r} is not a MAVLink connection string ({why}); expected {_EXPECTED}")
+    device, sep, baud_text = text.partition(",")
+    baud = 115200
+    if sep:
+        if not re.fullmatch(r"\d+", baud_text.strip()) or int(baud_text) <= 0:
+            raise ParameterError(f"connection {text!r}: the baud rate after the comma must be a positive integer, "
+                                 f"got {baud_text!r}")
+        baud = int(baud_text)
+    if check_device and device.startswith(("/", ".")) and not os.path.exists(device):
+        raise ParameterError(f"serial device {device} does not exist (is the vehicle plugged in? "
+                             "ls /dev/ttyACM* /dev/ttyUSB* lists what is there)")
+    return Connection("serial", device=device, baud=baud)
+
+
+_log = logging.getLogger(__name__)
+
+
+def _pymavlink_print(*args: object, **_: object) -> None:
+    """What pymavlink's connection code prints ("Connection refused sleeping", "EOF on TCP
+    socket"), as a debug record: never on stdout, which may carry a JSON document."""
+    _log.debug("pymavlink: %s", " ".join(str(a) for a in args))
+
+
 def import_mavutil() -> Any:
-    """pymavlink's ``mavutil`` in MAVLink 2 mode, or an ImportError naming the extra."""
+    """pymavlink's ``mavutil`` in MAVLink 2 mode (its prints sent to the debug log, see the
+    module docstring), or an ImportError naming the extra."""
     os.environ["MAVLINK20"] = "1"
     try:
         from pymavlink import mavutil
@@ -209,7 +325,30 @@ def import_mavutil() -> Any:
         raise ImportError(
             f"the MAVLink vehicle link needs pymavlink: pip install 'rangedock[mavlink]' ({exc})"
         ) from None
+    # mavutil's functions look ``print`` up in their module first: this quiets them alone
+    mavutil.print = _pymavlink_print  # type: ignore[attr-defined]
     return mavutil
+
+
+def _is_console_text(data: bytes) -> bool:
+    """Whether bytes between frames are console text (printable ASCII, tabs, line ends)."""
+    return bool(data) and all(32 <= b < 127 or b in (9, 10, 13) for b in data)
+
+
+def _body_to_ned(q: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
+    """``v`` (body FRD axes) in NED axes, by the attitude quaternion ``q`` = (w, x, y, z) that
+    rotates NED into the body (ODOMETRY's ``q``)."""
+    w, x, y, z = (float(c) for c in q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not n > 0.0:
+        return np.full(3, math.nan)
+    w, x, y, z = w / n, x / n, y / n, z / n
+    r = np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+    return r @ np.asarray(v, dtype=float)
 
 
 # -- the interface ----------------------------------------------------------------------------
@@ -282,7 +421,12 @@ class MavlinkLink(VehicleLink):
         Our ids (default 255, 191: MAV_COMP_ID_ONBOARD_COMPUTER).
     odometry : {"local_position", "odometry"}
         Where samples come from: LOCAL_POSITION_NED (default; ArduPilot and PX4 both send it)
-        or ODOMETRY (position in its ``frame_id``, which must be local NED).
+        or ODOMETRY (PX4 streams it; ArduCopter 4.6 refuses to). An ODOMETRY sample is used only
+        with ``frame_id`` MAV_FRAME_LOCAL_NED (1), the frame the velocity commands are sent in
+        (a LOCAL_FRD or FLU position is rotated against them), and with ``child_frame_id``
+        MAV_FRAME_BODY_FRD (12: its velocity is rotated into NED by its quaternion, as PX4 sends
+        it), MAV_FRAME_LOCAL_NED (1) or MAV_FRAME_BODY_NED (8); any other is rejected and
+        counted by reason in :attr:`odometry_rejections`.
 
     Attributes
     ----------
@@ -301,6 +445,8 @@ class MavlinkLink(VehicleLink):
         messages with its own boot time.
     origin : (lat_e7, lon_e7, alt_m) or None
         The EKF origin (GPS_GLOBAL_ORIGIN), needed to put SIM_STATE in the local frame.
+    odometry_rejections : dict of str to int
+        ODOMETRY messages not used, by reason ("wrong frame", "wrong child frame").
     """
 
     def __init__(
@@ -313,8 +459,7 @@ class MavlinkLink(VehicleLink):
         source_component: int = 191,
         odometry: str = "local_position",
     ) -> None:
-        if not isinstance(connection, str) or not connection.strip():
-            raise ParameterError(f"connection must be a pymavlink connection string, got {connection!r}")
+        parse_connection(connection)
         if odometry not in ("local_position", "odometry"):
             raise ParameterError(f"odometry must be 'local_position' or 'odometry', got {odometry!r}")
         self.heartbeat_timeout = check.real(heartbeat_timeout, "heartbeat_timeout [s]", minimum=0.0, strict=True)
@@ -347,22 +492,43 @@ class MavlinkLink(VehicleLink):
         self._messages = 0
         self._bad_bytes = 0
         self._bad_messages = 0
+        self._console_bytes = 0
+        self._unknown_messages = 0
+        self._text_run = False  # the last bytes between frames were text: a lone "*" or newline continues it
+        self.odometry_rejections: dict[str, int] = {}
         self._commands = 0
         self._listeners: list[Callable[[Any], None]] = []
         self._wait_first_heartbeat(connect_timeout)
+
+    @property
+    def odometry(self) -> str:
+        """Where samples come from: "local_position" or "odometry"."""
+        return self._odometry_kind
+
+    @property
+    def odometry_message_id(self) -> int:
+        """The MAVLink message id of the odometry (32 LOCAL_POSITION_NED, 331 ODOMETRY), for the
+        autopilot to ask for."""
+        return MSG_ODOMETRY if self._odometry_kind == "odometry" else MSG_LOCAL_POSITION_NED
 
     # -- connection ---------------------------------------------------------------------
     @staticmethod
     def _open(mavutil: Any, connection: str, timeout: float, sysid: int, compid: int) -> Any:
         deadline = time.monotonic() + timeout
+        serial = parse_connection(connection).kind == "serial"
         while True:
             try:
+                # retries=0: one attempt per call (pymavlink's own retries sleep a second and
+                # print); this loop retries until the timeout
                 return mavutil.mavlink_connection(
                     connection, source_system=sysid, source_component=compid, dialect="ardupilotmega",
-                    autoreconnect=False,
+                    autoreconnect=False, retries=0,
                 )
+            except ImportError as exc:
+                raise ImportError(f"a serial connection needs pyserial: pip install 'rangedock[mavlink]' ({exc})") \
+                    from None
             except (OSError, ConnectionError) as exc:
-                if time.monotonic() > deadline:
+                if serial or time.monotonic() > deadline:  # a device that will not open does not improve
                     raise LinkError(f"cannot connect to {connection!r}: {exc}") from None
                 time.sleep(0.1)
 
@@ -410,14 +576,30 @@ class MavlinkLink(VehicleLink):
             return None
         kind = msg.get_type()
         if kind == "BAD_DATA":
-            self._bad_bytes += len(getattr(msg, "data", b"")) or 1
-            self._bad_messages += 1
+            self._count_bad(msg)
             return None
         if kind.startswith("UNKNOWN"):
-            self._bad_messages += 1
+            self._unknown_messages += 1
             return None
         self._messages += 1
         return msg
+
+    def _count_bad(self, msg: Any) -> None:
+        """Sort what the parser dropped: console text between frames (printable ASCII; ArduPilot
+        prints its boot banner on the port it shares with MAVLink, a few bytes at a time between
+        the first frames), or corruption. pymavlink hands bytes between frames over in pieces
+        ("Bad prefix", up to 8 bytes each): a piece is text when it is printable and either
+        four bytes or more, or the rest of a line of text not yet ended (the progress stars of
+        "Init Gyro**" come one at a time between frames); random bytes seldom are either."""
+        data = bytes(getattr(msg, "data", b""))
+        if str(getattr(msg, "reason", "")) == "Bad prefix" and _is_console_text(data) \
+                and (len(data) >= 4 or self._text_run):
+            self._console_bytes += len(data)
+            self._text_run = not data.endswith(b"\n")
+            return
+        self._text_run = False
+        self._bad_bytes += len(data) or 1
+        self._bad_messages += 1
 
     def pump(self, timeout: float = 0.0, until: Callable[[], bool] | None = None, *, budget: float = 0.25) -> int:
         """Handle every message waiting (and wait up to ``timeout`` wall seconds for the first),
@@ -460,8 +642,10 @@ class MavlinkLink(VehicleLink):
             self._fresh = True
         elif kind == "ODOMETRY" and self._odometry_kind == "odometry":
             self._time = msg.time_usec / 1e6
-            self._pos = (msg.time_usec / 1e6, np.array([msg.x, msg.y, msg.z]), np.array([msg.vx, msg.vy, msg.vz]))
-            self._fresh = True
+            velocity = self._odometry_velocity(msg)
+            if velocity is not None:
+                self._pos = (msg.time_usec / 1e6, np.array([msg.x, msg.y, msg.z]), velocity)
+                self._fresh = True
         elif kind == "SIM_STATE":
             lat = getattr(msg, "lat_int", 0) or msg.lat * 1e7
             lon = getattr(msg, "lon_int", 0) or msg.lon * 1e7
@@ -480,6 +664,32 @@ class MavlinkLink(VehicleLink):
             self.distance_sensors[int(msg.id)] = (self._time, cm / 100.0 if ok else math.nan)
         for cb in self._listeners:
             cb(msg)
+
+    def _odometry_velocity(self, msg: Any) -> NDArray[np.float64] | None:
+        """ODOMETRY's velocity in NED, or None (counted) when its frames are not usable."""
+        if int(msg.frame_id) != MAV_FRAME_LOCAL_NED:
+            self._reject_odometry("wrong frame")
+            return None
+        child = int(msg.child_frame_id)
+        v = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
+        if child == MAV_FRAME_BODY_FRD:
+            return _body_to_ned(msg.q, v)
+        if child in (MAV_FRAME_LOCAL_NED, MAV_FRAME_BODY_NED):
+            return v
+        self._reject_odometry("wrong child frame")
+        return None
+
+    def _reject_odometry(self, reason: str) -> None:
+        self.odometry_rejections[reason] = self.odometry_rejections.get(reason, 0) + 1
+
+    def _no_sample_hint(self) -> str:
+        if self._odometry_kind == "local_position":
+            return "are LOCAL_POSITION_NED messages requested?"
+        if self.odometry_rejections:
+            got = ", ".join(f"{n} {why}" for why, n in sorted(self.odometry_rejections.items()))
+            return (f"no usable ODOMETRY: rejected {got}; rangedock needs frame_id MAV_FRAME_LOCAL_NED (1) and "
+                    "child_frame_id MAV_FRAME_BODY_FRD (12), MAV_FRAME_LOCAL_NED (1) or MAV_FRAME_BODY_NED (8)")
+        return "no ODOMETRY message arrived: does this vehicle stream ODOMETRY (ArduCopter does not: use local_position)?"
 
     # -- VehicleLink --------------------------------------------------------------------
     @property
@@ -575,7 +785,7 @@ class MavlinkLink(VehicleLink):
             if time.monotonic() > deadline:
                 raise LinkError(
                     f"no position sample at or after vehicle time {not_before:.3f} s within {timeout:g} s "
-                    f"(latest vehicle time {self._time:.3f} s); are LOCAL_POSITION_NED messages requested?"
+                    f"(latest vehicle time {self._time:.3f} s); {self._no_sample_hint()}"
                 )
             self.pump(0.05)  # the first message, then all that is waiting behind it
         self._fresh = False
@@ -597,7 +807,8 @@ class MavlinkLink(VehicleLink):
 
     @property
     def stats(self) -> LinkStats:
-        return LinkStats(self._messages, self._bad_bytes, self._bad_messages, self._commands)
+        return LinkStats(self._messages, self._bad_bytes, self._bad_messages, self._commands, self._console_bytes,
+                         self._unknown_messages)
 
     # -- for the autopilot part ---------------------------------------------------------
     def _send(self, write: Callable[[Any], None]) -> None:

@@ -106,6 +106,8 @@ MSG_HIL_STATE_QUATERNION = 115
 MAV_CMD_REQUEST_MESSAGE = 512
 MAV_PARAM_TYPE_REAL32 = 9
 MAV_DISTANCE_SENSOR_UNKNOWN = 4  # MAV_DISTANCE_SENSOR: 0 laser, 1 ultrasound, 2 infrared, 3 radar, 4 unknown
+#: DISTANCE_SENSOR covariance when the variance is not known (MAVLink: "UINT8_MAX if unknown")
+COVARIANCE_UNKNOWN = 255
 MAV_SENSOR_ROTATION_NONE = 0
 MAV_SENSOR_ROTATION_PITCH_270 = 25
 
@@ -364,8 +366,10 @@ class Px4(Autopilot):
         link = self.link
         t_ms = int(link.vehicle_time * 1000.0) if math.isfinite(link.vehicle_time) else 0
         cm = int(round(min(max(float(range_m), 0.0), max_m) * 100.0))
+        # covariance 255: unknown (0 would claim a perfect sensor)
         link.send(lambda mav: mav.distance_sensor_send(t_ms, 1, int(max_m * 100), cm, MAV_DISTANCE_SENSOR_UNKNOWN,
-                                                       int(sensor_id), int(orientation), 0, signal_quality=quality))
+                                                       int(sensor_id), int(orientation), COVARIANCE_UNKNOWN,
+                                                       signal_quality=quality))
 
     def record_range(self, range_m: float | None, source: str) -> None:
         """Send the loop's range to PX4 (its ULog's ``distance_sensor``), unless it came from the bus."""
@@ -453,6 +457,9 @@ class Px4(Autopilot):
         for message_id in UNUSED_STREAMS:
             link.request_interval(message_id, 0.0)
         link.request_interval(MSG_LOCAL_POSITION_NED, rate)
+        odometry = getattr(link, "odometry_message_id", MSG_LOCAL_POSITION_NED)
+        if odometry != MSG_LOCAL_POSITION_NED:  # ODOMETRY, off among the unused above
+            link.request_interval(odometry, rate)
         # SIH's truth (refused, harmlessly, on a real vehicle): 20 Hz is plenty for scoring
         link.request_interval(MSG_HIL_STATE_QUATERNION, min(rate, 20.0))
         link.request_interval(MSG_GLOBAL_POSITION_INT, 10.0)

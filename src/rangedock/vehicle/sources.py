@@ -11,7 +11,11 @@ position where it is known (for scoring only).
   sensor model (:class:`rangedock.sim.sensors.SensorChain`, e.g. a scenario's
   ``[[sensors.range]]`` table: bias, noise, outliers, dropouts, rate), seeded.
 * :class:`MavlinkRange` (``--range-source mavlink``): the DISTANCE_SENSOR messages of one
-  sensor id, as a UWB bridge on a real vehicle publishes its range (``current_distance`` in cm).
+  sensor, as a UWB bridge on a real vehicle publishes its range (``current_distance`` in cm),
+  taken only from the sender (system and component id), sensor id and orientation named, and
+  not when the message says its signal is invalid; every message not taken is counted by reason
+  (:attr:`MavlinkRange.rejections`). The autopilot's own rangefinder (ArduCopter: system 1,
+  component 1, id 0, orientation 25) is never read as the UWB range.
 * :class:`TargetVehicleRange` (``--landmark-connect``): the landmark is a second vehicle (the
   paper's target UAV), on its own link; its true position (SIM_STATE) gives the range through
   the UWB model, and its altitude gives the relative height, as the paper's radio link did.
@@ -24,7 +28,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -34,7 +38,22 @@ from ..errors import LinkError, ParameterError
 from ..sim.sensors import SensorChain
 from .link import MavlinkLink, Sample, ned_from_global
 
-__all__ = ["RangeReading", "RangeSource", "SimRange", "MavlinkRange", "TargetVehicleRange"]
+__all__ = [
+    "RangeReading", "RangeSource", "SimRange", "MavlinkRange", "TargetVehicleRange",
+    "INTAKE_REASONS", "MAV_COMP_ID_ONBOARD_COMPUTER", "MAV_SENSOR_ROTATION_NONE", "MAV_SENSOR_ROTATION_CUSTOM",
+]
+
+#: The component id a UWB bridge on a companion computer sends from by default
+#: (MAV_COMP_ID_ONBOARD_COMPUTER); the autopilot itself is component 1.
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
+#: MAV_SENSOR_ORIENTATION of a sensor facing forward (0) and of one whose orientation the message's
+#: quaternion gives (100, "custom"): a UWB range has no direction, and neither ArduPilot
+#: (RNGFND_ORIENT: 0-7, 24, 25; proximity: 0-7, 24) nor PX4 (EKF2: 25; collision prevention:
+#: the horizontal ones) fuses a custom-oriented DISTANCE_SENSOR as a height or an obstacle.
+MAV_SENSOR_ROTATION_NONE = 0
+MAV_SENSOR_ROTATION_CUSTOM = 100
+#: Why a DISTANCE_SENSOR message is not taken, in the order they are checked.
+INTAKE_REASONS = ("wrong sender", "wrong sensor id", "wrong orientation", "invalid signal")
 
 
 class RangeReading(NamedTuple):
@@ -58,6 +77,12 @@ class RangeSource(ABC):
 
     def close(self) -> None:  # noqa: B027 - optional
         """Release what the source holds (a second link)."""
+
+    @property
+    def intake_rejections(self) -> dict[str, int]:
+        """Readings the source received but did not pass on, by reason (the flight's
+        ``range_intake_rejections``); empty for a source that rejects none."""
+        return {}
 
 
 def _landmark(value: ArrayLike, name: str = "landmark (north, east, down) [m]") -> NDArray[np.float64]:
@@ -99,7 +124,16 @@ class SimRange(RangeSource):
 
 
 class MavlinkRange(RangeSource):
-    """The range of the DISTANCE_SENSOR messages of one sensor id, on the vehicle's link.
+    """The range of one sensor's DISTANCE_SENSOR messages, on the vehicle's link.
+
+    A message is taken only when it comes from ``system``/``component``, carries ``sensor_id``
+    and ``orientation``, and its ``signal_quality`` is not 1 (MAVLink: "1 = invalid signal"; 0
+    is "unknown" and is taken). Each message not taken is counted in :attr:`rejections` under
+    the first reason of :data:`INTAKE_REASONS` that applies: the autopilot's own downward
+    rangefinder (ArduCopter: system 1, component 1, id 0, orientation 25, streamed once a ground
+    station asks for DISTANCE_SENSOR) counts as "wrong sender" and never reaches the navigator.
+    Readings are timed on the autopilot's clock at their arrival (a bridge stamps them with its
+    own boot time).
 
     Parameters
     ----------
@@ -113,27 +147,94 @@ class MavlinkRange(RangeSource):
     max_age : float
         A reading that arrived more than this many vehicle seconds before the sample is not new:
         the period gets None. A reading out of the sensor's own range (outside its
-        ``min_distance``..``max_distance``) is a failed one: nan.
+        ``min_distance``..``max_distance``) is a failed one: nan (the navigator counts it among
+        its rejections).
+    system : int or None
+        The sender's MAVLink system id; None (default): the vehicle's own (the autopilot's, from
+        its heartbeat), as a bridge on board uses.
+    component : int
+        The sender's component id (default 191, MAV_COMP_ID_ONBOARD_COMPUTER: a bridge on the
+        companion computer). Never 1 unless the range really comes from the autopilot.
+    orientation : int
+        MAV_SENSOR_ORIENTATION of the UWB range (default 100, MAV_SENSOR_ROTATION_CUSTOM: no
+        autopilot takes it for a height or an obstacle; see :data:`MAV_SENSOR_ROTATION_CUSTOM`).
+
+    Attributes
+    ----------
+    rejections : dict of str to int
+        Messages not taken, by reason (the keys of :data:`INTAKE_REASONS` that occurred).
+    accepted : int
+        Messages taken.
     """
 
     name = "mavlink"
 
     def __init__(self, link: MavlinkLink, sensor_id: int, *, landmark_height: float = 0.0,
-                 landmark_ned: ArrayLike | None = None, max_age: float = 0.5) -> None:
+                 landmark_ned: ArrayLike | None = None, max_age: float = 0.5, system: int | None = None,
+                 component: int = MAV_COMP_ID_ONBOARD_COMPUTER,
+                 orientation: int = MAV_SENSOR_ROTATION_CUSTOM) -> None:
         self.link = link
-        self.sensor_id = check.count(sensor_id, "sensor id", minimum=0)
+        self.sensor_id = _byte(sensor_id, "sensor id")
+        self.system = None if system is None else _byte(system, "sensor system id", minimum=1)
+        self.component = _byte(component, "sensor component id", minimum=1)
+        self.orientation = _byte(orientation, "sensor orientation")
         self.landmark_height = check.real(landmark_height, "landmark height [m]")
         self.landmark = None if landmark_ned is None else _landmark(landmark_ned)
         self.max_age = check.real(max_age, "max_age [s]", minimum=0.0, strict=True)
+        self.rejections: dict[str, int] = {}
+        self.accepted = 0
+        self._latest: tuple[float, float] | None = None
         self._last_t = -math.inf
+        link.add_listener(self._listen)
+
+    def _reason(self, msg: Any) -> str | None:
+        system = self.link.target_system if self.system is None else self.system
+        if msg.get_srcSystem() != system or msg.get_srcComponent() != self.component:
+            return "wrong sender"
+        if int(msg.id) != self.sensor_id:
+            return "wrong sensor id"
+        if int(msg.orientation) != self.orientation:
+            return "wrong orientation"
+        if int(getattr(msg, "signal_quality", 0)) == 1:
+            return "invalid signal"
+        return None
+
+    def _listen(self, msg: Any) -> None:
+        if msg.get_type() != "DISTANCE_SENSOR":
+            return
+        why = self._reason(msg)
+        if why is not None:
+            self.rejections[why] = self.rejections.get(why, 0) + 1
+            return
+        self.accepted += 1
+        cm = msg.current_distance
+        ok = msg.min_distance <= cm <= msg.max_distance or msg.max_distance <= msg.min_distance
+        self._latest = (self.link.vehicle_time, cm / 100.0 if ok else math.nan)
 
     def read(self, sample: Sample, k: int) -> RangeReading:
         h = float(sample.position[2] + self.landmark_height)  # p_z - p*_z in NED: -height + landmark height
-        got = self.link.distance_sensors.get(self.sensor_id)
+        got = self._latest
         if got is None or not got[0] > self._last_t or sample.t - got[0] > self.max_age:
             return RangeReading(None, h, self.landmark)
         self._last_t = got[0]
         return RangeReading(got[1], h, self.landmark)
+
+    @property
+    def intake_rejections(self) -> dict[str, int]:
+        return dict(self.rejections)
+
+    def close(self) -> None:
+        try:
+            self.link._listeners.remove(self._listen)
+        except (AttributeError, ValueError):
+            pass
+
+
+def _byte(value: int, name: str, *, minimum: int = 0) -> int:
+    v = check.count(value, name, minimum=minimum)
+    if v > 255:
+        raise ParameterError(f"{name} must be at most 255 (one byte of the MAVLink message), got {v}")
+    return v
 
 
 class TargetVehicleRange(RangeSource):
