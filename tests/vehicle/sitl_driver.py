@@ -74,7 +74,13 @@ class Proxy:
         self.bridge_id = 7
         self.bridged = 0
         self._bridge_t = -math.inf
-        self._enc = mavlink2.MAVLink(None, srcSystem=1, srcComponent=158)  # MAV_COMP_ID_PERIPHERAL
+        # a UWB bridge on the companion computer: the vehicle's system, MAV_COMP_ID_ONBOARD_COMPUTER, a
+        # custom orientation (rangedock fly's defaults, which no autopilot reads as a height or obstacle)
+        self._enc = mavlink2.MAVLink(None, srcSystem=1, srcComponent=191)
+        self.bridge_orientation = 100
+        self.rangefinder = 0  # DISTANCE_SENSOR of the autopilot's own rangefinder forwarded to rangedock
+        self._vehicle: socket.socket | None = None
+        self._gcs = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)  # a ground station on the link
         self._truth: Any = None
         self._srv = socket.socket()
         self._srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
@@ -86,6 +92,7 @@ class Proxy:
         client, _ = self._srv.accept()
         self._client = client
         vehicle = socket.create_connection(("127.0.0.1", self.upstream))
+        self._vehicle = vehicle
         for sock in (client, vehicle):  # no Nagle: a 40 ms wall delay is 0.8 s of vehicle time at 20x
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         threading.Thread(target=self._pipe, args=(vehicle, client, True), daemon=True).start()
@@ -149,6 +156,8 @@ class Proxy:
                 self.mode_changes.append((self.vehicle_time, int(msg.custom_mode)))
             if kind == "SIM_STATE":
                 self._truth = msg
+            if kind == "DISTANCE_SENSOR" and msg.get_srcComponent() == 1:
+                self.rangefinder += 1
         if self.bridge is not None and self._truth is not None and self._down.buf_len() == 0 \
                 and self.vehicle_time - self._bridge_t >= 0.1:  # 10 Hz, between whole frames
             self._bridge_t = self.vehicle_time
@@ -170,8 +179,15 @@ class Proxy:
         r = float(np.linalg.norm(p - np.array(self.bridge)))
         self.bridged += 1
         msg = self._enc.distance_sensor_encode(int(self.vehicle_time * 1000), 10, 20000, int(round(r * 100)), 0,
-                                               self.bridge_id, 25, 0)
+                                               self.bridge_id, self.bridge_orientation, 255)
         return bytes(msg.pack(self._enc))
+
+    def ask_like_a_ground_station(self, message_id: int, rate_hz: float) -> None:
+        """SET_MESSAGE_INTERVAL sent to the vehicle on rangedock's link, as a ground station sharing it
+        (through a router) asks for a stream: ArduPilot's intervals are per link, so rangedock gets it too."""
+        frame = self._gcs.command_long_encode(1, 1, 511, 0, message_id, 1e6 / rate_hz, 0, 0, 0, 0, 0)
+        with self._lock:
+            self._vehicle.sendall(bytes(frame.pack(self._gcs)))  # type: ignore[union-attr]
 
 
 class Observer(threading.Thread):
@@ -319,9 +335,55 @@ def speedups(out: Path, sitl_dir: str | None) -> dict[str, Any]:
     return {"case": "speedups", "flights": flights}
 
 
+def rangefinder(sitl: ArduCopterSitl, out: Path) -> dict[str, Any]:
+    """ArduCopter's own downward rangefinder streams DISTANCE_SENSOR id 0 (a ground station asked for
+    it) while the UWB bridge sends the range with id 0 too, from its own component: rangedock must fly
+    on the bridge's range alone."""
+    proxy = Proxy(sitl.port)
+    proxy.bridge = (10.0, -6.0, -5.0)
+    proxy.bridge_id = 0
+    log, js = out.parent / "rangefinder.csv", out.parent / "rangefinder.json"
+    proc = subprocess.Popen(
+        _rangedock("--range-source", "mavlink", "--sensor-id", "0", "--landmark-height", "5",
+                   "--landmark-ned", "10,-6,-5", "--log", str(log), "--json", str(js)),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    _wait(lambda: proxy.vehicle_time > 0, 30)
+    proxy.ask_like_a_ground_station(132, 10.0)  # DISTANCE_SENSOR at 10 Hz
+    try:
+        stdout, stderr = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        stdout, stderr = proc.communicate()
+    return {"case": "rangefinder", "returncode": proc.returncode, "stdout": stdout, "stderr": stderr[-2000:],
+            "bridged": proxy.bridged, "rangefinder": proxy.rangefinder, "log": str(log),
+            "flight": json.loads(js.read_text()) if js.exists() else None}
+
+
+def second_flight(sitl: ArduCopterSitl, out: Path) -> dict[str, Any]:
+    """Fly once (no landing: the vehicle hovers in GUIDED), then again as if it were on the ground,
+    then again with --airborne (a landmark given as a negative-leading list, no '=')."""
+    runs = []
+    for i, extra in enumerate((["--takeoff", "5", "--landmark-ned", "10,-6,-5"],
+                               ["--takeoff", "5", "--landmark-ned", "10,-6,-5"],
+                               ["--airborne", "--landmark-ned", "-2,8,-5"])):
+        js = out.parent / f"second{i}.json"
+        proc = subprocess.run(
+            [sys.executable, "-m", "rangedock", "fly", "--connect", sitl.connection, f"--origin={ORIGIN}",
+             "--max-time", "90", "--json", str(js), *extra],
+            capture_output=True, text=True, timeout=150,
+        )
+        runs.append({"returncode": proc.returncode, "stdout": proc.stdout, "stderr": proc.stderr[-2000:],
+                     "flight": json.loads(js.read_text()) if js.exists() else None})
+    return {"case": "second_flight", "runs": runs}
+
+
 def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
     if case == "speedups":
         return speedups(out, sitl_dir)
+    if case in ("rangefinder", "second_flight"):
+        with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
+            return rangefinder(sitl, out) if case == "rangefinder" else second_flight(sitl, out)
     params = {"GUID_TIMEOUT": 3}
     with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params=params) as sitl:
         if case == "range_loss":

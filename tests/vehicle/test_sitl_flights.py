@@ -290,3 +290,53 @@ def test_the_same_flight_at_5x_and_20x_real_time(workdir: str) -> None:
     assert fast["docking_time_s"] == pytest.approx(slow["docking_time_s"], rel=0.3), why
     assert fast["path_length_m"] == pytest.approx(slow["path_length_m"], rel=0.3), why
     assert fast["wall_time_s"] < slow["wall_time_s"]
+
+
+def test_the_autopilots_own_rangefinder_is_never_read_as_the_uwb_range(workdir: str) -> None:
+    # ArduCopter's downward rangefinder (sys 1, comp 1, id 0, orientation 25) streams DISTANCE_SENSOR
+    # at 10 Hz, asked for by a ground station on the link, while the UWB bridge (sys 1, comp 191,
+    # orientation 100: fly's defaults) sends the true range with the same id 0
+    r = drive("rangefinder", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 0, r["stderr"]
+    assert f["docked"] and f["final_planar_distance_m"] <= 2.0
+    assert r["rangefinder"] >= 5 * f["vehicle_time_s"]  # it did stream, about 10 Hz of vehicle time
+    rejected = f["range_intake_rejections"]
+    assert set(rejected) == {"wrong sender"}, rejected
+    # every rangefinder message that reached rangedock once its range source listened was refused
+    assert 0.8 * r["rangefinder"] <= rejected["wrong sender"] <= r["rangefinder"]
+    # and the navigator flew on the bridge's range alone: each range logged is the true distance (the
+    # rangefinder's 5 m, the height, is 6 m or more off it at the start)
+    rows = np.genfromtxt(r["log"], delimiter=",", names=True, skip_header=1)
+    true = np.linalg.norm(np.stack([rows[f"true_{a}_m"] - rows[f"landmark_{a}_m"] for a in "xyz"]), axis=0)
+    got = np.isfinite(rows["range_3d_m"])
+    # the bridge's 10 Hz and the loop's ticks are on one clock but not in phase: some periods get two
+    # readings (the freshest is used), some none (measured 201 of 253 periods with one)
+    assert got.sum() >= 0.7 * f["periods"]
+    assert np.max(np.abs(rows["range_3d_m"][got] - true[got])) < 0.3  # measured 0.07 m: 0.1 s of flight
+    assert true[got][0] > 10.0
+
+
+def test_a_clean_link_reports_no_bad_bytes(workdir: str) -> None:
+    # SITL's first port is ArduPilot's SERIAL0, its console too: the boot banner and "Init Gyro**"
+    # come between the first frames (some 160 bytes). That is text, not corruption
+    f = drive("rangefinder", workdir)["flight"]
+    assert f["bad_bytes"] == 0 and f["bad_messages"] == 0
+    assert 100 <= f["console_bytes"] <= 400
+    assert f["unknown_messages"] == 0
+
+
+def test_a_second_flight_on_a_hovering_vehicle_says_airborne_and_then_flies(workdir: str) -> None:
+    first, again, airborne = drive("second_flight", workdir)["runs"]
+    assert first["returncode"] == 0 and first["flight"]["docked"], first["stderr"]
+    # the vehicle hovers in GUIDED: a take-off sequence is refused before anything is sent
+    assert again["returncode"] == 2 and again["flight"] is None
+    lines = again["stderr"].strip().splitlines()
+    assert len(lines) == 1 and "already flying" in lines[0] and "--airborne" in lines[0], again["stderr"]
+    assert "SIM_STATE" not in again["stderr"]
+    # --airborne flies from where it is, its truth in the local frame (the EKF origin asked for);
+    # --landmark-ned -2,8,-5 (no '=') is a value
+    f = airborne["flight"]
+    assert airborne["returncode"] == 0, airborne["stderr"]
+    assert f["docked"] and f["final_planar_distance_m"] <= 2.0
+    assert f["initial_distance_m"] is not None and f["initial_distance_m"] > 10.0
