@@ -696,6 +696,22 @@ def test_a_refused_take_off_is_asked_again_while_armed(refusals: int, armed: boo
         assert link.takeoffs == (1 if not armed else int(TAKEOFF_RETRY_S) + 1)
 
 
+@pytest.mark.parametrize("in_the_air", [True, False])
+def test_a_take_off_refused_in_the_air_suggests_airborne(in_the_air: bool) -> None:
+    from rangedock.vehicle.ardupilot import ArduPilot
+
+    link = _TakeoffLink(99)
+    link.heartbeat.system_status = 4 if in_the_air else 3  # MAV_STATE_ACTIVE: ArduCopter off the ground
+    ap = ArduPilot(link)  # type: ignore[arg-type]
+    with pytest.raises(LinkError, match="refused the take-off to 4 m") as info:
+        ap.takeoff(4.0)
+    assert ("already flying" in str(info.value) and "--airborne" in str(info.value)) is in_the_air
+    # and the take-off sequence refuses at its first step, before an origin goes to an EKF in flight
+    if in_the_air:
+        with pytest.raises(LinkError, match="already flying.*--airborne"):
+            ap.prepare(origin=(-35.0, 149.0, 584.0))
+
+
 def _hold_against(mode_after_first: int | None) -> tuple[list[tuple[float, list[float]]], int | None]:
     """ArduPilot's hold against a peer whose clock runs at 20x (100 ms every 5 ms of wall time),
     GUIDED and armed; with ``mode_after_first``, the peer's heartbeat shows that mode once the
