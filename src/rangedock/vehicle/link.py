@@ -424,9 +424,10 @@ class MavlinkLink(VehicleLink):
         or ODOMETRY (PX4 streams it; ArduCopter 4.6 refuses to). An ODOMETRY sample is used only
         with ``frame_id`` MAV_FRAME_LOCAL_NED (1), the frame the velocity commands are sent in
         (a LOCAL_FRD or FLU position is rotated against them), and with ``child_frame_id``
-        MAV_FRAME_BODY_FRD (12: its velocity is rotated into NED by its quaternion, as PX4 sends
-        it), MAV_FRAME_LOCAL_NED (1) or MAV_FRAME_BODY_NED (8); any other is rejected and
-        counted by reason in :attr:`odometry_rejections`.
+        MAV_FRAME_LOCAL_NED (1: PX4 v1.16 sends 1, 1), MAV_FRAME_BODY_NED (8), or
+        MAV_FRAME_BODY_FRD (12: the velocity is rotated into NED by the message's quaternion, as
+        a VIO system may send it); any other is rejected and counted by reason in
+        :attr:`odometry_rejections`.
 
     Attributes
     ----------

@@ -1,0 +1,65 @@
+"""What PX4 v1.16 SITL (SIH) really sends, as rangedock takes it in: ODOMETRY in the frames it
+accepts, and a clean link's counters (no bad bytes; PX4's own-dialect messages counted as unknown)."""
+
+from __future__ import annotations
+
+import textwrap
+
+import pytest
+from px4_flights import require_px4, run_json
+
+pytestmark = pytest.mark.slow
+
+ODOMETRY_INTAKE = textwrap.dedent(
+    """
+    import json
+    from rangedock.vehicle.autopilot import detect
+    from rangedock.vehicle.link import MavlinkLink
+    from rangedock.vehicle.px4_sitl import Px4Sitl
+    out = {"frames": {}, "samples": [], "local": {}}
+    with Px4Sitl(speed_factor=8, params={"COM_OBL_RC_ACT": 5}) as px4:
+        link = MavlinkLink(px4.connection_string, odometry="odometry")
+        def listen(m):
+            if m.get_type() == "ODOMETRY":
+                key = f"{m.frame_id},{m.child_frame_id}"
+                out["frames"][key] = out["frames"].get(key, 0) + 1
+            elif m.get_type() == "LOCAL_POSITION_NED":
+                out["local"][m.time_boot_ms] = [m.x, m.y, m.z]
+        link.add_listener(listen)
+        try:
+            detect(link).request_streams(20.0)
+            link.wait_vehicle_time(2.0)
+            t = link.vehicle_time
+            for _ in range(20):
+                s = link.next_sample(t)
+                out["samples"].append([s.t, *map(float, s.position), *map(float, s.velocity)])
+                t = s.t + 0.05
+            out["rejections"] = link.odometry_rejections
+            out["stats"] = link.stats._asdict()
+        finally:
+            link.close()
+    print(json.dumps(out))
+    """
+)
+
+
+def test_px4_odometry_is_taken_in_its_local_ned_frame_and_the_link_is_clean() -> None:
+    require_px4()
+    r = run_json(["-c", ODOMETRY_INTAKE])
+    # measured: PX4 v1.16 sends frame_id MAV_FRAME_LOCAL_NED (1), child_frame_id MAV_FRAME_LOCAL_NED (1)
+    assert r["frames"] and set(r["frames"]) <= {"1,1", "1,12", "1,8"}, r["frames"]
+    assert r["rejections"] == {}
+    assert len(r["samples"]) == 20
+    times = [s[0] for s in r["samples"]]
+    assert all(b > a for a, b in zip(times, times[1:], strict=False))
+    # the same EKF2 estimate as its LOCAL_POSITION_NED, the nearest within 0.1 s (the two are not
+    # stamped alike; on the ground it moves by millimetres)
+    local = sorted((int(k) / 1000.0, v) for k, v in r["local"].items())
+    near = [(s, min(local, key=lambda tp: abs(tp[0] - s[0]))) for s in r["samples"]]
+    near = [(s, p) for s, (t, p) in near if abs(t - s[0]) <= 0.1]
+    assert len(near) >= 10
+    for s, p in near:
+        assert s[1:4] == pytest.approx(p, abs=0.05)
+    stats = r["stats"]
+    assert stats["bad_bytes"] == 0 and stats["bad_messages"] == 0
+    assert stats["unknown_messages"] > 0  # PX4's own dialect's messages: not corruption
