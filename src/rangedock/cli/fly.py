@@ -25,14 +25,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
             "GUIDED), and dock onto the landmark with the navigator of a scenario, one velocity command per "
             "control period on the vehicle's clock, odometry from the vehicle's own local position (EKF). "
             "The range comes from --range-source: 'sim' (the simulator's true position to --landmark-ned, "
-            "through the scenario's UWB sensor model), 'mavlink' (DISTANCE_SENSOR of --sensor-id, from a UWB "
-            "bridge), or a second vehicle as the target (--landmark-connect). Failsafes: heartbeat lost "
-            "(stop commanding), range lost past the range timeout (FAULT, hover), the pilot switching mode "
-            "(stop commanding, never switch back), --geofence (hover), Ctrl-C (zero velocity, then exit)."
+            "through the scenario's UWB sensor model), 'mavlink' (DISTANCE_SENSOR of --sensor-id from a UWB "
+            "bridge, taken only from --sensor-system/--sensor-component with --sensor-orientation, never the "
+            "autopilot's own rangefinder), or a second vehicle as the target (--landmark-connect). Failsafes: "
+            "heartbeat lost (stop commanding), range lost past the range timeout (FAULT, hover), the pilot "
+            "switching mode (stop commanding, never switch back), --geofence (hover), Ctrl-C (zero velocity, then "
+            "exit)."
         ),
         epilog="--json FILE keys: docked, status, stop_reason, docking_time_s, initial_distance_m, "
         "final_distance_m, final_planar_distance_m, path_length_m, rejections, vehicle_time_s, wall_time_s, "
-        "commands_sent, ... (docs/flight.md). Exit code 0 docked, 1 the flight ended without docking "
+        "commands_sent, bad_bytes, console_bytes, unknown_messages, range_intake_rejections, odometry_rejections, "
+        "... (docs/flight.md). Exit code 0 docked, 1 the flight ended without docking "
         "(fault, geofence, mode change, heartbeat lost, time limit), 130 interrupted; "
         + exit_codes().replace("0 success, ", ""),
     )

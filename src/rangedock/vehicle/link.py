@@ -48,7 +48,7 @@ import re
 import time
 from abc import ABC, abstractmethod
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -335,7 +335,7 @@ def _is_console_text(data: bytes) -> bool:
     return bool(data) and all(32 <= b < 127 or b in (9, 10, 13) for b in data)
 
 
-def _body_to_ned(q: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
+def _body_to_ned(q: Sequence[float], v: ArrayLike) -> NDArray[np.float64]:
     """``v`` (body FRD axes) in NED axes, by the attitude quaternion ``q`` = (w, x, y, z) that
     rotates NED into the body (ODOMETRY's ``q``)."""
     w, x, y, z = (float(c) for c in q)
@@ -440,8 +440,10 @@ class MavlinkLink(VehicleLink):
     acks : dict
         Latest COMMAND_ACK result by command id.
     distance_sensors : dict
-        Latest DISTANCE_SENSOR by sensor id: (the vehicle's time when it arrived [s], distance
-        [m]; nan when the sensor says it is out of its range). The arrival is timed on the
+        Latest DISTANCE_SENSOR by sensor id, **from any sender and orientation** (the autopilot's
+        own rangefinder included; :class:`~rangedock.vehicle.sources.MavlinkRange` is what
+        selects the UWB range): (the vehicle's time when it arrived [s], distance [m]; nan when
+        the sensor says it is out of its range). The arrival is timed on the
         autopilot's clock, not by the message's own ``time_boot_ms``: a UWB bridge stamps its
         messages with its own boot time.
     origin : (lat_e7, lon_e7, alt_m) or None
@@ -690,7 +692,8 @@ class MavlinkLink(VehicleLink):
             got = ", ".join(f"{n} {why}" for why, n in sorted(self.odometry_rejections.items()))
             return (f"no usable ODOMETRY: rejected {got}; rangedock needs frame_id MAV_FRAME_LOCAL_NED (1) and "
                     "child_frame_id MAV_FRAME_BODY_FRD (12), MAV_FRAME_LOCAL_NED (1) or MAV_FRAME_BODY_NED (8)")
-        return "no ODOMETRY message arrived: does this vehicle stream ODOMETRY (ArduCopter does not: use local_position)?"
+        return ("no ODOMETRY message arrived: does this vehicle stream ODOMETRY (ArduCopter does not: use "
+                "local_position)?")
 
     # -- VehicleLink --------------------------------------------------------------------
     @property
