@@ -307,7 +307,8 @@ def test_the_autopilots_own_rangefinder_is_never_read_as_the_uwb_range(workdir: 
     assert 0.8 * r["rangefinder"] <= rejected["wrong sender"] <= r["rangefinder"]
     # and the navigator flew on the bridge's range alone: each range logged is the true distance (the
     # rangefinder's 5 m, the height, is 6 m or more off it at the start)
-    rows = np.genfromtxt(r["log"], delimiter=",", names=True, skip_header=1)
+    lines = [line for line in Path(r["log"]).read_text().splitlines() if not line.startswith("#")]
+    rows = np.genfromtxt(lines, delimiter=",", names=True)
     true = np.linalg.norm(np.stack([rows[f"true_{a}_m"] - rows[f"landmark_{a}_m"] for a in "xyz"]), axis=0)
     got = np.isfinite(rows["range_3d_m"])
     # the bridge's 10 Hz and the loop's ticks are on one clock but not in phase: some periods get two
