@@ -148,7 +148,8 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
     # invalid, so that PX4's logger was subscribed when the first range came)
     # (a heavily loaded machine may lose one or two of the UDP messages or log samples)
     assert csv_log.n_rows - 3 <= ulog_log.n_rows <= csv_log.n_rows
-    cols = np.genfromtxt(f["log"], delimiter=",", names=True, skip_header=1)
+    cols = np.genfromtxt([line for line in Path(f["log"]).read_text().splitlines() if not line.startswith("#")],
+                         delimiter=",", names=True)  # past the comment lines (the second names the estimator)
     ulog_3d = read_ulog(f["ulog"])
     # each ULog range is the one the loop sent at the tick before PX4 stamped it (0-30 ms later),
     # paired with the loop's own odometry sample or one a few ms later

@@ -230,7 +230,8 @@ def test_geofence_hovers_at_the_fence(workdir: str) -> None:
     tr = _track(r)
     sent_t, t_stop = r["commands"][-1][4], r["commands"][-1][0]  # rangedock's stamp, arrival [vehicle s]
     assert f["navigator_ms_per_period"] + f["link_ms_per_period"] < 10.0
-    log = np.genfromtxt(f["log"], delimiter=",", names=True, skip_header=1)  # after the comment line
+    log = np.genfromtxt([line for line in Path(f["log"]).read_text().splitlines() if not line.startswith("#")],
+                        delimiter=",", names=True)  # after the comment lines (the second names the estimator)
     start = np.array([log["ekf_north_m"][0], log["ekf_east_m"][0]])
     after = tr[tr[:, 0] >= t_stop]
     assert len(after) > 20 and after[-1, 0] > t_stop + 5.0  # the braking and the hover were watched
