@@ -63,3 +63,54 @@ def test_px4_odometry_is_taken_in_its_local_ned_frame_and_the_link_is_clean() ->
     stats = r["stats"]
     assert stats["bad_bytes"] == 0 and stats["bad_messages"] == 0
     assert stats["unknown_messages"] > 0  # PX4's own dialect's messages: not corruption
+
+
+SECOND_TAKEOFF = textwrap.dedent(
+    """
+    import json
+    from rangedock.errors import LinkError
+    from rangedock.vehicle.autopilot import detect
+    from rangedock.vehicle.link import MavlinkLink
+    from rangedock.vehicle.px4_sitl import Px4Sitl
+    out = {}
+    with Px4Sitl(speed_factor=8, params={"COM_OBL_RC_ACT": 5}) as px4:
+        link = MavlinkLink(px4.connection_string)
+        try:
+            ap = detect(link)
+            ap.request_streams(20.0)
+            out["on_the_ground"] = ap.flying()
+            ap.prepare()
+            ap.enter_command_mode()
+            ap.arm()
+            out["armed_on_the_ground"] = [ap.armed(), ap.flying()]
+            ap.takeoff(3.0)
+            ap.hold()
+            link.wait_vehicle_time(2.0)
+            z0 = link.next_sample(link.vehicle_time).position[2]
+            again = detect(link)  # a second flight on the same, hovering, vehicle
+            try:
+                again.prepare()
+                again.enter_command_mode()
+                again.arm()
+                again.takeoff(3.0)
+                out["error"] = None
+            except LinkError as exc:
+                out["error"] = str(exc)
+            link.wait_vehicle_time(2.0)
+            out["climbed_m"] = float(z0 - link.next_sample(link.vehicle_time).position[2])
+            out["mode"] = again.mode_name()
+        finally:
+            link.close()
+    print(json.dumps(out))
+    """
+)
+
+
+def test_px4_in_the_air_refuses_a_take_off_sequence_and_names_airborne() -> None:
+    require_px4()
+    r = run_json(["-c", SECOND_TAKEOFF])
+    # PX4's heartbeat says "active" whenever armed: the ground is told by EXTENDED_SYS_STATE
+    assert r["on_the_ground"] is False and r["armed_on_the_ground"] == [True, False]
+    assert r["error"] is not None and "already flying" in r["error"] and "--airborne" in r["error"], r["error"]
+    assert abs(r["climbed_m"]) < 0.5  # no second climb: it went on holding where it was
+    assert r["mode"] == "AUTO.LOITER"

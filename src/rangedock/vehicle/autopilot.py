@@ -111,13 +111,14 @@ class Autopilot(ABC):
 
     def refuse_if_flying(self) -> None:
         """:class:`LinkError` when the vehicle is already flying: a take-off sequence (origin,
-        mode, arm, take-off) would be refused at the take-off, after re-sending an EKF origin to
-        an estimator in flight."""
+        mode, arm, take-off) is for a vehicle on the ground (ArduCopter refuses the take-off, after
+        an EKF origin has been sent again to an estimator in flight; PX4 would climb another
+        take-off height)."""
         if self.flying():
             raise LinkError(
-                f"the vehicle is already flying (armed, {self.mode_name()}): it would refuse a take-off; to dock "
-                "from where it is, fly again with --airborne (fly(..., takeoff=None)), in a mode that takes "
-                "velocity commands"
+                f"the vehicle is already flying (armed, {self.mode_name()}): a take-off is for a vehicle on the "
+                "ground; to dock from where it is, fly again with --airborne (fly(..., takeoff=None)), in the mode "
+                "that takes velocity commands (ArduPilot GUIDED, PX4 OFFBOARD)"
             )
 
     def locate_origin(self, seconds: float = 3.0) -> bool:

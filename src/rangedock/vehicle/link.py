@@ -450,6 +450,9 @@ class MavlinkLink(VehicleLink):
         The EKF origin (GPS_GLOBAL_ORIGIN), needed to put SIM_STATE in the local frame.
     odometry_rejections : dict of str to int
         ODOMETRY messages not used, by reason ("wrong frame", "wrong child frame").
+    landed_state : int or None
+        The latest EXTENDED_SYS_STATE ``landed_state`` (MAV_LANDED_STATE: 1 on the ground, 2 in
+        the air, 3 taking off, 4 landing), None before one arrived.
     """
 
     def __init__(
@@ -499,6 +502,7 @@ class MavlinkLink(VehicleLink):
         self._unknown_messages = 0
         self._text_run = False  # the last bytes between frames were text: a lone "*" or newline continues it
         self.odometry_rejections: dict[str, int] = {}
+        self.landed_state: int | None = None
         self._commands = 0
         self._listeners: list[Callable[[Any], None]] = []
         self._wait_first_heartbeat(connect_timeout)
@@ -657,6 +661,8 @@ class MavlinkLink(VehicleLink):
             self.origin = (float(msg.latitude), float(msg.longitude), msg.altitude / 1000.0)
         elif kind == "GLOBAL_POSITION_INT":
             self.global_altitude = msg.alt / 1000.0
+        elif kind == "EXTENDED_SYS_STATE":
+            self.landed_state = int(msg.landed_state)
         elif kind == "STATUSTEXT":
             self.statustexts.append((self._time, int(msg.severity), str(msg.text)))
         elif kind == "COMMAND_ACK":

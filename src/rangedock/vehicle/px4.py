@@ -103,6 +103,9 @@ MSG_GLOBAL_POSITION_INT = 33
 #: DISTANCE_SENSOR excepted): turned off so that a SITL at 8-10x real time does not bury the loop in messages.
 UNUSED_STREAMS = (30, 31, 105, 331, 141, 74, 36, 83, 85)
 MSG_HIL_STATE_QUATERNION = 115
+MSG_EXTENDED_SYS_STATE = 245
+#: MAV_LANDED_STATE values of a vehicle off the ground: in the air, taking off, landing.
+MAV_LANDED_STATES_AIRBORNE = (2, 3, 4)
 MAV_CMD_REQUEST_MESSAGE = 512
 MAV_PARAM_TYPE_REAL32 = 9
 MAV_DISTANCE_SENSOR_UNKNOWN = 4  # MAV_DISTANCE_SENSOR: 0 laser, 1 ultrasound, 2 infrared, 3 radar, 4 unknown
@@ -479,9 +482,22 @@ class Px4(Autopilot):
         if not (math.isfinite(loss_t) and loss_t > 0.0):
             raise LinkError(f"PX4's COM_OF_LOSS_T is {loss_t:g}: it must be a positive number of seconds")
 
+    def flying(self, heartbeat: Any | None = None) -> bool:
+        """Armed and in the air by EXTENDED_SYS_STATE's ``landed_state`` (in the air, taking off or
+        landing; asked for once if none has come): PX4's heartbeat says MAV_STATE_ACTIVE whenever
+        it is armed, on the ground too. Unknown counts as not flying."""
+        link = self.link
+        if getattr(link, "landed_state", None) is None and isinstance(link, MavlinkLink):
+            link.request_message(MSG_EXTENDED_SYS_STATE)
+            link.pump(0.1)
+        return self.armed(heartbeat) and getattr(link, "landed_state", None) in MAV_LANDED_STATES_AIRBORNE
+
     def prepare(self, *, origin: tuple[float, float, float] | None = None, timeout: float = 120.0) -> None:
-        """Check the setpoint-loss failsafe (:meth:`check_failsafe`), then wait for the EKF's
-        local position and origin (``origin`` is not needed: PX4's EKF2 sets its own)."""
+        """Refuse a vehicle already flying (:meth:`refuse_if_flying`: the take-off would climb
+        another ``height`` from where it is), check the setpoint-loss failsafe
+        (:meth:`check_failsafe`), then wait for the EKF's local position and origin (``origin``
+        is not needed: PX4's EKF2 sets its own)."""
+        self.refuse_if_flying()
         self.check_failsafe()
         link = self.link
 
