@@ -201,6 +201,17 @@ def test_a_refused_tcp_connection_prints_nothing_on_stdout(capfd: pytest.Capture
     assert out == ""
 
 
+def test_a_vehicle_that_hangs_up_is_a_link_error_and_nothing_on_stdout(capfd: pytest.CaptureFixture[str]) -> None:
+    # pymavlink prints "EOF on TCP socket" / "Connection reset or closed by peer" on stdout as it goes
+    with _peer(_heartbeat()) as (url, conns, _):
+        link = MavlinkLink(url, connect_timeout=5.0, heartbeat_timeout=1.0)
+        conns[0].close()
+        with pytest.raises(LinkError, match="failed|no heartbeat|closed"):
+            link.next_sample(0.0, timeout=2.0)
+        link.close()
+    assert capfd.readouterr().out == ""
+
+
 # -- what rangedock sends PX4 as a range ------------------------------------------------------------
 def test_a_range_sent_to_px4_says_its_covariance_is_unknown() -> None:
     from rangedock.vehicle.px4 import Px4
