@@ -114,3 +114,27 @@ def test_px4_in_the_air_refuses_a_take_off_sequence_and_names_airborne() -> None
     assert r["error"] is not None and "already flying" in r["error"] and "--airborne" in r["error"], r["error"]
     assert abs(r["climbed_m"]) < 0.5  # no second climb: it went on holding where it was
     assert r["mode"] == "AUTO.LOITER"
+
+
+ODOMETRY_FLIGHT = textwrap.dedent(
+    """
+    import json, subprocess, sys, tempfile, pathlib
+    from rangedock.vehicle.px4_sitl import Px4Sitl
+    js = pathlib.Path(tempfile.mkdtemp()) / "flight.json"
+    with Px4Sitl(speed_factor=8, params={"COM_OBL_RC_ACT": 5}) as px4:
+        p = subprocess.run([sys.executable, "-m", "rangedock", "fly", "--connect", px4.connection_string,
+                            "--landmark-ned", "8,-6,-3", "--takeoff", "3", "--odometry", "odometry",
+                            "--max-time", "90", "--json", str(js)], capture_output=True, text=True, timeout=240)
+    print(json.dumps({"returncode": p.returncode, "stderr": p.stderr[-2000:],
+                      "flight": json.loads(js.read_text()) if js.exists() else None}))
+    """
+)
+
+
+def test_rangedock_fly_docks_on_px4s_odometry() -> None:
+    require_px4()
+    r = run_json(["-c", ODOMETRY_FLIGHT], timeout=300)
+    f = r["flight"]
+    assert r["returncode"] == 0 and f is not None, r["stderr"]
+    assert f["docked"] and f["final_planar_distance_m"] <= 2.0  # measured 1.46 m, 17 s
+    assert f["odometry_rejections"] == {} and f["bad_bytes"] == 0
