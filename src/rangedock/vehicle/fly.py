@@ -289,7 +289,8 @@ def fly(
                 autopilot.arm()
                 autopilot.takeoff(takeoff)
             elif not autopilot.commanding_allowed():
-                raise LinkError(f"the vehicle is in {autopilot.mode_name()}, not in a mode that takes velocity commands")
+                raise LinkError(f"the vehicle is in {autopilot.mode_name()}, "
+                                "not in a mode that takes velocity commands")
             if takeoff is None:  # no take-off sequence asked for the EKF origin, and the simulator's truth needs it
                 autopilot.locate_origin()
 
