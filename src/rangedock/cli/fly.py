@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from .._jsonutil import jsonable
-from ..errors import ParameterWarning
+from ..errors import ParameterError, ParameterWarning
 from ..estimators import available as available_estimators
 from ..gate import VEHICLE_RADIUS, RangeGate, flight_safety_problem
 from ..sim.scenario import load_scenario
@@ -29,18 +29,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
             "GUIDED), and dock onto the landmark with the navigator of a scenario, one velocity command per "
             "control period on the vehicle's clock, odometry from the vehicle's own local position (EKF). "
             "The range comes from --range-source: 'sim' (the simulator's true position to --landmark-ned, "
-            "through the scenario's UWB sensor model), 'mavlink' (DISTANCE_SENSOR of --sensor-id, from a UWB "
-            "bridge), or a second vehicle as the target (--landmark-connect). Failsafes: heartbeat lost "
-            "(stop commanding), range lost past the range timeout (FAULT, hover), the pilot switching mode "
-            "(stop commanding, never switch back), --geofence (hover), Ctrl-C, SIGTERM or SIGHUP (zero velocity, "
-            "then exit), a send failing twice or any error in the loop (zero velocity, the JSON says why). Every "
-            "range passes a physics gate (triangle inequality over the measured displacement, the sensor's floor) "
-            "before the estimator sees it. Refused before connecting: a terminal distance not above the safety "
-            "minimum, and gains outside (9)-(10) without --allow-unproven."
+            "through the scenario's UWB sensor model), 'mavlink' (DISTANCE_SENSOR of --sensor-id from a UWB "
+            "bridge, taken only from --sensor-system/--sensor-component with --sensor-orientation, never the "
+            "autopilot's own rangefinder), or a second vehicle as the target (--landmark-connect). Failsafes: "
+            "heartbeat lost (stop commanding), range lost past the range timeout (FAULT, hover), the pilot "
+            "switching mode (stop commanding, never switch back), --geofence (hover), Ctrl-C, SIGTERM or SIGHUP "
+            "(zero velocity, then exit), a send failing twice or any error in the loop (zero velocity, the JSON "
+            "says why). Every range passes a physics gate (triangle inequality over the measured displacement, "
+            "the sensor's floor) before the estimator sees it. Refused before connecting: a terminal distance not "
+            "above the safety minimum, gains outside (9)-(10) without --allow-unproven, and a connection string "
+            "that is not one."
         ),
         epilog="--json FILE keys: docked, status, stop_reason, docking_time_s, initial_distance_m, "
         "final_distance_m, final_planar_distance_m, path_length_m, rejections, vehicle_time_s, wall_time_s, "
-        "commands_sent, estimator, gate, rejection_counts, ... (docs/flight.md). Exit code 0 docked, 1 the flight "
+        "commands_sent, estimator, gate, rejection_counts, bad_bytes, console_bytes, unknown_messages, "
+        "range_intake_rejections, odometry_rejections, ... (docs/flight.md). Exit code 0 docked, 1 the flight "
         "ended without docking (fault, geofence, mode change, heartbeat lost, time limit, link error), 3 an error "
         "inside the loop (after the hold), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP; "
         + exit_codes().replace("0 success, ", ""),
@@ -83,6 +86,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--landmark-takeoff", type=float, default=None, metavar="M",
                    help="take the target vehicle off to this height first and hover it there")
     p.add_argument("--sensor-id", type=int, default=0, help="DISTANCE_SENSOR id of the UWB range (mavlink; default 0)")
+    p.add_argument("--sensor-system", type=int, default=None, metavar="SYSID",
+                   help="MAVLink system id the UWB bridge sends DISTANCE_SENSOR from (mavlink; default: the vehicle's "
+                   "own, from its heartbeat)")
+    p.add_argument("--sensor-component", type=int, default=191, metavar="COMPID",
+                   help="MAVLink component id of the UWB bridge (mavlink; default 191, MAV_COMP_ID_ONBOARD_COMPUTER: "
+                   "a bridge on the companion computer; the autopilot's own rangefinder is component 1 and is "
+                   "never read as the UWB range)")
+    p.add_argument("--sensor-orientation", type=int, default=100, metavar="ORIENT",
+                   help="MAV_SENSOR_ORIENTATION of the UWB range's DISTANCE_SENSOR (mavlink; default 100, "
+                   "MAV_SENSOR_ROTATION_CUSTOM: neither ArduPilot nor PX4 takes it for a height or an obstacle)")
+    p.add_argument("--odometry", choices=("local_position", "odometry"), default="local_position",
+                   help="where the odometry comes from: LOCAL_POSITION_NED (default; ArduPilot and PX4) or ODOMETRY "
+                   "(PX4; frame_id MAV_FRAME_LOCAL_NED only)")
     p.add_argument("--landmark-height", type=float, default=None, metavar="M",
                    help="the landmark's height above the origin [m] (mavlink; default -D of --landmark-ned, else 0)")
     p.add_argument("--takeoff", type=float, default=5.0, metavar="M", help="take-off height [m] (default 5)")
@@ -143,8 +159,22 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         _positive(value, what)
     if args.landmark_connect is None and args.range_source == "sim" and landmark is None:
         raise CLIError("--range-source sim needs --landmark-ned N,E,D (or --landmark-connect for a target vehicle)")
-    if args.sensor_id < 0:
-        raise CLIError(f"--sensor-id must be >= 0, got {args.sensor_id}")
+    for value, what, low in ((args.sensor_id, "--sensor-id", 0), (args.sensor_system, "--sensor-system", 1),
+                             (args.sensor_component, "--sensor-component", 1),
+                             (args.sensor_orientation, "--sensor-orientation", 0)):
+        if value is not None and not low <= value <= 255:
+            raise CLIError(f"{what} must be in {low}-255 (one byte of the MAVLink message), got {value}")
+    if args.sensor_component == 1:
+        print("fly: note: --sensor-component 1 is the autopilot itself; its own rangefinder is told apart only by "
+              "--sensor-id and --sensor-orientation", file=sys.stderr)
+    from ..vehicle.link import parse_connection
+
+    for url, what in ((args.connect, "--connect"), (args.landmark_connect, "--landmark-connect")):
+        if url is not None:
+            try:
+                parse_connection(url)
+            except ParameterError as exc:
+                raise CLIError(f"{what}: {exc}") from None
     if args.range_noise is not None and not (math.isfinite(args.range_noise) and args.range_noise >= 0):
         raise CLIError(f"--range-noise must be a number >= 0 [m], got {args.range_noise:g}")
     if not (math.isfinite(args.vehicle_radius) and args.vehicle_radius >= 0):
@@ -218,7 +248,8 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = checked["scenario"]
     seed = scenario.seed if args.seed is None else args.seed
-    link = MavlinkLink(args.connect, heartbeat_timeout=args.heartbeat_timeout, connect_timeout=args.connect_timeout)
+    link = MavlinkLink(args.connect, heartbeat_timeout=args.heartbeat_timeout, connect_timeout=args.connect_timeout,
+                       odometry=args.odometry)
     target = None
     bar = _ProgressLine(sys.stderr.isatty() if args.progress is None else args.progress)
     try:
@@ -240,7 +271,9 @@ def run(args: argparse.Namespace) -> int:
         else:
             lm = checked["landmark"]
             height = args.landmark_height if args.landmark_height is not None else (-lm[2] if lm else 0.0)
-            source = MavlinkRange(link, args.sensor_id, landmark_height=height, landmark_ned=lm)
+            source = MavlinkRange(link, args.sensor_id, landmark_height=height, landmark_ned=lm,
+                                  system=args.sensor_system, component=args.sensor_component,
+                                  orientation=args.sensor_orientation)
         try:
             result = fly(
                 link, autopilot, scenario.params, source,
@@ -290,6 +323,7 @@ def _print(r: Any) -> None:
         *([("true altitude min / max", f"{f(r.min_true_altitude_m, 'm')} / {f(r.max_true_altitude_m, 'm')} "
                                        f"(band {r.altitude_band_m[0]:g}-{r.altitude_band_m[1]:g} m)")]
           if r.altitude_band_m else []),
+        ("range intake rejected", ", ".join(f"{n} {why}" for why, n in r.range_intake_rejections.items()) or "none"),
         ("vehicle / wall time", f"{r.vehicle_time_s:.1f} s / {r.wall_time_s:.1f} s"),
     ]
     width = max(len(k) for k, _ in rows)
