@@ -236,18 +236,20 @@ def _real(value: object) -> float:
 class SpeedTracker:
     """An outer correction on the setpoint, so that the vehicle flies the commanded T u.
 
-    A multicopter's velocity loop lags its setpoint: the excitation turns the command every
-    period, so the vehicle flies short of it (on SITL 83-92 % of the commanded speed). Each period
-    the setpoint sent is
+    A multicopter's velocity loop lags its setpoint and drag slows it: the excitation turns the
+    command every period, so the vehicle flies short of it (on SITL 83-92 % of the commanded
+    speed on ArduCopter, 68 % on PX4 with three times the drag). Each period the setpoint is
 
-        c_k = u_k + gain (u_{k-1} - v_k),     v_k = phi_k / T,
+        c_k = s_k u_k + gain (u_{k-1} - v_k),     v_k = phi_k / T,
+        s_k = clip(s_{k-1} + rate (||u_{k-1}|| - ||v_k||) / U, 1 / boost, boost),
 
-    the navigator's command plus what the vehicle fell short of the previous command by, over
-    the displacement it measured. The correction has its own bound: ||c_k|| <= ``boost`` U, and
-    no more than U while the measured speed is already at U, so the measured speed does not
-    exceed U. The navigator and its guarantees are untouched: (7) still gives u_k with
-    ||u_k|| <= U, and the estimator still sees the measured displacement phi_k. A zero command
-    (waiting, docked, FAULT: the hold) is sent as zero.
+    the navigator's command scaled by s_k, an integral of the speed shortfall (so that the mean
+    measured speed settles at the mean commanded speed, at most U, whatever the vehicle's lag
+    and drag), plus a share of the previous period's vector shortfall (its direction lag). Both
+    act on what the vehicle measured, nothing is fitted: a vehicle that flies its setpoints
+    keeps s = 1 and no correction. ||c_k|| <= boost U. The navigator and its guarantees are
+    untouched: (7) still gives u_k with ||u_k|| <= U, and the estimator still sees the measured
+    displacement phi_k. A zero command (waiting, docked, FAULT: the hold) is sent as zero.
 
     Parameters
     ----------
@@ -256,20 +258,25 @@ class SpeedTracker:
     max_speed : float
         U [m/s].
     gain : float
-        Share of the previous period's shortfall added to the command (default 1: the whole).
+        Share of the previous period's vector shortfall added (default 0.5).
+    rate : float
+        Integral rate of the speed scale per period (default 0.05: about 2 s to settle at T = 0.1 s).
     boost : float
-        ||c|| <= boost U (default 1.5).
+        Bound of the scale and of the setpoint, ||c|| <= boost U (default 2).
     """
 
-    def __init__(self, period: float, max_speed: float, *, gain: float = 1.0, boost: float = 1.5) -> None:
+    def __init__(self, period: float, max_speed: float, *, gain: float = 0.5, rate: float = 0.05,
+                 boost: float = 2.0) -> None:
         self.period = check.real(period, "period [s]", minimum=0.0, strict=True)
         self.max_speed = check.real(max_speed, "max_speed [m/s]", minimum=0.0, strict=True)
         self.gain = check.real(gain, "speed tracking gain", minimum=0.0)
+        self.rate = check.real(rate, "speed tracking rate", minimum=0.0)
         self.boost = check.real(boost, "speed tracking boost", minimum=1.0)
         self.reset()
 
     def reset(self) -> None:
         self._last: NDArray[np.float64] | None = None
+        self.scale = 1.0
         self.measured_speed_sum = 0.0
         self.commanded_speed_sum = 0.0
         self.periods = 0
@@ -281,19 +288,22 @@ class SpeedTracker:
         last, self._last = self._last, u.copy()
         if displacement is None or last is None:
             return u
-        phi = np.asarray(displacement, dtype=float)[: u.shape[0]]
+        phi = np.asarray(displacement, dtype=float)
         if phi.shape != u.shape or not np.all(np.isfinite(phi)):
             return u
         v = phi / self.period
         speed = float(np.sqrt(v @ v))
-        if float(last @ last) > 0.0:  # a period we commanded: it counts in the speed means
+        asked = float(np.sqrt(last @ last))
+        if asked > 0.0:  # a period we commanded: it counts, and it teaches the scale
             self.measured_speed_sum += speed
-            self.commanded_speed_sum += float(np.sqrt(last @ last))
+            self.commanded_speed_sum += asked
             self.periods += 1
+            self.scale = min(max(self.scale + self.rate * (asked - speed) / self.max_speed, 1.0 / self.boost),
+                             self.boost)
         if not float(u @ u) > 0.0:
             return u  # the hold stays a hold
-        c = u + self.gain * (last - v)
-        limit = self.max_speed if speed >= self.max_speed else self.boost * self.max_speed
+        c = self.scale * u + (self.gain * (last - v) if asked > 0.0 else 0.0)
+        limit = self.boost * self.max_speed
         norm = float(np.sqrt(c @ c))
         if norm > limit:
             c = c * (limit / norm)
