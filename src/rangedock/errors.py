@@ -6,7 +6,8 @@ code that already catches ``ValueError`` keeps working.
 
 from __future__ import annotations
 
-__all__ = ["ParameterError", "MeasurementError", "ParameterWarning", "ScenarioError", "LogError", "LinkError"]
+__all__ = ["ParameterError", "MeasurementError", "ParameterWarning", "ScenarioError", "LogError", "LinkError",
+           "OutputError"]
 
 
 class ParameterError(ValueError):
@@ -33,6 +34,12 @@ class LogError(ValueError):
     """A recorded log that cannot be read or replayed: a missing column, time running backwards,
     an empty file, an anchor the log does not hold. The message names the file, the row or
     column, and what the log should contain (see docs/log-format.md)."""
+
+
+class OutputError(ValueError):
+    """An output rangedock will not write: it is an input of the same command or another of its
+    outputs, its folder does not exist, or it is a folder, a socket or a file where the other is
+    needed. Raised before any work; the message names the path (and the input it would replace)."""
 
 
 class LinkError(ConnectionError):

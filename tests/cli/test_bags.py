@@ -32,7 +32,7 @@ def _close(a: dict, b: dict, tol: float) -> None:
 @pytest.mark.parametrize("suffix", [".mcap", ".bag", ".db3"])
 def test_simulate_to_a_bag_replays_as_the_csv_of_the_same_run(tmp_path: Path, capsys, suffix: str) -> None:
     bag, csv = tmp_path / f"run{suffix}", tmp_path / "run.csv"
-    code, out, err = run_cli(["simulate", "fig2d", "--duration", "60", "--out", str(bag)], capsys)
+    code, out, err = run_cli(["simulate", "fig2d", "--duration", "60", "--bag", str(bag)], capsys)
     assert code == 0, err
     assert f"bag written to {bag}" in out and bag.is_file()
     assert run_cli(["simulate", "fig2d", "--duration", "60", "--csv", str(csv)], capsys)[0] == 0
@@ -101,7 +101,7 @@ def test_without_rosbags_the_error_names_the_extra(tmp_path: Path, capsys, monke
     code, _, err = run_cli(["replay", str(bag), "--anchor", "1"], capsys)
     assert_one_line_error(code, err)
     assert "pip install 'rangedock[ros]'" in err
-    code, _, err = run_cli(["simulate", "fig2d", "--duration", "5", "--out", str(tmp_path / "s.bag")], capsys)
+    code, _, err = run_cli(["simulate", "fig2d", "--duration", "5", "--bag", str(tmp_path / "s.bag")], capsys)
     assert_one_line_error(code, err)
     assert "pip install 'rangedock[ros]'" in err and not (tmp_path / "s.bag").exists()
 

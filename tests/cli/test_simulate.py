@@ -11,7 +11,7 @@ from rangedock.cli import main
 
 def test_simulate_writes_csv_with_units_and_the_run(tmp_path, capsys):
     out = tmp_path / "t.csv"
-    assert main(["simulate", "fig2d", "--out", str(out)]) == 0
+    assert main(["simulate", "fig2d", "--csv", str(out)]) == 0
     stdout = capsys.readouterr().out
     assert f"trajectory written to {out}" in stdout
     assert "docking time (d stays < 1 m)" in stdout
@@ -37,7 +37,7 @@ def test_simulate_user_toml_with_overrides(tmp_path, capsys):
         'estimator_gain = 10.0\ncontrol_gain = 5.0\nexcitation_gain = 4.0\nterminal_distance = 0.5\n'
     )
     out = tmp_path / "mine.csv"
-    assert main(["simulate", str(toml), "--duration", "20", "--out", str(out)]) == 0
+    assert main(["simulate", str(toml), "--duration", "20", "--csv", str(out)]) == 0
     assert "mine: 200 steps of T = 0.1 s" in capsys.readouterr().out
     data = np.loadtxt(out, delimiter=",", skiprows=1)
     assert data.shape[0] == 201

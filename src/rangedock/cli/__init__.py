@@ -20,7 +20,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from ..errors import LogError, MeasurementError, ParameterError, ScenarioError
+from ..errors import LogError, MeasurementError, OutputError, ParameterError, ScenarioError
+from . import _interrupt
 from ._common import CLIError
 
 __all__ = ["main", "build_parser"]
@@ -31,7 +32,7 @@ _COMMANDS: tuple[str, ...] = (
 )
 
 #: Errors that are the user's input or environment: one line, exit 2.
-_INPUT_ERRORS = (ParameterError, ScenarioError, MeasurementError, LogError, CLIError, OSError, ImportError,
+_INPUT_ERRORS = (OutputError, ParameterError, ScenarioError, MeasurementError, LogError, CLIError, OSError, ImportError,
                  ValueError, ArithmeticError, UnicodeError)
 
 
@@ -148,29 +149,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.argv = list(sys.argv[1:] if argv is None else argv)
     debug = os.environ.get("RANGEDOCK_DEBUG", "") not in ("", "0")
     where = f"rangedock {args.command}"
-    try:
-        code = int(args.func(args))
-        sys.stdout.flush()
-        return code
-    except BrokenPipeError:
-        _quiet_stdout()
-        return 0
-    except KeyboardInterrupt:
-        if debug:
-            raise
-        print(f"{where}: interrupted", file=sys.stderr)
-        return 130
-    except _INPUT_ERRORS + (MemoryError,) as exc:
-        if debug:
-            raise
-        print(f"{where}: error: {_one_line(exc)}", file=sys.stderr)
-        return 2
-    except Exception as exc:
-        if debug:
-            raise
-        print(f"{where}: internal error: {type(exc).__name__}: {_one_line(exc)} (a bug: please report it; "
-              "RANGEDOCK_DEBUG=1 shows the traceback)", file=sys.stderr)
-        return 2
+    with _interrupt.installed():
+        try:
+            code = int(args.func(args))
+            sys.stdout.flush()
+            if code == 0:  # an interrupt Python swallowed (in a finalizer) still ends the command
+                _interrupt.check()
+            return code
+        except BrokenPipeError:
+            _quiet_stdout()
+            return 0
+        except KeyboardInterrupt as exc:
+            if debug:
+                raise
+            terminated = isinstance(exc, _interrupt.Terminated)
+            print(f"{where}: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+            return 143 if terminated else 130
+        except _INPUT_ERRORS + (MemoryError,) as exc:
+            if debug:
+                raise
+            print(f"{where}: error: {_one_line(exc)}", file=sys.stderr)
+            return 2
+        except Exception as exc:
+            if debug:
+                raise
+            print(f"{where}: internal error: {type(exc).__name__}: {_one_line(exc)} (a bug: please report it; "
+                  "RANGEDOCK_DEBUG=1 shows the traceback)", file=sys.stderr)
+            return 2
 
 
 def _ignore_file_size_signal() -> None:

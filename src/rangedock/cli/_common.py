@@ -5,21 +5,18 @@ writing output files all or nothing (:class:`Outputs`). Printing and files only;
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
-import os
-import shutil
 import sys
-import tempfile
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
-from types import TracebackType
 from typing import Any
 
+from .. import _outputs
 from ..errors import ParameterWarning
 from ..sim.scenario import Scenario, load_scenario
 from ..sim.trajectory import Metrics
+from . import _interrupt
 
 
 def load_with_note(name_or_path: str, *, quiet: bool = False) -> Scenario:
@@ -140,6 +137,7 @@ def plot_target(spec: str | Path, default_stem: str) -> Path:
     """Where ``--plot SPEC`` writes, checked before anything runs.
 
     * an existing folder: ``SPEC/<default_stem>.png``;
+    * an existing file, device or FIFO: as given (PNG unless its suffix names another format);
     * no suffix: ``SPEC.png``;
     * a suffix matplotlib's canvas can write (png, pdf, svg, ...): as given;
     * any other suffix, or a folder that does not exist: CLIError listing the formats.
@@ -151,6 +149,8 @@ def plot_target(spec: str | Path, default_stem: str) -> Path:
     if path.is_dir():
         path = path / f"{default_stem}.png"
     elif not path.suffix:
+        if path.exists():
+            return path
         path = path.with_name(path.name + ".png")
     formats = _mpl.supported_formats()
     fmt = path.suffix[1:].lower()
@@ -167,97 +167,27 @@ def save_figure(fig: Any, path: Path, dpi: int) -> None:
     from ..plotting._mpl import pyplot
 
     try:
-        fig.savefig(path, dpi=dpi, format=path.suffix[1:].lower() or "png")
+        fmt = path.suffix[1:].lower()
+        fig.savefig(path, dpi=dpi, format=fmt if fmt in _mpl_formats() else "png")
     finally:
         pyplot().close(fig)
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def _mpl_formats() -> Any:
+    from ..plotting import _mpl
+
+    return _mpl.supported_formats()
 
 
-class Outputs:
-    """Files written together, all or nothing.
+def default_output(path: str | Path, given: bool) -> Path:
+    """An output location: as given, or (a default) the first free numbered one, so that a default
+    never overwrites an earlier run (``sweep-out``, ``sweep-out-2``, ...)."""
+    return Path(path) if given else _outputs.numbered(path)
 
-    ``out.folder(path)`` creates an output folder now (so that an unwritable one fails before
-    the work), remembering what it created; ``out.file(path)`` returns a temporary name beside
-    ``path`` for the library to write to. When the ``with`` block ends without an error each
-    temporary file is renamed to its name (os.replace, atomic within a folder); on any error
-    the temporary files and the folders created are removed, so no partial output stays behind.
-    """
+
+class Outputs(_outputs.Outputs):
+    """The outputs of one command, all or nothing, under the rule of :mod:`rangedock._outputs`;
+    an interrupt that arrived during the command (even one Python swallowed) discards them."""
 
     def __init__(self) -> None:
-        self._pending: list[tuple[Path, Path]] = []
-        self._made: list[Path] = []
-
-    def folder(self, path: str | Path) -> Path:
-        path = Path(path)
-        missing = [p for p in (path, *path.parents) if not p.exists()]
-        path.mkdir(parents=True, exist_ok=True)
-        self._made.extend(missing)  # deepest first
-        return path
-
-    def file(self, path: str | Path) -> Path:
-        path = Path(path)
-        self.folder(path.parent)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
-        os.close(fd)
-        self._pending.append((Path(tmp), path))
-        return Path(tmp)
-
-    def write(self, path: str | Path, writer: Any) -> Path:
-        """``writer(tmp)`` writes ``path``'s content to its temporary name; an OSError names ``path``."""
-        tmp = self.file(path)
-        try:
-            writer(tmp)
-        except OSError as exc:
-            if exc.filename is not None and str(exc.filename) != str(tmp):
-                raise
-            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from None
-        return Path(path)
-
-    def place(self, src: str | Path, path: str | Path) -> Path:
-        """Move an already written file ``src`` (same file system) to be renamed to ``path`` at the end."""
-        os.replace(src, self.file(path))
-        return Path(path)
-
-    def __enter__(self) -> Outputs:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        if exc_type is None:
-            try:
-                mode = 0o666 & ~_umask()
-                for tmp, final in self._pending:
-                    os.chmod(tmp, mode)  # mkstemp makes 0600; give the file the usual permissions
-                    os.replace(tmp, final)
-                self._pending = []
-                return
-            except BaseException:
-                self._discard()
-                raise
-        self._discard()
-
-    def _discard(self) -> None:
-        for tmp, _ in self._pending:
-            with contextlib.suppress(OSError):
-                if tmp.is_dir():
-                    shutil.rmtree(tmp)
-                else:
-                    tmp.unlink()
-        self._pending = []
-        for d in self._made:
-            with contextlib.suppress(OSError):
-                d.rmdir()  # only if empty
-        self._made = []
-
-
-@contextlib.contextmanager
-def atomic_write(path: str | Path) -> Iterator[Path]:
-    """``with atomic_write(p) as tmp: write(tmp)``: ``p`` appears complete or not at all."""
-    with Outputs() as out:
-        yield out.file(path)
+        super().__init__(commit_check=_interrupt.check)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from .._outputs import numbered
 from ..sim.simulate import simulate
 from ._common import Outputs, exit_codes, load_with_note, metrics_rows, print_table, require_plotting, save_figure
 
@@ -22,7 +23,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "Needs matplotlib (pip install 'rangedock[plot]').",
         epilog=exit_codes(),
     )
-    p.add_argument("--out", metavar="DIR", default=".", help="folder for the PNG (created if missing; default: .)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="folder for the PNG (created if missing, its parent must exist; an earlier PNG there is "
+                   f"replaced). Default: the working folder, where an earlier {DEMO_FILE} is kept and the new "
+                   "one numbered (rangedock-demo-fig2d-2.png, ...)")
     p.set_defaults(func=run)
 
 
@@ -31,9 +35,13 @@ def run(args: argparse.Namespace) -> int:
     from ..plotting import plot_overview
 
     scenario = load_with_note(DEMO_SCENARIO)
-    path = Path(args.out) / DEMO_FILE
     with Outputs() as out:
-        out.folder(args.out)  # an unwritable folder fails before the run
+        if args.out is None:
+            path = numbered(Path(DEMO_FILE))  # a default never overwrites an earlier run
+        else:
+            out.folder(args.out, "--out")  # an unwritable folder fails before the run
+            path = Path(args.out) / DEMO_FILE
+        out.file(path, "--out")
         traj = simulate(scenario)
         out.write(path, lambda tmp: save_figure(plot_overview(traj), tmp, dpi=90))
     print_table(metrics_rows(traj.metrics()), f"{scenario.name} ({scenario.reference}): {scenario.description}")

@@ -58,7 +58,8 @@ def register(subparsers: Any) -> None:
         "--window", type=float, default=100.0, metavar="W", help="final window of the RMS error [s] (default 100)"
     )
     p.add_argument(
-        "--out", type=Path, default=None, metavar="DIR", help="directory for summary.json, runs.csv and plots"
+        "--out", type=Path, default=None, metavar="DIR",
+        help="folder for summary.json, runs.csv and plots (created if missing, its parent must exist)"
     )
     p.add_argument(
         "--engine",
@@ -152,8 +153,12 @@ def run(args: argparse.Namespace) -> int:
         if reason is not None:
             raise CLIError(_engine_message(reason, scenario.name))
     with Outputs() as out:
+        if Path(args.scenario).exists():
+            out.input("SCENARIO", args.scenario)
         if args.out is not None:
-            out.folder(args.out)  # an unwritable folder fails before the batch
+            out.folder(args.out, "--out")  # an unwritable folder fails before the batch
+            for name in ["summary.json", "runs.csv"] + (["histograms.png", "cdf.png"] if plots else []):
+                out.file(args.out / name, "--out")
         with Progress(args.runs, "runs", enabled=args.progress) as bar:
             result = monte_carlo(
                 scenario,

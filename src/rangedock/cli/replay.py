@@ -140,6 +140,9 @@ def _read_input(args: argparse.Namespace) -> tuple[Any, int | None, list[str], d
 
     ulog = Path(args.log).suffix.lower() == ".ulg"
     bag = not ulog and is_bag(args.log)
+    if not bag and Path(args.log).is_dir():
+        raise CLIError(f"{args.log}: a folder, and not a ROS 2 bag (no metadata.yaml in it); LOG is a CSV log, "
+                       "a ROS bag (.bag, .db3, .mcap or a rosbag2 folder) or a PX4 ULog (.ulg)")
     kind = "a PX4 ULog" if ulog else "a ROS bag" if bag else "a CSV log"
     if not ulog:
         given = [f"--{n.replace('_', '-')}" for n in _ULOG_OPTIONS if getattr(args, n, None) is not None]
@@ -244,9 +247,23 @@ def _read_ulog(args: argparse.Namespace) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
+    plot = plot_target(args.plot, f"{Path(args.log).stem}_replay") if args.plot is not None else None
+    with Outputs() as out:
+        # every output is checked against LOG, --scenario and each other before the log is read
+        out.input("LOG", args.log)
+        if args.scenario is not None and Path(args.scenario).exists():
+            out.input("--scenario", args.scenario)
+        for path, label in ((args.json, "--json"), (args.csv, "--csv"), (plot, "--plot")):
+            if path is not None:
+                out.file(path, label)
+        summary, result, read_lines = _replay(args, out, plot)
+    _report(args, result, read_lines, plot)
+    return 0
+
+
+def _replay(args: argparse.Namespace, out: Outputs, plot: Path | None) -> tuple[dict[str, Any], Any, list[str]]:
     from ..replay import replay
 
-    plot = plot_target(args.plot, f"{Path(args.log).stem}_replay") if args.plot is not None else None
     log, anchor, read_lines, read_json = _read_input(args)
     result = replay(
         log,
@@ -258,15 +275,18 @@ def run(args: argparse.Namespace) -> int:
         tag=args.tag,
     )
     summary = {**result.to_dict(), **read_json}
-    with Outputs() as out:
-        if args.json is not None:
-            out.write(args.json, lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n", "utf-8"))
-        if args.csv is not None:
-            out.write(args.csv, result.to_csv)
-        if plot is not None:
-            from ..plotting.replay import plot_replay
+    if args.json is not None:
+        out.write(args.json, lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n", "utf-8"))
+    if args.csv is not None:
+        out.write(args.csv, result.to_csv)
+    if plot is not None:
+        from ..plotting.replay import plot_replay
 
-            out.write(plot, lambda tmp: save_figure(plot_replay(result), tmp, 120))
+        out.write(plot, lambda tmp: save_figure(plot_replay(result), tmp, 120))
+    return summary, result, read_lines
+
+
+def _report(args: argparse.Namespace, result: Any, read_lines: list[str], plot: Path | None) -> None:
     s = result.summary()
     for line in read_lines:
         print(line)
@@ -284,4 +304,3 @@ def run(args: argparse.Namespace) -> int:
         print(f"  time series written to {args.csv}")
     if plot is not None:
         print(f"  plot written to {plot}")
-    return 0

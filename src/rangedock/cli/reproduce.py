@@ -10,7 +10,7 @@ import tempfile
 from pathlib import Path
 
 from ..paper.reproduce import REPRODUCE_COMMAND, reproduce, write_reproduction
-from ._common import Outputs, exit_codes, require_plotting
+from ._common import Outputs, default_output, exit_codes, require_plotting
 from .progress import Progress
 
 
@@ -25,32 +25,42 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         f"The committed docs/reproduction.md is made by '{REPRODUCE_COMMAND}'.",
         epilog=exit_codes("when a claim is not shown by our runs"),
     )
-    p.add_argument("--out", metavar="DIR", default="reproduction", help="output folder (default: reproduction)")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="output folder, created if missing (its parent must exist); default ./reproduction, or "
+                   "./reproduction-2, -3, ... when an earlier run is there (never overwritten)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures (no matplotlib needed)")
     p.set_defaults(func=run)
 
 
-def _command(args: argparse.Namespace) -> str:
+def _command(out: Path, no_figures: bool) -> str:
     """The command as run, for the report's header (the default --out spelled out)."""
-    return "rangedock reproduce " + shlex.join(["--out", args.out] + (["--no-figures"] if args.no_figures else []))
+    return "rangedock reproduce " + shlex.join(["--out", str(out)] + (["--no-figures"] if no_figures else []))
 
 
 def run(args: argparse.Namespace) -> int:
     if not args.no_figures:
         require_plotting("pass --no-figures to write the report and numbers only")
-    out = Path(args.out)
+    out = default_output(args.out if args.out is not None else "reproduction", args.out is not None)
     with Outputs() as outputs:
-        outputs.folder(out.parent)  # an unwritable location fails before the runs
+        outputs.folder(out, "--out")  # an unwritable location fails before the runs
+        for name in ("reproduction.md", "summary.json", "metrics.md"):
+            outputs.file(out / name, "--out")
         rep = reproduce(progress=Progress)
-        # written into a temporary folder beside DIR, moved into DIR only once every file is there
-        staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
+        # written into a temporary folder inside DIR, moved into place only once every file is there
+        root = Path(tempfile.mkdtemp(dir=out, prefix=".reproduction.", suffix=".tmp"))
+        staging = root / out.name
         try:
             files = write_reproduction(rep, staging, figures=not args.no_figures, progress=Progress,
-                                       command=_command(args))
+                                       command=_command(out, args.no_figures))
+            folders = {out}
             for src in sorted(p for p in staging.rglob("*") if p.is_file()):
-                outputs.place(src, out / src.relative_to(staging))
+                dest = out / src.relative_to(staging)
+                if dest.parent not in folders:
+                    outputs.folder(dest.parent, "--out")
+                    folders.add(dest.parent)
+                outputs.place(src, dest, "--out")
         finally:
-            shutil.rmtree(staging, ignore_errors=True)
+            shutil.rmtree(root, ignore_errors=True)
     report, summary, table = (out / p.relative_to(staging) for p in (files.report, files.summary,
                                                                         files.metrics_table))
     figures = [out / p.relative_to(staging) for p in files.figures]

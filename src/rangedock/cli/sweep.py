@@ -12,6 +12,7 @@ from ._common import (
     CLIError,
     Outputs,
     check_executor_options,
+    default_output,
     exit_codes,
     load_with_note,
     require_plotting,
@@ -67,8 +68,9 @@ def register(subparsers: Any) -> None:
                    help="the batch engine's kernel (default numba; numpy needs no compiler, and is slower)")
     p.add_argument("--chunk-size", type=int, default=None, metavar="N",
                    help="worlds per engine call (default 2000; does not change the numbers)")
-    p.add_argument("--out", type=Path, default=Path("sweep-out"), metavar="DIR",
-                   help="output folder (default ./sweep-out)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="output folder, created if missing (its parent must exist); default ./sweep-out, or "
+                   "./sweep-out-2, -3, ... when an earlier run is there (never overwritten)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG maps (no matplotlib needed)")
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="progress bar on stderr (default: when stderr is a terminal)")
@@ -97,9 +99,14 @@ def run(args: argparse.Namespace) -> int:
         # the bar moves once per chunk: with it shown, about 20 chunks, none below 250 worlds
         # (smaller engine calls cost more than they show); the numbers do not depend on it
         chunk_size = min(DEFAULT_CHUNK_SIZE, max(_MIN_CHUNK, math.ceil(total / 20)))
-    out_dir: Path = args.out
+    out_dir = default_output(args.out if args.out is not None else "sweep-out", args.out is not None)
+    names = ["sweep.json", "sweep.csv"] + ([] if args.no_plots else [f"{m}.png" for m in _MAPS])
     with Outputs() as out:
-        out.folder(out_dir)  # an unwritable folder fails before the sweep
+        if Path(args.scenario).exists():
+            out.input("SCENARIO", args.scenario)
+        out.folder(out_dir, "--out")  # an unwritable folder fails before the sweep
+        for name in names:
+            out.file(out_dir / name, "--out")
         with bar:
             result = sweep(
                 scenario, grid, runs_per_cell=args.runs_per_cell, seed=args.seed, start_radius=args.start_radius,

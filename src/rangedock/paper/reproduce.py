@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from .._outputs import Outputs
 from .._jsonutil import jsonable
 from ..errors import ParameterWarning
 from ..sim.scenario import Scenario, list_scenarios, load_scenario
@@ -618,7 +619,8 @@ def write_reproduction(
     ----------
     rep : Reproduction
     out_dir : path
-        Created if missing.
+        Created if missing (its parent must exist). All the files appear, or none
+        (:mod:`rangedock._outputs`).
     figures : bool
         Draw the figures (needs matplotlib, the ``plot`` extra).
     dpi : int
@@ -630,16 +632,17 @@ def write_reproduction(
         (default :data:`REPRODUCE_COMMAND`, the one that makes the committed docs/).
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     figure_paths: dict[str, list[Path]] = {}
-    if figures:
-        figure_paths = _write_figures(rep, out / "figures", dpi=dpi, progress=progress)
-    summary = out / "summary.json"
-    summary.write_text(json.dumps({**rep.to_dict(), "command": command}, indent=2) + "\n", encoding="utf-8")
-    table = out / "metrics.md"
-    table.write_text(rep.metrics_table(), encoding="utf-8")
-    report = out / "reproduction.md"
-    report.write_text(_report_markdown(rep, figure_paths, out, command), encoding="utf-8")
+    with Outputs() as files:
+        files.folder(out)
+        if figures:
+            figure_paths = _write_figures(rep, files, out / "figures", dpi=dpi, progress=progress)
+        summary, table, report = out / "summary.json", out / "metrics.md", out / "reproduction.md"
+        text = json.dumps({**rep.to_dict(), "command": command}, indent=2) + "\n"
+        files.write(summary, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+        files.write(table, lambda tmp: tmp.write_text(rep.metrics_table(), encoding="utf-8"))
+        markdown = _report_markdown(rep, figure_paths, out, command)
+        files.write(report, lambda tmp: tmp.write_text(markdown, encoding="utf-8"))
     return ReproductionFiles(
         report=report, summary=summary, metrics_table=table,
         figures=tuple(p for ps in figure_paths.values() for p in ps),
@@ -647,19 +650,21 @@ def write_reproduction(
 
 
 def _write_figures(
-    rep: Reproduction, folder: Path, *, dpi: int, progress: ProgressFactory | None
+    rep: Reproduction, files: Outputs, folder: Path, *, dpi: int, progress: ProgressFactory | None
 ) -> dict[str, list[Path]]:
     from .. import plotting as P
     from ..plotting._mpl import pyplot
 
     plt = pyplot()
-    folder.mkdir(parents=True, exist_ok=True)
+    files.folder(folder)
     paths: dict[str, list[Path]] = {}
 
     def save(key: str, fig: Any, filename: str) -> None:
         path = folder / filename
-        fig.savefig(path, dpi=dpi)
-        plt.close(fig)
+        try:
+            files.write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"))
+        finally:
+            plt.close(fig)
         paths.setdefault(key, []).append(path)
 
     trajs = rep.trajectories

@@ -126,6 +126,11 @@ class Scenario:
                 f"duration [s] must be at most {MAX_STEPS:g} periods ({MAX_STEPS * self.params.period:g} s at "
                 f"T = {self.params.period:g} s), got {self.duration:g} s"
             )
+        if round(self.duration / self.params.period) < 1:  # the run has round(duration / T) steps
+            raise E(
+                f"duration [s] must be at least one period T = {self.params.period:g} s (the run has "
+                f"round(duration / T) steps; below T / 2 it would have none), got {self.duration:g} s"
+            )
         for name in ("name", "description", "reference"):
             if not isinstance(getattr(self, name), str):
                 raise E(f"{name} must be a string, got {getattr(self, name)!r}")

@@ -1,0 +1,75 @@
+"""Ctrl-C (SIGINT) and SIGTERM are never lost while a command runs (issue 22).
+
+Python turns SIGINT into a KeyboardInterrupt at the next bytecode; when that bytecode belongs to
+a finalizer or a weakref callback (``WeakSet._remove`` when a thread or a figure is collected),
+the exception is printed as "Exception ignored in ..." and dropped, and the command ran on to
+exit 0. Here a signal also sets a flag, and a KeyboardInterrupt that reaches
+``sys.unraisablehook`` is posted again to the main thread (``_thread.interrupt_main``), where it
+lands at the next ordinary bytecode. The outputs check the flag before they are put in place
+(:func:`check`), and ``main`` returns 130 (143 for SIGTERM) when it is set.
+
+Only while :func:`installed` is active; the handlers a caller had are restored afterwards.
+"""
+
+from __future__ import annotations
+
+import _thread
+import contextlib
+import signal
+import sys
+import threading
+from collections.abc import Iterator
+from types import FrameType
+from typing import Any
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised like Ctrl-C so that every ``with`` block cleans up; exit code 143."""
+
+
+_arrived: list[int] = []  # the signals that arrived during this command (process-wide by nature)
+
+
+def _on_signal(signum: int, frame: FrameType | None) -> None:
+    _arrived.append(signum)
+    raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+def interrupted() -> int | None:
+    """The signal number that arrived during the command, or None."""
+    return _arrived[-1] if _arrived else None
+
+
+def check() -> None:
+    """Raise the interrupt again if one arrived (and was swallowed somewhere)."""
+    signum = interrupted()
+    if signum is not None:
+        raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
+
+
+@contextlib.contextmanager
+def installed() -> Iterator[None]:
+    """Catch SIGINT and SIGTERM as described above for the duration of the block."""
+    _arrived.clear()
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous: dict[int, Any] = {}
+    for sig, default in ((signal.SIGINT, signal.default_int_handler), (signal.SIGTERM, signal.SIG_DFL)):
+        if signal.getsignal(sig) in (default, signal.default_int_handler):
+            previous[sig] = signal.signal(sig, _on_signal)
+    old_hook = sys.unraisablehook
+
+    def hook(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) and _arrived:
+            _thread.interrupt_main(_arrived[-1])  # lands again outside the finalizer
+            return
+        old_hook(unraisable)
+
+    sys.unraisablehook = hook
+    try:
+        yield
+    finally:
+        sys.unraisablehook = old_hook
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
