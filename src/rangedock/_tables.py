@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from ._outputs import write_file
+
 __all__ = ["dataframe", "write_numeric_csv"]
 
 
@@ -32,5 +34,5 @@ def write_numeric_csv(path: str | Path, columns: Mapping[str, Any], *, header: s
     names = list(columns)
     table = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
     top = (header + "\n" if header else "") + ",".join(names)
-    np.savetxt(path, table, delimiter=",", header=top, comments="", fmt="%.10g")
-    return path
+    # written under the one output rule (atomic; a device, FIFO or symlink's target written through)
+    return write_file(path, lambda tmp: np.savetxt(tmp, table, delimiter=",", header=top, comments="", fmt="%.10g"))

@@ -39,12 +39,15 @@ def test_montecarlo_old_short_options_still_work(capsys) -> None:
     assert code == 0 and "runs 2  seed 3" in out
 
 
-def test_simulate_csv_is_the_file_and_out_its_alias(tmp_path, capsys) -> None:
-    assert "--csv FILE" in _help("simulate", capsys)
-    for opt in ("--csv", "--out"):
-        path = tmp_path / f"{opt[2:]}.csv"
-        code, out, _ = run_cli(["simulate", "fig3", "--duration", "2", opt, str(path)], capsys)
-        assert code == 0 and path.exists() and f"trajectory written to {path}" in out
+def test_simulate_csv_is_the_file_and_out_a_folder(tmp_path, capsys) -> None:
+    assert "--csv FILE" in _help("simulate", capsys) and "--out DIR" in _help("simulate", capsys)
+    path = tmp_path / "csv.csv"
+    code, out, _ = run_cli(["simulate", "fig3", "--duration", "2", "--csv", str(path)], capsys)
+    assert code == 0 and path.exists() and f"trajectory written to {path}" in out
+    # --out names a folder, as in every other command: a file name is refused, pointing at --csv
+    code, out, err = run_cli(["simulate", "fig3", "--duration", "2", "--out", str(tmp_path / "o.csv")], capsys)
+    assert_one_line_error(code, err)
+    assert f"--csv {tmp_path / 'o.csv'}" in err and not (tmp_path / "o.csv").exists()
 
 
 def test_simulate_csv_epilog_documents_the_status_codes(capsys) -> None:

@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 
 from .. import _validate as check
 from .._jsonutil import jsonable
+from .._outputs import Outputs, write_file
 from .._tables import dataframe
 from ..errors import ParameterError
 from ..estimators import by_name
@@ -656,9 +657,8 @@ class MonteCarloResult:
 
     def write_json(self, path: str | Path, *, include_runs: bool = False) -> Path:
         """Write :meth:`to_dict` as JSON (the summary only unless ``include_runs``)."""
-        path = Path(path)
-        path.write_text(json.dumps(self.to_dict(include_runs=include_runs), indent=2) + "\n", "utf-8")
-        return path
+        text = json.dumps(self.to_dict(include_runs=include_runs), indent=2) + "\n"
+        return write_file(path, lambda tmp: tmp.write_text(text, "utf-8"))
 
     def table(self) -> dict[str, list[Any]]:
         """The per-run table as named columns, units in the names (``docking_time_s``,
@@ -674,25 +674,31 @@ class MonteCarloResult:
 
     def write_csv(self, path: str | Path) -> Path:
         """Write the per-run table as CSV with a header; nan is written as ``nan``."""
-        path = Path(path)
         cols = self.table()
         names = list(cols)
-        with path.open("w", newline="", encoding="utf-8") as fh:
-            writer = csv.writer(fh)
-            writer.writerow(names)
-            for i in range(len(self.rows)):
-                writer.writerow([_csv_cell(cols[n][i]) for n in names])
-        return path
+
+        def write(tmp: Path) -> None:
+            with tmp.open("w", newline="", encoding="utf-8") as fh:
+                writer = csv.writer(fh)
+                writer.writerow(names)
+                for i in range(len(self.rows)):
+                    writer.writerow([_csv_cell(cols[n][i]) for n in names])
+
+        return write_file(path, write)
 
     def to_dataframe(self) -> Any:
         """The per-run table as a pandas DataFrame (needs the ``data`` extra)."""
         return dataframe(self.table(), "MonteCarloResult")
 
     def save(self, directory: str | Path) -> dict[str, Path]:
-        """Write ``summary.json`` and ``runs.csv`` into ``directory`` (created if needed)."""
+        """Write ``summary.json`` and ``runs.csv`` into ``directory`` (created if missing, its parent
+        must exist), both or neither."""
         out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        return {"summary": self.write_json(out / "summary.json"), "runs": self.write_csv(out / "runs.csv")}
+        with Outputs() as files:
+            files.folder(out)
+            files.write(out / "summary.json", self.write_json)
+            files.write(out / "runs.csv", self.write_csv)
+        return {"summary": out / "summary.json", "runs": out / "runs.csv"}
 
 
 def _csv_cell(v: Any) -> Any:

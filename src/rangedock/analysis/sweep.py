@@ -32,6 +32,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import _validate as check
 from .._jsonutil import jsonable
+from .._outputs import write_file
 from .._tables import dataframe
 from ..errors import ParameterError, ParameterWarning
 from ..params import ConditionReport, DockingParams, check_conditions
@@ -326,9 +327,8 @@ class SweepResult:
 
     def to_json(self, path: str | Path) -> Path:
         """Write :meth:`to_dict` as JSON (strict: nan written as null)."""
-        path = Path(path)
-        path.write_text(json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n", "utf-8")
-        return path
+        text = json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n"
+        return write_file(path, lambda tmp: tmp.write_text(text, "utf-8"))
 
     @classmethod
     def from_json(cls, path: str | Path) -> SweepResult:
@@ -345,7 +345,6 @@ class SweepResult:
 
     def to_csv(self, path: str | Path) -> Path:
         """Write :meth:`columns` as CSV (nan written as ``nan``, as in every CSV rangedock writes)."""
-        path = Path(path)
         cols = self.columns()
         lines = [",".join(cols)]
         for i in range(self.n_cells):
@@ -359,8 +358,7 @@ class SweepResult:
                 else:
                     cells.append(f"{float(v):.10g}")
             lines.append(",".join(cells))
-        path.write_text("\n".join(lines) + "\n", "utf-8")
-        return path
+        return write_file(path, lambda tmp: tmp.write_text("\n".join(lines) + "\n", "utf-8"))
 
     def to_dataframe(self) -> Any:
         """:meth:`columns` as a pandas DataFrame (needs the ``data`` extra)."""

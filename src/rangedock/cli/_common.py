@@ -185,6 +185,19 @@ def default_output(path: str | Path, given: bool) -> Path:
     return Path(path) if given else _outputs.numbered(path)
 
 
+def check_flight_outputs(log: str | Path | None, json_path: str | Path | None, scenario: str) -> None:
+    """``fly --log`` and ``--json`` under the output rule, checked before connecting: neither is
+    the scenario file or the other, each one's folder exists and can be written to, neither is a
+    folder or a socket (the log is written as the flight goes, the JSON atomically at the end)."""
+    with _outputs.Outputs() as out:  # declared and dropped: only the checks, no file is made
+        if Path(scenario).exists():
+            out.input("--scenario", scenario)
+        for path, label in ((log, "--log"), (json_path, "--json")):
+            if path is not None:
+                out.file(path, label)
+        out.discard()
+
+
 class Outputs(_outputs.Outputs):
     """The outputs of one command, all or nothing, under the rule of :mod:`rangedock._outputs`;
     an interrupt that arrived during the command (even one Python swallowed) discards them."""

@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Any
 
 from .._jsonutil import jsonable
-from ._common import CLIError, exit_codes, load_with_note
+from .._outputs import write_file
+from ._common import CLIError, check_flight_outputs, exit_codes, load_with_note
 
 __all__ = ["register", "run"]
 
@@ -112,6 +113,7 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError("--range-source sim needs --landmark-ned N,E,D (or --landmark-connect for a target vehicle)")
     if args.sensor_id < 0:
         raise CLIError(f"--sensor-id must be >= 0, got {args.sensor_id}")
+    check_flight_outputs(args.log, args.json, args.scenario)  # before connecting: exit 2 naming both
     scenario = load_with_note(args.scenario)
     if scenario.params.dimension != 2:
         raise CLIError(f"scenario {scenario.name!r} is {scenario.params.dimension}D; fly needs a planar (2D) one "
@@ -189,7 +191,8 @@ def run(args: argparse.Namespace) -> int:
         if target is not None:
             target.close()
     if args.json is not None:
-        args.json.write_text(json.dumps(jsonable(result.to_dict()), indent=2, allow_nan=False) + "\n")
+        text = json.dumps(jsonable(result.to_dict()), indent=2, allow_nan=False) + "\n"
+        write_file(args.json, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     _print(result)
     return result.exit_code
 

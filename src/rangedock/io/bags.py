@@ -39,6 +39,16 @@ a single ROS 2 mcap file, ``.db3`` a single ROS 2 sqlite3 file, any other path (
 ROS 2 bag folder (``metadata.yaml`` beside ``<name>.db3``, or ``<name>.mcap`` with
 ``storage="mcap"``), the layout ``ros2 bag record`` makes. Reading what was written gives the
 same log back.
+
+Time base. A bag's times are integer nanoseconds since the Unix epoch, and ROS reads a stamp of
+0 as "unset" (ROS 1 refuses times below ``ros::TIME_MIN``). :func:`write_bag` stamps the log's
+``t = 0`` at :data:`BAG_EPOCH_NS` (2018-10-01T00:00:00Z) unless told otherwise
+(``time_origin_ns``; a log read from a bag keeps its own origin, a log whose times are already
+Unix times is written as it is), so no stamp is 0. :func:`read_bag` gives ``t`` in seconds
+since midnight (UTC) of the day of the first range, ``meta["time_origin_ns"]`` that midnight:
+the subtraction is done on the integer nanoseconds, so an epoch-scale stamp loses no precision
+(``ns / 1e9`` of a 2026 stamp rounds to 2.4e-7 s), and a bag written by rangedock reads back
+with the log's own ``t``.
 """
 
 from __future__ import annotations
@@ -47,7 +57,6 @@ import contextlib
 import math
 import re
 import shutil
-import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -56,8 +65,15 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .._outputs import write_file
 from ..errors import LogError
 from .logs import RangeLog
+
+#: The bag time of ``t = 0`` for a log whose times start from 0 (a simulation): 2018-10-01T00:00:00Z
+#: (the week of IROS 2018), in nanoseconds since the Unix epoch. A whole UTC day, so that
+#: :func:`read_bag` gives the written ``t`` back exactly.
+BAG_EPOCH_NS = 1_538_352_000 * 1_000_000_000
+_DAY_NS = 86_400 * 1_000_000_000
 
 __all__ = [
     "BagReport",
@@ -544,8 +560,14 @@ def read_bag(
     report.anchor = chosen
     aid = None if chosen is None else _anchor_id(chosen)
     meta: dict[str, Any] = {"bag": report.to_dict(), **extra}
+    t = None
+    if input_topic is None:
+        # integer nanoseconds since midnight (UTC) of the first range's day, then seconds: exact
+        origin = int(t_ns.min()) // _DAY_NS * _DAY_NS
+        meta["time_origin_ns"] = origin
+        t = (t_ns - np.int64(origin)) / 1e9
     log = RangeLog(
-        t=extra["t_s"] if input_topic is not None else t_ns / 1e9,  # the input's own t_s, not rounded to ns
+        t=extra["t_s"] if input_topic is not None else t,  # the input's own t_s, not rounded to ns
         range=rng,
         odometry=odo,
         odometry_kind=kind,  # type: ignore[arg-type]
@@ -652,13 +674,19 @@ def write_bag(
     truth_frame: str = "map",
     storage: Literal["sqlite3", "mcap"] = "sqlite3",
     overwrite: bool = False,
+    time_origin_ns: int | None = None,
 ) -> Path:
     """Write ``log`` as a bag that :func:`read_bag` reads back to the same log.
 
     The format follows the path: ``.bag`` ROS 1; ``.mcap`` one ROS 2 mcap file; ``.db3`` one ROS 2
     sqlite3 file; anything else a ROS 2 bag folder (``metadata.yaml`` and ``<name>.db3``, or
     ``<name>.mcap`` with ``storage="mcap"``). Each message's header stamp and bag time are the
-    row's time (``round(t * 1e9)`` ns).
+    row's time, ``time_origin_ns + round(t * 1e9)`` ns: by default the log's own origin
+    (``meta["time_origin_ns"]``, a log read from a bag), else 0 for a log whose first time is a
+    Unix time already (at or after :data:`BAG_EPOCH_NS`), else :data:`BAG_EPOCH_NS`, so that no
+    stamp is 0 ("unset" in ROS). The file is written under the one output rule of
+    :mod:`rangedock._outputs` (atomic, in a staging folder beside it: the rosbag2 metadata
+    names ``path``'s own file).
 
     * ``range_topic``: one message per row, ``sensor_msgs/msg/Range`` with ``header.frame_id``
       ``"anchor_<id>"`` (``"landmark"`` without an anchor id), ``radiation_type`` 0 (the message
@@ -680,7 +708,8 @@ def write_bag(
     ------
     LogError
         A path that exists (unless ``overwrite``), several tags, ``range_type="Float64"`` with
-        several anchors, an unknown type or storage.
+        several anchors, an unknown type or storage, a stamp at or below 0 or past ROS 1's
+        2106 limit.
     ImportError
         Without ``rosbags`` (the ``ros`` extra).
     """
@@ -702,18 +731,21 @@ def write_bag(
         )
     if range_type == "Float64" and len(log.anchors) > 1:
         raise LogError("range_type='Float64' names no anchor; the log holds several: use range_type='Range'")
-    if path.exists():
-        if not overwrite:
-            raise LogError(f"{path} exists already; remove it or pass overwrite=True")
-        shutil.rmtree(path) if path.is_dir() else path.unlink()
+    if path.exists() and not overwrite:
+        raise LogError(f"{path} exists already; remove it or pass overwrite=True")
     ros1 = suffix == ".bag"
     ts = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     T = ts.types
     ser = ts.serialize_ros1 if ros1 else ts.serialize_cdr
 
-    ns = np.round(log.t * 1e9).astype(np.int64)
-    if np.any(ns < 0):
-        raise LogError(f"{log.source or 'log'}: a bag cannot hold negative times (t = {log.t.min():.6g} s)")
+    origin = _time_origin(log, time_origin_ns)
+    ns = np.round(log.t * 1e9).astype(np.int64) + np.int64(origin)
+    if ns.size and int(ns.min()) <= 0:
+        raise LogError(f"{log.source or 'log'}: a bag time must be above 0 (0 is an unset stamp in ROS); t = "
+                       f"{log.t.min():.6g} s with time_origin_ns = {origin} gives {int(ns.min())} ns")
+    if ns.size and int(ns.max()) >= 2**32 * 1_000_000_000:
+        raise LogError(f"{log.source or 'log'}: a bag time past 2106 (ROS 1's unsigned 32-bit seconds): "
+                       f"t = {log.t.max():.6g} s with time_origin_ns = {origin}")
     first = np.concatenate([[True], ns[1:] != ns[:-1]])  # first row of each distinct time
 
     def pad(a: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -787,20 +819,39 @@ def write_bag(
                 out.append((int(ns[k]), topic, "geometry_msgs/msg/PointStamped", msg))
     out.sort(key=lambda e: e[0])  # stable: ranges before odometry at one time
 
-    if ros1:
-        _write_ros1(rb, path, out, ts, ser)
-        return path
     plugin = rb.rosbag2.StoragePlugin.MCAP if (suffix == ".mcap" or (suffix != ".db3" and storage == "mcap")) \
         else rb.rosbag2.StoragePlugin.SQLITE3
-    if suffix in (".mcap", ".db3"):
-        with tempfile.TemporaryDirectory(dir=path.parent if path.parent.exists() else None) as tmp:
-            folder = Path(tmp) / path.stem
+
+    def write(target: Path) -> None:
+        # target: the file's own name in a private staging folder, so the metadata names it
+        if ros1:
+            _write_ros1(rb, target, out, ts, ser)
+        elif suffix in (".mcap", ".db3"):
+            folder = target.parent / (Path(target.name).stem or "bag")  # a rosbag2 folder: <stem>/<stem>.mcap
             _write_ros2(rb, folder, plugin, out, ts, ser)
-            produced = next(folder.glob(f"*{suffix}"))
-            shutil.move(str(produced), str(path))
-        return path
-    _write_ros2(rb, path, plugin, out, ts, ser)
-    return path
+            produced = folder / f"{folder.name}{suffix}"
+            if not produced.exists():  # pragma: no cover - rosbags names the file after its folder
+                produced = next(folder.glob(f"*{suffix}"))
+            produced.replace(target)
+            shutil.rmtree(folder)
+        else:
+            _write_ros2(rb, target, plugin, out, ts, ser)
+
+    return write_file(path, write, folder_ok=not ros1 and suffix not in (".mcap", ".db3"))
+
+
+def _time_origin(log: RangeLog, given: int | None) -> int:
+    """The bag time [ns] of the log's t = 0 (see the module's "Time base")."""
+    if given is not None:
+        if isinstance(given, bool) or not isinstance(given, (int, np.integer)):
+            raise LogError(f"time_origin_ns must be an integer number of nanoseconds, got {given!r}")
+        return int(given)
+    kept = log.meta.get("time_origin_ns") if isinstance(log.meta, dict) else None
+    if isinstance(kept, (int, np.integer)) and not isinstance(kept, bool):
+        return int(kept)
+    if log.n_rows and float(np.min(log.t)) >= BAG_EPOCH_NS / 1e9:
+        return 0  # Unix times already
+    return BAG_EPOCH_NS
 
 
 def _first_per_time(ns: NDArray[np.int64], mask: NDArray[np.bool_]) -> NDArray[np.int64]:

@@ -28,6 +28,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .._outputs import write_file
 from .._tables import dataframe
 from ..errors import LogError
 
@@ -495,8 +496,8 @@ def write_log(log: RangeLog, path: str | Path) -> Path:
     cols = log.columns()
     names = list(cols)
     table = np.column_stack([np.asarray(a, dtype=float) for a in cols.values()])
-    np.savetxt(path, table, delimiter=",", header=FORMAT_LINE + "\n" + ",".join(names), comments="", fmt="%.12g")
-    return path
+    top = FORMAT_LINE + "\n" + ",".join(names)
+    return write_file(path, lambda tmp: np.savetxt(tmp, table, delimiter=",", header=top, comments="", fmt="%.12g"))
 
 
 def log_from_trajectory(trajectory: Any) -> RangeLog:

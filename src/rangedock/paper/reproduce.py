@@ -30,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from .._outputs import Outputs
 from .._jsonutil import jsonable
+from .._outputs import Outputs
 from ..errors import ParameterWarning
 from ..sim.scenario import Scenario, list_scenarios, load_scenario
 from ..sim.simulate import simulate

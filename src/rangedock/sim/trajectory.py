@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._numeric import row_norms
+from .._outputs import write_file
 from .._tables import dataframe, write_numeric_csv
 from ..navigator import NavigatorStatus
 
@@ -287,8 +288,9 @@ class Trajectory:
         scalars = {
             f.name: getattr(self, f.name) for f in fields(self) if not isinstance(getattr(self, f.name), np.ndarray)
         }
-        np.savez_compressed(path, __meta__=np.array(json.dumps(scalars, default=_json_default)), **arrays)
-        return path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+        meta = np.array(json.dumps(scalars, default=_json_default))
+        target = path if path.suffix == ".npz" else path.with_suffix(path.suffix + ".npz")
+        return write_file(target, lambda tmp: np.savez_compressed(tmp, __meta__=meta, **arrays))
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _validate as check
+from .._outputs import open_stream
 from ..errors import LinkError, ParameterError
 from ..navigator import DockingNavigator, NavigatorStatus
 from ..onboard import PlanarDockingLoop, planar_reading
@@ -67,7 +68,7 @@ class FlightLog:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self._file: IO[str] | None = open(self.path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
+        self._file: IO[str] | None = open_stream(self.path, "--log")  # a link's target, a FIFO written through
         self._file.write("# rangedock range log v1 (docs/log-format.md); flight log of rangedock fly "
                          "(docs/flight.md): range_m is the planar distance\n")
         self._file.write(",".join(LOG_COLUMNS) + "\n")
