@@ -64,4 +64,6 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_SUBPACKAGES})
+    # the public names, the subpackages and the module's own dunders; not what it imported to work
+    # (``Any``)
+    return sorted({*__all__, *_SUBPACKAGES, *(n for n in globals() if n.startswith("__"))})

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -120,7 +121,7 @@ def check_conditions(
     if not holds_9:
         msgs.append(
             f"condition (9) lambda_max(Gamma) (T U)^2 < 2 fails: {lam:.6g} * ({T:.6g} * {U:.6g})^2 = "
-            f"{c9:.6g}; estimator_gain must be < {gain_limit:.2f}"
+            f"{c9:.6g}; estimator_gain must be {gain_bound(gain_limit)}"
         )
     holds_10 = C < beta < beta_limit
     if not C < beta:
@@ -191,6 +192,22 @@ def suggest_gains(
             else:
                 C = 0.5 * beta
     return {"estimator_gain": alpha, "control_gain": beta, "excitation_gain": C}
+
+
+def gain_bound(limit: float) -> str:
+    """The bound of a strict condition ``x < limit`` in words that cannot contradict it: ``"< 200"``
+    when 6 significant digits show ``limit`` exactly, else ``"at most 355.555"`` (rounded down:
+    ``"< 355.56"`` would invite 355.56, which fails)."""
+    if not math.isfinite(limit) or limit <= 0:
+        return f"< {limit:g}"
+    digits = 6 - 1 - math.floor(math.log10(limit))
+    scale = 10.0 ** digits
+    down = math.floor(limit * scale) / scale
+    if down == limit:
+        return f"< {limit:g}"
+    if down >= limit:  # pragma: no cover - floating point at the last digit
+        down = math.nextafter(down, -math.inf)
+    return f"at most {down:.{max(digits, 0)}f}"
 
 
 def _lambda_max(gain: float | NDArray[np.float64]) -> float:

@@ -109,10 +109,20 @@ def _announce_compiling() -> None:
     engine.on_compile(_compiling)
 
 
-def _one_line(exc: BaseException) -> str:
+#: What needs less memory, in each command's own options (a hint names only options the command has).
+_MEMORY_HINTS = {
+    "simulate": "a shorter --duration needs less",
+    "montecarlo": "fewer --runs, or a scenario with a shorter duration, needs less",
+    "sweep": "fewer --runs-per-cell, a smaller --grid or a smaller --chunk-size needs less",
+    "reproduce": "",
+}
+
+
+def _one_line(exc: BaseException, command: str = "") -> str:
     text = str(exc)
     if isinstance(exc, MemoryError):
-        hint = "" if "--duration" in text else " (a shorter --duration or fewer runs needs less)"
+        hint = _MEMORY_HINTS.get(command, "")
+        hint = f" ({hint})" if hint and "--" not in text else ""
         return f"out of memory: {text or 'an array did not fit'}{hint}"
     if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
         return f"{exc.filename}: {exc.strerror}"
@@ -168,7 +178,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except _INPUT_ERRORS + (MemoryError,) as exc:
             if debug:
                 raise
-            print(f"{where}: error: {_one_line(exc)}", file=sys.stderr)
+            print(f"{where}: error: {_one_line(exc, args.command)}", file=sys.stderr)
             return 2
         except Exception as exc:
             if debug:

@@ -6,7 +6,7 @@ import argparse
 import warnings
 
 from ..errors import ParameterWarning
-from ..params import DockingParams, check_conditions, suggest_gains
+from ..params import DockingParams, check_conditions, gain_bound, suggest_gains
 from ._common import add_gain_arguments, exit_codes
 
 
@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     print(
         f"condition (9)  alpha (T U)^2 < 2: {args.estimator_gain:g} * ({T:g} * {U:g})^2 = {rep.condition_9:.6g}"
         f"  -> {'holds' if rep.holds_9 else 'FAILS'}, margin {rep.margin_9:.6g}"
-        f" (estimator gain must be < {rep.estimator_gain_limit:.2f})"
+        f" (estimator gain must be {gain_bound(rep.estimator_gain_limit)})"
     )
     # (10) is the chain C < beta < 1/T; Theorem IV.1 also needs C > 0 (persistent excitation),
     # which ConditionReport folds into holds_10. Print each part with its own verdict.
