@@ -4,9 +4,10 @@ Python turns SIGINT into a KeyboardInterrupt at the next bytecode; when that byt
 a finalizer or a weakref callback (``WeakSet._remove`` when a thread or a figure is collected),
 the exception is printed as "Exception ignored in ..." and dropped, and the command ran on to
 exit 0. Here a signal also sets a flag, and a KeyboardInterrupt that reaches
-``sys.unraisablehook`` is posted again to the main thread (``_thread.interrupt_main``), where it
-lands at the next ordinary bytecode. The outputs check the flag before they are put in place
-(:func:`check`), and ``main`` returns 130 (143 for SIGTERM) when it is set.
+``sys.unraisablehook`` is posted again to the main thread (``_thread.interrupt_main``, from a
+helper thread 20 ms later), where it lands once the finalizer has returned. The outputs check
+the flag before they are put in place (:func:`check`), and ``main`` returns 130 (143 for
+SIGTERM) when it is set.
 
 Only while :func:`installed` is active; the handlers a caller had are restored afterwards.
 """
@@ -18,6 +19,7 @@ import contextlib
 import signal
 import sys
 import threading
+import time
 from collections.abc import Iterator
 from types import FrameType
 from typing import Any
@@ -59,10 +61,28 @@ def installed() -> Iterator[None]:
         if signal.getsignal(sig) in (default, signal.default_int_handler):
             previous[sig] = signal.signal(sig, _on_signal)
     old_hook = sys.unraisablehook
+    swallowed = threading.Event()
+    done = threading.Event()
+
+    def repost() -> None:
+        # posted from this thread, a moment later: the main thread takes it once it is out of the
+        # finalizer (posted from the hook itself, it would land in the hook, inside the finalizer)
+        while True:
+            swallowed.wait()
+            if done.is_set():
+                return
+            swallowed.clear()
+            time.sleep(0.02)
+            if done.is_set():
+                return
+            _thread.interrupt_main(_arrived[-1])
+
+    watcher = threading.Thread(target=repost, name="rangedock-interrupt", daemon=True)
+    watcher.start()
 
     def hook(unraisable: Any) -> None:
         if isinstance(unraisable.exc_value, KeyboardInterrupt) and _arrived:
-            _thread.interrupt_main(_arrived[-1])  # lands again outside the finalizer
+            swallowed.set()
             return
         old_hook(unraisable)
 
@@ -70,6 +90,8 @@ def installed() -> Iterator[None]:
     try:
         yield
     finally:
+        done.set()
+        swallowed.set()
         sys.unraisablehook = old_hook
         for sig, handler in previous.items():
             signal.signal(sig, handler)

@@ -1,0 +1,130 @@
+"""Ctrl-C is never lost (issue 22): real SIGINTs (and a SIGTERM) sent to a real ``rangedock``
+process at several moments of every long command end it with exit 130 (143) and no file,
+partial or staged; an interrupt Python swallows in a finalizer ("Exception ignored in ...
+KeyboardInterrupt", as ``reproduce`` did) still ends the command with 130."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[2] / "src"
+
+pytestmark = pytest.mark.slow
+
+
+def _env() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RANGEDOCK_")}
+    env.update(PYTHONPATH=str(SRC), PYTHONDONTWRITEBYTECODE="1")
+    return env
+
+
+def _everything(folder: Path) -> list[str]:
+    """Every entry under ``folder``, hidden staging folders included."""
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
+
+
+def _interrupt(argv: list[str], cwd: Path, after: float, sig: int = signal.SIGINT) -> subprocess.CompletedProcess:
+    proc = subprocess.Popen([sys.executable, "-m", "rangedock", *argv], cwd=cwd, env=_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(after)
+    assert proc.poll() is None, f"{argv[0]} ended before the signal at {after} s: {proc.communicate()}"
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(argv, proc.returncode, out, err)
+
+
+def _assert_interrupted(result: subprocess.CompletedProcess, out_dir: Path, code: int = 130) -> None:
+    err = result.stderr
+    assert result.returncode == code, err
+    word = "terminated" if code == 143 else "interrupted"
+    assert err.strip().splitlines()[-1] == f"rangedock {result.args[0]}: {word}", err
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert _everything(out_dir) == []  # no output, partial or staged
+
+
+@pytest.fixture(scope="module")
+def long_log(tmp_path_factory) -> Path:
+    """A 20000 s simulated run's CSV (200,000 ranges): a replay of it takes a few seconds."""
+    folder = tmp_path_factory.mktemp("log")
+    subprocess.run([sys.executable, "-m", "rangedock", "simulate", "fig2d", "--duration", "20000", "--csv",
+                    str(folder / "long.csv")], check=True, env=_env(), capture_output=True, timeout=300)
+    return folder / "long.csv"
+
+
+LONG = {
+    # command: (argv with {o} the output folder, moments [s] after the start)
+    "simulate": (["simulate", "fig2d", "--duration", "40000", "--csv", "{o}/run.csv"], (1.0, 4.0, 8.0)),
+    "montecarlo": (["montecarlo", "fig2d", "--runs", "300", "--engine", "loop", "--out", "{o}/mc", "--no-plots"],
+                   (1.0, 3.0, 6.0)),
+    "sweep": (["sweep", "fig2d", "--grid", "estimator_gain=1:300:30", "--grid", "excitation_gain=0.5:4:30",
+               "--runs-per-cell", "100", "--kernel", "numpy", "--out", "{o}/sw", "--no-plots"], (1.0, 3.0, 6.0)),
+    "reproduce": (["reproduce", "--out", "{o}/rep"], (1.0, 3.0, 5.0)),
+    "replay": (["replay", "{log}", "--json", "{o}/r.json", "--csv", "{o}/r.csv"], (1.0, 2.0)),
+}
+
+
+@pytest.mark.parametrize("command", LONG)
+def test_ctrl_c_at_several_moments_exits_130_with_no_file(command, tmp_path, long_log) -> None:
+    if command == "reproduce":
+        pytest.importorskip("matplotlib")
+    argv, moments = LONG[command]
+    for k, after in enumerate(moments):
+        out = tmp_path / f"try{k}"
+        out.mkdir()
+        result = _interrupt([a.format(o=out, log=long_log) for a in argv], tmp_path, after)
+        _assert_interrupted(result, out)
+
+
+def test_sigterm_exits_143_with_no_file(tmp_path) -> None:
+    out = tmp_path / "o"
+    out.mkdir()
+    result = _interrupt(["simulate", "fig2d", "--duration", "40000", "--csv", f"{out}/run.csv"], tmp_path, 1.5,
+                        signal.SIGTERM)
+    _assert_interrupted(result, out, code=143)
+
+
+# A SIGINT that lands while Python runs a finalizer raises its KeyboardInterrupt there, where
+# Python prints "Exception ignored in ..." and drops it. The object below raises the signal from
+# its own __del__, so the interrupt lands in a finalizer every time.
+_SWALLOWED = """
+import signal, sys
+import {module} as command
+from rangedock.cli import main
+
+class Finalized:
+    def __del__(self):
+        signal.raise_signal(signal.SIGINT)
+
+work = command.{function}
+
+def interrupted_in_a_finalizer(*args, **kwargs):
+    Finalized()  # collected at once: the SIGINT arrives inside __del__
+    return work(*args, **kwargs)
+
+command.{function} = interrupted_in_a_finalizer
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+@pytest.mark.parametrize(("module", "function", "argv"), [
+    ("rangedock.cli.simulate", "simulate", ["simulate", "fig2d", "--csv", "{o}/run.csv"]),
+    ("rangedock.cli.reproduce", "reproduce", ["reproduce", "--no-figures", "--out", "{o}/rep"]),
+    ("rangedock.analysis.montecarlo", "monte_carlo", ["montecarlo", "fig2d", "--runs", "2", "--out", "{o}/mc",
+                                                       "--no-plots"]),
+])
+def test_an_interrupt_swallowed_in_a_finalizer_is_not_lost(module, function, argv, tmp_path) -> None:
+    out = tmp_path / "o"
+    out.mkdir()
+    script = _SWALLOWED.format(module=module, function=function)
+    proc = subprocess.run([sys.executable, "-c", script, *(a.format(o=out) for a in argv)], cwd=tmp_path,
+                          env=_env(), capture_output=True, text=True, timeout=300)
+    result = subprocess.CompletedProcess(argv, proc.returncode, proc.stdout, proc.stderr)
+    _assert_interrupted(result, out)
+    assert proc.stdout == ""
