@@ -32,3 +32,11 @@ def test_importing_rangedock_stays_light():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_dir_lists_the_public_names_not_what_the_package_imported():
+    names = dir(rd)
+    assert "Any" not in names
+    assert set(rd.__all__) <= set(names)
+    public = [n for n in names if not n.startswith("_")]
+    assert all(getattr(rd, n) is not None for n in public)  # every listed name resolves

@@ -22,7 +22,7 @@ def test_fig2d_params_hold_both_conditions():
 
 
 def test_condition_9_names_the_limit():
-    with pytest.raises(ParameterError, match=r"condition \(9\).*estimator_gain must be < 355\.56"):
+    with pytest.raises(ParameterError, match=r"condition \(9\).*estimator_gain must be at most 355\.555"):
         DockingParams(**{**FIG2D, "estimator_gain": 400.0})
 
 

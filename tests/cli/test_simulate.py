@@ -64,3 +64,14 @@ def test_simulate_plot(tmp_path, capsys):
     assert main(["simulate", "fig3", "--duration", "10", "--plot", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"figure written to {png}" in capsys.readouterr().out
+
+
+def test_a_duration_shorter_than_half_a_period_is_refused_not_run_as_one_step(tmp_path, capsys):
+    from ._run import assert_one_line_error, run_cli
+
+    code, out, err = run_cli(["simulate", "fig2d", "--duration", "1e-9", "--csv", str(tmp_path / "x.csv")], capsys)
+    assert_one_line_error(code, err)
+    assert "duration [s] must be at least one period T = 0.1 s" in err and "got 1e-09 s" in err
+    assert out == "" and not (tmp_path / "x.csv").exists()
+    code, out, _ = run_cli(["simulate", "fig2d", "--duration", "0.1"], capsys)
+    assert code == 0 and ": 1 steps of T = 0.1 s" in out

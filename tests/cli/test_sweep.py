@@ -52,3 +52,20 @@ def test_help_explains_the_grid_syntax(capsys) -> None:
         main(["sweep", "--help"])
     text = capsys.readouterr().out
     assert "NAME=START:STOP:COUNT" in text and "--executor" in text and "--runs-per-cell" in text
+
+
+def test_out_of_memory_names_only_options_sweep_has(tmp_path, monkeypatch, capsys):
+    from rangedock.analysis import sweep as sweep_module
+
+    from ._run import assert_one_line_error, run_cli
+
+    def too_big(*args, **kwargs):
+        raise MemoryError("Unable to allocate 9.3 TiB for an array with shape (1250000000000,)")
+
+    monkeypatch.setattr(sweep_module, "sweep", too_big)
+    code, _, err = run_cli(["sweep", "fig2d", "--grid", "estimator_gain=10", "--out", str(tmp_path / "sw"),
+                            "--no-plots"], capsys)
+    assert_one_line_error(code, err)
+    assert "out of memory" in err and "--runs-per-cell" in err and "--chunk-size" in err
+    assert "--duration" not in err  # sweep has no --duration
+    assert not (tmp_path / "sw").exists()

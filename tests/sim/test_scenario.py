@@ -98,6 +98,8 @@ excitation_gain = 4.0
          r"has no option\(s\) \['sigma'\]"),
         ({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0], "sensors": {"gps": []}}, r"unknown \[sensors\] key"),
         ({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0], "duration": -1.0}, r"duration \[s\] must be > 0"),
+        ({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0], "duration": 1e-9},
+         r"duration \[s\] must be at least one period T = 0.1 s .*got 1e-09 s"),
         ({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0], "planar": True}, "uav_start must be 3 finite numbers"),
         ({"params": FIG2D_PARAMS, "uav_start": [1.0, 2.0],
           "landmark": {"kind": "orbiting", "initial": [0, 0], "amplitude": [1, 1], "angular_rate": ["import os"]}},
