@@ -181,3 +181,31 @@ def test_a_zero_stamp_is_refused_and_unix_times_are_kept(tmp_path) -> None:
     back, _ = read_bag(write_bag(unix, tmp_path / "u.bag"), **TOPICS)
     assert back.meta["time_origin_ns"] == 1_766_534_400 * 1_000_000_000
     np.testing.assert_allclose(back.t, np.arange(5) * 0.5, rtol=0, atol=1e-12)
+
+
+def test_write_bag_writes_a_links_target_and_through_a_fifo(tmp_path) -> None:
+    import os
+    import stat
+    import threading
+
+    log = _log(np.arange(20) * 100_000_000 / 1e9)
+    target = tmp_path / "bags" / "flight.mcap"
+    target.parent.mkdir()
+    link = tmp_path / "latest.mcap"
+    link.symlink_to(target)
+    write_bag(log, link)
+    assert link.is_symlink()
+    _, meta = _mcap(target)
+    assert "relative_file_paths:\n- flight.mcap\n" in meta["rosbag2"]  # the file's own name
+    fifo = tmp_path / "pipe.bag"
+    os.mkfifo(fifo)
+    got: list[bytes] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()), daemon=True)
+    reader.start()
+    write_bag(log, fifo, overwrite=True)
+    reader.join(timeout=30)
+    assert got[0].startswith(b"#ROSBAG V2.0\n") and stat.S_ISFIFO(os.lstat(fifo).st_mode)
+    plain = tmp_path / "copy.bag"
+    plain.write_bytes(got[0])
+    back, _ = read_bag(plain, **TOPICS)
+    np.testing.assert_array_equal(back.t, log.t)
