@@ -133,7 +133,6 @@ class Outputs:
     def __init__(self, *, commit_check: Callable[[], None] | None = None) -> None:
         self._inputs: list[tuple[str | None, PathLike]] = []
         self._pending: list[_Pending] = []
-        self._folders: list[tuple[str | None, Path]] = []
         self._made: list[Path] = []
         self._commit_check = commit_check
 
@@ -178,7 +177,6 @@ class Outputs:
             tempfile.TemporaryFile(dir=dest).close()
         except OSError as exc:
             raise type(exc)(exc.errno, exc.strerror, str(path)) from None
-        self._folders.append((label, dest))
         return path
 
     def file(self, path: PathLike, label: str | None = None, *, folder_ok: bool = False) -> Path:
@@ -242,13 +240,11 @@ class Outputs:
         for p in self._pending:  # every output is there before any is put in place
             if not os.path.lexists(p.staged):
                 raise OutputError(f"{_label(p.label, p.user)}: the writer produced nothing")
-        done: list[_Pending] = []
         for p in self._pending:
             try:
                 self._put(p, new_mode)
             except OSError as exc:
                 raise type(exc)(exc.errno, exc.strerror, str(p.user)) from None
-            done.append(p)
             shutil.rmtree(p.stage, ignore_errors=True)
         self._pending = []
         self._made = []

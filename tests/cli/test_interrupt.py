@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parents[2] / "src"
+LIAS = Path(__file__).resolve().parents[1] / "data" / "lias" / "lias_fast_tag0_slice_ranges.csv"
 
 pytestmark = pytest.mark.slow
 
@@ -118,8 +119,14 @@ sys.exit(main(sys.argv[1:]))
     ("rangedock.cli.reproduce", "reproduce", ["reproduce", "--no-figures", "--out", "{o}/rep"]),
     ("rangedock.analysis.montecarlo", "monte_carlo", ["montecarlo", "fig2d", "--runs", "2", "--out", "{o}/mc",
                                                        "--no-plots"]),
+    ("rangedock.analysis.sweep", "sweep", ["sweep", "fig2d", "--grid", "estimator_gain=10", "--runs-per-cell", "1",
+                                           "--kernel", "numpy", "--out", "{o}/sw", "--no-plots"]),
+    ("rangedock.replay", "replay", ["replay", str(LIAS), "--anchor", "1", "--json", "{o}/r.json"]),
+    ("rangedock.cli.demo", "simulate", ["demo", "--out", "{o}/demo"]),
 ])
 def test_an_interrupt_swallowed_in_a_finalizer_is_not_lost(module, function, argv, tmp_path) -> None:
+    if argv[0] == "demo":
+        pytest.importorskip("matplotlib")
     out = tmp_path / "o"
     out.mkdir()
     script = _SWALLOWED.format(module=module, function=function)
