@@ -75,7 +75,7 @@ def installed() -> Iterator[None]:
             time.sleep(0.02)
             if done.is_set():
                 return
-            _thread.interrupt_main(_arrived[-1])
+            _thread.interrupt_main(signal.Signals(_arrived[-1]))
 
     watcher = threading.Thread(target=repost, name="rangedock-interrupt", daemon=True)
     watcher.start()
@@ -93,5 +93,5 @@ def installed() -> Iterator[None]:
         done.set()
         swallowed.set()
         sys.unraisablehook = old_hook
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)

@@ -560,14 +560,15 @@ def read_bag(
     report.anchor = chosen
     aid = None if chosen is None else _anchor_id(chosen)
     meta: dict[str, Any] = {"bag": report.to_dict(), **extra}
-    t = None
     if input_topic is None:
         # integer nanoseconds since midnight (UTC) of the first range's day, then seconds: exact
         origin = int(t_ns.min()) // _DAY_NS * _DAY_NS
         meta["time_origin_ns"] = origin
-        t = (t_ns - np.int64(origin)) / 1e9
+        seconds = (t_ns - np.int64(origin)) / 1e9
+    else:
+        seconds = extra["t_s"]  # the input's own t_s, not rounded to ns
     log = RangeLog(
-        t=extra["t_s"] if input_topic is not None else t,  # the input's own t_s, not rounded to ns
+        t=seconds,
         range=rng,
         odometry=odo,
         odometry_kind=kind,  # type: ignore[arg-type]
