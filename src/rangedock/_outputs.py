@@ -35,7 +35,7 @@ from typing import Any, Self
 
 from .errors import OutputError
 
-__all__ = ["Outputs", "OutputError", "write_file", "staged", "open_stream", "same_file", "numbered"]
+__all__ = ["Outputs", "OutputError", "write_file", "staged", "open_stream", "same_file", "numbered", "reword"]
 
 PathLike = str | os.PathLike[str]
 
@@ -95,12 +95,16 @@ def _kind(path: PathLike, label: str | None, *, folder: bool = False) -> tuple[P
     raise OutputError(f"{_label(label, path)}: is a socket (or another special file) rangedock does not write to")
 
 
-def _reword(exc: BaseException, staged: Path, user: PathLike) -> BaseException:
-    """``exc`` with the staging path in its message replaced by the user's path."""
+def reword(exc: BaseException, staged: Path, user: PathLike) -> BaseException:
+    """``exc`` with the staging path ``staged`` (and what is under it) in its message replaced by
+    the user's path ``user``; ``exc`` itself when it names neither."""
     text_staged, text_user = str(staged), str(user)
-    if isinstance(exc, OSError) and exc.errno is not None and (
-            exc.filename is None or str(exc.filename).startswith(str(staged.parent))):
-        return type(exc)(exc.errno, exc.strerror or str(exc), text_user)
+    if isinstance(exc, OSError) and exc.errno is not None:
+        name = None if exc.filename is None else str(exc.filename)
+        if name is None or name.startswith(str(staged.parent)):
+            if name is not None and name.startswith(text_staged):
+                text_user += name[len(text_staged):]  # a file inside a staged folder
+            return type(exc)(exc.errno, exc.strerror or str(exc), text_user)
     new_args = tuple(a.replace(text_staged, text_user).replace(str(staged.parent) + os.sep, "")
                      if isinstance(a, str) else a for a in exc.args)
     if new_args != exc.args:
@@ -182,8 +186,8 @@ class Outputs:
     def file(self, path: PathLike, label: str | None = None, *, folder_ok: bool = False) -> Path:
         """Declare the output ``path`` (checked now) and return where its writer writes it. A
         path declared already returns its staging path again."""
-        for p in self._pending:
-            if _real(p.user) == _real(path) and (label is None or p.label == label):
+        for p in self._pending:  # the same name declared again (a link to it is another name: a clash)
+            if os.path.abspath(p.user) == os.path.abspath(path) and (label is None or p.label == label):
                 return p.staged
         self._check_clash(path, label)
         dest, kind = _kind(path, label, folder=folder_ok)
@@ -207,7 +211,7 @@ class Outputs:
         try:
             writer(staged)
         except Exception as exc:
-            new = _reword(exc, staged, path)
+            new = reword(exc, staged, path)
             if new is exc:
                 raise
             raise new from None
@@ -295,7 +299,7 @@ def staged(path: PathLike) -> Iterator[Path]:
         try:
             yield tmp
         except Exception as exc:
-            new = _reword(exc, tmp, path)
+            new = reword(exc, tmp, path)
             if new is exc:
                 raise
             raise new from None

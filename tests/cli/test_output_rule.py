@@ -339,3 +339,55 @@ def test_demo_numbers_its_png_in_the_working_folder(tmp_path, monkeypatch, capsy
     assert (tmp_path / "rangedock-demo-fig2d.png").read_bytes() == b"my earlier figure"
     assert (tmp_path / "rangedock-demo-fig2d-2.png").read_bytes()[:8] == PNG
     assert str(tmp_path / "rangedock-demo-fig2d-2.png") in out
+
+
+# -- special files inside the output folders of montecarlo, sweep, reproduce and demo -----------------
+FOLDER_COMMANDS = {
+    # command: (argv before --out, the output file made special, the first bytes it gets)
+    "montecarlo": (MC, "runs.csv", b"index,"),
+    "sweep": (SWEEP, "sweep.csv", b"estimator_gain,"),
+    "reproduce": (REPRO, "metrics.md", b""),
+    "demo": (["demo"], "rangedock-demo-fig2d.png", PNG),
+}
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "symlink"])
+@pytest.mark.parametrize("command", FOLDER_COMMANDS)
+def test_a_special_file_inside_an_output_folder_is_kept(command, kind, device, tmp_path, capsys) -> None:
+    argv, name, head = FOLDER_COMMANDS[command]
+    if command == "demo":
+        pytest.importorskip("matplotlib")
+    out = tmp_path / "out"
+    out.mkdir()
+    special = out / name
+    reader = None
+    if kind == "fifo":
+        os.mkfifo(special)
+        reader = _Reader(special)
+    elif kind == "device":
+        (device(name)).rename(special)
+    else:
+        target = tmp_path / f"target-{name}"
+        target.write_bytes(b"old")
+        special.symlink_to(target)
+    code, _, err = run_cli([*argv, "--out", str(out)], capsys)
+    assert code == 0, err
+    mode = os.lstat(special).st_mode
+    if kind == "fifo":
+        assert reader is not None and reader.join().startswith(head) and stat.S_ISFIFO(mode)
+    elif kind == "device":
+        assert stat.S_ISCHR(mode)
+    else:
+        assert stat.S_ISLNK(mode) and target.read_bytes().startswith(head) and target.read_bytes() != b"old"
+    assert not [p for p in out.rglob(".*")]  # no staging left
+
+
+def test_two_outputs_made_one_by_a_link_inside_the_folder_are_refused(tmp_path, capsys) -> None:
+    out = tmp_path / "mc"
+    out.mkdir()
+    (out / "summary.json").write_text("mine")
+    (out / "runs.csv").symlink_to(out / "summary.json")
+    code, stdout, err = run_cli([*MC, "--out", str(out)], capsys)
+    assert_one_line_error(code, err)
+    assert "are the same file" in err and stdout == ""
+    assert (out / "summary.json").read_text() == "mine"

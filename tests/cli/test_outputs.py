@@ -156,3 +156,17 @@ def test_written_files_have_normal_permissions(tmp_path, capsys):
     os.umask(mask)
     assert (tmp_path / "a.csv").stat().st_mode & 0o777 == 0o666 & ~mask
     assert _leftovers(tmp_path) == ["a.csv"]
+
+
+def test_a_failing_figure_of_reproduce_is_named_by_its_place_in_out(tmp_path, mpl, monkeypatch, capsys):
+    from matplotlib.figure import Figure
+
+    def full_disk(self, fname, *args, **kwargs):
+        raise OSError(28, "No space left on device", str(fname))
+
+    monkeypatch.setattr(Figure, "savefig", full_disk)
+    out = tmp_path / "rep"
+    code, _, err = run_cli(["reproduce", "--out", str(out)], capsys)
+    assert_one_line_error(code, err)
+    assert f"{out}/figures/fig2_states.png: No space left on device" in err
+    assert ".tmp" not in err and _leftovers(tmp_path) == []

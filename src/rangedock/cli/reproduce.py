@@ -9,6 +9,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .._outputs import reword
 from ..paper.reproduce import REPRODUCE_COMMAND, reproduce, write_reproduction
 from ._common import Outputs, default_output, exit_codes, require_plotting
 from .progress import Progress
@@ -50,8 +51,14 @@ def run(args: argparse.Namespace) -> int:
         root = Path(tempfile.mkdtemp(dir=out, prefix=".reproduction.", suffix=".tmp"))
         staging = root / out.name
         try:
-            files = write_reproduction(rep, staging, figures=not args.no_figures, progress=Progress,
-                                       command=_command(out, args.no_figures))
+            try:
+                files = write_reproduction(rep, staging, figures=not args.no_figures, progress=Progress,
+                                           command=_command(out, args.no_figures))
+            except Exception as exc:  # a message names DIR, never the staging folder
+                new = reword(exc, staging, out)
+                if new is exc:
+                    raise
+                raise new from None
             folders = {out}
             for src in sorted(p for p in staging.rglob("*") if p.is_file()):
                 dest = out / src.relative_to(staging)
