@@ -391,3 +391,15 @@ def test_two_outputs_made_one_by_a_link_inside_the_folder_are_refused(tmp_path, 
     assert_one_line_error(code, err)
     assert "are the same file" in err and stdout == ""
     assert (out / "summary.json").read_text() == "mine"
+
+
+def test_a_full_device_fails_in_one_line_and_stays_a_device(tmp_path, capsys) -> None:
+    full = tmp_path / "full"
+    try:
+        os.mknod(full, 0o666 | stat.S_IFCHR, os.stat("/dev/full").st_rdev)  # /dev/full's numbers, our node
+    except (PermissionError, OSError) as exc:
+        pytest.skip(f"cannot make a device node here: {exc}")
+    code, out, err = run_cli([*SIM, "--csv", str(full)], capsys)
+    assert_one_line_error(code, err)
+    assert f"{full}: No space left on device" in err and out == ""
+    assert stat.S_ISCHR(os.lstat(full).st_mode) and _names(tmp_path) == ["full"]
