@@ -68,3 +68,14 @@ def test_a_log_without_anchor_column_says_the_log_not_anchor_none(tmp_path: Path
     assert main(["replay", str(log)]) == 2
     err = capsys.readouterr().err
     assert "the log has fewer than two ranges" in err and "anchor None" not in err
+
+
+def test_a_folder_that_is_not_a_bag_is_named_as_such(tmp_path, capsys):
+    from ._run import assert_one_line_error, run_cli
+
+    folder = tmp_path / "dir.bag"
+    folder.mkdir()
+    code, out, err = run_cli(["replay", str(folder)], capsys)
+    assert_one_line_error(code, err)
+    assert f"{folder}: a folder, and not a ROS 2 bag (no metadata.yaml in it)" in err
+    assert "CSV log" not in err.split(";")[0] and out == ""
