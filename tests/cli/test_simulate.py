@@ -11,7 +11,7 @@ from rangedock.cli import main
 
 def test_simulate_writes_csv_with_units_and_the_run(tmp_path, capsys):
     out = tmp_path / "t.csv"
-    assert main(["simulate", "fig2d", "--out", str(out)]) == 0
+    assert main(["simulate", "fig2d", "--csv", str(out)]) == 0
     stdout = capsys.readouterr().out
     assert f"trajectory written to {out}" in stdout
     assert "docking time (d stays < 1 m)" in stdout
@@ -37,7 +37,7 @@ def test_simulate_user_toml_with_overrides(tmp_path, capsys):
         'estimator_gain = 10.0\ncontrol_gain = 5.0\nexcitation_gain = 4.0\nterminal_distance = 0.5\n'
     )
     out = tmp_path / "mine.csv"
-    assert main(["simulate", str(toml), "--duration", "20", "--out", str(out)]) == 0
+    assert main(["simulate", str(toml), "--duration", "20", "--csv", str(out)]) == 0
     assert "mine: 200 steps of T = 0.1 s" in capsys.readouterr().out
     data = np.loadtxt(out, delimiter=",", skiprows=1)
     assert data.shape[0] == 201
@@ -64,3 +64,14 @@ def test_simulate_plot(tmp_path, capsys):
     assert main(["simulate", "fig3", "--duration", "10", "--plot", str(png)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert f"figure written to {png}" in capsys.readouterr().out
+
+
+def test_a_duration_shorter_than_half_a_period_is_refused_not_run_as_one_step(tmp_path, capsys):
+    from ._run import assert_one_line_error, run_cli
+
+    code, out, err = run_cli(["simulate", "fig2d", "--duration", "1e-9", "--csv", str(tmp_path / "x.csv")], capsys)
+    assert_one_line_error(code, err)
+    assert "duration [s] must be at least one period T = 0.1 s" in err and "got 1e-09 s" in err
+    assert out == "" and not (tmp_path / "x.csv").exists()
+    code, out, _ = run_cli(["simulate", "fig2d", "--duration", "0.1"], capsys)
+    assert code == 0 and ": 1 steps of T = 0.1 s" in out

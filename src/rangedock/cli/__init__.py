@@ -21,7 +21,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from ..errors import LogError, MeasurementError, ParameterError, ScenarioError
+from ..errors import LogError, MeasurementError, OutputError, ParameterError, ScenarioError
+from . import _interrupt
 from ._common import CLIError
 
 __all__ = ["main", "build_parser"]
@@ -32,7 +33,7 @@ _COMMANDS: tuple[str, ...] = (
 )
 
 #: Errors that are the user's input or environment: one line, exit 2.
-_INPUT_ERRORS = (ParameterError, ScenarioError, MeasurementError, LogError, CLIError, OSError, ImportError,
+_INPUT_ERRORS = (OutputError, ParameterError, ScenarioError, MeasurementError, LogError, CLIError, OSError, ImportError,
                  ValueError, ArithmeticError, UnicodeError)
 
 
@@ -125,10 +126,20 @@ def _announce_compiling() -> None:
     engine.on_compile(_compiling)
 
 
-def _one_line(exc: BaseException) -> str:
+#: What needs less memory, in each command's own options (a hint names only options the command has).
+_MEMORY_HINTS = {
+    "simulate": "a shorter --duration needs less",
+    "montecarlo": "fewer --runs, or a scenario with a shorter duration, needs less",
+    "sweep": "fewer --runs-per-cell, a smaller --grid or a smaller --chunk-size needs less",
+    "reproduce": "",
+}
+
+
+def _one_line(exc: BaseException, command: str = "") -> str:
     text = str(exc)
     if isinstance(exc, MemoryError):
-        hint = "" if "--duration" in text else " (a shorter --duration or fewer runs needs less)"
+        hint = _MEMORY_HINTS.get(command, "")
+        hint = f" ({hint})" if hint and "--" not in text else ""
         return f"out of memory: {text or 'an array did not fit'}{hint}"
     if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
         return f"{exc.filename}: {exc.strerror}"
@@ -165,29 +176,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     args.argv = list(sys.argv[1:] if argv is None else argv)
     debug = os.environ.get("RANGEDOCK_DEBUG", "") not in ("", "0")
     where = f"rangedock {args.command}"
-    try:
-        code = int(args.func(args))
-        sys.stdout.flush()
-        return code
-    except BrokenPipeError:
-        _quiet_stdout()
-        return 0
-    except KeyboardInterrupt:
-        if debug:
-            raise
-        print(f"{where}: interrupted", file=sys.stderr)
-        return 130
-    except _INPUT_ERRORS + (MemoryError,) as exc:
-        if debug:
-            raise
-        print(f"{where}: error: {_one_line(exc)}", file=sys.stderr)
-        return 2
-    except Exception as exc:
-        if debug:
-            raise
-        print(f"{where}: internal error: {type(exc).__name__}: {_one_line(exc)} (a bug: please report it; "
-              "RANGEDOCK_DEBUG=1 shows the traceback)", file=sys.stderr)
-        return 2
+    with _interrupt.installed():
+        try:
+            code = int(args.func(args))
+            sys.stdout.flush()
+            if code == 0:  # an interrupt Python swallowed (in a finalizer) still ends the command
+                _interrupt.check()
+            return code
+        except BrokenPipeError:
+            _quiet_stdout()
+            return 0
+        except KeyboardInterrupt as exc:
+            if debug:
+                raise
+            terminated = isinstance(exc, _interrupt.Terminated)
+            print(f"{where}: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+            return 143 if terminated else 130
+        except _INPUT_ERRORS + (MemoryError,) as exc:
+            if debug:
+                raise
+            print(f"{where}: error: {_one_line(exc, args.command)}", file=sys.stderr)
+            return 2
+        except Exception as exc:
+            if debug:
+                raise
+            print(f"{where}: internal error: {type(exc).__name__}: {_one_line(exc)} (a bug: please report it; "
+                  "RANGEDOCK_DEBUG=1 shows the traceback)", file=sys.stderr)
+            return 2
 
 
 def _ignore_file_size_signal() -> None:

@@ -11,11 +11,12 @@ from pathlib import Path
 from typing import Any
 
 from .._jsonutil import jsonable
+from .._outputs import write_file
 from ..errors import ParameterError, ParameterWarning
 from ..estimators import available as available_estimators
 from ..gate import VEHICLE_RADIUS, RangeGate, flight_safety_problem
 from ..sim.scenario import load_scenario
-from ._common import CLIError, exit_codes
+from ._common import CLIError, check_flight_outputs, exit_codes
 
 __all__ = ["register", "run"]
 
@@ -180,6 +181,7 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
     if not (math.isfinite(args.vehicle_radius) and args.vehicle_radius >= 0):
         raise CLIError(f"--vehicle-radius must be a number >= 0 [m], got {args.vehicle_radius:g}")
     name = args.scenario or ("journal_3d_flight" if args.dims == 3 else "section6_experiment")
+    check_flight_outputs(args.log, args.json, name)  # before connecting: exit 2 naming both
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ParameterWarning)
         scenario = load_scenario(name)
@@ -296,7 +298,8 @@ def run(args: argparse.Namespace) -> int:
         if target is not None:
             target.close()
     if args.json is not None:
-        args.json.write_text(json.dumps(jsonable(result.to_dict()), indent=2, allow_nan=False) + "\n")
+        text = json.dumps(jsonable(result.to_dict()), indent=2, allow_nan=False) + "\n"
+        write_file(args.json, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     _print(result)
     if result.stop_reason in ("error", "link error"):
         print(f"fly: {result.stop_reason}: {result.message}", file=sys.stderr)
