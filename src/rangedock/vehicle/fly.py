@@ -244,7 +244,7 @@ def fly(
     progress: Callable[[float, float, str], None] | None = None,
     stop: Callable[[int, Sample], bool] | None = None,
     altitude_band: tuple[float, float] | None = None,
-    speed_tracking: bool = True,
+    speed_tracking: bool = False,
     dims: int | None = None,
 ) -> FlightResult:
     """Fly one docking; see the module docstring.
