@@ -178,7 +178,8 @@ def fly(
 
             try:
                 result = fly_loop(link, ap, p, source, takeoff=takeoff, max_time=max_time, geofence=geofence,
-                                  initial_estimate=sc.initial_estimate, log=log, stop=provoke, stream_rate=2.0 / T)
+                                  initial_estimate=sc.initial_estimate, log=log, stop=provoke, stream_rate=2.0 / T,
+                                  altitude_band=sc.altitude_band if p.dimension == 3 else None)
             except LinkError as exc:
                 out.update(refused=str(exc), docked=False)
             else:  # flown: its summary (a refusal keeps its ULog too, below, to say why)

@@ -114,8 +114,8 @@ class AltitudeBand:
     The journal's spatial excitation moves the vehicle up and down as much as sideways. Near an
     edge of the band the vertical part of the command is limited to the speed that would reach
     the edge in ``time`` seconds (so the vehicle slows to zero at the edge instead of crossing
-    it); outside the band it is turned back towards it. The horizontal part is left alone, so
-    the command's norm only shrinks: ||u|| <= U still holds. The navigator sees the measured
+    it); outside the band it is turned back towards it (the horizontal part shortened if need
+    be). Inside the band the horizontal part is left alone; ||u|| <= U always holds. The navigator sees the measured
     displacement, so the estimate is unaffected; only the excitation's vertical share is lost
     while the vehicle rides an edge.
 
@@ -146,6 +146,10 @@ class AltitudeBand:
             return u_ned
         out = u_ned.copy()
         out[2] = down
+        horizontal = math.hypot(out[0], out[1])
+        room = math.sqrt(max(max_speed * max_speed - down * down, 0.0))
+        if horizontal > room:  # turned back outside the band: the climb first, ||u|| <= U still
+            out[:2] *= room / horizontal
         return out
 
     def __repr__(self) -> str:

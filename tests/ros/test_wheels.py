@@ -17,7 +17,10 @@ def test_the_ros2_extra_is_the_wheel_list() -> None:
     extras = tomllib.loads((ROOT / "pyproject.toml").read_text("utf-8"))["project"]["optional-dependencies"]
     assert tuple(extras["ros2"]) == wheels.REQUIREMENTS
     # never pulled in with everything else: the wheels re-execute every interpreter of the environment
-    assert "ros2" not in " ".join(extras["all"]) and "ros2" not in " ".join(extras["test"])
+    (everything,) = extras["all"]
+    assert "ros2" not in everything.split("[", 1)[1].rstrip("]").split(",")
+    wheel_names = {r.split("=")[0] for r in wheels.REQUIREMENTS}
+    assert not wheel_names & {r.split(">")[0].split("=")[0] for r in extras["test"]}  # (mcap-ros2-support is no wheel)
 
 
 def test_the_venv_is_in_the_cache_named_by_the_requirements(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -451,6 +451,8 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
         with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
             return rangefinder(sitl, out) if case == "rangefinder" else second_flight(sitl, out)
     params = {"GUID_TIMEOUT": 3}
+    if case == "dock3d":  # the 3D flight climbs past the SITL rangefinder's default 7 m: a lidar's 40 m
+        params["RNGFND1_MAX_CM"] = 4000
     with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params=params) as sitl:
         if case == "range_loss":
             result: dict[str, Any] = {"case": case}
@@ -481,7 +483,13 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
         result = {"case": case}
         work = out.parent
         log, js = work / f"{case}.csv", work / f"{case}.json"
-        if case == "dock":
+        if case == "dock3d":
+            proc = subprocess.run(
+                _rangedock("--dims", "3", "--landmark-ned", "16,-12,-13", "--log", str(log), "--json", str(js)),
+                capture_output=True, text=True, timeout=180,
+            )
+            result.update(returncode=proc.returncode, stdout=proc.stdout, stderr=proc.stderr[-2000:], log=str(log))
+        elif case == "dock":
             proxy.inject_every = 0.05
             proc = subprocess.run(
                 _rangedock("--landmark-ned", "12,-9,-5", "--log", str(log), "--json", str(js)),

@@ -8,6 +8,7 @@ skip, saying why, only where it is absent or ``unshare -n`` is not permitted.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -251,6 +252,31 @@ def test_ctrl_c_sends_zero_velocity_and_exits_cleanly(workdir: str) -> None:
     assert r["commands"][-1][1:4] == [0.0, 0.0, 0.0]
     tr = _track(r)
     assert tr[-1, 3] < 0.2 and tr[-1, 4] == 4
+
+
+def test_a_3d_flight_docks_to_a_landmark_of_unknown_height_inside_the_band(workdir: str) -> None:
+    """The journal's 3D scheme on GPS-less ArduCopter: the landmark 20 m away and 8 m above the
+    take-off height (no relative height given), all three axes commanded; the log replays in 3D."""
+    from rangedock.io.logs import read_log
+    from rangedock.replay import replay
+
+    r = drive("dock3d", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 0, r["stderr"]
+    assert f["docked"] and f["dims"] == 3 and f["final_distance_m"] <= 2.0
+    assert f["altitude_band_m"] == [2.0, 25.0]
+    assert 2.0 <= f["min_true_altitude_m"] and f["max_true_altitude_m"] <= 25.0
+    assert f["max_true_altitude_m"] > 10.0  # it climbed towards the landmark (13 m up)
+    assert f["max_command_mps"] <= f["max_speed_mps"] * (1 + 1e-9)
+    log = read_log(f["log"])
+    assert log.dimension == 3
+    res = replay(log, params=dataclasses.replace(rangedock.load_scenario("journal_3d_flight").params,
+                                                 terminal_distance=0.0))
+    summary = res.summary()
+    # scored in 3D against the log's truth: the paper's estimator, still in its transient at a
+    # docking 44 s in, within a couple of metres of the landmark's true 3D position
+    assert len(summary.final_landmark_estimate) == 3 and summary.final_error_m < 3.0 and not summary.diverged
+    assert summary.n_ranges >= 0.9 * f["periods"]
 
 
 def _brakes_to_a_hover(r: dict[str, Any], t_end: float) -> None:
