@@ -15,6 +15,10 @@ UWB seed 100 + i:
   ``RNGFND1_MAX_CM 4000``, since the flights climb past the default 7 m);
 * PX4 v1.16 SITL (SIH, speed factor 8), OFFBOARD, no altitude setpoint.
 
+with the paper's estimator (6), and without GPS also with ``recommended`` (the estimator the
+docs say to fly on real sensors: it fits the landmark over windows, which copes with the
+optical-flow EKF's drift and scale error, larger the higher the vehicle flies).
+
 Each flight beside ``rangedock.simulate`` of the ideal-sensor 3D single integrator from the
 flight's true start (the ratio is the flight's docking time over it), with its lowest and highest
 true altitude against the band.
@@ -45,7 +49,13 @@ FIGURE = ROOT / "docs" / "figures" / "flight_3d_track.png"
 START, END = "<!-- flight-3d:start -->", "<!-- flight-3d:end -->"
 INSIDE = "RANGEDOCK_FLIGHT_3D_NAMESPACE"
 SCENARIO = "journal_3d_flight"
-ROWS = ("ArduCopter, GPS", "ArduCopter, no GPS (optical flow)", "PX4 SIH")
+#: (row, stack, GPS, estimator)
+ROWS = (
+    ("ArduCopter, GPS, paper", "ardupilot", True, "paper"),
+    ("ArduCopter, no GPS (optical flow), paper", "ardupilot", False, "paper"),
+    ("ArduCopter, no GPS (optical flow), recommended", "ardupilot", False, "recommended"),
+    ("PX4 SIH, paper", "px4", True, "paper"),
+)
 RATIO, FINAL_M = 1.5, 2.0  # the acceptance
 
 
@@ -73,7 +83,8 @@ def ideal_docking_time(start: list[float], landmark: tuple[float, float, float])
     return float(tr.t[-1]) if int(tr.status[-1]) == 2 else None
 
 
-def ardupilot_flight(i: int, landmark: tuple[float, float, float], takeoff: float, gps: bool) -> dict[str, Any]:
+def ardupilot_flight(i: int, landmark: tuple[float, float, float], takeoff: float, gps: bool,
+                     estimator: str) -> dict[str, Any]:
     import rangedock as rd
     from rangedock.vehicle.autopilot import detect
     from rangedock.vehicle.fly import fly
@@ -88,25 +99,27 @@ def ardupilot_flight(i: int, landmark: tuple[float, float, float], takeoff: floa
         try:
             r = fly(link, detect(link), sc.params, SimRange(landmark, sc.range_sensor, seed=100 + i), takeoff=takeoff,
                     origin=None if gps else DEFAULT_HOME[:3], max_time=400.0, altitude_band=sc.altitude_band,
-                    initial_estimate=sc.initial_estimate, dims=3)
+                    initial_estimate=sc.initial_estimate, dims=3, estimator=estimator)
         finally:
             link.close()
     return r.to_dict(series=True)
 
 
-def px4_flight(i: int, landmark: tuple[float, float, float], takeoff: float) -> dict[str, Any]:
+def px4_flight(i: int, landmark: tuple[float, float, float], takeoff: float, estimator: str) -> dict[str, Any]:
     from px4_flight import fly as px4_fly
 
     return px4_fly(landmark=landmark, scenario=SCENARIO, takeoff=takeoff, max_time=400.0, seed=100 + i,
-                   speed_factor=8.0)
+                   speed_factor=8.0, estimator=estimator)
 
 
-def one(row: str, i: int, landmark: tuple[float, float, float], takeoff: float) -> dict[str, Any]:
+def one(row: tuple[str, str, bool, str], i: int, landmark: tuple[float, float, float],
+        takeoff: float) -> dict[str, Any]:
     wall0 = time.perf_counter()
-    if row == ROWS[2]:
-        f = px4_flight(i, landmark, takeoff)
+    _, stack, gps, estimator = row
+    if stack == "px4":
+        f = px4_flight(i, landmark, takeoff, estimator)
     else:
-        f = ardupilot_flight(i, landmark, takeoff, gps=row == ROWS[0])
+        f = ardupilot_flight(i, landmark, takeoff, gps, estimator)
     start = f.get("start_true_position_m") or [0.0, 0.0, -takeoff]
     ideal = ideal_docking_time(start, landmark)
     t = f.get("docking_time_s")
@@ -138,7 +151,7 @@ def acceptance(flights: list[dict[str, Any]]) -> dict[str, Any]:
             "inside_band": all(f["inside_band"] for f in flights), "ok": ok and len(flights) > 0}
 
 
-def run_all(n: int, rows: list[str]) -> dict[str, Any]:
+def run_all(n: int, rows: list[tuple[str, str, bool, str]]) -> dict[str, Any]:
     out: dict[str, Any] = {"scenario": SCENARIO, "rows": {}}
     t0 = time.perf_counter()
     total, done = n * len(rows), 0
@@ -149,9 +162,10 @@ def run_all(n: int, rows: list[str]) -> dict[str, Any]:
             flights.append(f)
             done += 1
             eta = (time.perf_counter() - t0) / done * (total - done)
-            print(f"\rflight {done}/{total} ({row}): {'docked' if f['docked'] else f['stop_reason']}, ratio "
+            print(f"\rflight {done}/{total} ({row[0]}): {'docked' if f['docked'] else f['stop_reason']}, ratio "
                   f"{f['time_ratio'] or math.nan:.2f}; ~{eta:.0f} s left   ", end="", file=sys.stderr, flush=True)
-        out["rows"][row] = {"flights": flights, "acceptance": acceptance(flights)}
+        out["rows"][row[0]] = {"stack": row[1], "gps": row[2], "estimator": row[3], "flights": flights,
+                               "acceptance": acceptance(flights)}
     print(file=sys.stderr)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
@@ -200,7 +214,7 @@ def figure(data: dict[str, Any], path: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=10)
-    ap.add_argument("--rows", nargs="*", default=list(ROWS), choices=ROWS)
+    ap.add_argument("--rows", nargs="*", default=[r[0] for r in ROWS], choices=[r[0] for r in ROWS])
     ap.add_argument("--out", type=Path, default=RESULTS)
     ap.add_argument("--update-doc", action="store_true")
     ap.add_argument("--from-json", action="store_true")
@@ -213,7 +227,7 @@ def main() -> None:
     else:
         if not inside(INSIDE):
             rerun_inside(INSIDE)
-        data = run_all(args.flights, args.rows)
+        data = run_all(args.flights, [r for r in ROWS if r[0] in args.rows])
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(data, indent=1) + "\n")
     print(json.dumps({name: row["acceptance"] for name, row in data["rows"].items()}, indent=1))

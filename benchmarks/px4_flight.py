@@ -61,6 +61,7 @@ def fly(
     geofence: float | None = None,
     feedforward: bool = True,
     sih_sensor_params: bool = True,
+    estimator: str = "paper",
 ) -> dict[str, Any]:
     """Fly one docking with :func:`rangedock.vehicle.fly.fly` against a fresh PX4 SITL; the summary."""
     from rangedock.errors import LinkError
@@ -179,7 +180,7 @@ def fly(
             try:
                 result = fly_loop(link, ap, p, source, takeoff=takeoff, max_time=max_time, geofence=geofence,
                                   initial_estimate=sc.initial_estimate, log=log, stop=provoke, stream_rate=2.0 / T,
-                                  altitude_band=sc.altitude_band if p.dimension == 3 else None)
+                                  altitude_band=sc.altitude_band if p.dimension == 3 else None, estimator=estimator)
             except LinkError as exc:
                 out.update(refused=str(exc), docked=False)
             else:  # flown: its summary (a refusal keeps its ULog too, below, to say why)

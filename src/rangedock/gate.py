@@ -19,6 +19,9 @@ or after an unknown displacement) is held as *pending* and reaches the estimator
 next one agrees with it; readings the gate refuses are kept as a *candidate* chain, and when
 ``confirm`` of them in a row agree with each other (two for a pending anchor) the anchor is
 replaced. So a single bad reading can neither steer the estimator nor dock the vehicle.
+Replacing an anchor that has reached the estimator starts a new pair, as after an unknown
+displacement: the estimator restarts from its current estimate (the price of a persistent jump
+in the ranges, such as a beacon that went behind a wall and stays there).
 See :class:`rangedock.DockingNavigator` (``gate=``) and docs/flight.md, "Trusting no reading".
 """
 

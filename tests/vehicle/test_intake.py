@@ -226,3 +226,17 @@ def test_a_range_sent_to_px4_says_its_covariance_is_unknown() -> None:
     m = msgs[0]
     assert m.covariance == 255 and m.current_distance == 1234 and m.signal_quality == 100
     assert m.orientation != 25  # never downward: EKF2 would fuse it as its height
+
+
+def test_short_console_pieces_before_the_first_timed_message_are_console_text() -> None:
+    # the banner's "0 " came between SITL's very first frames, before any message carried a vehicle
+    # time (seen in 6 of 40 benchmark flights as 6 "bad" bytes); the same piece later is corruption
+    pos = _frame(AUTOPILOT.local_position_ned_encode(1000, 0.0, 0.0, -5.0, 0.0, 0.0, 0.0))
+    with _peer(b"0 " + _heartbeat() + b"0 " + pos) as (url, conns, _):
+        link = MavlinkLink(url, connect_timeout=5.0, heartbeat_timeout=5.0)
+        _settle(link)
+        assert link.stats.bad_bytes == 0 and link.stats.console_bytes == 4
+        conns[0].sendall(b"\x00\x81" + pos)  # binary, after the time is known: corruption
+        _settle(link)
+        assert link.stats.bad_bytes == 2
+        link.close()

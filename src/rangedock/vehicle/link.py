@@ -597,10 +597,12 @@ class MavlinkLink(VehicleLink):
         the first frames), or corruption. pymavlink hands bytes between frames over in pieces
         ("Bad prefix", up to 8 bytes each): a piece is text when it is printable and either
         four bytes or more, or the rest of a line of text not yet ended (the progress stars of
-        "Init Gyro**" come one at a time between frames); random bytes seldom are either."""
+        "Init Gyro**" come one at a time between frames), or any printable piece before the first
+        message with a vehicle time (the banner's "0 " between the very first frames); random bytes
+        seldom are either."""
         data = bytes(getattr(msg, "data", b""))
         if str(getattr(msg, "reason", "")) == "Bad prefix" and _is_console_text(data) \
-                and (len(data) >= 4 or self._text_run):
+                and (len(data) >= 4 or self._text_run or not math.isfinite(self._time)):
             self._console_bytes += len(data)
             self._text_run = not data.endswith(b"\n")
             return
