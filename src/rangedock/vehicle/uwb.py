@@ -1,0 +1,325 @@
+"""A UWB module on a serial port: raw capture, the range source of ``fly``, the DISTANCE_SENSOR bridge.
+
+The decoding is :mod:`rangedock.io.uwb` (bytes in, frames out); this module owns the port
+(pyserial, the ``[uwb]`` extra) and what is done with the frames (docs/uwb.md):
+
+* :class:`UwbPort`: opens the port, reads what has arrived (a DWM1001 in TLV mode is polled
+  with ``dwm_loc_get``; in shell mode ``lec`` is started), decodes it; a port that disappears
+  (the module unplugged, a hang-up) raises :class:`UwbPortLost`, never returns silence.
+* :func:`record`: the raw bytes to a file, for ``rangedock uwb decode`` later.
+* :class:`UwbRange`: ``fly --range-source uwb``, the module on the companion computer
+  feeding the navigator directly.
+* :func:`bridge`: each range of one anchor to the autopilot as MAVLink DISTANCE_SENSOR, with
+  the bridge's own system/component id, the sensor id and orientation ``fly --range-source
+  mavlink`` reads, signal quality from RSSI, invalid readings marked invalid.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, BinaryIO
+
+from numpy.typing import ArrayLike
+
+from .. import _validate as check
+from ..errors import LinkError, ParameterError
+from ..io.uwb import PROTOCOLS, StreamDecoder, UwbFrame, UwbRange as Reading, decoder
+from ..io.uwb.dwm1001 import LOC_GET_REQUEST
+from .link import Sample, import_mavutil
+from .sources import RangeReading, RangeSource, _landmark
+
+__all__ = ["UwbPort", "UwbPortLost", "UwbRangeSource", "BridgeStats", "bridge", "record", "signal_quality",
+           "DEFAULT_BAUD", "BRIDGE_SYSTEM_ID", "BRIDGE_COMPONENT_ID", "BRIDGE_ORIENTATION", "DWM1001_MODES"]
+
+#: The modules' factory baud rates: LinkTrack 921600, DWM1001 115200 (8N1 both).
+DEFAULT_BAUD: dict[str, int] = {"nlink": 921600, "dwm1001": 115200}
+#: The bridge's MAVLink ids: a component of the vehicle's system 1, MAV_COMP_ID_PERIPHERAL (158),
+#: so that neither rangedock fly (255/191 by default) nor a ground station (255/190) is mistaken for it.
+BRIDGE_SYSTEM_ID = 1
+BRIDGE_COMPONENT_ID = 158
+#: MAV_SENSOR_ROTATION_CUSTOM: a UWB range points at no body direction, and an orientation of
+#: 0-7 (ArduPilot's MAVLink proximity backend) or 25 (its MAVLink rangefinder, RNGFND_ORIENT's
+#: default) would make the autopilot take the distance to the beacon for an obstacle or the ground.
+BRIDGE_ORIENTATION = 100
+MAV_DISTANCE_SENSOR_UNKNOWN = 4
+#: DWM1001 start-up: "tlv" polls ``dwm_loc_get`` (the UART API, the module's default mode),
+#: "lec" enters the shell (two carriage returns) and starts ``lec``, "none" only listens.
+DWM1001_MODES = ("tlv", "lec", "none")
+#: RSSI [dBm] mapped onto DISTANCE_SENSOR signal quality 2..100 (below: weak, near the DW1000's
+#: sensitivity; above: a strong line-of-sight link); rx_rssi, else fp_rssi.
+RSSI_WEAK, RSSI_STRONG = -105.0, -75.0
+
+
+class UwbPortLost(LinkError):
+    """The UWB module's serial port went away (unplugged, hung up, read failed)."""
+
+
+def import_serial() -> Any:
+    """pyserial, or an ImportError naming the extra."""
+    try:
+        import serial
+    except ImportError as exc:
+        raise ImportError(f"the UWB serial port needs pyserial: pip install 'rangedock[uwb]' ({exc})") from None
+    return serial
+
+
+class UwbPort:
+    """A UWB module on a serial port, decoded as it reads.
+
+    Parameters
+    ----------
+    port : str
+        The device (``/dev/ttyUSB0``, ``/dev/ttyACM0``, a pseudo-terminal).
+    protocol : {"nlink", "dwm1001"}
+    baud : int, optional
+        Default: the module's factory rate (:data:`DEFAULT_BAUD`).
+    dwm1001_mode : {"tlv", "lec", "none"}
+        DWM1001 only: see :data:`DWM1001_MODES`.
+    poll_hz : float
+        DWM1001 TLV only: ``dwm_loc_get`` requests per wall second (the module's own update
+        rate is 10 Hz by default).
+    """
+
+    def __init__(self, port: str, protocol: str, baud: int | None = None, *, dwm1001_mode: str = "tlv",
+                 poll_hz: float = 10.0) -> None:
+        if protocol not in PROTOCOLS:
+            raise ParameterError(f"unknown UWB protocol {protocol!r}; known: {', '.join(PROTOCOLS)}")
+        if dwm1001_mode not in DWM1001_MODES:
+            raise ParameterError(f"dwm1001_mode must be one of {', '.join(DWM1001_MODES)}, got {dwm1001_mode!r}")
+        self.port = str(port)
+        self.protocol = protocol
+        self.baud = DEFAULT_BAUD[protocol] if baud is None else check.count(baud, "baud", minimum=1)
+        self.poll_period = 1.0 / check.real(poll_hz, "poll_hz [Hz]", minimum=0.0, strict=True)
+        self.decoder: StreamDecoder = decoder(protocol)
+        self.bytes_read = 0
+        self._mode = dwm1001_mode if protocol == "dwm1001" else "none"
+        self._last_poll = -math.inf
+        self._lec_at: float | None = None
+        serial = import_serial()
+        self._serial_error = serial.SerialException
+        try:
+            self._ser = serial.Serial(self.port, self.baud, timeout=0, write_timeout=0.5, exclusive=True)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise LinkError(f"cannot open UWB port {self.port!r} at {self.baud} baud: {exc}") from None
+        if self._mode == "lec":
+            self._write(b"\r\r")
+            self._lec_at = time.monotonic() + 1.0  # the shell needs a moment after the double Enter
+
+    def _write(self, data: bytes) -> None:
+        try:
+            self._ser.write(data)
+        except (self._serial_error, OSError) as exc:
+            raise UwbPortLost(f"UWB port {self.port} lost: {exc}") from None
+
+    def _service(self) -> None:
+        now = time.monotonic()
+        if self._mode == "tlv" and now - self._last_poll >= self.poll_period:
+            self._last_poll = now
+            self._write(LOC_GET_REQUEST)
+        elif self._lec_at is not None and now >= self._lec_at:
+            self._lec_at = None
+            self._write(b"lec\r")
+
+    def read_raw(self, timeout: float = 0.0) -> bytes:
+        """The bytes that have arrived (waiting up to ``timeout`` wall seconds for the first)."""
+        self._service()
+        try:
+            self._ser.timeout = timeout
+            data = self._ser.read(1) if timeout > 0 else b""
+            waiting = self._ser.in_waiting
+            if waiting or timeout == 0:
+                self._ser.timeout = 0
+                data += self._ser.read(max(waiting, 4096))
+        except (self._serial_error, OSError) as exc:
+            raise UwbPortLost(f"UWB port {self.port} lost: {exc}") from None
+        self.bytes_read += len(data)
+        return bytes(data)
+
+    def read_frames(self, timeout: float = 0.0) -> list[UwbFrame]:
+        """The frames completed by the bytes that have arrived."""
+        return self.decoder.feed(self.read_raw(timeout))
+
+    def close(self) -> None:
+        try:
+            self._ser.close()
+        except (self._serial_error, OSError):  # already gone
+            pass
+
+    def __enter__(self) -> UwbPort:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def pick(frames: list[UwbFrame], anchor: int, tag: int | None = None) -> list[Reading]:
+    """The ranges of ``anchor`` (and ``tag``, if given) in ``frames``, in order."""
+    return [r for f in frames for r in f.ranges if r.anchor_id == anchor and (tag is None or r.tag_id == tag)]
+
+
+def signal_quality(r: Reading, min_distance_m: float = 0.0, max_distance_m: float = math.inf) -> int:
+    """DISTANCE_SENSOR ``signal_quality`` of a reading: 1 (invalid) for no distance or one outside
+    the sensor's range, 2..100 from the RSSI (:data:`RSSI_WEAK` .. :data:`RSSI_STRONG`) or the
+    DWM1001's quality factor, 0 (unknown) when the module gives neither."""
+    if not r.valid or not min_distance_m <= r.range_m <= max_distance_m:
+        return 1
+    rssi = r.rx_rssi_dbm if r.rx_rssi_dbm is not None else r.fp_rssi_dbm
+    if rssi is not None:
+        return int(round(2 + 98 * min(1.0, max(0.0, (rssi - RSSI_WEAK) / (RSSI_STRONG - RSSI_WEAK)))))
+    if r.quality is not None:
+        return int(min(100, max(2, r.quality)))
+    return 0
+
+
+class UwbRangeSource(RangeSource):
+    """``fly --range-source uwb``: the range to one anchor, straight from the module on this computer.
+
+    Each period takes the newest range of the anchor that arrived since the last period (None
+    when none did; nan when the module said it has no distance). When the port is lost the
+    periods get None from then on (the navigator's range timeout faults and the vehicle hovers)
+    and :attr:`lost` says why.
+
+    Parameters
+    ----------
+    port : UwbPort
+    anchor : int
+        The anchor's id (NLink node id or anchor slot; DWM1001 UWB address).
+    tag : int, optional
+        Only ranges measured by this tag (several tags on one console).
+    landmark_height, landmark_ned
+        As :class:`rangedock.vehicle.sources.MavlinkRange`.
+    """
+
+    name = "uwb"
+
+    def __init__(self, port: UwbPort, anchor: int, *, tag: int | None = None, landmark_height: float = 0.0,
+                 landmark_ned: ArrayLike | None = None) -> None:
+        self.port = port
+        self.anchor = check.count(anchor, "anchor id", minimum=0)
+        self.tag = None if tag is None else check.count(tag, "tag id", minimum=0)
+        self.landmark_height = check.real(landmark_height, "landmark height [m]")
+        self.landmark = None if landmark_ned is None else _landmark(landmark_ned)
+        self.lost: str | None = None
+        self.readings = 0
+
+    def read(self, sample: Sample, k: int) -> RangeReading:
+        h = float(sample.position[2] + self.landmark_height)
+        if self.lost is not None:
+            return RangeReading(None, h, self.landmark)
+        try:
+            got = pick(self.port.read_frames(), self.anchor, self.tag)
+        except UwbPortLost as exc:
+            self.lost = str(exc)
+            return RangeReading(None, h, self.landmark)
+        if not got:
+            return RangeReading(None, h, self.landmark)
+        self.readings += 1
+        r = got[-1]
+        return RangeReading(r.range_m if r.valid else math.nan, h, self.landmark)
+
+    def close(self) -> None:
+        self.port.close()
+
+
+@dataclass
+class BridgeStats:
+    """What a bridge did: frames decoded, DISTANCE_SENSOR messages sent (of them invalid), bytes read."""
+
+    frames: int = 0
+    sent: int = 0
+    invalid: int = 0
+    bytes_read: int = 0
+    counts: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"frames": self.frames, "sent": self.sent, "invalid": self.invalid, "bytes_read": self.bytes_read,
+                **self.counts}
+
+
+def bridge(port: UwbPort, connection: str, anchor: int, *, tag: int | None = None, sensor_id: int = 0,
+           system_id: int = BRIDGE_SYSTEM_ID, component_id: int = BRIDGE_COMPONENT_ID,
+           orientation: int = BRIDGE_ORIENTATION, min_distance_m: float = 0.1, max_distance_m: float = 300.0,
+           covariance: int = 255, stats: BridgeStats | None = None,
+           stop: Callable[[], bool] | None = None) -> BridgeStats:
+    """Send each range of ``anchor`` to the autopilot at ``connection`` as DISTANCE_SENSOR, as it arrives.
+
+    ``current_distance`` [cm] of the range, ``time_boot_ms`` the bridge's own clock (ms since
+    it started), ``type`` MAV_DISTANCE_SENSOR_UNKNOWN (there is no UWB type), ``id``
+    ``sensor_id``, ``orientation``, ``covariance`` [cm^2] (255: unknown), ``signal_quality``
+    from :func:`signal_quality`. A reading the module marks as none, or outside
+    ``min_distance_m``..``max_distance_m``, is sent with ``current_distance`` 0 (below the
+    minimum) and signal quality 1 (invalid), so that the receiver counts a failed reading rather
+    than a gap. A HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER) goes out once a second so routers learn
+    the bridge. Runs until ``stop()`` is true; :class:`UwbPortLost` when the module goes away,
+    :class:`LinkError` when the autopilot's link does.
+    """
+    anchor = check.count(anchor, "anchor id", minimum=0)
+    for value, name, top in ((sensor_id, "sensor id", 255), (system_id, "system id", 255),
+                             (component_id, "component id", 255), (orientation, "orientation", 255),
+                             (covariance, "covariance", 255)):
+        check.count(value, name, minimum=0)
+        if value > top:
+            raise ParameterError(f"{name} must be at most {top} (a MAVLink uint8), got {value}")
+    if not 0 <= min_distance_m < max_distance_m <= 655.35:
+        raise ParameterError(f"need 0 <= min distance < max distance <= 655.35 m (uint16 cm), got "
+                             f"{min_distance_m:g}, {max_distance_m:g}")
+    mavutil = import_mavutil()
+    try:
+        conn = mavutil.mavlink_connection(connection, source_system=system_id, source_component=component_id,
+                                          dialect="ardupilotmega", autoreconnect=False)
+    except (OSError, ConnectionError) as exc:
+        raise LinkError(f"cannot connect to {connection!r}: {exc}") from None
+    mav = conn.mav
+    stats = BridgeStats() if stats is None else stats
+    t0 = time.monotonic()
+    last_beat = -math.inf
+    lo, hi = int(round(min_distance_m * 100)), int(round(max_distance_m * 100))
+    try:
+        while stop is None or not stop():
+            frames = port.read_frames(0.05)
+            stats.frames += len(frames)
+            stats.bytes_read = port.bytes_read
+            now = time.monotonic()
+            try:
+                if now - last_beat >= 1.0:
+                    last_beat = now
+                    mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+                                       mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                for r in pick(frames, anchor, tag):
+                    q = signal_quality(r, min_distance_m, max_distance_m)
+                    cm = 0 if q == 1 else int(round(r.range_m * 100))
+                    stats.invalid += q == 1
+                    mav.distance_sensor_send(int((now - t0) * 1000) & 0xFFFFFFFF, lo, hi, cm,
+                                             MAV_DISTANCE_SENSOR_UNKNOWN, sensor_id, orientation, covariance,
+                                             0.0, 0.0, [0.0, 0.0, 0.0, 0.0], q)
+                    stats.sent += 1
+                while conn.recv_match(blocking=False) is not None:  # the autopilot's stream: drained, unused
+                    pass
+            except (OSError, ConnectionError) as exc:
+                raise LinkError(f"the link to {connection!r} failed: {exc}") from None
+    finally:
+        stats.counts = port.decoder.counts.to_dict()["counts"]
+        try:
+            conn.close()
+        except OSError:
+            pass
+    return stats
+
+
+def record(port: UwbPort, out: BinaryIO, *, duration: float | None = None,
+           stop: Callable[[], bool] | None = None) -> int:
+    """Copy the port's raw bytes to ``out`` (flushed at every read) until ``duration`` wall
+    seconds have passed or ``stop()``; returns the bytes written. :class:`UwbPortLost` when the
+    module goes away (what was read before is in ``out``)."""
+    t_end = math.inf if duration is None else time.monotonic() + check.real(duration, "duration [s]", minimum=0.0)
+    written = 0
+    while time.monotonic() < t_end and (stop is None or not stop()):
+        data = port.read_raw(0.1)
+        if data:
+            out.write(data)
+            out.flush()
+            written += len(data)
+    return written
