@@ -76,6 +76,13 @@ class Proxy:
         self._bridge_t = -math.inf
         self._enc = mavlink2.MAVLink(None, srcSystem=1, srcComponent=158)  # MAV_COMP_ID_PERIPHERAL
         self._truth: Any = None
+        self.module: Any = None  # a ModuleEmulator (uwb_emulator.py) fed the true range at 10 Hz of vehicle time
+        self.module_landmark: tuple[float, float, float] | None = None
+        self.module_anchor = 3
+        self.module_frames: list[tuple[float, float]] = []  # (vehicle time, true range) as written
+        self._module_t = -math.inf
+        self.routed: list[tuple[float, int, int, int, int]] = []  # bridge DISTANCE_SENSOR: t, cm, quality, sys, comp
+        self._route_q: list[bytes] = []
         self._srv = socket.socket()
         self._srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self._srv.bind(("127.0.0.1", PROXY_PORT))
@@ -149,6 +156,12 @@ class Proxy:
                 self.mode_changes.append((self.vehicle_time, int(msg.custom_mode)))
             if kind == "SIM_STATE":
                 self._truth = msg
+                if self.module is not None and self.vehicle_time - self._module_t >= 0.1:
+                    self._module_t = self.vehicle_time
+                    self._module_frame()
+        if self._route_q and self._down.buf_len() == 0:  # the bridge's messages, between whole frames
+            data = data + b"".join(self._route_q)
+            self._route_q.clear()
         if self.bridge is not None and self._truth is not None and self._down.buf_len() == 0 \
                 and self.vehicle_time - self._bridge_t >= 0.1:  # 10 Hz, between whole frames
             self._bridge_t = self.vehicle_time
@@ -160,6 +173,55 @@ class Proxy:
             data = data + b"\xfd" + junk
             self.injected += len(junk) + 1
         return data
+
+    def _module_frame(self) -> None:
+        from rangedock.vehicle.link import ned_from_global
+
+        lat, lon, alt = DEFAULT_HOME[:3]
+        m = self._truth
+        p = ned_from_global(m.lat_int, m.lon_int, m.alt, (lat * 1e7, lon * 1e7, alt))
+        r = float(np.linalg.norm(p - np.array(self.module_landmark)))
+        self.module_frames.append((self.vehicle_time, r))
+        self.module.send({self.module_anchor: r, self.module_anchor + 1: r + 3.0}, rssi=-82.0)
+
+    def route(self, port: int) -> None:
+        """Listen on ``port`` for a MAVLink client (the UWB bridge) and merge what it sends into the
+        stream to rangedock, between whole frames: the MAVLink router of a companion computer."""
+        srv = socket.socket()
+        srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        srv.bind(("127.0.0.1", port))
+        srv.listen(1)
+
+        def run() -> None:
+            conn, _ = srv.accept()
+            parser = mavlink2.MAVLink(None)
+            parser.robust_parsing = True
+            while True:
+                try:
+                    data = conn.recv(4096)
+                except OSError:
+                    return
+                if not data:
+                    return
+                for msg in parser.parse_buffer(data) or []:
+                    if msg.get_type() == "BAD_DATA":
+                        continue
+                    with self._lock:
+                        if msg.get_type() == "DISTANCE_SENSOR":
+                            self.routed.append((self.vehicle_time, msg.current_distance, msg.signal_quality,
+                                                msg.get_srcSystem(), msg.get_srcComponent()))
+                        if self.cut:
+                            continue
+                        packed = bytes(msg.get_msgbuf())
+                        if self._client is not None and self._down.buf_len() == 0:
+                            try:
+                                self._client.sendall(packed)
+                            except OSError:
+                                return
+                        else:
+                            self._route_q.append(packed)
+
+        threading.Thread(target=run, daemon=True).start()
 
     def _bridge_frame(self) -> bytes:
         from rangedock.vehicle.link import ned_from_global
@@ -385,9 +447,87 @@ def speedups(out: Path, sitl_dir: str | None) -> dict[str, Any]:
     return {"case": "speedups", "flights": flights}
 
 
+def uwb_flight(sitl: ArduCopterSitl, out: Path, case: str) -> dict[str, Any]:
+    """The range from an emulated LinkTrack on a pty: through ``rangedock uwb bridge`` and the
+    proxy's router port (``uwb_bridge``; ``uwb_unplug`` pulls the module out 10 s into the
+    docking), or read by fly itself (``uwb_direct``, ``--range-source uwb``)."""
+    from uwb_emulator import ModuleEmulator
+
+    proxy = Proxy(sitl.port)
+    emu = ModuleEmulator(seed=4)
+    proxy.module = emu
+    far = case == "uwb_unplug"
+    proxy.module_landmark = (30.0, -20.0, -5.0) if far else (18.0, -12.0, -5.0)
+    lm = ",".join(f"{v:g}" for v in proxy.module_landmark)
+    js, log = out.parent / f"{case}.json", out.parent / f"{case}.csv"
+    result: dict[str, Any] = {"case": case, "landmark": proxy.module_landmark}
+    bridge_p = None
+    if case == "uwb_direct":
+        source = ["--range-source", "uwb", "--uwb-port", emu.path, "--uwb-protocol", "nlink",
+                  "--anchor", str(proxy.module_anchor)]
+    else:
+        proxy.route(PROXY_PORT + 1)
+        bridge_p = subprocess.Popen(
+            [sys.executable, "-m", "rangedock", "uwb", "bridge", "--port", emu.path, "--protocol", "nlink",
+             "--anchor", str(proxy.module_anchor), "--sensor-id", "4", "--connect", f"tcp:127.0.0.1:{PROXY_PORT + 1}",
+             "--json", str(out.parent / f"{case}.bridge.json")],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        source = ["--range-source", "mavlink", "--sensor-id", "4"]
+    fly_p = subprocess.Popen(
+        _rangedock(*source, "--scenario", "section6_uwb", "--estimator", "recommended", "--landmark-height", "5",
+                   "--landmark-ned", lm, "--range-timeout", "2",
+                   "--log", str(log), "--json", str(js)),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    observer = None
+    if far:
+        _wait(lambda: proxy.vehicle_time > 0, 30)
+        observer = Observer(sitl)
+        observer.start()
+        _wait(lambda: len(proxy.commands) > 0, 60)
+        t0 = _first_command_time(proxy)
+        result["first_command_t"] = t0
+        _wait(lambda: proxy.vehicle_time > t0 + 10.0, 30)
+        with proxy._lock:
+            emu.unplug()
+            proxy.module = None
+            result["unplug_t"] = proxy.vehicle_time
+    try:
+        stdout, stderr = fly_p.communicate(timeout=150)
+    except subprocess.TimeoutExpired:
+        fly_p.kill()
+        stdout, stderr = fly_p.communicate()
+    result.update(returncode=fly_p.returncode, stdout=stdout, stderr=stderr[-2000:])
+    if bridge_p is not None:
+        if bridge_p.poll() is None:
+            bridge_p.send_signal(signal.SIGTERM)
+        try:
+            b_out, b_err = bridge_p.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            bridge_p.kill()
+            b_out, b_err = bridge_p.communicate()
+        result.update(bridge_returncode=bridge_p.returncode, bridge_stderr=b_err[-2000:])
+        bj = out.parent / f"{case}.bridge.json"
+        result["bridge"] = json.loads(bj.read_text()) if bj.exists() else None
+    if observer is not None:
+        t_end = observer.track[-1][0] if observer.track else 0.0
+        _wait(lambda: observer.track and observer.track[-1][0] > t_end + 10.0, 30)
+        observer.stop()
+        result["track"] = observer.track
+    emu.close()
+    result["commands"] = proxy.commands
+    result["routed"] = proxy.routed
+    result["module_frames"] = proxy.module_frames
+    if js.exists():
+        result["flight"] = json.loads(js.read_text())
+    return result
+
+
 def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
     if case == "speedups":
         return speedups(out, sitl_dir)
+    if case in ("uwb_bridge", "uwb_unplug", "uwb_direct"):
+        with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
+            return uwb_flight(sitl, out, case)
     params = {"GUID_TIMEOUT": 3}
     with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params=params) as sitl:
         if case == "range_loss":

@@ -329,3 +329,65 @@ def test_the_same_flight_at_5x_and_20x_real_time(workdir: str) -> None:
     assert fast["docking_time_s"] == pytest.approx(slow["docking_time_s"], rel=0.3), why
     assert fast["path_length_m"] == pytest.approx(slow["path_length_m"], rel=0.3), why
     assert fast["wall_time_s"] < slow["wall_time_s"]
+
+
+def _ideal_docking_time(start: list[float], landmark: list[float]) -> float:
+    """The ideal-sensor single integrator's docking time from the flight's true start (the
+    yardstick of benchmarks/flight_robust.py, on the scenario the uwb cases fly: section6_uwb,
+    the Section VI gains with the real-data UWB chain, flown with --estimator recommended as
+    docs/flight.md advises for real UWB)."""
+    import dataclasses
+
+    from rangedock.sim.landmark import StaticLandmark
+    from rangedock.sim.sensors import SensorChain
+
+    sc = rangedock.load_scenario("section6_uwb")
+    q0 = np.array([start[0] - landmark[0], start[1] - landmark[1], start[2] - landmark[2]])
+    sc = dataclasses.replace(sc, uav_start=q0, landmark=StaticLandmark(np.zeros(3)), range_sensor=SensorChain(),
+                             odometry_sensor=SensorChain(), duration=400.0)
+    tr = rangedock.simulate(sc, stop_when_docked=True)
+    assert int(tr.status[-1]) == 2
+    return float(tr.t[-1])
+
+
+def test_range_from_an_emulated_linktrack_through_uwb_bridge_docks(workdir: str) -> None:
+    # a LinkTrack played on a pty (NodeFrame2 at 10 Hz of vehicle time, the true 3D range), read by
+    # `rangedock uwb bridge`, whose DISTANCE_SENSOR reach fly through the proxy's router port
+    r = drive("uwb_bridge", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 0, r["stderr"]
+    assert f["docked"] and f["final_planar_distance_m"] <= 2.0
+    ideal = _ideal_docking_time(f["start_true_position_m"], r["landmark"])
+    assert f["docking_time_s"] <= 1.5 * ideal, (f["docking_time_s"], ideal)
+    routed = r["routed"]
+    assert {(sq, s, c) for _, _, sq, s, c in routed} <= {(q, 1, 158) for q in range(2, 101)}
+    # the bridge sent about one range per module frame while fly flew
+    docking = [x for x in routed if r["commands"][0][0] <= x[0] <= r["commands"][-1][0]]
+    assert len(docking) >= 0.8 * f["periods"]
+    # every range agreed with the motion flown (the physics gate refused none: no stale or misread
+    # range); what is refused is the recommended estimator's own outlier test
+    assert set(f["rejection_counts"]) <= {"estimator"}, f["rejection_counts"]
+
+
+def test_unplugging_the_uwb_module_under_the_bridge_faults_and_hovers(workdir: str) -> None:
+    r = drive("uwb_unplug", workdir)
+    f = r["flight"]
+    assert r["bridge_returncode"] == 1
+    assert r["bridge_stderr"].count("\n") == 1 and "lost" in r["bridge_stderr"], r["bridge_stderr"]
+    assert f["stop_reason"] == "fault" and "range timeout" in f["fault_reason"]
+    unplug = r["unplug_t"]
+    last_range = max(t for t, *_ in r["routed"])
+    assert last_range <= unplug + 0.5  # nothing bridged after the module went
+    fault = next(c[0] for c in r["commands"] if c[0] > unplug and c[1] == c[2] == 0.0)  # the hold's first command
+    assert 2.0 - 2 * T <= fault - last_range <= 2.0 + (3 + f["missed_periods"]) * T
+    _brakes_to_a_hover(r, fault)
+
+
+def test_fly_reads_an_emulated_linktrack_directly(workdir: str) -> None:
+    r = drive("uwb_direct", workdir)
+    f = r["flight"]
+    assert r["returncode"] == 0, r["stderr"]
+    assert f["docked"] and f["final_planar_distance_m"] <= 2.0
+    ideal = _ideal_docking_time(f["start_true_position_m"], r["landmark"])
+    assert f["docking_time_s"] <= 1.5 * ideal, (f["docking_time_s"], ideal)
+    assert set(f["rejection_counts"]) <= {"estimator"}, f["rejection_counts"]

@@ -59,6 +59,10 @@ def test_source_reads_every_range_of_the_anchor_through_split_writes() -> None:
     src = UwbRangeSource(port, anchor=3, landmark_height=1.5)
     got = []
     try:
+        for _ in range(5):  # buffered before the docking began (the take-off): stale, dropped
+            emu.send({3: 50.0})
+        time.sleep(0.05)
+        assert src.read(_sample(0.0), 0).range is None
         for k, d in enumerate(truth):
             emu.send({3: float(d), 4: float(d) + 2.0})  # anchor 4 is not ours
             if k % 10 == 9:

@@ -27,6 +27,10 @@ class ModuleEmulator:
         self.master, self._slave = os.openpty()
         tty.setraw(self._slave)  # nothing written before the reader opens is cooked by the line discipline
         self.path = os.ttyname(self._slave)
+        # a UART has no back-pressure: what the reader does not take in time is lost (counted),
+        # and the writer (the test's proxy thread) is never blocked by a reader that is not reading
+        os.set_blocking(self.master, False)
+        self.dropped = 0
         self.rng = random.Random(seed)
         self.sent = 0
         self.t_ms = 0
@@ -49,7 +53,12 @@ class ModuleEmulator:
             if pieces and len(data) > 2 else []
         at = 0
         for c in [*cuts, len(data)]:
-            os.write(self.master, data[at:c])
+            try:
+                os.write(self.master, data[at:c])
+            except BlockingIOError:
+                self.dropped += c - at
+            except OSError:  # the reader's side is gone
+                return
             at = c
             if c != len(data):
                 time.sleep(0.0003)

@@ -61,8 +61,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--vehicle-radius", type=float, default=VEHICLE_RADIUS, metavar="M",
                    help=f"the vehicle's radius, part of the terminal distance's safety minimum [m] "
                    f"(default {VEHICLE_RADIUS:g})")
-    p.add_argument("--range-source", choices=("sim", "mavlink"), default="sim",
-                   help="where the range comes from (default sim; ignored with --landmark-connect)")
+    p.add_argument("--range-source", choices=("sim", "mavlink", "uwb"), default="sim",
+                   help="where the range comes from (default sim; uwb: a UWB module on this computer's serial port, "
+                   "docs/uwb.md; ignored with --landmark-connect)")
+    p.add_argument("--uwb-port", default=None, metavar="DEVICE", help="uwb: the module's serial device (/dev/ttyUSB0)")
+    p.add_argument("--uwb-protocol", choices=("nlink", "dwm1001"), default=None, help="uwb: the module's protocol")
+    p.add_argument("--uwb-baud", type=int, default=None,
+                   help="uwb: baud rate (default: the module's factory rate, nlink 921600, dwm1001 115200)")
+    p.add_argument("--anchor", type=lambda s: int(s, 0), default=None, metavar="ID",
+                   help="uwb: the landmark's anchor id (NLink node id, DWM1001 UWB address such as 0x1a2b)")
     p.add_argument("--landmark-ned", default=None, metavar="N,E,D",
                    help="the landmark in the local NED frame [m] (sim: needed; mavlink: for scoring)")
     p.add_argument("--landmark-connect", default=None, metavar="URL",
@@ -72,7 +79,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="take the target vehicle off to this height first and hover it there")
     p.add_argument("--sensor-id", type=int, default=0, help="DISTANCE_SENSOR id of the UWB range (mavlink; default 0)")
     p.add_argument("--landmark-height", type=float, default=None, metavar="M",
-                   help="the landmark's height above the origin [m] (mavlink; default -D of --landmark-ned, else 0)")
+                   help="the landmark's height above the origin [m] (mavlink, uwb; default -D of --landmark-ned, else 0)")
     p.add_argument("--takeoff", type=float, default=5.0, metavar="M", help="take-off height [m] (default 5)")
     p.add_argument("--airborne", action="store_true",
                    help="the vehicle is already flying in the commanding mode: no take-off sequence")
@@ -131,6 +138,9 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         _positive(value, what)
     if args.landmark_connect is None and args.range_source == "sim" and landmark is None:
         raise CLIError("--range-source sim needs --landmark-ned N,E,D (or --landmark-connect for a target vehicle)")
+    if args.landmark_connect is None and args.range_source == "uwb" and (
+            args.uwb_port is None or args.uwb_protocol is None or args.anchor is None):
+        raise CLIError("--range-source uwb needs --uwb-port DEVICE, --uwb-protocol nlink|dwm1001 and --anchor ID")
     if args.sensor_id < 0:
         raise CLIError(f"--sensor-id must be >= 0, got {args.sensor_id}")
     if args.range_noise is not None and not (math.isfinite(args.range_noise) and args.range_noise >= 0):
@@ -192,10 +202,10 @@ def run(args: argparse.Namespace) -> int:
     seed = scenario.seed if args.seed is None else args.seed
     link = MavlinkLink(args.connect, heartbeat_timeout=args.heartbeat_timeout, connect_timeout=args.connect_timeout)
     target = None
+    source: RangeSource | None = None
     bar = _ProgressLine(sys.stderr.isatty() if args.progress is None else args.progress)
     try:
         autopilot = detect(link, None if args.autopilot == "auto" else args.autopilot)
-        source: RangeSource
         if args.landmark_connect is not None:
             target = MavlinkLink(args.landmark_connect, heartbeat_timeout=args.heartbeat_timeout,
                                  connect_timeout=args.connect_timeout)
@@ -212,7 +222,13 @@ def run(args: argparse.Namespace) -> int:
         else:
             lm = checked["landmark"]
             height = args.landmark_height if args.landmark_height is not None else (-lm[2] if lm else 0.0)
-            source = MavlinkRange(link, args.sensor_id, landmark_height=height, landmark_ned=lm)
+            if args.range_source == "uwb":
+                from ..vehicle.uwb import UwbPort, UwbRangeSource
+
+                source = UwbRangeSource(UwbPort(args.uwb_port, args.uwb_protocol, args.uwb_baud), args.anchor,
+                                        landmark_height=height, landmark_ned=lm)
+            else:
+                source = MavlinkRange(link, args.sensor_id, landmark_height=height, landmark_ned=lm)
         try:
             result = fly(
                 link, autopilot, scenario.params, source,
@@ -233,6 +249,10 @@ def run(args: argparse.Namespace) -> int:
         link.close()
         if target is not None:
             target.close()
+        if source is not None:
+            source.close()
+    if getattr(source, "lost", None):
+        print(f"fly: {source.lost}; no range from then on", file=sys.stderr)
     if args.json is not None:
         args.json.write_text(json.dumps(jsonable(result.to_dict()), indent=2, allow_nan=False) + "\n")
     _print(result)

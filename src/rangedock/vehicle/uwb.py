@@ -138,6 +138,14 @@ class UwbPort:
         self.bytes_read += len(data)
         return bytes(data)
 
+    def discard_input(self) -> None:
+        """Drop what the port has buffered and what the decoder holds (a backlog of old readings)."""
+        try:
+            self._ser.reset_input_buffer()
+        except (self._serial_error, OSError) as exc:
+            raise UwbPortLost(f"UWB port {self.port} lost: {exc}") from None
+        self.decoder.reset()
+
     def read_frames(self, timeout: float = 0.0) -> list[UwbFrame]:
         """The frames completed by the bytes that have arrived."""
         return self.decoder.feed(self.read_raw(timeout))
@@ -178,7 +186,8 @@ class UwbRangeSource(RangeSource):
     """``fly --range-source uwb``: the range to one anchor, straight from the module on this computer.
 
     Each period takes the newest range of the anchor that arrived since the last period (None
-    when none did; nan when the module said it has no distance). When the port is lost the
+    when none did; nan when the module said it has no distance). The first period first drops
+    what the port buffered before the docking began (the take-off): stale ranges. When the port is lost the
     periods get None from then on (the navigator's range timeout faults and the vehicle hovers)
     and :attr:`lost` says why.
 
@@ -204,12 +213,16 @@ class UwbRangeSource(RangeSource):
         self.landmark = None if landmark_ned is None else _landmark(landmark_ned)
         self.lost: str | None = None
         self.readings = 0
+        self._started = False
 
     def read(self, sample: Sample, k: int) -> RangeReading:
         h = float(sample.position[2] + self.landmark_height)
         if self.lost is not None:
             return RangeReading(None, h, self.landmark)
         try:
+            if not self._started:
+                self._started = True
+                self.port.discard_input()
             got = pick(self.port.read_frames(), self.anchor, self.tag)
         except UwbPortLost as exc:
             self.lost = str(exc)

@@ -144,6 +144,11 @@ class StreamDecoder(ABC):
             del self._buf[:consumed]
         return out
 
+    def reset(self) -> None:
+        """Forget the pending bytes (counted as skipped): after the caller discarded a backlog."""
+        self.counts.skipped_bytes += len(self._buf)
+        self._buf.clear()
+
     def flush(self) -> list[UwbFrame]:
         """End of stream: what is pending can never complete; count it as skipped."""
         out: list[UwbFrame] = []
