@@ -129,6 +129,8 @@ class StreamDecoder(ABC):
     def __init__(self) -> None:
         self.counts = DecoderCounts()
         self._buf = bytearray()
+        #: Pending bytes below which no frame can complete (set by ``_scan``; 0: always scan).
+        self._need = 0
 
     @property
     def pending(self) -> int:
@@ -138,6 +140,9 @@ class StreamDecoder(ABC):
     def feed(self, data: bytes | bytearray | memoryview) -> list[UwbFrame]:
         """Decode ``data`` (appended to what is pending) and return the completed frames in order."""
         self._buf += data
+        if len(self._buf) < self._need:  # the frame being received is not complete yet
+            return []
+        self._need = 0
         out: list[UwbFrame] = []
         consumed = self._scan(self._buf, out)
         if consumed:
@@ -148,6 +153,7 @@ class StreamDecoder(ABC):
         """Forget the pending bytes (counted as skipped): after the caller discarded a backlog."""
         self.counts.skipped_bytes += len(self._buf)
         self._buf.clear()
+        self._need = 0
 
     def flush(self) -> list[UwbFrame]:
         """End of stream: what is pending can never complete; count it as skipped."""
@@ -155,6 +161,7 @@ class StreamDecoder(ABC):
         consumed = self._scan(self._buf, out, final=True)
         self.counts.skipped_bytes += len(self._buf) - consumed
         self._buf.clear()
+        self._need = 0
         return out
 
     @abstractmethod

@@ -111,6 +111,7 @@ class NlinkDecoder(StreamDecoder):
             avail = n - i
             if avail < 4:
                 if not final or avail == 0:
+                    self._need = 4
                     return i
                 counts.skipped_bytes += 1
                 i += 1
@@ -127,6 +128,9 @@ class NlinkDecoder(StreamDecoder):
                     continue
             if avail < size:
                 if not final:
+                    # NodeFrame2/3: the node count (byte 118 / 20) may still contradict the length
+                    check_at = _NF2_FIXED if mark == 0x04 else _NF3_FIXED if mark == 0x05 else 0
+                    self._need = size if avail >= check_at else check_at
                     return i
                 counts.skipped_bytes += 1  # truncated by the end of the stream
                 i += 1
