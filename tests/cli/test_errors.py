@@ -72,6 +72,16 @@ CASES = {
         ["--connect", "tcp:127.0.0.1:1", "--landmark-ned", "1,2,3", "--scenario", "{toml}"],
         ["--connect", "tcp:127.0.0.1:1", "--landmark-ned", "1,2,3", "--max-time", "-1"],
         ["--connect", "tcp:127.0.0.1:1", "--range-source", "radio"],
+        ["--connect", "tcp:127.0.0.1:1", "--range-source", "uwb", "--uwb-port", "/dev/ttyUSB9"],
+    ],
+    "uwb": [
+        ["decode", "{missing}", "--protocol", "nlink"], ["decode", "{log}", "--protocol", "zigbee"],
+        ["decode", "{log}", "--protocol", "nlink", "--csv", "{under_file}.csv"],
+        ["decode", "{log}", "--protocol", "nlink", "--json", "{log}"],
+        ["record", "--port", "{missing}", "--protocol", "nlink", "--out", "{under_file}"],
+        ["bridge", "--port", "{missing}", "--protocol", "dwm1001", "--anchor", "0x1g", "--connect", "tcp:127.0.0.1:1"],
+        ["bridge", "--port", "{missing}", "--protocol", "nlink", "--anchor", "1", "--connect", "tcp:127.0.0.1:1"],
+        ["bogus"],
     ],
 }
 

@@ -253,3 +253,40 @@ def test_signal_quality_scale() -> None:
     assert signal_quality(UwbRange(0, 3.0, 0, None, quality=55)) == 55
     assert signal_quality(UwbRange(0, -0.2, 0, 1, -90.0, -80.0)) == 1
     assert signal_quality(UwbRange(0, 400.0, 0, 1, -90.0, -80.0), 0.1, 300.0) == 1
+
+
+def test_a_second_reader_of_the_port_is_refused() -> None:
+    from rangedock.errors import LinkError
+
+    emu = ModuleEmulator()
+    try:
+        with UwbPort(emu.path, "nlink"):
+            with pytest.raises(LinkError, match="cannot open UWB port"):
+                UwbPort(emu.path, "nlink")
+    finally:
+        emu.close()
+
+
+def test_dwm1001_lec_mode_enters_the_shell_then_starts_lec() -> None:
+    emu = ModuleEmulator("dwm1001")
+    os.set_blocking(emu.master, False)
+    port = UwbPort(emu.path, "dwm1001", dwm1001_mode="lec")
+    try:
+        time.sleep(0.05)
+        assert os.read(emu.master, 100) == b"\r\r"
+        t0 = time.monotonic()
+        got = b""
+        while b"lec\r" not in got and time.monotonic() - t0 < 3.0:
+            port.read_raw(0.05)
+            try:
+                got += os.read(emu.master, 100)
+            except BlockingIOError:
+                pass
+        assert got == b"lec\r" and time.monotonic() - t0 >= 0.9  # after the shell's moment
+        os.write(emu.master, b"dwm> lec\r\nDIST,1,AN0,0C2A,0.00,0.00,2.00,2.89,POS,1.00,1.00,0.50,60\r\n")
+        time.sleep(0.05)
+        frames = port.read_frames(0.1)
+        assert [(f.frame, f.ranges[0].id, f.ranges[0].range_m) for f in frames] == [("lec", 0x0C2A, 2.89)]
+    finally:
+        port.close()
+        emu.close()

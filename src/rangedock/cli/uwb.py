@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ._common import CLIError, Outputs
+from ._common import CLIError, Outputs, exit_codes
 
 __all__ = ["register", "run_decode", "run_record", "run_bridge"]
 
@@ -25,6 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         description="Decode, record and bridge the ranges of a UWB module on a serial port: Nooploop LinkTrack "
         "(NLink: NodeFrame2, NodeFrame3, TagFrame0, AnchorFrame0) or Qorvo/Decawave DWM1001 (dwm_loc_get TLV, "
         "shell lec). docs/uwb.md has the wiring, baud rates and module settings.",
+        epilog=exit_codes("the port or the autopilot's link was lost (record, bridge)"),
     )
     sub = p.add_subparsers(dest="uwb_command", metavar="ACTION", required=True)
 
@@ -71,7 +72,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                        "'rangedock fly --range-source mavlink --sensor-id N' docks on it. A port that disappears "
                        "ends the bridge with one line and exit 1: the autopilot side sees no more ranges and fly "
                        "FAULTs on its range timeout and hovers.",
-                       epilog="Exit code 0 after Ctrl-C/SIGTERM, 1 the port or the link was lost, 2 bad usage.")
+                       epilog=exit_codes("the port or the link was lost") + " Ctrl-C or SIGTERM end it with 0.")
     port_args(b)
     b.add_argument("--anchor", required=True, type=lambda s: int(s, 0), metavar="ID",
                    help="the anchor (the landmark): NLink node id or anchor slot, DWM1001 UWB address (0x1a2b)")
