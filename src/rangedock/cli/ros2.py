@@ -23,6 +23,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         ),
         epilog="--parameters lists the parameters without starting ROS. Stops on Ctrl-C (exit 0). " + exit_codes(),
     )
+    p.add_argument("node", nargs="?", choices=("docking", "uwb"), default="docking",
+                   help="docking (default): the docking node; uwb: a UWB module on a serial port published as "
+                   "sensor_msgs/Range on range (rangedock ros2 uwb --ros-args -p port:=/dev/ttyUSB0 -p protocol:=nlink "
+                   "-p anchor:=0; docs/uwb.md)")
     p.add_argument("--parameters", action="store_true", help="list the node's parameters and defaults, and exit")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=None, metavar="...",
                    help="ROS arguments (-p NAME:=VALUE, -r FROM:=TO, --params-file FILE, ...), to the end")
@@ -38,6 +42,8 @@ def _default(value: object) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.node == "uwb":
+        return _run_uwb(args)
     if args.parameters:
         from ..ros.core import PARAMETERS
 
@@ -46,6 +52,21 @@ def run(args: argparse.Namespace) -> int:
             print(f"{name:<{width}}  {_default(default):<9}  {description}")
         return 0
     from ..ros.node import main, require_rclpy
+
+    require_rclpy()
+    return main(["--ros-args", *args.ros_args] if args.ros_args is not None else [])
+
+
+def _run_uwb(args: argparse.Namespace) -> int:
+    if args.parameters:
+        from ..ros.uwb_node import UWB_PARAMETERS
+
+        width = max(len(n) for n in UWB_PARAMETERS)
+        for name, (default, description) in UWB_PARAMETERS.items():
+            print(f"{name:<{width}}  {_default(default):<9}  {description}")
+        return 0
+    from ..ros.node import require_rclpy
+    from ..ros.uwb_node import main
 
     require_rclpy()
     return main(["--ros-args", *args.ros_args] if args.ros_args is not None else [])

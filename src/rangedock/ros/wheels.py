@@ -38,8 +38,9 @@ REQUIREMENTS: tuple[str, ...] = (
     "ros-diagnostic-msgs==5.5.1",
 )
 
-#: Installed beside them: rangedock's own dependency, and rosbags to record the test flight.
-EXTRA_REQUIREMENTS: tuple[str, ...] = ("numpy>=1.26", "rosbags>=0.10")
+#: Installed beside them: rangedock's own dependency, rosbags to record the test flight, and
+#: pyserial for the UWB publisher (``rangedock ros2 uwb``).
+EXTRA_REQUIREMENTS: tuple[str, ...] = ("numpy>=1.26", "rosbags>=0.10", "pyserial>=3.5")
 
 #: The file that marks a finished environment (holds the requirement list).
 _DONE = ".rangedock-complete"
@@ -47,7 +48,7 @@ _DONE = ".rangedock-complete"
 #: Import check run in a new environment: the node's imports, and rosbags.
 _PROBE = (
     "import rclpy, rclpy.node, std_msgs.msg, sensor_msgs.msg, geometry_msgs.msg, nav_msgs.msg, "
-    "diagnostic_msgs.msg, rosbags.rosbag2, numpy"
+    "diagnostic_msgs.msg, rosbags.rosbag2, numpy, serial"
 )
 
 

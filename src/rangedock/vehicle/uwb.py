@@ -25,8 +25,8 @@ from numpy.typing import ArrayLike
 
 from .. import _validate as check
 from ..errors import LinkError, ParameterError
-from ..io.uwb import UwbFrame
 from ..io.uwb import UwbRange as Reading
+from ..io.uwb import ranges_of as pick
 from ..io.uwb.port import DEFAULT_BAUD, DWM1001_MODES, UwbPort, UwbPortLost, import_serial
 from .link import Sample, import_mavutil
 from .sources import RangeReading, RangeSource, _landmark
@@ -47,11 +47,6 @@ MAV_DISTANCE_SENSOR_UNKNOWN = 4
 #: RSSI [dBm] mapped onto DISTANCE_SENSOR signal quality 2..100 (below: weak, near the DW1000's
 #: sensitivity; above: a strong line-of-sight link); rx_rssi, else fp_rssi.
 RSSI_WEAK, RSSI_STRONG = -105.0, -75.0
-
-
-def pick(frames: list[UwbFrame], anchor: int, tag: int | None = None) -> list[Reading]:
-    """The ranges of ``anchor`` (and ``tag``, if given) in ``frames``, in order."""
-    return [r for f in frames for r in f.ranges if r.anchor_id == anchor and (tag is None or r.tag_id == tag)]
 
 
 def signal_quality(r: Reading, min_distance_m: float = 0.0, max_distance_m: float = math.inf) -> int:

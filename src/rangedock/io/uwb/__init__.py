@@ -9,13 +9,13 @@
 
 from __future__ import annotations
 
-from .base import ROLES, DecoderCounts, StreamDecoder, UwbFrame, UwbRange
+from .base import ROLES, DecoderCounts, StreamDecoder, UwbFrame, UwbRange, ranges_of
 from .dwm1001 import Dwm1001Decoder
 from .export import frames_to_rows, write_frames_json, write_ranges_csv
 from .nlink import NlinkDecoder
 
 __all__ = ["UwbRange", "UwbFrame", "DecoderCounts", "StreamDecoder", "NlinkDecoder", "Dwm1001Decoder", "ROLES",
-           "PROTOCOLS", "decoder", "decode_bytes", "frames_to_rows", "write_ranges_csv", "write_frames_json"]
+           "PROTOCOLS", "decoder", "ranges_of", "decode_bytes", "frames_to_rows", "write_ranges_csv", "write_frames_json"]
 
 #: The protocols by name.
 PROTOCOLS: dict[str, type[StreamDecoder]] = {"nlink": NlinkDecoder, "dwm1001": Dwm1001Decoder}

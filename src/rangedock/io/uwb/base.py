@@ -12,7 +12,7 @@ from abc import ABC, abstractmethod
 from collections import Counter
 from typing import Any, NamedTuple
 
-__all__ = ["UwbRange", "UwbFrame", "DecoderCounts", "StreamDecoder", "ROLES"]
+__all__ = ["UwbRange", "UwbFrame", "DecoderCounts", "StreamDecoder", "ROLES", "ranges_of"]
 
 #: NLink node roles (the role byte of a LinkTrack frame), by value.
 ROLES: dict[int, str] = {0: "node", 1: "anchor", 2: "tag", 3: "console", 4: "dt_master", 5: "dt_slave",
@@ -88,6 +88,11 @@ class UwbFrame(NamedTuple):
         many = self.frame == "anchor_frame0"
         out["ranges"] = [r.to_dict(with_tag=many) for r in self.ranges]
         return out
+
+
+def ranges_of(frames: list[UwbFrame], anchor: int, tag: int | None = None) -> list[UwbRange]:
+    """The ranges of ``anchor`` (and of ``tag``, if given) in ``frames``, in order."""
+    return [r for f in frames for r in f.ranges if r.anchor_id == anchor and (tag is None or r.tag_id == tag)]
 
 
 class DecoderCounts:
