@@ -10,7 +10,8 @@ Python on this machine (a 100 Hz module then costs under 0.1 % of a core); ``mee
 it per frame type, and ``worst_us_per_frame`` for the in-flight types (NodeFrame2/3, TagFrame0,
 dwm_loc_get, lec).
 
-    PYTHONPATH=src python benchmarks/uwb_decode.py [--frames 20000] [--repeats 5] [--out benchmarks/results/uwb_decode.json]
+    PYTHONPATH=src python benchmarks/uwb_decode.py [--frames 20000] [--repeats 5] \
+        [--out benchmarks/results/uwb_decode.json]
 """
 
 from __future__ import annotations

@@ -43,7 +43,8 @@ def test_anchor_loc_get_carries_tag_addresses() -> None:
 
 
 def test_lec_lines() -> None:
-    line = b"DIST,3,AN0,0C2A,0.00,0.00,2.00,2.89,AN1,0D37,3.00,0.00,2.00,2.24,AN2,C51F,3.00,3.00,2.00,2.46,POS,1.61,1.53,0.56,66\r\n"
+    line = (b"DIST,3,AN0,0C2A,0.00,0.00,2.00,2.89,AN1,0D37,3.00,0.00,2.00,2.24,AN2,C51F,3.00,3.00,2.00,2.46,"
+            b"POS,1.61,1.53,0.56,66\r\n")
     (f,), counts = decode_bytes(line, "dwm1001")
     assert f.frame == "lec" and f.position_m == (1.61, 1.53, 0.56)
     assert [(r.id, r.range_m) for r in f.ranges] == [(0x0C2A, 2.89), (0x0D37, 2.24), (0xC51F, 2.46)]

@@ -79,7 +79,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="take the target vehicle off to this height first and hover it there")
     p.add_argument("--sensor-id", type=int, default=0, help="DISTANCE_SENSOR id of the UWB range (mavlink; default 0)")
     p.add_argument("--landmark-height", type=float, default=None, metavar="M",
-                   help="the landmark's height above the origin [m] (mavlink, uwb; default -D of --landmark-ned, else 0)")
+                   help="the landmark's height above the origin [m] (mavlink, uwb; default -D of --landmark-ned, "
+                   "else 0)")
     p.add_argument("--takeoff", type=float, default=5.0, metavar="M", help="take-off height [m] (default 5)")
     p.add_argument("--airborne", action="store_true",
                    help="the vehicle is already flying in the commanding mode: no take-off sequence")
@@ -251,8 +252,9 @@ def run(args: argparse.Namespace) -> int:
             target.close()
         if source is not None:
             source.close()
-    if getattr(source, "lost", None):
-        print(f"fly: {source.lost}; no range from then on", file=sys.stderr)
+    lost = getattr(source, "lost", None)  # a UWB port that disappeared in flight
+    if lost:
+        print(f"fly: {lost}; no range from then on", file=sys.stderr)
     if args.json is not None:
         args.json.write_text(json.dumps(jsonable(result.to_dict()), indent=2, allow_nan=False) + "\n")
     _print(result)

@@ -1,4 +1,5 @@
-"""``rangedock uwb decode|record|bridge``: a UWB module's bytes, decoded, recorded, or bridged to the autopilot (docs/uwb.md)."""
+"""``rangedock uwb decode|record|bridge``: a UWB module's bytes decoded, recorded, or bridged to the
+autopilot (docs/uwb.md)."""
 
 from __future__ import annotations
 

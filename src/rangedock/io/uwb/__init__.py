@@ -15,7 +15,8 @@ from .export import frames_to_rows, write_frames_json, write_ranges_csv
 from .nlink import NlinkDecoder
 
 __all__ = ["UwbRange", "UwbFrame", "DecoderCounts", "StreamDecoder", "NlinkDecoder", "Dwm1001Decoder", "ROLES",
-           "PROTOCOLS", "decoder", "ranges_of", "decode_bytes", "frames_to_rows", "write_ranges_csv", "write_frames_json"]
+           "PROTOCOLS", "decoder", "ranges_of", "decode_bytes", "frames_to_rows", "write_ranges_csv",
+           "write_frames_json"]
 
 #: The protocols by name.
 PROTOCOLS: dict[str, type[StreamDecoder]] = {"nlink": NlinkDecoder, "dwm1001": Dwm1001Decoder}

@@ -116,7 +116,8 @@ class DecoderCounts:
         return sum(self.frames.values())
 
     def to_dict(self) -> dict[str, Any]:
-        return {"counts": {"frames": dict(sorted(self.frames.items())), "unknown_frames": dict(sorted(self.unknown.items())),
+        return {"counts": {"frames": dict(sorted(self.frames.items())),
+                           "unknown_frames": dict(sorted(self.unknown.items())),
                            "bad_checksum": self.bad_checksum, "bad_length": self.bad_length,
                            "malformed": self.malformed, "skipped_bytes": self.skipped_bytes}}
 

@@ -197,7 +197,7 @@ class NlinkDecoder(StreamDecoder):
 
     @staticmethod
     def _anchor_frame0(buf: bytearray, i: int) -> UwbFrame:
-        ranges = []
+        ranges: list[UwbRange] = []
         for k in range(30):
             at = i + 2 + 27 * k
             tag = buf[at]
