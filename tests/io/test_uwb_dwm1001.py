@@ -3,6 +3,7 @@ in one stream with noise, split reads and broken responses, and any bytes at all
 
 from __future__ import annotations
 
+import itertools
 import random
 import struct
 
@@ -10,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rangedock.io.uwb import Dwm1001Decoder, decode_bytes
+from rangedock.io.uwb import Dwm1001Decoder, decode_bytes, decode_chunks
 from rangedock.io.uwb.dwm1001 import encode_lec_line, encode_loc_get_response
 
 ANCHORS = [(0x0C2A, 2.891, 95, (0.0, 0.0, 2.0)), (0x0D37, 2.244, 88, (3.0, 0.0, 2.0)),
@@ -89,12 +90,8 @@ def test_mixed_stream_with_shell_text_noise_split_reads_and_broken_responses() -
 @given(st.binary(max_size=2000), st.lists(st.integers(1, 100), max_size=30))
 def test_any_bytes_in_any_split_never_raise_and_decode_the_same(data: bytes, cuts: list[int]) -> None:
     whole, _ = decode_bytes(data, "dwm1001")
-    dec = Dwm1001Decoder()
-    frames, i = [], 0
-    for c in cuts:
-        frames += dec.feed(data[i:i + c])
-        i += c
-    frames += dec.feed(data[i:]) + dec.flush()
+    at = [0, *itertools.accumulate(cuts)]
+    frames, _ = decode_chunks([data[a:b] for a, b in zip(at, at[1:], strict=False)] + [data[at[-1]:]], "dwm1001")
     assert frames == whole
 
 

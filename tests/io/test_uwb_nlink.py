@@ -3,6 +3,7 @@ stream of every frame type with noise, split reads and corrupt frames, and any b
 
 from __future__ import annotations
 
+import itertools
 import random
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from rangedock.io.uwb import NlinkDecoder, decode_bytes
+from rangedock.io.uwb import NlinkDecoder, decode_bytes, decode_chunks
 from rangedock.io.uwb.nlink import (
     encode_anchor_frame0,
     encode_node_frame2,
@@ -164,12 +165,8 @@ def test_a_lying_length_field_is_counted_and_the_next_frame_found() -> None:
 @given(st.binary(max_size=3000), st.lists(st.integers(1, 200), max_size=30))
 def test_any_bytes_in_any_split_never_raise_and_decode_the_same(data: bytes, cuts: list[int]) -> None:
     whole, counts = decode_bytes(data, "nlink")
-    dec = NlinkDecoder()
-    frames, i = [], 0
-    for c in cuts:
-        frames += dec.feed(data[i:i + c])
-        i += c
-    frames += dec.feed(data[i:]) + dec.flush()
+    at = [0, *itertools.accumulate(cuts)]
+    frames, _ = decode_chunks([data[a:b] for a, b in zip(at, at[1:], strict=False)] + [data[at[-1]:]], "nlink")
     assert frames == whole
     assert counts.skipped_bytes <= len(data)
 

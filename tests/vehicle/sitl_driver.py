@@ -304,6 +304,19 @@ def _first_command_time(proxy: Proxy) -> float:
     return proxy.commands[0][0] if proxy.commands else math.nan
 
 
+def _ten_seconds_into_docking(proxy: Proxy, sitl: ArduCopterSitl, result: dict[str, Any]) -> Observer:
+    """Start the observer once rangedock has started the vehicle (SITL waits for 5760), and return
+    it 10 s of vehicle time after rangedock's first velocity command (``first_command_t``)."""
+    _wait(lambda: proxy.vehicle_time > 0, 30)
+    observer = Observer(sitl)
+    observer.start()
+    _wait(lambda: len(proxy.commands) > 0, 60)
+    t0 = _first_command_time(proxy)
+    result["first_command_t"] = t0
+    _wait(lambda: proxy.vehicle_time > t0 + 10.0, 30)  # 10 s of docking
+    return observer
+
+
 class _SilentAfter(RangeSource):
     """The simulated UWB range, which stops answering ``after`` vehicle seconds into the flight."""
 
@@ -480,13 +493,7 @@ def uwb_flight(sitl: ArduCopterSitl, out: Path, case: str) -> dict[str, Any]:
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     observer = None
     if far:
-        _wait(lambda: proxy.vehicle_time > 0, 30)
-        observer = Observer(sitl)
-        observer.start()
-        _wait(lambda: len(proxy.commands) > 0, 60)
-        t0 = _first_command_time(proxy)
-        result["first_command_t"] = t0
-        _wait(lambda: proxy.vehicle_time > t0 + 10.0, 30)
+        observer = _ten_seconds_into_docking(proxy, sitl, result)
         with proxy._lock:
             emu.unplug()
             proxy.module = None
@@ -580,13 +587,7 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
                 _rangedock("--landmark-ned", "30,-20,-5", "--log", str(log), "--json", str(js), *extra),
                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             )
-            _wait(lambda: proxy.vehicle_time > 0, 30)
-            observer = Observer(sitl)
-            observer.start()
-            _wait(lambda: len(proxy.commands) > 0, 60)
-            t0 = _first_command_time(proxy)
-            result["first_command_t"] = t0
-            _wait(lambda: proxy.vehicle_time > t0 + 10.0, 30)  # 10 s of docking
+            observer = _ten_seconds_into_docking(proxy, sitl, result)
             if case == "heartbeat":
                 proxy.cut_link()
                 result["cut_t"] = proxy.cut_t

@@ -43,30 +43,19 @@ def _default(value: object) -> str:
 
 def run(args: argparse.Namespace) -> int:
     if args.node == "uwb":
-        return _run_uwb(args)
+        from ..ros.uwb_node import UWB_PARAMETERS as parameters
+    else:
+        from ..ros.core import PARAMETERS as parameters
     if args.parameters:
-        from ..ros.core import PARAMETERS
-
-        width = max(len(n) for n in PARAMETERS)
-        for name, (default, description) in PARAMETERS.items():
-            print(f"{name:<{width}}  {_default(default):<9}  {description}")
-        return 0
-    from ..ros.node import main, require_rclpy
-
-    require_rclpy()
-    return main(["--ros-args", *args.ros_args] if args.ros_args is not None else [])
-
-
-def _run_uwb(args: argparse.Namespace) -> int:
-    if args.parameters:
-        from ..ros.uwb_node import UWB_PARAMETERS
-
-        width = max(len(n) for n in UWB_PARAMETERS)
-        for name, (default, description) in UWB_PARAMETERS.items():
+        width = max(len(n) for n in parameters)
+        for name, (default, description) in parameters.items():
             print(f"{name:<{width}}  {_default(default):<9}  {description}")
         return 0
     from ..ros.node import require_rclpy
-    from ..ros.uwb_node import main
 
     require_rclpy()
+    if args.node == "uwb":
+        from ..ros.uwb_node import main
+    else:
+        from ..ros.node import main
     return main(["--ros-args", *args.ros_args] if args.ros_args is not None else [])

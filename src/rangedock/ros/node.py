@@ -22,13 +22,13 @@ import collections
 import math
 import signal
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from ..errors import ParameterError
 from .core import INPUT_LABELS, PARAMETERS, DockingCore, NodeConfig, diagnostic_level
 
-__all__ = ["NODE_NAME", "make_node", "main", "require_rclpy"]
+__all__ = ["NODE_NAME", "make_node", "main", "require_rclpy", "spin"]
 
 #: The node's default name (``--ros-args -r __node:=other`` renames it).
 NODE_NAME = "rangedock_docking"
@@ -184,6 +184,15 @@ def make_node(name: str = NODE_NAME, **node_options: Any) -> Any:
 def main(args: Sequence[str] | None = None) -> int:
     """Run the node until it is interrupted (Ctrl-C, SIGTERM or SIGHUP): ``args`` are ROS arguments
     (``["--ros-args", "-p", "scenario:=fig2d"]``). Returns 0."""
+    spin(make_node, args)
+    return 0
+
+
+def spin(factory: Callable[[], Any], args: Sequence[str] | None = None, *,
+         done: Callable[[Any], bool] | None = None, period: float = 0.1) -> Any:
+    """Initialise rclpy with the ROS ``args``, build the node ``factory()`` and spin it until a
+    signal (Ctrl-C, SIGTERM, SIGHUP), rclpy's shutdown or ``done(node)``; then destroy it and shut
+    rclpy down. Returns the node (None if building it failed with an error, which is raised)."""
     rclpy = require_rclpy()
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -201,11 +210,11 @@ def main(args: Sequence[str] | None = None) -> int:
     rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
-        node = make_node()
+        node = factory()
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+        while not stop and rclpy.ok() and not (done is not None and done(node)):
+            executor.spin_once(timeout_sec=period)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
@@ -214,4 +223,4 @@ def main(args: Sequence[str] | None = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return node

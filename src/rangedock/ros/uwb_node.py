@@ -16,7 +16,6 @@ their checks) needs no ROS; rclpy is imported when the node is built.
 from __future__ import annotations
 
 import math
-import signal
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -172,34 +171,9 @@ def make_uwb_node(name: str = UWB_NODE_NAME) -> Any:
 
 def main(args: Sequence[str] | None = None) -> int:
     """Run the publisher until Ctrl-C/SIGTERM/SIGHUP (0) or until its port is lost (one line, 1)."""
-    from .node import require_rclpy
+    from .node import spin
 
-    rclpy = require_rclpy()
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    stop: list[int] = []
-
-    def request_stop(signum: int, frame: Any) -> None:
-        stop.append(signum)
-
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    try:
-        node = make_uwb_node()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop and node.lost is None and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    node = spin(make_uwb_node, args, done=lambda n: n.lost is not None, period=0.05)
     if node is not None and node.lost is not None:
         print(f"rangedock ros2 uwb: {node.lost}; no more ranges are published ({node.published} were)",
               file=sys.stderr)

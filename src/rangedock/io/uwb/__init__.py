@@ -9,13 +9,15 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 from .base import ROLES, DecoderCounts, StreamDecoder, UwbFrame, UwbRange, ranges_of
 from .dwm1001 import Dwm1001Decoder
 from .export import frames_to_rows, write_frames_json, write_ranges_csv
 from .nlink import NlinkDecoder
 
 __all__ = ["UwbRange", "UwbFrame", "DecoderCounts", "StreamDecoder", "NlinkDecoder", "Dwm1001Decoder", "ROLES",
-           "PROTOCOLS", "decoder", "ranges_of", "decode_bytes", "frames_to_rows", "write_ranges_csv",
+           "PROTOCOLS", "decoder", "ranges_of", "decode_bytes", "decode_chunks", "frames_to_rows", "write_ranges_csv",
            "write_frames_json"]
 
 #: The protocols by name.
@@ -30,9 +32,17 @@ def decoder(protocol: str) -> StreamDecoder:
         raise ValueError(f"unknown UWB protocol {protocol!r}; known: {', '.join(PROTOCOLS)}") from None
 
 
-def decode_bytes(data: bytes, protocol: str) -> tuple[list[UwbFrame], DecoderCounts]:
-    """Every frame of a whole capture, and the decoder's counts (the end of the data ends the stream)."""
+def decode_chunks(chunks: Iterable[bytes], protocol: str) -> tuple[list[UwbFrame], DecoderCounts]:
+    """Every frame of a stream given as the reads that delivered it (any split decodes the same),
+    and the decoder's counts; the last chunk ends the stream."""
     dec = decoder(protocol)
-    frames = dec.feed(data)
+    frames: list[UwbFrame] = []
+    for chunk in chunks:
+        frames += dec.feed(chunk)
     frames += dec.flush()
     return frames, dec.counts
+
+
+def decode_bytes(data: bytes, protocol: str) -> tuple[list[UwbFrame], DecoderCounts]:
+    """Every frame of a whole capture, and the decoder's counts (the end of the data ends the stream)."""
+    return decode_chunks([data], protocol)
