@@ -73,6 +73,8 @@ CASES = {
         ["--connect", "tcp:127.0.0.1:1", "--landmark-ned", "1,2,3", "--max-time", "-1"],
         ["--connect", "tcp:127.0.0.1:1", "--range-source", "radio"],
         ["--connect", "tcp:127.0.0.1:1", "--range-source", "uwb", "--uwb-port", "/dev/ttyUSB9"],
+        ["--connect", "tcp:127.0.0.1:1", "--range-source", "uwb", "--uwb-port", "/dev/ttyUSB9", "--uwb-protocol",
+         "nlink", "--anchor", "0", "--uwb-baud", "-9600"],
     ],
     "uwb": [
         ["decode", "{missing}", "--protocol", "nlink"], ["decode", "{log}", "--protocol", "zigbee"],

@@ -142,6 +142,8 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
     if args.landmark_connect is None and args.range_source == "uwb" and (
             args.uwb_port is None or args.uwb_protocol is None or args.anchor is None):
         raise CLIError("--range-source uwb needs --uwb-port DEVICE, --uwb-protocol nlink|dwm1001 and --anchor ID")
+    if args.uwb_baud is not None and args.uwb_baud <= 0:
+        raise CLIError(f"--uwb-baud must be a positive baud rate, got {args.uwb_baud}")
     if args.sensor_id < 0:
         raise CLIError(f"--sensor-id must be >= 0, got {args.sensor_id}")
     if args.range_noise is not None and not (math.isfinite(args.range_noise) and args.range_noise >= 0):
