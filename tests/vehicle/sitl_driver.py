@@ -216,8 +216,8 @@ class Proxy:
                         if self._client is not None and self._down.buf_len() == 0:
                             try:
                                 self._client.sendall(packed)
-                            except OSError:
-                                return
+                            except OSError:  # rangedock has gone: the router keeps the bridge's link
+                                continue
                         else:
                             self._route_q.append(packed)
 

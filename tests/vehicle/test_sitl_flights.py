@@ -361,6 +361,9 @@ def test_range_from_an_emulated_linktrack_through_uwb_bridge_docks(workdir: str)
     assert f["docking_time_s"] <= 1.5 * ideal, (f["docking_time_s"], ideal)
     routed = r["routed"]
     assert {(sq, s, c) for _, _, sq, s, c in routed} <= {(q, 1, 158) for q in range(2, 101)}
+    b = r["bridge"]  # SIGTERM ends the bridge cleanly, with its counts
+    assert r["bridge_returncode"] == 0 and b["sent"] == b["frames"] == len(routed)
+    assert b["counts"]["bad_checksum"] == b["counts"]["skipped_bytes"] == 0 and b["invalid"] == 0
     # the bridge sent about one range per module frame while fly flew
     docking = [x for x in routed if r["commands"][0][0] <= x[0] <= r["commands"][-1][0]]
     assert len(docking) >= 0.8 * f["periods"]

@@ -241,7 +241,8 @@ def test_bridge_sends_distance_sensor_and_exits_with_one_line_when_unplugged(tmp
     stamps = [m.time_boot_ms for m in ds]
     assert stamps == sorted(stamps) and stamps[-1] - stamps[0] < 5000  # the bridge's own clock
     stats = __import__("json").loads(js.read_text())
-    assert stats["sent"] == 41 and stats["invalid"] == 1
+    assert stats["sent"] == 41 and stats["invalid"] == 1 and stats["frames"] == 41
+    assert stats["counts"]["frames"] == {"node_frame2": 41} and stats["counts"]["bad_checksum"] == 0
 
 
 def test_signal_quality_scale() -> None:

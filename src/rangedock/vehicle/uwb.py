@@ -130,7 +130,7 @@ class BridgeStats:
 
     def to_dict(self) -> dict[str, Any]:
         return {"frames": self.frames, "sent": self.sent, "invalid": self.invalid, "bytes_read": self.bytes_read,
-                **self.counts}
+                "counts": self.counts}
 
 
 def bridge(port: UwbPort, connection: str, anchor: int, *, tag: int | None = None, sensor_id: int = 0,
