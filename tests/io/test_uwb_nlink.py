@@ -183,3 +183,31 @@ def test_any_node_frame_round_trips_after_noise(nodes, local, system, noise) -> 
     assert (f.local_time_ms, f.system_time_ms) == (local, system)
     assert [(r.id, round(r.range_m * 1000), r.fp_rssi_dbm, r.rx_rssi_dbm) for r in f.ranges] == [
         (i, d, -fp / 2, -rx / 2) for _, i, d, fp, rx in nodes]
+
+
+_FRAMES = [encode_node_frame2([(1, 0, 3.0, -80, -80)] * 3), encode_node_frame3([(1, 1, 2.0, -80, -80)] * 2),
+           encode_tag_frame0([1.0, 2.0, 3.0]), encode_anchor_frame0([(1, [1.0, 2.0])])]
+
+
+@given(st.lists(st.tuples(st.sampled_from(range(len(_FRAMES))), st.lists(st.tuples(st.integers(0, 895),
+                                                                                    st.integers(0, 255)), max_size=3)),
+                min_size=1, max_size=8),
+       st.lists(st.integers(1, 300), max_size=20))
+def test_corrupted_frames_in_any_split_decode_the_same_and_the_untouched_ones_all(parts, cuts) -> None:  # type: ignore[no-untyped-def]
+    stream, untouched = bytearray(), 0
+    for which, hits in parts:
+        raw = bytearray(_FRAMES[which])
+        for at, value in hits:
+            raw[at % len(raw)] = value
+        untouched += raw == _FRAMES[which]
+        stream += raw
+    data = bytes(stream)
+    whole, counts = decode_bytes(data, "nlink")
+    at = [0, *itertools.accumulate(cuts)]
+    split, _ = decode_chunks([data[a:b] for a, b in zip(at, at[1:], strict=False)] + [data[at[-1]:]], "nlink")
+    assert split == whole
+    # a corrupted frame is skipped a byte at a time, so it does not swallow the frames after it
+    # (bytes that happen to make a good frame of their own give more, not fewer; only a false
+    # header whose claimed length, node count and checksum all come out right could, about one
+    # corruption in 10^4, none in these examples)
+    assert len(whole) >= untouched
