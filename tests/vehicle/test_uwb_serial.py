@@ -234,7 +234,7 @@ def test_bridge_sends_distance_sensor_and_exits_with_one_line_when_unplugged(tmp
     assert len(ds) == 41  # every range of anchor 2, none of anchor 9
     assert [m.current_distance for m in ds[:40]] == [int(round(d * 100)) for d in truth]
     assert {(m.get_srcSystem(), m.get_srcComponent(), m.id, m.orientation, m.type, m.covariance) for m in ds} == {
-        (1, 158, 7, 100, 4, 255)}
+        (1, 191, 7, 100, 4, 255)}
     assert [m.signal_quality for m in ds[:3]] == [100, 98, 97]  # rx RSSI -75, -75.5, -76 dBm
     assert ds[39].signal_quality == int(round(2 + 98 * (-94.5 + 105) / 30))
     assert (ds[40].signal_quality, ds[40].current_distance) == (1, 0)  # invalid, below min_distance

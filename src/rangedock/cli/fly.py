@@ -11,11 +11,12 @@ from pathlib import Path
 from typing import Any
 
 from .._jsonutil import jsonable
-from ..errors import ParameterWarning
+from .._outputs import write_file
+from ..errors import ParameterError, ParameterWarning
 from ..estimators import available as available_estimators
 from ..gate import VEHICLE_RADIUS, RangeGate, flight_safety_problem
 from ..sim.scenario import load_scenario
-from ._common import CLIError, exit_codes
+from ._common import CLIError, check_flight_outputs, exit_codes
 
 __all__ = ["register", "run"]
 
@@ -29,27 +30,42 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
             "GUIDED), and dock onto the landmark with the navigator of a scenario, one velocity command per "
             "control period on the vehicle's clock, odometry from the vehicle's own local position (EKF). "
             "The range comes from --range-source: 'sim' (the simulator's true position to --landmark-ned, "
-            "through the scenario's UWB sensor model), 'mavlink' (DISTANCE_SENSOR of --sensor-id, from a UWB "
-            "bridge), or a second vehicle as the target (--landmark-connect). Failsafes: heartbeat lost "
-            "(stop commanding), range lost past the range timeout (FAULT, hover), the pilot switching mode "
-            "(stop commanding, never switch back), --geofence (hover), Ctrl-C, SIGTERM or SIGHUP (zero velocity, "
-            "then exit), a send failing twice or any error in the loop (zero velocity, the JSON says why). Every "
-            "range passes a physics gate (triangle inequality over the measured displacement, the sensor's floor) "
-            "before the estimator sees it. Refused before connecting: a terminal distance not above the safety "
-            "minimum, and gains outside (9)-(10) without --allow-unproven."
+            "through the scenario's UWB sensor model), 'mavlink' (DISTANCE_SENSOR of --sensor-id from a UWB "
+            "bridge, taken only from --sensor-system/--sensor-component with --sensor-orientation, never the "
+            "autopilot's own rangefinder), or a second vehicle as the target (--landmark-connect). Failsafes: "
+            "heartbeat lost (stop commanding), range lost past the range timeout (FAULT, hover), the pilot "
+            "switching mode (stop commanding, never switch back), --geofence (hover), Ctrl-C, SIGTERM or SIGHUP "
+            "(zero velocity, then exit), a send failing twice or any error in the loop (zero velocity, the JSON "
+            "says why). Every range passes a physics gate (triangle inequality over the measured displacement, "
+            "the sensor's floor) before the estimator sees it. Refused before connecting: a terminal distance not "
+            "above the safety minimum, gains outside (9)-(10) without --allow-unproven, and a connection string "
+            "that is not one."
         ),
         epilog="--json FILE keys: docked, status, stop_reason, docking_time_s, initial_distance_m, "
         "final_distance_m, final_planar_distance_m, path_length_m, rejections, vehicle_time_s, wall_time_s, "
-        "commands_sent, estimator, gate, rejection_counts, ... (docs/flight.md). Exit code 0 docked, 1 the flight "
+        "commands_sent, estimator, gate, rejection_counts, bad_bytes, console_bytes, unknown_messages, "
+        "range_intake_rejections, odometry_rejections, ... (docs/flight.md). Exit code 0 docked, 1 the flight "
         "ended without docking (fault, geofence, mode change, heartbeat lost, time limit, link error), 3 an error "
         "inside the loop (after the hold), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP; "
         + exit_codes().replace("0 success, ", ""),
     )
     p.add_argument("--connect", required=True, metavar="URL",
                    help="pymavlink connection string: tcp:127.0.0.1:5760, udpin:0.0.0.0:14550, /dev/ttyACM0,921600")
-    p.add_argument("--scenario", default="section6_experiment", metavar="NAME|FILE",
+    p.add_argument("--scenario", default=None, metavar="NAME|FILE",
                    help="the gains, period, speed limit, terminal distance and UWB sensor model "
-                   "(default section6_experiment)")
+                   "(default section6_experiment; with --dims 3 journal_3d_flight)")
+    p.add_argument("--dims", type=int, choices=(2, 3), default=None,
+                   help="2: Section VI (planar, the height held, the relative height known); 3: the journal's 3D "
+                   "scheme (all three velocity components, the landmark's height unknown, inside the altitude band) "
+                   "(default: the scenario's dimension)")
+    p.add_argument("--floor", type=float, default=None, metavar="M",
+                   help="3D: lowest height above the take-off ground [m] (default: the scenario's band, else "
+                   "min(2, takeoff / 2))")
+    p.add_argument("--ceiling", type=float, default=None, metavar="M",
+                   help="3D: highest height [m] (default: the scenario's band, else takeoff + 20)")
+    p.add_argument("--speed-tracking", action=argparse.BooleanOptionalAction, default=False,
+                   help="correct the setpoint so that the measured speed matches the commanded one (default off: "
+                   "on SITL it did not shorten the docking, docs/flight.md)")
     p.add_argument("--estimator", default="paper", choices=available_estimators(), metavar="NAME",
                    help="the navigator's estimator: " + ", ".join(available_estimators()) + " (default paper, the "
                    "paper's (6); on real UWB fly recommended: docs/flight.md)")
@@ -78,6 +94,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--landmark-takeoff", type=float, default=None, metavar="M",
                    help="take the target vehicle off to this height first and hover it there")
     p.add_argument("--sensor-id", type=int, default=0, help="DISTANCE_SENSOR id of the UWB range (mavlink; default 0)")
+    p.add_argument("--sensor-system", type=int, default=None, metavar="SYSID",
+                   help="MAVLink system id the UWB bridge sends DISTANCE_SENSOR from (mavlink; default: the vehicle's "
+                   "own, from its heartbeat)")
+    p.add_argument("--sensor-component", type=int, default=191, metavar="COMPID",
+                   help="MAVLink component id of the UWB bridge (mavlink; default 191, MAV_COMP_ID_ONBOARD_COMPUTER: "
+                   "a bridge on the companion computer; the autopilot's own rangefinder is component 1 and is "
+                   "never read as the UWB range)")
+    p.add_argument("--sensor-orientation", type=int, default=100, metavar="ORIENT",
+                   help="MAV_SENSOR_ORIENTATION of the UWB range's DISTANCE_SENSOR (mavlink; default 100, "
+                   "MAV_SENSOR_ROTATION_CUSTOM: neither ArduPilot nor PX4 takes it for a height or an obstacle)")
+    p.add_argument("--odometry", choices=("local_position", "odometry"), default="local_position",
+                   help="where the odometry comes from: LOCAL_POSITION_NED (default; ArduPilot and PX4) or ODOMETRY "
+                   "(PX4; frame_id MAV_FRAME_LOCAL_NED only)")
     p.add_argument("--landmark-height", type=float, default=None, metavar="M",
                    help="the landmark's height above the origin [m] (mavlink, uwb; default -D of --landmark-ned, "
                    "else 0)")
@@ -144,19 +173,50 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError("--range-source uwb needs --uwb-port DEVICE, --uwb-protocol nlink|dwm1001 and --anchor ID")
     if args.uwb_baud is not None and args.uwb_baud <= 0:
         raise CLIError(f"--uwb-baud must be a positive baud rate, got {args.uwb_baud}")
-    if args.sensor_id < 0:
-        raise CLIError(f"--sensor-id must be >= 0, got {args.sensor_id}")
+    for value, what, low in ((args.sensor_id, "--sensor-id", 0), (args.sensor_system, "--sensor-system", 1),
+                             (args.sensor_component, "--sensor-component", 1),
+                             (args.sensor_orientation, "--sensor-orientation", 0)):
+        if value is not None and not low <= value <= 255:
+            raise CLIError(f"{what} must be in {low}-255 (one byte of the MAVLink message), got {value}")
+    if args.sensor_component == 1:
+        print("fly: note: --sensor-component 1 is the autopilot itself; its own rangefinder is told apart only by "
+              "--sensor-id and --sensor-orientation", file=sys.stderr)
+    from ..vehicle.link import parse_connection
+
+    for url, what in ((args.connect, "--connect"), (args.landmark_connect, "--landmark-connect")):
+        if url is not None:
+            try:
+                parse_connection(url)
+            except ParameterError as exc:
+                raise CLIError(f"{what}: {exc}") from None
     if args.range_noise is not None and not (math.isfinite(args.range_noise) and args.range_noise >= 0):
         raise CLIError(f"--range-noise must be a number >= 0 [m], got {args.range_noise:g}")
     if not (math.isfinite(args.vehicle_radius) and args.vehicle_radius >= 0):
         raise CLIError(f"--vehicle-radius must be a number >= 0 [m], got {args.vehicle_radius:g}")
+    name = args.scenario or ("journal_3d_flight" if args.dims == 3 else "section6_experiment")
+    check_flight_outputs(args.log, args.json, name)  # before connecting: exit 2 naming both
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ParameterWarning)
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario(name)
     unproven = "; ".join(str(w.message) for w in caught if issubclass(w.category, ParameterWarning))
-    if scenario.params.dimension != 2:
-        raise CLIError(f"scenario {scenario.name!r} is {scenario.params.dimension}D; fly needs a planar (2D) one "
-                       "such as section6_experiment")
+    dims = scenario.params.dimension
+    if args.dims is not None and args.dims != dims:
+        other = "journal_3d_flight" if args.dims == 3 else "section6_experiment"
+        raise CLIError(f"--dims {args.dims} but scenario {scenario.name!r} is {dims}D; use a {args.dims}D scenario "
+                       f"such as {other}")
+    band = None
+    if dims == 3:
+        h = args.takeoff
+        floor, ceiling = scenario.altitude_band or (min(2.0, h / 2.0), h + 20.0)
+        floor = floor if args.floor is None else args.floor
+        ceiling = ceiling if args.ceiling is None else args.ceiling
+        if not (math.isfinite(floor) and math.isfinite(ceiling) and 0.0 <= floor < ceiling):
+            raise CLIError(f"the altitude band needs 0 <= --floor < --ceiling [m], got {floor:g} and {ceiling:g}")
+        if not args.airborne and not floor <= h <= ceiling:
+            raise CLIError(f"--takeoff {h:g} m is outside the altitude band {floor:g}-{ceiling:g} m")
+        band = (floor, ceiling)
+    elif args.floor is not None or args.ceiling is not None:
+        raise CLIError("--floor and --ceiling are for 3D flights (--dims 3); a planar flight holds its height")
     gate = flight_gate(scenario, args.range_noise)
     problem = flight_safety_problem(scenario.params, gate.range_noise, unproven=unproven,
                                     allow_unproven=args.allow_unproven, vehicle_radius=args.vehicle_radius)
@@ -164,7 +224,7 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError(f"scenario {scenario.name!r}: {problem}")
     if unproven:
         print(f"note: scenario {scenario.name!r} is {unproven} (flown: --allow-unproven)", file=sys.stderr)
-    return {"landmark": landmark, "origin": origin, "scenario": scenario, "gate": gate}
+    return {"landmark": landmark, "origin": origin, "scenario": scenario, "gate": gate, "band": band}
 
 
 def flight_gate(scenario: Any, range_noise: float | None = None) -> RangeGate:
@@ -203,7 +263,8 @@ def run(args: argparse.Namespace) -> int:
 
     scenario = checked["scenario"]
     seed = scenario.seed if args.seed is None else args.seed
-    link = MavlinkLink(args.connect, heartbeat_timeout=args.heartbeat_timeout, connect_timeout=args.connect_timeout)
+    link = MavlinkLink(args.connect, heartbeat_timeout=args.heartbeat_timeout, connect_timeout=args.connect_timeout,
+                       odometry=args.odometry)
     target = None
     source: RangeSource | None = None
     bar = _ProgressLine(sys.stderr.isatty() if args.progress is None else args.progress)
@@ -231,7 +292,9 @@ def run(args: argparse.Namespace) -> int:
                 source = UwbRangeSource(UwbPort(args.uwb_port, args.uwb_protocol, args.uwb_baud), args.anchor,
                                         landmark_height=height, landmark_ned=lm)
             else:
-                source = MavlinkRange(link, args.sensor_id, landmark_height=height, landmark_ned=lm)
+                source = MavlinkRange(link, args.sensor_id, landmark_height=height, landmark_ned=lm,
+                                      system=args.sensor_system, component=args.sensor_component,
+                                      orientation=args.sensor_orientation)
         try:
             result = fly(
                 link, autopilot, scenario.params, source,
@@ -239,6 +302,7 @@ def run(args: argparse.Namespace) -> int:
                 max_time=scenario.duration if args.max_time is None else args.max_time,
                 range_timeout=args.range_timeout, initial_estimate=scenario.initial_estimate, land=args.land,
                 log=args.log, progress=bar, estimator=args.estimator, gate=checked["gate"],
+                altitude_band=checked["band"], speed_tracking=args.speed_tracking,
             )
         finally:
             bar.close()
@@ -258,7 +322,8 @@ def run(args: argparse.Namespace) -> int:
     if lost:
         print(f"fly: {lost}; no range from then on", file=sys.stderr)
     if args.json is not None:
-        args.json.write_text(json.dumps(jsonable(result.to_dict()), indent=2, allow_nan=False) + "\n")
+        text = json.dumps(jsonable(result.to_dict()), indent=2, allow_nan=False) + "\n"
+        write_file(args.json, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     _print(result)
     if result.stop_reason in ("error", "link error"):
         print(f"fly: {result.stop_reason}: {result.message}", file=sys.stderr)
@@ -277,10 +342,15 @@ def _print(r: Any) -> None:
         ("path length", f(r.path_length_m, "m")),
         ("commands / periods", f"{r.commands_sent} / {r.periods} ({r.missed_periods} missed)"),
         ("max command", f"{r.max_command_mps:.3f} m/s (U = {r.max_speed_mps:g})"),
-        ("estimator", r.estimator),
+        ("estimator", r.estimator + f" ({r.dims}D" + (", speed tracking" if r.speed_tracking else "") + ")"),
+        ("mean speed true / measured", f"{f(r.mean_true_speed_mps, 'm/s')} / {f(r.mean_measured_speed_mps, 'm/s')}"),
         ("rejections, bad bytes", f"{r.rejections}, {r.bad_bytes}"
                                   + (f" ({', '.join(f'{k} {v}' for k, v in r.rejection_counts.items())})"
                                      if r.rejection_counts else "")),
+        *([("true altitude min / max", f"{f(r.min_true_altitude_m, 'm')} / {f(r.max_true_altitude_m, 'm')} "
+                                       f"(band {r.altitude_band_m[0]:g}-{r.altitude_band_m[1]:g} m)")]
+          if r.altitude_band_m else []),
+        ("range intake rejected", ", ".join(f"{n} {why}" for why, n in r.range_intake_rejections.items()) or "none"),
         ("vehicle / wall time", f"{r.vehicle_time_s:.1f} s / {r.wall_time_s:.1f} s"),
     ]
     width = max(len(k) for k, _ in rows)

@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import signal
-import stat
 import sys
 from pathlib import Path
 from typing import Any
@@ -86,7 +84,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     b.add_argument("--system-id", type=int, default=BRIDGE_SYSTEM_ID,
                    help=f"the bridge's MAVLink system id (default {BRIDGE_SYSTEM_ID}: a component of the vehicle)")
     b.add_argument("--component-id", type=int, default=BRIDGE_COMPONENT_ID,
-                   help=f"the bridge's MAVLink component id (default {BRIDGE_COMPONENT_ID}, MAV_COMP_ID_PERIPHERAL)")
+                   help=f"the bridge's MAVLink component id (default {BRIDGE_COMPONENT_ID}, "
+                   "MAV_COMP_ID_ONBOARD_COMPUTER, as fly --sensor-component expects by default)")
     b.add_argument("--orientation", type=int, default=BRIDGE_ORIENTATION,
                    help=f"DISTANCE_SENSOR orientation (default {BRIDGE_ORIENTATION}, MAV_SENSOR_ROTATION_CUSTOM: no "
                    "autopilot rangefinder or proximity backend takes it)")
@@ -100,39 +99,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     b.set_defaults(func=run_bridge)
 
 
-def _check_output(path: Path | None, inputs: list[Path], others: list[Path]) -> None:
-    """An output never replaces an input, another output, a device, a FIFO or a symlink."""
-    if path is None:
-        return
-    if path.is_symlink():
-        raise CLIError(f"{path}: is a symlink; give the output file itself")
-    if path.exists():
-        mode = path.stat().st_mode
-        if not stat.S_ISREG(mode):
-            raise CLIError(f"{path}: exists and is not a regular file (a device, a FIFO, a folder); refused")
-        for src in inputs:
-            if src.exists() and os.path.samefile(src, path):
-                raise CLIError(f"{path}: is the input {src}; give another output file")
-    for o in others:
-        if o is not None and o is not path and Path(os.path.abspath(o)) == Path(os.path.abspath(path)):
-            raise CLIError(f"{path}: given as two outputs")
-
-
 def run_decode(args: argparse.Namespace) -> int:
     from ..io.uwb import decode_bytes, write_frames_json, write_ranges_csv
 
     if not args.rate > 0:
         raise CLIError(f"--rate must be a positive number of Hz, got {args.rate:g}")
-    outs = [p for p in (args.json, args.csv) if p is not None]
-    for p in outs:
-        _check_output(p, [args.capture], outs)
-    data = args.capture.read_bytes()
-    frames, counts = decode_bytes(data, args.protocol)
-    with Outputs() as out:
-        if args.json is not None:
-            out.write(args.json, lambda tmp: write_frames_json(frames, counts, tmp))
-        if args.csv is not None:
-            out.write(args.csv, lambda tmp: write_ranges_csv(frames, tmp, rate_hz=args.rate, source=args.capture.name))
+    with Outputs() as out:  # the output rule: declared (and checked) before any work
+        out.input("CAPTURE", args.capture)
+        json_to = None if args.json is None else out.file(args.json, "--json")
+        csv_to = None if args.csv is None else out.file(args.csv, "--csv")
+        frames, counts = decode_bytes(args.capture.read_bytes(), args.protocol)
+        if json_to is not None:
+            write_frames_json(frames, counts, json_to)
+        if csv_to is not None:
+            write_ranges_csv(frames, csv_to, rate_hz=args.rate, source=args.capture.name)
     if args.json is None:
         for f in frames:
             print(json.dumps(f.to_dict(), allow_nan=False))
@@ -175,12 +155,17 @@ def run_record(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not args.duration > 0:
         raise CLIError(f"--duration must be a positive number of seconds, got {args.duration:g}")
-    _check_output(args.out, [Path(args.port)], [])
+    from .._outputs import check_stream_target, same_file
+
+    # written as it comes (a kill keeps what was read), under the output rule otherwise
+    if same_file(args.out, args.port):
+        raise CLIError(f"--out {args.out} is the port {args.port}; give a capture file")
+    dest = check_stream_target(args.out, "--out")
     port = _open_port(args)
     stop = _Stop()
     written = 0
     try:
-        with port, args.out.open("wb") as fh:
+        with port, open(dest, "wb") as fh:
             try:
                 written = record(port, fh, duration=args.duration, stop=stop)
             except KeyboardInterrupt:
@@ -196,7 +181,11 @@ def run_bridge(args: argparse.Namespace) -> int:
     from ..errors import LinkError, ParameterError
     from ..vehicle.uwb import BridgeStats, UwbPortLost, bridge
 
-    _check_output(args.json, [Path(args.port)], [])
+    with Outputs() as check:  # the --json file is checked before the bridge starts, written at its end
+        check.input("--port", args.port)
+        if args.json is not None:
+            check.file(args.json, "--json")
+        check.discard()
     port = _open_port(args)
     stop = _Stop()
     stats = BridgeStats()
@@ -220,5 +209,7 @@ def run_bridge(args: argparse.Namespace) -> int:
         code = 1
     if args.json is not None:
         with Outputs() as out:
-            out.write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(stats.to_dict(), indent=2) + "\n"))
+            out.input("--port", args.port)
+            out.write(args.json, lambda tmp: Path(tmp).write_text(json.dumps(stats.to_dict(), indent=2) + "\n"),
+                      "--json")
     return code

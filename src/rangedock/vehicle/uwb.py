@@ -35,10 +35,11 @@ __all__ = ["UwbPort", "UwbPortLost", "UwbRangeSource", "BridgeStats", "bridge", 
            "DEFAULT_BAUD", "BRIDGE_SYSTEM_ID", "BRIDGE_COMPONENT_ID", "BRIDGE_ORIENTATION", "DWM1001_MODES",
            "import_serial", "pick"]
 
-#: The bridge's MAVLink ids: a component of the vehicle's system 1, MAV_COMP_ID_PERIPHERAL (158),
-#: so that neither rangedock fly (255/191 by default) nor a ground station (255/190) is mistaken for it.
+#: The bridge's MAVLink ids: a component of the vehicle's system 1, MAV_COMP_ID_ONBOARD_COMPUTER
+#: (191): what ``fly --range-source mavlink`` takes by default (``--sensor-system``: the vehicle's
+#: own, ``--sensor-component 191``); rangedock fly itself sends as 255/191, a ground station as 255/190.
 BRIDGE_SYSTEM_ID = 1
-BRIDGE_COMPONENT_ID = 158
+BRIDGE_COMPONENT_ID = 191
 #: MAV_SENSOR_ROTATION_CUSTOM: a UWB range points at no body direction, and an orientation of
 #: 0-7 (ArduPilot's MAVLink proximity backend) or 25 (its MAVLink rangefinder, RNGFND_ORIENT's
 #: default) would make the autopilot take the distance to the beacon for an obstacle or the ground.
