@@ -427,15 +427,23 @@ def _ideal_docking_time(start: list[float], landmark: list[float]) -> float:
     return float(tr.t[-1])
 
 
-def test_range_from_an_emulated_linktrack_through_uwb_bridge_docks(workdir: str) -> None:
-    # a LinkTrack played on a pty (NodeFrame2 at 10 Hz of vehicle time, the true 3D range), read by
-    # `rangedock uwb bridge`, whose DISTANCE_SENSOR reach fly through the proxy's router port
-    r = drive("uwb_bridge", workdir)
+def _docks_within_1_5x_of_the_single_integrator(r: dict[str, Any]) -> dict[str, Any]:
     f = r["flight"]
     assert r["returncode"] == 0, r["stderr"]
     assert f["docked"] and f["final_planar_distance_m"] <= 2.0
     ideal = _ideal_docking_time(f["start_true_position_m"], r["landmark"])
     assert f["docking_time_s"] <= 1.5 * ideal, (f["docking_time_s"], ideal)
+    # every range agreed with the motion flown (the physics gate refused none: no stale or misread
+    # range); what is refused is the recommended estimator's own outlier test
+    assert set(f["rejection_counts"]) <= {"estimator"}, f["rejection_counts"]
+    return f
+
+
+def test_range_from_an_emulated_linktrack_through_uwb_bridge_docks(workdir: str) -> None:
+    # a LinkTrack played on a pty (NodeFrame2 at 10 Hz of vehicle time, the true 3D range), read by
+    # `rangedock uwb bridge`, whose DISTANCE_SENSOR reach fly through the proxy's router port
+    r = drive("uwb_bridge", workdir)
+    f = _docks_within_1_5x_of_the_single_integrator(r)
     routed = r["routed"]
     assert {(sq, s, c) for _, _, sq, s, c in routed} <= {(q, 1, 191) for q in range(2, 101)}
     b = r["bridge"]  # SIGTERM ends the bridge cleanly, with its counts
@@ -444,9 +452,6 @@ def test_range_from_an_emulated_linktrack_through_uwb_bridge_docks(workdir: str)
     # the bridge sent about one range per module frame while fly flew
     docking = [x for x in routed if r["commands"][0][0] <= x[0] <= r["commands"][-1][0]]
     assert len(docking) >= 0.8 * f["periods"]
-    # every range agreed with the motion flown (the physics gate refused none: no stale or misread
-    # range); what is refused is the recommended estimator's own outlier test
-    assert set(f["rejection_counts"]) <= {"estimator"}, f["rejection_counts"]
 
 
 def test_unplugging_the_uwb_module_under_the_bridge_faults_and_hovers(workdir: str) -> None:
@@ -464,10 +469,4 @@ def test_unplugging_the_uwb_module_under_the_bridge_faults_and_hovers(workdir: s
 
 
 def test_fly_reads_an_emulated_linktrack_directly(workdir: str) -> None:
-    r = drive("uwb_direct", workdir)
-    f = r["flight"]
-    assert r["returncode"] == 0, r["stderr"]
-    assert f["docked"] and f["final_planar_distance_m"] <= 2.0
-    ideal = _ideal_docking_time(f["start_true_position_m"], r["landmark"])
-    assert f["docking_time_s"] <= 1.5 * ideal, (f["docking_time_s"], ideal)
-    assert set(f["rejection_counts"]) <= {"estimator"}, f["rejection_counts"]
+    _docks_within_1_5x_of_the_single_integrator(drive("uwb_direct", workdir))
