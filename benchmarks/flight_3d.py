@@ -38,9 +38,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from docblock import replace_block
+from docblock import add_result_arguments, fmt, replace_block, results
 from flight import starts
-from netns import inside, rerun_inside
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "flight_3d.json"
@@ -171,17 +170,14 @@ def run_all(n: int, rows: list[tuple[str, str, bool, str]]) -> dict[str, Any]:
     return out
 
 
-def _f(x: Any, digits: int = 2) -> str:
-    return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
-
 
 def doc_block(data: dict[str, Any]) -> str:
     rows = ["| stack | docked | ratio median / worst | worst final 3D distance [m] | true altitude lowest / highest "
             "[m] (band 2-25) | target: 10 of 10 within 1.5x, <= 2 m, inside the band |", "|---|---|---|---|---|---|"]
     for name, row in data["rows"].items():
         a = row["acceptance"]
-        rows.append(f"| {name} | {a['docked']} of {a['flights']} | {_f(a['median_ratio'])} / {_f(a['max_ratio'])} | "
-                    f"{_f(a['max_final_distance_m'])} | {_f(a['lowest_m'], 1)} / {_f(a['highest_m'], 1)} | "
+        rows.append(f"| {name} | {a['docked']} of {a['flights']} | {fmt(a['median_ratio'])} / {fmt(a['max_ratio'])} | "
+                    f"{fmt(a['max_final_distance_m'])} | {fmt(a['lowest_m'], 1)} / {fmt(a['highest_m'], 1)} | "
                     f"{'**met**' if a['ok'] else '**not met**'} |")
     rows += ["", "Landmarks 20-40 m away and 15 m below to 15 m above the take-off height; written by "
              "`PYTHONPATH=src python benchmarks/flight_3d.py --update-doc` "
@@ -215,21 +211,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=10)
     ap.add_argument("--rows", nargs="*", default=[r[0] for r in ROWS], choices=[r[0] for r in ROWS])
-    ap.add_argument("--out", type=Path, default=RESULTS)
-    ap.add_argument("--update-doc", action="store_true")
-    ap.add_argument("--from-json", action="store_true")
+    add_result_arguments(ap, RESULTS)
     args = ap.parse_args()
-    if args.from_json:
-        try:
-            data = json.loads(args.out.read_text())
-        except (OSError, ValueError) as exc:
-            raise SystemExit(f"--from-json: cannot read {args.out}: {exc}") from None
-    else:
-        if not inside(INSIDE):
-            rerun_inside(INSIDE)
-        data = run_all(args.flights, [r for r in ROWS if r[0] in args.rows])
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(data, indent=1) + "\n")
+    data = results(args, INSIDE, lambda: run_all(args.flights, [r for r in ROWS if r[0] in args.rows]))
     print(json.dumps({name: row["acceptance"] for name, row in data["rows"].items()}, indent=1))
     if args.update_doc:
         replace_block(DOC, START, END, doc_block(data))

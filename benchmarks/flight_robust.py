@@ -36,9 +36,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from docblock import replace_block
+from docblock import add_result_arguments, fmt, replace_block, results
 from flight import FENCE_MARGIN, LANDMARK_HEIGHT, SPEEDUP, TAKEOFF, starts
-from netns import inside, rerun_inside
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "flight_robust.json"
@@ -197,9 +196,6 @@ def run_all(n: int, sitl_dir: str | None, runs: int, workers: int) -> dict[str, 
     return out
 
 
-def _f(x: Any, digits: int = 2) -> str:
-    return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
-
 
 def doc_block(data: dict[str, Any]) -> str:
     rows = ["| row | SITL docked | SITL ratio median / worst | SITL worst final planar distance [m] | target | "
@@ -210,10 +206,10 @@ def doc_block(data: dict[str, Any]) -> str:
         si = data["single_integrator"][name]
         target = "n/a (contrast)" if a["ratio_bound"] is None else (
             f"10 of 10 within {a['ratio_bound']:g}x, <= {FINAL_M:g} m: {'**met**' if a['ok'] else '**not met**'}")
-        rows.append(f"| {name} | {a['docked']} of {a['flights']} | {_f(a['median_ratio'])} / {_f(a['max_ratio'])} | "
-                    f"{_f(a['max_final_planar_distance_m'])} | {target} | {si['docked']} of {si['runs']} | "
-                    f"{_f(si['median_ratio'])} / {_f(si['p99_ratio'])} / {_f(si['max_ratio'])} | "
-                    f"{si['docked_beyond_2m']} ({_f(si['max_final_planar_distance_m'], 1)} m) |")
+        rows.append(f"| {name} | {a['docked']} of {a['flights']} | {fmt(a['median_ratio'])} / {fmt(a['max_ratio'])} | "
+                    f"{fmt(a['max_final_planar_distance_m'])} | {target} | {si['docked']} of {si['runs']} | "
+                    f"{fmt(si['median_ratio'])} / {fmt(si['p99_ratio'])} / {fmt(si['max_ratio'])} | "
+                    f"{si['docked_beyond_2m']} ({fmt(si['max_final_planar_distance_m'], 1)} m) |")
     bad = max(r["acceptance"]["max_bad_bytes"] for r in data["rows"].values())
     rows += ["", f"GPS-less ArduCopter 4.6.2 SITL at {data['speedup']:g}x, take-off to {data['takeoff_m']:g} m, "
              f"ten flights a row; the single integrator {next(iter(data['single_integrator'].values()))['runs']} "
@@ -229,21 +225,9 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=1000, help="single-integrator runs a row (default 1000)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--sitl", default=None, help="ArduCopter SITL folder (default: ../shared/tools/ardupilot-sitl)")
-    ap.add_argument("--out", type=Path, default=RESULTS)
-    ap.add_argument("--update-doc", action="store_true", help="write docs/flight.md's block from the results")
-    ap.add_argument("--from-json", action="store_true", help="do not fly: read --out and write the docs")
+    add_result_arguments(ap, RESULTS)
     args = ap.parse_args()
-    if args.from_json:
-        try:
-            data = json.loads(args.out.read_text())
-        except (OSError, ValueError) as exc:
-            raise SystemExit(f"--from-json: cannot read {args.out}: {exc}") from None
-    else:
-        if not inside(INSIDE):
-            rerun_inside(INSIDE)
-        data = run_all(args.flights, args.sitl, args.runs, args.workers)
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(data, indent=1) + "\n")
+    data = results(args, INSIDE, lambda: run_all(args.flights, args.sitl, args.runs, args.workers))
     print(json.dumps({name: row["acceptance"] for name, row in data["rows"].items()}, indent=1))
     print(json.dumps(data["single_integrator"], indent=1))
     if args.update_doc:

@@ -31,10 +31,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from docblock import replace_block
+from docblock import add_result_arguments, fmt, replace_block, results
 from flight import LANDMARK_HEIGHT, TAKEOFF, starts
 from flight_robust import ideal_docking_time
-from netns import inside, rerun_inside
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results" / "flight_tracking.json"
@@ -123,9 +122,6 @@ def run_all(n: int) -> dict[str, Any]:
     return out
 
 
-def _f(x: Any, digits: int = 2) -> str:
-    return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}f}"
-
 
 def doc_block(data: dict[str, Any]) -> str:
     rows = ["| row | docked | ratio median / worst | mean true speed [m/s] | largest mean measured speed [m/s] "
@@ -133,8 +129,8 @@ def doc_block(data: dict[str, Any]) -> str:
     for name, row in data["rows"].items():
         a = row["acceptance"]
         target = "-" if a["ok"] is None else ("**met**" if a["ok"] else "**not met**")
-        rows.append(f"| {name} | {a['docked']} of {a['flights']} | {_f(a['median_ratio'])} / {_f(a['max_ratio'])} | "
-                    f"{_f(a['mean_true_speed_mps'], 3)} | {_f(a['max_mean_measured_speed_mps'], 3)} | {target} |")
+        rows.append(f"| {name} | {a['docked']} of {a['flights']} | {fmt(a['median_ratio'])} / {fmt(a['max_ratio'])} | "
+                    f"{fmt(a['mean_true_speed_mps'], 3)} | {fmt(a['max_mean_measured_speed_mps'], 3)} | {target} |")
     rows += ["", f"GPS-less ArduCopter 4.6.2 SITL, U = {data['max_speed_mps']:g} m/s; written by "
              "`PYTHONPATH=src python benchmarks/flight_tracking.py --update-doc` "
              f"({data['wall_time_s'] / 60:.0f} min on 2 cores)."]
@@ -144,21 +140,9 @@ def doc_block(data: dict[str, Any]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=10)
-    ap.add_argument("--out", type=Path, default=RESULTS)
-    ap.add_argument("--update-doc", action="store_true")
-    ap.add_argument("--from-json", action="store_true")
+    add_result_arguments(ap, RESULTS)
     args = ap.parse_args()
-    if args.from_json:
-        try:
-            data = json.loads(args.out.read_text())
-        except (OSError, ValueError) as exc:
-            raise SystemExit(f"--from-json: cannot read {args.out}: {exc}") from None
-    else:
-        if not inside(INSIDE):
-            rerun_inside(INSIDE)
-        data = run_all(args.flights)
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(data, indent=1) + "\n")
+    data = results(args, INSIDE, lambda: run_all(args.flights))
     print(json.dumps({name: row["acceptance"] for name, row in data["rows"].items()}, indent=1))
     if args.update_doc:
         replace_block(DOC, START, END, doc_block(data))

@@ -301,20 +301,16 @@ def test_sigterm_sends_zero_velocity_writes_the_json_and_log_and_exits_143(workd
     _brakes_to_a_hover(r, r["signal_t"])
 
 
-def test_an_error_inside_the_loop_ends_in_the_hold(workdir: str) -> None:
-    r = drive("loop_error", workdir)
+@pytest.mark.parametrize(("case", "reason", "words"), [
+    ("loop_error", "error", "ZeroDivisionError: injected"),   # an error inside the loop
+    ("send_failure", "link error", "Broken pipe"),             # a send failing twice
+])
+def test_an_error_in_the_loop_and_a_send_failing_twice_end_in_the_hold(workdir: str, case: str, reason: str,
+                                                                       words: str) -> None:
+    r = drive(case, workdir)
     f = r["flight"]
-    assert f["stop_reason"] == "error" and "ZeroDivisionError: injected" in f["message"], f["message"]
-    assert "hovering" in f["message"]
+    assert f["stop_reason"] == reason and words in f["message"] and "hovering" in f["message"], f["message"]
     assert Path(f["log"]).is_file()
-    _brakes_to_a_hover(r, r["end_t"])
-
-
-def test_a_send_failing_twice_ends_in_the_hold(workdir: str) -> None:
-    r = drive("send_failure", workdir)
-    f = r["flight"]
-    assert f["stop_reason"] == "link error" and "Broken pipe" in f["message"], f["message"]
-    assert "hovering" in f["message"]
     _brakes_to_a_hover(r, r["end_t"])
 
 

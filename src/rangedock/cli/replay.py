@@ -98,6 +98,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                      "dy_m(, dz_m)]) instead of --range-topic and --odom-topic")
     bag.add_argument("--dimension", type=int, choices=(2, 3), default=None,
                      help="the odometry's dimension (default: 2 when every odometry z is 0, else 3)")
+    join = p.add_argument_group("ranges without odometry (a UWB module's capture: docs/uwb.md)")
+    join.add_argument("--odometry-from", default=None, metavar="LOG",
+                      help="LOG is a ranges CSV (t_s, range_m[, anchor_id, tag_id], as 'rangedock uwb decode --csv' "
+                      "writes); take the odometry (and any truth) from this log, bag or ULog, interpolated at "
+                      "each range")
+    join.add_argument("--time-offset", type=float, default=0.0, metavar="S",
+                      help="with --odometry-from: the odometry log's time at the ranges' t = 0 [s] (default 0)")
     p.add_argument("--json", type=Path, default=None, metavar="FILE", help="write the summary as JSON here")
     p.add_argument("--csv", type=Path, default=None, metavar="FILE", help="write the time series as CSV here")
     p.add_argument("--plot", default=None, metavar="FILE|DIR",
@@ -135,7 +142,12 @@ def _point(text: str) -> tuple[float, ...]:
 def _read_input(args: argparse.Namespace) -> tuple[Any, int | None, list[str], dict[str, Any]]:
     """LOG as a RangeLog, chosen by what the path is (one branch per reader; the bag reader picks
     the anchor itself). Returns the log, the anchor left for replay to pick, the lines to print
-    about the reading, and what to add to the JSON."""
+    about the reading, and what to add to the JSON. With --odometry-from, LOG's ranges joined
+    with that log's odometry."""
+    if getattr(args, "odometry_from", None) is not None:
+        return _read_joined(args)
+    if args.time_offset != 0.0:
+        raise CLIError("--time-offset goes with --odometry-from (it puts the ranges on the odometry's clock)")
     from ..io.bags import is_bag
 
     ulog = Path(args.log).suffix.lower() == ".ulg"
@@ -165,6 +177,32 @@ def _read_input(args: argparse.Namespace) -> tuple[Any, int | None, list[str], d
     from ..io.logs import read_log
 
     return read_log(args.log), args.anchor, [], {}
+
+
+def _read_joined(args: argparse.Namespace) -> tuple[Any, int | None, list[str], dict[str, Any]]:
+    from ..io.logs import join_odometry, read_ranges
+
+    if not math.isfinite(args.time_offset):
+        raise CLIError(f"--time-offset must be a finite number of seconds, got {args.time_offset}")
+    if isinstance(args.anchor, str):
+        raise CLIError(f"--anchor {args.anchor!r}: a ranges CSV's anchors are integer ids")
+    ranges = read_ranges(args.log)
+    other = argparse.Namespace(**{**vars(args), "log": args.odometry_from, "odometry_from": None, "time_offset": 0.0,
+                                  "anchor": None if not is_bag_path(args.odometry_from) else args.anchor})
+    odometry, _, lines, extra = _read_input(other)
+    log = join_odometry(ranges, odometry, time_offset=args.time_offset, source=str(args.log))
+    lines = lines + [f"ranges {args.log} joined with the odometry of {args.odometry_from} (time offset "
+                     f"{args.time_offset:g} s): {log.n_rows} ranges, {log.meta['dropped_outside']} outside its "
+                     "time span"]
+    return log, args.anchor, lines, {**extra, "joined": {"odometry_from": str(args.odometry_from),
+                                                          "time_offset_s": args.time_offset,
+                                                          "dropped_outside": log.meta["dropped_outside"]}}
+
+
+def is_bag_path(path: str) -> bool:
+    from ..io.bags import is_bag
+
+    return Path(path).suffix.lower() != ".ulg" and is_bag(path)
 
 
 def _read_bag(args: argparse.Namespace) -> tuple[Any, int | None, list[str], dict[str, Any]]:
@@ -251,6 +289,8 @@ def run(args: argparse.Namespace) -> int:
     with Outputs() as out:
         # every output is checked against LOG, --scenario and each other before the log is read
         out.input("LOG", args.log)
+        if args.odometry_from is not None:
+            out.input("--odometry-from", args.odometry_from)
         if args.scenario is not None and Path(args.scenario).exists():
             out.input("--scenario", args.scenario)
         for path, label in ((args.json, "--json"), (args.csv, "--csv"), (plot, "--plot")):

@@ -32,7 +32,8 @@ from .._outputs import write_file
 from .._tables import dataframe
 from ..errors import LogError
 
-__all__ = ["RangeLog", "read_log", "write_log", "log_from_trajectory", "detect_layout", "LAYOUTS"]
+__all__ = ["RangeLog", "read_log", "write_log", "log_from_trajectory", "detect_layout", "LAYOUTS", "read_ranges",
+           "join_odometry"]
 
 #: The layouts :func:`read_log` understands.
 LAYOUTS: tuple[str, ...] = ("rangedock", "simulate", "uwb")
@@ -504,3 +505,84 @@ def log_from_trajectory(trajectory: Any) -> RangeLog:
     """The log a simulated run would have recorded (same as ``read_log(trajectory.to_csv(p))``)."""
     cols = {k: np.asarray(v, dtype=float) for k, v in trajectory.columns().items()}
     return _from_simulate(cols, list(cols), trajectory.name)
+
+
+def read_ranges(path: str | Path) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64] | None,
+                                           NDArray[np.int64] | None]:
+    """The ranges of a CSV without odometry, such as ``rangedock uwb decode --csv`` writes
+    (columns ``t_s``, ``range_m`` and optionally ``anchor_id``, ``tag_id``; ``#`` lines are
+    comments): ``(t, range, anchor, tag)``, sorted by time. For :func:`join_odometry`."""
+    where = str(path)
+    try:
+        lines = [ln for ln in Path(path).read_text("utf-8").splitlines() if ln.strip() and not ln.startswith("#")]
+    except (OSError, UnicodeDecodeError) as exc:
+        raise LogError(f"{where}: cannot read the ranges: {exc}") from None
+    if not lines:
+        raise LogError(f"{where}: no header and no ranges")
+    header = [h.strip() for h in lines[0].split(",")]
+    missing = [c for c in ("t_s", "range_m") if c not in header]
+    if missing:
+        raise LogError(f"{where}: a ranges CSV needs the columns t_s and range_m (missing {', '.join(missing)}); "
+                       f"its header is {','.join(header)}")
+    col = {name: i for i, name in enumerate(header)}
+    rows = [ln.split(",") for ln in lines[1:]]
+    if not rows:
+        raise LogError(f"{where}: the header but no range")
+
+    def column(name: str, kind: type) -> NDArray[Any] | None:
+        if name not in col:
+            return None
+        out = []
+        for k, row in enumerate(rows):
+            cell = row[col[name]].strip() if col[name] < len(row) else ""
+            try:
+                out.append(kind(cell) if cell else (math.nan if kind is float else -1))
+            except ValueError:
+                raise LogError(f"{where}: row {k + 2}: {name} = {cell!r} is not a number") from None
+        return np.asarray(out, dtype=float if kind is float else np.int64)
+
+    t, r = column("t_s", float), column("range_m", float)
+    assert t is not None and r is not None
+    order = np.argsort(t, kind="stable")
+    anchor, tag = column("anchor_id", int), column("tag_id", int)
+    return (t[order], r[order], None if anchor is None else anchor[order], None if tag is None else tag[order])
+
+
+def join_odometry(ranges: tuple[Any, Any, Any, Any], odometry: RangeLog, *, time_offset: float = 0.0,
+                  source: str = "") -> RangeLog:
+    """A range log from ranges without odometry (:func:`read_ranges`: a UWB module's capture)
+    and the odometry of another log (a flight log, a bag, a ULog: any :class:`RangeLog`).
+
+    The ranges' times plus ``time_offset`` [s] are put on the odometry's clock (the module and
+    the vehicle count time from different moments: the offset is the odometry log's time at the
+    ranges' t = 0); the odometry position, and the truth where the odometry log has it, are
+    interpolated linearly at each range. Ranges outside the odometry's time span are dropped
+    (``meta["dropped_outside"]`` counts them), and so is a range with no odometry at all.
+    """
+    t, r, anchor, tag = ranges
+    t = np.asarray(t, dtype=float) + float(time_offset)
+    if not math.isfinite(float(time_offset)):
+        raise LogError(f"time offset must be a finite number of seconds, got {time_offset!r}")
+    ot = odometry.t
+    inside = (t >= ot[0]) & (t <= ot[-1]) & np.isfinite(t)
+    if not inside.any():
+        raise LogError(
+            f"{source or 'ranges'}: no range falls within the odometry's time span {ot[0]:.6g}-{ot[-1]:.6g} s "
+            f"(the ranges span {np.nanmin(t):.6g}-{np.nanmax(t):.6g} s with the time offset {time_offset:g} s); "
+            "give --time-offset: the odometry log's time at the ranges' t = 0")
+    keep = np.flatnonzero(inside)
+    pos = odometry.positions()
+
+    def at(values: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.column_stack([np.interp(t[keep], ot, values[:, i]) for i in range(values.shape[1])])
+
+    return RangeLog(
+        t=t[keep], range=np.asarray(r, dtype=float)[keep], odometry=at(pos), odometry_kind="position",
+        anchor=None if anchor is None else np.asarray(anchor)[keep],
+        tag=None if tag is None else np.asarray(tag)[keep],
+        true_position=None if odometry.true_position is None else at(odometry.true_position),
+        landmark_position=None if odometry.landmark_position is None else at(odometry.landmark_position),
+        layout="rangedock", source=source,
+        meta={"dropped_outside": int((~inside).sum()), "time_offset_s": float(time_offset),
+              "odometry_source": odometry.source},
+    )
