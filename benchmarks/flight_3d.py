@@ -6,8 +6,9 @@
 
 Scenario ``journal_3d_flight`` (the journal's 3D gains and spatial excitation, estimate projection,
 d_eps = 1.5 m, altitude band 2-25 m, UWB noise 0.05 m). Ten flights per row, the landmark 20-40 m
-away horizontally on bearings round the compass (``flight.starts``) and 15 m below to 15 m above
-the take-off height (the take-off height max(5, 5 - dz), so every landmark is at least 5 m up),
+away horizontally on bearings round the compass (``flight.starts``) and 11.7 m below to 15 m above
+the take-off height (``geometry``; the take-off height max(5, 5 - dz), so every landmark is at
+least 5 m up),
 UWB seed 100 + i:
 
 * ArduCopter 4.6.2 SITL with GPS, GUIDED, velocity in all three axes (20x);
@@ -179,7 +180,7 @@ def doc_block(data: dict[str, Any]) -> str:
         rows.append(f"| {name} | {a['docked']} of {a['flights']} | {fmt(a['median_ratio'])} / {fmt(a['max_ratio'])} | "
                     f"{fmt(a['max_final_distance_m'])} | {fmt(a['lowest_m'], 1)} / {fmt(a['highest_m'], 1)} | "
                     f"{'**met**' if a['ok'] else '**not met**'} |")
-    rows += ["", "Landmarks 20-40 m away and 15 m below to 15 m above the take-off height; written by "
+    rows += ["", "Landmarks 20-40 m away and 11.7 m below to 15 m above the take-off height; written by "
              "`PYTHONPATH=src python benchmarks/flight_3d.py --update-doc` "
              f"({data['wall_time_s'] / 60:.0f} min on 2 cores)."]
     return "\n".join(rows)

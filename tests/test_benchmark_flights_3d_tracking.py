@@ -34,8 +34,10 @@ def test_the_3d_rows_hold_ten_flights_and_their_verdicts_follow() -> None:
             assert f["landmark_ned"] == list(lm) and f["takeoff_m"] == h0
             assert f["inside_band"] == (f["altitude_band_m"][0] <= f["min_true_altitude_m"]
                                         and f["max_true_altitude_m"] <= f["altitude_band_m"][1])
-    heights = [h0 + (-lm[2] - h0) for lm, h0 in geometry]
-    assert min(heights) >= 5.0 and {round(-lm[2] - h0) for lm, h0 in geometry} >= {-15, 15}
+    heights = [-lm[2] for lm, h0 in geometry]  # the landmarks' heights above the ground
+    relative = [-lm[2] - h0 for lm, h0 in geometry]  # the landmark above (+) or below (-) the take-off height
+    assert min(heights) >= 5.0 - 1e-9 and all(-15.0 <= dz <= 15.0 for dz in relative)
+    assert min(relative) < -10.0 and max(relative) == 15.0
 
 
 def test_the_tracking_rows_hold_ten_flights_and_their_verdicts_follow() -> None:
