@@ -142,7 +142,8 @@ def test_the_gate_comes_from_the_sensor_models() -> None:
     assert g.band(1.0, 10, 0.1, 2) == pytest.approx(1.1 + 0.05 + 0.01 + 5 * math.sqrt(2 * 0.01 + 20 * 1e-4), rel=1e-6)
 
 
-@pytest.mark.parametrize("bad", [{"range_noise": -1.0}, {"sigmas": 0.0}, {"confirm": 1}, {"floor": math.nan}])
+@pytest.mark.parametrize("bad", [{"range_noise": -1.0}, {"sigmas": 0.0}, {"confirm": 1}, {"floor": math.nan},
+                                 {"floor": -1.0}])
 def test_a_bad_gate_setting_is_one_clear_error(bad: dict) -> None:
     with pytest.raises(ParameterError):
         RangeGate(**bad)
@@ -159,3 +160,24 @@ def test_the_safety_minimum_of_the_terminal_distance() -> None:
     text = flight_safety_problem(SECTION6, 0.1, unproven="outside the region")
     assert "(9)-(10)" in text and "--allow-unproven" in text
     assert flight_safety_problem(SECTION6, 0.1, unproven="outside the region", allow_unproven=True) is None
+
+
+@pytest.mark.parametrize("planar", [2.0, 1.0, 0.3])
+def test_planar_distances_carry_the_ranges_noise_times_r_over_d_and_the_gate_knows_it(planar: float) -> None:
+    """d = sqrt(r^2 - h^2) amplifies the range noise by r / d near the landmark with a height
+    offset: a vehicle holding still 5 m above and ``planar`` m beside it, 3000 noisy ranges, none
+    refused by the gate (a fixed band refused 5.6 % at 2 m: found by a review)."""
+    from rangedock.onboard import PlanarDockingLoop
+
+    params = DockingParams(period=0.1, max_speed=0.75, estimator_gain=10.0, control_gain=5.0, excitation_gain=4.0)
+    nav = DockingNavigator(params, gate=RangeGate(range_noise=0.05))  # (d_eps = 0: it never docks here)
+    loop = PlanarDockingLoop(nav)
+    rng = np.random.default_rng(0)
+    r = math.hypot(planar, 5.0)
+    loop.start(r + 0.05 * rng.standard_normal(), 5.0)
+    for _ in range(3000):
+        loop.step(r + 0.05 * rng.standard_normal(), [0.0, 0.0, 0.0], 5.0)
+    assert nav.rejection_counts["gate"] == 0 and nav.anchor_replacements == 0
+    # and a gross outlier is still refused there
+    loop.step(r + 30.0, [0.0, 0.0, 0.0], 5.0)
+    assert nav.rejection_counts["gate"] == 1

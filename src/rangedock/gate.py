@@ -93,15 +93,18 @@ class RangeGate:
         for name in ("range_noise", "range_quantum", "range_scale", "odometry_noise", "odometry_scale",
                      "odometry_drift"):
             object.__setattr__(self, name, check.real(getattr(self, name), f"gate {name}", minimum=0.0))
-        object.__setattr__(self, "floor", check.real(self.floor, "gate floor [m]"))
+        object.__setattr__(self, "floor", check.real(self.floor, "gate floor [m]", minimum=0.0))
         object.__setattr__(self, "sigmas", check.real(self.sigmas, "gate sigmas", minimum=0.0, strict=True))
         object.__setattr__(self, "confirm", check.count(self.confirm, "gate confirm (readings that agree)",
                                                         minimum=2))
 
-    def band(self, travel: float, steps: int, period: float, dimension: int) -> float:
+    def band(self, travel: float, steps: int, period: float, dimension: int, noise_gain: float = 1.0) -> float:
         """The largest |d_k - d_j| [m] that the physics allows after a measured displacement of
-        length ``travel`` [m] over ``steps`` periods of ``period`` [s] in ``dimension`` axes."""
-        noise = math.sqrt(2.0 * self.range_noise ** 2 + dimension * steps * self.odometry_noise ** 2)
+        length ``travel`` [m] over ``steps`` periods of ``period`` [s] in ``dimension`` axes.
+        ``noise_gain`` multiplies the range noise: a distance reduced from the range, as the planar
+        d = sqrt(r^2 - q_z^2), carries the range's noise times dd/dr = r / d."""
+        sigma = self.range_noise * noise_gain
+        noise = math.sqrt(2.0 * sigma ** 2 + dimension * steps * self.odometry_noise ** 2)
         return ((1.0 + self.range_scale) * (1.0 + self.odometry_scale) * travel
                 + self.odometry_drift * steps * period + self.range_quantum + self.sigmas * noise
                 + 1e-9 * (1.0 + travel))  # rounding: an ideal reading on the bound always passes

@@ -200,6 +200,10 @@ class DockingNavigator:
         # sensor's floor to the raw range itself (PlanarDockingLoop: a planar 0 is a vehicle
         # right above the landmark, not a sensor without a distance)
         self._reduced = False
+        # with _reduced: the noise gain dd/dr of the reading being stepped, set by the caller, and
+        # that of the anchor (the larger of the two widens the gate's noise term)
+        self._gain_next = 1.0
+        self._gain_anchor = 1.0
         self._shape = (params.dimension,)
         self._zeros = np.zeros(params.dimension)
         self._zeros.setflags(write=False)
@@ -421,15 +425,18 @@ class DockingNavigator:
         gate, T, m = self.gate, self.params.period, self.params.dimension
         last = self._last_distance
         acc = self._accumulated
-        band = gate.band(math.sqrt(float(acc @ acc)), self._steps_since, T, m)  # type: ignore[union-attr]
+        gain = self._gain_next
+        band = gate.band(math.sqrt(float(acc @ acc)), self._steps_since, T, m,  # type: ignore[union-attr]
+                         max(gain, self._gain_anchor))
         if abs(d - last) <= band:  # type: ignore[operator]
             self._candidate = None
             return True
         candidate = self._candidate
         agreeing = 0
         if candidate is not None:
-            c_d, c_acc, c_steps, c_agree = candidate
-            if abs(d - c_d) <= gate.band(math.sqrt(float(c_acc @ c_acc)), c_steps, T, m):  # type: ignore[union-attr]
+            c_d, c_acc, c_steps, c_agree, c_gain = candidate
+            if abs(d - c_d) <= gate.band(math.sqrt(float(c_acc @ c_acc)), c_steps, T, m,  # type: ignore[union-attr]
+                                         max(gain, c_gain)):
                 agreeing = c_agree + 1
                 if agreeing + 1 >= (2 if self._pending else gate.confirm):  # type: ignore[union-attr]
                     # Readings that agree with each other outvote the anchor: a new pair starts at
@@ -438,11 +445,12 @@ class DockingNavigator:
                     self._last_distance = c_d
                     self._accumulated = c_acc
                     self._steps_since = c_steps
+                    self._gain_anchor = c_gain
                     self._pending = True
                     self._candidate = None
                     self.anchor_replacements += 1
                     return True
-        self._candidate = [d, self._zeros, 0, agreeing]
+        self._candidate = [d, self._zeros, 0, agreeing, gain]
         self._reject(f"ruled out by the physics gate: |{d:.6g} - {last:.6g}| m > {band:.3g} m possible over "
                      f"the {math.sqrt(float(acc @ acc)):.3g} m measured since", "gate")
         return False
@@ -459,6 +467,7 @@ class DockingNavigator:
 
     def _accept(self, d: float, innovation: float, *, may_dock: bool = True) -> None:
         self._last_distance = d
+        self._gain_anchor = self._gain_next
         self._paired = True
         self._accumulated = self._zeros
         self._steps_since = 0

@@ -19,6 +19,9 @@ from .errors import MeasurementError, ParameterError
 from .navigator import DockingNavigator, RejectedRange
 from .planar import DEFAULT_HEIGHT_TOLERANCE, planar_distance
 
+#: The largest widening of the gate's range noise for a planar distance (r / d at d = r / 10).
+MAX_NOISE_GAIN = 10.0
+
 __all__ = ["PlanarDockingLoop", "SpatialDockingLoop", "AltitudeBand", "SpeedTracker", "planar_reading"]
 
 
@@ -101,7 +104,12 @@ class PlanarDockingLoop:
         gate = self.navigator.gate
         if gate is not None and r <= gate.floor:
             return _floor_rejection(r, gate.floor)
-        return planar_reading(r, h, self.height_tolerance)
+        d = planar_reading(r, h, self.height_tolerance)
+        if isinstance(d, float) and math.isfinite(d):
+            # the planar distance carries the range's noise times dd/dr = r / d: the gate widens by it
+            # (capped: right above the landmark d -> 0, inside any terminal distance)
+            self.navigator._gain_next = min(r / d, MAX_NOISE_GAIN) if d > 0.0 else MAX_NOISE_GAIN
+        return d
 
     @staticmethod
     def _lift(u: NDArray[np.float64]) -> NDArray[np.float64]:

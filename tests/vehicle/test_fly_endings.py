@@ -171,3 +171,34 @@ def test_the_json_of_an_error_says_error_and_the_message(tmp_path: Path) -> None
     d = json.loads(json.dumps(rd._jsonutil.jsonable(result.to_dict())))
     assert d["stop_reason"] == "error" and "ZeroDivisionError" in d["message"]
     assert np.isfinite(d["vehicle_time_s"])
+
+
+class _SignalDuringHold(_ScriptedLink):
+    """Ctrl-C again, and a supervisor's SIGTERM, while the hold's zeros go out."""
+
+    def send_velocity(self, velocity_ned: object) -> None:
+        super().send_velocity(velocity_ned)
+        if not any(np.asarray(velocity_ned, dtype=float)):
+            os.kill(os.getpid(), signal.SIGINT)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+
+def test_signals_during_the_hold_do_not_cut_it_short() -> None:
+    link = _SignalDuringHold(switch_at=10**9)
+    result = _fly(link, stop=lambda k, s: k >= 5)
+    assert result.stop_reason == "interrupted" and result.exit_code == 130
+    assert link.sent[-ArduPilot.HOLD_COMMANDS:] == [(4, ZERO)] * ArduPilot.HOLD_COMMANDS
+
+
+def test_sigterm_while_connecting_exits_143(capsys: pytest.CaptureFixture[str]) -> None:
+    import threading
+
+    with socket.socket() as server:  # accepts, never says a word: fly waits for the heartbeat
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGTERM)).start()
+        code = main(["fly", "--connect", f"tcp:127.0.0.1:{server.getsockname()[1]}", "--landmark-ned=10,5,-5",
+                     "--connect-timeout", "20"])
+    err = capsys.readouterr().err
+    assert code == 143, err
+    assert ("SIGTERM" in err or "terminated" in err) and "Ctrl-C" not in err

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
+import signal
 import sys
 import warnings
 from pathlib import Path
@@ -15,8 +17,10 @@ from .._outputs import write_file
 from ..errors import ParameterError, ParameterWarning
 from ..estimators import available as available_estimators
 from ..gate import VEHICLE_RADIUS, RangeGate, flight_safety_problem
+from ..onboard import SpeedTracker
 from ..sim.scenario import load_scenario
 from ._common import CLIError, check_flight_outputs, exit_codes
+from ._interrupt import Terminated
 
 __all__ = ["register", "run"]
 
@@ -218,8 +222,14 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
     elif args.floor is not None or args.ceiling is not None:
         raise CLIError("--floor and --ceiling are for 3D flights (--dims 3); a planar flight holds its height")
     gate = flight_gate(scenario, args.range_noise)
-    problem = flight_safety_problem(scenario.params, gate.range_noise, unproven=unproven,
-                                    allow_unproven=args.allow_unproven, vehicle_radius=args.vehicle_radius)
+    params = scenario.params
+    if args.speed_tracking:  # the setpoint may reach SpeedTracker's bound: the braking is judged from there
+        params = dataclasses.replace(params, max_speed=SpeedTracker(params.period, params.max_speed).boost
+                                     * params.max_speed, enforce_conditions=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ParameterWarning)
+        problem = flight_safety_problem(params, gate.range_noise, unproven=unproven,
+                                        allow_unproven=args.allow_unproven, vehicle_radius=args.vehicle_radius)
     if problem:
         raise CLIError(f"scenario {scenario.name!r}: {problem}")
     if unproven:
@@ -307,8 +317,8 @@ def run(args: argparse.Namespace) -> int:
         finally:
             bar.close()
     except KeyboardInterrupt as exc:  # before the docking loop (take-off): nothing is commanded yet but the climb
-        signum = getattr(exc, "signum", 2)
-        name = "Ctrl-C" if signum == 2 else exc.args[0]
+        signum = getattr(exc, "signum", signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT)
+        name = "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
         print(f"fly: interrupted ({name}) before docking started; the autopilot finishes its take-off and hovers",
               file=sys.stderr)
         return 128 + signum

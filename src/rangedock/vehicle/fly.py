@@ -91,6 +91,24 @@ class stop_signals:
         for sig, old in self._old.items():
             signal.signal(sig, old)
 
+
+class held_signals:
+    """While active (main thread only), Ctrl-C, SIGTERM and SIGHUP are noted, not raised: the hold
+    that ends a flight is sent whole even when the user presses Ctrl-C again or a supervisor
+    repeats its SIGTERM. ``arrived`` lists what came meanwhile."""
+
+    def __enter__(self) -> held_signals:
+        self._old: dict[int, Any] = {}
+        self.arrived: list[int] = []
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, *STOP_SIGNALS):
+                self._old[sig] = signal.signal(sig, lambda signum, frame: self.arrived.append(signum))
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
 #: Columns of the flight log, in order (the first ones are the native log layout of
 #: docs/log-format.md: ``range_m`` is the planar distance the navigator got).
 LOG_COLUMNS = (
@@ -300,8 +318,9 @@ def fly(
     dims : int or None
         2 or 3, checked against ``params`` (None: theirs).
     speed_tracking : bool
-        Correct the setpoint so that the measured displacement over a period matches T u
-        (:class:`~rangedock.onboard.SpeedTracker`; default on). False sends u as it is.
+        Correct the setpoint so that the measured speed matches the commanded one
+        (:class:`~rangedock.onboard.SpeedTracker`; default off: on SITL it did not shorten the
+        docking, docs/flight.md). In 3D the altitude band is applied to the corrected setpoint.
 
     In the main thread, SIGTERM and SIGHUP end the docking loop as Ctrl-C does (zero velocity,
     ``stop_reason`` "interrupted", :attr:`FlightResult.signal` naming the signal); before the
@@ -354,8 +373,13 @@ def fly(
         finally:
             flight.close()
         if flight.stop_reason == "docked" and land and autopilot is not None:
-            autopilot.land()
-        return flight.result(wall0)
+            try:
+                autopilot.land()
+            except KeyboardInterrupt as exc:  # the docking is done and reported; the landing was cut short
+                name = exc.args[0] if isinstance(exc, FlightSignal) else "Ctrl-C"
+                flight.message = f"docked; the landing was interrupted ({name}): the autopilot's LAND goes on"
+        with held_signals():
+            return flight.result(wall0)
 
 
 class _Flight:
@@ -371,6 +395,7 @@ class _Flight:
         self.alt_true = [math.inf, -math.inf]  # lowest, highest true altitude [m, up]
         self.alt_ekf = [math.inf, -math.inf]
         self.max_setpoint = 0.0
+        self._altitude = math.nan
         self.T = period
         self.geofence = geofence
         gate = self.nav.gate
@@ -436,6 +461,10 @@ class _Flight:
         command in GUIDED; a stack that leaves its commanding mode when setpoints stop switches
         to its hold mode), or a zero-velocity command without an autopilot. Returns whether it
         was sent."""
+        with held_signals():
+            return self._hold()
+
+    def _hold(self) -> bool:
         if not self.commanding:
             return False
         if not self._allowed():
@@ -519,6 +548,9 @@ class _Flight:
             return u
         out = u.copy()  # the planar loop's vertical 0 stays 0: the autopilot holds the height
         out[: self.dims] = self.tracker.setpoint(u[: self.dims], None if disp is None else disp[: self.dims])
+        band = getattr(self.loop, "band", None)
+        if band is not None:  # the corrected setpoint, too, stops at the band's edges
+            out = band.clip(out, self._altitude, self.tracker.boost * self.nav.params.max_speed)
         return out
 
     def _planar(self, r: float | None, h: float) -> float:
@@ -552,7 +584,8 @@ class _Flight:
             if self.autopilot is not None:
                 self.autopilot.record_range(reading.range, self.source.name)
             c0 = time.process_time()
-            u = self.loop.start(reading.range, reading.relative_height, altitude=-float(s.position[2]))
+            self._altitude = -float(s.position[2])
+            u = self.loop.start(reading.range, reading.relative_height, altitude=self._altitude)
             self.nav_cpu += time.process_time() - c0
             self._send(self._command(u, None))
             d = self._record(s, reading, np.zeros(3))
@@ -576,7 +609,8 @@ class _Flight:
                 if self.autopilot is not None:
                     self.autopilot.record_range(reading.range, self.source.name)
                 c0 = time.process_time()
-                u = self.loop.step(reading.range, disp, reading.relative_height, altitude=-float(s.position[2]))
+                self._altitude = -float(s.position[2])
+                u = self.loop.step(reading.range, disp, reading.relative_height, altitude=self._altitude)
                 self.nav_cpu += time.process_time() - c0
                 fence = float(np.hypot(*(s.position[:2] - start)))
                 self.max_fence = max(self.max_fence, fence)
@@ -636,7 +670,7 @@ class _Flight:
     def _hover_note(self) -> str:
         try:
             held = self._hover()
-        except Exception:  # noqa: BLE001 - the flight is ending already; the message says so
+        except BaseException:  # noqa: BLE001 - the flight is ending already; the message says so
             held = False
         if held:
             return "zero velocity sent (hovering), commanding stopped"

@@ -505,7 +505,11 @@ class MavlinkLink(VehicleLink):
         self.landed_state: int | None = None
         self._commands = 0
         self._listeners: list[Callable[[Any], None]] = []
-        self._wait_first_heartbeat(connect_timeout)
+        try:
+            self._wait_first_heartbeat(connect_timeout)
+        except BaseException:  # a Ctrl-C or SIGTERM while waiting too: the socket is not left open
+            self.close()
+            raise
 
     @property
     def odometry(self) -> str:
