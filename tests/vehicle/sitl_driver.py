@@ -333,64 +333,40 @@ def _ten_seconds_into_docking(proxy: Proxy, sitl: ArduCopterSitl, result: dict[s
     return observer
 
 
-class _SilentAfter(RangeSource):
-    """The simulated UWB range, which stops answering ``after`` vehicle seconds into the flight."""
+class _After(RangeSource):
+    """The simulated UWB range, which changes ``after`` vehicle seconds into the flight (``_late``)."""
 
     name = "sim"
 
     def __init__(self, inner: SimRange, after: float) -> None:
         self.inner, self.after = inner, after
         self.t0: float | None = None
-        self.silent_from: float | None = None
+        self.since: float | None = None  # the sample time it first changed at
 
     def read(self, sample: Any, k: int) -> RangeReading:
+        self.t0 = sample.t if self.t0 is None else self.t0
+        if sample.t - self.t0 < self.after:
+            return self.inner.read(sample, k)
+        self.since = sample.t if self.since is None else self.since
+        return self._late(sample, k)
+
+    def _late(self, sample: Any, k: int) -> RangeReading:
+        raise NotImplementedError
+
+
+class _SilentAfter(_After):
+    """... stops answering."""
+
+    def _late(self, sample: Any, k: int) -> RangeReading:
         got = self.inner.read(sample, k)
-        self.t0 = sample.t if self.t0 is None else self.t0
-        if sample.t - self.t0 >= self.after:
-            self.silent_from = sample.t if self.silent_from is None else self.silent_from
-            return RangeReading(None, got.relative_height, got.landmark)
-        return got
+        return RangeReading(None, got.relative_height, got.landmark)
 
 
-def range_loss(sitl: ArduCopterSitl, result: dict[str, Any]) -> None:
-    """In process (the API): the range stops 10 s into the flight; range timeout 2 s."""
-    from rangedock.sim.scenario import load_scenario
-    from rangedock.vehicle.autopilot import detect
-    from rangedock.vehicle.fly import fly
+class _BrokenAfter(_After):
+    """... raises (a range source with a bug)."""
 
-    scenario = load_scenario("section6_experiment")
-    link = MavlinkLink(sitl.connection, heartbeat_timeout=1.0)
-    observer = Observer(sitl)
-    observer.start()
-    source = _SilentAfter(SimRange((30, -20, -5), scenario.range_sensor, seed=1), 10.0)
-    flight = fly(link, detect(link), scenario.params, source, takeoff=5.0, origin=DEFAULT_HOME[:3],
-                 range_timeout=2.0, max_time=60.0)
-    result["flight"] = flight.to_dict()
-    result["silent_from"] = source.silent_from
-    result["fault_t"] = link.vehicle_time
-    t_end = link.vehicle_time
-    _wait(lambda: observer.track and observer.track[-1][0] > t_end + 10.0, 30)
-    observer.stop()
-    link.close()
-    result["track"] = observer.track
-
-
-class _BrokenAfter(RangeSource):
-    """A range source with a bug: it raises ``after`` vehicle seconds into the flight."""
-
-    name = "sim"
-
-    def __init__(self, inner: SimRange, after: float) -> None:
-        self.inner, self.after = inner, after
-        self.t0: float | None = None
-        self.raised_at: float | None = None
-
-    def read(self, sample: Any, k: int) -> RangeReading:
-        self.t0 = sample.t if self.t0 is None else self.t0
-        if sample.t - self.t0 >= self.after:
-            self.raised_at = sample.t
-            raise ZeroDivisionError("injected: float division by zero")
-        return self.inner.read(sample, k)
+    def _late(self, sample: Any, k: int) -> RangeReading:
+        raise ZeroDivisionError("injected: float division by zero")
 
 
 class _SendFailsAfter(MavlinkLink):
@@ -399,42 +375,48 @@ class _SendFailsAfter(MavlinkLink):
 
     def __init__(self, *args: Any, after: float, **kw: Any) -> None:
         super().__init__(*args, **kw)
-        self.after, self.t0, self.failures, self.failed_at = after, None, 0, None
+        self.after, self.t0, self.failures, self.since = after, None, 0, None
 
     def send_velocity(self, velocity_ned: Any) -> None:
         t = self.vehicle_time
         self.t0 = t if self.t0 is None else self.t0
         if t - self.t0 >= self.after and self.failures < 2:
             self.failures += 1
-            self.failed_at = t
+            self.since = t
             from rangedock.errors import LinkError
 
             raise LinkError("injected: send failed ([Errno 32] Broken pipe)")
         super().send_velocity(velocity_ned)
 
 
-def ending(sitl: ArduCopterSitl, result: dict[str, Any], case: str) -> None:
-    """In process (the API): an error inside the loop (``loop_error``) or a send failing twice
-    (``send_failure``) 10 s into the docking; the observer watches the vehicle 10 s more."""
+def in_process(sitl: ArduCopterSitl, result: dict[str, Any], case: str) -> None:
+    """In process (the API), something goes wrong 10 s into the docking: the range stops
+    (``range_loss``; range timeout 2 s), an error inside the loop (``loop_error``), or a send fails
+    twice (``send_failure``); the observer watches the vehicle 10 s more."""
     from rangedock.sim.scenario import load_scenario
     from rangedock.vehicle.autopilot import detect
     from rangedock.vehicle.fly import fly
 
     scenario = load_scenario("section6_experiment")
     sim = SimRange((30, -20, -5), scenario.range_sensor, seed=1)
+    source: RangeSource = sim
+    kw: dict[str, Any] = {"log": Path(result["work"]) / f"{case}.csv"}
     if case == "send_failure":
         link: MavlinkLink = _SendFailsAfter(sitl.connection, heartbeat_timeout=2.0, after=10.0)
-        source: RangeSource = sim
-    else:
+    elif case == "loop_error":
         link = MavlinkLink(sitl.connection, heartbeat_timeout=2.0)
         source = _BrokenAfter(sim, 10.0)
+    else:
+        link = MavlinkLink(sitl.connection, heartbeat_timeout=1.0)
+        source = _SilentAfter(sim, 10.0)
+        kw = {"range_timeout": 2.0}
     observer = Observer(sitl)
     observer.start()
     flight = fly(link, detect(link), scenario.params, source, takeoff=5.0, origin=DEFAULT_HOME[:3], max_time=60.0,
-                 log=Path(result["work"]) / f"{case}.csv")
+                 **kw)
     result["flight"] = flight.to_dict()
     result["end_t"] = t_end = link.vehicle_time
-    result["failed_at"] = getattr(source, "raised_at", None) or getattr(link, "failed_at", None)
+    result["since"] = getattr(source, "since", None) or getattr(link, "since", None)
     _wait(lambda: observer.track and observer.track[-1][0] > t_end + 10.0, 30)
     observer.stop()
     link.close()
@@ -601,13 +583,9 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
     if case == "dock3d":  # the 3D flight climbs past the SITL rangefinder's default 7 m: a lidar's 40 m
         params["RNGFND1_MAX_CM"] = 4000
     with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params=params) as sitl:
-        if case == "range_loss":
-            result: dict[str, Any] = {"case": case}
-            range_loss(sitl, result)
-            return result
-        if case in ("loop_error", "send_failure"):
-            result = {"case": case, "work": str(out.parent)}
-            ending(sitl, result, case)
+        if case in ("range_loss", "loop_error", "send_failure"):
+            result: dict[str, Any] = {"case": case, "work": str(out.parent)}
+            in_process(sitl, result, case)
             return result
         if case == "target":
             result = {"case": case}

@@ -184,9 +184,9 @@ def test_range_loss_faults_within_the_timeout_then_hovers(workdir: str) -> None:
     f = r["flight"]
     assert f["stop_reason"] == "fault" and f["status"] == "FAULT"
     assert "range timeout" in f["fault_reason"]
-    silent, fault = r["silent_from"], r["fault_t"]
+    silent, fault = r["since"], r["end_t"]
     # range_timeout = 2 s, counted in control periods (a tick whose sample never came is not one).
-    # silent_from is the time of the sample the source was first asked on, and the loop takes the
+    # since is the time of the sample the source was first asked on, and the loop takes the
     # freshest sample of its tick, which may lead the tick by up to one period (a sample later
     # than that belongs to the next tick): so the fault comes 2 s - T - lead after it, lead < T
     # (seen: 1.88 s on a fresh CI run)
