@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -14,7 +16,7 @@ from . import _validate as check
 from . import excitation as _excitation
 from .errors import ParameterError, ParameterWarning
 
-__all__ = ["DockingParams", "ConditionReport", "check_conditions", "suggest_gains", "LIMITS"]
+__all__ = ["DockingParams", "ConditionReport", "check_conditions", "suggest_gains", "LIMITS", "unproven_notes"]
 
 #: Physically meaningful ranges of the scalar parameters (inclusive), [unit]. Beyond them a value
 #: is a typo or a unit error, and the products the conditions form ((T U)^2, lambda (T U)^2,
@@ -434,3 +436,19 @@ def _gain(value: Any, m: int) -> float | NDArray[np.float64]:
         )
     g.setflags(write=False)
     return g
+
+
+@contextlib.contextmanager
+def unproven_notes() -> Iterator[list[str]]:
+    """``with unproven_notes() as notes:`` collects the messages of the :class:`ParameterWarning`
+    raised in the block (gains outside the proven region (9)-(10)) into ``notes`` instead of
+    warning; any other warning is passed on as it was. For callers that refuse or report them."""
+    notes: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", ParameterWarning)
+        yield notes
+    for w in caught:
+        if issubclass(w.category, ParameterWarning):
+            notes.append(str(w.message))
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)

@@ -7,13 +7,12 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from .. import _outputs
-from ..errors import ParameterWarning
+from ..params import unproven_notes
 from ..sim.scenario import Scenario, load_scenario
 from ..sim.trajectory import Metrics
 from . import _interrupt
@@ -22,16 +21,10 @@ from . import _interrupt
 def load_with_note(name_or_path: str, *, quiet: bool = False) -> Scenario:
     """Load a scenario; a ParameterWarning (outside the proven region) is printed as a note
     on stderr (not at all when ``quiet``)."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", ParameterWarning)
+    with unproven_notes() as notes:
         scenario = load_scenario(name_or_path)
-    for w in caught:
-        if issubclass(w.category, ParameterWarning):
-            if quiet:
-                continue
-            print(f"note: scenario {scenario.name!r} is {w.message}", file=sys.stderr)
-        else:  # pragma: no cover - nothing else warns today
-            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    for note in [] if quiet else notes:
+        print(f"note: scenario {scenario.name!r} is {note}", file=sys.stderr)
     return scenario
 
 

@@ -18,6 +18,7 @@ from ..errors import ParameterError, ParameterWarning
 from ..estimators import available as available_estimators
 from ..gate import VEHICLE_RADIUS, RangeGate, flight_safety_problem
 from ..onboard import SpeedTracker
+from ..params import unproven_notes
 from ..sim.scenario import load_scenario
 from ._common import CLIError, check_flight_outputs, exit_codes
 from ._interrupt import Terminated
@@ -199,10 +200,9 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError(f"--vehicle-radius must be a number >= 0 [m], got {args.vehicle_radius:g}")
     name = args.scenario or ("journal_3d_flight" if args.dims == 3 else "section6_experiment")
     check_flight_outputs(args.log, args.json, name)  # before connecting: exit 2 naming both
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", ParameterWarning)
+    with unproven_notes() as notes:
         scenario = load_scenario(name)
-    unproven = "; ".join(str(w.message) for w in caught if issubclass(w.category, ParameterWarning))
+    unproven = "; ".join(notes)
     dims = scenario.params.dimension
     if args.dims is not None and args.dims != dims:
         other = "journal_3d_flight" if args.dims == 3 else "section6_experiment"

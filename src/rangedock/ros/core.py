@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -41,7 +40,7 @@ from ..errors import ParameterError, ParameterWarning, ScenarioError
 from ..gate import VEHICLE_RADIUS, RangeGate, flight_safety_problem
 from ..navigator import DEFAULT_GATE, DEFAULT_MAX_REJECTIONS, DEFAULT_RANGE_TIMEOUT, DockingNavigator, NavigatorStatus
 from ..onboard import PlanarDockingLoop, planar_reading
-from ..params import DockingParams
+from ..params import DockingParams, unproven_notes
 from ..planar import DEFAULT_HEIGHT_TOLERANCE
 
 __all__ = [
@@ -195,10 +194,9 @@ class NodeConfig:
         if scenario_name:
             from ..sim.scenario import load_scenario
 
-            with warnings.catch_warnings(record=True) as caught:
-                warnings.simplefilter("always", ParameterWarning)
+            with unproven_notes() as notes:
                 scenario = load_scenario(scenario_name)
-            unproven = "; ".join(str(w.message) for w in caught if issubclass(w.category, ParameterWarning))
+            unproven = "; ".join(notes)
             if unproven and not allow_unproven:
                 raise ParameterError(f"scenario {scenario_name}: {unproven} (conditions (9)-(10); parameter "
                                      "allow_unproven:=true flies it anyway)")
@@ -233,10 +231,9 @@ class NodeConfig:
             else:
                 exc_signal = _excitation.spatial(steps or 96)
             if allow_unproven:
-                with warnings.catch_warnings(record=True) as caught:
-                    warnings.simplefilter("always", ParameterWarning)
+                with unproven_notes() as notes:
                     params = DockingParams(excitation=exc_signal, enforce_conditions=False, **gains)
-                unproven = "; ".join(str(w.message) for w in caught if issubclass(w.category, ParameterWarning))
+                unproven = "; ".join(notes)
             else:
                 params = DockingParams(excitation=exc_signal, **gains)  # raises on (9), (10), ranges
         if planar and params.dimension != 2:

@@ -76,15 +76,18 @@ def _raise_signal(signum: int, frame: Any) -> None:
     raise FlightSignal(signum)
 
 
-class stop_signals:
-    """While active (main thread only), SIGTERM and SIGHUP raise :class:`FlightSignal`; the
-    previous handlers come back on exit. Elsewhere it does nothing."""
+class _handlers:
+    """While active (main thread only), ``handler`` handles ``signals``; the previous handlers
+    come back on exit. Elsewhere it does nothing."""
 
-    def __enter__(self) -> stop_signals:
+    def __init__(self, signals: tuple[int, ...], handler: Any) -> None:
+        self._signals, self._handler = signals, handler
+
+    def __enter__(self) -> Any:
         self._old: dict[int, Any] = {}
         if threading.current_thread() is threading.main_thread():
-            for sig in STOP_SIGNALS:
-                self._old[sig] = signal.signal(sig, _raise_signal)
+            for sig in self._signals:
+                self._old[sig] = signal.signal(sig, self._handler)
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -92,22 +95,22 @@ class stop_signals:
             signal.signal(sig, old)
 
 
-class held_signals:
+class stop_signals(_handlers):
+    """While active (main thread only), SIGTERM and SIGHUP raise :class:`FlightSignal`."""
+
+    def __init__(self) -> None:
+        super().__init__(STOP_SIGNALS, _raise_signal)
+
+
+class held_signals(_handlers):
     """While active (main thread only), Ctrl-C, SIGTERM and SIGHUP are noted, not raised: the hold
     that ends a flight is sent whole even when the user presses Ctrl-C again or a supervisor
     repeats its SIGTERM. ``arrived`` lists what came meanwhile."""
 
-    def __enter__(self) -> held_signals:
-        self._old: dict[int, Any] = {}
+    def __init__(self) -> None:
         self.arrived: list[int] = []
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, *STOP_SIGNALS):
-                self._old[sig] = signal.signal(sig, lambda signum, frame: self.arrived.append(signum))
-        return self
+        super().__init__((signal.SIGINT, *STOP_SIGNALS), lambda signum, frame: self.arrived.append(signum))
 
-    def __exit__(self, *exc: object) -> None:
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
 
 #: Columns of the flight log, in order (the first ones are the native log layout of
 #: docs/log-format.md: ``range_m`` is the planar distance the navigator got).
