@@ -73,3 +73,5 @@ def test_replay_joins_a_capture_with_a_flight_log_on_the_command_line(tmp_path: 
     bad.write_text("t_s,distance\n0,1\n")
     assert main(["replay", str(bad), "--odometry-from", str(full)]) == 2
     assert "needs the columns t_s and range_m" in capsys.readouterr().err
+    assert main(["replay", str(ranges), "--odometry-from", str(full), "--time-offset", "nan"]) == 2
+    assert "--time-offset must be a finite number" in capsys.readouterr().err

@@ -221,6 +221,8 @@ def test_fly_refuses_a_band_in_2d_and_a_slow_stream() -> None:
         fly(link, None, p2, SimRange((1, 2, 3)), geofence=-1.0)
     with pytest.raises(ParameterError, match="altitude_band is for 3D"):
         fly(link, None, p2, SimRange((1, 2, 3)), altitude_band=(2.0, 25.0))
+    with pytest.raises(ParameterError, match="dims = 3 but the params are 2D"):
+        fly(link, None, p2, SimRange((1, 2, 3)), dims=3)
 
 
 def test_mavlink_link_refuses_bad_arguments_before_connecting() -> None:
@@ -259,6 +261,8 @@ def test_no_heartbeat_is_one_clear_error() -> None:
         (["--landmark-ned", "1,2,3", "--dims", "3", "--floor", "9", "--ceiling", "3"], "--floor < --ceiling"),
         (["--landmark-ned", "1,2,3", "--dims", "3", "--takeoff", "30"], "outside the altitude band 2-25 m"),
         (["--landmark-ned", "1,2,3", "--floor", "3"], "are for 3D flights"),
+        (["--landmark-ned", "1,2,3", "--range-noise", "-0.1"], "--range-noise must be a number >= 0"),
+        (["--landmark-ned", "1,2,3", "--vehicle-radius", "nan"], "--vehicle-radius must be a number >= 0"),
         (["--landmark-ned", "1,2,3", "--scenario", "no_such_scenario"], "no_such_scenario"),
     ],
 )
