@@ -52,22 +52,35 @@ def _assert_interrupted(result: subprocess.CompletedProcess, out_dir: Path, code
 
 @pytest.fixture(scope="module")
 def long_log(tmp_path_factory) -> Path:
-    """A 20000 s simulated run's CSV (200,000 ranges): a replay of it takes a few seconds."""
+    """A 60000 s log (600,000 ranges): a 20000 s simulated run written three times end to end,
+    each copy later by the run's length, so replaying it takes about ten seconds while making it
+    costs one short simulation."""
     folder = tmp_path_factory.mktemp("log")
     subprocess.run([sys.executable, "-m", "rangedock", "simulate", "fig2d", "--duration", "20000", "--csv",
-                    str(folder / "long.csv")], check=True, env=_env(), capture_output=True, timeout=300)
+                    str(folder / "run.csv")], check=True, env=_env(), capture_output=True, timeout=300)
+    header, *rows = (folder / "run.csv").read_text().splitlines()
+    span = float(rows[-1].split(",", 1)[0]) + 0.1
+    with (folder / "long.csv").open("w") as out:
+        out.write(header + "\n")
+        for copy in range(3):
+            for row in rows:
+                t, rest = row.split(",", 1)
+                out.write(f"{float(t) + copy * span:.6f},{rest}\n")
     return folder / "long.csv"
 
 
+# Each job runs well past its last moment on a fast machine (an uninterrupted run on the 2-core
+# development machine: simulate 28 s, montecarlo 25 s, sweep 23 s, replay 11 s, reproduce 8.5 s),
+# so the signal always finds it working. An interrupted job costs only its moments.
 LONG = {
     # command: (argv with {o} the output folder, moments [s] after the start)
-    "simulate": (["simulate", "fig2d", "--duration", "40000", "--csv", "{o}/run.csv"], (1.0, 4.0, 8.0)),
-    "montecarlo": (["montecarlo", "fig2d", "--runs", "300", "--engine", "loop", "--out", "{o}/mc", "--no-plots"],
+    "simulate": (["simulate", "fig2d", "--duration", "120000", "--csv", "{o}/run.csv"], (1.0, 4.0, 8.0)),
+    "montecarlo": (["montecarlo", "fig2d", "--runs", "1000", "--engine", "loop", "--out", "{o}/mc", "--no-plots"],
                    (1.0, 3.0, 6.0)),
     "sweep": (["sweep", "fig2d", "--grid", "estimator_gain=1:300:30", "--grid", "excitation_gain=0.5:4:30",
-               "--runs-per-cell", "100", "--kernel", "numpy", "--out", "{o}/sw", "--no-plots"], (1.0, 3.0, 6.0)),
-    "reproduce": (["reproduce", "--out", "{o}/rep"], (1.0, 3.0, 5.0)),
-    "replay": (["replay", "{log}", "--json", "{o}/r.json", "--csv", "{o}/r.csv"], (1.0, 2.0)),
+               "--runs-per-cell", "300", "--kernel", "numpy", "--out", "{o}/sw", "--no-plots"], (1.0, 3.0, 6.0)),
+    "reproduce": (["reproduce", "--out", "{o}/rep"], (1.0, 2.5, 4.0)),
+    "replay": (["replay", "{log}", "--json", "{o}/r.json", "--csv", "{o}/r.csv"], (1.0, 3.0)),
 }
 
 
