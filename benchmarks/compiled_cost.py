@@ -4,7 +4,7 @@ For each input sequence - a simulated ``fig2d_realistic`` run (the Monte Carlo t
 10: 1,500 steps per world), ``journal_3d_noisy``, and one anchor of each real recording in
 ../shared/data/uwb when present (a LIAS slice from tests/data otherwise) - the Python estimator
 is driven through the navigator once and every call it gets is recorded; the same calls are
-then fed to the compiled core (``rangedock.estimators._compiled``) from a compiled loop, so no
+then fed to the compiled core (``rangedock.estimators.compiled``) from a compiled loop, so no
 Python runs between two updates, ``--repeats`` times. Reported per sequence and estimator:
 
 * ``ns_per_update``: the CPU time (``time.process_time``, minimum over the repeats) of the
@@ -43,7 +43,7 @@ from shared_data import uwb_data_dir
 import rangedock as rd
 from rangedock.cli.progress import Progress
 from rangedock.estimators import Estimator, by_name
-from rangedock.estimators._compiled import est_estimate, est_initialize, est_reset, est_update, layout
+from rangedock.estimators.compiled import est_estimate, est_initialize, est_reset, est_update, layout
 from rangedock.io.logs import read_log
 from rangedock.replay import prepare_replay, replay, replay_params
 
@@ -165,7 +165,7 @@ def compile_times() -> dict[str, float]:
     """Seconds to compile the cores in a fresh interpreter (empty cache), then to load them."""
     code = ("import time, numpy as np, rangedock as rd\n"
             "from rangedock.estimators import by_name\n"
-            "from rangedock.estimators._compiled import CompiledEstimator\n"
+            "from rangedock.estimators.compiled import CompiledEstimator\n"
             "p = rd.load_scenario('fig2d').params\n"
             "t0 = time.perf_counter()\n"
             "e = CompiledEstimator(by_name('recommended', p), 64)\n"

@@ -40,7 +40,7 @@ DOC_END = "<!-- montecarlo-estimators:end -->"
 
 
 def _estimators() -> list[str]:
-    from rangedock.estimators._compiled import CODES
+    from rangedock.estimators.compiled import CODES
 
     return [n for n in ("paper", "ekf", "recommended") if n in CODES]
 

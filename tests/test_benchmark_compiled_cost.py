@@ -12,7 +12,7 @@ from compiled_cost import END, START, Recorder, _arrays, _python_estimates, driv
 
 import rangedock as rd  # noqa: E402
 from rangedock.estimators import by_name  # noqa: E402
-from rangedock.estimators._compiled import layout  # noqa: E402
+from rangedock.estimators.compiled import layout  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

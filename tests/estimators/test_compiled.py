@@ -32,8 +32,9 @@ from rangedock.estimators import (  # noqa: E402
     PaperEstimator,
     by_name,
 )
-from rangedock.estimators import _compiled as C  # noqa: E402
-from rangedock.estimators._compiled import _EREANCH, _N, CODES, CompiledEstimator, layout  # noqa: E402
+from rangedock.estimators.compiled import CODES, CompiledEstimator, layout  # noqa: E402
+from rangedock.estimators.compiled import slots as C  # noqa: E402
+from rangedock.estimators.compiled.slots import _EREANCH, _N  # noqa: E402
 from rangedock.io.logs import read_log  # noqa: E402
 from rangedock.replay import prepare_replay, replay, replay_params  # noqa: E402
 
@@ -215,7 +216,7 @@ def test_the_windows_published_while_the_landmark_is_static_agree():
     flags = _record(tw, lambda: (
         tw.py.model != "moving" and tw.py._window_published() and tw.py.using_fit,
         tw.c.state[C._MODEL] != 2.0 and tw.c.state[C._CVPUB] == 1.0 and tw.c.state[C._USEFIT] == 1.0,
-        tw.py._cv_best, int(tw.c.state[C._CVBEST])))
+        tw.py.windows.best, int(tw.c.state[C._CVBEST])))
     rd.simulate(sc, estimator=tw)
     assert_twins(tw, 1000)
     f = np.array(flags)
@@ -255,7 +256,7 @@ def test_stored_readings_beyond_max_readings_drop_the_oldest_half_as_in_python(s
               _recommended_with_max_readings(sc.params, 300))
     rd.simulate(sc, estimator=tw)
     assert_twins(tw, 1000)
-    assert tw.py._n < 300  # the oldest half was dropped at least once
+    assert tw.py.fit.readings.n < 300  # the oldest half was dropped at least once
 
 
 def test_a_capacity_smaller_than_the_run_drops_the_oldest_half_instead_of_overflowing():

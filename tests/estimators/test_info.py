@@ -108,7 +108,7 @@ def test_moving_landmark_picks_the_drift_model_and_a_windowed_constant_velocity_
     out = _moving_feed(est, t, p, rng)
     assert est.model == "moving"
     assert est.using_fit and est.quality["source"] == "fit" and est.quality["model"] == "moving"
-    assert np.all(est._cv_has) and est._cv_best in (0, 1, 2)
+    assert np.all(est.windows.has) and est.windows.best in (0, 1, 2)
     assert np.isfinite(est.std) and est.std < 0.5 and est.covariance.shape == (3, 3)
     last = out[-200:]  # the last 40 s
     assert last[:, 2].mean() > 0.5  # the fit is in use most of the time
@@ -126,7 +126,7 @@ def test_windowed_fit_of_an_accelerating_landmark_beats_the_ekf_and_is_determine
     est = _recommended(0.2)
     out = _moving_feed(est, t, p, rng)
     assert est.model == "moving" and est.using_fit
-    assert est._cv_worst[est._cv_best] < 1.0 < est._cv_worst[0]  # the 10 s window is undetermined here
+    assert est.windows.worst[est.windows.best] < 1.0 < est.windows.worst[0]  # the 10 s window is undetermined here
     last = out[-300:]
     assert np.median(last[:, 0]) < 0.7 * np.median(last[:, 1])
 
@@ -140,7 +140,7 @@ def _walk_feed(est, t, walk_std, rng, std=0.05):
     p = LANDMARK + np.cumsum(steps, axis=0)  # the landmark in the odometry's frame
 
     def row(est, truth):
-        static = est._x_last - (est._p + est._offset)  # the static fit's, in the estimator's frame
+        static = est._x_last - est.fit.landmark()  # the static fit's, in the estimator's frame
         return (np.linalg.norm(est.estimate - truth), np.linalg.norm(static - truth),
                 est.model != "moving" and est._window_published() and est.using_fit)
 
@@ -165,9 +165,9 @@ def test_static_landmark_through_drifting_odometry_publishes_a_window_that_follo
         sse_static += float(np.sum(last[pub, 1] ** 2))
         published += int(pub.sum())
         if est._window_published() and est.using_fit:
-            i = est._cv_best
-            assert np.allclose(est.estimate, est._x_last - est._cv_landmark(i, est._t_last))
-            assert est.bias == est._cv_b[i] and np.all(np.isfinite(est.covariance))
+            i = est.windows.best
+            assert np.allclose(est.estimate, est._x_last - est.windows.landmark(i, est._t_last))
+            assert est.bias == est.windows.b[i] and np.all(np.isfinite(est.covariance))
             checked += 1
     assert checked >= 1 and published > 0.1 * 8 * 600
     assert math.sqrt(sse_window / published) < 0.85 * math.sqrt(sse_static / published)
@@ -178,23 +178,23 @@ def test_while_static_the_published_window_is_refreshed_often_and_the_others_onc
     t = np.arange(0, 240, 0.2)
     est = _recommended(0.2)
     solves = []
-    solve = est._cv_solve
+    solve = est.windows._solve
 
-    def spy(i, from_fallback):
-        solves.append((est._t_last, i, est._cv_pub and i == est._cv_best))
-        solve(i, from_fallback)
+    def spy(i, t_last, fallback_start):
+        solves.append((est._t_last, i, est.windows.published and i == est.windows.best))
+        solve(i, t_last, fallback_start)
 
     states = []  # (time, published, chosen window) after each reading
     decide = est._decide
 
     def spy_decide(d):
         decide(d)
-        states.append((est._t_last, est._cv_pub, est._cv_best))
+        states.append((est._t_last, est.windows.published, est.windows.best))
 
-    est._cv_solve = spy
+    est.windows._solve = spy
     est._decide = spy_decide
     out = _walk_feed(est, t, 0.005, rng)
-    assert out[:, 2].any() and not est._moving
+    assert out[:, 2].any() and not est.fit.moving
     ct = est.compare_time
     for i, f in enumerate((1.0, 2.0, 4.0)):
         times = [(ts, pub) for ts, j, pub in solves if j == i]
@@ -354,18 +354,18 @@ def test_the_bias_prior_is_in_the_criterion_the_trial_choice_and_the_covariance(
     r = _ranges(x, LANDMARK, rng, bias=0.2, std=0.08)
     est = _recommended(0.1, bias_std=0.25)
     _feed(est, x - x[0], r)
-    assert est._solved and est._tau >= 1.0
+    assert est.fit.solved and est.fit.tau >= 1.0
     fit = lean_gauss_newton(x, r, LANDMARK, 0.2, with_bias=True, iterations=20, floor=0.01,
-                            bias_precision=est._tau / 0.25**2)
+                            bias_precision=est.fit.tau / 0.25**2)
     loss = fit.loss(fit.scale, 1.345, 4.0)
-    assert est._map_loss(fit, fit.scale, True) == pytest.approx(loss + 0.5 * est._tau * (fit.bias / 0.25) ** 2)
-    assert est._map_loss(fit, fit.scale, False) == loss
-    est._p, est._k, est._s = fit.landmark.copy(), 4, fit.scale
-    P = est._information_inverse(x, r, fit)
+    assert est.fit._map_loss(fit, fit.scale, True) == pytest.approx(loss + 0.5 * est.fit.tau * (fit.bias / 0.25) ** 2)
+    assert est.fit._map_loss(fit, fit.scale, False) == loss
+    est.fit.p, est.fit._k, est.fit.scale = fit.landmark.copy(), 4, fit.scale
+    P = est.fit._information_inverse(x, r, fit)
     diff = x - fit.landmark
     J = np.column_stack([-diff / np.linalg.norm(diff, axis=1)[:, None], np.ones(len(r))])
     H = (J * fit.weights[:, None]).T @ J
-    H[3, 3] += fit.scale**2 * est._tau / 0.25**2
+    H[3, 3] += fit.scale**2 * est.fit.tau / 0.25**2
     H += 1e-9 * np.trace(H) * np.eye(4)
     assert np.allclose(P, np.linalg.inv(H), rtol=1e-10, atol=0)
     # without the prior the bias variance is larger

@@ -62,6 +62,13 @@ class Estimator(ABC):
         """The estimated range bias [m]; 0 for estimators that do not estimate one."""
         return 0.0
 
+    @property
+    def initial_estimate(self) -> NDArray[np.float64] | None:
+        """q_hat_0 given to the constructor, shape (m,) [m] (a copy); None when the estimator does not
+        keep one. A compiled twin (``rangedock.estimators.compiled.CompiledEstimator``) starts from it
+        (from 0 when None)."""
+        return None
+
     @abstractmethod
     def reset(self, initial_estimate: NDArray[np.float64]) -> None:
         """Forget everything; start from q_hat_0 = initial_estimate."""

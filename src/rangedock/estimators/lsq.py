@@ -40,8 +40,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .._numeric import lstsq
+try:  # the C einsum np.einsum calls when not optimising (the same function, without its wrapper)
+    from numpy._core.multiarray import c_einsum as _einsum
+except ImportError:  # pragma: no cover - other numpy versions
+    _einsum = np.einsum
+
+from .._numeric import lstsq, solve
 from ..errors import ParameterError
+from .constants import HUBER, MAD_TO_SIGMA, OUTLIER_THRESHOLD
 
 __all__ = [
     "Fit",
@@ -53,6 +59,7 @@ __all__ = [
     "start_bias",
     "truncated_huber",
     "gauss_newton",
+    "lean_gauss_newton",
     "OFFLINE",
     "OFFLINE_LINEAR_ITERATIONS",
 ]
@@ -63,9 +70,6 @@ OFFLINE: Mapping[str, Any] = MappingProxyType({"exact": True, "halvings": 20, "k
 
 #: The :func:`linear_start` iterations of the offline fit (the per-reading default is 20).
 OFFLINE_LINEAR_ITERATIONS = 30
-
-_MAD_TO_SIGMA = 1.4826
-
 
 @dataclass(frozen=True, eq=False)
 class Fit:
@@ -146,11 +150,11 @@ def robust_scale(res: NDArray[np.float64], floor: float, *, exact: bool = False)
     """
     if exact:
         med = _exact_median(res)
-        return max(_MAD_TO_SIGMA * _exact_median(np.abs(res - med)), floor)
+        return max(MAD_TO_SIGMA * _exact_median(np.abs(res - med)), floor)
     dev = np.abs(res - _median(res))
     k = res.shape[0] // 2
     dev.partition(k)  # (_median in place: dev is ours, so no copy)
-    return max(_MAD_TO_SIGMA * float(dev[k]), floor)
+    return max(MAD_TO_SIGMA * float(dev[k]), floor)
 
 
 def linear_start(x: NDArray[np.float64], r: NDArray[np.float64], iterations: int = 20) -> NDArray[np.float64]:
@@ -219,6 +223,18 @@ def _weights(res: NDArray[np.float64], huber: float, threshold: float, floor: fl
     return w, s
 
 
+def _offsets(x: NDArray[np.float64], p: NDArray[np.float64], v: NDArray[np.float64],
+             tcol: NDArray[np.float64] | None, exact: bool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """x - p*(t) and its norms (at least 1e-9): p* = p, or p + t v with ``tcol`` = t[:, None].
+
+    ``exact``: ``np.linalg.norm`` (the offline fit's), else the einsum norm (cheaper; the two
+    differ in the last digit in 3D)."""
+    diff = x - p if tcol is None else x - p - tcol * v
+    dist = np.linalg.norm(diff, axis=1) if exact else np.sqrt(_einsum("ij,ij->i", diff, diff))
+    np.maximum(dist, 1e-9, out=dist)
+    return diff, dist
+
+
 def gauss_newton(
     x: NDArray[np.float64],
     r: NDArray[np.float64],
@@ -229,8 +245,8 @@ def gauss_newton(
     velocity: NDArray[np.float64] | None = None,
     with_bias: bool = True,
     iterations: int = 3,
-    huber: float = 1.345,
-    threshold: float = 4.0,
+    huber: float = HUBER,
+    threshold: float = OUTLIER_THRESHOLD,
     floor: float = 0.01,
     tolerance: float = 1e-6,
     halvings: int = 12,
@@ -287,12 +303,12 @@ def gauss_newton(
     b = float(bias)
     k = (2 * m if cv else m) + (1 if with_bias else 0)
 
+    tcol = t[:, None] if cv else None  # type: ignore[index]
+
     def residual(pp: NDArray[np.float64], vv: NDArray[np.float64], bb: float) -> tuple[
         NDArray[np.float64], NDArray[np.float64]
     ]:
-        diff = x - pp if not cv else x - pp - t[:, None] * vv  # type: ignore[index]
-        norm = np.linalg.norm(diff, axis=1) if exact else np.sqrt(np.einsum("ij,ij->i", diff, diff))
-        dist = np.maximum(norm, 1e-9)
+        diff, dist = _offsets(x, pp, vv, tcol, exact)
         return r - dist - bb, diff / dist[:, None]
 
     res, U = residual(p0, v, b)
@@ -354,6 +370,134 @@ def gauss_newton(
     return Fit(p0, v, b, s, w, res, sigma_min, std, taken, converged)
 
 
+_EYES: dict[int, NDArray[np.float64]] = {}
+
+
+def _eye(k: int) -> NDArray[np.float64]:
+    """np.eye(k), made once per size (read only)."""
+    e = _EYES.get(k)
+    if e is None:
+        e = _EYES[k] = np.eye(k)
+        e.flags.writeable = False
+    return e
+
+
+def bic(fit: Fit, scale: float, parameters: int, n_eff: float, penalty: str = "bic") -> float:
+    """2 x truncated-Huber loss on ``scale`` (scaled to n_eff readings) + k log n_eff (or 2 k: "aic")."""
+    n = max(int(fit.residuals.shape[0]), 1)
+    loss = truncated_huber(fit.residuals / scale, HUBER, OUTLIER_THRESHOLD)
+    per = 2.0 if penalty == "aic" else math.log(max(n_eff, 1.0))
+    return 2.0 * loss * (n_eff / n) + parameters * per
+
+
+def lean_gauss_newton(
+    x: NDArray[np.float64],
+    r: NDArray[np.float64],
+    landmark: NDArray[np.float64],
+    bias: float,
+    *,
+    with_bias: bool,
+    iterations: int,
+    floor: float,
+    t: NDArray[np.float64] | None = None,
+    velocity: NDArray[np.float64] | None = None,
+    halvings: int = 8,
+    tolerance: float = 1e-6,
+    bias_precision: float = 0.0,
+) -> Fit:
+    """The IRLS Gauss-Newton of :func:`~rangedock.estimators.lsq.gauss_newton`, lean.
+
+    The same iteration (Huber weights on the one-partition robust scale, zero beyond 4
+    scales, normal equations damped by 1e-9 trace, step halving while the weighted cost
+    increases) without the final eigen-analysis (:class:`InformationEstimator` computes its
+    own information matrix), so a per-reading caller pays about half the fixed cost.
+    ``sigma_min`` and ``std`` of the returned :class:`Fit` are nan.
+
+    ``bias_precision`` [1/m^2] (with ``with_bias``) adds a prior on the bias: the cost is
+    sum w res^2 + lambda b^2 with lambda = bias_precision s^2 (s the iteration's robust scale).
+    :class:`InformationEstimator` passes bias_precision = tau / bias_std^2 (tau = n / n_eff), so
+    that the cost is s^2 tau [sum w (res / s)^2 / tau + (b / bias_std)^2]: the iteratively
+    reweighted quadratic form of its criterion 2 loss n_eff / n + (b / bias_std)^2 (2 loss is
+    the sum of (res / s)^2 inside Huber's corner), i.e. the MAP fit under b ~ N(0, bias_std^2).
+    """
+    if not (math.isfinite(bias_precision) and bias_precision >= 0.0):
+        raise ParameterError(f"bias_precision must be finite and >= 0 [1/m^2], got {bias_precision!r}")
+    n, m = x.shape
+    cv = t is not None
+    p = np.array(landmark, dtype=float)
+    v = np.zeros(m) if velocity is None or not cv else np.array(velocity, dtype=float)
+    b = float(bias)
+    k = (2 * m if cv else m) + (1 if with_bias else 0)
+    tcol = t[:, None] if cv else None  # type: ignore[index]
+
+    def residual(pp: NDArray[np.float64], vv: NDArray[np.float64], bb: float) -> tuple[
+        NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]
+    ]:
+        diff, dist = _offsets(x, pp, vv, tcol, False)
+        return r - dist - bb, diff, dist
+
+    def weights(res: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+        sc = robust_scale(res, floor)
+        a = np.abs(res) * (1.0 / sc)
+        w = np.minimum(1.0, HUBER / np.maximum(a, 1e-12))
+        w[a > OUTLIER_THRESHOLD] = 0.0
+        return w, sc
+
+    prior = bias_precision if with_bias else 0.0
+    res, diff, dist = residual(p, v, b)
+    res2 = res * res
+    # The Jacobian's columns: the unit vectors, the unit vectors x t (constant velocity), and
+    # -1 for the bias, which never changes. Each array operation below is one numpy call (a
+    # fixed cost of a microsecond or so, the most of it at these sizes), written into J where
+    # it can be, without changing a single value.
+    J = np.empty((n, k))
+    Ju = J[:, :m]
+    Jt = J[:, m : 2 * m] if cv else None
+    if with_bias:
+        J[:, -1] = -1.0
+    taken = 0
+    converged = False
+    eye = _eye(k)
+    for _ in range(iterations):
+        w, sc = weights(res)
+        lam = prior * sc * sc
+        np.divide(diff, dist[:, None], out=Ju)
+        if cv:
+            np.multiply(Ju, tcol, out=Jt)
+        Jw = J * w[:, None]
+        H = Jw.T @ J
+        g = Jw.T @ res
+        if lam > 0.0:
+            # the prior's pseudo-residual sqrt(lam) b (gradient lam b, curvature lam)
+            H[-1, -1] += lam
+            g[-1] += lam * b
+        try:
+            step = -solve(H + 1e-9 * max(float(H.trace()), 1e-12) * eye, g)
+        except np.linalg.LinAlgError:
+            break
+        if not np.isfinite(step).all():
+            break
+        cost = float(w @ res2) + lam * b * b
+        for _ in range(halvings):
+            pn = p + step[:m]
+            vn = v + step[m : 2 * m] if cv else v
+            bn = b + float(step[-1]) if with_bias else b
+            res_n, diff_n, dist_n = residual(pn, vn, bn)
+            res2_n = res_n * res_n
+            if float(w @ res2_n) + lam * bn * bn <= cost:
+                break
+            step = 0.5 * step
+        else:
+            break
+        p, v, b, res, diff, dist, res2 = pn, vn, bn, res_n, diff_n, dist_n, res2_n
+        taken += 1
+        if math.sqrt(float(step @ step)) < tolerance:
+            converged = True
+            break
+    w, sc = weights(res)
+    return Fit(p, v, b, sc, w, res, math.nan, math.nan, taken, converged)
+
+
 @dataclass(frozen=True, eq=False)
 class BatchFit:
     """Result of :func:`fit_landmark`.
@@ -407,8 +551,8 @@ def fit_landmark(
     ranges: ArrayLike,
     *,
     estimate_bias: bool = True,
-    huber: float = 1.345,
-    outlier_threshold: float = 4.0,
+    huber: float = HUBER,
+    outlier_threshold: float = OUTLIER_THRESHOLD,
     scale_floor: float = 0.01,
     max_iterations: int = 100,
     tolerance: float = 1e-7,

@@ -12,6 +12,7 @@ from .. import _validate as check
 from ..errors import ParameterError
 from ..params import DockingParams
 from .base import Estimator, EstimatorUpdate
+from .constants import HUBER, OUTLIER_THRESHOLD
 from .lsq import Fit, gauss_newton, start_bias, starts
 
 __all__ = ["WindowedEstimator"]
@@ -127,8 +128,8 @@ class WindowedEstimator(Estimator):
         compare_readings: int = 100,
         compare_clip: float = 1.0,
         estimate_bias: bool = True,
-        huber: float = 1.345,
-        outlier_threshold: float = 4.0,
+        huber: float = HUBER,
+        outlier_threshold: float = OUTLIER_THRESHOLD,
         scale_floor: float = 0.01,
     ) -> None:
         if not isinstance(params, DockingParams):

@@ -12,7 +12,7 @@ import rangedock as rd
 from rangedock.analysis.montecarlo import monte_carlo, run_one
 from rangedock.errors import ParameterError, ParameterWarning, ScenarioError
 from rangedock.estimators import by_name
-from rangedock.estimators._compiled import CompiledEstimator
+from rangedock.estimators.compiled import CompiledEstimator
 from rangedock.sim import sensors as S
 from rangedock.sim.batch import BatchResult, simulate_batch
 
@@ -21,7 +21,7 @@ pytest.importorskip("numba")
 TOL = 1e-9
 
 
-#: The estimators with a compiled core (rangedock.estimators._compiled).
+#: The estimators with a compiled core (rangedock.estimators.compiled).
 ESTIMATORS = ["paper", "ekf", "recommended"]
 #: Those held to 1e-9 in every world by the tests below that run them all alike (recommended
 #: with ideal sensors: test_recommended_with_ideal_sensors_equals_simulate).
@@ -352,14 +352,15 @@ def test_the_compile_notice_covers_the_per_world_kernel(monkeypatch: pytest.Monk
 
 def test_a_change_of_a_linked_module_drops_the_cached_kernel(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
     """numba keys each cached dispatcher of _worlds.py on _worlds.py alone: worlds.run keeps a stamp
-    of the modules linked into them (the estimator cores, info.py's resolution, the random numbers...)
+    of the modules linked into them (every module of the estimator cores' folder, the constants they
+    compile in, the random numbers...)
     and flushes every cached dispatcher of _worlds.py when the stamp changes; the stamp is written
     only once the kernel ran."""
     from types import ModuleType, SimpleNamespace
 
     from rangedock.sim.batch import worlds
 
-    assert "estimators/info.py" in worlds._LINKED
+    assert {"estimators/compiled", "estimators/constants.py"} <= set(worlds._LINKED)
     flushed: list[str] = []
 
     def dispatcher(name: str, module: str = "fake_worlds") -> SimpleNamespace:

@@ -9,7 +9,7 @@ plant (2), the landmark, the sensor chains stage by stage (:mod:`rangedock.sim.s
 by :mod:`.worlds` as rows of (kind code, parameters)), the navigator's handling of each reading
 (first range, displacement accumulated between accepted ranges, rejections, max displacement and
 dead reckoning, the rejection count and the range timeout to FAULT, DOCKED below d_eps), one
-estimator call per accepted range through the dispatch of ``rangedock.estimators._compiled``
+estimator call per accepted range through the dispatch of ``rangedock.estimators.compiled``
 (``est_update`` ...), and the bounded controller (7) with the projection (3).
 
 Random numbers: the counter-based generator of :mod:`.rng` (splitmix64 of (seed, world,
@@ -19,7 +19,7 @@ therefore do not depend on the thread or the call that flies it.
 
 The estimator cores (paper, ekf, recommended) are compiled into ``run_worlds``. numba keys the
 cache of this module on its own source only, so :func:`.worlds.run` keeps a stamp of the linked
-modules (``estimators/_compiled.py``, ``_numba.py``, ``rng.py``, ``controller.py``) next to the
+modules (``estimators/compiled/``, ``_numba.py``, ``rng.py``, ``controller.py``) next to the
 cache and drops the cached kernel when one of them changed.
 """
 
@@ -31,7 +31,7 @@ import numpy as np
 from numba import njit
 
 from ...controller import INSIDE
-from ...estimators._compiled import est_estimate, est_initialize, est_reset, est_update
+from ...estimators.compiled import est_estimate, est_initialize, est_reset, est_update
 from ._numba import normal_pair, splitmix64, world_key
 from .rng import STEP as _STEP
 

@@ -131,7 +131,7 @@ def sensor_layout(chain: S.SensorChain, odometry: bool, m: int) -> tuple[NDArray
 
 def estimator_layout(estimator: Estimator, m: int, capacity: int) -> tuple[int, NDArray[np.float64], int]:
     """(code, settings, state size) of the estimator's compiled core (ParameterError if it has none)."""
-    from ...estimators._compiled import layout
+    from ...estimators.compiled import layout
 
     code, settings, size = layout(estimator, m, capacity)
     return int(code), np.ascontiguousarray(settings, dtype=np.float64), int(size)
@@ -149,9 +149,9 @@ def check_overrides(overrides: Any, estimator: Estimator) -> None:
 
 
 #: The modules whose compiled code numba links into the cached dispatchers of ``_worlds.py`` (its
-#: cache notices a change of ``_worlds.py`` only): the estimator cores and the constant they compile
-#: in (``info._RESOLUTION``), the random numbers, the projection's constant.
-_LINKED = ("estimators/_compiled.py", "estimators/info.py", "sim/batch/_numba.py", "sim/batch/rng.py",
+#: cache notices a change of ``_worlds.py`` only): the estimator cores (every module of a folder)
+#: and the constants they compile in, the random numbers, the projection's constant.
+_LINKED = ("estimators/compiled", "estimators/constants.py", "sim/batch/_numba.py", "sim/batch/rng.py",
            "controller.py")
 _FRESH: list[bool] = []
 _MARKER = "_worlds.linked.sha256"
@@ -192,7 +192,9 @@ def _refresh_cache(kernel: Any, root: Any = None) -> Any:
     try:
         digest = hashlib.sha256()
         for rel in _LINKED:
-            digest.update((root / rel).read_bytes())  # a sourceless install: FileNotFoundError
+            path = root / rel
+            for file in sorted(path.glob("*.py")) if path.is_dir() else [path]:
+                digest.update(file.read_bytes())  # a sourceless install: FileNotFoundError
         stamp = digest.hexdigest()
         dispatchers = _cached_dispatchers(kernel)
         main = kernel.run_worlds._cache

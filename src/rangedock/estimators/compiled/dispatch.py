@@ -1,0 +1,123 @@
+"""One entry point per :class:`~rangedock.estimators.base.Estimator` method over the three cores, and
+:func:`layout`, the Python side that writes a core's settings from a built estimator."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from ...errors import ParameterError
+from ..base import Estimator
+from ..ekf import KalmanEstimator
+from ..info import InformationEstimator
+from ..paper import PaperEstimator
+from .ekf import _ekf_initialize, _ekf_reset, _ekf_update, ekf_settings
+from .info import _info_bias, _info_estimate, _info_initialize, _info_reset, _info_update, info_layout
+from .paper import _paper_update, paper_layout
+from .slots import _E_STATE, _EB, _EQ
+
+#: The estimator codes of :func:`layout` (the dispatch of the ``est_*`` functions).
+CODES = {"paper": 0, "ekf": 1, "recommended": 2}
+
+
+@njit(cache=True)
+def est_reset(code: int, settings: NDArray[np.float64], state: NDArray[np.float64], m: int,
+              initial_estimate: NDArray[np.float64]) -> None:
+    """Estimator.reset(initial_estimate)."""
+    if code == 0:
+        for j in range(m):
+            state[j] = initial_estimate[j]
+    elif code == 1:
+        _ekf_reset(settings, state, m, initial_estimate)
+    else:
+        _info_reset(settings, state, m, initial_estimate)
+
+
+@njit(cache=True)
+def est_initialize(code: int, settings: NDArray[np.float64], state: NDArray[np.float64], m: int,
+                   distance: float) -> None:
+    """Estimator.initialize(distance): the first accepted range."""
+    if code == 1:
+        _ekf_initialize(settings, state, m, distance)
+    elif code == 2:
+        _info_initialize(settings, state, m, distance)
+
+
+@njit(cache=True)
+def est_update(code: int, settings: NDArray[np.float64], state: NDArray[np.float64], m: int, distance: float,
+               previous_distance: float, displacement: NDArray[np.float64], steps: int) -> tuple[bool, float]:
+    """Estimator.update: (accepted, innovation)."""
+    if code == 0:
+        return _paper_update(settings, state, m, distance, previous_distance, displacement)
+    if code == 1:
+        return _ekf_update(settings, state, m, distance, previous_distance, displacement, steps)
+    return _info_update(settings, state, m, distance, previous_distance, displacement, steps)
+
+
+@njit(cache=True)
+def est_estimate(code: int, settings: NDArray[np.float64], state: NDArray[np.float64], m: int,
+                 out: NDArray[np.float64]) -> None:
+    """out[:m] = Estimator.estimate (q_hat at the last accepted range)."""
+    if code == 0:
+        for j in range(m):
+            out[j] = state[j]
+    elif code == 1:
+        for j in range(m):
+            out[j] = state[_EQ + j]
+    else:
+        _info_estimate(state, m, out)
+
+
+@njit(cache=True)
+def est_bias(code: int, settings: NDArray[np.float64], state: NDArray[np.float64]) -> float:
+    """Estimator.bias."""
+    if code == 0:
+        return 0.0
+    if code == 1:
+        return state[_EB]
+    return _info_bias(state)
+
+
+def layout(estimator: Estimator, m: int, capacity: int) -> tuple[int, NDArray[np.float64], int]:
+    """(code, settings, state_size) of a built estimator for the compiled core.
+
+    Parameters
+    ----------
+    estimator : Estimator
+        From ``rangedock.estimators.by_name`` ("paper", "ekf" or "recommended"): a
+        :class:`PaperEstimator`, a :class:`KalmanEstimator`, or an :class:`InformationEstimator`
+        whose fallback is a KalmanEstimator.
+    m : int
+        2 or 3, the estimator's dimension.
+    capacity : int
+        The most ranges one world can get (a kernel of ``steps`` periods passes ``steps + 1``);
+        sizes ``recommended``'s stored readings.
+
+    Raises
+    ------
+    ParameterError
+        For an estimator or a configuration the compiled cores do not have (the message names
+        it), a wrong m or capacity.
+    """
+    if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or int(m) not in (2, 3):
+        raise ParameterError(f"m must be 2 or 3, got {m!r}")
+    m = int(m)
+    if isinstance(capacity, bool) or not isinstance(capacity, (int, np.integer)) or capacity < 1:
+        raise ParameterError(f"capacity must be an integer >= 1 (the most ranges of one world), got {capacity!r}")
+    dim = getattr(estimator, "params", None)
+    if dim is not None and dim.dimension != m:
+        raise ParameterError(f"the estimator is {dim.dimension}-dimensional, m = {m} was given")
+    if type(estimator) is PaperEstimator:
+        s, size = paper_layout(estimator, m)
+        return CODES["paper"], s, size
+    if type(estimator) is KalmanEstimator:
+        return CODES["ekf"], ekf_settings(estimator), _E_STATE
+    if type(estimator) is InformationEstimator:
+        s, size = info_layout(estimator, m, int(capacity))
+        return CODES["recommended"], s, size
+    name = getattr(estimator, "name", type(estimator).__name__)
+    raise ParameterError(
+        f"estimator {name!r} ({type(estimator).__name__}) has no compiled core; compiled: {', '.join(CODES)}"
+    )
+

@@ -1,0 +1,252 @@
+"""The compiled twin of :class:`~rangedock.estimators.velocity_windows.VelocityWindows`.
+
+The constant-velocity fits over the last 1, 2 and 4 ``compare_time`` of ``recommended``: their
+prequential errors, their solves and schedules, and the choice among them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from ..constants import CV_EVERY, CV_STATIC_EVERY, CV_WINDOWS, RESOLUTION
+from .growing_fit import _bias_precision, _data
+from .linalg import _damped_inverse
+from .lsq import _finite, _gn, _information
+from .slots import (
+    _BB,
+    _CV,
+    _CVB,
+    _CVBEST,
+    _CVDUE,
+    _CVERR,
+    _CVHAS,
+    _CVP,
+    _CVPUB,
+    _CVRDY,
+    _CVT,
+    _CVTRY,
+    _CVV,
+    _CVW,
+    _CVWORST,
+    _E_DRIFT,
+    _EQ,
+    _EV,
+    _FBDISP,
+    _I_BSTD,
+    _I_CLIP,
+    _I_CTIME,
+    _I_EKF,
+    _I_FB,
+    _I_FLOOR,
+    _N,
+    _NCV,
+    _OFF,
+    _PP,
+    _TLAST,
+    _WITHB,
+    _XLAST,
+)
+from .stats import _effective_count
+
+
+@njit(cache=True)
+def _cv_reset(st: NDArray[np.float64]) -> None:
+    for i in range(_NCV):
+        base = _CV + i * _CVW
+        st[base + _CVHAS] = 0.0
+        st[base + _CVERR] = 0.0
+        st[base + _CVWORST] = math.inf
+        st[base + _CVRDY] = 0.0
+        st[base + _CVTRY] = -math.inf
+    st[_CVDUE] = -math.inf
+    st[_CVBEST] = _NCV - 1
+    st[_CVPUB] = 0.0
+
+
+@njit(cache=True)
+def _cv_prequential(se: NDArray[np.float64], st: NDArray[np.float64], m: int, x: NDArray[np.float64], d: float,
+                    t: float, dt: float) -> float:
+    """VelocityWindows.prequential."""
+    a0 = 1.0 - math.exp(-dt / se[_I_CTIME])
+    out = math.inf
+    best = int(st[_CVBEST])
+    clip = se[_I_CLIP]
+    for i in range(_NCV):
+        base = _CV + i * _CVW
+        if st[base + _CVHAS] == 0.0:
+            continue
+        dtc = t - st[base + _CVT]
+        acc = 0.0
+        for j in range(m):
+            dj = x[j] - (st[base + _CVP + j] + st[base + _CVV + j] * dtc)
+            acc += dj * dj
+        e = abs(d - math.sqrt(acc) - st[base + _CVB])
+        if math.isfinite(e):
+            a = a0 if st[base + _CVRDY] != 0.0 else 1.0
+            st[base + _CVRDY] = 1.0
+            st[base + _CVERR] += a * (min(e, clip) - st[base + _CVERR])
+        if i == best:
+            out = e
+    return out
+
+
+@njit(cache=True)
+def _cv_worst(X: NDArray[np.float64], tc: NDArray[np.float64], n: int, m: int, p: NDArray[np.float64],
+              v: NDArray[np.float64], with_bias: bool, res: NDArray[np.float64], w: NDArray[np.float64],
+              scale: float, floor: float, bstd: float, scr: NDArray[np.float64]) -> float:
+    """VelocityWindows._covariance's worst std: sqrt of the largest diagonal of s^2 tau (J'WJ + prior)^-1[:m, :m]."""
+    k = 2 * m + (1 if with_bias else 0)
+    H = np.zeros((k, k))
+    _information(X, tc, n, m, p, v, True, with_bias, w, H)
+    n_eff = _effective_count(res, w, n, RESOLUTION * floor, scr)
+    tau = n / max(n_eff, 1.0)
+    s = max(scale, floor)
+    if with_bias:
+        H[k - 1, k - 1] += s * s * tau / (bstd * bstd)
+    Pi = np.empty((k, k))
+    if not _damped_inverse(H, k, Pi):
+        return math.inf
+    worst = -math.inf
+    for a in range(m):
+        for c in range(m):
+            if not math.isfinite(Pi[a, c]):
+                return math.inf
+        worst = max(worst, s * s * tau * Pi[a, a])
+    return math.sqrt(max(worst, 0.0))
+
+
+@njit(cache=True)
+def _cv_solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, i: int, from_fallback: bool) -> None:
+    """VelocityWindows._solve."""
+    ct = se[_I_CTIME]
+    Xa, Ra, Ta = _data(se, st, m)
+    n = int(st[_N])
+    floor = se[_I_FLOOR]
+    with_bias = st[_WITHB] != 0.0
+    tl = st[_TLAST]
+    est = st[_I_FB:]
+    base = _CV + i * _CVW
+    lim = tl - CV_WINDOWS[i] * ct
+    lo = n
+    while lo > 0 and Ta[lo - 1] > lim:
+        lo -= 1
+    k = n - lo
+    # a window that cannot be re-solved is dropped, not extrapolated on
+    was = st[base + _CVHAS] != 0.0
+    err = st[base + _CVERR]
+    rdy = st[base + _CVRDY]
+    st[base + _CVHAS] = 0.0
+    st[base + _CVRDY] = 0.0
+    st[base + _CVERR] = 0.0
+    if k < 2 * m + 3:
+        return
+    p0 = np.empty(m)
+    v0 = np.empty(m)
+    X = Xa[lo:n]
+    R = Ra[lo:n]
+    tc = np.empty(k)
+    for r in range(k):
+        tc[r] = Ta[lo + r] - tl
+    if was:
+        dtc = tl - st[base + _CVT]
+        for j in range(m):
+            p0[j] = st[base + _CVP + j] + st[base + _CVV + j] * dtc
+            v0[j] = st[base + _CVV + j]
+        b0 = st[base + _CVB]
+        iters = 3
+    elif from_fallback:
+        for j in range(m):
+            p0[j] = st[_XLAST + j] - (est[_EQ + j] + st[_FBDISP + j])
+            v0[j] = est[_EV + j] if se[_I_EKF + _E_DRIFT] != 0.0 else 0.0
+        b0 = st[_BB]
+        iters = 8
+    else:
+        for j in range(m):
+            p0[j] = st[_PP + j] + st[_OFF + j]
+            v0[j] = 0.0
+        b0 = st[_BB]
+        iters = 8
+    if not (_finite(p0, m) and _finite(v0, m)):
+        return
+    p = np.empty(m)
+    v = np.empty(m)
+    res = np.empty(k)
+    res_n = np.empty(k)
+    w = np.empty(k)
+    scr = np.empty(k)
+    b, sc = _gn(X, R, tc, k, m, p0, v0, b0 if with_bias else 0.0, with_bias, True, iters, floor, 1e-4,
+                _bias_precision(se, st), p, v, res, res_n, w, scr)
+    if not (_finite(p, m) and _finite(v, m) and math.isfinite(b)):
+        return
+    worst = _cv_worst(X, tc, k, m, p, v, with_bias, res, w, sc, floor, se[_I_BSTD], scr)
+    for j in range(m):
+        st[base + _CVP + j] = p[j]
+        st[base + _CVV + j] = v[j]
+    st[base + _CVB] = b if with_bias else 0.0
+    st[base + _CVT] = tl
+    st[base + _CVWORST] = worst
+    st[base + _CVHAS] = 1.0
+    if was:
+        st[base + _CVERR] = err
+        st[base + _CVRDY] = rdy
+
+
+@njit(cache=True)
+def _cv_choose(st: NDArray[np.float64]) -> None:
+    """VelocityWindows._choose."""
+    best = -1
+    last = -1
+    be = math.inf
+    for i in range(_NCV):
+        base = _CV + i * _CVW
+        if st[base + _CVHAS] == 0.0:
+            continue
+        last = i
+        if st[base + _CVRDY] == 0.0:
+            continue
+        e = st[base + _CVERR]
+        wst = st[base + _CVWORST]
+        val = e * e + wst * wst
+        if best < 0 or val <= be:
+            best = i
+            be = val
+    if best < 0:
+        best = last
+    if best >= 0:
+        st[_CVBEST] = best
+
+
+@njit(cache=True)
+def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> None:
+    """VelocityWindows.schedule."""
+    if st[_TLAST] < st[_CVDUE]:
+        return
+    st[_CVDUE] = st[_TLAST] + CV_EVERY * se[_I_CTIME]
+    for i in range(_NCV):
+        _cv_solve(se, st, m, i, True)
+    _cv_choose(st)
+
+
+@njit(cache=True)
+def _cv_static_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> None:
+    """VelocityWindows.static_schedule (its plan, VelocityWindows._plan, made afresh at every call)."""
+    best = int(st[_CVBEST])
+    pub = st[_CVPUB] != 0.0
+    nxt = math.inf
+    win = 0
+    for j in range(_NCV):
+        every = CV_EVERY if (pub and j == best) else CV_STATIC_EVERY * CV_WINDOWS[j]
+        due = st[_CV + j * _CVW + _CVTRY] + every * se[_I_CTIME]
+        if due < nxt:
+            nxt = due
+            win = j
+    if st[_TLAST] < nxt:
+        return
+    st[_CV + win * _CVW + _CVTRY] = st[_TLAST]
+    _cv_solve(se, st, m, win, False)
+    _cv_choose(st)
+
