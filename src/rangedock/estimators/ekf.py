@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Unpack
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _validate as check
 from ..errors import ParameterError
 from ..params import DockingParams
-from .robust import InnovationGate, NoiseModel, Prepared, RobustEstimator, _initial_std
+from .robust import Prepared, RobustEstimator, RobustOptions, _initial_std
 
 __all__ = ["KalmanEstimator"]
 
@@ -76,7 +76,7 @@ class KalmanEstimator(RobustEstimator):
         bias learnt there wanders; it is then kept at its last value. Default 0.
     max_drift_speed : float or None
         Bound on ||v_hat|| [m/s] (the landmark is slower than the vehicle). Default None.
-    gate, estimate_bias, project, noise
+    gate, estimate_bias, project, noise, initial_bias
         See :class:`~rangedock.estimators.robust.RobustEstimator`.
     """
 
@@ -96,14 +96,9 @@ class KalmanEstimator(RobustEstimator):
         switch_ratio: float = 0.3,
         bias_min_distance: float = 0.0,
         max_drift_speed: float | None = None,
-        gate: InnovationGate | None = None,
-        estimate_bias: bool = False,
-        project: bool | None = None,
-        noise: NoiseModel | None = None,
+        **options: Unpack[RobustOptions],
     ) -> None:
-        super().__init__(
-            params, initial_estimate, gate=gate, estimate_bias=estimate_bias, project=project, noise=noise
-        )
+        super().__init__(params, initial_estimate, **options)
         self.drift = bool(drift)
         self.drift_std = check.real(drift_std, "drift_std", minimum=0.0)
         self.initial_velocity_std = check.real(initial_velocity_std, "initial_velocity_std", minimum=0.0)

@@ -7,6 +7,7 @@ The faithful (6) itself is :class:`rangedock.estimators.paper.PaperEstimator` (r
 from __future__ import annotations
 
 import math
+from typing import Unpack
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -14,7 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _validate as check
 from ..params import DockingParams
 from .paper import PaperEstimator
-from .robust import InnovationGate, NoiseModel, Prepared, RobustEstimator
+from .robust import Prepared, RobustEstimator, RobustOptions
 
 __all__ = ["PaperEstimator", "GradientEstimator"]
 
@@ -42,7 +43,7 @@ class GradientEstimator(RobustEstimator):
     initial_estimate : array_like, shape (m,), optional
     bias_gain : float
         Gain of the bias component [1/m^2]; default the scalar estimator gain.
-    gate, estimate_bias, project, noise
+    gate, estimate_bias, project, noise, initial_bias
         See :class:`~rangedock.estimators.robust.RobustEstimator`.
     """
 
@@ -54,14 +55,9 @@ class GradientEstimator(RobustEstimator):
         initial_estimate: ArrayLike | None = None,
         *,
         bias_gain: float | None = None,
-        gate: InnovationGate | None = None,
-        estimate_bias: bool = False,
-        project: bool | None = None,
-        noise: NoiseModel | None = None,
+        **options: Unpack[RobustOptions],
     ) -> None:
-        super().__init__(
-            params, initial_estimate, gate=gate, estimate_bias=estimate_bias, project=project, noise=noise
-        )
+        super().__init__(params, initial_estimate, **options)
         g = params.gain_matrix
         bg = float(np.max(np.linalg.eigvalsh(g))) if bias_gain is None else bias_gain
         self.bias_gain = check.real(bg, "bias_gain", minimum=0.0, strict=True, hint=" [1/m^2]")

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from typing import Unpack
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .. import _validate as check
 from ..params import DockingParams
-from .robust import InnovationGate, NoiseModel, Prepared, RobustEstimator, _forgetting
+from .robust import Prepared, RobustEstimator, RobustOptions, _forgetting
 
 __all__ = ["MultiInnovationEstimator"]
 
@@ -42,7 +43,7 @@ class MultiInnovationEstimator(RobustEstimator):
         lambda in (0, 1]. Default 0.95.
     step : float
         mu > 0. Default 1.
-    gate, estimate_bias, project, noise
+    gate, estimate_bias, project, noise, initial_bias
         See :class:`~rangedock.estimators.robust.RobustEstimator`; only the newest innovation is gated.
     """
 
@@ -56,14 +57,9 @@ class MultiInnovationEstimator(RobustEstimator):
         window: int = 10,
         forgetting: float = 0.95,
         step: float = 1.0,
-        gate: InnovationGate | None = None,
-        estimate_bias: bool = False,
-        project: bool | None = None,
-        noise: NoiseModel | None = None,
+        **options: Unpack[RobustOptions],
     ) -> None:
-        super().__init__(
-            params, initial_estimate, gate=gate, estimate_bias=estimate_bias, project=project, noise=noise
-        )
+        super().__init__(params, initial_estimate, **options)
         self.window = check.count(window, "window", minimum=1, hint="; try 10")
         self.forgetting = _forgetting(forgetting, "; try 0.95")
         self.step = check.real(step, "step", minimum=0.0, strict=True, hint="; try 1")

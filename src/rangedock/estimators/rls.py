@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+from typing import Unpack
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..params import DockingParams
-from .robust import InnovationGate, NoiseModel, Prepared, RobustEstimator, _forgetting, _initial_std
+from .robust import Prepared, RobustEstimator, RobustOptions, _forgetting, _initial_std
 
 __all__ = ["RLSEstimator"]
 
@@ -41,7 +42,7 @@ class RLSEstimator(RobustEstimator):
         ||q_tilde_0|| = d_0).
     initial_bias_std : float
         sqrt of P_0's bias entry [m].
-    gate, estimate_bias, project, noise
+    gate, estimate_bias, project, noise, initial_bias
         See :class:`~rangedock.estimators.robust.RobustEstimator`; the gate uses the predicted
         innovation std sqrt(h' P h + w).
     """
@@ -56,14 +57,9 @@ class RLSEstimator(RobustEstimator):
         forgetting: float = 0.995,
         initial_std: float | None = None,
         initial_bias_std: float = 0.5,
-        gate: InnovationGate | None = None,
-        estimate_bias: bool = False,
-        project: bool | None = None,
-        noise: NoiseModel | None = None,
+        **options: Unpack[RobustOptions],
     ) -> None:
-        super().__init__(
-            params, initial_estimate, gate=gate, estimate_bias=estimate_bias, project=project, noise=noise
-        )
+        super().__init__(params, initial_estimate, **options)
         self.forgetting = _forgetting(forgetting, "; 0.99-0.999 is typical")
         self.initial_std = _initial_std(initial_std)
         self.initial_bias_std = float(initial_bias_std)

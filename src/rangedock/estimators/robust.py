@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from abc import abstractmethod
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -238,10 +238,21 @@ class Prepared:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+class RobustOptions(TypedDict, total=False):
+    """The keywords every :class:`RobustEstimator` takes (see there): a subclass's ``__init__``
+    ends with ``**options: Unpack[RobustOptions]`` and hands them to ``super().__init__``."""
+
+    gate: InnovationGate | None
+    estimate_bias: bool
+    project: bool | None
+    noise: NoiseModel | None
+    initial_bias: float
+
+
 class RobustEstimator(Estimator):
     """Base of the estimators in :mod:`rangedock.estimators` (not the faithful (6)).
 
-    Options every subclass takes (all keyword-only):
+    Options every subclass takes (all keyword-only, :class:`RobustOptions`):
 
     gate : InnovationGate or None
         Innovation gating; None (default) accepts every reading.
@@ -252,6 +263,8 @@ class RobustEstimator(Estimator):
         ``params.project_estimate``.
     noise : NoiseModel
         The noise the estimator assumes (gating, Kalman weights).
+    initial_bias : float
+        b_hat at the start and after a reset [m] (with ``estimate_bias``; default 0).
     """
 
     name = "robust"
