@@ -515,3 +515,39 @@ def test_a_kernel_compiles_on_the_calling_thread() -> None:
     shares.in_shares(1000, 2, lambda w0, w1: calls.append((w0, w1, threading.current_thread() is
                                                             threading.main_thread())), 1)
     assert calls[0] == (0, 0, True)
+
+
+def test_the_named_kernel_arguments_are_the_kernels_parameters_in_order() -> None:
+    """The engine calls the compiled kernels with ``*KernelArgs`` and ``*PlainArgs, w0, w1, out``: a
+    field renamed, dropped or moved in either would hand a kernel the wrong value, so the two are
+    held to the kernels' own parameter lists."""
+    import inspect
+
+    pytest.importorskip("numba")
+    from rangedock.sim.batch import _numba, engine
+
+    assert engine.KernelArgs._fields == tuple(inspect.signature(_numba.run_batch.py_func).parameters)
+    assert (*engine.PlainArgs._fields, "w0", "w1", "out") == tuple(
+        inspect.signature(_numba.run_batch_plain.py_func).parameters)
+    assert all(f in engine.KernelArgs._fields for f in engine._PLAIN_FROM)
+    assert len(engine._PLAIN_FROM) == len(engine.PlainArgs._fields)
+
+
+def test_a_share_of_the_kernel_arguments_cuts_every_per_world_row_and_moves_the_noise_streams() -> None:
+    from rangedock.sim.batch import engine
+    from rangedock.sim.batch.problem import make_problem
+
+    sc = rd.load_scenario("fig2d")
+    q0s = np.arange(20.0).reshape(10, 2)
+    prob = make_problem(sc, q0s, 10, record="summary", decimate=1, stop_when_docked=True, seed=None,
+                        world_offset=7, overrides={"control_gain": np.linspace(1.0, 2.0, 10)}, window=None,
+                        gaussian_only=True)
+    args = engine._kernel_args(prob, engine._per_world_parameters(prob), 0)
+    part = args.share(3, 6)
+    np.testing.assert_array_equal(part.q0_in, q0s[3:6])
+    np.testing.assert_array_equal(part.beta_in, np.linspace(1.0, 2.0, 10)[3:6])
+    assert part.gain_in.shape == (3,) and part.world_offset == 10 and part.drift_in is None
+    assert part._replace(q0_in=None, gain_in=None, beta_in=None, exc_in=None, umax_in=None, range_std_in=None,
+                         odo_std_in=None, world_offset=None) == args._replace(
+        q0_in=None, gain_in=None, beta_in=None, exc_in=None, umax_in=None, range_std_in=None, odo_std_in=None,
+        world_offset=None)  # everything else is the whole run's

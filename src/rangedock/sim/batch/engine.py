@@ -7,9 +7,24 @@ own sensor-noise stream. The mathematics are those of :func:`rangedock.simulate`
 simulator to 1e-9 over its whole trajectory, and with noise the two are statistically equal
 (tests/sim/batch/test_engine.py).
 
-Layout of this package: :mod:`.problem` checks the inputs and lays them out, :mod:`._numba`
-and :mod:`._numpy` are the two kernels (same operations in the same order), :mod:`.rng` the
-counter-based random numbers both use, :mod:`.result` the :class:`BatchResult`.
+Layout of this package: :mod:`.problem` checks the inputs and lays them out, :mod:`.rng` the
+counter-based random numbers every kernel uses, :mod:`.result` the :class:`BatchResult`; the
+four kernels (the same operations in the same order as ``rangedock.simulate``)::
+
+    kernel            module      flies                                              chosen by
+    run_batch         _numba      SIMD blocks of worlds: the paper's estimator,      kernel="numba"
+                                  ideal or Gaussian sensors, every other option
+    run_batch_plain   _numba      run_batch's steady path alone (2D, ideal, static   kernel="numba", when
+                                  landmark, shared scalar gains, whole run,          _plain() holds (it
+                                  summary): a fraction of its compile time           compiles fastest)
+    run_numpy         _numpy      run_batch's problems, vectorised across worlds     kernel="numpy"
+    run_worlds        _worlds     one world at a time: any sensor chain, any         kernel="worlds", or
+                                  estimator with a compiled core                     "numba" when
+                                  (rangedock.estimators.compiled)                    worlds.needs_worlds
+
+:data:`KERNELS` are the names ``simulate_batch(kernel=...)`` takes; :class:`KernelArgs` and
+:class:`PlainArgs` name the compiled kernels' arguments; :mod:`.worlds` lays out the per-world
+kernel's inputs and runs it.
 """
 
 from __future__ import annotations
@@ -20,7 +35,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -40,8 +55,9 @@ from .shares import in_shares, joined
 __all__ = ["simulate_batch", "compile_kernels", "on_compile", "compile_estimate", "KERNELS", "BLOCK"]
 
 #: Implementations of the batch engine ("numba": compiled, SIMD blocks of worlds where they fly
-#: the problem, else the per-world kernel; "numpy": vectorised; "worlds": the compiled per-world
-#: kernel, whatever the problem).
+#: the problem (``run_batch``, or ``run_batch_plain`` for its steady path), else the per-world
+#: kernel; "numpy": vectorised (``run_numpy``); "worlds": the compiled per-world kernel
+#: (``run_worlds``), whatever the problem). The module docstring has the table.
 KERNELS = ("numba", "numpy", "worlds")
 
 #: Worlds per SIMD block: the block's state (about 20 rows of ``BLOCK`` floats) stays in L1.
@@ -240,11 +256,116 @@ def _compile_notice(ours: tuple[Any, ...], kernel: str) -> Iterator[None]:
         yield
 
 
+class KernelArgs(NamedTuple):
+    """The arguments of ``_numba.run_batch``, by name (its parameters, in order; a test holds the two
+    equal). numba compiles one specialisation per combination of types, so an optional feature is
+    None when off (its branches are then removed at compile time, which a field of one tuple
+    argument would not allow: the kernel keeps its flat parameters)."""
+
+    q0_in: np.ndarray  # (B, m) initial relative positions [m]
+    qhat0: tuple[float, ...]  # the initial estimate, m floats [m]
+    lm_init: tuple[float, ...]  # the landmark p*_k = init + amp cos(rate k + phase) + k T vel
+    lm_amp: tuple[float, ...]
+    lm_rate: tuple[float, ...]
+    lm_phase: tuple[float, ...]
+    lm_vel: tuple[float, ...]
+    drift_in: np.ndarray | None  # (B, m) per-world landmark velocity [m/s]
+    samples_in: np.ndarray  # (2K, m) the excitation's samples
+    period: float  # T [s]
+    n_steps: int
+    d_eps: float  # terminal distance [m]
+    radius: float  # docking radius [m]
+    max_rej: int  # rejections in a row before FAULT
+    gain_in: Any  # gain, beta, C, U, the range and odometry noise stds: floats, or (B,) arrays
+    beta_in: Any
+    exc_in: Any
+    umax_in: Any
+    range_std_in: Any
+    odo_std_in: Any
+    gain_matrix: tuple[float, ...] | None  # Gamma, m*m floats row-major (None: scalar gain)
+    project: bool | None  # True: the journal's projection
+    exc_limit: float | None  # bounded f(d)
+    offset: tuple[float, ...] | None  # docking offset q_star, m floats [m]
+    noisy: bool | None  # True: Gaussian sensor noise
+    seed_key: np.uint64  # key of the counter-based noise
+    world_offset: int  # global index of the first world
+    stop_when_docked: bool | None
+    dock_on_status: bool | None  # True: the criterion is DOCKED (d_eps > 0)
+    track_first: bool | None  # True: the first passage is used
+    decimate: int
+    n_rec: int  # recorded rows (0: summary only)
+    window_start: int | None  # first step of the final window (None: none)
+    block: int  # worlds per SIMD block
+
+    def share(self, w0: int, w1: int) -> KernelArgs:
+        """The same run for worlds w0:w1 (their rows of the per-world arrays, their noise streams)."""
+        cut = slice(w0, w1)
+
+        def rows(a: Any) -> Any:
+            return a if a is None or isinstance(a, float) else a[cut]
+
+        return self._replace(
+            q0_in=self.q0_in[cut], drift_in=rows(self.drift_in), gain_in=rows(self.gain_in),
+            beta_in=rows(self.beta_in), exc_in=rows(self.exc_in), umax_in=rows(self.umax_in),
+            range_std_in=rows(self.range_std_in), odo_std_in=rows(self.odo_std_in),
+            world_offset=self.world_offset + w0,
+        )
+
+
+class PlainArgs(NamedTuple):
+    """The arguments of ``_numba.run_batch_plain`` but the share and output (``w0, w1, out``), by name:
+    those of :class:`KernelArgs` its problems have (2D, ideal, static, shared scalar gains)."""
+
+    q0_in: np.ndarray
+    qhat0: tuple[float, ...]
+    lm_init: tuple[float, ...]
+    lm_amp: tuple[float, ...]
+    lm_rate: tuple[float, ...]
+    lm_phase: tuple[float, ...]
+    lm_vel: tuple[float, ...]
+    samples_in: np.ndarray
+    period: float
+    n_steps: int
+    radius: float
+    gain: float
+    beta: float
+    exc: float
+    umax: float
+    window_start: int | None
+    block: int
+
+
+#: ``run_batch``'s results, in order.
+_RESULTS = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej",
+            "rec_q", "rec_qhat", "rec_cmd", "rec_d", "wse", "wsd", "wcn")
+
+
+def _kernel_args(prob: Problem, params: tuple[Any, ...], n_rec: int) -> KernelArgs:
+    """The whole problem as ``run_batch`` takes it (all worlds; :meth:`KernelArgs.share` cuts it)."""
+    lm = tuple(tuple(float(x) for x in a) for a in prob.landmark)
+    gain, beta, exc, umax, range_std, odo_std = params
+    return KernelArgs(
+        q0_in=prob.q0, qhat0=tuple(float(x) for x in prob.qhat0),
+        lm_init=lm[0], lm_amp=lm[1], lm_rate=lm[2], lm_phase=lm[3], lm_vel=lm[4],
+        drift_in=prob.drift, samples_in=prob.samples, period=prob.period, n_steps=prob.steps,
+        d_eps=prob.d_eps, radius=prob.radius, max_rej=prob.max_rej,
+        gain_in=gain, beta_in=beta, exc_in=exc, umax_in=umax, range_std_in=range_std, odo_std_in=odo_std,
+        gain_matrix=None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
+        project=True if prob.project else None, exc_limit=prob.exc_limit,
+        offset=None if prob.offset is None else tuple(float(x) for x in prob.offset),
+        noisy=True if prob.noisy else None, seed_key=np.uint64(prob.key), world_offset=prob.world_offset,
+        stop_when_docked=True if prob.stop_when_docked else None,
+        dock_on_status=True if prob.dock_on_status else None,
+        track_first=True if (prob.dock_on_status or prob.stop_when_docked) else None,
+        decimate=prob.decimate, n_rec=n_rec,
+        window_start=prob.window_start if prob.window_start <= prob.steps else None, block=BLOCK,
+    )
+
+
 def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
     kern = _kernels()
     import numba
 
-    lm = tuple(tuple(float(x) for x in a) for a in prob.landmark)
     old = numba.get_num_threads()
     if threads is not None:
         threads = check.count(threads, "threads")
@@ -254,55 +375,32 @@ def _run_numba(prob: Problem, threads: int | None) -> dict[str, Any]:
     plain = _plain(prob, params, n_rec)
     name = "plain" if plain else ("noisy" if prob.noisy else "ideal")
     notice = _compile_notice((kern.run_batch, kern.run_batch_plain), name)
+    args = _kernel_args(prob, params, n_rec)
     try:
         with notice:
             if plain:
-                gain, beta, exc, umax = params[:4]
-                res = _run_plain(kern, (
-                    prob.q0, tuple(float(x) for x in prob.qhat0), *lm, prob.samples, prob.period, prob.steps,
-                    prob.radius, gain, beta, exc, umax,
-                    prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
-                ), numba.get_num_threads())
+                res = _run_plain(kern, PlainArgs(*(getattr(args, f) for f in _PLAIN_FROM)), numba.get_num_threads())
             else:
-                # the same for every share, built once
-                qhat0 = tuple(float(x) for x in prob.qhat0)
-                middle = (
-                    None if prob.gain_matrix is None else tuple(float(x) for x in prob.gain_matrix.ravel()),
-                    True if prob.project else None, prob.exc_limit,
-                    None if prob.offset is None else tuple(float(x) for x in prob.offset),
-                    True if prob.noisy else None, np.uint64(prob.key),
-                )
-                tail = (
-                    True if prob.stop_when_docked else None, True if prob.dock_on_status else None,
-                    True if (prob.dock_on_status or prob.stop_when_docked) else None,  # the first passage is used
-                    prob.decimate, n_rec, prob.window_start if prob.window_start <= prob.steps else None, BLOCK,
-                )
-
-                def share(w0: int, w1: int) -> tuple[np.ndarray, ...]:
-                    cut = slice(w0, w1)
-                    return kern.run_batch(  # type: ignore[no-any-return]
-                        prob.q0[cut], qhat0, *lm, None if prob.drift is None else prob.drift[cut], prob.samples,
-                        prob.period, prob.steps, prob.d_eps, prob.radius, prob.max_rej,
-                        *(p if isinstance(p, float) else p[cut] for p in params),
-                        *middle, prob.world_offset + w0, *tail,
-                    )
-
-                parts = in_shares(prob.q0.shape[0], numba.get_num_threads(), share, BLOCK)
+                parts = in_shares(prob.q0.shape[0], numba.get_num_threads(),
+                                  lambda w0, w1: kern.run_batch(*args.share(w0, w1)), BLOCK)
                 res = joined(parts)
     finally:
         numba.set_num_threads(old)
-    names = ("q", "qhat", "status", "first", "last_above", "steps", "umax", "d0", "rej",
-             "rec_q", "rec_qhat", "rec_cmd", "rec_d", "wse", "wsd", "wcn")
-    out = dict(zip(names, res, strict=True))
+    out = dict(zip(_RESULTS, res, strict=True))
     for name in ("status", "first", "last_above", "steps", "rej"):
         out[name] = out[name].astype(np.int64)
     return out
 
 
-def _run_plain(kern: Any, args: tuple[Any, ...], threads: int) -> tuple[np.ndarray, ...]:
+#: The :class:`KernelArgs` fields each :class:`PlainArgs` field is (the scalar gains of ``_plain``'s problems).
+_PLAIN_FROM = ("q0_in", "qhat0", "lm_init", "lm_amp", "lm_rate", "lm_phase", "lm_vel", "samples_in", "period",
+               "n_steps", "radius", "gain_in", "beta_in", "exc_in", "umax_in", "window_start", "block")
+
+
+def _run_plain(kern: Any, args: PlainArgs, threads: int) -> tuple[np.ndarray, ...]:
     """``run_batch_plain`` over all worlds, threads taking shares in turn, all writing their columns of one
     output array; the results in ``run_batch``'s order."""
-    B = args[0].shape[0]
+    B = args.q0_in.shape[0]
     out = np.empty((len(kern.PLAIN_ROWS), B))
     in_shares(B, threads, lambda w0, w1: kern.run_batch_plain(*args, w0, w1, out), BLOCK)
     row = dict(zip(kern.PLAIN_ROWS, out, strict=True))
