@@ -1,6 +1,7 @@
 """The Estimator interface: what it declares for every estimator (name, bias, options)."""
 
 import numpy as np
+import pytest
 
 from rangedock.estimators import Estimator, EstimatorUpdate, PaperEstimator, by_name
 
@@ -42,3 +43,22 @@ def test_a_minimal_estimator_can_be_a_fallback(fig2d):
 
     w = WindowedEstimator(fig2d.params, fallback=_Minimal())
     assert w.bias == 0.0 and w.options()["fallback"] == {"name": "estimator"}
+
+
+@pytest.mark.parametrize("name", ["paper", "ekf", "rls", "recommended"])
+def test_the_initial_estimate_is_the_constructors_and_a_copy(fig2d, name):
+    """What a compiled twin starts from: the q_hat_0 given to the constructor, whatever the
+    estimator did since (a reset to another start, updates), and never the live array."""
+    est = by_name(name, fig2d.params, initial_estimate=[1.0, -2.0])
+    est.reset(np.array([5.0, 5.0]))
+    est.initialize(10.0)
+    est.update(10.1, 10.0, np.array([0.1, 0.0]), 1)
+    q0 = est.initial_estimate
+    np.testing.assert_array_equal(q0, [1.0, -2.0])
+    q0[:] = 9.0
+    np.testing.assert_array_equal(est.initial_estimate, [1.0, -2.0])
+    np.testing.assert_array_equal(by_name(name, fig2d.params).initial_estimate, [0.0, 0.0])
+
+
+def test_an_estimator_that_keeps_no_initial_estimate_says_none():
+    assert _Minimal().initial_estimate is None

@@ -34,7 +34,7 @@ from rangedock.estimators import (  # noqa: E402
 )
 from rangedock.estimators.compiled import CODES, CompiledEstimator, layout  # noqa: E402
 from rangedock.estimators.compiled import slots as C  # noqa: E402
-from rangedock.estimators.compiled.slots import _EREANCH, _N  # noqa: E402
+from rangedock.estimators.compiled.slots import EREANCH, N  # noqa: E402
 from rangedock.io.logs import read_log  # noqa: E402
 from rangedock.replay import prepare_replay, replay, replay_params  # noqa: E402
 
@@ -199,7 +199,7 @@ def test_the_moving_landmark_windows_agree_exactly_without_noise():
     sc = rd.load_scenario("fig3")
     tw = twin("recommended", sc.params)
     moving = _record(tw, lambda: (tw.py.model == "moving" and tw.py.using_fit,
-                                  tw.c.state[C._MODEL] == 2.0 and tw.c.state[C._USEFIT] == 1.0))
+                                  tw.c.state[C.MODEL] == 2.0 and tw.c.state[C.USEFIT] == 1.0))
     rd.simulate(sc, estimator=tw)
     assert_twins(tw, 1000)
     assert tw.gap <= max(TOL, 10 * tw.self_gap) <= 1e-7
@@ -215,8 +215,8 @@ def test_the_windows_published_while_the_landmark_is_static_agree():
     tw = twin("recommended", sc.params)
     flags = _record(tw, lambda: (
         tw.py.model != "moving" and tw.py._window_published() and tw.py.using_fit,
-        tw.c.state[C._MODEL] != 2.0 and tw.c.state[C._CVPUB] == 1.0 and tw.c.state[C._USEFIT] == 1.0,
-        tw.py.windows.best, int(tw.c.state[C._CVBEST])))
+        tw.c.state[C.MODEL] != 2.0 and tw.c.state[C.CVPUB] == 1.0 and tw.c.state[C.USEFIT] == 1.0,
+        tw.py.windows.best, int(tw.c.state[C.CVBEST])))
     rd.simulate(sc, estimator=tw)
     assert_twins(tw, 1000)
     f = np.array(flags)
@@ -240,7 +240,7 @@ def test_a_locked_gate_forces_a_reanchor_in_both():
     tw = twin("ekf", params, **RECOMMENDED_OPTIONS)
     _orbit_feed(tw, [0.0, 0.0], n=600, burst=(300, 330))
     assert_twins(tw, 600)
-    assert tw.py.reanchors == round(tw.c.state[_EREANCH]) >= 1
+    assert tw.py.reanchors == round(tw.c.state[EREANCH]) >= 1
 
 
 def _recommended_with_max_readings(params, max_readings):
@@ -264,7 +264,7 @@ def test_a_capacity_smaller_than_the_run_drops_the_oldest_half_instead_of_overfl
     small = CompiledEstimator(by_name("recommended", sc.params), capacity=200)
     tr = rd.simulate(sc, estimator=small)
     assert np.all(np.isfinite(tr.estimate))
-    assert 100 <= small.state[_N] <= 200
+    assert 100 <= small.state[N] <= 200
 
 
 @pytest.mark.parametrize("anchor", [1, 5])
@@ -369,3 +369,34 @@ def test_a_compiled_estimator_flies_the_same_closed_loop(name):
     assert np.max(np.abs(py.relative_position - c.relative_position)) <= 1e-9 * scale
     assert np.max(np.abs(py.estimate - c.estimate)) <= 1e-9 * scale
     assert np.array_equal(py.accepted, c.accepted)
+
+
+def test_an_edit_of_any_module_of_the_cores_drops_all_their_cached_dispatchers(tmp_path, monkeypatch):
+    """numba keys a cache on one file while a caller's cached code holds its callees': the package
+    hashes all its sources (and the constants) and flushes every cached dispatcher when they changed."""
+    from types import SimpleNamespace
+
+    from rangedock.estimators.compiled import _cache
+
+    real = {p.name for p in _cache._sources()}
+    assert {"constants.py", "growing_fit.py", "velocity_windows.py", "stats.py", "slots.py"} <= real
+    assert {d.__name__ for d in _cache._dispatchers()} >= {"est_update", "_solve", "_cv_solve", "_gn"}
+
+    sources = [tmp_path / "a.py", tmp_path / "b.py"]
+    for p in sources:
+        p.write_text("x = 1\n")
+    flushed: list[str] = []
+    fakes = [SimpleNamespace(_cache=SimpleNamespace(_cache_path=str(tmp_path), flush=lambda n=n: flushed.append(n)))
+             for n in ("f", "g")]
+    monkeypatch.setattr(_cache, "_sources", lambda: sources)
+    monkeypatch.setattr(_cache, "_dispatchers", lambda: fakes)
+    _cache.refresh()
+    assert flushed == ["f", "g"] and (tmp_path / _cache._MARKER).is_file()  # no stamp yet: flush
+    _cache.refresh()
+    assert flushed == ["f", "g"]  # the same sources: the caches stay
+    sources[1].write_text("x = 2\n")
+    _cache.refresh()
+    assert flushed == ["f", "g", "f", "g"]  # one module changed: all of them go
+    monkeypatch.setattr(_cache, "_sources", lambda: [tmp_path / "missing.py"])
+    _cache.refresh()  # a sourceless install: nothing to hash, no error, nothing flushed
+    assert len(flushed) == 4

@@ -66,8 +66,9 @@ class Estimator(ABC):
     def initial_estimate(self) -> NDArray[np.float64] | None:
         """q_hat_0 given to the constructor, shape (m,) [m] (a copy); None when the estimator does not
         keep one. A compiled twin (``rangedock.estimators.compiled.CompiledEstimator``) starts from it
-        (from 0 when None)."""
-        return None
+        (from 0 when None). The estimators of this package keep it as ``_initial``."""
+        initial = getattr(self, "_initial", None)
+        return None if initial is None else np.array(initial, dtype=float)
 
     @abstractmethod
     def reset(self, initial_estimate: NDArray[np.float64]) -> None:

@@ -200,10 +200,6 @@ class InformationEstimator(Estimator):
         return q
 
     @property
-    def initial_estimate(self) -> NDArray[np.float64]:
-        return self._initial.copy()
-
-    @property
     def bias(self) -> float:
         if self._use_fit:
             cv = self.windows

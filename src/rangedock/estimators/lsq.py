@@ -223,6 +223,26 @@ def _weights(res: NDArray[np.float64], huber: float, threshold: float, floor: fl
     return w, s
 
 
+def _unknowns(x: NDArray[np.float64], landmark: ArrayLike, bias: float, t: NDArray[np.float64] | None,
+              velocity: ArrayLike | None, with_bias: bool) -> tuple[
+    bool, NDArray[np.float64], NDArray[np.float64], float, int, NDArray[np.float64] | None
+]:
+    """A fit's start: (constant velocity?, p, v, b, the number of unknowns k, t[:, None] or None)."""
+    m = x.shape[1]
+    cv = t is not None
+    p = np.array(landmark, dtype=float)
+    v = np.zeros(m) if velocity is None or not cv else np.array(velocity, dtype=float)
+    k = (2 * m if cv else m) + (1 if with_bias else 0)
+    return cv, p, v, float(bias), k, (t[:, None] if cv else None)  # type: ignore[index]
+
+
+def _moved(p: NDArray[np.float64], v: NDArray[np.float64], b: float, step: NDArray[np.float64], cv: bool,
+           with_bias: bool) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """(p, v, b) moved by a Gauss-Newton step ordered (p, v, b)."""
+    m = p.shape[0]
+    return (p + step[:m], v + step[m : 2 * m] if cv else v, b + float(step[-1]) if with_bias else b)
+
+
 def _offsets(x: NDArray[np.float64], p: NDArray[np.float64], v: NDArray[np.float64],
              tcol: NDArray[np.float64] | None, exact: bool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """x - p*(t) and its norms (at least 1e-9): p* = p, or p + t v with ``tcol`` = t[:, None].
@@ -297,13 +317,7 @@ def gauss_newton(
         Stopping early when the normal equations cannot be solved or give a non-finite step.
     """
     n, m = x.shape
-    cv = t is not None
-    p0 = np.array(landmark, dtype=float)
-    v = np.zeros(m) if velocity is None or not cv else np.array(velocity, dtype=float)
-    b = float(bias)
-    k = (2 * m if cv else m) + (1 if with_bias else 0)
-
-    tcol = t[:, None] if cv else None  # type: ignore[index]
+    cv, p0, v, b, k, tcol = _unknowns(x, landmark, bias, t, velocity, with_bias)
 
     def residual(pp: NDArray[np.float64], vv: NDArray[np.float64], bb: float) -> tuple[
         NDArray[np.float64], NDArray[np.float64]
@@ -336,9 +350,7 @@ def gauss_newton(
             break
         cost = float(w @ res**2)
         for _ in range(halvings):
-            pn = p0 + step[:m]
-            vn = v + step[m : 2 * m] if cv else v
-            bn = b + float(step[-1]) if with_bias else b
+            pn, vn, bn = _moved(p0, v, b, step, cv, with_bias)
             res_n, U_n = residual(pn, vn, bn)
             if float(w @ res_n**2) <= cost:
                 break
@@ -423,12 +435,7 @@ def lean_gauss_newton(
     if not (math.isfinite(bias_precision) and bias_precision >= 0.0):
         raise ParameterError(f"bias_precision must be finite and >= 0 [1/m^2], got {bias_precision!r}")
     n, m = x.shape
-    cv = t is not None
-    p = np.array(landmark, dtype=float)
-    v = np.zeros(m) if velocity is None or not cv else np.array(velocity, dtype=float)
-    b = float(bias)
-    k = (2 * m if cv else m) + (1 if with_bias else 0)
-    tcol = t[:, None] if cv else None  # type: ignore[index]
+    cv, p, v, b, k, tcol = _unknowns(x, landmark, bias, t, velocity, with_bias)
 
     def residual(pp: NDArray[np.float64], vv: NDArray[np.float64], bb: float) -> tuple[
         NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]
@@ -479,9 +486,7 @@ def lean_gauss_newton(
             break
         cost = float(w @ res2) + lam * b * b
         for _ in range(halvings):
-            pn = p + step[:m]
-            vn = v + step[m : 2 * m] if cv else v
-            bn = b + float(step[-1]) if with_bias else b
+            pn, vn, bn = _moved(p, v, b, step, cv, with_bias)
             res_n, diff_n, dist_n = residual(pn, vn, bn)
             res2_n = res_n * res_n
             if float(w @ res2_n) + lam * bn * bn <= cost:

@@ -133,10 +133,6 @@ class PaperEstimator(Estimator):
     def estimate(self) -> NDArray[np.float64]:
         return self._q_hat
 
-    @property
-    def initial_estimate(self) -> NDArray[np.float64]:
-        return self._initial.copy()
-
     def reset(self, initial_estimate: NDArray[np.float64]) -> None:
         self._q_hat = np.array(initial_estimate, dtype=float)
 

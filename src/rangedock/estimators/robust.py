@@ -306,10 +306,6 @@ class RobustEstimator(Estimator):
         """b_hat, the estimated range bias [m] (0 unless ``estimate_bias``)."""
         return self._b
 
-    @property
-    def initial_estimate(self) -> NDArray[np.float64]:
-        return self._initial.copy()
-
     def reset(self, initial_estimate: NDArray[np.float64]) -> None:
         self._q = np.array(initial_estimate, dtype=float)
         self._b = self.initial_bias if self.estimate_bias else 0.0

@@ -392,6 +392,25 @@ def test_a_change_of_a_linked_module_drops_the_cached_kernel(tmp_path, monkeypat
     assert worlds._refresh_cache(kernel) is None and len(flushed) == 12
     monkeypatch.setattr(worlds, "_FRESH", [])  # a sourceless install (only .pyc): no stamp, no error
     assert worlds._refresh_cache(kernel, root=tmp_path / "no-sources") is None and len(flushed) == 12
+    # a folder of _LINKED counts every module in it: an edit of any one of them flushes
+    root = tmp_path / "src"
+    for rel in worlds._LINKED:
+        path = root / rel
+        if rel.endswith(".py"):
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text("x = 1\n")
+        else:
+            path.mkdir(parents=True)
+            for name in ("a.py", "b.py"):
+                (path / name).write_text("y = 1\n")
+    monkeypatch.setattr(worlds, "_FRESH", [])
+    worlds._refresh_cache(kernel, root=root)()  # a new stamp: flush, then the kernel ran
+    assert len(flushed) == 16
+    monkeypatch.setattr(worlds, "_FRESH", [])
+    assert worlds._refresh_cache(kernel, root=root) is None and len(flushed) == 16
+    (root / "estimators" / "compiled" / "b.py").write_text("y = 2\n")
+    monkeypatch.setattr(worlds, "_FRESH", [])
+    assert worlds._refresh_cache(kernel, root=root) is not None and len(flushed) == 20
 
 
 def test_a_paper_estimator_instance_with_its_own_settings_flies_them() -> None:

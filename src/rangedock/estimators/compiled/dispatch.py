@@ -12,10 +12,10 @@ from ..base import Estimator
 from ..ekf import KalmanEstimator
 from ..info import InformationEstimator
 from ..paper import PaperEstimator
+from . import slots
 from .ekf import _ekf_initialize, _ekf_reset, _ekf_update, ekf_settings
 from .info import _info_bias, _info_estimate, _info_initialize, _info_reset, _info_update, info_layout
 from .paper import _paper_update, paper_layout
-from .slots import _E_STATE, _EB, _EQ
 
 #: The estimator codes of :func:`layout` (the dispatch of the ``est_*`` functions).
 CODES = {"paper": 0, "ekf": 1, "recommended": 2}
@@ -64,7 +64,7 @@ def est_estimate(code: int, settings: NDArray[np.float64], state: NDArray[np.flo
             out[j] = state[j]
     elif code == 1:
         for j in range(m):
-            out[j] = state[_EQ + j]
+            out[j] = state[slots.EQ + j]
     else:
         _info_estimate(state, m, out)
 
@@ -75,7 +75,7 @@ def est_bias(code: int, settings: NDArray[np.float64], state: NDArray[np.float64
     if code == 0:
         return 0.0
     if code == 1:
-        return state[_EB]
+        return state[slots.EB]
     return _info_bias(state)
 
 
@@ -112,7 +112,7 @@ def layout(estimator: Estimator, m: int, capacity: int) -> tuple[int, NDArray[np
         s, size = paper_layout(estimator, m)
         return CODES["paper"], s, size
     if type(estimator) is KalmanEstimator:
-        return CODES["ekf"], ekf_settings(estimator), _E_STATE
+        return CODES["ekf"], ekf_settings(estimator), slots.E_STATE
     if type(estimator) is InformationEstimator:
         s, size = info_layout(estimator, m, int(capacity))
         return CODES["recommended"], s, size

@@ -14,51 +14,9 @@ from numba import njit
 from numpy.typing import NDArray
 
 from ..constants import HUBER, OUTLIER_THRESHOLD, RESOLUTION
-from .linalg import _damped_inverse, _householder, _jacobi_svd
+from . import slots
+from .linalg import _damped_inverse, _matmul, _qr_svd
 from .lsq import _finite, _gn, _information, _linear_start, _start_bias
-from .slots import (
-    _AMBIG,
-    _BB,
-    _BBB,
-    _BOFF,
-    _CENTRE,
-    _EQ,
-    _FBINT,
-    _HASP,
-    _HASPB,
-    _HASPNB,
-    _I_BSTD,
-    _I_CRIT,
-    _I_DATA,
-    _I_EBIAS,
-    _I_FB,
-    _I_FLOOR,
-    _I_MAXR,
-    _I_ROWS,
-    _I_RSTD,
-    _I_TDRIFT,
-    _K,
-    _MODEL,
-    _MOVING,
-    _N,
-    _NEFF,
-    _NORMAL,
-    _NRESTART,
-    _NSOLVED,
-    _OFF,
-    _PB,
-    _PM,
-    _PNB,
-    _PP,
-    _PYCAP,
-    _S,
-    _SOLVED,
-    _TAU,
-    _WITHB,
-    _WORST,
-    _WOTHER,
-    _XLAST,
-)
 from .stats import _bic, _effective_count, _truncated_huber, _weights
 
 
@@ -66,10 +24,10 @@ from .stats import _bic, _effective_count, _truncated_huber, _weights
 def _data(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> tuple[
     NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]
 ]:
-    rows = int(se[_I_ROWS])
-    X = st[_I_DATA : _I_DATA + rows * m].reshape((rows, m))
-    R = st[_I_DATA + rows * m : _I_DATA + rows * (m + 1)]
-    T = st[_I_DATA + rows * (m + 1) : _I_DATA + rows * (m + 2)]
+    rows = int(se[slots.I_ROWS])
+    X = st[slots.I_DATA : slots.I_DATA + rows * m].reshape((rows, m))
+    R = st[slots.I_DATA + rows * m : slots.I_DATA + rows * (m + 1)]
+    T = st[slots.I_DATA + rows * (m + 1) : slots.I_DATA + rows * (m + 2)]
     return X, R, T
 
 
@@ -97,44 +55,34 @@ def _info_inverse(X: NDArray[np.float64], n: int, m: int, k: int, p: NDArray[np.
 @njit(cache=True)
 def _landmark_cov(st: NDArray[np.float64], m: int, plane_only: bool, cov: NDArray[np.float64]) -> bool:
     """cov = the published landmark's covariance; False (cov = inf) without a P."""
-    if st[_HASP] == 0.0:
+    if st[slots.HASP] == 0.0:
         for i in range(m):
             for j in range(m):
                 cov[i, j] = math.inf
         return False
-    inflate = st[_N] / max(st[_NEFF], 1.0)
-    s2 = st[_S] * st[_S]
+    inflate = st[slots.N] / max(st[slots.NEFF], 1.0)
+    s2 = st[slots.S] * st[slots.S]
     c0 = np.empty((m, m))
     for i in range(m):
         for j in range(m):
-            c0[i, j] = s2 * inflate * st[_PM + i * 4 + j]
+            c0[i, j] = s2 * inflate * st[slots.PM + i * 4 + j]
     for i in range(m):
         for j in range(m):
             cov[i, j] = 0.5 * (c0[i, j] + c0[j, i])
-    if st[_AMBIG] != 0.0:
-        nrm = st[_NORMAL : _NORMAL + m]
+    if st[slots.AMBIG] != 0.0:
+        nrm = st[slots.NORMAL : slots.NORMAL + m]
         if plane_only:
             proj = np.empty((m, m))
             for i in range(m):
                 for j in range(m):
                     proj[i, j] = (1.0 if i == j else 0.0) - nrm[i] * nrm[j]
             t = np.empty((m, m))
-            for i in range(m):
-                for j in range(m):
-                    acc = 0.0
-                    for a in range(m):
-                        acc += proj[i, a] * cov[a, j]
-                    t[i, j] = acc
-            for i in range(m):
-                for j in range(m):
-                    acc = 0.0
-                    for a in range(m):
-                        acc += t[i, a] * proj[a, j]
-                    cov[i, j] = acc
+            _matmul(proj, cov, m, t)
+            _matmul(t, proj, m, cov)
         else:
             h = 0.0
             for j in range(m):
-                h += (st[_PP + j] - st[_CENTRE + j]) * nrm[j]
+                h += (st[slots.PP + j] - st[slots.CENTRE + j]) * nrm[j]
             for i in range(m):
                 for j in range(m):
                     cov[i, j] = cov[i, j] + h * h * (nrm[i] * nrm[j])
@@ -146,14 +94,14 @@ def _store(se: NDArray[np.float64], st: NDArray[np.float64], m: int, x: NDArray[
            t: float) -> None:
     X, R, T = _data(se, st, m)
     rows = X.shape[0]
-    n = int(st[_N])
-    maxr = int(se[_I_MAXR])
+    n = int(st[slots.N])
+    maxr = int(se[slots.I_MAXR])
     halve = False
-    if n == int(st[_PYCAP]):
+    if n == int(st[slots.PYCAP]):
         if n >= maxr:
             halve = True
         else:
-            st[_PYCAP] = min(2 * n, maxr)
+            st[slots.PYCAP] = min(2 * n, maxr)
     if n >= rows:
         halve = True  # beyond the capacity promised: drop the oldest half, as max_readings does
     if halve:
@@ -164,36 +112,36 @@ def _store(se: NDArray[np.float64], st: NDArray[np.float64], m: int, x: NDArray[
             R[i] = R[n - keep + i]
             T[i] = T[n - keep + i]
         n = keep
-        st[_NSOLVED] = min(st[_NSOLVED], keep)
-        st[_NRESTART] = min(st[_NRESTART], keep)
+        st[slots.NSOLVED] = min(st[slots.NSOLVED], keep)
+        st[slots.NRESTART] = min(st[slots.NRESTART], keep)
     for j in range(m):
         X[n, j] = x[j]
     R[n] = r
     T[n] = t
-    st[_N] = n + 1
+    st[slots.N] = n + 1
 
 
 @njit(cache=True)
 def _recursive(st: NDArray[np.float64], m: int, x: NDArray[np.float64], r: float) -> None:
     """GrowingFit.recursive: one RLS step of (p, b) at the current linearisation."""
-    if st[_HASP] == 0.0:
+    if st[slots.HASP] == 0.0:
         return
     diff = np.empty(3)
     acc = 0.0
     for i in range(m):
-        diff[i] = x[i] - st[_PP + i]
+        diff[i] = x[i] - st[slots.PP + i]
     for i in range(m):
         acc += diff[i] * diff[i]
     dist = math.sqrt(acc)
     if dist < 1e-9:
         return
-    b = st[_BB]
+    b = st[slots.BB]
     e = r - dist - b
-    a = abs(e) / st[_S]
+    a = abs(e) / st[slots.S]
     if a > OUTLIER_THRESHOLD:
         return
     w = 1.0 if a <= HUBER else HUBER / a
-    with_bias = st[_WITHB] != 0.0
+    with_bias = st[slots.WITHB] != 0.0
     k = m + 1 if with_bias else m
     h = np.empty(4)
     for i in range(m):
@@ -204,7 +152,7 @@ def _recursive(st: NDArray[np.float64], m: int, x: NDArray[np.float64], r: float
     for i in range(k):
         acc = 0.0
         for j in range(k):
-            acc += st[_PM + i * 4 + j] * h[j]
+            acc += st[slots.PM + i * 4 + j] * h[j]
         Ph[i] = acc
     acc = 0.0
     for i in range(k):
@@ -214,12 +162,12 @@ def _recursive(st: NDArray[np.float64], m: int, x: NDArray[np.float64], r: float
     for i in range(k):
         K[i] = Ph[i] / denom
     for i in range(m):
-        st[_PP + i] += K[i] * e
+        st[slots.PP + i] += K[i] * e
     if with_bias:
-        st[_BB] = b + K[m] * e
+        st[slots.BB] = b + K[m] * e
     for i in range(k):
         for j in range(k):
-            st[_PM + i * 4 + j] -= K[i] * Ph[j]
+            st[slots.PM + i * 4 + j] -= K[i] * Ph[j]
 
 
 @njit(cache=True)
@@ -235,15 +183,7 @@ def _normal(X: NDArray[np.float64], n: int, m: int, centre: NDArray[np.float64],
     for i in range(n):
         for j in range(m):
             A[i, j] = X[i, j] - centre[j]
-    y = np.zeros(n)
-    _householder(A, n, m, y)
-    W = np.zeros((m, m))
-    for i in range(m):
-        for j in range(i, m):
-            W[i, j] = A[i, j]
-    s = np.empty(m)
-    V = np.empty((m, m))
-    _jacobi_svd(W, m, s, V)
+    _, s, V = _qr_svd(A, n, m, np.zeros(n))
     lo = 0
     for j in range(1, m):
         if s[j] < s[lo]:
@@ -258,34 +198,34 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
 
     True when the drift test has just declared the landmark moving (the windows start afresh)."""
     X, R, T = _data(se, st, m)
-    n = int(st[_N])
-    floor = se[_I_FLOOR]
-    aic = se[_I_CRIT] == 0.0
-    st[_NSOLVED] = n
-    first = se[_I_EBIAS] != 0.0
+    n = int(st[slots.N])
+    floor = se[slots.I_FLOOR]
+    aic = se[slots.I_CRIT] == 0.0
+    st[slots.NSOLVED] = n
+    first = se[slots.I_EBIAS] != 0.0
     NS = 8
     cp = np.empty((NS, m))
     cb = np.empty(NS)
     chas = np.zeros(NS, dtype=np.bool_)
     nc = 0
-    solved = st[_SOLVED] != 0.0
-    with_bias_prev = st[_WITHB] != 0.0
-    if st[_HASPB] != 0.0 and first:
+    solved = st[slots.SOLVED] != 0.0
+    with_bias_prev = st[slots.WITHB] != 0.0
+    if st[slots.HASPB] != 0.0 and first:
         for j in range(m):
-            cp[nc, j] = st[_PB + j]
-        cb[nc] = st[_BBB]
+            cp[nc, j] = st[slots.PB + j]
+        cb[nc] = st[slots.BBB]
         chas[nc] = True
         nc += 1
     if solved:
         for j in range(m):
-            cp[nc, j] = st[_PP + j]
-        cb[nc] = st[_BB]
+            cp[nc, j] = st[slots.PP + j]
+        cb[nc] = st[slots.BB]
         chas[nc] = with_bias_prev
         nc += 1
     scr = np.empty(n)
     tmp = np.empty(n)
     if full:
-        st[_NRESTART] = n
+        st[slots.NRESTART] = n
         ls = np.empty(m)
         _linear_start(X, R, n, m, 10, ls, scr)
         if not _finite(ls, m):
@@ -298,10 +238,10 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
             cp[nc, j] = ls[j]
         chas[nc] = False
         nc += 1
-        fbq = st[_I_FB + _EQ : _I_FB + _EQ + m]
+        fbq = st[slots.I_FB + slots.EQ : slots.I_FB + slots.EQ + m]
         fin = True
         for j in range(m):
-            cp[nc, j] = st[_XLAST + j] - fbq[j]
+            cp[nc, j] = st[slots.XLAST + j] - fbq[j]
             if not math.isfinite(cp[nc, j]):
                 fin = False
         if fin:
@@ -329,16 +269,17 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
             nu += 1
     nc = nu
     iters = 8 if full else 3
-    bstd = se[_I_BSTD]
+    bstd = se[slots.I_BSTD]
     bprec = _bias_precision(se, st)
-    # fit slots: trials of the first model 0..3, of the unbiased one 4..5, mirror 6, moving 7
+    # fit slots: trials of the first model 0..3, of the unbiased one 4..5, mirror 6, moving 7; per
+    # slot its residuals, landmark, velocity, bias and scale
     fres = np.empty((NS, n))
     fp = np.empty((NS, m))
     fv = np.empty((NS, m))
-    fb = np.empty(NS)
-    fs = np.empty(NS)
-    res_n = np.empty(n)
-    w = np.empty(n)
+    bias_scale = np.empty((2, NS))
+    fb, fs = bias_scale[0], bias_scale[1]
+    work = np.empty((2, n))  # trial residuals, weights
+    res_n, w = work[0], work[1]
     zero = np.zeros(m)
     tc = np.empty(0)
     ok_slot = np.zeros(NS, dtype=np.bool_)
@@ -363,7 +304,7 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
         if ok_slot[c]:
             loss = _truncated_huber(fres[c], n, s_ref, scr)
             if first:
-                loss = loss + 0.5 * st[_TAU] * (fb[c] / bstd) ** 2
+                loss = loss + 0.5 * st[slots.TAU] * (fb[c] / bstd) ** 2
             if best_first < 0 or loss < best_loss:
                 best_first = c
                 best_loss = loss
@@ -373,17 +314,17 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
         if first:
             fit_t = best_first
             for j in range(m):
-                st[_PB + j] = fp[best_first, j]
-            st[_BBB] = fb[best_first]
-            st[_HASPB] = 1.0
+                st[slots.PB + j] = fp[best_first, j]
+            st[slots.BBB] = fb[best_first]
+            st[slots.HASPB] = 1.0
         else:
             fit_f = best_first
     if first:
         nb = 0
         sp = np.empty((2, m))
-        if st[_HASPNB] != 0.0:
+        if st[slots.HASPNB] != 0.0:
             for j in range(m):
-                sp[nb, j] = st[_PNB + j]
+                sp[nb, j] = st[slots.PNB + j]
             nb += 1
         if (full or nb == 0) and fit_t >= 0:
             for j in range(m):
@@ -410,10 +351,10 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
                     bl = loss
         if fit_f >= 0:
             for j in range(m):
-                st[_PNB + j] = fp[fit_f, j]
-            st[_HASPNB] = 1.0
+                st[slots.PNB + j] = fp[fit_f, j]
+            st[slots.HASPNB] = 1.0
     if fit_t < 0 and fit_f < 0:
-        st[_SOLVED] = 0.0
+        st[slots.SOLVED] = 0.0
         return False
     s_ref = math.inf
     if fit_t >= 0:
@@ -427,7 +368,7 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
     crit_f = math.inf
     if fit_t >= 0:
         crit_t = _bic(fres[fit_t], n, s_ref, m + 1, n_eff, aic, scr)
-        crit_t += (fb[fit_t] / se[_I_BSTD]) ** 2
+        crit_t += (fb[fit_t] / se[slots.I_BSTD]) ** 2
     if fit_f >= 0:
         crit_f = _bic(fres[fit_f], n, s_ref, m, n_eff, aic, scr)
     if fit_f >= 0 and fit_t >= 0:
@@ -435,48 +376,48 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
     else:
         with_bias = fit_t >= 0
     fit = fit_t if with_bias else fit_f
-    st[_WITHB] = 1.0 if with_bias else 0.0
+    st[slots.WITHB] = 1.0 if with_bias else 0.0
     for j in range(m):
-        st[_PP + j] = fp[fit, j]
-    st[_BB] = fb[fit] if with_bias else 0.0
-    st[_S] = max(fs[fit], floor)
-    st[_NEFF] = n_eff
-    st[_TAU] = n / max(n_eff, 1.0)
-    st[_FBINT] = (T[n - 1] - T[0]) / max(n_eff, 1.0)
-    st[_MODEL] = 1.0 if with_bias else 0.0
+        st[slots.PP + j] = fp[fit, j]
+    st[slots.BB] = fb[fit] if with_bias else 0.0
+    st[slots.S] = max(fs[fit], floor)
+    st[slots.NEFF] = n_eff
+    st[slots.TAU] = n / max(n_eff, 1.0)
+    st[slots.FBINT] = (T[n - 1] - T[0]) / max(n_eff, 1.0)
+    st[slots.MODEL] = 1.0 if with_bias else 0.0
     for j in range(m):
-        st[_OFF + j] = 0.0
-    st[_BOFF] = 0.0
+        st[slots.OFF + j] = 0.0
+    st[slots.BOFF] = 0.0
     other = fit_f if with_bias else fit_t
     if other >= 0:
         c_other = crit_f if with_bias else crit_t
         c_with = crit_t if with_bias else crit_f
         w_other = 1.0 / (1.0 + math.exp(min(0.5 * (c_other - c_with), 700.0)))
         for j in range(m):
-            st[_OFF + j] = w_other * (fp[other, j] - fp[fit, j])
+            st[slots.OFF + j] = w_other * (fp[other, j] - fp[fit, j])
         ob = fb[other] if not with_bias else 0.0
-        st[_BOFF] = w_other * (ob - st[_BB])
-        st[_WOTHER] = w_other
+        st[slots.BOFF] = w_other * (ob - st[slots.BB])
+        st[slots.WOTHER] = w_other
     became_moving = False
-    if full and se[_I_TDRIFT] != 0.0 and n >= 2 * m + 4:
-        was = st[_MOVING] != 0.0
-        st[_MOVING] = 1.0 if _drift_test(se, st, X, R, T, n, m, fit, fres, fp, fv, fb, fs, s_ref, res_n, w,
+    if full and se[slots.I_TDRIFT] != 0.0 and n >= 2 * m + 4:
+        was = st[slots.MOVING] != 0.0
+        st[slots.MOVING] = 1.0 if _drift_test(se, st, X, R, T, n, m, fit, fres, fp, fv, fb, fs, s_ref, res_n, w,
                                          scr) else 0.0
-        became_moving = st[_MOVING] != 0.0 and not was
-    if st[_MOVING] != 0.0:
-        st[_MODEL] = 2.0
+        became_moving = st[slots.MOVING] != 0.0 and not was
+    if st[slots.MOVING] != 0.0:
+        st[slots.MODEL] = 2.0
     k = m + (1 if with_bias else 0)
-    st[_K] = k
+    st[slots.K] = k
     _weights(fres[fit], n, floor, w, scr)
-    prior_b = st[_S] ** 2 * st[_TAU] / (bstd * bstd)  # the bias prior in unit-weight units
-    has_p = _info_inverse(X, n, m, k, st[_PP : _PP + m], w, prior_b, st[_PM : _PM + 16])
-    st[_HASP] = 1.0 if has_p else 0.0
+    prior_b = st[slots.S] ** 2 * st[slots.TAU] / (bstd * bstd)  # the bias prior in unit-weight units
+    has_p = _info_inverse(X, n, m, k, st[slots.PP : slots.PP + m], w, prior_b, st[slots.PM : slots.PM + 16])
+    st[slots.HASP] = 1.0 if has_p else 0.0
     if full and has_p and _planar_test(se, st, X, R, n, m, fit, fres, fp, fv, fb, fs, s_ref, n_eff, res_n, w,
                                        scr, aic):
         _weights(fres[fit], n, floor, w, scr)
-        has_p = _info_inverse(X, n, m, k, st[_PP : _PP + m], w, prior_b, st[_PM : _PM + 16])
-        st[_HASP] = 1.0 if has_p else 0.0
-    st[_SOLVED] = 1.0 if has_p else 0.0
+        has_p = _info_inverse(X, n, m, k, st[slots.PP : slots.PP + m], w, prior_b, st[slots.PM : slots.PM + 16])
+        st[slots.HASP] = 1.0 if has_p else 0.0
+    st[slots.SOLVED] = 1.0 if has_p else 0.0
     if has_p:
         cov = np.empty((m, m))
         _landmark_cov(st, m, True, cov)
@@ -487,7 +428,7 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
                 if not math.isfinite(cov[i, j]):
                     fin = False
             dmax = max(dmax, cov[i, i])
-        st[_WORST] = math.sqrt(max(dmax, 0.0)) if fin else math.inf
+        st[slots.WORST] = math.sqrt(max(dmax, 0.0)) if fin else math.inf
     return became_moving
 
 
@@ -497,22 +438,22 @@ def _drift_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np.
                 fp: NDArray[np.float64], fv: NDArray[np.float64], fb: NDArray[np.float64],
                 fs: NDArray[np.float64], s_ref: float, res_n: NDArray[np.float64], w: NDArray[np.float64],
                 scr: NDArray[np.float64]) -> bool:
-    rstd = se[_I_RSTD]
+    rstd = se[slots.I_RSTD]
     if fs[fit] <= rstd:
         return False
     tc = np.empty(n)
     for i in range(n):
         tc[i] = T[i] - T[n - 1]
-    with_bias = st[_WITHB] != 0.0
+    with_bias = st[slots.WITHB] != 0.0
     slot = 7
     zero = np.zeros(m)
     b0 = fb[fit] if with_bias else 0.0
     bprec = _bias_precision(se, st)
-    bb, sc = _gn(X, R, tc, n, m, fp[fit], zero, b0, with_bias, True, 8, se[_I_FLOOR], 1e-4, bprec, fp[slot],
+    bb, sc = _gn(X, R, tc, n, m, fp[fit], zero, b0, with_bias, True, 8, se[slots.I_FLOOR], 1e-4, bprec, fp[slot],
                  fv[slot], fres[slot], res_n, w, scr)
     if not (_finite(fp[slot], m) and _finite(fv[slot], m)):
         return False
-    n_eff = _effective_count(fres[slot], w, n, RESOLUTION * se[_I_FLOOR], scr)
+    n_eff = _effective_count(fres[slot], w, n, RESOLUTION * se[slots.I_FLOOR], scr)
     scale = min(s_ref, sc)
     k = m + (1 if with_bias else 0)
     if fs[fit] ** 2 <= sc**2 + rstd**2:
@@ -526,7 +467,7 @@ def _planar_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np
                  fv: NDArray[np.float64], fb: NDArray[np.float64], fs: NDArray[np.float64], s_ref: float,
                  n_eff: float, res_n: NDArray[np.float64], w: NDArray[np.float64], scr: NDArray[np.float64],
                  aic: bool) -> bool:
-    st[_AMBIG] = 0.0
+    st[slots.AMBIG] = 0.0
     if m < 3:
         return False
     centre = np.empty(m)
@@ -534,37 +475,37 @@ def _planar_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np
     _normal(X, n, m, centre, normal)
     h = 0.0
     for j in range(m):
-        h += (st[_PP + j] - centre[j]) * normal[j]
+        h += (st[slots.PP + j] - centre[j]) * normal[j]
     for j in range(m):
-        st[_NORMAL + j] = normal[j]
-        st[_CENTRE + j] = centre[j]
+        st[slots.NORMAL + j] = normal[j]
+        st[slots.CENTRE + j] = centre[j]
     # normal' P_pp normal
     quad = 0.0
     for j in range(m):
         acc = 0.0
         for i in range(m):
-            acc += normal[i] * st[_PM + i * 4 + j]
+            acc += normal[i] * st[slots.PM + i * 4 + j]
         quad += acc * normal[j]
-    var_h = st[_S] ** 2 * (st[_N] / max(n_eff, 1.0)) * quad
+    var_h = st[slots.S] ** 2 * (st[slots.N] / max(n_eff, 1.0)) * quad
     if not math.isfinite(var_h) or var_h >= h * h:
-        st[_AMBIG] = 1.0
+        st[slots.AMBIG] = 1.0
         return False
     mirror = np.empty(m)
     for j in range(m):
-        mirror[j] = st[_PP + j] - 2.0 * h * normal[j]
-    with_bias = st[_WITHB] != 0.0
+        mirror[j] = st[slots.PP + j] - 2.0 * h * normal[j]
+    with_bias = st[slots.WITHB] != 0.0
     slot = 6
     zero = np.zeros(m)
     tc = np.empty(0)
-    b0 = st[_BB] if with_bias else 0.0
+    b0 = st[slots.BB] if with_bias else 0.0
     bprec = _bias_precision(se, st)
-    bb, sc = _gn(X, R, tc, n, m, mirror, zero, b0, with_bias, False, 4, se[_I_FLOOR], 1e-4, bprec, fp[slot],
+    bb, sc = _gn(X, R, tc, n, m, mirror, zero, b0, with_bias, False, 4, se[slots.I_FLOOR], 1e-4, bprec, fp[slot],
                  fv[slot], fres[slot], res_n, w, scr)
     if not _finite(fp[slot], m):
         return False
     dd = 0.0
     for j in range(m):
-        dj = fp[slot, j] - st[_PP + j]
+        dj = fp[slot, j] - st[slots.PP + j]
         dd += dj * dj
     if math.sqrt(dd) < abs(h):
         return False
@@ -573,17 +514,17 @@ def _planar_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np
     decisive = math.log(max(n_eff, 1.0))
     if gap < -decisive:
         for j in range(m):
-            st[_OFF + j] = 0.0
-            st[_PP + j] = fp[slot, j]
-        st[_BOFF] = 0.0
-        st[_BB] = bb if with_bias else 0.0
+            st[slots.OFF + j] = 0.0
+            st[slots.PP + j] = fp[slot, j]
+        st[slots.BOFF] = 0.0
+        st[slots.BB] = bb if with_bias else 0.0
         return True
-    st[_AMBIG] = 1.0 if abs(gap) < decisive else 0.0
+    st[slots.AMBIG] = 1.0 if abs(gap) < decisive else 0.0
     return False
 
 
 @njit(cache=True)
 def _bias_precision(se: NDArray[np.float64], st: NDArray[np.float64]) -> float:
     """GrowingFit.gn's bias_precision: tau / bias_std^2."""
-    return st[_TAU] / se[_I_BSTD] ** 2
+    return st[slots.TAU] / se[slots.I_BSTD] ** 2
 

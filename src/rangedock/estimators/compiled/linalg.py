@@ -153,8 +153,11 @@ def _jacobi_svd(W: NDArray[np.float64], k: int, s: NDArray[np.float64], V: NDArr
 
 
 @njit(cache=True)
-def _lstsq(A: NDArray[np.float64], y: NDArray[np.float64], n: int, k: int, out: NDArray[np.float64]) -> None:
-    """np.linalg.lstsq(A, y, rcond=None): the minimum-norm least-squares solution (A, y destroyed)."""
+def _qr_svd(A: NDArray[np.float64], n: int, k: int, y: NDArray[np.float64]) -> tuple[
+    NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]
+]:
+    """The SVD of A[:n, :k] through its QR: A -> R (Householder, y -> Q' y), R = U S V' (one-sided Jacobi).
+    Returns (U S, s, V): the columns of U S, the singular values (unsorted), V."""
     _householder(A, n, k, y)
     W = np.zeros((k, k))
     for i in range(k):
@@ -163,6 +166,24 @@ def _lstsq(A: NDArray[np.float64], y: NDArray[np.float64], n: int, k: int, out: 
     s = np.empty(k)
     V = np.empty((k, k))
     _jacobi_svd(W, k, s, V)
+    return W, s, V
+
+
+@njit(cache=True)
+def _matmul(A: NDArray[np.float64], B: NDArray[np.float64], m: int, out: NDArray[np.float64]) -> None:
+    """out = A B for m x m matrices, each entry summed in index order (out must not be A or B)."""
+    for i in range(m):
+        for j in range(m):
+            acc = 0.0
+            for a in range(m):
+                acc += A[i, a] * B[a, j]
+            out[i, j] = acc
+
+
+@njit(cache=True)
+def _lstsq(A: NDArray[np.float64], y: NDArray[np.float64], n: int, k: int, out: NDArray[np.float64]) -> None:
+    """np.linalg.lstsq(A, y, rcond=None): the minimum-norm least-squares solution (A, y destroyed)."""
+    W, s, V = _qr_svd(A, n, k, y)
     smax = 0.0
     for j in range(k):
         smax = max(smax, s[j])

@@ -19,18 +19,42 @@ from .stats import _exact_median, _weights
 
 
 @njit(cache=True)
+def _offset(X: NDArray[np.float64], tc: NDArray[np.float64], i: int, m: int, p: NDArray[np.float64],
+            v: NDArray[np.float64], cv: bool, diff: NDArray[np.float64]) -> float:
+    """diff = x_i - p*(t_i) (p*(t) = p, or p + t v when ``cv``); returns its norm, at least 1e-9."""
+    acc = 0.0
+    for j in range(m):
+        dj = X[i, j] - p[j]
+        if cv:
+            dj = dj - tc[i] * v[j]
+        diff[j] = dj
+        acc += dj * dj
+    return max(math.sqrt(acc), 1e-9)
+
+
+@njit(cache=True)
+def _jacobian_row(X: NDArray[np.float64], tc: NDArray[np.float64], i: int, m: int, p: NDArray[np.float64],
+                  v: NDArray[np.float64], cv: bool, with_bias: bool, diff: NDArray[np.float64],
+                  jr: NDArray[np.float64]) -> None:
+    """jr = d res_i / d (p, v, b): the unit vector u = diff / ||diff||, u t_i, and -1 for the bias (the
+    range's derivative is its negative, the same J'WJ)."""
+    dist = _offset(X, tc, i, m, p, v, cv, diff)
+    for j in range(m):
+        u = diff[j] / dist
+        jr[j] = u
+        if cv:
+            jr[m + j] = u * tc[i]
+    if with_bias:
+        jr[jr.shape[0] - 1] = -1.0
+
+
+@njit(cache=True)
 def _residuals(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64], n: int, m: int,
                p: NDArray[np.float64], v: NDArray[np.float64], b: float, cv: bool,
                out: NDArray[np.float64]) -> None:
+    diff = np.empty(m)
     for i in range(n):
-        acc = 0.0
-        for j in range(m):
-            dj = X[i, j] - p[j]
-            if cv:
-                dj = dj - tc[i] * v[j]
-            acc += dj * dj
-        dist = max(math.sqrt(acc), 1e-9)
-        out[i] = R[i] - dist - b
+        out[i] = R[i] - _offset(X, tc, i, m, p, v, cv, diff) - b
 
 
 @njit(cache=True)
@@ -48,12 +72,10 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
     k = (2 * m if cv else m) + (1 if with_bias else 0)
     _residuals(X, R, tc, n, m, p, v, b, cv, res)
     H = np.empty((k, k))
-    g = np.empty(k)
-    step = np.empty(k)
-    jr = np.empty(k)
-    pn = np.empty(m)
-    vn = np.empty(m)
-    diff = np.empty(m)
+    rows = np.empty((3, k))  # the gradient, the step, a row of the Jacobian
+    g, step, jr = rows[0], rows[1], rows[2]
+    trial = np.empty((3, m))  # the trial landmark and velocity, x_i - p*(t_i)
+    pn, vn, diff = trial[0], trial[1], trial[2]
     prior = bprec if with_bias else 0.0
     for _it in range(iterations):
         sc = _weights(res, n, floor, w, scr)
@@ -61,21 +83,7 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
         H[:, :] = 0.0
         g[:] = 0.0
         for i in range(n):
-            acc = 0.0
-            for j in range(m):
-                dj = X[i, j] - p[j]
-                if cv:
-                    dj = dj - tc[i] * v[j]
-                diff[j] = dj
-                acc += dj * dj
-            dist = max(math.sqrt(acc), 1e-9)
-            for j in range(m):
-                u = diff[j] / dist
-                jr[j] = u
-                if cv:
-                    jr[m + j] = u * tc[i]
-            if with_bias:
-                jr[k - 1] = -1.0
+            _jacobian_row(X, tc, i, m, p, v, cv, with_bias, diff, jr)
             wi = w[i]
             ri = res[i]
             for a in range(k):
@@ -201,21 +209,9 @@ def _information(X: NDArray[np.float64], tc: NDArray[np.float64], n: int, m: int
     VelocityWindows._covariance build it."""
     k = H.shape[0]
     jr = np.empty(k)
+    diff = np.empty(m)
     for i in range(n):
-        acc = 0.0
-        for j in range(m):
-            dj = X[i, j] - p[j]
-            if cv:
-                dj = dj - tc[i] * v[j]
-            jr[j] = dj
-            acc += dj * dj
-        dist = max(math.sqrt(acc), 1e-9)
-        for j in range(m):
-            jr[j] = -jr[j] / dist
-            if cv:
-                jr[m + j] = jr[j] * tc[i]
-        if with_bias:
-            jr[k - 1] = 1.0
+        _jacobian_row(X, tc, i, m, p, v, cv, with_bias, diff, jr)
         wi = w[i]
         for a in range(k):
             ja = jr[a] * wi

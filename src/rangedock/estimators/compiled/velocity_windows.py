@@ -13,82 +13,49 @@ from numba import njit
 from numpy.typing import NDArray
 
 from ..constants import CV_EVERY, CV_STATIC_EVERY, CV_WINDOWS, RESOLUTION
+from . import slots
 from .growing_fit import _bias_precision, _data
 from .linalg import _damped_inverse
 from .lsq import _finite, _gn, _information
-from .slots import (
-    _BB,
-    _CV,
-    _CVB,
-    _CVBEST,
-    _CVDUE,
-    _CVERR,
-    _CVHAS,
-    _CVP,
-    _CVPUB,
-    _CVRDY,
-    _CVT,
-    _CVTRY,
-    _CVV,
-    _CVW,
-    _CVWORST,
-    _E_DRIFT,
-    _EQ,
-    _EV,
-    _FBDISP,
-    _I_BSTD,
-    _I_CLIP,
-    _I_CTIME,
-    _I_EKF,
-    _I_FB,
-    _I_FLOOR,
-    _N,
-    _NCV,
-    _OFF,
-    _PP,
-    _TLAST,
-    _WITHB,
-    _XLAST,
-)
 from .stats import _effective_count
 
 
 @njit(cache=True)
 def _cv_reset(st: NDArray[np.float64]) -> None:
-    for i in range(_NCV):
-        base = _CV + i * _CVW
-        st[base + _CVHAS] = 0.0
-        st[base + _CVERR] = 0.0
-        st[base + _CVWORST] = math.inf
-        st[base + _CVRDY] = 0.0
-        st[base + _CVTRY] = -math.inf
-    st[_CVDUE] = -math.inf
-    st[_CVBEST] = _NCV - 1
-    st[_CVPUB] = 0.0
+    for i in range(slots.NCV):
+        base = slots.CV + i * slots.CVW
+        st[base + slots.CVHAS] = 0.0
+        st[base + slots.CVERR] = 0.0
+        st[base + slots.CVWORST] = math.inf
+        st[base + slots.CVRDY] = 0.0
+        st[base + slots.CVTRY] = -math.inf
+    st[slots.CVDUE] = -math.inf
+    st[slots.CVBEST] = slots.NCV - 1
+    st[slots.CVPUB] = 0.0
 
 
 @njit(cache=True)
 def _cv_prequential(se: NDArray[np.float64], st: NDArray[np.float64], m: int, x: NDArray[np.float64], d: float,
                     t: float, dt: float) -> float:
     """VelocityWindows.prequential."""
-    a0 = 1.0 - math.exp(-dt / se[_I_CTIME])
+    a0 = 1.0 - math.exp(-dt / se[slots.I_CTIME])
     out = math.inf
-    best = int(st[_CVBEST])
-    clip = se[_I_CLIP]
-    for i in range(_NCV):
-        base = _CV + i * _CVW
-        if st[base + _CVHAS] == 0.0:
+    best = int(st[slots.CVBEST])
+    clip = se[slots.I_CLIP]
+    for i in range(slots.NCV):
+        base = slots.CV + i * slots.CVW
+        if st[base + slots.CVHAS] == 0.0:
             continue
-        dtc = t - st[base + _CVT]
+        dtc = t - st[base + slots.CVT]
         acc = 0.0
         for j in range(m):
-            dj = x[j] - (st[base + _CVP + j] + st[base + _CVV + j] * dtc)
+            dj = x[j] - (st[base + slots.CVP + j] + st[base + slots.CVV + j] * dtc)
             acc += dj * dj
-        e = abs(d - math.sqrt(acc) - st[base + _CVB])
+        e = abs(d - math.sqrt(acc) - st[base + slots.CVB])
         if math.isfinite(e):
-            a = a0 if st[base + _CVRDY] != 0.0 else 1.0
-            st[base + _CVRDY] = 1.0
-            st[base + _CVERR] += a * (min(e, clip) - st[base + _CVERR])
+            a = a0 if st[base + slots.CVRDY] != 0.0 else 1.0
+            st[base + slots.CVRDY] = 1.0
+            st[base + slots.CVERR] += a * (min(e, clip) - st[base + slots.CVERR])
         if i == best:
             out = e
     return out
@@ -122,26 +89,26 @@ def _cv_worst(X: NDArray[np.float64], tc: NDArray[np.float64], n: int, m: int, p
 @njit(cache=True)
 def _cv_solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, i: int, from_fallback: bool) -> None:
     """VelocityWindows._solve."""
-    ct = se[_I_CTIME]
+    ct = se[slots.I_CTIME]
     Xa, Ra, Ta = _data(se, st, m)
-    n = int(st[_N])
-    floor = se[_I_FLOOR]
-    with_bias = st[_WITHB] != 0.0
-    tl = st[_TLAST]
-    est = st[_I_FB:]
-    base = _CV + i * _CVW
+    n = int(st[slots.N])
+    floor = se[slots.I_FLOOR]
+    with_bias = st[slots.WITHB] != 0.0
+    tl = st[slots.TLAST]
+    est = st[slots.I_FB:]
+    base = slots.CV + i * slots.CVW
     lim = tl - CV_WINDOWS[i] * ct
     lo = n
     while lo > 0 and Ta[lo - 1] > lim:
         lo -= 1
     k = n - lo
     # a window that cannot be re-solved is dropped, not extrapolated on
-    was = st[base + _CVHAS] != 0.0
-    err = st[base + _CVERR]
-    rdy = st[base + _CVRDY]
-    st[base + _CVHAS] = 0.0
-    st[base + _CVRDY] = 0.0
-    st[base + _CVERR] = 0.0
+    was = st[base + slots.CVHAS] != 0.0
+    err = st[base + slots.CVERR]
+    rdy = st[base + slots.CVRDY]
+    st[base + slots.CVHAS] = 0.0
+    st[base + slots.CVRDY] = 0.0
+    st[base + slots.CVERR] = 0.0
     if k < 2 * m + 3:
         return
     p0 = np.empty(m)
@@ -152,47 +119,45 @@ def _cv_solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, i: int, 
     for r in range(k):
         tc[r] = Ta[lo + r] - tl
     if was:
-        dtc = tl - st[base + _CVT]
+        dtc = tl - st[base + slots.CVT]
         for j in range(m):
-            p0[j] = st[base + _CVP + j] + st[base + _CVV + j] * dtc
-            v0[j] = st[base + _CVV + j]
-        b0 = st[base + _CVB]
+            p0[j] = st[base + slots.CVP + j] + st[base + slots.CVV + j] * dtc
+            v0[j] = st[base + slots.CVV + j]
+        b0 = st[base + slots.CVB]
         iters = 3
     elif from_fallback:
         for j in range(m):
-            p0[j] = st[_XLAST + j] - (est[_EQ + j] + st[_FBDISP + j])
-            v0[j] = est[_EV + j] if se[_I_EKF + _E_DRIFT] != 0.0 else 0.0
-        b0 = st[_BB]
+            p0[j] = st[slots.XLAST + j] - (est[slots.EQ + j] + st[slots.FBDISP + j])
+            v0[j] = est[slots.EV + j] if se[slots.I_EKF + slots.E_DRIFT] != 0.0 else 0.0
+        b0 = st[slots.BB]
         iters = 8
     else:
         for j in range(m):
-            p0[j] = st[_PP + j] + st[_OFF + j]
+            p0[j] = st[slots.PP + j] + st[slots.OFF + j]
             v0[j] = 0.0
-        b0 = st[_BB]
+        b0 = st[slots.BB]
         iters = 8
     if not (_finite(p0, m) and _finite(v0, m)):
         return
-    p = np.empty(m)
-    v = np.empty(m)
-    res = np.empty(k)
-    res_n = np.empty(k)
-    w = np.empty(k)
-    scr = np.empty(k)
+    sol = np.empty((2, m))  # the fit's landmark and velocity
+    p, v = sol[0], sol[1]
+    work = np.empty((4, k))  # its residuals, trial residuals, weights, scratch
+    res, res_n, w, scr = work[0], work[1], work[2], work[3]
     b, sc = _gn(X, R, tc, k, m, p0, v0, b0 if with_bias else 0.0, with_bias, True, iters, floor, 1e-4,
                 _bias_precision(se, st), p, v, res, res_n, w, scr)
     if not (_finite(p, m) and _finite(v, m) and math.isfinite(b)):
         return
-    worst = _cv_worst(X, tc, k, m, p, v, with_bias, res, w, sc, floor, se[_I_BSTD], scr)
+    worst = _cv_worst(X, tc, k, m, p, v, with_bias, res, w, sc, floor, se[slots.I_BSTD], scr)
     for j in range(m):
-        st[base + _CVP + j] = p[j]
-        st[base + _CVV + j] = v[j]
-    st[base + _CVB] = b if with_bias else 0.0
-    st[base + _CVT] = tl
-    st[base + _CVWORST] = worst
-    st[base + _CVHAS] = 1.0
+        st[base + slots.CVP + j] = p[j]
+        st[base + slots.CVV + j] = v[j]
+    st[base + slots.CVB] = b if with_bias else 0.0
+    st[base + slots.CVT] = tl
+    st[base + slots.CVWORST] = worst
+    st[base + slots.CVHAS] = 1.0
     if was:
-        st[base + _CVERR] = err
-        st[base + _CVRDY] = rdy
+        st[base + slots.CVERR] = err
+        st[base + slots.CVRDY] = rdy
 
 
 @njit(cache=True)
@@ -201,15 +166,15 @@ def _cv_choose(st: NDArray[np.float64]) -> None:
     best = -1
     last = -1
     be = math.inf
-    for i in range(_NCV):
-        base = _CV + i * _CVW
-        if st[base + _CVHAS] == 0.0:
+    for i in range(slots.NCV):
+        base = slots.CV + i * slots.CVW
+        if st[base + slots.CVHAS] == 0.0:
             continue
         last = i
-        if st[base + _CVRDY] == 0.0:
+        if st[base + slots.CVRDY] == 0.0:
             continue
-        e = st[base + _CVERR]
-        wst = st[base + _CVWORST]
+        e = st[base + slots.CVERR]
+        wst = st[base + slots.CVWORST]
         val = e * e + wst * wst
         if best < 0 or val <= be:
             best = i
@@ -217,16 +182,16 @@ def _cv_choose(st: NDArray[np.float64]) -> None:
     if best < 0:
         best = last
     if best >= 0:
-        st[_CVBEST] = best
+        st[slots.CVBEST] = best
 
 
 @njit(cache=True)
 def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> None:
     """VelocityWindows.schedule."""
-    if st[_TLAST] < st[_CVDUE]:
+    if st[slots.TLAST] < st[slots.CVDUE]:
         return
-    st[_CVDUE] = st[_TLAST] + CV_EVERY * se[_I_CTIME]
-    for i in range(_NCV):
+    st[slots.CVDUE] = st[slots.TLAST] + CV_EVERY * se[slots.I_CTIME]
+    for i in range(slots.NCV):
         _cv_solve(se, st, m, i, True)
     _cv_choose(st)
 
@@ -234,19 +199,19 @@ def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> No
 @njit(cache=True)
 def _cv_static_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> None:
     """VelocityWindows.static_schedule (its plan, VelocityWindows._plan, made afresh at every call)."""
-    best = int(st[_CVBEST])
-    pub = st[_CVPUB] != 0.0
+    best = int(st[slots.CVBEST])
+    pub = st[slots.CVPUB] != 0.0
     nxt = math.inf
     win = 0
-    for j in range(_NCV):
+    for j in range(slots.NCV):
         every = CV_EVERY if (pub and j == best) else CV_STATIC_EVERY * CV_WINDOWS[j]
-        due = st[_CV + j * _CVW + _CVTRY] + every * se[_I_CTIME]
+        due = st[slots.CV + j * slots.CVW + slots.CVTRY] + every * se[slots.I_CTIME]
         if due < nxt:
             nxt = due
             win = j
-    if st[_TLAST] < nxt:
+    if st[slots.TLAST] < nxt:
         return
-    st[_CV + win * _CVW + _CVTRY] = st[_TLAST]
+    st[slots.CV + win * slots.CVW + slots.CVTRY] = st[slots.TLAST]
     _cv_solve(se, st, m, win, False)
     _cv_choose(st)
 
