@@ -14,6 +14,9 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import ParameterError
+from ..params import DockingParams
+
 __all__ = ["Estimator", "EstimatorUpdate"]
 
 
@@ -89,3 +92,34 @@ class Estimator(ABC):
     def options(self) -> dict[str, Any]:
         """The options this estimator was built with, for reports; {} when it has none."""
         return {}
+
+
+class FallbackEstimator(Estimator):
+    """Base of the estimators that publish a fit of their own while it is good enough and a
+    ``fallback`` estimator's estimate otherwise (:class:`~rangedock.estimators.info.InformationEstimator`,
+    :class:`~rangedock.estimators.window.WindowedEstimator`).
+
+    It checks and keeps ``params`` (and its dimension ``m``) and ``fallback``, and reports the
+    options named by :attr:`OPTIONS` with the fallback's.
+    """
+
+    #: The constructor's options :meth:`options` reports (attributes of the same names).
+    OPTIONS: tuple[str, ...] = ()
+
+    def __init__(self, params: DockingParams, fallback: Estimator) -> None:
+        if not isinstance(params, DockingParams):
+            raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
+        if not isinstance(fallback, Estimator):
+            raise ParameterError(f"fallback must be an Estimator, got {type(fallback).__name__}")
+        self.params = params
+        self.m = params.dimension
+        self.fallback = fallback
+
+    def options(self) -> dict[str, Any]:
+        """The options this estimator was built with (for reports), the fallback's under "fallback"."""
+        opts: dict[str, Any] = {k: getattr(self, k) for k in self.OPTIONS}
+        opts["fallback"] = {"name": self.fallback.name, **self.fallback.options()}
+        return opts
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.options()})"

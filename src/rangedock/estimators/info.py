@@ -82,7 +82,7 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _validate as check
 from ..errors import ParameterError
 from ..params import DockingParams
-from .base import Estimator, EstimatorUpdate
+from .base import Estimator, EstimatorUpdate, FallbackEstimator
 from .constants import MAX_REFUSED, OUTLIER_THRESHOLD
 from .criteria import bic, effective_count
 from .growing_fit import GrowingFit
@@ -92,7 +92,7 @@ from .velocity_windows import VelocityWindows
 __all__ = ["InformationEstimator", "effective_count", "bic", "lean_gauss_newton"]
 
 
-class InformationEstimator(Estimator):
+class InformationEstimator(FallbackEstimator):
     """Growing-window robust landmark fit in information form (see the module docstring).
 
     Parameters
@@ -132,6 +132,8 @@ class InformationEstimator(Estimator):
     """
 
     name = "information"
+    OPTIONS = ("range_std", "refit_growth", "restart_growth", "compare_time", "compare_clip", "estimate_bias",
+               "test_drift", "max_readings", "scale_floor", "criterion", "bias_std")
 
     def __init__(
         self,
@@ -151,13 +153,7 @@ class InformationEstimator(Estimator):
         criterion: str = "aic",
         bias_std: float = 0.3,
     ) -> None:
-        if not isinstance(params, DockingParams):
-            raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
-        if not isinstance(fallback, Estimator):
-            raise ParameterError(f"fallback must be an Estimator, got {type(fallback).__name__}")
-        self.params = params
-        self.m = params.dimension
-        self.fallback = fallback
+        super().__init__(params, fallback)
         self.range_std = check.real(range_std, "range_std", minimum=0.0, strict=True, hint=" [m]; UWB: 0.1")
         self.refit_growth = check.real(refit_growth, "refit_growth", minimum=0.0, strict=True, hint="; 0.5 default")
         self.restart_growth = check.real(restart_growth, "restart_growth", minimum=1.0, strict=True,
@@ -425,14 +421,3 @@ class InformationEstimator(Estimator):
             return
         informative = fit.worst < limit
         self._use_fit = informative and self._err_fit <= self._err_fb
-
-    def options(self) -> dict[str, Any]:
-        """The options this estimator was built with (for reports)."""
-        names = ("range_std", "refit_growth", "restart_growth", "compare_time", "compare_clip", "estimate_bias",
-                 "test_drift", "max_readings", "scale_floor", "criterion", "bias_std")
-        opts: dict[str, Any] = {k: getattr(self, k) for k in names}
-        opts["fallback"] = {"name": self.fallback.name, **self.fallback.options()}
-        return opts
-
-    def __repr__(self) -> str:
-        return f"InformationEstimator({self.options()})"

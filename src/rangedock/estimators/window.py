@@ -11,14 +11,14 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _validate as check
 from ..errors import ParameterError
 from ..params import DockingParams
-from .base import Estimator, EstimatorUpdate
+from .base import Estimator, EstimatorUpdate, FallbackEstimator
 from .constants import HUBER, OUTLIER_THRESHOLD
 from .lsq import Fit, gauss_newton, start_bias, starts
 
 __all__ = ["WindowedEstimator"]
 
 
-class WindowedEstimator(Estimator):
+class WindowedEstimator(FallbackEstimator):
     """Online robust fit of the landmark (and range bias) over a window of past readings.
 
     The vehicle's own positions x_k in its odometry frame are the running sum of the
@@ -104,6 +104,11 @@ class WindowedEstimator(Estimator):
     """
 
     name = "window"
+    OPTIONS = (
+        "window", "min_readings", "min_sigma", "max_std", "max_bias", "iterations", "restart_every",
+        "test_every", "test_window", "drift_ratio", "static_ratio", "drift_speed", "static_speed", "compare",
+        "compare_readings", "compare_clip", "estimate_bias", "huber", "outlier_threshold", "scale_floor",
+    )
 
     def __init__(
         self,
@@ -132,14 +137,8 @@ class WindowedEstimator(Estimator):
         outlier_threshold: float = OUTLIER_THRESHOLD,
         scale_floor: float = 0.01,
     ) -> None:
-        if not isinstance(params, DockingParams):
-            raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
-        if not isinstance(fallback, Estimator):
-            raise ParameterError(f"fallback must be an Estimator, got {type(fallback).__name__}")
-        m = params.dimension
-        self.params = params
-        self.m = m
-        self.fallback = fallback
+        super().__init__(params, fallback)
+        m = self.m
         self.window = check.count(window, "window", minimum=2 * m + 3)
         self.min_readings = check.count(min_readings, "min_readings", minimum=m + 2)
         self.iterations = check.count(iterations, "iterations", minimum=1)
@@ -356,17 +355,3 @@ class WindowedEstimator(Estimator):
             self._moving = self._ratio > self.static_ratio or speed > self.static_speed
         else:
             self._moving = self._ratio > self.drift_ratio or speed > self.drift_speed
-
-    def options(self) -> dict[str, Any]:
-        """The options this estimator was built with (for reports)."""
-        names = (
-            "window", "min_readings", "min_sigma", "max_std", "max_bias", "iterations", "restart_every",
-            "test_every", "test_window", "drift_ratio", "static_ratio", "drift_speed", "static_speed", "compare",
-            "compare_readings", "compare_clip", "estimate_bias", "huber", "outlier_threshold", "scale_floor",
-        )
-        opts: dict[str, Any] = {k: getattr(self, k) for k in names}
-        opts["fallback"] = {"name": self.fallback.name, **self.fallback.options()}
-        return opts
-
-    def __repr__(self) -> str:
-        return f"WindowedEstimator({self.options()})"
