@@ -193,20 +193,10 @@ def _normal(X: NDArray[np.float64], n: int, m: int, centre: NDArray[np.float64],
 
 
 @njit(cache=True)
-def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool) -> bool:
-    """GrowingFit.solve: the exact robust re-solve, model selection, drift and planar tests.
-
-    True when the drift test has just declared the landmark moving (the windows start afresh)."""
-    X, R, T = _data(se, st, m)
-    n = int(st[slots.N])
-    floor = se[slots.I_FLOOR]
-    aic = se[slots.I_CRIT] == 0.0
-    st[slots.NSOLVED] = n
-    first = se[slots.I_EBIAS] != 0.0
-    NS = 8
-    cp = np.empty((NS, m))
-    cb = np.empty(NS)
-    chas = np.zeros(NS, dtype=np.bool_)
+def _starts(st: NDArray[np.float64], X: NDArray[np.float64], R: NDArray[np.float64], n: int, m: int, full: bool,
+            first: bool, cp: NDArray[np.float64], cb: NDArray[np.float64], chas: NDArray[np.bool_],
+            scr: NDArray[np.float64]) -> int:
+    """GrowingFit._starts: the solve's starts in cp (with their bias in cb where chas), their number."""
     nc = 0
     solved = st[slots.SOLVED] != 0.0
     with_bias_prev = st[slots.WITHB] != 0.0
@@ -222,8 +212,6 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
         cb[nc] = st[slots.BB]
         chas[nc] = with_bias_prev
         nc += 1
-    scr = np.empty(n)
-    tmp = np.empty(n)
     if full:
         st[slots.NRESTART] = n
         ls = np.empty(m)
@@ -267,7 +255,27 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
                 cb[nu] = cb[c]
                 chas[nu] = chas[c]
             nu += 1
-    nc = nu
+    return nu
+
+
+@njit(cache=True)
+def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool) -> bool:
+    """GrowingFit.solve: the exact robust re-solve, model selection, drift and planar tests.
+
+    True when the drift test has just declared the landmark moving (the windows start afresh)."""
+    X, R, T = _data(se, st, m)
+    n = int(st[slots.N])
+    floor = se[slots.I_FLOOR]
+    aic = se[slots.I_CRIT] == 0.0
+    st[slots.NSOLVED] = n
+    first = se[slots.I_EBIAS] != 0.0
+    NS = 8
+    cp = np.empty((NS, m))
+    cb = np.empty(NS)
+    chas = np.zeros(NS, dtype=np.bool_)
+    scr = np.empty(n)
+    tmp = np.empty(n)
+    nc = _starts(st, X, R, n, m, full, first, cp, cb, chas, scr)
     iters = 8 if full else 3
     bstd = se[slots.I_BSTD]
     bprec = _bias_precision(se, st)
