@@ -18,7 +18,7 @@ from .linalg import _damp, _lstsq, _solve_lin
 from .stats import _exact_median, _weights
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # a call per reading: inlined, as the loop it replaces
 def _offset(X: NDArray[np.float64], tc: NDArray[np.float64], i: int, m: int, p: NDArray[np.float64],
             v: NDArray[np.float64], cv: bool, diff: NDArray[np.float64]) -> float:
     """diff = x_i - p*(t_i) (p*(t) = p, or p + t v when ``cv``); returns its norm, at least 1e-9."""
@@ -32,7 +32,7 @@ def _offset(X: NDArray[np.float64], tc: NDArray[np.float64], i: int, m: int, p: 
     return max(math.sqrt(acc), 1e-9)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # a call per reading: inlined, as the loop it replaces
 def _jacobian_row(X: NDArray[np.float64], tc: NDArray[np.float64], i: int, m: int, p: NDArray[np.float64],
                   v: NDArray[np.float64], cv: bool, with_bias: bool, diff: NDArray[np.float64],
                   jr: NDArray[np.float64]) -> None:
@@ -71,11 +71,14 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
     b = b0
     k = (2 * m if cv else m) + (1 if with_bias else 0)
     _residuals(X, R, tc, n, m, p, v, b, cv, res)
+    # (separate allocations, not rows of one: LLVM then knows the inner loops' arrays apart)
     H = np.empty((k, k))
-    rows = np.empty((3, k))  # the gradient, the step, a row of the Jacobian
-    g, step, jr = rows[0], rows[1], rows[2]
-    trial = np.empty((3, m))  # the trial landmark and velocity, x_i - p*(t_i)
-    pn, vn, diff = trial[0], trial[1], trial[2]
+    g = np.empty(k)
+    step = np.empty(k)
+    jr = np.empty(k)
+    pn = np.empty(m)
+    vn = np.empty(m)
+    diff = np.empty(m)
     prior = bprec if with_bias else 0.0
     for _it in range(iterations):
         sc = _weights(res, n, floor, w, scr)
