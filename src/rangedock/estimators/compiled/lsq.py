@@ -51,8 +51,8 @@ def _jacobian_row(X: NDArray[np.float64], tc: NDArray[np.float64], i: int, m: in
 @njit(cache=True)
 def _residuals(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64], n: int, m: int,
                p: NDArray[np.float64], v: NDArray[np.float64], b: float, cv: bool,
-               out: NDArray[np.float64]) -> None:
-    diff = np.empty(m)
+               out: NDArray[np.float64], diff: NDArray[np.float64]) -> None:
+    """out = R - ||x - p*(t)|| - b (diff: scratch of m)."""
     for i in range(n):
         out[i] = R[i] - _offset(X, tc, i, m, p, v, cv, diff) - b
 
@@ -70,7 +70,6 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
         v[j] = v0[j] if cv else 0.0
     b = b0
     k = (2 * m if cv else m) + (1 if with_bias else 0)
-    _residuals(X, R, tc, n, m, p, v, b, cv, res)
     # (separate allocations, not rows of one: LLVM then knows the inner loops' arrays apart)
     H = np.empty((k, k))
     g = np.empty(k)
@@ -79,6 +78,7 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
     pn = np.empty(m)
     vn = np.empty(m)
     diff = np.empty(m)
+    _residuals(X, R, tc, n, m, p, v, b, cv, res, diff)
     prior = bprec if with_bias else 0.0
     for _it in range(iterations):
         sc = _weights(res, n, floor, w, scr)
@@ -118,7 +118,7 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
                 pn[j] = p[j] + step[j]
                 vn[j] = v[j] + step[m + j] if cv else v[j]
             bn = b + step[k - 1] if with_bias else b
-            _residuals(X, R, tc, n, m, pn, vn, bn, cv, res_n)
+            _residuals(X, R, tc, n, m, pn, vn, bn, cv, res_n, diff)
             c2 = 0.0
             for i in range(n):
                 c2 += w[i] * (res_n[i] * res_n[i])
