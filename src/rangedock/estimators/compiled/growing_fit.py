@@ -192,6 +192,17 @@ def _normal(X: NDArray[np.float64], n: int, m: int, centre: NDArray[np.float64],
         normal[j] = V[j, lo]
 
 
+@njit(cache=True, inline="always")
+def _push_start(st: NDArray[np.float64], at: int, m: int, bias: float, has_bias: bool, cp: NDArray[np.float64],
+                cb: NDArray[np.float64], chas: NDArray[np.bool_], nc: int) -> int:
+    """Start nc: the landmark at st[at:at + m] with its bias (if has_bias); returns nc + 1."""
+    for j in range(m):
+        cp[nc, j] = st[at + j]
+    cb[nc] = bias
+    chas[nc] = has_bias
+    return nc + 1
+
+
 @njit(cache=True)
 def _starts(st: NDArray[np.float64], X: NDArray[np.float64], R: NDArray[np.float64], n: int, m: int, full: bool,
             first: bool, cp: NDArray[np.float64], cb: NDArray[np.float64], chas: NDArray[np.bool_],
@@ -200,18 +211,10 @@ def _starts(st: NDArray[np.float64], X: NDArray[np.float64], R: NDArray[np.float
     nc = 0
     solved = st[slots.SOLVED] != 0.0
     with_bias_prev = st[slots.WITHB] != 0.0
-    if st[slots.HASPB] != 0.0 and first:
-        for j in range(m):
-            cp[nc, j] = st[slots.PB + j]
-        cb[nc] = st[slots.BBB]
-        chas[nc] = True
-        nc += 1
-    if solved:
-        for j in range(m):
-            cp[nc, j] = st[slots.PP + j]
-        cb[nc] = st[slots.BB]
-        chas[nc] = with_bias_prev
-        nc += 1
+    if st[slots.HASPB] != 0.0 and first:  # the biased model's last solution
+        nc = _push_start(st, slots.PB, m, st[slots.BBB], True, cp, cb, chas, nc)
+    if solved:  # the selected model's
+        nc = _push_start(st, slots.PP, m, st[slots.BB], with_bias_prev, cp, cb, chas, nc)
     if full:
         st[slots.NRESTART] = n
         ls = np.empty(m)

@@ -72,12 +72,8 @@ def _gn(X: NDArray[np.float64], R: NDArray[np.float64], tc: NDArray[np.float64],
     k = (2 * m if cv else m) + (1 if with_bias else 0)
     # (separate allocations, not rows of one: LLVM then knows the inner loops' arrays apart)
     H = np.empty((k, k))
-    g = np.empty(k)
-    step = np.empty(k)
-    jr = np.empty(k)
-    pn = np.empty(m)
-    vn = np.empty(m)
-    diff = np.empty(m)
+    g, step, jr = np.empty(k), np.empty(k), np.empty(k)  # the gradient, the step, a row of J
+    pn, vn, diff = np.empty(m), np.empty(m), np.empty(m)  # the trial p and v; x_i - p*(t_i)
     _residuals(X, R, tc, n, m, p, v, b, cv, res, diff)
     prior = bprec if with_bias else 0.0
     for _it in range(iterations):
@@ -159,10 +155,8 @@ def _linear_start(X: NDArray[np.float64], R: NDArray[np.float64], n: int, m: int
     """lsq.linear_start: p* from r^2 = ||x||^2 - 2 x'p* + c by IRLS-L1."""
     k = m + 1
     A = np.empty((n, k))
-    yw = np.empty(n)
-    y = np.empty(n)
+    y, yw, res = np.empty(n), np.empty(n), np.empty(n)  # r^2 - ||x||^2, weighted; |residuals|
     w = np.ones(n)
-    res = np.empty(n)
     sol = np.zeros(k)
     for i in range(n):
         xx = 0.0
