@@ -201,7 +201,7 @@ def info_layout(estimator: InformationEstimator, m: int, capacity: int) -> tuple
     return s, slots.I_DATA + rows * (m + 2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # into est_*: as a call it made every core's read 4x dearer
 def _info_estimate(st: NDArray[np.float64], m: int, out: NDArray[np.float64]) -> None:
     """InformationEstimator.estimate: x_last minus the published landmark, or the fallback's."""
     if st[slots.USEFIT] != 0.0 and _window_published(st):
@@ -217,7 +217,7 @@ def _info_estimate(st: NDArray[np.float64], m: int, out: NDArray[np.float64]) ->
             out[j] = st[slots.I_FB + slots.EQ + j] + st[slots.FBDISP + j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # into est_*: as a call it made every core's read 4x dearer
 def _info_bias(st: NDArray[np.float64]) -> float:
     """InformationEstimator.bias."""
     if st[slots.USEFIT] != 0.0 and _window_published(st):
