@@ -40,3 +40,29 @@ def test_dir_lists_the_public_names_not_what_the_package_imported():
     assert set(rd.__all__) <= set(names)
     public = [n for n in names if not n.startswith("_")]
     assert all(getattr(rd, n) is not None for n in public)  # every listed name resolves
+
+
+@pytest.mark.parametrize("module", ["rangedock.estimator", "rangedock.analysis.batch", "rangedock.analysis.batch_fit",
+                                    "rangedock.analysis.backends", "rangedock.analysis.replay",
+                                    "rangedock.analysis.reproduce", "rangedock._deprecated"])
+def test_the_unreleased_old_paths_are_gone(module: str) -> None:
+    import importlib
+
+    with pytest.raises(ImportError):
+        importlib.import_module(module)
+    import rangedock.analysis
+
+    with pytest.raises(AttributeError):
+        rangedock.analysis.simulate_batch  # noqa: B018
+
+
+@pytest.mark.parametrize("argv", [["montecarlo", "fig2d", "--runs", "2", "--jobs", "2"],
+                                  ["montecarlo", "fig2d", "--runs", "2", "--engine", "python"],
+                                  ["sweep", "fig2d", "--grid", "excitation_gain=2:4:2", "--scheduler", "processes"]])
+def test_the_removed_options_are_usage_errors(argv: list[str], capsys) -> None:
+    from rangedock.cli import main
+
+    with pytest.raises(SystemExit) as ended:
+        main(argv)
+    err = capsys.readouterr().err
+    assert ended.value.code == 2 and ("unrecognized arguments" in err or "invalid choice: 'python'" in err), err

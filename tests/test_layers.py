@@ -2,8 +2,7 @@
 no two modules import each other, directly or through others.
 
 Every ``import`` and ``from ... import`` under src/rangedock counts, including those inside
-functions (a lazy import is still a dependency). Modules that only forward an old import path
-(``__deprecated_alias__``) are left out: they exist to be deleted.
+functions (a lazy import is still a dependency).
 """
 
 from __future__ import annotations
@@ -19,7 +18,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "rangedock"
 #: from its own unit and from units of a lower layer only.
 LAYERS: dict[str, int] = {
     "errors": 0,
-    "_validate": 1, "_numeric": 1, "_jsonutil": 1, "_outputs": 1, "_deprecated": 1, "_version": 1,
+    "_validate": 1, "_numeric": 1, "_jsonutil": 1, "_outputs": 1, "_version": 1,
     "_tables": 2,  # writes its CSV under _outputs' rule
     "excitation": 2, "controller": 2, "planar": 2, "gate": 2,
     "params": 3,
@@ -52,15 +51,6 @@ def _modules() -> dict[str, Path]:
 
 
 MODULES = _modules()
-
-
-def _is_alias(path: Path) -> bool:
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    return any(
-        isinstance(t, ast.Name) and t.id == "__deprecated_alias__"
-        for node in tree.body if isinstance(node, ast.Assign)
-        for t in node.targets
-    )
 
 
 def _resolve(module: str, path: Path, node: ast.ImportFrom) -> list[str]:
@@ -97,7 +87,7 @@ def _unit(module: str) -> str:
     return parts[1] if len(parts) > 1 else "__init__"
 
 
-GRAPH = {m: _imports(m, p) for m, p in MODULES.items() if not _is_alias(p)}
+GRAPH = {m: _imports(m, p) for m, p in MODULES.items()}
 
 
 def test_every_unit_has_a_layer() -> None:

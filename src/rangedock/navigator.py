@@ -96,7 +96,7 @@ class DockingNavigator:
     initial_estimate : array_like, shape (m,), optional
         q_hat_0 [m]; zero by default (as in the paper's simulations).
     estimator : Estimator or str, optional
-        An :class:`~rangedock.estimator.Estimator`, or a name for
+        An :class:`~rangedock.estimators.Estimator`, or a name for
         ``rangedock.estimators.by_name(name, params)`` ("paper", "recommended", "rls", ...; see
         ``rangedock.estimators.available()``). Defaults to
         :class:`~rangedock.estimators.PaperEstimator`, the faithful (6).

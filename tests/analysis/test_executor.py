@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import warnings
 from collections.abc import Iterator
 
 import numpy as np
@@ -114,17 +113,6 @@ def test_process_pool_sweep_equals_in_process(in_process: SweepResult) -> None:
     pooled = run(executor="processes", workers=2, chunk_size=4)
     assert pooled.meta["executor"] == "processes"
     assert_same(pooled, in_process)
-
-
-def test_old_scheduler_keyword_warns_and_still_works(in_process: SweepResult) -> None:
-    # record rather than pytest.warns: a Dask socket of an earlier test may be collected here
-    # and its ResourceWarning is not this test's business
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        old = run(scheduler="local", workers=2, chunk_size=8)
-    assert any(issubclass(w.category, DeprecationWarning) and "sweep(scheduler=...) is now executor=" in str(w.message)
-               for w in caught)
-    assert_same(old, in_process)
 
 
 def test_local_cluster_equals_in_process(in_process: SweepResult) -> None:

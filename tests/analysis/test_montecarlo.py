@@ -179,7 +179,7 @@ def test_plots_draw_every_run(batch):
     ("kwargs", "match"),
     [
         ({"runs": 0}, r"runs must be an integer >= 1, got 0"),
-        ({"runs": 2, "jobs": 0}, r"jobs must be an integer >= 1"),
+        ({"runs": 2, "executor": "processes", "workers": 0}, r"workers must be an integer >= 1"),
         ({"runs": 2, "start_radius": -1.0}, r"start_radius \[m\] must be > 0"),
         ({"runs": 2, "start_radius": "x"}, r"start_radius \[m\] must be a real number"),
         ({"runs": 2, "window": 0.0}, r"window \[s\] must be > 0"),
@@ -191,6 +191,12 @@ def test_plots_draw_every_run(batch):
 def test_bad_arguments_raise(scenario, kwargs, match):
     with pytest.raises(rd.ParameterError, match=match):
         monte_carlo(scenario, **kwargs)
+
+
+@pytest.mark.parametrize("old", [{"jobs": 2}, {"backend": "numba"}])
+def test_the_removed_keywords_are_gone(scenario, old):
+    with pytest.raises(TypeError, match="unexpected keyword argument"):
+        monte_carlo(scenario, 2, **old)
 
 
 def test_unknown_estimator_raises_before_the_batch(scenario):
@@ -219,12 +225,9 @@ def test_auto_engine_is_batch_where_supported_and_loop_elsewhere():
         resolve_engine("batch", rd.load_scenario("fig2d_realistic"), None, kernel="numpy")
     with pytest.raises(rd.ParameterError, match="kernel must be one of"):
         resolve_engine("batch", rd.load_scenario("fig2d"), None, kernel="cuda")
-    with pytest.warns(DeprecationWarning, match="engine='compiled' is now engine='batch'"):
-        assert resolve_engine("compiled", rd.load_scenario("fig2d"), None) == "batch"
-    with pytest.warns(DeprecationWarning, match="engine='python' is now engine='loop'"):
-        assert resolve_engine("python", rd.load_scenario("fig2d"), None) == "loop"
-    with pytest.raises(rd.ParameterError, match="engine must be one of"):
-        resolve_engine("gpu", rd.load_scenario("fig2d"), None)
+    for gone in ("gpu", "python", "compiled"):  # the two old names went with 0.1.0's deprecation layer
+        with pytest.raises(rd.ParameterError, match="engine must be one of"):
+            resolve_engine(gone, rd.load_scenario("fig2d"), None)
 
 
 def test_compiled_row_replays_alone_and_in_any_order():

@@ -67,13 +67,6 @@ def test_executor_options_are_named_as_options(tmp_path, capsys) -> None:
     assert code == 2 and "max_distance" in err
 
 
-def test_the_old_scheduler_option_prints_a_note(tmp_path, capsys) -> None:
-    code, out, err = run_cli(["sweep", "fig2d", "--grid", "excitation_gain=2:4:2", "--runs-per-cell", "2",
-                              "--scheduler", "processes", "--workers", "2", "--no-plots", "--out",
-                              str(tmp_path / "sw")], capsys)
-    assert code == 0 and "--scheduler is now --executor" in err and "(processes," in out
-
-
 def test_montecarlo_says_what_docked_means(capsys) -> None:
     code, out, _ = run_cli(["montecarlo", "fig2d", "--runs", "3", "--start-radius", "10"], capsys)
     assert code == 0 and "docked means  true distance settles below 1 m" in out

@@ -51,8 +51,8 @@ def test_montecarlo_writes_summary_runs_and_plots(short_scenario, tmp_path, caps
     assert (out / "histograms.png").stat().st_size > 1000 and (out / "cdf.png").stat().st_size > 1000
 
 
-def test_results_do_not_depend_on_jobs(short_scenario, tmp_path):
-    for j in (1, 2):
+def test_results_do_not_depend_on_the_executor(short_scenario, tmp_path):
+    for j, executor in ((1, []), (2, ["--executor", "processes", "--workers", "2"])):
         assert (
             main(
                 [
@@ -64,8 +64,7 @@ def test_results_do_not_depend_on_jobs(short_scenario, tmp_path):
                     "9",
                     "--start-radius",
                     "30",
-                    "--jobs",
-                    str(j),
+                    *executor,
                     "--out",
                     str(tmp_path / f"j{j}"),
                     "--no-plots",
@@ -107,7 +106,7 @@ def test_engine_flag_selects_and_reports_the_engine(capsys):
     out = capsys.readouterr().out
     assert "estimator recommended  engine batch" in out and "runs with NaN 0" in out
     assert main(["montecarlo", "fig2d_realistic", "--runs", "3", "--estimator", "recommended",
-                 "--engine", "python"]) == 0  # the deprecated name of loop
+                 "--engine", "loop"]) == 0
     assert "engine loop" in capsys.readouterr().out
 
 

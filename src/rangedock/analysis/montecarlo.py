@@ -31,7 +31,6 @@ import csv
 import enum
 import json
 import math
-import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from functools import partial
@@ -76,9 +75,6 @@ __all__ = [
 
 #: Engines :func:`monte_carlo` and :func:`run_one` accept.
 ENGINES = ("auto", "loop", "batch")
-
-#: Deprecated engine names (one release): old -> new.
-_ENGINE_ALIASES = {"python": "loop", "compiled": "batch"}
 
 #: Kernels of the batch engine a Monte Carlo takes (not ``simulate_batch``'s "worlds": the batch
 #: engine picks the per-world kernel itself, with the numba kernel, where the run needs it).
@@ -245,17 +241,6 @@ def check_start_radius(radius: Any) -> float:
                       hint=" (the navigator's max_distance: a start farther away has every range rejected)")
 
 
-def _engine_name(engine: str) -> str:
-    if engine in _ENGINE_ALIASES:
-        new = _ENGINE_ALIASES[engine]
-        warnings.warn(
-            f"engine={engine!r} is now engine={new!r}; the old name goes in the next release",
-            DeprecationWarning, stacklevel=3,
-        )
-        return new
-    return engine
-
-
 def resolve_engine(engine: str, scenario: Scenario, estimator: str | None, kernel: str = "numba") -> str:
     """The engine a batch will use: "loop" or "batch" (``"auto"``: batch if it can run).
 
@@ -265,7 +250,6 @@ def resolve_engine(engine: str, scenario: Scenario, estimator: str | None, kerne
         For an unknown engine or kernel name, or ``"batch"`` where it cannot run (the
         message says why).
     """
-    engine = _engine_name(engine)
     if engine not in ENGINES:
         raise ParameterError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if kernel not in KERNELS:
@@ -723,7 +707,6 @@ def monte_carlo(
     kernel: str = "numba",
     executor: Any = None,
     workers: int | None = None,
-    jobs: int | None = None,
 ) -> MonteCarloResult:
     """Run ``runs`` seeded copies of ``scenario``; row i is :func:`run_one` ``(scenario, seed, i)``.
 
@@ -748,29 +731,18 @@ def monte_carlo(
         "loop": one :func:`rangedock.simulate` per run (any sensors and estimator);
         "batch": the batch engine (the sensor models of :mod:`rangedock.sim.sensors`, the
         estimators with a compiled core; much faster); "auto" (default): batch where it can
-        run. The result's ``meta["engine"]`` says which ran. ("python" and "compiled" are
-        deprecated names of loop and batch.)
+        run. The result's ``meta["engine"]`` says which ran.
     kernel : {"numba", "numpy"}
         The batch engine's kernel.
     executor : None, "processes", "local", "tcp://HOST:PORT" or distributed.Client
         Where the runs execute (:mod:`rangedock.analysis.executor`); the rows do not depend on it.
     workers : int, optional
         Processes of the "processes" or "local" executor (default: one per core).
-    jobs : int, optional
-        Deprecated: ``jobs=N`` is ``executor="processes", workers=N`` (``jobs=1``: in process).
 
     Returns
     -------
     MonteCarloResult
     """
-    if jobs is not None:
-        jobs = check.count(jobs, "jobs")
-        warnings.warn(
-            "monte_carlo(jobs=N) is now executor='processes', workers=N; jobs goes in the next release",
-            DeprecationWarning, stacklevel=2,
-        )
-        if jobs > 1 and executor is None:
-            executor, workers = "processes", jobs
     runs = check.count(runs, "runs")
     seed = check.seed(seed)
     window = check.real(window, "window [s]", minimum=0, strict=True)

@@ -383,9 +383,6 @@ def sweep(
     kernel: str = "numba",
     simulator: Simulator | None = None,
     simulator_options: Mapping[str, Any] | None = None,
-    scheduler: Any = None,
-    engine: Simulator | None = None,
-    engine_options: Mapping[str, Any] | None = None,
 ) -> SweepResult:
     """Run ``runs_per_cell`` worlds in every cell of a parameter grid and summarise each cell.
 
@@ -432,9 +429,6 @@ def sweep(
         the same arguments).
     simulator_options : dict, optional
         Further keyword arguments for the simulator (``steps=``).
-    scheduler, engine, engine_options
-        Deprecated names of ``executor``, ``simulator`` and ``simulator_options`` (warn; they
-        go in the next release).
 
     Returns
     -------
@@ -446,14 +440,6 @@ def sweep(
         For an unknown parameter name, an empty or non-finite axis, a value the parameter
         cannot take (e.g. a negative gain; the message names the cell), ``runs_per_cell < 1``.
     """
-    for old, new, value in (("scheduler", "executor", scheduler), ("engine", "simulator", engine),
-                            ("engine_options", "simulator_options", engine_options)):
-        if value is not None:
-            warnings.warn(f"sweep({old}=...) is now {new}=...; {old} goes in the next release",
-                          DeprecationWarning, stacklevel=2)
-    executor = scheduler if scheduler is not None else executor
-    simulator = engine if engine is not None else simulator
-    simulator_options = engine_options if engine_options is not None else simulator_options
     names, axes = _validate_grid(grid)
     runs_per_cell = check.count(runs_per_cell, "runs_per_cell")
     seed = check.seed(seed)

@@ -63,12 +63,11 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--engine",
-        choices=("auto", "loop", "batch", "python", "compiled"),
+        choices=("auto", "loop", "batch"),
         default="auto",
         help="auto (default): the batch engine where it supports the scenario and estimator "
         "(the sensor models of rangedock.sim.sensors; the paper, ekf and recommended estimators), "
-        "else loop: one rangedock.simulate per run "
-        "(python and compiled are deprecated names of loop and batch)",
+        "else loop: one rangedock.simulate per run",
     )
     p.add_argument("--kernel", choices=("numba", "numpy"), default="numba",
                    help="the batch engine's kernel (default numba; numpy needs no compiler, and is slower)")
@@ -77,9 +76,6 @@ def register(subparsers: Any) -> None:
                    "scheduler (default: in this process); the rows do not depend on it")
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="processes of --executor processes|local (default: one per core)")
-    p.add_argument("--jobs", type=int, default=None, metavar="J",
-                   help="deprecated: --executor processes --workers J")
-    p.add_argument("-j", dest="jobs", type=int, default=argparse.SUPPRESS, help=argparse.SUPPRESS)
     p.add_argument("--no-plots", action="store_true", help="with --out, skip the PNG plots (no matplotlib needed)")
     p.add_argument(
         "--progress",
@@ -126,7 +122,6 @@ def format_summary(result: Any) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    import sys
 
     from ..analysis.montecarlo import batch_unsupported, monte_carlo
     from ..estimators import by_name
@@ -136,15 +131,7 @@ def run(args: argparse.Namespace) -> int:
     if plots:
         require_plotting("pass --no-plots to write summary.json and runs.csv only")
     scenario = load_with_note(args.scenario)
-    engine = {"python": "loop", "compiled": "batch"}.get(args.engine, args.engine)
-    if engine != args.engine:
-        print(f"note: --engine {args.engine} is now --engine {engine}; the old name goes in the next release",
-              file=sys.stderr)
-    executor, workers = args.executor, args.workers
-    if args.jobs is not None:
-        print("note: --jobs J is now --executor processes --workers J", file=sys.stderr)
-        if args.jobs > 1 and executor is None:
-            executor, workers = "processes", args.jobs
+    engine, executor, workers = args.engine, args.executor, args.workers
     check_executor_options(executor, workers)
     if args.estimator is not None:  # an unknown name: its own message, not the engines' advice
         by_name(args.estimator, scenario.params)

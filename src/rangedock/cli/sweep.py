@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -61,7 +60,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--executor", default=None, metavar="processes|local|tcp://HOST:PORT",
                    help="run on a process pool, a Dask LocalCluster ('local') or an existing Dask scheduler "
                    "(default: in this process)")
-    p.add_argument("--scheduler", default=None, help=argparse.SUPPRESS)  # deprecated name of --executor
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes of --executor processes|local (default: one per core)")
     p.add_argument("--kernel", choices=("numba", "numpy"), default="numba",
@@ -80,10 +78,6 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..analysis.sweep import DEFAULT_CHUNK_SIZE, parse_grid, sweep
 
-    if args.scheduler is not None:
-        print("note: --scheduler is now --executor; the old name goes in the next release", file=sys.stderr)
-        if args.executor is None:
-            args.executor = args.scheduler
     check_executor_options(args.executor, args.workers)
     if args.chunk_size is not None and args.chunk_size < 1:
         raise CLIError(f"--chunk-size must be >= 1 world, got {args.chunk_size}")

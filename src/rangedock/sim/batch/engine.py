@@ -17,7 +17,6 @@ from __future__ import annotations
 import contextlib
 import json
 import time
-import warnings
 from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any, Literal
@@ -62,7 +61,6 @@ def simulate_batch(
     kernel: Literal["numba", "numpy", "worlds"] = "numba",
     threads: int | None = None,
     window: float | None = None,
-    backend: str | None = None,
     estimator: Estimator | str | None = None,
 ) -> BatchResult:
     """Fly B independent worlds of ``scenario`` with Algorithm 1 in the loop.
@@ -103,12 +101,10 @@ def simulate_batch(
         only) or "worlds" (the compiled per-world kernel for any problem). With ideal sensors all
         give the same numbers; with noise the per-world kernel draws other (counter-based) streams.
     threads : int, optional
-        Threads for the numba backend (default: numba's, i.e. all cores).
+        Threads for the numba kernel (default: numba's, i.e. all cores).
     window : float, optional
         Also accumulate, in O(B) memory, the RMS estimation error and the mean distance over
         the final ``window`` seconds (``rms_error_window``, ``mean_distance_window``) [s].
-    backend : {"numba", "numpy"}, optional
-        Deprecated spelling of ``kernel`` (warns; goes in the next release).
     estimator : str or Estimator, optional
         The navigator's estimator: a name for ``rangedock.estimators.by_name`` ("paper",
         "ekf", "recommended") or an instance; None: the paper's (6). An estimator other than
@@ -133,12 +129,6 @@ def simulate_batch(
     kernel's, not bitwise), and rejects what the navigator rejects (dropouts, negative or
     impossible ranges, lost displacements, readings the estimator refuses).
     """
-    if backend is not None:
-        warnings.warn(
-            "simulate_batch(backend=...) is now kernel=...; backend goes in the next release",
-            DeprecationWarning, stacklevel=2,
-        )
-        kernel = backend  # type: ignore[assignment]
     if kernel not in KERNELS:
         raise ParameterError(f"kernel must be 'numba', 'numpy' or 'worlds', got {kernel!r}")
     if not isinstance(scenario, Scenario):
