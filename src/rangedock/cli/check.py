@@ -1,4 +1,10 @@
-"""``rangedock check``: do given gains satisfy conditions (9)-(10), by what margin, and what would."""
+"""``rangedock check``: check gains against conditions (9)-(10) of the paper.
+
+Tell whether gains satisfy condition (9) alpha (T U)^2 < 2 and condition (10) C < beta < 1/T of
+the paper (Theorem IV.1: with them, the UAV docks and the estimate converges, with ideal
+sensors), by what margin, and what values would satisfy them. Symbols: T period, U max speed,
+alpha = Gamma estimator gain, beta control gain, C excitation gain.
+"""
 
 from __future__ import annotations
 
@@ -7,22 +13,13 @@ import warnings
 
 from ..errors import ParameterWarning
 from ..params import DockingParams, check_conditions, gain_bound, suggest_gains
-from ._common import add_gain_arguments, exit_codes
+from ._common import add_gain_arguments, command
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser(
-        "check",
-        help="check gains against conditions (9)-(10) of the paper",
-        description="Tell whether gains satisfy condition (9) alpha (T U)^2 < 2 and condition (10) "
-        "C < beta < 1/T of the paper (Theorem IV.1: with them, the UAV docks and the estimate "
-        "converges, with ideal sensors), by what margin, and what values would satisfy them. "
-        "Symbols: T period, U max speed, alpha = Gamma estimator gain, beta control gain, "
-        "C excitation gain.",
-        epilog=exit_codes("when (9) or (10) fails (or C = 0)")
-        + " Example: rangedock check --period 0.1 --max-speed 0.75 "
-        "--estimator-gain 10 --control-gain 5 --excitation-gain 4",
-    )
+    p = command(sub, "check", __doc__, failure="when (9) or (10) fails (or C = 0)",
+                example="rangedock check --period 0.1 --max-speed 0.75 --estimator-gain 10 --control-gain 5 "
+                "--excitation-gain 4")
     add_gain_arguments(p, required=True)
     p.add_argument("--dimension", type=int, choices=(2, 3), default=2,
                    help="m: 2 (planar excitation, Remark III.2) or 3 (the journal's spatial signal), used to "

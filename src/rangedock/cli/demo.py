@@ -1,4 +1,10 @@
-"""``rangedock demo``: the paper's best case (Fig. 2d) in one command."""
+"""``rangedock demo``: simulate the paper's Fig. 2d, print a summary and save a figure.
+
+Simulate the paper's best case (IROS 2018 Fig. 2d: alpha = 10, beta = 5, C = 4, start 40.6 m
+from a landmark at an unknown position), print a summary table, and save a PNG of the relative
+position, estimate and error per axis, the path and the distance ({file}). Needs matplotlib
+(pip install 'rangedock[plot]').
+"""
 
 from __future__ import annotations
 
@@ -7,22 +13,14 @@ from pathlib import Path
 
 from .._outputs import numbered
 from ..sim.simulate import simulate
-from ._common import Outputs, exit_codes, load_with_note, metrics_rows, print_table, require_plotting, save_figure
+from ._common import Outputs, command, load_with_note, metrics_rows, print_table, require_plotting, save_figure
 
 DEMO_SCENARIO = "fig2d"
 DEMO_FILE = "rangedock-demo-fig2d.png"
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser(
-        "demo",
-        help="simulate the paper's Fig. 2d, print a summary and save a figure",
-        description="Simulate the paper's best case (IROS 2018 Fig. 2d: alpha = 10, beta = 5, C = 4, "
-        "start 40.6 m from a landmark at an unknown position), print a summary table, and save a "
-        f"PNG of the relative position, estimate and error per axis, the path and the distance ({DEMO_FILE}). "
-        "Needs matplotlib (pip install 'rangedock[plot]').",
-        epilog=exit_codes(),
-    )
+    p = command(sub, "demo", (__doc__ or "").format(file=DEMO_FILE))
     p.add_argument("--out", metavar="DIR", default=None,
                    help="folder for the PNG (created if missing, its parent must exist; an earlier PNG there is "
                    f"replaced). Default: the working folder, where an earlier {DEMO_FILE} is kept and the new "

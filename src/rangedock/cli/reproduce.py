@@ -1,4 +1,11 @@
-"""``rangedock reproduce``: every shipped scenario, its figures, and a verdict per claim."""
+"""``rangedock reproduce``: run every shipped scenario and check the paper's claims.
+
+Run every shipped scenario (the paper's Fig. 2a-d, Fig. 3, Section VI and the journal's 3D,
+noisy and relative-docking cases), evaluate each claim of Section V against our numbers, and
+write DIR/reproduction.md (report), DIR/summary.json (every number), DIR/metrics.md (table) and
+DIR/figures/*.png (all or none of them). The committed docs/reproduction.md is made by
+'{command}'.
+"""
 
 from __future__ import annotations
 
@@ -11,21 +18,13 @@ from pathlib import Path
 
 from .._outputs import reword
 from ..paper.reproduce import REPRODUCE_COMMAND, reproduce, write_reproduction
-from ._common import Outputs, default_output, exit_codes, require_plotting
+from ._common import Outputs, command, default_output, require_plotting
 from .progress import Progress
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser(
-        "reproduce",
-        help="run every shipped scenario and check the paper's claims",
-        description="Run every shipped scenario (the paper's Fig. 2a-d, Fig. 3, Section VI and the "
-        "journal's 3D, noisy and relative-docking cases), evaluate each claim of Section V against "
-        "our numbers, and write DIR/reproduction.md (report), DIR/summary.json (every number), "
-        "DIR/metrics.md (table) and DIR/figures/*.png (all or none of them). "
-        f"The committed docs/reproduction.md is made by '{REPRODUCE_COMMAND}'.",
-        epilog=exit_codes("when a claim is not shown by our runs"),
-    )
+    p = command(sub, "reproduce", (__doc__ or "").format(command=REPRODUCE_COMMAND),
+                failure="when a claim is not shown by our runs")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder, created if missing (its parent must exist); default ./reproduction, or "
                    "./reproduction-2, -3, ... when an earlier run is there (never overwritten)")

@@ -1,22 +1,19 @@
-"""``rangedock scenarios``: the shipped scenarios and the figure or section each reproduces."""
+"""``rangedock scenarios``: list the shipped scenarios.
+
+List the scenarios shipped with rangedock, with the figure or section of the paper (IROS 2018)
+or the journal version (TCST 2020) each reproduces. Run one with 'rangedock simulate NAME'.
+"""
 
 from __future__ import annotations
 
 import argparse
 
 from ..sim.scenario import list_scenarios
-from ._common import exit_codes, load_with_note
+from ._common import command, load_with_note
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser(
-        "scenarios",
-        help="list the shipped scenarios",
-        description="List the scenarios shipped with rangedock, with the figure or section of the "
-        "paper (IROS 2018) or the journal version (TCST 2020) each reproduces. Run one with "
-        "'rangedock simulate NAME'.",
-        epilog=exit_codes(),
-    )
+    p = command(sub, "scenarios", __doc__)
     p.add_argument("-v", "--verbose", action="store_true", help="also print each scenario's description")
     p.set_defaults(func=run)
 

@@ -446,31 +446,37 @@ def evaluate_claims(runs: Mapping[str, ScenarioRun]) -> tuple[Claim, ...]:
         "The docking problem is solved in all 4 static cases",
         "each run's distance falls below 1 m and stays there to the end of the run", static_dock)
 
-    add(("fig2a", "fig2b"), "alpha_localizes_faster", "IROS 2018 Sec. V-1, Fig. 2a vs 2b",
+    def below(pair: tuple[str, str], quantity: str, value: Callable[[str], Any],
+              smaller: str) -> Callable[[], tuple[dict[str, Any], bool, str]]:
+        """The claim "``value`` of ``smaller`` is below the other case's", with both as evidence."""
+        def evaluate() -> tuple[dict[str, Any], bool, str]:
+            other = pair[1] if smaller == pair[0] else pair[0]
+            return {f"{n.removeprefix('fig')} {quantity}": value(n) for n in pair}, value(smaller) < value(other), ""
+        return evaluate
+
+    def localization(n: str) -> Any:
+        return m(n).localization_time
+
+    def docking(n: str) -> Any:
+        return m(n).docking_time
+
+    def overshoot(n: str) -> Any:
+        return runs[n].shape.overshoot
+
+    pair = ("fig2a", "fig2b")
+    add(pair, "alpha_localizes_faster", "IROS 2018 Sec. V-1, Fig. 2a vs 2b",
         "A larger estimator gain alpha leads to faster localization",
         "localization time (||q_tilde|| stays below 0.5 m) of 2b (alpha = 10) < 2a (alpha = 5)",
-        lambda: (
-            {"2a localization time [s]": m("fig2a").localization_time,
-             "2b localization time [s]": m("fig2b").localization_time},
-            m("fig2b").localization_time < m("fig2a").localization_time, "",
-        ))
+        below(pair, "localization time [s]", localization, "fig2b"))
 
-    add(("fig2b", "fig2c"), "beta_docks_faster", "IROS 2018 Sec. V-1, Fig. 2b vs 2c",
+    pair = ("fig2b", "fig2c")
+    add(pair, "beta_docks_faster", "IROS 2018 Sec. V-1, Fig. 2b vs 2c",
         "A larger control gain beta gives faster convergence to the landmark",
-        "docking time of 2c (beta = 5) < 2b (beta = 1)",
-        lambda: (
-            {"2b docking time [s]": m("fig2b").docking_time, "2c docking time [s]": m("fig2c").docking_time},
-            m("fig2c").docking_time < m("fig2b").docking_time, "",
-        ))
+        "docking time of 2c (beta = 5) < 2b (beta = 1)", below(pair, "docking time [s]", docking, "fig2c"))
 
-    add(("fig2b", "fig2c"), "beta_localizes_slower", "IROS 2018 Sec. V-1, Fig. 2b vs 2c",
+    add(pair, "beta_localizes_slower", "IROS 2018 Sec. V-1, Fig. 2b vs 2c",
         "... but with a slower estimator convergence",
-        "localization time of 2c > 2b",
-        lambda: (
-            {"2b localization time [s]": m("fig2b").localization_time,
-             "2c localization time [s]": m("fig2c").localization_time},
-            m("fig2c").localization_time > m("fig2b").localization_time, "",
-        ))
+        "localization time of 2c > 2b", below(pair, "localization time [s]", localization, "fig2b"))
 
     def beta_osc() -> tuple[dict[str, Any], bool, str]:
         b, c = runs["fig2b"].shape, runs["fig2c"].shape
@@ -488,22 +494,13 @@ def evaluate_claims(runs: Mapping[str, ScenarioRun]) -> tuple[Claim, ...]:
         "overshoot (largest excursion of a q component past the landmark) of 2c > 2b",
         beta_osc)
 
-    add(("fig2c", "fig2d"), "c4_restores_localization", "IROS 2018 Sec. V-1, Fig. 2c vs 2d",
+    pair = ("fig2c", "fig2d")
+    add(pair, "c4_restores_localization", "IROS 2018 Sec. V-1, Fig. 2c vs 2d",
         "Increasing the excitation C from 1 to 4 recovers the fast localization",
-        "localization time of 2d < 2c",
-        lambda: (
-            {"2c localization time [s]": m("fig2c").localization_time,
-             "2d localization time [s]": m("fig2d").localization_time},
-            m("fig2d").localization_time < m("fig2c").localization_time, "",
-        ))
+        "localization time of 2d < 2c", below(pair, "localization time [s]", localization, "fig2d"))
 
-    add(("fig2c", "fig2d"), "c4_smooth_path", "IROS 2018 Sec. V-1, Fig. 2c vs 2d",
-        "... with a smooth trajectory",
-        "overshoot of 2d < 2c",
-        lambda: (
-            {"2c overshoot [m]": runs["fig2c"].shape.overshoot, "2d overshoot [m]": runs["fig2d"].shape.overshoot},
-            runs["fig2d"].shape.overshoot < runs["fig2c"].shape.overshoot, "",
-        ))
+    add(pair, "c4_smooth_path", "IROS 2018 Sec. V-1, Fig. 2c vs 2d",
+        "... with a smooth trajectory", "overshoot of 2d < 2c", below(pair, "overshoot [m]", overshoot, "fig2d"))
 
     def c4_fast_dock() -> tuple[dict[str, Any], bool, str]:
         ev = {f"{n} docking time [s]": m(n).docking_time for n in FIG2}

@@ -26,6 +26,11 @@ def _values(result: Any, quantity: str) -> np.ndarray:
     return v[np.isfinite(v)]
 
 
+def _axes(ax: Any) -> Any:
+    """``ax``, or the axes of a new 5 x 3.5 in figure."""
+    return pyplot().subplots(figsize=(5, 3.5))[1] if ax is None else ax
+
+
 def histogram(result: Any, quantity: str = "docking_time", *, ax: Any = None, bins: int | str = "auto") -> Any:
     """Histogram of one per-run quantity over the runs where it is finite.
 
@@ -42,10 +47,8 @@ def histogram(result: Any, quantity: str = "docking_time", *, ax: Any = None, bi
     -------
     matplotlib.figure.Figure
     """
-    plt = pyplot()
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(5, 3.5))
     v = _values(result, quantity)
+    ax = _axes(ax)
     if v.size:
         ax.hist(v, bins=bins, color="C0", alpha=0.8)
     ax.set_xlabel(QUANTITIES[quantity])
@@ -62,11 +65,9 @@ def ecdf(result: Any, quantity: str = "docking_time", *, ax: Any = None) -> Any:
     -------
     matplotlib.figure.Figure
     """
-    plt = pyplot()
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(5, 3.5))
-    v = np.sort(_values(result, quantity))
     n = max(len(result), 1)
+    v = np.sort(_values(result, quantity))  # an unknown quantity fails before a figure is made
+    ax = _axes(ax)
     if v.size:
         ax.step(np.concatenate([[v[0]], v]), np.arange(v.size + 1) / n, where="post", color="C1")
     ax.set_xlabel(QUANTITIES[quantity])

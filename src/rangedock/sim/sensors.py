@@ -30,6 +30,9 @@ from numpy.typing import NDArray
 from .. import _validate as check
 from ..errors import ScenarioError
 
+#: A displacement or velocity, one entry per axis.
+Vector = NDArray[np.float64]
+
 __all__ = [
     "RangeModel",
     "OdometryModel",
@@ -130,14 +133,7 @@ class OdometryModel(_Model, ABC):
     """One stage of an odometry (displacement) sensor."""
 
     @abstractmethod
-    def apply(
-        self,
-        value: NDArray[np.float64],
-        true_displacement: NDArray[np.float64],
-        k: int,
-        t: float,
-        rng: np.random.Generator,
-    ) -> NDArray[np.float64]:
+    def apply(self, value: Vector, true_displacement: Vector, k: int, t: float, rng: np.random.Generator) -> Vector:
         """Return the displacement reading given the previous stage's ``value`` [m]."""
 
 
@@ -434,14 +430,7 @@ class GaussianOdometryNoise(OdometryModel):
     def __post_init__(self) -> None:
         self.std = _nonneg(self.std, "odometry noise std")
 
-    def apply(
-        self,
-        value: NDArray[np.float64],
-        true_displacement: NDArray[np.float64],
-        k: int,
-        t: float,
-        rng: np.random.Generator,
-    ) -> NDArray[np.float64]:
+    def apply(self, value: Vector, true_displacement: Vector, k: int, t: float, rng: np.random.Generator) -> Vector:
         return value + self.std * rng.standard_normal(value.shape[0])
 
 
@@ -461,14 +450,7 @@ class OdometryScale(OdometryModel):
         if np.any(np.asarray(self.error) <= -1.0):
             raise ScenarioError(f"odometry scale error must be > -1 on every axis, got {self.error}")
 
-    def apply(
-        self,
-        value: NDArray[np.float64],
-        true_displacement: NDArray[np.float64],
-        k: int,
-        t: float,
-        rng: np.random.Generator,
-    ) -> NDArray[np.float64]:
+    def apply(self, value: Vector, true_displacement: Vector, k: int, t: float, rng: np.random.Generator) -> Vector:
         return (1.0 + _axis_array(self.error, value.shape[0], "odometry scale error")) * value
 
 
@@ -500,14 +482,7 @@ class OdometryBiasDrift(OdometryModel):
         """The current b_k [m] (None before the first reading of a run)."""
         return None if self._bias is None else self._bias.copy()
 
-    def apply(
-        self,
-        value: NDArray[np.float64],
-        true_displacement: NDArray[np.float64],
-        k: int,
-        t: float,
-        rng: np.random.Generator,
-    ) -> NDArray[np.float64]:
+    def apply(self, value: Vector, true_displacement: Vector, k: int, t: float, rng: np.random.Generator) -> Vector:
         m = value.shape[0]
         if self._bias is None:
             self._bias = _axis_array(self.initial, m, "odometry initial bias").copy()
@@ -529,14 +504,7 @@ class OdometryDropout(OdometryModel):
     def __post_init__(self) -> None:
         self.probability = _probability(self.probability, "odometry dropout probability")
 
-    def apply(
-        self,
-        value: NDArray[np.float64],
-        true_displacement: NDArray[np.float64],
-        k: int,
-        t: float,
-        rng: np.random.Generator,
-    ) -> NDArray[np.float64]:
+    def apply(self, value: Vector, true_displacement: Vector, k: int, t: float, rng: np.random.Generator) -> Vector:
         if rng.random() < self.probability:
             return np.full(value.shape[0], math.nan)
         return value
