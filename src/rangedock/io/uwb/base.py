@@ -45,16 +45,10 @@ class UwbRange(NamedTuple):
     def to_dict(self, *, with_tag: bool = False) -> dict[str, Any]:
         """JSON form: ``id``, ``range_m`` and the keys the frame carries (absent otherwise);
         ``with_tag``: the tag's id too (a frame that holds several tags' ranges)."""
-        out: dict[str, Any] = {"id": self.id, "range_m": round(self.range_m, 6)}
-        if with_tag and self.tag_id is not None:
-            out["tag_id"] = self.tag_id
-        if self.fp_rssi_dbm is not None:
-            out["fp_rssi_dbm"] = self.fp_rssi_dbm
-        if self.rx_rssi_dbm is not None:
-            out["rx_rssi_dbm"] = self.rx_rssi_dbm
-        if self.quality is not None:
-            out["quality"] = self.quality
-        return out
+        carried = {"tag_id": self.tag_id if with_tag else None, "fp_rssi_dbm": self.fp_rssi_dbm,
+                   "rx_rssi_dbm": self.rx_rssi_dbm, "quality": self.quality}
+        return {"id": self.id, "range_m": round(self.range_m, 6),
+                **{key: value for key, value in carried.items() if value is not None}}
 
 
 class UwbFrame(NamedTuple):

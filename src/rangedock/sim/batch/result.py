@@ -206,13 +206,9 @@ class BatchResult:
         for name, arr in (("q", self.final_relative_position), ("qhat", self.final_estimate)):
             for i in range(arr.shape[1]):
                 cols[f"{name}_{'xyz'[i]}_m"] = arr[:, i]
-        if self.rms_error_window is not None:
-            cols["rms_error_window_m"] = self.rms_error_window
-        if self.mean_distance_window is not None:
-            cols["mean_distance_window_m"] = self.mean_distance_window
-        if self.fault_reason is not None:
-            cols["fault_reason"] = self.fault_reason
-        return cols
+        optional = {"rms_error_window_m": self.rms_error_window, "mean_distance_window_m": self.mean_distance_window,
+                    "fault_reason": self.fault_reason}
+        return cols | {key: value for key, value in optional.items() if value is not None}
 
     def to_dataframe(self) -> Any:
         """:meth:`columns` as a pandas DataFrame, one row per world (needs the ``data`` extra)."""
