@@ -114,3 +114,14 @@ def test_speed_tracking_leaves_a_hold_a_hold_and_a_perfect_vehicle_alone() -> No
     assert tr.mean_measured_speed == pytest.approx(float(np.linalg.norm(u)))
     with pytest.raises(ParameterError):
         SpeedTracker(0.1, 0.75, boost=0.5)
+
+
+def test_a_one_sided_band_limits_only_its_edge() -> None:
+    floor_only = AltitudeBand(2.0, math.inf)
+    assert floor_only.clip(np.array([0.0, 0.0, 0.75]), 2.0, 0.75)[2] == 0.0  # no descent at the floor
+    np.testing.assert_array_equal(floor_only.clip(np.array([0.0, 0.0, -0.75]), 1e4, 0.75), [0.0, 0.0, -0.75])
+    ceiling_only = AltitudeBand(-math.inf, 25.0)
+    assert ceiling_only.clip(np.array([0.0, 0.0, -0.75]), 25.0, 0.75)[2] == 0.0  # no climb at the ceiling
+    for edges in ((-math.inf, -math.inf), (math.inf, math.inf), (math.inf, 2.0)):  # open only outwards
+        with pytest.raises(ParameterError, match="must be finite"):
+            AltitudeBand(*edges)

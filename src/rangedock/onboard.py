@@ -130,14 +130,15 @@ class AltitudeBand:
     Parameters
     ----------
     floor, ceiling : float
-        Lowest and highest height above the take-off point's ground [m], floor < ceiling.
+        Lowest and highest height above the take-off point's ground [m], floor < ceiling; -inf
+        or inf leaves that side open (a floor only, or a ceiling only).
     time : float
         The braking time constant [s] (default 1).
     """
 
     def __init__(self, floor: float, ceiling: float, *, time: float = 1.0) -> None:
-        self.floor = check.real(floor, "altitude band floor [m]")
-        self.ceiling = check.real(ceiling, "altitude band ceiling [m]")
+        self.floor = -math.inf if floor == -math.inf else check.real(floor, "altitude band floor [m]")
+        self.ceiling = math.inf if ceiling == math.inf else check.real(ceiling, "altitude band ceiling [m]")
         if not self.floor < self.ceiling:
             raise ParameterError(f"the altitude band's floor must be below its ceiling, got {floor:g} and {ceiling:g}")
         self.time = check.real(time, "altitude band time [s]", minimum=0.0, strict=True)

@@ -45,7 +45,7 @@ def test_a_scenario_gives_the_gains_and_single_gains_override_it() -> None:
 
 def test_gains_one_by_one_make_a_2d_or_3d_navigator() -> None:
     assert NodeConfig.from_parameters(GAINS).dimension == 2
-    three = NodeConfig.from_parameters({**GAINS, "dimension": 3})
+    three = NodeConfig.from_parameters({**GAINS, "dims": 3})
     assert three.dimension == 3 and three.params.excitation.period == 96
     assert NodeConfig.from_parameters({**GAINS, "excitation_steps": 20}).params.excitation.period == 20
 
@@ -64,14 +64,17 @@ def test_gains_one_by_one_make_a_2d_or_3d_navigator() -> None:
         ({**GAINS, "estimator": "nope"}, r"parameter estimator: .*nope"),
         ({**GAINS, "estimator_gain": 1e4}, r"\(9\)"),
         ({**GAINS, "control_gain": 20.0}, r"\(10\)"),
-        ({**GAINS, "dimension": 4}, r"parameter dimension must be 2 or 3"),
-        ({**GAINS, "dimension": 3, "planar": True}, r"planar mode needs a 2D navigator"),
+        ({**GAINS, "dims": 4}, r"parameter dims must be 2 or 3"),
+        ({**GAINS, "dims": 3, "planar": True}, r"planar mode needs a 2D navigator"),
         ({**GAINS, "planar": "yes"}, r"parameter planar must be true or false"),
         ({**GAINS, "planar": True, "relative_height": math.inf}, r"parameter relative_height \[m\] must be finite"),
         ({**GAINS, "height_tolerance": -0.1}, r"parameter height_tolerance \[m\] must be >= 0"),
         ({**GAINS, "odom_frame": ""}, r"parameter odom_frame must name the odometry frame"),
         ({**GAINS, "range_frame": 3}, r"parameter range_frame must be a string"),
-        ({"scenario": "fig2d", "dimension": 3}, r"parameter dimension = 3 but scenario fig2d is 2D"),
+        ({"scenario": "fig2d", "dims": 3}, r"parameter dims = 3 but scenario fig2d is 2D"),
+        ({**GAINS, "floor": 2.0}, r"parameter floor is for a 3D navigator \(dims:=3\)"),
+        ({**GAINS, "dims": 3, "floor": 5.0, "ceiling": 2.0}, r"floor must be below its ceiling"),
+        ({**GAINS, "dims": 3, "ceiling": "high"}, r"parameter ceiling \[m\] must be a real number"),
         ({"scenario": "fig2d", "excitation_steps": 12}, r"excitation_steps is for gains given one by one"),
         ({"scenario": "journal_3d_ideal", "planar": True}, r"planar mode needs a 2D navigator"),
     ],
@@ -292,7 +295,7 @@ def test_planar_mode_takes_the_height_from_its_topic_when_no_parameter() -> None
 
 
 def test_3d_mode_rows_and_labels() -> None:
-    c = core(dimension=3)
+    c = core(dims=3)
     c.on_odometry((1.0, 2.0, 3.0), 0.0, frame_id="odom")
     c.on_range(5.0, 0.0, 0.0)
     tick = c.tick(0.0)
@@ -319,3 +322,25 @@ def test_the_ros_page_documents_every_parameter() -> None:
     table = page.split("## Parameters", 1)[1].split("\n## ", 1)[0]
     for name in PARAMETERS:
         assert f"`{name}`" in table, name
+
+
+def test_3d_mode_keeps_the_command_inside_the_altitude_band() -> None:
+    assert NodeConfig.from_parameters({"scenario": "journal_3d_flight"}).band is not None
+    band = NodeConfig.from_parameters({"scenario": "journal_3d_flight"}).band
+    assert (band.floor, band.ceiling) == load_scenario("journal_3d_flight").altitude_band
+    assert NodeConfig.from_parameters({**GAINS, "dims": 3}).band is None  # no scenario, no edges: no band
+    one_sided = NodeConfig.from_parameters({**GAINS, "dims": 3, "floor": 2.0}).band
+    assert one_sided is not None and one_sided.floor == 2.0 and one_sided.ceiling == math.inf
+    for z, edge in ((2.0, "floor"), (25.0, "ceiling")):  # parked on an edge: never a command across it
+        c = core(dims=3, floor=2.0, ceiling=25.0)
+        free = core(dims=3)
+        crossed = []
+        for k in range(300):
+            for node in (c, free):
+                node.on_odometry((10.0, -5.0, z), 0.1 * k, frame_id="odom")
+                node.on_range(20.0 + math.sin(0.05 * k), 0.1 * k, 0.1 * k)
+            command, unbounded = c.tick(0.1 * k).command, free.tick(0.1 * k).command
+            assert np.linalg.norm(command) <= 0.75 + 1e-12
+            crossed.append(unbounded[2] < 0 if edge == "floor" else unbounded[2] > 0)
+            assert (command[2] >= 0.0) if edge == "floor" else (command[2] <= 0.0)
+        assert any(crossed)  # the free navigator would have crossed it: the band did the work

@@ -39,7 +39,7 @@ from .. import excitation as _excitation
 from ..errors import ParameterError, ParameterWarning, ScenarioError
 from ..gate import VEHICLE_RADIUS, RangeGate, flight_safety_problem
 from ..navigator import DEFAULT_GATE, DEFAULT_MAX_REJECTIONS, DEFAULT_RANGE_TIMEOUT, DockingNavigator, NavigatorStatus
-from ..onboard import PlanarDockingLoop, planar_reading
+from ..onboard import AltitudeBand, PlanarDockingLoop, planar_reading
 from ..params import DockingParams, unproven_notes
 from ..planar import DEFAULT_HEIGHT_TOLERANCE
 
@@ -75,7 +75,12 @@ PARAMETERS: dict[str, tuple[Any, str]] = {
     "control_gain": (_NAN, "beta of the controller (7) [1/s]"),
     "excitation_gain": (_NAN, "C of the controller (7) [1/s]"),
     "terminal_distance": (_NAN, "d_eps: hover once the distance is below it [m] (default 0)"),
-    "dimension": (0, "2 (planar excitation, the default) or 3 (spatial) without a scenario"),
+    "dims": (0, "2 (planar excitation, the default) or 3 (the journal's spatial scheme: all three velocity "
+                "components, the landmark's height unknown) without a scenario; with one, it must agree"),
+    "floor": (_NAN, "3D: the lowest odometry height z the command may take the vehicle to [m] (nan: the "
+                    "scenario's altitude band, else no floor)"),
+    "ceiling": (_NAN, "3D: the highest odometry height z the command may take the vehicle to [m] (nan: the "
+                      "scenario's altitude band, else no ceiling)"),
     "excitation_steps": (0, "steps of one excitation period (default 36 in 2D, 96 in 3D)"),
     "estimator": ("paper", "estimator name for rangedock.estimators.by_name (paper, recommended, rls, ...)"),
     "planar": (False, "Section VI: a 2D navigator on a vehicle that ranges in 3D, with the relative height"),
@@ -105,10 +110,32 @@ REASONS: tuple[str, ...] = (
 INPUT_LABELS: dict[int, str] = {2: "t_s,distance_m,dx_m,dy_m", 3: "t_s,distance_m,dx_m,dy_m,dz_m"}
 
 
+#: Flips z between the odometry frame (z up, REP 103) and the NED of :class:`AltitudeBand`.
+_NED = np.array([1.0, 1.0, -1.0])
+
+
 def _unset(value: Any) -> bool:
     if isinstance(value, float):
         return math.isnan(value)
     return value is None or value == "" or (isinstance(value, int) and not isinstance(value, bool) and value == 0)
+
+
+def _altitude_band(floor: Any, ceiling: Any, scenario: tuple[float, float] | None,
+                   spatial: bool) -> AltitudeBand | None:
+    """The node's altitude band: ``floor`` and ``ceiling`` (nan: the scenario's edge, else none) in
+    the odometry frame's z [m, up]; only a 3D navigator has one."""
+    given = {name: check.real(v, f"parameter {name} [m]", error=ParameterError)
+             for name, v in (("floor", floor), ("ceiling", ceiling)) if not (isinstance(v, float) and math.isnan(v))}
+    if not spatial:
+        if given:
+            raise ParameterError(f"parameter {' and '.join(given)} is for a 3D navigator (dims:=3): a 2D or planar "
+                                 "one holds its height")
+        return None
+    lo = given.get("floor", scenario[0] if scenario else -math.inf)
+    hi = given.get("ceiling", scenario[1] if scenario else math.inf)
+    if lo == -math.inf and hi == math.inf:
+        return None
+    return AltitudeBand(lo, hi)
 
 
 def _string(values: Mapping[str, Any], name: str) -> str:
@@ -141,6 +168,7 @@ class NodeConfig:
     vehicle_radius: float = VEHICLE_RADIUS
     allow_unproven: bool = False
     unproven: str = ""
+    band: AltitudeBand | None = None
 
     @property
     def dimension(self) -> int:
@@ -177,13 +205,13 @@ class NodeConfig:
             if isinstance(v, float) and math.isnan(v):
                 continue
             gains[name] = check.real(v, f"parameter {name}", minimum=0.0, error=ParameterError)
-        dimension = get("dimension")
+        dimension = get("dims")
         steps = get("excitation_steps")
-        for name, v in (("dimension", dimension), ("excitation_steps", steps)):
+        for name, v in (("dims", dimension), ("excitation_steps", steps)):
             if isinstance(v, bool) or not isinstance(v, int) or v < 0:
                 raise ParameterError(f"parameter {name} must be a whole number >= 0 (0: not set), got {v!r}")
         if dimension not in (0, 2, 3):
-            raise ParameterError(f"parameter dimension must be 2 or 3 (0: not set), got {dimension}")
+            raise ParameterError(f"parameter dims must be 2 or 3 (0: not set), got {dimension}")
         planar = check.flag(get("planar"), "parameter planar")
         initial: NDArray[np.float64] | None = None
         range_timeout: float = DEFAULT_RANGE_TIMEOUT
@@ -191,6 +219,7 @@ class NodeConfig:
         allow_unproven = check.flag(get("allow_unproven"), "parameter allow_unproven")
         unproven = ""
         range_sensor = None
+        band: tuple[float, float] | None = None
         if scenario_name:
             from ..sim.scenario import load_scenario
 
@@ -204,12 +233,13 @@ class NodeConfig:
             base = scenario.params
             if dimension and dimension != base.dimension:
                 raise ParameterError(
-                    f"parameter dimension = {dimension} but scenario {scenario_name} is {base.dimension}D"
+                    f"parameter dims = {dimension} but scenario {scenario_name} is {base.dimension}D"
                 )
             if steps:
                 raise ParameterError("parameter excitation_steps is for gains given one by one; the scenario "
                                      f"{scenario_name} sets its own excitation")
             planar = planar or scenario.planar
+            band = scenario.altitude_band
             initial = scenario.initial_estimate
             range_timeout = scenario.range_timeout
             max_rejections = scenario.max_rejections
@@ -267,6 +297,7 @@ class NodeConfig:
         odom_frame = _string(values, "odom_frame")
         if not odom_frame:
             raise ParameterError("parameter odom_frame must name the odometry frame (such as 'odom'), got ''")
+        altitude = _altitude_band(get("floor"), get("ceiling"), band, params.dimension == 3 and not planar)
         config = cls(
             params=params,
             estimator=estimator,
@@ -284,6 +315,7 @@ class NodeConfig:
             vehicle_radius=radius,
             allow_unproven=allow_unproven,
             unproven=unproven,
+            band=altitude,
         )
         config.navigator()  # an unknown estimator name is refused here, at start
         return config
@@ -503,6 +535,9 @@ class DockingCore:
                 u = nav.step(r, fed_displacement)
             command = np.zeros(3)
             command[: self._m] = u
+            if self.config.band is not None:  # the band's clip is NED; the odometry frame is z-up (REP 103)
+                up = self.config.band.clip(command * _NED, float(pose[2]), self.config.params.max_speed)
+                command = up * _NED
         if r is not None:
             self.ranges_used += 1
         self.ticks += 1
