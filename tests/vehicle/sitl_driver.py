@@ -184,7 +184,7 @@ class Proxy:
         return data
 
     def _module_frame(self) -> None:
-        from rangedock.vehicle.link import ned_from_global
+        from rangedock.vehicle.frames import ned_from_global
 
         lat, lon, alt = DEFAULT_HOME[:3]
         m = self._truth
@@ -233,7 +233,7 @@ class Proxy:
         threading.Thread(target=run, daemon=True).start()
 
     def _bridge_frame(self) -> bytes:
-        from rangedock.vehicle.link import ned_from_global
+        from rangedock.vehicle.frames import ned_from_global
 
         lat, lon, alt = DEFAULT_HOME[:3]
         m = self._truth
@@ -273,7 +273,7 @@ class Observer(threading.Thread):
     def run(self) -> None:
         origin_lat, origin_lon, origin_alt = DEFAULT_HOME[:3]
         origin = (origin_lat * 1e7, origin_lon * 1e7, origin_alt)
-        from rangedock.vehicle.link import ned_from_global
+        from rangedock.vehicle.frames import ned_from_global
 
         while self.running:
             with self.lock:
@@ -286,7 +286,7 @@ class Observer(threading.Thread):
             if g is None or hb is None or not math.isfinite(self.link.vehicle_time):
                 continue
             ned = ned_from_global(*g, origin)
-            vel = self.link._truth_global[3]  # type: ignore[index]
+            vel = self.link.truth.latest[3]  # type: ignore[index]
             t = self.link.vehicle_time
             ekf = self.link._pos[1] if self.link._pos is not None else (math.nan, math.nan)
             if not self.track or t > self.track[-1][0]:

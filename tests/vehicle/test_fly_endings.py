@@ -125,6 +125,28 @@ def test_the_result_and_the_log_name_the_estimator_and_the_gate(tmp_path: Path) 
     assert result.gate is None and result.estimator == "paper"
 
 
+def test_every_period_is_one_pass_of_the_loop_the_first_included(tmp_path: Path) -> None:
+    """The first period (the navigator's start) is the loop's first pass: it is asked ``stop(0, .)``,
+    reported to ``progress``, logged, and commanded, as every later one."""
+    link = _ScriptedLink(switch_at=10**9)
+    asked: list[int] = []
+    shown: list[tuple[float, str]] = []
+    log = tmp_path / "flight.csv"
+
+    def stop(k: int, s: Any) -> bool:
+        asked.append(k)
+        return k >= 6
+
+    result = _fly(link, stop=stop, progress=lambda t, d, status: shown.append((t, status)), log=log)
+    assert asked == [0, 1, 2, 3, 4, 5, 6]
+    assert result.periods == 6 and len(shown) == 6 and shown[0][0] == 0.0
+    np.testing.assert_allclose([t for t, _ in shown], np.arange(6) * PARAMS.period, atol=1e-9)
+    assert read_log(log).t.shape[0] == 6
+    assert len(link.sent) == 6 + ArduPilot.HOLD_COMMANDS  # one command a period, then the hold
+    # the navigator started on the first period's range (RUNNING from then on), stepped on the rest
+    assert shown[0][1] == "RUNNING" and result.missed_periods == 0
+
+
 def _no_connection_attempt(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     """Run ``rangedock fly`` against a listening socket; assert exit 2 and that nothing connected."""
     with socket.socket() as server:

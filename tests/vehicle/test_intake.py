@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from rangedock.errors import LinkError, ParameterError
-from rangedock.vehicle.link import Connection, MavlinkLink, parse_connection
+from rangedock.vehicle.connection import Connection, parse_connection
+from rangedock.vehicle.link import MavlinkLink
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink.dialects.v20 import ardupilotmega as mav2  # noqa: E402
@@ -106,6 +107,46 @@ def test_console_text_is_not_counted_as_corruption_and_garbage_is() -> None:
         conns[0].sendall(bytes(unknown) + pos)
         _settle(link)
         assert link.stats.unknown_messages == 1 and link.stats.bad_bytes == len(bad) + len(garbage)
+        link.close()
+
+
+# -- the message table -------------------------------------------------------------------------
+def test_each_message_of_the_autopilot_is_handled_by_its_entry_and_other_senders_only_reach_listeners() -> None:
+    other = mav2.MAVLink(None, srcSystem=2, srcComponent=1)  # another vehicle on the same link
+    ours = [
+        AUTOPILOT.gps_global_origin_encode(-353632610, 1491652300, 584000),
+        AUTOPILOT.global_position_int_encode(2000, -353632610, 1491652300, 590000, 6000, 0, 0, 0, 0),
+        AUTOPILOT.extended_sys_state_encode(0, 2),
+        AUTOPILOT.statustext_encode(6, b"EKF3 IMU0 is using GPS"),
+        AUTOPILOT.command_ack_encode(511, 0),
+        # PX4 SIH's truth: 1e-7 deg, mm, cm/s, 1000 lat units (11.13 m) north of the origin, 6 m up
+        AUTOPILOT.hil_state_quaternion_encode(2_000_000, [1, 0, 0, 0], 0, 0, 0, -353631610, 1491652300, 590000,
+                                              50, -20, 0, 0, 0, 0, 0, 0),
+        AUTOPILOT.local_position_ned_encode(2100, 1.0, 2.0, -6.0, 0.5, 0.0, 0.0),
+    ]
+    theirs = [other.gps_global_origin_encode(0, 0, 0), other.command_ack_encode(400, 4),
+              other.local_position_ned_encode(9000, 9.0, 9.0, -9.0, 0.0, 0.0, 0.0),
+              other.distance_sensor_encode(10, 10, 4000, 1234, 4, 7, 100, 255)]
+    assert set(MavlinkLink.HANDLERS) >= {"HEARTBEAT", "LOCAL_POSITION_NED", "ODOMETRY", "SIM_STATE",
+                                         "HIL_STATE_QUATERNION", "GPS_GLOBAL_ORIGIN", "GLOBAL_POSITION_INT",
+                                         "EXTENDED_SYS_STATE", "STATUSTEXT", "COMMAND_ACK"}
+    with _peer(_heartbeat(12) + b"".join(_frame(m) for m in ours) + b"".join(_frame(m, other) for m in theirs)) \
+            as (url, conns, _):
+        link = MavlinkLink(url, connect_timeout=5.0, heartbeat_timeout=5.0)
+        heard: list[tuple[int, str]] = []
+        link.add_listener(lambda msg: heard.append((msg.get_srcSystem(), msg.get_type())))
+        s = link.next_sample(2.0, timeout=3.0)
+        _settle(link)
+        assert link.origin == (-353632610.0, 1491652300.0, 584.0)  # the other vehicle's origin is not taken
+        assert link.global_altitude == pytest.approx(590.0) and link.landed_state == 2
+        assert link.statustexts[-1][1:] == (6, "EKF3 IMU0 is using GPS")
+        assert link.acks == {511: 0}  # not the other vehicle's refusal of command 400
+        np.testing.assert_allclose(s.position, [1.0, 2.0, -6.0])
+        np.testing.assert_allclose(s.true_position, [11.131884502145034, 0.0, -6.0], atol=1e-9)
+        np.testing.assert_allclose(s.true_velocity, [0.5, -0.2, 0.0])
+        assert link.vehicle_time == pytest.approx(2.1)  # the other vehicle's clock (9 s) is not ours
+        assert link.distance_sensors[7][1] == pytest.approx(12.34)  # DISTANCE_SENSOR from any sender
+        assert {(2, "GPS_GLOBAL_ORIGIN"), (2, "COMMAND_ACK"), (2, "LOCAL_POSITION_NED")} <= set(heard)
         link.close()
 
 

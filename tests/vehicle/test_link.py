@@ -16,8 +16,10 @@ import rangedock as rd
 from rangedock.errors import LinkError, ParameterError
 from rangedock.io.logs import read_log
 from rangedock.sim.sensors import SensorChain, chain_from_list
+from rangedock.vehicle.contract import LinkStats, Sample, VehicleLink
 from rangedock.vehicle.fly import LOG_COLUMNS, FlightLog, fly
-from rangedock.vehicle.link import ControlClock, LinkStats, MavlinkLink, Odometer, Sample, VehicleLink, ned_from_global
+from rangedock.vehicle.frames import ned_from_global
+from rangedock.vehicle.link import ControlClock, MavlinkLink, Odometer
 from rangedock.vehicle.sitl import ArduCopterSitl
 from rangedock.vehicle.sources import INTAKE_REASONS, MavlinkRange, SimRange
 

@@ -243,7 +243,8 @@ def test_fly_takes_px4_by_name_and_refuses_an_unknown_stack(capsys):
 
 def test_a_zero_vertical_command_is_sent_as_the_altitude_to_hold():
     """A setpoint that outlives a dead stream must hold the altitude, not fly a stale vz: the
-    height hold goes out as z = z_hold (PX4 keeps the last setpoint until COM_OF_LOSS_T)."""
+    height hold goes out as z = z_hold (PX4 keeps the last setpoint until COM_OF_LOSS_T), from
+    Px4's own streams and from the loop's commands through the link alike."""
     from pymavlink.dialects.v20 import common as mavlink
 
     from rangedock.vehicle.link import MavlinkLink
@@ -262,9 +263,6 @@ def test_a_zero_vertical_command_is_sent_as_the_altitude_to_hold():
         def __init__(self):  # no connection: nothing to open
             self.out = Capture()
             self.mav = mavlink.MAVLink(self.out, srcSystem=255)
-
-        def send_velocity(self, v):
-            raise AssertionError("the velocity-only sender must not be used for a height hold")
 
         def add_listener(self, fn):
             pass
@@ -289,6 +287,10 @@ def test_a_zero_vertical_command_is_sent_as_the_altitude_to_hold():
     px4.send_velocity((0.0, 0.0, -0.5))  # commanded vertical motion: velocity only, and a new z_hold
     m = sent(link)
     assert m.type_mask & 0x7 == 0x7 and m.vz == pytest.approx(-0.5) and px4.z_hold == pytest.approx(-3.4)
+    link.send_velocity((0.25, 0.5, 0.0))  # the loop's path: the link's command, shaped by Px4 (its height hold)
+    m = sent(link)
+    assert m.type_mask & 0x4 == 0 and m.z == pytest.approx(-3.4) and (m.vx, m.vy) == (0.25, 0.5)
+    assert link._commands == 3
     px4.hold_with_altitude = False  # the former hold: vz = k (z_hold - z)
     px4._z = -3.0
     px4.send_velocity((0.0, 0.0, 0.0))

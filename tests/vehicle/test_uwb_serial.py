@@ -24,7 +24,7 @@ from vehicle.uwb_emulator import ModuleEmulator, circle_ranges  # noqa: E402
 
 import rangedock  # noqa: E402
 from rangedock.io.uwb import decode_bytes  # noqa: E402
-from rangedock.vehicle.link import Sample  # noqa: E402
+from rangedock.vehicle.contract import Sample  # noqa: E402
 from rangedock.vehicle.uwb import UwbPort, UwbPortLost, UwbRangeSource, signal_quality  # noqa: E402
 
 SRC = str(Path(rangedock.__file__).resolve().parents[1])

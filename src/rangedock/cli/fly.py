@@ -96,8 +96,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--landmark-connect", default=None, metavar="URL",
                    help="the landmark is a second vehicle (the target UAV, e.g. SITL -I 1 on tcp:127.0.0.1:5770): "
                    "its position gives the range and its altitude the relative height")
-    p.add_argument("--landmark-takeoff", type=float, default=None, metavar="M",
-                   help="take the target vehicle off to this height first and hover it there")
     p.add_argument("--sensor-id", type=int, default=0, help="DISTANCE_SENSOR id of the UWB range (mavlink; default 0)")
     p.add_argument("--sensor-system", type=int, default=None, metavar="SYSID",
                    help="MAVLink system id the UWB bridge sends DISTANCE_SENSOR from (mavlink; default: the vehicle's "
@@ -115,7 +113,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--landmark-height", type=float, default=None, metavar="M",
                    help="the landmark's height above the origin [m] (mavlink, uwb; default -D of --landmark-ned, "
                    "else 0)")
-    p.add_argument("--takeoff", type=float, default=5.0, metavar="M", help="take-off height [m] (default 5)")
     p.add_argument("--airborne", action="store_true",
                    help="the vehicle is already flying in the commanding mode: no take-off sequence")
     p.add_argument("--origin", default=None, metavar="LAT,LON,ALT",
@@ -123,16 +120,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--autopilot", default="auto", choices=("auto", "ardupilot", "px4"),
                    help="the flight stack: auto (default) detects it from the heartbeat (ArduPilot Copter in "
                    "GUIDED, PX4 in OFFBOARD: docs/flight.md, docs/px4.md)")
-    p.add_argument("--geofence", type=float, default=None, metavar="M",
-                   help="radius around the start the vehicle may not leave [m] (it hovers and the flight stops)")
-    p.add_argument("--max-time", type=float, default=None, metavar="S",
-                   help="vehicle seconds of docking before giving up (hover) (default: the scenario's duration)")
-    p.add_argument("--range-timeout", type=float, default=None, metavar="S",
-                   help="seconds without an accepted range before FAULT (default: the navigator's, 5 s)")
-    p.add_argument("--connect-timeout", type=float, default=30.0, metavar="S",
-                   help="wall seconds to wait for the connection and the first heartbeat (default 30)")
-    p.add_argument("--heartbeat-timeout", type=float, default=3.0, metavar="S",
-                   help="wall seconds without a heartbeat before the link counts as lost (default 3)")
+    for flag, default, metavar, text in _POSITIVE_OPTIONS:
+        p.add_argument(flag, type=float, default=default, metavar=metavar, help=text)
     p.add_argument("--seed", type=int, default=None, help="seed of the simulated UWB model (default: the scenario's)")
     p.add_argument("--land", action="store_true", help="land after docking")
     p.add_argument("--log", type=Path, default=None, metavar="FILE",
@@ -141,6 +130,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                    help="show the progress line (default: when stderr is a terminal)")
     p.set_defaults(func=run)
+
+
+#: The options that take a positive number (refused otherwise before connecting): flag, default, metavar, help.
+_POSITIVE_OPTIONS: tuple[tuple[str, float | None, str, str], ...] = (
+    ("--takeoff", 5.0, "M", "take-off height [m] (default 5)"),
+    ("--landmark-takeoff", None, "M", "take the target vehicle (--landmark-connect) off to this height first and "
+     "hover it there"),
+    ("--geofence", None, "M", "radius around the start the vehicle may not leave [m] (it hovers and the flight "
+     "stops)"),
+    ("--max-time", None, "S", "vehicle seconds of docking before giving up (hover) (default: the scenario's "
+     "duration)"),
+    ("--range-timeout", None, "S", "seconds without an accepted range before FAULT (default: the navigator's, 5 s)"),
+    ("--connect-timeout", 30.0, "S", "wall seconds to wait for the connection and the first heartbeat (default 30)"),
+    ("--heartbeat-timeout", 3.0, "S", "wall seconds without a heartbeat before the link counts as lost (default 3)"),
+)
 
 
 def _triple(text: str | None, what: str) -> tuple[float, float, float] | None:
@@ -166,11 +170,8 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
     origin = _triple(args.origin, "--origin")
     if origin is not None and not (-90 <= origin[0] <= 90 and -180 <= origin[1] <= 180):
         raise CLIError(f"--origin latitude must be in [-90, 90] and longitude in [-180, 180], got {args.origin!r}")
-    for value, what in ((args.takeoff, "--takeoff"), (args.geofence, "--geofence"), (args.max_time, "--max-time"),
-                        (args.range_timeout, "--range-timeout"), (args.heartbeat_timeout, "--heartbeat-timeout"),
-                        (args.connect_timeout, "--connect-timeout"),
-                        (args.landmark_takeoff, "--landmark-takeoff")):
-        _positive(value, what)
+    for flag, *_ in _POSITIVE_OPTIONS:
+        _positive(getattr(args, flag[2:].replace("-", "_")), flag)
     if args.landmark_connect is None and args.range_source == "sim" and landmark is None:
         raise CLIError("--range-source sim needs --landmark-ned N,E,D (or --landmark-connect for a target vehicle)")
     if args.landmark_connect is None and args.range_source == "uwb" and (
@@ -186,7 +187,7 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
     if args.sensor_component == 1:
         print("fly: note: --sensor-component 1 is the autopilot itself; its own rangefinder is told apart only by "
               "--sensor-id and --sensor-orientation", file=sys.stderr)
-    from ..vehicle.link import parse_connection
+    from ..vehicle.connection import parse_connection
 
     for url, what in ((args.connect, "--connect"), (args.landmark_connect, "--landmark-connect")):
         if url is not None:
@@ -285,11 +286,8 @@ def run(args: argparse.Namespace) -> int:
                                  connect_timeout=args.connect_timeout)
             target_ap = detect(target, None if args.autopilot == "auto" else args.autopilot)
             target_ap.request_streams(10.0)
-            if args.landmark_takeoff is not None:
-                target_ap.prepare()
-                target_ap.enter_command_mode()
-                target_ap.arm()
-                target_ap.takeoff(args.landmark_takeoff)
+            if args.landmark_takeoff is not None:  # the same take-off sequence as the docking vehicle's
+                target_ap.launch(args.landmark_takeoff)
             source = TargetVehicleRange(target, link, scenario.range_sensor, seed=seed)
         elif args.range_source == "sim":
             source = SimRange(checked["landmark"], scenario.range_sensor, seed=seed)

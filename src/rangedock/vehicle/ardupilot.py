@@ -18,6 +18,7 @@ from typing import Any, ClassVar
 from .. import _validate as check
 from ..errors import LinkError
 from .autopilot import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, Autopilot, register_autopilot
+from .contract import MessageLink
 
 __all__ = ["ArduPilot", "COPTER_MODES"]
 
@@ -53,7 +54,7 @@ class ArduPilot(Autopilot):
     name: ClassVar[str] = "ardupilot"
     stream_before_mode: ClassVar[bool] = False
 
-    def __init__(self, link: Any) -> None:
+    def __init__(self, link: MessageLink) -> None:
         super().__init__(link)
         self._send_origin: Callable[[], None] = lambda: None
 
@@ -71,39 +72,14 @@ class ArduPilot(Autopilot):
         hb = self.link.heartbeat if heartbeat is None else heartbeat
         return hb is not None and int(hb.custom_mode) == GUIDED and self.armed(hb)
 
-    # -- helpers --------------------------------------------------------------------------
-    def _wait(self, done: Callable[[], bool], vehicle_seconds: float, what: str,
-              every: Callable[[], None] | None = None, every_s: float = 1.0) -> None:
-        """Handle messages until ``done()``, calling ``every()`` once per ``every_s`` vehicle
-        seconds; :class:`LinkError` after ``vehicle_seconds`` of vehicle time (or ten times that
-        in wall seconds, plus 30, when the vehicle clock stalls)."""
-        link = self.link
-        link.pump(0.05)
-        t0 = link.vehicle_time if math.isfinite(link.vehicle_time) else 0.0
-        wall_deadline = time.monotonic() + 10.0 * vehicle_seconds + 30.0
-        last = -math.inf
-        while not done():
-            link.check_heartbeat()
-            now = link.vehicle_time if math.isfinite(link.vehicle_time) else t0
-            if now - t0 > vehicle_seconds or time.monotonic() > wall_deadline:
-                raise LinkError(f"{what}: not done after {now - t0:.1f} s of vehicle time{self._last_texts()}")
-            if every is not None and now - last >= every_s:
-                last = now
-                every()
-            link.pump(0.05)
-
-    def _last_texts(self, n: int = 3) -> str:
-        texts = [t for _, _, t in list(self.link.statustexts)[-n:]]
-        return f" (vehicle said: {'; '.join(texts)})" if texts else ""
-
     def set_mode(self, mode: int, *, timeout: float = 10.0) -> None:
         """Switch to an ArduCopter mode by number and wait for the heartbeat to show it."""
         name = COPTER_MODES.get(mode, str(mode))
         result = self.link.command_long(MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
         if result not in (MAV_RESULT_ACCEPTED, -1):
-            raise LinkError(f"the vehicle refused mode {name} (MAV_RESULT {result}){self._last_texts()}")
-        self._wait(lambda: self.link.heartbeat is not None and int(self.link.heartbeat.custom_mode) == mode,
-                   timeout, f"switching to {name}")
+            raise LinkError(f"the vehicle refused mode {name} (MAV_RESULT {result}){self.last_texts()}")
+        self.wait_for(lambda: self.link.heartbeat is not None and int(self.link.heartbeat.custom_mode) == mode,
+                      timeout, f"switching to {name}")
 
     # -- the flight sequence --------------------------------------------------------------
     def request_streams(self, rate_hz: float) -> None:
@@ -138,8 +114,8 @@ class ArduPilot(Autopilot):
             link.request_message(MSG_GPS_GLOBAL_ORIGIN)
 
         # with GPS the origin is set at the first fix; without, when EKF3 takes ours
-        self._wait(lambda: link.origin is not None, timeout, "waiting for the EKF origin (GPS_GLOBAL_ORIGIN)",
-                   every=ask, every_s=1.0)
+        self.wait_for(lambda: link.origin is not None, timeout, "waiting for the EKF origin (GPS_GLOBAL_ORIGIN)",
+                      every=ask, every_s=1.0)
 
     def enter_command_mode(self, *, timeout: float = 10.0) -> None:
         self.set_mode(GUIDED, timeout=timeout)
@@ -154,7 +130,7 @@ class ArduPilot(Autopilot):
             link.send(lambda mav: mav.command_long_send(link.target_system, link.target_component,
                                                         MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
 
-        self._wait(self.armed, timeout, "arming", every=attempt, every_s=1.0)
+        self.wait_for(self.armed, timeout, "arming", every=attempt, every_s=1.0)
 
     def takeoff(self, height: float, *, timeout: float = 60.0) -> None:
         h = check.real(height, "take-off height [m]", minimum=0.0, strict=True)
@@ -172,7 +148,7 @@ class ArduPilot(Autopilot):
                 hint = ("; it is already flying: to dock from where it is, fly again with --airborne "
                         "(fly(..., takeoff=None))" if self.flying() else "")
                 raise LinkError(f"the vehicle refused the take-off to {h:g} m (MAV_RESULT {result})"
-                                f"{self._last_texts()}{hint}")
+                                f"{self.last_texts()}{hint}")
             link.wait_vehicle_time(1.0)
         z = [math.nan]
 
@@ -182,12 +158,12 @@ class ArduPilot(Autopilot):
 
         link.add_listener(listen)
         try:
-            self._wait(lambda: z[0] >= 0.95 * h, timeout, f"taking off to {h:g} m")
+            self.wait_for(lambda: z[0] >= 0.95 * h, timeout, f"taking off to {h:g} m")
         finally:
-            link._listeners.remove(listen)
+            link.remove_listener(listen)
         self.hold()
         link.wait_vehicle_time(2.0)  # settle
 
     def land(self, *, timeout: float = 120.0) -> None:
         self.set_mode(LAND)
-        self._wait(lambda: not self.armed(), timeout, "landing")
+        self.wait_for(lambda: not self.armed(), timeout, "landing")

@@ -18,13 +18,17 @@ commands stop               keeps the last velocity for      leaves OFFBOARD aft
 hold (docked, failsafe)     zero velocity in GUIDED          AUTO.LOITER (hold mode)
 ==========================  ===============================  ==================================
 
-The flight loop (:func:`rangedock.vehicle.fly.fly`) calls, in order: :meth:`request_streams`,
-:meth:`prepare`, :meth:`enter_command_mode`, :meth:`arm`, :meth:`takeoff`, then every period
-:meth:`commanding_allowed` before each velocity command, and at the end :meth:`hold` (and
-:meth:`land` when asked). Between :meth:`enter_command_mode` and the end of the flight the
-loop itself keeps a setpoint stream going (it commands every control period), which is what
-PX4's OFFBOARD needs; :meth:`enter_command_mode` of a stack whose :attr:`stream_before_mode`
-is True must stream zero-velocity setpoints itself until the mode is accepted.
+An autopilot talks to the vehicle through the link contract
+(:class:`~rangedock.vehicle.contract.MessageLink`), never a concrete link. The flight loop
+(:func:`rangedock.vehicle.fly.fly`) calls, in order: :meth:`request_streams`, the take-off sequence
+:meth:`launch` (:meth:`prepare`, :meth:`enter_command_mode`, :meth:`arm`, :meth:`takeoff`; ``rangedock
+fly`` launches a target vehicle the same way), then every period :meth:`commanding_allowed` before
+each velocity command, and at the end :meth:`hold` (and :meth:`land` when asked). Between
+:meth:`enter_command_mode` and the end of the flight the loop itself keeps a setpoint stream going
+(it commands every control period), which is what PX4's OFFBOARD needs; :meth:`enter_command_mode`
+of a stack whose :attr:`stream_before_mode` is True must stream zero-velocity setpoints itself
+until the mode is accepted. The waits on the vehicle (a mode shown, the motors armed, a height
+reached) are :meth:`Autopilot.wait_for`, on the vehicle's clock.
 
 A new stack is a subclass with ``register_autopilot``; :func:`detect` picks the class whose
 :meth:`Autopilot.matches` accepts the vehicle's heartbeat.
@@ -36,10 +40,14 @@ import importlib
 import math
 import time
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from ..errors import LinkError
-from .link import MAV_CMD_REQUEST_MESSAGE, MavlinkLink
+from .contract import MessageLink
+
+if TYPE_CHECKING:  # the annotation of detect (the registry's lines); an Autopilot takes any MessageLink
+    from .link import MavlinkLink
 
 __all__ = ["Autopilot", "register_autopilot", "detect", "autopilots", "STACK_MODULES", "MAV_MODE_FLAG_SAFETY_ARMED"]
 
@@ -60,7 +68,7 @@ class Autopilot(ABC):
 
     Parameters
     ----------
-    link : MavlinkLink
+    link : MessageLink
         The open link to the vehicle (its heartbeat already seen).
 
     Class attributes
@@ -75,9 +83,9 @@ class Autopilot(ABC):
     name: ClassVar[str] = "autopilot"
     stream_before_mode: ClassVar[bool] = False
 
-    def __init__(self, link: MavlinkLink) -> None:
-        if not isinstance(link, MavlinkLink):
-            raise TypeError(f"an Autopilot needs a MavlinkLink, got {type(link).__name__}")
+    def __init__(self, link: MessageLink) -> None:
+        if not isinstance(link, MessageLink):
+            raise TypeError(f"an Autopilot needs a MessageLink (a MavlinkLink), got {type(link).__name__}")
         self.link = link
 
     # -- recognising the stack ------------------------------------------------------------
@@ -128,7 +136,7 @@ class Autopilot(ABC):
         if the clock stalls). Returns whether the origin is known; the simulator's truth (range
         source ``sim``, the scoring) needs it."""
         link = self.link
-        if not isinstance(link, MavlinkLink):  # nothing to ask (a scripted link)
+        if not isinstance(link, MessageLink):  # nothing to ask (a scripted link)
             return getattr(link, "origin", None) is not None
         t0 = link.vehicle_time
         wall_deadline = time.monotonic() + 10.0 * seconds
@@ -141,11 +149,42 @@ class Autopilot(ABC):
                 t0 = now
             if not now - asked < 1.0:
                 asked = now
-                link.send(lambda mav: mav.command_long_send(link.target_system, link.target_component,
-                                                            MAV_CMD_REQUEST_MESSAGE, 0, MSG_GPS_GLOBAL_ORIGIN,
-                                                            0, 0, 0, 0, 0, 0))
+                link.ask_message(MSG_GPS_GLOBAL_ORIGIN)
             link.pump(0.05)
         return True
+
+    # -- waiting on the vehicle -----------------------------------------------------------
+    def wait_for(self, done: Callable[[], bool], vehicle_seconds: float, what: str, *,
+                 every: Callable[[], None] | None = None, every_s: float = 1.0, poll: float = 0.05,
+                 state: Callable[[], str] | None = None) -> None:
+        """Handle messages until ``done()``, calling ``every()`` once per ``every_s`` vehicle
+        seconds (and while the vehicle's clock is unknown, at every pass), the heartbeat watched;
+        :class:`LinkError` after ``vehicle_seconds`` of vehicle time (or ten times that in wall
+        seconds, plus 30, when the vehicle's clock stalls), saying ``state()`` (how far it got)
+        when given and what the vehicle said last."""
+        link = self.link
+        link.pump(0.05)
+        t0 = link.vehicle_time
+        wall_deadline = time.monotonic() + 10.0 * vehicle_seconds + 30.0
+        last = -math.inf
+        while not done():
+            link.check_heartbeat()
+            now = link.vehicle_time
+            if not math.isfinite(t0):
+                t0 = now
+            elapsed = now - t0 if math.isfinite(now - t0) else 0.0
+            if elapsed > vehicle_seconds or time.monotonic() > wall_deadline:
+                got = "" if state is None else f" ({state()})"
+                raise LinkError(f"{what}: not done after {elapsed:.1f} s of vehicle time{got}{self.last_texts()}")
+            if every is not None and not now - last < every_s:
+                last = now if math.isfinite(now) else last
+                every()
+            link.pump(poll)
+
+    def last_texts(self, n: int = 3) -> str:
+        """The vehicle's last ``n`` STATUSTEXTs, as the tail of an error message ("" when none came)."""
+        texts = [t for _, _, t in list(self.link.statustexts)[-n:]]
+        return f" (vehicle said: {'; '.join(texts)})" if texts else ""
 
     # -- the flight sequence --------------------------------------------------------------
     @abstractmethod
@@ -168,6 +207,16 @@ class Autopilot(ABC):
     def arm(self, *, timeout: float = 90.0) -> None:
         """Arm, retrying while the stack's start-up checks refuse (reading COMMAND_ACK and
         STATUSTEXT); :class:`LinkError` naming the last refusal after ``timeout`` vehicle s."""
+
+    def launch(self, height: float, *, origin: tuple[float, float, float] | None = None) -> None:
+        """The take-off sequence, from the ground to a hover at ``height`` [m] in the commanding
+        mode: :meth:`prepare` (with the EKF origin to send, if any), :meth:`enter_command_mode`,
+        :meth:`arm`, :meth:`takeoff`. What ``fly`` does before docking, and ``rangedock fly
+        --landmark-takeoff`` with the target vehicle (after :meth:`request_streams`)."""
+        self.prepare(origin=origin)
+        self.enter_command_mode()
+        self.arm()
+        self.takeoff(height)
 
     @abstractmethod
     def takeoff(self, height: float, *, timeout: float = 60.0) -> None:

@@ -1,9 +1,10 @@
 """The flight loop: Algorithm 1 on board a real flight stack, with its failsafes and its log.
 
-:func:`fly` takes an open :class:`~rangedock.vehicle.link.VehicleLink` with its
+:func:`fly` takes an open :class:`~rangedock.vehicle.contract.VehicleLink` with its
 :class:`~rangedock.vehicle.autopilot.Autopilot`, a range source and the docking parameters,
-takes off (unless told the vehicle is already flying in the commanding mode), and then, once per
-control period T on the vehicle's clock:
+takes off (:meth:`~rangedock.vehicle.autopilot.Autopilot.launch`, unless told the vehicle is
+already flying in the commanding mode), and then, once per control period T on the vehicle's
+clock (the first period, started by the first sample, included):
 
 1. waits for the vehicle's odometry sample at the tick (its EKF local position);
 2. stops at once, without another command, if the autopilot says we may no longer command
@@ -46,11 +47,13 @@ from .. import _validate as check
 from .._outputs import open_stream
 from ..errors import LinkError, ParameterError
 from ..gate import RangeGate
+from ..io.logs import FORMAT_LINE
 from ..navigator import DEFAULT_GATE, DockingNavigator, NavigatorStatus
 from ..onboard import AltitudeBand, PlanarDockingLoop, SpatialDockingLoop, SpeedTracker, planar_reading
 from ..params import DockingParams
 from .autopilot import Autopilot
-from .link import ControlClock, HeartbeatLost, Odometer, Sample, VehicleLink
+from .contract import HeartbeatLost, Sample, VehicleLink
+from .link import ControlClock, Odometer
 from .sources import RangeReading, RangeSource
 
 __all__ = ["fly", "FlightResult", "FlightLog", "FlightSignal", "STOP_REASONS", "LOG_COLUMNS"]
@@ -144,8 +147,8 @@ class FlightLog:
         self.path = Path(path)
         self.columns = columns
         self._file: IO[str] | None = open_stream(self.path, "--log")  # a link's target, a FIFO written through
-        self._file.write("# rangedock range log v1 (docs/log-format.md); flight log of rangedock fly "
-                         "(docs/flight.md): range_m is the planar distance\n")
+        self._file.write(f"{FORMAT_LINE}; flight log of rangedock fly (docs/flight.md): range_m is the planar "
+                         "distance\n")
         if about:
             self._file.write(f"# {about}\n")
         self._file.write(",".join(columns) + "\n")
@@ -273,7 +276,8 @@ def fly(
     Parameters
     ----------
     link : VehicleLink
-        The open link (a :class:`MavlinkLink` for the autopilot steps).
+        The open link (a :class:`~rangedock.vehicle.contract.MessageLink`, such as a
+        :class:`~rangedock.vehicle.link.MavlinkLink`, for the autopilot steps).
     autopilot : Autopilot or None
         The stack (:func:`rangedock.vehicle.autopilot.detect`); None: the vehicle is already
         airborne in a mode that obeys velocity commands, and no mode test is made.
@@ -360,10 +364,7 @@ def fly(
         if autopilot is not None:
             autopilot.request_streams(stream_rate)
             if takeoff is not None:
-                autopilot.prepare(origin=origin)
-                autopilot.enter_command_mode()
-                autopilot.arm()
-                autopilot.takeoff(takeoff)
+                autopilot.launch(takeoff, origin=origin)
             elif not autopilot.commanding_allowed():
                 raise LinkError(f"the vehicle is in {autopilot.mode_name()}, "
                                 "not in a mode that takes velocity commands")
@@ -566,39 +567,25 @@ class _Flight:
     # -- the loop -------------------------------------------------------------------------
     def run(self, max_time: float, progress: Callable[[float, float, str], None] | None,
             stop: Callable[[int, Sample], bool] | None) -> None:
+        """One pass per control period until the flight ends; the first sample starts the clock
+        (and the navigator: ``start`` with its range, ``step`` from then on)."""
         link = self.link
         self._last_pos: NDArray[np.float64] | None = None
         odo = Odometer()
+        clock: ControlClock | None = None
+        start = np.zeros(2)
         try:
-            c0 = time.process_time()
-            s = link.next_sample(link.vehicle_time if math.isfinite(link.vehicle_time) else 0.0)
-            self.link_cpu += time.process_time() - c0
-            self.t_first = s.t
-            clock = ControlClock(self.T, s.t)
-            clock.advance(s.t)
-            odo.update(s.position)
-            start = s.position[:2].copy()
-            if not self._allowed():
-                self.commanding = False
-                self.stop_reason = "mode change"
-                self.message = f"the vehicle left the commanding mode ({self.autopilot.mode_name()})"  # type: ignore[union-attr]
-                return
-            reading = self.source.read(s, 0)
-            if self.autopilot is not None:
-                self.autopilot.record_range(reading.range, self.source.name)
-            c0 = time.process_time()
-            self._altitude = -float(s.position[2])
-            u = self.loop.start(reading.range, reading.relative_height, altitude=self._altitude)
-            self.nav_cpu += time.process_time() - c0
-            self._send(self._command(u, None))
-            d = self._record(s, reading, np.zeros(3))
-            self.periods = 1
             while True:
                 c0 = time.process_time()
-                s = link.next_sample(clock.next_time)
+                if clock is None:
+                    s = link.next_sample(link.vehicle_time if math.isfinite(link.vehicle_time) else 0.0)
+                    clock, self.t_first, start = ControlClock(self.T, s.t), s.t, s.position[:2].copy()
+                else:
+                    s = link.next_sample(clock.next_time)
                 self.missed += clock.advance(s.t)
                 self.link_cpu += time.process_time() - c0
-                disp = odo.update(s.position)
+                first = self.periods == 0
+                disp = odo.update(s.position)  # zeros for the first sample
                 if not self._allowed():
                     self.commanding = False
                     self.stop_reason = "mode change"
@@ -613,7 +600,10 @@ class _Flight:
                     self.autopilot.record_range(reading.range, self.source.name)
                 c0 = time.process_time()
                 self._altitude = -float(s.position[2])
-                u = self.loop.step(reading.range, disp, reading.relative_height, altitude=self._altitude)
+                if first:
+                    u = self.loop.start(reading.range, reading.relative_height, altitude=self._altitude)
+                else:
+                    u = self.loop.step(reading.range, disp, reading.relative_height, altitude=self._altitude)
                 self.nav_cpu += time.process_time() - c0
                 fence = float(np.hypot(*(s.position[:2] - start)))
                 self.max_fence = max(self.max_fence, fence)
@@ -623,27 +613,13 @@ class _Flight:
                     self.message = f"left the geofence: {fence:.2f} m from the start > {self.geofence:g} m; hovering"
                     self._record(s, reading, disp)
                     return
-                self._send(self._command(u, disp))
+                self._send(self._command(u, None if first else disp))
                 self.periods += 1
                 d = self._record(s, reading, disp)
                 if progress is not None:
                     dist = d if math.isfinite(d) else float(np.linalg.norm(self.nav.estimate))
                     progress(s.t - self.t_first, dist, self.nav.status.name)
-                status = self.nav.status
-                if status is NavigatorStatus.DOCKED:
-                    self.t_docked = s.t - self.t_first
-                    self.stop_reason = "docked"
-                    self._hover()
-                    return
-                if status is NavigatorStatus.FAULT:
-                    self.stop_reason = "fault"
-                    self.message = f"navigator FAULT ({self.nav.fault_reason}); hovering"
-                    self._hover()
-                    return
-                if s.t - self.t_first >= max_time:
-                    self.stop_reason = "time limit"
-                    self.message = f"not docked after {max_time:g} s; hovering"
-                    self._hover()
+                if self._ended(s.t - self.t_first, max_time):
                     return
         except HeartbeatLost as exc:
             self.commanding = False
@@ -663,6 +639,23 @@ class _Flight:
         except Exception as exc:  # noqa: BLE001 - every ending is a hover: see the module docstring
             self.stop_reason = "error"
             self.message = f"{type(exc).__name__}: {exc}; " + self._hover_note()
+
+    def _ended(self, t: float, max_time: float) -> bool:
+        """Whether the flight ends after this period (docked, FAULT, the time limit), hovering."""
+        status = self.nav.status
+        if status is NavigatorStatus.DOCKED:
+            self.t_docked = t
+            self.stop_reason = "docked"
+        elif status is NavigatorStatus.FAULT:
+            self.stop_reason = "fault"
+            self.message = f"navigator FAULT ({self.nav.fault_reason}); hovering"
+        elif t >= max_time:
+            self.stop_reason = "time limit"
+            self.message = f"not docked after {max_time:g} s; hovering"
+        else:
+            return False
+        self._hover()
+        return True
 
     def _mode(self) -> str:
         try:
@@ -685,58 +678,40 @@ class _Flight:
 
     def result(self, wall0: float) -> FlightResult:
         stats = self.link.stats
+        nav = self.nav
         n = max(self.periods, 1)
-        mode = self.autopilot.mode_name() if self.autopilot is not None else ""
         duration = 0.0 if not math.isfinite(self.t_last) else self.t_last - self.t_first
         band = getattr(self.loop, "band", None)
         return FlightResult(
-            docked=self.stop_reason == "docked",
-            status=self.nav.status.name,
-            stop_reason=self.stop_reason,
-            docking_time_s=self.t_docked,
-            initial_distance_m=self.d_initial,
-            final_distance_m=self.d_final,
-            final_planar_distance_m=self.d_final_planar,
-            path_length_m=self.path,
-            ekf_path_length_m=self.ekf_path,
-            rejections=int(self.nav.rejections),
-            vehicle_time_s=0.0 if not math.isfinite(self.t_last) else self.t_last - self.t_first,
-            wall_time_s=time.perf_counter() - wall0,
-            commands_sent=self.commands,
-            periods=self.periods,
-            missed_periods=self.missed,
-            max_command_mps=self.max_cmd,
-            max_speed_mps=self.nav.params.max_speed,
-            max_fence_distance_m=self.max_fence,
-            geofence_m=self.geofence,
-            fault_reason=self.nav.fault_reason,
-            bad_bytes=stats.bad_bytes,
-            bad_messages=stats.bad_messages,
-            console_bytes=stats.console_bytes,
-            unknown_messages=stats.unknown_messages,
-            range_intake_rejections=dict(self.source.intake_rejections),
-            odometry_rejections=dict(getattr(self.link, "odometry_rejections", {})),
-            link_ms_per_period=1000.0 * self.link_cpu / n,
-            navigator_ms_per_period=1000.0 * self.nav_cpu / n,
-            mode=mode,
-            message=self.message,
-            estimator=self.nav.estimator.name,
-            gate=None if self.nav.gate is None else self.nav.gate.to_dict(),
-            rejection_counts={k: v for k, v in self.nav.rejection_counts.items() if v},
-            anchor_replacements=self.nav.anchor_replacements,
-            signal=self.signal,
-            dims=self.dims,
-            speed_tracking=self.tracker is not None,
-            max_setpoint_mps=self.max_setpoint,
+            # how it ended
+            docked=self.stop_reason == "docked", status=nav.status.name, stop_reason=self.stop_reason,
+            docking_time_s=self.t_docked, mode=self.autopilot.mode_name() if self.autopilot is not None else "",
+            message=self.message, signal=self.signal, fault_reason=nav.fault_reason,
+            # where it went
+            initial_distance_m=self.d_initial, final_distance_m=self.d_final,
+            final_planar_distance_m=self.d_final_planar, path_length_m=self.path, ekf_path_length_m=self.ekf_path,
+            max_fence_distance_m=self.max_fence, geofence_m=self.geofence,
+            start_true_position_m=None if self._start_true is None else [float(x) for x in self._start_true],
+            true_distance_series=self.series,
             mean_true_speed_mps=self.path / duration if duration > 0 and self._start_true is not None else None,
             mean_measured_speed_mps=self.ekf_path / duration if duration > 0 else None,
             altitude_band_m=None if band is None else [band.floor, band.ceiling],
             min_true_altitude_m=_finite_or_none(self.alt_true[0]),
             max_true_altitude_m=_finite_or_none(self.alt_true[1]),
-            min_ekf_altitude_m=_finite_or_none(self.alt_ekf[0]),
-            max_ekf_altitude_m=_finite_or_none(self.alt_ekf[1]),
-            log=None if self.log is None else str(self.log.path),
-            estimate=[float(x) for x in self.nav.estimate],
-            start_true_position_m=None if self._start_true is None else [float(x) for x in self._start_true],
-            true_distance_series=self.series,
+            min_ekf_altitude_m=_finite_or_none(self.alt_ekf[0]), max_ekf_altitude_m=_finite_or_none(self.alt_ekf[1]),
+            # the time it took, and what was sent
+            vehicle_time_s=duration, wall_time_s=time.perf_counter() - wall0, periods=self.periods,
+            missed_periods=self.missed, commands_sent=self.commands, max_command_mps=self.max_cmd,
+            max_speed_mps=nav.params.max_speed, max_setpoint_mps=self.max_setpoint,
+            link_ms_per_period=1000.0 * self.link_cpu / n, navigator_ms_per_period=1000.0 * self.nav_cpu / n,
+            # the link's and the sources' counters
+            bad_bytes=stats.bad_bytes, bad_messages=stats.bad_messages, console_bytes=stats.console_bytes,
+            unknown_messages=stats.unknown_messages, range_intake_rejections=dict(self.source.intake_rejections),
+            odometry_rejections=dict(getattr(self.link, "odometry_rejections", {})),
+            # the navigator
+            rejections=int(nav.rejections), estimator=nav.estimator.name,
+            gate=None if nav.gate is None else nav.gate.to_dict(),
+            rejection_counts={k: v for k, v in nav.rejection_counts.items() if v},
+            anchor_replacements=nav.anchor_replacements, dims=self.dims, speed_tracking=self.tracker is not None,
+            estimate=[float(x) for x in nav.estimate], log=None if self.log is None else str(self.log.path),
         )

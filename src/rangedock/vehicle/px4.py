@@ -17,8 +17,8 @@ What PX4 v1.16 does, measured against its SITL (docs/px4.md):
   motion) with PX4's own altitude controller. A vertical velocity ``vz = k (z_hold - z)`` (k =
   1/s, :attr:`Px4.hold_with_altitude` False) did the same while the stream lived, but when it
   died PX4 flew the last one open loop until its failsafe: 0.2 m/s for COM_OF_LOSS_T + 1 s
-  descended the vehicle 0.6-0.8 m before Hold. The link's ``send_velocity`` goes through
-  :meth:`Px4.send_velocity` for that.
+  descended the vehicle 0.6-0.8 m before Hold. Every velocity command of the link goes through
+  :meth:`Px4.shape` for that (the link contract's ``setpoint_shaper``).
 * **Setpoints stop**: after COM_OF_LOSS_T PX4 leaves OFFBOARD for the reaction of COM_OBL_RC_ACT.
   Without RC its default (0, Position) becomes a descent to the ground; 5 (Hold) hovers at
   the altitude. :meth:`Px4.prepare` reads both and refuses to fly (LinkError naming
@@ -39,12 +39,12 @@ from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from .. import _validate as check
 from ..errors import LinkError
 from .autopilot import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, Autopilot, register_autopilot
-from .link import MavlinkLink
+from .contract import MessageLink, velocity_command
 
 __all__ = [
     "Px4",
@@ -82,15 +82,6 @@ OBL_RC_ACT: dict[int, str] = {
 #: The only reaction rangedock flies with: a docking approach must end in a hover, not a descent.
 SAFE_OBL_RC_ACT = 5
 
-#: SET_POSITION_TARGET_LOCAL_NED type_mask: velocity and acceleration (position, yaw, yaw rate ignored).
-VELOCITY_ACCELERATION_TYPE_MASK = 0x0C07
-#: The same with the altitude (z position) kept: horizontal velocity and acceleration, z, vz as
-#: its feedforward (x, y, yaw, yaw rate ignored). PX4 takes each axis on its own (NaN where
-#: ignored) and holds z with its own altitude controller.
-ALTITUDE_VELOCITY_ACCELERATION_TYPE_MASK = 0x0C03
-#: Velocity and the altitude, without acceleration.
-ALTITUDE_VELOCITY_TYPE_MASK = 0x0DC3
-
 MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_RESULT_ACCEPTED = 0
@@ -106,7 +97,6 @@ MSG_HIL_STATE_QUATERNION = 115
 MSG_EXTENDED_SYS_STATE = 245
 #: MAV_LANDED_STATE values of a vehicle off the ground: in the air, taking off, landing.
 MAV_LANDED_STATES_AIRBORNE = (2, 3, 4)
-MAV_CMD_REQUEST_MESSAGE = 512
 MAV_PARAM_TYPE_REAL32 = 9
 MAV_DISTANCE_SENSOR_UNKNOWN = 4  # MAV_DISTANCE_SENSOR: 0 laser, 1 ultrasound, 2 infrared, 3 radar, 4 unknown
 #: DISTANCE_SENSOR covariance when the variance is not known (MAVLink: "UINT8_MAX if unknown")
@@ -176,7 +166,7 @@ class Px4(Autopilot):
     #: Setpoint stream rate while rangedock is not commanding itself (mode switch, arm, take-off) [Hz].
     stream_rate: ClassVar[float] = 20.0
 
-    def __init__(self, link: MavlinkLink) -> None:
+    def __init__(self, link: MessageLink) -> None:
         super().__init__(link)
         self.hold_gain = 1.0
         self.max_climb = 1.0
@@ -194,10 +184,7 @@ class Px4(Autopilot):
         #: whether the loop has sent its first range (from then on nothing is announced: see
         #: :meth:`_stream_until`)
         self.loop_ranges_sent = False
-        sender = link.send_velocity
-        owner = getattr(sender, "__self__", None)
-        self._send_raw = owner._send_raw if isinstance(owner, Px4) else sender  # one height hold per link
-        link.send_velocity = self.send_velocity  # type: ignore[method-assign]
+        link.setpoint_shaper = self.shape  # every velocity command of the link, the loop's too
         link.add_listener(self._listen)
 
     # -- recognising the stack ------------------------------------------------------------
@@ -221,25 +208,16 @@ class Px4(Autopilot):
 
     def _request_heartbeat(self) -> None:
         """Ask for the next heartbeat (PX4 sends it at 1 Hz and refuses a faster interval)."""
-        link = self.link
-        now = link.vehicle_time
+        now = self.link.vehicle_time
         if math.isfinite(now) and now - self._last_request < 0.05:
             return
         self._last_request = now if math.isfinite(now) else self._last_request
-        link.send(lambda mav: mav.command_long_send(link.target_system, link.target_component,
-                                                    MAV_CMD_REQUEST_MESSAGE, 0, MSG_HEARTBEAT, 0, 0, 0, 0, 0, 0))
+        self.link.ask_message(MSG_HEARTBEAT)
 
     # -- messages -------------------------------------------------------------------------
     def _listen(self, msg: Any) -> None:
-        kind = msg.get_type()
-        if msg.get_srcSystem() != self.link.target_system:
-            return
-        if kind == "LOCAL_POSITION_NED":
+        if msg.get_type() == "LOCAL_POSITION_NED" and msg.get_srcSystem() == self.link.target_system:
             self._z = float(msg.z)
-        elif kind == "HIL_STATE_QUATERNION":  # SIH's truth, the link's SIM_STATE for PX4
-            self.link._truth_global = (
-                float(msg.lat), float(msg.lon), msg.alt / 1000.0, np.array([msg.vx, msg.vy, msg.vz]) / 100.0
-            )
 
     def read_parameter(self, name: str, *, timeout: float = 5.0, retries: int = 3) -> float:
         """A PX4 parameter's value (PARAM_REQUEST_READ); LinkError when it does not answer."""
@@ -262,7 +240,7 @@ class Px4(Autopilot):
                     self.parameters[name] = got[0]
                     return got[0]
         finally:
-            link._listeners.remove(listen)
+            link.remove_listener(listen)
         raise LinkError(f"PX4 did not answer the read of parameter {name} on {link.connection!r}")
 
     def set_parameter(self, name: str, value: float, *, timeout: float = 5.0, retries: int = 3) -> float:
@@ -294,15 +272,17 @@ class Px4(Autopilot):
                     self.parameters[name] = got[-1][0]
                     return got[-1][0]
         finally:
-            link._listeners.remove(listen)
+            link.remove_listener(listen)
         raise LinkError(f"PX4 did not confirm setting parameter {name} on {link.connection!r}")
 
     # -- commands -------------------------------------------------------------------------
-    def send_velocity(self, velocity_ned: ArrayLike) -> None:
-        """Send a velocity (NED, m/s); a zero vertical velocity holds the height :attr:`z_hold`."""
-        v = np.asarray(velocity_ned, dtype=float).reshape(-1)
+    def shape(self, v: NDArray[np.float64]) -> tuple[NDArray[np.float64], float | None, NDArray[np.float64] | None]:
+        """A velocity command (NED, m/s) as PX4 gets it: a zero vertical velocity holds the height
+        :attr:`z_hold` (as the altitude itself, or as vz = k (z_hold - z)), and the horizontal
+        acceleration goes with it as feed-forward (:attr:`feedforward`). Returns the velocity, the
+        altitude to hold or None, the acceleration or None (the link's ``setpoint_shaper``)."""
         altitude: float | None = None
-        if v.shape == (3,) and np.all(np.isfinite(v)) and math.isfinite(self._z):
+        if math.isfinite(self._z):
             if v[2] != 0.0 or not math.isfinite(self.z_hold):
                 self.z_hold = self._z  # commanded vertical motion: hold wherever it ends
             if v[2] == 0.0:
@@ -312,36 +292,12 @@ class Px4(Autopilot):
                 else:
                     v = v.copy()
                     v[2] = float(np.clip(self.hold_gain * (self.z_hold - self._z), -self.max_climb, self.max_climb))
-        if self.feedforward and v.shape == (3,) and np.all(np.isfinite(v)):
-            self._send_with_feedforward(v, altitude)
-            return
-        if altitude is not None:
-            self._send_setpoint(v, altitude, None)
-            return
-        self._send_raw(v)
+        return v, altitude, self._acceleration(v) if self.feedforward else None
 
-    def _send_setpoint(self, v: np.ndarray, altitude: float | None, acc: np.ndarray | None) -> None:
-        """One SET_POSITION_TARGET_LOCAL_NED: the velocity, the altitude z when given (then v[2]
-        is its feedforward), the horizontal acceleration when given."""
-        link = self.link
-        now = link.vehicle_time
-        t_ms = 0 if not math.isfinite(now) else int(now * 1000.0)
-        if altitude is None:
-            mask = VELOCITY_ACCELERATION_TYPE_MASK
-        else:
-            mask = ALTITUDE_VELOCITY_ACCELERATION_TYPE_MASK if acc is not None else ALTITUDE_VELOCITY_TYPE_MASK
-        z = 0.0 if altitude is None else float(altitude)
-        ax, ay = (0.0, 0.0) if acc is None else (float(acc[0]), float(acc[1]))
-        link.send(lambda mav: mav.set_position_target_local_ned_send(
-            t_ms, link.target_system, link.target_component, 1, mask,
-            0.0, 0.0, z, float(v[0]), float(v[1]), float(v[2]), ax, ay, 0.0, 0.0, 0.0))
-        link._commands += 1
-
-    def _send_with_feedforward(self, v: np.ndarray, altitude: float | None = None) -> None:
-        """The velocity with the horizontal acceleration of the command as feedforward: the change
-        of the commanded velocity over the last command interval (capped at :attr:`max_feedforward`)."""
-        link = self.link
-        now = link.vehicle_time
+    def _acceleration(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The horizontal acceleration of the command as feed-forward: the change of the commanded
+        velocity over the last command interval (capped at :attr:`max_feedforward`)."""
+        now = self.link.vehicle_time
         acc = np.zeros(2)
         prev = self._last_command
         if prev is not None and math.isfinite(now) and 0.0 < now - prev[0] <= 0.5:
@@ -350,7 +306,13 @@ class Px4(Autopilot):
             if norm > self.max_feedforward:
                 acc *= self.max_feedforward / norm
         self._last_command = (now, v.copy())
-        self._send_setpoint(v, altitude, acc)
+        return acc
+
+    def send_velocity(self, velocity_ned: ArrayLike) -> None:
+        """Send a velocity (NED, m/s) as PX4 gets it (:meth:`shape`), for the streams of the start
+        and the hold (the loop's own commands take the same path through the link)."""
+        v, altitude, acceleration = self.shape(velocity_command(velocity_ned))
+        self.link.send_setpoint(v, altitude=altitude, acceleration=acceleration)
 
     def send_range(self, range_m: float, *, sensor_id: int = 0, max_m: float = 100.0,
                    orientation: int = MAV_SENSOR_ROTATION_NONE, valid: bool = True) -> None:
@@ -384,21 +346,13 @@ class Px4(Autopilot):
                       velocity: Callable[[], ArrayLike] | None = None,
                       every: Callable[[], None] | None = None, every_s: float = 1.0,
                       state: Callable[[], str] | None = None) -> None:
-        """Stream setpoints at :attr:`stream_rate` (vehicle time) until ``done()``; LinkError
-        after ``vehicle_seconds`` (or ten times that in wall seconds, plus 30, when the clock stalls),
-        saying ``state()`` (how far it got) when given."""
-        link = self.link
-        link.pump(0.05)
-        t0 = link.vehicle_time if math.isfinite(link.vehicle_time) else 0.0
-        wall_deadline = time.monotonic() + 10.0 * vehicle_seconds + 30.0
-        next_sp = -math.inf
-        last_every = -math.inf
-        while not done():
-            link.check_heartbeat()
-            now = link.vehicle_time if math.isfinite(link.vehicle_time) else t0
-            if now - t0 > vehicle_seconds or time.monotonic() > wall_deadline:
-                got = "" if state is None else f" ({state()})"
-                raise LinkError(f"{what}: not done after {now - t0:.1f} s of vehicle time{got}{self._last_texts()}")
+        """:meth:`wait_for` ``done()`` while streaming setpoints at :attr:`stream_rate` (vehicle
+        time; zero velocity, or ``velocity()``) and calling ``every()`` once per ``every_s``."""
+        next_sp = last = -math.inf
+
+        def tick() -> None:
+            nonlocal next_sp, last
+            now = self.link.vehicle_time if math.isfinite(self.link.vehicle_time) else 0.0
             if now >= next_sp:
                 next_sp = now + 1.0 / self.stream_rate
                 self.send_velocity((0.0, 0.0, 0.0) if velocity is None else velocity())
@@ -411,14 +365,11 @@ class Px4(Autopilot):
                     # the latest sample of a topic when two arrive between its polls), so the
                     # ULog's replay ended one period before the CSV log's
                     self.send_range(0.0, sensor_id=self.range_sensor_id, valid=False)
-            if every is not None and now - last_every >= every_s:
-                last_every = now
+            if every is not None and now - last >= every_s:
+                last = now
                 every()
-            link.pump(0.01)
 
-    def _last_texts(self, n: int = 3) -> str:
-        texts = [t for _, _, t in list(self.link.statustexts)[-n:]]
-        return f" (vehicle said: {'; '.join(texts)})" if texts else ""
+        self.wait_for(done, vehicle_seconds, what, every=tick, every_s=0.0, poll=0.01, state=state)
 
     def set_mode(self, main: int, sub: int = 0, *, timeout: float = 10.0, stream: bool = True) -> None:
         """Switch to a PX4 mode and wait for the heartbeat to show it (streaming setpoints meanwhile
@@ -439,19 +390,7 @@ class Px4(Autopilot):
         if stream:
             self._stream_until(shown, timeout, f"switching to {name}", every=ask, every_s=0.5)
         else:
-            link.pump(0.05)
-            t0 = link.vehicle_time
-            deadline = time.monotonic() + 10.0 * timeout + 30.0
-            last = -math.inf
-            while not shown():
-                link.check_heartbeat()
-                if link.vehicle_time - t0 > timeout or time.monotonic() > deadline:
-                    raise LinkError(f"switching to {name}: not done after {link.vehicle_time - t0:.1f} s of "
-                                    f"vehicle time{self._last_texts()}")
-                if link.vehicle_time - last >= 0.5:
-                    last = link.vehicle_time
-                    ask()
-                link.pump(0.02)
+            self.wait_for(shown, timeout, f"switching to {name}", every=ask, every_s=0.5, poll=0.02)
 
     # -- the flight sequence --------------------------------------------------------------
     def request_streams(self, rate_hz: float) -> None:
@@ -487,7 +426,7 @@ class Px4(Autopilot):
         landing; asked for once if none has come): PX4's heartbeat says MAV_STATE_ACTIVE whenever
         it is armed, on the ground too. Unknown counts as not flying."""
         link = self.link
-        if getattr(link, "landed_state", None) is None and isinstance(link, MavlinkLink):
+        if getattr(link, "landed_state", None) is None and isinstance(link, MessageLink):
             link.request_message(MSG_EXTENDED_SYS_STATE)
             link.pump(0.1)
         return self.armed(heartbeat) and getattr(link, "landed_state", None) in MAV_LANDED_STATES_AIRBORNE
@@ -504,22 +443,8 @@ class Px4(Autopilot):
         def ready() -> bool:
             return link.origin is not None and math.isfinite(self._z)
 
-        link.pump(0.05)
-        t0 = link.vehicle_time
-        deadline = time.monotonic() + 10.0 * timeout + 30.0
-        last = -math.inf
-        while not ready():
-            link.check_heartbeat()
-            now = link.vehicle_time
-            if (math.isfinite(now) and math.isfinite(t0) and now - t0 > timeout) or time.monotonic() > deadline:
-                raise LinkError("waiting for PX4's local position and EKF origin (GPS_GLOBAL_ORIGIN): not there after "
-                                f"{timeout:g} s of vehicle time{self._last_texts()}")
-            if not math.isfinite(t0):
-                t0 = now
-            if not math.isfinite(now) or now - last >= 1.0:
-                last = now if math.isfinite(now) else last
-                link.request_message(MSG_GPS_GLOBAL_ORIGIN)
-            link.pump(0.05)
+        self.wait_for(ready, timeout, "waiting for PX4's local position and EKF origin (GPS_GLOBAL_ORIGIN)",
+                      every=lambda: link.request_message(MSG_GPS_GLOBAL_ORIGIN), every_s=1.0)
         # SITL: the truth at the EKF's height on the ground (EKF2's origin altitude is one GPS sample)
         self.truth_height_shift = link.anchor_truth_height(1.0)
 
@@ -569,12 +494,5 @@ class Px4(Autopilot):
 
     def land(self, *, timeout: float = 120.0) -> None:
         self.set_mode(AUTO, AUTO_LAND, stream=False)
-        link = self.link
-        t0 = link.vehicle_time
-        deadline = time.monotonic() + 10.0 * timeout + 30.0
-        while self.armed():
-            link.check_heartbeat()
-            if link.vehicle_time - t0 > timeout or time.monotonic() > deadline:
-                raise LinkError(f"landing: still armed after {timeout:g} s of vehicle time{self._last_texts()}")
-            self._request_heartbeat()
-            link.pump(0.05)
+        self.wait_for(lambda: not self.armed(), timeout, "landing", every=self._request_heartbeat, every_s=0.0,
+                      state=lambda: "still armed")

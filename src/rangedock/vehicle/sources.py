@@ -1,7 +1,7 @@
 """Range sources for a flight: where each control period's range (and relative height) comes from.
 
 A source's :meth:`RangeSource.read` is called once per control period with the vehicle's
-:class:`~rangedock.vehicle.link.Sample` and returns a :class:`RangeReading`: the 3D range [m]
+:class:`~rangedock.vehicle.contract.Sample` and returns a :class:`RangeReading`: the 3D range [m]
 (None: no new reading this period; nan: a reading that failed), the relative height q_z =
 p_z - p*_z [m] that reduces it to the planar distance (Section VI), and the landmark's true
 position where it is known (for scoring only).
@@ -36,7 +36,8 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _validate as check
 from ..errors import LinkError, ParameterError
 from ..sim.sensors import SensorChain
-from .link import MavlinkLink, Sample, ned_from_global
+from .contract import MessageLink, Sample
+from .frames import ned_from_global
 
 __all__ = [
     "RangeReading", "RangeSource", "SimRange", "MavlinkRange", "TargetVehicleRange",
@@ -137,7 +138,8 @@ class MavlinkRange(RangeSource):
 
     Parameters
     ----------
-    link : MavlinkLink
+    link : MessageLink
+        The vehicle's link (a :class:`~rangedock.vehicle.link.MavlinkLink`).
     sensor_id : int
         DISTANCE_SENSOR ``id``.
     landmark_height : float
@@ -169,7 +171,7 @@ class MavlinkRange(RangeSource):
 
     name = "mavlink"
 
-    def __init__(self, link: MavlinkLink, sensor_id: int, *, landmark_height: float = 0.0,
+    def __init__(self, link: MessageLink, sensor_id: int, *, landmark_height: float = 0.0,
                  landmark_ned: ArrayLike | None = None, max_age: float = 0.5, system: int | None = None,
                  component: int = MAV_COMP_ID_ONBOARD_COMPUTER,
                  orientation: int = MAV_SENSOR_ROTATION_CUSTOM) -> None:
@@ -224,10 +226,7 @@ class MavlinkRange(RangeSource):
         return dict(self.rejections)
 
     def close(self) -> None:
-        try:
-            self.link._listeners.remove(self._listen)
-        except (AttributeError, ValueError):
-            pass
+        self.link.remove_listener(self._listen)
 
 
 def _byte(value: int, name: str, *, minimum: int = 0) -> int:
@@ -248,9 +247,9 @@ class TargetVehicleRange(RangeSource):
 
     Parameters
     ----------
-    target : MavlinkLink
+    target : MessageLink
         The link to the target vehicle (SIM_STATE and GLOBAL_POSITION_INT requested).
-    vehicle : MavlinkLink
+    vehicle : MessageLink
         The flying vehicle's link (for its origin and altitude).
     sensor, seed
         As :class:`SimRange`.
@@ -258,7 +257,7 @@ class TargetVehicleRange(RangeSource):
 
     name = "target"
 
-    def __init__(self, target: MavlinkLink, vehicle: MavlinkLink, sensor: SensorChain | None = None, *,
+    def __init__(self, target: MessageLink, vehicle: MessageLink, sensor: SensorChain | None = None, *,
                  seed: int = 0) -> None:
         self.target = target
         self.vehicle = vehicle

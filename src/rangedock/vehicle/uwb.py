@@ -28,7 +28,8 @@ from ..errors import LinkError, ParameterError
 from ..io.uwb import UwbRange as Reading
 from ..io.uwb import ranges_of as pick
 from ..io.uwb.port import DEFAULT_BAUD, DWM1001_MODES, UwbPort, UwbPortLost, import_serial
-from .link import Sample, import_mavutil
+from .connection import import_mavutil
+from .contract import Sample
 from .sources import RangeReading, RangeSource, _landmark
 
 __all__ = ["UwbPort", "UwbPortLost", "UwbRangeSource", "BridgeStats", "bridge", "record", "signal_quality",
