@@ -1,7 +1,9 @@
-"""Every sub-command turns bad input into one line on stderr and exit code 2 (issue 8, item 9).
+"""Every sub-command turns bad input into one line on stderr and exit code 2 (issue 8, item 9), and
+an internal error (a bug) into one line and exit code 3 (issue 23, item 6).
 
 No traceback, whatever layer raised: argparse, the library's error classes, OSError, MemoryError,
-OverflowError, UnicodeDecodeError. ``RANGEDOCK_DEBUG=1`` re-raises, for real bugs.
+UnicodeDecodeError for bad input; any other exception, a plain ValueError from inside numpy
+included, is a bug. ``RANGEDOCK_DEBUG=1`` re-raises, with the traceback.
 """
 
 from __future__ import annotations
@@ -136,7 +138,7 @@ def test_debug_reraises(monkeypatch) -> None:
         main(["simulate", "no_such_case"])
 
 
-def test_an_unexpected_exception_is_one_line_saying_it_is_a_bug(monkeypatch, capsys) -> None:
+def test_an_unexpected_exception_is_one_line_saying_it_is_a_bug_and_exit_3(monkeypatch, capsys) -> None:
     import rangedock.cli.scenarios as mod
 
     def boom(*a, **k):
@@ -144,8 +146,47 @@ def test_an_unexpected_exception_is_one_line_saying_it_is_a_bug(monkeypatch, cap
 
     monkeypatch.setattr(mod, "list_scenarios", boom)
     code, _, err = run_cli(["scenarios"], capsys)
-    assert_one_line_error(code, err)
-    assert "TypeError: something internal" in err and "RANGEDOCK_DEBUG=1" in err
+    assert code == 3, err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "internal error: TypeError: something internal" in err and "a bug" in err and "RANGEDOCK_DEBUG=1" in err
+
+
+#: ``python -c`` of a replay whose inside breaks as a bug in numpy would: numpy's own ValueError
+#: (a broadcast of mismatched shapes), not one of rangedock's input errors.
+_BUG = """
+import sys
+import numpy as np
+import rangedock.replay
+
+def broken(*args, **kwargs):
+    return np.broadcast_to(np.zeros(2), (3,))
+
+rangedock.replay.replay = broken
+from rangedock.cli import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_a_plain_value_error_from_inside_is_an_internal_error_not_bad_input(files) -> None:
+    def run(*argv: str, **env: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run([sys.executable, "-c", _BUG, *argv], capture_output=True, text=True, env=_env(**env),
+                              timeout=300)
+
+    bug = run("replay", files["good_log"])
+    assert bug.returncode == 3, bug.stderr
+    lines = bug.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in bug.stderr
+    assert lines[0].startswith("rangedock replay: internal error: ValueError: ") and "a bug" in lines[0]
+    shown = run("replay", files["good_log"], RANGEDOCK_DEBUG="1")
+    assert shown.returncode != 0 and "Traceback (most recent call last)" in shown.stderr
+    assert "broadcast_to" in shown.stderr and "ValueError" in shown.stderr
+    # the same run on a crafted bad input: bad input, exit 2, one line naming the row and column
+    bad = Path(files["good_log"]).with_name("not_a_number.csv")
+    bad.write_text("t_s,range_m,dx_m,dy_m\n0,5,0,0\n1,4.9,0.1,0\n2,4,8,0.1,0\n")
+    given = run("replay", str(bad))
+    assert given.returncode == 2, given.stderr
+    assert given.stderr.count("\n") == 1 and "Traceback" not in given.stderr
+    assert "rangedock replay: error:" in given.stderr and "row 3" in given.stderr
 
 
 def _env(**extra: str) -> dict[str, str]:

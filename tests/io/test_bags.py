@@ -56,7 +56,8 @@ def test_round_trip_gives_the_same_log(tmp_path: Path, name: str) -> None:
     path = write_bag(log, tmp_path / name)
     assert is_bag(path) and bag_format(path) == {"run.bag": "ros1", "run.mcap": "ros2-mcap"}.get(name, "ros2-sqlite3")
     for a in (1, 2):
-        back, report = read_bag(path, **SCORED, anchor=a)
+        back = read_bag(path, **SCORED, anchor=a)
+        report = back.report
         sel = log.select(anchor=a)
         np.testing.assert_array_equal(back.t, sel.t)
         np.testing.assert_array_equal(back.range, sel.range)  # the float32 comes back as the decimal written
@@ -76,8 +77,8 @@ def test_a_folder_bag_can_hold_mcap_and_its_storage_file_reads_alone(tmp_path: P
     log = _log(anchors=False)
     folder = write_bag(log, tmp_path / "flight", storage="mcap")
     assert (folder / "metadata.yaml").is_file() and bag_format(folder) == "ros2-mcap"
-    a, _ = read_bag(folder, **TOPICS)
-    b, _ = read_bag(folder / "flight.mcap", **TOPICS)
+    a = read_bag(folder, **TOPICS)
+    b = read_bag(folder / "flight.mcap", **TOPICS)
     np.testing.assert_array_equal(a.range, b.range)
     np.testing.assert_array_equal(a.odometry, b.odometry)
     assert a.anchor is None  # the frame "landmark" names no anchor number
@@ -88,7 +89,8 @@ def test_a_folder_bag_can_hold_mcap_and_its_storage_file_reads_alone(tmp_path: P
 def test_each_odometry_type(tmp_path: Path, odom_type: str, name: str) -> None:
     log = _log(anchors=False)
     path = write_bag(log, tmp_path / name, odom_type=odom_type)  # type: ignore[arg-type]
-    back, report = read_bag(path, **TOPICS)
+    back = read_bag(path, **TOPICS)
+    report = back.report
     np.testing.assert_allclose(back.odometry, log.odometry, rtol=0, atol=1e-15)
     assert report.counts["/odom"]["used"] == log.n_rows
 
@@ -96,7 +98,7 @@ def test_each_odometry_type(tmp_path: Path, odom_type: str, name: str) -> None:
 def test_float64_ranges_are_exact_and_a_float32_range_reads_as_its_decimal(tmp_path: Path) -> None:
     log = _log(anchors=False)
     exact = RangeLog(t=log.t, range=log.range + 1e-9, odometry=log.odometry, odometry_kind="position")
-    back, _ = read_bag(write_bag(exact, tmp_path / "f64.mcap", range_type="Float64"), **TOPICS)
+    back = read_bag(write_bag(exact, tmp_path / "f64.mcap", range_type="Float64"), **TOPICS)
     np.testing.assert_array_equal(back.range, exact.range)
     path = _bag(tmp_path / "f32.mcap", [
         ("/r", "std_msgs/msg/Float32", 10, _float32(1.31)),
@@ -104,7 +106,8 @@ def test_float64_ranges_are_exact_and_a_float32_range_reads_as_its_decimal(tmp_p
         ("/p", "geometry_msgs/msg/PointStamped", 5, _point(5, 0.0)),
         ("/p", "geometry_msgs/msg/PointStamped", 25, _point(25, 2.0)),
     ])
-    back, report = read_bag(path, range_topic="/r", odom_topic="/p")
+    back = read_bag(path, range_topic="/r", odom_topic="/p")
+    report = back.report
     assert back.range.tolist() == [1.31, 2.0004]  # not 1.3099999428
     np.testing.assert_allclose(back.odometry[:, 0], [0.5, 1.5], rtol=0, atol=1e-15)  # interpolated at 10 and 20 ns
     assert back.dimension == 2  # every z is 0: a planar log
@@ -177,7 +180,8 @@ def test_out_of_order_duplicate_zero_stamp_and_bad_messages_are_counted(tmp_path
     ]
     times = [i * S + 7 for i in range(1, len(msgs) + 1)]  # the recorder's clock: every message later than the last
     path = _bag(tmp_path / f"bad{suffix}", msgs, times)
-    log, report = read_bag(path, **TOPICS, anchor=1)
+    log = read_bag(path, **TOPICS, anchor=1)
+    report = log.report
     assert log.t.tolist() == [2.0, 3.0, 4.0, 5.0]
     np.testing.assert_array_equal(log.range, [5.0, 4.0, math.nan, -1.0])
     np.testing.assert_allclose(log.odometry, [[1.0, 0.5], [2.0, 1.0], [3.0, 1.5], [4.0, 2.0]], rtol=0, atol=1e-15)
@@ -187,7 +191,8 @@ def test_out_of_order_duplicate_zero_stamp_and_bad_messages_are_counted(tmp_path
     assert o["messages"] == 4 and o["used"] == 2 and o["duplicate"] == 1 and o["bad_value"] == 1
     assert any("1 zero stamp" in line for line in report.lines())
     # the recorder's clock instead: every message in the order the bag holds it, the zero stamp too
-    log, report = read_bag(path, **TOPICS, anchor=1, stamp="bag")
+    log = read_bag(path, **TOPICS, anchor=1, stamp="bag")
+    report = log.report
     r = report.counts["/uwb/range"]
     assert r["zero_stamp"] == r["out_of_order"] == r["duplicate"] == 0 and r["used"] == 7 and r["outside_span"] == 1
     assert log.range.tolist()[:3] == [9.0, 5.0, 5.5] and log.t[0] == 2.000000007
@@ -202,7 +207,7 @@ def test_unset_stamps_everywhere_say_to_use_the_bag_time(tmp_path: Path) -> None
     ], bag_times=[S, 3 * S, 2 * S])
     with pytest.raises(LogError, match=r"no usable range on /uwb/range \(1 messages: 1 zero stamp; .*stamp='bag'"):
         read_bag(path, **TOPICS)
-    log, _ = read_bag(path, **TOPICS, stamp="bag")
+    log = read_bag(path, **TOPICS, stamp="bag")
     assert log.t.tolist() == [2.0] and log.odometry[0, 0] == pytest.approx(0.5, abs=1e-15)
 
 
@@ -220,7 +225,7 @@ def test_errors_name_what_the_bag_holds(tmp_path: Path) -> None:
         read_bag(path, **TOPICS)
     with pytest.raises(LogError, match=r"no anchor '3' on /uwb/range; the ranges there are to frame_id 'anchor_1'"):
         read_bag(path, **TOPICS, anchor=3)
-    assert read_bag(path, **TOPICS, anchor="anchor_2")[1].anchor == "anchor_2"
+    assert read_bag(path, **TOPICS, anchor="anchor_2").report.anchor == "anchor_2"
     with pytest.raises(LogError, match="exists already"):
         write_bag(log, path)
     with pytest.raises(LogError, match="holds tags 0, 1"):
@@ -268,7 +273,8 @@ def test_input_topic_is_what_the_navigator_was_fed(tmp_path: Path) -> None:
             for k in range(n)]
     msgs.insert(5, ("/rd/input", "std_msgs/msg/Float64MultiArray", 0, _input([1.0, 2.0, 3.0], "t_s,distance_m")))
     path = _bag(tmp_path / "in.mcap", msgs)
-    log, report = read_bag(path, input_topic="/rd/input")
+    log = read_bag(path, input_topic="/rd/input")
+    report = log.report
     assert log.odometry_kind == "displacement" and log.dimension == 3
     np.testing.assert_array_equal(log.t, t)
     np.testing.assert_array_equal(log.range, d)
@@ -284,8 +290,9 @@ def test_input_topic_is_what_the_navigator_was_fed(tmp_path: Path) -> None:
     # a truth shorter than the flight: every tick kept, the ones outside scored against its ends
     truth = [("/truth", "geometry_msgs/msg/PointStamped", ns, _point(ns, x, "map"))
              for ns, x in ((100_300_000_000, 1.0), (100_800_000_000, 2.0))]
-    scored, report = read_bag(_bag(tmp_path / "in2.mcap", msgs + truth), input_topic="/rd/input",
+    scored = read_bag(_bag(tmp_path / "in2.mcap", msgs + truth), input_topic="/rd/input",
                               truth_topic="/truth")
+    report = scored.report
     np.testing.assert_array_equal(scored.range, d)
     inside = (t >= 100.3) & (t <= 100.8)
     assert report.counts["/rd/input"]["outside_span"] == int(np.count_nonzero(~inside))
@@ -313,7 +320,7 @@ def test_real_lias_slice_replays_from_a_bag_as_from_its_csv(tmp_path: Path, name
                                                             estimator: str) -> None:
     log = read_log(LIAS)
     path = write_bag(log, tmp_path / name)  # "lias": a ROS 2 sqlite3 bag folder
-    back, _ = read_bag(path, **SCORED, anchor=anchor)
+    back = read_bag(path, **SCORED, anchor=anchor)
     _same_replay(log, back, anchor, estimator, 1e-6)
 
 
@@ -325,7 +332,8 @@ def test_real_rcv_sequence_replays_from_a_bag_as_from_its_csv(tmp_path: Path, na
     log = read_log(path_csv)
     path = write_bag(log, tmp_path / name)  # a ROS 1 bag and a ROS 2 sqlite3 folder, in tmp only
     anchor = log.anchors[0]
-    back, report = read_bag(path, **SCORED, anchor=anchor)
+    back = read_bag(path, **SCORED, anchor=anchor)
+    report = back.report
     assert report.counts["/uwb/range"]["bad_value"] == int(np.count_nonzero(~(log.select(anchor=anchor).range >= 0)))
     _same_replay(log, back, anchor, "recommended", 1e-6)
 
@@ -335,7 +343,7 @@ def test_simulated_run_replays_from_a_bag_as_from_its_csv(tmp_path: Path, scenar
     traj = simulate(load_scenario(scenario).replace(duration=60.0))
     log = log_from_trajectory(traj)
     path = write_bag(log, tmp_path / name, range_type="Float64")
-    back, _ = read_bag(path, **SCORED)
+    back = read_bag(path, **SCORED)
     assert back.dimension == log.dimension
     _same_replay(log, back, None, "paper", 1e-9)  # the bag holds the run exactly
     _same_replay(read_log(traj.to_csv(tmp_path / "sim.csv")), back, None, "paper", 1e-6)  # the CSV to 10 digits
@@ -383,7 +391,7 @@ def test_a_navigator_fed_tick_by_tick_is_reproduced_by_the_replay_of_its_input_t
         rows.append([k * params.period, math.nan if d is None else d, *phi])
         estimates.append(nav.estimate.copy())
     msgs = [("/in", "std_msgs/msg/Float64MultiArray", 0, _input(r, INPUT_LABELS[0])) for r in rows]
-    log, _ = read_bag(_bag(tmp_path / "node.mcap", msgs), input_topic="/in")
+    log = read_bag(_bag(tmp_path / "node.mcap", msgs), input_topic="/in")
     result = replay(log, estimator="recommended", params=params)
     np.testing.assert_allclose(result.estimate, np.array(estimates), rtol=0, atol=1e-9)
     assert np.linalg.norm(result.estimate[-1] - q) < np.linalg.norm(result.estimate[0] - q)  # it localised

@@ -150,7 +150,7 @@ def _log(t: np.ndarray) -> RangeLog:
 def test_a_relative_log_is_stamped_from_the_epoch_and_read_back_exactly(tmp_path) -> None:
     log = _log(np.arange(50) * 100_000_000 / 1e9)  # times that are whole nanoseconds, as a bag holds them
     for suffix in (".bag", ".mcap", ".db3"):
-        back, _ = read_bag(write_bag(log, tmp_path / f"a{suffix}"), **TOPICS)
+        back = read_bag(write_bag(log, tmp_path / f"a{suffix}"), **TOPICS)
         np.testing.assert_array_equal(back.t, log.t)  # the origin is the epoch's midnight: t unchanged
         assert back.meta["time_origin_ns"] == BAG_EPOCH_NS
 
@@ -159,7 +159,7 @@ def test_epoch_scale_stamps_keep_their_nanoseconds(tmp_path) -> None:
     origin = 1_766_534_400 * 1_000_000_000  # 2025-12-24T00:00:00Z
     ns = origin + 36_000_123_456_789 + np.arange(40) * 100_000_001  # 10 h in, steps of 0.100000001 s
     log = _log((ns - origin) / 1e9)  # t relative to the day, the day as the origin
-    back, _ = read_bag(write_bag(log, tmp_path / "b.mcap", time_origin_ns=origin), **TOPICS)
+    back = read_bag(write_bag(log, tmp_path / "b.mcap", time_origin_ns=origin), **TOPICS)
     assert back.meta["time_origin_ns"] == origin
     steps = np.round(np.diff(back.t) * 1e9).astype(np.int64)
     assert np.all(steps == 100_000_001)  # each nanosecond kept
@@ -167,7 +167,7 @@ def test_epoch_scale_stamps_keep_their_nanoseconds(tmp_path) -> None:
     assert np.max(np.abs(naive - 0.100000001)) > 1e-8
     assert np.max(np.abs(np.diff(back.t) - 0.100000001)) < 1e-11
     # and written again, the log keeps its own origin: the same stamps
-    again, _ = read_bag(write_bag(back, tmp_path / "c.mcap"), **TOPICS)
+    again = read_bag(write_bag(back, tmp_path / "c.mcap"), **TOPICS)
     np.testing.assert_array_equal(again.t, back.t)
 
 
@@ -178,7 +178,7 @@ def test_a_zero_stamp_is_refused_and_unix_times_are_kept(tmp_path) -> None:
         write_bag(_log(np.arange(5) * 0.1), tmp_path / "z.mcap", time_origin_ns=0)
     assert not (tmp_path / "z.mcap").exists()
     unix = _log(1_766_534_400.0 + np.arange(5) * 0.5)  # already Unix times: written as they are
-    back, _ = read_bag(write_bag(unix, tmp_path / "u.bag"), **TOPICS)
+    back = read_bag(write_bag(unix, tmp_path / "u.bag"), **TOPICS)
     assert back.meta["time_origin_ns"] == 1_766_534_400 * 1_000_000_000
     np.testing.assert_allclose(back.t, np.arange(5) * 0.5, rtol=0, atol=1e-12)
 
@@ -207,5 +207,5 @@ def test_write_bag_writes_a_links_target_and_through_a_fifo(tmp_path) -> None:
     assert got[0].startswith(b"#ROSBAG V2.0\n") and stat.S_ISFIFO(os.lstat(fifo).st_mode)
     plain = tmp_path / "copy.bag"
     plain.write_bytes(got[0])
-    back, _ = read_bag(plain, **TOPICS)
+    back = read_bag(plain, **TOPICS)
     np.testing.assert_array_equal(back.t, log.t)

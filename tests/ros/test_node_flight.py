@@ -164,7 +164,7 @@ def test_replay_of_the_input_topic_reproduces_the_landmark_estimates(flight: Fli
     assert out["n_ranges"] == len(lm)
     np.testing.assert_allclose(out["final_landmark_estimate"], node[-1], rtol=0, atol=1e-9)
     # and every tick's estimate, through the library the command runs
-    log, _ = read_bag(flight.bag, input_topic=f"/{NODE}/input")
+    log = read_bag(flight.bag, input_topic=f"/{NODE}/input")
     params = dataclasses.replace(load_scenario(SCENARIO).params, terminal_distance=0.0)
     result = replay(log, params=params)
     np.testing.assert_allclose(result.landmark_estimate, node, rtol=0, atol=1e-9)

@@ -9,6 +9,7 @@ import textwrap
 import pytest
 from px4_flights import require_px4, run_json
 
+from rangedock.errors import ParameterError
 from rangedock.vehicle.px4_sitl import SIH_SENSOR_PARAMS, Px4Sitl, find_px4_sitl
 
 TWO_INSTANCES = textwrap.dedent(
@@ -117,7 +118,7 @@ def test_missing_binary_is_a_clear_error(tmp_path):
     ],
 )
 def test_bad_options_are_refused_before_starting(option, match):
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises(ParameterError, match=match):  # a ValueError: bad input, not a bug
         Px4Sitl("/nonexistent", start=False, **option)
 
 

@@ -5,8 +5,15 @@ function that adds its parser and sets ``func`` (called with the parsed argument
 the exit code). Add a module's name to ``_COMMANDS`` to make it part of the tool.
 
 Exit codes: 0 success, 1 a result that is "no" (``check``: a condition fails; ``reproduce``: a
-claim is not shown), 2 bad usage or input. Every failure is one line on stderr naming the
-problem; ``RANGEDOCK_DEBUG=1`` in the environment re-raises instead, with the traceback.
+claim is not shown), 2 bad usage or input, 3 an internal error (a bug). Every failure is one line
+on stderr naming the problem; ``RANGEDOCK_DEBUG=1`` in the environment re-raises instead, with the
+traceback.
+
+Bad input is told apart from a bug by its type, never by ``ValueError`` alone: the readers and
+checks of the input raise rangedock's own errors (:mod:`rangedock.errors`: ``ParameterError``,
+``LogError``, ...) at the boundary where the input is read, the command line its ``CLIError``, the
+system an ``OSError``, a missing extra an ``ImportError``; anything else (a plain ``ValueError``
+or ``ZeroDivisionError`` from inside numpy, say) is an internal error.
 """
 
 from __future__ import annotations
@@ -32,9 +39,9 @@ _COMMANDS: tuple[str, ...] = (
     "demo", "simulate", "reproduce", "check", "scenarios", "montecarlo", "sweep", "replay", "fly", "uwb", "ros2",
 )
 
-#: Errors that are the user's input or environment: one line, exit 2.
+#: Errors that are the user's input or environment: one line, exit 2. Anything else is a bug: exit 3.
 _INPUT_ERRORS = (OutputError, ParameterError, ScenarioError, MeasurementError, LogError, CLIError, OSError, ImportError,
-                 ValueError, ArithmeticError, UnicodeError)
+                 UnicodeError)
 
 
 #: A comma-separated list of numbers whose first is negative ("-25,15,-5", "-35.36,149.17,584"):
@@ -68,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Dock a UAV onto a single landmark from distance and odometry alone "
         "(Nguyen et al., IROS 2018 / TCST 2020).",
         epilog="Exit code 0 on success, 1 for a negative verdict (check, reproduce), 2 for bad usage or "
-        "input (one line on stderr). RANGEDOCK_DEBUG=1 shows the traceback of an error instead.",
+        "input (one line on stderr), 3 for an internal error (a bug). RANGEDOCK_DEBUG=1 shows the traceback of an "
+        "error instead.",
     )
     parser.add_argument("--version", action="version", version=f"rangedock {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -164,7 +172,7 @@ def _quiet_stdout() -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the tool; returns the exit code (0 success, 1 a negative verdict, 2 bad usage or input)."""
+    """Run the tool; returns the exit code (0 success, 1 a negative verdict, 2 bad usage or input, 3 a bug)."""
     _ensure_numba_cache()
     _ignore_file_size_signal()
     _announce_compiling()
@@ -202,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise
             print(f"{where}: internal error: {type(exc).__name__}: {_one_line(exc)} (a bug: please report it; "
                   "RANGEDOCK_DEBUG=1 shows the traceback)", file=sys.stderr)
-            return 2
+            return 3
 
 
 def _ignore_file_size_signal() -> None:

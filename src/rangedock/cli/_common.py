@@ -91,7 +91,7 @@ def check_executor_options(executor: str | None, workers: int | None) -> None:
 def exit_codes(one: str | None = None) -> str:
     """The epilog sentence that states a command's exit codes (``one``: when it returns 1)."""
     middle = f", 1 {one}" if one else ""
-    return f"Exit code 0 on success{middle}, 2 for bad usage or input (one line on stderr)."
+    return f"Exit code 0 on success{middle}, 2 for bad usage or input (one line on stderr), 3 for an internal error."
 
 
 def add_gain_arguments(p: argparse.ArgumentParser, *, required: bool) -> None:

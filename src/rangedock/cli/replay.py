@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import ParameterWarning
+from ..io.readers import DEFAULT_ODOM_TOPIC, DEFAULT_RANGE_TOPIC
 from ._common import (
     CLIError,
     Outputs,
@@ -81,10 +82,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     bag = p.add_argument_group("ROS bags (docs/log-format.md, 'ROS bags')")
     bag.add_argument("--range-topic", default=None, metavar="TOPIC",
                      help="the ranges: sensor_msgs/msg/Range, std_msgs/msg/Float32 or Float64 "
-                     f"(default {_RANGE_TOPIC})")
+                     f"(default {DEFAULT_RANGE_TOPIC})")
     bag.add_argument("--odom-topic", default=None, metavar="TOPIC",
                      help="the odometry positions: nav_msgs/msg/Odometry, geometry_msgs/msg/PoseStamped, "
-                     f"PoseWithCovarianceStamped or PointStamped (default {_ODOM_TOPIC})")
+                     f"PoseWithCovarianceStamped or PointStamped (default {DEFAULT_ODOM_TOPIC})")
     bag.add_argument("--truth-topic", default=None, metavar="TOPIC",
                      help="the true vehicle position (same types), for scoring")
     bag.add_argument("--landmark", default=None, metavar="X,Y[,Z]", type=_point,
@@ -113,11 +114,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     p.set_defaults(func=run)
 
 
-_RANGE_TOPIC = "/uwb/range"
-_ODOM_TOPIC = "/odom"
-_BAG_OPTIONS = ("range_topic", "odom_topic", "truth_topic", "landmark", "landmark_topic", "input_topic", "dimension")
-
-
 def _anchor(text: str) -> int | str:
     """--anchor: an integer id, or (for a bag) a frame_id."""
     text = text.strip()
@@ -139,91 +135,65 @@ def _point(text: str) -> tuple[float, ...]:
     return values
 
 
-def _read_input(args: argparse.Namespace) -> tuple[Any, int | None, list[str], dict[str, Any]]:
-    """LOG as a RangeLog, chosen by what the path is (one branch per reader; the bag reader picks
-    the anchor itself). Returns the log, the anchor left for replay to pick, the lines to print
-    about the reading, and what to add to the JSON. With --odometry-from, LOG's ranges joined
-    with that log's odometry."""
-    if getattr(args, "odometry_from", None) is not None:
-        return _read_joined(args)
-    if args.time_offset != 0.0:
-        raise CLIError("--time-offset goes with --odometry-from (it puts the ranges on the odometry's clock)")
-    from ..io.bags import is_bag
-
-    ulog = Path(args.log).suffix.lower() == ".ulg"
-    bag = not ulog and is_bag(args.log)
-    if not bag and Path(args.log).is_dir():
-        raise CLIError(f"{args.log}: a folder, and not a ROS 2 bag (no metadata.yaml in it); LOG is a CSV log, "
-                       "a ROS bag (.bag, .db3, .mcap or a rosbag2 folder) or a PX4 ULog (.ulg)")
-    kind = "a PX4 ULog" if ulog else "a ROS bag" if bag else "a CSV log"
-    if not ulog:
-        given = [f"--{n.replace('_', '-')}" for n in _ULOG_OPTIONS if getattr(args, n, None) is not None]
-        if given:
-            raise CLIError(f"{', '.join(given)}: options for a PX4 ULog (.ulg), but {args.log} is {kind}")
-    if bag:
-        return _read_bag(args)
-    given = [f"--{n.replace('_', '-')}" for n in _BAG_OPTIONS if getattr(args, n) is not None]
-    if args.stamp != "header":
-        given.append("--stamp")
-    if given:
-        raise CLIError(f"{', '.join(given)}: options for a ROS bag, but {args.log} is {kind}")
-    if ulog:
-        if args.anchor is not None or args.tag is not None:
-            raise CLIError("--anchor/--tag: a PX4 ULog holds one range sensor, chosen with --range-instance, "
-                           "--range-device-id or --range-orientation")
-        return _read_ulog(args), None, [], {}
-    if isinstance(args.anchor, str):
-        raise CLIError(f"--anchor {args.anchor!r}: a CSV log's anchors are integer ids")
-    from ..io.logs import read_log
-
-    return read_log(args.log), args.anchor, [], {}
+#: The options of one kind of log: their attribute on the command line -> the reader's keyword
+#: (rangedock.io.read_range_log), with what the messages call the kind.
+_KIND_OPTIONS: dict[str, tuple[str, dict[str, str]]] = {
+    "ulog": ("a PX4 ULog (.ulg)", {"range_instance": "range_instance", "range_device_id": "range_device_id",
+                                   "range_orientation": "range_orientation", "landmark_ned": "landmark",
+                                   "planar": "planar", "start": "start_s", "end": "end_s"}),
+    "bag": ("a ROS bag", {n: n for n in ("range_topic", "odom_topic", "truth_topic", "landmark", "landmark_topic",
+                                         "input_topic", "dimension", "stamp")}),
+}
 
 
-def _read_joined(args: argparse.Namespace) -> tuple[Any, int | None, list[str], dict[str, Any]]:
-    from ..io.logs import join_odometry, read_ranges
-
-    if not math.isfinite(args.time_offset):
-        raise CLIError(f"--time-offset must be a finite number of seconds, got {args.time_offset}")
-    if isinstance(args.anchor, str):
-        raise CLIError(f"--anchor {args.anchor!r}: a ranges CSV's anchors are integer ids")
-    ranges = read_ranges(args.log)
-    other = argparse.Namespace(**{**vars(args), "log": args.odometry_from, "odometry_from": None, "time_offset": 0.0,
-                                  "anchor": None if not is_bag_path(args.odometry_from) else args.anchor})
-    odometry, _, lines, extra = _read_input(other)
-    log = join_odometry(ranges, odometry, time_offset=args.time_offset, source=str(args.log))
-    lines = lines + [f"ranges {args.log} joined with the odometry of {args.odometry_from} (time offset "
-                     f"{args.time_offset:g} s): {log.n_rows} ranges, {log.meta['dropped_outside']} outside its "
-                     "time span"]
-    return log, args.anchor, lines, {**extra, "joined": {"odometry_from": str(args.odometry_from),
-                                                          "time_offset_s": args.time_offset,
-                                                          "dropped_outside": log.meta["dropped_outside"]}}
+def _given(args: argparse.Namespace, names: Any) -> list[str]:
+    """The options among ``names`` given on the command line (``--stamp`` when not its default)."""
+    return [n for n in names if getattr(args, n, None) is not None and not (n == "stamp" and args.stamp == "header")]
 
 
-def is_bag_path(path: str) -> bool:
-    from ..io.bags import is_bag
-
-    return Path(path).suffix.lower() != ".ulg" and is_bag(path)
-
-
-def _read_bag(args: argparse.Namespace) -> tuple[Any, int | None, list[str], dict[str, Any]]:
-    from ..io.bags import read_bag
+def _read_input(args: argparse.Namespace) -> tuple[Any, list[str], dict[str, Any]]:
+    """LOG as a RangeLog (rangedock.io.read_range_log, which picks the reader; with --odometry-from,
+    LOG's ranges joined with that log's odometry), the lines to print about the reading, and what to
+    add to the JSON. The options of another kind of log than the one read are refused, by name."""
+    from ..io.readers import KINDS, log_kind, read_range_log
     from .progress import Progress
 
-    topics: dict[str, Any] = {"input_topic": args.input_topic}
-    if args.input_topic is None:
-        topics = {"range_topic": args.range_topic or _RANGE_TOPIC, "odom_topic": args.odom_topic or _ODOM_TOPIC}
-    elif args.range_topic is not None or args.odom_topic is not None:
-        raise CLIError("--input-topic replaces --range-topic and --odom-topic: give one or the other")
-    if args.tag is not None:
-        raise CLIError("--tag: a bag holds the ranges of one tag; drop --tag")
-    log, report = read_bag(
-        args.log, **topics, truth_topic=args.truth_topic, anchor=args.anchor, landmark=args.landmark,
-        landmark_topic=args.landmark_topic, stamp=args.stamp, dimension=args.dimension, progress=Progress,
-    )
-    lines = [f"bag {args.log} ({report.format}, {report.stamp} stamps"
-             + (f", anchor {report.anchor}" if report.anchor else "") + "):"]
-    lines += [f"  {line}" for line in report.lines()]
-    return log, None, lines, {"bag": report.to_dict()}
+    joined = args.odometry_from is not None
+    if not joined and args.time_offset != 0.0:
+        raise CLIError("--time-offset goes with --odometry-from (it puts the ranges on the odometry's clock)")
+    if not math.isfinite(args.time_offset):
+        raise CLIError(f"--time-offset must be a finite number of seconds, got {args.time_offset}")
+    source = args.odometry_from if joined else args.log
+    kind = log_kind(source)
+    for other, (what, names) in _KIND_OPTIONS.items():
+        given = [f"--{n.replace('_', '-')}" for n in _given(args, names)]
+        if other != kind and given:
+            raise CLIError(f"{', '.join(given)}: options for {what}, but {source} is {KINDS[kind]}")
+    if kind == "bag":
+        if args.input_topic is not None and (args.range_topic is not None or args.odom_topic is not None):
+            raise CLIError("--input-topic replaces --range-topic and --odom-topic: give one or the other")
+        if args.tag is not None and not joined:
+            raise CLIError("--tag: a bag holds the ranges of one tag; drop --tag")
+    if kind == "ulog" and not joined and (args.anchor is not None or args.tag is not None):
+        raise CLIError("--anchor/--tag: a PX4 ULog holds one range sensor, chosen with --range-instance, "
+                       "--range-device-id or --range-orientation")
+    options = {keyword: getattr(args, n) for n, keyword in _KIND_OPTIONS.get(kind, ("", {}))[1].items()
+               if n in _given(args, [n])}
+    if "landmark" in options and kind == "ulog":
+        options["landmark"] = _landmark(options["landmark"])
+    log = read_range_log(args.log, odometry_from=args.odometry_from, time_offset=args.time_offset,
+                         progress=Progress, anchor=args.anchor, tag=args.tag, **options)
+    lines: list[str] = []
+    extra: dict[str, Any] = {}
+    if log.report is not None:  # a bag's: what was done with each topic
+        lines, extra = log.report.describe(), {log.report.name: log.report.to_dict()}
+    if joined:
+        dropped = log.meta["dropped_outside"]
+        lines.append(f"ranges {args.log} joined with the odometry of {args.odometry_from} (time offset "
+                     f"{args.time_offset:g} s): {log.n_rows} ranges, {dropped} outside its time span")
+        extra["joined"] = {"odometry_from": str(args.odometry_from), "time_offset_s": args.time_offset,
+                           "dropped_outside": dropped}
+    return log, lines, extra
 
 
 def _fmt(value: float | None, unit: str = " m") -> str:
@@ -232,7 +202,7 @@ def _fmt(value: float | None, unit: str = " m") -> str:
     return f"{value:.3f}{unit}"
 
 
-def _params(args: argparse.Namespace, log: Any, anchor: int | None) -> Any:
+def _params(args: argparse.Namespace, log: Any) -> Any:
     """The DockingParams of the replay: None (the library's default) unless --scenario or a gain is given."""
     from ..replay import BATCH_FIT_NAME, prepare_replay, replay_params
 
@@ -244,7 +214,7 @@ def _params(args: argparse.Namespace, log: Any, anchor: int | None) -> Any:
     if args.scenario is not None:
         base = dataclasses.replace(load_with_note(args.scenario).params, terminal_distance=0.0)
     else:
-        base = replay_params(prepare_replay(log, anchor=anchor, tag=args.tag))
+        base = replay_params(prepare_replay(log))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", ParameterWarning)
         params = dataclasses.replace(base, **overrides)
@@ -252,9 +222,6 @@ def _params(args: argparse.Namespace, log: Any, anchor: int | None) -> Any:
         if issubclass(w.category, ParameterWarning):
             print(f"note: the replay's parameters are {w.message}", file=sys.stderr)
     return params
-
-
-_ULOG_OPTIONS = ("range_instance", "range_device_id", "range_orientation", "landmark_ned", "planar", "start", "end")
 
 
 def _landmark(text: str) -> tuple[float, float, float]:
@@ -266,22 +233,6 @@ def _landmark(text: str) -> tuple[float, float, float]:
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
         raise CLIError(f"--landmark-ned takes three numbers N,E,D in metres, got {text!r}")
     return values  # type: ignore[return-value]
-
-
-def _read_ulog(args: argparse.Namespace) -> Any:
-    """The RangeLog of a PX4 ULog (rangedock.io.ulog)."""
-    from ..io.ulog import read_ulog
-
-    return read_ulog(
-        args.log,
-        range_instance=args.range_instance,
-        range_device_id=args.range_device_id,
-        range_orientation=args.range_orientation,
-        landmark=None if args.landmark_ned is None else _landmark(args.landmark_ned),
-        start_s=args.start,
-        end_s=args.end,
-        planar=bool(args.planar),
-    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -304,15 +255,13 @@ def run(args: argparse.Namespace) -> int:
 def _replay(args: argparse.Namespace, out: Outputs, plot: Path | None) -> tuple[dict[str, Any], Any, list[str]]:
     from ..replay import replay
 
-    log, anchor, read_lines, read_json = _read_input(args)
+    log, read_lines, read_json = _read_input(args)  # its anchor and tag chosen by the reader
     result = replay(
         log,
         estimator=args.estimator,
-        params=_params(args, log, anchor),
+        params=_params(args, log),
         odometry_noise=args.odometry_noise,
         seed=args.seed,
-        anchor=anchor,
-        tag=args.tag,
     )
     summary = {**result.to_dict(), **read_json}
     if args.json is not None:

@@ -2,7 +2,8 @@
 
 Read and written with the pure-Python ``rosbags`` library (the ``ros`` extra: no ROS install).
 
-Reading (:func:`read_bag`) turns the messages of a few topics into a :class:`~rangedock.io.logs.RangeLog`:
+Reading (:func:`read_bag`, or :func:`rangedock.io.read_range_log` for any log) turns the messages of a few
+topics into a :class:`~rangedock.io.logs.RangeLog`, its ``report`` the :class:`BagReport`:
 
 * **ranges**: ``sensor_msgs/msg/Range`` (the anchor is ``header.frame_id``: ``"anchor_2"`` or
   ``"2"`` is anchor 2) or ``std_msgs/msg/Float32`` / ``Float64`` (no header: one anchor, the bag
@@ -173,6 +174,9 @@ class BagReport:
     frames: dict[str, str] = field(default_factory=dict)
     counts: dict[str, dict[str, int]] = field(default_factory=dict)
 
+    #: The key of the report in a JSON summary (:class:`~rangedock.io.logs.ReadReport`).
+    name = "bag"
+
     def topic(self, name: str) -> dict[str, int]:
         return self.counts.setdefault(name, dict.fromkeys(_COUNTS, 0))
 
@@ -184,6 +188,13 @@ class BagReport:
             tail = f" ({', '.join(extra)})" if extra else ""
             out.append(f"{name}: {c['messages']} messages, {c['used']} used{tail}")
         return out
+
+    def describe(self) -> list[str]:
+        """The bag, its format, stamps and anchor, then :meth:`lines` indented (what ``rangedock
+        replay`` prints)."""
+        head = f"bag {self.source} ({self.format}, {self.stamp} stamps" + (
+            f", anchor {self.anchor}" if self.anchor else "") + "):"
+        return [head, *(f"  {line}" for line in self.lines())]
 
     def to_dict(self) -> dict[str, Any]:
         return {"source": self.source, "format": self.format, "stamp": self.stamp, "anchor": self.anchor,
@@ -410,7 +421,7 @@ def read_bag(
     input_topic: str | None = None,
     dimension: int | None = None,
     progress: Callable[[int, str], Any] | None = None,
-) -> tuple[RangeLog, BagReport]:
+) -> RangeLog:
     """Read ranges and odometry (or the node's input topic) from a ROS 1 or ROS 2 bag.
 
     Parameters
@@ -444,10 +455,11 @@ def read_bag(
 
     Returns
     -------
-    (RangeLog, BagReport)
+    RangeLog
         The log (``layout="bag"``; ``odometry_kind`` "position" from positions, "displacement"
         from the input topic; ``meta["bag"]`` the report as a dict, ``meta["no_range"]`` the
-        ticks without a range for the input topic) and what happened to each message.
+        ticks without a range for the input topic), its ``report`` the :class:`BagReport` of
+        what happened to each message.
 
     Raises
     ------
@@ -567,7 +579,7 @@ def read_bag(
         seconds = (t_ns - np.int64(origin)) / 1e9
     else:
         seconds = extra["t_s"]  # the input's own t_s, not rounded to ns
-    log = RangeLog(
+    return RangeLog(
         t=seconds,
         range=rng,
         odometry=odo,
@@ -578,8 +590,8 @@ def read_bag(
         layout="bag",
         source=where,
         meta=meta,
+        report=report,
     )
-    return log, report
 
 
 def _keep(t_ns: NDArray[np.int64], rng: NDArray[np.float64], inside: NDArray[np.bool_], report: BagReport,

@@ -23,7 +23,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,8 +32,8 @@ from .._outputs import write_file
 from .._tables import dataframe
 from ..errors import LogError
 
-__all__ = ["RangeLog", "read_log", "write_log", "log_from_trajectory", "detect_layout", "LAYOUTS", "read_ranges",
-           "join_odometry"]
+__all__ = ["RangeLog", "ReadReport", "read_log", "write_log", "log_from_trajectory", "detect_layout", "LAYOUTS",
+           "read_ranges", "join_odometry", "FORMAT_LINE"]
 
 #: The layouts :func:`read_log` understands.
 LAYOUTS: tuple[str, ...] = ("rangedock", "simulate", "uwb")
@@ -43,6 +43,22 @@ FORMAT_LINE = "# rangedock range log v1 (docs/log-format.md)"
 
 _AXES = "xyz"
 OdometryKind = Literal["displacement", "position"]
+
+
+class ReadReport(Protocol):
+    """What a reader did beside the rows it returns (a bag's :class:`~rangedock.io.bags.BagReport`:
+    each topic's messages, how many were used and why others were not)."""
+
+    #: The key the report goes under in a JSON summary ("bag").
+    name: str
+
+    def describe(self) -> list[str]:
+        """Lines for a person: what was read and how, then one indented line per stream."""
+        ...
+
+    def to_dict(self) -> dict[str, Any]:
+        """The same, for JSON."""
+        ...
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,6 +90,12 @@ class RangeLog:
         The layout the log was read from (one of :data:`LAYOUTS`, or "memory").
     source : str
         The file it came from ("" when built in memory).
+    meta : dict
+        What the reader knows beside the rows (a bag's time origin, a ULog's sensor, a join's
+        dropped ranges), JSON-able.
+    report : ReadReport or None
+        What the reader did with the input (a bag's :class:`~rangedock.io.bags.BagReport`), None
+        where there is nothing to report (a CSV log, a ULog).
     """
 
     t: NDArray[np.float64]
@@ -87,6 +109,7 @@ class RangeLog:
     layout: str = "memory"
     source: str = ""
     meta: dict[str, Any] = field(default_factory=dict)
+    report: ReadReport | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         where = self.source or "log"
@@ -221,6 +244,7 @@ class RangeLog:
             layout=self.layout,
             source=self.source,
             meta=dict(self.meta),
+            report=self.report,
         )
 
     def columns(self) -> dict[str, NDArray[Any]]:
@@ -412,6 +436,21 @@ _NATIVE_HINT = (
 )
 
 
+def _layout_log(cols: dict[str, NDArray[np.float64]], where: str, layout: str, *, t: str, range_: str,
+                odometry: list[str], kind: OdometryKind, truth: list[str], landmark: list[str], ids: bool = True,
+                meta: dict[str, Any] | None = None) -> RangeLog:
+    """The RangeLog of one layout's columns: the time, range and odometry columns named, the truth
+    and landmark columns where given (empty: none), ``anchor_id`` and ``tag_id`` where present."""
+    return RangeLog(
+        t=cols[t], range=cols[range_], odometry=_stack(cols, odometry), odometry_kind=kind,
+        anchor=_ids(cols["anchor_id"], "anchor_id", where) if ids and "anchor_id" in cols else None,
+        tag=_ids(cols["tag_id"], "tag_id", where) if ids and "tag_id" in cols else None,
+        true_position=_stack(cols, truth) if truth else None,
+        landmark_position=_stack(cols, landmark) if landmark else None,
+        layout=layout, source=where, meta=meta or {},
+    )
+
+
 def _from_native(cols: dict[str, NDArray[np.float64]], header: list[str], where: str) -> RangeLog:
     _require(cols, ["t_s", "range_m"], where, "rangedock", _NATIVE_HINT)
     disp = _axes_present(cols, "d{}_m", where, "rangedock")
@@ -423,66 +462,36 @@ def _from_native(cols: dict[str, NDArray[np.float64]], header: list[str], where:
         )
     if not disp and not pos:
         _require(cols, ["dx_m", "dy_m"], where, "rangedock", _NATIVE_HINT)
-    odo_names = disp or pos
-    true_names = _axes_present(cols, "true_{}_m", where, "rangedock")
-    lm_names = _axes_present(cols, "landmark_{}_m", where, "rangedock")
-    return RangeLog(
-        t=cols["t_s"],
-        range=cols["range_m"],
-        odometry=_stack(cols, odo_names),
-        odometry_kind="displacement" if disp else "position",
-        anchor=_ids(cols["anchor_id"], "anchor_id", where) if "anchor_id" in cols else None,
-        tag=_ids(cols["tag_id"], "tag_id", where) if "tag_id" in cols else None,
-        true_position=_stack(cols, true_names) if true_names else None,
-        landmark_position=_stack(cols, lm_names) if lm_names else None,
-        layout="rangedock",
-        source=where,
-    )
+    return _layout_log(cols, where, "rangedock", t="t_s", range_="range_m", odometry=disp or pos,
+                       kind="displacement" if disp else "position",
+                       truth=_axes_present(cols, "true_{}_m", where, "rangedock"),
+                       landmark=_axes_present(cols, "landmark_{}_m", where, "rangedock"))
 
 
 def _from_simulate(cols: dict[str, NDArray[np.float64]], header: list[str], where: str) -> RangeLog:
     hint = "Trajectory.to_csv writes t_s, measured_distance_m, measured_dx_m, measured_dy_m[, measured_dz_m]"
     _require(cols, ["t_s", "measured_distance_m", "measured_dx_m", "measured_dy_m"], where, "simulate", hint)
     disp = _axes_present(cols, "measured_d{}_m", where, "simulate")
-    m = len(disp)
     uav = _axes_present(cols, "uav_{}_m", where, "simulate")
     lm = _axes_present(cols, "landmark_{}_m", where, "simulate")
-    return RangeLog(
-        t=cols["t_s"],
-        range=cols["measured_distance_m"],
-        odometry=_stack(cols, disp),
-        odometry_kind="displacement",
-        true_position=_stack(cols, uav) if len(uav) >= m else None,
-        landmark_position=_stack(cols, lm) if len(lm) >= m else None,
-        layout="simulate",
-        source=where,
-    )
+    m = len(disp)
+    return _layout_log(cols, where, "simulate", t="t_s", range_="measured_distance_m", odometry=disp,
+                       kind="displacement", truth=uav if len(uav) >= m else [], landmark=lm if len(lm) >= m else [],
+                       ids=False)
 
 
 def _from_uwb(cols: dict[str, NDArray[np.float64]], header: list[str], where: str) -> RangeLog:
     hint = "the uwb layout is t,range_m,anchor_id,tag_id,x,y,z,ax,ay,az,gt_dist_m,gt_outlier (../shared/data/uwb)"
     _require(cols, ["t", "range_m", "anchor_id", "x", "y", "z"], where, "uwb", hint)
-    xyz = _stack(cols, ["x", "y", "z"])
-    landmark = _stack(cols, ["ax", "ay", "az"]) if {"ax", "ay", "az"} <= set(cols) else None
     meta: dict[str, Any] = {}
     if "gt_outlier" in cols:
         meta["gt_outlier"] = cols["gt_outlier"].astype(bool)
     if "gt_dist_m" in cols:
         meta["gt_dist_m"] = cols["gt_dist_m"]
-    log = RangeLog(
-        t=cols["t"],
-        range=cols["range_m"],
-        odometry=xyz,
-        odometry_kind="position",
-        anchor=_ids(cols["anchor_id"], "anchor_id", where),
-        tag=_ids(cols["tag_id"], "tag_id", where) if "tag_id" in cols else None,
-        true_position=xyz.copy(),
-        landmark_position=landmark,
-        layout="uwb",
-        source=where,
-        meta=meta,
-    )
-    return log
+    xyz = ["x", "y", "z"]  # the trajectory is the odometry and the truth
+    landmark = ["ax", "ay", "az"] if {"ax", "ay", "az"} <= set(cols) else []
+    return _layout_log(cols, where, "uwb", t="t", range_="range_m", odometry=xyz, kind="position", truth=xyz,
+                       landmark=landmark, meta=meta)
 
 
 # -- writing ------------------------------------------------------------------------------
@@ -585,4 +594,5 @@ def join_odometry(ranges: tuple[Any, Any, Any, Any], odometry: RangeLog, *, time
         layout="rangedock", source=source,
         meta={"dropped_outside": int((~inside).sum()), "time_offset_s": float(time_offset),
               "odometry_source": odometry.source},
+        report=odometry.report,
     )

@@ -50,7 +50,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
 
-from ..errors import LinkError
+from ..errors import LinkError, ParameterError
 
 __all__ = ["Px4Sitl", "ENV_VAR", "find_px4_sitl", "default_px4_sitl", "MAX_INSTANCE", "SIH_SENSOR_PARAMS"]
 
@@ -193,13 +193,14 @@ class Px4Sitl:
         env: Mapping[str, str] | None = None,
     ) -> None:
         if instance is not None and not (isinstance(instance, int) and 0 <= instance <= MAX_INSTANCE):
-            raise ValueError(f"instance must be an integer 0-{MAX_INSTANCE} (PX4 -i N), got {instance!r}")
+            raise ParameterError(f"instance must be an integer 0-{MAX_INSTANCE} (PX4 -i N), got {instance!r}")
         if not (isinstance(speed_factor, int | float) and 0.1 <= float(speed_factor) <= 100.0):
-            raise ValueError(f"speed_factor must be a number of times real time in [0.1, 100], got {speed_factor!r}")
+            raise ParameterError(f"speed_factor must be a number of times real time in [0.1, 100], "
+                                 f"got {speed_factor!r}")
         self.params = {**(SIH_SENSOR_PARAMS if sih_sensor_params else {}), **(params or {})}
         for name in self.params:
             if not name or not name.replace("_", "").isalnum() or not name.isupper():
-                raise ValueError(f"PX4 parameter names are upper case letters, digits and _, got {name!r}")
+                raise ParameterError(f"PX4 parameter names are upper case letters, digits and _, got {name!r}")
         self.speed_factor = float(speed_factor)
         self.root = find_px4_sitl(root)
         self._requested_instance = instance
