@@ -153,9 +153,6 @@ def _one_line(exc: BaseException, command: str = "") -> str:
         return f"{exc.filename}: {exc.strerror}"
     if isinstance(exc, UnicodeDecodeError):
         return f"a file given is not UTF-8 text ({text})"
-    if isinstance(exc, OverflowError):
-        detail = exc.args[-1] if exc.args and isinstance(exc.args[-1], str) else text
-        text = f"a value given is too large to compute with ({detail})"
     if not text:
         text = type(exc).__name__
     return "; ".join(line.strip() for line in text.splitlines() if line.strip())
