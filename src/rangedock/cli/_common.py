@@ -111,7 +111,7 @@ GAIN_FIELDS = {"period": "period", "max_speed": "max_speed", "estimator_gain": "
                "control_gain": "control_gain", "excitation_gain": "excitation_gain"}
 
 
-def gain_overrides(args: argparse.Namespace) -> dict[str, float]:
+def gain_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """The gain options given on the command line, as DockingParams keywords."""
     return {f: getattr(args, a) for a, f in GAIN_FIELDS.items() if getattr(args, a, None) is not None}
 

@@ -808,11 +808,11 @@ def write_bag(
             out.append((int(ns[k]), range_topic, "std_msgs/msg/Float64", msg))
     odom_type_name = {"Odometry": "nav_msgs/msg/Odometry", "PoseStamped": "geometry_msgs/msg/PoseStamped",
                       "PoseWithCovarianceStamped": "geometry_msgs/msg/PoseWithCovarianceStamped"}[odom_type]
-    for seq, k in enumerate(np.flatnonzero(first)):
+    for seq, k in enumerate(np.flatnonzero(first).tolist()):
         out.append((int(ns[k]), odom_topic, odom_type_name, odom_msg(int(ns[k]), odo[k], seq)))
     if truth_topic is not None and log.true_position is not None:
         tp = pad(log.true_position)
-        for seq, k in enumerate(np.flatnonzero(first)):
+        for seq, k in enumerate(np.flatnonzero(first).tolist()):
             msg = T["geometry_msgs/msg/PoseStamped"](header=header(int(ns[k]), truth_frame, seq), pose=pose(tp[k]))
             out.append((int(ns[k]), truth_topic, "geometry_msgs/msg/PoseStamped", msg))
     if landmark_topic is not None and log.landmark_position is not None:

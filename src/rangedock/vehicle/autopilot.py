@@ -155,7 +155,7 @@ class Autopilot(ABC):
 
     # -- waiting on the vehicle -----------------------------------------------------------
     def wait_for(self, done: Callable[[], bool], vehicle_seconds: float, what: str, *,
-                 every: Callable[[], None] | None = None, every_s: float = 1.0, poll: float = 0.05,
+                 every: Callable[[], object] | None = None, every_s: float = 1.0, poll: float = 0.05,
                  state: Callable[[], str] | None = None) -> None:
         """Handle messages until ``done()``, calling ``every()`` once per ``every_s`` vehicle
         seconds (and while the vehicle's clock is unknown, at every pass), the heartbeat watched;

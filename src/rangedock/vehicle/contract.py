@@ -308,8 +308,11 @@ class MessageLink(VehicleLink):
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         for attempt in range(retries):
             self.acks.pop(command, None)
-            self.send(lambda mav, a=attempt: mav.command_long_send(self.target_system, self.target_component,
-                                                                   command, a, *p))
+
+            def write(mav: Any, confirmation: int = attempt) -> None:
+                mav.command_long_send(self.target_system, self.target_component, command, confirmation, *p)
+
+            self.send(write)
             t0 = self.vehicle_time
             deadline = time.monotonic() + wall_timeout
             while time.monotonic() < deadline:

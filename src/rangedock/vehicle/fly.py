@@ -117,7 +117,7 @@ class held_signals(_handlers):
 
 #: Columns of the flight log, in order (the first ones are the native log layout of
 #: docs/log-format.md: ``range_m`` is the planar distance the navigator got).
-LOG_COLUMNS = (
+LOG_COLUMNS: tuple[str, ...] = (
     "t_s", "range_m", "dx_m", "dy_m",
     "true_x_m", "true_y_m", "true_z_m", "landmark_x_m", "landmark_y_m", "landmark_z_m",
     "range_3d_m", "relative_height_m", "ekf_north_m", "ekf_east_m", "ekf_down_m",
@@ -432,6 +432,7 @@ class _Flight:
         self.link_cpu = 0.0
         self.nav_cpu = 0.0
         self._last_true: NDArray[np.float64] | None = None
+        self._last_pos: NDArray[np.float64] | None = None
         self._start_true: NDArray[np.float64] | None = None
         self._u = np.zeros(3)
 
@@ -570,7 +571,7 @@ class _Flight:
         """One pass per control period until the flight ends; the first sample starts the clock
         (and the navigator: ``start`` with its range, ``step`` from then on)."""
         link = self.link
-        self._last_pos: NDArray[np.float64] | None = None
+        self._last_pos = None
         odo = Odometer()
         clock: ControlClock | None = None
         start = np.zeros(2)

@@ -49,6 +49,7 @@ import time
 from collections.abc import Mapping
 from pathlib import Path
 from types import TracebackType
+from typing import IO
 
 from ..errors import LinkError, ParameterError
 
@@ -214,7 +215,7 @@ class Px4Sitl:
         self.extra_env = dict(env or {})
         self.process: subprocess.Popen[bytes] | None = None
         self.returncode: int | None = None
-        self._out = None
+        self._out: IO[bytes] | None = None
         if start:
             self.start()
 

@@ -16,6 +16,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import IO
 
 from .. import _validate as check
 from ..errors import LinkError, ParameterError
@@ -150,7 +151,7 @@ class ArduCopterSitl:
         ]
         if not self.serial1:
             cmd += ["--serial1", "none"]
-        self._log = open(self.workdir / "sitl.out", "wb")  # noqa: SIM115 - closed in stop()
+        self._log: IO[bytes] | None = open(self.workdir / "sitl.out", "wb")  # noqa: SIM115 - closed in stop()
         try:
             self.process = subprocess.Popen(cmd, cwd=self.workdir, stdout=self._log, stderr=subprocess.STDOUT,
                                             stdin=subprocess.DEVNULL)
