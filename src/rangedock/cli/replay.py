@@ -177,8 +177,8 @@ def _read_input(args: argparse.Namespace) -> tuple[Any, list[str], dict[str, Any
     if kind == "ulog" and not joined and (args.anchor is not None or args.tag is not None):
         raise CLIError("--anchor/--tag: a PX4 ULog holds one range sensor, chosen with --range-instance, "
                        "--range-device-id or --range-orientation")
-    options = {keyword: getattr(args, n) for n, keyword in _KIND_OPTIONS.get(kind, ("", {}))[1].items()
-               if n in _given(args, [n])}
+    keywords = _KIND_OPTIONS[kind][1] if kind in _KIND_OPTIONS else {}
+    options = {keywords[n]: getattr(args, n) for n in _given(args, keywords)}
     if "landmark" in options and kind == "ulog":
         options["landmark"] = _landmark(options["landmark"])
     log = read_range_log(args.log, odometry_from=args.odometry_from, time_offset=args.time_offset,
