@@ -3,7 +3,7 @@ an internal error (a bug) into one line and exit code 3 (issue 23, item 6).
 
 No traceback, whatever layer raised: argparse, the library's error classes, OSError, MemoryError,
 UnicodeDecodeError for bad input; any other exception, a plain ValueError from inside numpy
-included, is a bug. ``RANGEDOCK_DEBUG=1`` re-raises, with the traceback.
+included, is a bug. ``RANGEDOCK_DEBUG=1`` shows the traceback too, with the same exit code.
 """
 
 from __future__ import annotations
@@ -14,8 +14,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
-from rangedock.cli import main
 
 from ._run import assert_one_line_error, run_cli
 
@@ -130,12 +128,11 @@ def test_overflow_names_the_problem(capsys) -> None:
     assert_one_line_error(code, err)
 
 
-def test_debug_reraises(monkeypatch) -> None:
-    from rangedock.errors import ScenarioError
-
+def test_debug_shows_the_traceback_and_keeps_the_exit_code(monkeypatch, capsys) -> None:
     monkeypatch.setenv("RANGEDOCK_DEBUG", "1")
-    with pytest.raises(ScenarioError):
-        main(["simulate", "no_such_case"])
+    code, _, err = run_cli(["simulate", "no_such_case"], capsys)
+    assert code == 2 and "Traceback (most recent call last)" in err and "ScenarioError" in err
+    assert err.strip().splitlines()[-1].startswith("rangedock simulate: error: no scenario 'no_such_case'")
 
 
 def test_an_unexpected_exception_is_one_line_saying_it_is_a_bug_and_exit_3(monkeypatch, capsys) -> None:
@@ -178,7 +175,7 @@ def test_a_plain_value_error_from_inside_is_an_internal_error_not_bad_input(file
     assert len(lines) == 1 and "Traceback" not in bug.stderr
     assert lines[0].startswith("rangedock replay: internal error: ValueError: ") and "a bug" in lines[0]
     shown = run("replay", files["good_log"], RANGEDOCK_DEBUG="1")
-    assert shown.returncode != 0 and "Traceback (most recent call last)" in shown.stderr
+    assert shown.returncode == 3 and "Traceback (most recent call last)" in shown.stderr
     assert "broadcast_to" in shown.stderr and "ValueError" in shown.stderr
     # the same run on a crafted bad input: bad input, exit 2, one line naming the row and column
     bad = Path(files["good_log"]).with_name("not_a_number.csv")

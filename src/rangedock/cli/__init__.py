@@ -6,8 +6,8 @@ the exit code). Add a module's name to ``_COMMANDS`` to make it part of the tool
 
 Exit codes: 0 success, 1 a result that is "no" (``check``: a condition fails; ``reproduce``: a
 claim is not shown), 2 bad usage or input, 3 an internal error (a bug). Every failure is one line
-on stderr naming the problem; ``RANGEDOCK_DEBUG=1`` in the environment re-raises instead, with the
-traceback.
+on stderr naming the problem; with ``RANGEDOCK_DEBUG=1`` in the environment the traceback comes
+first, and the exit code is the same.
 
 Bad input is told apart from a bug by its type, never by ``ValueError`` alone: the readers and
 checks of the input raise rangedock's own errors (:mod:`rangedock.errors`: ``ParameterError``,
@@ -192,22 +192,27 @@ def main(argv: Sequence[str] | None = None) -> int:
             _quiet_stdout()
             return 0
         except KeyboardInterrupt as exc:
-            if debug:
-                raise
+            _show(exc, debug)
             terminated = isinstance(exc, _interrupt.Terminated)
             print(f"{where}: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
             return 143 if terminated else 130
         except _INPUT_ERRORS + (MemoryError,) as exc:
-            if debug:
-                raise
+            _show(exc, debug)
             print(f"{where}: error: {_one_line(exc, args.command)}", file=sys.stderr)
             return 2
         except Exception as exc:
-            if debug:
-                raise
+            _show(exc, debug)
             print(f"{where}: internal error: {type(exc).__name__}: {_one_line(exc)} (a bug: please report it; "
                   "RANGEDOCK_DEBUG=1 shows the traceback)", file=sys.stderr)
             return 3
+
+
+def _show(exc: BaseException, debug: bool) -> None:
+    """With ``RANGEDOCK_DEBUG=1``, the traceback on stderr before the one line (same exit code)."""
+    if debug:
+        import traceback
+
+        traceback.print_exception(exc, file=sys.stderr)
 
 
 def _ignore_file_size_signal() -> None:
