@@ -46,9 +46,10 @@ from docblock import replace_block
 from shared_data import uwb_data_dir
 
 from rangedock.cli.progress import Progress
+from rangedock.estimators import make_estimator
 from rangedock.io.logs import read_log
 from rangedock.navigator import DockingNavigator
-from rangedock.replay import make_estimator, prepare_replay, replay_params
+from rangedock.replay import prepare_replay, replay_params
 
 #: One anchor of each dataset: (file under data/uwb, anchor, label).
 RECORDINGS = (

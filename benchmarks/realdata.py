@@ -41,7 +41,7 @@ from rangedock import estimators as _estimators
 from rangedock._jsonutil import jsonable
 from rangedock.cli.progress import Progress
 from rangedock.io.logs import read_log
-from rangedock.replay import BATCH_FIT_NAME, available_estimators, prepare_replay, replay, replay_params
+from rangedock.replay import BATCH_FIT_NAME, prepare_replay, replay, replay_params
 
 SEQUENCES = (1, 3, 6)
 ANCHORS = (1, 2, 3, 4)
@@ -371,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
             reason = f"RCV sequences {missing} missing in {base}"
         print(json.dumps({"benchmark": "realdata", "skipped": reason}))
         return 0
-    avail = list(available_estimators())
+    avail = _estimators.available()
     names = list(args.estimators) if args.estimators else avail
     wanted = ("paper", "recommended", "rls", "mig", "ekf")
     unavailable = [n for n in wanted if n not in avail]

@@ -29,7 +29,7 @@ MOVED = {
     "rangedock.analysis.replay": {
         name: getattr(replay, name)
         for name in (
-            "replay", "prepare_replay", "replay_params", "make_estimator", "available_estimators", "ReplayInputs",
+            "replay", "prepare_replay", "replay_params", "ReplayInputs",
             "ReplayResult", "ReplaySummary", "result_from_estimates", "replay_batch_fit", "BATCH_FIT_NAME",
             "DIVERGENCE_THRESHOLD_M",
         )

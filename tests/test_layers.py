@@ -19,7 +19,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "rangedock"
 #: from its own unit and from units of a lower layer only.
 LAYERS: dict[str, int] = {
     "errors": 0,
-    "_validate": 1, "_numeric": 1, "_jsonutil": 1, "_outputs": 1, "_deprecated": 1, "_version": 1,
+    "_validate": 1, "_numeric": 1, "_jsonutil": 1, "_outputs": 1, "_deprecated": 1, "_version": 1, "_registry": 1,
     "_tables": 2,  # writes its CSV under _outputs' rule
     "excitation": 2, "controller": 2, "planar": 2, "gate": 2,
     "params": 3,

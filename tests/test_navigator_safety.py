@@ -102,7 +102,7 @@ def test_estimator_by_name():
     assert type(nav.estimator).__name__ == "PaperEstimator"
     with pytest.raises(ParameterError, match="unknown estimator 'nope'"):
         DockingNavigator(FIG2D, estimator="nope")
-    with pytest.raises(ParameterError, match="estimator must be an Estimator or a name"):
+    with pytest.raises(ParameterError, match="estimator must be a registered name .*, an Estimator or None, got int"):
         DockingNavigator(FIG2D, estimator=42)  # type: ignore[arg-type]
 
 

@@ -14,8 +14,6 @@ from rangedock.errors import LogError, ParameterError
 from rangedock.io.logs import RangeLog, log_from_trajectory
 from rangedock.replay import (
     DIVERGENCE_THRESHOLD_M,
-    available_estimators,
-    make_estimator,
     prepare_replay,
     replay,
     replay_params,
@@ -139,9 +137,10 @@ def test_estimator_object_name_and_errors(fig2d_log: RangeLog) -> None:
     by_name = replay(fig2d_log, params=params, estimator="paper")
     by_object = replay(fig2d_log, params=params, estimator=PaperEstimator(params))
     np.testing.assert_array_equal(by_name.estimate, by_object.estimate)
-    assert "paper" in available_estimators()
-    assert isinstance(make_estimator("paper", params), type(make_estimator(PaperEstimator(params), params)))
-    with pytest.raises(ParameterError, match="unknown estimator 'nonsense'"):
+    by_default = replay(fig2d_log, params=params, estimator=None)
+    np.testing.assert_array_equal(by_default.estimate, by_name.estimate)
+    assert by_name.estimator == by_object.estimator == by_default.estimator == "paper"
+    with pytest.raises(ParameterError, match="unknown estimator 'nonsense'; known: paper, .*or 'batch-fit'"):
         replay(fig2d_log, estimator="nonsense")
     p3 = DockingParams(0.1, 0.75, 10.0, 5.0, 4.0, excitation=excitation.spatial())
     with pytest.raises(ParameterError, match="params are 3D .* odometry is 2D"):

@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _validate as check
 from .controller import control, saturate
 from .errors import MeasurementError, ParameterError
-from .estimators import Estimator, PaperEstimator, by_name
+from .estimators import Estimator, make_estimator
 from .gate import REJECTION_KINDS, RangeGate
 from .params import DockingParams
 
@@ -95,10 +95,10 @@ class DockingNavigator:
     params : DockingParams
     initial_estimate : array_like, shape (m,), optional
         q_hat_0 [m]; zero by default (as in the paper's simulations).
-    estimator : Estimator or str, optional
-        An :class:`~rangedock.estimator.Estimator`, or a name for
-        ``rangedock.estimators.by_name(name, params)`` ("paper", "recommended", "rls", ...; see
-        ``rangedock.estimators.available()``). Defaults to
+    estimator : Estimator, str or None
+        An :class:`~rangedock.estimators.Estimator`, or a registered name ("paper",
+        "recommended", "rls", ...; see ``rangedock.estimators.available()``), built with
+        ``params`` by :func:`rangedock.estimators.make_estimator`. Default None:
         :class:`~rangedock.estimators.PaperEstimator`, the faithful (6).
     max_rejections : int
         Consecutive rejected readings after which the status becomes FAULT (latched until
@@ -217,7 +217,7 @@ class DockingNavigator:
             q0 = self._vector(initial_estimate, "initial_estimate")
             q0 = check.vector(q0, m, "initial_estimate [m]", max_norm=check.MAX_LENGTH).copy()
         self._initial_estimate = q0
-        self.estimator: Estimator = _make_estimator(estimator, params)
+        self.estimator: Estimator = make_estimator(estimator, params)
         self.reset()
 
     # -- state ----------------------------------------------------------------------------
@@ -586,15 +586,3 @@ def timeout_periods(range_timeout: float, period: float) -> float:
         return math.inf
     return max(1, math.ceil(range_timeout / period - 1e-9))
 
-
-def _make_estimator(estimator: object, params: DockingParams) -> Estimator:
-    if estimator is None:
-        return PaperEstimator(params)
-    if isinstance(estimator, Estimator):
-        return estimator
-    if isinstance(estimator, str):
-        return by_name(estimator, params)
-    raise ParameterError(
-        f"estimator must be an Estimator or a name for rangedock.estimators.by_name (such as 'paper'), "
-        f"got {type(estimator).__name__} {estimator!r}"
-    )

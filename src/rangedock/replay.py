@@ -18,7 +18,6 @@ same way by :func:`replay_batch_fit` (``estimator="batch-fit"``): the yardstick.
 
 from __future__ import annotations
 
-import importlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +31,7 @@ from . import excitation as _excitation
 from ._jsonutil import jsonable
 from ._tables import dataframe, write_numeric_csv
 from .errors import LogError, ParameterError
-from .estimators import Estimator, PaperEstimator
+from .estimators import Estimator, make_estimator
 from .estimators.lsq import fit_landmark
 from .gate import RangeGate
 from .io.logs import RangeLog, read_log
@@ -48,8 +47,6 @@ __all__ = [
     "replay_batch_fit",
     "result_from_estimates",
     "replay_params",
-    "make_estimator",
-    "available_estimators",
     "DIVERGENCE_THRESHOLD_M",
     "BATCH_FIT_NAME",
 ]
@@ -59,9 +56,6 @@ DIVERGENCE_THRESHOLD_M = 10.0
 
 #: The estimator name that selects the offline robust batch fit (the yardstick).
 BATCH_FIT_NAME = "batch-fit"
-
-#: The names ``rangedock.estimators.by_name`` is specified to know (issue 3, item 3).
-_CANDIDATE_NAMES = ("paper", "recommended", "rls", "mig", "ekf")
 
 #: Default estimator gain of the replay (the paper's alpha = 10), reduced where (9) needs it.
 _DEFAULT_GAIN = 10.0
@@ -212,68 +206,6 @@ def replay_params(inputs: ReplayInputs, *, estimator_gain: float = _DEFAULT_GAIN
         excitation_gain=0.25 / T,
         excitation=exc,
         terminal_distance=0.0,
-    )
-
-
-def _estimators_module() -> Any | None:
-    try:
-        return importlib.import_module("rangedock.estimators")
-    except ModuleNotFoundError as exc:
-        if exc.name != "rangedock.estimators":
-            raise
-        return None
-
-
-def available_estimators() -> tuple[str, ...]:
-    """Estimator names that :func:`make_estimator` can build in this installation.
-
-    ``paper`` always; the others when ``rangedock.estimators`` exists and knows them. The
-    offline batch fit, :data:`BATCH_FIT_NAME`, is accepted by :func:`replay` in addition.
-    """
-    mod = _estimators_module()
-    if mod is None:
-        return ("paper",)
-    names: list[str] = []
-    listed = getattr(mod, "NAMES", None) or getattr(mod, "names", None)
-    candidates = tuple(listed() if callable(listed) else listed) if listed else _CANDIDATE_NAMES
-    probe = DockingParams(0.1, 0.75, 10.0, 5.0, 1.0)
-    for name in candidates:
-        try:
-            mod.by_name(name, probe)
-        except (ValueError, KeyError, TypeError, NotImplementedError):
-            continue
-        names.append(str(name))
-    if "paper" not in names:
-        names.insert(0, "paper")
-    return tuple(names)
-
-
-def make_estimator(spec: str | Estimator, params: DockingParams) -> Estimator:
-    """An estimator object from a name (``rangedock.estimators.by_name``) or an object as is.
-
-    Without ``rangedock.estimators`` installed only ``"paper"`` (the faithful (6)) is known.
-
-    Raises
-    ------
-    ParameterError
-        For an unknown name (the message lists the known ones).
-    """
-    if isinstance(spec, Estimator):
-        return spec
-    if not isinstance(spec, str):
-        raise ParameterError(f"estimator must be a name or an Estimator object, got {type(spec).__name__}")
-    mod = _estimators_module()
-    if mod is not None:
-        try:
-            est = mod.by_name(spec, params)
-        except (KeyError, ValueError) as exc:
-            raise ParameterError(f"{exc}; or {BATCH_FIT_NAME!r} (the offline batch fit)") from None
-        return est  # type: ignore[no-any-return]
-    if spec == "paper":
-        return PaperEstimator(params)
-    raise ParameterError(
-        f"unknown estimator {spec!r}: this installation has no rangedock.estimators, so only 'paper' "
-        f"and {BATCH_FIT_NAME!r} are available"
     )
 
 
@@ -497,7 +429,7 @@ def result_from_estimates(
 def replay(
     log: RangeLog | str | Path,
     *,
-    estimator: str | Estimator = "paper",
+    estimator: str | Estimator | None = "paper",
     params: DockingParams | None = None,
     odometry_noise: float = 0.0,
     seed: int | np.random.Generator | None = None,
@@ -511,11 +443,12 @@ def replay(
     ----------
     log : RangeLog or path
         Any layout :func:`~rangedock.io.logs.read_log` reads.
-    estimator : str or Estimator
-        A name for ``rangedock.estimators.by_name`` ("paper", the faithful (6), by default;
-        "recommended", "rls", "mig", "ekf" where installed), an :class:`Estimator` object, or
-        ``"batch-fit"`` for the offline robust least-squares fit
-        :func:`rangedock.estimators.lsq.fit_landmark` (the yardstick, not an online estimator).
+    estimator : str, Estimator or None
+        A registered name (``rangedock.estimators.available()``: "paper", the faithful (6), by
+        default; "recommended", "rls", "mig", "ekf", or one of ``register_estimator``), an
+        :class:`Estimator` object (None: the paper's), or ``"batch-fit"`` for the offline robust
+        least-squares fit :func:`rangedock.estimators.lsq.fit_landmark` (the yardstick, not an
+        online estimator).
     params : DockingParams, optional
         Default :func:`replay_params` (T from the median sample interval, U from the largest
         observed speed, Gamma capped by (9)). Its dimension must match the log's odometry.
@@ -544,7 +477,10 @@ def replay(
             f"params are {params.dimension}D (excitation {params.excitation.kind}) but the log's odometry is "
             f"{inputs.dimension}D; use an excitation of dimension {inputs.dimension}"
         )
-    est = make_estimator(estimator, params)
+    try:
+        est = make_estimator(estimator, params)
+    except ParameterError as exc:
+        raise ParameterError(f"{exc}; or {BATCH_FIT_NAME!r} (the offline batch fit)") from None
     # one replayed step spans the time between two ranges, however long: no step-length limit
     nav = DockingNavigator(params, estimator=est, max_rejections=max(inputs.t.shape[0], 1), max_displacement=math.inf,
                           gate=gate)

@@ -81,14 +81,14 @@ def test_window_class_with_another_fallback_is_not_called_recommended(fig2d):
 
 
 def test_the_package_imports_only_downward():
-    """estimators/ may use errors, _validate, _numeric, params, excitation, controller and itself: never the
+    """estimators/ may use errors, _validate, _numeric, _registry, params, excitation, controller and itself: never the
     navigator, the simulator, replay or analysis (which all use it)."""
     import ast
     from pathlib import Path
 
     import rangedock.estimators as pkg
 
-    allowed = {"errors", "_validate", "_numeric", "params", "excitation", "controller"}
+    allowed = {"errors", "_validate", "_numeric", "_registry", "params", "excitation", "controller"}
     for path in Path(pkg.__file__).parent.glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and node.level >= 2:

@@ -46,11 +46,11 @@ from .._jsonutil import jsonable
 from .._outputs import Outputs, write_file
 from .._tables import dataframe
 from ..errors import ParameterError
-from ..estimators import by_name
+from ..estimators import make_estimator
 from ..navigator import DEFAULT_MAX_DISTANCE, NavigatorStatus
 from ..sim.batch import rng as batch_rng
 from ..sim.batch import simulate_batch, unsupported_reason
-from ..sim.batch.worlds import build_estimator, needs_worlds
+from ..sim.batch.worlds import needs_worlds
 from ..sim.scenario import Scenario
 from ..sim.simulate import simulate
 from ..sim.trajectory import STATUS_CODES, criterion_radius, docking_rule
@@ -227,15 +227,12 @@ def random_start(scenario: Scenario, radius: float, rng: np.random.Generator) ->
     return start
 
 
-def _make_estimator(name: str | None, scenario: Scenario) -> Any:
-    if name is None:
-        return None
-    return by_name(name, scenario.params)
-
-
 def _check_estimator(name: str | None, scenario: Scenario) -> None:
     # A wrong name is a usage error: raise before the batch starts, not once per run.
-    _make_estimator(name, scenario)
+    if name is not None and not isinstance(name, str):
+        raise ParameterError(f"estimator must be a registered name (each run builds its own) or None, got "
+                             f"{type(name).__name__} {name!r}")
+    make_estimator(name, scenario.params)
 
 
 def check_start_radius(radius: Any) -> float:
@@ -287,7 +284,7 @@ def batch_unsupported(scenario: Scenario, estimator: str | None = None, kernel: 
     reason = unsupported_reason(scenario, estimator)
     if reason is not None:
         return reason
-    if kernel == "numpy" and needs_worlds(scenario, build_estimator(estimator, scenario)):
+    if kernel == "numpy" and needs_worlds(scenario, make_estimator(estimator, scenario.params)):
         return (
             "the numpy kernel flies the paper's estimator (6) with ideal or Gaussian sensors only; "
             f"estimator {estimator or 'paper'!r} with these sensors needs the numba kernel"
@@ -439,7 +436,7 @@ def run_one(
         if start_radius is not None:
             start = random_start(scenario, float(start_radius), rng)
         world = scenario.replace(uav_start=start)
-        tr = simulate(world, rng=rng, estimator=_make_estimator(estimator, world))
+        tr = simulate(world, rng=rng, estimator=make_estimator(estimator, world.params))
         m = tr.metrics(window=window)
     except Exception as exc:  # noqa: BLE001 - recorded, never raised: a batch always finishes
         return RunResult(

@@ -15,8 +15,6 @@ from ..replay import (
     ReplayInputs,
     ReplayResult,
     ReplaySummary,
-    available_estimators,
-    make_estimator,
     prepare_replay,
     replay,
     replay_batch_fit,
@@ -33,8 +31,6 @@ __all__ = [
     "replay_batch_fit",
     "result_from_estimates",
     "replay_params",
-    "make_estimator",
-    "available_estimators",
     "DIVERGENCE_THRESHOLD_M",
     "BATCH_FIT_NAME",
 ]

@@ -1,7 +1,9 @@
 """Estimators of q = p - p* for the navigator: the paper's (6), robust options, baselines.
 
-``DockingNavigator(params, estimator=by_name("recommended", params))`` plugs one in. Names
-(what the CLI takes):
+``DockingNavigator(params, estimator="recommended")`` plugs one in: a registered name, an
+:class:`Estimator` or None (the paper's) goes through :func:`make_estimator`, the one factory
+the navigator, ``simulate``, replay, the batch engine and Monte Carlo share. The shipped names
+(what the CLI takes; :func:`register_estimator` adds your own):
 
 ============== ===========================================================================
 paper          the faithful adaptive estimator (6) (IROS 2018), the default
@@ -26,16 +28,17 @@ recommended    what docs/estimators.md recommends for real sensors: a causal gro
 * :mod:`.gradient`, :mod:`.rls`, :mod:`.mig`, :mod:`.ekf`, :mod:`.window`, :mod:`.info` - the
   estimators.
 
-This package imports only ``errors``, ``_validate``, ``params`` (and ``excitation``,
-``controller``) from the rest of rangedock: never the navigator, the simulator, replay or
-analysis.
+This package imports only ``errors``, ``_validate``, ``_registry``, ``params`` (and
+``excitation``, ``controller``) from the rest of rangedock: never the navigator, the simulator,
+replay or analysis.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar, overload
 
+from .._registry import Registry
 from ..errors import ParameterError
 from ..params import DockingParams
 from .base import Estimator, EstimatorUpdate
@@ -90,8 +93,10 @@ __all__ = [
     "range_step_consistent",
     "recommended",
     "windowed",
+    "make_estimator",
     "by_name",
     "available",
+    "register_estimator",
     "RECOMMENDED_OPTIONS",
     "RECOMMENDED_WINDOW_OPTIONS",
     "RECOMMENDED_INFO_OPTIONS",
@@ -169,8 +174,8 @@ def recommended(params: DockingParams, **options: Any) -> InformationEstimator:
     any other (those of :data:`RECOMMENDED_OPTIONS` or a KalmanEstimator keyword) to the EKF.
 
     Its :attr:`~Estimator.name` is "recommended" (the name :func:`by_name` and reports use),
-    not the class's "information". The previous ``recommended`` (a sliding window of 1500
-    readings) is :func:`windowed`.
+    given at construction, not the class's "information". The previous ``recommended`` (a
+    sliding window of 1500 readings) is :func:`windowed`.
     """
     info = {k: options.pop(k) for k in list(options) if k in RECOMMENDED_INFO_OPTIONS}
     initial = options.pop("initial_estimate", None)
@@ -178,9 +183,8 @@ def recommended(params: DockingParams, **options: Any) -> InformationEstimator:
     if "range_std" in info:
         ekf["range_std"] = info["range_std"]
     fallback = _kalman(params, ekf)
-    est = InformationEstimator(params, initial, fallback=fallback, **{**RECOMMENDED_INFO_OPTIONS, **info})
-    est.name = "recommended"
-    return est
+    return InformationEstimator(params, initial, fallback=fallback, name="recommended",
+                                **{**RECOMMENDED_INFO_OPTIONS, **info})
 
 
 def windowed(params: DockingParams, **options: Any) -> WindowedEstimator:
@@ -240,29 +244,79 @@ def _paper(params: DockingParams, **options: Any) -> Estimator:
     )
 
 
-_BUILDERS: dict[str, Callable[..., Estimator]] = {
-    "paper": _paper,
-    "gradient": lambda params, **o: GradientEstimator(params, **_split_common(o)),
-    "rls": lambda params, **o: RLSEstimator(params, **_split_common(o)),
-    "mig": lambda params, **o: MultiInnovationEstimator(params, **_split_common(o)),
-    "ekf": lambda params, **o: _kalman(params, o),
-    "recommended": recommended,
-}
+#: The registered estimators: name -> builder, called as ``builder(params, **options)``.
+_ESTIMATORS: Registry[Callable[..., Estimator]] = Registry(
+    "estimator", hint=" (rangedock.estimators.register_estimator adds your own)"
+)
+
+
+_B = TypeVar("_B", bound=Callable[..., Estimator])
+
+
+@overload
+def register_estimator(name: str) -> Callable[[_B], _B]: ...
+@overload
+def register_estimator(name: str, builder: _B) -> _B: ...
+
+
+def register_estimator(name: str, builder: _B | None = None) -> _B | Callable[[_B], _B]:
+    """Make an estimator known by ``name`` wherever an estimator is chosen by name.
+
+    :func:`make_estimator` and :func:`by_name` then build it, so the navigator
+    (``DockingNavigator(params, estimator=name)``), :func:`rangedock.simulate`,
+    :func:`rangedock.replay.replay`, the batch engine, :func:`rangedock.analysis.monte_carlo`
+    and the CLI's ``--estimator`` take the name.
+
+    Parameters
+    ----------
+    name : str
+        The name; one registered already (the shipped ones included) raises
+        :class:`ParameterError`.
+    builder : callable, optional
+        ``builder(params, **options) -> Estimator``: usually the :class:`Estimator` subclass
+        itself, whose ``name`` should be ``name`` (reports show ``estimate.name``, and
+        ``by_name(k, params).name == k`` holds for every shipped name). Without it,
+        ``register_estimator(name)`` is a decorator for the class or function.
+
+    Returns
+    -------
+    The builder (or the decorator), unchanged.
+
+    Notes
+    -----
+    Register at the top level of the script or of a module it imports (not under
+    ``if __name__ == "__main__":``): the worker processes of ``executor="processes"`` are
+    spawned afresh and re-run the script's top level, so they know the name too (a Dask worker
+    knows it only if it imports the registering module). The batch engine flies only the
+    estimators with a compiled core (paper, ekf, recommended): ``monte_carlo(engine="auto")``
+    flies a user's estimator in the loop engine.
+    """
+    if builder is None:
+        return _ESTIMATORS.register(name)  # type: ignore[return-value]
+    return _ESTIMATORS.register(name, builder)
+
+
+register_estimator("paper", _paper)
+register_estimator("gradient", lambda params, **o: GradientEstimator(params, **_split_common(o)))
+register_estimator("rls", lambda params, **o: RLSEstimator(params, **_split_common(o)))
+register_estimator("mig", lambda params, **o: MultiInnovationEstimator(params, **_split_common(o)))
+register_estimator("ekf", lambda params, **o: _kalman(params, o))
+register_estimator("recommended", recommended)
 
 
 def available() -> list[str]:
-    """The names :func:`by_name` (and the CLI's ``--estimator``) accept."""
-    return list(_BUILDERS)
+    """The names :func:`by_name` (and the CLI's ``--estimator``) accept, in registration order."""
+    return _ESTIMATORS.names()
 
 
 def by_name(name: str, params: DockingParams, **options: Any) -> Estimator:
-    """Build an estimator from its name.
+    """Build an estimator from its registered name.
 
     Parameters
     ----------
     name : str
         One of :func:`available`: "paper" (default of the CLI), "recommended", "gradient",
-        "rls", "mig", "ekf".
+        "rls", "mig", "ekf", or one added with :func:`register_estimator`.
     params : DockingParams
     **options
         Keywords of the estimator's class, plus the flat forms ``gate_sigmas``,
@@ -272,12 +326,47 @@ def by_name(name: str, params: DockingParams, **options: Any) -> Estimator:
     Raises
     ------
     ParameterError
-        For an unknown name (the message lists the known ones) or an option the estimator
-        does not take.
+        For an unknown name (the message lists the known ones), an option the estimator
+        does not take, or a builder that does not return an :class:`Estimator`.
     """
-    if name not in _BUILDERS:
-        raise ParameterError(f"unknown estimator {name!r}; choose one of {', '.join(available())}")
+    builder = _ESTIMATORS.lookup(name)
     try:
-        return _BUILDERS[name](params, **options)
+        est = builder(params, **options)
     except TypeError as exc:
         raise ParameterError(f"estimator {name!r}: {exc}") from None
+    if not isinstance(est, Estimator):
+        raise ParameterError(f"estimator {name!r}: its builder returned a {type(est).__name__}, not an Estimator")
+    return est
+
+
+def make_estimator(spec: Estimator | str | None, params: DockingParams) -> Estimator:
+    """The estimator to fly: from a registered name, an instance (used as it is) or None.
+
+    The one factory behind every ``estimator=`` of rangedock: the navigator, ``simulate``,
+    replay, the batch engine and Monte Carlo.
+
+    Parameters
+    ----------
+    spec : str, Estimator or None
+        A name of :func:`available` (built by :func:`by_name` with ``params``), an
+        :class:`Estimator` (returned as it is: its state is the caller's), or None for the
+        paper's estimator (6), ``by_name("paper", params)``.
+    params : DockingParams
+        What a name is built with.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name (the message lists the registered ones) or anything else than a
+        name, an Estimator or None.
+    """
+    if isinstance(spec, Estimator):
+        return spec
+    if spec is None:
+        return by_name("paper", params)
+    if isinstance(spec, str):
+        return by_name(spec, params)
+    raise ParameterError(
+        f"estimator must be a registered name ({', '.join(available())}), an Estimator or None, "
+        f"got {type(spec).__name__} {spec!r}"
+    )

@@ -297,6 +297,8 @@ class InformationEstimator(Estimator):
     bias_std : float
         The sensor's prior on the range bias, b ~ N(0, bias_std^2) [m] (default 0.3): the
         biased model is fitted under it (MAP) and scored with it.
+    name : str, optional
+        What reports call it (default "information"; ``recommended`` gives "recommended").
     """
 
     name = "information"
@@ -318,11 +320,14 @@ class InformationEstimator(Estimator):
         scale_floor: float = 0.01,
         criterion: str = "aic",
         bias_std: float = 0.3,
+        name: str | None = None,
     ) -> None:
         if not isinstance(params, DockingParams):
             raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
         if not isinstance(fallback, Estimator):
             raise ParameterError(f"fallback must be an Estimator, got {type(fallback).__name__}")
+        if name is not None:
+            self.name = name
         self.params = params
         self.m = params.dimension
         self.fallback = fallback

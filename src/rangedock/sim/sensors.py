@@ -12,8 +12,8 @@ Defaults and where they come from are tabled in ``docs/sensors.md``; the real-da
 printed by ``python benchmarks/uwb_sensor_stats.py`` from ``../shared/data/uwb/*/*_meta.json``
 and the range files next to them.
 
-New models register themselves with :func:`register` under the ``kind`` name that scenario
-files use: ``[[sensors.range]] kind = "gaussian" std = 0.1``.
+New models register themselves with :func:`register_sensor` under the ``kind`` name that
+scenario files use: ``[[sensors.range]] kind = "gaussian" std = 0.1``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .. import _validate as check
-from ..errors import ScenarioError
+from .._registry import Registry
+from ..errors import ParameterError, ScenarioError
 
 __all__ = [
     "RangeModel",
@@ -49,7 +50,7 @@ __all__ = [
     "OdometryDropout",
     "realistic_uwb",
     "drifting_odometry",
-    "register",
+    "register_sensor",
     "range_model_from_dict",
     "odometry_model_from_dict",
     "chain_from_list",
@@ -58,8 +59,10 @@ __all__ = [
     "UWB_DEFAULTS",
 ]
 
-RANGE_MODELS: dict[str, type[RangeModel]] = {}
-ODOMETRY_MODELS: dict[str, type[OdometryModel]] = {}
+#: Range models by ``kind`` (read-only mapping; :func:`register_sensor` adds to it).
+RANGE_MODELS: Registry[type[RangeModel]] = Registry("range model kind", unknown=ScenarioError)
+#: Odometry models by ``kind``.
+ODOMETRY_MODELS: Registry[type[OdometryModel]] = Registry("odometry model kind", unknown=ScenarioError)
 
 _M = TypeVar("_M", bound="type[Any]")
 
@@ -90,15 +93,19 @@ UWB_DEFAULTS: dict[str, float] = {
 }
 
 
-def register(kind: str) -> Callable[[_M], _M]:
-    """Class decorator: make a sensor model available to scenario files as ``kind``."""
+def register_sensor(kind: str) -> Callable[[_M], _M]:
+    """Class decorator: make a :class:`RangeModel` or :class:`OdometryModel` subclass (a
+    dataclass) available to scenario files as ``kind`` (and set its ``kind``).
+
+    A kind registered already for that sensor raises :class:`~rangedock.errors.ParameterError`.
+    """
 
     def wrap(cls: _M) -> _M:
-        registry: dict[str, Any] = RANGE_MODELS if issubclass(cls, RangeModel) else ODOMETRY_MODELS
-        if kind in registry:
-            raise ValueError(f"sensor model kind {kind!r} is registered twice")
+        if not (isinstance(cls, type) and issubclass(cls, (RangeModel, OdometryModel))):
+            raise ParameterError(f"register_sensor({kind!r}) takes a RangeModel or OdometryModel subclass, got {cls!r}")
+        registry: Registry[Any] = RANGE_MODELS if issubclass(cls, RangeModel) else ODOMETRY_MODELS
+        registry.register(kind, cls)
         cls.kind = kind
-        registry[kind] = cls
         return cls
 
     return wrap
@@ -182,7 +189,7 @@ def _missing(value: float | None) -> bool:
 
 
 # -- range models ---------------------------------------------------------------------------
-@register("gaussian")
+@register_sensor("gaussian")
 @dataclass
 class GaussianRangeNoise(RangeModel):
     """Additive N(0, std^2) on every range [m].
@@ -200,7 +207,7 @@ class GaussianRangeNoise(RangeModel):
         return value + self.std * float(rng.standard_normal())
 
 
-@register("bias")
+@register_sensor("bias")
 @dataclass
 class RangeBias(RangeModel):
     """A constant offset: reading = value + bias [m].
@@ -219,7 +226,7 @@ class RangeBias(RangeModel):
         return value + self.bias
 
 
-@register("scale")
+@register_sensor("scale")
 @dataclass
 class RangeScale(RangeModel):
     """A scale error: reading = (1 + error) value (clock-rate or antenna-delay mismatch).
@@ -240,7 +247,7 @@ class RangeScale(RangeModel):
         return (1.0 + self.error) * value
 
 
-@register("quantise")
+@register_sensor("quantise")
 @dataclass
 class RangeQuantisation(RangeModel):
     """Round to a multiple of ``step`` [m]: reading = step * round(value / step).
@@ -260,7 +267,7 @@ class RangeQuantisation(RangeModel):
         return self.step * round(value / self.step)
 
 
-@register("nlos")
+@register_sensor("nlos")
 @dataclass
 class NLOSOutliers(RangeModel):
     """Non-line-of-sight: with probability ``probability`` the range reads long by an excess
@@ -292,7 +299,7 @@ class NLOSOutliers(RangeModel):
         return value + self.scale * float(rng.random())
 
 
-@register("gross_outliers")
+@register_sensor("gross_outliers")
 @dataclass
 class GrossOutliers(RangeModel):
     """Gross errors: with probability ``probability`` the reading is off by |e| uniform in
@@ -326,7 +333,7 @@ class GrossOutliers(RangeModel):
         return value - size if rng.random() < self.negative_fraction else value + size
 
 
-@register("dropout")
+@register_sensor("dropout")
 @dataclass
 class RangeDropout(RangeModel):
     """Independent dropouts: each reading is lost (nan) with probability ``probability``.
@@ -344,7 +351,7 @@ class RangeDropout(RangeModel):
         return math.nan if rng.random() < self.probability else value
 
 
-@register("burst_dropout")
+@register_sensor("burst_dropout")
 @dataclass
 class BurstDropout(RangeModel):
     """Dropouts in bursts: bursts start as a Poisson process of ``rate`` [1/s]; a burst that
@@ -380,7 +387,7 @@ class BurstDropout(RangeModel):
         return value
 
 
-@register("rate")
+@register_sensor("rate")
 @dataclass
 class RangeRate(RangeModel):
     """A range sensor slower than the control loop: a new reading at ``rate_hz`` [Hz] (the
@@ -420,7 +427,7 @@ class RangeRate(RangeModel):
 
 
 # -- odometry models ------------------------------------------------------------------------
-@register("gaussian")
+@register_sensor("gaussian")
 @dataclass
 class GaussianOdometryNoise(OdometryModel):
     """Additive N(0, std^2) on each axis of every displacement [m] (journal: std = 0.01 m).
@@ -445,7 +452,7 @@ class GaussianOdometryNoise(OdometryModel):
         return value + self.std * rng.standard_normal(value.shape[0])
 
 
-@register("scale")
+@register_sensor("scale")
 @dataclass
 class OdometryScale(OdometryModel):
     """A scale error: reading = (1 + error) value, ``error`` common or one per axis.
@@ -472,7 +479,7 @@ class OdometryScale(OdometryModel):
         return (1.0 + _axis_array(self.error, value.shape[0], "odometry scale error")) * value
 
 
-@register("bias_drift")
+@register_sensor("bias_drift")
 @dataclass
 class OdometryBiasDrift(OdometryModel):
     """A slowly drifting bias: reading_k = value_k + b_k, b_k = b_{k-1} + w_k,
@@ -515,7 +522,7 @@ class OdometryBiasDrift(OdometryModel):
         return value + self._bias
 
 
-@register("dropout")
+@register_sensor("dropout")
 @dataclass
 class OdometryDropout(OdometryModel):
     """Lost displacements: with probability ``probability`` the reading is nan on every axis
@@ -684,14 +691,12 @@ def drifting_odometry(
     return SensorChain(models)
 
 
-def _from_dict(table: dict[str, Any], registry: dict[str, Any], what: str) -> Any:
+def _from_dict(table: dict[str, Any], registry: Registry[Any], what: str) -> Any:
     if not isinstance(table, dict):
         raise ScenarioError(f"a {what} model must be a table such as {{kind = \"gaussian\"}}, got {table!r}")
     table = dict(table)
     kind = table.pop("kind", None)
-    if not isinstance(kind, str) or kind not in registry:
-        raise ScenarioError(f"unknown {what} model kind {kind!r}; known: {sorted(registry)}")
-    cls = registry[kind]
+    cls = registry.lookup(kind)
     names = {f.name for f in fields(cls)}
     unknown = sorted(set(map(str, table)) - names)
     if unknown:

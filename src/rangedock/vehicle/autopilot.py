@@ -26,18 +26,19 @@ loop itself keeps a setpoint stream going (it commands every control period), wh
 PX4's OFFBOARD needs; :meth:`enter_command_mode` of a stack whose :attr:`stream_before_mode`
 is True must stream zero-velocity setpoints itself until the mode is accepted.
 
-A new stack is a subclass with ``register_autopilot``; :func:`detect` picks the class whose
+A new stack is a subclass decorated with :func:`register_autopilot` (under its ``name``; a name
+registered already raises ``ParameterError``); :func:`detect` picks the class whose
 :meth:`Autopilot.matches` accepts the vehicle's heartbeat.
 """
 
 from __future__ import annotations
 
-import importlib
 import math
 import time
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
+from .._registry import Registry
 from ..errors import LinkError
 from .link import MAV_CMD_REQUEST_MESSAGE, MavlinkLink
 
@@ -48,11 +49,14 @@ MAV_MODE_FLAG_CUSTOM_MODE_ENABLED = 1
 MAV_STATE_ACTIVE = 4
 MSG_GPS_GLOBAL_ORIGIN = 49
 
-_REGISTRY: dict[str, type[Autopilot]] = {}
-
-#: Modules of this package that hold stacks (each registers its class on import); a module
-#: missing from the installation is skipped.
+#: Modules of this package that hold stacks (each registers its class on import, so they are
+#: imported by name on the first look-up: they import this module, not the other way round); a
+#: module missing from the installation is skipped.
 STACK_MODULES: tuple[str, ...] = ("ardupilot", "px4")
+
+_AUTOPILOTS: Registry[type[Autopilot]] = Registry(
+    "autopilot", unknown=LinkError, modules=tuple(f"{__package__}.{m}" for m in STACK_MODULES)
+)
 
 
 class Autopilot(ABC):
@@ -220,31 +224,22 @@ class Autopilot(ABC):
 
 
 def register_autopilot(cls: type[Autopilot]) -> type[Autopilot]:
-    """Class decorator: make a stack known to :func:`detect` and ``rangedock fly --autopilot``."""
-    _REGISTRY[cls.name] = cls
-    return cls
+    """Class decorator: make a stack known to :func:`detect` and ``rangedock fly --autopilot``
+    under its ``name`` (one registered already raises :class:`~rangedock.errors.ParameterError`)."""
+    return _AUTOPILOTS.register(cls.name, cls)
 
 
 def autopilots() -> dict[str, type[Autopilot]]:
     """The registered stacks by name (importing the shipped ones first)."""
-    for module in STACK_MODULES:  # by name: the stacks import this module, not the other way round
-        name = f"{__package__}.{module}"
-        try:
-            importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name != name:
-                raise
-    return dict(_REGISTRY)
+    return dict(_AUTOPILOTS)
 
 
 def detect(link: MavlinkLink, name: str | None = None) -> Autopilot:
     """The :class:`Autopilot` for the vehicle behind ``link``: the one named, or the one whose
     ``matches`` accepts the vehicle's heartbeat; :class:`LinkError` when none does."""
-    known = autopilots()
     if name is not None:
-        if name not in known:
-            raise LinkError(f"unknown autopilot {name!r}; known: {', '.join(sorted(known))}")
-        return known[name](link)
+        return _AUTOPILOTS.lookup(name)(link)
+    known = autopilots()
     for cls in known.values():
         if cls.matches(link.heartbeat):
             return cls(link)

@@ -276,7 +276,7 @@ def test_bad_input_is_refused_naming_it() -> None:
         simulate_batch(sc, np.zeros((2, 2)) + 5.0, overrides={"max_speed": 1.0})
     with pytest.raises(ParameterError, match="unknown estimator 'nope'"):
         simulate_batch(sc, estimator="nope")
-    with pytest.raises(ParameterError, match="estimator must be a name"):
+    with pytest.raises(ParameterError, match="estimator must be a registered name"):
         simulate_batch(sc, estimator=3)  # type: ignore[arg-type]
     with pytest.raises(ParameterError, match="no core for estimator 'rls'|'rls'"):
         simulate_batch(_load("fig2d"), estimator="rls")

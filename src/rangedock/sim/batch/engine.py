@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 
 from ... import _validate as check
 from ...errors import ParameterError, ScenarioError
-from ...estimators import Estimator
+from ...estimators import Estimator, make_estimator
 from ..landmark import StaticLandmark
 from ..scenario import Scenario
 from ..sensors import GaussianOdometryNoise, GaussianRangeNoise, SensorChain
@@ -143,7 +143,7 @@ def simulate_batch(
         raise ParameterError(f"kernel must be 'numba', 'numpy' or 'worlds', got {kernel!r}")
     if not isinstance(scenario, Scenario):
         raise ScenarioError(f"simulate_batch needs a rangedock.Scenario, got {type(scenario).__name__}")
-    est = worlds.build_estimator(estimator, scenario)
+    est = make_estimator(estimator, scenario.params)
     per_world = kernel == "worlds" or worlds.needs_worlds(scenario, est)
     if per_world:
         if kernel == "numpy":

@@ -17,6 +17,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ... import _validate as check
 from ...errors import ParameterError, ScenarioError
+from ...estimators import make_estimator
 from ...navigator import DEFAULT_MAX_DISTANCE, timeout_periods
 from ..landmark import OrbitingLandmark, StaticLandmark
 from ..scenario import Scenario
@@ -276,7 +277,7 @@ def unsupported_reason(scenario: Scenario, estimator: Any = None) -> str | None:
 
     est = None
     try:
-        est = worlds.build_estimator(estimator, scenario)
+        est = make_estimator(estimator, scenario.params)
         if not worlds.needs_worlds(scenario, est):
             make_problem(scenario)
             return None

@@ -15,13 +15,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ...errors import ParameterError, ScenarioError
-from ...estimators import Estimator, PaperEstimator, by_name
+from ...estimators import Estimator, PaperEstimator
 from ...navigator import DEFAULT_MAX_DISTANCE, DEFAULT_MAX_STEP_FACTOR, timeout_periods
 from .. import sensors as S
 from ..scenario import Scenario
 from .shares import in_shares, joined
 
-__all__ = ["needs_worlds", "build_estimator", "sensor_layout", "estimator_layout", "run", "WORLD_OVERRIDES"]
+__all__ = ["needs_worlds", "sensor_layout", "estimator_layout", "run", "WORLD_OVERRIDES"]
 
 #: Per-world overrides the per-world kernel takes (the others change the estimator's or the
 #: sensors' settings, which the kernel shares between worlds).
@@ -35,21 +35,6 @@ _RANGE = {
 _ODOMETRY = {S.GaussianOdometryNoise: 11, S.OdometryScale: 12, S.OdometryBiasDrift: 13, S.OdometryDropout: 14}
 #: Random draws a stage may take per step (range stages; odometry: per axis where "m").
 _DRAWS = {1: 1, 2: 0, 3: 0, 4: 0, 5: 2, 6: 3, 7: 1, 8: 1, 9: 0, 12: 0, 14: 1}
-
-
-def build_estimator(estimator: Estimator | str | None, scenario: Scenario) -> Estimator:
-    """The estimator instance a batch flies: a name for ``rangedock.estimators.by_name`` (None:
-    the paper's (6)) or an instance (not used by the kernel itself: it reads its settings)."""
-    if estimator is None:
-        return PaperEstimator(scenario.params)
-    if isinstance(estimator, Estimator):
-        return estimator
-    if isinstance(estimator, str):
-        return by_name(estimator, scenario.params)
-    raise ParameterError(
-        f"estimator must be a name for rangedock.estimators.by_name (such as 'recommended') or an Estimator, "
-        f"got {type(estimator).__name__} {estimator!r}"
-    )
 
 
 def _gaussian_only(chain: S.SensorChain, cls: type) -> bool:
