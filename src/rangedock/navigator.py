@@ -26,8 +26,14 @@ DEFAULT_MAX_DISTANCE = 10_000.0
 #: the commands (default); it is rejected like a non-finite one.
 DEFAULT_MAX_STEP_FACTOR = 100.0
 #: Seconds without an accepted range after which a RUNNING navigator enters FAULT (default).
-#: 50 periods at the paper's T = 0.1 s, the same span as DEFAULT_MAX_REJECTIONS: see
-#: :class:`DockingNavigator` for why.
+#: Why 5 s: a UWB range normally arrives every period (T = 0.1 s), and dead-reckoning on odometry
+#: for a second or two is harmless, but the shipped ``fig2d_realistic`` sensor has 2 s dropout
+#: bursts (real RCV recordings have gaps of 2 s and more at 0.007 bursts/s) and a slow sensor
+#: (``RangeRate``, about 6 Hz on RCV) leaves several empty periods between readings; 5 s clears
+#: those with a margin, matches DEFAULT_MAX_REJECTIONS (50 periods at T = 0.1 s, so a sensor that
+#: answers garbage and one that stops answering fault after the same time), and at U = 0.75 m/s
+#: bounds the dead-reckoned flight to 3.75 m, over which the odometry errors of docs/sensors.md
+#: (2 % scale, a few cm/s of drift) stay at decimetres.
 DEFAULT_RANGE_TIMEOUT = 5.0
 #: The physics gate a navigator gets unless told otherwise: a real UWB module and optical-flow
 #: odometry (:class:`~rangedock.gate.RangeGate`'s defaults).
@@ -83,6 +89,184 @@ def _finite(x: NDArray[np.float64]) -> bool:
     return bool(np.isfinite(x).all())  # the square overflowed, or something is not finite
 
 
+class _Supervisor:
+    """The navigator's status and why: what each period's reading did to it, and nothing else.
+
+    WAITING -> RUNNING at the first accepted range; RUNNING -> DOCKED at an accepted range below
+    the terminal distance that may dock; -> FAULT after ``max_rejections`` rejected readings in
+    a row, or ``timeout_periods`` periods without an accepted range while RUNNING, or a command
+    that is not finite. FAULT is latched: :meth:`recover` (the operator) or ``recover_after``
+    accepted readings in a row (hysteresis) leave it. DOCKED is left only by :meth:`reset`.
+    It counts the rejections (in all and by reason) but never sees an estimate or a command.
+    """
+
+    __slots__ = ("max_rejections", "recover_after", "terminal_distance", "period", "range_timeout",
+                 "timeout_periods", "status", "reason", "consecutive", "good_in_fault", "without_range",
+                 "rejections", "counts")
+
+    def __init__(self, max_rejections: int, recover_after: int | None, terminal_distance: float,
+                 period: float) -> None:
+        self.max_rejections = max_rejections
+        self.recover_after = recover_after
+        self.terminal_distance = terminal_distance
+        self.period = period
+        self.range_timeout = math.inf
+        self.timeout_periods = math.inf
+        self.reset()
+
+    def reset(self) -> None:
+        self.status = NavigatorStatus.WAITING
+        self.reason = ""  # why FAULT was entered (kept, but only reported, while in FAULT)
+        self.consecutive = 0  # rejected readings in a row
+        self.good_in_fault = 0  # accepted readings in a row while in FAULT (for recover_after)
+        self.without_range = 0  # periods since the last accepted range (for the range timeout)
+        self.rejections = 0
+        self.counts: dict[str, int] = dict.fromkeys(REJECTION_KINDS, 0)
+
+    def accepted(self, d: float, may_dock: bool) -> None:
+        """A range d [m] was accepted (``may_dock``: it agrees with the one before it)."""
+        self.consecutive = 0
+        self.without_range = 0
+        status = self.status
+        if status is NavigatorStatus.FAULT and self.recover_after is not None:
+            # Hysteresis: FAULT is entered after max_rejections bad readings in a row and left
+            # only after recover_after good ones in a row, so a marginal sensor cannot flap.
+            self.good_in_fault += 1
+            if self.good_in_fault >= self.recover_after:
+                self.good_in_fault = 0
+                status = NavigatorStatus.RUNNING
+        if status is NavigatorStatus.WAITING:
+            status = NavigatorStatus.RUNNING
+        if status is not NavigatorStatus.FAULT:
+            self.reason = ""
+        if status is NavigatorStatus.RUNNING and d < self.terminal_distance and may_dock:
+            status = NavigatorStatus.DOCKED
+        self.status = status
+
+    def rejected(self, reason: str, kind: str) -> None:
+        """A reading (or its displacement) was rejected, for ``reason``, counted under ``kind``."""
+        self.rejections += 1
+        self.counts[kind] += 1
+        self.consecutive += 1
+        self.good_in_fault = 0
+        if self.status is NavigatorStatus.DOCKED or self.status is NavigatorStatus.FAULT:
+            return
+        if self.consecutive >= self.max_rejections:
+            self.fault(f"{self.consecutive} consecutive rejected readings (last: {reason})")
+        else:
+            self.check_timeout()
+
+    def check_timeout(self) -> None:
+        """FAULT if RUNNING and ``timeout_periods`` periods have passed without an accepted range."""
+        if self.without_range >= self.timeout_periods and self.status is NavigatorStatus.RUNNING:
+            self.fault(
+                f"range timeout: no accepted range for {self.without_range * self.period:g} s "
+                f"({self.without_range} periods; range_timeout = {self.range_timeout:g} s)"
+            )
+
+    def fault(self, reason: str) -> None:
+        self.status = NavigatorStatus.FAULT
+        self.good_in_fault = 0
+        self.reason = reason
+
+    def recover(self, has_range: bool) -> None:
+        """Leave FAULT (to RUNNING, or WAITING without a range yet), the counters from zero."""
+        if self.status is NavigatorStatus.FAULT:
+            self.consecutive = 0
+            self.good_in_fault = 0
+            self.without_range = 0
+            self.reason = ""
+            self.status = NavigatorStatus.RUNNING if has_range else NavigatorStatus.WAITING
+
+
+class _Anchor:
+    """The last accepted range, the anchor of the next pair, and what was measured since it; with
+    the physics gate's memory (:mod:`rangedock.gate`) of the readings it refused since then.
+
+    (5) pairs a range with an earlier one over the displacement Phi measured between them. Kept
+    here: that earlier range (``distance``), Phi (``accumulated``) and the periods it spans
+    (``steps``); whether the next range can pair with it (``paired``: no unknown move since) and
+    whether it has reached the estimator (not ``pending``: with the gate, a range does only once
+    the next one agrees with it); and the chain of refused readings that may outvote it.
+    """
+
+    __slots__ = ("period", "dimension", "zeros", "gain", "distance", "paired", "pending", "accumulated", "steps",
+                 "candidate", "replacements")
+
+    def __init__(self, period: float, dimension: int, zeros: NDArray[np.float64]) -> None:
+        self.period = period
+        self.dimension = dimension
+        self.zeros = zeros
+        # the noise gain dd/dr of the anchor (1 but for reduced distances: PlanarDockingLoop)
+        self.gain = 1.0
+        self.reset()
+
+    def reset(self) -> None:
+        self.distance: float | None = None
+        self.paired = False
+        self.pending = False
+        self.accumulated = self.zeros
+        self.steps = 0
+        #: [d, displacement since, steps since, readings it agreed with, noise gain] of the last
+        #: refused reading, or None
+        self.candidate: list | None = None
+        self.replacements = 0
+
+    def accepted(self, d: float, gain: float) -> None:
+        """d [m], of noise gain ``gain``, is the new anchor."""
+        self.distance = d
+        self.gain = gain
+        self.paired = True
+        self.accumulated = self.zeros
+        self.steps = 0
+
+    def moved(self, displacement: NDArray[np.float64]) -> None:
+        self.accumulated = self.accumulated + displacement
+        self.steps += 1
+        candidate = self.candidate
+        if candidate is not None:
+            candidate[1] = candidate[1] + displacement
+            candidate[2] += 1
+
+    def lost(self, dead_reckoned: NDArray[np.float64]) -> None:
+        """The move is unknown: dead-reckon it and break the pair."""
+        self.accumulated = self.accumulated + dead_reckoned
+        self.paired = False
+        self.candidate = None
+
+    def judge(self, gate: RangeGate, d: float, gain: float) -> None | str | NDArray[np.float64]:
+        """The gate on a paired reading d [m] of noise gain ``gain``.
+
+        None: d agrees with the anchor. A str: d is refused (why), and joins the chain of refused
+        readings. An array: d is the ``confirm``-th reading in a row to agree with the refused one
+        before it (the second, for a ``pending`` anchor): that refused reading is the anchor now,
+        paired with d, and the array is the displacement from it to the old anchor, which moves
+        the estimate back to it (the estimate dead-reckoned to the new anchor).
+        """
+        T, m, acc = self.period, self.dimension, self.accumulated
+        last: float = self.distance  # type: ignore[assignment]
+        band = gate.band(math.sqrt(float(acc @ acc)), self.steps, T, m, max(gain, self.gain))
+        if abs(d - last) <= band:
+            self.candidate = None
+            return None
+        candidate = self.candidate
+        agreeing = 0
+        if candidate is not None:
+            c_d, c_acc, c_steps, c_agree, c_gain = candidate
+            if abs(d - c_d) <= gate.band(math.sqrt(float(c_acc @ c_acc)), c_steps, T, m, max(gain, c_gain)):
+                agreeing = c_agree + 1
+                if agreeing + 1 >= (2 if self.pending else gate.confirm):
+                    shift: NDArray[np.float64] = acc - c_acc
+                    self.distance, self.accumulated, self.steps, self.gain = c_d, c_acc, c_steps, c_gain
+                    self.pending = True
+                    self.candidate = None
+                    self.replacements += 1
+                    return shift
+        self.candidate = [d, self.zeros, 0, agreeing, gain]
+        return (f"ruled out by the physics gate: |{d:.6g} - {last:.6g}| m > {band:.3g} m possible over "
+                f"the {math.sqrt(float(acc @ acc)):.3g} m measured since")
+
+
 class DockingNavigator:
     """Algorithm 1 of Nguyen et al., one control period per call.
 
@@ -120,15 +304,7 @@ class DockingNavigator:
         ceil(range_timeout / T), over every period since the last accepted range: periods with
         no reading (``distance=None``) and periods with a rejected one alike. Default 5 s.
         ``math.inf`` turns it off. Not counted while WAITING (no range yet: already commanding
-        zero) or DOCKED (hovering). Why 5 s: a UWB range normally arrives every period
-        (T = 0.1 s), and dead-reckoning on odometry for a second or two is harmless, but the
-        shipped ``fig2d_realistic`` sensor has 2 s dropout bursts (real RCV recordings have gaps
-        of 2 s and more at 0.007 bursts/s) and a slow sensor (``RangeRate``, about 6 Hz on RCV)
-        leaves several empty periods between readings; 5 s clears those with a margin, matches
-        ``max_rejections`` (50 periods at T = 0.1 s, so a sensor that answers garbage and one
-        that stops answering fault after the same time), and at U = 0.75 m/s bounds the
-        dead-reckoned flight to 3.75 m, over which the odometry errors of docs/sensors.md
-        (2 % scale, a few cm/s of drift) stay at decimetres.
+        zero) or DOCKED (hovering). Why 5 s: see :data:`DEFAULT_RANGE_TIMEOUT`.
     recover_after : int or None
         Accepted readings in a row after which FAULT clears by itself (hysteresis: a single good
         reading between bad ones never clears it). None (default): FAULT stays until
@@ -184,10 +360,10 @@ class DockingNavigator:
         if not isinstance(params, DockingParams):
             raise ParameterError(f"params must be a DockingParams, got {type(params).__name__}")
         self.params = params
-        self.max_rejections = check.count(max_rejections, "max_rejections")
         if recover_after is not None:
             recover_after = check.count(recover_after, "recover_after (or None)")
-        self.recover_after = recover_after
+        self._supervisor = _Supervisor(check.count(max_rejections, "max_rejections"), recover_after,
+                                       params.terminal_distance, params.period)
         self.max_distance = _limit(max_distance, "max_distance", "[m]")
         if max_displacement is None:
             max_displacement = DEFAULT_MAX_STEP_FACTOR * params.step_length
@@ -200,13 +376,13 @@ class DockingNavigator:
         # sensor's floor to the raw range itself (PlanarDockingLoop: a planar 0 is a vehicle
         # right above the landmark, not a sensor without a distance)
         self._reduced = False
-        # with _reduced: the noise gain dd/dr of the reading being stepped, set by the caller, and
-        # that of the anchor (the larger of the two widens the gate's noise term)
+        # with _reduced: the noise gain dd/dr of the reading being stepped, set by the caller (the
+        # larger of it and the anchor's widens the gate's noise term)
         self._gain_next = 1.0
-        self._gain_anchor = 1.0
         self._shape = (params.dimension,)
         self._zeros = np.zeros(params.dimension)
         self._zeros.setflags(write=False)
+        self._anchor = _Anchor(params.period, params.dimension, self._zeros)
         self._samples = params.excitation.samples
         self._n_samples = params.excitation.period
         self._terminal_distance = params.terminal_distance
@@ -214,7 +390,7 @@ class DockingNavigator:
         if initial_estimate is None:
             q0 = np.zeros(m)
         else:
-            q0 = self._vector(initial_estimate, "initial_estimate")
+            q0 = _vector(initial_estimate, self._shape, "initial_estimate")
             q0 = check.vector(q0, m, "initial_estimate [m]", max_norm=check.MAX_LENGTH).copy()
         self._initial_estimate = q0
         self.estimator: Estimator = make_estimator(estimator, params)
@@ -225,39 +401,25 @@ class DockingNavigator:
         """Back to the state before :meth:`start` (initial estimate, no readings)."""
         self.estimator.reset(self._initial_estimate.copy())
         self._k = 0
-        self._last_distance: float | None = None
-        self._paired = False  # True while the last accepted range can be paired with the next
-        self._accumulated = self._zeros
-        self._steps_since = 0
         self._command = self._zeros
-        self._status = NavigatorStatus.WAITING
-        self._consecutive = 0
-        self._good_in_fault = 0
-        self._without_range = 0  # periods since the last accepted range (for range_timeout)
-        self._fault_reason = ""
-        self.rejections = 0
-        #: Rejected readings by reason (:data:`rangedock.gate.REJECTION_KINDS`).
-        self.rejection_counts: dict[str, int] = dict.fromkeys(REJECTION_KINDS, 0)
-        #: Times the gate replaced its anchor by readings that agreed with each other.
-        self.anchor_replacements = 0
-        self._pending = False  # the anchor (last accepted range) has not reached the estimator yet
-        self._candidate: list | None = None  # [d, displacement since, steps since, agreeing] refused by the gate
+        self._supervisor.reset()
+        self._anchor.reset()
         self.last = StepRecord(True, "", 0.0)
         self._started = False
 
     @property
     def estimate(self) -> NDArray[np.float64]:
         """q_hat_k: UAV position minus landmark position, as currently estimated [m] (a copy)."""
-        return self.estimator.estimate + self._accumulated
+        return self.estimator.estimate + self._anchor.accumulated
 
     @property
     def status(self) -> NavigatorStatus:
-        return self._status
+        return self._supervisor.status
 
     @property
     def docked(self) -> bool:
         """True once the distance fell below the terminal distance (Algorithm 1, line 3)."""
-        return self._status is NavigatorStatus.DOCKED
+        return self._supervisor.status is NavigatorStatus.DOCKED
 
     @property
     def command(self) -> NDArray[np.float64]:
@@ -271,37 +433,54 @@ class DockingNavigator:
 
     @property
     def consecutive_rejections(self) -> int:
-        return self._consecutive
+        return self._supervisor.consecutive
+
+    @property
+    def rejections(self) -> int:
+        """Rejected readings since :meth:`start` (see Notes)."""
+        return self._supervisor.rejections
+
+    @property
+    def rejection_counts(self) -> dict[str, int]:
+        """Rejected readings by reason (:data:`rangedock.gate.REJECTION_KINDS`)."""
+        return self._supervisor.counts
+
+    @property
+    def anchor_replacements(self) -> int:
+        """Times the gate replaced its anchor by readings that agreed with each other."""
+        return self._anchor.replacements
+
+    @property
+    def max_rejections(self) -> int:
+        return self._supervisor.max_rejections
+
+    @property
+    def recover_after(self) -> int | None:
+        return self._supervisor.recover_after
 
     @property
     def range_timeout(self) -> float:
         """Seconds without an accepted range before FAULT (``math.inf``: never); settable."""
-        return self._range_timeout
+        return self._supervisor.range_timeout
 
     @range_timeout.setter
     def range_timeout(self, seconds: float) -> None:
-        self._range_timeout = _limit(seconds, "range_timeout", "[s]")
-        # periods without an accepted range that trip the timeout (a hair under a whole number
-        # of periods counts as that number: 5 s / 0.1 s is 50, not 51)
-        self._timeout_periods = timeout_periods(self._range_timeout, self.params.period)
+        sup = self._supervisor
+        sup.range_timeout = _limit(seconds, "range_timeout", "[s]")
+        sup.timeout_periods = timeout_periods(sup.range_timeout, self.params.period)
 
     @property
     def fault_reason(self) -> str:
         """Why the navigator is in FAULT ("" when it is not): "N consecutive rejected readings
         (last: ...)" or "range timeout: no accepted range for X s"."""
-        return self._fault_reason if self._status is NavigatorStatus.FAULT else ""
+        return self._supervisor.reason if self._supervisor.status is NavigatorStatus.FAULT else ""
 
     def recover(self) -> None:
         """Leave FAULT and resume navigating with the current estimate (an operator's decision).
 
         The rejection counter and the range-timeout clock start again from zero.
         """
-        if self._status is NavigatorStatus.FAULT:
-            self._consecutive = 0
-            self._good_in_fault = 0
-            self._without_range = 0
-            self._fault_reason = ""
-            self._status = NavigatorStatus.RUNNING if self._last_distance is not None else NavigatorStatus.WAITING
+        self._supervisor.recover(self._anchor.distance is not None)
 
     # -- the loop of Algorithm 1 ------------------------------------------------------------
     def start(self, distance: float | None) -> NDArray[np.float64]:
@@ -318,7 +497,7 @@ class DockingNavigator:
         if isinstance(distance, RejectedRange):
             self._reject(str(distance.reason), _kind(distance))
             return self._next_command()
-        d = self._scalar(distance)
+        d = _distance(distance)
         if self._usable(d):
             self._accept_first(d)
         return self._next_command()
@@ -349,51 +528,45 @@ class DockingNavigator:
         if not self._started:
             raise MeasurementError("call start(distance) before step()")
         invalid = distance if isinstance(distance, RejectedRange) else None
-        d = None if distance is None or invalid is not None else self._scalar(distance)
-        phi = self._vector(displacement, "displacement")
+        d = None if distance is None or invalid is not None else _distance(distance)
+        phi = _vector(displacement, self._shape, "displacement")
         self._k += 1
-        if self._status is NavigatorStatus.DOCKED:
+        supervisor, anchor = self._supervisor, self._anchor
+        if supervisor.status is NavigatorStatus.DOCKED:
             # Algorithm 1 has left its loop: hover, whatever arrives.
             return self._next_command()
-        if self._last_distance is not None:
-            self._without_range += 1  # reset by the next accepted range
+        if anchor.distance is not None:
+            supervisor.without_range += 1  # reset by the next accepted range
         phi2 = float(phi @ phi)
         # phi2 is nan or inf for a non-finite displacement (and for one whose square overflows,
         # over 1e154 m): never a length, whatever max_displacement (inf for log replay) says.
         if not phi2 <= self._max_step2 or phi2 == math.inf:
             # The move is unknown: dead-reckon with what was commanded and break the pair.
-            self._accumulated = self._accumulated + self.params.period * self._command
-            self._paired = False
-            self._candidate = None
+            anchor.lost(self.params.period * self._command)
             self._reject("non-finite displacement" if not _finite(phi) else "impossible displacement", "displacement")
             return self._next_command()
-        self._accumulated = self._accumulated + phi
-        self._steps_since += 1
-        candidate = self._candidate
-        if candidate is not None:
-            candidate[1] = candidate[1] + phi
-            candidate[2] += 1
+        anchor.moved(phi)
         if invalid is not None:
             self._reject(str(invalid.reason), _kind(invalid))
             return self._next_command()
         if d is None:
             self.last = _NO_RANGE
-            self._check_timeout()
+            supervisor.check_timeout()
             return self._next_command()
         if not self._usable(d):
             return self._next_command()
-        if not self._paired:
+        if not anchor.paired:
             self._accept_first(d)
             return self._next_command()
         if self.gate is not None and not self._gate(d):
             return self._next_command()
         estimator = self.estimator
-        if self._pending:
+        if anchor.pending:
             # the anchor has been confirmed by this reading: only now does it reach the estimator
-            estimator.initialize(self._last_distance)  # type: ignore[arg-type]
-            self._pending = False
+            estimator.initialize(anchor.distance)  # type: ignore[arg-type]
+            anchor.pending = False
         before = estimator.estimate.copy()
-        result = estimator.update(d, self._last_distance, self._accumulated, self._steps_since)  # type: ignore[arg-type]
+        result = estimator.update(d, anchor.distance, anchor.accumulated, anchor.steps)  # type: ignore[arg-type]
         if not result.accepted:
             self._reject(result.reason or "rejected by the estimator", "estimator")
             return self._next_command()
@@ -422,109 +595,50 @@ class DockingNavigator:
 
     def _gate(self, d: float) -> bool:
         """The physics gate on a paired reading; True to go on with it (see :mod:`rangedock.gate`)."""
-        gate, T, m = self.gate, self.params.period, self.params.dimension
-        last = self._last_distance
-        acc = self._accumulated
-        gain = self._gain_next
-        band = gate.band(math.sqrt(float(acc @ acc)), self._steps_since, T, m,  # type: ignore[union-attr]
-                         max(gain, self._gain_anchor))
-        if abs(d - last) <= band:  # type: ignore[operator]
-            self._candidate = None
-            return True
-        candidate = self._candidate
-        agreeing = 0
-        if candidate is not None:
-            c_d, c_acc, c_steps, c_agree, c_gain = candidate
-            if abs(d - c_d) <= gate.band(math.sqrt(float(c_acc @ c_acc)), c_steps, T, m,  # type: ignore[union-attr]
-                                         max(gain, c_gain)):
-                agreeing = c_agree + 1
-                if agreeing + 1 >= (2 if self._pending else gate.confirm):  # type: ignore[union-attr]
-                    # Readings that agree with each other outvote the anchor: a new pair starts at
-                    # the candidate (the estimate dead-reckoned to it), paired with this reading.
-                    self.estimator.reset(self.estimator.estimate + (acc - c_acc))
-                    self._last_distance = c_d
-                    self._accumulated = c_acc
-                    self._steps_since = c_steps
-                    self._gain_anchor = c_gain
-                    self._pending = True
-                    self._candidate = None
-                    self.anchor_replacements += 1
-                    return True
-        self._candidate = [d, self._zeros, 0, agreeing, gain]
-        self._reject(f"ruled out by the physics gate: |{d:.6g} - {last:.6g}| m > {band:.3g} m possible over "
-                     f"the {math.sqrt(float(acc @ acc)):.3g} m measured since", "gate")
-        return False
+        verdict = self._anchor.judge(self.gate, d, self._gain_next)  # type: ignore[arg-type]
+        if isinstance(verdict, str):
+            self._reject(verdict, "gate")
+            return False
+        if verdict is not None:
+            # Readings that agree with each other outvote the anchor: a new pair starts at the
+            # candidate (the estimate dead-reckoned to it), paired with this reading.
+            self.estimator.reset(self.estimator.estimate + verdict)
+        return True
 
     def _accept_first(self, d: float) -> None:
         # Fold the dead-reckoned displacement into the estimator's state: a new pair starts here.
-        self.estimator.reset(self.estimator.estimate + self._accumulated)
-        self._candidate = None
+        self.estimator.reset(self.estimator.estimate + self._anchor.accumulated)
+        self._anchor.candidate = None
         if self.gate is None:
             self.estimator.initialize(d)
         else:
-            self._pending = True  # the estimator gets d once the next reading agrees with it
+            self._anchor.pending = True  # the estimator gets d once the next reading agrees with it
         self._accept(d, 0.0, may_dock=self.gate is None)
 
     def _accept(self, d: float, innovation: float, *, may_dock: bool = True) -> None:
-        self._last_distance = d
-        self._gain_anchor = self._gain_next
-        self._paired = True
-        self._accumulated = self._zeros
-        self._steps_since = 0
-        self._consecutive = 0
-        self._without_range = 0
+        self._anchor.accepted(d, self._gain_next)
         self.last = StepRecord(True, "", innovation)
-        if self._status is NavigatorStatus.FAULT and self.recover_after is not None:
-            # Hysteresis: FAULT is entered after max_rejections bad readings in a row and left
-            # only after recover_after good ones in a row, so a marginal sensor cannot flap.
-            self._good_in_fault += 1
-            if self._good_in_fault >= self.recover_after:
-                self._good_in_fault = 0
-                self._status = NavigatorStatus.RUNNING
-        if self._status is NavigatorStatus.WAITING:
-            self._status = NavigatorStatus.RUNNING
-        if self._status is not NavigatorStatus.FAULT:
-            self._fault_reason = ""
-        if self._status is NavigatorStatus.RUNNING and d < self._terminal_distance and may_dock:
-            self._status = NavigatorStatus.DOCKED
+        self._supervisor.accepted(d, may_dock)
 
     def _reject(self, reason: str, kind: str) -> None:
-        self.rejections += 1
-        self.rejection_counts[kind] += 1
-        self._consecutive += 1
-        self._good_in_fault = 0
         self.last = StepRecord(False, reason, math.nan)
-        if self._status is NavigatorStatus.DOCKED or self._status is NavigatorStatus.FAULT:
-            return
-        if self._consecutive >= self.max_rejections:
-            self._status = NavigatorStatus.FAULT
-            self._fault_reason = f"{self._consecutive} consecutive rejected readings (last: {reason})"
-        else:
-            self._check_timeout()
-
-    def _check_timeout(self) -> None:
-        if self._without_range >= self._timeout_periods and self._status is NavigatorStatus.RUNNING:
-            self._status = NavigatorStatus.FAULT
-            self._good_in_fault = 0
-            self._fault_reason = (
-                f"range timeout: no accepted range for {self._without_range * self.params.period:g} s "
-                f"({self._without_range} periods; range_timeout = {self.range_timeout:g} s)"
-            )
+        self._supervisor.rejected(reason, kind)
 
     def _next_command(self) -> NDArray[np.float64]:
-        p = self.params
-        if (self._status is not NavigatorStatus.RUNNING or self._last_distance is None
-                or (self._pending and self._last_distance < self._terminal_distance)):
+        p, anchor = self.params, self._anchor
+        last = anchor.distance
+        if (self._supervisor.status is not NavigatorStatus.RUNNING or last is None
+                or (anchor.pending and last < self._terminal_distance)):
             # (a lone first reading inside d_eps is no evidence of docking: hover until the
             # next reading agrees with it, or not)
             self._command = self._zeros
             return self._zeros.copy()
         estimate = self.estimator.estimate
-        if self._accumulated is not self._zeros:
-            estimate = estimate + self._accumulated
+        if anchor.accumulated is not self._zeros:
+            estimate = estimate + anchor.accumulated
         u = control(
             estimate,
-            self._last_distance,
+            last,
             self._samples[self._k % self._n_samples],
             p.control_gain,
             p.excitation_gain,
@@ -534,37 +648,40 @@ class DockingNavigator:
         u_bar, _ = saturate(u, p.max_speed)
         if not _finite(u_bar):
             # Cannot happen with finite state; kept as the last line of defence on a vehicle.
-            self._status = NavigatorStatus.FAULT
-            self._fault_reason = "non-finite command"
+            self._supervisor.fault("non-finite command")
             u_bar = self._zeros
         self._command = u_bar
         return u_bar.copy()
 
-    @staticmethod
-    def _scalar(value: object) -> float:
-        if type(value) is float:
-            return value  # type: ignore[return-value]
-        if isinstance(value, (bool, np.bool_)):
-            raise MeasurementError(f"distance must be a real number, got {value!r}")
-        if isinstance(value, (int, float, np.integer, np.floating)):
-            return float(value)
-        if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "iuf":
-            return float(value)
-        raise MeasurementError(f"distance must be a real scalar [m], got {type(value).__name__} {value!r}")
 
-    def _vector(self, value: ArrayLike, name: str) -> NDArray[np.float64]:
-        if type(value) is np.ndarray and value.dtype.char == "d" and value.shape == self._shape:
-            return value  # the fast path: never modified in place, only read
-        m = self.params.dimension
-        try:
-            arr = np.asarray(value)
-        except (TypeError, ValueError):
-            raise MeasurementError(f"{name} must be an array of shape ({m},), got {value!r}") from None
-        if arr.dtype.kind not in "iuf":
-            raise MeasurementError(f"{name} must hold real numbers, got dtype {arr.dtype}")
-        if arr.shape != (m,):
-            raise MeasurementError(f"{name} must have shape ({m},) [m], got shape {arr.shape}")
-        return arr.astype(float)
+def _distance(value: object) -> float:
+    """A distance reading as a float [m] (any value: a bad one is judged in flight); a value that is
+    not a real scalar is a programming error."""
+    if type(value) is float:
+        return value  # type: ignore[return-value]
+    if isinstance(value, (bool, np.bool_)):
+        raise MeasurementError(f"distance must be a real number, got {value!r}")
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        return float(value)
+    if isinstance(value, np.ndarray) and value.shape == () and value.dtype.kind in "iuf":
+        return float(value)
+    raise MeasurementError(f"distance must be a real scalar [m], got {type(value).__name__} {value!r}")
+
+
+def _vector(value: ArrayLike, shape: tuple[int], name: str) -> NDArray[np.float64]:
+    """A vector of ``shape`` [m] as float64 (``value`` itself when it is one: only ever read)."""
+    if type(value) is np.ndarray and value.dtype.char == "d" and value.shape == shape:
+        return value  # the fast path
+    m = shape[0]
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        raise MeasurementError(f"{name} must be an array of shape ({m},), got {value!r}") from None
+    if arr.dtype.kind not in "iuf":
+        raise MeasurementError(f"{name} must hold real numbers, got dtype {arr.dtype}")
+    if arr.shape != (m,):
+        raise MeasurementError(f"{name} must have shape ({m},) [m], got shape {arr.shape}")
+    return arr.astype(float)
 
 
 def _limit(value: object, name: str, unit: str) -> float:

@@ -293,7 +293,8 @@ def register_estimator(name: str, builder: _B | None = None) -> _B | Callable[[_
     """
     if builder is None:
         return _ESTIMATORS.register(name)  # type: ignore[return-value]
-    return _ESTIMATORS.register(name, builder)
+    _ESTIMATORS.register(name, builder)
+    return builder
 
 
 register_estimator("paper", _paper)
