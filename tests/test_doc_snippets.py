@@ -11,9 +11,15 @@ from __future__ import annotations
 import contextlib
 import io
 import re
+import sys
+import types
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+import rangedock.estimators as estimators
+from rangedock.sim import sensors
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 PAGES = ["batch-engine.md", "sensors.md", "log-format.md", "execution.md", "montecarlo.md", "estimators.md",
@@ -39,6 +45,13 @@ def blocks(page: str) -> list[tuple[str, str | None]]:
     return out
 
 
+@pytest.fixture(autouse=True)
+def _registries_as_shipped() -> Iterator[None]:
+    """What a page registers (its own estimator or sensor model) goes with it."""
+    with estimators._ESTIMATORS.restored(), sensors.RANGE_MODELS.restored(), sensors.ODOMETRY_MODELS.restored():
+        yield
+
+
 @pytest.mark.parametrize("page", PAGES)
 def test_every_python_block_runs_and_prints_what_the_page_shows(
     page: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
@@ -46,7 +59,9 @@ def test_every_python_block_runs_and_prints_what_the_page_shows(
     monkeypatch.chdir(tmp_path)  # blocks that write files write them here
     found = blocks(page)
     assert found, f"{page} has no python block"
-    namespace: dict[str, object] = {"__name__": f"doc:{page}"}
+    module = types.ModuleType(f"doc:{page}")  # a page's dataclasses look their module up
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    namespace = module.__dict__
     for n, (code, expected) in enumerate(found):
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):

@@ -89,3 +89,17 @@ def test_a_module_that_fails_to_import_fails_every_read(tmp_path, monkeypatch) -
                 reg.names()
     finally:
         sys.modules.pop("regbroken_test", None)
+
+
+def test_restored_undoes_what_was_registered_inside() -> None:
+    reg: Registry[type] = Registry("widget")
+    reg.register("a", _A)
+    with reg.restored():
+        reg.register("b", _B)
+        assert reg.names() == ["a", "b"]
+    assert reg.names() == ["a"]
+    with pytest.raises(RuntimeError, match="boom"), reg.restored():
+        reg.register("b", _B)
+        raise RuntimeError("boom")
+    assert reg.names() == ["a"]  # on an error too
+    reg.register("b", _B)  # the name is free again

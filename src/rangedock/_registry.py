@@ -9,7 +9,8 @@ Each kind of thing a user may add has one :class:`Registry` and one public decor
 * looking up a name that is not registered raises the kind's own error (``ParameterError``,
   ``ScenarioError``, ``LinkError``) with the message "unknown <what> 'x'; known: a, b, c";
 * the registry is a read-only mapping in registration order (``list(registry)`` lists the
-  names; ``name in registry``, ``registry[name]`` as for a dict).
+  names; ``name in registry``, ``registry[name]`` as for a dict);
+* ``with registry.restored():`` undoes on exit what was registered inside (for tests).
 
 Entries shipped in modules that import the registry's own module (the autopilots) are named
 in ``modules``: they are imported on the first read, and one missing from the installation is
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from typing import Generic, TypeVar, overload
 
 from .errors import ParameterError
@@ -94,6 +96,16 @@ class Registry(Mapping[str, T], Generic[T]):
         if isinstance(name, str) and name in self._entries:
             return self._entries[name]
         raise self._unknown(f"unknown {self.what} {name!r}; known: {', '.join(self._entries)}{self._hint}")
+
+    @contextmanager
+    def restored(self) -> Iterator[None]:
+        """Undo on exit what is registered inside (a test's own entries; the shipped ones stay)."""
+        self._load()
+        saved = dict(self._entries)
+        try:
+            yield
+        finally:
+            self._entries = saved
 
     def names(self) -> list[str]:
         """The registered names, in registration order."""

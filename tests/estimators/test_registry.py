@@ -8,6 +8,7 @@ import json
 import subprocess
 import sys
 import textwrap
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -44,11 +45,16 @@ class HalfGain(PaperEstimator):
 
 
 @pytest.fixture
-def registered(monkeypatch: pytest.MonkeyPatch) -> None:
-    """``half-gain`` registered for this test only (registrations are process-wide: the others must
-    see the shipped names alone)."""
-    reg = estimators._ESTIMATORS
-    monkeypatch.setattr(reg, "_entries", dict(reg._entries))
+def fresh() -> Iterator[None]:
+    """What a test registers goes with it (registrations are process-wide: the other tests must see
+    the shipped names alone)."""
+    with estimators._ESTIMATORS.restored():
+        yield
+
+
+@pytest.fixture
+def registered(fresh) -> None:
+    """``half-gain`` registered for this test only."""
     register_estimator("half-gain", HalfGain)
 
 
@@ -109,10 +115,7 @@ def test_a_name_is_registered_once(registered, fig2d) -> None:
     assert available() == [*SHIPPED, "half-gain"]
 
 
-def test_the_decorator_form_and_a_builder_function(monkeypatch: pytest.MonkeyPatch, fig2d) -> None:
-    reg = estimators._ESTIMATORS
-    monkeypatch.setattr(reg, "_entries", dict(reg._entries))
-
+def test_the_decorator_form_and_a_builder_function(fresh, fig2d) -> None:
     @register_estimator("wide-ekf")
     def wide_ekf(params: rd.DockingParams, **options: object) -> KalmanEstimator:
         return by_name("ekf", params, range_std=0.3, **options)  # type: ignore[return-value]
@@ -161,10 +164,8 @@ def test_a_users_estimator_by_name_in_the_batch_engine(registered, fig2d) -> Non
         monte_carlo(fig2d, 2, estimator="half-gain", engine="batch")
 
 
-def test_a_registered_builder_of_a_compiled_estimator_flies_in_the_batch_engine(monkeypatch, fig2d) -> None:
+def test_a_registered_builder_of_a_compiled_estimator_flies_in_the_batch_engine(fresh, fig2d) -> None:
     pytest.importorskip("numba")
-    reg = estimators._ESTIMATORS
-    monkeypatch.setattr(reg, "_entries", dict(reg._entries))
     register_estimator("wide-ekf", lambda params, **o: by_name("ekf", params, range_std=0.3, **o))
     sc = fig2d.replace(duration=20.0)
     q0s = np.array([[-25.0, -32.0], [30.0, 10.0]])

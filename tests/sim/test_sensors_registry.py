@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,10 +18,10 @@ ODOMETRY_KINDS = ["gaussian", "scale", "bias_drift", "dropout"]
 
 
 @pytest.fixture
-def fresh(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The shipped registries, restored after the test (registrations are process-wide)."""
-    for reg in (S.RANGE_MODELS, S.ODOMETRY_MODELS):
-        monkeypatch.setattr(reg, "_entries", dict(reg._entries))
+def fresh() -> Iterator[None]:
+    """What a test registers goes with it (registrations are process-wide)."""
+    with S.RANGE_MODELS.restored(), S.ODOMETRY_MODELS.restored():
+        yield
 
 
 def test_the_shipped_kinds_in_order() -> None:

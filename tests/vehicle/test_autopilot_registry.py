@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from types import SimpleNamespace
 from typing import Any
 
@@ -14,11 +15,10 @@ from rangedock.vehicle.px4 import Px4
 
 
 @pytest.fixture
-def fresh(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The shipped registry, restored after the test (registrations are process-wide)."""
-    reg = ap._AUTOPILOTS
-    reg.names()  # the shipped stacks in first
-    monkeypatch.setattr(reg, "_entries", dict(reg._entries))
+def fresh() -> Iterator[None]:
+    """What a test registers goes with it (registrations are process-wide)."""
+    with ap._AUTOPILOTS.restored():
+        yield
 
 
 def _stack(name: str, autopilot_id: int) -> type[ap.Autopilot]:

@@ -224,8 +224,9 @@ class Autopilot(ABC):
 
 
 def register_autopilot(cls: type[Autopilot]) -> type[Autopilot]:
-    """Class decorator: make a stack known to :func:`detect` and ``rangedock fly --autopilot``
-    under its ``name`` (one registered already raises :class:`~rangedock.errors.ParameterError`)."""
+    """Class decorator: make a stack known to :func:`detect` under its ``name`` (and by its
+    heartbeat, as ``rangedock fly --autopilot auto`` finds it); a name registered already raises
+    :class:`~rangedock.errors.ParameterError`."""
     return _AUTOPILOTS.register(cls.name, cls)
 
 
