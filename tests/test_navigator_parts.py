@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from rangedock import DockingNavigator, NavigatorStatus, load_scenario
-from rangedock.gate import REJECTION_KINDS, RangeGate
+from rangedock.gate import RangeGate
 from rangedock.navigator import _Anchor, _Supervisor, timeout_periods
 
 WAITING, RUNNING, DOCKED, FAULT = (NavigatorStatus.WAITING, NavigatorStatus.RUNNING, NavigatorStatus.DOCKED,
@@ -25,44 +25,42 @@ def _supervisor(max_rejections: int = 3, recover_after: int | None = None, timeo
 
 def test_waiting_running_docked() -> None:
     sup = _supervisor()
-    assert sup.status is WAITING and sup.counts == dict.fromkeys(REJECTION_KINDS, 0)
+    assert sup.status is WAITING
     sup.accepted(1.0, may_dock=False)  # inside d_eps, but it may not dock (a lone first reading)
     assert sup.status is RUNNING
     sup.accepted(2.0, may_dock=True)
     assert sup.status is RUNNING
     sup.accepted(1.4, may_dock=True)
     assert sup.status is DOCKED
-    for kind in REJECTION_KINDS:  # docked is final: rejections are counted, nothing else changes
-        sup.rejected("bad", kind)
-    assert sup.status is DOCKED and sup.reason == "" and sup.rejections == len(REJECTION_KINDS)
-    assert sup.counts == dict.fromkeys(REJECTION_KINDS, 1)
+    for _ in range(10):  # docked is final: rejections change nothing
+        sup.rejected("bad")
+    assert sup.status is DOCKED and sup.reason == ""
 
 
 def test_fault_after_rejections_in_a_row_keeps_the_first_reason() -> None:
     sup = _supervisor(max_rejections=3)
     sup.accepted(5.0, may_dock=True)
-    sup.rejected("one", "gate")
-    sup.rejected("two", "gate")
+    sup.rejected("one")
+    sup.rejected("two")
     sup.accepted(5.0, may_dock=True)  # the row starts again
-    sup.rejected("three", "floor")
-    sup.rejected("four", "floor")
+    sup.rejected("three")
+    sup.rejected("four")
     assert sup.status is RUNNING and sup.consecutive == 2
-    sup.rejected("five", "not finite")
+    sup.rejected("five")
     assert sup.status is FAULT and sup.reason == "3 consecutive rejected readings (last: five)"
-    sup.rejected("six", "caller")
-    assert sup.reason.endswith("(last: five)") and sup.consecutive == 4 and sup.rejections == 6
-    assert sup.counts["gate"] == 2 and sup.counts["floor"] == 2 and sup.counts["caller"] == 1
+    sup.rejected("six")
+    assert sup.reason.endswith("(last: five)") and sup.consecutive == 4
 
 
 def test_recover_after_is_a_hysteresis() -> None:
     sup = _supervisor(max_rejections=2, recover_after=3)
     sup.accepted(5.0, may_dock=True)
-    sup.rejected("a", "gate")
-    sup.rejected("b", "gate")
+    sup.rejected("a")
+    sup.rejected("b")
     assert sup.status is FAULT
     sup.accepted(5.0, may_dock=True)
     sup.accepted(5.0, may_dock=True)
-    sup.rejected("c", "gate")  # one bad reading between good ones: the count starts again
+    sup.rejected("c")  # one bad reading between good ones: the count starts again
     sup.accepted(5.0, may_dock=True)
     sup.accepted(1.0, may_dock=True)  # inside d_eps while in FAULT: no docking from FAULT
     assert sup.status is FAULT and sup.good_in_fault == 2
@@ -79,7 +77,7 @@ def test_range_timeout_only_while_running() -> None:
     sup.accepted(5.0, may_dock=True)
     assert sup.without_range == 0
     sup.without_range = 4
-    sup.rejected("x", "gate")  # a rejection also looks at the clock
+    sup.rejected("x")  # a rejection also looks at the clock
     assert sup.status is RUNNING
     sup.without_range = 5
     sup.check_timeout()
@@ -91,13 +89,12 @@ def test_range_timeout_only_while_running() -> None:
 def test_recover_is_the_operators(has_range: bool) -> None:
     sup = _supervisor(max_rejections=1)
     sup.accepted(5.0, may_dock=True)
-    sup.rejected("x", "gate")
+    sup.rejected("x")
     sup.without_range = 7
     assert sup.status is FAULT
     sup.recover(has_range)
     assert sup.status is (RUNNING if has_range else WAITING)
     assert (sup.consecutive, sup.good_in_fault, sup.without_range, sup.reason) == (0, 0, 0, "")
-    assert sup.rejections == 1  # what happened stays counted
     sup.recover(has_range)  # outside FAULT: nothing to do
     assert sup.status is (RUNNING if has_range else WAITING)
 
@@ -157,7 +154,7 @@ def test_readings_that_agree_outvote_the_anchor() -> None:
             a.moved(step)
         refused.append(a.judge(GATE, d, 1.0))
     assert isinstance(refused[0], str) and isinstance(refused[1], str)  # confirm = 3: two are not enough
-    assert a.candidate is None and a.replacements == 1
+    assert a.candidate is None
     shift = refused[2]
     assert isinstance(shift, np.ndarray)
     # the second refused reading is the anchor now, paired with the third; the estimate moves by
@@ -176,7 +173,7 @@ def test_a_pending_anchor_is_outvoted_by_two() -> None:
     # the refused reading came before any move: the estimate stays, the new pair spans the move
     np.testing.assert_array_equal(shift, [0.0, 0.0])
     np.testing.assert_array_equal(a.accumulated, [0.1, 0.0])
-    assert a.steps == 1 and a.replacements == 1
+    assert a.steps == 1
 
 
 def test_a_navigator_reports_its_parts() -> None:
@@ -191,4 +188,4 @@ def test_a_navigator_reports_its_parts() -> None:
     assert nav.last.reason == "invalid distance -1.0: at or below the sensor's floor (0 m)"
     assert nav.anchor_replacements == 0 and nav.status is RUNNING and nav.fault_reason == ""
     with pytest.raises(AttributeError):
-        nav.rejections = 0  # type: ignore[misc]
+        nav.max_rejections = 3  # type: ignore[misc]

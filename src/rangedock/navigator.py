@@ -97,12 +97,11 @@ class _Supervisor:
     a row, or ``timeout_periods`` periods without an accepted range while RUNNING, or a command
     that is not finite. FAULT is latched: :meth:`recover` (the operator) or ``recover_after``
     accepted readings in a row (hysteresis) leave it. DOCKED is left only by :meth:`reset`.
-    It counts the rejections (in all and by reason) but never sees an estimate or a command.
+    It never sees an estimate, a command or the reason a reading was refused for.
     """
 
     __slots__ = ("max_rejections", "recover_after", "terminal_distance", "period", "range_timeout",
-                 "timeout_periods", "status", "reason", "consecutive", "good_in_fault", "without_range",
-                 "rejections", "counts")
+                 "timeout_periods", "status", "reason", "consecutive", "good_in_fault", "without_range")
 
     def __init__(self, max_rejections: int, recover_after: int | None, terminal_distance: float,
                  period: float) -> None:
@@ -120,8 +119,6 @@ class _Supervisor:
         self.consecutive = 0  # rejected readings in a row
         self.good_in_fault = 0  # accepted readings in a row while in FAULT (for recover_after)
         self.without_range = 0  # periods since the last accepted range (for the range timeout)
-        self.rejections = 0
-        self.counts: dict[str, int] = dict.fromkeys(REJECTION_KINDS, 0)
 
     def accepted(self, d: float, may_dock: bool) -> None:
         """A range d [m] was accepted (``may_dock``: it agrees with the one before it)."""
@@ -143,10 +140,8 @@ class _Supervisor:
             status = NavigatorStatus.DOCKED
         self.status = status
 
-    def rejected(self, reason: str, kind: str) -> None:
-        """A reading (or its displacement) was rejected, for ``reason``, counted under ``kind``."""
-        self.rejections += 1
-        self.counts[kind] += 1
+    def rejected(self, reason: str) -> None:
+        """A reading (or its displacement) was rejected, for ``reason``."""
         self.consecutive += 1
         self.good_in_fault = 0
         if self.status is NavigatorStatus.DOCKED or self.status is NavigatorStatus.FAULT:
@@ -191,7 +186,7 @@ class _Anchor:
     """
 
     __slots__ = ("period", "dimension", "zeros", "gain", "distance", "paired", "pending", "accumulated", "steps",
-                 "candidate", "replacements")
+                 "candidate")
 
     def __init__(self, period: float, dimension: int, zeros: NDArray[np.float64]) -> None:
         self.period = period
@@ -210,7 +205,6 @@ class _Anchor:
         #: [d, displacement since, steps since, readings it agreed with, noise gain] of the last
         #: refused reading, or None
         self.candidate: list | None = None
-        self.replacements = 0
 
     def accepted(self, d: float, gain: float) -> None:
         """d [m], of noise gain ``gain``, is the new anchor."""
@@ -260,7 +254,6 @@ class _Anchor:
                     self.distance, self.accumulated, self.steps, self.gain = c_d, c_acc, c_steps, c_gain
                     self.pending = True
                     self.candidate = None
-                    self.replacements += 1
                     return shift
         self.candidate = [d, self.zeros, 0, agreeing, gain]
         return (f"ruled out by the physics gate: |{d:.6g} - {last:.6g}| m > {band:.3g} m possible over "
@@ -404,6 +397,11 @@ class DockingNavigator:
         self._command = self._zeros
         self._supervisor.reset()
         self._anchor.reset()
+        self.rejections = 0
+        #: Rejected readings by reason (:data:`rangedock.gate.REJECTION_KINDS`).
+        self.rejection_counts: dict[str, int] = dict.fromkeys(REJECTION_KINDS, 0)
+        #: Times the gate replaced its anchor by readings that agreed with each other.
+        self.anchor_replacements = 0
         self.last = StepRecord(True, "", 0.0)
         self._started = False
 
@@ -436,26 +434,13 @@ class DockingNavigator:
         return self._supervisor.consecutive
 
     @property
-    def rejections(self) -> int:
-        """Rejected readings since :meth:`start` (see Notes)."""
-        return self._supervisor.rejections
-
-    @property
-    def rejection_counts(self) -> dict[str, int]:
-        """Rejected readings by reason (:data:`rangedock.gate.REJECTION_KINDS`)."""
-        return self._supervisor.counts
-
-    @property
-    def anchor_replacements(self) -> int:
-        """Times the gate replaced its anchor by readings that agreed with each other."""
-        return self._anchor.replacements
-
-    @property
     def max_rejections(self) -> int:
+        """Rejected readings in a row that enter FAULT (read-only)."""
         return self._supervisor.max_rejections
 
     @property
     def recover_after(self) -> int | None:
+        """Accepted readings in a row that leave FAULT by themselves (None: never; read-only)."""
         return self._supervisor.recover_after
 
     @property
@@ -603,6 +588,7 @@ class DockingNavigator:
             # Readings that agree with each other outvote the anchor: a new pair starts at the
             # candidate (the estimate dead-reckoned to it), paired with this reading.
             self.estimator.reset(self.estimator.estimate + verdict)
+            self.anchor_replacements += 1
         return True
 
     def _accept_first(self, d: float) -> None:
@@ -621,8 +607,10 @@ class DockingNavigator:
         self._supervisor.accepted(d, may_dock)
 
     def _reject(self, reason: str, kind: str) -> None:
+        self.rejections += 1
+        self.rejection_counts[kind] += 1
         self.last = StepRecord(False, reason, math.nan)
-        self._supervisor.rejected(reason, kind)
+        self._supervisor.rejected(reason)
 
     def _next_command(self) -> NDArray[np.float64]:
         p, anchor = self.params, self._anchor
