@@ -468,10 +468,11 @@ class DockingNavigator:
         self._supervisor.recover(self._anchor.distance is not None)
 
     # -- the loop of Algorithm 1 ------------------------------------------------------------
-    def start(self, distance: float | None) -> NDArray[np.float64]:
+    def start(self, distance: float | RejectedRange | None) -> NDArray[np.float64]:
         """Initialization of Algorithm 1 with the first distance d_0; returns u_bar_0 [m/s].
 
-        ``None`` (no reading yet) leaves the navigator WAITING without counting a rejection.
+        ``None`` (no reading yet) leaves the navigator WAITING without counting a rejection; a
+        :class:`RejectedRange` is counted as one.
         """
         if self._started:
             raise MeasurementError("start() was already called; call reset() first to start again")

@@ -74,7 +74,7 @@ def test_none_is_the_papers_estimator_and_an_instance_is_used_as_it_is(fig2d) ->
     assert type(nav.estimator) is PaperEstimator
     # the default flies the same numbers as the name and as an instance
     by_default = rd.simulate(fig2d).estimate
-    np.testing.assert_array_equal(by_default, rd.simulate(fig2d, estimator="paper").estimate)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(by_default, rd.simulate(fig2d, estimator="paper").estimate)
     np.testing.assert_array_equal(by_default, rd.simulate(fig2d, estimator=PaperEstimator(fig2d.params)).estimate)
 
 
@@ -135,7 +135,7 @@ def test_a_users_estimator_by_name_in_the_navigator_and_simulate(registered, fig
     nav = rd.DockingNavigator(fig2d.params, estimator="half-gain")
     assert type(nav.estimator) is HalfGain
     assert nav.estimator.params.estimator_gain == pytest.approx(0.5 * fig2d.params.estimator_gain)
-    by_name_ = rd.simulate(fig2d, estimator="half-gain")  # type: ignore[arg-type]
+    by_name_ = rd.simulate(fig2d, estimator="half-gain")
     by_object = rd.simulate(fig2d, estimator=HalfGain(fig2d.params))
     np.testing.assert_array_equal(by_name_.estimate, by_object.estimate)
     paper = rd.simulate(fig2d)

@@ -20,7 +20,7 @@ def simulate(
     scenario: Scenario,
     *,
     rng: np.random.Generator | None = None,
-    estimator: Estimator | None = None,
+    estimator: Estimator | str | None = None,
     stop_when_docked: bool = False,
     gate: RangeGate | None = None,
 ) -> Trajectory:
@@ -35,8 +35,9 @@ def simulate(
     scenario : Scenario
     rng : numpy.random.Generator, optional
         Noise source for the sensors; default ``np.random.default_rng(scenario.seed)``.
-    estimator : Estimator, optional
-        Replaces the paper's estimator (6) inside the navigator.
+    estimator : Estimator or str, optional
+        Replaces the paper's estimator (6) inside the navigator: an instance, or a registered
+        name (``rangedock.estimators.make_estimator``).
     stop_when_docked : bool
         End the run at the step the navigator docks (default: fly the whole duration,
         hovering once docked).
