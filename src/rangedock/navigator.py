@@ -97,7 +97,7 @@ class _Supervisor:
     a row, or ``timeout_periods`` periods without an accepted range while RUNNING, or a command
     that is not finite. FAULT is latched: :meth:`recover` (the operator) or ``recover_after``
     accepted readings in a row (hysteresis) leave it. DOCKED is left only by :meth:`reset`.
-    It never sees an estimate, a command or the reason a reading was refused for.
+    It never sees an estimate or a command; the navigator counts the rejections by reason.
     """
 
     __slots__ = ("max_rejections", "recover_after", "terminal_distance", "period", "range_timeout",
@@ -234,8 +234,8 @@ class _Anchor:
         None: d agrees with the anchor. A str: d is refused (why), and joins the chain of refused
         readings. An array: d is the ``confirm``-th reading in a row to agree with the refused one
         before it (the second, for a ``pending`` anchor): that refused reading is the anchor now,
-        paired with d, and the array is the displacement from it to the old anchor, which moves
-        the estimate back to it (the estimate dead-reckoned to the new anchor).
+        paired with d, and the array is the displacement from the old anchor to it, by which the
+        estimate moves (the estimate dead-reckoned to the new anchor).
         """
         T, m, acc = self.period, self.dimension, self.accumulated
         last: float = self.distance  # type: ignore[assignment]
