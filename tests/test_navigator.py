@@ -261,3 +261,21 @@ def test_an_impossible_displacement_is_rejected_and_dead_reckoned():
     wide.start(40.0)
     wide.step(40.0, [1e5, 0.0])
     assert wide.rejections == 0
+
+
+def test_a_reading_s_noise_gain_widens_the_gate_and_is_checked() -> None:
+    params = rd.load_scenario("section6_experiment").params
+    accepted = {}
+    for gain in (1.0, 20.0):  # a planar distance 20x as noisy as the range it came from
+        nav = DockingNavigator(params)
+        nav.start(10.0, noise_gain=gain)
+        for _ in range(2):
+            nav.step(10.0, [0.0, 0.0], noise_gain=gain)
+        nav.step(11.5, [0.0, 0.0], noise_gain=gain)  # 1.5 m without moving
+        accepted[gain] = (nav.last.accepted, nav.rejection_counts["gate"])
+    assert accepted == {1.0: (False, 1), 20.0: (True, 0)}
+    nav = DockingNavigator(params)
+    for bad in (0.5, math.nan, math.inf, True, "2"):
+        with pytest.raises(MeasurementError, match="noise_gain must be"):
+            nav.step(10.0, [0.0, 0.0], noise_gain=bad)  # checked before anything else
+    assert not nav.reduced and rd.onboard.PlanarDockingLoop(DockingNavigator(params)).navigator.reduced

@@ -365,12 +365,11 @@ class DockingNavigator:
         if gate is not None and not isinstance(gate, RangeGate):
             raise ParameterError(f"gate must be a rangedock.gate.RangeGate or None, got {type(gate).__name__}")
         self.gate = gate
-        # True when the distances are reduced from raw ranges by a caller that applies the
-        # sensor's floor to the raw range itself (PlanarDockingLoop: a planar 0 is a vehicle
-        # right above the landmark, not a sensor without a distance)
-        self._reduced = False
-        # with _reduced: the noise gain dd/dr of the reading being stepped, set by the caller (the
-        # larger of it and the anchor's widens the gate's noise term)
+        #: True when the distances are reduced from raw ranges by a caller that applies the
+        #: sensor's floor to the raw range itself (:class:`~rangedock.onboard.PlanarDockingLoop`:
+        #: a planar 0 is a vehicle right above the landmark, not a sensor without a distance).
+        self.reduced = False
+        # the noise gain of the reading being stepped (start/step's noise_gain)
         self._gain_next = 1.0
         self._shape = (params.dimension,)
         self._zeros = np.zeros(params.dimension)
@@ -468,12 +467,13 @@ class DockingNavigator:
         self._supervisor.recover(self._anchor.distance is not None)
 
     # -- the loop of Algorithm 1 ------------------------------------------------------------
-    def start(self, distance: float | RejectedRange | None) -> NDArray[np.float64]:
+    def start(self, distance: float | RejectedRange | None, *, noise_gain: float = 1.0) -> NDArray[np.float64]:
         """Initialization of Algorithm 1 with the first distance d_0; returns u_bar_0 [m/s].
 
         ``None`` (no reading yet) leaves the navigator WAITING without counting a rejection; a
-        :class:`RejectedRange` is counted as one.
+        :class:`RejectedRange` is counted as one. ``noise_gain`` as in :meth:`step`.
         """
+        self._gain_next = _noise_gain(noise_gain)
         if self._started:
             raise MeasurementError("start() was already called; call reset() first to start again")
         self._started = True
@@ -488,7 +488,8 @@ class DockingNavigator:
             self._accept_first(d)
         return self._next_command()
 
-    def step(self, distance: float | RejectedRange | None, displacement: ArrayLike) -> NDArray[np.float64]:
+    def step(self, distance: float | RejectedRange | None, displacement: ArrayLike, *,
+             noise_gain: float = 1.0) -> NDArray[np.float64]:
         """One pass of the while-loop of Algorithm 1.
 
         Parameters
@@ -498,6 +499,10 @@ class DockingNavigator:
             a :class:`RejectedRange` when the caller already found the reading invalid.
         displacement : array_like, shape (m,)
             phi_{k-1}, the odometry of the move just made [m].
+        noise_gain : float
+            How much the range sensor's noise is amplified in ``distance`` (>= 1): dd/dr = r / d
+            for a planar distance d reduced from a 3D range r. The physics gate widens its noise
+            term by the larger of this reading's gain and its anchor's (1: a distance as measured).
 
         Returns
         -------
@@ -507,6 +512,7 @@ class DockingNavigator:
         # Absurd but finite readings can overflow on the way to a rejection; the guards below
         # handle the result, so numpy's overflow warnings would only be noise (or, with
         # warnings as errors, an exception in flight).
+        self._gain_next = _noise_gain(noise_gain)
         with np.errstate(over="ignore", invalid="ignore"):
             return self._step(distance, displacement)
 
@@ -568,10 +574,10 @@ class DockingNavigator:
     def _usable(self, d: float) -> bool:
         """Whether d can be a distance at all; if not, it is rejected and counted."""
         gate = self.gate
-        floor = 0.0 if gate is None or self._reduced else gate.floor
+        floor = 0.0 if gate is None or self.reduced else gate.floor
         if d != d or d == math.inf or d == -math.inf:
             self._reject(f"invalid distance {d!r}", "not finite")
-        elif d < floor or (gate is not None and not self._reduced and d <= floor):
+        elif d < floor or (gate is not None and not self.reduced and d <= floor):
             self._reject(f"invalid distance {d!r}: at or below the sensor's floor ({floor:g} m)", "floor")
         elif d > self.max_distance:
             self._reject(f"invalid distance {d!r}: above max_distance ({self.max_distance:g} m)", "too far")
@@ -641,6 +647,18 @@ class DockingNavigator:
             u_bar = self._zeros
         self._command = u_bar
         return u_bar.copy()
+
+
+def _noise_gain(value: object) -> float:
+    """A reading's noise gain (a real number >= 1, finite)."""
+    if value == 1.0 and type(value) in (float, int):
+        return 1.0  # the fast path: a distance as measured
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise MeasurementError(f"noise_gain must be a real number >= 1, got {value!r}")
+    gain = float(value)
+    if not 1.0 <= gain < math.inf:
+        raise MeasurementError(f"noise_gain must be a finite real number >= 1, got {gain!r}")
+    return gain
 
 
 def _distance(value: object) -> float:

@@ -70,7 +70,7 @@ class PlanarDockingLoop:
                 f"the planar loop needs a 2D navigator (planar excitation), got m = {navigator.params.dimension}"
             )
         self.navigator = navigator
-        navigator._reduced = True  # the gate's floor applies to the 3D range, in _planar
+        navigator.reduced = True  # the gate's floor applies to the 3D range, in _planar
         self.height_tolerance = check.real(height_tolerance, "height_tolerance [m]", minimum=0.0)
         if range_timeout is not None:
             navigator.range_timeout = range_timeout
@@ -78,7 +78,8 @@ class PlanarDockingLoop:
     def start(self, range_: float | None, relative_height: float, *, altitude: float = math.nan) -> NDArray[np.float64]:
         """First command, shape (3,) [m/s] (vertical component 0). ``range_=None``: no reading yet.
         (``altitude`` is for the 3D loop's band; unused here.)"""
-        return self._lift(self.navigator.start(self._planar(range_, relative_height)))
+        distance, gain = self._planar(range_, relative_height)
+        return self._lift(self.navigator.start(distance, noise_gain=gain))
 
     def step(self, range_: float | None, displacement: ArrayLike, relative_height: float, *,
              altitude: float = math.nan) -> NDArray[np.float64]:
@@ -90,11 +91,13 @@ class PlanarDockingLoop:
         phi = np.asarray(displacement)
         if phi.ndim != 1 or phi.shape[0] not in (2, 3):
             raise MeasurementError(f"displacement must have shape (2,) or (3,) [m], got {phi.shape}")
-        return self._lift(self.navigator.step(self._planar(range_, relative_height), phi[:2]))
+        distance, gain = self._planar(range_, relative_height)
+        return self._lift(self.navigator.step(distance, phi[:2], noise_gain=gain))
 
-    def _planar(self, range_: float | None, relative_height: float) -> float | RejectedRange | None:
+    def _planar(self, range_: float | None, relative_height: float) -> tuple[float | RejectedRange | None, float]:
+        """The planar distance for the navigator and its noise gain dd/dr."""
         if range_ is None:
-            return None
+            return None, 1.0
         try:
             r, h = _real(range_), _real(relative_height)
         except (TypeError, ValueError):
@@ -103,13 +106,13 @@ class PlanarDockingLoop:
             ) from None
         gate = self.navigator.gate
         if gate is not None and r <= gate.floor:
-            return _floor_rejection(r, gate.floor)
+            return _floor_rejection(r, gate.floor), 1.0
         d = planar_reading(r, h, self.height_tolerance)
         if isinstance(d, float) and math.isfinite(d):
             # the planar distance carries the range's noise times dd/dr = r / d: the gate widens by it
             # (capped: right above the landmark d -> 0, inside any terminal distance)
-            self.navigator._gain_next = min(r / d, MAX_NOISE_GAIN) if d > 0.0 else MAX_NOISE_GAIN
-        return d
+            return d, max(1.0, min(r / d, MAX_NOISE_GAIN)) if d > 0.0 else MAX_NOISE_GAIN
+        return d, 1.0
 
     @staticmethod
     def _lift(u: NDArray[np.float64]) -> NDArray[np.float64]:

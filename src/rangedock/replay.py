@@ -34,7 +34,8 @@ from .errors import LogError, ParameterError
 from .estimators import Estimator, make_estimator
 from .estimators.lsq import fit_landmark
 from .gate import RangeGate
-from .io.logs import RangeLog, read_log
+from .io.logs import RangeLog
+from .io.readers import read_range_log
 from .navigator import DockingNavigator
 from .params import DockingParams
 
@@ -127,7 +128,7 @@ def prepare_replay(
         If ``odometry_noise`` is negative or not finite.
     """
     if not isinstance(log, RangeLog):
-        log = read_log(log)
+        log = read_range_log(log)  # a CSV log, a bag or a ULog, by its path
     sigma = float(odometry_noise)
     if not math.isfinite(sigma) or sigma < 0.0:
         raise ParameterError(f"odometry_noise must be a finite sigma >= 0 [m], got {odometry_noise!r}")
@@ -442,7 +443,8 @@ def replay(
     Parameters
     ----------
     log : RangeLog or path
-        Any layout :func:`~rangedock.io.logs.read_log` reads.
+        A log of any kind :func:`~rangedock.io.read_range_log` reads (CSV, ROS bag, PX4 ULog), with
+        its reader's defaults (read it first for a bag's other topics).
     estimator : str, Estimator or None
         A registered name (``rangedock.estimators.available()``: "paper", the faithful (6), by
         default; "recommended", "rls", "mig", "ekf", or one of ``register_estimator``), an

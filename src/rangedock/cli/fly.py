@@ -117,7 +117,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="the vehicle is already flying in the commanding mode: no take-off sequence")
     p.add_argument("--origin", default=None, metavar="LAT,LON,ALT",
                    help="EKF origin to send before arming (no GPS: optical flow); degrees, degrees, metres")
-    p.add_argument("--autopilot", default="auto", choices=("auto", "ardupilot", "px4"),
+    from ..vehicle.autopilot import autopilots
+
+    p.add_argument("--autopilot", default="auto", choices=("auto", *autopilots()),
                    help="the flight stack: auto (default) detects it from the heartbeat (ArduPilot Copter in "
                    "GUIDED, PX4 in OFFBOARD: docs/flight.md, docs/px4.md)")
     for flag, default, metavar, text in _POSITIVE_OPTIONS:

@@ -41,14 +41,11 @@ import math
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
 from .._registry import Registry
 from ..errors import LinkError
 from .contract import MessageLink
-
-if TYPE_CHECKING:  # the annotation of detect (the registry's lines); an Autopilot takes any MessageLink
-    from .link import MavlinkLink
 
 __all__ = ["Autopilot", "register_autopilot", "detect", "autopilots", "STACK_MODULES", "MAV_MODE_FLAG_SAFETY_ARMED"]
 
@@ -284,7 +281,7 @@ def autopilots() -> dict[str, type[Autopilot]]:
     return dict(_AUTOPILOTS)
 
 
-def detect(link: MavlinkLink, name: str | None = None) -> Autopilot:
+def detect(link: MessageLink, name: str | None = None) -> Autopilot:
     """The :class:`Autopilot` for the vehicle behind ``link``: the one named, or the one whose
     ``matches`` accepts the vehicle's heartbeat; :class:`LinkError` when none does."""
     if name is not None:
