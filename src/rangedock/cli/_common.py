@@ -200,13 +200,16 @@ class Outputs(_outputs.Outputs):
 
 
 def command(sub: argparse._SubParsersAction, name: str, doc: str | None, *,  # type: ignore[type-arg]
-            failure: str | None = None, example: str | None = None, **options: Any) -> argparse.ArgumentParser:
+            failure: str | None = None, example: str | None = None, epilog: str | None = None,
+            **options: Any) -> argparse.ArgumentParser:
     """The sub-command ``name``, described by its module's docstring ``doc`` (one source for its
     words): the first line, "``rangedock NAME``: HELP.", gives the one-line help of ``rangedock
     --help``, the paragraphs after it the description of ``rangedock NAME --help`` (both empty
     under ``python -OO``, which drops docstrings). The epilog states the exit codes
-    (``failure``: when it returns 1), then ``example``."""
+    (``failure``: when it returns 1), then ``example``; a command with more to say gives its
+    whole ``epilog`` instead."""
     head, _, body = (doc or "").strip().partition("\n\n")
-    summary = head.removeprefix(f"``rangedock {name}``: ").removesuffix(".")
-    epilog = exit_codes(failure) + (f" Example: {example}" if example else "")
+    summary = " ".join(head.removeprefix(f"``rangedock {name}``: ").removesuffix(".").split())
+    if epilog is None:
+        epilog = exit_codes(failure) + (f" Example: {example}" if example else "")
     return sub.add_parser(name, help=summary, description=" ".join(body.split()), epilog=epilog, **options)

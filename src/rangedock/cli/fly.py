@@ -1,4 +1,20 @@
-"""``rangedock fly``: dock a real flight stack over MAVLink (docs/flight.md)."""
+"""``rangedock fly``: fly Algorithm 1 on a real autopilot (ArduPilot Copter or PX4, SITL or a vehicle) over MAVLink.
+
+Connect to a vehicle over MAVLink, take off in the mode that obeys velocity commands (ArduPilot
+GUIDED), and dock onto the landmark with the navigator of a scenario, one velocity command per
+control period on the vehicle's clock, odometry from the vehicle's own local position (EKF). The
+range comes from --range-source: 'sim' (the simulator's true position to --landmark-ned, through
+the scenario's UWB sensor model), 'mavlink' (DISTANCE_SENSOR of --sensor-id from a UWB bridge,
+taken only from --sensor-system/--sensor-component with --sensor-orientation, never the
+autopilot's own rangefinder), or a second vehicle as the target (--landmark-connect). Failsafes:
+heartbeat lost (stop commanding), range lost past the range timeout (FAULT, hover), the pilot
+switching mode (stop commanding, never switch back), --geofence (hover), Ctrl-C, SIGTERM or
+SIGHUP (zero velocity, then exit), a send failing twice or any error in the loop (zero velocity,
+the JSON says why). Every range passes a physics gate (triangle inequality over the measured
+displacement, the sensor's floor) before the estimator sees it. Refused before connecting: a
+terminal distance not above the safety minimum, gains outside (9)-(10) without --allow-unproven,
+and a connection string that is not one.
+"""
 
 from __future__ import annotations
 
@@ -20,40 +36,22 @@ from ..gate import VEHICLE_RADIUS, RangeGate, flight_safety_problem
 from ..onboard import SpeedTracker
 from ..params import unproven_notes
 from ..sim.scenario import load_scenario
-from ._common import CLIError, check_flight_outputs, exit_codes
+from ._common import CLIError, check_flight_outputs, command, exit_codes
 from ._interrupt import Terminated
 
 __all__ = ["register", "run"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = subparsers.add_parser(
-        "fly",
-        help="fly Algorithm 1 on a real autopilot (ArduPilot Copter or PX4, SITL or a vehicle) over MAVLink",
-        description=(
-            "Connect to a vehicle over MAVLink, take off in the mode that obeys velocity commands (ArduPilot "
-            "GUIDED), and dock onto the landmark with the navigator of a scenario, one velocity command per "
-            "control period on the vehicle's clock, odometry from the vehicle's own local position (EKF). "
-            "The range comes from --range-source: 'sim' (the simulator's true position to --landmark-ned, "
-            "through the scenario's UWB sensor model), 'mavlink' (DISTANCE_SENSOR of --sensor-id from a UWB "
-            "bridge, taken only from --sensor-system/--sensor-component with --sensor-orientation, never the "
-            "autopilot's own rangefinder), or a second vehicle as the target (--landmark-connect). Failsafes: "
-            "heartbeat lost (stop commanding), range lost past the range timeout (FAULT, hover), the pilot "
-            "switching mode (stop commanding, never switch back), --geofence (hover), Ctrl-C, SIGTERM or SIGHUP "
-            "(zero velocity, then exit), a send failing twice or any error in the loop (zero velocity, the JSON "
-            "says why). Every range passes a physics gate (triangle inequality over the measured displacement, "
-            "the sensor's floor) before the estimator sees it. Refused before connecting: a terminal distance not "
-            "above the safety minimum, gains outside (9)-(10) without --allow-unproven, and a connection string "
-            "that is not one."
-        ),
+    p = command(
+        subparsers, "fly", __doc__,
         epilog="--json FILE keys: docked, status, stop_reason, docking_time_s, initial_distance_m, "
         "final_distance_m, final_planar_distance_m, path_length_m, rejections, vehicle_time_s, wall_time_s, "
         "commands_sent, estimator, gate, rejection_counts, bad_bytes, console_bytes, unknown_messages, "
         "range_intake_rejections, odometry_rejections, ... (docs/flight.md). Exit code 0 docked, 1 the flight "
         "ended without docking (fault, geofence, mode change, heartbeat lost, time limit, link error), 3 an error "
         "inside the loop (after the hold), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP; "
-        + exit_codes().replace("0 success, ", ""),
-    )
+        + exit_codes().replace("0 success, ", ""))
     p.add_argument("--connect", required=True, metavar="URL",
                    help="pymavlink connection string: tcp:127.0.0.1:5760, udpin:0.0.0.0:14550, /dev/ttyACM0,921600")
     p.add_argument("--scenario", default=None, metavar="NAME|FILE",

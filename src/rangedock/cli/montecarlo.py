@@ -1,4 +1,13 @@
-"""``rangedock montecarlo SCENARIO --runs N --seed S``: many seeded runs, their summary and plots."""
+"""``rangedock montecarlo``: run a scenario many times with spawned seeds; print and save the statistics.
+
+Run SCENARIO N times. Run i draws its start and its sensor noise from the i-th child of
+numpy.random.SeedSequence(S) in the loop engine, from the generator keyed by (S, i) in the batch
+engine; either way any single run can be replayed alone
+(rangedock.analysis.montecarlo.run_one(scenario, S, i, engine=...), with the same engine).
+Failures inside a run are recorded as statuses. With --out DIR, writes DIR/summary.json,
+DIR/runs.csv, DIR/histograms.png and DIR/cdf.png (all or none of them; the plots need
+matplotlib, --no-plots skips them).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +20,7 @@ from ._common import (
     CLIError,
     Outputs,
     check_executor_options,
+    command,
     exit_codes,
     load_with_note,
     require_plotting,
@@ -21,20 +31,9 @@ __all__ = ["register", "run", "format_summary"]
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser(
-        "montecarlo",
-        help="run a scenario many times with spawned seeds; print and save the statistics",
-        description=(
-            "Run SCENARIO N times. Run i draws its start and its sensor noise from the i-th child of "
-            "numpy.random.SeedSequence(S) in the loop engine, from the generator keyed by (S, i) in the "
-            "batch engine; either way any single run can be replayed alone "
-            "(rangedock.analysis.montecarlo.run_one(scenario, S, i, engine=...), with the same engine). "
-            "Failures inside a run are recorded as statuses. With --out DIR, writes DIR/summary.json, "
-            "DIR/runs.csv, DIR/histograms.png and DIR/cdf.png (all or none of them; the plots need "
-            "matplotlib, --no-plots skips them)."
-        ),
-        epilog=exit_codes(),
-    )
+    p = command(
+        subparsers, "montecarlo", __doc__,
+        epilog=exit_codes())
     p.add_argument("scenario", metavar="SCENARIO", help="a shipped scenario name (e.g. fig2d_realistic) or a TOML file")
     p.add_argument("--runs", type=int, default=100, metavar="N", help="number of runs (default 100)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="batch seed (default 0)")

@@ -1,4 +1,15 @@
-"""``rangedock replay LOG``: run an estimator open loop over a recorded log (docs/replay.md)."""
+"""``rangedock replay``: replay a recorded range log through an estimator (open loop).
+
+Feed every range of one anchor of LOG, with the odometry between consecutive ranges, through the
+navigator's estimator (open loop: the logged trajectory, not our controller), and report the
+landmark-position error |p_k - qhat_k - p*| where the log has ground truth. LOG may be a
+rangedock log, a CSV written by 'rangedock simulate' (Trajectory.to_csv), or a <name>_ranges.csv
+of ../shared/data/uwb, or a ROS bag: a ROS 1 .bag, a ROS 2 bag folder or a ROS 2 .db3 / .mcap
+file, read from --range-topic and --odom-topic (or the rangedock ros2 node's --input-topic;
+needs the ros extra; see docs/log-format.md), or a PX4 flight log FLIGHT.ulg (the px4 extra;
+docs/px4.md). The parameters default to ones fitted to the log (rangedock.replay.replay_params);
+--scenario takes them from a scenario instead, and the gain options override single values.
+"""
 
 from __future__ import annotations
 
@@ -17,6 +28,7 @@ from ._common import (
     CLIError,
     Outputs,
     add_gain_arguments,
+    command,
     exit_codes,
     gain_overrides,
     load_with_note,
@@ -28,26 +40,11 @@ __all__ = ["register", "run"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = subparsers.add_parser(
-        "replay",
-        help="replay a recorded range log through an estimator (open loop)",
-        description=(
-            "Feed every range of one anchor of LOG, with the odometry between consecutive ranges, "
-            "through the navigator's estimator (open loop: the logged trajectory, not our controller), "
-            "and report the landmark-position error |p_k - qhat_k - p*| where the log has ground truth. "
-            "LOG may be a rangedock log, a CSV written by 'rangedock simulate' (Trajectory.to_csv), or a "
-            "<name>_ranges.csv of ../shared/data/uwb, or a ROS bag: a ROS 1 .bag, a ROS 2 bag folder or a ROS 2 "
-            ".db3 / .mcap file, read from --range-topic and --odom-topic (or the rangedock ros2 node's "
-            "--input-topic; needs the ros extra; see docs/log-format.md), "
-            "or a PX4 flight log FLIGHT.ulg (the px4 extra; docs/px4.md). "
-            "The parameters default to "
-            "ones fitted to the log (rangedock.replay.replay_params); --scenario takes them from a scenario "
-            "instead, and the gain options override single values."
-        ),
+    p = command(
+        subparsers, "replay", __doc__,
         epilog="--csv FILE writes the time series, one row per range: t_s, range_m, accepted, qhat_x_m, ..., "
         "position_x_m, ..., landmark_estimate_x_m, ..., true_landmark_x_m, ... (with ground truth), error_m "
-        "(docs/replay.md). " + exit_codes(),
-    )
+        "(docs/replay.md). " + exit_codes())
     p.add_argument("log", metavar="LOG", help="CSV log file, a ROS bag (.bag, .db3, .mcap or a rosbag2 "
                    "folder) or a PX4 ULog (.ulg)")
     p.add_argument("--anchor", type=_anchor, default=None, help="anchor id to treat as the landmark (needed when "

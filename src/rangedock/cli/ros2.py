@@ -1,28 +1,26 @@
-"""``rangedock ros2 [--ros-args ...]``: run the ROS 2 docking node (docs/ros.md)."""
+"""``rangedock ros2``: run the ROS 2 docking node (needs rclpy: a sourced ROS 2 install).
+
+Start the docking node: it subscribes to range (sensor_msgs/Range) and odom (nav_msgs/Odometry),
+runs the navigator at the period T and publishes cmd_vel (geometry_msgs/TwistStamped),
+~/landmark (geometry_msgs/PointStamped), ~/status (diagnostic_msgs/DiagnosticArray) and ~/input
+(std_msgs/Float64MultiArray: what the navigator was fed). Parameters are ROS parameters:
+rangedock ros2 --ros-args -p scenario:=section6_experiment -p relative_height:=-1.5
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
 
-from ._common import exit_codes
+from ._common import command, exit_codes
 
 __all__ = ["register", "run"]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = subparsers.add_parser(
-        "ros2",
-        help="run the ROS 2 docking node (needs rclpy: a sourced ROS 2 install)",
-        description=(
-            "Start the docking node: it subscribes to range (sensor_msgs/Range) and odom (nav_msgs/Odometry), "
-            "runs the navigator at the period T and publishes cmd_vel (geometry_msgs/TwistStamped), ~/landmark "
-            "(geometry_msgs/PointStamped), ~/status (diagnostic_msgs/DiagnosticArray) and ~/input "
-            "(std_msgs/Float64MultiArray: what the navigator was fed). Parameters are ROS parameters: "
-            "rangedock ros2 --ros-args -p scenario:=section6_experiment -p relative_height:=-1.5"
-        ),
-        epilog="--parameters lists the parameters without starting ROS. Stops on Ctrl-C (exit 0). " + exit_codes(),
-    )
+    p = command(
+        subparsers, "ros2", __doc__,
+        epilog="--parameters lists the parameters without starting ROS. Stops on Ctrl-C (exit 0). " + exit_codes())
     p.add_argument("node", nargs="?", choices=("docking", "uwb"), default="docking",
                    help="docking (default): the docking node; uwb: a UWB module on a serial port published as "
                    "sensor_msgs/Range on range (rangedock ros2 uwb --ros-args -p port:=/dev/ttyUSB0 -p protocol:=nlink "

@@ -1,4 +1,9 @@
-"""``rangedock simulate SCENARIO``: run one scenario, print its metrics, save CSV and/or a plot."""
+"""``rangedock simulate``: run one scenario (a shipped name or a TOML file).
+
+Simulate one scenario and print its metrics. SCENARIO is a shipped name ({scenarios}; see
+'rangedock scenarios') or the path of a TOML scenario file (see docs/user-guide.md for its
+keys).
+"""
 
 from __future__ import annotations
 
@@ -9,7 +14,17 @@ from typing import Any
 from ..sim.scenario import list_scenarios
 from ..sim.simulate import simulate
 from ..sim.trajectory import STATUS_CODES
-from ._common import CLIError, Outputs, exit_codes, load_with_note, metrics_rows, plot_target, print_table, save_figure
+from ._common import (
+    CLIError,
+    Outputs,
+    command,
+    exit_codes,
+    load_with_note,
+    metrics_rows,
+    plot_target,
+    print_table,
+    save_figure,
+)
 
 #: The integer codes of the CSV's status column, as the epilog and docs/user-guide.md list them.
 STATUS_LEGEND = ", ".join(
@@ -18,12 +33,8 @@ STATUS_LEGEND = ", ".join(
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser(
-        "simulate",
-        help="run one scenario (a shipped name or a TOML file)",
-        description="Simulate one scenario and print its metrics. SCENARIO is a shipped name "
-        f"({', '.join(list_scenarios())}; see 'rangedock scenarios') or the path of a TOML scenario "
-        "file (see docs/user-guide.md for its keys).",
+    p = command(
+        sub, "simulate", (__doc__ or "").format(scenarios=", ".join(list_scenarios())),
         epilog="The CSV (--csv FILE) has one row per control period and a header naming each column with "
         "its unit: t_s, measured_distance_m, uav_x_m, ..., q_x_m, qhat_x_m, qtilde_x_m, u_x_mps, "
         f"distance_m, lyapunov, status, accepted. status is the navigator's state after the step as an "
@@ -33,8 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         "/odom (nav_msgs/msg/Odometry, the measured odometry), /mocap/pose (geometry_msgs/msg/PoseStamped, the "
         "true position) and /landmark/truth (geometry_msgs/msg/PointStamped), stamped from 2018-10-01T00:00:00Z "
         "(t = 0; docs/log-format.md). --out DIR writes DIR/trajectory.csv and DIR/trajectory.mcap. "
-        + exit_codes(),
-    )
+        + exit_codes())
     p.add_argument("scenario", metavar="SCENARIO", help="shipped scenario name or path to a .toml file")
     p.add_argument("--csv", metavar="FILE", help="write the trajectory to this CSV file (columns with units)")
     p.add_argument("--bag", metavar="FILE", help="write the run as a ROS bag: FILE.bag (ROS 1), FILE.mcap or "

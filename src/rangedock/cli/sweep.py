@@ -1,4 +1,9 @@
-"""``rangedock sweep``: heat maps of success, docking time and final error over a parameter grid."""
+"""``rangedock sweep``: sweep gains over a grid: success rate, docking-time ratio, final error per cell.
+
+Run --runs-per-cell worlds of SCENARIO in every cell of a parameter grid with the batch engine,
+and draw heat maps with the region where conditions (9)-(10) hold outlined. Cells outside that
+region are run too (enforce_conditions is turned off for the sweep).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +16,7 @@ from ._common import (
     CLIError,
     Outputs,
     check_executor_options,
+    command,
     default_output,
     exit_codes,
     load_with_note,
@@ -41,15 +47,9 @@ folder --out (all or none of them; --no-plots skips the PNGs and needs no matplo
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser(
-        "sweep",
-        help="sweep gains over a grid: success rate, docking-time ratio, final error per cell",
-        description="Run --runs-per-cell worlds of SCENARIO in every cell of a parameter grid with the "
-        "batch engine, and draw heat maps with the region where conditions (9)-(10) hold outlined. "
-        "Cells outside that region are run too (enforce_conditions is turned off for the sweep).",
-        epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = command(
+        subparsers, "sweep", __doc__,
+        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", metavar="SCENARIO", help="a shipped scenario name (e.g. fig2d) or a TOML file")
     p.add_argument("--grid", action="append", required=True, metavar="SPEC",
                    help="NAME=START:STOP:COUNT or NAME=V1,V2,...; repeat for each parameter")

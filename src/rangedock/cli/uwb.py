@@ -1,5 +1,10 @@
-"""``rangedock uwb decode|record|bridge``: a UWB module's bytes decoded, recorded, or bridged to the
-autopilot (docs/uwb.md)."""
+"""``rangedock uwb``: UWB modules (Nooploop LinkTrack, Qorvo DWM1001): decode a capture, record a
+port, bridge ranges to the autopilot.
+
+Decode, record and bridge the ranges of a UWB module on a serial port: Nooploop LinkTrack
+(NLink: NodeFrame2, NodeFrame3, TagFrame0, AnchorFrame0) or Qorvo/Decawave DWM1001 (dwm_loc_get
+TLV, shell lec). docs/uwb.md has the wiring, baud rates and module settings.
+"""
 
 from __future__ import annotations
 
@@ -10,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ._common import CLIError, Outputs, exit_codes
+from ._common import CLIError, Outputs, command, exit_codes
 
 __all__ = ["register", "run_decode", "run_record", "run_bridge"]
 
@@ -18,14 +23,9 @@ PROTOCOLS = ("nlink", "dwm1001")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = subparsers.add_parser(
-        "uwb", help="UWB modules (Nooploop LinkTrack, Qorvo DWM1001): decode a capture, record a port, bridge "
-        "ranges to the autopilot",
-        description="Decode, record and bridge the ranges of a UWB module on a serial port: Nooploop LinkTrack "
-        "(NLink: NodeFrame2, NodeFrame3, TagFrame0, AnchorFrame0) or Qorvo/Decawave DWM1001 (dwm_loc_get TLV, "
-        "shell lec). docs/uwb.md has the wiring, baud rates and module settings.",
-        epilog=exit_codes("the port or the autopilot's link was lost (record, bridge)"),
-    )
+    p = command(
+        subparsers, "uwb", __doc__,
+        epilog=exit_codes("the port or the autopilot's link was lost (record, bridge)"))
     sub = p.add_subparsers(dest="uwb_command", metavar="ACTION", required=True)
 
     d = sub.add_parser("decode", help="decode a capture file to JSON lines and/or the range log's CSV",
