@@ -31,7 +31,6 @@ import csv
 import enum
 import json
 import math
-import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from functools import partial
@@ -46,11 +45,11 @@ from .._jsonutil import jsonable
 from .._outputs import Outputs, write_file
 from .._tables import dataframe
 from ..errors import ParameterError
-from ..estimators import by_name
+from ..estimators import make_estimator
 from ..navigator import DEFAULT_MAX_DISTANCE, NavigatorStatus
 from ..sim.batch import rng as batch_rng
 from ..sim.batch import simulate_batch, unsupported_reason
-from ..sim.batch.worlds import build_estimator, needs_worlds
+from ..sim.batch.worlds import needs_worlds
 from ..sim.scenario import Scenario
 from ..sim.simulate import simulate
 from ..sim.trajectory import STATUS_CODES, criterion_radius, docking_rule
@@ -76,9 +75,6 @@ __all__ = [
 
 #: Engines :func:`monte_carlo` and :func:`run_one` accept.
 ENGINES = ("auto", "loop", "batch")
-
-#: Deprecated engine names (one release): old -> new.
-_ENGINE_ALIASES = {"python": "loop", "compiled": "batch"}
 
 #: Kernels of the batch engine a Monte Carlo takes (not ``simulate_batch``'s "worlds": the batch
 #: engine picks the per-world kernel itself, with the numba kernel, where the run needs it).
@@ -227,15 +223,12 @@ def random_start(scenario: Scenario, radius: float, rng: np.random.Generator) ->
     return start
 
 
-def _make_estimator(name: str | None, scenario: Scenario) -> Any:
-    if name is None:
-        return None
-    return by_name(name, scenario.params)
-
-
 def _check_estimator(name: str | None, scenario: Scenario) -> None:
     # A wrong name is a usage error: raise before the batch starts, not once per run.
-    _make_estimator(name, scenario)
+    if name is not None and not isinstance(name, str):
+        raise ParameterError(f"estimator must be a registered name (each run builds its own) or None, got "
+                             f"{type(name).__name__} {name!r}")
+    make_estimator(name, scenario.params)
 
 
 def check_start_radius(radius: Any) -> float:
@@ -243,17 +236,6 @@ def check_start_radius(radius: Any) -> float:
     beyond it sees every range rejected, in every engine)."""
     return check.real(radius, "start_radius [m]", minimum=0, strict=True, maximum=DEFAULT_MAX_DISTANCE,
                       hint=" (the navigator's max_distance: a start farther away has every range rejected)")
-
-
-def _engine_name(engine: str) -> str:
-    if engine in _ENGINE_ALIASES:
-        new = _ENGINE_ALIASES[engine]
-        warnings.warn(
-            f"engine={engine!r} is now engine={new!r}; the old name goes in the next release",
-            DeprecationWarning, stacklevel=3,
-        )
-        return new
-    return engine
 
 
 def resolve_engine(engine: str, scenario: Scenario, estimator: str | None, kernel: str = "numba") -> str:
@@ -265,7 +247,6 @@ def resolve_engine(engine: str, scenario: Scenario, estimator: str | None, kerne
         For an unknown engine or kernel name, or ``"batch"`` where it cannot run (the
         message says why).
     """
-    engine = _engine_name(engine)
     if engine not in ENGINES:
         raise ParameterError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if kernel not in KERNELS:
@@ -287,7 +268,7 @@ def batch_unsupported(scenario: Scenario, estimator: str | None = None, kernel: 
     reason = unsupported_reason(scenario, estimator)
     if reason is not None:
         return reason
-    if kernel == "numpy" and needs_worlds(scenario, build_estimator(estimator, scenario)):
+    if kernel == "numpy" and needs_worlds(scenario, make_estimator(estimator, scenario.params)):
         return (
             "the numpy kernel flies the paper's estimator (6) with ideal or Gaussian sensors only; "
             f"estimator {estimator or 'paper'!r} with these sensors needs the numba kernel"
@@ -439,7 +420,7 @@ def run_one(
         if start_radius is not None:
             start = random_start(scenario, float(start_radius), rng)
         world = scenario.replace(uav_start=start)
-        tr = simulate(world, rng=rng, estimator=_make_estimator(estimator, world))
+        tr = simulate(world, rng=rng, estimator=make_estimator(estimator, world.params))
         m = tr.metrics(window=window)
     except Exception as exc:  # noqa: BLE001 - recorded, never raised: a batch always finishes
         return RunResult(
@@ -723,7 +704,6 @@ def monte_carlo(
     kernel: str = "numba",
     executor: Any = None,
     workers: int | None = None,
-    jobs: int | None = None,
 ) -> MonteCarloResult:
     """Run ``runs`` seeded copies of ``scenario``; row i is :func:`run_one` ``(scenario, seed, i)``.
 
@@ -748,29 +728,18 @@ def monte_carlo(
         "loop": one :func:`rangedock.simulate` per run (any sensors and estimator);
         "batch": the batch engine (the sensor models of :mod:`rangedock.sim.sensors`, the
         estimators with a compiled core; much faster); "auto" (default): batch where it can
-        run. The result's ``meta["engine"]`` says which ran. ("python" and "compiled" are
-        deprecated names of loop and batch.)
+        run. The result's ``meta["engine"]`` says which ran.
     kernel : {"numba", "numpy"}
         The batch engine's kernel.
     executor : None, "processes", "local", "tcp://HOST:PORT" or distributed.Client
         Where the runs execute (:mod:`rangedock.analysis.executor`); the rows do not depend on it.
     workers : int, optional
         Processes of the "processes" or "local" executor (default: one per core).
-    jobs : int, optional
-        Deprecated: ``jobs=N`` is ``executor="processes", workers=N`` (``jobs=1``: in process).
 
     Returns
     -------
     MonteCarloResult
     """
-    if jobs is not None:
-        jobs = check.count(jobs, "jobs")
-        warnings.warn(
-            "monte_carlo(jobs=N) is now executor='processes', workers=N; jobs goes in the next release",
-            DeprecationWarning, stacklevel=2,
-        )
-        if jobs > 1 and executor is None:
-            executor, workers = "processes", jobs
     runs = check.count(runs, "runs")
     seed = check.seed(seed)
     window = check.real(window, "window [s]", minimum=0, strict=True)

@@ -91,7 +91,7 @@ def check_executor_options(executor: str | None, workers: int | None) -> None:
 def exit_codes(one: str | None = None) -> str:
     """The epilog sentence that states a command's exit codes (``one``: when it returns 1)."""
     middle = f", 1 {one}" if one else ""
-    return f"Exit code 0 on success{middle}, 2 for bad usage or input (one line on stderr)."
+    return f"Exit code 0 on success{middle}, 2 for bad usage or input (one line on stderr), 3 for an internal error."
 
 
 def add_gain_arguments(p: argparse.ArgumentParser, *, required: bool) -> None:
@@ -111,7 +111,7 @@ GAIN_FIELDS = {"period": "period", "max_speed": "max_speed", "estimator_gain": "
                "control_gain": "control_gain", "excitation_gain": "excitation_gain"}
 
 
-def gain_overrides(args: argparse.Namespace) -> dict[str, float]:
+def gain_overrides(args: argparse.Namespace) -> dict[str, Any]:
     """The gain options given on the command line, as DockingParams keywords."""
     return {f: getattr(args, a) for a, f in GAIN_FIELDS.items() if getattr(args, a, None) is not None}
 
@@ -197,3 +197,19 @@ class Outputs(_outputs.Outputs):
 
     def __init__(self) -> None:
         super().__init__(commit_check=_interrupt.check)
+
+
+def command(sub: argparse._SubParsersAction, name: str, doc: str | None, *,  # type: ignore[type-arg]
+            failure: str | None = None, example: str | None = None, epilog: str | None = None,
+            **options: Any) -> argparse.ArgumentParser:
+    """The sub-command ``name``, described by its module's docstring ``doc`` (one source for its
+    words): the first line, "``rangedock NAME``: HELP.", gives the one-line help of ``rangedock
+    --help``, the paragraphs after it the description of ``rangedock NAME --help`` (both empty
+    under ``python -OO``, which drops docstrings). The epilog states the exit codes
+    (``failure``: when it returns 1), then ``example``; a command with more to say gives its
+    whole ``epilog`` instead."""
+    head, _, body = (doc or "").strip().partition("\n\n")
+    summary = " ".join(head.removeprefix(f"``rangedock {name}``: ").removesuffix(".").split())
+    if epilog is None:
+        epilog = exit_codes(failure) + (f" Example: {example}" if example else "")
+    return sub.add_parser(name, help=summary, description=" ".join(body.split()), epilog=epilog, **options)

@@ -1,10 +1,14 @@
-"""``rangedock sweep``: heat maps of success, docking time and final error over a parameter grid."""
+"""``rangedock sweep``: sweep gains over a grid: success rate, docking-time ratio, final error per cell.
+
+Run --runs-per-cell worlds of SCENARIO in every cell of a parameter grid with the batch engine,
+and draw heat maps with the region where conditions (9)-(10) hold outlined. Cells outside that
+region are run too (enforce_conditions is turned off for the sweep).
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +16,7 @@ from ._common import (
     CLIError,
     Outputs,
     check_executor_options,
+    command,
     default_output,
     exit_codes,
     load_with_note,
@@ -42,15 +47,9 @@ folder --out (all or none of them; --no-plots skips the PNGs and needs no matplo
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser(
-        "sweep",
-        help="sweep gains over a grid: success rate, docking-time ratio, final error per cell",
-        description="Run --runs-per-cell worlds of SCENARIO in every cell of a parameter grid with the "
-        "batch engine, and draw heat maps with the region where conditions (9)-(10) hold outlined. "
-        "Cells outside that region are run too (enforce_conditions is turned off for the sweep).",
-        epilog=_EPILOG,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-    )
+    p = command(
+        subparsers, "sweep", __doc__,
+        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", metavar="SCENARIO", help="a shipped scenario name (e.g. fig2d) or a TOML file")
     p.add_argument("--grid", action="append", required=True, metavar="SPEC",
                    help="NAME=START:STOP:COUNT or NAME=V1,V2,...; repeat for each parameter")
@@ -61,7 +60,6 @@ def register(subparsers: Any) -> None:
     p.add_argument("--executor", default=None, metavar="processes|local|tcp://HOST:PORT",
                    help="run on a process pool, a Dask LocalCluster ('local') or an existing Dask scheduler "
                    "(default: in this process)")
-    p.add_argument("--scheduler", default=None, help=argparse.SUPPRESS)  # deprecated name of --executor
     p.add_argument("--workers", type=int, default=None, metavar="N",
                    help="worker processes of --executor processes|local (default: one per core)")
     p.add_argument("--kernel", choices=("numba", "numpy"), default="numba",
@@ -80,10 +78,6 @@ def register(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..analysis.sweep import DEFAULT_CHUNK_SIZE, parse_grid, sweep
 
-    if args.scheduler is not None:
-        print("note: --scheduler is now --executor; the old name goes in the next release", file=sys.stderr)
-        if args.executor is None:
-            args.executor = args.scheduler
     check_executor_options(args.executor, args.workers)
     if args.chunk_size is not None and args.chunk_size < 1:
         raise CLIError(f"--chunk-size must be >= 1 world, got {args.chunk_size}")

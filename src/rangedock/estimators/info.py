@@ -129,6 +129,8 @@ class InformationEstimator(FallbackEstimator):
     bias_std : float
         The sensor's prior on the range bias, b ~ N(0, bias_std^2) [m] (default 0.3): the
         biased model is fitted under it (MAP) and scored with it.
+    name : str, optional
+        What reports call it (default "information"; ``recommended`` gives "recommended").
     """
 
     name = "information"
@@ -152,8 +154,11 @@ class InformationEstimator(FallbackEstimator):
         scale_floor: float = 0.01,
         criterion: str = "aic",
         bias_std: float = 0.3,
+        name: str | None = None,
     ) -> None:
         super().__init__(params, fallback)
+        if name is not None:
+            self.name = name
         self.range_std = check.real(range_std, "range_std", minimum=0.0, strict=True, hint=" [m]; UWB: 0.1")
         self.refit_growth = check.real(refit_growth, "refit_growth", minimum=0.0, strict=True, hint="; 0.5 default")
         self.restart_growth = check.real(restart_growth, "restart_growth", minimum=1.0, strict=True,
