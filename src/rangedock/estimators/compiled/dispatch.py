@@ -13,9 +13,9 @@ from ..ekf import KalmanEstimator
 from ..info import InformationEstimator
 from ..paper import PaperEstimator
 from . import slots
-from .ekf import _ekf_initialize, _ekf_reset, _ekf_update, ekf_settings
+from .ekf import _ekf_bias, _ekf_estimate, _ekf_initialize, _ekf_reset, _ekf_update, ekf_settings
 from .info import _info_bias, _info_estimate, _info_initialize, _info_reset, _info_update, info_layout
-from .paper import _paper_update, paper_layout
+from .paper import _paper_estimate, _paper_reset, _paper_update, paper_layout
 
 #: The estimator codes of :func:`layout` (the dispatch of the ``est_*`` functions).
 CODES = {"paper": 0, "ekf": 1, "recommended": 2}
@@ -26,8 +26,7 @@ def est_reset(code: int, settings: NDArray[np.float64], state: NDArray[np.float6
               initial_estimate: NDArray[np.float64]) -> None:
     """Estimator.reset(initial_estimate)."""
     if code == 0:
-        for j in range(m):
-            state[j] = initial_estimate[j]
+        _paper_reset(state, m, initial_estimate)
     elif code == 1:
         _ekf_reset(settings, state, m, initial_estimate)
     else:
@@ -60,11 +59,9 @@ def est_estimate(code: int, settings: NDArray[np.float64], state: NDArray[np.flo
                  out: NDArray[np.float64]) -> None:
     """out[:m] = Estimator.estimate (q_hat at the last accepted range)."""
     if code == 0:
-        for j in range(m):
-            out[j] = state[j]
+        _paper_estimate(state, m, out)
     elif code == 1:
-        for j in range(m):
-            out[j] = state[slots.EQ + j]
+        _ekf_estimate(state, m, out)
     else:
         _info_estimate(state, m, out)
 
@@ -75,7 +72,7 @@ def est_bias(code: int, settings: NDArray[np.float64], state: NDArray[np.float64
     if code == 0:
         return 0.0
     if code == 1:
-        return state[slots.EB]
+        return _ekf_bias(state)
     return _info_bias(state)
 
 
