@@ -71,6 +71,7 @@ OFFLINE: Mapping[str, Any] = MappingProxyType({"exact": True, "halvings": 20, "k
 #: The :func:`linear_start` iterations of the offline fit (the per-reading default is 20).
 OFFLINE_LINEAR_ITERATIONS = 30
 
+
 @dataclass(frozen=True, eq=False)
 class Fit:
     """One robust fit over a window.
