@@ -607,24 +607,17 @@ def realistic_uwb(
     -------
     SensorChain
     """
-    models: list[RangeModel] = []
-    if bias != 0.0:
-        models.append(RangeBias(bias))
-    if std > 0.0:
-        models.append(GaussianRangeNoise(std))
-    if nlos_probability > 0.0:
-        models.append(NLOSOutliers(nlos_probability, nlos_scale))
-    if gross_probability > 0.0:
-        models.append(GrossOutliers(gross_probability))
-    if step > 0.0:
-        models.append(RangeQuantisation(step))
-    if dropout_probability > 0.0:
-        models.append(RangeDropout(dropout_probability))
-    if burst_rate > 0.0 and burst_duration > 0.0:
-        models.append(BurstDropout(burst_rate, burst_duration))
-    if rate_hz is not None:
-        models.append(RangeRate(rate_hz=rate_hz))
-    return SensorChain(models)
+    stages: list[tuple[bool, Callable[[], RangeModel]]] = [  # (in the chain, the stage), in order
+        (bias != 0.0, lambda: RangeBias(bias)),
+        (std > 0.0, lambda: GaussianRangeNoise(std)),
+        (nlos_probability > 0.0, lambda: NLOSOutliers(nlos_probability, nlos_scale)),
+        (gross_probability > 0.0, lambda: GrossOutliers(gross_probability)),
+        (step > 0.0, lambda: RangeQuantisation(step)),
+        (dropout_probability > 0.0, lambda: RangeDropout(dropout_probability)),
+        (burst_rate > 0.0 and burst_duration > 0.0, lambda: BurstDropout(burst_rate, burst_duration)),
+        (rate_hz is not None, lambda: RangeRate(rate_hz=rate_hz)),
+    ]
+    return SensorChain([make() for wanted, make in stages if wanted])
 
 
 def drifting_odometry(
@@ -647,16 +640,13 @@ def drifting_odometry(
     dropout_probability : float
         Probability of a lost displacement [-].
     """
-    models: list[OdometryModel] = []
-    if np.any(np.asarray(scale_error) != 0.0):
-        models.append(OdometryScale(scale_error))
-    if drift_step_std > 0.0:
-        models.append(OdometryBiasDrift(drift_step_std))
-    if std > 0.0:
-        models.append(GaussianOdometryNoise(std))
-    if dropout_probability > 0.0:
-        models.append(OdometryDropout(dropout_probability))
-    return SensorChain(models)
+    stages: list[tuple[bool, Callable[[], OdometryModel]]] = [  # (in the chain, the stage), in order
+        (bool(np.any(np.asarray(scale_error) != 0.0)), lambda: OdometryScale(scale_error)),
+        (drift_step_std > 0.0, lambda: OdometryBiasDrift(drift_step_std)),
+        (std > 0.0, lambda: GaussianOdometryNoise(std)),
+        (dropout_probability > 0.0, lambda: OdometryDropout(dropout_probability)),
+    ]
+    return SensorChain([make() for wanted, make in stages if wanted])
 
 
 def _from_dict(table: dict[str, Any], registry: Registry[Any], what: str) -> Any:
