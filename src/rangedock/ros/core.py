@@ -298,25 +298,11 @@ class NodeConfig:
         if not odom_frame:
             raise ParameterError("parameter odom_frame must name the odometry frame (such as 'odom'), got ''")
         altitude = _altitude_band(get("floor"), get("ceiling"), band, params.dimension == 3 and not planar)
-        config = cls(
-            params=params,
-            estimator=estimator,
-            planar=planar,
-            relative_height=height_f,
-            height_tolerance=tolerance,
-            max_range_age=age,
-            range_timeout=float(timeout),
-            max_rejections=max_rejections,
-            odom_frame=odom_frame,
-            range_frame=_string(values, "range_frame"),
-            initial_estimate=initial,
-            scenario=scenario_name,
-            gate=gate,
-            vehicle_radius=radius,
-            allow_unproven=allow_unproven,
-            unproven=unproven,
-            band=altitude,
-        )
+        config = cls(params=params, estimator=estimator, planar=planar, relative_height=height_f,
+                     height_tolerance=tolerance, max_range_age=age, range_timeout=float(timeout),
+                     max_rejections=max_rejections, odom_frame=odom_frame, range_frame=_string(values, "range_frame"),
+                     initial_estimate=initial, scenario=scenario_name, gate=gate, vehicle_radius=radius,
+                     allow_unproven=allow_unproven, unproven=unproven, band=altitude)
         config.navigator()  # an unknown estimator name is refused here, at start
         return config
 
@@ -330,14 +316,8 @@ class NodeConfig:
     def navigator(self) -> DockingNavigator:
         """A fresh navigator with this configuration."""
         try:
-            return DockingNavigator(
-                self.params,
-                self.initial_estimate,
-                estimator=self.estimator,
-                max_rejections=self.max_rejections,
-                range_timeout=self.range_timeout,
-                gate=self.gate,
-            )
+            return DockingNavigator(self.params, self.initial_estimate, estimator=self.estimator, gate=self.gate,
+                                    max_rejections=self.max_rejections, range_timeout=self.range_timeout)
         except ParameterError as exc:
             raise ParameterError(f"parameter estimator: {exc}") from None
         except ScenarioError:  # pragma: no cover - the scenario was loaded already
