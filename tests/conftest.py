@@ -1,9 +1,27 @@
-"""Shared fixtures and hypothesis settings for the test suite."""
+"""Shared fixtures, hypothesis settings, the ``sitl`` and ``ros`` markers and the order of the suite.
+
+The suite runs on every core (pytest-xdist, ``-n auto --dist loadgroup`` in pyproject.toml):
+
+* ``sitl`` marks every test that starts ArduPilot or PX4 SITL, ``ros`` every test that needs
+  rclpy (the ros-* wheel environment). Both are put on by fixture, never by hand: a test that
+  flies SITL asks for ``ardupilot_sitl`` or ``px4_sitl`` (directly or through a fixture of its
+  own), one that runs a ROS 2 program for ``ros2_python`` (tests/ros/conftest.py), and
+  :func:`pytest_collection_modifyitems` marks whatever has one of them in its fixture closure.
+  ``pytest -m "not sitl and not ros"`` is then the quick loop of an edit.
+* The tests of one module run on one worker (their module fixtures are made once), and every
+  ``sitl`` or ``ros`` test runs on one worker, one at a time: SITL and the DDS nodes are paced
+  by a clock and judged on timing, so two of them never share the two cores, and a PX4 flight
+  made once per session serves every module that asks for it (tests/px4_flights.py).
+* The long groups go first (the flights, then the modules that compile numba kernels), so that
+  no long one is left to run alone at the end.
+"""
 
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, settings
 
 settings.register_profile(
@@ -11,3 +29,69 @@ settings.register_profile(
 )
 settings.register_profile("dev", max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+TESTS = Path(__file__).resolve().parent
+
+#: The fixtures that put a marker on every test whose fixture closure holds one of them.
+MARKED_BY = {"ardupilot_sitl": "sitl", "px4_sitl": "sitl", "ros2_python": "ros"}
+
+#: The xdist group of every ``sitl`` and ``ros`` test: one worker, one flight at a time.
+REALTIME = "realtime"
+
+#: Modules run before the others (after the flights), longest first: measured on 2 cores from a
+#: fresh clone, where the numba kernels they call are compiled (tens of seconds each).
+FIRST = (
+    "analysis/test_montecarlo.py",
+    "cli/test_interrupt.py",
+    "analysis/test_executor.py",
+    "sim/batch/test_engine.py",
+    "analysis/test_sweep.py",
+    "estimators/test_compiled.py",
+    "sim/batch/test_worlds.py",
+    "cli/test_montecarlo.py",
+    "test_doc_snippets.py",
+    "cli/test_messages.py",
+    "cli/test_output_rule.py",
+)
+
+
+@pytest.fixture(scope="session")
+def ardupilot_sitl() -> Path:
+    """The ArduCopter SITL folder; skips (saying why) where it or ``unshare -n`` is missing.
+    A test that asks for it (directly or through another fixture) is marked ``sitl``."""
+    from namespaces import ardupilot_sitl_dir
+
+    return ardupilot_sitl_dir()
+
+
+@pytest.fixture(scope="session")
+def px4_sitl() -> Path:
+    """The PX4 SITL folder; skips where ../shared/tools/px4-sitl is absent. Marks ``sitl``."""
+    from px4_flights import require_px4
+
+    return require_px4()
+
+
+def _group(item: pytest.Item) -> str:
+    if item.get_closest_marker("sitl") or item.get_closest_marker("ros"):
+        return REALTIME
+    return item.path.relative_to(TESTS).as_posix() if item.path.is_relative_to(TESTS) else str(item.path)
+
+
+def _rank(group: str) -> int:
+    if group == REALTIME:
+        return 0
+    return 1 + FIRST.index(group) if group in FIRST else 1 + len(FIRST)
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m selects on the markers put on here
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    groups = {}
+    for item in items:
+        closure = set(getattr(item, "fixturenames", ()))
+        for fixture, mark in MARKED_BY.items():
+            if fixture in closure:
+                item.add_marker(mark)
+        groups[item.nodeid] = _group(item)
+        item.add_marker(pytest.mark.xdist_group(groups[item.nodeid]))
+    items.sort(key=lambda item: _rank(groups[item.nodeid]))  # stable: file order within a rank

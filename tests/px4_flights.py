@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from namespaces import namespaced
 from shared_data import shared_dir
 
 REPO = Path(__file__).resolve().parents[1]
@@ -36,12 +37,13 @@ def require_px4() -> Path:
 
 
 def in_namespace(args: list[str], *, timeout: float = 240.0) -> subprocess.CompletedProcess[str]:
-    """Run ``python ARGS`` inside a private network namespace with only lo up."""
+    """Run ``python ARGS`` inside a private network namespace with only lo up (at nice -10 where
+    permitted: tests/namespaces.py)."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO / "src"), str(REPO / "benchmarks"),
                                                        os.environ.get("PYTHONPATH", "")]))
     env["RANGEDOCK_PX4_SITL"] = str(SITL)
-    cmd = ["unshare", "-n", "sh", "-c", 'ip link set lo up && exec "$0" "$@"', sys.executable, *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env, check=False)
+    return subprocess.run(namespaced([sys.executable, *args]), capture_output=True, text=True, timeout=timeout,
+                          env=env, check=False)
 
 
 def run_json(args: list[str], *, timeout: float = 240.0) -> Any:

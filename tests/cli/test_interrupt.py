@@ -31,9 +31,26 @@ def _everything(folder: Path) -> list[str]:
     return sorted(str(p.relative_to(folder)) for p in folder.rglob("*"))
 
 
+def _working(pid: int) -> bool:
+    """True once the command has begun its work: ``main`` catches SIGTERM from there on
+    (rangedock.cli._interrupt.installed), which /proc shows. Before it, the interpreter is still
+    importing: on two busy cores that took past the first moment (1 s), and a Ctrl-C there is
+    Python's own (a traceback, exit -2), not the command's. Without /proc: from the start."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return True
+    caught = next((line.split()[1] for line in status.splitlines() if line.startswith("SigCgt:")), None)
+    return caught is None or bool(int(caught, 16) >> (signal.SIGTERM - 1) & 1)
+
+
 def _interrupt(argv: list[str], cwd: Path, after: float, sig: int = signal.SIGINT) -> subprocess.CompletedProcess:
+    """``rangedock ARGV``, signalled ``after`` seconds into its work (see :func:`_working`)."""
     proc = subprocess.Popen([sys.executable, "-m", "rangedock", *argv], cwd=cwd, env=_env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120.0
+    while proc.poll() is None and not _working(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.01)
     time.sleep(after)
     assert proc.poll() is None, f"{argv[0]} ended before the signal at {after} s: {proc.communicate()}"
     proc.send_signal(sig)
@@ -71,9 +88,10 @@ def long_log(tmp_path_factory) -> Path:
 
 # Each job runs well past its last moment on a fast machine (an uninterrupted run on the 2-core
 # development machine: simulate 28 s, montecarlo 25 s, sweep 23 s, replay 11 s, reproduce 8.5 s),
-# so the signal always finds it working. An interrupted job costs only its moments.
+# so the signal always finds it working. An interrupted job costs only its moments, counted from
+# the start of its work (_working), not of the interpreter.
 LONG = {
-    # command: (argv with {o} the output folder, moments [s] after the start)
+    # command: (argv with {o} the output folder, moments [s] into its work)
     "simulate": (["simulate", "fig2d", "--duration", "120000", "--csv", "{o}/run.csv"], (1.0, 4.0, 8.0)),
     "montecarlo": (["montecarlo", "fig2d", "--runs", "1000", "--engine", "loop", "--out", "{o}/mc", "--no-plots"],
                    (1.0, 3.0, 6.0)),

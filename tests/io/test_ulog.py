@@ -125,7 +125,7 @@ def test_replay_cli_refuses_ulog_options_for_a_csv(capsys):
 
 
 @pytest.mark.slow
-def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
+def test_ulog_of_a_sitl_flight_replays_like_its_csv_log(px4_sitl):
     """A docking flight against PX4 SITL: the ULog PX4 wrote and rangedock's CSV log of the same
     flight give the same final landmark error in replay (within 0.1 m), both ending at the same
     range: the docking tick's. (It once failed on a loaded machine, 0.216 m against 0.051 m: the
@@ -182,7 +182,7 @@ def test_ulog_of_a_sitl_flight_replays_like_its_csv_log():
 
 
 @pytest.mark.slow
-def test_truth_from_the_local_groundtruth_agrees_with_the_global_one(tmp_path):
+def test_truth_from_the_local_groundtruth_agrees_with_the_global_one(px4_sitl, tmp_path):
     """Without vehicle_global_position_groundtruth the reader falls back on the local ground truth,
     moved from the simulator's origin to the EKF's: the same true positions to centimetres."""
     from pyulog import ULog

@@ -44,6 +44,18 @@ PROXY_PORT = 6760
 T = 0.1
 
 
+class Sitl(ArduCopterSitl):
+    """ArduCopterSitl that is stopped with SIGKILL at the end of a case. An armed ArduCopter SITL
+    takes SIGTERM (a handler of its own) but does not exit (measured: still running 8 s later), so
+    ``stop`` waited out its 5 s before killing it: that was most of each case's time. Nothing of
+    the process is kept after a case (-w wipes its parameters, its folder is removed)."""
+
+    def __exit__(self, *exc: object) -> None:
+        if self.process is not None and self.process.poll() is None:
+            self.process.kill()
+        self.stop()
+
+
 class Proxy:
     """TCP proxy 127.0.0.1:PROXY_PORT <-> SITL, parsing both directions."""
 
@@ -429,7 +441,7 @@ def target(sitl: ArduCopterSitl, out: Path, sitl_dir: str | None, result: dict[s
     north, east = 14.0, 9.0
     home = (lat + north / 111319.49, lon + east / (111319.49 * math.cos(math.radians(lat))), alt, hdg)
     log, js = out.parent / "target.csv", out.parent / "target.json"
-    with ArduCopterSitl(sitl_dir, instance=1, speedup=SPEEDUP, gps=True, home=home, serial1=False) as other:
+    with Sitl(sitl_dir, instance=1, speedup=SPEEDUP, gps=True, home=home, serial1=False) as other:
         proc = subprocess.run(
             [sys.executable, "-m", "rangedock", "fly", "--connect", sitl.connection, f"--origin={ORIGIN}",
              "--takeoff", "5", "--landmark-connect", other.connection, "--landmark-takeoff", "3",
@@ -446,7 +458,7 @@ def speedups(out: Path, sitl_dir: str | None) -> dict[str, Any]:
     """The same flight at 5x and at 20x real time: paced by the vehicle's clock, it is the same."""
     flights = {}
     for speedup in (5, 20):
-        with ArduCopterSitl(sitl_dir, speedup=speedup, gps=False, serial1=False) as sitl:
+        with Sitl(sitl_dir, speedup=speedup, gps=False, serial1=False) as sitl:
             js = out.parent / f"speedup{speedup}.json"
             proc = subprocess.run(
                 [sys.executable, "-m", "rangedock", "fly", "--connect", sitl.connection, f"--origin={ORIGIN}",
@@ -574,15 +586,15 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
     if case == "speedups":
         return speedups(out, sitl_dir)
     if case in ("uwb_bridge", "uwb_unplug", "uwb_direct"):
-        with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
+        with Sitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
             return uwb_flight(sitl, out, case)
     if case in ("rangefinder", "second_flight"):
-        with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
+        with Sitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
             return rangefinder(sitl, out) if case == "rangefinder" else second_flight(sitl, out)
     params = {"GUID_TIMEOUT": 3}
     if case == "dock3d":  # the 3D flight climbs past the SITL rangefinder's default 7 m: a lidar's 40 m
         params["RNGFND1_MAX_CM"] = 4000
-    with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params=params) as sitl:
+    with Sitl(sitl_dir, speedup=SPEEDUP, gps=False, params=params) as sitl:
         if case in ("range_loss", "loop_error", "send_failure"):
             result: dict[str, Any] = {"case": case, "work": str(out.parent)}
             in_process(sitl, result, case)

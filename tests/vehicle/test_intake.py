@@ -49,9 +49,12 @@ def _peer(first: bytes) -> Iterator[tuple[str, list[socket.socket], list[bytes]]
 
     def serve() -> None:
         conn, _ = srv.accept()
+        conn.settimeout(0.05)  # before the test can see it: it may close it once ``first`` is read
         conns.append(conn)
-        conn.sendall(first)
-        conn.settimeout(0.05)
+        try:
+            conn.sendall(first)
+        except OSError:
+            return
         while True:
             try:
                 data = conn.recv(4096)

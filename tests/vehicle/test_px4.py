@@ -70,7 +70,7 @@ def _hold_time(f):
 
 
 @pytest.mark.slow
-def test_docks_in_offboard_and_holds():
+def test_docks_in_offboard_and_holds(px4_sitl):
     f = flight(landmark_ned="8,-6,-3", speed_factor=2)
     assert f["autopilot"] == "px4"  # detected from the heartbeat
     why = f.get("refused") or f.get("message")  # the flight's LinkError (arming, take-off) or its end
@@ -83,7 +83,7 @@ def test_docks_in_offboard_and_holds():
 
 
 @pytest.mark.slow
-def test_refuses_to_fly_when_setpoint_loss_would_descend():
+def test_refuses_to_fly_when_setpoint_loss_would_descend(px4_sitl):
     f = flight(landmark_ned="8,-6,-3", param="COM_OBL_RC_ACT=0")
     assert f["docked"] is False
     assert "COM_OBL_RC_ACT is 0" in f["refused"] and "set COM_OBL_RC_ACT = 5" in f["refused"]
@@ -121,7 +121,7 @@ LOSS = {"landmark_ned": FAR, "event": "loss", "event_after": 5, "watch": 20}
 
 
 @pytest.mark.slow
-def test_setpoint_loss_ends_in_a_hover_at_altitude():
+def test_setpoint_loss_ends_in_a_hover_at_altitude(px4_sitl):
     f = flight(**LOSS)
     assert f["COM_OF_LOSS_T"] == 3.0
     hold_t = _hold_time(f)  # PX4's failsafe with COM_OBL_RC_ACT = 5: Hold
@@ -161,7 +161,7 @@ def _px4_switch(f):
 
 
 @pytest.mark.slow
-def test_pilot_switching_to_hold_stops_the_commands_within_one_period():
+def test_pilot_switching_to_hold_stops_the_commands_within_one_period(px4_sitl):
     # at speed factor 2: the host's own delays (the ground station's command reaching PX4, the
     # heartbeat's round trip) pass 2x faster in vehicle time, not 8x (a real vehicle flies at 1x)
     f = flight(landmark_ned=FAR, event="pilot", event_after=5, watch=3, speed_factor=2)
@@ -190,7 +190,7 @@ def test_pilot_switching_to_hold_stops_the_commands_within_one_period():
 
 
 @pytest.mark.slow
-def test_range_loss_faults_and_hovers():
+def test_range_loss_faults_and_hovers(px4_sitl):
     f = flight(landmark_ned=FAR, event="range", event_after=5, watch=10)
     assert f["stop_reason"] == "fault" and f["fault_reason"].startswith("range timeout")
     # the navigator's range timeout, 5 s = 50 periods without a range, counted on the vehicle's clock
@@ -207,7 +207,7 @@ def test_range_loss_faults_and_hovers():
 
 
 @pytest.mark.slow
-def test_heartbeat_loss_stops_the_loop_and_px4_holds():
+def test_heartbeat_loss_stops_the_loop_and_px4_holds(px4_sitl):
     f = flight(landmark_ned=FAR, event="heartbeat", event_after=5, watch=15)
     assert f["stop_reason"] == "heartbeat lost" and "no heartbeat" in f["message"]
     assert 2.5 <= f["lost_after_wall_s"] <= 4.5  # the link's 3 s heartbeat timeout

@@ -4,9 +4,10 @@ accepts, and a clean link's counters (no bad bytes; PX4's own-dialect messages c
 from __future__ import annotations
 
 import textwrap
+from pathlib import Path
 
 import pytest
-from px4_flights import require_px4, run_json
+from px4_flights import run_json
 
 pytestmark = pytest.mark.slow
 
@@ -43,8 +44,7 @@ ODOMETRY_INTAKE = textwrap.dedent(
 )
 
 
-def test_px4_odometry_is_taken_in_its_local_ned_frame_and_the_link_is_clean() -> None:
-    require_px4()
+def test_px4_odometry_is_taken_in_its_local_ned_frame_and_the_link_is_clean(px4_sitl: Path) -> None:
     r = run_json(["-c", ODOMETRY_INTAKE])
     # measured: PX4 v1.16 sends frame_id MAV_FRAME_LOCAL_NED (1), child_frame_id MAV_FRAME_LOCAL_NED (1)
     assert r["frames"] and set(r["frames"]) <= {"1,1", "1,12", "1,8"}, r["frames"]
@@ -106,8 +106,7 @@ SECOND_TAKEOFF = textwrap.dedent(
 )
 
 
-def test_px4_in_the_air_refuses_a_take_off_sequence_and_names_airborne() -> None:
-    require_px4()
+def test_px4_in_the_air_refuses_a_take_off_sequence_and_names_airborne(px4_sitl: Path) -> None:
     r = run_json(["-c", SECOND_TAKEOFF])
     # PX4's heartbeat says "active" whenever armed: the ground is told by EXTENDED_SYS_STATE
     assert r["on_the_ground"] is False and r["armed_on_the_ground"] == [True, False]
@@ -131,8 +130,7 @@ ODOMETRY_FLIGHT = textwrap.dedent(
 )
 
 
-def test_rangedock_fly_docks_on_px4s_odometry() -> None:
-    require_px4()
+def test_rangedock_fly_docks_on_px4s_odometry(px4_sitl: Path) -> None:
     r = run_json(["-c", ODOMETRY_FLIGHT], timeout=300)
     f = r["flight"]
     assert r["returncode"] == 0 and f is not None, r["stderr"]

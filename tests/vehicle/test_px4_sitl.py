@@ -7,7 +7,7 @@ import re
 import textwrap
 
 import pytest
-from px4_flights import require_px4, run_json
+from px4_flights import run_json
 
 from rangedock.vehicle.px4_sitl import SIH_SENSOR_PARAMS, Px4Sitl, find_px4_sitl
 
@@ -122,8 +122,7 @@ def test_bad_options_are_refused_before_starting(option, match):
 
 
 @pytest.mark.slow
-def test_two_instances_start_apart_and_clean_up():
-    require_px4()
+def test_two_instances_start_apart_and_clean_up(px4_sitl):
     out = run_json(["-c", TWO_INSTANCES])
     a, b = out["instances"]
     assert a != b and 0 <= a <= 9 and 0 <= b <= 9
@@ -144,8 +143,7 @@ def test_two_instances_start_apart_and_clean_up():
 
 
 @pytest.mark.slow
-def test_a_take_off_that_times_out_says_how_far_it_got():
-    require_px4()
+def test_a_take_off_that_times_out_says_how_far_it_got(px4_sitl):
     out = run_json(["-c", TAKEOFF_TIMEOUT])
     error = out["error"]
     said = re.fullmatch(r"taking off to 3 m: not done after (\d+\.\d) s of vehicle time "

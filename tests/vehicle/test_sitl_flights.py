@@ -12,7 +12,6 @@ import dataclasses
 import json
 import math
 import os
-import shutil
 import subprocess
 import sys
 from functools import cache
@@ -21,47 +20,26 @@ from typing import Any
 
 import numpy as np
 import pytest
+from namespaces import ardupilot_sitl_dir
 
 import rangedock
 from rangedock.vehicle.ardupilot import ArduPilot
-from rangedock.vehicle.sitl import sitl_dir
 
 pytestmark = pytest.mark.slow
 
 DRIVER = Path(__file__).with_name("sitl_driver.py")
-REPO = Path(__file__).resolve().parents[2]
-SITL = REPO.parent / "shared" / "tools" / "ardupilot-sitl" if not os.environ.get("RANGEDOCK_ARDUPILOT_SITL") \
-    else sitl_dir()
 T = 0.1          # the period of section6_experiment [s]
 GUID_TIMEOUT = 3.0  # set by the driver [s]
 
 
 @cache
-def _unshare_problem() -> str | None:
-    if shutil.which("unshare") is None or shutil.which("ip") is None:
-        return "unshare or ip is not installed"
-    probe = subprocess.run(["unshare", "-n", "sh", "-c", "ip link set lo up"], capture_output=True, text=True)
-    if probe.returncode != 0:
-        return f"unshare -n is not permitted here: {probe.stderr.strip()}"
-    return None
-
-
-def _skip_reason() -> str | None:
-    if not (SITL / "arducopter").is_file():
-        return f"ArduCopter SITL not found at {SITL} (../shared/tools/ardupilot-sitl next to the repository)"
-    return _unshare_problem()
-
-
-@cache
 def drive(case: str, tmp: str) -> dict[str, Any]:
-    reason = _skip_reason()
-    if reason:
-        pytest.skip(reason)
+    sitl = ardupilot_sitl_dir()
     out = Path(tmp) / f"{case}.result.json"
     env = dict(os.environ)
     src = str(Path(rangedock.__file__).resolve().parents[1])
     env["PYTHONPATH"] = os.pathsep.join([src, env.get("PYTHONPATH", "")])
-    inner = f"ip link set lo up && exec {sys.executable} {DRIVER} {case} {out} {SITL}"
+    inner = f"ip link set lo up && exec {sys.executable} {DRIVER} {case} {out} {sitl}"
     proc = subprocess.run(["unshare", "-n", "sh", "-c", inner], capture_output=True, text=True, timeout=300,
                           cwd=tmp, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -69,7 +47,7 @@ def drive(case: str, tmp: str) -> dict[str, Any]:
 
 
 @pytest.fixture(scope="module")
-def workdir(tmp_path_factory: pytest.TempPathFactory) -> str:
+def workdir(ardupilot_sitl: Path, tmp_path_factory: pytest.TempPathFactory) -> str:
     return str(tmp_path_factory.mktemp("sitl"))
 
 

@@ -1,0 +1,154 @@
+"""How long the test suite takes (JSON on stdout): the README's test command, and the quick loop.
+
+By default in a fresh clone of this checkout's HEAD (a temporary folder, removed after), as CI
+runs it (.ci/run): the README's second command verbatim, timed in its two parts (the install,
+then ``.venv/bin/python -m pytest``: every test, numba compiling its kernels from nothing), then
+the quick loop of an edit, ``.venv/bin/python -m pytest -m "not sitl and not ros"``, in the same
+clone (its kernels now cached, as on a developer's second run). ``--here`` times this checkout
+and its .venv instead, without cloning or installing; ``--fresh-cache`` gives the quick loop an
+empty numba cache too. The clone finds the SITL firmware and the shared data where this checkout
+does (``RANGEDOCK_SHARED``, ``RANGEDOCK_ARDUPILOT_SITL``), so no test skips for want of them.
+
+Each figure is wall time, with the machine's load average (``os.getloadavg``) before and after
+it: on a shared machine other work adds to it, never subtracts.
+
+    python benchmarks/suite_time.py [--here] [--skip-full] [--skip-quick] [--fresh-cache] \\
+        [--out benchmarks/results/suite_time.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+README = REPO / "README.md"
+QUICK_MARKERS = "not sitl and not ros"
+
+
+def readme_test_command(readme: Path = README) -> str:
+    """The README's test command: the line of its first code block that runs pytest."""
+    text = readme.read_text(encoding="utf-8")
+    block = re.search(r"```\n(.*?)```", text, re.S)
+    lines = [line for line in (block.group(1).splitlines() if block else []) if "pytest" in line]
+    if len(lines) != 1:
+        raise SystemExit(f"suite_time: expected one pytest line in the first code block of {readme}, found {lines}")
+    return lines[0].strip()
+
+
+def commands(readme: Path = README) -> dict[str, str]:
+    """The commands timed: ``install`` and ``full`` (the README's command, split before pytest)
+    and ``quick`` (the quick loop), each run with ``bash -c`` in the checkout."""
+    line = readme_test_command(readme)
+    install, sep, test = line.rpartition(" && ")
+    if not sep or "pytest" not in test or "pytest" in install:
+        raise SystemExit(f"suite_time: the README's test command does not end in '&& ... pytest': {line!r}")
+    return {"install": install, "full": test, "quick": f"{test} -m {shlex.quote(QUICK_MARKERS)}"}
+
+
+def outcome(output: str) -> dict[str, int]:
+    """The counts of pytest's closing line ("3 failed, 1400 passed, 2 skipped in 300.00s")."""
+    lines = [ln for ln in output.splitlines() if re.search(r"\b(passed|failed|error|errors)\b", ln) and " in " in ln]
+    counts: dict[str, int] = {}
+    if lines:
+        for n, what in re.findall(r"(\d+) (passed|failed|skipped|deselected|errors?|xfailed|xpassed|warnings?)",
+                                  lines[-1]):
+            counts[what.rstrip("s") if what in ("errors", "warnings") else what] = int(n)
+    return counts
+
+
+def _load() -> list[float]:
+    return [round(x, 2) for x in os.getloadavg()]
+
+
+def timed(command: str, cwd: Path, env: dict[str, str]) -> dict[str, Any]:
+    """Run ``command`` (bash) in ``cwd``; its wall seconds, exit code, counts and load."""
+    before = _load()
+    start = time.monotonic()
+    proc = subprocess.run(["bash", "-c", command], cwd=cwd, env=env, capture_output=True, text=True)
+    seconds = time.monotonic() - start
+    closing = [ln for ln in proc.stdout.splitlines() if ln.strip()][-1:]
+    return {"command": command, "seconds": round(seconds, 1), "minutes": round(seconds / 60, 2),
+            "exit_code": proc.returncode, "counts": outcome(proc.stdout), "closing_line": "".join(closing),
+            "load_before": before, "load_after": _load(),
+            **({"stderr_tail": proc.stderr[-2000:]} if proc.returncode else {})}
+
+
+def _environment(fresh_cache: Path | None) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH", "NUMBA_CACHE_DIR")}
+    shared = REPO.parent / "shared"
+    if "RANGEDOCK_SHARED" not in env and shared.is_dir():
+        env["RANGEDOCK_SHARED"] = str(shared)
+    sitl = Path(env.get("RANGEDOCK_SHARED", shared)) / "tools" / "ardupilot-sitl"
+    if "RANGEDOCK_ARDUPILOT_SITL" not in env and sitl.is_dir():
+        env["RANGEDOCK_ARDUPILOT_SITL"] = str(sitl)
+    if fresh_cache is not None:
+        env["NUMBA_CACHE_DIR"] = str(fresh_cache)
+    return env
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="suite_time.py", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--here", action="store_true",
+                    help="time this checkout and its .venv (no clone, no install)")
+    ap.add_argument("--skip-full", action="store_true", help="do not time the whole suite")
+    ap.add_argument("--skip-quick", action="store_true", help="do not time the quick loop")
+    ap.add_argument("--fresh-cache", action="store_true",
+                    help="an empty numba cache for every run (the full run of a clone always has one)")
+    ap.add_argument("--out", type=Path, help="also write the JSON to this file")
+    args = ap.parse_args(argv)
+    if args.skip_full and args.skip_quick:
+        ap.error("nothing to time: --skip-full and --skip-quick together")
+    if args.here and not (REPO / ".venv" / "bin" / "python").exists():
+        ap.error(f"--here needs the README's environment: no {REPO / '.venv' / 'bin' / 'python'}")
+    return args
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    args = parse_args(argv)
+    cmds = commands()
+    report: dict[str, Any] = {"benchmark": "suite_time", "cores": os.cpu_count(), "python": sys.version.split()[0]}
+    with tempfile.TemporaryDirectory(prefix="rangedock-suite-time-") as tmp:
+        work = Path(tmp)
+        cache = work / "numba-cache"
+        if args.here:
+            where = REPO
+            report["where"] = f"this checkout ({REPO})"
+        else:
+            where = work / "clone"
+            subprocess.run(["git", "clone", "--quiet", "--no-hardlinks", str(REPO), str(where)], check=True)
+            head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], check=True, capture_output=True,
+                                  text=True).stdout.strip()
+            subprocess.run(["git", "-C", str(where), "checkout", "--quiet", head], check=True)
+            report["where"] = f"a fresh clone of {head[:12]}"
+            report["install"] = timed(cmds["install"], where, _environment(None))
+        runs = [name for name, skip in (("full", args.skip_full), ("quick", args.skip_quick)) if not skip]
+        for name in runs:
+            fresh = args.fresh_cache  # a clone's own cache (next to its sources) starts empty anyway
+            if fresh:
+                shutil.rmtree(cache, ignore_errors=True)
+                cache.mkdir()
+            report[name] = timed(cmds[name], where, _environment(cache if fresh else None))
+            report[name]["numba_cache"] = ("empty" if fresh or (name == runs[0] and not args.here)
+                                           else "as left by the runs before")
+    report["seconds"] = {name: report[name]["seconds"] for name in ("install", "full", "quick") if name in report}
+    text = json.dumps(report, indent=2)
+    print(text)
+    if args.out is not None:
+        args.out.write_text(text + "\n", encoding="utf-8")
+    return report
+
+
+if __name__ == "__main__":
+    rep = main()
+    sys.exit(max((rep[k]["exit_code"] for k in ("install", "full", "quick") if k in rep), default=0))
