@@ -55,6 +55,14 @@ FIRST = (
 )
 
 
+def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
+    """``-n auto``: a worker per core, and one more. The flights' worker mostly waits on their
+    clocks (SITL at 20x uses about a third of a core, a ROS 2 flight runs in real time): the
+    extra worker takes the CPU they leave, and the flights, at nice -10, are not slowed by it."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return cores + 1
+
+
 @pytest.fixture(scope="session")
 def ardupilot_sitl() -> Path:
     """The ArduCopter SITL folder; skips (saying why) where it or ``unshare -n`` is missing.

@@ -158,7 +158,11 @@ class Proxy:
                 try:
                     dst.sendall(data)
                 except OSError:
-                    return
+                    if not down:
+                        return
+                    # rangedock has gone: go on reading the vehicle's side (and dropping it), or
+                    # SITL, its link unread, slows to a third of its speed while the vehicle is watched
+                    dst = _Discard()
 
     def _commands(self, data: bytes, into: list[tuple[float, float, float, float, float]]) -> None:
         for msg in self._up.parse_buffer(data) or []:
@@ -262,6 +266,13 @@ class Proxy:
         frame = self._gcs.command_long_encode(1, 1, 511, 0, message_id, 1e6 / rate_hz, 0, 0, 0, 0, 0)
         with self._lock:
             self._vehicle.sendall(bytes(frame.pack(self._gcs)))  # type: ignore[union-attr]
+
+
+class _Discard:
+    """A socket that swallows what it is sent."""
+
+    def sendall(self, data: bytes) -> None:
+        pass
 
 
 class Observer(threading.Thread):
@@ -429,9 +440,9 @@ def in_process(sitl: ArduCopterSitl, result: dict[str, Any], case: str) -> None:
     result["flight"] = flight.to_dict()
     result["end_t"] = t_end = link.vehicle_time
     result["since"] = getattr(source, "since", None) or getattr(link, "since", None)
+    link.close()  # done with it: unread, it would slow SITL while the observer watches
     _wait(lambda: observer.track and observer.track[-1][0] > t_end + 10.0, 30)
     observer.stop()
-    link.close()
     result["track"] = observer.track
 
 
