@@ -466,9 +466,10 @@ def target(sitl: ArduCopterSitl, out: Path, sitl_dir: str | None, result: dict[s
 
 
 def speedups(out: Path, sitl_dir: str | None) -> dict[str, Any]:
-    """The same flight at 5x and at 20x real time: paced by the vehicle's clock, it is the same."""
+    """The flight at 5x real time; the test compares it with the same flight at 20x, the first of
+    ``second_flight`` (paced by the vehicle's clock, it is the same)."""
     flights = {}
-    for speedup in (5, 20):
+    for speedup in (5,):
         with Sitl(sitl_dir, speedup=speedup, gps=False, serial1=False) as sitl:
             js = out.parent / f"speedup{speedup}.json"
             proc = subprocess.run(
@@ -613,18 +614,6 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
         if case == "target":
             result = {"case": case}
             target(sitl, out, sitl_dir, result)
-            return result
-        if case == "bridge":
-            proxy = Proxy(sitl.port)
-            proxy.bridge = (10.0, -6.0, -5.0)
-            js = out.parent / "bridge.json"
-            proc = subprocess.run(
-                _rangedock("--range-source", "mavlink", "--sensor-id", str(proxy.bridge_id), "--landmark-height", "5",
-                           "--landmark-ned", "10,-6,-5", "--json", str(js)),
-                capture_output=True, text=True, timeout=120,
-            )
-            result = {"case": case, "returncode": proc.returncode, "stdout": proc.stdout, "stderr": proc.stderr[-2000:],
-                      "bridged": proxy.bridged, "flight": json.loads(js.read_text()) if js.exists() else None}
             return result
         proxy = Proxy(sitl.port)
         observer: Observer | None = None

@@ -301,8 +301,9 @@ def test_target_vehicle_as_the_landmark(workdir: str) -> None:
 
 
 def test_range_from_a_uwb_bridge_on_the_link(workdir: str) -> None:
-    # the proxy plays a UWB bridge: DISTANCE_SENSOR id 7 at 10 Hz of vehicle time, the true range in cm
-    r = drive("bridge", workdir)
+    # the proxy plays a UWB bridge: DISTANCE_SENSOR at 10 Hz of vehicle time, the true range in cm
+    # (the flight of the next test: the bridge's id 0 beside the autopilot's own rangefinder)
+    r = drive("rangefinder", workdir)
     f = r["flight"]
     assert r["returncode"] == 0, r["stderr"]
     assert f["docked"] and f["final_planar_distance_m"] <= 2.0
@@ -311,8 +312,10 @@ def test_range_from_a_uwb_bridge_on_the_link(workdir: str) -> None:
 
 
 def test_the_same_flight_at_5x_and_20x_real_time(workdir: str) -> None:
+    # the 20x flight is the first of "second_flight": the same command (take-off to 5 m, landmark
+    # 10,-6,-5, the simulated range) on the same SITL at 20x
     r = drive("speedups", workdir)
-    slow, fast = r["flights"]["5"]["flight"], r["flights"]["20"]["flight"]
+    slow, fast = r["flights"]["5"]["flight"], drive("second_flight", workdir)["runs"][0]["flight"]
     assert slow["docked"] and fast["docked"]
     # paced by the vehicle's clock: one period per T of vehicle time at either speed (the ticks
     # missed while waiting for a CPU, more at 20x on a loaded machine, counted among them)
