@@ -8,10 +8,11 @@ The suite runs on every core (pytest-xdist, ``-n auto --dist loadgroup`` in pypr
   own), one that runs a ROS 2 program for ``ros2_python`` (tests/ros/conftest.py), and
   :func:`pytest_collection_modifyitems` marks whatever has one of them in its fixture closure.
   ``pytest -m "not sitl and not ros"`` is then the quick loop of an edit.
-* The tests of one module run on one worker (their module fixtures are made once), and every
-  ``sitl`` or ``ros`` test runs on one worker, one at a time: SITL and the DDS nodes are paced
-  by a clock and judged on timing, so two of them never share the two cores, and a PX4 flight
-  made once per session serves every module that asks for it (tests/px4_flights.py).
+* The tests of one module run on one worker (their module fixtures are made once; those of
+  :data:`SPREAD` one by one), and every ``sitl`` or ``ros`` test runs on one worker, one at a
+  time: SITL and the DDS nodes are paced by a clock and judged on timing, so two of them never
+  share the two cores, and a PX4 flight made once per session serves every module that asks
+  for it (tests/px4_flights.py).
 * The long groups go first (the flights, then the modules that compile numba kernels), so that
   no long one is left to run alone at the end.
 """
@@ -38,6 +39,10 @@ MARKED_BY = {"ardupilot_sitl": "sitl", "px4_sitl": "sitl", "ros2_python": "ros"}
 #: The xdist group of every ``sitl`` and ``ros`` test: one worker, one flight at a time.
 REALTIME = "realtime"
 
+#: Modules whose tests are spread over the workers one by one (each starts programs of its own,
+#: for many seconds, and shares no fixture worth making once).
+SPREAD = ("cli/test_interrupt.py",)
+
 #: Modules run before the others (after the flights), longest first: measured on 2 cores from a
 #: fresh clone, where the numba kernels they call are compiled (tens of seconds each).
 FIRST = (
@@ -56,11 +61,13 @@ FIRST = (
 
 
 def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
-    """``-n auto``: a worker per core, and one more. The flights' worker mostly waits on their
-    clocks (SITL at 20x uses about a third of a core, a ROS 2 flight runs in real time): the
-    extra worker takes the CPU they leave, and the flights, at nice -10, are not slowed by it."""
+    """``-n auto``: a worker per core, and one more unless the flights are left out
+    (``-m "not sitl and not ros"``). The flights' worker mostly waits on their clocks (SITL at 20x
+    uses about a third of a core, a ROS 2 flight runs in real time): the extra worker takes the
+    CPU they leave, and the flights, at nice -10, are not slowed by it."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return cores + 1
+    expr = " ".join((config.getoption("markexpr") or "").split())
+    return cores if "not sitl" in expr and "not ros" in expr else cores + 1
 
 
 @pytest.fixture(scope="session")
@@ -80,16 +87,21 @@ def px4_sitl() -> Path:
     return require_px4()
 
 
-def _group(item: pytest.Item) -> str:
-    if item.get_closest_marker("sitl") or item.get_closest_marker("ros"):
-        return REALTIME
+def _module(item: pytest.Item) -> str:
     return item.path.relative_to(TESTS).as_posix() if item.path.is_relative_to(TESTS) else str(item.path)
 
 
-def _rank(group: str) -> int:
+def _group(item: pytest.Item) -> str:
+    if item.get_closest_marker("sitl") or item.get_closest_marker("ros"):
+        return REALTIME
+    return item.nodeid if _module(item) in SPREAD else _module(item)
+
+
+def _rank(item: pytest.Item, group: str) -> int:
     if group == REALTIME:
         return 0
-    return 1 + FIRST.index(group) if group in FIRST else 1 + len(FIRST)
+    module = _module(item)
+    return 1 + FIRST.index(module) if module in FIRST else 1 + len(FIRST)
 
 
 @pytest.hookimpl(tryfirst=True)  # before -m selects on the markers put on here
@@ -102,4 +114,4 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
                 item.add_marker(mark)
         groups[item.nodeid] = _group(item)
         item.add_marker(pytest.mark.xdist_group(groups[item.nodeid]))
-    items.sort(key=lambda item: _rank(groups[item.nodeid]))  # stable: file order within a rank
+    items.sort(key=lambda item: _rank(item, groups[item.nodeid]))  # stable: file order within a rank

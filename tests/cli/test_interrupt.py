@@ -69,17 +69,17 @@ def _assert_interrupted(result: subprocess.CompletedProcess, out_dir: Path, code
 
 @pytest.fixture(scope="module")
 def long_log(tmp_path_factory) -> Path:
-    """A 60000 s log (600,000 ranges): a 20000 s simulated run written three times end to end,
+    """A 60000 s log (600,000 ranges): a 2000 s simulated run written thirty times end to end,
     each copy later by the run's length, so replaying it takes about ten seconds while making it
     costs one short simulation."""
     folder = tmp_path_factory.mktemp("log")
-    subprocess.run([sys.executable, "-m", "rangedock", "simulate", "fig2d", "--duration", "20000", "--csv",
+    subprocess.run([sys.executable, "-m", "rangedock", "simulate", "fig2d", "--duration", "2000", "--csv",
                     str(folder / "run.csv")], check=True, env=_env(), capture_output=True, timeout=300)
     header, *rows = (folder / "run.csv").read_text().splitlines()
     span = float(rows[-1].split(",", 1)[0]) + 0.1
     with (folder / "long.csv").open("w") as out:
         out.write(header + "\n")
-        for copy in range(3):
+        for copy in range(30):
             for row in rows:
                 t, rest = row.split(",", 1)
                 out.write(f"{float(t) + copy * span:.6f},{rest}\n")
@@ -103,9 +103,10 @@ LONG = {
 
 
 @pytest.mark.parametrize("command", LONG)
-def test_ctrl_c_at_several_moments_exits_130_with_no_file(command, tmp_path, long_log) -> None:
+def test_ctrl_c_at_several_moments_exits_130_with_no_file(command, tmp_path, request) -> None:
     if command == "reproduce":
         pytest.importorskip("matplotlib")
+    long_log = request.getfixturevalue("long_log") if command == "replay" else None  # made where replay runs
     argv, moments = LONG[command]
     for k, after in enumerate(moments):
         out = tmp_path / f"try{k}"
