@@ -44,6 +44,18 @@ PROXY_PORT = 6760
 T = 0.1
 
 
+class Sitl(ArduCopterSitl):
+    """ArduCopterSitl that is stopped with SIGKILL at the end of a case. An armed ArduCopter SITL
+    takes SIGTERM (a handler of its own) but does not exit (measured: still running 8 s later), so
+    ``stop`` waited out its 5 s before killing it: that was most of each case's time. Nothing of
+    the process is kept after a case (-w wipes its parameters, its folder is removed)."""
+
+    def __exit__(self, *exc: object) -> None:
+        if self.process is not None and self.process.poll() is None:
+            self.process.kill()
+        self.stop()
+
+
 class Proxy:
     """TCP proxy 127.0.0.1:PROXY_PORT <-> SITL, parsing both directions."""
 
@@ -146,7 +158,11 @@ class Proxy:
                 try:
                     dst.sendall(data)
                 except OSError:
-                    return
+                    if not down:
+                        return
+                    # rangedock has gone: go on reading the vehicle's side (and dropping it), or
+                    # SITL, its link unread, slows to a third of its speed while the vehicle is watched
+                    dst = _Discard()
 
     def _commands(self, data: bytes, into: list[tuple[float, float, float, float, float]]) -> None:
         for msg in self._up.parse_buffer(data) or []:
@@ -250,6 +266,13 @@ class Proxy:
         frame = self._gcs.command_long_encode(1, 1, 511, 0, message_id, 1e6 / rate_hz, 0, 0, 0, 0, 0)
         with self._lock:
             self._vehicle.sendall(bytes(frame.pack(self._gcs)))  # type: ignore[union-attr]
+
+
+class _Discard:
+    """A socket that swallows what it is sent."""
+
+    def sendall(self, data: bytes) -> None:
+        pass
 
 
 class Observer(threading.Thread):
@@ -417,9 +440,9 @@ def in_process(sitl: ArduCopterSitl, result: dict[str, Any], case: str) -> None:
     result["flight"] = flight.to_dict()
     result["end_t"] = t_end = link.vehicle_time
     result["since"] = getattr(source, "since", None) or getattr(link, "since", None)
+    link.close()  # done with it: unread, it would slow SITL while the observer watches
     _wait(lambda: observer.track and observer.track[-1][0] > t_end + 10.0, 30)
     observer.stop()
-    link.close()
     result["track"] = observer.track
 
 
@@ -429,7 +452,7 @@ def target(sitl: ArduCopterSitl, out: Path, sitl_dir: str | None, result: dict[s
     north, east = 14.0, 9.0
     home = (lat + north / 111319.49, lon + east / (111319.49 * math.cos(math.radians(lat))), alt, hdg)
     log, js = out.parent / "target.csv", out.parent / "target.json"
-    with ArduCopterSitl(sitl_dir, instance=1, speedup=SPEEDUP, gps=True, home=home, serial1=False) as other:
+    with Sitl(sitl_dir, instance=1, speedup=SPEEDUP, gps=True, home=home, serial1=False) as other:
         proc = subprocess.run(
             [sys.executable, "-m", "rangedock", "fly", "--connect", sitl.connection, f"--origin={ORIGIN}",
              "--takeoff", "5", "--landmark-connect", other.connection, "--landmark-takeoff", "3",
@@ -443,10 +466,11 @@ def target(sitl: ArduCopterSitl, out: Path, sitl_dir: str | None, result: dict[s
 
 
 def speedups(out: Path, sitl_dir: str | None) -> dict[str, Any]:
-    """The same flight at 5x and at 20x real time: paced by the vehicle's clock, it is the same."""
+    """The flight at 5x real time; the test compares it with the same flight at 20x, the first of
+    ``second_flight`` (paced by the vehicle's clock, it is the same)."""
     flights = {}
-    for speedup in (5, 20):
-        with ArduCopterSitl(sitl_dir, speedup=speedup, gps=False, serial1=False) as sitl:
+    for speedup in (5,):
+        with Sitl(sitl_dir, speedup=speedup, gps=False, serial1=False) as sitl:
             js = out.parent / f"speedup{speedup}.json"
             proc = subprocess.run(
                 [sys.executable, "-m", "rangedock", "fly", "--connect", sitl.connection, f"--origin={ORIGIN}",
@@ -574,15 +598,15 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
     if case == "speedups":
         return speedups(out, sitl_dir)
     if case in ("uwb_bridge", "uwb_unplug", "uwb_direct"):
-        with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
+        with Sitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
             return uwb_flight(sitl, out, case)
     if case in ("rangefinder", "second_flight"):
-        with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
+        with Sitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
             return rangefinder(sitl, out) if case == "rangefinder" else second_flight(sitl, out)
     params = {"GUID_TIMEOUT": 3}
     if case == "dock3d":  # the 3D flight climbs past the SITL rangefinder's default 7 m: a lidar's 40 m
         params["RNGFND1_MAX_CM"] = 4000
-    with ArduCopterSitl(sitl_dir, speedup=SPEEDUP, gps=False, params=params) as sitl:
+    with Sitl(sitl_dir, speedup=SPEEDUP, gps=False, params=params) as sitl:
         if case in ("range_loss", "loop_error", "send_failure"):
             result: dict[str, Any] = {"case": case, "work": str(out.parent)}
             in_process(sitl, result, case)
@@ -590,18 +614,6 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
         if case == "target":
             result = {"case": case}
             target(sitl, out, sitl_dir, result)
-            return result
-        if case == "bridge":
-            proxy = Proxy(sitl.port)
-            proxy.bridge = (10.0, -6.0, -5.0)
-            js = out.parent / "bridge.json"
-            proc = subprocess.run(
-                _rangedock("--range-source", "mavlink", "--sensor-id", str(proxy.bridge_id), "--landmark-height", "5",
-                           "--landmark-ned", "10,-6,-5", "--json", str(js)),
-                capture_output=True, text=True, timeout=120,
-            )
-            result = {"case": case, "returncode": proc.returncode, "stdout": proc.stdout, "stderr": proc.stderr[-2000:],
-                      "bridged": proxy.bridged, "flight": json.loads(js.read_text()) if js.exists() else None}
             return result
         proxy = Proxy(sitl.port)
         observer: Observer | None = None
