@@ -167,3 +167,31 @@ def test_an_interrupt_swallowed_in_a_finalizer_is_not_lost(module, function, arg
     result = subprocess.CompletedProcess(argv, proc.returncode, proc.stdout, proc.stderr)
     _assert_interrupted(result, out)
     assert proc.stdout == ""
+
+
+_TAKEN_THEN_POSTED = """
+import signal, sys, time
+from rangedock.cli import _interrupt
+
+class Finalized:
+    def __del__(self):
+        signal.raise_signal(signal.SIGINT)  # swallowed: the helper thread will post it again
+
+with _interrupt.installed():
+    try:
+        Finalized()
+        _interrupt.check()  # the command takes the interrupt itself first (as an output's check does)
+    except KeyboardInterrupt:
+        _interrupt.ending()
+        time.sleep(0.2)  # the helper's post (20 ms later) must not land as a second interrupt
+print("one interrupt")
+"""
+
+
+def test_an_interrupt_taken_before_its_repost_is_not_raised_twice() -> None:
+    # CI once saw reproduce print "interrupted" and then die of SIGINT (exit -2): the swallowed
+    # interrupt was taken by check() and the helper thread's post landed as a second one
+    for _ in range(5):
+        run = subprocess.run([sys.executable, "-c", _TAKEN_THEN_POSTED], capture_output=True, text=True,
+                             env=_env(), timeout=60)
+        assert run.returncode == 0 and run.stdout.strip() == "one interrupt", (run.returncode, run.stderr)

@@ -192,6 +192,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             _quiet_stdout()
             return 0
         except KeyboardInterrupt as exc:
+            _interrupt.ending()
             _show(exc, debug)
             terminated = isinstance(exc, _interrupt.Terminated)
             print(f"{where}: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)

@@ -30,16 +30,29 @@ class Terminated(KeyboardInterrupt):
 
 
 _arrived: list[int] = []  # the signals that arrived during this command (process-wide by nature)
+#: Held while the helper thread posts an interrupt, and while the command marks itself ending: a
+#: post never lands after the command has already taken its interrupt (it would be a second one).
+_lock = threading.Lock()
+_ending: list[bool] = [False]
 
 
 def _on_signal(signum: int, frame: FrameType | None) -> None:
     _arrived.append(signum)
+    if _ending[0]:
+        return  # the command is already ending on an interrupt: noted, not raised again
     raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 
 
 def interrupted() -> int | None:
     """The signal number that arrived during the command, or None."""
     return _arrived[-1] if _arrived else None
+
+
+def ending() -> None:
+    """The command has taken its interrupt and is ending: later signals (or a posted one) are noted,
+    not raised again."""
+    with _lock:
+        _ending[0] = True
 
 
 def check() -> None:
@@ -53,6 +66,7 @@ def check() -> None:
 def installed() -> Iterator[None]:
     """Catch SIGINT and SIGTERM as described above for the duration of the block."""
     _arrived.clear()
+    _ending[0] = False
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -73,9 +87,10 @@ def installed() -> Iterator[None]:
                 return
             swallowed.clear()
             time.sleep(0.02)
-            if done.is_set():
-                return
-            _thread.interrupt_main(signal.Signals(_arrived[-1]))
+            with _lock:
+                if done.is_set() or _ending[0]:
+                    return
+                _thread.interrupt_main(signal.Signals(_arrived[-1]))
 
     watcher = threading.Thread(target=repost, name="rangedock-interrupt", daemon=True)
     watcher.start()
@@ -90,8 +105,11 @@ def installed() -> Iterator[None]:
     try:
         yield
     finally:
-        done.set()
+        with _lock:
+            done.set()
+            _ending[0] = True
         swallowed.set()
+        time.sleep(0)  # a call: an interrupt posted before the lock runs here, into the handler that notes it
         sys.unraisablehook = old_hook
         for signum, handler in previous.items():
             signal.signal(signum, handler)
