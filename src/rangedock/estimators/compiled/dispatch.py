@@ -13,9 +13,9 @@ from ..ekf import KalmanEstimator
 from ..info import InformationEstimator
 from ..paper import PaperEstimator
 from . import slots
-from .ekf import _ekf_bias, _ekf_estimate, _ekf_initialize, _ekf_reset, _ekf_update, ekf_settings
-from .info import _info_bias, _info_estimate, _info_initialize, _info_reset, _info_update, info_layout
-from .paper import _paper_estimate, _paper_reset, _paper_update, paper_layout
+from .ekf import _ekf_initialize, _ekf_reset, _ekf_update, ekf_settings
+from .info import _info_initialize, _info_reset, _info_update, _window_published, info_layout
+from .paper import _paper_update, paper_layout
 
 #: The estimator codes of :func:`layout` (the dispatch of the ``est_*`` functions).
 CODES = {"paper": 0, "ekf": 1, "recommended": 2}
@@ -25,8 +25,9 @@ CODES = {"paper": 0, "ekf": 1, "recommended": 2}
 def est_reset(code: int, settings: NDArray[np.float64], state: NDArray[np.float64], m: int,
               initial_estimate: NDArray[np.float64]) -> None:
     """Estimator.reset(initial_estimate)."""
-    if code == 0:
-        _paper_reset(state, m, initial_estimate)
+    if code == 0:  # (the short bodies written here: a call of them, even one not taken, costs more)
+        for j in range(m):
+            state[j] = initial_estimate[j]
     elif code == 1:
         _ekf_reset(settings, state, m, initial_estimate)
     else:
@@ -59,11 +60,22 @@ def est_estimate(code: int, settings: NDArray[np.float64], state: NDArray[np.flo
                  out: NDArray[np.float64]) -> None:
     """out[:m] = Estimator.estimate (q_hat at the last accepted range)."""
     if code == 0:
-        _paper_estimate(state, m, out)
+        for j in range(m):
+            out[j] = state[j]
     elif code == 1:
-        _ekf_estimate(state, m, out)
-    else:
-        _info_estimate(state, m, out)
+        for j in range(m):
+            out[j] = state[slots.EQ + j]
+    elif state[slots.USEFIT] != 0.0 and _window_published(state):  # recommended: the chosen window's
+        base = slots.CV + int(state[slots.CVBEST]) * slots.CVW
+        dt = state[slots.TLAST] - state[base + slots.CVT]
+        for j in range(m):
+            out[j] = state[slots.XLAST + j] - (state[base + slots.CVP + j] + state[base + slots.CVV + j] * dt)
+    elif state[slots.USEFIT] != 0.0:  # the static fit's
+        for j in range(m):
+            out[j] = state[slots.XLAST + j] - (state[slots.PP + j] + state[slots.OFF + j])
+    else:  # the fallback's, moved by the displacement since it was last fed
+        for j in range(m):
+            out[j] = state[slots.I_FB + slots.EQ + j] + state[slots.FBDISP + j]
 
 
 @njit(cache=True)
@@ -72,8 +84,12 @@ def est_bias(code: int, settings: NDArray[np.float64], state: NDArray[np.float64
     if code == 0:
         return 0.0
     if code == 1:
-        return _ekf_bias(state)
-    return _info_bias(state)
+        return state[slots.EB]
+    if state[slots.USEFIT] != 0.0 and _window_published(state):
+        return state[slots.CV + int(state[slots.CVBEST]) * slots.CVW + slots.CVB]
+    if state[slots.USEFIT] != 0.0:
+        return state[slots.BB] + state[slots.BOFF]
+    return state[slots.I_FB + slots.EB]
 
 
 def layout(estimator: Estimator, m: int, capacity: int) -> tuple[int, NDArray[np.float64], int]:

@@ -272,17 +272,6 @@ def _project_biased(st: NDArray[np.float64], m: int, d: float, b: float) -> None
 
 
 
-@njit(cache=True, inline="always")  # (as paper's: a call would cost more than the copy)
-def _ekf_estimate(st: NDArray[np.float64], m: int, out: NDArray[np.float64]) -> None:
-    """KalmanEstimator.estimate."""
-    for j in range(m):
-        out[j] = st[slots.EQ + j]
-
-
-@njit(cache=True, inline="always")
-def _ekf_bias(st: NDArray[np.float64]) -> float:
-    """KalmanEstimator.bias."""
-    return st[slots.EB]
 
 def ekf_settings(est: KalmanEstimator) -> NDArray[np.float64]:
     """The ekf core's settings, from the estimator's public attributes."""

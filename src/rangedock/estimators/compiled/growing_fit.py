@@ -192,7 +192,7 @@ def _normal(X: NDArray[np.float64], n: int, m: int, centre: NDArray[np.float64],
         normal[j] = V[j, lo]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _push_start(st: NDArray[np.float64], at: int, m: int, bias: float, has_bias: bool, cp: NDArray[np.float64],
                 cb: NDArray[np.float64], chas: NDArray[np.bool_], nc: int) -> int:
     """Start nc: the landmark at st[at:at + m] with its bias (if has_bias); returns nc + 1."""

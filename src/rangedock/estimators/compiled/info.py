@@ -199,29 +199,3 @@ def info_layout(estimator: InformationEstimator, m: int, capacity: int) -> tuple
     s[slots.I_ROWS] = rows
     s[slots.I_EKF:] = ekf_settings(fb)
     return s, slots.I_DATA + rows * (m + 2)
-
-
-@njit(cache=True, inline="always")  # into est_*: as a call it made every core's read 4x dearer
-def _info_estimate(st: NDArray[np.float64], m: int, out: NDArray[np.float64]) -> None:
-    """InformationEstimator.estimate: x_last minus the published landmark, or the fallback's."""
-    if st[slots.USEFIT] != 0.0 and _window_published(st):
-        base = slots.CV + int(st[slots.CVBEST]) * slots.CVW
-        dt = st[slots.TLAST] - st[base + slots.CVT]
-        for j in range(m):
-            out[j] = st[slots.XLAST + j] - (st[base + slots.CVP + j] + st[base + slots.CVV + j] * dt)
-    elif st[slots.USEFIT] != 0.0:
-        for j in range(m):
-            out[j] = st[slots.XLAST + j] - (st[slots.PP + j] + st[slots.OFF + j])
-    else:
-        for j in range(m):
-            out[j] = st[slots.I_FB + slots.EQ + j] + st[slots.FBDISP + j]
-
-
-@njit(cache=True, inline="always")  # into est_*: as a call it made every core's read 4x dearer
-def _info_bias(st: NDArray[np.float64]) -> float:
-    """InformationEstimator.bias."""
-    if st[slots.USEFIT] != 0.0 and _window_published(st):
-        return st[slots.CV + int(st[slots.CVBEST]) * slots.CVW + slots.CVB]
-    if st[slots.USEFIT] != 0.0:
-        return st[slots.BB] + st[slots.BOFF]
-    return st[slots.I_FB + slots.EB]

@@ -52,19 +52,6 @@ def _paper_update(se: NDArray[np.float64], st: NDArray[np.float64], m: int, d: f
 
 
 
-# (inline: a call of a function this small, even one not taken, costs more than its work)
-@njit(cache=True, inline="always")
-def _paper_reset(st: NDArray[np.float64], m: int, q0: NDArray[np.float64]) -> None:
-    """PaperEstimator.reset: q_hat = q0 (the whole state)."""
-    for j in range(m):
-        st[j] = q0[j]
-
-
-@njit(cache=True, inline="always")
-def _paper_estimate(st: NDArray[np.float64], m: int, out: NDArray[np.float64]) -> None:
-    """PaperEstimator.estimate."""
-    for j in range(m):
-        out[j] = st[j]
 
 def paper_layout(estimator: PaperEstimator, m: int) -> tuple[NDArray[np.float64], int]:
     """(settings, state size) of the paper's core, from the estimator's ``params``."""
