@@ -81,7 +81,7 @@ def timed(command: str, cwd: Path, env: dict[str, str]) -> dict[str, Any]:
     return {"command": command, "seconds": round(seconds, 1), "minutes": round(seconds / 60, 2),
             "exit_code": proc.returncode, "counts": outcome(proc.stdout), "closing_line": "".join(closing),
             "load_before": before, "load_after": _load(),
-            **({"stderr_tail": proc.stderr[-2000:]} if proc.returncode else {})}
+            **({"stdout_tail": proc.stdout[-3000:], "stderr_tail": proc.stderr[-2000:]} if proc.returncode else {})}
 
 
 def _environment(fresh_cache: Path | None) -> dict[str, str]:
