@@ -153,3 +153,17 @@ def test_the_checks_can_fail() -> None:
         "rangedock.a.x": {"rangedock.a.y"}, "rangedock.a.y": {"rangedock.a.z"}, "rangedock.a.z": {"rangedock.a.x"}
     }
     assert find_cycles(circle) == [["rangedock.a.x", "rangedock.a.y", "rangedock.a.z", "rangedock.a.x"]]
+
+
+#: The size limits of issue 23: a file or a class past them is a room that wants cutting.
+MAX_FILE_LINES, MAX_CLASS_LINES = 900, 400
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_no_file_or_class_outgrows_its_room(module: str) -> None:
+    text = MODULES[module].read_text(encoding="utf-8")
+    assert len(text.splitlines()) <= MAX_FILE_LINES, f"{module}: {len(text.splitlines())} lines"
+    for node in ast.walk(ast.parse(text)):
+        if isinstance(node, ast.ClassDef):
+            size = node.end_lineno - node.lineno + 1  # type: ignore[operator]
+            assert size <= MAX_CLASS_LINES, f"{module}.{node.name}: {size} lines"
