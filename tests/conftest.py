@@ -20,10 +20,19 @@ The suite runs on every core (pytest-xdist, ``-n auto --dist loadgroup`` in pypr
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, settings
+
+# A suite started in the background (`pytest &` in a script, a CI step run as a job) inherits
+# SIGINT ignored, as POSIX shells start background jobs, and so does every program it starts:
+# rangedock then rightly keeps ignoring it, and the Ctrl-C tests would signal a process that
+# cannot hear. The suite's children meet SIGINT as a terminal gives it (a handler resets to the
+# default in an exec'd child; only "ignored" is inherited).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 settings.register_profile(
     "ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True

@@ -102,3 +102,10 @@ def test_any_loc_get_round_trips(entries, noise) -> None:  # type: ignore[no-unt
     raw = encode_loc_get_response(anchors)
     frames, _ = decode_bytes(noise.replace(b"\x40", b"").replace(b"D", b"") + raw, "dwm1001")
     assert [(r.id, round(r.range_m * 1000), r.quality) for r in frames[-1].ranges] == entries
+
+
+def test_a_stream_joined_mid_response_counts_the_tail_as_joined() -> None:
+    raw = encode_loc_get_response(ANCHORS)
+    dec = Dwm1001Decoder()
+    assert len(dec.feed(raw[7:] + raw + raw)) == 2
+    assert dec.counts.joined_bytes == len(raw) - 7 and dec.counts.skipped_bytes == 0

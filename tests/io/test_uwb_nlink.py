@@ -211,3 +211,27 @@ def test_corrupted_frames_in_any_split_decode_the_same_and_the_untouched_ones_al
     # header whose claimed length, node count and checksum all come out right could, about one
     # corruption in 10^4, none in these examples)
     assert len(whole) >= untouched
+
+
+def test_a_stream_joined_mid_frame_counts_the_tail_as_joined_not_skipped() -> None:
+    # a module streams from power-on: the reader that opens the port meets the tail of a frame
+    frame = encode_node_frame2([(1, 3, 10.0, -88.0, -80.0)], node_id=5, local_time_ms=100, system_time_ms=100)
+    noise = b"\x00\x55\x05\xff"
+    dec = NlinkDecoder()
+    frames = dec.feed(frame[53:] + frame + noise + frame)
+    assert len(frames) == 2
+    c = dec.counts.to_dict()["counts"]
+    assert c["joined_bytes"] == len(frame) - 53  # the tail before the first good frame
+    assert c["skipped_bytes"] == len(noise)  # the noise between two good frames is corruption
+    # a backlog dropped (discard_input): the stream is joined again, the cut frame not corruption
+    dec.feed(frame[:40])
+    dec.reset()
+    assert len(dec.feed(frame[40:] + frame)) == 1
+    c = dec.counts.to_dict()["counts"]
+    assert c["joined_bytes"] == len(frame) - 53 + 40 + len(frame) - 40 and c["skipped_bytes"] == len(noise)
+
+
+def test_bytes_that_never_make_a_frame_stay_skipped() -> None:
+    dec = NlinkDecoder()
+    dec.feed(b"\x01\x02\x03" * 50)
+    assert dec.counts.skipped_bytes == 150 and dec.counts.joined_bytes == 0

@@ -30,7 +30,8 @@ class ModuleEmulator:
         # a UART has no back-pressure: what the reader does not take in time is lost (counted),
         # and the writer (the test's proxy thread) is never blocked by a reader that is not reading
         os.set_blocking(self.master, False)
-        self.dropped = 0
+        self.dropped = 0  # bytes of frames dropped whole
+        self._pending = b""  # the rest of a frame the pty had no room for
         self.rng = random.Random(seed)
         self.sent = 0
         self.t_ms = 0
@@ -46,23 +47,48 @@ class ModuleEmulator:
         return enc(nodes, node_id=5, local_time_ms=self.t_ms, system_time_ms=self.t_ms)
 
     def write(self, data: bytes, *, pieces: bool = True) -> None:
-        """Write ``data`` to the reader, in 1-3 pieces a few hundred microseconds apart."""
+        """Write ``data`` to the reader, in 1-3 pieces a few hundred microseconds apart.
+
+        Like a USB-serial adapter's FIFO, a frame goes out whole or not at all: when the pty's
+        buffer is full (a reader that has not opened the port yet, or is starved of CPU), the rest
+        of a frame already begun is held and goes first on the next write, and a frame that finds
+        bytes still held is dropped whole (:attr:`dropped` counts its bytes). A short write never
+        cuts a frame in two, so a reader that skips bytes is a reader's fault, not the test's.
+        """
         if self.closed:
+            return
+        try:
+            self._write_frame(data, pieces)
+        except OSError:  # the reader's side is gone
+            self._pending = b""
+
+    def _write_frame(self, data: bytes, pieces: bool) -> None:
+        if not self._flush():
+            self.dropped += len(data)
             return
         cuts = sorted(self.rng.sample(range(1, len(data)), min(len(data) - 1, self.rng.randrange(0, 3)))) \
             if pieces and len(data) > 2 else []
         at = 0
         for c in [*cuts, len(data)]:
-            try:
-                os.write(self.master, data[at:c])
-            except BlockingIOError:
-                self.dropped += c - at
-            except OSError:  # the reader's side is gone
+            self._pending = data[at:c]
+            if not self._flush():  # the rest of the frame waits for the reader
+                self._pending += data[c:]
+                self.sent += 1
                 return
             at = c
             if c != len(data):
                 time.sleep(0.0003)
         self.sent += 1
+
+    def _flush(self) -> bool:
+        """Write what is held; True when nothing is held any more."""
+        while self._pending:
+            try:
+                n = os.write(self.master, self._pending)
+            except BlockingIOError:
+                return False
+            self._pending = self._pending[n:]
+        return True
 
     def send(self, ranges: dict[int, float], **kw: float) -> bytes:
         raw = self.frame_bytes(ranges, **kw)

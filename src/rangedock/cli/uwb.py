@@ -121,7 +121,8 @@ def run_decode(args: argparse.Namespace) -> int:
         c = counts.to_dict()["counts"]
         print(f"{len(frames)} frames ({', '.join(f'{k} {v}' for k, v in c['frames'].items()) or 'none'}); "
               f"unknown {sum(c['unknown_frames'].values())}, bad checksum {c['bad_checksum']}, bad length "
-              f"{c['bad_length']}, malformed {c['malformed']}, skipped bytes {c['skipped_bytes']}", file=sys.stderr)
+              f"{c['bad_length']}, malformed {c['malformed']}, skipped bytes {c['skipped_bytes']} "
+              f"(and {c['joined_bytes']} before the first frame)", file=sys.stderr)
     return 0
 
 

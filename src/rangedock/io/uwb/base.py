@@ -92,10 +92,13 @@ def ranges_of(frames: list[UwbFrame], anchor: int, tag: int | None = None) -> li
 class DecoderCounts:
     """What a decoder has seen: good frames by type, frames of types it does not decode (by
     type), bad checksums (NLink; AnchorFrame0's end byte), impossible length fields, malformed
-    text lines (DWM1001 ``lec``), and bytes skipped while searching a frame (noise, and the
-    header byte of each bad frame: its other bytes are searched again)."""
+    text lines (DWM1001 ``lec``), bytes skipped while searching a frame (noise, and the header
+    byte of each bad frame: its other bytes are searched again), and the bytes before the first
+    good frame, apart (``joined_bytes``: a module streams from power-on, so a reader that opens
+    the port, or drops a backlog, almost always joins the stream in the middle of a frame; those
+    bytes are not corruption, and ``skipped_bytes`` does not count them)."""
 
-    __slots__ = ("frames", "unknown", "bad_checksum", "bad_length", "malformed", "skipped_bytes")
+    __slots__ = ("frames", "unknown", "bad_checksum", "bad_length", "malformed", "skipped_bytes", "joined_bytes")
 
     def __init__(self) -> None:
         self.frames: Counter[str] = Counter()
@@ -104,6 +107,7 @@ class DecoderCounts:
         self.bad_length = 0
         self.malformed = 0
         self.skipped_bytes = 0
+        self.joined_bytes = 0
 
     @property
     def good(self) -> int:
@@ -113,7 +117,8 @@ class DecoderCounts:
         return {"counts": {"frames": dict(sorted(self.frames.items())),
                            "unknown_frames": dict(sorted(self.unknown.items())),
                            "bad_checksum": self.bad_checksum, "bad_length": self.bad_length,
-                           "malformed": self.malformed, "skipped_bytes": self.skipped_bytes}}
+                           "malformed": self.malformed, "skipped_bytes": self.skipped_bytes,
+                           "joined_bytes": self.joined_bytes}}
 
 
 class StreamDecoder(ABC):
@@ -131,6 +136,10 @@ class StreamDecoder(ABC):
         self._buf = bytearray()
         #: Pending bytes below which no frame can complete (set by ``_scan``; 0: always scan).
         self._need = 0
+        #: False until the first good frame since the start or the last :meth:`reset`, and the
+        #: skipped-bytes count when that joining began.
+        self._joined = False
+        self._skipped_before = 0
 
     @property
     def pending(self) -> int:
@@ -150,10 +159,23 @@ class StreamDecoder(ABC):
         return out
 
     def reset(self) -> None:
-        """Forget the pending bytes (counted as skipped): after the caller discarded a backlog."""
-        self.counts.skipped_bytes += len(self._buf)
+        """Forget the pending bytes: after the caller discarded a backlog. The stream is joined
+        again, so the bytes up to the next good frame count as ``joined_bytes``."""
+        self.counts.joined_bytes += len(self._buf)
         self._buf.clear()
         self._need = 0
+        self._joined = False
+        self._skipped_before = self.counts.skipped_bytes
+
+    def _count(self, frame: str) -> None:
+        """A good frame: counted by type; the first one closes the joining (what was skipped
+        before it was the tail of a frame begun before the reader listened)."""
+        self.counts.frames[frame] += 1
+        if not self._joined:
+            self._joined = True
+            lead = self.counts.skipped_bytes - self._skipped_before
+            self.counts.skipped_bytes -= lead
+            self.counts.joined_bytes += lead
 
     def flush(self) -> list[UwbFrame]:
         """End of stream: what is pending can never complete; count it as skipped."""

@@ -78,7 +78,7 @@ class Dwm1001Decoder(StreamDecoder):
                     i += 1
                     continue
                 out.append(frame)
-                counts.frames[frame.frame] += 1
+                self._count(frame.frame)
                 i = end + 1
                 continue
             got = self._tlv(buf, i, out)
@@ -139,7 +139,7 @@ class Dwm1001Decoder(StreamDecoder):
                            for addr, d, q in _anchor_entry.iter_unpack(body))
         out.append(UwbFrame("dwm_loc_get", ranges, "tag" if kind == 0x49 else "anchor",
                             position_m=(x / 1000.0, y / 1000.0, z / 1000.0)))
-        self.counts.frames["dwm_loc_get"] += 1
+        self._count("dwm_loc_get")
         return total
 
 

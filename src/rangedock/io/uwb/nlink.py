@@ -157,7 +157,7 @@ class NlinkDecoder(StreamDecoder):
                 counts.unknown[f"0x{HEADER:02x}{mark:02x}"] += 1
                 i += size
                 continue
-            counts.frames[out[-1].frame] += 1
+            self._count(out[-1].frame)
             i += size
 
     @staticmethod
