@@ -13,7 +13,11 @@ Each figure is wall time, with the machine's load average (``os.getloadavg``) be
 it: on a shared machine other work adds to it, never subtracts.
 
     python benchmarks/suite_time.py [--here] [--skip-full] [--skip-quick] [--fresh-cache] \\
-        [--out benchmarks/results/suite_time.json]
+        [--out benchmarks/results/suite_time.json] [--update-doc]
+    python benchmarks/suite_time.py --from-json --update-doc   # the README's figures from the JSON
+
+``--update-doc`` writes the README's block (between its ``suite-time`` markers) from a run in
+which every step passed: a failing run's time is not the suite's.
 """
 
 from __future__ import annotations
@@ -33,6 +37,8 @@ from typing import Any
 
 REPO = Path(__file__).resolve().parents[1]
 README = REPO / "README.md"
+RESULTS = REPO / "benchmarks" / "results" / "suite_time.json"
+START, END = "<!-- suite-time:start -->", "<!-- suite-time:end -->"
 QUICK_MARKERS = "not sitl and not ros"
 
 
@@ -105,8 +111,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--skip-quick", action="store_true", help="do not time the quick loop")
     ap.add_argument("--fresh-cache", action="store_true",
                     help="an empty numba cache for every run (the full run of a clone always has one)")
-    ap.add_argument("--out", type=Path, help="also write the JSON to this file")
+    ap.add_argument("--out", type=Path, help=f"also write the JSON to this file (with --from-json: read it; "
+                                              f"default {RESULTS.relative_to(REPO)})")
+    ap.add_argument("--update-doc", action="store_true", help="write the README's block from the figures")
+    ap.add_argument("--from-json", action="store_true", help="no run: the figures of --out")
     args = ap.parse_args(argv)
+    if args.from_json:
+        args.out = args.out or RESULTS
+        return args
     if args.skip_full and args.skip_quick:
         ap.error("nothing to time: --skip-full and --skip-quick together")
     if args.here and not (REPO / ".venv" / "bin" / "python").exists():
@@ -114,8 +126,34 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def _minutes(seconds: float) -> str:
+    m, s = divmod(round(seconds), 60)
+    return f"{m} min {s:02d} s" if m else f"{s} s"
+
+
+def doc_block(report: dict[str, Any]) -> str:
+    """The README's sentences from a report in which every step passed."""
+    steps = [k for k in ("install", "full", "quick") if k in report]
+    failed = [k for k in steps if report[k]["exit_code"] != 0]
+    if failed or "full" not in report or "quick" not in report:
+        raise SystemExit(f"suite_time: no README figures from a run that failed ({failed}) or left out a step "
+                         f"({[k for k in ('full', 'quick') if k not in report]})")
+    full, quick = report["full"], report["quick"]
+    install = f"the install {_minutes(report['install']['seconds'])}, then " if "install" in report else ""
+    return (f"Measured by `benchmarks/suite_time.py` ({report['where'].split(' of ')[0]}, {report['cores']} cores, "
+            f"load average {full['load_before'][0]:g} at the start): {install}the whole suite "
+            f"{_minutes(full['seconds'])} ({full['counts'].get('passed', 0)} passed, numba compiling from an "
+            f"empty cache), the quick loop {_minutes(quick['seconds'])} ({quick['counts'].get('passed', 0)} "
+            f"passed).")
+
+
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
+    if args.from_json:
+        report = json.loads(Path(args.out).read_text(encoding="utf-8"))
+        if args.update_doc:
+            _update_readme(report)
+        return report
     cmds = commands()
     report: dict[str, Any] = {"benchmark": "suite_time", "cores": os.cpu_count(), "python": sys.version.split()[0]}
     with tempfile.TemporaryDirectory(prefix="rangedock-suite-time-") as tmp:
@@ -146,7 +184,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(text)
     if args.out is not None:
         args.out.write_text(text + "\n", encoding="utf-8")
+    if args.update_doc:
+        _update_readme(report)
     return report
+
+
+def _update_readme(report: dict[str, Any]) -> None:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from docblock import replace_block
+
+    replace_block(README, START, END, doc_block(report))
 
 
 if __name__ == "__main__":

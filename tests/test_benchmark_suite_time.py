@@ -2,7 +2,7 @@
 names, and reads pytest's closing line (the suite itself is timed by running the script)."""
 
 import pytest
-from suite_time import QUICK_MARKERS, README, commands, outcome, parse_args, readme_test_command
+from suite_time import QUICK_MARKERS, README, RESULTS, commands, doc_block, outcome, parse_args, readme_test_command
 
 
 def test_the_timed_commands_are_the_readmes() -> None:
@@ -45,3 +45,33 @@ def test_the_counts_are_read_from_pytests_closing_line() -> None:
     assert outcome(out) == {"failed": 1, "passed": 1400, "skipped": 2, "deselected": 3}
     assert outcome("12 passed, 1 error in 3.0s") == {"passed": 12, "error": 1}
     assert outcome("no tests ran in 0.01s") == {}
+
+
+def _step(seconds: float, code: int = 0, passed: int = 10) -> dict:  # type: ignore[type-arg]
+    return {"seconds": seconds, "exit_code": code, "counts": {"passed": passed}, "load_before": [1.5, 2.0, 2.5]}
+
+
+def test_the_readme_block_says_each_time_from_a_passing_run() -> None:
+    report = {"where": "a fresh clone of 0123456789ab", "cores": 2, "install": _step(40.6),
+              "full": _step(285.4, passed=1669), "quick": _step(111.7, passed=1619)}
+    text = doc_block(report)
+    assert "a fresh clone, 2 cores, load average 1.5" in text
+    assert "the install 41 s" in text and "the whole suite 4 min 45 s (1669 passed" in text
+    assert "the quick loop 1 min 52 s (1619 passed)" in text
+
+
+@pytest.mark.parametrize("broken", ["full", "quick"])
+def test_no_readme_figures_from_a_run_that_failed_or_left_a_step_out(broken: str) -> None:
+    report = {"where": "this checkout (/x)", "cores": 2, "full": _step(300.0), "quick": _step(100.0)}
+    report[broken]["exit_code"] = 1
+    with pytest.raises(SystemExit, match="failed"):
+        doc_block(report)
+    del report[broken]
+    with pytest.raises(SystemExit, match="left out"):
+        doc_block(report)
+
+
+def test_from_json_needs_no_run(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    args = parse_args(["--from-json", "--update-doc", "--out", str(tmp_path / "s.json")])
+    assert args.from_json and args.update_doc and str(args.out).endswith("s.json")
+    assert parse_args(["--from-json"]).out == RESULTS
