@@ -76,6 +76,13 @@ CASES = {
         ["--connect", "tcp:127.0.0.1:1", "--range-source", "uwb", "--uwb-port", "/dev/ttyUSB9", "--uwb-protocol",
          "nlink", "--anchor", "0", "--uwb-baud", "-9600"],
     ],
+    "campaign": [
+        ["nowhere", "--flights", "2", "--out", "{under_file}"], ["section6_wind"], ["section6_wind", "--flights", "2"],
+        ["section6_wind", "--flights", "0", "--out", "{under_file}"], ["{toml}", "--flights", "1", "--out", "{under_file}"],
+        ["section6_wind", "--flights", "2", "--out", "{under_file}", "--no-plots"],
+        ["section6_wind", "--flights", "2", "--out", "{under_file}", "--workers", "0"],
+        ["section6_wind", "--flights", "2", "--out", "{under_file}", "--executor", "bogus"],
+    ],
     "uwb": [
         ["decode", "{missing}", "--protocol", "nlink"], ["decode", "{log}", "--protocol", "zigbee"],
         ["decode", "{log}", "--protocol", "nlink", "--csv", "{under_file}.csv"],

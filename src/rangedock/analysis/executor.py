@@ -283,6 +283,7 @@ def map_ordered(
     workers: int | None = None,
     progress: Callable[[int], None] | None = None,
     weight: Callable[[Any], int] | None = None,
+    on_result: Callable[[int, Any], None] | None = None,
 ) -> list[Any]:
     """``[fn(item) for item in items]`` on an executor; results in the order of ``items``.
 
@@ -296,18 +297,23 @@ def map_ordered(
         See the module docstring; ``workers`` only for "processes" and "local".
     progress : callable, optional
         Called with ``weight(item)`` (default 1) as each item finishes.
+    on_result : callable, optional
+        ``on_result(i, result)`` in this process as item ``i`` finishes, in the order they finish
+        (a flight campaign saves each flight's row at once, so a crash loses only those in the air).
     """
     check_executor(executor, workers)
 
-    def tick(item: Any) -> None:
+    def tick(i: int, result: Any) -> None:
+        if on_result is not None:
+            on_result(i, result)
         if progress is not None:
-            progress(1 if weight is None else int(weight(item)))
+            progress(1 if weight is None else int(weight(items[i])))
 
     if executor is None or len(items) == 0:
         out = []
-        for item in items:
+        for i, item in enumerate(items):
             out.append(fn(item))
-            tick(item)
+            tick(i, out[-1])
         return out
     if executor == "processes":
         return _map_on_processes(fn, items, cores() if workers is None else int(workers), tick)
@@ -316,28 +322,34 @@ def map_ordered(
 
 
 def _map_on_processes(
-    fn: Callable[[Any], Any], items: Sequence[Any], workers: int, tick: Callable[[Any], None]
+    fn: Callable[[Any], Any], items: Sequence[Any], workers: int, tick: Callable[[int, Any], None]
 ) -> list[Any]:
     """A pool of freshly spawned processes (not forked: a fork of a process whose numba kernels
     have run in parallel aborts, since GNU OpenMP is not fork-safe), each started with
     :func:`worker_environment` (one thread per worker)."""
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
     n = min(workers, len(items))
     env = worker_environment(1)
-    results: list[Any] = []
+    results: list[Any] = [None] * len(items)
     with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as pool:
         with _environment(env):  # spawned workers inherit it; they all start at the first submit
-            futures = [pool.submit(fn, item) for item in items]
-        for item, future in zip(items, futures, strict=True):
-            results.append(future.result())
-            tick(item)
+            futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
+        try:
+            for future in as_completed(futures):
+                i = futures[future]
+                results[i] = future.result()
+                tick(i, results[i])
+        except BaseException:  # an error or Ctrl-C: the items not started are not started
+            for future in futures:
+                future.cancel()
+            raise
     return results
 
 
 def _map_on_client(
-    client: Any, fn: Callable[[Any], Any], items: Sequence[Any], tick: Callable[[Any], None]
+    client: Any, fn: Callable[[Any], Any], items: Sequence[Any], tick: Callable[[int, Any], None]
 ) -> list[Any]:
     from distributed import as_completed
 
@@ -349,7 +361,7 @@ def _map_on_client(
         i = index[future.key]
         out[i] = future.result()
         done[i] = True
-        tick(items[i])
+        tick(i, out[i])
         future.release()
     if not all(done):  # pragma: no cover - as_completed yields every future
         raise RuntimeError("a task of the Dask executor did not complete")

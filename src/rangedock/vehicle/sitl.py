@@ -20,6 +20,7 @@ from typing import IO
 
 from .. import _validate as check
 from ..errors import LinkError, ParameterError
+from .px4_sitl import _die_with_parent
 
 __all__ = ["ArduCopterSitl", "sitl_dir", "ENV_VAR", "DEFAULT_HOME", "GPS_DENIED_PARM"]
 
@@ -153,8 +154,10 @@ class ArduCopterSitl:
             cmd += ["--serial1", "none"]
         self._log: IO[bytes] | None = open(self.workdir / "sitl.out", "wb")  # noqa: SIM115 - closed in stop()
         try:
+            # it dies with the process that started it: no orphan SITL holding its ports (a
+            # campaign's flight process killed mid-flight)
             self.process = subprocess.Popen(cmd, cwd=self.workdir, stdout=self._log, stderr=subprocess.STDOUT,
-                                            stdin=subprocess.DEVNULL)
+                                            stdin=subprocess.DEVNULL, preexec_fn=_die_with_parent)
         except OSError as exc:  # not executable, wrong architecture...: no log file or folder left behind
             self.stop()
             raise LinkError(f"cannot start ArduCopter SITL {self.binary}: {exc}") from None
