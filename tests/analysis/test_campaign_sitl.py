@@ -171,3 +171,19 @@ def test_ctrl_c_leaves_no_sitl_and_the_rerun_flies_only_the_missing_flights(ardu
     with (out / "flights.csv").open() as f:
         assert [int(r["flight"]) for r in csv.DictReader(f)] == [0, 1, 2]  # each flight once
     _conditions_match(rows)
+
+
+def test_a_px4_campaign_flies_its_drawn_airframe(px4_sitl, tmp_path) -> None:
+    out = tmp_path / "px4"
+    run = subprocess.run([sys.executable, "-m", "rangedock", "campaign", "section6_px4", "--flights", "1",
+                          "--out", str(out), "--sitl", str(px4_sitl), "--no-plots"],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode in (0, 1), run.stderr
+    (row,) = read_rows(out / "flights.csv").values()
+    drawn = conditions(load_campaign("section6_px4"), 0, 0)
+    assert json.loads(row["airframe"]) == pytest.approx(drawn.airframe)
+    assert row["stop_reason"] != "crashed", row["error"]
+    flight = json.loads((out / "flights" / "0" / "flight.json").read_text())
+    assert flight["estimator"] == "recommended" and flight["mode"].startswith("AUTO")  # PX4 holds after it
+    if row["docked"]:
+        assert 0.5 < row["time_ratio"] < 3.0

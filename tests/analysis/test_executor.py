@@ -148,3 +148,17 @@ def test_workers_see_the_environment_we_set(cluster: object) -> None:
         info = client.scheduler_info()["workers"]
         assert {w["nthreads"] for w in info.values()} == {1}
         assert all(w["host"] == "127.0.0.1" for w in info.values())
+
+
+@pytest.mark.parametrize("executor", [None, "processes"])
+def test_on_result_reports_each_item_once_as_it_finishes(executor) -> None:  # type: ignore[no-untyped-def]
+    import math
+
+    from rangedock.analysis.executor import map_ordered
+
+    seen: list[tuple[int, float]] = []
+    items = [4.0, 9.0, 16.0, 25.0]
+    out = map_ordered(math.sqrt, items, executor=executor, workers=2 if executor else None,
+                      on_result=lambda i, r: seen.append((i, r)))
+    assert out == [2.0, 3.0, 4.0, 5.0]  # in the order of the items, whatever order they finished in
+    assert sorted(seen) == [(0, 2.0), (1, 3.0), (2, 4.0), (3, 5.0)]
