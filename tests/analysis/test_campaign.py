@@ -63,6 +63,10 @@ def test_the_shipped_campaigns_load_and_say_what_they_are() -> None:
     (_with(airframe={"SIM_WIND_SPD": 3.0}), ParameterError, "the wind is drawn from [wind]"),
     (_with(landmark={"height_m": 5.0}, takeoff_m=4.0), ParameterError, "not below the flight height"),
     (_with(speedup=0.0), ParameterError, "speedup"),
+    (_with(flights=0), ParameterError, "flights"),
+    (_with(uwb={"kind": "gaussian"}), ScenarioError, "uwb must be an array of tables"),
+    (_with(uwb=[{"kind": "teleport"}]), ScenarioError, "teleport"),
+    (_with(uwb=[{"kind": "gaussian", "std": -1.0}]), ScenarioError, "range noise std must be >= 0"),
     (["not", "a", "table"], ScenarioError, "a campaign must be a table"),
 ])
 def test_each_mistake_is_one_clear_line(table, error, words) -> None:  # type: ignore[no-untyped-def]
@@ -194,3 +198,10 @@ def test_the_figures_draw_docked_and_failed_flights(tmp_path: Path) -> None:
     (line, *_) = fig.axes[0].lines
     assert list(line.get_xdata()) == [-2.0, -1.0] and list(line.get_ydata()) == [9.0, 8.0]  # relative to the landmark
     assert fig.axes[0].get_title() == "1 flights not docked (1 with a log)"
+
+
+def test_a_uwb_chain_of_its_own_replaces_the_scenarios() -> None:
+    c = campaign_from_dict(_with(uwb=[{"kind": "gaussian", "std": 0.3}], flights=12))
+    assert c.flights == 12 and [type(s).__name__ for s in c.range_sensor().models] == ["GaussianRangeNoise"]
+    assert load_campaign("section6_wind").range_sensor() == load_campaign("section6_wind").range_sensor()
+    assert load_campaign("section6_wind").flights == 100 and not load_campaign("section6_wind").uwb

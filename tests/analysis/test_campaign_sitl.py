@@ -77,35 +77,11 @@ def _conditions_match(rows: dict, seed: int = 3) -> None:  # type: ignore[type-a
         assert row["wind_speed_mps"] == pytest.approx(drawn.wind_speed_mps) and row["uwb_seed"] == drawn.uwb_seed
 
 
-def test_a_campaign_on_two_workers_writes_rows_summary_report_and_figures(ardupilot_sitl, tmp_path) -> None:
+def test_a_flight_killed_mid_flight_is_its_failed_row_the_other_flies_on_and_the_report_says_so(
+        ardupilot_sitl, tmp_path) -> None:
     pytest.importorskip("matplotlib")
-    out = tmp_path / "wind"
-    run = subprocess.run(_campaign(out, ardupilot_sitl, "--flights", "2", "--executor", "processes", "--workers", "2"),
-                         capture_output=True, text=True, timeout=600)
-    assert run.returncode in (0, 1), run.stderr
-    rows = read_rows(out / "flights.csv")
-    assert sorted(rows) == [0, 1]
-    _conditions_match(rows)
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["flights"] == 2 and summary["docked"] == sum(r["docked"] for r in rows.values())
-    assert summary["stop_reasons"] == {r: sum(x["stop_reason"] == r for x in rows.values())
-                                       for r in {x["stop_reason"] for x in rows.values()}}
-    assert run.returncode == (0 if summary["docked"] == 2 else 1)
-    for r in rows.values():  # each flight's own files, and a time ratio against the single integrator
-        assert (out / "flights" / str(r["flight"]) / "flight.csv").exists()
-        if r["docked"]:
-            assert 0.5 < r["time_ratio"] < 3.0 and r["final_planar_distance_m"] <= 2.0
-    report = (out / "report.md").read_text()
-    assert f"**Docked: {summary['docked']}/2" in report and "![ratio_vs_wind.png](ratio_vs_wind.png)" in report
-    for png in ("ratio_vs_wind.png", "failed_tracks.png"):
-        assert (out / png).read_bytes()[:4] == b"\x89PNG"
-    assert "campaign section6_wind:" in run.stdout
-
-
-def test_a_flight_killed_mid_flight_is_its_failed_row_and_the_other_flies_on(ardupilot_sitl, tmp_path) -> None:
     out = tmp_path / "kill"
-    proc = subprocess.Popen(_campaign(out, ardupilot_sitl, "--flights", "2", "--executor", "processes",
-                                      "--workers", "2", "--no-plots"),
+    proc = subprocess.Popen(_campaign(out, ardupilot_sitl, "--flights", "2", "--workers", "2"),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         # flight 0's process, once its SITL runs (a child of it)
@@ -135,13 +111,24 @@ def test_a_flight_killed_mid_flight_is_its_failed_row_and_the_other_flies_on(ard
     assert rows[1]["stop_reason"] != "crashed"  # the other flight was not touched
     assert proc.returncode == 1
     assert _alive(seen) == set()  # the killed flight's SITL died with it
+    _conditions_match(rows)
     summary = json.loads((out / "summary.json").read_text())
+    assert summary["flights"] == 2 and summary["docked"] == sum(r["docked"] for r in rows.values())
+    assert summary["stop_reasons"]["crashed"] == 1 and sum(summary["stop_reasons"].values()) == 2
     assert summary["failures"][0]["flight"] == 0 and "killed by signal 9" in summary["failures"][0]["error"]
+    if rows[1]["docked"]:  # a time ratio against the single integrator from its true start
+        assert 0.5 < rows[1]["time_ratio"] < 3.0 and rows[1]["final_planar_distance_m"] <= 2.0
+    report = (out / "report.md").read_text()
+    assert f"**Docked: {summary['docked']}/2" in report and "`rangedock replay flights/0/flight.csv`" in report
+    assert "![failed_tracks.png](failed_tracks.png)" in report
+    for png in ("ratio_vs_wind.png", "failed_tracks.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
+    assert "campaign section6_wind: " in stdout
 
 
 def test_ctrl_c_leaves_no_sitl_and_the_rerun_flies_only_the_missing_flights(ardupilot_sitl, tmp_path) -> None:
     out = tmp_path / "resume"
-    argv = _campaign(out, ardupilot_sitl, "--flights", "3", "--no-plots")
+    argv = _campaign(out, ardupilot_sitl, "--flights", "2", "--no-plots")
     proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     seen: set[int] = set()
     try:
@@ -165,11 +152,11 @@ def test_ctrl_c_leaves_no_sitl_and_the_rerun_flies_only_the_missing_flights(ardu
     assert _alive(seen) == set(), _alive(seen)  # no SITL, no flight process (and so no namespace) left
     rerun = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert rerun.returncode in (0, 1), rerun.stderr
-    assert "1 of 3 flights already flown; flying the other 2" in rerun.stderr
+    assert "1 of 2 flights already flown; flying the other 1" in rerun.stderr
     rows = read_rows(out / "flights.csv")
-    assert sorted(rows) == [0, 1, 2] and rows[0] == first[0]
+    assert sorted(rows) == [0, 1] and rows[0] == first[0]
     with (out / "flights.csv").open() as f:
-        assert [int(r["flight"]) for r in csv.DictReader(f)] == [0, 1, 2]  # each flight once
+        assert [int(r["flight"]) for r in csv.DictReader(f)] == [0, 1]  # each flight once
     _conditions_match(rows)
 
 

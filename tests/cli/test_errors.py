@@ -78,7 +78,8 @@ CASES = {
     ],
     "campaign": [
         ["nowhere", "--flights", "2", "--out", "{under_file}"], ["section6_wind"], ["section6_wind", "--flights", "2"],
-        ["section6_wind", "--flights", "0", "--out", "{under_file}"], ["{toml}", "--flights", "1", "--out", "{under_file}"],
+        ["section6_wind", "--flights", "0", "--out", "{under_file}"],
+        ["{toml}", "--flights", "1", "--out", "{under_file}"],
         ["section6_wind", "--flights", "2", "--out", "{under_file}", "--no-plots"],
         ["section6_wind", "--flights", "2", "--out", "{under_file}", "--workers", "0"],
         ["section6_wind", "--flights", "2", "--out", "{under_file}", "--executor", "bogus"],

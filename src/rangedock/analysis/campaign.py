@@ -48,7 +48,7 @@ __all__ = ["STACKS", "Campaign", "Conditions", "CampaignRun", "FLIGHT_COLUMNS", 
 STACKS = ("ardupilot", "px4")
 
 _TOP = {"description", "stack", "scenario", "estimator", "speedup", "takeoff_m", "max_time_s", "gps", "landmark",
-        "wind", "airframe"}
+        "wind", "airframe", "uwb", "flights"}
 _LANDMARK = {"distance_m", "bearing_deg", "height_m"}
 _WIND = {"speed_mps", "direction_deg", "turbulence_mps"}
 #: Parameter prefixes of the simulators' airframes, per stack.
@@ -93,7 +93,19 @@ class Campaign:
     wind_direction_deg: Span = Span(0.0, 360.0)
     wind_turbulence_mps: Span = Span(0.0, 0.0)
     airframe: dict[str, Span] = field(default_factory=dict)
+    #: The UWB chain's stages (``[[uwb]]`` tables, as ``[[sensors.range]]`` of a scenario); empty:
+    #: the scenario's own range sensor. Seeded per flight.
+    uwb: tuple[dict[str, Any], ...] = ()
+    #: The number of flights when the command line does not say.
+    flights: int | None = None
     description: str = ""
+
+    def range_sensor(self) -> Any:
+        """The UWB chain the flights fly: ``[[uwb]]``, else the scenario's."""
+        from ..sim.scenario import load_scenario
+        from ..sim.sensors import chain_from_list
+
+        return chain_from_list(list(self.uwb), False) if self.uwb else load_scenario(self.scenario).range_sensor
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -217,6 +229,14 @@ def campaign_from_dict(table: dict[str, Any], *, name: str = "campaign") -> Camp
     description = table.get("description", "")
     if not isinstance(description, str):
         raise ParameterError(f"description must be text, got {description!r}")
+    uwb = table.get("uwb", [])
+    if not isinstance(uwb, list) or not all(isinstance(stage, dict) for stage in uwb):
+        raise ScenarioError("uwb must be an array of tables ([[uwb]] with kind = ..., as [[sensors.range]] "
+                            "of a scenario)")
+    from ..sim.sensors import chain_from_list
+
+    chain_from_list(uwb, False)  # each stage checked by the sensor models' own rules
+    flights = table.get("flights")
     return Campaign(
         name=name, stack=stack, scenario=scenario, estimator=str(estimator), speedup=speedup, takeoff_m=takeoff,
         max_time_s=real(table.get("max_time_s", 300.0), "max_time_s", minimum=10.0, maximum=3600.0),
@@ -229,6 +249,7 @@ def campaign_from_dict(table: dict[str, Any], *, name: str = "campaign") -> Camp
                                  minimum=-360.0, maximum=720.0),
         wind_turbulence_mps=_span(wind.get("turbulence_mps", 0.0), "wind.turbulence_mps", minimum=0.0, maximum=10.0),
         airframe={k: _span(v, f"airframe.{k}") for k, v in sorted(airframe.items())},
+        uwb=tuple(uwb), flights=None if flights is None else count(flights, "flights", minimum=1),
         description=description,
     )
 

@@ -65,12 +65,15 @@ def fly_conditions(task: dict[str, Any]) -> dict[str, Any]:
     from ..vehicle.sources import SimRange
 
     camp, c, folder = task["campaign"], task["conditions"], Path(task["folder"])
+    from ..sim.sensors import chain_from_list
+
     sc = load_scenario(camp["scenario"])
+    chain = chain_from_list(camp["uwb"], False) if camp["uwb"] else sc.range_sensor
     landmark = [float(x) for x in c["landmark_ned"]]
     fence = math.hypot(landmark[0], landmark[1]) + 10.0
-    source = SimRange(tuple(landmark), sc.range_sensor, seed=int(c["uwb_seed"]))
+    source = SimRange(tuple(landmark), chain, seed=int(c["uwb_seed"]))
     kwargs: dict[str, Any] = dict(takeoff=camp["takeoff_m"], geofence=fence, max_time=camp["max_time_s"],
-                                  estimator=camp["estimator"], gate=RangeGate.from_sensors(sc.range_sensor),
+                                  estimator=camp["estimator"], gate=RangeGate.from_sensors(chain),
                                   initial_estimate=sc.initial_estimate, log=folder / "flight.csv")
     wall0 = time.perf_counter()
     if camp["stack"] == "ardupilot":

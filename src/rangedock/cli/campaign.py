@@ -28,7 +28,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("campaign", metavar="CAMPAIGN", nargs="?",
                    help="a shipped campaign (section6_wind, section6_px4) or a TOML file")
     p.add_argument("--list", action="store_true", help="list the shipped campaigns and exit")
-    p.add_argument("--flights", type=int, default=None, metavar="N", help="number of flights (required)")
+    p.add_argument("--flights", type=int, default=None, metavar="N",
+                   help="number of flights (default: the campaign file's flights)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the conditions (default 0)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="the campaign's folder (required; created if missing, its parent must exist; "
@@ -59,9 +60,9 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.campaign is None:
         raise CLIError("give a CAMPAIGN (a shipped name or a TOML file; --list shows the shipped ones)")
-    if args.flights is None or args.out is None:
-        raise CLIError("give --flights N and --out DIR")
-    if args.flights < 1:
+    if args.out is None:
+        raise CLIError("give --out DIR (the campaign's folder)")
+    if args.flights is not None and args.flights < 1:
         raise CLIError(f"--flights must be >= 1, got {args.flights}")
     executor = "processes" if args.workers is not None and args.executor is None else args.executor
     check_executor_options(executor, args.workers)
@@ -69,6 +70,10 @@ def run(args: argparse.Namespace) -> int:
     if plots:
         require_plotting("pass --no-plots to write the report without figures")
     campaign = load_campaign(args.campaign)
+    if args.flights is None:
+        if campaign.flights is None:
+            raise CLIError(f"give --flights N (campaign {campaign.name!r} names no number of flights)")
+        args.flights = campaign.flights
     before = len([i for i in read_rows(args.out / "flights.csv") if i < args.flights]) if args.out.is_dir() else 0
     todo = args.flights - before
     if before:
