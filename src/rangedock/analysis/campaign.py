@@ -318,8 +318,7 @@ def fly_one(task: dict[str, Any]) -> dict[str, Any]:
         cmd = ["unshare", "-n", "sh", "-c", 'ip link set lo up && exec "$0" "$@"', *cmd]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     with open(folder / "stderr.txt", "wb") as err:
-        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env,
-                                preexec_fn=_die_with_parent)
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, env=env)
         try:
             code: int | None = proc.wait(timeout=task["timeout_s"])
         except subprocess.TimeoutExpired:
@@ -335,12 +334,6 @@ def fly_one(task: dict[str, Any]) -> dict[str, Any]:
                 proc.wait()
             raise
     return _row(task, folder, code)
-
-
-def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
-    from ..vehicle.px4_sitl import _die_with_parent as die
-
-    die()
 
 
 def _row(task: dict[str, Any], folder: Path, code: int | None) -> dict[str, Any]:

@@ -10,12 +10,15 @@ writes ``flight.csv`` (the flight log) and ``flight.json`` (the flight's summary
 compares the docking time with the ideal-sensor single integrator's from the flight's true
 start, and writes ``result.json`` last (atomically): a flight without one did not end.
 
-The SITL is started with the death signal of its parent (Linux ``PR_SET_PDEATHSIG``): if this
-process is killed, the SITL dies with it and the namespace goes with its last process.
+This process asks for SIGTERM when the one that started it dies (Linux ``PR_SET_PDEATHSIG``): a
+campaign worker killed mid-flight ends its flight in the hover, as Ctrl-C does. The SITL gets
+SIGKILL when this process dies (the launchers' own death signal), and the namespace goes with
+its last process.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -124,10 +127,18 @@ def main(argv: list[str] | None = None) -> int:
     if len(argv) != 1:
         print("usage: python -m rangedock.analysis.campaign_flight TASK.json", file=sys.stderr)
         return 2
+    # SIGTERM (the campaign stopping, or the worker that started us gone) as Ctrl-C: fly() ends in
+    # its hover, the SITL is stopped
+    signal.signal(signal.SIGTERM, lambda *_: signal.raise_signal(signal.SIGINT))
+    parent = os.getppid()
+    with contextlib.suppress(Exception):
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # the parent died before the request: nobody to fly for
+        return 130
     task = json.loads(Path(argv[0]).read_text(encoding="utf-8"))
     folder = Path(task["folder"])
-    # SIGTERM (the campaign stopping) as Ctrl-C: fly() ends in its hover, the SITL is stopped
-    signal.signal(signal.SIGTERM, lambda *_: signal.raise_signal(signal.SIGINT))
     try:
         summary = fly_conditions(task)
     except KeyboardInterrupt:
