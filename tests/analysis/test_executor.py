@@ -162,3 +162,50 @@ def test_on_result_reports_each_item_once_as_it_finishes(executor) -> None:  # t
                       on_result=lambda i, r: seen.append((i, r)))
     assert out == [2.0, 3.0, 4.0, 5.0]  # in the order of the items, whatever order they finished in
     assert sorted(seen) == [(0, 2.0), (1, 3.0), (2, 4.0), (3, 5.0)]
+
+
+_KILLED_PARENT = """
+import os, sys, time
+from rangedock.analysis.executor import map_ordered
+
+def main():
+    map_ordered(time.sleep, [60.0] * 4, executor="processes", workers=2)
+
+if __name__ == "__main__":
+    main()
+"""
+
+
+def test_pool_workers_end_when_the_process_that_made_them_is_killed(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    script = tmp_path / "parent.py"
+    script.write_text(_KILLED_PARENT)
+    parent = subprocess.Popen([sys.executable, str(script)])
+    try:
+        def workers() -> list[int]:
+            try:
+                return [int(c) for t in Path(f"/proc/{parent.pid}/task").iterdir()
+                        for c in (t / "children").read_text().split()]
+            except OSError:
+                return []
+
+        end = time.monotonic() + 60
+        while len(workers()) < 2 and time.monotonic() < end:
+            time.sleep(0.1)
+        kids = workers()
+        assert len(kids) >= 2
+        time.sleep(1.0)  # each has taken its 60 s item
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+        end = time.monotonic() + 20
+        while any(Path(f"/proc/{k}").exists() for k in kids) and time.monotonic() < end:
+            time.sleep(0.1)
+        assert not any(Path(f"/proc/{k}").exists() for k in kids)  # no worker left taking the queued items
+    finally:
+        if parent.poll() is None:
+            parent.kill()

@@ -333,7 +333,8 @@ def _map_on_processes(
     n = min(workers, len(items))
     env = worker_environment(1)
     results: list[Any] = [None] * len(items)
-    with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
+                             initializer=_end_with_parent) as pool:
         with _environment(env):  # spawned workers inherit it; they all start at the first submit
             futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
         try:
@@ -346,6 +347,16 @@ def _map_on_processes(
                 future.cancel()
             raise
     return results
+
+
+def _end_with_parent() -> None:
+    """In a pool worker: SIGTERM when the process that made the pool dies (Linux), so that a killed
+    Monte Carlo or campaign leaves no worker taking the items it had queued."""
+    with contextlib.suppress(Exception):
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
 def _map_on_client(
