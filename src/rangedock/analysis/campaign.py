@@ -489,7 +489,8 @@ def run_campaign(
     sitl_path = None if sitl is None else str(Path(sitl).resolve())
     tasks = [{"campaign": campaign.to_dict(), "conditions": conditions(campaign, seed, i).to_dict(),
               "folder": str((out / "flights" / str(i)).resolve()), "namespace": namespace,
-              "instance": 0 if namespace else (1 + i % 50 if campaign.stack == "ardupilot" else None),
+              # PX4 claims its instance by a lock file (machine-wide, even in a namespace): its first free one
+              "instance": None if campaign.stack == "px4" else 0 if namespace else 1 + i % 50,
               "sitl": sitl_path, "timeout_s": _flight_timeout(campaign)} for i in missing]
     flown: list[int] = []
 
