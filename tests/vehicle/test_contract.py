@@ -16,7 +16,15 @@ import pytest
 from rangedock.errors import LinkError, ParameterError
 from rangedock.vehicle.ardupilot import ArduPilot
 from rangedock.vehicle.autopilot import Autopilot
-from rangedock.vehicle.contract import LinkStats, MessageLink, Sample, VehicleLink
+from rangedock.vehicle.contract import (
+    NO_ANSWER,
+    SIGNED_SILENCE,
+    LinkStats,
+    MessageLink,
+    Sample,
+    SigningRequired,
+    VehicleLink,
+)
 from rangedock.vehicle.sources import MavlinkRange
 
 
@@ -98,9 +106,39 @@ def test_command_long_waits_for_its_acknowledgement_on_the_vehicles_clock() -> N
     assert link.commands[0][2] == [1.0, 0, 0, 0, 0, 0, 0]
     silent = ScriptedLink(ack_after=99)
     t0 = silent.vehicle_time
-    assert silent.command_long(400, retries=3, timeout=2.0) == -1
-    assert len(silent.commands) == 3
-    assert silent.vehicle_time - t0 == pytest.approx(3 * 2.0, abs=0.2)  # 2 s of vehicle time per send
+    assert silent.command_long(400, timeout=6.0, resend=2.0) == NO_ANSWER == -1  # never an acceptance (0)
+    assert [c[1] for c in silent.commands] == [0, 1, 2]
+    assert silent.vehicle_time - t0 == pytest.approx(6.0, abs=0.2)  # resent each 2 s of vehicle time, for 6
+    # as long as the step's timeout allows: 10 vehicle s by default, a send each second
+    assert ScriptedLink(ack_after=99).command_long(400) == NO_ANSWER
+    late = ScriptedLink(ack_after=9, result=0)
+    assert late.command_long(400) == 0 and [c[1] for c in late.commands] == list(range(9))
+
+
+def test_in_progress_waits_without_resending_and_a_signing_vehicle_is_named() -> None:
+    link = ScriptedLink(ack_after=1, result=5)  # MAV_RESULT_IN_PROGRESS, then (below) the final answer
+    pumps = [0]
+    base_pump = link.pump
+
+    def pump(*a: Any, **k: Any) -> int:
+        pumps[0] += 1
+        if pumps[0] == 30:
+            link.acks[400] = 0
+        return base_pump(*a, **k)
+
+    link.pump = pump  # type: ignore[method-assign]
+    assert link.command_long(400) == 0
+    assert len(link.commands) == 1  # 1.5 vehicle s in progress: not sent again
+    signer = ScriptedLink(ack_after=99)
+    signer.vehicle_signs = True  # type: ignore[attr-defined]
+    with pytest.raises(SigningRequired, match="--signing-key FILE") as info:
+        signer.command_long(511, 32, 20000.0)
+    assert isinstance(info.value, LinkError) and len(signer.commands) == SIGNED_SILENCE
+    assert signer.vehicle_time - 100.0 < 3.0  # named after two unanswered sends, not the step's 10 s
+    signer.signing = True  # type: ignore[attr-defined]
+    assert signer.command_long(511, 32, 20000.0, timeout=2.0) == NO_ANSWER  # signing: a plain no answer
+
+
     link = ScriptedLink()
     link.request_interval(32, 50.0)
     link.request_interval(30, 0.0)

@@ -16,7 +16,7 @@ import rangedock as rd
 from rangedock.errors import LinkError, ParameterError
 from rangedock.io.logs import read_log
 from rangedock.sim.sensors import SensorChain, chain_from_list
-from rangedock.vehicle.contract import LinkStats, Sample, VehicleLink
+from rangedock.vehicle.contract import NO_ANSWER, LinkStats, Sample, VehicleLink
 from rangedock.vehicle.fly import LOG_COLUMNS, FlightLog, fly
 from rangedock.vehicle.frames import ned_from_global
 from rangedock.vehicle.link import ControlClock, MavlinkLink, Odometer
@@ -564,7 +564,7 @@ def test_a_command_is_retried_after_vehicle_time_not_wall_time() -> None:
         thread = threading.Thread(target=_fast_vehicle(enc, conns, lambda: hb, on_message, running), daemon=True)
         thread.start()
         w0 = time.monotonic()
-        assert link.command_long(511, 32, 20000.0) == -1
+        assert link.command_long(511, 32, 20000.0, timeout=6.0, resend=2.0) == NO_ANSWER
         wall = time.monotonic() - w0
         running[0] = False
         thread.join(2.0)
@@ -648,42 +648,68 @@ def test_truth_height_is_anchored_to_the_ekfs_on_the_ground(with_truth: bool) ->
         srv.close()
 
 
-# -- a take-off ArduCopter refuses right after arming --------------------------------------------------
+# -- a take-off ArduCopter refuses right after arming, or never hears ----------------------------------
 class _TakeoffLink(MavlinkLink):
     """The part of MavlinkLink that ArduPilot.takeoff uses, on a clock of its own (no socket): the
-    take-off is refused (MAV_RESULT 4) ``refusals`` times, then accepted, and the climb is immediate."""
+    first ``lost`` take-off commands are lost on the way (no answer, no climb), the next ``refusals``
+    refused (MAV_RESULT 4), then one is accepted and the climb is immediate; an armed vehicle still
+    on the ground disarms ``disarm_after`` vehicle seconds after arming (ArduCopter's auto-disarm)."""
 
     vehicle_time = 10.0  # shadows the link's property: this clock is the test's
+    target_system = 1
 
-    def __init__(self, refusals: int, armed: bool = True) -> None:  # noqa: D107 - no connection
+    def __init__(self, refusals: int, armed: bool = True, *, lost: int = 0,  # noqa: D107 - no connection
+                 disarm_after: float = math.inf) -> None:
         from types import SimpleNamespace
 
-        self.refusals = refusals
-        self.heartbeat = SimpleNamespace(base_mode=128 if armed else 0, custom_mode=4)
+        self.refusals, self.lost, self.disarm_after = refusals, lost, disarm_after
+        self.heartbeat = SimpleNamespace(base_mode=128 if armed else 0, custom_mode=4, system_status=3)
         self.statustexts: list[tuple[float, int, str]] = []
         self._listeners: list = []
-        self.takeoffs = 0
+        self.acks: dict[int, int] = {}
+        self.connection, self.signing, self.vehicle_signs = "script", False, False
+        self.takeoffs = self.arms = 0
+        self.sent: list[tuple[int, int]] = []  # (command, confirmation)
+        self.armed_at = self.vehicle_time
         self.z = 0.0
 
-    def command_long(self, command: int, *params: float) -> int:
-        self.takeoffs += 1
-        if self.takeoffs <= self.refusals:
-            return 4
-        self.z = -params[6]
+    def send_command(self, command: int, *params: float, confirmation: int = 0) -> None:
+        self.sent.append((command, confirmation))
+        armed = bool(self.heartbeat.base_mode & 128)
+        if command == 400:
+            self.arms += 1
+            self.heartbeat.base_mode, self.armed_at, self.acks[400] = 128, self.vehicle_time, 0
+        elif command == 22:
+            self.takeoffs += 1
+            if self.takeoffs <= self.lost:
+                return
+            if self.takeoffs - self.lost <= self.refusals or not armed:
+                self.acks[22] = 4
+                return
+            self.acks[22] = 0
+            self.z = -params[6]
+
+    def pump(self, timeout: float = 0.0, until: Any = None, *, budget: float = 0.25) -> int:
+        from types import SimpleNamespace
+
+        self.vehicle_time += 0.05
+        if self.heartbeat.base_mode & 128 and self.z == 0 and self.vehicle_time - self.armed_at >= self.disarm_after:
+            self.heartbeat.base_mode = 0
+            self.statustexts.append((self.vehicle_time, 6, "Disarming motors"))
+        for f in list(self._listeners):
+            f(SimpleNamespace(get_type=lambda: "LOCAL_POSITION_NED", z=self.z, get_srcSystem=lambda: 1))
         return 0
 
-    def wait_vehicle_time(self, seconds: float) -> None:
-        self.vehicle_time += seconds
-        for f in list(self._listeners):
-            from types import SimpleNamespace
-
-            f(SimpleNamespace(get_type=lambda: "LOCAL_POSITION_NED", z=self.z))
+    def wait_vehicle_time(self, seconds: float, *, timeout: float = 60.0) -> None:
+        t0 = self.vehicle_time
+        while self.vehicle_time < t0 + seconds:
+            self.pump()
 
     def add_listener(self, f) -> None:
         self._listeners.append(f)
 
-    def pump(self, seconds: float) -> None:
-        self.wait_vehicle_time(0.05)
+    def remove_listener(self, f) -> None:
+        self._listeners.remove(f)
 
     def check_heartbeat(self) -> None:
         pass
@@ -693,7 +719,7 @@ class _TakeoffLink(MavlinkLink):
 
 
 @pytest.mark.parametrize(("refusals", "armed", "ok"), [(0, True, True), (2, True, True), (9, True, False),
-                                                       (1, False, False)])
+                                                       (1, False, True)])
 def test_a_refused_take_off_is_asked_again_while_armed(refusals: int, armed: bool, ok: bool) -> None:
     from rangedock.vehicle.ardupilot import TAKEOFF_RETRY_S, ArduPilot
 
@@ -702,11 +728,29 @@ def test_a_refused_take_off_is_asked_again_while_armed(refusals: int, armed: boo
     if ok:
         ap.takeoff(4.0)
         assert link.takeoffs == refusals + 1
+        assert link.arms == (0 if armed else 1)  # found disarmed: armed again first
     else:
         with pytest.raises(LinkError, match="refused the take-off to 4 m"):
             ap.takeoff(4.0)
-        # disarmed: no second ask; armed: once a vehicle second for TAKEOFF_RETRY_S
-        assert link.takeoffs == (1 if not armed else int(TAKEOFF_RETRY_S) + 1)
+        # once a vehicle second for TAKEOFF_RETRY_S after the first refusal came back
+        assert link.takeoffs == int(TAKEOFF_RETRY_S) + 1
+
+
+def test_a_take_off_never_heard_is_sent_again_and_the_auto_disarm_armed_again() -> None:
+    # the issue's 20 % flight: "Arming motors", the take-off lost, "Disarming motors" 10 s later
+    from rangedock.vehicle.ardupilot import ArduPilot
+
+    link = _TakeoffLink(0, lost=12, disarm_after=10.0)
+    ap = ArduPilot(link)  # type: ignore[arg-type]
+    ap.takeoff(4.0)
+    assert link.z == -4.0 and link.takeoffs == 13 and link.arms == 1
+    takeoffs = [c for cmd, c in link.sent if cmd == 22]
+    assert takeoffs[:10] == list(range(10))  # the command protocol's retransmissions: confirmation counts up
+    # never accepted, and the vehicle never climbs: the step ends on its own timeout, saying how far it got
+    link = _TakeoffLink(0, lost=10**6, disarm_after=10.0)
+    with pytest.raises(LinkError, match=r"taking off to 4 m: not done after 6\d\.\d s of vehicle time \(at 0\.00 m; "
+                       r"\d+ sent, \d+ answered.*re-armed [5-6] times\)"):
+        ArduPilot(link).takeoff(4.0)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("in_the_air", [True, False])

@@ -36,6 +36,8 @@ MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_NAV_TAKEOFF = 22
 MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_TEMPORARILY_REJECTED = 1
+MAV_RESULT_IN_PROGRESS = 5
 #: Vehicle seconds during which a refused take-off is asked for again (see :meth:`ArduPilot.takeoff`).
 TAKEOFF_RETRY_S = 5.0
 
@@ -73,13 +75,21 @@ class ArduPilot(Autopilot):
         return hb is not None and int(hb.custom_mode) == GUIDED and self.armed(hb)
 
     def set_mode(self, mode: int, *, timeout: float = 10.0) -> None:
-        """Switch to an ArduCopter mode by number and wait for the heartbeat to show it."""
+        """Switch to an ArduCopter mode by number: DO_SET_MODE once a vehicle second (confirmation
+        counting up) until the heartbeat shows the mode; :class:`LinkError` when the vehicle refuses
+        it or after ``timeout`` vehicle seconds."""
         name = COPTER_MODES.get(mode, str(mode))
-        result = self.link.command_long(MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
-        if result not in (MAV_RESULT_ACCEPTED, -1):
-            raise LinkError(f"the vehicle refused mode {name} (MAV_RESULT {result}){self.last_texts()}")
-        self.wait_for(lambda: self.link.heartbeat is not None and int(self.link.heartbeat.custom_mode) == mode,
-                      timeout, f"switching to {name}")
+        link = self.link
+        repeat = _Repeat(link, MAV_CMD_DO_SET_MODE, MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, mode)
+
+        def ask() -> None:
+            result = repeat.answer()
+            if result is not None and result not in (MAV_RESULT_ACCEPTED, MAV_RESULT_TEMPORARILY_REJECTED):
+                raise LinkError(f"the vehicle refused mode {name} (MAV_RESULT {result}){self.last_texts()}")
+            repeat.send()
+
+        self.wait_for(lambda: link.heartbeat is not None and int(link.heartbeat.custom_mode) == mode,
+                      timeout, f"switching to {name}", every=ask, state=repeat.state)
 
     # -- the flight sequence --------------------------------------------------------------
     def request_streams(self, rate_hz: float) -> None:
@@ -111,7 +121,7 @@ class ArduPilot(Autopilot):
 
         def ask() -> None:
             send_origin()
-            link.request_message(MSG_GPS_GLOBAL_ORIGIN)
+            link.ask_message(MSG_GPS_GLOBAL_ORIGIN)  # asked again each second: no wait for its answer
 
         # with GPS the origin is set at the first fix; without, when EKF3 takes ours
         self.wait_for(lambda: link.origin is not None, timeout, "waiting for the EKF origin (GPS_GLOBAL_ORIGIN)",
@@ -121,44 +131,73 @@ class ArduPilot(Autopilot):
         self.set_mode(GUIDED, timeout=timeout)
 
     def arm(self, *, timeout: float = 90.0) -> None:
+        """ARM_DISARM once a vehicle second (refusals are SITL's first 20-30 s of pre-arm checks)
+        until the heartbeat's armed flag is set."""
         link = self.link
+        repeat = _Repeat(link, MAV_CMD_COMPONENT_ARM_DISARM, 1)
 
         def attempt() -> None:
             texts = [t for _, _, t in list(link.statustexts)[-3:]]
             if any("waiting for home" in t for t in texts):
                 self._send_origin()  # EKF3 took the origin before it could use it: send it again
-            link.send(lambda mav: mav.command_long_send(link.target_system, link.target_component,
-                                                        MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0))
+            repeat.answer()
+            repeat.send()
 
-        self.wait_for(self.armed, timeout, "arming", every=attempt, every_s=1.0)
+        self.wait_for(self.armed, timeout, "arming", every=attempt, state=repeat.state)
 
     def takeoff(self, height: float, *, timeout: float = 60.0) -> None:
+        """NAV_TAKEOFF, confirmed by the climb (LOCAL_POSITION_NED), not by its acknowledgement
+        alone: sent once a vehicle second (confirmation counting up) until it is accepted or the
+        vehicle climbs; a vehicle that disarms on the ground meanwhile (ArduCopter's auto-disarm,
+        DISARM_DELAY after arming without a take-off: what a lost take-off command leads to) is
+        armed again and the take-off sent again, for as long as ``timeout`` vehicle seconds allow.
+        Right after arming ArduCopter may refuse a take-off for a moment (its EKF still settling:
+        seen in SITL on a loaded machine after "Arm: Gyros inconsistent" pre-arm failures): refusals
+        are asked again for up to :data:`TAKEOFF_RETRY_S` while the vehicle stays armed."""
         h = check.real(height, "take-off height [m]", minimum=0.0, strict=True)
         link = self.link
-        # Right after arming ArduCopter may refuse a take-off for a moment (its EKF still settling:
-        # seen in SITL on a loaded machine after "Arm: Gyros inconsistent" pre-arm failures): ask
-        # again, once a vehicle second, for up to TAKEOFF_RETRY_S while the vehicle stays armed.
-        t0 = link.vehicle_time
-        while True:
-            result = link.command_long(MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, h)
-            if result in (MAV_RESULT_ACCEPTED, -1):
-                break
-            now = link.vehicle_time
-            if not self.armed() or not (math.isfinite(now) and math.isfinite(t0)) or now - t0 >= TAKEOFF_RETRY_S:
-                hint = ("; it is already flying: to dock from where it is, fly again with --airborne "
-                        "(fly(..., takeoff=None))" if self.flying() else "")
-                raise LinkError(f"the vehicle refused the take-off to {h:g} m (MAV_RESULT {result})"
-                                f"{self.last_texts()}{hint}")
-            link.wait_vehicle_time(1.0)
         z = [math.nan]
+        started = max(0.3, 0.1 * h)  # the climb has begun: no more take-off commands (one now is refused)
+        state = {"accepted": False, "refused": math.nan, "rearms": 0}
+        repeat = _Repeat(link, MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, h)
 
         def listen(msg: Any) -> None:
-            if msg.get_type() == "LOCAL_POSITION_NED":
+            if msg.get_type() == "LOCAL_POSITION_NED" and msg.get_srcSystem() == link.target_system:
                 z[0] = -msg.z
 
+        def climbing() -> bool:
+            return z[0] >= started
+
+        def ask() -> None:
+            result = repeat.answer()
+            now = link.vehicle_time
+            if result == MAV_RESULT_ACCEPTED:
+                state["accepted"] = True
+            elif result is not None and result != MAV_RESULT_IN_PROGRESS and not climbing():
+                state["refused"] = now if math.isnan(state["refused"]) else state["refused"]
+                if not self.armed() or not now - state["refused"] < TAKEOFF_RETRY_S:
+                    hint = ("; it is already flying: to dock from where it is, fly again with --airborne "
+                            "(fly(..., takeoff=None))" if self.flying() else "")
+                    raise LinkError(f"the vehicle refused the take-off to {h:g} m (MAV_RESULT {result})"
+                                    f"{self.last_texts()}{hint}")
+            if not self.armed():
+                if climbing():
+                    raise LinkError(f"the vehicle disarmed during its take-off, at {z[0]:.1f} m{self.last_texts()}")
+                # on the ground, disarmed after arming: the take-off never reached it; again from the arming
+                state["rearms"] += 1
+                state["accepted"], state["refused"] = False, math.nan
+                self.arm(timeout=max(timeout - (now - t0), 1.0) if math.isfinite(now - t0) else timeout)
+                now = link.vehicle_time
+            if not state["accepted"] and not climbing():
+                repeat.send()
+
+        def progress() -> str:
+            return f"at {z[0] + 0.0:.2f} m; {repeat.state()}; re-armed {state['rearms']} times"
+
+        t0 = link.vehicle_time
         link.add_listener(listen)
         try:
-            self.wait_for(lambda: z[0] >= 0.95 * h, timeout, f"taking off to {h:g} m")
+            self.wait_for(lambda: z[0] >= 0.95 * h, timeout, f"taking off to {h:g} m", every=ask, state=progress)
         finally:
             link.remove_listener(listen)
         self.hold()
@@ -167,3 +206,36 @@ class ArduPilot(Autopilot):
     def land(self, *, timeout: float = 120.0) -> None:
         self.set_mode(LAND)
         self.wait_for(lambda: not self.armed(), timeout, "landing")
+
+
+class _Repeat:
+    """One COMMAND_LONG sent again and again by a step that confirms it from the vehicle's state:
+    ``confirmation`` counts the sends since the last answer (the command protocol's
+    retransmissions), and starts again at 0 after one (a new request)."""
+
+    def __init__(self, link: MessageLink, command: int, *params: float) -> None:
+        self.link, self.command, self.params = link, command, params
+        self.sends = 0
+        self.unanswered = 0
+        self.answers = 0
+        self.last: int | None = None
+        link.acks.pop(command, None)
+
+    def answer(self) -> int | None:
+        """The acknowledgement that came since the last call, or None."""
+        result = self.link.acks.pop(self.command, None)
+        if result is not None:
+            self.unanswered = 0
+            self.answers += 1
+            self.last = result
+        return result
+
+    def send(self) -> None:
+        self.link.check_signing(self.unanswered)
+        self.link.send_command(self.command, *self.params, confirmation=self.unanswered)
+        self.sends += 1
+        self.unanswered += 1
+
+    def state(self) -> str:
+        last = "" if self.last is None else f", the last MAV_RESULT {self.last}"
+        return f"{self.sends} sent, {self.answers} answered{last}"

@@ -52,6 +52,9 @@ __all__ = [
     "Sample",
     "LinkStats",
     "HeartbeatLost",
+    "SigningRequired",
+    "NO_ANSWER",
+    "MAX_FLYABLE_LOSS",
     "SetpointShaper",
     "velocity_command",
     "DEFAULT_HEARTBEAT_TIMEOUT",
@@ -64,6 +67,21 @@ DEFAULT_HEARTBEAT_TIMEOUT = 3.0
 
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_CMD_REQUEST_MESSAGE = 512
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_IN_PROGRESS = 5
+#: What :meth:`MessageLink.command_long` returns when no acknowledgement came: never an acceptance.
+NO_ANSWER = -1
+#: Vehicle seconds a command is sent again for (:meth:`MessageLink.command_long`), and between sends.
+COMMAND_TIMEOUT = 10.0
+COMMAND_RESEND = 1.0
+#: Unanswered sends after which a vehicle that signs while we do not is taken to ignore us.
+SIGNED_SILENCE = 2
+#: The loss past which a link is too poor to fly (:meth:`MessageLink.check_flyable`): a command and
+#: its answer then both get through less than one time in four ((1 - 0.5)^2), and the take-off's
+#: confirmations take many retries each.
+MAX_FLYABLE_LOSS = 0.5
+#: Messages a loss is measured over before it is judged.
+MIN_LOSS_MESSAGES = 200
 
 #: ``shaper(velocity) -> (velocity, altitude or None, horizontal acceleration or None)``: what an
 #: autopilot makes of each velocity command before it is sent (PX4's height hold and feed-forward,
@@ -81,6 +99,10 @@ def velocity_command(velocity_ned: ArrayLike) -> NDArray[np.float64]:
 
 class HeartbeatLost(LinkError):
     """The vehicle's heartbeat has been missing for longer than the link's heartbeat timeout."""
+
+
+class SigningRequired(LinkError):
+    """The vehicle signs its messages (MAVLink 2 signing) and ignores our unsigned ones."""
 
 
 class Sample(NamedTuple):
@@ -295,35 +317,83 @@ class MessageLink(VehicleLink):
                 f"(heartbeat timeout {self.heartbeat_timeout:g} s)"
             )
 
-    def command_long(self, command: int, *params: float, timeout: float = 2.0, retries: int = 3,
-                     wall_timeout: float = 5.0) -> int:
-        """Send COMMAND_LONG and wait for its COMMAND_ACK; returns the MAV_RESULT, or -1 when no
-        acknowledgement came after ``retries`` sends.
-
-        Each send waits ``timeout`` seconds of **vehicle** time (an autopilot answers within
-        milliseconds of its own time; a wait in wall seconds would be 20 times longer for a
-        simulator at 20x, long enough for everything the caller paces by vehicle time to run
-        out), or ``wall_timeout`` wall seconds while the vehicle's clock is unknown or stalls.
-        """
+    def send_command(self, command: int, *params: float, confirmation: int = 0) -> None:
+        """One COMMAND_LONG to the autopilot, without waiting (``confirmation``: how many times it was
+        sent before, 0-255)."""
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        for attempt in range(retries):
-            self.acks.pop(command, None)
+        self.send(lambda mav: mav.command_long_send(self.target_system, self.target_component, command,
+                                                    min(int(confirmation), 255), *p))
 
-            def write(mav: Any, confirmation: int = attempt) -> None:
-                mav.command_long_send(self.target_system, self.target_component, command, confirmation, *p)
+    def command_long(self, command: int, *params: float, timeout: float = COMMAND_TIMEOUT,
+                     resend: float = COMMAND_RESEND, wall_timeout: float | None = None) -> int:
+        """Send COMMAND_LONG until its COMMAND_ACK comes, as the MAVLink command protocol has it: the
+        same command again every ``resend`` seconds of vehicle time with ``confirmation`` counting
+        the sends (0, 1, 2, ...), for as long as ``timeout`` vehicle seconds allow; an answer
+        MAV_RESULT_IN_PROGRESS waits for the final one without resending. Returns the MAV_RESULT,
+        or :data:`NO_ANSWER` (-1), which no caller takes for an acceptance.
 
-            self.send(write)
-            t0 = self.vehicle_time
-            deadline = time.monotonic() + wall_timeout
-            while time.monotonic() < deadline:
-                self.pump(0.05)
-                if command in self.acks:
-                    return self.acks.pop(command)
-                if not math.isfinite(t0):
-                    t0 = self.vehicle_time
-                elif self.vehicle_time - t0 >= timeout:
-                    break
-        return -1
+        Vehicle time, because an autopilot answers within milliseconds of its own time (a wait in
+        wall seconds is 20 times longer for a simulator at 20x, long enough for everything the
+        caller paces by vehicle time to run out); while the vehicle's clock is unknown or stalls,
+        a resend every ``5 resend`` wall seconds and no answer after ``wall_timeout`` (default
+        ``3 timeout + 5``) wall seconds. :class:`SigningRequired` when the vehicle signs its
+        messages, this link does not, and :data:`SIGNED_SILENCE` sends went unanswered.
+        """
+        self.acks.pop(command, None)
+        wall_limit = 3.0 * timeout + 5.0 if wall_timeout is None else wall_timeout
+        w0, t0 = time.monotonic(), self.vehicle_time
+        sends, in_progress = 0, False
+        last_t, last_w = -math.inf, -math.inf
+        while True:
+            now_t, now_w = self.vehicle_time, time.monotonic()
+            if not math.isfinite(t0):
+                t0 = now_t
+            if sends and not math.isfinite(last_t):  # the clock became known since the last send: from now
+                last_t = now_t
+            elapsed = now_t - t0 if math.isfinite(now_t - t0) else 0.0
+            if sends and (elapsed >= timeout or now_w - w0 >= wall_limit):
+                return NO_ANSWER
+            if not in_progress and (sends == 0 or now_t - last_t >= resend or now_w - last_w >= 5.0 * resend):
+                self.check_signing(sends)
+                self.send_command(command, *params, confirmation=sends)
+                sends, last_t, last_w = sends + 1, now_t, now_w
+            self.pump(0.05)
+            if command in self.acks:
+                result = self.acks.pop(command)
+                if result != MAV_RESULT_IN_PROGRESS:
+                    return result
+                in_progress = True
+
+    def check_signing(self, unanswered: int) -> None:
+        """:class:`SigningRequired` when ``unanswered`` commands (at least :data:`SIGNED_SILENCE`) got
+        no answer from a vehicle that signs its messages while this link does not sign its own:
+        such a vehicle ignores them (ArduPilot on every port but its first)."""
+        ignored = getattr(self, "vehicle_signs", False) and not getattr(self, "signing", False)
+        if unanswered >= SIGNED_SILENCE and ignored:
+            raise SigningRequired(
+                f"the vehicle on {self.connection!r} signs its messages (MAVLink 2 signing) and ignores our unsigned "
+                f"commands ({unanswered} unanswered): fly with --signing-key FILE, the passphrase file of its key "
+                "(MavlinkLink(..., signing_key=FILE); rangedock signing setup installs one)")
+
+    def link_quality(self) -> dict[str, Any] | None:
+        """The link's measured loss and latency, or None where the link measures none: ``loss`` (of
+        the autopilot's messages, from their sequence numbers), ``round_trip_s`` (the median round
+        trip on the vehicle's clock, TIMESYNC), ``signature_rejections``... (see
+        :meth:`rangedock.vehicle.link.MavlinkLink.link_quality`)."""
+        return None
+
+    def check_flyable(self) -> None:
+        """:class:`LinkError`, one line, when the measured loss is past :data:`MAX_FLYABLE_LOSS`
+        (measured over :data:`MIN_LOSS_MESSAGES` messages at least): such a link loses most
+        commands and their answers, and the take-off would be a long string of retries."""
+        q = self.link_quality()
+        if not q or q.get("messages_expected", 0) < MIN_LOSS_MESSAGES or not q["loss"] > MAX_FLYABLE_LOSS:
+            return
+        raise LinkError(
+            f"the link to {self.connection!r} is too poor to fly: it loses {100 * q['loss']:.0f} % of the vehicle's "
+            f"messages ({q['messages_lost']} of {q['messages_expected']}, from their sequence numbers; above "
+            f"{100 * MAX_FLYABLE_LOSS:.0f} % a command and its answer get through less than one time in four); "
+            "move closer, or fix the radio link, before flying")
 
     def request_interval(self, message_id: int, rate_hz: float) -> int:
         """Ask the vehicle to send a message at ``rate_hz`` of its own time (MAV_CMD_SET_MESSAGE_INTERVAL)."""

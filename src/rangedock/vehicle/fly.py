@@ -54,6 +54,7 @@ from ..params import DockingParams
 from .autopilot import Autopilot
 from .contract import HeartbeatLost, Sample, VehicleLink
 from .link import ControlClock, Odometer
+from .linkquality import describe_link, link_report
 from .sources import RangeReading, RangeSource
 
 __all__ = ["fly", "FlightResult", "FlightLog", "FlightSignal", "STOP_REASONS", "LOG_COLUMNS"]
@@ -162,6 +163,12 @@ class FlightLog:
         self._file.flush()
         self.rows += 1
 
+    def comment(self, text: str) -> None:
+        """A comment line (readers skip lines that start with '#')."""
+        if self._file is not None:
+            self._file.write(f"# {text}\n")
+            self._file.flush()
+
     def close(self) -> None:
         if self._file is not None:
             self._file.close()
@@ -229,6 +236,8 @@ class FlightResult:
     log: str | None = None
     estimate: list[float] = field(default_factory=list)
     start_true_position_m: list[float] | None = None
+    link: dict[str, Any] | None = None
+    link_warnings: list[str] = field(default_factory=list)
     true_distance_series: list[tuple[float, float]] = field(default_factory=list, repr=False)
 
     def to_dict(self, *, series: bool = False) -> dict[str, Any]:
@@ -363,6 +372,9 @@ def fly(
     with stop_signals():
         if autopilot is not None:
             autopilot.request_streams(stream_rate)
+            flyable = getattr(autopilot.link, "check_flyable", None)
+            if flyable is not None:
+                flyable()  # one line when the link loses too much to fly
             if takeoff is not None:
                 autopilot.launch(takeoff, origin=origin)
             elif not autopilot.commanding_allowed():
@@ -375,6 +387,7 @@ def fly(
         try:
             flight.run(max_time, progress, stop)
         finally:
+            flight.link_report = link_report(link, T, stream_rate)
             flight.close()
         if flight.stop_reason == "docked" and land and autopilot is not None:
             try:
@@ -675,6 +688,9 @@ class _Flight:
 
     def close(self) -> None:
         if self.log is not None:
+            quality, warnings = getattr(self, "link_report", (None, []))
+            if quality is not None:
+                self.log.comment("link: " + describe_link(quality) + "".join(f"; warning: {w}" for w in warnings))
             self.log.close()
 
     def result(self, wall0: float) -> FlightResult:
@@ -715,4 +731,5 @@ class _Flight:
             rejection_counts={k: v for k, v in nav.rejection_counts.items() if v},
             anchor_replacements=nav.anchor_replacements, dims=self.dims, speed_tracking=self.tracker is not None,
             estimate=[float(x) for x in nav.estimate], log=None if self.log is None else str(self.log.path),
+            link=getattr(self, "link_report", (None, []))[0], link_warnings=getattr(self, "link_report", (None, []))[1],
         )

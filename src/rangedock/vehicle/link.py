@@ -29,6 +29,7 @@ pymavlink's prints to the ``rangedock.vehicle.link`` logger at DEBUG level, neve
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections import deque
 from collections.abc import Callable
@@ -42,9 +43,13 @@ from ..errors import LinkError, ParameterError
 from .connection import import_mavutil, open_connection, parse_connection
 from .contract import DEFAULT_HEARTBEAT_TIMEOUT, LinkStats, MessageLink, Sample
 from .frames import body_to_ned
+from .linkquality import RoundTrips, SequenceLoss, measured
+from .signing import SigningKey
+from .signing import enable as enable_signing
 from .truth import SimTruth
 
-__all__ = ["MavlinkLink", "ControlClock", "Odometer", "FrameCounts", "VELOCITY_TYPE_MASK", "SETPOINT_TYPE_MASKS"]
+__all__ = ["MavlinkLink", "ControlClock", "Odometer", "FrameCounts", "VELOCITY_TYPE_MASK",
+           "SETPOINT_TYPE_MASKS"]
 
 #: SET_POSITION_TARGET_LOCAL_NED type_mask that keeps only the velocity (bits 0-2 position,
 #: 6-8 acceleration, 10 yaw, 11 yaw rate set: ignored).
@@ -147,12 +152,19 @@ class FrameCounts:
         self.bad_messages = 0
         self.console_bytes = 0
         self.unknown_messages = 0
+        #: messages refused by MAVLink 2 signing: "unsigned", "bad signature" (wrong key, or a replay)
+        self.signature_rejections: dict[str, int] = {}
         self._text_run = False  # the last bytes between frames were text: a lone "*" or newline continues it
 
     def sort(self, msg: Any, clock_known: bool) -> Any | None:
         """``msg`` when it is a message to handle, else None (counted)."""
         kind = msg.get_type()
         if kind == "BAD_DATA":
+            if str(getattr(msg, "reason", "")) == "Invalid signature":
+                data = bytes(getattr(msg, "data", b""))
+                why = "bad signature" if len(data) > 2 and data[0] == 0xFD and data[2] & 0x01 else "unsigned"
+                self.signature_rejections[why] = self.signature_rejections.get(why, 0) + 1
+                return None
             self._count_bad(msg, clock_known)
             return None
         if kind.startswith("UNKNOWN"):
@@ -240,6 +252,7 @@ class MavlinkLink(MessageLink):
         source_system: int = 255,
         source_component: int = 191,
         odometry: str = "local_position",
+        signing_key: SigningKey | str | os.PathLike[str] | None = None,
     ) -> None:
         parse_connection(connection)
         if odometry not in ("local_position", "odometry"):
@@ -249,8 +262,14 @@ class MavlinkLink(MessageLink):
         self.connection = connection
         self._odometry_kind = odometry
         self.mavlink = import_mavutil().mavlink  # the dialect: its enums
+        key = signing_key if signing_key is None or isinstance(signing_key, SigningKey) else \
+            SigningKey.from_file(signing_key)
         self._conn = open_connection(connection, connect_timeout, source_system, source_component)
         self._conn.mav.robust_parsing = True
+        #: whether our messages are signed (:mod:`~rangedock.vehicle.signing`)
+        self.signing = False
+        if key is not None:
+            self.enable_signing(key)
         self.statustexts: deque[tuple[float, int, str]] = deque(maxlen=200)
         self.acks: dict[int, int] = {}
         self.distance_sensors: dict[int, tuple[float, float]] = {}
@@ -265,6 +284,10 @@ class MavlinkLink(MessageLink):
         self._fresh = False
         self._commands = 0
         self._listeners: list[Callable[[Any], None]] = []
+        self.sequence = SequenceLoss()
+        self.round_trips = RoundTrips()
+        #: whether the autopilot's latest heartbeat came signed (MAVLink 2 signing on the vehicle)
+        self.vehicle_signs = False
         try:
             self._wait_first_heartbeat(connect_timeout)
         except BaseException:  # a Ctrl-C or SIGTERM while waiting too: the socket is not left open
@@ -295,7 +318,9 @@ class MavlinkLink(MessageLink):
                 self._handle(msg)
                 return
         self.close()
-        raise LinkError(f"no autopilot heartbeat on {self.connection!r} within {timeout:g} s")
+        got = ", ".join(f"{n} {kind}" for kind, n in sorted(self.frames.signature_rejections.items()))
+        why = f"; {got} messages refused by MAVLink 2 signing: does the vehicle have this key?" if got else ""
+        raise LinkError(f"no autopilot heartbeat on {self.connection!r} within {timeout:g} s{why}")
 
     def close(self) -> None:
         conn = getattr(self, "_conn", None)
@@ -305,6 +330,14 @@ class MavlinkLink(MessageLink):
             except OSError:  # pragma: no cover - already gone
                 pass
             self._conn = None
+
+    def enable_signing(self, key: SigningKey) -> None:
+        """Sign our messages with ``key`` from now on and refuse unsigned or badly signed ones
+        (:func:`rangedock.vehicle.signing.enable`)."""
+        if self._conn is None:
+            raise LinkError(f"the link to {self.connection!r} is closed")
+        enable_signing(self._conn, key)
+        self.signing = True
 
     # -- receiving ----------------------------------------------------------------------
     def add_listener(self, callback: Callable[[Any], None]) -> None:
@@ -326,7 +359,12 @@ class MavlinkLink(MessageLink):
         except Exception:  # noqa: BLE001 - corrupted bytes must never crash the flight
             self.frames.bad_messages += 1
             return None
-        return None if msg is None else self.frames.sort(msg, math.isfinite(self._time))
+        if msg is None:
+            return None
+        msg = self.frames.sort(msg, math.isfinite(self._time))
+        if msg is not None:
+            self.sequence.update((msg.get_srcSystem(), msg.get_srcComponent()), msg.get_seq())
+        return msg
 
     def pump(self, timeout: float = 0.0, until: Callable[[], bool] | None = None, *, budget: float = 0.25) -> int:
         """Handle every message waiting (and wait up to ``timeout`` wall seconds for the first),
@@ -348,6 +386,9 @@ class MavlinkLink(MessageLink):
             self._last_own_heartbeat = now
             self._send(lambda mav: mav.heartbeat_send(self.mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
                                                       self.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0))
+        ts1 = self.round_trips.request(self._time)  # TIMESYNC once a vehicle second: the round trip
+        if ts1 is not None:
+            self._send(lambda mav: mav.timesync_send(0, ts1))
         return n
 
     def _handle(self, msg: Any) -> None:
@@ -371,6 +412,11 @@ class MavlinkLink(MessageLink):
         if msg.get_srcComponent() == self.target_component:
             self.heartbeat = msg
             self._last_heartbeat_wall = time.monotonic()
+            self.vehicle_signs = bool(msg.get_signed())
+
+    def _on_timesync(self, msg: Any) -> None:
+        if msg.get_srcComponent() == self.target_component:
+            self.round_trips.answer(int(msg.tc1), int(msg.ts1))
 
     def _on_local_position(self, msg: Any) -> None:
         if self._odometry_kind == "local_position":
@@ -427,6 +473,7 @@ class MavlinkLink(MessageLink):
         "EXTENDED_SYS_STATE": _on_extended_sys_state,
         "STATUSTEXT": _on_statustext,
         "COMMAND_ACK": _on_command_ack,
+        "TIMESYNC": _on_timesync,
     }
 
     def _odometry_velocity(self, msg: Any) -> NDArray[np.float64] | None:
@@ -491,6 +538,10 @@ class MavlinkLink(MessageLink):
         truth = self.true_state()
         return Sample(t, p.copy(), v.copy(), None if truth is None else truth[0],
                       None if truth is None else truth[1])
+
+    def link_quality(self) -> dict[str, Any]:
+        """The link's loss and latency as measured (:func:`~rangedock.vehicle.linkquality.measured`)."""
+        return measured(self)
 
     @property
     def stats(self) -> LinkStats:
