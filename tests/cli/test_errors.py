@@ -75,6 +75,11 @@ CASES = {
         ["--connect", "tcp:127.0.0.1:1", "--range-source", "uwb", "--uwb-port", "/dev/ttyUSB9"],
         ["--connect", "tcp:127.0.0.1:1", "--range-source", "uwb", "--uwb-port", "/dev/ttyUSB9", "--uwb-protocol",
          "nlink", "--anchor", "0", "--uwb-baud", "-9600"],
+        ["--connect", "tcp:127.0.0.1:1", "--landmark-ned", "1,2,3", "--signing-key", "{missing}"],
+    ],
+    "signing": [
+        ["setup", "--connect", "tcp:127.0.0.1:1", "--key-file", "{missing}"],
+        ["setup", "--connect", "bogus:1", "--key-file", "{missing}"], ["bogus"],
     ],
     "uwb": [
         ["decode", "{missing}", "--protocol", "nlink"], ["decode", "{log}", "--protocol", "zigbee"],

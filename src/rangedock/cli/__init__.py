@@ -37,6 +37,7 @@ __all__ = ["main", "build_parser"]
 #: Sub-command modules, in the order ``--help`` lists them.
 _COMMANDS: tuple[str, ...] = (
     "demo", "simulate", "reproduce", "check", "scenarios", "montecarlo", "sweep", "replay", "fly", "uwb", "ros2",
+    "signing",
 )
 
 #: Errors that are the user's input or environment: one line, exit 2. Anything else is a bug: exit 3.

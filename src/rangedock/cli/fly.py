@@ -36,6 +36,7 @@ from ..gate import VEHICLE_RADIUS, RangeGate, flight_safety_problem
 from ..onboard import SpeedTracker
 from ..params import unproven_notes
 from ..sim.scenario import load_scenario
+from ..vehicle.linkquality import describe_link
 from ._common import CLIError, check_flight_outputs, command, exit_codes
 from ._interrupt import Terminated
 
@@ -123,6 +124,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
     for flag, default, metavar, text in _POSITIVE_OPTIONS:
         p.add_argument(flag, type=float, default=default, metavar=metavar, help=text)
     p.add_argument("--seed", type=int, default=None, help="seed of the simulated UWB model (default: the scenario's)")
+    p.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing: the passphrase file of the vehicle's key (its SHA-256 is the key, as "
+                   "MAVProxy derives it; readable by its owner only): our messages signed, the vehicle's unsigned or "
+                   "badly signed ones refused (rangedock signing setup installs a key)")
     p.add_argument("--land", action="store_true", help="land after docking")
     p.add_argument("--log", type=Path, default=None, metavar="FILE",
                    help="flight log (CSV, rangedock's log format, one row per period, flushed as it flies)")
@@ -199,6 +204,14 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError(f"--range-noise must be a number >= 0 [m], got {args.range_noise:g}")
     if not (math.isfinite(args.vehicle_radius) and args.vehicle_radius >= 0):
         raise CLIError(f"--vehicle-radius must be a number >= 0 [m], got {args.vehicle_radius:g}")
+    signing_key = None
+    if args.signing_key is not None:
+        from ..vehicle.signing import SigningKey
+
+        try:
+            signing_key = SigningKey.from_file(args.signing_key)
+        except ParameterError as exc:
+            raise CLIError(f"--signing-key: {exc}") from None
     name = args.scenario or ("journal_3d_flight" if args.dims == 3 else "section6_experiment")
     check_flight_outputs(args.log, args.json, name)  # before connecting: exit 2 naming both
     with unproven_notes() as notes:
@@ -235,7 +248,8 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError(f"scenario {scenario.name!r}: {problem}")
     if unproven:
         print(f"note: scenario {scenario.name!r} is {unproven} (flown: --allow-unproven)", file=sys.stderr)
-    return {"landmark": landmark, "origin": origin, "scenario": scenario, "gate": gate, "band": band}
+    return {"landmark": landmark, "origin": origin, "scenario": scenario, "gate": gate, "band": band,
+            "signing_key": signing_key}
 
 
 def flight_gate(scenario: Any, range_noise: float | None = None) -> RangeGate:
@@ -275,7 +289,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = checked["scenario"]
     seed = scenario.seed if args.seed is None else args.seed
     link = MavlinkLink(args.connect, heartbeat_timeout=args.heartbeat_timeout, connect_timeout=args.connect_timeout,
-                       odometry=args.odometry)
+                       odometry=args.odometry, signing_key=checked["signing_key"])
     target = None
     source: RangeSource | None = None
     bar = _ProgressLine(sys.stderr.isatty() if args.progress is None else args.progress)
@@ -333,6 +347,8 @@ def run(args: argparse.Namespace) -> int:
         text = json.dumps(jsonable(result.to_dict()), indent=2, allow_nan=False) + "\n"
         write_file(args.json, lambda tmp: tmp.write_text(text, encoding="utf-8"))
     _print(result)
+    for warning in result.link_warnings:
+        print(f"fly: warning: {warning}", file=sys.stderr)
     if result.stop_reason in ("error", "link error"):
         print(f"fly: {result.stop_reason}: {result.message}", file=sys.stderr)
     return result.exit_code
@@ -360,6 +376,7 @@ def _print(r: Any) -> None:
           if r.altitude_band_m else []),
         ("range intake rejected", ", ".join(f"{n} {why}" for why, n in r.range_intake_rejections.items()) or "none"),
         ("vehicle / wall time", f"{r.vehicle_time_s:.1f} s / {r.wall_time_s:.1f} s"),
+        *([("link", describe_link(r.link))] if r.link else []),
     ]
     width = max(len(k) for k, _ in rows)
     for k, v in rows:

@@ -94,6 +94,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="max_distance sent [m] (default 300; readings beyond are invalid)")
     b.add_argument("--covariance", type=int, default=255,
                    help="DISTANCE_SENSOR covariance [cm^2] (default 255: unknown)")
+    b.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing: the passphrase file of the vehicle's key (as rangedock fly --signing-key)")
     b.add_argument("--json", type=Path, default=None, metavar="FILE",
                    help="at the end: frames, messages sent, invalid ones, the decoder's counts")
     b.set_defaults(func=run_bridge)
@@ -186,6 +188,14 @@ def run_bridge(args: argparse.Namespace) -> int:
         if args.json is not None:
             check.file(args.json, "--json")
         check.discard()
+    key = None
+    if args.signing_key is not None:
+        from ..vehicle.signing import SigningKey
+
+        try:
+            key = SigningKey.from_file(args.signing_key)
+        except ParameterError as exc:
+            raise CLIError(f"--signing-key: {exc}") from None
     port = _open_port(args)
     stop = _Stop()
     stats = BridgeStats()
@@ -196,7 +206,7 @@ def run_bridge(args: argparse.Namespace) -> int:
                 bridge(port, args.connect, args.anchor, tag=args.tag, sensor_id=args.sensor_id,
                        system_id=args.system_id, component_id=args.component_id, orientation=args.orientation,
                        min_distance_m=args.min_distance, max_distance_m=args.max_distance,
-                       covariance=args.covariance, stats=stats, stop=stop)
+                       covariance=args.covariance, stats=stats, stop=stop, signing_key=key)
             except KeyboardInterrupt:
                 pass
     except ParameterError as exc:

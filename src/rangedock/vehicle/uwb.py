@@ -30,6 +30,8 @@ from ..io.uwb import ranges_of as pick
 from ..io.uwb.port import DEFAULT_BAUD, DWM1001_MODES, UwbPort, UwbPortLost, import_serial
 from .connection import import_mavutil
 from .contract import Sample
+from .signing import SigningKey
+from .signing import enable as enable_signing
 from .sources import RangeReading, RangeSource, _landmark
 
 __all__ = ["UwbPort", "UwbPortLost", "UwbRangeSource", "BridgeStats", "bridge", "record", "signal_quality",
@@ -139,7 +141,7 @@ def bridge(port: UwbPort, connection: str, anchor: int, *, tag: int | None = Non
            system_id: int = BRIDGE_SYSTEM_ID, component_id: int = BRIDGE_COMPONENT_ID,
            orientation: int = BRIDGE_ORIENTATION, min_distance_m: float = 0.1, max_distance_m: float = 300.0,
            covariance: int = 255, stats: BridgeStats | None = None,
-           stop: Callable[[], bool] | None = None) -> BridgeStats:
+           stop: Callable[[], bool] | None = None, signing_key: SigningKey | None = None) -> BridgeStats:
     """Send each range of ``anchor`` to the autopilot at ``connection`` as DISTANCE_SENSOR, as it arrives.
 
     ``current_distance`` [cm] of the range, ``time_boot_ms`` the bridge's own clock (ms since
@@ -149,8 +151,9 @@ def bridge(port: UwbPort, connection: str, anchor: int, *, tag: int | None = Non
     ``min_distance_m``..``max_distance_m``, is sent with ``current_distance`` 0 (below the
     minimum) and signal quality 1 (invalid), so that the receiver counts a failed reading rather
     than a gap. A HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER) goes out once a second so routers learn
-    the bridge. Runs until ``stop()`` is true; :class:`UwbPortLost` when the module goes away,
-    :class:`LinkError` when the autopilot's link does.
+    the bridge. With ``signing_key`` every message is signed (MAVLink 2 signing: a vehicle with a key
+    ignores unsigned ones on its telemetry ports). Runs until ``stop()`` is true; :class:`UwbPortLost`
+    when the module goes away, :class:`LinkError` when the autopilot's link does.
     """
     anchor = check.count(anchor, "anchor id", minimum=0)
     for value, name, top in ((sensor_id, "sensor id", 255), (system_id, "system id", 255),
@@ -168,6 +171,8 @@ def bridge(port: UwbPort, connection: str, anchor: int, *, tag: int | None = Non
                                           dialect="ardupilotmega", autoreconnect=False)
     except (OSError, ConnectionError) as exc:
         raise LinkError(f"cannot connect to {connection!r}: {exc}") from None
+    if signing_key is not None:
+        enable_signing(conn, signing_key)
     mav = conn.mav
     stats = BridgeStats() if stats is None else stats
     t0 = time.monotonic()
