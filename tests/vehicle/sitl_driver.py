@@ -279,9 +279,9 @@ class Observer(threading.Thread):
     """A second MAVLink client (SITL's port 5762): truth, speed, mode and the EKF's own position
     against vehicle time."""
 
-    def __init__(self, sitl: ArduCopterSitl) -> None:
+    def __init__(self, sitl: ArduCopterSitl, connection: str | None = None) -> None:
         super().__init__(daemon=True)
-        self.link = MavlinkLink(sitl.second_connection, heartbeat_timeout=30.0, source_system=250)
+        self.link = MavlinkLink(connection or sitl.second_connection, heartbeat_timeout=30.0, source_system=250)
         self.link.request_interval(108, 20.0)  # SIM_STATE
         self.link.request_interval(30, 20.0)  # ATTITUDE: a time_boot_ms at 20 Hz
         self.link.request_interval(0, 10.0)
@@ -594,7 +594,107 @@ def second_flight(sitl: ArduCopterSitl, out: Path) -> dict[str, Any]:
     return {"case": "second_flight", "runs": runs}
 
 
+LOSSY_SPEEDUP = 10  # a relay in Python passes SITL's stream at 10x without falling behind (2 cores)
+RELAY_VEHICLE_PORT, RELAY_GROUND_PORT = 14560, 14550
+
+
+def lossy(loss: float, out: Path, sitl_dir: str | None, *, seed: int = 1,
+          landmark: str = "12,-9,-5", extra: tuple[str, ...] = ()) -> dict[str, Any]:
+    """``rangedock fly`` over UDP through the relay (udp_relay.py): ``loss`` each way, 100-300 ms
+    of vehicle-time latency each way, SITL at LOSSY_SPEEDUP."""
+    from udp_relay import UdpRelay
+
+    relay = UdpRelay(RELAY_VEHICLE_PORT, RELAY_GROUND_PORT, loss=loss, delay=(0.1, 0.3), seed=seed,
+                     speed_hint=LOSSY_SPEEDUP)
+    relay.start()
+    js, log = out.parent / f"lossy{seed}.json", out.parent / f"lossy{seed}.csv"
+    with Sitl(sitl_dir, speedup=LOSSY_SPEEDUP, gps=False, serial1=False, params={"GUID_TIMEOUT": 3},
+              serial0=f"udpclient:127.0.0.1:{RELAY_VEHICLE_PORT}"):
+        proc = subprocess.run(
+            [sys.executable, "-m", "rangedock", "fly", "--connect", f"udpin:127.0.0.1:{RELAY_GROUND_PORT}",
+             f"--origin={ORIGIN}", "--takeoff", "5", "--landmark-ned", landmark, "--log", str(log), "--json", str(js),
+             *extra], capture_output=True, text=True, timeout=400)
+    return {"case": f"lossy{loss}", "returncode": proc.returncode, "stdout": proc.stdout, "stderr": proc.stderr[-3000:],
+            "relay": relay.stop(), "log": str(log), "flight": json.loads(js.read_text()) if js.exists() else None}
+
+
+def _forgeries(other_key: Any) -> dict[str, list[bytes]]:
+    """What a stranger on the bus sends: LAND and a forced disarm to the vehicle, and a heartbeat
+    showing LOITER (the pilot's take-over, to rangedock) from the vehicle's ids, each unsigned and
+    signed with another key."""
+    from rangedock.vehicle.signing import signing_timestamp
+
+    frames: dict[str, list[bytes]] = {"up": [], "down": []}
+    for signed in (False, True):
+        up = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        down = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+        if signed:
+            for m in (up, down):
+                m.signing.secret_key, m.signing.sign_outgoing = other_key.secret, True
+                m.signing.timestamp, m.signing.link_id = signing_timestamp() + 1_000_000, 7
+        frames["up"].append(bytes(up.command_long_encode(1, 1, 176, 0, 1, 9, 0, 0, 0, 0, 0).pack(up)))  # LAND
+        frames["up"].append(bytes(up.command_long_encode(1, 1, 400, 0, 0, 21196, 0, 0, 0, 0, 0).pack(up)))  # disarm
+        frames["down"].append(bytes(down.heartbeat_encode(2, 3, 128 | 1, 5, 4).pack(down)))  # armed, LOITER
+    return frames
+
+
+def signing(sitl: ArduCopterSitl, out: Path) -> dict[str, Any]:
+    """A key installed over SITL's first port (``rangedock signing setup``); fly over its second
+    port (tcp:127.0.0.1:5762, where ArduPilot enforces signing) without the key, then with it
+    through the proxy, which injects forged commands both ways 5 s into the docking."""
+    from rangedock.vehicle.signing import SigningKey
+
+    key_file, other_file = out.parent / "signing.key", out.parent / "other.key"
+    passphrase = "a passphrase only the pilot knows"
+    for f, text in ((key_file, passphrase), (other_file, "someone else's words")):
+        f.write_text(text + "\n")
+        f.chmod(0o600)
+    result: dict[str, Any] = {"case": "signing", "passphrase": passphrase,
+                              "key_hex": SigningKey.from_file(key_file).secret.hex()}
+    setup = subprocess.run([sys.executable, "-m", "rangedock", "signing", "setup", "--connect", sitl.connection,
+                            "--key-file", str(key_file)], capture_output=True, text=True, timeout=120)
+    result["setup"] = {"returncode": setup.returncode, "stderr": setup.stderr[-2000:]}
+    observer = Observer(sitl, sitl.connection)  # the first port: ArduPilot takes unsigned messages there
+    observer.start()
+    w0 = time.monotonic()
+    unsigned = subprocess.run([sys.executable, "-m", "rangedock", "fly", "--connect", sitl.second_connection,
+                               f"--origin={ORIGIN}", "--takeoff", "5", "--landmark-ned", "12,-9,-5"],
+                              capture_output=True, text=True, timeout=120)
+    result["unsigned"] = {"returncode": unsigned.returncode, "stderr": unsigned.stderr[-2000:],
+                          "wall_s": time.monotonic() - w0}
+    proxy = Proxy(sitl.port + 2)
+    js, log = out.parent / "signed.json", out.parent / "signed.csv"
+    proc = subprocess.Popen(_rangedock("--landmark-ned", "12,-9,-5", "--signing-key", str(key_file), "--log", str(log),
+                                       "--json", str(js)), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait(lambda: len(proxy.commands) > 0, 90)
+    t0 = _first_command_time(proxy)
+    _wait(lambda: proxy.vehicle_time > t0 + 5.0, 30)
+    forged = _forgeries(SigningKey.from_file(other_file))
+    result["forged_t"] = proxy.vehicle_time
+    for _ in range(3):
+        with proxy._lock:
+            for frame in forged["up"]:
+                proxy._vehicle.sendall(frame)  # type: ignore[union-attr]
+            proxy._route_q.extend(forged["down"])  # to rangedock, between whole frames
+        time.sleep(0.1)
+    stdout, stderr = proc.communicate(timeout=150)
+    t_end = observer.track[-1][0] if observer.track else 0.0
+    _wait(lambda: observer.track and observer.track[-1][0] > t_end + 5.0, 30)
+    observer.stop()
+    result.update(returncode=proc.returncode, stdout=stdout, stderr=stderr[-3000:], log=str(log),
+                  mode_changes=proxy.mode_changes, track=observer.track,
+                  json_text=js.read_text() if js.exists() else "",
+                  log_text=log.read_text() if log.exists() else "",
+                  flight=json.loads(js.read_text()) if js.exists() else None)
+    return result
+
+
 def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
+    if case.startswith("lossy"):
+        return lossy(int(case[5:]) / 100.0, out, sitl_dir)
+    if case == "signing":
+        with Sitl(sitl_dir, speedup=SPEEDUP, gps=False, params={"GUID_TIMEOUT": 3}) as sitl:
+            return signing(sitl, out)
     if case == "speedups":
         return speedups(out, sitl_dir)
     if case in ("uwb_bridge", "uwb_unplug", "uwb_direct"):

@@ -334,9 +334,9 @@ class MessageLink(VehicleLink):
 
         Vehicle time, because an autopilot answers within milliseconds of its own time (a wait in
         wall seconds is 20 times longer for a simulator at 20x, long enough for everything the
-        caller paces by vehicle time to run out); while the vehicle's clock is unknown or stalls,
-        a resend every ``5 resend`` wall seconds and no answer after ``wall_timeout`` (default
-        ``3 timeout + 5``) wall seconds. :class:`SigningRequired` when the vehicle signs its
+        caller paces by vehicle time to run out); while the vehicle's clock is unknown, a resend
+        every ``resend`` wall seconds, while it stalls every ``5 resend``, and no answer after
+        ``wall_timeout`` (default ``3 timeout + 5``) wall seconds. :class:`SigningRequired` when the vehicle signs its
         messages, this link does not, and :data:`SIGNED_SILENCE` sends went unanswered.
         """
         self.acks.pop(command, None)
@@ -353,7 +353,8 @@ class MessageLink(VehicleLink):
             elapsed = now_t - t0 if math.isfinite(now_t - t0) else 0.0
             if sends and (elapsed >= timeout or now_w - w0 >= wall_limit):
                 return NO_ANSWER
-            if not in_progress and (sends == 0 or now_t - last_t >= resend or now_w - last_w >= 5.0 * resend):
+            wall_resend = 5.0 * resend if math.isfinite(now_t) else resend  # unknown clock: as if real time
+            if not in_progress and (sends == 0 or now_t - last_t >= resend or now_w - last_w >= wall_resend):
                 self.check_signing(sends)
                 self.send_command(command, *params, confirmation=sends)
                 sends, last_t, last_w = sends + 1, now_t, now_w

@@ -412,7 +412,8 @@ class MavlinkLink(MessageLink):
         if msg.get_srcComponent() == self.target_component:
             self.heartbeat = msg
             self._last_heartbeat_wall = time.monotonic()
-            self.vehicle_signs = bool(msg.get_signed())
+            buf = msg.get_msgbuf()  # signed whether or not we can check it: MAVLink 2's incompat flag
+            self.vehicle_signs = len(buf) > 2 and buf[0] == 0xFD and bool(buf[2] & 0x01)
 
     def _on_timesync(self, msg: Any) -> None:
         if msg.get_srcComponent() == self.target_component:

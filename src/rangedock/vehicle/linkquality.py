@@ -152,8 +152,8 @@ def link_warnings(quality: dict[str, Any], period: float, stream_rate: float) ->
 
 
 def link_report(link: Any, period: float, stream_rate: float) -> tuple[dict[str, Any] | None, list[str]]:
-    """The link's measured quality (finite numbers or None) and its warnings, each also logged as
-    a warning on the ``rangedock.vehicle.link`` logger; (None, []) for a link that measures none."""
+    """The link's measured quality (finite numbers or None) and its warnings, each also logged (INFO,
+    "warning: ...") on the ``rangedock.vehicle.link`` logger; (None, []) for a link that measures none."""
     try:
         quality = link.link_quality() if hasattr(link, "link_quality") else None
     except Exception:  # noqa: BLE001 - a report, at the flight's end: never a new failure
@@ -166,7 +166,7 @@ def link_report(link: Any, period: float, stream_rate: float) -> tuple[dict[str,
     quality["latency_s"] = None if rtt is None else rtt / 2.0
     warnings = link_warnings(quality, period, stream_rate)
     for w in warnings:
-        _log.warning("%s", w)
+        _log.info("warning: %s", w)
     return quality, warnings
 
 

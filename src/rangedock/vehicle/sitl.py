@@ -71,6 +71,9 @@ class ArduCopterSitl:
         an observer); default True.
     model : str
         SITL frame model (default "+", a quad).
+    serial0 : str or None
+        SITL's first MAVLink port instead of TCP 5760 + 10 N, e.g. ``udpclient:127.0.0.1:14560``
+        (the vehicle sends its MAVLink there and starts at once, without waiting for a client).
     """
 
     def __init__(
@@ -85,6 +88,7 @@ class ArduCopterSitl:
         params: dict[str, float] | None = None,
         serial1: bool = True,
         model: str = "+",
+        serial0: str | None = None,
     ) -> None:
         self.folder = sitl_dir(folder)
         self.binary = self.folder / "arducopter"
@@ -111,6 +115,7 @@ class ArduCopterSitl:
         self.params = dict(params or {})
         self.serial1 = check.flag(serial1, "serial1")
         self.model = model
+        self.serial0 = serial0
         self.process: subprocess.Popen[bytes] | None = None
         self.workdir: Path | None = None
 
@@ -151,6 +156,8 @@ class ArduCopterSitl:
         ]
         if not self.serial1:
             cmd += ["--serial1", "none"]
+        if self.serial0 is not None:
+            cmd += ["--serial0", self.serial0]
         self._log: IO[bytes] | None = open(self.workdir / "sitl.out", "wb")  # noqa: SIM115 - closed in stop()
         try:
             self.process = subprocess.Popen(cmd, cwd=self.workdir, stdout=self._log, stderr=subprocess.STDOUT,
