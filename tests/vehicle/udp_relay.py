@@ -11,7 +11,8 @@ the one a datagram gets.
 
 The vehicle's clock is read from the datagrams on their way down (``time_boot_ms``, the first field
 of ATTITUDE, LOCAL_POSITION_NED and GLOBAL_POSITION_INT), and the simulator's speed from it over the
-last wall second. Runs in a thread; everything on 127.0.0.1 (inside the test's network namespace).
+last wall second; the vehicle's armed flag, mode and height too, for a test that asks how a flight
+ended. Runs in a thread; everything on 127.0.0.1 (inside the test's network namespace).
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ from typing import Any
 TIMED = frozenset({30, 32, 33})
 
 
-def vehicle_time_of(data: bytes) -> float | None:
-    """The latest time_boot_ms [s] of a MAVLink 2 datagram's timed messages, or None."""
+def scan(data: bytes, state: dict[str, Any]) -> float | None:
+    """The latest time_boot_ms [s] of a MAVLink 2 datagram's timed messages, or None; the autopilot's
+    (1, 1) armed flag and mode (HEARTBEAT) and its height (-z of LOCAL_POSITION_NED) into ``state``."""
     i, found = 0, None
     while i + 12 <= len(data):
         if data[i] != 0xFD:
@@ -38,8 +40,14 @@ def vehicle_time_of(data: bytes) -> float | None:
             continue
         length, incompat = data[i + 1], data[i + 2]
         msgid = data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16
+        payload = data[i + 10:i + 10 + length] + bytes(40)  # MAVLink 2 trims trailing zeros
         if msgid in TIMED and length >= 4:
-            found = struct.unpack_from("<I", data, i + 10)[0] / 1000.0
+            found = struct.unpack_from("<I", payload)[0] / 1000.0
+        if data[i + 5] == 1 and data[i + 6] == 1:
+            if msgid == 0:
+                state["mode"], state["armed"] = struct.unpack_from("<I", payload)[0], bool(payload[6] & 128)
+            elif msgid == 32:
+                state["height_m"] = -struct.unpack_from("<f", payload, 12)[0]
         i += 10 + length + 2 + (13 if incompat & 0x01 else 0)
     return found
 
@@ -88,6 +96,8 @@ class UdpRelay(threading.Thread):
         self.ground = ("127.0.0.1", ground_port)
         self.vehicle: tuple[str, int] | None = None
         self.vehicle_time = float("nan")
+        #: the autopilot's latest armed flag, mode and height, as they pass on the way down
+        self.state: dict[str, Any] = {}
         self.speed = speed_hint
         self._clock: deque[tuple[float, float]] = deque()  # (wall, vehicle) over the last wall second
         self.running = True
@@ -126,7 +136,7 @@ class UdpRelay(threading.Thread):
                     continue
                 if sock is self.vehicle_sock:
                     self.vehicle = addr
-                    vt = vehicle_time_of(data)
+                    vt = scan(data, self.state)
                     if vt is not None:
                         self._clock_sample(now, vt)
                     self.down.take(data, now, self.speed)
@@ -160,5 +170,5 @@ class UdpRelay(threading.Thread):
         self.join(2.0)
         for s in (self.vehicle_sock, self.ground_sock):
             s.close()
-        return {"down": self.down.stats(), "up": self.up.stats(), "speed": self.speed,
+        return {"down": self.down.stats(), "up": self.up.stats(), "speed": self.speed, "vehicle": dict(self.state),
                 "loss": self.down.loss, "delay_vehicle_s": list(self.down.delay)}

@@ -143,7 +143,10 @@ class ArduPilot(Autopilot):
             repeat.answer()
             repeat.send()
 
-        self.wait_for(self.armed, timeout, "arming", every=attempt, state=repeat.state)
+        try:
+            self.wait_for(self.armed, timeout, "arming", every=attempt, state=repeat.state)
+        finally:
+            self.launch_report["arm_sent"] = self.launch_report.get("arm_sent", 0) + repeat.sends
 
     def takeoff(self, height: float, *, timeout: float = 60.0) -> None:
         """NAV_TAKEOFF, confirmed by the climb (LOCAL_POSITION_NED), not by its acknowledgement
@@ -200,6 +203,8 @@ class ArduPilot(Autopilot):
             self.wait_for(lambda: z[0] >= 0.95 * h, timeout, f"taking off to {h:g} m", every=ask, state=progress)
         finally:
             link.remove_listener(listen)
+            self.launch_report.update(takeoff_sent=repeat.sends, takeoff_answered=repeat.answers,
+                                      rearms=state["rearms"])
         self.hold()
         link.wait_vehicle_time(2.0)  # settle
 

@@ -88,6 +88,8 @@ class Autopilot(ABC):
         if not isinstance(link, MessageLink):
             raise TypeError(f"an Autopilot needs a MessageLink (a MavlinkLink), got {type(link).__name__}")
         self.link = link
+        #: what the take-off sequence took (commands sent and answered, re-arms), for the flight report
+        self.launch_report: dict[str, int] = {}
 
     # -- recognising the stack ------------------------------------------------------------
     @classmethod

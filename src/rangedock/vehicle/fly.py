@@ -237,6 +237,7 @@ class FlightResult:
     estimate: list[float] = field(default_factory=list)
     start_true_position_m: list[float] | None = None
     link: dict[str, Any] | None = None
+    launch: dict[str, int] = field(default_factory=dict)
     link_warnings: list[str] = field(default_factory=list)
     true_distance_series: list[tuple[float, float]] = field(default_factory=list, repr=False)
 
@@ -732,4 +733,5 @@ class _Flight:
             anchor_replacements=nav.anchor_replacements, dims=self.dims, speed_tracking=self.tracker is not None,
             estimate=[float(x) for x in nav.estimate], log=None if self.log is None else str(self.log.path),
             link=getattr(self, "link_report", (None, []))[0], link_warnings=getattr(self, "link_report", (None, []))[1],
+            launch=dict(getattr(self.autopilot, "launch_report", {})),
         )
