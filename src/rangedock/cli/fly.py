@@ -49,8 +49,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         epilog="--json FILE keys: docked, status, stop_reason, docking_time_s, initial_distance_m, "
         "final_distance_m, final_planar_distance_m, path_length_m, rejections, vehicle_time_s, wall_time_s, "
         "commands_sent, estimator, gate, rejection_counts, bad_bytes, console_bytes, unknown_messages, "
-        "range_intake_rejections, odometry_rejections, ... (docs/flight.md). Exit code 0 docked, 1 the flight "
-        "ended without docking (fault, geofence, mode change, heartbeat lost, time limit, link error), 3 an error "
+        "range_intake_rejections, odometry_rejections, link, link_warnings, launch, ... (docs/flight.md). "
+        "Exit code 0 docked, 1 the flight ended without docking (fault, geofence, mode change, heartbeat lost, "
+        "time limit, link error), 3 an error "
         "inside the loop (after the hold), 130 Ctrl-C, 143 SIGTERM, 129 SIGHUP; "
         + exit_codes().replace("0 success, ", ""))
     p.add_argument("--connect", required=True, metavar="URL",
