@@ -17,6 +17,8 @@ from rangedock.errors import LinkError, ParameterError
 from rangedock.vehicle.ardupilot import ArduPilot
 from rangedock.vehicle.autopilot import Autopilot
 from rangedock.vehicle.contract import (
+    MAX_FLYABLE_LOSS,
+    MIN_LOSS_MESSAGES,
     NO_ANSWER,
     SIGNED_SILENCE,
     LinkStats,
@@ -143,6 +145,22 @@ def test_in_progress_waits_without_resending_and_a_signing_vehicle_is_named() ->
     link.request_interval(32, 50.0)
     link.request_interval(30, 0.0)
     assert [c[2][:2] for c in link.commands] == [[32.0, 20000.0], [30.0, -1.0]]  # interval in us, -1: off
+
+
+def test_a_link_too_poor_to_fly_is_one_line_and_a_fair_one_flies() -> None:
+    link = ScriptedLink()
+    link.check_flyable()  # a link that measures nothing: nothing to judge
+    quality = {"loss": 0.62, "messages_expected": 1200, "messages_lost": 744}
+    link.link_quality = lambda: quality  # type: ignore[method-assign]
+    with pytest.raises(LinkError, match=r"too poor to fly: it loses 62 % of the vehicle's messages \(744 of 1200, "
+                       r"from their sequence numbers; above 50 %") as info:
+        link.check_flyable()
+    assert "\n" not in str(info.value)
+    for fair in ({"loss": 0.3, "messages_expected": 1200, "messages_lost": 360},
+                 {"loss": 0.9, "messages_expected": MIN_LOSS_MESSAGES - 1, "messages_lost": 179}):  # too few to judge
+        quality = fair
+        link.check_flyable()
+    assert MAX_FLYABLE_LOSS == 0.5
 
 
 def test_the_velocity_command_goes_through_the_shaper_and_refuses_non_finite_values() -> None:

@@ -55,6 +55,7 @@ __all__ = [
     "SigningRequired",
     "NO_ANSWER",
     "MAX_FLYABLE_LOSS",
+    "MIN_LOSS_MESSAGES",
     "SetpointShaper",
     "velocity_command",
     "DEFAULT_HEARTBEAT_TIMEOUT",
