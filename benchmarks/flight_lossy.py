@@ -166,8 +166,11 @@ def doc_block(data: dict[str, Any]) -> str:
                     f"{a['max_takeoff_sent']} ({a['rearms']} re-arms) | "
                     f"{target}: {'**met**' if a['ok'] else '**not met**'} |")
     lo, hi = data["delay_vehicle_s"]
+    got = [row["acceptance"]["delay_down_p05_p95_s"] for row in data["rows"].values()]
     rows += ["", f"GPS-less ArduCopter 4.6.2 SITL at {data['speedup']:g}x over UDP through the tests' relay "
-             f"({100 * lo:.0f}-{100 * hi:.0f} ms of vehicle time each way, the order kept), take-off to "
+             f"({1000 * lo:.0f}-{1000 * hi:.0f} ms of vehicle time drawn each way, the order kept: on the way down, "
+             f"where the datagrams come close together, each waits for the one before it and 90 % of them got "
+             f"{1000 * min(g[0] for g in got):.0f}-{1000 * max(g[1] for g in got):.0f} ms), take-off to "
              f"{data['takeoff_m']:g} m, ten flights a row, one SITL at a time. Written by "
              "`PYTHONPATH=src python benchmarks/flight_lossy.py --update-doc` "
              f"({data['wall_time_s'] / 60:.0f} min on 2 cores)."]
