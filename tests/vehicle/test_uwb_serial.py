@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -291,3 +292,37 @@ def test_dwm1001_lec_mode_enters_the_shell_then_starts_lec() -> None:
     finally:
         port.close()
         emu.close()
+
+
+def test_the_bridge_signs_every_message_with_the_key_file(tmp_path: Path) -> None:
+    from rangedock.vehicle.signing import SigningKey
+
+    key_file = tmp_path / "signing.key"
+    key_file.write_text("bridge words\n")
+    key_file.chmod(0o600)
+    key = SigningKey.from_file(key_file)
+    emu = ModuleEmulator()
+    lis = _Listener()
+    lis.parser.signing.secret_key = key.secret  # the autopilot's side checks every signature
+    proc = _run("bridge", "--port", emu.path, "--protocol", "nlink", "--anchor", "2", "--connect",
+                f"tcp:127.0.0.1:{lis.port}", "--signing-key", str(key_file))
+    try:
+        deadline = time.monotonic() + 15
+        while not lis.of("HEARTBEAT") and time.monotonic() < deadline:
+            time.sleep(0.02)
+        for d in (3.0, 3.5, 4.0):
+            emu.send({2: d})
+            time.sleep(0.05)
+        time.sleep(0.3)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=10)
+    finally:
+        emu.close()
+        time.sleep(0.1)
+        lis.close()
+    assert proc.returncode == 0, err
+    got = [m for _, m in lis.msgs if m.get_type() in ("HEARTBEAT", "DISTANCE_SENSOR")]
+    assert [m.current_distance for m in got if m.get_type() == "DISTANCE_SENSOR"] == [300, 350, 400]
+    assert got and all(m.get_signed() for m in got)  # each verified with the key
+    assert not [m for _, m in lis.msgs if m.get_type() == "BAD_DATA"]
+    assert key.secret.hex() not in err and "bridge words" not in err
