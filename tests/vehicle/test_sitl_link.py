@@ -106,3 +106,14 @@ def test_signing_keeps_strangers_out_and_names_the_key_to_a_pilot_without_it(wor
     # the key is never written anywhere: not the passphrase, not its hash
     for text in (r["json_text"], r["log_text"], r["stderr"], r["stdout"], r["setup"]["stderr"], u["stderr"]):
         assert r["key_hex"] not in text and r["passphrase"] not in text
+
+
+def test_a_link_too_poor_to_fly_is_one_line_on_the_ground(workdir: str) -> None:
+    r = drive("lossy60", workdir)
+    assert r["returncode"] == 2 and r["flight"] is None
+    (line,) = r["stderr"].strip().splitlines()
+    assert line.startswith("rangedock fly: error:") and "too poor to fly" in line
+    loss = float(line.split("it loses ")[1].split(" %")[0]) / 100
+    assert loss == pytest.approx(r["relay"]["down"]["loss"], abs=0.03)  # the loss the relay made
+    vehicle = r["relay"]["vehicle"]
+    assert vehicle["armed"] is False and abs(vehicle["height_m"]) < 0.3  # never armed: on the ground

@@ -178,11 +178,21 @@ class Autopilot(ABC):
             elapsed = now - t0 if math.isfinite(now - t0) else 0.0
             if elapsed > vehicle_seconds or time.monotonic() > wall_deadline:
                 got = "" if state is None else f" ({state()})"
-                raise LinkError(f"{what}: not done after {elapsed:.1f} s of vehicle time{got}{self.last_texts()}")
+                raise LinkError(f"{what}: not done after {elapsed:.1f} s of vehicle time{got}{self.last_texts()}"
+                                f"{self._link_note()}")
             if every is not None and not now - last < every_s:
                 last = now if math.isfinite(now) else last
                 every()
             link.pump(poll)
+
+    def _link_note(self) -> str:
+        """"; the link loses N % ..." when the link measures a loss worth naming (5 % or more), else ""."""
+        quality = getattr(self.link, "link_quality", None)
+        q = quality() if quality is not None else None
+        loss = q.get("loss") if q else None
+        if loss is None or not loss >= 0.05:
+            return ""
+        return f"; the link loses {100 * loss:.0f} % of the vehicle's messages (sequence numbers)"
 
     def last_texts(self, n: int = 3) -> str:
         """The vehicle's last ``n`` STATUSTEXTs, as the tail of an error message ("" when none came)."""
