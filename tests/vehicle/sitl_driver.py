@@ -607,7 +607,9 @@ def lossy(loss: float, out: Path, sitl_dir: str | None, *, seed: int = 1,
     relay = UdpRelay(RELAY_VEHICLE_PORT, RELAY_GROUND_PORT, loss=loss, delay=(0.1, 0.3), seed=seed,
                      speed_hint=LOSSY_SPEEDUP)
     relay.start()
-    js, log = out.parent / f"lossy{seed}.json", out.parent / f"lossy{seed}.csv"
+    name = f"lossy{round(100 * loss)}_{seed}"
+    js, log = out.parent / f"{name}.json", out.parent / f"{name}.csv"
+    js.unlink(missing_ok=True)
     with Sitl(sitl_dir, speedup=LOSSY_SPEEDUP, gps=False, serial1=False, params={"GUID_TIMEOUT": 3},
               serial0=f"udpclient:127.0.0.1:{RELAY_VEHICLE_PORT}"):
         proc = subprocess.run(

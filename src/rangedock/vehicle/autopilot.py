@@ -187,8 +187,10 @@ class Autopilot(ABC):
 
     def _link_note(self) -> str:
         """"; the link loses N % ..." when the link measures a loss worth naming (5 % or more), else ""."""
-        quality = getattr(self.link, "link_quality", None)
-        q = quality() if quality is not None else None
+        try:
+            q = self.link.link_quality()
+        except Exception:  # noqa: BLE001 - only words for an error message already being raised
+            q = None
         loss = q.get("loss") if q else None
         if loss is None or not loss >= 0.05:
             return ""
