@@ -81,6 +81,14 @@ CASES = {
         ["setup", "--connect", "tcp:127.0.0.1:1", "--key-file", "{missing}"],
         ["setup", "--connect", "bogus:1", "--key-file", "{missing}"], ["bogus"],
     ],
+    "campaign": [
+        ["nowhere", "--flights", "2", "--out", "{under_file}"], ["section6_wind"], ["section6_wind", "--flights", "2"],
+        ["section6_wind", "--flights", "0", "--out", "{under_file}"],
+        ["{toml}", "--flights", "1", "--out", "{under_file}"],
+        ["section6_wind", "--flights", "2", "--out", "{under_file}", "--no-plots"],
+        ["section6_wind", "--flights", "2", "--out", "{under_file}", "--workers", "0"],
+        ["section6_wind", "--flights", "2", "--out", "{under_file}", "--executor", "bogus"],
+    ],
     "uwb": [
         ["decode", "{missing}", "--protocol", "nlink"], ["decode", "{log}", "--protocol", "zigbee"],
         ["decode", "{log}", "--protocol", "nlink", "--csv", "{under_file}.csv"],
