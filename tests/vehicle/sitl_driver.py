@@ -599,13 +599,16 @@ RELAY_VEHICLE_PORT, RELAY_GROUND_PORT = 14560, 14550
 
 
 def lossy(loss: float, out: Path, sitl_dir: str | None, *, seed: int = 1,
-          landmark: str = "12,-9,-5", extra: tuple[str, ...] = ()) -> dict[str, Any]:
+          landmark: str = "12,-9,-5", extra: tuple[str, ...] = (), drop_takeoffs: int = 0) -> dict[str, Any]:
     """``rangedock fly`` over UDP through the relay (udp_relay.py): ``loss`` each way, 100-300 ms
-    of vehicle-time latency each way, SITL at LOSSY_SPEEDUP."""
+    of vehicle-time latency each way, SITL at LOSSY_SPEEDUP; the first ``drop_takeoffs`` take-off
+    commands (MAV_CMD_NAV_TAKEOFF) lost on the way up besides."""
     from udp_relay import UdpRelay
 
     relay = UdpRelay(RELAY_VEHICLE_PORT, RELAY_GROUND_PORT, loss=loss, delay=(0.1, 0.3), seed=seed,
                      speed_hint=LOSSY_SPEEDUP)
+    if drop_takeoffs:
+        relay.up.drop_commands[22] = drop_takeoffs
     relay.start()
     name = f"lossy{round(100 * loss)}_{seed}"
     js, log = out.parent / f"{name}.json", out.parent / f"{name}.csv"
@@ -692,6 +695,8 @@ def signing(sitl: ArduCopterSitl, out: Path) -> dict[str, Any]:
 
 
 def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
+    if case == "takeoff_lost":  # the issue's 20 % flight: the take-off never arrives until ArduCopter disarms
+        return lossy(0.2, out, sitl_dir, seed=2, drop_takeoffs=14)
     if case.startswith("lossy"):
         return lossy(int(case[5:]) / 100.0, out, sitl_dir)
     if case == "signing":

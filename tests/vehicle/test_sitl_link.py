@@ -117,3 +117,16 @@ def test_a_link_too_poor_to_fly_is_one_line_on_the_ground(workdir: str) -> None:
     assert loss == pytest.approx(r["relay"]["down"]["loss"], abs=0.03)  # the loss the relay made
     vehicle = r["relay"]["vehicle"]
     assert vehicle["armed"] is False and abs(vehicle["height_m"]) < 0.3  # never armed: on the ground
+
+
+def test_a_take_off_lost_until_arducopter_disarms_is_armed_and_sent_again(workdir: str) -> None:
+    # the failed 20 % flight: "Arming motors", every take-off lost, "Disarming motors" (its
+    # auto-disarm on the ground, DISARM_DELAY 10 s); here the relay loses the first 14 take-offs
+    r = drive("takeoff_lost", workdir)
+    assert r["relay"]["up"]["commands_dropped"] == {"22": 14}
+    assert r["returncode"] == 0, r["stderr"]
+    f = r["flight"]
+    assert f["docked"]
+    launch = f["launch"]
+    assert launch["rearms"] >= 1 and launch["arm_sent"] >= 2  # disarmed by ArduCopter, armed again
+    assert launch["takeoff_sent"] > 14 and launch["takeoff_answered"] >= 1  # sent until one got through

@@ -52,6 +52,21 @@ def scan(data: bytes, state: dict[str, Any]) -> float | None:
     return found
 
 
+def commands_in(data: bytes) -> list[int]:
+    """The MAV_CMD of each COMMAND_LONG (76) in a MAVLink 2 datagram."""
+    i, out = 0, []
+    while i + 12 <= len(data):
+        if data[i] != 0xFD:
+            i += 1
+            continue
+        length, incompat = data[i + 1], data[i + 2]
+        if data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16 == 76:
+            payload = data[i + 10:i + 10 + length] + bytes(40)
+            out.append(struct.unpack_from("<H", payload, 28)[0])
+        i += 10 + length + 2 + (13 if incompat & 0x01 else 0)
+    return out
+
+
 class Direction:
     """One way of the link: its losses and delays, and the counts."""
 
@@ -60,12 +75,19 @@ class Direction:
         self.rng = random.Random(seed)
         self.queue: deque[tuple[float, float, bytes]] = deque()  # (wall time due, arrival, datagram), in order
         self.received = self.dropped = self.sent = 0
+        #: MAV_CMD -> how many more datagrams carrying it to drop (a command the radio keeps losing)
+        self.drop_commands: dict[int, int] = {}
+        self.commands_dropped: dict[int, int] = {}
         self.delays: list[float] = []  # the vehicle-time delay each datagram got (its wall delay x the speed)
         self._last_due = 0.0
 
     def take(self, data: bytes, now: float, speed: float) -> None:
         self.received += 1
-        if self.rng.random() < self.loss:
+        hit = [c for c in commands_in(data) if self.drop_commands.get(c, 0) > 0] if self.drop_commands else []
+        for c in hit:
+            self.drop_commands[c] -= 1
+            self.commands_dropped[c] = self.commands_dropped.get(c, 0) + 1
+        if hit or self.rng.random() < self.loss:
             self.dropped += 1
             return
         due = max(now + self.rng.uniform(*self.delay) / speed, self._last_due)
@@ -76,6 +98,7 @@ class Direction:
         d = sorted(self.delays)
         q = (lambda f: d[min(int(f * len(d)), len(d) - 1)]) if d else (lambda f: None)
         return {"received": self.received, "dropped": self.dropped, "sent": self.sent,
+                "commands_dropped": {str(k): v for k, v in self.commands_dropped.items()},
                 "loss": self.dropped / self.received if self.received else None,
                 "delay_vehicle_s": {"p05": q(0.05), "median": q(0.5), "p95": q(0.95), "max": d[-1] if d else None}}
 
