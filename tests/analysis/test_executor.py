@@ -202,10 +202,16 @@ def test_pool_workers_end_when_the_process_that_made_them_is_killed(tmp_path) ->
         time.sleep(1.0)  # each has taken its 60 s item
         parent.send_signal(signal.SIGKILL)
         parent.wait()
+        def running(pid: int) -> bool:  # a zombie has ended (reaped by whoever adopted it, maybe never)
+            try:
+                return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[-1].split()[0] != "Z"
+            except OSError:
+                return False
+
         end = time.monotonic() + 20
-        while any(Path(f"/proc/{k}").exists() for k in kids) and time.monotonic() < end:
+        while any(running(k) for k in kids) and time.monotonic() < end:
             time.sleep(0.1)
-        assert not any(Path(f"/proc/{k}").exists() for k in kids)  # no worker left taking the queued items
+        assert not any(running(k) for k in kids)  # no worker left taking the queued items
     finally:
         if parent.poll() is None:
             parent.kill()
