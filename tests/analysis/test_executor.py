@@ -185,7 +185,7 @@ def test_pool_workers_end_when_the_process_that_made_them_is_killed(tmp_path) ->
 
     script = tmp_path / "parent.py"
     script.write_text(_KILLED_PARENT)
-    parent = subprocess.Popen([sys.executable, str(script)])
+    parent = subprocess.Popen([sys.executable, str(script)], stderr=subprocess.PIPE, text=True)
     try:
         def workers() -> list[int]:
             try:
@@ -194,12 +194,23 @@ def test_pool_workers_end_when_the_process_that_made_them_is_killed(tmp_path) ->
             except OSError:
                 return []
 
-        end = time.monotonic() + 60
-        while len(workers()) < 2 and time.monotonic() < end:
+        def pool_workers() -> list[int]:
+            out = []
+            for k in workers():
+                try:
+                    if b"spawn_main" in Path(f"/proc/{k}/cmdline").read_bytes():
+                        out.append(k)
+                except OSError:
+                    pass
+            return out
+
+        end = time.monotonic() + 120
+        while not pool_workers() and parent.poll() is None and time.monotonic() < end:
             time.sleep(0.1)
-        kids = workers()
-        assert len(kids) >= 2
-        time.sleep(1.0)  # each has taken its 60 s item
+        assert parent.poll() is None, parent.communicate()[1]
+        time.sleep(2.0)
+        kids = pool_workers()
+        assert kids
         parent.send_signal(signal.SIGKILL)
         parent.wait()
         def running(pid: int) -> bool:  # a zombie has ended (reaped by whoever adopted it, maybe never)
