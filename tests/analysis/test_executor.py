@@ -226,3 +226,5 @@ def test_pool_workers_end_when_the_process_that_made_them_is_killed(tmp_path) ->
     finally:
         if parent.poll() is None:
             parent.kill()
+            parent.wait()
+        parent.stderr.close()
