@@ -52,6 +52,9 @@ ROWS = (
     ("paper with the gate, real-data chain", "paper", "real", True, 1.5),
     ("paper without the gate, real-data chain", "paper", "real", False, None),
 )
+#: Rows flown more than once over the same starts and UWB seeds (SITL is not deterministic): the
+#: harsh chain's worst flight varies most from one pass to the next.
+PASSES = {"recommended, harsh chain": 2}
 FINAL_M = 2.0  # the acceptance's final true planar distance [m]
 
 
@@ -178,11 +181,11 @@ def acceptance(flights: list[dict[str, Any]], bound: float | None) -> dict[str, 
 def run_all(n: int, sitl_dir: str | None, runs: int, workers: int) -> dict[str, Any]:
     out: dict[str, Any] = {"scenario": SCENARIO, "speedup": SPEEDUP, "takeoff_m": TAKEOFF, "rows": {}}
     t0 = time.perf_counter()
-    total, done = n * len(ROWS), 0
+    total, done = n * sum(PASSES.get(r[0], 1) for r in ROWS), 0
     for name, estimator, chain_name, gated, bound in ROWS:
         flights = []
-        for i, lm in enumerate(starts(n)):
-            f = one_flight(i, lm, estimator, chain_name, gated, sitl_dir)
+        for pass_, (i, lm) in ((p, f) for p in range(PASSES.get(name, 1)) for f in enumerate(starts(n))):
+            f = {"pass": pass_, **one_flight(i, lm, estimator, chain_name, gated, sitl_dir)}
             flights.append(f)
             done += 1
             eta = (time.perf_counter() - t0) / done * (total - done)
@@ -205,16 +208,19 @@ def doc_block(data: dict[str, Any]) -> str:
         a = row["acceptance"]
         si = data["single_integrator"][name]
         target = "n/a (contrast)" if a["ratio_bound"] is None else (
-            f"10 of 10 within {a['ratio_bound']:g}x, <= {FINAL_M:g} m: {'**met**' if a['ok'] else '**not met**'}")
+            f"{a['flights']} of {a['flights']} within {a['ratio_bound']:g}x, <= {FINAL_M:g} m: "
+            f"{'**met**' if a['ok'] else '**not met**'}")
         rows.append(f"| {name} | {a['docked']} of {a['flights']} | {fmt(a['median_ratio'])} / {fmt(a['max_ratio'])} | "
                     f"{fmt(a['max_final_planar_distance_m'])} | {target} | {si['docked']} of {si['runs']} | "
                     f"{fmt(si['median_ratio'])} / {fmt(si['p99_ratio'])} / {fmt(si['max_ratio'])} | "
                     f"{si['docked_beyond_2m']} ({fmt(si['max_final_planar_distance_m'], 1)} m) |")
     bad = max(r["acceptance"]["max_bad_bytes"] for r in data["rows"].values())
+    passes = {name: 1 + max(f.get("pass", 0) for f in row["flights"]) for name, row in data["rows"].items()}
+    again = ", ".join(f"{name} {k} times over the same starts" for name, k in passes.items() if k > 1)
     rows += ["", f"GPS-less ArduCopter 4.6.2 SITL at {data['speedup']:g}x, take-off to {data['takeoff_m']:g} m, "
-             f"ten flights a row; the single integrator {next(iter(data['single_integrator'].values()))['runs']} "
-             f"runs a row. Largest bad-byte count of a flight: {bad}. Written by "
-             "`PYTHONPATH=src python benchmarks/flight_robust.py --update-doc` "
+             f"ten flights a row{f' ({again})' if again else ''}; the single integrator "
+             f"{next(iter(data['single_integrator'].values()))['runs']} runs a row. Largest bad-byte count of a "
+             f"flight: {bad}. Written by `PYTHONPATH=src python benchmarks/flight_robust.py --update-doc` "
              f"({data['wall_time_s'] / 60:.0f} min on 2 cores)."]
     return "\n".join(rows)
 

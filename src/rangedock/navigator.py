@@ -186,7 +186,7 @@ class _Anchor:
     """
 
     __slots__ = ("period", "dimension", "zeros", "gain", "distance", "paired", "pending", "accumulated", "steps",
-                 "candidate")
+                 "candidate", "steps_replaced")
 
     def __init__(self, period: float, dimension: int, zeros: NDArray[np.float64]) -> None:
         self.period = period
@@ -202,6 +202,7 @@ class _Anchor:
         self.pending = False
         self.accumulated = self.zeros
         self.steps = 0
+        self.steps_replaced = 0  # the periods from the replaced anchor to its replacement
         #: [d, displacement since, steps since, readings it agreed with, noise gain] of the last
         #: refused reading, or None
         self.candidate: list | None = None
@@ -251,6 +252,7 @@ class _Anchor:
                 agreeing = c_agree + 1
                 if agreeing + 1 >= (2 if self.pending else gate.confirm):
                     shift: NDArray[np.float64] = acc - c_acc
+                    self.steps_replaced = self.steps - c_steps
                     self.distance, self.accumulated, self.steps, self.gain = c_d, c_acc, c_steps, c_gain
                     self.pending = True
                     self.candidate = None
@@ -403,6 +405,7 @@ class DockingNavigator:
         self.anchor_replacements = 0
         self.last = StepRecord(True, "", 0.0)
         self._started = False
+        self._fed = False  # the estimator has used a range since the reset
 
     @property
     def estimate(self) -> NDArray[np.float64]:
@@ -557,6 +560,7 @@ class DockingNavigator:
             # the anchor has been confirmed by this reading: only now does it reach the estimator
             estimator.initialize(anchor.distance)  # type: ignore[arg-type]
             anchor.pending = False
+            self._fed = True
         before = estimator.estimate.copy()
         result = estimator.update(d, anchor.distance, anchor.accumulated, anchor.steps)  # type: ignore[arg-type]
         if not result.accepted:
@@ -594,13 +598,21 @@ class DockingNavigator:
         if verdict is not None:
             # Readings that agree with each other outvote the anchor: a new pair starts at the
             # candidate (the estimate dead-reckoned to it), paired with this reading.
-            self.estimator.reset(self.estimator.estimate + verdict)
+            self._new_pair(verdict, self._anchor.steps_replaced)
             self.anchor_replacements += 1
         return True
 
+    def _new_pair(self, displacement: NDArray[np.float64], steps: int) -> None:
+        """A new pair, ``displacement`` over ``steps`` periods after the estimator's last range: with the
+        gate it goes on (``restart``: it keeps what it learnt), else it starts afresh (Algorithm 1 as stated)."""
+        if self.gate is not None and self._fed:
+            self.estimator.restart(displacement, steps)
+        else:
+            self.estimator.reset(self.estimator.estimate + displacement)
+
     def _accept_first(self, d: float) -> None:
         # Fold the dead-reckoned displacement into the estimator's state: a new pair starts here.
-        self.estimator.reset(self.estimator.estimate + self._anchor.accumulated)
+        self._new_pair(self._anchor.accumulated, self._anchor.steps)
         self._anchor.candidate = None
         if self.gate is None:
             self.estimator.initialize(d)

@@ -80,6 +80,18 @@ class Estimator(ABC):
     def initialize(self, distance: float) -> None:  # noqa: B027 - optional hook
         """Called with the first accepted range (no displacement to pair it with yet)."""
 
+    def restart(self, displacement: NDArray[np.float64], steps: int) -> None:
+        """A new pair starts: the vehicle has moved by ``displacement`` over ``steps`` periods since
+        the last range this estimator used, but that range is no longer the one to pair with (the
+        navigator's physics gate replaced it, or part of the move was dead-reckoned). The next call
+        is :meth:`initialize` with the new pair's first range.
+
+        The default forgets everything but the estimate, ``reset(estimate + displacement)``: right
+        for an estimator whose state is the estimate alone (the paper's (6)). One that keeps more
+        (readings, a covariance, a bias) overrides it to keep them.
+        """
+        self.reset(self.estimate + np.asarray(displacement, dtype=float))
+
     @abstractmethod
     def update(
         self, distance: float, previous_distance: float, displacement: NDArray[np.float64], steps: int

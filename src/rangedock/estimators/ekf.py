@@ -135,6 +135,7 @@ class KalmanEstimator(RobustEstimator):
         return self._linear
 
     def _reset_state(self) -> None:
+        self._restarted = False
         self._process_cache: dict[tuple[float, int, bool, float, float], tuple[Any, Any, Any]] = {}
         self._v = np.zeros(self.m)
         self._linear = True
@@ -152,9 +153,21 @@ class KalmanEstimator(RobustEstimator):
         self._P = P
 
     def initialize(self, distance: float) -> None:
+        if self._restarted:
+            # a new pair of a running filter (restart): its covariance, bias and drift carry on
+            self._restarted = False
+            return
         if self.initial_std is None:
             self._set_prior(max(distance + math.sqrt(float(self._q @ self._q)), 1.0))
         self._linear = True
+
+    def restart(self, displacement: NDArray[np.float64], steps: int) -> None:
+        """A new pair: the state is predicted over the move (the covariance grows by the odometry's
+        noise over ``steps`` periods, the bias's and the drift's over their time), nothing is forgotten."""
+        x, P = self._predict(np.asarray(displacement, dtype=float), steps)
+        self._set_x(x)
+        self._P = P
+        self._restarted = True
 
     def _x(self) -> NDArray[np.float64]:
         """A new array [q; b; v] (the blocks present)."""

@@ -182,7 +182,8 @@ class InformationEstimator(FallbackEstimator):
             bias_std=self.bias_std, estimate_bias=self.estimate_bias, test_drift=self.test_drift,
         )
         #: The constant-velocity windows over the same readings (a collaborator).
-        self.windows = VelocityWindows(self.fit, compare_time=self.compare_time, compare_clip=self.compare_clip)
+        self.windows = VelocityWindows(self.fit, compare_time=self.compare_time, compare_clip=self.compare_clip,
+                                       max_speed=getattr(fallback, "max_drift_speed", None))
         self.reset(q0)
 
     # -- published state ------------------------------------------------------------------
@@ -295,6 +296,21 @@ class InformationEstimator(FallbackEstimator):
         self._fb_steps = 0
         self._fb_prev = math.nan
         self._fb_since = 0.0
+        self._refused = 0
+
+    def restart(self, displacement: NDArray[np.float64], steps: int) -> None:
+        """A new pair: the readings stored so far stay (they locate the landmark in this estimator's
+        frame, which goes on by ``displacement``); the fallback restarts over its own move since it
+        was last fed."""
+        self._estimate = None
+        phi = np.asarray(displacement, dtype=float)
+        steps = max(int(steps), 0)
+        self._x_last = self._x_last + phi
+        self._t_last += steps * self.params.period
+        self.fallback.restart(self._fb_disp + phi, self._fb_steps + steps)
+        self._fb_disp = np.zeros(self.m)
+        self._fb_steps = 0
+        self._fb_prev = math.nan
         self._refused = 0
 
     def initialize(self, distance: float) -> None:

@@ -38,8 +38,10 @@ class VelocityWindows:
     and a numpy scalar costs several times as much per operation.
     """
 
-    def __init__(self, fit: GrowingFit, *, compare_time: float, compare_clip: float) -> None:
+    def __init__(self, fit: GrowingFit, *, compare_time: float, compare_clip: float,
+                 max_speed: float | None = None) -> None:
         self.fit = fit
+        self.max_speed = max_speed
         self.m = fit.m
         self.compare_time = compare_time
         self.compare_clip = compare_clip
@@ -178,6 +180,10 @@ class VelocityWindows:
         sol = fit.gn(X[lo:n], R[lo:n], p0, b0, fit.with_bias, iters, t=tc, velocity=v0)
         if not (np.all(np.isfinite(sol.landmark)) and np.all(np.isfinite(sol.velocity))
                 and math.isfinite(sol.bias)):
+            return
+        if self.max_speed is not None and float(sol.velocity @ sol.velocity) > self.max_speed * self.max_speed:
+            # a landmark faster than the bound (the fallback's drift-state bound: slower than the
+            # vehicle) is no solution but the degenerate one that moves with the vehicle
             return
         cov = self._covariance(X[lo:n], tc, sol)
         self.p[i], self.v[i] = sol.landmark, sol.velocity

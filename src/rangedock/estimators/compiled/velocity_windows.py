@@ -147,6 +147,13 @@ def _cv_solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, i: int, 
                 _bias_precision(se, st), p, v, res, res_n, w, scr)
     if not (_finite(p, m) and _finite(v, m) and math.isfinite(b)):
         return
+    vmax = se[slots.I_EKF + slots.E_MAXV]  # nan: no bound
+    if vmax == vmax:
+        v2 = 0.0
+        for j in range(m):
+            v2 += v[j] * v[j]
+        if v2 > vmax * vmax:
+            return
     worst = _cv_worst(X, tc, k, m, p, v, with_bias, res, w, sc, floor, se[slots.I_BSTD], scr)
     for j in range(m):
         st[base + slots.CVP + j] = p[j]
