@@ -279,3 +279,31 @@ def test_a_reading_s_noise_gain_widens_the_gate_and_is_checked() -> None:
         with pytest.raises(MeasurementError, match="noise_gain must be"):
             nav.step(10.0, [0.0, 0.0], noise_gain=bad)  # checked before anything else
     assert not nav.reduced and rd.onboard.PlanarDockingLoop(DockingNavigator(params)).navigator.reduced
+
+
+@pytest.mark.parametrize("gated", [True, False])
+def test_a_new_pair_keeps_what_the_estimator_learnt_with_the_gate(gated):
+    """A displacement lost in flight (nan) breaks the pair. With the gate the estimator restarts the
+    pair and keeps what it learnt (``recommended``: every stored reading); without it the navigator
+    starts it afresh, as Algorithm 1 is stated (and the batch engine flies)."""
+    from rangedock.gate import RangeGate
+
+    nav = DockingNavigator(FIG2D, estimator="recommended", gate=RangeGate() if gated else None)
+    q = np.array([12.0, -9.0])
+    u = nav.start(float(np.linalg.norm(q)))
+    held = None
+    for k in range(1, 400):
+        phi = FIG2D.period * u
+        q = q + phi
+        lost = k == 300
+        if lost:
+            held = nav.estimator.fit.readings.n
+        u = nav.step(float(np.linalg.norm(q)), np.full(2, np.nan) if lost else phi)
+        if k == 305:
+            n_after = nav.estimator.fit.readings.n
+    assert held > 250
+    if gated:
+        assert held < n_after <= nav.estimator.fit.readings.n
+    else:
+        assert n_after < 10
+    assert np.linalg.norm(nav.estimate - q) < 0.5

@@ -62,3 +62,17 @@ def test_the_initial_estimate_is_the_constructors_and_a_copy(fig2d, name):
 
 def test_an_estimator_that_keeps_no_initial_estimate_says_none():
     assert _Minimal().initial_estimate is None
+
+
+def test_the_default_restart_is_a_reset_at_the_estimate_moved_by_the_displacement(fig2d):
+    """An estimator whose state is its estimate (the paper's (6)) restarts a pair as the navigator
+    always did: reset(estimate + displacement)."""
+    est, ref = PaperEstimator(fig2d.params), PaperEstimator(fig2d.params)
+    for e in (est, ref):
+        e.reset(np.array([3.0, -4.0]))
+        e.initialize(6.0)
+        e.update(5.5, 6.0, np.array([0.2, 0.1]), 1)
+    q = est.estimate.copy()
+    est.restart(np.array([0.5, -0.25]), 3)
+    ref.reset(q + np.array([0.5, -0.25]))
+    assert np.array_equal(est.estimate, ref.estimate) and np.allclose(est.estimate, q + [0.5, -0.25])

@@ -93,3 +93,22 @@ def test_bounded_drift_speed_prevents_following_the_vehicle_away():
     free = rd.simulate(sc, estimator=by_name("ekf", sc.params, **opts)).metrics(window=100.0)
     assert bounded.docked and bounded.rms_error_window < 0.5
     assert free.rms_error_window > 100.0
+
+
+def test_ekf_restart_predicts_over_the_move_and_forgets_nothing(journal_moving_ideal):
+    """A new pair of a running EKF: the state is predicted over the move (q + Phi - tau v), every
+    variance grows, the bias and drift stay, and the next initialize keeps them (a reset
+    would set the first reading's prior again)."""
+    sc = journal_moving_ideal
+    est = KalmanEstimator(sc.params, drift=True, estimate_bias=True, switch_ratio=0.0)
+    rd.simulate(sc.replace(duration=60.0), estimator=est)
+    q, v, b, P = est.estimate.copy(), est.velocity, est.bias, est.covariance
+    phi = np.array([0.4, -0.2, 0.1])
+    est.restart(phi, 5)
+    assert np.allclose(est.estimate, q + phi - 5 * sc.params.period * v)
+    assert np.array_equal(est.velocity, v) and est.bias == b
+    grown = np.diag(est.covariance - P)  # each variance grows (q's by the odometry's, the drift's ...)
+    assert grown.min() >= 0.0 and grown[:3].min() > 0
+    after = est.covariance
+    est.initialize(10.0)
+    assert np.array_equal(est.covariance, after)

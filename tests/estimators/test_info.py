@@ -530,3 +530,88 @@ def test_the_estimate_is_made_once_per_reading_read_only_and_always_current():
         est.estimate[0] = 1.0
     est.reset(np.ones(3))  # and a reset is seen at once
     assert np.array_equal(est.estimate, np.ones(3))
+
+
+def test_a_window_faster_than_the_fallbacks_drift_bound_is_dropped_never_published():
+    """A constant-velocity window whose landmark is faster than the EKF fallback's max_drift_speed
+    (0.3 m/s in ``recommended``) is dropped like a failed solve: here the landmark really moves at
+    0.8 m/s, so every window solve is too fast, none is ever kept or published, and the fallback
+    carries the estimate. (In flight the too-fast solutions are the degenerate landmark that moves
+    with the vehicle: benchmarks/robust_sim.py.)"""
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 120, 0.2)
+    p = LANDMARK + np.outer(t, [0.8, 0.0, 0.0])
+    est = _recommended(0.2)
+    bound = est.fallback.max_drift_speed
+    assert bound == 0.3 and est.windows.max_speed == bound
+
+    def row(est, truth):
+        w = est.windows
+        speeds = [float(np.linalg.norm(w.v[i])) for i in range(len(w.has)) if w.has[i]]
+        return max(speeds, default=0.0), est._window_published() and est.using_fit
+
+    out = _moving_feed(est, t, p, rng, row=row)
+    assert est.model == "moving"
+    assert est.windows.too_fast > 50
+    assert out[:, 0].max() <= bound and not out[:, 1].any()
+
+
+def _harsh_flight(i):
+    """Run i of benchmarks/robust_sim.py's harsh row (the harsh UWB chain, drifting odometry, the gate):
+    the docking time over the ideal-sensor single integrator's from the same start."""
+    from rangedock.gate import RangeGate
+    from rangedock.sim.landmark import StaticLandmark
+    from rangedock.sim.sensors import SensorChain, drifting_odometry, realistic_uwb
+
+    rng = np.random.default_rng([7, i])
+    d, b = rng.uniform(20.0, 40.0), rng.uniform(0.0, 2 * math.pi)
+    start = np.array([-d * math.cos(b), -d * math.sin(b), 4.0])  # take-off 4 m, the landmark 2.5 m up
+    sc = dataclasses.replace(rd.load_scenario("section6_uwb"), uav_start=start,
+                             landmark=StaticLandmark(np.array([0.0, 0.0, 2.5])), duration=600.0)
+    ideal = rd.simulate(dataclasses.replace(sc, range_sensor=SensorChain(), odometry_sensor=SensorChain()),
+                        stop_when_docked=True)
+    uwb = realistic_uwb(gross_probability=0.02, nlos_probability=0.05, dropout_probability=0.1, rate_hz=6.0)
+    odo = drifting_odometry(std=0.005, scale_error=0.04, drift_step_std=3e-4, dropout_probability=0.01)
+    tr = rd.simulate(dataclasses.replace(sc, range_sensor=uwb, odometry_sensor=odo, seed=5000 + i),
+                     estimator="recommended", stop_when_docked=True, gate=RangeGate.from_sensors(uwb))
+    assert int(ideal.status[-1]) == int(tr.status[-1]) == 2
+    return float(tr.t[-1] / ideal.t[-1])
+
+
+@pytest.mark.parametrize(("run", "before"), [(993, 2.09), (360, 6.19), (135, 1.81)])
+def test_the_harsh_chains_worst_runs_dock_in_time(run, before):
+    """The worst runs of the harsh row measured before the fix (``before``: with windows free to
+    settle on a landmark that moves with the vehicle, and every new pair wiping the estimator; 360
+    with the readings kept but the windows unbounded) now dock within 1.5x."""
+    assert _harsh_flight(run) < 1.5 < before
+
+
+def test_restart_keeps_the_readings_and_carries_the_estimate_over_the_move():
+    """A new pair (the navigator's gate replaced the anchor, or a move was dead-reckoned): the
+    stored readings stay and the estimate moves by the displacement, where a reset would start
+    over; after it the fit goes on from all of them."""
+    rng = np.random.default_rng(5)
+    t = np.arange(0, 90, 0.2)
+    x = _orbit(t)
+    r = _ranges(x, LANDMARK, rng)
+    cut = 300
+    est, fresh = _recommended(0.2), _recommended(0.2)
+    _feed(est, x[:cut], r[:cut])
+    n, before = est.fit.readings.n, est.estimate.copy()
+    assert est.using_fit and n > 250
+    phi = x[cut + 5] - x[cut - 1]
+    est.restart(phi, 6)
+    assert est.fit.readings.n == n
+    assert np.allclose(est.estimate, before + phi, atol=1e-12)
+    fresh.reset(before + phi)
+    err = {}
+    for e in (est, fresh):
+        e.initialize(r[cut + 5])
+        last, acc, steps = r[cut + 5], np.zeros(3), 0
+        for k in range(cut + 6, cut + 30):
+            acc, steps = acc + x[k] - x[k - 1], steps + 1
+            if e.update(r[k], last, acc, steps).accepted:
+                last, acc, steps = r[k], np.zeros(3), 0
+        err[e] = np.linalg.norm(e.estimate + acc - (x[cut + 29] - LANDMARK))
+    assert est.fit.readings.n == n + 25
+    assert err[est] < 0.1 and err[fresh] > 10 * err[est]  # measured: 0.01 and 1.2 m

@@ -34,6 +34,10 @@ class VelocityWindows:
     time), :attr:`err` (its prequential error), :attr:`worst` (its worst std) and :attr:`ready`
     (it has predicted a reading since it was first fitted); :attr:`best` the chosen window,
     :attr:`published` whether the estimator publishes it, :attr:`any` whether one is fitted.
+    A solve whose landmark is faster than ``max_speed`` [m/s] (None: no bound) is dropped like one
+    that failed (counted in :attr:`too_fast`): while the landmark is close to the vehicle's path
+    the ranges of a short window are fitted about as well by a landmark that moves with the
+    vehicle, which the vehicle would chase for ever.
     The per-window scalars are lists of Python floats and bools: they are read at every reading,
     and a numpy scalar costs several times as much per operation.
     """
@@ -55,6 +59,7 @@ class VelocityWindows:
         self.b = [0.0] * k
         self.t = [0.0] * k
         self.cov: list[NDArray[np.float64] | None] = [None] * k
+        self.too_fast = 0  # solves dropped for a landmark faster than max_speed
         self.reset()
 
     def reset(self) -> None:
@@ -184,6 +189,7 @@ class VelocityWindows:
         if self.max_speed is not None and float(sol.velocity @ sol.velocity) > self.max_speed * self.max_speed:
             # a landmark faster than the bound (the fallback's drift-state bound: slower than the
             # vehicle) is no solution but the degenerate one that moves with the vehicle
+            self.too_fast += 1
             return
         cov = self._covariance(X[lo:n], tc, sol)
         self.p[i], self.v[i] = sol.landmark, sol.velocity
