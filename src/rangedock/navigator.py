@@ -186,7 +186,7 @@ class _Anchor:
     """
 
     __slots__ = ("period", "dimension", "zeros", "gain", "distance", "paired", "pending", "accumulated", "steps",
-                 "candidate", "steps_replaced")
+                 "candidate")
 
     def __init__(self, period: float, dimension: int, zeros: NDArray[np.float64]) -> None:
         self.period = period
@@ -202,7 +202,6 @@ class _Anchor:
         self.pending = False
         self.accumulated = self.zeros
         self.steps = 0
-        self.steps_replaced = 0  # the periods from the replaced anchor to its replacement
         #: [d, displacement since, steps since, readings it agreed with, noise gain] of the last
         #: refused reading, or None
         self.candidate: list | None = None
@@ -252,7 +251,6 @@ class _Anchor:
                 agreeing = c_agree + 1
                 if agreeing + 1 >= (2 if self.pending else gate.confirm):
                     shift: NDArray[np.float64] = acc - c_acc
-                    self.steps_replaced = self.steps - c_steps
                     self.distance, self.accumulated, self.steps, self.gain = c_d, c_acc, c_steps, c_gain
                     self.pending = True
                     self.candidate = None
@@ -597,14 +595,16 @@ class DockingNavigator:
             return False
         if verdict is not None:
             # Readings that agree with each other outvote the anchor: a new pair starts at the
-            # candidate (the estimate dead-reckoned to it), paired with this reading.
-            self._new_pair(verdict, self._anchor.steps_replaced)
+            # candidate (the estimate dead-reckoned to it), paired with this reading. The ranges
+            # before and after cannot be of one fixed landmark over the measured move (the
+            # landmark moved, or a reflection persists): the estimator starts afresh.
+            self.estimator.reset(self.estimator.estimate + verdict)
             self.anchor_replacements += 1
         return True
 
     def _new_pair(self, displacement: NDArray[np.float64], steps: int) -> None:
-        """A new pair, ``displacement`` over ``steps`` periods after the estimator's last range: with the
-        gate it goes on (``restart``: it keeps what it learnt), else it starts afresh (Algorithm 1 as stated)."""
+        """A new pair after a move partly dead-reckoned, ``displacement`` over ``steps`` periods since the
+        estimator's last range: with the gate it goes on (``restart``), else it starts afresh (Algorithm 1)."""
         if self.gate is not None and self._fed:
             self.estimator.restart(displacement, steps)
         else:

@@ -615,3 +615,26 @@ def test_restart_keeps_the_readings_and_carries_the_estimate_over_the_move():
         err[e] = np.linalg.norm(e.estimate + acc - (x[cut + 29] - LANDMARK))
     assert est.fit.readings.n == n + 25
     assert err[est] < 0.1 and err[fresh] > 10 * err[est]  # measured: 0.01 and 1.2 m
+
+
+def test_a_landmark_that_really_moves_is_followed_in_the_gated_loop():
+    """The landmark jumps 5 m sideways mid-approach (a beacon carried elsewhere): the physics gate
+    replaces its anchor and the estimator starts afresh there (the ranges before and after are not
+    of one fixed landmark), so the vehicle docks at the new place, about as soon as before the
+    readings were kept over lost displacements."""
+    from rangedock.gate import RangeGate
+    from rangedock.sim.landmark import CallableLandmark
+    from rangedock.sim.sensors import drifting_odometry
+
+    def position(k, t):
+        return np.array([0.0, 0.0, 2.5]) + (np.array([3.0, 4.0, 0.0]) if t >= 25.0 else 0.0)
+
+    sc = rd.load_scenario("section6_uwb")
+    sc = dataclasses.replace(sc, uav_start=np.array([-18.0, 16.0, 4.0]), landmark=CallableLandmark(position, 3),
+                             odometry_sensor=drifting_odometry(std=0.005, scale_error=0.04, drift_step_std=3e-4),
+                             seed=3, duration=300.0)
+    nav_gate = RangeGate.from_sensors(sc.range_sensor)
+    tr = rd.simulate(sc, estimator="recommended", stop_when_docked=True, gate=nav_gate)
+    assert int(tr.status[-1]) == 2 and tr.distance[-1] < 2.0
+    assert np.linalg.norm(tr.landmark_position[-1] - position(0, 30.0)) == 0.0  # docked at the new place
+    assert tr.t[-1] < 60.0  # measured 49.7 s (48 s when every new pair reset the estimator)

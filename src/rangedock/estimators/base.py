@@ -82,9 +82,9 @@ class Estimator(ABC):
 
     def restart(self, displacement: NDArray[np.float64], steps: int) -> None:
         """A new pair starts: the vehicle has moved by ``displacement`` over ``steps`` periods since
-        the last range this estimator used, but that range is no longer the one to pair with (the
-        navigator's physics gate replaced it, or part of the move was dead-reckoned). The next call
-        is :meth:`initialize` with the new pair's first range.
+        the last range this estimator used, but part of that move was dead-reckoned (a displacement
+        was lost), so the range no longer pairs with the next one. The gated navigator calls it;
+        the next call is :meth:`initialize` with the new pair's first range.
 
         The default forgets everything but the estimate, ``reset(estimate + displacement)``: right
         for an estimator whose state is the estimate alone (the paper's (6)). One that keeps more

@@ -299,9 +299,9 @@ class InformationEstimator(FallbackEstimator):
         self._refused = 0
 
     def restart(self, displacement: NDArray[np.float64], steps: int) -> None:
-        """A new pair: the readings stored so far stay (they locate the landmark in this estimator's
-        frame, which goes on by ``displacement``); the fallback restarts over its own move since it
-        was last fed."""
+        """A new pair (:meth:`Estimator.restart`): the readings stored so far stay (they locate the
+        landmark in this estimator's frame, which goes on by ``displacement``); the fallback restarts
+        over its own move since it was last fed."""
         self._estimate = None
         phi = np.asarray(displacement, dtype=float)
         steps = max(int(steps), 0)
