@@ -4,7 +4,7 @@ saved results are complete, and each row's verdict follows from its flights."""
 import json
 from pathlib import Path
 
-from flight_robust import END, FINAL_M, ROWS, START, acceptance, doc_block
+from flight_robust import END, FINAL_M, PASSES, ROWS, START, acceptance, doc_block
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -19,14 +19,16 @@ def test_the_docs_block_is_the_saved_results():
     assert block == doc_block(_results()).strip()
 
 
-def test_every_row_has_ten_flights_and_its_verdict_follows_from_them():
+def test_every_row_has_ten_flights_a_pass_and_its_verdict_follows_from_them():
     data = _results()
     assert list(data["rows"]) == [r[0] for r in ROWS]
     assert list(data["single_integrator"]) == [r[0] for r in ROWS]
     for (name, estimator, chain, gated, bound) in ROWS:
         row = data["rows"][name]
         assert (row["estimator"], row["chain"], row["gate"]) == (estimator, chain, gated)
-        assert len(row["flights"]) == 10
+        passes = PASSES.get(name, 1)
+        assert len(row["flights"]) == 10 * passes
+        assert [f["pass"] for f in row["flights"]] == [p for p in range(passes) for _ in range(10)]
         assert row["acceptance"] == acceptance(row["flights"], bound)
         if bound is not None:
             ok = all(f["docked"] and f["time_ratio"] <= bound and f["final_planar_distance_m"] <= FINAL_M
