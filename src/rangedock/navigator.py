@@ -403,6 +403,7 @@ class DockingNavigator:
         self.anchor_replacements = 0
         self.last = StepRecord(True, "", 0.0)
         self._started = False
+        self._fed = False  # the estimator has used a range since the reset
 
     @property
     def estimate(self) -> NDArray[np.float64]:
@@ -557,6 +558,7 @@ class DockingNavigator:
             # the anchor has been confirmed by this reading: only now does it reach the estimator
             estimator.initialize(anchor.distance)  # type: ignore[arg-type]
             anchor.pending = False
+            self._fed = True
         before = estimator.estimate.copy()
         result = estimator.update(d, anchor.distance, anchor.accumulated, anchor.steps)  # type: ignore[arg-type]
         if not result.accepted:
@@ -593,14 +595,24 @@ class DockingNavigator:
             return False
         if verdict is not None:
             # Readings that agree with each other outvote the anchor: a new pair starts at the
-            # candidate (the estimate dead-reckoned to it), paired with this reading.
+            # candidate (the estimate dead-reckoned to it), paired with this reading. The ranges
+            # before and after cannot be of one fixed landmark over the measured move (the
+            # landmark moved, or a reflection persists): the estimator starts afresh.
             self.estimator.reset(self.estimator.estimate + verdict)
             self.anchor_replacements += 1
         return True
 
+    def _new_pair(self, displacement: NDArray[np.float64], steps: int) -> None:
+        """A new pair after a move partly dead-reckoned, ``displacement`` over ``steps`` periods since the
+        estimator's last range: with the gate it goes on (``restart``), else it starts afresh (Algorithm 1)."""
+        if self.gate is not None and self._fed:
+            self.estimator.restart(displacement, steps)
+        else:
+            self.estimator.reset(self.estimator.estimate + displacement)
+
     def _accept_first(self, d: float) -> None:
         # Fold the dead-reckoned displacement into the estimator's state: a new pair starts here.
-        self.estimator.reset(self.estimator.estimate + self._anchor.accumulated)
+        self._new_pair(self._anchor.accumulated, self._anchor.steps)
         self._anchor.candidate = None
         if self.gate is None:
             self.estimator.initialize(d)
