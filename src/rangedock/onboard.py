@@ -10,6 +10,7 @@ flown horizontally with zero vertical velocity.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -250,22 +251,38 @@ def _real(value: object) -> float:
 
 
 class SpeedTracker:
-    """An outer correction on the setpoint, so that the vehicle flies the commanded T u.
+    """An outer correction on the setpoint, so that the vehicle flies the commanded speed.
 
-    A multicopter's velocity loop lags its setpoint and drag slows it: the excitation turns the
-    command every period, so the vehicle flies short of it (on SITL 83-92 % of the commanded
-    speed on ArduCopter, 68 % on PX4 with three times the drag). Each period the setpoint is
+    A multicopter's velocity loop lags its setpoint (ArduCopter SITL: some 0.2 s of delay and a
+    0.4 s first-order response) and drag slows it; the excitation swings the command's
+    direction over its cycle of 2K periods, so the vehicle, rounding the swings off, flies short
+    of the commanded speed (on SITL 83-92 % of U on ArduCopter, 68 % on PX4 with three times
+    the drag). The tracker measures the vehicle's speed gain on line, over the last full cycle
+    of the excitation (``window`` periods, the measured path over the setpoint's path, each
+    period over the vehicle time it really lasted),
 
-        c_k = s_k u_k + gain (u_{k-1} - v_k),     v_k = phi_k / T,
-        s_k = clip(s_{k-1} + rate (||u_{k-1}|| - ||v_k||) / U, 1 / boost, boost),
+        G = sum |phi_j| / sum |c_{j-1}| dt_j,
 
-    the navigator's command scaled by s_k, an integral of the speed shortfall (so that the mean
-    measured speed settles at the mean commanded speed, at most U, whatever the vehicle's lag
-    and drag), plus a share of the previous period's vector shortfall (its direction lag). Both
-    act on what the vehicle measured, nothing is fitted: a vehicle that flies its setpoints
-    keeps s = 1 and no correction. ||c_k|| <= boost U. The navigator and its guarantees are
-    untouched: (7) still gives u_k with ||u_k|| <= U, and the estimator still sees the measured
-    displacement phi_k. A zero command (waiting, docked, FAULT: the hold) is sent as zero.
+    and sends c_k = s_k u_k with s_k = 1 / G, clipped to [1 / boost, boost]: the navigator's
+    command scaled so that the measured path over a cycle is the commanded one. A whole cycle,
+    because the speed a lagging vehicle loses depends on where in the swing it is; over one
+    cycle it is the vehicle's attenuation of the excitation. Nothing is tuned: a vehicle that
+    flies its setpoints has G = 1 and gets u unchanged. The bound: at s = 1 / G the measured
+    speed is the navigator's commanded speed, at most U; when the vehicle's gain changes faster
+    than a cycle (the swing narrows as the estimate converges) and the last cycle was measured
+    above U, s is cut by U / that speed (relative to 1 / G, so cuts do not compound); and
+    ||c_k|| <= boost U.
+
+    The scale acts on the whole command, not on each period's error vector: a per-period
+    correction (the previous period's shortfall u_{k-1} - phi_k / T added to the setpoint, as
+    this class did first) is driven by the vehicle's lag, which the excitation's turn makes
+    point where the command no longer points, and by the sample-timing jitter of the period
+    (a period that ends 20-40 ms early or late reads 20-40 % slow or fast), and it lengthened
+    the docking on SITL (docs/flight.md). The navigator and its guarantees are untouched: (7)
+    still gives u_k with ||u_k|| <= U, and the estimator still sees the measured displacement
+    phi_k. A zero command (waiting, docked, FAULT: the hold) is sent as zero. Until the
+    vehicle has flown one whole window after its first command (the start from a hover, whose
+    acceleration is not a lag of the swing), s = 1.
 
     Parameters
     ----------
@@ -273,56 +290,98 @@ class SpeedTracker:
         T [s].
     max_speed : float
         U [m/s].
-    gain : float
-        Share of the previous period's vector shortfall added (default 0.5).
-    rate : float
-        Integral rate of the speed scale per period (default 0.05: about 2 s to settle at T = 0.1 s).
+    window : int
+        Periods over which the speed gain is measured: the excitation's cycle 2K (the
+        ``Excitation.period`` of the navigator's params; default 36, the planar excitation's).
     boost : float
         Bound of the scale and of the setpoint, ||c|| <= boost U (default 2).
     """
 
-    def __init__(self, period: float, max_speed: float, *, gain: float = 0.5, rate: float = 0.05,
-                 boost: float = 2.0) -> None:
+    def __init__(self, period: float, max_speed: float, *, window: int = 36, boost: float = 2.0) -> None:
         self.period = check.real(period, "period [s]", minimum=0.0, strict=True)
         self.max_speed = check.real(max_speed, "max_speed [m/s]", minimum=0.0, strict=True)
-        self.gain = check.real(gain, "speed tracking gain", minimum=0.0)
-        self.rate = check.real(rate, "speed tracking rate", minimum=0.0)
+        if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
+            raise ParameterError(f"speed tracking window must be a whole number of periods >= 1, got {window!r}")
+        self.window = int(window)
         self.boost = check.real(boost, "speed tracking boost", minimum=1.0)
         self.reset()
 
     def reset(self) -> None:
         self._last: NDArray[np.float64] | None = None
+        self._sent: NDArray[np.float64] | None = None
+        self._rows: deque[tuple[float, float, float]] = deque()  # (|phi|, |c| dt, dt) of the window
+        self._sums = [0.0, 0.0, 0.0]
+        self._seen = 0
         self.scale = 1.0
         self.measured_speed_sum = 0.0
         self.commanded_speed_sum = 0.0
         self.periods = 0
 
-    def setpoint(self, u: NDArray[np.float64], displacement: ArrayLike | None) -> NDArray[np.float64]:
+    @property
+    def gain(self) -> float:
+        """The vehicle's measured speed gain G over the window (nan until the window is full)."""
+        if len(self._rows) < self.window or not self._sums[1] > 0.0:
+            return math.nan
+        return self._sums[0] / self._sums[1]
+
+    def setpoint(self, u: NDArray[np.float64], displacement: ArrayLike | None,
+                 elapsed: float | None = None) -> NDArray[np.float64]:
         """The setpoint for command ``u`` [m/s], given the displacement [m] measured over the
-        period that just ended (None: not known, as at the first tick)."""
+        period that just ended (None: not known, as at the first tick) and the vehicle time it
+        lasted [s] (None: T)."""
         u = np.asarray(u, dtype=float)
         last, self._last = self._last, u.copy()
-        if displacement is None or last is None:
+        sent = self._sent
+        self._sent = u.copy()
+        if displacement is None or last is None or sent is None:
             return u
         phi = np.asarray(displacement, dtype=float)
-        if phi.shape != u.shape or not np.all(np.isfinite(phi)):
-            return u
-        v = phi / self.period
-        speed = float(np.sqrt(v @ v))
+        dt = self.period if elapsed is None else float(elapsed)
+        if phi.shape != u.shape or not np.all(np.isfinite(phi)) or not (math.isfinite(dt) and dt > 0.0):
+            return self._scaled(u)
         asked = float(np.sqrt(last @ last))
-        if asked > 0.0:  # a period we commanded: it counts, and it teaches the scale
-            self.measured_speed_sum += speed
+        if asked > 0.0:  # a period we commanded: it counts, and it teaches the gain
+            moved = float(np.sqrt(phi @ phi))
+            self.measured_speed_sum += moved / dt
             self.commanded_speed_sum += asked
             self.periods += 1
-            self.scale = min(max(self.scale + self.rate * (asked - speed) / self.max_speed, 1.0 / self.boost),
-                             self.boost)
+            self._seen += 1
+            if self._seen > self.window:  # the start from a hover left out
+                self._push(moved, float(np.sqrt(sent @ sent)) * dt, dt)
+            if len(self._rows) == self.window:
+                self._update_scale()
+        return self._scaled(u)
+
+    def _push(self, moved: float, asked: float, dt: float) -> None:
+        row = (moved, asked, dt)
+        self._rows.append(row)
+        for i in range(3):
+            self._sums[i] += row[i]
+        if len(self._rows) > self.window:
+            old = self._rows.popleft()
+            for i in range(3):
+                self._sums[i] -= old[i]
+
+    def _update_scale(self) -> None:
+        moved, asked, time_ = self._sums
+        if not (moved > 0.0 and asked > 0.0 and time_ > 0.0):
+            return
+        scale = asked / moved  # 1 / G
+        speed = moved / time_
+        if speed > self.max_speed:  # the bound: a cycle measured above U scales the next one down by as much
+            scale *= self.max_speed / speed
+        self.scale = min(max(scale, 1.0 / self.boost), self.boost)
+
+    def _scaled(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         if not float(u @ u) > 0.0:
+            self._sent = u.copy()
             return u  # the hold stays a hold
-        c = self.scale * u + (self.gain * (last - v) if asked > 0.0 else 0.0)
+        c = self.scale * u
         limit = self.boost * self.max_speed
         norm = float(np.sqrt(c @ c))
         if norm > limit:
             c = c * (limit / norm)
+        self._sent = c.copy()
         return c
 
     @property

@@ -358,7 +358,7 @@ def fly(
         if altitude_band is not None:
             raise ParameterError("altitude_band is for 3D flights (a spatial navigator); a planar one holds its height")
         loop = PlanarDockingLoop(nav, range_timeout=range_timeout)
-    tracker = SpeedTracker(T, params.max_speed) if speed_tracking else None
+    tracker = SpeedTracker(T, params.max_speed, window=params.excitation.period) if speed_tracking else None
     wall0 = time.perf_counter()
     with stop_signals():
         if autopilot is not None:
@@ -545,14 +545,17 @@ class _Flight:
             })
         return d3 if self.dims == 3 else d_true
 
-    def _command(self, u: NDArray[np.float64], disp: NDArray[np.float64] | None) -> NDArray[np.float64]:
-        """The navigator's command ``u`` (recorded), and the setpoint to send for it."""
+    def _command(self, u: NDArray[np.float64], disp: NDArray[np.float64] | None,
+                 elapsed: float = math.nan) -> NDArray[np.float64]:
+        """The navigator's command ``u`` (recorded), and the setpoint to send for it (``disp``
+        the period's displacement, over ``elapsed`` seconds of vehicle time)."""
         self._u = u
         self.max_cmd = max(self.max_cmd, float(np.linalg.norm(u[: self.dims])))
         if self.tracker is None:
             return u
         out = u.copy()  # the planar loop's vertical 0 stays 0: the autopilot holds the height
-        out[: self.dims] = self.tracker.setpoint(u[: self.dims], None if disp is None else disp[: self.dims])
+        out[: self.dims] = self.tracker.setpoint(u[: self.dims], None if disp is None else disp[: self.dims],
+                                                 elapsed if elapsed > 0.0 else None)
         band = getattr(self.loop, "band", None)
         if band is not None:  # the corrected setpoint, too, stops at the band's edges
             out = band.clip(out, self._altitude, self.tracker.boost * self.nav.params.max_speed)
@@ -614,7 +617,7 @@ class _Flight:
                     self.message = f"left the geofence: {fence:.2f} m from the start > {self.geofence:g} m; hovering"
                     self._record(s, reading, disp)
                     return
-                self._send(self._command(u, None if first else disp))
+                self._send(self._command(u, None if first else disp, s.t - self.t_last))
                 self.periods += 1
                 d = self._record(s, reading, disp)
                 if progress is not None:
