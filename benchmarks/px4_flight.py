@@ -62,6 +62,7 @@ def fly(
     feedforward: bool = True,
     sih_sensor_params: bool = True,
     estimator: str = "paper",
+    speed_tracking: bool = True,
 ) -> dict[str, Any]:
     """Fly one docking with :func:`rangedock.vehicle.fly.fly` against a fresh PX4 SITL; the summary."""
     from rangedock.errors import LinkError
@@ -180,7 +181,8 @@ def fly(
             try:
                 result = fly_loop(link, ap, p, source, takeoff=takeoff, max_time=max_time, geofence=geofence,
                                   initial_estimate=sc.initial_estimate, log=log, stop=provoke, stream_rate=2.0 / T,
-                                  altitude_band=sc.altitude_band if p.dimension == 3 else None, estimator=estimator)
+                                  altitude_band=sc.altitude_band if p.dimension == 3 else None, estimator=estimator,
+                                  speed_tracking=speed_tracking)
             except LinkError as exc:
                 out.update(refused=str(exc), docked=False)
             else:  # flown: its summary (a refusal keeps its ULog too, below, to say why)

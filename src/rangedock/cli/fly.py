@@ -66,9 +66,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    "min(2, takeoff / 2))")
     p.add_argument("--ceiling", type=float, default=None, metavar="M",
                    help="3D: highest height [m] (default: the scenario's band, else takeoff + 20)")
-    p.add_argument("--speed-tracking", action=argparse.BooleanOptionalAction, default=False,
-                   help="correct the setpoint so that the measured speed matches the commanded one (default off: "
-                   "on SITL it did not shorten the docking, docs/flight.md)")
+    p.add_argument("--speed-tracking", action=argparse.BooleanOptionalAction, default=True,
+                   help="scale the setpoint so that the measured speed matches the commanded one, from the "
+                   "vehicle's speed gain measured over each excitation cycle (default on; --no-speed-tracking "
+                   "flies the navigator's command as it is: docs/flight.md)")
     p.add_argument("--estimator", default="paper", choices=available_estimators(), metavar="NAME",
                    help="the navigator's estimator: " + ", ".join(available_estimators()) + " (default paper, the "
                    "paper's (6); on real UWB fly recommended: docs/flight.md)")

@@ -268,7 +268,7 @@ def fly(
     progress: Callable[[float, float, str], None] | None = None,
     stop: Callable[[int, Sample], bool] | None = None,
     altitude_band: tuple[float, float] | None = None,
-    speed_tracking: bool = False,
+    speed_tracking: bool = True,
     dims: int | None = None,
 ) -> FlightResult:
     """Fly one docking; see the module docstring.
@@ -325,9 +325,10 @@ def fly(
     dims : int or None
         2 or 3, checked against ``params`` (None: theirs).
     speed_tracking : bool
-        Correct the setpoint so that the measured speed matches the commanded one
-        (:class:`~rangedock.onboard.SpeedTracker`; default off: on SITL it did not shorten the
-        docking, docs/flight.md). In 3D the altitude band is applied to the corrected setpoint.
+        Scale the setpoint so that the measured speed matches the commanded one
+        (:class:`~rangedock.onboard.SpeedTracker`: the vehicle's speed gain measured over each
+        cycle of the excitation; default on; False flies the navigator's command as it is).
+        In 3D the altitude band is applied to the scaled setpoint.
 
     In the main thread, SIGTERM and SIGHUP end the docking loop as Ctrl-C does (zero velocity,
     ``stop_reason`` "interrupted", :attr:`FlightResult.signal` naming the signal); before the
