@@ -6,10 +6,10 @@
 
 Scenario ``journal_3d_flight`` (the journal's 3D gains and spatial excitation, estimate projection,
 d_eps = 1.5 m, altitude band 2-25 m, UWB noise 0.05 m). Ten flights per row, the landmark 20-40 m
-away horizontally on bearings round the compass (``flight.starts``) and 11.7 m below to 15 m above
-the take-off height (``geometry``; the take-off height max(5, 5 - dz), so every landmark is at
-least 5 m up),
-UWB seed 100 + i:
+away horizontally on bearings round the compass (``flight.starts``) and 0-15 m above or below
+the take-off height (``geometry``: 0, 3.75, 7.5, 11.25 and 15 m, each above and below; the
+take-off height max(5, 5 - dz), so every landmark is at least 5 m up), UWB seed 100 + i, speed
+tracking on (``fly``'s default):
 
 * ArduCopter 4.6.2 SITL with GPS, GUIDED, velocity in all three axes (20x);
 * ArduCopter without GPS (optical flow; its SITL rangefinder set to a lidar's 40 m,
@@ -60,11 +60,14 @@ RATIO, FINAL_M = 1.5, 2.0  # the acceptance
 
 
 def geometry(n: int = 10) -> list[tuple[tuple[float, float, float], float]]:
-    """(landmark NED, take-off height) of each flight."""
+    """(landmark NED, take-off height) of each flight: the landmark 0 to 15 m above (even flights)
+    and as far below (odd ones) the take-off height, the height difference growing with the
+    distance (both 15 m ones at 38-40 m); the take-off height max(5, 5 - dz), so every landmark is
+    at least 5 m up."""
     out = []
+    pairs = max((n - 1) // 2, 1)
     for i, (north, east) in enumerate(starts(n)):
-        dz = -15.0 + 30.0 * i / (n - 1) if n > 1 else 0.0
-        dz = (dz if i % 2 else -dz)  # alternate below and above
+        dz = 15.0 * (i // 2) / pairs * (1.0 if i % 2 == 0 else -1.0)
         h0 = max(5.0, 5.0 - dz)
         out.append(((north, east, -(h0 + dz)), h0))
     return out
@@ -180,7 +183,7 @@ def doc_block(data: dict[str, Any]) -> str:
         rows.append(f"| {name} | {a['docked']} of {a['flights']} | {fmt(a['median_ratio'])} / {fmt(a['max_ratio'])} | "
                     f"{fmt(a['max_final_distance_m'])} | {fmt(a['lowest_m'], 1)} / {fmt(a['highest_m'], 1)} | "
                     f"{'**met**' if a['ok'] else '**not met**'} |")
-    rows += ["", "Landmarks 20-40 m away and 11.7 m below to 15 m above the take-off height; written by "
+    rows += ["", "Landmarks 20-40 m away and 0-15 m above or below the take-off height, speed tracking on; written by "
              "`PYTHONPATH=src python benchmarks/flight_3d.py --update-doc` "
              f"({data['wall_time_s'] / 60:.0f} min on 2 cores)."]
     return "\n".join(rows)

@@ -72,48 +72,113 @@ def test_the_spatial_loop_flies_the_3d_navigator_in_all_three_axes() -> None:
         PlanarDockingLoop(DockingNavigator(P3))
 
 
-def _lagging_vehicle(tracker: SpeedTracker | None, lag: float, drag: float, steps: int = 600) -> tuple[float, float]:
-    """A velocity loop with a first-order lag ``lag`` [s] and a static gain ``drag`` (1: none),
-    commanded a rotating U (the excitation); returns the mean measured and commanded speeds."""
+def _lagging_vehicle(tracker: SpeedTracker | None, lag: float, drag: float, steps: int = 600, *,
+                     delay: float = 0.0, jitter: float = 0.0, seed: int = 0) -> tuple[float, float]:
+    """A velocity loop with a dead time ``delay`` [s], a first-order lag ``lag`` [s] and a static
+    gain ``drag`` (1: none), commanded a rotating U (the excitation), each period lasting T plus
+    up to +-``jitter`` [s] (a late or early sample); returns the mean measured and commanded
+    speeds (after the start)."""
     T, U, w = 0.1, 0.75, 2 * math.pi / 3.6
+    rng = np.random.default_rng(seed)
+    h = 0.005
     v = np.zeros(2)
-    phi = None
-    meas = []
+    queue = [np.zeros(2)] * max(int(round(delay / h)), 0)  # the setpoints in the dead time
+    phi, dt = None, None
+    moved = elapsed = 0.0
     for k in range(steps):
         u = U * np.array([math.cos(w * k * T), math.sin(w * k * T)])
-        c = u if tracker is None else tracker.setpoint(u, phi)
-        pos0 = np.zeros(2)
-        pos = pos0.copy()
-        for _ in range(10):  # 10 ms integration inside the period
-            v = v + (drag * c - v) * (T / 10) / lag
-            pos = pos + v * T / 10
-        phi = pos - pos0
-        if k > 100:
-            meas.append(float(np.linalg.norm(phi)) / T)
-    return float(np.mean(meas)), U
+        c = u if tracker is None else tracker.setpoint(u, phi, dt)
+        dt = T + (rng.uniform(-jitter, jitter) if jitter else 0.0)
+        phi = np.zeros(2)
+        for _ in range(int(round(dt / h))):
+            queue.append(c)
+            v = v + (drag * queue.pop(0) - v) * h / lag
+            phi = phi + v * h
+        dt = h * int(round(dt / h))
+        if k > 150:
+            moved += float(np.linalg.norm(phi))
+            elapsed += dt
+    return moved / elapsed, U
 
 
-@pytest.mark.parametrize(("lag", "drag"), [(0.3, 1.0), (0.5, 1.0), (0.3, 0.7)])
-def test_speed_tracking_brings_the_measured_speed_to_the_commanded_one_and_not_above(lag: float, drag: float) -> None:
-    plain, U = _lagging_vehicle(None, lag, drag)
-    tracked, _ = _lagging_vehicle(SpeedTracker(0.1, U), lag, drag)
+@pytest.mark.parametrize(("lag", "drag", "delay", "jitter"),
+                         [(0.3, 1.0, 0.0, 0.0), (0.5, 1.0, 0.0, 0.0), (0.3, 0.7, 0.0, 0.0),
+                          (0.4, 1.0, 0.2, 0.0), (0.4, 1.0, 0.2, 0.04), (0.4, 0.7, 0.2, 0.04)])
+def test_speed_tracking_brings_the_measured_speed_to_the_commanded_one_and_not_above(
+        lag: float, drag: float, delay: float, jitter: float) -> None:
+    """ArduCopter SITL's velocity loop is some 0.2 s of dead time and a 0.4 s lag, its periods
+    20-40 ms early or late under load; PX4 with three times the drag flies 68 % of its setpoint."""
+    plain, U = _lagging_vehicle(None, lag, drag, delay=delay, jitter=jitter)
+    tracked, _ = _lagging_vehicle(SpeedTracker(0.1, U), lag, drag, delay=delay, jitter=jitter)
     assert plain < 0.9 * U  # the lag (and drag) lose speed: what the issue measured on SITL
-    assert tracked > plain and tracked <= U * 1.005
-    if drag == 1.0:
-        assert tracked >= 0.98 * U
+    assert 0.98 * U <= tracked <= U * 1.005
+
+
+def test_the_scale_is_the_inverse_of_the_vehicles_speed_gain_measured_over_a_cycle() -> None:
+    """A vehicle that flies g times its setpoint: after the start (one window) and one full
+    window, s = 1 / g, whether it flies short (drag) or long; before, s = 1."""
+    T, U, n = 0.1, 0.75, 36
+    for g in (0.7, 1.3):
+        tr = SpeedTracker(T, U, window=n)
+        u = np.array([0.6, 0.3])
+        c = tr.setpoint(u, None)
+        scales = []
+        for _ in range(4 * n):
+            c = tr.setpoint(u, g * T * c)
+            scales.append(tr.scale)
+        assert scales[: 2 * n - 1] == [1.0] * (2 * n - 1)
+        assert tr.gain == pytest.approx(g) and tr.scale == pytest.approx(1.0 / g)
+        np.testing.assert_allclose(c, u / g)
+        assert g * float(np.linalg.norm(c)) == pytest.approx(float(np.linalg.norm(u)))  # measured = commanded
+
+
+def test_a_cycle_measured_above_u_scales_the_next_down_and_the_cuts_do_not_compound() -> None:
+    """The drag goes (the vehicle flew 0.7 of its setpoint, now all of it): the boosted setpoint
+    carries it above U until the window has seen the change; the cut by U / the measured speed is
+    taken from 1 / G, not from the last s, so s never ratchets down to its floor, and once the
+    window holds only the new vehicle s = 1 and it flies U."""
+    T, U, n = 0.1, 0.75, 10
+    tr = SpeedTracker(T, U, window=n)
+    u = np.array([U, 0.0])
+    c = tr.setpoint(u, None)
+    for _ in range(4 * n):
+        c = tr.setpoint(u, 0.7 * T * c)
+    assert tr.scale == pytest.approx(1.0 / 0.7)
+    scales, speeds = [], []
+    for _ in range(3 * n):
+        speeds.append(float(np.linalg.norm(c)))
+        c = tr.setpoint(u, T * c)
+        scales.append(tr.scale)
+    assert max(speeds) > U and min(scales) > 0.85  # above U for one window only; no ratchet to 1 / boost
+    assert tr.scale == pytest.approx(1.0) and float(np.linalg.norm(c)) == pytest.approx(U)
+
+
+def test_the_measured_speed_uses_the_time_the_period_lasted() -> None:
+    """A vehicle that flies its setpoints exactly, sampled 40 ms early or late: no correction."""
+    T, U = 0.1, 0.75
+    tr = SpeedTracker(T, U, window=12)
+    u = np.array([0.5, -0.4])
+    rng = np.random.default_rng(3)
+    c = tr.setpoint(u, None)
+    for _ in range(100):
+        dt = T + rng.choice([-0.04, -0.02, 0.0, 0.02, 0.04])
+        c = tr.setpoint(u, dt * c, dt)
+    assert tr.scale == pytest.approx(1.0, abs=1e-12) and tr.gain == pytest.approx(1.0)
 
 
 def test_speed_tracking_leaves_a_hold_a_hold_and_a_perfect_vehicle_alone() -> None:
     tr = SpeedTracker(0.1, 0.75)
     u = np.array([0.5, 0.2])
     assert np.array_equal(tr.setpoint(u, None), u)
-    for _ in range(50):  # a vehicle that flies exactly what it was sent
+    for _ in range(150):  # a vehicle that flies exactly what it was sent
         c = tr.setpoint(u, 0.1 * u)
         np.testing.assert_allclose(c, u, atol=1e-12)
     np.testing.assert_array_equal(tr.setpoint(np.zeros(2), 0.1 * u), np.zeros(2))
     assert tr.mean_measured_speed == pytest.approx(float(np.linalg.norm(u)))
-    with pytest.raises(ParameterError):
-        SpeedTracker(0.1, 0.75, boost=0.5)
+    assert np.linalg.norm(SpeedTracker(0.1, 0.75, boost=1.0).setpoint(np.array([0.75, 0.0]), None)) <= 0.75
+    for bad in ({"boost": 0.5}, {"window": 0}, {"window": 2.5}, {"window": True}):
+        with pytest.raises(ParameterError):
+            SpeedTracker(0.1, 0.75, **bad)  # type: ignore[arg-type]
 
 
 def test_a_one_sided_band_limits_only_its_edge() -> None:
