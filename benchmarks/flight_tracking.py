@@ -33,6 +33,7 @@ import json
 import math
 import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -69,20 +70,24 @@ ROWS = (
     ("PX4 SIH SIH_KDV 3, paper, tracking on", "px4", "px4 drag", "paper", True, False),
 )
 U = 0.75
+T = 0.1  # the scenario's period [s]
 
 
 def one_flight(i: int, landmark_ne: tuple[float, float], row: tuple[Any, ...]) -> dict[str, Any]:
     _, stack, condition, estimator, tracking, truth = row
     landmark = (landmark_ne[0], landmark_ne[1], -LANDMARK_HEIGHT)
     wall0 = time.perf_counter()
-    if stack == "px4":
-        from px4_flight import fly as px4_fly
+    with tempfile.TemporaryDirectory() as tmp:
+        log = str(Path(tmp) / "flight.csv")
+        if stack == "px4":
+            from px4_flight import fly as px4_fly
 
-        f = px4_fly(landmark=landmark, scenario=SCENARIO, takeoff=TAKEOFF, max_time=300.0, seed=100 + i,
-                    speed_factor=8.0, estimator=estimator, speed_tracking=tracking,
-                    params=DRAG if condition == "px4 drag" else None)
-    else:
-        f = ardupilot_flight(i, landmark, estimator, tracking, truth, WIND if condition == "wind" else None)
+            f = px4_fly(landmark=landmark, scenario=SCENARIO, takeoff=TAKEOFF, max_time=300.0, seed=100 + i,
+                        speed_factor=8.0, estimator=estimator, speed_tracking=tracking,
+                        params=DRAG if condition == "px4 drag" else None, log=log)
+        else:
+            f = ardupilot_flight(i, landmark, estimator, tracking, truth, WIND if condition == "wind" else None, log)
+        off_grid = off_grid_share(log)
     ideal = ideal_docking_time(f.get("start_true_position_m") or [0.0, 0.0, -TAKEOFF], landmark)
     t = f.get("docking_time_s")
     return {"flight": i, "docked": bool(f.get("docked")), "stop_reason": f.get("stop_reason", f.get("refused")),
@@ -90,11 +95,25 @@ def one_flight(i: int, landmark_ne: tuple[float, float], row: tuple[Any, ...]) -
             "mean_true_speed_mps": f.get("mean_true_speed_mps"),
             "mean_measured_speed_mps": f.get("mean_measured_speed_mps"), "max_setpoint_mps": f.get("max_setpoint_mps"),
             "max_command_mps": f.get("max_command_mps"), "missed_periods": f.get("missed_periods"),
-            "wall_time_s": time.perf_counter() - wall0}
+            "off_grid_periods": off_grid, "wall_time_s": time.perf_counter() - wall0}
+
+
+def off_grid_share(log: str) -> float | None:
+    """The share of a flight's periods whose sample came more than 5 ms off T after the last one
+    (the freshest sample serves the tick: late when the machine is loaded), from its log."""
+    try:
+        lines = [ln for ln in Path(log).read_text().splitlines() if ln and not ln.startswith("#")]
+    except OSError:
+        return None
+    col = lines[0].split(",").index("vehicle_time_s")
+    t = np.array([float(ln.split(",")[col]) for ln in lines[1:] if ln.split(",")[col]])
+    if len(t) < 2:
+        return None
+    return float(np.mean(np.abs(np.diff(t) - T) > 0.005))
 
 
 def ardupilot_flight(i: int, landmark: tuple[float, float, float], estimator: str, tracking: bool, truth: bool,
-                     params: dict[str, float] | None) -> dict[str, Any]:
+                     params: dict[str, float] | None, log: str) -> dict[str, Any]:
     import rangedock as rd
     from rangedock.vehicle.autopilot import detect
     from rangedock.vehicle.fly import fly
@@ -115,7 +134,7 @@ def ardupilot_flight(i: int, landmark: tuple[float, float, float], estimator: st
         try:
             r = fly(link, detect(link), sc.params, SimRange(landmark, sc.range_sensor, seed=100 + i), takeoff=TAKEOFF,
                     origin=DEFAULT_HOME[:3], max_time=300.0, estimator=estimator, speed_tracking=tracking,
-                    initial_estimate=sc.initial_estimate)
+                    initial_estimate=sc.initial_estimate, log=log)
         finally:
             link.close()
     return r.to_dict()
@@ -132,9 +151,11 @@ def acceptance(flights: list[dict[str, Any]], targets: tuple[float | None, float
         ok = bool(len(ratios) == len(flights) and worst is not None and worst <= most
                   and (top is None or (median is not None and median <= top)) and all(v <= U for v in speeds))
     true_speeds = [f["mean_true_speed_mps"] for f in flights if f["mean_true_speed_mps"] is not None]
+    grid = [f["off_grid_periods"] for f in flights if f.get("off_grid_periods") is not None]
     return {"flights": len(flights), "docked": sum(f["docked"] for f in flights), "median_ratio": median,
             "max_ratio": worst, "mean_true_speed_mps": float(np.mean(true_speeds)) if true_speeds else None,
-            "max_mean_measured_speed_mps": max(speeds) if speeds else None, "ok": ok}
+            "max_mean_measured_speed_mps": max(speeds) if speeds else None,
+            "off_grid_periods": float(np.median(grid)) if grid else None, "ok": ok}
 
 
 def run_all(n: int, rows: list[tuple[Any, ...]]) -> dict[str, Any]:
@@ -161,7 +182,7 @@ def run_all(n: int, rows: list[tuple[Any, ...]]) -> dict[str, Any]:
 
 def doc_block(data: dict[str, Any]) -> str:
     rows = ["| row | docked | ratio median / worst | mean true speed [m/s] | largest mean measured speed [m/s] "
-            "| target | load |", "|---|---|---|---|---|---|---|"]
+            "| periods off T | target | load |", "|---|---|---|---|---|---|---|---|"]
     for name, row in data["rows"].items():
         a = row["acceptance"]
         top, most = TARGETS[row.get("condition", "calm")]
@@ -169,10 +190,12 @@ def doc_block(data: dict[str, Any]) -> str:
         target = "-" if a["ok"] is None else (f"{goal}: " + ("**met**" if a["ok"] else "**not met**"))
         load = row.get("load_average")
         rows.append(f"| {name} | {a['docked']} of {a['flights']} | {fmt(a['median_ratio'])} / {fmt(a['max_ratio'])} | "
-                    f"{fmt(a['mean_true_speed_mps'], 3)} | {fmt(a['max_mean_measured_speed_mps'], 3)} | {target} | "
+                    f"{fmt(a['mean_true_speed_mps'], 3)} | {fmt(a['max_mean_measured_speed_mps'], 3)} | "
+                    f"{pct(a.get('off_grid_periods'))} | {target} | "
                     f"{'-' if load is None else fmt(load[0], 1)} |")
     rows += ["", f"U = {data['max_speed_mps']:g} m/s; GPS-less ArduCopter 4.6.2 SITL at 20x, PX4 v1.16 SIH at 8x; "
-             "load: the machine's 1-minute load average after the row (2 cores); written by "
+             "periods off T: the median share of a flight's periods whose sample came more than 5 ms off T after "
+             "the last one; load: the machine's 1-minute load average after the row (2 cores); written by "
              "`PYTHONPATH=src python benchmarks/flight_tracking.py --update-doc` "
              f"({data['wall_time_s'] / 60:.0f} min)."]
     return "\n".join(rows)
@@ -190,6 +213,10 @@ def merged(path: Path, new: dict[str, Any]) -> dict[str, Any]:
                    if k in order}
     new["wall_time_s"] = sum(sum(f["wall_time_s"] for f in r["flights"]) for r in new["rows"].values())
     return new
+
+
+def pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.0f} %"
 
 
 def main() -> None:

@@ -253,8 +253,8 @@ def _real(value: object) -> float:
 class SpeedTracker:
     """An outer correction on the setpoint, so that the vehicle flies the commanded speed.
 
-    A multicopter's velocity loop lags its setpoint (ArduCopter SITL: some 0.2 s of delay and a
-    0.4 s first-order response) and drag slows it; the excitation swings the command's
+    A multicopter's velocity loop answers its setpoint after a dead time and with a first-order
+    lag (some tenths of a second each on ArduCopter SITL), and drag slows it; the excitation swings the command's
     direction over its cycle of 2K periods, so the vehicle, rounding the swings off, flies short
     of the commanded speed (on SITL 83-92 % of U on ArduCopter, 68 % on PX4 with three times
     the drag). The tracker measures the vehicle's speed gain on line, over the last full cycle
@@ -277,7 +277,8 @@ class SpeedTracker:
     correction (the previous period's shortfall u_{k-1} - phi_k / T added to the setpoint, as
     this class did first) is driven by the vehicle's lag, which the excitation's turn makes
     point where the command no longer points, and by the sample-timing jitter of the period
-    (a period that ends 20-40 ms early or late reads 20-40 % slow or fast), and it lengthened
+    (a period whose sample comes a message interval early or late reads as much slow or fast:
+    most of SITL's periods on a loaded machine), and it lengthened
     the docking on SITL (docs/flight.md). The navigator and its guarantees are untouched: (7)
     still gives u_k with ||u_k|| <= U, and the estimator still sees the measured displacement
     phi_k. A zero command (waiting, docked, FAULT: the hold) is sent as zero. Until the
