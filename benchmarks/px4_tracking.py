@@ -11,7 +11,8 @@ of the setpoint velocity (``trajectory_setpoint``), of EKF2's velocity estimate
 (``vehicle_local_position``), of SIH's true velocity (``vehicle_local_position_groundtruth``) and
 of the simulated GPS receiver's velocity (``sensor_gps``), in 4 s windows and over the docking,
 and EKF2's height error (EKF z - true z). PX4's velocity controller drives its *estimate* to the
-setpoint; where the estimate is off, the vehicle flies off by as much.
+setpoint; where the estimate is off, the vehicle flies off by as much. Flown with
+``speed_tracking=False``: the setpoint is the navigator's command as it is.
 
 PX4 binds every interface: the script runs itself inside ``unshare -n`` (loopback only).
 """
@@ -95,7 +96,8 @@ def fly_and_analyse(i: int, sitl: str | None, speed_factor: float) -> dict[str, 
     with tempfile.TemporaryDirectory(prefix="rangedock-px4-tracking-") as tmp:
         ulog = str(Path(tmp) / "flight.ulg")
         f = fly(landmark=landmark, sitl=sitl, speed_factor=speed_factor, scenario=SCENARIO, takeoff=TAKEOFF,
-                max_time=300.0, seed=100 + i, watch=0.0, geofence=math.hypot(*ne) + 10.0, ulog=ulog)
+                max_time=300.0, seed=100 + i, watch=0.0, geofence=math.hypot(*ne) + 10.0, ulog=ulog,
+                speed_tracking=False)  # PX4's own tracking of the navigator's command, not rangedock's
         if "refused" in f:
             raise SystemExit(f"flight {i + 1}: {f['refused']}")
         a = analyse(ulog)
