@@ -33,6 +33,7 @@ import argparse
 import dataclasses
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -49,12 +50,14 @@ FIGURE = ROOT / "docs" / "figures" / "flight_3d_track.png"
 START, END = "<!-- flight-3d:start -->", "<!-- flight-3d:end -->"
 INSIDE = "RANGEDOCK_FLIGHT_3D_NAMESPACE"
 SCENARIO = "journal_3d_flight"
-#: (row, stack, GPS, estimator)
+#: (row, stack, GPS, estimator, speed tracking)
 ROWS = (
-    ("ArduCopter, GPS, paper", "ardupilot", True, "paper"),
-    ("ArduCopter, no GPS (optical flow), paper", "ardupilot", False, "paper"),
-    ("ArduCopter, no GPS (optical flow), recommended", "ardupilot", False, "recommended"),
-    ("PX4 SIH, paper", "px4", True, "paper"),
+    ("ArduCopter, GPS, paper", "ardupilot", True, "paper", True),
+    ("ArduCopter, no GPS (optical flow), paper", "ardupilot", False, "paper", True),
+    ("ArduCopter, no GPS (optical flow), recommended", "ardupilot", False, "recommended", True),
+    ("PX4 SIH, paper", "px4", True, "paper", True),
+    ("ArduCopter, no GPS (optical flow), recommended, tracking off", "ardupilot", False, "recommended", False),
+    ("PX4 SIH, paper, tracking off", "px4", True, "paper", False),
 )
 RATIO, FINAL_M = 1.5, 2.0  # the acceptance
 
@@ -87,7 +90,7 @@ def ideal_docking_time(start: list[float], landmark: tuple[float, float, float])
 
 
 def ardupilot_flight(i: int, landmark: tuple[float, float, float], takeoff: float, gps: bool,
-                     estimator: str) -> dict[str, Any]:
+                     estimator: str, tracking: bool) -> dict[str, Any]:
     import rangedock as rd
     from rangedock.vehicle.autopilot import detect
     from rangedock.vehicle.fly import fly
@@ -102,27 +105,28 @@ def ardupilot_flight(i: int, landmark: tuple[float, float, float], takeoff: floa
         try:
             r = fly(link, detect(link), sc.params, SimRange(landmark, sc.range_sensor, seed=100 + i), takeoff=takeoff,
                     origin=None if gps else DEFAULT_HOME[:3], max_time=400.0, altitude_band=sc.altitude_band,
-                    initial_estimate=sc.initial_estimate, dims=3, estimator=estimator)
+                    initial_estimate=sc.initial_estimate, dims=3, estimator=estimator, speed_tracking=tracking)
         finally:
             link.close()
     return r.to_dict(series=True)
 
 
-def px4_flight(i: int, landmark: tuple[float, float, float], takeoff: float, estimator: str) -> dict[str, Any]:
+def px4_flight(i: int, landmark: tuple[float, float, float], takeoff: float, estimator: str,
+               tracking: bool) -> dict[str, Any]:
     from px4_flight import fly as px4_fly
 
     return px4_fly(landmark=landmark, scenario=SCENARIO, takeoff=takeoff, max_time=400.0, seed=100 + i,
-                   speed_factor=8.0, estimator=estimator)
+                   speed_factor=8.0, estimator=estimator, speed_tracking=tracking)
 
 
-def one(row: tuple[str, str, bool, str], i: int, landmark: tuple[float, float, float],
+def one(row: tuple[str, str, bool, str, bool], i: int, landmark: tuple[float, float, float],
         takeoff: float) -> dict[str, Any]:
     wall0 = time.perf_counter()
-    _, stack, gps, estimator = row
+    _, stack, gps, estimator, tracking = row
     if stack == "px4":
-        f = px4_flight(i, landmark, takeoff, estimator)
+        f = px4_flight(i, landmark, takeoff, estimator, tracking)
     else:
-        f = ardupilot_flight(i, landmark, takeoff, gps, estimator)
+        f = ardupilot_flight(i, landmark, takeoff, gps, estimator, tracking)
     start = f.get("start_true_position_m") or [0.0, 0.0, -takeoff]
     ideal = ideal_docking_time(start, landmark)
     t = f.get("docking_time_s")
@@ -154,7 +158,7 @@ def acceptance(flights: list[dict[str, Any]]) -> dict[str, Any]:
             "inside_band": all(f["inside_band"] for f in flights), "ok": ok and len(flights) > 0}
 
 
-def run_all(n: int, rows: list[tuple[str, str, bool, str]]) -> dict[str, Any]:
+def run_all(n: int, rows: list[tuple[str, str, bool, str, bool]]) -> dict[str, Any]:
     out: dict[str, Any] = {"scenario": SCENARIO, "rows": {}}
     t0 = time.perf_counter()
     total, done = n * len(rows), 0
@@ -167,8 +171,8 @@ def run_all(n: int, rows: list[tuple[str, str, bool, str]]) -> dict[str, Any]:
             eta = (time.perf_counter() - t0) / done * (total - done)
             print(f"\rflight {done}/{total} ({row[0]}): {'docked' if f['docked'] else f['stop_reason']}, ratio "
                   f"{f['time_ratio'] or math.nan:.2f}; ~{eta:.0f} s left   ", end="", file=sys.stderr, flush=True)
-        out["rows"][row[0]] = {"stack": row[1], "gps": row[2], "estimator": row[3], "flights": flights,
-                               "acceptance": acceptance(flights)}
+        out["rows"][row[0]] = {"stack": row[1], "gps": row[2], "estimator": row[3], "tracking": row[4],
+                               "load_average": os.getloadavg(), "flights": flights, "acceptance": acceptance(flights)}
     print(file=sys.stderr)
     out["wall_time_s"] = time.perf_counter() - t0
     return out
@@ -177,13 +181,15 @@ def run_all(n: int, rows: list[tuple[str, str, bool, str]]) -> dict[str, Any]:
 
 def doc_block(data: dict[str, Any]) -> str:
     rows = ["| stack | docked | ratio median / worst | worst final 3D distance [m] | true altitude lowest / highest "
-            "[m] (band 2-25) | target: 10 of 10 within 1.5x, <= 2 m, inside the band |", "|---|---|---|---|---|---|"]
+            "[m] (band 2-25) | target: 10 of 10 within 1.5x, <= 2 m, inside the band | load |",
+            "|---|---|---|---|---|---|---|"]
     for name, row in data["rows"].items():
         a = row["acceptance"]
         rows.append(f"| {name} | {a['docked']} of {a['flights']} | {fmt(a['median_ratio'])} / {fmt(a['max_ratio'])} | "
                     f"{fmt(a['max_final_distance_m'])} | {fmt(a['lowest_m'], 1)} / {fmt(a['highest_m'], 1)} | "
-                    f"{'**met**' if a['ok'] else '**not met**'} |")
-    rows += ["", "Landmarks 20-40 m away and 0-15 m above or below the take-off height, speed tracking on; written by "
+                    f"{'**met**' if a['ok'] else '**not met**'} | {fmt(row.get('load_average', [math.nan])[0], 1)} |")
+    rows += ["", "Landmarks 20-40 m away and 0-15 m above or below the take-off height, speed tracking on unless the "
+             "row says off; load: the 1-minute load average after the row (2 cores); written by "
              "`PYTHONPATH=src python benchmarks/flight_3d.py --update-doc` "
              f"({data['wall_time_s'] / 60:.0f} min on 2 cores)."]
     return "\n".join(rows)
@@ -211,13 +217,27 @@ def figure(data: dict[str, Any], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+def merged(path: Path, new: dict[str, Any]) -> dict[str, Any]:
+    """``new``'s rows over those already in ``path`` (a run of some ``--rows`` keeps the others), in ROWS' order."""
+    try:
+        old = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return new
+    order = [r[0] for r in ROWS]
+    rows = {**{k: v for k, v in old.get("rows", {}).items() if k in order}, **new["rows"]}
+    new["rows"] = {k: rows[k] for k in sorted(rows, key=order.index)}
+    new["wall_time_s"] = sum(sum(f["wall_time_s"] for f in r["flights"]) for r in new["rows"].values())
+    return new
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--flights", type=int, default=10)
     ap.add_argument("--rows", nargs="*", default=[r[0] for r in ROWS], choices=[r[0] for r in ROWS])
     add_result_arguments(ap, RESULTS)
     args = ap.parse_args()
-    data = results(args, INSIDE, lambda: run_all(args.flights, [r for r in ROWS if r[0] in args.rows]))
+    rows = [r for r in ROWS if r[0] in args.rows]
+    data = results(args, INSIDE, lambda: merged(args.out, run_all(args.flights, rows)))
     print(json.dumps({name: row["acceptance"] for name, row in data["rows"].items()}, indent=1))
     if args.update_doc:
         replace_block(DOC, START, END, doc_block(data))
