@@ -328,7 +328,9 @@ def fly(
         Scale the setpoint so that the measured speed matches the commanded one
         (:class:`~rangedock.onboard.SpeedTracker`: the vehicle's speed gain measured over each
         cycle of the excitation; default on; False flies the navigator's command as it is).
-        In 3D the altitude band is applied to the scaled setpoint.
+        In 3D the horizontal and the vertical part are scaled apart (a multicopter's climb
+        answers through thrust, its horizontal speed through tilt: two loops, two lags), the
+        whole kept within 2 U, and the altitude band is applied to the scaled setpoint.
 
     In the main thread, SIGTERM and SIGHUP end the docking loop as Ctrl-C does (zero velocity,
     ``stop_reason`` "interrupted", :attr:`FlightResult.signal` naming the signal); before the
@@ -397,6 +399,8 @@ class _Flight:
         self.nav = loop.navigator
         self.dims = self.nav.params.dimension
         self.tracker = tracker
+        self.vertical = (None if tracker is None or self.dims != 3 else
+                         SpeedTracker(tracker.period, tracker.max_speed, window=tracker.window, boost=tracker.boost))
         self.alt_true = [math.inf, -math.inf]  # lowest, highest true altitude [m, up]
         self.alt_ekf = [math.inf, -math.inf]
         self.max_setpoint = 0.0
@@ -555,11 +559,17 @@ class _Flight:
         if self.tracker is None:
             return u
         out = u.copy()  # the planar loop's vertical 0 stays 0: the autopilot holds the height
-        out[: self.dims] = self.tracker.setpoint(u[: self.dims], None if disp is None else disp[: self.dims],
-                                                 elapsed if elapsed > 0.0 else None)
+        dt = elapsed if elapsed > 0.0 else None
+        out[:2] = self.tracker.setpoint(u[:2], None if disp is None else disp[:2], dt)
+        limit = self.tracker.boost * self.nav.params.max_speed
+        if self.vertical is not None:  # 3D: the vertical speed loop (thrust) is not the horizontal one (tilt)
+            out[2:] = self.vertical.setpoint(u[2:], None if disp is None else disp[2:], dt)
+            norm = float(np.linalg.norm(out))
+            if norm > limit:
+                out *= limit / norm
         band = getattr(self.loop, "band", None)
         if band is not None:  # the corrected setpoint, too, stops at the band's edges
-            out = band.clip(out, self._altitude, self.tracker.boost * self.nav.params.max_speed)
+            out = band.clip(out, self._altitude, limit)
         return out
 
     def _planar(self, r: float | None, h: float) -> float:
