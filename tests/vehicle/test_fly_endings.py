@@ -166,8 +166,11 @@ def test_fly_refuses_a_terminal_distance_below_the_safety_minimum_before_connect
         capsys: pytest.CaptureFixture[str]) -> None:
     line = _no_connection_attempt(["--scenario", "fig2d", "--landmark-ned=10,5,-5"], capsys)
     assert "terminal distance 0 m is not above the safety minimum" in line
-    line = _no_connection_attempt(["--landmark-ned=10,5,-5", "--vehicle-radius", "2"], capsys)
+    line = _no_connection_attempt(["--landmark-ned=10,5,-5", "--vehicle-radius", "2", "--no-speed-tracking"], capsys)
     assert "terminal distance 1.5 m is not above the safety minimum 2.34 m" in line
+    # speed tracking (the default) may send up to 2 U: the braking is judged from there
+    line = _no_connection_attempt(["--landmark-ned=10,5,-5", "--vehicle-radius", "2"], capsys)
+    assert "terminal distance 1.5 m is not above the safety minimum 2.75 m" in line
 
 
 def test_fly_refuses_unproven_gains_unless_allowed(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:

@@ -225,11 +225,11 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError("--floor and --ceiling are for 3D flights (--dims 3); a planar flight holds its height")
     gate = flight_gate(scenario, args.range_noise)
     params = scenario.params
-    if args.speed_tracking:  # the setpoint may reach SpeedTracker's bound: the braking is judged from there
-        params = dataclasses.replace(params, max_speed=SpeedTracker(params.period, params.max_speed).boost
-                                     * params.max_speed, enforce_conditions=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ParameterWarning)
+        if args.speed_tracking:  # the setpoint may reach SpeedTracker's bound: the braking is judged from there
+            params = dataclasses.replace(params, max_speed=SpeedTracker(params.period, params.max_speed).boost
+                                         * params.max_speed, enforce_conditions=False)
         problem = flight_safety_problem(params, gate.range_noise, unproven=unproven,
                                         allow_unproven=args.allow_unproven, vehicle_radius=args.vehicle_radius)
     if problem:
