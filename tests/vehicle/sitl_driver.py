@@ -640,7 +640,7 @@ def run_case(case: str, out: Path, sitl_dir: str | None) -> dict[str, Any]:
                 "heartbeat": [],
                 "mode": [],
                 "geofence": ["--geofence", "4"],
-                "interrupt": [],
+                "interrupt": ["--no-speed-tracking"],  # (the navigator's command sent as it is)
                 "sigterm": [],
             }[case]
             proc_p = subprocess.Popen(

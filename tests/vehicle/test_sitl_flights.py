@@ -8,6 +8,7 @@ skip, saying why, only where it is absent or ``unshare -n`` is not permitted.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import json
 import math
@@ -83,6 +84,29 @@ def test_docking_flight_with_corrupted_bytes(workdir: str) -> None:
     hold = ArduPilot.HOLD_COMMANDS
     _assert_fresh(r["commands"][:-hold])
     assert [c[1:4] for c in r["commands"][-hold:]] == [[0.0, 0.0, 0.0]] * hold
+    # speed tracking, on by default: the setpoint is the command scaled (1 for the start and the
+    # first cycle), never beyond 2 U, the mean measured speed not above U
+    assert f["speed_tracking"] is True and f["mean_measured_speed_mps"] <= f["max_speed_mps"]
+    assert f["max_setpoint_mps"] <= 2 * f["max_speed_mps"] * (1 + 1e-9)
+    cmd, sp = _commands_and_setpoints(f["log"])
+    moving = np.linalg.norm(cmd, axis=1) > 0
+    scale = np.linalg.norm(sp[moving], axis=1) / np.linalg.norm(cmd[moving], axis=1)
+    np.testing.assert_allclose(sp[moving], cmd[moving] * scale[:, None], atol=1e-9)  # the direction kept
+    np.testing.assert_allclose(scale[:72], 1.0)  # 2 x the excitation's 36 periods
+    assert np.all((scale >= 0.5) & (scale <= 2.0)) and np.any(np.abs(scale - 1.0) > 0.02)
+
+
+def _columns(path: str, *names: str) -> list[list[str]]:
+    """The given columns of each row of a flight log (as text: empty for none)."""
+    lines = [ln for ln in Path(path).read_text().splitlines() if ln and not ln.startswith("#")]
+    return [[r[n] for n in names] for r in csv.DictReader(lines)]
+
+
+def _commands_and_setpoints(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """The navigator's command and the setpoint sent (north, east) of each row of a flight log."""
+    rows = np.array([[float(x or "nan") for x in r]
+                     for r in _columns(path, "cmd_north_mps", "cmd_east_mps", "sp_north_mps", "sp_east_mps")])
+    return rows[:, :2], rows[:, 2:]
 
 
 def _assert_fresh(commands: list[list[float]]) -> None:
@@ -226,6 +250,10 @@ def test_ctrl_c_sends_zero_velocity_and_exits_cleanly(workdir: str) -> None:
     r = drive("interrupt", workdir)
     f = r["flight"]
     assert r["returncode"] == 130 and f["stop_reason"] == "interrupted"
+    # flown with --no-speed-tracking: every setpoint is the navigator's command as it is
+    cmd, sp = _commands_and_setpoints(f["log"])
+    assert f["speed_tracking"] is False and len(cmd) > 50
+    np.testing.assert_array_equal(sp, cmd)
     assert "Traceback" not in r["stderr"]
     assert r["commands"][-1][1:4] == [0.0, 0.0, 0.0]
     tr = _track(r)
@@ -246,6 +274,14 @@ def test_a_3d_flight_docks_to_a_landmark_of_unknown_height_inside_the_band(workd
     assert 2.0 <= f["min_true_altitude_m"] and f["max_true_altitude_m"] <= 25.0
     assert f["max_true_altitude_m"] > 10.0  # it climbed towards the landmark (13 m up)
     assert f["max_command_mps"] <= f["max_speed_mps"] * (1 + 1e-9)
+    # speed tracking (the default) scales the horizontal and the vertical part apart: each keeps
+    # its direction (the vertical its sign), the whole within 2 U
+    assert f["speed_tracking"] is True and f["max_setpoint_mps"] <= 2 * f["max_speed_mps"] * (1 + 1e-9)
+    cmd, sp = _commands_and_setpoints(f["log"])
+    np.testing.assert_allclose(cmd[:, 0] * sp[:, 1] - cmd[:, 1] * sp[:, 0], 0.0, atol=1e-6)
+    assert np.all(np.einsum("ij,ij->i", cmd, sp) >= 0.0)
+    down = np.array([[float(r or "nan") for r in row] for row in _columns(f["log"], "cmd_down_mps", "sp_down_mps")])
+    assert np.all(down[:, 0] * down[:, 1] >= 0.0)
     log = read_log(f["log"])
     assert log.dimension == 3
     res = replay(log, params=dataclasses.replace(rangedock.load_scenario("journal_3d_flight").params,
