@@ -68,9 +68,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    "min(2, takeoff / 2))")
     p.add_argument("--ceiling", type=float, default=None, metavar="M",
                    help="3D: highest height [m] (default: the scenario's band, else takeoff + 20)")
-    p.add_argument("--speed-tracking", action=argparse.BooleanOptionalAction, default=False,
-                   help="correct the setpoint so that the measured speed matches the commanded one (default off: "
-                   "on SITL it did not shorten the docking, docs/flight.md)")
+    p.add_argument("--speed-tracking", action=argparse.BooleanOptionalAction, default=True,
+                   help="scale the setpoint so that the measured speed matches the commanded one, from the "
+                   "vehicle's speed gain measured over each excitation cycle (default on; --no-speed-tracking "
+                   "flies the navigator's command as it is: docs/flight.md)")
     p.add_argument("--estimator", default="paper", choices=available_estimators(), metavar="NAME",
                    help="the navigator's estimator: " + ", ".join(available_estimators()) + " (default paper, the "
                    "paper's (6); on real UWB fly recommended: docs/flight.md)")
@@ -238,11 +239,11 @@ def check_arguments(args: argparse.Namespace) -> dict[str, Any]:
         raise CLIError("--floor and --ceiling are for 3D flights (--dims 3); a planar flight holds its height")
     gate = flight_gate(scenario, args.range_noise)
     params = scenario.params
-    if args.speed_tracking:  # the setpoint may reach SpeedTracker's bound: the braking is judged from there
-        params = dataclasses.replace(params, max_speed=SpeedTracker(params.period, params.max_speed).boost
-                                     * params.max_speed, enforce_conditions=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ParameterWarning)
+        if args.speed_tracking:  # the setpoint may reach SpeedTracker's bound: the braking is judged from there
+            params = dataclasses.replace(params, max_speed=SpeedTracker(params.period, params.max_speed).boost
+                                         * params.max_speed, enforce_conditions=False)
         problem = flight_safety_problem(params, gate.range_noise, unproven=unproven,
                                         allow_unproven=args.allow_unproven, vehicle_radius=args.vehicle_radius)
     if problem:

@@ -278,7 +278,7 @@ def fly(
     progress: Callable[[float, float, str], None] | None = None,
     stop: Callable[[int, Sample], bool] | None = None,
     altitude_band: tuple[float, float] | None = None,
-    speed_tracking: bool = False,
+    speed_tracking: bool = True,
     dims: int | None = None,
 ) -> FlightResult:
     """Fly one docking; see the module docstring.
@@ -335,9 +335,12 @@ def fly(
     dims : int or None
         2 or 3, checked against ``params`` (None: theirs).
     speed_tracking : bool
-        Correct the setpoint so that the measured speed matches the commanded one
-        (:class:`~rangedock.onboard.SpeedTracker`; default off: on SITL it did not shorten the
-        docking, docs/flight.md). In 3D the altitude band is applied to the corrected setpoint.
+        Scale the setpoint so that the measured speed matches the commanded one
+        (:class:`~rangedock.onboard.SpeedTracker`: the vehicle's speed gain measured over each
+        cycle of the excitation; default on; False flies the navigator's command as it is).
+        In 3D the horizontal and the vertical part are scaled apart (a multicopter's climb
+        answers through thrust, its horizontal speed through tilt: two loops, two lags), the
+        whole kept within 2 U, and the altitude band is applied to the scaled setpoint.
 
     In the main thread, SIGTERM and SIGHUP end the docking loop as Ctrl-C does (zero velocity,
     ``stop_reason`` "interrupted", :attr:`FlightResult.signal` naming the signal); before the
@@ -368,7 +371,7 @@ def fly(
         if altitude_band is not None:
             raise ParameterError("altitude_band is for 3D flights (a spatial navigator); a planar one holds its height")
         loop = PlanarDockingLoop(nav, range_timeout=range_timeout)
-    tracker = SpeedTracker(T, params.max_speed) if speed_tracking else None
+    tracker = SpeedTracker(T, params.max_speed, window=params.excitation.period) if speed_tracking else None
     wall0 = time.perf_counter()
     with stop_signals():
         if autopilot is not None:
@@ -410,6 +413,8 @@ class _Flight:
         self.nav = loop.navigator
         self.dims = self.nav.params.dimension
         self.tracker = tracker
+        self.vertical = (None if tracker is None or self.dims != 3 else
+                         SpeedTracker(tracker.period, tracker.max_speed, window=tracker.window, boost=tracker.boost))
         self.alt_true = [math.inf, -math.inf]  # lowest, highest true altitude [m, up]
         self.alt_ekf = [math.inf, -math.inf]
         self.max_setpoint = 0.0
@@ -559,17 +564,26 @@ class _Flight:
             })
         return d3 if self.dims == 3 else d_true
 
-    def _command(self, u: NDArray[np.float64], disp: NDArray[np.float64] | None) -> NDArray[np.float64]:
-        """The navigator's command ``u`` (recorded), and the setpoint to send for it."""
+    def _command(self, u: NDArray[np.float64], disp: NDArray[np.float64] | None,
+                 elapsed: float = math.nan) -> NDArray[np.float64]:
+        """The navigator's command ``u`` (recorded), and the setpoint to send for it (``disp``
+        the period's displacement, over ``elapsed`` seconds of vehicle time)."""
         self._u = u
         self.max_cmd = max(self.max_cmd, float(np.linalg.norm(u[: self.dims])))
         if self.tracker is None:
             return u
         out = u.copy()  # the planar loop's vertical 0 stays 0: the autopilot holds the height
-        out[: self.dims] = self.tracker.setpoint(u[: self.dims], None if disp is None else disp[: self.dims])
+        dt = elapsed if elapsed > 0.0 else None
+        out[:2] = self.tracker.setpoint(u[:2], None if disp is None else disp[:2], dt)
+        limit = self.tracker.boost * self.nav.params.max_speed
+        if self.vertical is not None:  # 3D: the vertical speed loop (thrust) is not the horizontal one (tilt)
+            out[2:] = self.vertical.setpoint(u[2:], None if disp is None else disp[2:], dt)
+            norm = float(np.linalg.norm(out))
+            if norm > limit:
+                out *= limit / norm
         band = getattr(self.loop, "band", None)
         if band is not None:  # the corrected setpoint, too, stops at the band's edges
-            out = band.clip(out, self._altitude, self.tracker.boost * self.nav.params.max_speed)
+            out = band.clip(out, self._altitude, limit)
         return out
 
     def _planar(self, r: float | None, h: float) -> float:
@@ -628,7 +642,7 @@ class _Flight:
                     self.message = f"left the geofence: {fence:.2f} m from the start > {self.geofence:g} m; hovering"
                     self._record(s, reading, disp)
                     return
-                self._send(self._command(u, None if first else disp))
+                self._send(self._command(u, None if first else disp, s.t - self.t_last))
                 self.periods += 1
                 d = self._record(s, reading, disp)
                 if progress is not None:
