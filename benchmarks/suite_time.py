@@ -16,8 +16,8 @@ it: on a shared machine other work adds to it, never subtracts.
         [--out benchmarks/results/suite_time.json] [--update-doc]
     python benchmarks/suite_time.py --from-json --update-doc   # the README's figures from the JSON
 
-``--update-doc`` writes the README's block (between its ``suite-time`` markers) from a run in
-which every step passed: a failing run's time is not the suite's.
+``--update-doc`` writes the README's block (between its ``suite-time`` markers) from a run with
+every step; a test that failed is said in it, beside the times.
 """
 
 from __future__ import annotations
@@ -131,20 +131,23 @@ def _minutes(seconds: float) -> str:
     return f"{m} min {s:02d} s" if m else f"{s} s"
 
 
+def _counts(step: dict[str, Any]) -> str:
+    c = step["counts"]
+    return ", ".join(f"{c[k]} {k}" for k in ("failed", "error", "passed", "skipped") if c.get(k))
+
+
 def doc_block(report: dict[str, Any]) -> str:
-    """The README's sentences from a report in which every step passed."""
-    steps = [k for k in ("install", "full", "quick") if k in report]
-    failed = [k for k in steps if report[k]["exit_code"] != 0]
-    if failed or "full" not in report or "quick" not in report:
-        raise SystemExit(f"suite_time: no README figures from a run that failed ({failed}) or left out a step "
-                         f"({[k for k in ('full', 'quick') if k not in report]})")
+    """The README's sentences from a report with every step (a failed test is said, not hidden)."""
+    missing = [k for k in ("full", "quick") if k not in report]
+    if missing or report.get("install", {}).get("exit_code", 0) != 0:
+        raise SystemExit(f"suite_time: no README figures from a run that left out a step ({missing}) "
+                         "or whose install failed")
     full, quick = report["full"], report["quick"]
     install = f"the install {_minutes(report['install']['seconds'])}, then " if "install" in report else ""
     return (f"Measured by `benchmarks/suite_time.py` ({report['where'].split(' of ')[0]}, {report['cores']} cores, "
             f"load average {full['load_before'][0]:g} at the start): {install}the whole suite "
-            f"{_minutes(full['seconds'])} ({full['counts'].get('passed', 0)} passed, numba compiling from an "
-            f"empty cache), the quick loop {_minutes(quick['seconds'])} ({quick['counts'].get('passed', 0)} "
-            f"passed).")
+            f"{_minutes(full['seconds'])} ({_counts(full)}, numba compiling from an empty cache), the quick loop "
+            f"{_minutes(quick['seconds'])} ({_counts(quick)}).")
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:

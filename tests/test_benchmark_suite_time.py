@@ -56,18 +56,21 @@ def test_the_readme_block_says_each_time_from_a_passing_run() -> None:
               "full": _step(285.4, passed=1669), "quick": _step(111.7, passed=1619)}
     text = doc_block(report)
     assert "a fresh clone, 2 cores, load average 1.5" in text
-    assert "the install 41 s" in text and "the whole suite 4 min 45 s (1669 passed" in text
+    assert "the install 41 s" in text and "the whole suite 4 min 45 s (1669 passed, numba" in text
     assert "the quick loop 1 min 52 s (1619 passed)" in text
 
 
 @pytest.mark.parametrize("broken", ["full", "quick"])
-def test_no_readme_figures_from_a_run_that_failed_or_left_a_step_out(broken: str) -> None:
+def test_a_failed_test_is_said_and_a_missing_step_refused(broken: str) -> None:
     report = {"where": "this checkout (/x)", "cores": 2, "full": _step(300.0), "quick": _step(100.0)}
-    report[broken]["exit_code"] = 1
-    with pytest.raises(SystemExit, match="failed"):
-        doc_block(report)
+    report[broken]["counts"] = {"failed": 1, "passed": 9}
+    assert "(1 failed, 9 passed" in doc_block(report)
     del report[broken]
     with pytest.raises(SystemExit, match="left out"):
+        doc_block(report)
+    report[broken] = _step(1.0)
+    report["install"] = _step(1.0, code=1)
+    with pytest.raises(SystemExit, match="install failed"):
         doc_block(report)
 
 
