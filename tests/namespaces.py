@@ -21,6 +21,7 @@ import subprocess
 from collections.abc import Sequence
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -64,3 +65,22 @@ def ardupilot_sitl_dir() -> Path:
     if why:
         pytest.skip(f"SITL runs in a private network namespace: {why}")
     return folder
+
+
+def run_sitl_driver(driver: Path, case: str, tmp: str, *, timeout: float) -> dict[str, Any]:
+    """``driver CASE OUT SITL`` (tests/vehicle/sitl_driver.py: one scripted SITL flight) inside a
+    private network namespace, in ``tmp``; the JSON it wrote to ``OUT``."""
+    import json
+    import sys
+
+    import rangedock
+
+    out = Path(tmp) / f"{case}.result.json"
+    env = dict(os.environ)
+    src = str(Path(rangedock.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join([src, str(driver.parent), env.get("PYTHONPATH", "")])
+    inner = f"ip link set lo up && exec {sys.executable} {driver} {case} {out} {ardupilot_sitl_dir()}"
+    proc = subprocess.run(["unshare", "-n", "sh", "-c", inner], capture_output=True, text=True, timeout=timeout,
+                          cwd=tmp, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(out.read_text())  # type: ignore[no-any-return]

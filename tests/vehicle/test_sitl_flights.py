@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from namespaces import ardupilot_sitl_dir
+from namespaces import run_sitl_driver
 
 import rangedock
 from rangedock.vehicle.ardupilot import ArduPilot
@@ -35,16 +35,7 @@ GUID_TIMEOUT = 3.0  # set by the driver [s]
 
 @cache
 def drive(case: str, tmp: str) -> dict[str, Any]:
-    sitl = ardupilot_sitl_dir()
-    out = Path(tmp) / f"{case}.result.json"
-    env = dict(os.environ)
-    src = str(Path(rangedock.__file__).resolve().parents[1])
-    env["PYTHONPATH"] = os.pathsep.join([src, env.get("PYTHONPATH", "")])
-    inner = f"ip link set lo up && exec {sys.executable} {DRIVER} {case} {out} {sitl}"
-    proc = subprocess.run(["unshare", "-n", "sh", "-c", inner], capture_output=True, text=True, timeout=300,
-                          cwd=tmp, env=env)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return json.loads(out.read_text())
+    return run_sitl_driver(DRIVER, case, tmp, timeout=300)
 
 
 @pytest.fixture(scope="module")

@@ -14,18 +14,12 @@ Each case runs sitl_driver.py in a private network namespace, as test_sitl_fligh
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 from functools import cache
 from pathlib import Path
 from typing import Any
 
 import pytest
-from namespaces import ardupilot_sitl_dir
-
-import rangedock
+from namespaces import run_sitl_driver
 
 pytestmark = pytest.mark.slow
 
@@ -35,16 +29,7 @@ GUIDED, LAND, LOITER = 4, 9, 5
 
 @cache
 def drive(case: str, tmp: str) -> dict[str, Any]:
-    sitl = ardupilot_sitl_dir()
-    out = Path(tmp) / f"{case}.result.json"
-    env = dict(os.environ)
-    src = str(Path(rangedock.__file__).resolve().parents[1])
-    env["PYTHONPATH"] = os.pathsep.join([src, str(DRIVER.parent), env.get("PYTHONPATH", "")])
-    inner = f"ip link set lo up && exec {sys.executable} {DRIVER} {case} {out} {sitl}"
-    proc = subprocess.run(["unshare", "-n", "sh", "-c", inner], capture_output=True, text=True, timeout=600,
-                          cwd=tmp, env=env)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    return json.loads(out.read_text())
+    return run_sitl_driver(DRIVER, case, tmp, timeout=600)
 
 
 @pytest.fixture(scope="module")
