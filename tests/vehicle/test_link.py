@@ -507,11 +507,12 @@ def test_a_target_vehicle_whose_link_went_quiet_gives_no_range() -> None:
 
 
 def _fast_vehicle(enc: Any, conns: list[socket.socket], heartbeat: Callable[[], bytes],
-                  on_message: Callable[[Any, float], None], running: list[bool]) -> Callable[[], None]:
+                  on_message: Callable[[Any, float], None], running: list[bool],
+                  step: float = 0.1, pause: float = 0.0) -> Callable[[], None]:
     """The loop of a vehicle peer (``_vehicle_peer``'s connection) whose clock runs at 20x: every
-    5 ms of wall time, 100 ms of its time pass and it sends ATTITUDE on that clock and a
-    heartbeat; every message it receives goes to ``on_message(msg, its time)``. Runs while
-    ``running[0]``."""
+    5 ms of wall time (plus ``pause``), ``step`` (100 ms) of its time pass and it sends ATTITUDE on
+    that clock and a heartbeat; every message it receives goes to ``on_message(msg, its time)``.
+    Runs while ``running[0]``."""
     import time
 
     from pymavlink.dialects.v20 import ardupilotmega as mav2
@@ -525,7 +526,7 @@ def _fast_vehicle(enc: Any, conns: list[socket.socket], heartbeat: Callable[[], 
         conn.settimeout(0.005)
         clock = 1.0
         while running[0]:
-            clock += 0.1
+            clock += step
             try:
                 conn.sendall(bytes(enc.attitude_encode(int(clock * 1000), 0, 0, 0, 0, 0, 0).pack(enc)) + heartbeat())
                 data = conn.recv(4096)
@@ -535,6 +536,8 @@ def _fast_vehicle(enc: Any, conns: list[socket.socket], heartbeat: Callable[[], 
                 return
             for msg in parser.parse_buffer(data) or []:
                 on_message(msg, clock)
+            if pause:
+                time.sleep(pause)
 
     return vehicle
 
@@ -769,8 +772,10 @@ def test_a_take_off_refused_in_the_air_suggests_airborne(in_the_air: bool) -> No
             ap.prepare(origin=(-35.0, 149.0, 584.0))
 
 
-def _hold_against(mode_after_first: int | None) -> tuple[list[tuple[float, list[float]]], int | None]:
-    """ArduPilot's hold against a peer whose clock runs at 20x (100 ms every 5 ms of wall time),
+def _hold_against(mode_after_first: int | None,
+                  step: float = 0.1, pause: float = 0.0) -> tuple[list[tuple[float, list[float]]], int | None]:
+    """ArduPilot's hold against a peer whose clock runs at 20x (``step``, 100 ms, every 5 ms of wall
+    time, plus ``pause``),
     GUIDED and armed; with ``mode_after_first``, the peer's heartbeat shows that mode once the
     first zero has arrived (the pilot took over). Returns (vehicle time, velocity) of each
     SET_POSITION_TARGET_LOCAL_NED received (its time_boot_ms stamp), and what hold() returned."""
@@ -801,7 +806,8 @@ def _hold_against(mode_after_first: int | None) -> tuple[list[tuple[float, list[
 
     try:
         link = MavlinkLink(f"tcp:127.0.0.1:{srv.getsockname()[1]}", connect_timeout=5.0, heartbeat_timeout=5.0)
-        thread = threading.Thread(target=_fast_vehicle(enc, conns, heartbeat, on_message, running), daemon=True)
+        thread = threading.Thread(target=_fast_vehicle(enc, conns, heartbeat, on_message, running, step, pause),
+                                  daemon=True)
         thread.start()
         link.wait_vehicle_time(0.5)
         sent = ArduPilot(link).hold()
@@ -828,6 +834,19 @@ def test_the_hold_is_a_stream_of_zero_velocity_one_a_period() -> None:
     # while this process waits for the CPU; a CI run saw 0.9 s between the first and the third.)
     stamps = np.array([t for t, _ in got])
     assert np.all(np.diff(stamps) >= ArduPilot.HOLD_INTERVAL - 1e-9)
+
+
+def test_the_hold_is_paced_from_the_last_command_when_the_clock_jumps() -> None:
+    """A vehicle clock that advances 3 periods a message, a message every 35 ms of wall time (a
+    lagging link on a loaded machine): each zero waits an interval after the one before it, so no
+    two go out on one sample (a grid counted from the first one released the rest in a burst, all
+    with the same stamp: a CI run of the corrupted-bytes SITL flight saw it after the take-off)."""
+    from rangedock.vehicle.ardupilot import ArduPilot
+
+    got, sent = _hold_against(None, step=0.3, pause=0.03)
+    assert sent == ArduPilot.HOLD_COMMANDS == len(got)
+    stamps = np.array([t for t, _ in got])
+    assert np.all(np.diff(stamps) >= ArduPilot.HOLD_INTERVAL - 1e-9), stamps
 
 
 def test_the_hold_stops_when_the_pilot_takes_over() -> None:

@@ -114,4 +114,6 @@ def test_a_take_off_lost_until_arducopter_disarms_is_armed_and_sent_again(workdi
     assert f["docked"]
     launch = f["launch"]
     assert launch["rearms"] >= 1 and launch["arm_sent"] >= 2  # disarmed by ArduCopter, armed again
-    assert launch["takeoff_sent"] > 14 and launch["takeoff_answered"] >= 1  # sent until one got through
+    # sent until one got through; its answer may be lost too (20 % down): the climb confirms it,
+    # not COMMAND_ACK (a CI run saw 17 sent, 0 answered, and the vehicle docked)
+    assert launch["takeoff_sent"] > 14 and launch["takeoff_answered"] <= launch["takeoff_sent"] - 14

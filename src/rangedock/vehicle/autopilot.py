@@ -260,16 +260,18 @@ class Autopilot(ABC):
         (None: a mode switch)."""
         link = self.link
         link.send_velocity((0.0, 0.0, 0.0))
-        sent, t0 = 1, link.vehicle_time
+        sent, last = 1, link.vehicle_time
         deadline = time.monotonic() + 1.0
         try:
             while sent < self.HOLD_COMMANDS and time.monotonic() < deadline:
                 link.pump(0.01)
                 if not self.commanding_allowed():
                     break  # theirs now: nothing more in their mode
-                if not link.vehicle_time - t0 < sent * self.HOLD_INTERVAL:  # (a nan clock: at once)
+                # an interval after the last one sent, not a grid from the first: a vehicle clock that
+                # jumped (a lagging link) must not release the rest in a burst on one sample
+                if not link.vehicle_time - last < self.HOLD_INTERVAL:  # (a nan clock: at once)
                     link.send_velocity((0.0, 0.0, 0.0))
-                    sent += 1
+                    sent, last = sent + 1, link.vehicle_time
         except LinkError:
             pass  # the first one went; the loop's own handling of a dead link follows
         return sent
