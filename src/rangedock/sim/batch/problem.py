@@ -76,6 +76,17 @@ def _landmark_arrays(scenario: Scenario) -> tuple[NDArray[np.float64], ...]:
     raise _unsupported(f"a landmark of type {type(lm).__name__}")
 
 
+def _read_only(table: ArrayLike) -> NDArray[np.float64]:
+    """A read-only C copy of ``table``. numba compiles a kernel apart for a read-only and a
+    writable array, and the excitation's samples are read-only where the scenario was made but
+    writable where it was unpickled (a process or Dask worker): each worker compiled the kernels
+    again (the per-world kernel: some 45 s cold) instead of loading the parent's from the cache.
+    Read-only everywhere, one compiled kernel serves every executor."""
+    out = np.array(table, dtype=float, order="C")
+    out.flags.writeable = False
+    return out
+
+
 def _per_world(value: Any, n: int, name: str, *, positive: bool) -> NDArray[np.float64]:
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
@@ -237,7 +248,7 @@ def make_problem(
         q0=q0,
         qhat0=qhat0,
         landmark=lm,
-        samples=np.ascontiguousarray(p.excitation.samples, dtype=float),
+        samples=_read_only(p.excitation.samples),
         period=float(p.period),
         steps=int(steps),
         d_eps=d_eps,
