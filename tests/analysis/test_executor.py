@@ -228,3 +228,19 @@ def test_pool_workers_end_when_the_process_that_made_them_is_killed(tmp_path) ->
             parent.kill()
             parent.wait()
         parent.stderr.close()
+
+
+def test_a_worker_whose_parent_died_before_it_started_ends_at_once() -> None:
+    # a spawned worker takes seconds to start on a loaded machine: a parent killed meanwhile never
+    # triggers the death signal (asked for only in the worker's initializer), so the initializer
+    # looks: a parent other than the one that made the pool means it is gone already (a CI run
+    # saw both pool workers of a killed parent still sleeping 20 s later)
+    import signal
+    import subprocess
+    import sys
+
+    code = ("import os, time\nfrom rangedock.analysis.executor import _end_with_parent\n"
+            "_end_with_parent(os.getppid())\nprint('alive', flush=True)\n"
+            "_end_with_parent(os.getppid() + 100000)\ntime.sleep(60)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.stdout == "alive\n" and proc.returncode == -signal.SIGTERM, proc.stderr

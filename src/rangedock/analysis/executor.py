@@ -334,7 +334,7 @@ def _map_on_processes(
     env = worker_environment(1)
     results: list[Any] = [None] * len(items)
     with ProcessPoolExecutor(max_workers=n, mp_context=multiprocessing.get_context("spawn"),
-                             initializer=_end_with_parent) as pool:
+                             initializer=_end_with_parent, initargs=(os.getpid(),)) as pool:
         with _environment(env):  # spawned workers inherit it; they all start at the first submit
             futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
         try:
@@ -349,14 +349,19 @@ def _map_on_processes(
     return results
 
 
-def _end_with_parent() -> None:
-    """In a pool worker: SIGTERM when the process that made the pool dies (Linux), so that a killed
-    Monte Carlo or campaign leaves no worker taking the items it had queued."""
+def _end_with_parent(parent: int) -> None:
+    """In a pool worker: SIGTERM when the process that made the pool (pid ``parent``) dies (Linux),
+    so that a killed Monte Carlo or campaign leaves no worker taking the items it had queued. A
+    parent that died before this ran (a spawned worker takes seconds to start on a loaded machine)
+    is seen here, after the request: the worker ends at once."""
+    import signal
+
     with contextlib.suppress(Exception):
         import ctypes
-        import signal
 
         ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    if os.getppid() != parent:  # adopted already: the parent is gone
+        os.kill(os.getpid(), signal.SIGTERM)
 
 
 def _map_on_client(
