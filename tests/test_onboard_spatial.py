@@ -115,8 +115,9 @@ def test_speed_tracking_brings_the_measured_speed_to_the_commanded_one_and_not_a
 
 
 def test_the_scale_is_the_inverse_of_the_vehicles_speed_gain_measured_over_a_cycle() -> None:
-    """A vehicle that flies g times its setpoint: after the start (one window) and one full
-    window, s = 1 / g, whether it flies short (drag) or long; before, s = 1."""
+    """A vehicle that flies g times its setpoint: once it moves (at once: g >= 1/2) and half a
+    window has been measured, s = 1 / g, whether it flies short (drag) or long; before, s = 1; a
+    vehicle that flies long (above U) is cut until its mean measured speed is back under U."""
     T, U, n = 0.1, 0.75, 36
     for g in (0.7, 1.3):
         tr = SpeedTracker(T, U, window=n)
@@ -126,10 +127,33 @@ def test_the_scale_is_the_inverse_of_the_vehicles_speed_gain_measured_over_a_cyc
         for _ in range(4 * n):
             c = tr.setpoint(u, g * T * c)
             scales.append(tr.scale)
-        assert scales[: 2 * n - 1] == [1.0] * (2 * n - 1)
+        assert scales[: n // 2] == [1.0] * (n // 2) and scales[n // 2] != 1.0  # the moving period, then n / 2
+        if g < 1:
+            assert scales[n // 2] == pytest.approx(1.0 / g)
+        else:  # 1.3 |u| > U: cut by the measured speed, below 1 / g, until the mean is back under U
+            assert scales[n // 2] == pytest.approx(U / (g * float(np.linalg.norm(u))) / g)
         assert tr.gain == pytest.approx(g) and tr.scale == pytest.approx(1.0 / g)
+        assert tr.mean_measured_speed <= U
         np.testing.assert_allclose(c, u / g)
         assert g * float(np.linalg.norm(c)) == pytest.approx(float(np.linalg.norm(u)))  # measured = commanded
+
+
+def test_a_vehicle_that_has_not_started_moving_is_not_yet_measured() -> None:
+    """The start from a hover: periods in which the vehicle moved less than half of its setpoint
+    teach no gain (its acceleration is not a lag of the swing); after one window it is measured
+    whatever its speed (a vehicle with heavy drag never reaches half the setpoint)."""
+    T, U, n = 0.1, 0.75, 20
+    u = np.array([U, 0.0])
+    for slow, g, start in ((5, 0.8, 5), (n + 5, 0.8, n - 1), (0, 0.3, n - 1)):
+        tr = SpeedTracker(T, U, window=n)
+        c = tr.setpoint(u, None)
+        scales = []
+        for k in range(3 * n):
+            c = tr.setpoint(u, (0.2 if k < slow else g) * T * c)
+            scales.append(tr.scale)
+        first = scales.index(next(s for s in scales if s != 1.0))
+        assert first == start + n // 2, (slow, g)  # the moving period, then half a window measured
+        assert tr.scale == pytest.approx(min(1.0 / g, tr.boost))
 
 
 def test_a_cycle_measured_above_u_scales_the_next_down_and_the_cuts_do_not_compound() -> None:

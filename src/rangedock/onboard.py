@@ -270,8 +270,8 @@ class SpeedTracker:
     flies its setpoints has G = 1 and gets u unchanged. The bound: at s = 1 / G the measured
     speed is the navigator's commanded speed, at most U; when the vehicle's gain changes faster
     than a cycle (the swing narrows as the estimate converges) and the last cycle was measured
-    above U, s is cut by U / that speed (relative to 1 / G, so cuts do not compound); and
-    ||c_k|| <= boost U.
+    above U, or the mean measured speed of the flight so far is above U, s is cut by U / that
+    speed (relative to 1 / G, so cuts do not compound); and ||c_k|| <= boost U.
 
     The scale acts on the whole command, not on each period's error vector: a per-period
     correction (the previous period's shortfall u_{k-1} - phi_k / T added to the setpoint, as
@@ -281,9 +281,11 @@ class SpeedTracker:
     most of SITL's periods on a loaded machine), and it lengthened
     the docking on SITL (docs/flight.md). The navigator and its guarantees are untouched: (7)
     still gives u_k with ||u_k|| <= U, and the estimator still sees the measured displacement
-    phi_k. A zero command (waiting, docked, FAULT: the hold) is sent as zero. Until the
-    vehicle has flown one whole window after its first command (the start from a hover, whose
-    acceleration is not a lag of the swing), s = 1.
+    phi_k. A zero command (waiting, docked, FAULT: the hold) is sent as zero. The start from a
+    hover, whose acceleration is not a lag of the swing, teaches nothing: the gain is measured
+    from the period after the first in which the vehicle moved half its setpoint (or after one
+    window, for a vehicle too slow ever to), and s = 1 until half a window (the excitation's
+    half-cycle K) has been measured; from then on over the last window, at most a whole one.
 
     Parameters
     ----------
@@ -313,6 +315,8 @@ class SpeedTracker:
         self._rows: deque[tuple[float, float, float]] = deque()  # (|phi|, |c| dt, dt) of the window
         self._sums = [0.0, 0.0, 0.0]
         self._seen = 0
+        self._moving = False
+        self._ready = max(1, self.window // 2)
         self.scale = 1.0
         self.measured_speed_sum = 0.0
         self.commanded_speed_sum = 0.0
@@ -320,8 +324,8 @@ class SpeedTracker:
 
     @property
     def gain(self) -> float:
-        """The vehicle's measured speed gain G over the window (nan until the window is full)."""
-        if len(self._rows) < self.window or not self._sums[1] > 0.0:
+        """The vehicle's measured speed gain G over the window (nan until half a window is measured)."""
+        if len(self._rows) < self._ready or not self._sums[1] > 0.0:
             return math.nan
         return self._sums[0] / self._sums[1]
 
@@ -347,9 +351,12 @@ class SpeedTracker:
             self.commanded_speed_sum += asked
             self.periods += 1
             self._seen += 1
-            if self._seen > self.window:  # the start from a hover left out
-                self._push(moved, float(np.sqrt(sent @ sent)) * dt, dt)
-            if len(self._rows) == self.window:
+            setpoint = float(np.sqrt(sent @ sent))
+            if self._moving:  # the start from a hover left out
+                self._push(moved, setpoint * dt, dt)
+            else:
+                self._moving = self._seen >= self.window or moved >= 0.5 * setpoint * dt
+            if len(self._rows) >= self._ready:
                 self._update_scale()
         return self._scaled(u)
 
@@ -368,8 +375,11 @@ class SpeedTracker:
         if not (moved > 0.0 and asked > 0.0 and time_ > 0.0):
             return
         scale = asked / moved  # 1 / G
-        speed = moved / time_
-        if speed > self.max_speed:  # the bound: a cycle measured above U scales the next one down by as much
+        # the bound: a window measured above U scales the next one down by as much, and so does a
+        # flight whose mean measured speed so far is above U (a vehicle whose speed swings from
+        # cycle to cycle, as PX4's does on its EKF's velocity errors, overshoots in some)
+        speed = max(moved / time_, self.mean_measured_speed if self.periods else 0.0)
+        if speed > self.max_speed:
             scale *= self.max_speed / speed
         self.scale = min(max(scale, 1.0 / self.boost), self.boost)
 

@@ -76,14 +76,14 @@ def test_docking_flight_with_corrupted_bytes(workdir: str) -> None:
     _assert_fresh(r["commands"][:-hold])
     assert [c[1:4] for c in r["commands"][-hold:]] == [[0.0, 0.0, 0.0]] * hold
     # speed tracking, on by default: the setpoint is the command scaled (1 for the start and the
-    # first cycle), never beyond 2 U, the mean measured speed not above U
+    # first half cycle), never beyond 2 U, the mean measured speed not above U
     assert f["speed_tracking"] is True and f["mean_measured_speed_mps"] <= f["max_speed_mps"]
     assert f["max_setpoint_mps"] <= 2 * f["max_speed_mps"] * (1 + 1e-9)
     cmd, sp = _commands_and_setpoints(f["log"])
     moving = np.linalg.norm(cmd, axis=1) > 0
     scale = np.linalg.norm(sp[moving], axis=1) / np.linalg.norm(cmd[moving], axis=1)
     np.testing.assert_allclose(sp[moving], cmd[moving] * scale[:, None], atol=1e-9)  # the direction kept
-    np.testing.assert_allclose(scale[:72], 1.0)  # 2 x the excitation's 36 periods
+    np.testing.assert_allclose(scale[:18], 1.0)  # at least half the excitation's 36 periods measured first
     assert np.all((scale >= 0.5) & (scale <= 2.0)) and np.any(np.abs(scale - 1.0) > 0.02)
 
 
