@@ -270,8 +270,9 @@ class SpeedTracker:
     flies its setpoints has G = 1 and gets u unchanged. The bound: at s = 1 / G the measured
     speed is the navigator's commanded speed, at most U; when the vehicle's gain changes faster
     than a cycle (the swing narrows as the estimate converges) and the last cycle was measured
-    above U, or the mean measured speed of the flight so far is above U, s is cut by U / that
-    speed (relative to 1 / G, so cuts do not compound); and ||c_k|| <= boost U.
+    above U, s is cut by U / that speed (relative to 1 / G, so cuts do not compound); the next
+    window may also fly no faster than brings the flight's mean measured speed (its path over its
+    time) back to U by its end; and ||c_k|| <= boost U.
 
     The scale acts on the whole command, not on each period's error vector: a per-period
     correction (the previous period's shortfall u_{k-1} - phi_k / T added to the setpoint, as
@@ -318,7 +319,8 @@ class SpeedTracker:
         self._moving = False
         self._ready = max(1, self.window // 2)
         self.scale = 1.0
-        self.measured_speed_sum = 0.0
+        self.measured_path = 0.0  # [m] and [s] over the commanded periods
+        self.measured_time = 0.0
         self.commanded_speed_sum = 0.0
         self.periods = 0
 
@@ -347,7 +349,8 @@ class SpeedTracker:
         asked = float(np.sqrt(last @ last))
         if asked > 0.0:  # a period we commanded: it counts, and it teaches the gain
             moved = float(np.sqrt(phi @ phi))
-            self.measured_speed_sum += moved / dt
+            self.measured_path += moved
+            self.measured_time += dt
             self.commanded_speed_sum += asked
             self.periods += 1
             self._seen += 1
@@ -375,13 +378,16 @@ class SpeedTracker:
         if not (moved > 0.0 and asked > 0.0 and time_ > 0.0):
             return
         scale = asked / moved  # 1 / G
-        # the bound: a window measured above U scales the next one down by as much, and so does a
-        # flight whose mean measured speed so far is above U (a vehicle whose speed swings from
-        # cycle to cycle, as PX4's does on its EKF's velocity errors, overshoots in some)
-        speed = max(moved / time_, self.mean_measured_speed if self.periods else 0.0)
-        if speed > self.max_speed:
-            scale *= self.max_speed / speed
-        self.scale = min(max(scale, 1.0 / self.boost), self.boost)
+        U = self.max_speed
+        # the bound: a window measured above U scales the next one down by as much; and the flight's
+        # budget: the next window may fly at most the speed that brings the mean measured speed of
+        # the flight, path over time, back to U by its end (a vehicle whose speed swings from cycle
+        # to cycle, as PX4 SIH's does with its EKF's velocity errors, overshoots in some, and 1 / G
+        # of the last window is then, on average, too much for the next)
+        ahead = self.window * self.period
+        budget = (U * (self.measured_time + ahead) - self.measured_path) / ahead
+        factor = min(1.0, U / (moved / time_), max(budget, 0.0) / U)
+        self.scale = min(max(scale * factor, 1.0 / self.boost), self.boost)
 
     def _scaled(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         if not float(u @ u) > 0.0:
@@ -397,5 +403,6 @@ class SpeedTracker:
 
     @property
     def mean_measured_speed(self) -> float:
-        """Mean measured speed over the commanded periods [m/s] (nan before any)."""
-        return self.measured_speed_sum / self.periods if self.periods else math.nan
+        """Mean measured speed over the commanded periods, their path over their time [m/s] (nan
+        before any)."""
+        return self.measured_path / self.measured_time if self.measured_time > 0.0 else math.nan
