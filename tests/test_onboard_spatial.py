@@ -214,3 +214,21 @@ def test_a_one_sided_band_limits_only_its_edge() -> None:
     for edges in ((-math.inf, -math.inf), (math.inf, math.inf), (math.inf, 2.0)):  # open only outwards
         with pytest.raises(ParameterError, match="must be finite"):
             AltitudeBand(*edges)
+
+
+def test_a_vehicle_flying_more_than_boost_times_its_setpoint_is_still_brought_under_u() -> None:
+    """The U bound acts after the clip of 1 / G: a vehicle that flies 2.5 times its setpoint (a
+    velocity loop overshooting whole cycles, as PX4 SIH's did) would fly 1.25 U at the clip's
+    floor of 1 / 2; the cut takes the scale below the floor until the flight's mean measured
+    speed is back under U, and holds it there."""
+    T, U, n = 0.1, 0.75, 20
+    tr = SpeedTracker(T, U, window=n)
+    u = np.array([U, 0.0])
+    c = tr.setpoint(u, None)
+    means = []
+    for _ in range(10 * n):
+        c = tr.setpoint(u, 2.5 * T * c)
+        means.append(tr.mean_measured_speed)
+    assert tr.scale < 1.0 / tr.boost
+    assert max(means[4 * n:]) <= U * (1 + 1e-9)  # back under U within a few windows, and kept there
+    assert means[-1] == pytest.approx(U, rel=0.05)  # not parked: it flies U on average

@@ -263,16 +263,18 @@ class SpeedTracker:
 
         G = sum |phi_j| / sum |c_{j-1}| dt_j,
 
-    and sends c_k = s_k u_k with s_k = 1 / G, clipped to [1 / boost, boost]: the navigator's
-    command scaled so that the measured path over a cycle is the commanded one. A whole cycle,
-    because the speed a lagging vehicle loses depends on where in the swing it is; over one
-    cycle it is the vehicle's attenuation of the excitation. Nothing is tuned: a vehicle that
+    and sends c_k = s_k u_k with s_k = 1 / G, at most ``boost``: the navigator's command scaled
+    so that the measured path over a cycle is the commanded one. A whole cycle, because the speed
+    a lagging vehicle loses depends on where in the swing it is; over one cycle it is the
+    vehicle's attenuation of the excitation. Nothing is tuned: a vehicle that
     flies its setpoints has G = 1 and gets u unchanged. The bound: at s = 1 / G the measured
     speed is the navigator's commanded speed, at most U; when the vehicle's gain changes faster
     than a cycle (the swing narrows as the estimate converges) and the last cycle was measured
-    above U, s is cut by U / that speed (relative to 1 / G, so cuts do not compound); the next
-    window may also fly no faster than brings the flight's mean measured speed (its path over its
-    time) back to U by its end; and ||c_k|| <= boost U.
+    above U, s is cut by U / that speed (relative to 1 / G, so cuts do not compound); once the
+    flight's mean measured speed (its path over its time) is above U, the vehicle may fly no
+    faster than brings it back to U by a deadline one window later; and ||c_k|| <= boost U. The
+    scale has no floor: below 1 it slows the vehicle, which is safe, and a vehicle flying more
+    than ``boost`` times its setpoint is still brought under U.
 
     The scale acts on the whole command, not on each period's error vector: a per-period
     correction (the previous period's shortfall u_{k-1} - phi_k / T added to the setpoint, as
@@ -318,6 +320,7 @@ class SpeedTracker:
         self._seen = 0
         self._moving = False
         self._ready = max(1, self.window // 2)
+        self._deadline: float | None = None  # [s] of measured time: the mean back under U by then
         self.scale = 1.0
         self.measured_path = 0.0  # [m] and [s] over the commanded periods
         self.measured_time = 0.0
@@ -380,14 +383,23 @@ class SpeedTracker:
         scale = asked / moved  # 1 / G
         U = self.max_speed
         # the bound: a window measured above U scales the next one down by as much; and the flight's
-        # budget: the next window may fly at most the speed that brings the mean measured speed of
-        # the flight, path over time, back to U by its end (a vehicle whose speed swings from cycle
-        # to cycle, as PX4 SIH's does with its EKF's velocity errors, overshoots in some, and 1 / G
-        # of the last window is then, on average, too much for the next)
-        ahead = self.window * self.period
-        budget = (U * (self.measured_time + ahead) - self.measured_path) / ahead
-        factor = min(1.0, U / (moved / time_), max(budget, 0.0) / U)
-        self.scale = min(max(scale * factor, 1.0 / self.boost), self.boost)
+        # budget: once the mean measured speed of the flight (path over time) is above U, the
+        # vehicle may fly at most the speed that brings it back to U a window later (a vehicle whose
+        # speed swings from cycle to cycle, as PX4 SIH's does, overshoots in some, and 1 / G of the
+        # last window is then, on average, too much for the next)
+        factor = min(1.0, U / (moved / time_))
+        t, path = self.measured_time, self.measured_path
+        if path <= U * t:
+            self._deadline = None  # the mean is at most U: no budget to keep (it would allow >= U)
+        else:  # back to U by a fixed deadline a window ahead (a receding one is only approached)
+            if self._deadline is None or t >= self._deadline:
+                self._deadline = t + self.window * self.period
+            budget = (U * self._deadline - path) / max(self._deadline - t, self.period)
+            factor = min(factor, max(budget, 0.0) / U)
+        # only the boost is bounded: a scale below 1 slows the vehicle, which is always safe, and a
+        # vehicle that flies more than twice its setpoint (a velocity loop overshooting for whole
+        # cycles) must still be brought under U
+        self.scale = min(scale, self.boost) * factor
 
     def _scaled(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         if not float(u @ u) > 0.0:
