@@ -113,6 +113,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="an empty numba cache for every run (the full run of a clone always has one)")
     ap.add_argument("--out", type=Path, help=f"also write the JSON to this file (with --from-json: read it; "
                                               f"default {RESULTS.relative_to(REPO)})")
+    ap.add_argument("--workers", type=int, metavar="N",
+                    help="pytest-xdist workers (-n N appended to the timed commands; default: the README's -n auto)")
     ap.add_argument("--update-doc", action="store_true", help="write the README's block from the figures")
     ap.add_argument("--from-json", action="store_true", help="no run: the figures of --out")
     args = ap.parse_args(argv)
@@ -121,6 +123,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         return args
     if args.skip_full and args.skip_quick:
         ap.error("nothing to time: --skip-full and --skip-quick together")
+    if args.workers is not None and args.workers < 0:
+        ap.error(f"--workers must be >= 0, got {args.workers}")
+    if args.workers is not None and args.update_doc:
+        ap.error("--update-doc writes the README's command's figures: not with --workers")
     if args.here and not (REPO / ".venv" / "bin" / "python").exists():
         ap.error(f"--here needs the README's environment: no {REPO / '.venv' / 'bin' / 'python'}")
     return args
@@ -159,6 +165,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         return report
     cmds = commands()
     report: dict[str, Any] = {"benchmark": "suite_time", "cores": os.cpu_count(), "python": sys.version.split()[0]}
+    if args.workers is not None:
+        cmds = {**cmds, **{k: f"{cmds[k]} -n {args.workers}" for k in ("full", "quick")}}
+        report["workers"] = args.workers
     with tempfile.TemporaryDirectory(prefix="rangedock-suite-time-") as tmp:
         work = Path(tmp)
         cache = work / "numba-cache"

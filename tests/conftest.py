@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 from pathlib import Path
 
 import pytest
@@ -33,6 +34,12 @@ from hypothesis import HealthCheck, settings
 # default in an exec'd child; only "ignored" is inherited).
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
+
+# The suite keeps its bytecode where PYTHONDONTWRITEBYTECODE is set (as on some CI machines and
+# sandboxes): pytest then rewrites the assertions of every test module again in every worker on
+# every run (about half of a worker's collection), and each of the suite's own rangedock
+# processes compiles rangedock's sources again. What is written is __pycache__, which git ignores.
+sys.dont_write_bytecode = False
 
 settings.register_profile(
     "ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True
@@ -71,9 +78,10 @@ FIRST = (
 
 def pytest_xdist_auto_num_workers(config: pytest.Config) -> int:
     """``-n auto``: a worker per core, and one more unless the flights are left out
-    (``-m "not sitl and not ros"``). The flights' worker mostly waits on their clocks (SITL at 20x
-    uses about a third of a core, a ROS 2 flight runs in real time): the extra worker takes the
-    CPU they leave, and the flights, at nice -10, are not slowed by it."""
+    (``-m "not sitl and not ros"``). The flights' worker mostly waits on their clocks (a ROS 2
+    flight runs in real time, SITL at 20x): the extra worker takes the CPU they leave, and the
+    flights, at nice -10, are not slowed by it. Without them the suite is CPU-bound, and a third
+    worker on 2 cores gained nothing (``benchmarks/suite_time.py --workers``; docs/testing.md)."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     expr = " ".join((config.getoption("markexpr") or "").split())
     return cores if "not sitl" in expr and "not ros" in expr else cores + 1

@@ -29,9 +29,11 @@ def test_options() -> None:
     assert not (args.here or args.skip_full or args.skip_quick or args.fresh_cache) and args.out is None
     args = parse_args(["--skip-full", "--fresh-cache", "--out", "t.json"])
     assert args.skip_full and args.fresh_cache and str(args.out) == "t.json"
+    assert args.workers is None and parse_args(["--workers", "3"]).workers == 3
 
 
-@pytest.mark.parametrize("argv", [["--skip-full", "--skip-quick"], ["--minutes", "3"]])
+@pytest.mark.parametrize("argv", [["--skip-full", "--skip-quick"], ["--minutes", "3"], ["--workers", "-1"],
+                                  ["--workers", "2", "--update-doc"]])
 def test_bad_options_exit_2(argv, capsys) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(SystemExit) as exc:
         parse_args(argv)
