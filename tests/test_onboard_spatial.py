@@ -217,10 +217,10 @@ def test_a_one_sided_band_limits_only_its_edge() -> None:
 
 
 def test_a_vehicle_flying_more_than_boost_times_its_setpoint_is_still_brought_under_u() -> None:
-    """The U bound acts after the clip of 1 / G: a vehicle that flies 2.5 times its setpoint (a
-    velocity loop overshooting whole cycles, as PX4 SIH's did) would fly 1.25 U at the clip's
-    floor of 1 / 2; the cut takes the scale below the floor until the flight's mean measured
-    speed is back under U, and holds it there."""
+    """The scale has no floor: a vehicle that flies 2.5 times its setpoint (a velocity loop
+    overshooting whole cycles, as PX4 SIH's did) flew 1.25 U at the old floor of 1 / boost; now
+    the scale goes below it, the start at scale 1 (before the gain is known) is paid back by the
+    budget's fixed deadline, and the flight's mean measured speed stays at most U from then on."""
     T, U, n = 0.1, 0.75, 20
     tr = SpeedTracker(T, U, window=n)
     u = np.array([U, 0.0])

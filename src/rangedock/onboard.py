@@ -397,8 +397,8 @@ class SpeedTracker:
             budget = (U * self._deadline - path) / max(self._deadline - t, self.period)
             factor = min(factor, max(budget, 0.0) / U)
         # only the boost is bounded: a scale below 1 slows the vehicle, which is always safe, and a
-        # vehicle that flies more than twice its setpoint (a velocity loop overshooting for whole
-        # cycles) must still be brought under U
+        # vehicle that flies more than ``boost`` times its setpoint (a velocity loop overshooting
+        # for whole cycles) must still be brought under U
         self.scale = min(scale, self.boost) * factor
 
     def _scaled(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
