@@ -293,9 +293,9 @@ class SpeedTracker:
     Parameters
     ----------
     period : float
-        T [s].
+        The control period T [s], the navigator's.
     max_speed : float
-        U [m/s].
+        The navigator's speed bound U [m/s], which the mean measured speed is kept under.
     window : int
         Periods over which the speed gain is measured: the excitation's cycle 2K (the
         ``Excitation.period`` of the navigator's params; default 36, the planar excitation's).
