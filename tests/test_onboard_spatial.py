@@ -216,19 +216,42 @@ def test_a_one_sided_band_limits_only_its_edge() -> None:
             AltitudeBand(*edges)
 
 
-def test_a_vehicle_flying_more_than_boost_times_its_setpoint_is_still_brought_under_u() -> None:
-    """The scale has no floor: a vehicle that flies 2.5 times its setpoint (a velocity loop
-    overshooting whole cycles, as PX4 SIH's did) flew 1.25 U at the old floor of 1 / boost; now
-    the scale goes below it, the start at scale 1 (before the gain is known) is paid back by the
-    budget's fixed deadline, and the flight's mean measured speed stays at most U from then on."""
-    T, U, n = 0.1, 0.75, 20
+@pytest.mark.parametrize("n", [20, 36])
+@pytest.mark.parametrize("g", [2.5, 3.0, 4.0, 5.0])
+def test_a_vehicle_flying_more_than_boost_times_its_setpoint_is_still_brought_under_u(g: float, n: int) -> None:
+    """The U bound has no floor: a vehicle that flies g > boost times its setpoint (a velocity loop
+    overshooting whole cycles, as PX4 SIH's did) flew g / 2 U at the old floor of 1 / boost; now
+    s = 1 / g, the start at scale 1 (before the gain is known) is paid back by the budget's fixed
+    deadline, by a hover if it must (never a hover for good: the periods sent as zero teach no
+    gain), and the flight's mean measured speed stays at most U from then on."""
+    T, U = 0.1, 0.75
     tr = SpeedTracker(T, U, window=n)
     u = np.array([U, 0.0])
     c = tr.setpoint(u, None)
     means = []
-    for _ in range(10 * n):
-        c = tr.setpoint(u, 2.5 * T * c)
+    for _ in range(400):
+        c = tr.setpoint(u, g * T * c)
         means.append(tr.mean_measured_speed)
-    assert tr.scale < 1.0 / tr.boost
-    assert max(means[4 * n:]) <= U * (1 + 1e-9)  # back under U within a few windows, and kept there
+    assert tr.scale == pytest.approx(1.0 / g) and tr.scale < 1.0 / tr.boost
+    assert max(means[200:]) <= U * (1 + 1e-9)  # back under U, and kept there
     assert means[-1] == pytest.approx(U, rel=0.05)  # not parked: it flies U on average
+
+
+def test_a_gain_measured_on_the_odometrys_noise_does_not_shrink_the_setpoint_to_nothing() -> None:
+    """A small command (the vertical part of a 3D flight near its height) whose displacements are
+    mostly the odometry's noise reads as a large gain; 1 / G is clipped at 1 / boost, and the U
+    bound, scaled by the window's mean command, does not bite at a speed far below U: when the
+    command grows the vehicle flies it (an unclipped 1 / G had shrunk to 1e-4 of it)."""
+    T, U = 0.1, 0.75
+    rng = np.random.default_rng(5)
+    tr = SpeedTracker(T, U, window=36)
+    v = 0.0  # a first-order lag of 0.7 s
+    scales = []
+    for k in range(700):
+        u = np.array([0.02 if k < 400 else 0.4])
+        c = tr.setpoint(u, None if k == 0 else np.array([v * T + rng.normal(0.0, 0.01)]))
+        v += (T / 0.7) * (float(c[0]) - v)
+        scales.append(tr.scale)
+    assert min(scales) >= 1.0 / tr.boost
+    assert tr.mean_measured_speed > 0.1  # a collapsed scale left it near 0.02 m/s
+    assert v > 0.9 * 0.4

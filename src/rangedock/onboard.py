@@ -263,8 +263,8 @@ class SpeedTracker:
 
         G = sum |phi_j| / sum |c_{j-1}| dt_j,
 
-    and sends c_k = s_k u_k with s_k = 1 / G, at most ``boost``: the navigator's command scaled
-    so that the measured path over a cycle is the commanded one. A whole cycle, because the speed
+    and sends c_k = s_k u_k with s_k = 1 / G, clipped to [1 / boost, boost]: the navigator's
+    command scaled so that the measured path over a cycle is the commanded one. A whole cycle, because the speed
     a lagging vehicle loses depends on where in the swing it is; over one cycle it is the
     vehicle's attenuation of the excitation. Nothing is tuned: a vehicle that
     flies its setpoints has G = 1 and gets u unchanged. The bound: at s = 1 / G the measured
@@ -272,9 +272,12 @@ class SpeedTracker:
     than a cycle (the swing narrows as the estimate converges) and the last cycle was measured
     above U, s is cut by U / that speed (relative to 1 / G, so cuts do not compound); once the
     flight's mean measured speed (its path over its time) is above U, the vehicle may fly no
-    faster than brings it back to U by a deadline one window later; and ||c_k|| <= boost U. The
-    scale has no floor: below 1 it slows the vehicle, which is safe, and a vehicle flying more
-    than ``boost`` times its setpoint is still brought under U.
+    faster than brings it back to U by a deadline one window later (zero, a hover, if it must);
+    and ||c_k|| <= boost U. The clip bounds the correction, not the bound: a vehicle flying more
+    than ``boost`` times its setpoint gets s = U / (G u_mean) below 1 / boost (u_mean: the
+    window's mean command), while a gain mismeasured on a small setpoint (the odometry's noise
+    as large as the motion) cannot shrink s below 1 / boost. In 3D, ``fly`` runs one tracker for
+    the horizontal and one for the vertical part: U bounds each part's mean measured speed.
 
     The scale acts on the whole command, not on each period's error vector: a per-period
     correction (the previous period's shortfall u_{k-1} - phi_k / T added to the setpoint, as
@@ -295,7 +298,8 @@ class SpeedTracker:
     period : float
         The control period T [s], the navigator's.
     max_speed : float
-        The navigator's speed bound U [m/s], which the mean measured speed is kept under.
+        The navigator's speed bound U [m/s]: the flight's mean measured speed is brought back
+        under it by a deadline a window after it went above.
     window : int
         Periods over which the speed gain is measured: the excitation's cycle 2K (the
         ``Excitation.period`` of the navigator's params; default 36, the planar excitation's).
@@ -315,8 +319,8 @@ class SpeedTracker:
     def reset(self) -> None:
         self._last: NDArray[np.float64] | None = None
         self._sent: NDArray[np.float64] | None = None
-        self._rows: deque[tuple[float, float, float]] = deque()  # (|phi|, |c| dt, dt) of the window
-        self._sums = [0.0, 0.0, 0.0]
+        self._rows: deque[tuple[float, float, float, float]] = deque()  # (|phi|, |c| dt, dt, |u| dt)
+        self._sums = [0.0, 0.0, 0.0, 0.0]
         self._seen = 0
         self._moving = False
         self._ready = max(1, self.window // 2)
@@ -358,35 +362,42 @@ class SpeedTracker:
             self.periods += 1
             self._seen += 1
             setpoint = float(np.sqrt(sent @ sent))
-            if self._moving:  # the start from a hover left out
-                self._push(moved, setpoint * dt, dt)
+            if self._moving:  # the start from a hover left out, and a period sent as zero (the
+                if setpoint > 0.0:  # budget's pause) teaches no gain
+                    self._push(moved, setpoint * dt, dt, asked * dt)
             else:
                 self._moving = self._seen >= self.window or moved >= 0.5 * setpoint * dt
             if len(self._rows) >= self._ready:
                 self._update_scale()
         return self._scaled(u)
 
-    def _push(self, moved: float, asked: float, dt: float) -> None:
-        row = (moved, asked, dt)
-        self._rows.append(row)
-        for i in range(3):
-            self._sums[i] += row[i]
+    def _push(self, moved: float, asked: float, dt: float, commanded: float) -> None:
+        self._rows.append((moved, asked, dt, commanded))
         if len(self._rows) > self.window:
-            old = self._rows.popleft()
-            for i in range(3):
-                self._sums[i] -= old[i]
+            self._rows.popleft()
+        # summed afresh (a window is a few dozen rows): a running sum's rounding residue, once the
+        # rows it added are gone, is a gain from nothing
+        self._sums = [math.fsum(col) for col in zip(*self._rows, strict=True)]
 
     def _update_scale(self) -> None:
-        moved, asked, time_ = self._sums
-        if not (moved > 0.0 and asked > 0.0 and time_ > 0.0):
+        moved, asked, time_, commanded = self._sums
+        if not (moved > 0.0 and asked > 0.0 and time_ > 0.0 and commanded > 0.0):
             return
-        scale = asked / moved  # 1 / G
         U = self.max_speed
-        # the bound: a window measured above U scales the next one down by as much; and the flight's
-        # budget: once the mean measured speed of the flight (path over time) is above U, the
-        # vehicle may fly at most the speed that brings it back to U a window later (a vehicle whose
-        # speed swings from cycle to cycle, as PX4 SIH's does, overshoots in some, and 1 / G of the
-        # last window is then, on average, too much for the next)
+        inverse = asked / moved  # 1 / G
+        # the correction 1 / G is clipped to [1 / boost, boost] (a gain measured on a small setpoint
+        # is mostly the odometry's noise: unclipped, 1 / G shrinks the setpoint, which shrinks it
+        # further); the U bound is not a correction and has no floor: the scale at which the
+        # window's mean command, at the window's gain, measures U (a vehicle flying 2.5 times its
+        # setpoint gets 1 / 2.5)
+        bound = inverse * U / (commanded / time_)
+        scale = min(max(inverse, 1.0 / self.boost), self.boost, bound)
+        # a window measured above U scales the next one down by as much (its gain changed within
+        # it); and the flight's budget: once the mean measured speed of the flight (path over
+        # time) is above U, the vehicle may fly at most the speed that brings it back to U a
+        # window later (a vehicle whose speed swings from cycle to cycle, as PX4 SIH's does,
+        # overshoots in some, and 1 / G of the last window is then, on average, too much for
+        # the next); at a budget of zero the setpoint is zero until the mean is back at U
         factor = min(1.0, U / (moved / time_))
         t, path = self.measured_time, self.measured_path
         if path <= U * t:
@@ -396,10 +407,7 @@ class SpeedTracker:
                 self._deadline = t + self.window * self.period
             budget = (U * self._deadline - path) / max(self._deadline - t, self.period)
             factor = min(factor, max(budget, 0.0) / U)
-        # only the boost is bounded: a scale below 1 slows the vehicle, which is always safe, and a
-        # vehicle that flies more than ``boost`` times its setpoint (a velocity loop overshooting
-        # for whole cycles) must still be brought under U
-        self.scale = min(scale, self.boost) * factor
+        self.scale = scale * factor
 
     def _scaled(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         if not float(u @ u) > 0.0:
