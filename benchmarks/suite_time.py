@@ -13,11 +13,13 @@ Each figure is wall time, with the machine's load average (``os.getloadavg``) be
 it: on a shared machine other work adds to it, never subtracts.
 
     python benchmarks/suite_time.py [--here] [--skip-full] [--skip-quick] [--fresh-cache] \\
-        [--out benchmarks/results/suite_time.json] [--update-doc]
+        [--workers N] [--out benchmarks/results/suite_time.json] [--update-doc]
     python benchmarks/suite_time.py --from-json --update-doc   # the README's figures from the JSON
 
 ``--update-doc`` writes the README's block (between its ``suite-time`` markers) from a run with
-every step; a test that failed is said in it, beside the times.
+every step; a test that failed is said in it, beside the times. ``--workers N`` appends ``-n N``
+to both pytest commands (not to the install): its figures are not the README's command's, and
+are never written into the README.
 """
 
 from __future__ import annotations
@@ -71,6 +73,13 @@ def outcome(output: str) -> dict[str, int]:
                                   lines[-1]):
             counts[what.rstrip("s") if what in ("errors", "warnings") else what] = int(n)
     return counts
+
+
+def with_workers(cmds: dict[str, str], workers: int | None) -> dict[str, str]:
+    """``cmds`` with ``-n workers`` appended to the two pytest commands (None: as they are)."""
+    if workers is None:
+        return dict(cmds)
+    return {**cmds, **{k: f"{cmds[k]} -n {workers}" for k in ("full", "quick")}}
 
 
 def _load() -> list[float]:
@@ -144,6 +153,8 @@ def _counts(step: dict[str, Any]) -> str:
 
 def doc_block(report: dict[str, Any]) -> str:
     """The README's sentences from a report with every step (a failed test is said, not hidden)."""
+    if report.get("workers") is not None:
+        raise SystemExit(f"suite_time: a run on {report['workers']} workers (--workers) is not the README's command")
     missing = [k for k in ("full", "quick") if k not in report]
     if missing or report.get("install", {}).get("exit_code", 0) != 0:
         raise SystemExit(f"suite_time: no README figures from a run that left out a step ({missing}) "
@@ -166,7 +177,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     cmds = commands()
     report: dict[str, Any] = {"benchmark": "suite_time", "cores": os.cpu_count(), "python": sys.version.split()[0]}
     if args.workers is not None:
-        cmds = {**cmds, **{k: f"{cmds[k]} -n {args.workers}" for k in ("full", "quick")}}
+        cmds = with_workers(cmds, args.workers)
         report["workers"] = args.workers
     with tempfile.TemporaryDirectory(prefix="rangedock-suite-time-") as tmp:
         work = Path(tmp)

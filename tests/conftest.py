@@ -37,8 +37,9 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
 
 # The suite keeps its bytecode where PYTHONDONTWRITEBYTECODE is set (as on some CI machines and
 # sandboxes): pytest then rewrites the assertions of every test module again in every worker on
-# every run (about half of a worker's collection), and each of the suite's own rangedock
-# processes compiles rangedock's sources again. What is written is __pycache__, which git ignores.
+# every run (about half of a worker's collection), and the suite's own rangedock processes (which
+# read bytecode, but inherit the variable) compile rangedock's sources again. What is written is
+# __pycache__, which git ignores.
 sys.dont_write_bytecode = False
 
 settings.register_profile(

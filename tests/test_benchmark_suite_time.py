@@ -2,7 +2,17 @@
 names, and reads pytest's closing line (the suite itself is timed by running the script)."""
 
 import pytest
-from suite_time import QUICK_MARKERS, README, RESULTS, commands, doc_block, outcome, parse_args, readme_test_command
+from suite_time import (
+    QUICK_MARKERS,
+    README,
+    RESULTS,
+    commands,
+    doc_block,
+    outcome,
+    parse_args,
+    readme_test_command,
+    with_workers,
+)
 
 
 def test_the_timed_commands_are_the_readmes() -> None:
@@ -80,3 +90,14 @@ def test_from_json_needs_no_run(tmp_path) -> None:  # type: ignore[no-untyped-de
     args = parse_args(["--from-json", "--update-doc", "--out", str(tmp_path / "s.json")])
     assert args.from_json and args.update_doc and str(args.out).endswith("s.json")
     assert parse_args(["--from-json"]).out == RESULTS
+
+
+def test_workers_go_on_the_pytest_commands_only_and_never_into_the_readme() -> None:
+    cmds = commands()
+    assert with_workers(cmds, None) == cmds
+    three = with_workers(cmds, 3)
+    assert three["install"] == cmds["install"]
+    assert three["full"] == f"{cmds['full']} -n 3" and three["quick"] == f"{cmds['quick']} -n 3"
+    report = {"where": "this checkout (x)", "cores": 2, "workers": 3, "full": _step(300.0), "quick": _step(100.0)}
+    with pytest.raises(SystemExit, match="3 workers"):
+        doc_block(report)
