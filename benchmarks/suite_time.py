@@ -174,10 +174,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         if args.update_doc:
             _update_readme(report)
         return report
-    cmds = commands()
+    cmds = with_workers(commands(), args.workers)
     report: dict[str, Any] = {"benchmark": "suite_time", "cores": os.cpu_count(), "python": sys.version.split()[0]}
     if args.workers is not None:
-        cmds = with_workers(cmds, args.workers)
         report["workers"] = args.workers
     with tempfile.TemporaryDirectory(prefix="rangedock-suite-time-") as tmp:
         work = Path(tmp)

@@ -264,9 +264,9 @@ class SpeedTracker:
         G = sum |phi_j| / sum |c_{j-1}| dt_j,
 
     and sends c_k = s_k u_k with s_k = 1 / G, clipped to [1 / boost, boost]: the navigator's
-    command scaled so that the measured path over a cycle is the commanded one. A whole cycle, because the speed
-    a lagging vehicle loses depends on where in the swing it is; over one cycle it is the
-    vehicle's attenuation of the excitation. Nothing is tuned: a vehicle that
+    command scaled so that the measured path over a cycle is the commanded one. A whole cycle,
+    because the speed a lagging vehicle loses depends on where in the swing it is; over one
+    cycle it is the vehicle's attenuation of the excitation. Nothing is tuned: a vehicle that
     flies its setpoints has G = 1 and gets u unchanged. The bound: at s = 1 / G the measured
     speed is the navigator's commanded speed, at most U; when the vehicle's gain changes faster
     than a cycle (the swing narrows as the estimate converges) and the last cycle was measured
@@ -362,11 +362,10 @@ class SpeedTracker:
             self.periods += 1
             self._seen += 1
             setpoint = float(np.sqrt(sent @ sent))
-            if self._moving:  # the start from a hover left out, and a period sent as zero (the
-                if setpoint > 0.0:  # budget's pause) teaches no gain
-                    self._push(moved, setpoint * dt, dt, asked * dt)
-            else:
+            if not self._moving:  # the start from a hover left out
                 self._moving = self._seen >= self.window or moved >= 0.5 * setpoint * dt
+            elif setpoint > 0.0:  # a period sent as zero (the budget's pause) teaches no gain
+                self._push(moved, setpoint * dt, dt, asked * dt)
             if len(self._rows) >= self._ready:
                 self._update_scale()
         return self._scaled(u)
