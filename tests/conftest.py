@@ -13,6 +13,8 @@ The suite runs on every core (pytest-xdist, ``-n auto --dist loadgroup`` in pypr
   time: SITL and the DDS nodes are paced by a clock and judged on timing, so two of them never
   share the two cores, and a PX4 flight made once per session serves every module that asks
   for it (tests/px4_flights.py).
+* A numba kernel is compiled by one worker; another that wants it meanwhile waits and loads it
+  from the disk cache (tests/numba_once.py).
 * The long groups go first (the flights, then the modules that compile numba kernels), so that
   no long one is left to run alone at the end.
 """
@@ -24,6 +26,7 @@ import signal
 import sys
 from pathlib import Path
 
+import numba_once
 import pytest
 from hypothesis import HealthCheck, settings
 
@@ -41,6 +44,9 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
 # read bytecode, but inherit the variable) compile rangedock's sources again. What is written is
 # __pycache__, which git ignores.
 sys.dont_write_bytecode = False
+
+# xdist workers share numba's disk cache; each kernel is compiled by one of them (tests/numba_once.py).
+numba_once.install()
 
 settings.register_profile(
     "ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True

@@ -1,0 +1,76 @@
+"""One numba compile per kernel for the whole suite, however many workers want it at once.
+
+numba keeps what it compiles on disk (``cache=True``), and the xdist workers share that cache.
+It does not stop two processes from compiling the same kernel at the same time, though. From a
+fresh clone, a worker that starts ``estimators/test_compiled.py`` while another is compiling
+the estimator cores for ``analysis/test_montecarlo.py`` compiles all of them again, about 100
+core-seconds for nothing, depending on which worker reaches them first.
+
+:func:`install` makes a cached dispatcher's compile of one signature hold an exclusive
+``flock`` on a file named after (function, signature). A second process waits, then finds the
+first one's result in the cache and loads it. Nested compiles (a kernel's callees) each take
+their own lock in the callers-first order of the call graph, which has no cycles, so two
+workers cannot deadlock. A process that dies releases its locks with its files. Only the
+suite's own processes take the locks; rangedock itself is not changed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+#: Where the lock files are: one per (function, signature), shared by every run on the machine.
+LOCKS = Path(tempfile.gettempdir()) / f"rangedock-numba-compile-{os.getuid()}"
+
+
+@contextlib.contextmanager
+def _locked(key: str) -> Iterator[None]:
+    path = LOCKS / hashlib.sha1(key.encode()).hexdigest()
+    try:
+        LOCKS.mkdir(exist_ok=True)
+        f = open(path, "a")  # noqa: SIM115 - closed below
+    except OSError:  # no writable temporary folder: compile unlocked, as numba alone would
+        yield
+        return
+    with f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def install() -> bool:
+    """Wrap ``numba``'s ``Dispatcher.compile`` (once per process); False where numba is absent
+    or its dispatcher has no such method (the suite then runs without the locks)."""
+    try:
+        from numba.core import sigutils
+        from numba.core.caching import NullCache
+        from numba.core.dispatcher import Dispatcher
+    except ImportError:
+        return False
+    original = getattr(Dispatcher, "compile", None)
+    if original is None:
+        return False
+    if getattr(original, "_rangedock_once", False):
+        return True
+
+    def compile(self: Any, sig: Any) -> Any:
+        if isinstance(getattr(self, "_cache", None), NullCache):
+            return original(self, sig)  # not cached on disk: nothing another process could reuse
+        args, _ = sigutils.normalize_signature(sig)
+        if tuple(args) in self.overloads:
+            return original(self, sig)
+        func = self.py_func
+        with _locked(f"{func.__module__}.{func.__qualname__}{tuple(args)}"):
+            return original(self, sig)  # which first looks in the cache the other process filled
+
+    compile._rangedock_once = True  # type: ignore[attr-defined]
+    Dispatcher.compile = compile
+    return True

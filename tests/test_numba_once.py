@@ -1,0 +1,72 @@
+"""tests/numba_once.py: a second process that wants a kernel another is compiling waits, then loads it."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numba_once
+import pytest
+
+pytest.importorskip("numba")
+
+KERNEL = """
+from numba import njit
+
+@njit(cache=True)
+def f(x):
+    return x + 1
+"""
+
+#: Compiles ``kernel.f`` for an int64 (with the locks, or plainly) and prints numba's count of its
+#: cache hits and misses.
+CALL = """
+import json, sys
+sys.path[:0] = [sys.argv[1], sys.argv[2]]
+if sys.argv[3] == "locked":
+    import numba_once
+    numba_once.install()
+import kernel
+kernel.f(1)
+print(json.dumps({"hits": sum(kernel.f.stats.cache_hits.values()),
+                  "misses": sum(kernel.f.stats.cache_misses.values())}))
+"""
+
+
+def _start(tmp_path: Path, mode: str) -> subprocess.Popen[str]:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    return subprocess.Popen([sys.executable, "-c", CALL, str(tmp_path), str(Path(__file__).parent), mode],
+                            stdout=subprocess.PIPE, text=True, env=env)
+
+
+def test_a_process_waits_for_the_compile_of_another_and_loads_its_result(tmp_path):
+    (tmp_path / "kernel.py").write_text(textwrap.dedent(KERNEL))
+    key = "kernel.f(int64,)"  # numba_once's key: module.qualname and the argument types
+    waiting = None
+    try:
+        with numba_once._locked(key):  # as a worker that is compiling kernel.f would
+            waiting = _start(tmp_path, "locked")
+            time.sleep(3.0)
+            assert waiting.poll() is None, "it compiled while another process held the kernel's lock"
+            plain = _start(tmp_path, "plain")  # the other compile: it fills the cache
+            out, _ = plain.communicate(timeout=120)
+            assert plain.returncode == 0 and json.loads(out) == {"hits": 0, "misses": 1}
+        out, _ = waiting.communicate(timeout=120)
+        assert waiting.returncode == 0
+        assert json.loads(out) == {"hits": 1, "misses": 0}  # loaded what the other compiled
+    finally:
+        if waiting is not None and waiting.poll() is None:
+            waiting.kill()
+            waiting.communicate()
+
+
+def test_install_is_idempotent():
+    assert numba_once.install() and numba_once.install()
+    from numba.core.dispatcher import Dispatcher
+
+    assert Dispatcher.compile._rangedock_once
