@@ -10,8 +10,9 @@ core-seconds for nothing, depending on which worker reaches them first.
 ``flock`` on a file named after (function, signature). A second process waits, then finds the
 first one's result in the cache and loads it. Nested compiles (a kernel's callees) each take
 their own lock in the callers-first order of the call graph, which has no cycles, so two
-workers cannot deadlock. A process that dies releases its locks with its files. Only the
-suite's own processes take the locks; rangedock itself is not changed.
+workers cannot deadlock; within a process numba's own compiler lock is taken first. A process
+that dies releases its locks with its files. Only the suite's own processes take the locks;
+rangedock itself is not changed.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ def install() -> bool:
     try:
         from numba.core import sigutils
         from numba.core.caching import NullCache
+        from numba.core.compiler_lock import global_compiler_lock
         from numba.core.dispatcher import Dispatcher
     except ImportError:
         return False
@@ -68,7 +70,9 @@ def install() -> bool:
         if tuple(args) in self.overloads:
             return original(self, sig)
         func = self.py_func
-        with _locked(f"{func.__module__}.{func.__qualname__}{tuple(args)}"):
+        # numba's own (re-entrant) lock first, as the compile takes it: threads of one process
+        # then meet there, and a file lock is only ever waited for across processes.
+        with global_compiler_lock, _locked(f"{func.__module__}.{func.__qualname__}{tuple(args)}"):
             return original(self, sig)  # which first looks in the cache the other process filled
 
     compile._rangedock_once = True  # type: ignore[attr-defined]
