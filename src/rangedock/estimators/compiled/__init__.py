@@ -39,6 +39,15 @@ sequential for ``cumsum``); BLAS products are summed in order. The autocorrelati
 :func:`~rangedock.estimators.criteria.effective_count` is a direct sum up to Sokal's window
 (numba has no FFT), equal to the FFT's to rounding.
 
+numba compiles a function once per combination of its arguments' types, and a bare constant
+(``0``, ``False``, ``8``) is typed as its literal value: passed to another core it makes one
+more compile of that core per value, and so does a counter that starts at a constant (numba
+types the call with the counter's first type, then again with the widened one). A core passes
+such values as ``np.int64(...)`` or ``np.bool_(...)``, leaving literals only where a branch is
+meant to be compiled out (the static or constant-velocity model of the fits, ``cv``): each
+core compiles once per model (``tests/estimators/test_compiled_literals.py`` reads the call
+sites; ``benchmarks/compiled_cost.py`` times the cold compile).
+
 numba caches each function on its own file's source, and a caller's cache holds the code of
 the functions it calls: after an edit of one module of this package the others would keep
 running the old code. On import the package hashes its sources (and the constants) and, when

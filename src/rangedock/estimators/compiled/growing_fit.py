@@ -208,11 +208,11 @@ def _starts(st: NDArray[np.float64], X: NDArray[np.float64], R: NDArray[np.float
             first: bool, cp: NDArray[np.float64], cb: NDArray[np.float64], chas: NDArray[np.bool_],
             scr: NDArray[np.float64]) -> int:
     """GrowingFit._starts: the solve's starts in cp (with their bias in cb where chas), their number."""
-    nc = 0
+    nc = np.int64(0)
     solved = st[slots.SOLVED] != 0.0
     with_bias_prev = st[slots.WITHB] != 0.0
     if st[slots.HASPB] != 0.0 and first:  # the biased model's last solution
-        nc = _push_start(st, slots.PB, m, st[slots.BBB], True, cp, cb, chas, nc)
+        nc = _push_start(st, slots.PB, m, st[slots.BBB], np.bool_(True), cp, cb, chas, nc)
     if solved:  # the selected model's
         nc = _push_start(st, slots.PP, m, st[slots.BB], with_bias_prev, cp, cb, chas, nc)
     if full:
@@ -305,7 +305,7 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
         fb[c] = bb
         fs[c] = sc
         ok_slot[c] = _finite(fp[c], m) and math.isfinite(bb)
-    best_first = -1
+    best_first = np.int64(-1)
     s_ref = math.inf
     for c in range(nc):
         if ok_slot[c]:
@@ -319,8 +319,8 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
             if best_first < 0 or loss < best_loss:
                 best_first = c
                 best_loss = loss
-    fit_t = -1  # slot of fits[True]
-    fit_f = -1  # slot of fits[False]
+    fit_t = np.int64(-1)  # slot of fits[True]
+    fit_f = np.int64(-1)  # slot of fits[False]
     if best_first >= 0:
         if first:
             fit_t = best_first
@@ -343,7 +343,7 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
             nb += 1
         for c in range(nb):
             slot = 4 + c
-            bb, sc = _gn(X, R, tc, n, m, sp[c], zero, 0.0, False, False, iters, floor, 1e-4, bprec, fp[slot],
+            bb, sc = _gn(X, R, tc, n, m, sp[c], zero, 0.0, np.bool_(False), False, iters, floor, 1e-4, bprec, fp[slot],
                          fv[slot], fres[slot], res_n, w, scr)
             fb[slot] = bb
             fs[slot] = sc
@@ -460,8 +460,8 @@ def _drift_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np.
     zero = np.zeros(m)
     b0 = fb[fit] if with_bias else 0.0
     bprec = _bias_precision(se, st)
-    bb, sc = _gn(X, R, tc, n, m, fp[fit], zero, b0, with_bias, True, 8, se[slots.I_FLOOR], 1e-4, bprec, fp[slot],
-                 fv[slot], fres[slot], res_n, w, scr)
+    bb, sc = _gn(X, R, tc, n, m, fp[fit], zero, b0, with_bias, True, np.int64(8), se[slots.I_FLOOR], 1e-4, bprec,
+                 fp[slot], fv[slot], fres[slot], res_n, w, scr)
     if not (_finite(fp[slot], m) and _finite(fv[slot], m)):
         return False
     n_eff = _effective_count(fres[slot], w, n, RESOLUTION * se[slots.I_FLOOR], scr)
@@ -469,7 +469,8 @@ def _drift_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np.
     k = m + (1 if with_bias else 0)
     if fs[fit] ** 2 <= sc**2 + rstd**2:
         return False
-    return _bic(fres[slot], n, scale, k + m, n_eff, False, scr) < _bic(fres[fit], n, scale, k, n_eff, False, scr)
+    bic = np.bool_(False)  # (not AIC)
+    return _bic(fres[slot], n, scale, k + m, n_eff, bic, scr) < _bic(fres[fit], n, scale, k, n_eff, bic, scr)
 
 
 @njit(cache=True)
@@ -510,8 +511,8 @@ def _planar_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np
     tc = np.empty(0)
     b0 = st[slots.BB] if with_bias else 0.0
     bprec = _bias_precision(se, st)
-    bb, sc = _gn(X, R, tc, n, m, mirror, zero, b0, with_bias, False, 4, se[slots.I_FLOOR], 1e-4, bprec, fp[slot],
-                 fv[slot], fres[slot], res_n, w, scr)
+    bb, sc = _gn(X, R, tc, n, m, mirror, zero, b0, with_bias, False, np.int64(4), se[slots.I_FLOOR], 1e-4, bprec,
+                 fp[slot], fv[slot], fres[slot], res_n, w, scr)
     if not _finite(fp[slot], m):
         return False
     dd = 0.0

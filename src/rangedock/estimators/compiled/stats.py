@@ -190,7 +190,7 @@ def _truncated_huber(res: NDArray[np.float64], n: int, scale: float, scr: NDArra
     for i in range(n):
         a = min(abs(res[i] / scale), OUTLIER_THRESHOLD)
         scr[i] = 0.5 * a * a if a <= HUBER else HUBER * (a - 0.5 * HUBER)
-    return _pairwise(scr, 0, n)
+    return _pairwise(scr, np.int64(0), n)
 
 
 @njit(cache=True)
@@ -206,14 +206,14 @@ def _bic(res: NDArray[np.float64], n: int, scale: float, parameters: int, n_eff:
 def _effective_count(res: NDArray[np.float64], w: NDArray[np.float64], n: int, resolution: float,
                      scr: NDArray[np.float64]) -> float:
     """criteria.effective_count with a direct autocorrelation sum (stopping at Sokal's window)."""
-    ne = 0
+    ne = np.int64(0)
     for i in range(n):
         if w[i] > 0:
             scr[ne] = res[i]
             ne += 1
     if ne < 3:
         return float(max(ne, 1))
-    mean = _pairwise(scr, 0, ne) / ne
+    mean = _pairwise(scr, np.int64(0), ne) / ne
     for i in range(ne):
         scr[i] = scr[i] - mean
     a0 = 0.0

@@ -199,7 +199,7 @@ def _cv_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int) -> No
         return
     st[slots.CVDUE] = st[slots.TLAST] + CV_EVERY * se[slots.I_CTIME]
     for i in range(slots.NCV):
-        _cv_solve(se, st, m, i, True)
+        _cv_solve(se, st, m, i, np.bool_(True))
     _cv_choose(st)
 
 
@@ -209,7 +209,7 @@ def _cv_static_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int
     best = int(st[slots.CVBEST])
     pub = st[slots.CVPUB] != 0.0
     nxt = math.inf
-    win = 0
+    win = np.int64(0)
     for j in range(slots.NCV):
         every = CV_EVERY if (pub and j == best) else CV_STATIC_EVERY * CV_WINDOWS[j]
         due = st[slots.CV + j * slots.CVW + slots.CVTRY] + every * se[slots.I_CTIME]
@@ -219,6 +219,6 @@ def _cv_static_schedule(se: NDArray[np.float64], st: NDArray[np.float64], m: int
     if st[slots.TLAST] < nxt:
         return
     st[slots.CV + win * slots.CVW + slots.CVTRY] = st[slots.TLAST]
-    _cv_solve(se, st, m, win, False)
+    _cv_solve(se, st, m, win, np.bool_(False))
     _cv_choose(st)
 
