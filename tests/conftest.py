@@ -21,7 +21,9 @@ The suite runs on every core (pytest-xdist, ``-n auto --dist loadgroup`` in pypr
 
 from __future__ import annotations
 
+import contextlib
 import os
+import py_compile
 import signal
 import sys
 from pathlib import Path
@@ -40,10 +42,28 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
 
 # The suite keeps its bytecode where PYTHONDONTWRITEBYTECODE is set (as on some CI machines and
 # sandboxes): pytest then rewrites the assertions of every test module again in every worker on
-# every run (about half of a worker's collection), and the suite's own rangedock processes (which
-# read bytecode, but inherit the variable) compile rangedock's sources again. What is written is
-# __pycache__, which git ignores.
+# every run (about half of a worker's collection), and the suite's own processes (rangedock's
+# command line, SITL's helpers) compile their sources again. The README installs with pip's
+# --no-compile, so the packages' bytecode is written here, for the modules the suite imports:
+# by every process of the suite (the variable is dropped for its children), and, for the
+# modules imported before this file (pytest and its plugins), by _keep_bytecode below. What is
+# written is __pycache__, which git ignores.
 sys.dont_write_bytecode = False
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+
+
+def _keep_bytecode() -> None:
+    """Write the missing bytecode of the modules already imported (once: later runs find it)."""
+    for module in list(sys.modules.values()):
+        spec = getattr(module, "__spec__", None)
+        origin, cached = getattr(spec, "origin", None), getattr(spec, "cached", None)
+        if isinstance(origin, str) and origin.endswith(".py") and isinstance(cached, str) \
+                and not os.path.exists(cached):
+            with contextlib.suppress(OSError, py_compile.PyCompileError):
+                py_compile.compile(origin, cfile=cached, quiet=2)
+
+
+_keep_bytecode()
 
 # xdist workers share numba's disk cache; each kernel is compiled by one of them (tests/numba_once.py).
 numba_once.install()
