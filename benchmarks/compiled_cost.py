@@ -194,10 +194,24 @@ def markdown(report: dict[str, Any]) -> str:
     lines += ["", f"Compile time of the three cores (one dispatch), fresh cache: {c['compile_s']} s; "
               f"loading them from numba's cache: {c['cached_load_s']} s. `recommended` compiled, on "
               f"`fig2d_realistic`: {report['fig2d_realistic_recommended_us']:.2f} us per update, so 1,000 worlds "
-              f"of it take about {report['fig2d_realistic_1000_worlds_s']:.1f} s of estimator time on one core. "
-              "The gaps of the plain `ekf` and of `recommended` on `journal_3d_noisy` are their chaos (above), "
-              "not the cores'."]
+              f"of it take about {report['fig2d_realistic_1000_worlds_s']:.1f} s of estimator time on one core."
+              + _chaos_sentence(report)]
     return "\n".join(lines)
+
+
+#: A gap above this is an estimator's chaos (its sensitivity to rounding), not a difference of the cores.
+CHAOS_GAP = 1e-6
+
+
+def _chaos_sentence(report: dict[str, Any]) -> str:
+    """" The gaps of X on Y are their chaos (above), not the cores'." for the gaps above CHAOS_GAP."""
+    chaotic = [f"`{e}` on `{r['input'].split(' (')[0]}`" for r in report["sequences"] for e in ESTIMATORS
+               if r["estimators"][e]["max_gap"] > CHAOS_GAP]
+    if not chaotic:
+        return ""
+    many = len(chaotic) > 1
+    return f" The gap{'s' if many else ''} of {' and of '.join(chaotic)} {'are their' if many else 'is its'} " \
+           "chaos (above), not the cores'."
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -21,15 +21,13 @@ The suite runs on every core (pytest-xdist, ``-n auto --dist loadgroup`` in pypr
 
 from __future__ import annotations
 
-import contextlib
 import os
-import py_compile
 import signal
-import sys
 from pathlib import Path
 
 import numba_once
 import pytest
+import suite_bytecode
 from hypothesis import HealthCheck, settings
 
 # A suite started in the background (`pytest &` in a script, a CI step run as a job) inherits
@@ -40,30 +38,8 @@ from hypothesis import HealthCheck, settings
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
-# The suite keeps its bytecode where PYTHONDONTWRITEBYTECODE is set (as on some CI machines and
-# sandboxes): pytest then rewrites the assertions of every test module again in every worker on
-# every run (about half of a worker's collection), and the suite's own processes (rangedock's
-# command line, SITL's helpers) compile their sources again. The README installs with pip's
-# --no-compile, so the packages' bytecode is written here, for the modules the suite imports:
-# by every process of the suite (the variable is dropped for its children), and, for the
-# modules imported before this file (pytest and its plugins), by _keep_bytecode below. What is
-# written is __pycache__, which git ignores.
-sys.dont_write_bytecode = False
-os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
-
-
-def _keep_bytecode() -> None:
-    """Write the missing bytecode of the modules already imported (once: later runs find it)."""
-    for module in list(sys.modules.values()):
-        spec = getattr(module, "__spec__", None)
-        origin, cached = getattr(spec, "origin", None), getattr(spec, "cached", None)
-        if isinstance(origin, str) and origin.endswith(".py") and isinstance(cached, str) \
-                and not os.path.exists(cached):
-            with contextlib.suppress(OSError, py_compile.PyCompileError):
-                py_compile.compile(origin, cfile=cached, quiet=2)
-
-
-_keep_bytecode()
+# The suite keeps its bytecode where PYTHONDONTWRITEBYTECODE is set, in its children too (tests/suite_bytecode.py).
+suite_bytecode.keep()
 
 # xdist workers share numba's disk cache; each kernel is compiled by one of them (tests/numba_once.py).
 numba_once.install()

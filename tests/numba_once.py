@@ -26,12 +26,20 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-#: Where the lock files are: one per (function, signature), shared by every run on the machine.
+#: Where the lock files are: one per :func:`key`, shared by every run on the machine.
 LOCKS = Path(tempfile.gettempdir()) / f"rangedock-numba-compile-{os.getuid()}"
+
+
+#: The keys this process holds (a nested compile of the same key, as a kernel calling another
+#: of the same module and name would make, must not wait on its own lock).
+_HELD: set[str] = set()
 
 
 @contextlib.contextmanager
 def _locked(key: str) -> Iterator[None]:
+    if key in _HELD:
+        yield
+        return
     path = LOCKS / hashlib.sha1(key.encode()).hexdigest()
     try:
         LOCKS.mkdir(exist_ok=True)
@@ -41,10 +49,19 @@ def _locked(key: str) -> Iterator[None]:
         return
     with f:
         fcntl.flock(f, fcntl.LOCK_EX)
+        _HELD.add(key)
         try:
             yield
         finally:
+            _HELD.discard(key)
             fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def key(func: Any, args: tuple[Any, ...]) -> str:
+    """The lock's name for a compile of ``func`` for ``args``: its source file, module, name and
+    argument types. The file keeps suites of two checkouts (a benchmark's fresh clone beside a
+    working copy, each with its own cache) from waiting for each other."""
+    return f"{func.__code__.co_filename}:{func.__module__}.{func.__qualname__}{args}"
 
 
 def install() -> bool:
@@ -69,10 +86,9 @@ def install() -> bool:
         args, _ = sigutils.normalize_signature(sig)
         if tuple(args) in self.overloads:
             return original(self, sig)
-        func = self.py_func
         # numba's own (re-entrant) lock first, as the compile takes it: threads of one process
         # then meet there, and a file lock is only ever waited for across processes.
-        with global_compiler_lock, _locked(f"{func.__module__}.{func.__qualname__}{tuple(args)}"):
+        with global_compiler_lock, _locked(key(self.py_func, tuple(args))):
             return original(self, sig)  # which first looks in the cache the other process filled
 
     compile._rangedock_once = True  # type: ignore[attr-defined]

@@ -46,7 +46,7 @@ def _start(tmp_path: Path, mode: str) -> subprocess.Popen[str]:
 
 def test_a_process_waits_for_the_compile_of_another_and_loads_its_result(tmp_path):
     (tmp_path / "kernel.py").write_text(textwrap.dedent(KERNEL))
-    key = "kernel.f(int64,)"  # numba_once's key: module.qualname and the argument types
+    key = f"{tmp_path / 'kernel.py'}:kernel.f(int64,)"  # numba_once.key: file, module.qualname, types
     waiting = None
     try:
         with numba_once._locked(key):  # as a worker that is compiling kernel.f would
@@ -66,7 +66,23 @@ def test_a_process_waits_for_the_compile_of_another_and_loads_its_result(tmp_pat
 
 
 def test_install_is_idempotent():
-    assert numba_once.install() and numba_once.install()
     from numba.core.dispatcher import Dispatcher
 
-    assert Dispatcher.compile._rangedock_once
+    assert numba_once.install()
+    before = Dispatcher.compile
+    assert numba_once.install()
+    assert Dispatcher.compile is before and Dispatcher.compile._rangedock_once  # wrapped once, not twice
+
+
+def test_the_key_names_the_source_file_the_function_and_the_types():
+    def f(x):
+        return x
+
+    assert numba_once.key(f, ("int64",)) == (f"{__file__}:{__name__}.test_the_key_names_the_source_file_the_function"
+                                             "_and_the_types.<locals>.f('int64',)")
+
+
+def test_a_key_held_by_this_process_is_not_waited_for():
+    with numba_once._locked("held-key"), numba_once._locked("held-key"):  # would block forever on flock
+        assert "held-key" in numba_once._HELD
+    assert "held-key" not in numba_once._HELD

@@ -43,11 +43,49 @@ def cores(package: Path = PACKAGE) -> dict[str, list[str]]:
             if isinstance(node, ast.FunctionDef) and _is_njit(node)}
 
 
+def _constant(node: ast.expr | None) -> bool:
+    """A bare int or bool (``-1`` too)."""
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+        node = node.operand
+    return isinstance(node, ast.Constant) and isinstance(node.value, (bool, int))
+
+
 def _kind(node: ast.expr) -> str:
     """A bare int or bool as its value, anything else as "a variable"."""
-    if isinstance(node, ast.Constant) and isinstance(node.value, (bool, int)):
-        return repr(node.value)
-    return "a variable"
+    return ast.unparse(node) if _constant(node) else "a variable"
+
+
+def widened_constants(package: Path = PACKAGE) -> list[str]:
+    """``file:line callee(param=name)`` for every name a core passes to another core that it set to a
+    bare constant above the call and elsewhere to something else (``n = 0`` then ``n += 1``): numba
+    types the call with the constant's literal first, then with the widened type, and compiles the
+    callee twice. (Read by line, not by flow: a constant set below the call, as a clamp after it, is
+    not the call's.)"""
+    known = cores(package)
+    found = []
+    for name, tree in _trees(package):
+        for fn in ast.walk(tree):
+            if not (isinstance(fn, ast.FunctionDef) and fn.name in known):
+                continue
+            constant: dict[str, int] = {}  # name: the first line that sets it to a constant
+            other = set()
+            for node in ast.walk(fn):
+                if isinstance(node, ast.Assign):
+                    for target in node.targets:
+                        if isinstance(target, ast.Name) and _constant(node.value):
+                            constant[target.id] = min(constant.get(target.id, node.lineno), node.lineno)
+                        elif isinstance(target, ast.Name):
+                            other.add(target.id)
+                elif isinstance(node, ast.AugAssign | ast.For) and isinstance(node.target, ast.Name):
+                    other.add(node.target.id)
+            for node in ast.walk(fn):
+                if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in known:
+                    params = known[node.func.id]
+                    for i, arg in enumerate(node.args):
+                        if isinstance(arg, ast.Name) and arg.id in other and constant.get(arg.id, node.lineno) \
+                                < node.lineno and i < len(params) and params[i] not in SPECIALISED:
+                            found.append(f"{name}:{node.lineno} {node.func.id}({params[i]}={arg.id})")
+    return found
 
 
 def respecialised(package: Path = PACKAGE) -> list[str]:
@@ -81,6 +119,23 @@ def test_no_core_parameter_gets_a_literal_and_another_value():
     assert respecialised() == []
 
 
+def test_no_core_passes_a_counter_that_starts_at_a_bare_constant():
+    assert widened_constants() == []
+
+
+def test_the_check_sees_a_counter_that_starts_at_a_constant(tmp_path):
+    (tmp_path / "m.py").write_text(
+        "from numba import njit\n"
+        "@njit\ndef f(a, n):\n    return a\n"
+        "@njit\ndef g(a, w):\n    ne = 0\n    k = -1\n    j = 3\n"
+        "    for i in range(4):\n        ne += 1\n        k = i\n"
+        "    return f(a, ne) + f(a, k) + f(a, j) + f(a, -1)\n"
+        "@njit\ndef h(a, w):\n    c = w\n    t = f(a, c)\n    c = 1\n    return t\n"  # the clamp below: not flagged
+    )
+    assert widened_constants(tmp_path) == ["m.py:13 f(n=ne)", "m.py:13 f(n=k)"]
+    assert respecialised(tmp_path) == ["f(n): -1 at m.py:13; a variable at m.py:17, m.py:13, m.py:13, m.py:13"]
+
+
 def test_the_check_sees_a_literal_beside_a_variable(tmp_path):
     (tmp_path / "m.py").write_text(
         "from numba import njit\n"
@@ -95,4 +150,4 @@ def test_the_check_sees_a_literal_beside_a_variable(tmp_path):
 
 
 if __name__ == "__main__":  # pragma: no cover - a listing for an edit
-    print("\n".join(respecialised()) or "none", file=sys.stdout)
+    print("\n".join(respecialised() + widened_constants()) or "none", file=sys.stdout)

@@ -343,8 +343,8 @@ def _solve(se: NDArray[np.float64], st: NDArray[np.float64], m: int, full: bool)
             nb += 1
         for c in range(nb):
             slot = 4 + c
-            bb, sc = _gn(X, R, tc, n, m, sp[c], zero, 0.0, np.bool_(False), False, iters, floor, 1e-4, bprec, fp[slot],
-                         fv[slot], fres[slot], res_n, w, scr)
+            bb, sc = _gn(X, R, tc, n, m, sp[c], zero, 0.0, np.bool_(False), False, iters, floor, 1e-4, bprec,
+                         fp[slot], fv[slot], fres[slot], res_n, w, scr)
             fb[slot] = bb
             fs[slot] = sc
             ok_slot[slot] = _finite(fp[slot], m)
@@ -469,8 +469,8 @@ def _drift_test(se: NDArray[np.float64], st: NDArray[np.float64], X: NDArray[np.
     k = m + (1 if with_bias else 0)
     if fs[fit] ** 2 <= sc**2 + rstd**2:
         return False
-    bic = np.bool_(False)  # (not AIC)
-    return _bic(fres[slot], n, scale, k + m, n_eff, bic, scr) < _bic(fres[fit], n, scale, k, n_eff, bic, scr)
+    aic = np.bool_(False)  # the BIC
+    return _bic(fres[slot], n, scale, k + m, n_eff, aic, scr) < _bic(fres[fit], n, scale, k, n_eff, aic, scr)
 
 
 @njit(cache=True)
