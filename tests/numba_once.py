@@ -7,11 +7,12 @@ the estimator cores for ``analysis/test_montecarlo.py`` compiles all of them aga
 core-seconds for nothing, depending on which worker reaches them first.
 
 :func:`install` makes a cached dispatcher's compile of one signature hold an exclusive
-``flock`` on a file named after (function, signature). A second process waits, then finds the
-first one's result in the cache and loads it. Nested compiles (a kernel's callees) each take
-their own lock in the callers-first order of the call graph, which has no cycles, so two
-workers cannot deadlock; within a process numba's own compiler lock is taken first. A process
-that dies releases its locks with its files. Only the suite's own processes take the locks;
+``flock`` on a file named after (source file, function, signature), :func:`key`. A second
+process waits, then finds the first one's result in the cache and loads it. Nested compiles (a
+kernel's callees) each take their own lock in the callers-first order of the call graph, which
+has no cycles, so two workers cannot deadlock; within a process numba's own compiler lock is
+taken first, and a key the process already holds is not taken again. A process that dies
+releases its locks with its files. Only the suite's own processes take the locks;
 rangedock itself is not changed.
 """
 
