@@ -82,7 +82,16 @@ def test_the_key_names_the_source_file_the_function_and_the_types():
                                              "_and_the_types.<locals>.f('int64',)")
 
 
+HELD_TWICE = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import numba_once
+with numba_once._locked("held-key"), numba_once._locked("held-key"):  # a second flock would block
+    assert "held-key" in numba_once._HELD
+assert "held-key" not in numba_once._HELD
+"""
+
+
 def test_a_key_held_by_this_process_is_not_waited_for():
-    with numba_once._locked("held-key"), numba_once._locked("held-key"):  # would block forever on flock
-        assert "held-key" in numba_once._HELD
-    assert "held-key" not in numba_once._HELD
+    # in a child with a timeout: a broken guard blocks on the process's own lock, and fails here
+    subprocess.run([sys.executable, "-c", HELD_TWICE, str(Path(__file__).parent)], check=True, timeout=60)
