@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 import rangedock as rd
 from rangedock import DockingNavigator, ParameterError
 from rangedock.errors import MeasurementError
-from rangedock.onboard import AltitudeBand, PlanarDockingLoop, SpatialDockingLoop, SpeedTracker
+from rangedock.onboard import AltitudeBand, PlanarDockingLoop, SpatialDockingLoop, SpeedTracker, steering_time
 
 P3 = rd.load_scenario("journal_3d_flight").params
 P2 = rd.load_scenario("section6_experiment").params
@@ -104,12 +104,14 @@ def _lagging_vehicle(tracker: SpeedTracker | None, lag: float, drag: float, step
 @pytest.mark.parametrize(("lag", "drag", "delay", "jitter"),
                          [(0.3, 1.0, 0.0, 0.0), (0.5, 1.0, 0.0, 0.0), (0.3, 0.7, 0.0, 0.0),
                           (0.4, 1.0, 0.2, 0.0), (0.4, 1.0, 0.2, 0.04), (0.4, 0.7, 0.2, 0.04)])
+@pytest.mark.parametrize("steer", [None, steering_time(P2.excitation, 0.1)])
 def test_speed_tracking_brings_the_measured_speed_to_the_commanded_one_and_not_above(
-        lag: float, drag: float, delay: float, jitter: float) -> None:
+        lag: float, drag: float, delay: float, jitter: float, steer: float | None) -> None:
     """ArduCopter SITL's velocity loop is some 0.2 s of dead time and a 0.4 s lag, its periods
-    20-40 ms early or late under load; PX4 with three times the drag flies 68 % of its setpoint."""
+    20-40 ms early or late under load; PX4 with three times the drag flies 68 % of its setpoint.
+    The steering turns the setpoint and keeps its magnitude: the same bound with it."""
     plain, U = _lagging_vehicle(None, lag, drag, delay=delay, jitter=jitter)
-    tracked, _ = _lagging_vehicle(SpeedTracker(0.1, U), lag, drag, delay=delay, jitter=jitter)
+    tracked, _ = _lagging_vehicle(SpeedTracker(0.1, U, steering_time=steer), lag, drag, delay=delay, jitter=jitter)
     assert plain < 0.9 * U  # the lag (and drag) lose speed: what the issue measured on SITL
     assert 0.98 * U <= tracked <= U * 1.005
 
@@ -255,3 +257,66 @@ def test_a_gain_measured_on_the_odometrys_noise_does_not_shrink_the_setpoint_to_
     assert min(scales) >= 1.0 / tr.boost
     assert tr.mean_measured_speed > 0.1  # a collapsed scale left it near 0.02 m/s
     assert v > 0.9 * 0.4
+
+
+def test_the_steering_time_is_half_the_excitations_turn_rate() -> None:
+    """2 / omega: the planar signal turns 2 pi / 36 a period, the spatial one's horizontal part
+    3 x 2 pi / 96; a signal whose horizontal part never turns has none."""
+    assert steering_time(P2.excitation, 0.1) == pytest.approx(2.0 / (2 * math.pi / 3.6))
+    assert steering_time(P3.excitation, 0.1) == pytest.approx(2.0 / (3 * 2 * math.pi / 9.6))
+    assert steering_time(P2.excitation, 0.2) == pytest.approx(2 * steering_time(P2.excitation, 0.1))
+    one_axis = rd.excitation.general(lambda r: -r, lambda r: r, [1.0])
+    assert steering_time(one_axis, 0.1) is None
+
+
+def _offset_vehicle(tracker: SpeedTracker | None, offset: np.ndarray, steps: int = 600) -> np.ndarray:
+    """A vehicle that flies its setpoint plus a constant velocity ``offset`` (PX4 SIH's EKF2
+    velocity off its position, a crosswind the velocity loop leaves), commanded U east; the
+    measured path's end point [m]."""
+    T, U = 0.1, 0.75
+    u = np.array([0.0, U])
+    p, phi = np.zeros(2), None
+    for _ in range(steps):
+        c = u if tracker is None else tracker.setpoint(u, phi, T)
+        phi = (c + offset) * T
+        p = p + phi
+    return p
+
+
+def test_the_steering_holds_the_commanded_path_against_a_vector_offset_that_a_speed_scale_cannot() -> None:
+    """A crosswise offset of 0.2 m/s: without steering the vehicle crabs 12 m off the commanded
+    line in a minute (the speed scale only corrects the magnitude); with it, the path error stays
+    within U tau, the direction flown is the commanded one, and the mean measured speed is U."""
+    T, U = 0.1, 0.75
+    tau = steering_time(P2.excitation, T)
+    offset = np.array([0.2, 0.0])
+    plain = _offset_vehicle(SpeedTracker(T, U), offset)
+    tr = SpeedTracker(T, U, steering_time=tau)
+    steered = _offset_vehicle(tr, offset)
+    assert plain[0] > 10.0
+    assert abs(steered[0]) < U * tau
+    assert tr.path_error is not None and float(np.linalg.norm(tr.path_error)) <= U * tau * (1 + 1e-12)
+    assert tr.mean_measured_speed == pytest.approx(U, rel=0.01) and tr.mean_measured_speed <= U * (1 + 1e-9)
+
+
+def test_the_steering_leaves_a_perfect_vehicle_alone_resets_at_a_hold_and_skips_one_axis() -> None:
+    T, U = 0.1, 0.75
+    tr = SpeedTracker(T, U, steering_time=1.0)
+    u = np.array([0.5, 0.2])
+    c = tr.setpoint(u, None)
+    for _ in range(150):
+        c = tr.setpoint(u, T * c, T)
+        np.testing.assert_allclose(c, u, atol=1e-12)
+    assert tr.path_error is not None and float(np.linalg.norm(tr.path_error)) < 1e-12
+    np.testing.assert_array_equal(tr.setpoint(np.zeros(2), T * c, T), np.zeros(2))
+    assert tr.path_error is None
+    tr.setpoint(u, np.zeros(2), T)  # the first period after the hold: no setpoint of it to compare
+    assert tr.path_error is None
+    vertical = SpeedTracker(T, U, steering_time=1.0)
+    z = vertical.setpoint(np.array([0.3]), None)
+    for _ in range(50):
+        z = vertical.setpoint(np.array([0.3]), 0.5 * T * z, T)
+    assert vertical.path_error is None and z[0] > 0.0
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ParameterError):
+            SpeedTracker(T, U, steering_time=bad)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -20,10 +21,14 @@ from .errors import MeasurementError, ParameterError
 from .navigator import DockingNavigator, RejectedRange
 from .planar import DEFAULT_HEIGHT_TOLERANCE, planar_distance
 
+if TYPE_CHECKING:
+    from .excitation import Excitation
+
 #: The largest widening of the gate's range noise for a planar distance (r / d at d = r / 10).
 MAX_NOISE_GAIN = 10.0
 
-__all__ = ["PlanarDockingLoop", "SpatialDockingLoop", "AltitudeBand", "SpeedTracker", "planar_reading"]
+__all__ = ["PlanarDockingLoop", "SpatialDockingLoop", "AltitudeBand", "SpeedTracker", "planar_reading",
+           "steering_time"]
 
 
 class PlanarDockingLoop:
@@ -240,6 +245,31 @@ def planar_reading(range_: float, relative_height: float, tolerance: float) -> f
     return planar_distance(r, h, tolerance=tolerance)
 
 
+def steering_time(excitation: Excitation, period: float) -> float | None:
+    """The speed tracker's steering time for a navigator's excitation: tau = 2 / omega, omega
+    the fastest turn of the signal's horizontal part (its first two components) [rad/s]; None
+    when that part never turns (a one-axis signal).
+
+    The planar excitation turns 2 pi / 2K a period (omega = 1.75 rad/s at 2K = 36 and T = 0.1 s:
+    tau = 1.15 s); the spatial one's horizontal part three times as fast per sample, over a
+    cycle of 96 (1.96 rad/s, tau = 1.02 s). Half the turn rate: a path error is steered out within
+    the excitation's swing, and slowly beside a multicopter's velocity loop (a few tenths of a
+    second), so the steering does not ring against its lag. On SITL tau = 1 / omega steered too
+    hard for GPS-less ArduCopter (docs/flight.md).
+    """
+    h = np.asarray(excitation.samples, dtype=float)[:, :2]
+    if h.shape[1] < 2:
+        return None
+    nxt = np.roll(h, -1, axis=0)
+    norms = np.linalg.norm(h, axis=1) * np.linalg.norm(nxt, axis=1)
+    ok = norms > 1e-12
+    if not np.any(ok):
+        return None
+    cross = h[ok, 0] * nxt[ok, 1] - h[ok, 1] * nxt[ok, 0]
+    turn = float(np.max(np.abs(np.arctan2(cross, np.einsum("ij,ij->i", h[ok], nxt[ok])))))
+    return 2.0 * float(period) / turn if turn > 1e-12 else None
+
+
 def _floor_rejection(r: float, floor: float) -> RejectedRange:
     return RejectedRange(f"invalid distance {r!r}: at or below the sensor's floor ({floor:g} m)", "floor")
 
@@ -293,6 +323,19 @@ class SpeedTracker:
     window, for a vehicle too slow ever to), and s = 1 until half a window (the excitation's
     half-cycle K) has been measured; from then on over the last window, at most a whole one.
 
+    Steering (``steering_time`` tau, off by default; :func:`~rangedock.vehicle.fly.fly` turns it
+    on with tau from the excitation, :func:`steering_time`): the scale sets the speed, the
+    steering the direction. The tracker keeps the path error e, the scaled setpoints' path less
+    the measured one (e += s u_{k-1} dt_k - phi_k, on the periods' true lengths, so a sample's
+    jitter does not enter it; |e| <= U tau), and turns the scaled setpoint towards it,
+    c_k = |s u_k| (s u_k + e / tau) / |s u_k + e / tau|: a vector offset of the vehicle's
+    response (PX4 SIH's EKF2 velocity off the position it reports by decimetres per second, a
+    crosswind the velocity loop leaves) is steered out within tau, which a speed scale cannot do,
+    and the magnitude, hence the U bound above, stays the scale's. The reference is the scaled
+    setpoint, not u: a vehicle the scale speeds up along the homing direction is not pulled back
+    to u's slower path. A zero command resets e (a hold is a hold, and what follows starts
+    afresh). Only for commands of two or more components: a direction of one is a sign.
+
     Parameters
     ----------
     period : float
@@ -305,15 +348,20 @@ class SpeedTracker:
         ``Excitation.period`` of the navigator's params; default 36, the planar excitation's).
     boost : float
         Bound of the scale and of the setpoint, ||c|| <= boost U (default 2).
+    steering_time : float or None
+        tau [s] of the steering (None: no steering, the default).
     """
 
-    def __init__(self, period: float, max_speed: float, *, window: int = 36, boost: float = 2.0) -> None:
+    def __init__(self, period: float, max_speed: float, *, window: int = 36, boost: float = 2.0,
+                 steering_time: float | None = None) -> None:
         self.period = check.real(period, "period [s]", minimum=0.0, strict=True)
         self.max_speed = check.real(max_speed, "max_speed [m/s]", minimum=0.0, strict=True)
         if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
             raise ParameterError(f"speed tracking window must be a whole number of periods >= 1, got {window!r}")
         self.window = int(window)
         self.boost = check.real(boost, "speed tracking boost", minimum=1.0)
+        self.steering_time = (None if steering_time is None else
+                              check.real(steering_time, "speed tracking steering_time [s]", minimum=0.0, strict=True))
         self.reset()
 
     def reset(self) -> None:
@@ -330,6 +378,10 @@ class SpeedTracker:
         self.measured_time = 0.0
         self.commanded_speed_sum = 0.0
         self.periods = 0
+        self._base: NDArray[np.float64] | None = None  # the scaled setpoint s u of the period under way
+        #: the steering's path error e, the scaled setpoints' path less the measured one [m]
+        #: (None: not steering, or nothing measured since the last hold)
+        self.path_error: NDArray[np.float64] | None = None
 
     @property
     def gain(self) -> float:
@@ -354,6 +406,7 @@ class SpeedTracker:
         if phi.shape != u.shape or not np.all(np.isfinite(phi)) or not (math.isfinite(dt) and dt > 0.0):
             return self._scaled(u)
         asked = float(np.sqrt(last @ last))
+        self._steer(phi, dt)
         if asked > 0.0:  # a period we commanded: it counts, and it teaches the gain
             moved = float(np.sqrt(phi @ phi))
             self.measured_path += moved
@@ -369,6 +422,16 @@ class SpeedTracker:
             if len(self._rows) >= self._ready:
                 self._update_scale()
         return self._scaled(u)
+
+    def _steer(self, phi: NDArray[np.float64], dt: float) -> None:
+        """The path error after a period that lasted ``dt`` and measured ``phi``."""
+        tau, base = self.steering_time, self._base
+        if tau is None or base is None or base.shape != phi.shape or base.shape[0] < 2:
+            return
+        e = base * dt - phi if self.path_error is None else self.path_error + base * dt - phi
+        cap = self.max_speed * tau  # the correction e / tau is at most U
+        norm = float(np.sqrt(e @ e))
+        self.path_error = e * (cap / norm) if norm > cap else e
 
     def _push(self, moved: float, asked: float, dt: float, commanded: float) -> None:
         self._rows.append((moved, asked, dt, commanded))
@@ -411,8 +474,16 @@ class SpeedTracker:
     def _scaled(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         if not float(u @ u) > 0.0:
             self._sent = u.copy()
+            self._base = self.path_error = None  # a hold is a hold; what follows starts afresh
             return u  # the hold stays a hold
         c = self.scale * u
+        self._base = c.copy()
+        e = self.path_error
+        if e is not None and self.steering_time is not None:
+            turned = c + e / self.steering_time
+            n, n_turned = float(np.sqrt(c @ c)), float(np.sqrt(turned @ turned))
+            if n_turned > 0.0:  # (c and e / tau opposite and equal: no direction to keep but c's)
+                c = turned * (n / n_turned)
         limit = self.boost * self.max_speed
         norm = float(np.sqrt(c @ c))
         if norm > limit:

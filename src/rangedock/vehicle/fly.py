@@ -49,7 +49,7 @@ from ..errors import LinkError, ParameterError
 from ..gate import RangeGate
 from ..io.logs import FORMAT_LINE
 from ..navigator import DEFAULT_GATE, DockingNavigator, NavigatorStatus
-from ..onboard import AltitudeBand, PlanarDockingLoop, SpatialDockingLoop, SpeedTracker, planar_reading
+from ..onboard import AltitudeBand, PlanarDockingLoop, SpatialDockingLoop, SpeedTracker, planar_reading, steering_time
 from ..params import DockingParams
 from .autopilot import Autopilot
 from .contract import HeartbeatLost, Sample, VehicleLink
@@ -371,7 +371,8 @@ def fly(
         if altitude_band is not None:
             raise ParameterError("altitude_band is for 3D flights (a spatial navigator); a planar one holds its height")
         loop = PlanarDockingLoop(nav, range_timeout=range_timeout)
-    tracker = SpeedTracker(T, params.max_speed, window=params.excitation.period) if speed_tracking else None
+    tracker = (SpeedTracker(T, params.max_speed, window=params.excitation.period,
+                            steering_time=steering_time(params.excitation, T)) if speed_tracking else None)
     wall0 = time.perf_counter()
     with stop_signals():
         if autopilot is not None:
