@@ -400,6 +400,7 @@ class SpeedTracker:
         sent = self._sent
         self._sent = u.copy()
         if displacement is None or last is None or sent is None:
+            self._base = None  # sent as it is: no scaled setpoint to measure the period against
             return u
         phi = np.asarray(displacement, dtype=float)
         dt = self.period if elapsed is None else float(elapsed)
