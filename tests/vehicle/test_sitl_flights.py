@@ -76,15 +76,10 @@ def test_docking_flight_with_corrupted_bytes(workdir: str) -> None:
     _assert_fresh(r["commands"][:-hold])
     assert [c[1:4] for c in r["commands"][-hold:]] == [[0.0, 0.0, 0.0]] * hold
     # speed tracking, on by default: the setpoint is the command scaled (1 for the start and the
-    # first half cycle), never beyond 2 U, the mean measured speed not above U
+    # first half cycle) and steered, never beyond 2 U, the mean measured speed not above U
     assert f["speed_tracking"] is True and f["mean_measured_speed_mps"] <= f["max_speed_mps"]
     assert f["max_setpoint_mps"] <= 2 * f["max_speed_mps"] * (1 + 1e-9)
-    cmd, sp = _commands_and_setpoints(f["log"])
-    moving = np.linalg.norm(cmd, axis=1) > 0
-    scale = np.linalg.norm(sp[moving], axis=1) / np.linalg.norm(cmd[moving], axis=1)
-    np.testing.assert_allclose(sp[moving], cmd[moving] * scale[:, None], atol=1e-9)  # the direction kept
-    np.testing.assert_allclose(scale[:18], 1.0)  # at least half the excitation's 36 periods measured first
-    assert np.all((scale >= 0.5) & (scale <= 2.0)) and np.any(np.abs(scale - 1.0) > 0.02)
+    _assert_steered(f, "section6_experiment")
 
 
 def _columns(path: str, *names: str) -> list[list[str]]:
@@ -98,6 +93,49 @@ def _commands_and_setpoints(path: str) -> tuple[np.ndarray, np.ndarray]:
     rows = np.array([[float(x or "nan") for x in r]
                      for r in _columns(path, "cmd_north_mps", "cmd_east_mps", "sp_north_mps", "sp_east_mps")])
     return rows[:, :2], rows[:, 2:]
+
+
+def _assert_steered(f: dict[str, Any], scenario: str) -> None:
+    """Speed tracking (on by default) sends the command scaled and steered: the setpoints flown
+    are the tracker's, replayed on the flight's own displacements and vehicle times (in 3D a
+    horizontal and a vertical tracker, the whole within 2 U, then the altitude band); the
+    horizontal scale 1 for the start and the first half cycle, then within [1/2, 2]; and the
+    steering turned the horizontal setpoint off the command's direction."""
+    import rangedock as rd
+    from rangedock.onboard import AltitudeBand, SpeedTracker, steering_time
+
+    p = rd.load_scenario(scenario).params
+    T, U, n = p.period, p.max_speed, p.excitation.period
+    dims = p.dimension
+    names = ["cmd_north_mps", "cmd_east_mps", "sp_north_mps", "sp_east_mps", "dx_m", "dy_m", "vehicle_time_s",
+             "ekf_down_m"] + (["cmd_down_mps", "sp_down_mps", "dz_m"] if dims == 3 else [])
+    rows = np.array([[float(x or "nan") for x in r] for r in _columns(f["log"], *names)])
+    cmd, sp, disp, t, down = rows[:, 0:2], rows[:, 2:4], rows[:, 4:6], rows[:, 6], rows[:, 7]
+    if dims == 3:
+        cmd, sp, disp = (np.c_[cmd, rows[:, 8]], np.c_[sp, rows[:, 9]], np.c_[disp, rows[:, 10]])
+    horizontal = SpeedTracker(T, U, window=n, steering_time=steering_time(p.excitation, T))
+    vertical = SpeedTracker(T, U, window=n)
+    band = AltitudeBand(2.0, 25.0)
+    replayed = []
+    for k in range(len(rows)):
+        d = None if k == 0 or not np.all(np.isfinite(disp[k])) else disp[k]
+        dt = None if k == 0 else float(t[k] - t[k - 1])
+        out = cmd[k].copy()
+        out[:2] = horizontal.setpoint(cmd[k, :2], None if d is None else d[:2], dt)
+        if dims == 3:
+            out[2:] = vertical.setpoint(cmd[k, 2:], None if d is None else d[2:], dt)
+            if np.linalg.norm(out) > 2 * U:
+                out *= 2 * U / np.linalg.norm(out)
+            out = band.clip(out, -float(down[k]), 2 * U)
+        replayed.append(out)
+    np.testing.assert_allclose(sp, np.array(replayed), atol=1e-6)
+    moving = np.linalg.norm(cmd[:, :2], axis=1) > 0
+    scale = np.linalg.norm(sp[moving, :2], axis=1) / np.linalg.norm(cmd[moving, :2], axis=1)
+    np.testing.assert_allclose(scale[:18], 1.0, atol=1e-6)
+    assert np.all((scale >= 0.5 - 1e-6) & (scale <= 2.0 + 1e-6)) and np.any(np.abs(scale - 1.0) > 0.02)
+    cos = np.einsum("ij,ij->i", cmd[moving, :2], sp[moving, :2]) / (
+        np.linalg.norm(cmd[moving, :2], axis=1) * np.linalg.norm(sp[moving, :2], axis=1))
+    assert np.min(cos) < math.cos(math.radians(1.0))  # it steered
 
 
 def _assert_fresh(commands: list[list[float]]) -> None:
@@ -268,9 +306,7 @@ def test_a_3d_flight_docks_to_a_landmark_of_unknown_height_inside_the_band(workd
     # speed tracking (the default) scales the horizontal and the vertical part apart: each keeps
     # its direction (the vertical its sign), the whole within 2 U
     assert f["speed_tracking"] is True and f["max_setpoint_mps"] <= 2 * f["max_speed_mps"] * (1 + 1e-9)
-    cmd, sp = _commands_and_setpoints(f["log"])
-    np.testing.assert_allclose(cmd[:, 0] * sp[:, 1] - cmd[:, 1] * sp[:, 0], 0.0, atol=1e-6)
-    assert np.all(np.einsum("ij,ij->i", cmd, sp) >= 0.0)
+    _assert_steered(f, "journal_3d_flight")  # the horizontal part; the vertical one keeps its sign
     down = np.array([[float(r or "nan") for r in row] for row in _columns(f["log"], "cmd_down_mps", "sp_down_mps")])
     assert np.all(down[:, 0] * down[:, 1] >= 0.0)
     log = read_log(f["log"])
