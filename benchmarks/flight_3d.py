@@ -156,6 +156,8 @@ def acceptance(flights: list[dict[str, Any]]) -> dict[str, Any]:
                             default=None),
             "highest_m": max((f["max_true_altitude_m"] for f in flights if f["max_true_altitude_m"] is not None),
                              default=None),
+            "lowest_flight_ekf_m": min(((f["min_true_altitude_m"], f.get("min_ekf_altitude_m")) for f in flights
+                                        if f["min_true_altitude_m"] is not None), default=(None, None))[1],
             "inside_band": all(f["inside_band"] for f in flights), "ok": ok and len(flights) > 0}
 
 
@@ -180,14 +182,21 @@ def run_all(n: int, rows: list[tuple[str, str, bool, str, bool]]) -> dict[str, A
 
 
 
+def ekf_note(x: float | None) -> str:
+    return "" if x is None else f"(EKF {fmt(x, 1)}) "
+
+
 def doc_block(data: dict[str, Any]) -> str:
     rows = ["| stack | docked | ratio median / worst | worst final 3D distance [m] | true altitude lowest / highest "
-            "[m] (band 2-25) | target: 10 of 10 within 1.5x, <= 2 m, inside the band | load |",
+            "[m] (band 2-25; the lowest flight's own lowest EKF altitude) "
+            "| target: 10 of 10 within 1.5x, <= 2 m, inside the band | load |",
             "|---|---|---|---|---|---|---|"]
     for name, row in data["rows"].items():
         a = row["acceptance"]
         rows.append(f"| {name} | {a['docked']} of {a['flights']} | {fmt(a['median_ratio'])} / {fmt(a['max_ratio'])} | "
-                    f"{fmt(a['max_final_distance_m'])} | {fmt(a['lowest_m'], 1)} / {fmt(a['highest_m'], 1)} | "
+                    f"{fmt(a['max_final_distance_m'])} | {fmt(a['lowest_m'], 1)} "
+                    f"{ekf_note(a.get('lowest_flight_ekf_m'))}"
+                    f"/ {fmt(a['highest_m'], 1)} | "
                     f"{'**met**' if a['ok'] else '**not met**'} | {fmt(row.get('load_average', [math.nan])[0], 1)} |")
     rows += ["", "Landmarks 20-40 m away and 0-15 m above or below the take-off height, speed tracking on unless the "
              "row says off; load: the 1-minute load average after the row (2 cores); written by "
