@@ -188,7 +188,7 @@ def ekf_note(x: float | None) -> str:
 
 def doc_block(data: dict[str, Any]) -> str:
     rows = ["| stack | docked | ratio median / worst | worst final 3D distance [m] | true altitude lowest / highest "
-            "[m] (band 2-25; the lowest flight's own lowest EKF altitude) "
+            "[m] (band 2-25; the lowest flight's own lowest EKF altitude, where recorded) "
             "| target: 10 of 10 within 1.5x, <= 2 m, inside the band | load |",
             "|---|---|---|---|---|---|---|"]
     for name, row in data["rows"].items():

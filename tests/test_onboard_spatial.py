@@ -111,7 +111,9 @@ def test_speed_tracking_brings_the_measured_speed_to_the_commanded_one_and_not_a
     20-40 ms early or late under load; PX4 with three times the drag flies 68 % of its setpoint.
     The steering turns the setpoint and keeps its magnitude: the same bound with it."""
     plain, U = _lagging_vehicle(None, lag, drag, delay=delay, jitter=jitter)
-    tracked, _ = _lagging_vehicle(SpeedTracker(0.1, U, steering_time=steer), lag, drag, delay=delay, jitter=jitter)
+    tracker = SpeedTracker(0.1, U, steering_time=steer)
+    tracked, _ = _lagging_vehicle(tracker, lag, drag, delay=delay, jitter=jitter)
+    assert (tracker.path_error is not None) == (steer is not None)  # the steering engaged
     assert plain < 0.9 * U  # the lag (and drag) lose speed: what the issue measured on SITL
     assert 0.98 * U <= tracked <= U * 1.005
 
@@ -261,12 +263,15 @@ def test_a_gain_measured_on_the_odometrys_noise_does_not_shrink_the_setpoint_to_
 
 def test_the_steering_time_is_half_the_excitations_turn_rate() -> None:
     """2 / omega: the planar signal turns 2 pi / 36 a period, the spatial one's horizontal part
-    3 x 2 pi / 96; a signal whose horizontal part never turns has none."""
+    3 x 2 pi / 96; a one-axis signal has no horizontal part to steer; the period is checked."""
     assert steering_time(P2.excitation, 0.1) == pytest.approx(2.0 / (2 * math.pi / 3.6))
     assert steering_time(P3.excitation, 0.1) == pytest.approx(2.0 / (3 * 2 * math.pi / 9.6))
     assert steering_time(P2.excitation, 0.2) == pytest.approx(2 * steering_time(P2.excitation, 0.1))
     one_axis = rd.excitation.general(lambda r: -r, lambda r: r, [1.0])
     assert steering_time(one_axis, 0.1) is None
+    for bad in (0.0, -0.1, math.nan):
+        with pytest.raises(ParameterError):
+            steering_time(P2.excitation, bad)
 
 
 def _offset_vehicle(tracker: SpeedTracker | None, offset: np.ndarray, steps: int = 600) -> np.ndarray:
@@ -284,9 +289,11 @@ def _offset_vehicle(tracker: SpeedTracker | None, offset: np.ndarray, steps: int
 
 
 def test_the_steering_holds_the_commanded_path_against_a_vector_offset_that_a_speed_scale_cannot() -> None:
-    """A crosswise offset of 0.2 m/s: without steering the vehicle crabs 12 m off the commanded
-    line in a minute (the speed scale only corrects the magnitude); with it, the path error stays
-    within U tau, the direction flown is the commanded one, and the mean measured speed is U."""
+    """A crosswise offset of 0.2 m/s over a minute: without steering the vehicle crabs 12 m off
+    the commanded line (the speed scale only corrects the magnitude); with it, it stays within
+    U tau of the line, at a mean measured speed of U. (Not for good: the steering keeps the
+    setpoint's magnitude, so the along-track part of e, which the turn itself makes, grows to
+    the cap, and from then on a cross-track offset drifts slowly: docs/flight.md.)"""
     T, U = 0.1, 0.75
     tau = steering_time(P2.excitation, T)
     offset = np.array([0.2, 0.0])
@@ -295,7 +302,6 @@ def test_the_steering_holds_the_commanded_path_against_a_vector_offset_that_a_sp
     steered = _offset_vehicle(tr, offset)
     assert plain[0] > 10.0
     assert abs(steered[0]) < U * tau
-    assert tr.path_error is not None and float(np.linalg.norm(tr.path_error)) <= U * tau * (1 + 1e-12)
     assert tr.mean_measured_speed == pytest.approx(U, rel=0.01) and tr.mean_measured_speed <= U * (1 + 1e-9)
 
 

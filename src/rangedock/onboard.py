@@ -257,6 +257,7 @@ def steering_time(excitation: Excitation, period: float) -> float | None:
     second), so the steering does not ring against its lag. On SITL tau = 1 / omega steered too
     hard for GPS-less ArduCopter (docs/flight.md).
     """
+    period = check.real(period, "period [s]", minimum=0.0, strict=True)
     h = np.asarray(excitation.samples, dtype=float)[:, :2]
     if h.shape[1] < 2:
         return None
@@ -267,7 +268,7 @@ def steering_time(excitation: Excitation, period: float) -> float | None:
         return None
     cross = h[ok, 0] * nxt[ok, 1] - h[ok, 1] * nxt[ok, 0]
     turn = float(np.max(np.abs(np.arctan2(cross, np.einsum("ij,ij->i", h[ok], nxt[ok])))))
-    return 2.0 * float(period) / turn if turn > 1e-12 else None
+    return 2.0 * period / turn if turn > 1e-12 else None
 
 
 def _floor_rejection(r: float, floor: float) -> RejectedRange:
@@ -335,6 +336,13 @@ class SpeedTracker:
     setpoint, not u: a vehicle the scale speeds up along the homing direction is not pulled back
     to u's slower path. A zero command resets e (a hold is a hold, and what follows starts
     afresh). Only for commands of two or more components: a direction of one is a sign.
+    Limits, as flown: the magnitude kept, the along-track part of e (which the turn itself
+    makes) is never taken out and fills e to its cap, after which a steady cross-track offset is
+    held only in part; with |e / tau| near U and e pointing back, the setpoint can turn by more
+    than 90 degrees from u (5 setpoints of a 3D SITL test flight did); and a period whose
+    displacement is not finite is not counted, so the next one's, which covers both, leaves one
+    period's path in e. Counting only the direction error was flown and lost on GPS-less
+    ArduCopter (docs/flight.md).
 
     Parameters
     ----------

@@ -118,8 +118,8 @@ def _assert_steered(f: dict[str, Any], scenario: str) -> None:
     band = AltitudeBand(2.0, 25.0)
     replayed = []
     for k in range(len(rows)):
-        d = None if k == 0 or not np.all(np.isfinite(disp[k])) else disp[k]
-        dt = None if k == 0 else float(t[k] - t[k - 1])
+        d = None if k == 0 else disp[k]  # as fly passes it (a dropout's nan too)
+        dt = None if k == 0 or not float(t[k] - t[k - 1]) > 0.0 else float(t[k] - t[k - 1])
         out = cmd[k].copy()
         out[:2] = horizontal.setpoint(cmd[k, :2], None if d is None else d[:2], dt)
         if dims == 3:
@@ -131,7 +131,7 @@ def _assert_steered(f: dict[str, Any], scenario: str) -> None:
     np.testing.assert_allclose(sp, np.array(replayed), atol=1e-6)
     moving = np.linalg.norm(cmd[:, :2], axis=1) > 0
     scale = np.linalg.norm(sp[moving, :2], axis=1) / np.linalg.norm(cmd[moving, :2], axis=1)
-    np.testing.assert_allclose(scale[:18], 1.0, atol=1e-6)
+    np.testing.assert_allclose(scale[: n // 2], 1.0, atol=1e-6)
     assert np.all((scale >= 0.5 - 1e-6) & (scale <= 2.0 + 1e-6)) and np.any(np.abs(scale - 1.0) > 0.02)
     cos = np.einsum("ij,ij->i", cmd[moving, :2], sp[moving, :2]) / (
         np.linalg.norm(cmd[moving, :2], axis=1) * np.linalg.norm(sp[moving, :2], axis=1))
@@ -303,8 +303,8 @@ def test_a_3d_flight_docks_to_a_landmark_of_unknown_height_inside_the_band(workd
     assert 2.0 <= f["min_true_altitude_m"] and f["max_true_altitude_m"] <= 25.0
     assert f["max_true_altitude_m"] > 10.0  # it climbed towards the landmark (13 m up)
     assert f["max_command_mps"] <= f["max_speed_mps"] * (1 + 1e-9)
-    # speed tracking (the default) scales the horizontal and the vertical part apart: each keeps
-    # its direction (the vertical its sign), the whole within 2 U
+    # speed tracking (the default) scales the horizontal and the vertical part apart, steers the
+    # horizontal one, keeps the vertical one's sign, the whole within 2 U
     assert f["speed_tracking"] is True and f["max_setpoint_mps"] <= 2 * f["max_speed_mps"] * (1 + 1e-9)
     _assert_steered(f, "journal_3d_flight")  # the horizontal part; the vertical one keeps its sign
     down = np.array([[float(r or "nan") for r in row] for row in _columns(f["log"], "cmd_down_mps", "sp_down_mps")])

@@ -70,7 +70,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
                    help="3D: highest height [m] (default: the scenario's band, else takeoff + 20)")
     p.add_argument("--speed-tracking", action=argparse.BooleanOptionalAction, default=True,
                    help="scale the setpoint so that the measured speed matches the commanded one, from the "
-                   "vehicle's speed gain measured over each excitation cycle (default on; --no-speed-tracking "
+                   "vehicle's speed gain measured over each excitation cycle, and steer it towards the measured path "
+                   "(default on; --no-speed-tracking "
                    "flies the navigator's command as it is: docs/flight.md)")
     p.add_argument("--estimator", default="paper", choices=available_estimators(), metavar="NAME",
                    help="the navigator's estimator: " + ", ".join(available_estimators()) + " (default paper, the "

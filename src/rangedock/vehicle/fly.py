@@ -337,8 +337,10 @@ def fly(
     speed_tracking : bool
         Scale the setpoint so that the measured speed matches the commanded one
         (:class:`~rangedock.onboard.SpeedTracker`: the vehicle's speed gain measured over each
-        cycle of the excitation; default on; False flies the navigator's command as it is).
-        In 3D the horizontal and the vertical part are scaled apart (a multicopter's climb
+        cycle of the excitation; default on; False flies the navigator's command as it is), and
+        steer the horizontal setpoint towards the measured path's error (tau from
+        :func:`~rangedock.onboard.steering_time`). In 3D the horizontal and the vertical part
+        are scaled apart (a multicopter's climb
         answers through thrust, its horizontal speed through tilt: two loops, two lags), the
         whole kept within 2 U, and the altitude band is applied to the scaled setpoint.
 
