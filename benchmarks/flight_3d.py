@@ -138,6 +138,7 @@ def one(row: tuple[str, str, bool, str, bool], i: int, landmark: tuple[float, fl
             "time_ratio": t / ideal if t and ideal else None, "final_distance_m": f.get("final_distance_m"),
             "min_true_altitude_m": lo, "max_true_altitude_m": hi, "altitude_band_m": band,
             "min_ekf_altitude_m": f.get("min_ekf_altitude_m"), "max_ekf_altitude_m": f.get("max_ekf_altitude_m"),
+            "truth_height_shift_m": f.get("truth_height_shift_m"),
             "inside_band": lo is not None and hi is not None and band[0] <= lo and hi <= band[1],
             "max_command_mps": f.get("max_command_mps"), "wall_time_s": time.perf_counter() - wall0,
             "series": series[::10]}
