@@ -14,7 +14,7 @@ tracking on (``fly``'s default):
 * ArduCopter 4.6.2 SITL with GPS, GUIDED, velocity in all three axes (20x);
 * ArduCopter without GPS (optical flow; its SITL rangefinder set to a lidar's 40 m,
   ``RNGFND1_MAX_CM 4000``, since the flights climb past the default 7 m);
-* PX4 v1.16 SITL (SIH, speed factor 8), OFFBOARD, no altitude setpoint.
+* PX4 v1.16 SITL (SIH, speed factor 2: ``PX4_SPEED_FACTOR``), OFFBOARD, no altitude setpoint.
 
 with the paper's estimator (6), and without GPS also with ``recommended`` (the estimator the
 docs say to fly on real sensors: it fits the landmark over windows, which copes with the
@@ -51,6 +51,12 @@ START, END = "<!-- flight-3d:start -->", "<!-- flight-3d:end -->"
 INSIDE = "RANGEDOCK_FLIGHT_3D_NAMESPACE"
 SCENARIO = "journal_3d_flight"
 #: (row, stack, GPS, estimator, speed tracking)
+#: PX4 SIH's speed factor. At 8 (the planar benchmarks' factor) on this 2-core machine EKF2's
+#: altitude drifted up to 1.8 m from SIH's truth in these climbing and descending flights (three
+#: runs of the row, gaps in up to six flights of ten), and one flight left the band by the truth
+#: while inside it by EKF2's altitude; at 2 the gaps are at most 0.32 m. Faster than real time,
+#: SIH's sensors reach EKF2 as the machine's load lets them.
+PX4_SPEED_FACTOR = 2.0
 ROWS = (
     ("ArduCopter, GPS, paper", "ardupilot", True, "paper", True),
     ("ArduCopter, no GPS (optical flow), paper", "ardupilot", False, "paper", True),
@@ -116,7 +122,7 @@ def px4_flight(i: int, landmark: tuple[float, float, float], takeoff: float, est
     from px4_flight import fly as px4_fly
 
     return px4_fly(landmark=landmark, scenario=SCENARIO, takeoff=takeoff, max_time=400.0, seed=100 + i,
-                   speed_factor=8.0, estimator=estimator, speed_tracking=tracking)
+                   speed_factor=PX4_SPEED_FACTOR, estimator=estimator, speed_tracking=tracking)
 
 
 def one(row: tuple[str, str, bool, str, bool], i: int, landmark: tuple[float, float, float],
@@ -176,6 +182,7 @@ def run_all(n: int, rows: list[tuple[str, str, bool, str, bool]]) -> dict[str, A
             print(f"\rflight {done}/{total} ({row[0]}): {'docked' if f['docked'] else f['stop_reason']}, ratio "
                   f"{f['time_ratio'] or math.nan:.2f}; ~{eta:.0f} s left   ", end="", file=sys.stderr, flush=True)
         out["rows"][row[0]] = {"stack": row[1], "gps": row[2], "estimator": row[3], "tracking": row[4],
+                               "speed_factor": PX4_SPEED_FACTOR if row[1] == "px4" else None,
                                "load_average": os.getloadavg(), "flights": flights, "acceptance": acceptance(flights)}
     print(file=sys.stderr)
     out["wall_time_s"] = time.perf_counter() - t0
@@ -200,7 +207,8 @@ def doc_block(data: dict[str, Any]) -> str:
                     f"/ {fmt(a['highest_m'], 1)} | "
                     f"{'**met**' if a['ok'] else '**not met**'} | {fmt(row.get('load_average', [math.nan])[0], 1)} |")
     rows += ["", "Landmarks 20-40 m away and 0-15 m above or below the take-off height, speed tracking on unless the "
-             "row says off; load: the 1-minute load average after the row (2 cores); written by "
+             f"row says off; PX4 SIH at speed factor {PX4_SPEED_FACTOR:g} (ArduCopter SITL at 20x); load: the "
+             "1-minute load average after the row (2 cores); written by "
              "`PYTHONPATH=src python benchmarks/flight_3d.py --update-doc` "
              f"({data['wall_time_s'] / 60:.0f} min on 2 cores)."]
     return "\n".join(rows)
