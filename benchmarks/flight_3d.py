@@ -52,10 +52,10 @@ INSIDE = "RANGEDOCK_FLIGHT_3D_NAMESPACE"
 SCENARIO = "journal_3d_flight"
 #: (row, stack, GPS, estimator, speed tracking)
 #: PX4 SIH's speed factor. At 8 (the planar benchmarks' factor) on this 2-core machine EKF2's
-#: altitude drifted up to 1.8 m from SIH's truth in these climbing and descending flights (three
-#: runs of the row, gaps in up to six flights of ten), and one flight left the band by the truth
-#: while inside it by EKF2's altitude; at 2 the gaps are at most 0.32 m. Faster than real time,
-#: SIH's sensors reach EKF2 as the machine's load lets them.
+#: altitude drifted up to 1.8 m from SIH's truth in these climbing and descending flights, and
+#: one flight left the band by the truth while inside it by EKF2's altitude (the results at
+#: commit 6a3c30a; ``ekf_minus_true_lowest_m``); at 2 the gaps are at most 0.32 m. Faster than
+#: real time, SIH's sensors reach EKF2 as the machine's load lets them.
 PX4_SPEED_FACTOR = 2.0
 ROWS = (
     ("ArduCopter, GPS, paper", "ardupilot", True, "paper", True),
@@ -150,6 +150,14 @@ def one(row: tuple[str, str, bool, str, bool], i: int, landmark: tuple[float, fl
             "series": series[::10]}
 
 
+def ekf_gaps(flights: list[dict[str, Any]]) -> list[float] | None:
+    """The range of each flight's lowest EKF altitude less its lowest true one [m] (None where
+    the flights did not record the EKF's)."""
+    gaps = [f["min_ekf_altitude_m"] - f["min_true_altitude_m"] for f in flights
+            if f.get("min_ekf_altitude_m") is not None and f["min_true_altitude_m"] is not None]
+    return [min(gaps), max(gaps)] if gaps else None
+
+
 def acceptance(flights: list[dict[str, Any]]) -> dict[str, Any]:
     ratios = [f["time_ratio"] for f in flights if f["time_ratio"] is not None]
     finals = [f["final_distance_m"] for f in flights if f["docked"] and f["final_distance_m"] is not None]
@@ -164,7 +172,9 @@ def acceptance(flights: list[dict[str, Any]]) -> dict[str, Any]:
             "highest_m": max((f["max_true_altitude_m"] for f in flights if f["max_true_altitude_m"] is not None),
                              default=None),
             "lowest_flight_ekf_m": min(((f["min_true_altitude_m"], f.get("min_ekf_altitude_m")) for f in flights
-                                        if f["min_true_altitude_m"] is not None), default=(None, None))[1],
+                                        if f["min_true_altitude_m"] is not None),
+                                       key=lambda pair: pair[0], default=(None, None))[1],
+            "ekf_minus_true_lowest_m": ekf_gaps(flights),
             "inside_band": all(f["inside_band"] for f in flights), "ok": ok and len(flights) > 0}
 
 
@@ -257,6 +267,8 @@ def main() -> None:
     args = ap.parse_args()
     rows = [r for r in ROWS if r[0] in args.rows]
     data = results(args, INSIDE, lambda: merged(args.out, run_all(args.flights, rows)))
+    for row in data["rows"].values():  # derived from the flights, not read back
+        row["acceptance"] = acceptance(row["flights"])
     print(json.dumps({name: row["acceptance"] for name, row in data["rows"].items()}, indent=1))
     if args.update_doc:
         replace_block(DOC, START, END, doc_block(data))

@@ -115,7 +115,7 @@ def _assert_steered(f: dict[str, Any], scenario: str) -> None:
         cmd, sp, disp = (np.c_[cmd, rows[:, 8]], np.c_[sp, rows[:, 9]], np.c_[disp, rows[:, 10]])
     horizontal = SpeedTracker(T, U, window=n, steering_time=steering_time(p.excitation, T))
     vertical = SpeedTracker(T, U, window=n)
-    band = AltitudeBand(2.0, 25.0)
+    band = AltitudeBand(*f["altitude_band_m"]) if dims == 3 else None
     replayed = []
     for k in range(len(rows)):
         d = None if k == 0 else disp[k]  # as fly passes it (a dropout's nan too)
@@ -126,7 +126,7 @@ def _assert_steered(f: dict[str, Any], scenario: str) -> None:
             out[2:] = vertical.setpoint(cmd[k, 2:], None if d is None else d[2:], dt)
             if np.linalg.norm(out) > 2 * U:
                 out *= 2 * U / np.linalg.norm(out)
-            out = band.clip(out, -float(down[k]), 2 * U)
+            out = band.clip(out, -float(down[k]), 2 * U)  # type: ignore[union-attr]
         replayed.append(out)
     np.testing.assert_allclose(sp, np.array(replayed), atol=1e-6)
     moving = np.linalg.norm(cmd[:, :2], axis=1) > 0
