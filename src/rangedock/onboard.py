@@ -339,7 +339,7 @@ class SpeedTracker:
     Limits, as flown: the magnitude kept, the along-track part of e (which the turn itself
     makes) is never taken out and fills e to its cap, after which a steady cross-track offset is
     held only in part; with |e / tau| near U and e pointing back, the setpoint can turn by more
-    than 90 degrees from u (5 setpoints of a 3D SITL test flight did); and a period whose
+    than 90 degrees from u (some setpoints of a 3D SITL test flight did); and a period whose
     displacement is not finite is not counted, so the next one's, which covers both, leaves one
     period's path in e. Counting only the direction error was flown and lost on GPS-less
     ArduCopter (docs/flight.md).
