@@ -148,7 +148,10 @@ def test_a_take_off_that_times_out_says_how_far_it_got(px4_sitl):
     out = run_json(["-c", TAKEOFF_TIMEOUT])
     error = out["error"]
     said = re.fullmatch(r"taking off to 3 m: not done after (\d+\.\d) s of vehicle time "
-                        r"\(climbed (-?\d+\.\d\d) m of 3, in OFFBOARD, armed\)", error or "")
+                        r"\(climbed (-?\d+\.\d\d) m of 3, in OFFBOARD, armed\)"
+                        # the link's loss, named when it reaches 5 % (Autopilot._link_note): PX4 at 8x
+                        # on a loaded host can miss some of its own sequence numbers
+                        r"(; the link loses \d+ % of the vehicle's messages \(sequence numbers\))?", error or "")
     assert said, error
     # the timeout is checked between messages: some vehicle time after the 0.5 s (8x, a busy host)
     assert float(said[1]) >= 0.5
