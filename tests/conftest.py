@@ -41,7 +41,9 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
 # The suite keeps its bytecode where PYTHONDONTWRITEBYTECODE is set, in its children too (tests/suite_bytecode.py).
 suite_bytecode.keep()
 
-# xdist workers share numba's disk cache; each kernel is compiled by one of them (tests/numba_once.py).
+# The suite's kernels are compiled at -O1 into the checkout's .numba_cache (tests/numba_once.py);
+# xdist workers share that disk cache, and each kernel is compiled by one of them.
+numba_once.configure(Path(__file__).resolve().parents[1] / ".numba_cache")
 numba_once.install()
 
 settings.register_profile(

@@ -22,6 +22,7 @@ import contextlib
 import fcntl
 import hashlib
 import os
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -63,6 +64,31 @@ def key(func: Any, args: tuple[Any, ...]) -> str:
     argument types. The file keeps suites of two checkouts (a benchmark's fresh clone beside a
     working copy, each with its own cache) from waiting for each other."""
     return f"{func.__code__.co_filename}:{func.__module__}.{func.__qualname__}{args}"
+
+
+#: LLVM's optimisation level of the suite's compiles (numba's default is 3). The suite checks what
+#: the kernels compute, not how fast: at 1 the per-world kernel's cold compile took 72 s of CPU
+#: against 101 s at 3, with the same results; at 0 numba refuses to cache the kernels at all.
+SUITE_OPT = "1"
+
+
+def configure(cache: Path) -> dict[str, str]:
+    """Compile the suite's kernels at :data:`SUITE_OPT`, into a cache of the suite's own; call
+    before numba is imported (the children of the suite inherit it). numba's cache index does not
+    record the optimisation level, so the kernels must not land where a user's own runs would
+    load them: ``cache`` (the checkout's ``.numba_cache``, which git ignores), or a
+    ``suite-O1`` folder inside an ``NUMBA_CACHE_DIR`` given to the suite. A ``NUMBA_OPT`` given
+    is left alone, with whatever cache is given with it. Returns what it set."""
+    if "NUMBA_OPT" in os.environ:
+        return {}
+    given = os.environ.get("NUMBA_CACHE_DIR")
+    settings = {"NUMBA_OPT": SUITE_OPT,
+                "NUMBA_CACHE_DIR": str(Path(given) / f"suite-O{SUITE_OPT}" if given else cache)}
+    os.environ.update(settings)
+    config = sys.modules.get("numba.core.config")
+    if config is not None:  # numba already imported (by a plugin): it read the environment then
+        config.reload_config()  # type: ignore[attr-defined]
+    return settings
 
 
 def install() -> bool:

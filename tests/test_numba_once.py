@@ -95,3 +95,36 @@ assert "held-key" not in numba_once._HELD
 def test_a_key_held_by_this_process_is_not_waited_for():
     # in a child with a timeout: a broken guard blocks on the process's own lock, and fails here
     subprocess.run([sys.executable, "-c", HELD_TWICE, str(Path(__file__).parent)], check=True, timeout=60)
+
+
+def test_the_suite_compiles_at_its_level_into_a_cache_of_its_own():
+    """conftest.py called numba_once.configure before numba was imported: this worker's numba, and
+    the children it starts, compile at SUITE_OPT into the checkout's .numba_cache (or below an
+    NUMBA_CACHE_DIR the suite was given), never into the cache next to the sources."""
+    from numba.core import config
+
+    if os.environ.get("NUMBA_OPT") != numba_once.SUITE_OPT:
+        pytest.skip("the suite was given its own NUMBA_OPT")
+    assert config.OPT == int(numba_once.SUITE_OPT)
+    cache = Path(os.environ["NUMBA_CACHE_DIR"])
+    root = Path(__file__).resolve().parents[1]
+    assert cache == root / ".numba_cache" or cache.name == f"suite-O{numba_once.SUITE_OPT}", cache
+    assert config.CACHE_DIR == str(cache)
+    show = "from numba.core import config; print(int(config.OPT), config.CACHE_DIR)"
+    child = subprocess.run([sys.executable, "-c", show], capture_output=True, text=True, check=True)
+    assert child.stdout.split() == [numba_once.SUITE_OPT, str(cache)]
+
+
+def test_configure_leaves_a_given_level_alone_and_keeps_its_kernels_apart(monkeypatch, tmp_path):
+    monkeypatch.delenv("NUMBA_OPT", raising=False)
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    monkeypatch.setattr(sys, "modules", {k: v for k, v in sys.modules.items() if k != "numba.core.config"})
+    assert numba_once.configure(tmp_path / "own") == {"NUMBA_OPT": numba_once.SUITE_OPT,
+                                                      "NUMBA_CACHE_DIR": str(tmp_path / "own")}
+    monkeypatch.delenv("NUMBA_OPT")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "users"))  # a user's cache: -O1 kernels go below it
+    assert numba_once.configure(tmp_path / "own")["NUMBA_CACHE_DIR"] == str(tmp_path / "users" / "suite-O1")
+    monkeypatch.setenv("NUMBA_OPT", "3")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "users"))
+    assert numba_once.configure(tmp_path / "own") == {}  # a level given: numba's own rules
+    assert os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / "users")
