@@ -13,13 +13,16 @@ Each figure is wall time, with the machine's load average (``os.getloadavg``) be
 it: on a shared machine other work adds to it, never subtracts.
 
     python benchmarks/suite_time.py [--here] [--skip-full] [--skip-quick] [--fresh-cache] \\
-        [--workers N] [--out benchmarks/results/suite_time.json] [--update-doc]
+        [--workers N] [--numba-opt N] [--out benchmarks/results/suite_time.json] [--update-doc]
     python benchmarks/suite_time.py --from-json --update-doc   # the README's figures from the JSON
 
 ``--update-doc`` writes the README's block (between its ``suite-time`` markers) from a run with
 every step; a test that failed is said in it, beside the times. ``--workers N`` appends ``-n N``
 to both pytest commands (not to the install): its figures are not the README's command's, and
-are never written into the README.
+are never written into the README; nor are those of ``--numba-opt N``, which compiles the suite's
+numba kernels at LLVM level N instead of the suite's own (``tests/numba_once.py``). Each step
+also records ``cpu_seconds``, the CPU time of everything it ran: on a shared machine the wall
+time grows with others' load, the CPU time much less.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import shlex
 import shutil
 import subprocess
@@ -86,21 +90,35 @@ def _load() -> list[float]:
     return [round(x, 2) for x in os.getloadavg()]
 
 
+def _children_cpu() -> float:
+    """CPU seconds (user and system) of the children this process has waited for."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def timed(command: str, cwd: Path, env: dict[str, str]) -> dict[str, Any]:
-    """Run ``command`` (bash) in ``cwd``; its wall seconds, exit code, counts and load."""
+    """Run ``command`` (bash) in ``cwd``; its wall seconds, the CPU seconds of everything it ran
+    (``cpu_seconds``: what a machine's cores must give it, whatever the load), exit code, counts and
+    load."""
     before = _load()
+    cpu = _children_cpu()
     start = time.monotonic()
     proc = subprocess.run(["bash", "-c", command], cwd=cwd, env=env, capture_output=True, text=True)
     seconds = time.monotonic() - start
+    cpu = _children_cpu() - cpu
     closing = [ln for ln in proc.stdout.splitlines() if ln.strip()][-1:]
     return {"command": command, "seconds": round(seconds, 1), "minutes": round(seconds / 60, 2),
+            "cpu_seconds": round(cpu, 1),
             "exit_code": proc.returncode, "counts": outcome(proc.stdout), "closing_line": "".join(closing),
             "load_before": before, "load_after": _load(),
             **({"stdout_tail": proc.stdout[-3000:], "stderr_tail": proc.stderr[-2000:]} if proc.returncode else {})}
 
 
-def _environment(fresh_cache: Path | None) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "PYTHONPATH", "NUMBA_CACHE_DIR")}
+def _environment(fresh_cache: Path | None, numba_opt: int | None = None) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("VIRTUAL_ENV", "PYTHONPATH", "NUMBA_CACHE_DIR", "NUMBA_OPT")}
+    if numba_opt is not None:  # else the suite's own level (tests/numba_once.py)
+        env["NUMBA_OPT"] = str(numba_opt)
     shared = REPO.parent / "shared"
     if "RANGEDOCK_SHARED" not in env and shared.is_dir():
         env["RANGEDOCK_SHARED"] = str(shared)
@@ -124,6 +142,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                                               f"default {RESULTS.relative_to(REPO)})")
     ap.add_argument("--workers", type=int, metavar="N",
                     help="pytest-xdist workers (-n N appended to the timed commands; default: the README's -n auto)")
+    ap.add_argument("--numba-opt", type=int, choices=range(4), metavar="N",
+                    help="compile the suite's kernels at LLVM level N (NUMBA_OPT; default: the suite's own, "
+                         "tests/numba_once.py SUITE_OPT); its figures are never written into the README")
     ap.add_argument("--update-doc", action="store_true", help="write the README's block from the figures")
     ap.add_argument("--from-json", action="store_true", help="no run: the figures of --out")
     args = ap.parse_args(argv)
@@ -136,6 +157,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         ap.error(f"--workers must be >= 0, got {args.workers}")
     if args.workers is not None and args.update_doc:
         ap.error("--update-doc writes the README's command's figures: not with --workers")
+    if args.numba_opt is not None and args.update_doc:
+        ap.error("--update-doc writes the README's command's figures: not with --numba-opt")
     if args.here and not (REPO / ".venv" / "bin" / "python").exists():
         ap.error(f"--here needs the README's environment: no {REPO / '.venv' / 'bin' / 'python'}")
     return args
@@ -155,6 +178,9 @@ def doc_block(report: dict[str, Any]) -> str:
     """The README's sentences from a report with every step (a failed test is said, not hidden)."""
     if report.get("workers") is not None:
         raise SystemExit(f"suite_time: a run on {report['workers']} workers (--workers) is not the README's command")
+    if report.get("numba_opt") is not None:
+        raise SystemExit(f"suite_time: a run at NUMBA_OPT={report['numba_opt']} (--numba-opt) "
+                         "is not the README's command")
     missing = [k for k in ("full", "quick") if k not in report]
     if missing or report.get("install", {}).get("exit_code", 0) != 0:
         raise SystemExit(f"suite_time: no README figures from a run that left out a step ({missing}) "
@@ -178,6 +204,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     report: dict[str, Any] = {"benchmark": "suite_time", "cores": os.cpu_count(), "python": sys.version.split()[0]}
     if args.workers is not None:
         report["workers"] = args.workers
+    if args.numba_opt is not None:
+        report["numba_opt"] = args.numba_opt
     with tempfile.TemporaryDirectory(prefix="rangedock-suite-time-") as tmp:
         work = Path(tmp)
         cache = work / "numba-cache"
@@ -198,10 +226,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             if fresh:
                 shutil.rmtree(cache, ignore_errors=True)
                 cache.mkdir()
-            report[name] = timed(cmds[name], where, _environment(cache if fresh else None))
+            report[name] = timed(cmds[name], where, _environment(cache if fresh else None, args.numba_opt))
             report[name]["numba_cache"] = ("empty" if fresh or (name == runs[0] and not args.here)
                                            else "as left by the runs before")
     report["seconds"] = {name: report[name]["seconds"] for name in ("install", "full", "quick") if name in report}
+    report["cpu_seconds"] = {name: report[name]["cpu_seconds"] for name in ("install", "full", "quick")
+                             if name in report}
     text = json.dumps(report, indent=2)
     print(text)
     if args.out is not None:

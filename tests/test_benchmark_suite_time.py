@@ -40,10 +40,12 @@ def test_options() -> None:
     args = parse_args(["--skip-full", "--fresh-cache", "--out", "t.json"])
     assert args.skip_full and args.fresh_cache and str(args.out) == "t.json"
     assert args.workers is None and parse_args(["--workers", "3"]).workers == 3
+    assert args.numba_opt is None and parse_args(["--numba-opt", "3"]).numba_opt == 3
 
 
 @pytest.mark.parametrize("argv", [["--skip-full", "--skip-quick"], ["--minutes", "3"], ["--workers", "-1"],
-                                  ["--workers", "2", "--update-doc"]])
+                                  ["--workers", "2", "--update-doc"], ["--numba-opt", "4"],
+                                  ["--numba-opt", "3", "--update-doc"]])
 def test_bad_options_exit_2(argv, capsys) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(SystemExit) as exc:
         parse_args(argv)
@@ -101,3 +103,26 @@ def test_workers_go_on_the_pytest_commands_only_and_never_into_the_readme() -> N
     report = {"where": "this checkout (x)", "cores": 2, "workers": 3, "full": _step(300.0), "quick": _step(100.0)}
     with pytest.raises(SystemExit, match="3 workers"):
         doc_block(report)
+
+
+def test_a_numba_level_reaches_the_suite_and_never_the_readme(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    from suite_time import _environment
+
+    monkeypatch.setenv("NUMBA_OPT", "2")  # the caller's own is not passed on: the suite picks its level
+    assert "NUMBA_OPT" not in _environment(None)
+    assert _environment(None, 3)["NUMBA_OPT"] == "3"
+    report = {"where": "this checkout (x)", "cores": 2, "numba_opt": 3, "full": _step(300.0), "quick": _step(100.0)}
+    with pytest.raises(SystemExit, match="NUMBA_OPT=3"):
+        doc_block(report)
+
+
+def test_the_cpu_seconds_of_a_step_are_its_childrens() -> None:
+    from pathlib import Path
+
+    from suite_time import timed
+
+    busy = timed("python3 -c 'import time\nt = time.process_time()\nwhile time.process_time() - t < 0.3: pass'",
+                 Path.cwd(), {"PATH": "/usr/bin:/bin"})
+    idle = timed("sleep 0.3", Path.cwd(), {"PATH": "/usr/bin:/bin"})
+    assert busy["exit_code"] == 0 and busy["cpu_seconds"] >= 0.25
+    assert idle["seconds"] >= 0.25 and idle["cpu_seconds"] < 0.1
