@@ -45,6 +45,7 @@ suite_bytecode.keep()
 # xdist workers share that disk cache, and each kernel is compiled by one of them.
 numba_once.configure(Path(__file__).resolve().parents[1] / ".numba_cache")
 numba_once.install()
+numba_once.log_compiles(os.environ.get(numba_once.LOG_VARIABLE))  # benchmarks/suite_compile.py
 
 settings.register_profile(
     "ci", max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True

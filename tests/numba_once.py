@@ -21,9 +21,11 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import hashlib
+import json
 import os
 import sys
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -89,6 +91,49 @@ def configure(cache: Path) -> dict[str, str]:
     if config is not None:  # numba already imported (by a plugin): it read the environment then
         config.reload_config()  # type: ignore[attr-defined]
     return settings
+
+
+#: Set to a folder, the suite's processes each append one JSON line per numba compile to a file of
+#: their own there (:func:`log_compiles`); ``benchmarks/suite_compile.py`` adds them up.
+LOG_VARIABLE = "RANGEDOCK_COMPILE_LOG"
+
+
+def log_compiles(folder: str | os.PathLike[str] | None) -> bool:
+    """Log every compile this process makes (not the loads from the cache, not the waits for a
+    lock) to ``folder/compile-<pid>.jsonl``: the function, its argument types, the CPU seconds of
+    the compile less those of the compiles nested in it (``own_s``), with them (``with_nested_s``),
+    and the test running (``PYTEST_CURRENT_TEST``). None or "": nothing is logged."""
+    if not folder:
+        return False
+    try:
+        from numba.core.dispatcher import _FunctionCompiler
+    except ImportError:
+        return False
+    original = _FunctionCompiler.compile
+    if getattr(original, "_rangedock_logged", False):
+        return True
+    Path(folder).mkdir(parents=True, exist_ok=True)
+    out = open(Path(folder) / f"compile-{os.getpid()}.jsonl", "a", buffering=1)  # noqa: SIM115 - for the process
+    nested: list[float] = []
+
+    def compile(self: Any, args: Any, return_type: Any) -> Any:
+        nested.append(0.0)
+        start = time.process_time()
+        try:
+            return original(self, args, return_type)
+        finally:
+            spent = time.process_time() - start
+            inner = nested.pop()
+            if nested:
+                nested[-1] += spent
+            out.write(json.dumps({"function": f"{self.py_func.__module__}.{self.py_func.__qualname__}",
+                                  "types": str(tuple(args)), "own_s": round(spent - inner, 4),
+                                  "with_nested_s": round(spent, 4),
+                                  "test": os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" (", 1)[0]}) + "\n")
+
+    compile._rangedock_logged = True  # type: ignore[attr-defined]
+    _FunctionCompiler.compile = compile  # type: ignore[method-assign]
+    return True
 
 
 def install() -> bool:

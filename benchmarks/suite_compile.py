@@ -1,0 +1,106 @@
+"""Where the suite's numba compiles go (JSON on stdout): CPU seconds per kernel and per test.
+
+Runs pytest in this checkout (its .venv) on an empty numba cache, every suite process logging
+each compile it makes (``tests/numba_once.py``, ``RANGEDOCK_COMPILE_LOG``), and adds the logs up:
+the CPU seconds of all compiles, then per compiled function (its signatures and their own CPU
+seconds, nested compiles not counted twice) and per test that first asked for them. What the
+rangedock processes a test starts compile (a CLI command, a process pool, a Dask worker) is not
+logged: only the suite's own processes are.
+
+    python benchmarks/suite_compile.py [--numba-opt N] [--top 25] [--out F] [-- PYTEST ARGS]
+
+The default pytest arguments are the quick loop's (``-m "not sitl and not ros"``): the SITL
+flights compile nothing of their own. ``--numba-opt N`` compiles at LLVM level N instead of the
+suite's (``tests/numba_once.py`` SUITE_OPT).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests"))
+from numba_once import LOG_VARIABLE  # noqa: E402 - the suite's own module
+
+QUICK = ["-m", "not sitl and not ros"]
+
+
+def read_logs(folder: Path) -> list[dict[str, Any]]:
+    """Every compile line of every process's log in ``folder``."""
+    rows = []
+    for path in sorted(folder.glob("compile-*.jsonl")):
+        rows += [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+    return rows
+
+
+def summarise(rows: Iterable[dict[str, Any]], top: int = 25) -> dict[str, Any]:
+    """The compiles added up: in all, per function (largest first) and per test (largest first)."""
+    rows = list(rows)
+    per_function: dict[str, dict[str, Any]] = collections.defaultdict(lambda: {"signatures": 0, "cpu_s": 0.0})
+    per_test: collections.Counter[str] = collections.Counter()
+    for r in rows:
+        f = per_function[r["function"]]
+        f["signatures"] += 1
+        f["cpu_s"] += r["own_s"]
+        per_test[r["test"] or "(outside a test)"] += r["own_s"]
+    functions = sorted(per_function.items(), key=lambda kv: -kv[1]["cpu_s"])
+    return {
+        "compiles": len(rows),
+        "cpu_s": round(sum(r["own_s"] for r in rows), 1),
+        "functions": len(per_function),
+        "by_function": [{"function": name, "signatures": v["signatures"], "cpu_s": round(v["cpu_s"], 1)}
+                        for name, v in functions[:top]],
+        "by_test": [{"test": name, "cpu_s": round(s, 1)} for name, s in per_test.most_common(top)],
+    }
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="suite_compile.py", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--numba-opt", type=int, choices=range(4), metavar="N",
+                    help="LLVM level of the compiles (NUMBA_OPT; default: the suite's own)")
+    ap.add_argument("--top", type=int, default=25, help="how many functions and tests to list (default 25)")
+    ap.add_argument("--out", type=Path, help="also write the JSON to this file")
+    ap.add_argument("pytest_args", nargs="*", help=f"after --: pytest's arguments (default: {' '.join(QUICK)})")
+    args = ap.parse_args(argv)
+    if args.top < 1:
+        ap.error(f"--top must be >= 1, got {args.top}")
+    if not (REPO / ".venv" / "bin" / "python").exists():
+        ap.error(f"needs the README's environment: no {REPO / '.venv' / 'bin' / 'python'}")
+    return args
+
+
+def main(argv: list[str] | None = None) -> dict[str, Any]:
+    args = parse_args(argv)
+    pytest_args = args.pytest_args or QUICK
+    with tempfile.TemporaryDirectory(prefix="rangedock-suite-compile-") as tmp:
+        env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_OPT", "PYTHONPATH", "VIRTUAL_ENV")}
+        env.update(NUMBA_CACHE_DIR=str(Path(tmp) / "cache"), **{LOG_VARIABLE: str(Path(tmp) / "log")})
+        if args.numba_opt is not None:
+            env["NUMBA_OPT"] = str(args.numba_opt)
+        start = time.monotonic()
+        proc = subprocess.run([str(REPO / ".venv" / "bin" / "python"), "-m", "pytest", "-q", *pytest_args],
+                              cwd=REPO, env=env, capture_output=True, text=True)
+        report = {"benchmark": "suite_compile", "cores": os.cpu_count(), "pytest_args": pytest_args,
+                  "numba_opt": args.numba_opt, "numba_cache": "empty", "exit_code": proc.returncode,
+                  "wall_s": round(time.monotonic() - start, 1),
+                  "closing_line": "".join([ln for ln in proc.stdout.splitlines() if ln.strip()][-1:]),
+                  **summarise(read_logs(Path(tmp) / "log"), args.top)}
+    text = json.dumps(report, indent=2)
+    print(text)
+    if args.out is not None:
+        args.out.write_text(text + "\n", encoding="utf-8")
+    return report
+
+
+if __name__ == "__main__":
+    sys.exit(0 if main()["exit_code"] == 0 else 1)

@@ -1,0 +1,79 @@
+"""benchmarks/suite_compile.py and the compile log it reads (tests/numba_once.py log_compiles):
+a real compile in a child process is logged once, with its nested compile apart, and the logs
+add up per function and per test."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from suite_compile import parse_args, read_logs, summarise
+
+pytest.importorskip("numba")
+
+KERNELS = """
+from numba import njit
+
+@njit(cache=False)
+def inner(x):
+    return x * 2
+
+@njit(cache=False)
+def outer(x):
+    return inner(x) + 1
+"""
+
+CALL = """
+import sys
+sys.path[:0] = [sys.argv[1], sys.argv[2]]
+import numba_once
+numba_once.log_compiles(sys.argv[3])
+import kernels
+assert kernels.outer(3) == 7 and kernels.outer(4) == 9  # one compile: the second call reuses it
+"""
+
+
+def test_a_compile_is_logged_once_with_its_nested_one_apart(tmp_path: Path) -> None:
+    (tmp_path / "kernels.py").write_text(textwrap.dedent(KERNELS))
+    log = tmp_path / "log"
+    env = {**os.environ, "PYTEST_CURRENT_TEST": "tests/x.py::test_y (call)"}
+    subprocess.run([sys.executable, "-c", CALL, str(tmp_path), str(Path(__file__).parent), str(log)],
+                   check=True, env=env, timeout=300)
+    rows = read_logs(log)
+    names = [r["function"] for r in rows]
+    assert names.count("kernels.outer") == 1 and names.count("kernels.inner") == 1
+    outer = next(r for r in rows if r["function"] == "kernels.outer")
+    inner = next(r for r in rows if r["function"] == "kernels.inner")
+    assert outer["types"] == "(int64,)" and outer["test"] == "tests/x.py::test_y"
+    assert 0 < outer["own_s"] <= outer["with_nested_s"]
+    assert outer["with_nested_s"] >= inner["with_nested_s"] - 1e-3  # the nested compile is inside the outer's
+
+
+def test_the_logs_add_up_per_function_and_per_test(tmp_path: Path) -> None:
+    rows = [{"function": "k.a", "types": "(int64,)", "own_s": 2.0, "with_nested_s": 3.0, "test": "t1"},
+            {"function": "k.a", "types": "(float64,)", "own_s": 4.0, "with_nested_s": 4.0, "test": "t2"},
+            {"function": "k.b", "types": "(int64,)", "own_s": 1.0, "with_nested_s": 1.0, "test": "t1"},
+            {"function": "k.c", "types": "()", "own_s": 0.5, "with_nested_s": 0.5, "test": ""}]
+    (tmp_path / "compile-1.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[:2]))
+    (tmp_path / "compile-2.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[2:]) + "\n")
+    s = summarise(read_logs(tmp_path), top=2)
+    assert s["compiles"] == 4 and s["cpu_s"] == 7.5 and s["functions"] == 3
+    assert s["by_function"] == [{"function": "k.a", "signatures": 2, "cpu_s": 6.0},
+                                {"function": "k.b", "signatures": 1, "cpu_s": 1.0}]
+    assert s["by_test"] == [{"test": "t2", "cpu_s": 4.0}, {"test": "t1", "cpu_s": 3.0}]
+    assert summarise([], top=3)["cpu_s"] == 0
+
+
+def test_options(capsys: pytest.CaptureFixture[str]) -> None:
+    args = parse_args(["--numba-opt", "3", "--", "tests/test_gate.py"])
+    assert args.numba_opt == 3 and args.pytest_args == ["tests/test_gate.py"] and args.top == 25
+    for bad in (["--numba-opt", "5"], ["--top", "0"]):
+        with pytest.raises(SystemExit) as exc:
+            parse_args(bad)
+        assert exc.value.code == 2
+    assert "suite_compile.py" in capsys.readouterr().err
