@@ -7,11 +7,13 @@ seconds, nested compiles not counted twice) and per test that first asked for th
 rangedock processes a test starts compile (a CLI command, a process pool, a Dask worker) is not
 logged: only the suite's own processes are.
 
-    python benchmarks/suite_compile.py [--numba-opt N] [--top 25] [--out F] [-- PYTEST ARGS]
+    python benchmarks/suite_compile.py [--numba-opt N] [--top 25] [--out F] [--update-doc] [-- PYTEST ARGS]
+    python benchmarks/suite_compile.py --from-json --update-doc   # docs/testing.md's figures from the JSON
 
 The default pytest arguments are the quick loop's (``-m "not sitl and not ros"``): the SITL
 flights compile nothing of their own. ``--numba-opt N`` compiles at LLVM level N instead of the
-suite's (``tests/numba_once.py`` SUITE_OPT).
+suite's (``tests/numba_once.py`` SUITE_OPT). ``--update-doc`` writes docs/testing.md's block
+(between its ``suite-compile`` markers) from a run of the quick loop at the suite's level.
 """
 
 from __future__ import annotations
@@ -33,6 +35,9 @@ sys.path.insert(0, str(REPO / "tests"))
 from numba_once import LOG_VARIABLE  # noqa: E402 - the suite's own module
 
 QUICK = ["-m", "not sitl and not ros"]
+RESULTS = REPO / "benchmarks" / "results" / "suite_compile.json"
+DOC = REPO / "docs" / "testing.md"
+START, END = "<!-- suite-compile:start -->", "<!-- suite-compile:end -->"
 
 
 def read_logs(folder: Path) -> list[dict[str, Any]]:
@@ -64,16 +69,36 @@ def summarise(rows: Iterable[dict[str, Any]], top: int = 25) -> dict[str, Any]:
     }
 
 
+def doc_block(report: dict[str, Any], shown: int = 5) -> str:
+    """docs/testing.md's sentences from a passing run of the quick loop at the suite's level."""
+    if report.get("pytest_args") != QUICK or report.get("numba_opt") is not None or report.get("exit_code") != 0:
+        raise SystemExit("suite_compile: the docs' figures come from a passing run of the quick loop at the "
+                         "suite's own level (no --numba-opt, no pytest arguments)")
+    top = "; ".join(f"`{f['function'].rsplit('.', 1)[-1]}` {f['cpu_s']:.0f} s"
+                    + (f" ({f['signatures']} signatures)" if f["signatures"] > 1 else "")
+                    for f in report["by_function"][:shown])
+    return (f"Measured by `benchmarks/suite_compile.py` ({report['cores']} cores, an empty cache): the quick "
+            f"loop's own processes made {report['compiles']} compiles of {report['functions']} functions, "
+            f"{report['cpu_s']:.0f} s of CPU in all, {report['wall_s']:.0f} s wall for the whole run. The "
+            f"largest: {top}.")
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="suite_compile.py", description=__doc__.split("\n\n")[0])
     ap.add_argument("--numba-opt", type=int, choices=range(4), metavar="N",
                     help="LLVM level of the compiles (NUMBA_OPT; default: the suite's own)")
     ap.add_argument("--top", type=int, default=25, help="how many functions and tests to list (default 25)")
-    ap.add_argument("--out", type=Path, help="also write the JSON to this file")
+    ap.add_argument("--out", type=Path, help=f"also write the JSON to this file (with --from-json: read it; "
+                                              f"default {RESULTS.relative_to(REPO)})")
+    ap.add_argument("--update-doc", action="store_true", help="write docs/testing.md's block from the figures")
+    ap.add_argument("--from-json", action="store_true", help="no run: the figures of --out")
     ap.add_argument("pytest_args", nargs="*", help=f"after --: pytest's arguments (default: {' '.join(QUICK)})")
     args = ap.parse_args(argv)
     if args.top < 1:
         ap.error(f"--top must be >= 1, got {args.top}")
+    if args.from_json:
+        args.out = args.out or RESULTS
+        return args
     if not (REPO / ".venv" / "bin" / "python").exists():
         ap.error(f"needs the README's environment: no {REPO / '.venv' / 'bin' / 'python'}")
     return args
@@ -81,6 +106,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
+    if args.from_json:
+        report = json.loads(Path(args.out).read_text(encoding="utf-8"))
+        if args.update_doc:
+            _update_doc(report)
+        return report
     pytest_args = args.pytest_args or QUICK
     with tempfile.TemporaryDirectory(prefix="rangedock-suite-compile-") as tmp:
         env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_OPT", "PYTHONPATH", "VIRTUAL_ENV")}
@@ -99,7 +129,16 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     print(text)
     if args.out is not None:
         args.out.write_text(text + "\n", encoding="utf-8")
+    if args.update_doc:
+        _update_doc(report)
     return report
+
+
+def _update_doc(report: dict[str, Any]) -> None:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from docblock import replace_block
+
+    replace_block(DOC, START, END, doc_block(report))
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from suite_compile import parse_args, read_logs, summarise
+from suite_compile import QUICK, doc_block, parse_args, read_logs, summarise
 
 pytest.importorskip("numba")
 
@@ -77,3 +77,16 @@ def test_options(capsys: pytest.CaptureFixture[str]) -> None:
             parse_args(bad)
         assert exc.value.code == 2
     assert "suite_compile.py" in capsys.readouterr().err
+
+
+def test_the_docs_block_comes_from_a_passing_quick_loop_at_the_suites_level() -> None:
+    s = summarise([{"function": "m.run_batch", "types": "(a,)", "own_s": 9.6, "with_nested_s": 9.6, "test": "t"},
+                   {"function": "m.run_batch", "types": "(b,)", "own_s": 5.0, "with_nested_s": 5.0, "test": "t"},
+                   {"function": "m._gn", "types": "(c,)", "own_s": 2.2, "with_nested_s": 2.2, "test": "u"}])
+    report = {"cores": 2, "pytest_args": QUICK, "numba_opt": None, "exit_code": 0, "wall_s": 250.0, **s}
+    text = doc_block(report)
+    assert "3 compiles of 2 functions, 17 s of CPU in all, 250 s wall" in text
+    assert "`run_batch` 15 s (2 signatures); `_gn` 2 s." in text
+    for bad in ({"numba_opt": 3}, {"exit_code": 1}, {"pytest_args": ["tests/x.py"]}):
+        with pytest.raises(SystemExit, match="passing run of the quick loop"):
+            doc_block({**report, **bad})
