@@ -40,27 +40,37 @@ DOC = REPO / "docs" / "testing.md"
 START, END = "<!-- suite-compile:start -->", "<!-- suite-compile:end -->"
 
 
-def read_logs(folder: Path) -> list[dict[str, Any]]:
-    """Every compile line of every process's log in ``folder``."""
-    rows = []
+def read_logs(folder: Path) -> tuple[list[dict[str, Any]], int]:
+    """Every compile line of every process's log in ``folder``, and how many lines could not be
+    read (a process killed in the middle of one)."""
+    rows, unreadable = [], 0
     for path in sorted(folder.glob("compile-*.jsonl")):
-        rows += [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
-    return rows
+        for line in path.read_text(encoding="utf-8").splitlines():
+            if not line.strip():
+                continue
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                unreadable += 1
+    return rows, unreadable
 
 
 def summarise(rows: Iterable[dict[str, Any]], top: int = 25) -> dict[str, Any]:
-    """The compiles added up: in all, per function (largest first) and per test (largest first)."""
+    """The compiles added up: in all, per function (largest first) and per test (largest first).
+    A function's ``signatures`` are its compiles that succeeded; the CPU seconds count the failed
+    attempts too (numba tries types that fail, an overload resolution, say)."""
     rows = list(rows)
     per_function: dict[str, dict[str, Any]] = collections.defaultdict(lambda: {"signatures": 0, "cpu_s": 0.0})
     per_test: collections.Counter[str] = collections.Counter()
     for r in rows:
         f = per_function[r["function"]]
-        f["signatures"] += 1
+        f["signatures"] += int(r.get("ok", True))
         f["cpu_s"] += r["own_s"]
         per_test[r["test"] or "(outside a test)"] += r["own_s"]
     functions = sorted(per_function.items(), key=lambda kv: -kv[1]["cpu_s"])
     return {
-        "compiles": len(rows),
+        "compiles": sum(int(r.get("ok", True)) for r in rows),
+        "failed_attempts": sum(1 - int(r.get("ok", True)) for r in rows),
         "cpu_s": round(sum(r["own_s"] for r in rows), 1),
         "functions": len(per_function),
         "by_function": [{"function": name, "signatures": v["signatures"], "cpu_s": round(v["cpu_s"], 1)}
@@ -124,7 +134,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                   "numba_opt": args.numba_opt, "numba_cache": "empty", "exit_code": proc.returncode,
                   "wall_s": round(time.monotonic() - start, 1),
                   "closing_line": "".join([ln for ln in proc.stdout.splitlines() if ln.strip()][-1:]),
-                  **summarise(read_logs(Path(tmp) / "log"), args.top)}
+                  **_summary(Path(tmp) / "log", args.top)}
     text = json.dumps(report, indent=2)
     print(text)
     if args.out is not None:
@@ -132,6 +142,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.update_doc:
         _update_doc(report)
     return report
+
+
+def _summary(folder: Path, top: int) -> dict[str, Any]:
+    rows, unreadable = read_logs(folder)
+    return {**summarise(rows, top), "unreadable_lines": unreadable}
 
 
 def _update_doc(report: dict[str, Any]) -> None:

@@ -10,7 +10,8 @@ empty numba cache too. The clone finds the SITL firmware and the shared data whe
 does (``RANGEDOCK_SHARED``, ``RANGEDOCK_ARDUPILOT_SITL``), so no test skips for want of them.
 
 Each figure is wall time, with the machine's load average (``os.getloadavg``) before and after
-it: on a shared machine other work adds to it, never subtracts.
+it: on a shared machine other work adds to it, never subtracts. Each step also records the CPU
+seconds of everything it ran (``cpu_seconds``), which others' load changes much less.
 
     python benchmarks/suite_time.py [--here] [--skip-full] [--skip-quick] [--fresh-cache] \\
         [--workers N] [--numba-opt N] [--out benchmarks/results/suite_time.json] [--update-doc]
@@ -222,7 +223,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             report["install"] = timed(cmds["install"], where, _environment(None))
         runs = [name for name, skip in (("full", args.skip_full), ("quick", args.skip_quick)) if not skip]
         for name in runs:
-            fresh = args.fresh_cache  # a clone's own cache (next to its sources) starts empty anyway
+            fresh = args.fresh_cache  # a clone's own cache (its .numba_cache) starts empty anyway
             if fresh:
                 shutil.rmtree(cache, ignore_errors=True)
                 cache.mkdir()

@@ -14,7 +14,8 @@ The suite runs on every core (pytest-xdist, ``-n auto --dist loadgroup`` in pypr
   share the two cores, and a PX4 flight made once per session serves every module that asks
   for it (tests/px4_flights.py).
 * A numba kernel is compiled by one worker; another that wants it meanwhile waits and loads it
-  from the disk cache (tests/numba_once.py).
+  from the disk cache (tests/numba_once.py). The suite compiles at LLVM level 1, into a cache of
+  its own (``.numba_cache`` in the checkout), never into the one a user's runs load.
 * The long groups go first (the flights, then the modules that compile numba kernels), so that
   no long one is left to run alone at the end.
 """
@@ -41,7 +42,7 @@ if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
 # The suite keeps its bytecode where PYTHONDONTWRITEBYTECODE is set, in its children too (tests/suite_bytecode.py).
 suite_bytecode.keep()
 
-# The suite's kernels are compiled at -O1 into the checkout's .numba_cache (tests/numba_once.py);
+# The suite's kernels are compiled at -O1 into the checkout's .numba_cache/O1 (tests/numba_once.py);
 # xdist workers share that disk cache, and each kernel is compiled by one of them.
 numba_once.configure(Path(__file__).resolve().parents[1] / ".numba_cache")
 numba_once.install()

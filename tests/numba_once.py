@@ -14,6 +14,9 @@ has no cycles, so two workers cannot deadlock; within a process numba's own comp
 taken first, and a key the process already holds is not taken again. A process that dies
 releases its locks with its files. Only the suite's own processes take the locks;
 rangedock itself is not changed.
+
+:func:`configure` sets the level the suite compiles at and its own cache folder;
+:func:`log_compiles` logs each compile for ``benchmarks/suite_compile.py``.
 """
 
 from __future__ import annotations
@@ -63,34 +66,66 @@ def _locked(key: str) -> Iterator[None]:
 
 def key(func: Any, args: tuple[Any, ...]) -> str:
     """The lock's name for a compile of ``func`` for ``args``: its source file, module, name and
-    argument types. The file keeps suites of two checkouts (a benchmark's fresh clone beside a
-    working copy, each with its own cache) from waiting for each other."""
-    return f"{func.__code__.co_filename}:{func.__module__}.{func.__qualname__}{args}"
+    argument types, and the cache folder and level this process compiles for. The file keeps the
+    suites of two checkouts apart, the folder and the level two suites of one checkout with caches
+    of their own (a ``--fresh-cache`` timing beside the developer's run): neither would find the
+    other's result in its cache."""
+    from numba.core import config
+
+    return (f"{func.__code__.co_filename}:{func.__module__}.{func.__qualname__}{args}"
+            f" in {config.CACHE_DIR or '(numba default)'} at O{int(config.OPT)}")
 
 
-#: LLVM's optimisation level of the suite's compiles (numba's default is 3). The suite checks what
-#: the kernels compute, not how fast: at 1 the per-world kernel's cold compile took 72 s of CPU
-#: against 101 s at 3, with the same results; at 0 numba refuses to cache the kernels at all.
+#: LLVM's optimisation level of the suite's compiles where ``NUMBA_OPT`` does not say (numba's
+#: default is 3). The suite checks what the kernels compute, not how fast they run; from an empty
+#: cache the quick loop took 521 s of CPU at 1 and 630 s at 3
+#: (``benchmarks/results/suite_time_quick_cold_O{1,3}.json``). At 0 numba 0.68 caches none of the
+#: batch kernels ("Cannot cache compiled function ... as it uses dynamic globals"), so every
+#: process would compile them again.
 SUITE_OPT = "1"
+
+#: Set (to "1") by :func:`configure` in the process that configured the suite: its xdist workers
+#: and their children inherit the settings, and a second call changes nothing.
+CONFIGURED = "RANGEDOCK_SUITE_NUMBA"
+
+
+def suite_cache(base: Path, level: str) -> Path:
+    """The cache folder of the suite's kernels at ``level``: ``base/O<level>``."""
+    return base / f"O{level}"
 
 
 def configure(cache: Path) -> dict[str, str]:
-    """Compile the suite's kernels at :data:`SUITE_OPT`, into a cache of the suite's own; call
-    before numba is imported (the children of the suite inherit it). numba's cache index does not
-    record the optimisation level, so the kernels must not land where a user's own runs would
-    load them: ``cache`` (the checkout's ``.numba_cache``, which git ignores), or a
-    ``suite-O1`` folder inside an ``NUMBA_CACHE_DIR`` given to the suite. A ``NUMBA_OPT`` given
-    is left alone, with whatever cache is given with it. Returns what it set."""
-    if "NUMBA_OPT" in os.environ:
+    """Compile the suite's kernels at ``NUMBA_OPT`` (:data:`SUITE_OPT` where it is not set), into a
+    cache folder named after that level: ``O<level>`` inside a ``NUMBA_CACHE_DIR`` the suite is
+    given, else inside ``cache`` (the checkout's ``.numba_cache``, which git ignores; the system's
+    temporary folder where it cannot be made). numba's cache index does not record the level, so
+    the suite's kernels never go where a user's own runs would load them (next to the sources,
+    ``~/.cache/numba``), and two levels never share a folder. Call before numba is imported; the
+    suite's children inherit it, but for the tests that start rangedock with an environment of
+    their own (``tests/cli/test_errors.py``). Returns what it set ({} when already configured)."""
+    if os.environ.get(CONFIGURED):
         return {}
+    level = os.environ.get("NUMBA_OPT") or SUITE_OPT
     given = os.environ.get("NUMBA_CACHE_DIR")
-    settings = {"NUMBA_OPT": SUITE_OPT,
-                "NUMBA_CACHE_DIR": str(Path(given) / f"suite-O{SUITE_OPT}" if given else cache)}
+    base = Path(given).resolve() if given else _writable_or_temporary(cache)
+    settings = {CONFIGURED: "1", "NUMBA_OPT": level, "NUMBA_CACHE_DIR": str(suite_cache(base, level))}
     os.environ.update(settings)
     config = sys.modules.get("numba.core.config")
     if config is not None:  # numba already imported (by a plugin): it read the environment then
         config.reload_config()  # type: ignore[attr-defined]
     return settings
+
+
+def _writable_or_temporary(cache: Path) -> Path:
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        probe = cache / f".probe-{os.getpid()}"
+        probe.touch()
+        probe.unlink()
+        return cache
+    except OSError:  # a read-only checkout: a folder of the machine's, one per checkout
+        tag = hashlib.sha1(str(cache).encode()).hexdigest()[:12]
+        return Path(tempfile.gettempdir()) / f"rangedock-suite-numba-{os.getuid()}" / tag
 
 
 #: Set to a folder, the suite's processes each append one JSON line per numba compile to a file of
@@ -100,8 +135,9 @@ LOG_VARIABLE = "RANGEDOCK_COMPILE_LOG"
 
 def log_compiles(folder: str | os.PathLike[str] | None) -> bool:
     """Log every compile this process makes (not the loads from the cache, not the waits for a
-    lock) to ``folder/compile-<pid>.jsonl``: the function, its argument types, the CPU seconds of
-    the compile less those of the compiles nested in it (``own_s``), with them (``with_nested_s``),
+    lock) to ``folder/compile-<pid>.jsonl``: the function, its argument types, whether it compiled
+    (``ok``: numba also tries types that fail, an overload resolution, say), the CPU seconds of the
+    compile less those of the compiles nested in it (``own_s``), with them (``with_nested_s``),
     and the test running (``PYTEST_CURRENT_TEST``). None or "": nothing is logged."""
     if not folder:
         return False
@@ -119,15 +155,18 @@ def log_compiles(folder: str | os.PathLike[str] | None) -> bool:
     def compile(self: Any, args: Any, return_type: Any) -> Any:
         nested.append(0.0)
         start = time.process_time()
+        ok = False
         try:
-            return original(self, args, return_type)
+            result = original(self, args, return_type)
+            ok = True
+            return result
         finally:
             spent = time.process_time() - start
             inner = nested.pop()
             if nested:
                 nested[-1] += spent
             out.write(json.dumps({"function": f"{self.py_func.__module__}.{self.py_func.__qualname__}",
-                                  "types": str(tuple(args)), "own_s": round(spent - inner, 4),
+                                  "types": str(tuple(args)), "ok": ok, "own_s": round(spent - inner, 4),
                                   "with_nested_s": round(spent, 4),
                                   "test": os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" (", 1)[0]}) + "\n")
 

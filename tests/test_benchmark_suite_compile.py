@@ -44,14 +44,18 @@ def test_a_compile_is_logged_once_with_its_nested_one_apart(tmp_path: Path) -> N
     env = {**os.environ, "PYTEST_CURRENT_TEST": "tests/x.py::test_y (call)"}
     subprocess.run([sys.executable, "-c", CALL, str(tmp_path), str(Path(__file__).parent), str(log)],
                    check=True, env=env, timeout=300)
-    rows = read_logs(log)
+    rows, unreadable = read_logs(log)
+    assert unreadable == 0
     names = [r["function"] for r in rows]
     assert names.count("kernels.outer") == 1 and names.count("kernels.inner") == 1
     outer = next(r for r in rows if r["function"] == "kernels.outer")
     inner = next(r for r in rows if r["function"] == "kernels.inner")
     assert outer["types"] == "(int64,)" and outer["test"] == "tests/x.py::test_y"
-    assert 0 < outer["own_s"] <= outer["with_nested_s"]
-    assert outer["with_nested_s"] >= inner["with_nested_s"] - 1e-3  # the nested compile is inside the outer's
+    assert outer["ok"] is True and inner["ok"] is True
+    # the nested compile is inside the outer's, and counted once: the outer's own time is the rest
+    assert inner["own_s"] == inner["with_nested_s"] > 0
+    assert outer["own_s"] == pytest.approx(outer["with_nested_s"] - inner["with_nested_s"], abs=3e-4)
+    assert outer["own_s"] > 0
 
 
 def test_the_logs_add_up_per_function_and_per_test(tmp_path: Path) -> None:
@@ -60,13 +64,19 @@ def test_the_logs_add_up_per_function_and_per_test(tmp_path: Path) -> None:
             {"function": "k.b", "types": "(int64,)", "own_s": 1.0, "with_nested_s": 1.0, "test": "t1"},
             {"function": "k.c", "types": "()", "own_s": 0.5, "with_nested_s": 0.5, "test": ""}]
     (tmp_path / "compile-1.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[:2]))
-    (tmp_path / "compile-2.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[2:]) + "\n")
-    s = summarise(read_logs(tmp_path), top=2)
-    assert s["compiles"] == 4 and s["cpu_s"] == 7.5 and s["functions"] == 3
+    (tmp_path / "compile-2.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows[2:]) + "\n"
+                                              + '{"function": "k.d", "own')  # a process killed mid-line
+    read, unreadable = read_logs(tmp_path)
+    assert len(read) == 4 and unreadable == 1
+    s = summarise(read, top=2)
+    assert s["compiles"] == 4 and s["failed_attempts"] == 0 and s["cpu_s"] == 7.5 and s["functions"] == 3
     assert s["by_function"] == [{"function": "k.a", "signatures": 2, "cpu_s": 6.0},
                                 {"function": "k.b", "signatures": 1, "cpu_s": 1.0}]
     assert s["by_test"] == [{"test": "t2", "cpu_s": 4.0}, {"test": "t1", "cpu_s": 3.0}]
     assert summarise([], top=3)["cpu_s"] == 0
+    failed = summarise([*rows, {**rows[2], "ok": False, "own_s": 0.25}], top=3)  # a failed try: CPU, no signature
+    assert failed["compiles"] == 4 and failed["failed_attempts"] == 1 and failed["cpu_s"] == 7.8
+    assert failed["by_function"][1] == {"function": "k.b", "signatures": 1, "cpu_s": 1.2}
 
 
 def test_options(capsys: pytest.CaptureFixture[str]) -> None:
@@ -90,3 +100,12 @@ def test_the_docs_block_comes_from_a_passing_quick_loop_at_the_suites_level() ->
     for bad in ({"numba_opt": 3}, {"exit_code": 1}, {"pytest_args": ["tests/x.py"]}):
         with pytest.raises(SystemExit, match="passing run of the quick loop"):
             doc_block({**report, **bad})
+
+
+def test_the_docs_block_is_the_stored_runs() -> None:
+    """docs/testing.md says what benchmarks/results/suite_compile.json holds (--from-json --update-doc)."""
+    from suite_compile import DOC, END, RESULTS, START
+
+    report = json.loads(RESULTS.read_text(encoding="utf-8"))
+    text = DOC.read_text(encoding="utf-8")
+    assert text.split(START, 1)[1].split(END, 1)[0].strip() == doc_block(report)

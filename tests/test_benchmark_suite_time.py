@@ -117,12 +117,17 @@ def test_a_numba_level_reaches_the_suite_and_never_the_readme(monkeypatch) -> No
 
 
 def test_the_cpu_seconds_of_a_step_are_its_childrens() -> None:
+    import os
+    import shlex
+    import sys
     from pathlib import Path
 
     from suite_time import timed
 
-    busy = timed("python3 -c 'import time\nt = time.process_time()\nwhile time.process_time() - t < 0.3: pass'",
-                 Path.cwd(), {"PATH": "/usr/bin:/bin"})
-    idle = timed("sleep 0.3", Path.cwd(), {"PATH": "/usr/bin:/bin"})
+    python = shlex.quote(sys.executable)
+    env = {"PATH": os.environ.get("PATH", "/usr/bin:/bin")}
+    busy = timed(f"{python} -c 'import time\nt = time.process_time()\nwhile time.process_time() - t < 0.3: pass'",
+                 Path.cwd(), env)
+    idle = timed("sleep 0.3", Path.cwd(), env)
     assert busy["exit_code"] == 0 and busy["cpu_seconds"] >= 0.25
     assert idle["seconds"] >= 0.25 and idle["cpu_seconds"] < 0.1

@@ -46,7 +46,8 @@ def _start(tmp_path: Path, mode: str) -> subprocess.Popen[str]:
 
 def test_a_process_waits_for_the_compile_of_another_and_loads_its_result(tmp_path):
     (tmp_path / "kernel.py").write_text(textwrap.dedent(KERNEL))
-    key = f"{tmp_path / 'kernel.py'}:kernel.f(int64,)"  # numba_once.key: file, module.qualname, types
+    # numba_once.key: file, module.qualname, types, and the child's cache folder and level
+    key = f"{tmp_path / 'kernel.py'}:kernel.f(int64,) in {tmp_path / 'cache'} at O{os.environ['NUMBA_OPT']}"
     waiting = None
     try:
         with numba_once._locked(key):  # as a worker that is compiling kernel.f would
@@ -74,12 +75,16 @@ def test_install_is_idempotent():
     assert Dispatcher.compile is before and Dispatcher.compile._rangedock_once  # wrapped once, not twice
 
 
-def test_the_key_names_the_source_file_the_function_and_the_types():
+def test_the_key_names_the_source_file_the_function_the_types_the_cache_and_the_level():
+    from numba.core import config
+
     def f(x):
         return x
 
-    assert numba_once.key(f, ("int64",)) == (f"{__file__}:{__name__}.test_the_key_names_the_source_file_the_function"
-                                             "_and_the_types.<locals>.f('int64',)")
+    assert numba_once.key(f, ("int64",)) == (
+        f"{__file__}:{__name__}.test_the_key_names_the_source_file_the_function_the_types_the_cache_and_the_level"
+        f".<locals>.f('int64',) in {os.environ['NUMBA_CACHE_DIR']} at O{os.environ['NUMBA_OPT']}")
+    assert config.CACHE_DIR == os.environ["NUMBA_CACHE_DIR"]
 
 
 HELD_TWICE = """
@@ -99,32 +104,46 @@ def test_a_key_held_by_this_process_is_not_waited_for():
 
 def test_the_suite_compiles_at_its_level_into_a_cache_of_its_own():
     """conftest.py called numba_once.configure before numba was imported: this worker's numba, and
-    the children it starts, compile at SUITE_OPT into the checkout's .numba_cache (or below an
-    NUMBA_CACHE_DIR the suite was given), never into the cache next to the sources."""
+    the children it starts, compile at NUMBA_OPT (SUITE_OPT unless the suite was given one) into a
+    folder named after the level, never into a cache a user's own runs load."""
     from numba.core import config
 
-    if os.environ.get("NUMBA_OPT") != numba_once.SUITE_OPT:
-        pytest.skip("the suite was given its own NUMBA_OPT")
-    assert config.OPT == int(numba_once.SUITE_OPT)
+    assert os.environ.get(numba_once.CONFIGURED) == "1"
+    level = os.environ["NUMBA_OPT"]
     cache = Path(os.environ["NUMBA_CACHE_DIR"])
+    assert cache.name == f"O{level}" and int(config.OPT) == int(level) and config.CACHE_DIR == str(cache)
     root = Path(__file__).resolve().parents[1]
-    assert cache == root / ".numba_cache" or cache.name == f"suite-O{numba_once.SUITE_OPT}", cache
-    assert config.CACHE_DIR == str(cache)
+    assert root / "src" not in cache.parents and Path.home() / ".cache" not in cache.parents
     show = "from numba.core import config; print(int(config.OPT), config.CACHE_DIR)"
     child = subprocess.run([sys.executable, "-c", show], capture_output=True, text=True, check=True)
-    assert child.stdout.split() == [numba_once.SUITE_OPT, str(cache)]
+    assert child.stdout.split() == [str(int(level)), str(cache)]
 
 
-def test_configure_leaves_a_given_level_alone_and_keeps_its_kernels_apart(monkeypatch, tmp_path):
-    monkeypatch.delenv("NUMBA_OPT", raising=False)
-    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
-    monkeypatch.setattr(sys, "modules", {k: v for k, v in sys.modules.items() if k != "numba.core.config"})
-    assert numba_once.configure(tmp_path / "own") == {"NUMBA_OPT": numba_once.SUITE_OPT,
-                                                      "NUMBA_CACHE_DIR": str(tmp_path / "own")}
-    monkeypatch.delenv("NUMBA_OPT")
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "users"))  # a user's cache: -O1 kernels go below it
-    assert numba_once.configure(tmp_path / "own")["NUMBA_CACHE_DIR"] == str(tmp_path / "users" / "suite-O1")
-    monkeypatch.setenv("NUMBA_OPT", "3")
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "users"))
-    assert numba_once.configure(tmp_path / "own") == {}  # a level given: numba's own rules
-    assert os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / "users")
+def test_configure_names_the_cache_after_the_level_and_configures_once(monkeypatch, tmp_path):
+    from numba.core import config
+
+    for name in (numba_once.CONFIGURED, "NUMBA_OPT", "NUMBA_CACHE_DIR"):
+        monkeypatch.delenv(name, raising=False)
+    try:
+        own = tmp_path / "own"
+        assert numba_once.configure(own) == {numba_once.CONFIGURED: "1", "NUMBA_OPT": numba_once.SUITE_OPT,
+                                             "NUMBA_CACHE_DIR": str(own / f"O{numba_once.SUITE_OPT}")}
+        assert config.CACHE_DIR == str(own / f"O{numba_once.SUITE_OPT}")  # numba was imported: reloaded
+        assert numba_once.configure(tmp_path / "other") == {}  # a worker of a configured suite
+        monkeypatch.delenv(numba_once.CONFIGURED)
+        monkeypatch.setenv("NUMBA_OPT", "3")  # a level given: its own folder, never the default's
+        monkeypatch.setenv("NUMBA_CACHE_DIR", "users")  # relative: made absolute, for children elsewhere
+        monkeypatch.chdir(tmp_path)
+        got = numba_once.configure(own)
+        assert got["NUMBA_OPT"] == "3" and got["NUMBA_CACHE_DIR"] == str(tmp_path / "users" / "O3")
+        assert int(config.OPT) == 3
+        monkeypatch.delenv(numba_once.CONFIGURED)
+        monkeypatch.delenv("NUMBA_CACHE_DIR")
+        blocker = tmp_path / "blocker"
+        blocker.write_text("a file: no folder can be made below it")
+        fallback = Path(numba_once.configure(blocker / "cache")["NUMBA_CACHE_DIR"])
+        assert fallback.parent.parent.name.startswith("rangedock-suite-numba-") and fallback.name == "O3"
+    finally:
+        monkeypatch.undo()
+        config.reload_config()  # back to the suite's settings
+    assert config.CACHE_DIR == os.environ["NUMBA_CACHE_DIR"]

@@ -235,6 +235,8 @@ def test_unwritable_home_and_cache_still_runs_the_numba_kernel(tmp_path) -> None
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     env = _env(HOME=str(home), XDG_CACHE_HOME=str(home / ".cache"), TMPDIR=str(tmp), PYTHONPATH=str(pkg))
+    if "NUMBA_OPT" in os.environ:  # the suite's level: its cache is this test's own, in tmp
+        env["NUMBA_OPT"] = os.environ["NUMBA_OPT"]
     proc = subprocess.run(
         [sys.executable, "-m", "rangedock", "sweep", "fig2d", "--grid", "estimator_gain=10", "--runs-per-cell",
          "1", "--out", str(tmp_path / "out"), "--no-plots"],

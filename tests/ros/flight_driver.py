@@ -9,9 +9,9 @@ and in this process
 
 * a test vehicle node: every 10 ms it integrates the last ``cmd_vel``, publishes ``odom``
   (nav_msgs/Odometry: the start position plus the displacements measured by the scenario's
-  odometry sensor model), every 50 ms ``range`` (sensor_msgs/Range: the 3D distance through the
-  scenario's range sensor model), ``truth`` (geometry_msgs/PoseStamped, the true position) and, every
-  100 ms, ``relative_height`` (std_msgs/Float64);
+  odometry sensor model), every 50 ms, halfway between the node's ticks, ``range``
+  (sensor_msgs/Range: the 3D distance through the scenario's range sensor model), ``truth``
+  (geometry_msgs/PoseStamped, the true position) and, every 100 ms, ``relative_height`` (std_msgs/Float64);
 * a burst of bad messages 3 s after the node starts running: ranges that are NaN, negative,
   stale (stamped 10 s ago) or in a wrong frame, and odometry positions that are NaN;
 * a recorder: every topic above and the node's outputs, written as they arrive (serialized
@@ -61,7 +61,13 @@ BURST: dict[str, int] = {
 
 RANGE_FRAME = "uwb_tag"
 STEP = 0.01  # the vehicle's step [s]
-RANGE_EVERY = 5  # a range every 5 steps: 20 Hz, the node's rate (about one range per tick)
+RANGE_EVERY = 5  # a range every 5 steps: 20 Hz, the node's rate (one range per tick)
+#: Steps after the node's tick (its cmd_vel's arrival) at which the ranges are published: halfway
+#: between two ticks. Two 20 Hz timers in two processes keep the phase they started with; one
+#: that put the ranges on the ticks themselves left a fifth of the ticks without a range and gave
+#: two to others on a loaded machine, as the wake-ups fell either side. A UWB tag triggered by the
+#: flight computer ranges in step with its loop in the same way.
+RANGE_PHASE = 2
 
 
 def _stamp(msg: Any, t: float) -> None:
@@ -132,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     def on_cmd(msg: Any) -> None:
         v = msg.twist.linear
         state["command"] = np.array([v.x, v.y, v.z])
+        state["ticked"] = True
 
     def on_status(msg: Any) -> None:
         values = {kv.key: kv.value for kv in msg.status[0].values}
@@ -162,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
 
     position = np.array(scenario.uav_start, dtype=float)  # the truth
     odometry = position.copy()  # what the odometry reports (frame odom, origin where the world's is)
-    sim = {"k": 0, "burst": [], "sent_bad": dict.fromkeys(BURST, 0)}
+    sim = {"k": 0, "burst": [], "sent_bad": dict.fromkeys(BURST, 0), "phase": 0, "phased": False, "ranges": 0}
 
     def range_msg(value: float, t: float, frame: str = RANGE_FRAME) -> Any:
         msg = Range()
@@ -201,9 +208,12 @@ def main(argv: list[str] | None = None) -> int:
         truth.pose.position.x, truth.pose.position.y, truth.pose.position.z = (float(v) for v in position)
         truth.pose.orientation.w = 1.0
         pub_truth.publish(truth)
-        if k % RANGE_EVERY == 0:
+        if not sim["phased"] and state.get("ticked"):  # the node's first tick: range between ticks from now on
+            sim["phase"], sim["phased"] = (k + RANGE_PHASE) % RANGE_EVERY, True
+        if k % RANGE_EVERY == sim["phase"]:
             true_range = float(np.linalg.norm(position - landmark))
-            r = scenario.range_sensor.measure_range(true_range, k // RANGE_EVERY, k * STEP, rng)
+            r = scenario.range_sensor.measure_range(true_range, sim["ranges"], k * STEP, rng)
+            sim["ranges"] += 1
             if r is not None and math.isfinite(r):
                 pub_range.publish(range_msg(r, t))
         if k % 10 == 0:

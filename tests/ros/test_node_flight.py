@@ -117,7 +117,10 @@ def test_the_input_topic_holds_what_the_navigator_was_fed(flight: Flight) -> Non
     # height arrived (the planar reduction gives nan, which the navigator rejects)
     no_height = np.isnan(flight.landmarks[:, 3])
     assert used.sum() <= int(s["status"]["ranges_used"]) <= used.sum() + no_height.sum()
-    assert used[~no_height].mean() > 0.8  # about one range per tick
+    # one range per tick: the vehicle ranges halfway between the node's ticks (flight_driver.py
+    # RANGE_PHASE), so only a wake-up 25 ms late leaves a tick without one (3 busy loops beside
+    # the flight on 2 cores: none; ranges on the ticks themselves left a fifth without one)
+    assert used[~no_height].mean() > 0.95
     # the tick's time is the landmark estimate's stamp
     np.testing.assert_allclose(rows[:, 0], flight.landmarks[:, 0], rtol=0, atol=1e-6)
 
