@@ -136,9 +136,10 @@ LOG_VARIABLE = "RANGEDOCK_COMPILE_LOG"
 def log_compiles(folder: str | os.PathLike[str] | None) -> bool:
     """Log every compile this process makes (not the loads from the cache, not the waits for a
     lock) to ``folder/compile-<pid>.jsonl``: the function, its argument types, whether it compiled
-    (``ok``: numba also tries types that fail, an overload resolution, say), the CPU seconds of the
-    compile less those of the compiles nested in it (``own_s``), with them (``with_nested_s``),
-    and the test running (``PYTEST_CURRENT_TEST``). None or "": nothing is logged."""
+    (``ok``: numba also tries types that fail, an overload resolution, say), the process's CPU
+    seconds over the compile (another thread's work in them too) less those of the compiles nested
+    in it (``own_s``), with them (``with_nested_s``), and the test running
+    (``PYTEST_CURRENT_TEST``). None or "": nothing is logged."""
     if not folder:
         return False
     try:
