@@ -74,6 +74,29 @@ class _FailingLink(_ScriptedLink):
         super().send_velocity(velocity_ned)
 
 
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_while_a_command_is_sent_waits_until_its_period_is_logged(
+        sig: signal.Signals, code: int, tmp_path: Path) -> None:
+    """Sent, counted and logged whole: a signal that lands inside the send of period 5 (after the
+    command left) ends the flight once that period's row is written, as the SITL flight's log is
+    checked ("a row a period, flushed to the last"); it once had a period counted and no row."""
+
+    class SignalledLink(_ScriptedLink):
+        def send_velocity(self, velocity_ned: object) -> None:
+            super().send_velocity(velocity_ned)
+            if len(self.sent) == 6:  # the sixth period's command has left
+                os.kill(os.getpid(), sig)
+
+    link = SignalledLink(switch_at=10**9)
+    log = tmp_path / "flight.csv"
+    result = _fly(link, log=log)
+    assert result.stop_reason == "interrupted" and result.exit_code == code
+    assert result.periods == 6 and result.commands_sent == 6 + ArduPilot.HOLD_COMMANDS
+    logged = read_log(log)
+    assert logged.t.shape[0] == result.periods  # the period whose send the signal hit is in the log
+    assert link.sent[-ArduPilot.HOLD_COMMANDS:] == [(4, ZERO)] * ArduPilot.HOLD_COMMANDS
+
+
 def test_a_send_that_fails_once_is_retried_and_the_flight_goes_on() -> None:
     link = _FailingLink(fail_from=5, times=1)
     result = _fly(link, stop=lambda k, s: k >= 20)

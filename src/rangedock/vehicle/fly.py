@@ -645,9 +645,16 @@ class _Flight:
                     self.message = f"left the geofence: {fence:.2f} m from the start > {self.geofence:g} m; hovering"
                     self._record(s, reading, disp)
                     return
-                self._send(self._command(u, None if first else disp, s.t - self.t_last))
-                self.periods += 1
-                d = self._record(s, reading, disp)
+                command = self._command(u, None if first else disp, s.t - self.t_last)
+                # A period is sent, counted and logged whole: a signal in between would leave a
+                # command flown but not in the log (or a period counted without its row). One
+                # that came meanwhile is raised again now, to the flight's own handlers.
+                with held_signals() as held:
+                    self._send(command)
+                    self.periods += 1
+                    d = self._record(s, reading, disp)
+                for signum in held.arrived[:1]:
+                    signal.raise_signal(signum)
                 if progress is not None:
                     dist = d if math.isfinite(d) else float(np.linalg.norm(self.nav.estimate))
                     progress(s.t - self.t_first, dist, self.nav.status.name)
