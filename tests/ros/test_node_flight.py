@@ -73,12 +73,17 @@ def test_the_published_landmark_estimate_converges(flight: Flight) -> None:
     truth = np.asarray(flight.summary["landmark_truth"])
     error = np.linalg.norm(lm[:, 1:3] - truth[:2], axis=1)
     assert error[0] > 20.0  # q_hat_0 = 0: the first estimate is the vehicle's own position
-    # the last tenth of the flight sits at the noise's level and strays nowhere: its median, not
-    # its first estimate (the flight runs in real time, so where that tenth starts moves with the
-    # machine's load; a full-suite run saw 0.503 m there and 0.05-0.27 m after it)
+    # The node docks at d_eps = 3 m with its estimate still in its transient (see the raw replay
+    # below), so the last tenth of the flight is bounded by that transient, not by the 2 cm noise:
+    # it must have come down below a sixth of d_eps and stray nowhere. The flight runs in real
+    # time, where the ticks fall with the machine's load: full-suite runs saw the tail's median
+    # anywhere from 0.05 m to 0.29 m (and 0.503 m at the tail's first estimate), so a bound fitted
+    # to a quiet machine (0.25 m) failed on a loaded one. Each estimate itself is checked to 1e-9 m
+    # by the replay of the input topic.
+    d_eps = load_scenario(SCENARIO).params.terminal_distance
     tail = error[int(0.9 * len(error)):]
-    assert float(np.median(tail)) < 0.25 and tail.max() < 1.0, tail
-    assert error[-1] < 0.25
+    assert float(np.median(tail)) < d_eps / 6 and tail.max() < d_eps / 3, tail
+    assert error[-1] < d_eps / 6
     # in the odometry frame, at the landmark's height (relative height 0 from its topic, nan in
     # the ticks before it first arrived)
     height = lm[:, 3]
