@@ -33,6 +33,7 @@ from typing import Any
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))
 from numba_once import LOG_VARIABLE  # noqa: E402 - the suite's own module
+from suite_time import environment  # noqa: E402 - beside this script
 
 QUICK = ["-m", "not sitl and not ros"]
 RESULTS = REPO / "benchmarks" / "results" / "suite_compile.json"
@@ -123,10 +124,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         return report
     pytest_args = args.pytest_args or QUICK
     with tempfile.TemporaryDirectory(prefix="rangedock-suite-compile-") as tmp:
-        env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_OPT", "PYTHONPATH", "VIRTUAL_ENV")}
-        env.update(NUMBA_CACHE_DIR=str(Path(tmp) / "cache"), **{LOG_VARIABLE: str(Path(tmp) / "log")})
-        if args.numba_opt is not None:
-            env["NUMBA_OPT"] = str(args.numba_opt)
+        env = {**environment(Path(tmp) / "cache", args.numba_opt), LOG_VARIABLE: str(Path(tmp) / "log")}
         start = time.monotonic()
         proc = subprocess.run([str(REPO / ".venv" / "bin" / "python"), "-m", "pytest", "-q", *pytest_args],
                               cwd=REPO, env=env, capture_output=True, text=True)

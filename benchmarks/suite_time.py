@@ -115,10 +115,13 @@ def timed(command: str, cwd: Path, env: dict[str, str]) -> dict[str, Any]:
             **({"stdout_tail": proc.stdout[-3000:], "stderr_tail": proc.stderr[-2000:]} if proc.returncode else {})}
 
 
-def _environment(fresh_cache: Path | None, numba_opt: int | None = None) -> dict[str, str]:
+def environment(fresh_cache: Path | None, numba_opt: int | None = None) -> dict[str, str]:
+    """The suite's environment: this process's, without its venv, PYTHONPATH and numba settings;
+    ../shared's data and SITL where they are and none is given; ``fresh_cache`` as the numba
+    cache and ``numba_opt`` as the level where given (else the suite's own, tests/numba_once.py)."""
     env = {k: v for k, v in os.environ.items()
            if k not in ("VIRTUAL_ENV", "PYTHONPATH", "NUMBA_CACHE_DIR", "NUMBA_OPT")}
-    if numba_opt is not None:  # else the suite's own level (tests/numba_once.py)
+    if numba_opt is not None:
         env["NUMBA_OPT"] = str(numba_opt)
     shared = REPO.parent / "shared"
     if "RANGEDOCK_SHARED" not in env and shared.is_dir():
@@ -220,14 +223,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                                   text=True).stdout.strip()
             subprocess.run(["git", "-C", str(where), "checkout", "--quiet", head], check=True)
             report["where"] = f"a fresh clone of {head[:12]}"
-            report["install"] = timed(cmds["install"], where, _environment(None))
+            report["install"] = timed(cmds["install"], where, environment(None))
         runs = [name for name, skip in (("full", args.skip_full), ("quick", args.skip_quick)) if not skip]
         for name in runs:
             fresh = args.fresh_cache  # a clone's own cache (its .numba_cache) starts empty anyway
             if fresh:
                 shutil.rmtree(cache, ignore_errors=True)
                 cache.mkdir()
-            report[name] = timed(cmds[name], where, _environment(cache if fresh else None, args.numba_opt))
+            report[name] = timed(cmds[name], where, environment(cache if fresh else None, args.numba_opt))
             report[name]["numba_cache"] = ("empty" if fresh or (name == runs[0] and not args.here)
                                            else "as left by the runs before")
     report["seconds"] = {name: report[name]["seconds"] for name in ("install", "full", "quick") if name in report}

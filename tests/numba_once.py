@@ -117,15 +117,13 @@ def configure(cache: Path) -> dict[str, str]:
 
 
 def _writable_or_temporary(cache: Path) -> Path:
-    try:
-        cache.mkdir(parents=True, exist_ok=True)
-        probe = cache / f".probe-{os.getpid()}"
-        probe.touch()
-        probe.unlink()
+    from rangedock.cli import _writable  # the command line's own test of a numba cache folder
+
+    if _writable(cache):
         return cache
-    except OSError:  # a read-only checkout: a folder of the machine's, one per checkout
-        tag = hashlib.sha1(str(cache).encode()).hexdigest()[:12]
-        return Path(tempfile.gettempdir()) / f"rangedock-suite-numba-{os.getuid()}" / tag
+    # a read-only checkout: a folder of the machine's, one per checkout
+    tag = hashlib.sha1(str(cache).encode()).hexdigest()[:12]
+    return Path(tempfile.gettempdir()) / f"rangedock-suite-numba-{os.getuid()}" / tag
 
 
 #: Set to a folder, the suite's processes each append one JSON line per numba compile to a file of

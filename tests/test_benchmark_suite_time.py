@@ -106,11 +106,11 @@ def test_workers_go_on_the_pytest_commands_only_and_never_into_the_readme() -> N
 
 
 def test_a_numba_level_reaches_the_suite_and_never_the_readme(monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    from suite_time import _environment
+    from suite_time import environment
 
     monkeypatch.setenv("NUMBA_OPT", "2")  # the caller's own is not passed on: the suite picks its level
-    assert "NUMBA_OPT" not in _environment(None)
-    assert _environment(None, 3)["NUMBA_OPT"] == "3"
+    assert "NUMBA_OPT" not in environment(None)
+    assert environment(None, 3)["NUMBA_OPT"] == "3"
     report = {"where": "this checkout (x)", "cores": 2, "numba_opt": 3, "full": _step(300.0), "quick": _step(100.0)}
     with pytest.raises(SystemExit, match="NUMBA_OPT=3"):
         doc_block(report)
