@@ -29,7 +29,12 @@ parallel; the serial kernels were measured at the same speed):
 * a compile-time flag (``noisy is None`` ...) is computed inside the block loop: computed
   before a ``prange`` it reached numba's outlined body as a runtime argument, and the selects
   and stores it guards stayed in the loop;
-* per-world parameters shared by all worlds are passed as floats (``_own``/``_w``), not arrays.
+* per-world parameters shared by all worlds are passed as floats (``_own``/``_w``), not arrays;
+* the random-number helpers (``normal_pair`` and what it calls) are inlined by numba
+  (``inline="always"``): left to LLVM, they stayed calls and the noisy loop ran scalar, a third
+  as fast, when tried. ``_own`` and ``_w`` are left to LLVM, which inlines them: numba's inlining of the two
+  overloads was about a quarter of each signature's cold compile, for the same speed and the
+  same worlds to the bit.
 
 ``run_batch_plain`` is ``run_batch``'s steady path alone (2D, ideal sensors, static landmark,
 shared gains, d_eps = 0, whole run, summary): the same operations in the same order, fewer live
@@ -192,14 +197,15 @@ def _w(a, i):  # pragma: no cover - replaced by the overload in compiled code
     raise NotImplementedError
 
 
-@overload(_own, inline="always")
+# Not ``inline="always"``: LLVM inlines them (see the module's docstring).
+@overload(_own)
 def _own_impl(a):
     if isinstance(a, types.Array):
         return lambda a: a.copy()
     return lambda a: a
 
 
-@overload(_w, inline="always")
+@overload(_w)
 def _w_impl(a, i):
     if isinstance(a, types.Array):
         return lambda a, i: a[i]
