@@ -90,14 +90,17 @@ def long_log(tmp_path_factory) -> Path:
 # development machine: simulate 28 s, montecarlo 25 s, sweep 23 s, replay 11 s, reproduce 8.5 s),
 # so the signal always finds it working. An interrupted job costs only its moments, counted from
 # the start of its work (_working), not of the interpreter: they are kept short (the suite pays
-# for every second of them on its two cores), and spread over the job's first seconds.
+# for every second of them on its two cores), one per phase the job is in by then. simulate,
+# montecarlo, sweep and replay compute, then write their files at the end: a moment as their work
+# starts and one inside it (a third inside, 3-4 s in, would meet the same loop again). reproduce writes
+# its cases into its staging folder one by one as it goes: three moments meet it in other cases.
 LONG = {
     # command: (argv with {o} the output folder, moments [s] into its work)
-    "simulate": (["simulate", "fig2d", "--duration", "120000", "--csv", "{o}/run.csv"], (0.5, 2.0, 4.0)),
+    "simulate": (["simulate", "fig2d", "--duration", "120000", "--csv", "{o}/run.csv"], (0.5, 2.0)),
     "montecarlo": (["montecarlo", "fig2d", "--runs", "1000", "--engine", "loop", "--out", "{o}/mc", "--no-plots"],
-                   (0.5, 1.5, 3.0)),
+                   (0.5, 1.5)),
     "sweep": (["sweep", "fig2d", "--grid", "estimator_gain=1:300:30", "--grid", "excitation_gain=0.5:4:30",
-               "--runs-per-cell", "300", "--kernel", "numpy", "--out", "{o}/sw", "--no-plots"], (0.5, 1.5, 3.0)),
+               "--runs-per-cell", "300", "--kernel", "numpy", "--out", "{o}/sw", "--no-plots"], (0.5, 1.5)),
     "reproduce": (["reproduce", "--out", "{o}/rep"], (1.0, 2.5, 4.0)),
     "replay": (["replay", "{log}", "--json", "{o}/r.json", "--csv", "{o}/r.csv"], (0.5, 2.0)),
 }
