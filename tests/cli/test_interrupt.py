@@ -91,9 +91,10 @@ def long_log(tmp_path_factory) -> Path:
 # so the signal always finds it working. An interrupted job costs only its moments, counted from
 # the start of its work (_working), not of the interpreter: they are kept short (the suite pays
 # for every second of them on its two cores), one per phase the job is in by then. simulate,
-# montecarlo, sweep and replay compute, then write their files at the end: a moment as their work
-# starts and one inside it (a third inside, 3-4 s in, would meet the same loop again). reproduce writes
-# its cases into its staging folder one by one as it goes: three moments meet it in other cases.
+# montecarlo, sweep and replay compute, then write their files at the end: a moment as their
+# work starts and one inside it (a third inside, 3-4 s in, would meet the same loop again).
+# reproduce writes its cases into its staging folder one by one as it goes: three moments meet
+# it in other cases.
 LONG = {
     # command: (argv with {o} the output folder, moments [s] into its work)
     "simulate": (["simulate", "fig2d", "--duration", "120000", "--csv", "{o}/run.csv"], (0.5, 2.0)),

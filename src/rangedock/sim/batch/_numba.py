@@ -32,9 +32,9 @@ parallel; the serial kernels were measured at the same speed):
 * per-world parameters shared by all worlds are passed as floats (``_own``/``_w``), not arrays;
 * the random-number helpers (``normal_pair`` and what it calls) are inlined by numba
   (``inline="always"``): left to LLVM, they stayed calls and the noisy loop ran scalar, a third
-  as fast, when tried. ``_own`` and ``_w`` are left to LLVM, which inlines them: numba's inlining of the two
-  overloads was about a quarter of each signature's cold compile, for the same speed and the
-  same worlds to the bit.
+  as fast, when tried. ``_own`` and ``_w`` are left to LLVM, which inlines them: numba's
+  inlining of the two overloads was about a quarter of each signature's cold compile, for the
+  same speed and the same worlds to the bit.
 
 ``run_batch_plain`` is ``run_batch``'s steady path alone (2D, ideal sensors, static landmark,
 shared gains, d_eps = 0, whole run, summary): the same operations in the same order, fewer live
