@@ -90,11 +90,12 @@ def long_log(tmp_path_factory) -> Path:
 # development machine: simulate 28 s, montecarlo 25 s, sweep 23 s, replay 11 s, reproduce 8.5 s),
 # so the signal always finds it working. An interrupted job costs only its moments, counted from
 # the start of its work (_working), not of the interpreter: they are kept short (the suite pays
-# for every second of them on its two cores), one per phase the job is in by then. simulate,
-# montecarlo, sweep and replay compute, then write their files at the end: a moment as their
-# work starts and one inside it (a third inside, 3-4 s in, would meet the same loop again).
-# reproduce writes its cases into its staging folder one by one as it goes: three moments meet
-# it in other cases.
+# for every second of them on its two cores). simulate, montecarlo, sweep and replay compute
+# (replay first reads its log) for many seconds, then write their files at the end: two moments
+# in their first seconds, as their work starts and a little later (a third, 3-4 s in, met the
+# same computation again); their final write is not reached. reproduce computes its cases for
+# about a second, then writes a figure per case, the summary and the report into its staging
+# folder: three moments meet the computation and the writing.
 LONG = {
     # command: (argv with {o} the output folder, moments [s] into its work)
     "simulate": (["simulate", "fig2d", "--duration", "120000", "--csv", "{o}/run.csv"], (0.5, 2.0)),

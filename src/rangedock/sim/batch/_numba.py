@@ -32,9 +32,7 @@ parallel; the serial kernels were measured at the same speed):
 * per-world parameters shared by all worlds are passed as floats (``_own``/``_w``), not arrays;
 * the random-number helpers (``normal_pair`` and what it calls) are inlined by numba
   (``inline="always"``): left to LLVM, they stayed calls and the noisy loop ran scalar, a third
-  as fast, when tried. ``_own`` and ``_w`` are left to LLVM, which inlines them: numba's
-  inlining of the two overloads was about a quarter of each signature's cold compile, for the
-  same speed and the same worlds to the bit.
+  as fast, when tried.
 
 ``run_batch_plain`` is ``run_batch``'s steady path alone (2D, ideal sensors, static landmark,
 shared gains, d_eps = 0, whole run, summary): the same operations in the same order, fewer live
@@ -46,7 +44,10 @@ The dimension m is a compile-time constant: it is the length of the tuple ``lm_i
 axis code for m = 2 or 3 is resolved at compile time. Optional features (matrix gain,
 projection, bounded f(d), docking offset, noise) are passed as ``None`` when off; numba
 compiles one specialisation per combination with the dead branches removed, and
-``cache=True`` keeps each on disk.
+``cache=True`` keeps each on disk. ``_own`` and ``_w`` are not ``inline="always"``: numba's
+inlining of the two overloads was about a quarter of a signature's cold compile (its pass
+timings), and LLVM inlines them by itself: the same speed (``benchmarks/throughput.py`` before
+and after, on one host) and the same worlds to the bit (five problems compared when changed).
 
 Counter-based random numbers: the normals of (seed, world, step, stream) come from Box-Muller
 of a splitmix64 hash of a counter built from those integers, so a world's noise does not
