@@ -27,16 +27,25 @@ def fmt(x: object, digits: int = 2) -> str:
     return f"{x:.{digits}f}"
 
 
+def saved(path: Path | str) -> dict[str, Any]:
+    """A benchmark's saved report (``--from-json``): the JSON object at ``path``, or one line saying
+    why it cannot be read (missing, unreadable, not JSON, not an object)."""
+    try:
+        report = json.loads(Path(path).read_text("utf-8"))
+    except (OSError, ValueError) as exc:
+        raise SystemExit(f"--from-json: cannot read {path}: {exc}") from None
+    if not isinstance(report, dict):
+        raise SystemExit(f"--from-json: {path} holds no saved report (a JSON object)")
+    return report
+
+
 def results(args: Any, inside_flag: str, run: Callable[[], dict[str, Any]]) -> dict[str, Any]:
     """The flight benchmarks' ``--from-json`` or a run: read ``args.out``, or run ``run()`` inside a
     private network namespace (re-executing the script there) and save it to ``args.out``."""
     from netns import inside, rerun_inside
 
     if args.from_json:
-        try:
-            return json.loads(Path(args.out).read_text())  # type: ignore[no-any-return]
-        except (OSError, ValueError) as exc:
-            raise SystemExit(f"--from-json: cannot read {args.out}: {exc}") from None
+        return saved(args.out)
     if not inside(inside_flag):
         rerun_inside(inside_flag)
     data = run()

@@ -118,7 +118,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
     if args.from_json:
-        report = json.loads(Path(args.out).read_text(encoding="utf-8"))
+        from docblock import saved
+
+        report = saved(args.out)
         if args.update_doc:
             _update_doc(report)
         return report

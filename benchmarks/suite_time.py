@@ -200,7 +200,9 @@ def doc_block(report: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = parse_args(argv)
     if args.from_json:
-        report = json.loads(Path(args.out).read_text(encoding="utf-8"))
+        from docblock import saved
+
+        report = saved(args.out)
         if args.update_doc:
             _update_readme(report)
         return report

@@ -131,3 +131,18 @@ def test_the_cpu_seconds_of_a_step_are_its_childrens() -> None:
     idle = timed("sleep 0.3", Path.cwd(), env)
     assert busy["exit_code"] == 0 and busy["cpu_seconds"] >= 0.25
     assert idle["seconds"] >= 0.25 and idle["cpu_seconds"] < 0.1
+
+
+@pytest.mark.parametrize("script", ["suite_time", "suite_compile"])
+def test_from_json_of_a_missing_or_wrong_file_is_one_line(script, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import importlib
+
+    main = importlib.import_module(script).main
+    with pytest.raises(SystemExit, match=r"^--from-json: cannot read .*missing\.json: .*No such file"):
+        main(["--from-json", "--out", str(tmp_path / "missing.json")])
+    (tmp_path / "torn.json").write_text('{"seconds": ')
+    with pytest.raises(SystemExit, match=r"^--from-json: cannot read .*torn\.json: "):
+        main(["--from-json", "--out", str(tmp_path / "torn.json")])
+    (tmp_path / "list.json").write_text("[1, 2]")
+    with pytest.raises(SystemExit, match=r"^--from-json: .*list\.json holds no saved report"):
+        main(["--from-json", "--update-doc", "--out", str(tmp_path / "list.json")])
