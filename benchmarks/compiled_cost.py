@@ -4,8 +4,9 @@ For each input sequence - a simulated ``fig2d_realistic`` run (the Monte Carlo t
 10: 1,500 steps per world), ``journal_3d_noisy``, and one anchor of each real recording in
 ../shared/data/uwb when present (a LIAS slice from tests/data otherwise) - the Python estimator
 is driven through the navigator once and every call it gets is recorded; the same calls are
-then fed to the compiled core (``rangedock.estimators.compiled``) from a compiled loop, so no
-Python runs between two updates, ``--repeats`` times. Reported per sequence and estimator:
+then fed to the compiled core (``rangedock.estimators.compiled``) from a compiled loop (its
+``est_replay``, cached with the cores), so no Python runs between two updates, ``--repeats``
+times. Reported per sequence and estimator:
 
 * ``ns_per_update``: the CPU time (``time.process_time``, minimum over the repeats) of the
   whole sequence (reset, initialize, every update, the estimate read after each) divided by
@@ -37,13 +38,12 @@ from typing import Any
 
 import numpy as np
 from docblock import replace_block
-from numba import njit
 from shared_data import uwb_data_dir
 
 import rangedock as rd
 from rangedock.cli.progress import Progress
 from rangedock.estimators import Estimator, by_name
-from rangedock.estimators.compiled import est_estimate, est_initialize, est_reset, est_update, layout
+from rangedock.estimators.compiled import INITIALIZE, RESET, UPDATE, est_replay, layout
 from rangedock.io.logs import read_log
 from rangedock.replay import prepare_replay, replay, replay_params
 
@@ -58,7 +58,7 @@ LIAS_SLICE = Path(__file__).resolve().parents[1] / "tests" / "data" / "lias" / "
 
 
 class Recorder(Estimator):
-    """Passes every call to ``inner`` and records it (kind 0 reset, 1 initialize, 2 update)."""
+    """Passes every call to ``inner`` and records it (its kind: RESET, INITIALIZE or UPDATE)."""
 
     def __init__(self, inner: Estimator) -> None:
         self.inner, self.name, self.calls = inner, inner.name, []
@@ -72,15 +72,15 @@ class Recorder(Estimator):
         return self.inner.bias
 
     def reset(self, initial_estimate):
-        self.calls.append((0, 0.0, 0.0, np.array(initial_estimate, dtype=float), 0))
+        self.calls.append((RESET, 0.0, 0.0, np.array(initial_estimate, dtype=float), 0))
         self.inner.reset(initial_estimate)
 
     def initialize(self, distance):
-        self.calls.append((1, float(distance), 0.0, None, 0))
+        self.calls.append((INITIALIZE, float(distance), 0.0, None, 0))
         self.inner.initialize(distance)
 
     def update(self, distance, previous_distance, displacement, steps):
-        self.calls.append((2, float(distance), float(previous_distance), np.array(displacement, dtype=float),
+        self.calls.append((UPDATE, float(distance), float(previous_distance), np.array(displacement, dtype=float),
                            int(steps)))
         return self.inner.update(distance, previous_distance, displacement, steps)
 
@@ -98,30 +98,14 @@ def _arrays(calls: list, m: int) -> tuple[np.ndarray, ...]:
     return kind, d, pd, vec, steps
 
 
-# Not cached: numba keys a cached function on its own file, and the compiled cores it links in
-# would stay those of the first run after they change (a stale drive parted from Python by 2 m).
-@njit
-def drive(code, settings, state, m, kind, d, pd, vec, steps, out):  # pragma: no cover - compiled
-    """Feed the recorded calls to a compiled core; out[i] = the estimate after call i."""
-    for i in range(kind.shape[0]):
-        k = kind[i]
-        if k == 0:
-            est_reset(code, settings, state, m, vec[i])
-        elif k == 1:
-            est_initialize(code, settings, state, m, d[i])
-        else:
-            est_update(code, settings, state, m, d[i], pd[i], vec[i], steps[i])
-        est_estimate(code, settings, state, m, out[i])
-
-
 def _python_time(calls: list, name: str, params: Any) -> float:
     est = by_name(name, params)
     clock = time.process_time
     t0 = clock()
     for k, d, pd, vec, steps in calls:
-        if k == 0:
+        if k == RESET:
             est.reset(vec)
-        elif k == 1:
+        elif k == INITIALIZE:
             est.initialize(d)
         else:
             est.update(d, pd, vec, steps)
@@ -133,9 +117,9 @@ def _python_estimates(calls: list, name: str, params: Any) -> np.ndarray:
     est = by_name(name, params)
     out = []
     for k, d, pd, vec, steps in calls:
-        if k == 0:
+        if k == RESET:
             est.reset(vec)
-        elif k == 1:
+        elif k == INITIALIZE:
             est.initialize(d)
         else:
             est.update(d, pd, vec, steps)
@@ -242,14 +226,14 @@ def main(argv: list[str] | None = None) -> int:
                 run(rec)
                 calls = rec.calls
                 kind, d, pd, vec, steps = _arrays(calls, m)
-                updates = int(np.count_nonzero(kind == 2))
+                updates = int(np.count_nonzero(kind == UPDATE))
                 code, settings, size = layout(by_name(name, params), m, len(calls) + 1)
                 out = np.zeros((len(calls), m))
                 best = math.inf
                 for _ in range(args.repeats):
                     state = np.zeros(size)
                     t0 = time.process_time()
-                    drive(code, settings, state, m, kind, d, pd, vec, steps, out)
+                    est_replay(code, settings, state, m, kind, d, pd, vec, steps, out)
                     best = min(best, time.process_time() - t0)
                 py_best = min(_python_time(calls, name, params) for _ in range(max(1, args.repeats // 2)))
                 ref = _python_estimates(calls, name, params)

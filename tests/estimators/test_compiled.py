@@ -32,7 +32,15 @@ from rangedock.estimators import (  # noqa: E402
     PaperEstimator,
     by_name,
 )
-from rangedock.estimators.compiled import CODES, CompiledEstimator, layout  # noqa: E402
+from rangedock.estimators.compiled import (  # noqa: E402
+    CODES,
+    INITIALIZE,
+    RESET,
+    UPDATE,
+    CompiledEstimator,
+    est_replay,
+    layout,
+)
 from rangedock.estimators.compiled import slots as C  # noqa: E402
 from rangedock.estimators.compiled.slots import EREANCH, N  # noqa: E402
 from rangedock.io.logs import read_log  # noqa: E402
@@ -369,6 +377,53 @@ def test_a_compiled_estimator_flies_the_same_closed_loop(name):
     assert np.max(np.abs(py.relative_position - c.relative_position)) <= 1e-9 * scale
     assert np.max(np.abs(py.estimate - c.estimate)) <= 1e-9 * scale
     assert np.array_equal(py.accepted, c.accepted)
+
+
+class _Calls(CompiledEstimator):
+    """A CompiledEstimator that records each call (est_replay's arrays) and the estimate after it."""
+
+    def __init__(self, estimator: Estimator) -> None:
+        self.calls: list[tuple] = []
+        self.after: list[np.ndarray] = []
+        super().__init__(estimator)
+
+    def _record(self, *call) -> None:
+        self.calls.append(call)
+        self.after.append(self.estimate)
+
+    def reset(self, initial_estimate):
+        super().reset(initial_estimate)
+        if hasattr(self, "calls"):  # (the constructor's own reset comes before the lists)
+            self._record(RESET, 0.0, 0.0, np.array(initial_estimate, dtype=float), 0)
+
+    def initialize(self, distance):
+        super().initialize(distance)
+        self._record(INITIALIZE, float(distance), 0.0, np.zeros(self.m), 0)
+
+    def update(self, distance, previous_distance, displacement, steps):
+        out = super().update(distance, previous_distance, displacement, steps)
+        self._record(UPDATE, float(distance), float(previous_distance), np.array(displacement, dtype=float),
+                     int(steps))
+        return out
+
+
+@pytest.mark.parametrize(("scenario", "name"), [("fig2d_realistic", "recommended"), ("journal_3d_noisy", "ekf"),
+                                                ("fig3", "paper")])
+def test_a_replay_of_the_recorded_calls_gives_the_estimates_of_the_calls_one_by_one(scenario, name):
+    """est_replay, the whole sequence in one compiled loop, equals the est_* calls made one at a time
+    from Python, to the bit, after every call; two runs in a row, so a reset comes half-way."""
+    sc = rd.load_scenario(scenario).replace(duration=30.0)
+    rec = _Calls(by_name(name, sc.params))
+    rd.simulate(sc, estimator=rec)
+    rd.simulate(sc.replace(uav_start=sc.uav_start + 3.0), estimator=rec)
+    kinds = [c[0] for c in rec.calls]
+    assert kinds.count(INITIALIZE) >= 2 and kinds.count(UPDATE) > 400
+    assert RESET in kinds[kinds.index(UPDATE):]  # the second run's reset, after updates
+    kind, d, pd, vec, steps = (np.array([c[j] for c in rec.calls]) for j in range(5))
+    code, settings, size = layout(by_name(name, sc.params), rec.m, len(rec.calls) + 1)
+    out = np.full((len(rec.calls), rec.m), np.nan)
+    est_replay(code, settings, np.zeros(size), rec.m, kind.astype(np.int64), d, pd, vec, steps.astype(np.int64), out)
+    np.testing.assert_array_equal(out, np.array(rec.after))
 
 
 def test_an_edit_of_any_module_of_the_cores_drops_all_their_cached_dispatchers(tmp_path, monkeypatch):

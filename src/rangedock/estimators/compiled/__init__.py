@@ -28,6 +28,10 @@ Compiled side (``@njit``; call them from another ``@njit`` function)::
     est_estimate(code, settings, state, m, out)                    # out[:] = Estimator.estimate
     est_bias(code, settings, state)                                # = Estimator.bias
 
+A recorded sequence of those calls, replayed in one compiled loop (from Python or numba)::
+
+    est_replay(code, settings, state, m, kind, distance, previous_distance, vector, steps, out)
+
 ``capacity`` is the most readings one world stores (``recommended`` keeps every range: the
 growing window); a kernel of ``steps`` control periods passes ``steps + 1``. Beyond it (or
 beyond the estimator's ``max_readings``) the oldest half is dropped, as ``max_readings`` does
@@ -72,7 +76,19 @@ from numpy.typing import NDArray
 from ...errors import ParameterError
 from ..base import Estimator, EstimatorUpdate
 from . import _cache
-from .dispatch import CODES, est_bias, est_estimate, est_initialize, est_reset, est_update, layout
+from .dispatch import (
+    CODES,
+    INITIALIZE,
+    RESET,
+    UPDATE,
+    est_bias,
+    est_estimate,
+    est_initialize,
+    est_replay,
+    est_reset,
+    est_update,
+    layout,
+)
 
 __all__ = [
     "CODES",
@@ -82,6 +98,10 @@ __all__ = [
     "est_update",
     "est_estimate",
     "est_bias",
+    "est_replay",
+    "RESET",
+    "INITIALIZE",
+    "UPDATE",
     "CompiledEstimator",
 ]
 

@@ -92,6 +92,34 @@ def est_bias(code: int, settings: NDArray[np.float64], state: NDArray[np.float64
     return state[slots.I_FB + slots.EB]
 
 
+#: The call kinds of :func:`est_replay`'s ``kind`` array.
+RESET, INITIALIZE, UPDATE = 0, 1, 2
+
+
+@njit(cache=True)
+def est_replay(code: int, settings: NDArray[np.float64], state: NDArray[np.float64], m: int,
+               kind: NDArray[np.int64], distance: NDArray[np.float64], previous_distance: NDArray[np.float64],
+               vector: NDArray[np.float64], steps: NDArray[np.int64], out: NDArray[np.float64]) -> None:
+    """Replay a recorded sequence of estimator calls in one compiled loop, no Python between two.
+
+    Call ``i`` is ``kind[i]``: :data:`RESET` (``est_reset`` to ``vector[i]``), :data:`INITIALIZE`
+    (``est_initialize`` with ``distance[i]``) or :data:`UPDATE` (``est_update`` with
+    ``distance[i]``, ``previous_distance[i]``, the displacement ``vector[i]`` and ``steps[i]``);
+    ``out[i, :m]`` is the estimate after it. Cached with the cores (its cache is dropped with
+    theirs when a source of the package changes), so a replay in a new process loads it instead
+    of compiling it.
+    """
+    for i in range(kind.shape[0]):
+        k = kind[i]
+        if k == RESET:
+            est_reset(code, settings, state, m, vector[i])
+        elif k == INITIALIZE:
+            est_initialize(code, settings, state, m, distance[i])
+        else:
+            est_update(code, settings, state, m, distance[i], previous_distance[i], vector[i], steps[i])
+        est_estimate(code, settings, state, m, out[i])
+
+
 def layout(estimator: Estimator, m: int, capacity: int) -> tuple[int, NDArray[np.float64], int]:
     """(code, settings, state_size) of a built estimator for the compiled core.
 
