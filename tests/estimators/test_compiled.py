@@ -142,9 +142,11 @@ class Twin(Estimator):
         return a
 
 
-def twin(name, params, capacity=None, perturb=None, **options):
+def twin(name, params, capacity=None, perturb=None, ulps=True, **options):
+    """The twins of estimator ``name``, with the one-ulp copies or (``ulps=False``) without."""
+    copies = (by_name(name, params, **options), by_name(name, params, **options)) if ulps else (None, None)
     return Twin(by_name(name, params, **options), CompiledEstimator(by_name(name, params, **options), capacity),
-                by_name(name, params, **options), by_name(name, params, **options), perturb=perturb)
+                *copies, perturb=perturb)
 
 
 def assert_twins(tw: Twin, min_updates: int) -> None:
@@ -153,6 +155,21 @@ def assert_twins(tw: Twin, min_updates: int) -> None:
     bound = TOL if tw.self_gap <= 0.1 * TOL else 10 * tw.self_gap
     assert tw.gap <= bound, f"estimates differ by {tw.gap:.3g} (relative; Python's one-ulp self-gap {tw.self_gap:.3g})"
     assert tw.bias_gap <= bound
+
+
+def agree(make, drive, min_updates: int) -> Twin:
+    """``drive(make(ulps))`` and :func:`assert_twins` on it, paying for the one-ulp copies only when
+    they can matter: the bound is never below TOL, so twins within TOL pass whatever Python's
+    self-gap; beyond it the same run is made again with the copies (the runs are deterministic
+    and the copies do not steer them, so they see the very calls of the first) and judged by
+    it. The verdict is that of one run with the copies, at a third of the Python work."""
+    tw = make(False)
+    drive(tw)
+    if tw.gap > TOL or tw.bias_gap > TOL:
+        tw = make(True)
+        drive(tw)
+    assert_twins(tw, min_updates)
+    return tw
 
 
 @pytest.mark.parametrize(
@@ -164,10 +181,10 @@ def assert_twins(tw: Twin, min_updates: int) -> None:
         ("journal_3d_ideal", "ekf"),
         ("journal_3d_ideal", "recommended"),
         ("fig2d_realistic", "ekf"),
-        ("fig2d_realistic", "recommended"),
+        # ("fig2d_realistic", "recommended") and ("fig3", "recommended"): the very runs of the two
+        # window tests below, which make the same assertions and more
         ("journal_3d_noisy", "recommended"),
         ("fig3", "ekf"),
-        ("fig3", "recommended"),
         ("journal_relative", "ekf"),
         ("journal_relative", "recommended"),
     ],
@@ -180,9 +197,8 @@ def test_compiled_core_equals_the_python_estimator_in_the_loop(scenario, name):
     inputs) does the same; there the sensitivity is measured with a 1e-12 perturbation."""
     sc = rd.load_scenario(scenario)
     chaotic = (scenario, name) == ("journal_3d_noisy", "recommended")
-    tw = twin(name, sc.params, perturb=1e-12 if chaotic else None)
-    rd.simulate(sc, estimator=tw)
-    assert_twins(tw, 1000)
+    agree(lambda ulps: twin(name, sc.params, perturb=1e-12 if chaotic else None, ulps=ulps),
+          lambda tw: rd.simulate(sc, estimator=tw), 1000)
 
 
 def _record(tw: Twin, flags) -> list:
@@ -205,13 +221,15 @@ def test_the_moving_landmark_windows_agree_exactly_without_noise():
     ranges one ulp off moves by up to 6e-9 here, through the first, ill-conditioned solves of
     the windows published before the landmark is declared moving)."""
     sc = rd.load_scenario("fig3")
-    tw = twin("recommended", sc.params)
-    moving = _record(tw, lambda: (tw.py.model == "moving" and tw.py.using_fit,
-                                  tw.c.state[C.MODEL] == 2.0 and tw.c.state[C.USEFIT] == 1.0))
-    rd.simulate(sc, estimator=tw)
-    assert_twins(tw, 1000)
+
+    def drive(tw):
+        tw.flags = _record(tw, lambda: (tw.py.model == "moving" and tw.py.using_fit,
+                                        tw.c.state[C.MODEL] == 2.0 and tw.c.state[C.USEFIT] == 1.0))
+        rd.simulate(sc, estimator=tw)
+
+    tw = agree(lambda ulps: twin("recommended", sc.params, ulps=ulps), drive, 1000)
     assert tw.gap <= max(TOL, 10 * tw.self_gap) <= 1e-7
-    m = np.array(moving)
+    m = np.array(tw.flags)
     assert m[:, 0].mean() > 0.5 and np.array_equal(m[:, 0], m[:, 1])
 
 
@@ -220,14 +238,16 @@ def test_the_windows_published_while_the_landmark_is_static_agree():
     window for about half the run while the landmark is static; both implementations publish the
     same window at the same readings, and agree per call as the loop test demands."""
     sc = rd.load_scenario("fig2d_realistic")
-    tw = twin("recommended", sc.params)
-    flags = _record(tw, lambda: (
-        tw.py.model != "moving" and tw.py._window_published() and tw.py.using_fit,
-        tw.c.state[C.MODEL] != 2.0 and tw.c.state[C.CVPUB] == 1.0 and tw.c.state[C.USEFIT] == 1.0,
-        tw.py.windows.best, int(tw.c.state[C.CVBEST])))
-    rd.simulate(sc, estimator=tw)
-    assert_twins(tw, 1000)
-    f = np.array(flags)
+
+    def drive(tw):
+        tw.flags = _record(tw, lambda: (
+            tw.py.model != "moving" and tw.py._window_published() and tw.py.using_fit,
+            tw.c.state[C.MODEL] != 2.0 and tw.c.state[C.CVPUB] == 1.0 and tw.c.state[C.USEFIT] == 1.0,
+            tw.py.windows.best, int(tw.c.state[C.CVBEST])))
+        rd.simulate(sc, estimator=tw)
+
+    tw = agree(lambda ulps: twin("recommended", sc.params, ulps=ulps), drive, 1000)
+    f = np.array(tw.flags)
     assert f[:, 0].mean() > 0.2 and np.array_equal(f[:, 0], f[:, 1]) and np.array_equal(f[:, 2], f[:, 3])
 
 
@@ -236,18 +256,16 @@ def test_the_recommended_fallback_configuration_with_gate_bias_and_drift(scenari
     """The EKF as recommended configures it (bias, drift state, 4-sigma gate, linear regime
     only): on the noisy moving landmark, and with gross outliers (gate refusals)."""
     sc = rd.load_scenario(scenario)
-    tw = twin("ekf", sc.params, **RECOMMENDED_OPTIONS)
-    rd.simulate(sc, estimator=tw)
-    assert_twins(tw, 1000)
+    tw = agree(lambda ulps: twin("ekf", sc.params, ulps=ulps, **RECOMMENDED_OPTIONS),
+               lambda tw: rd.simulate(sc, estimator=tw), 1000)
     if scenario == "fig2d_realistic":
         assert tw.accepted < tw.updates  # the gate refused the outliers
 
 
 def test_a_locked_gate_forces_a_reanchor_in_both():
     params = rd.load_scenario("fig2d").params
-    tw = twin("ekf", params, **RECOMMENDED_OPTIONS)
-    _orbit_feed(tw, [0.0, 0.0], n=600, burst=(300, 330))
-    assert_twins(tw, 600)
+    tw = agree(lambda ulps: twin("ekf", params, ulps=ulps, **RECOMMENDED_OPTIONS),
+               lambda tw: _orbit_feed(tw, [0.0, 0.0], n=600, burst=(300, 330)), 600)
     assert tw.py.reanchors == round(tw.c.state[EREANCH]) >= 1
 
 
@@ -259,11 +277,10 @@ def _recommended_with_max_readings(params, max_readings):
 @pytest.mark.parametrize("scenario", ["fig2d", "journal_3d_ideal"])
 def test_stored_readings_beyond_max_readings_drop_the_oldest_half_as_in_python(scenario):
     sc = rd.load_scenario(scenario)
-    tw = Twin(_recommended_with_max_readings(sc.params, 300),
-              CompiledEstimator(_recommended_with_max_readings(sc.params, 300)),
-              _recommended_with_max_readings(sc.params, 300))
-    rd.simulate(sc, estimator=tw)
-    assert_twins(tw, 1000)
+    tw = agree(lambda ulps: Twin(_recommended_with_max_readings(sc.params, 300),
+                                 CompiledEstimator(_recommended_with_max_readings(sc.params, 300)),
+                                 _recommended_with_max_readings(sc.params, 300) if ulps else None),
+               lambda tw: rd.simulate(sc, estimator=tw), 1000)
     assert tw.py.fit.readings.n < 300  # the oldest half was dropped at least once
 
 
@@ -281,10 +298,10 @@ def test_compiled_core_equals_the_python_estimator_on_a_real_recording(anchor, n
     log = read_log(LIAS)
     inputs = prepare_replay(log, anchor=anchor)
     params = replay_params(inputs)
-    tw = twin(name, params, capacity=int(inputs.t.shape[0]))
-    res = replay(log, estimator=tw, params=params, anchor=anchor)
-    assert_twins(tw, 500)
-    assert np.all(np.isfinite(res.estimate))
+    results = []
+    agree(lambda ulps: twin(name, params, capacity=int(inputs.t.shape[0]), ulps=ulps),
+          lambda tw: results.append(replay(log, estimator=tw, params=params, anchor=anchor)), 500)
+    assert np.all(np.isfinite(results[-1].estimate))
 
 
 def _orbit_feed(est, q0, n=400, m=2, range_std=0.05, seed=0, burst=None):
@@ -324,18 +341,15 @@ def test_random_starts_gains_and_options_agree(q0, m, gain, bias, drift, gate, s
     params = dataclasses.replace(sc.params, estimator_gain=gain * float(sc.params.estimator_gain))
     for name, opts in (("paper", {}), ("ekf", {"estimate_bias": bias, "drift": drift, "switch_ratio": switch,
                                               "gate": gate, "max_drift_speed": 0.3 if drift else None})):
-        tw = twin(name, params, **opts)
-        _orbit_feed(tw, q0[:m], m=m, seed=seed)
-        assert_twins(tw, 300)
+        agree(lambda ulps, name=name, opts=opts: twin(name, params, ulps=ulps, **opts),
+              lambda tw: _orbit_feed(tw, q0[:m], m=m, seed=seed), 300)
 
 
 @settings(max_examples=5, deadline=None)
 @given(q0=st.lists(st.floats(-30, 30), min_size=2, max_size=2), seed=st.integers(0, 2**16))
 def test_random_starts_agree_for_recommended(q0, seed):
     params = rd.load_scenario("fig2d").params
-    tw = twin("recommended", params)
-    _orbit_feed(tw, q0, n=600, seed=seed)
-    assert_twins(tw, 600)
+    agree(lambda ulps: twin("recommended", params, ulps=ulps), lambda tw: _orbit_feed(tw, q0, n=600, seed=seed), 600)
 
 
 def test_layout_codes_and_sizes():
