@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import rangedock as rd
+from rangedock import estimators
 from rangedock.analysis.montecarlo import monte_carlo, run_one
 from rangedock.errors import ParameterError, ParameterWarning, ScenarioError
-from rangedock.estimators import by_name
+from rangedock.estimators import by_name, register_estimator
 from rangedock.estimators.compiled import CompiledEstimator
 from rangedock.sim import sensors as S
 from rangedock.sim.batch import BatchResult, simulate_batch
@@ -304,11 +305,16 @@ def test_per_world_gains_and_landmark_velocity_equal_simulate() -> None:
 
 @pytest.mark.parametrize("estimator", ["ekf", "recommended"])
 def test_compiled_estimators_with_realistic_sensors_are_statistically_equal_to_the_loop(estimator: str) -> None:
-    """fig2d_realistic for 60 s from random starts within 20 m: 60 runs of rangedock.simulate with the
-    Python estimator against 1000 worlds of the per-world kernel; KS at alpha = 0.001 on the final
-    distance, the RMS error of the last 20 s and the docking time."""
+    """fig2d_realistic for 60 s from random starts within 20 m: 60 runs of rangedock.simulate against
+    1000 worlds of the per-world kernel; KS at alpha = 0.001 on the final distance, the RMS error of
+    the last 20 s and the docking time. The loop is Python's (its sensors, navigator and metrics)
+    around the estimator's compiled core wrapped as an Estimator: CompiledEstimator flies the same
+    closed loop as the Python estimator to 1e-9 (tests/estimators/test_compiled.py), at a fraction
+    of its cost, so what is compared is the kernel's own sensors, navigator and metrics."""
     sc = _load("fig2d_realistic").replace(duration=60.0)
-    loop = monte_carlo(sc, 60, 5, start_radius=20.0, window=20.0, estimator=estimator, engine="loop")
+    with estimators._ESTIMATORS.restored():  # the name is this test's alone
+        register_estimator(f"{estimator}-twin", lambda params, **o: CompiledEstimator(by_name(estimator, params, **o)))
+        loop = monte_carlo(sc, 60, 5, start_radius=20.0, window=20.0, estimator=f"{estimator}-twin", engine="loop")
     batch = monte_carlo(sc, 1000, 5, start_radius=20.0, window=20.0, estimator=estimator)
     assert batch.meta["engine"] == "batch" and loop.meta["engine"] == "loop"
     crit = 1.95 * np.sqrt((60 + 1000) / (60 * 1000))
