@@ -8,6 +8,7 @@ functions (a lazy import is still a dependency).
 from __future__ import annotations
 
 import ast
+import functools
 from pathlib import Path
 
 import pytest
@@ -72,9 +73,17 @@ def _resolve(module: str, path: Path, node: ast.ImportFrom) -> list[str]:
     return out
 
 
+@functools.cache
+def _tree(path: Path) -> tuple[str, ast.Module]:
+    """A source file's text and syntax tree, read once per process (not at collection: every
+    worker collects this module, one runs it)."""
+    text = path.read_text(encoding="utf-8")
+    return text, ast.parse(text)
+
+
 def _imports(module: str, path: Path) -> set[str]:
     found: set[str] = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+    for node in ast.walk(_tree(path)[1]):
         if isinstance(node, ast.ImportFrom):
             found.update(_resolve(module, path, node))
         elif isinstance(node, ast.Import):
@@ -87,11 +96,14 @@ def _unit(module: str) -> str:
     return parts[1] if len(parts) > 1 else "__init__"
 
 
-GRAPH = {m: _imports(m, p) for m, p in MODULES.items()}
+@functools.cache
+def _graph() -> dict[str, set[str]]:
+    """Each module of the package to the package's modules it imports."""
+    return {m: _imports(m, p) for m, p in MODULES.items()}
 
 
 def test_every_unit_has_a_layer() -> None:
-    units = {_unit(m) for m in GRAPH} - {"scenarios"}  # the scenario TOML files' package
+    units = {_unit(m) for m in MODULES} - {"scenarios"}  # the scenario TOML files' package
     assert units <= set(LAYERS), f"give these a layer in tests/test_layers.py: {sorted(units - set(LAYERS))}"
 
 
@@ -128,14 +140,14 @@ def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return cycles
 
 
-@pytest.mark.parametrize("module", sorted(GRAPH))
+@pytest.mark.parametrize("module", sorted(MODULES))
 def test_imports_run_downward(module: str) -> None:
-    bad = upward_imports(GRAPH, module)
+    bad = upward_imports(_graph(), module)
     assert not bad, "upward or sideways import between layers: " + "; ".join(bad)
 
 
 def test_no_import_circles() -> None:
-    cycles = find_cycles(GRAPH)
+    cycles = find_cycles(_graph())
     assert not cycles, "import circles: " + "; ".join(" -> ".join(c) for c in cycles)
 
 
@@ -161,9 +173,9 @@ MAX_FILE_LINES, MAX_CLASS_LINES = 900, 400
 
 @pytest.mark.parametrize("module", sorted(MODULES))
 def test_no_file_or_class_outgrows_its_room(module: str) -> None:
-    text = MODULES[module].read_text(encoding="utf-8")
+    text, tree = _tree(MODULES[module])
     assert len(text.splitlines()) <= MAX_FILE_LINES, f"{module}: {len(text.splitlines())} lines"
-    for node in ast.walk(ast.parse(text)):
+    for node in ast.walk(tree):
         if isinstance(node, ast.ClassDef):
             size = node.end_lineno - node.lineno + 1  # type: ignore[operator]
             assert size <= MAX_CLASS_LINES, f"{module}.{node.name}: {size} lines"

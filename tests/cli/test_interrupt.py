@@ -44,15 +44,22 @@ def _working(pid: int) -> bool:
     return caught is None or bool(int(caught, 16) >> (signal.SIGTERM - 1) & 1)
 
 
-def _interrupt(argv: list[str], cwd: Path, after: float, sig: int = signal.SIGINT) -> subprocess.CompletedProcess:
-    """``rangedock ARGV``, signalled ``after`` seconds into its work (see :func:`_working`)."""
+def _interrupt(argv: list[str], cwd: Path, after: float | str, sig: int = signal.SIGINT,
+               out: Path | None = None) -> subprocess.CompletedProcess:
+    """``rangedock ARGV``, signalled ``after`` seconds into its work (see :func:`_working`), or, for
+    ``after="writing"``, as soon as its first file is under ``out`` (in its staging folder)."""
     proc = subprocess.Popen([sys.executable, "-m", "rangedock", *argv], cwd=cwd, env=_env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120.0
     while proc.poll() is None and not _working(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.01)
-    time.sleep(after)
-    assert proc.poll() is None, f"{argv[0]} ended before the signal at {after} s: {proc.communicate()}"
+    if after == "writing":
+        assert out is not None
+        while proc.poll() is None and not any(p.is_file() for p in out.rglob("*")) and time.monotonic() < deadline:
+            time.sleep(0.005)
+    else:
+        time.sleep(after)
+    assert proc.poll() is None, f"{argv[0]} ended before the signal at {after}: {proc.communicate()}"
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=120)
     return subprocess.CompletedProcess(argv, proc.returncode, out, err)
@@ -94,16 +101,17 @@ def long_log(tmp_path_factory) -> Path:
 # (replay first reads its log) for many seconds, then write their files at the end: two moments
 # in their first seconds, as their work starts and a little later (a third, 3-4 s in, met the
 # same computation again); their final write is not reached. reproduce computes its cases for
-# about a second, then writes a figure per case, the summary and the report into its staging
-# folder: three moments meet the computation and the writing.
+# a second or two, then writes a figure per case, the summary and the report into its staging
+# folder: one moment meets the computation, the other the writing, as soon as its first figure
+# is in the staging folder (a later one would meet the next figure's writing, the same code).
 LONG = {
-    # command: (argv with {o} the output folder, moments [s] into its work)
+    # command: (argv with {o} the output folder, moments: seconds into its work, or "writing")
     "simulate": (["simulate", "fig2d", "--duration", "120000", "--csv", "{o}/run.csv"], (0.5, 2.0)),
     "montecarlo": (["montecarlo", "fig2d", "--runs", "1000", "--engine", "loop", "--out", "{o}/mc", "--no-plots"],
                    (0.5, 1.5)),
     "sweep": (["sweep", "fig2d", "--grid", "estimator_gain=1:300:30", "--grid", "excitation_gain=0.5:4:30",
                "--runs-per-cell", "300", "--kernel", "numpy", "--out", "{o}/sw", "--no-plots"], (0.5, 1.5)),
-    "reproduce": (["reproduce", "--out", "{o}/rep"], (1.0, 2.5, 4.0)),
+    "reproduce": (["reproduce", "--out", "{o}/rep"], (1.0, "writing")),
     "replay": (["replay", "{log}", "--json", "{o}/r.json", "--csv", "{o}/r.csv"], (0.5, 2.0)),
 }
 
@@ -117,7 +125,7 @@ def test_ctrl_c_at_several_moments_exits_130_with_no_file(command, tmp_path, req
     for k, after in enumerate(moments):
         out = tmp_path / f"try{k}"
         out.mkdir()
-        result = _interrupt([a.format(o=out, log=long_log) for a in argv], tmp_path, after)
+        result = _interrupt([a.format(o=out, log=long_log) for a in argv], tmp_path, after, out=out)
         _assert_interrupted(result, out)
 
 

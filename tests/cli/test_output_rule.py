@@ -18,6 +18,8 @@ import pytest
 
 from ._run import assert_one_line_error, run_cli
 
+pytestmark = pytest.mark.usefixtures("reproduce_once")  # the outputs are tested here, not the numbers
+
 SRC = Path(__file__).resolve().parents[2] / "src"
 SHIPPED = SRC / "rangedock" / "scenarios"
 LIAS = Path(__file__).resolve().parents[1] / "data" / "lias" / "lias_fast_tag0_slice_ranges.csv"

@@ -78,7 +78,7 @@ def test_sweep_json_does_not_stay_behind_when_the_csv_fails(tmp_path, monkeypatc
     assert _leftovers(out_dir) == ["keep.txt"]
 
 
-def test_reproduce_leaves_no_folder_when_writing_fails(tmp_path, monkeypatch, capsys):
+def test_reproduce_leaves_no_folder_when_writing_fails(tmp_path, monkeypatch, capsys, reproduce_once):
     from rangedock.paper.reproduce import Reproduction
 
     def fails(self):
@@ -158,7 +158,8 @@ def test_written_files_have_normal_permissions(tmp_path, capsys):
     assert _leftovers(tmp_path) == ["a.csv"]
 
 
-def test_a_failing_figure_of_reproduce_is_named_by_its_place_in_out(tmp_path, mpl, monkeypatch, capsys):
+def test_a_failing_figure_of_reproduce_is_named_by_its_place_in_out(tmp_path, mpl, monkeypatch, capsys,
+                                                                   reproduce_once):
     from matplotlib.figure import Figure
 
     def full_disk(self, fname, *args, **kwargs):
