@@ -168,6 +168,21 @@ def test_odometry_scale_common_and_per_axis():
         odo(OdometryScale([0.1, 0.1, 0.1]), 1)
 
 
+
+def test_odometry_scale_follows_a_changed_error_and_axis_count():
+    """The factor 1 + error is made once and kept, but never stale: a new error (or a list edited
+    in place) or another number of axes is used from the next reading on."""
+    scale = OdometryScale([0.1, -0.2])
+    v = np.array([0.05, 0.05])
+    np.testing.assert_array_equal(scale.apply(v, v, 0, 0.0, None), (1.0 + np.array([0.1, -0.2])) * v)
+    scale.error[1] = 0.3
+    np.testing.assert_array_equal(scale.apply(v, v, 1, T, None), (1.0 + np.array([0.1, 0.3])) * v)
+    scale.error = 0.5
+    np.testing.assert_array_equal(scale.apply(v, v, 2, 2 * T, None), 1.5 * v)
+    w = np.array([0.05, 0.05, 0.05])
+    np.testing.assert_array_equal(scale.apply(w, w, 3, 3 * T, None), 1.5 * w)
+    assert scale == OdometryScale(0.5) and scale.to_dict() == {"kind": "scale", "error": 0.5}
+
 def test_random_walk_bias_variance_grows_linearly():
     step_std, m, n = 1e-3, 4000, 400  # m independent axes = m independent walks
     out = odo(OdometryBiasDrift(step_std=step_std), n, m=m, value=np.zeros(m))
