@@ -45,17 +45,17 @@ def _working(pid: int) -> bool:
 
 
 def _interrupt(argv: list[str], cwd: Path, after: float | str, sig: int = signal.SIGINT,
-               out: Path | None = None) -> subprocess.CompletedProcess:
+               folder: Path | None = None) -> subprocess.CompletedProcess:
     """``rangedock ARGV``, signalled ``after`` seconds into its work (see :func:`_working`), or, for
-    ``after="writing"``, as soon as its first file is under ``out`` (in its staging folder)."""
+    ``after="writing"``, as soon as a first figure is in its staging folder under ``folder``."""
     proc = subprocess.Popen([sys.executable, "-m", "rangedock", *argv], cwd=cwd, env=_env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120.0
     while proc.poll() is None and not _working(proc.pid) and time.monotonic() < deadline:
         time.sleep(0.01)
     if after == "writing":
-        assert out is not None
-        while proc.poll() is None and not any(p.is_file() for p in out.rglob("*")) and time.monotonic() < deadline:
+        assert folder is not None
+        while proc.poll() is None and not any(folder.rglob("*.png")) and time.monotonic() < deadline:
             time.sleep(0.005)
     else:
         time.sleep(after)
@@ -125,7 +125,7 @@ def test_ctrl_c_at_several_moments_exits_130_with_no_file(command, tmp_path, req
     for k, after in enumerate(moments):
         out = tmp_path / f"try{k}"
         out.mkdir()
-        result = _interrupt([a.format(o=out, log=long_log) for a in argv], tmp_path, after, out=out)
+        result = _interrupt([a.format(o=out, log=long_log) for a in argv], tmp_path, after, folder=out)
         _assert_interrupted(result, out)
 
 

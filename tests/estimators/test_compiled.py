@@ -162,7 +162,9 @@ def agree(make, drive, min_updates: int) -> Twin:
     they can matter: the bound is never below TOL, so twins within TOL pass whatever Python's
     self-gap; beyond it the same run is made again with the copies (the runs are deterministic
     and the copies do not steer them, so they see the very calls of the first) and judged by
-    it. The verdict is that of one run with the copies, at a third of the Python work."""
+    it. The verdict is that of one run with the copies, at a third of the Python work, but for
+    a copy that would raise on its perturbed ranges: it is not run when the twins agree (none
+    raised in these tests while every case ran its copies)."""
     tw = make(False)
     drive(tw)
     if tw.gap > TOL or tw.bias_gap > TOL:
@@ -227,7 +229,9 @@ def test_the_moving_landmark_windows_agree_exactly_without_noise():
                                         tw.c.state[C.MODEL] == 2.0 and tw.c.state[C.USEFIT] == 1.0))
         rd.simulate(sc, estimator=tw)
 
-    tw = agree(lambda ulps: twin("recommended", sc.params, ulps=ulps), drive, 1000)
+    tw = twin("recommended", sc.params)  # with the copies whatever the gap: their self-gap is bounded below
+    drive(tw)
+    assert_twins(tw, 1000)
     assert tw.gap <= max(TOL, 10 * tw.self_gap) <= 1e-7
     m = np.array(tw.flags)
     assert m[:, 0].mean() > 0.5 and np.array_equal(m[:, 0], m[:, 1])
@@ -399,7 +403,7 @@ class _Calls(CompiledEstimator):
     def __init__(self, estimator: Estimator) -> None:
         self.calls: list[tuple] = []
         self.after: list[np.ndarray] = []
-        super().__init__(estimator)
+        super().__init__(estimator)  # its reset is recorded: the replay's first call
 
     def _record(self, *call) -> None:
         self.calls.append(call)
@@ -407,8 +411,7 @@ class _Calls(CompiledEstimator):
 
     def reset(self, initial_estimate):
         super().reset(initial_estimate)
-        if hasattr(self, "calls"):  # (the constructor's own reset comes before the lists)
-            self._record(RESET, 0.0, 0.0, np.array(initial_estimate, dtype=float), 0)
+        self._record(RESET, 0.0, 0.0, np.array(initial_estimate, dtype=float), 0)
 
     def initialize(self, distance):
         super().initialize(distance)

@@ -168,7 +168,6 @@ def test_odometry_scale_common_and_per_axis():
         odo(OdometryScale([0.1, 0.1, 0.1]), 1)
 
 
-
 def test_odometry_scale_follows_a_changed_error_and_axis_count():
     """The factor 1 + error is made once and kept, but never stale: a new error (or a list edited
     in place) or another number of axes is used from the next reading on."""
@@ -181,7 +180,13 @@ def test_odometry_scale_follows_a_changed_error_and_axis_count():
     np.testing.assert_array_equal(scale.apply(v, v, 2, 2 * T, None), 1.5 * v)
     w = np.array([0.05, 0.05, 0.05])
     np.testing.assert_array_equal(scale.apply(w, w, 3, 3 * T, None), 1.5 * w)
+    scale.error = np.float32(0.25)  # set by hand: numpy scalars and arrays too
+    np.testing.assert_array_equal(scale.apply(w, w, 4, 4 * T, None), (1.0 + np.float64(np.float32(0.25))) * w)
+    scale.error = np.array([0.1, 0.2, 0.3])
+    np.testing.assert_array_equal(scale.apply(w, w, 5, 5 * T, None), (1.0 + np.array([0.1, 0.2, 0.3])) * w)
+    scale.error = 0.5
     assert scale == OdometryScale(0.5) and scale.to_dict() == {"kind": "scale", "error": 0.5}
+
 
 def test_random_walk_bias_variance_grows_linearly():
     step_std, m, n = 1e-3, 4000, 400  # m independent axes = m independent walks

@@ -462,7 +462,7 @@ class OdometryScale(OdometryModel):
         # broadcast was about 40 % of a simulated run with drifting odometry): the same array, so
         # the same products
         error = self.error
-        key = (value.shape[0], error if isinstance(error, (int, float)) else tuple(error))
+        key = (value.shape[0], error if isinstance(error, (int, float)) else tuple(np.ravel(error).tolist()))
         cached = self.__dict__.get("_factor")
         if cached is None or cached[0] != key:
             cached = (key, 1.0 + _axis_array(error, value.shape[0], "odometry scale error"))

@@ -308,13 +308,18 @@ def test_compiled_estimators_with_realistic_sensors_are_statistically_equal_to_t
     """fig2d_realistic for 60 s from random starts within 20 m: 60 runs of rangedock.simulate against
     1000 worlds of the per-world kernel; KS at alpha = 0.001 on the final distance, the RMS error of
     the last 20 s and the docking time. The loop is Python's (its sensors, navigator and metrics)
-    around the estimator's compiled core wrapped as an Estimator: CompiledEstimator flies the same
-    closed loop as the Python estimator to 1e-9 (tests/estimators/test_compiled.py), at a fraction
-    of its cost, so what is compared is the kernel's own sensors, navigator and metrics."""
+    around the estimator's compiled core wrapped as an Estimator, at a fraction of the Python
+    estimator's cost: CompiledEstimator flies the same closed loop as the Python estimator
+    (tests/estimators/test_compiled.py), here checked on three of the loop's runs, so what is
+    compared is the kernel's own sensors, navigator and metrics."""
     sc = _load("fig2d_realistic").replace(duration=60.0)
     with estimators._ESTIMATORS.restored():  # the name is this test's alone
         register_estimator(f"{estimator}-twin", lambda params, **o: CompiledEstimator(by_name(estimator, params, **o)))
         loop = monte_carlo(sc, 60, 5, start_radius=20.0, window=20.0, estimator=f"{estimator}-twin", engine="loop")
+    for i in (0, 29, 59):  # the twin's runs are the Python estimator's (1e-8 m apart, measured)
+        python = run_one(sc, 5, i, start_radius=20.0, window=20.0, estimator=estimator, engine="loop")
+        assert abs(python.final_distance - loop.row(i).final_distance) <= 1e-6
+        assert python.docking_time == pytest.approx(loop.row(i).docking_time, abs=0.1, nan_ok=True)  # a period
     batch = monte_carlo(sc, 1000, 5, start_radius=20.0, window=20.0, estimator=estimator)
     assert batch.meta["engine"] == "batch" and loop.meta["engine"] == "loop"
     crit = 1.95 * np.sqrt((60 + 1000) / (60 * 1000))
