@@ -4,6 +4,7 @@ equal with noise, independent of how worlds are chunked."""
 from __future__ import annotations
 
 import math
+import pickle
 import time
 import tracemalloc
 import warnings
@@ -42,10 +43,25 @@ def _starts(scenario: rd.Scenario, seed: int = 1) -> np.ndarray:
     return np.vstack([own, rng.uniform(-3, 3, (2, m)), rng.uniform(-40, 40, (2, m))])
 
 
+#: rangedock.simulate's trajectories by the pickled scenario they fly: each test compares both
+#: kernels with the same worlds, and simulate is deterministic (its noise seeded by the scenario).
+_SIMULATED: dict[bytes, rd.Trajectory] = {}
+
+
+def _simulated(scenario: rd.Scenario) -> rd.Trajectory:
+    try:
+        key = pickle.dumps(scenario)
+    except (pickle.PicklingError, AttributeError, TypeError):  # a landmark of a local function, say
+        return rd.simulate(scenario)
+    if key not in _SIMULATED:
+        _SIMULATED[key] = rd.simulate(scenario)
+    return _SIMULATED[key]
+
+
 def _assert_equals_simulate(scenario: rd.Scenario, q0s: np.ndarray, result: BatchResult) -> None:
     lm0 = scenario.landmark.position(0, 0.0)
     for b, q0 in enumerate(q0s):
-        tr = rd.simulate(scenario.replace(uav_start=lm0 + q0))
+        tr = _simulated(scenario.replace(uav_start=lm0 + q0))
         assert result.relative_position is not None and result.estimate is not None
         np.testing.assert_allclose(result.relative_position[b], tr.relative_position, rtol=0, atol=TOL)
         np.testing.assert_allclose(result.estimate[b], tr.estimate, rtol=0, atol=TOL)
