@@ -177,7 +177,9 @@ def _no_connection_attempt(args: list[str], capsys: pytest.CaptureFixture[str]) 
         server.listen(1)
         port = server.getsockname()[1]
         code = main(["fly", "--connect", f"tcp:127.0.0.1:{port}", *args])
-        readable, _, _ = select.select([server], [], [], 0.2)
+        # no wait: a connect on loopback is in the accept queue before connect() returns, and
+        # main has returned
+        readable, _, _ = select.select([server], [], [], 0)
     err = capsys.readouterr().err
     assert code == 2 and not readable, err
     lines = [ln for ln in err.splitlines() if ln.strip()]
