@@ -76,9 +76,10 @@ def _assert_interrupted(result: subprocess.CompletedProcess, out_dir: Path, code
 
 @pytest.fixture(scope="module")
 def long_log(tmp_path_factory) -> Path:
-    """A 60000 s log (600,000 ranges): a 2000 s simulated run written thirty times end to end,
-    each copy later by the run's length, so replaying it takes about ten seconds while making it
-    costs one short simulation."""
+    """A 30000 s log (300,000 ranges): a 2000 s simulated run written fifteen times end to end,
+    each copy later by the run's length, so replaying it takes many seconds while making it costs
+    one short simulation. Reading it ends in numpy's parse, in C, where a Ctrl-C waits for the
+    parse to return: the twice longer log this was made a moment in the parse cost the parse's end."""
     folder = tmp_path_factory.mktemp("log")
     subprocess.run([sys.executable, "-m", "rangedock", "simulate", "fig2d", "--duration", "2000", "--csv",
                     str(folder / "run.csv")], check=True, env=_env(), capture_output=True, timeout=300)
@@ -86,7 +87,7 @@ def long_log(tmp_path_factory) -> Path:
     span = float(rows[-1].split(",", 1)[0]) + 0.1
     with (folder / "long.csv").open("w") as out:
         out.write(header + "\n")
-        for copy in range(30):
+        for copy in range(15):
             for row in rows:
                 t, rest = row.split(",", 1)
                 out.write(f"{float(t) + copy * span:.6f},{rest}\n")
@@ -94,7 +95,8 @@ def long_log(tmp_path_factory) -> Path:
 
 
 # Each job runs well past its last moment on a fast machine (an uninterrupted run on the 2-core
-# development machine: simulate 28 s, montecarlo 25 s, sweep 23 s, replay 11 s, reproduce 8.5 s),
+# development machine: simulate 28 s, montecarlo 25 s, sweep 23 s, replay 11 s with a log twice as
+# long as the one below, reproduce 8.5 s),
 # so the signal always finds it working. An interrupted job costs only its moments, counted from
 # the start of its work (_working), not of the interpreter: they are kept short (the suite pays
 # for every second of them on its two cores). simulate, montecarlo, sweep and replay compute
