@@ -79,7 +79,7 @@ def long_log(tmp_path_factory) -> Path:
     """A 30000 s log (300,000 ranges): a 2000 s simulated run written fifteen times end to end,
     each copy later by the run's length, so replaying it takes many seconds while making it costs
     one short simulation. Reading it ends in numpy's parse, in C, where a Ctrl-C waits for the
-    parse to return: the twice longer log this was made a moment in the parse cost the parse's end."""
+    parse to return: with the log twice as long, as it was, a moment in the parse waited longer."""
     folder = tmp_path_factory.mktemp("log")
     subprocess.run([sys.executable, "-m", "rangedock", "simulate", "fig2d", "--duration", "2000", "--csv",
                     str(folder / "run.csv")], check=True, env=_env(), capture_output=True, timeout=300)
