@@ -229,7 +229,7 @@ def test_the_moving_landmark_windows_agree_exactly_without_noise():
                                         tw.c.state[C.MODEL] == 2.0 and tw.c.state[C.USEFIT] == 1.0))
         rd.simulate(sc, estimator=tw)
 
-    tw = twin("recommended", sc.params)  # with the copies whatever the gap: their self-gap is bounded below
+    tw = twin("recommended", sc.params)  # the copies whatever the gap: the last bound is on their self-gap
     drive(tw)
     assert_twins(tw, 1000)
     assert tw.gap <= max(TOL, 10 * tw.self_gap) <= 1e-7
