@@ -101,7 +101,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--top", type=int, default=25, help="how many functions and tests to list (default 25)")
     ap.add_argument("--out", type=Path, help=f"also write the JSON to this file (with --from-json: read it; "
                                               f"default {RESULTS.relative_to(REPO)})")
-    ap.add_argument("--update-doc", action="store_true", help="write docs/testing.md's block from the figures")
+    ap.add_argument("--update-doc", action="store_true",
+                    help=f"write docs/testing.md's block from the figures, and the JSON to --out (default "
+                         f"{RESULTS.relative_to(REPO)}); neither when the run cannot give the docs' figures")
     ap.add_argument("--from-json", action="store_true", help="no run: the figures of --out")
     ap.add_argument("pytest_args", nargs="*", help=f"after --: pytest's arguments (default: {' '.join(QUICK)})")
     args = ap.parse_args(argv)
@@ -112,6 +114,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         return args
     if not (REPO / ".venv" / "bin" / "python").exists():
         ap.error(f"needs the README's environment: no {REPO / '.venv' / 'bin' / 'python'}")
+    if args.update_doc and args.out is None:
+        args.out = RESULTS  # the block and the results it is made from, together
     return args
 
 
@@ -137,10 +141,11 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                   **_summary(Path(tmp) / "log", args.top)}
     text = json.dumps(report, indent=2)
     print(text)
+    block = doc_block(report) if args.update_doc else None  # a refused run writes no file
     if args.out is not None:
         args.out.write_text(text + "\n", encoding="utf-8")
-    if args.update_doc:
-        _update_doc(report)
+    if block is not None:
+        _update_doc(report, block)
     return report
 
 
@@ -149,11 +154,11 @@ def _summary(folder: Path, top: int) -> dict[str, Any]:
     return {**summarise(rows, top), "unreadable_lines": unreadable}
 
 
-def _update_doc(report: dict[str, Any]) -> None:
+def _update_doc(report: dict[str, Any], block: str | None = None) -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from docblock import replace_block
 
-    replace_block(DOC, START, END, doc_block(report))
+    replace_block(DOC, START, END, doc_block(report) if block is None else block)
 
 
 if __name__ == "__main__":

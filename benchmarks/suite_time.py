@@ -149,7 +149,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--numba-opt", type=int, choices=range(4), metavar="N",
                     help="compile the suite's kernels at LLVM level N (NUMBA_OPT; default: the suite's own, "
                          "tests/numba_once.py SUITE_OPT); its figures are never written into the README")
-    ap.add_argument("--update-doc", action="store_true", help="write the README's block from the figures")
+    ap.add_argument("--update-doc", action="store_true",
+                    help=f"write the README's block from the figures, and the JSON to --out (default "
+                         f"{RESULTS.relative_to(REPO)}); neither when the figures are not the README's")
     ap.add_argument("--from-json", action="store_true", help="no run: the figures of --out")
     args = ap.parse_args(argv)
     if args.from_json:
@@ -165,6 +167,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         ap.error("--update-doc writes the README's command's figures: not with --numba-opt")
     if args.here and not (REPO / ".venv" / "bin" / "python").exists():
         ap.error(f"--here needs the README's environment: no {REPO / '.venv' / 'bin' / 'python'}")
+    if args.update_doc and args.out is None:
+        args.out = RESULTS  # the block and the results it is made from, together
     return args
 
 
@@ -240,18 +244,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                              if name in report}
     text = json.dumps(report, indent=2)
     print(text)
+    block = doc_block(report) if args.update_doc else None  # a refused report writes no file
     if args.out is not None:
         args.out.write_text(text + "\n", encoding="utf-8")
-    if args.update_doc:
-        _update_readme(report)
+    if block is not None:
+        _update_readme(report, block)
     return report
 
 
-def _update_readme(report: dict[str, Any]) -> None:
+def _update_readme(report: dict[str, Any], block: str | None = None) -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from docblock import replace_block
 
-    replace_block(README, START, END, doc_block(report))
+    replace_block(README, START, END, doc_block(report) if block is None else block)
 
 
 if __name__ == "__main__":

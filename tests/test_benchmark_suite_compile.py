@@ -109,3 +109,21 @@ def test_the_docs_block_is_the_stored_runs() -> None:
     report = json.loads(RESULTS.read_text(encoding="utf-8"))
     text = DOC.read_text(encoding="utf-8")
     assert text.split(START, 1)[1].split(END, 1)[0].strip() == doc_block(report)
+
+
+def test_update_doc_writes_the_results_file_or_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """--update-doc defaults --out to benchmarks/results/suite_compile.json, so the docs block and the
+    results it came from are written together; a run the docs cannot take (a failing one) writes neither."""
+    import suite_compile
+
+    assert parse_args(["--update-doc"]).out == suite_compile.RESULTS
+    assert parse_args([]).out is None
+    monkeypatch.setattr(suite_compile.subprocess, "run",
+                        lambda *a, **k: subprocess.CompletedProcess(a, 1, "1 failed in 1.0s\n", ""))
+    doc = tmp_path / "testing.md"
+    doc.write_text(f"{suite_compile.START}\nold\n{suite_compile.END}\n")
+    monkeypatch.setattr(suite_compile, "DOC", doc)
+    out = tmp_path / "c.json"
+    with pytest.raises(SystemExit, match="passing run"):
+        suite_compile.main(["--update-doc", "--out", str(out)])
+    assert not out.exists() and "old" in doc.read_text()

@@ -146,3 +146,23 @@ def test_from_json_of_a_missing_or_wrong_file_is_one_line(script, tmp_path) -> N
     (tmp_path / "list.json").write_text("[1, 2]")
     with pytest.raises(SystemExit, match=r"^--from-json: .*list\.json holds no saved report"):
         main(["--from-json", "--update-doc", "--out", str(tmp_path / "list.json")])
+
+
+def test_update_doc_writes_the_results_file_or_nothing(tmp_path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """--update-doc defaults --out to benchmarks/results/suite_time.json, so the README block and the
+    results it came from are written together; a report the README cannot take writes neither."""
+    import suite_time
+
+    assert parse_args(["--update-doc"]).out == suite_time.RESULTS
+    assert str(parse_args(["--update-doc", "--out", "x.json"]).out) == "x.json"
+    assert parse_args(["--skip-quick"]).out is None
+    step = {"seconds": 1.0, "cpu_seconds": 1.0, "exit_code": 0, "counts": {"passed": 1}, "closing_line": "",
+            "load_before": [0.0, 0.0, 0.0], "load_after": [0.0, 0.0, 0.0]}
+    monkeypatch.setattr(suite_time, "timed", lambda command, cwd, env: dict(step))
+    readme = tmp_path / "README.md"
+    readme.write_text(f"{suite_time.START}\nold\n{suite_time.END}\n")
+    monkeypatch.setattr(suite_time, "README", readme)
+    out = tmp_path / "s.json"
+    with pytest.raises(SystemExit, match="left out a step"):  # the quick loop alone: not the README's figures
+        suite_time.main(["--here", "--skip-full", "--update-doc", "--out", str(out)])
+    assert not out.exists() and "old" in readme.read_text()
