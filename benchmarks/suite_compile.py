@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
         report = saved(args.out)
         if args.update_doc:
-            _update_doc(report)
+            _update_doc(doc_block(report))
         return report
     pytest_args = args.pytest_args or QUICK
     with tempfile.TemporaryDirectory(prefix="rangedock-suite-compile-") as tmp:
@@ -145,7 +145,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.out is not None:
         args.out.write_text(text + "\n", encoding="utf-8")
     if block is not None:
-        _update_doc(report, block)
+        _update_doc(block)
     return report
 
 
@@ -154,11 +154,11 @@ def _summary(folder: Path, top: int) -> dict[str, Any]:
     return {**summarise(rows, top), "unreadable_lines": unreadable}
 
 
-def _update_doc(report: dict[str, Any], block: str | None = None) -> None:
+def _update_doc(block: str) -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from docblock import replace_block
 
-    replace_block(DOC, START, END, doc_block(report) if block is None else block)
+    replace_block(DOC, START, END, block)
 
 
 if __name__ == "__main__":

@@ -208,7 +208,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
         report = saved(args.out)
         if args.update_doc:
-            _update_readme(report)
+            _update_readme(doc_block(report))
         return report
     cmds = with_workers(commands(), args.workers)
     report: dict[str, Any] = {"benchmark": "suite_time", "cores": os.cpu_count(), "python": sys.version.split()[0]}
@@ -248,15 +248,15 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if args.out is not None:
         args.out.write_text(text + "\n", encoding="utf-8")
     if block is not None:
-        _update_readme(report, block)
+        _update_readme(block)
     return report
 
 
-def _update_readme(report: dict[str, Any], block: str | None = None) -> None:
+def _update_readme(block: str) -> None:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from docblock import replace_block
 
-    replace_block(README, START, END, doc_block(report) if block is None else block)
+    replace_block(README, START, END, block)
 
 
 if __name__ == "__main__":
