@@ -443,6 +443,23 @@ def test_a_replay_of_the_recorded_calls_gives_the_estimates_of_the_calls_one_by_
     np.testing.assert_array_equal(out, np.array(rec.after))
 
 
+def test_a_replay_refuses_arrays_too_short_or_narrow_and_unknown_kinds_before_any_call():
+    params = rd.load_scenario("fig2d").params
+    code, settings, size = layout(by_name("ekf", params), 2, 10)
+    kind = np.array([RESET, INITIALIZE, UPDATE], dtype=np.int64)
+    d, vec, steps, out = np.full(3, 10.0), np.zeros((3, 2)), np.ones(3, dtype=np.int64), np.zeros((3, 2))
+    state = np.zeros(size)
+    with pytest.raises(ValueError, match="a row per call"):
+        est_replay(code, settings, state, 2, kind, d, d, vec, steps, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="m columns"):
+        est_replay(code, settings, state, 2, kind, d, d, np.zeros((3, 1)), steps, out)
+    with pytest.raises(ValueError, match="none of RESET, INITIALIZE, UPDATE"):
+        est_replay(code, settings, state, 2, np.array([RESET, 7, UPDATE], dtype=np.int64), d, d, vec, steps, out)
+    assert not state.any() and not out.any()  # refused before the first call
+    est_replay(code, settings, state, 2, kind, d, d, vec, steps, out)
+    assert state.any() and np.all(np.isfinite(out))  # and the same arrays replay
+
+
 def test_an_edit_of_any_module_of_the_cores_drops_all_their_cached_dispatchers(tmp_path, monkeypatch):
     """numba keys a cache on one file while a caller's cached code holds its callees': the package
     hashes all its sources (and the constants) and flushes every cached dispatcher when they changed."""

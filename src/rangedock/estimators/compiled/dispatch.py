@@ -108,8 +108,19 @@ def est_replay(code: int, settings: NDArray[np.float64], state: NDArray[np.float
     ``out[i, :m]`` is the estimate after it. Cached with the cores (its cache is dropped with
     theirs when a source of the package changes), so a replay in a new process loads it instead
     of compiling it.
+
+    Raises ValueError, before any call, for arrays shorter than ``kind`` or narrower than ``m``
+    (compiled code does not check its indices) and for a kind that is none of the three.
     """
-    for i in range(kind.shape[0]):
+    n = kind.shape[0]
+    if (distance.shape[0] < n or previous_distance.shape[0] < n or vector.shape[0] < n or steps.shape[0] < n
+            or out.shape[0] < n or vector.shape[1] < m or out.shape[1] < m):
+        raise ValueError("est_replay: distance, previous_distance, vector, steps and out need a row per call, "
+                         "vector and out m columns")
+    for i in range(n):
+        if kind[i] != RESET and kind[i] != INITIALIZE and kind[i] != UPDATE:
+            raise ValueError("est_replay: a call kind is none of RESET, INITIALIZE, UPDATE")
+    for i in range(n):
         k = kind[i]
         if k == RESET:
             est_reset(code, settings, state, m, vector[i])
